@@ -1,0 +1,31 @@
+"""`dropsim info FILE`: validate and summarise any file dropsim writes."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import typer
+
+from .common import console
+
+
+def main(path: Path = typer.Argument(..., help="A file dropsim wrote (atlas.npz, bake.json, "
+                                               "a PNG or EXR texture) or a bake folder."),
+         as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON.")):
+    """Validate and summarise a file dropsim wrote; exit 1 when it has problems."""
+    from ..info import inspect
+
+    summary, problems = inspect(path)
+    if as_json:
+        print(json.dumps({"summary": summary, "problems": problems}, indent=2, default=str))
+    else:
+        for k, v in summary.items():
+            if isinstance(v, dict):
+                v = ", ".join(f"{kk}={vv}" for kk, vv in v.items())
+            print(f"{k:>22}: {v}")
+        for pr in problems:
+            console.print(f"[red]problem:[/] {pr}")
+        console.print("[green]valid[/]" if not problems else f"[red]{len(problems)} problem(s)[/]")
+    sys.exit(1 if problems else 0)

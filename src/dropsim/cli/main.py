@@ -1,0 +1,22 @@
+"""The `dropsim` command line: one module per subcommand, registered here."""
+
+from __future__ import annotations
+
+import typer
+
+from . import bake, demo, info
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="dropsim: water droplets on 3D meshes, simulated in texture space.")
+app.command("bake")(bake.main)
+app.command("info")(info.main)
+app.command("demo")(demo.main)
+
+
+@app.callback()
+def _root():
+    """dropsim: water droplets on 3D meshes, simulated in texture space."""
+
+
+if __name__ == "__main__":  # pragma: no cover
+    app()

@@ -1,0 +1,354 @@
+"""Files for engines and for the paper's formats: PNG and EXR textures, the bake's sidecar JSON
+and a contact sheet.
+
+Every file is written to a temporary name in its folder and renamed into place, so a crash never
+leaves a half-written file nor destroys the previous one.
+
+Orientation: arrays are indexed [row j, column i] with v = (j + 0.5) / R; images on disk have
+v = 1 at the top row (Blender, Unity, OpenGL-style UVs). ``read_*`` flip back.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "atomic_path", "write_png", "read_png", "write_exr", "read_exr", "write_json",
+    "encode_sign_alpha", "decode_sign_alpha", "encode_coords", "decode_coords", "encode_jump",
+    "export_bake", "contact_sheet", "island_colours",
+]
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside ``path``; rename it onto ``path`` if the block succeeds."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix + ".part",
+                               dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        set_default_mode(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def set_default_mode(path):
+    """Give a file made by mkstemp (mode 0600) the usual mode for new files (0666 & ~umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
+# ---------------------------------------------------------------------- PNG
+def write_png(path, img, bits: int = 8, flip: bool = True) -> Path:
+    """Write a (H, W), (H, W, 3) or (H, W, 4) image of floats in [0, 1] (or uint8/uint16 as is).
+
+    ``bits`` 8 or 16. 16-bit colour is written with pypng (Pillow cannot).
+    """
+    import png
+
+    a = np.asarray(img)
+    if bits not in (8, 16):
+        raise ValueError(f"bits={bits}: PNG depth must be 8 or 16")
+    if a.dtype.kind == "f":
+        if not np.isfinite(a).all():
+            raise ValueError(f"{path}: image has NaN or infinite values")
+        a = np.round(np.clip(a, 0.0, 1.0) * (2 ** bits - 1))
+    a = a.astype(np.uint16 if bits == 16 else np.uint8)
+    if flip:
+        a = a[::-1]
+    h, w = a.shape[:2]
+    planes = 1 if a.ndim == 2 else a.shape[2]
+    if planes not in (1, 2, 3, 4):
+        raise ValueError(f"{path}: {planes} channels; PNG holds 1 to 4")
+    writer = png.Writer(w, h, greyscale=planes <= 2, alpha=planes in (2, 4), bitdepth=bits)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        writer.write(fh, a.reshape(h, w * planes))
+    return Path(path)
+
+
+def read_png(path, flip: bool = True):
+    """Read a PNG as (array of uint, bit depth); channels last."""
+    import png
+
+    w, h, rows, info = png.Reader(filename=str(path)).read()
+    planes = info["planes"]
+    a = np.vstack([np.asarray(r, dtype=np.uint16) for r in rows]).reshape(h, w, planes)
+    if planes == 1:
+        a = a[..., 0]
+    if flip:
+        a = a[::-1]
+    bits = info["bitdepth"]
+    return (a.astype(np.uint8) if bits <= 8 else a), bits
+
+
+# ---------------------------------------------------------------------- EXR
+def write_exr(path, channels: dict, flip: bool = True) -> Path:
+    """Write float32 channels {name: (H, W) array} to a lossless (ZIP) EXR."""
+    import OpenEXR
+
+    data = {}
+    for k, v in channels.items():
+        v = np.asarray(v, dtype=np.float32)
+        data[k] = np.ascontiguousarray(v[::-1] if flip else v)
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with atomic_path(path) as tmp:
+        with OpenEXR.File(header, data) as f:
+            f.write(str(tmp))
+    return Path(path)
+
+
+def read_exr(path, flip: bool = True) -> dict:
+    """Read an EXR into {channel name: (H, W) float32}."""
+    import OpenEXR
+
+    out = {}
+    with OpenEXR.File(str(path), separate_channels=True) as f:
+        for name, ch in f.channels().items():
+            a = np.asarray(ch.pixels, dtype=np.float32)
+            out[name] = a[::-1].copy() if flip else a
+    return out
+
+
+def write_json(path, obj) -> Path:
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n")
+    return Path(path)
+
+
+# ---------------------------------------------------------------------- paper encodings
+#: alpha band of each sign pattern, table 1 of the paper: index k = 4 [x<0] + 2 [y<0] + [z<0]
+SIGN_ALPHA_BANDS = [(0.1 * (k + 1), 0.1 * (k + 1) + 0.09) for k in range(8)]
+
+
+def encode_sign_alpha(xyz: np.ndarray) -> np.ndarray:
+    """Alpha value (centre of the table-1 band) for the signs of (..., 3) coordinates."""
+    x = np.asarray(xyz)
+    k = 4 * (x[..., 0] < 0) + 2 * (x[..., 1] < 0) + (x[..., 2] < 0)
+    return 0.1 * (k + 1) + 0.045
+
+
+def decode_sign_alpha(alpha: np.ndarray) -> np.ndarray:
+    """(..., 3) signs (+1 / -1) from alpha in [0, 1]; 0 where alpha is below the first band."""
+    a = np.asarray(alpha, dtype=float)
+    k = np.floor(a * 10.0 + 1e-6).astype(int) - 1
+    valid = (k >= 0) & (k <= 7)
+    k = np.clip(k, 0, 7)
+    s = np.stack([(k >> 2) & 1, (k >> 1) & 1, k & 1], -1)
+    return np.where(valid[..., None], 1 - 2 * s, 0)
+
+
+def encode_coords(position: np.ndarray, mask: np.ndarray, v_max: float) -> np.ndarray:
+    """RGBA coordinate-transform texture (eq. 2 and table 1): |xyz| / v_max and the sign code.
+
+    Alpha 0 marks texels off the surface.
+    """
+    rgba = np.zeros(position.shape[:-1] + (4,), dtype=np.float64)
+    rgba[..., :3] = np.abs(position) / v_max
+    rgba[..., 3] = encode_sign_alpha(position)
+    rgba[~mask] = 0.0
+    return rgba
+
+
+def decode_coords(rgba: np.ndarray, v_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Object-space positions and the on-surface mask from an RGBA texture of floats in [0, 1]."""
+    s = decode_sign_alpha(rgba[..., 3])
+    return rgba[..., :3] * v_max * s, (s != 0).all(axis=-1)
+
+
+def encode_jump(atlas) -> np.ndarray:
+    """RGB jump texture of the paper: R, G = partner uv, B = 1 on the surface.
+
+    Texels in the band of a seam hold their partner; texels on the surface elsewhere hold their
+    own uv (no jump); texels off the surface with no partner (beyond an open border, or far
+    from any island) hold (0, 0, 0): a droplet there leaves the surface.
+    """
+    m = atlas.mask
+    rgb = np.zeros(atlas.tri.shape + (3,), dtype=np.float64)
+    rgb[..., :2] = np.where(m[..., None], atlas.texel_uv(), 0.0)
+    has = (atlas.jump_edge >= 0) & (atlas.jump_uv[..., 0] >= 0)
+    rgb[has, :2] = np.clip(atlas.jump_uv[has], 0.0, 1.0)
+    rgb[..., 2] = m
+    return rgb
+
+
+# ---------------------------------------------------------------------- colours / sheet
+def island_colours(n: int, seed: int = 7) -> np.ndarray:
+    """(n, 3) distinct bright colours (golden-angle hues), uint8."""
+    import colorsys
+
+    h = (np.arange(n) * 0.618033988749895 + 0.11) % 1.0
+    rng = np.random.default_rng(seed)
+    s = 0.55 + 0.35 * rng.random(n)
+    return np.array([colorsys.hsv_to_rgb(hh, ss, 0.95) for hh, ss in zip(h, s)]) * 255
+
+
+def _diverging(x, scale):
+    t = np.clip(np.asarray(x) / max(scale, 1e-30), -1, 1)
+    r = np.where(t > 0, 1.0, 1.0 + t)
+    b = np.where(t < 0, 1.0, 1.0 - t)
+    g = 1.0 - np.abs(t)
+    return np.stack([r, g, b], -1)
+
+
+def contact_sheet(atlas, force=None, panel: int = 512) -> np.ndarray:
+    """(H, W, 3) uint8 sheet of labelled panels, v = 1 at the top of each panel.
+
+    Panels: islands with seams (twin edges drawn in the same colour, open borders white), the
+    partner map (each band texel coloured by the island its partner lies on), the jump texture
+    as exported, position, normal, mean curvature, and the force field when given.
+    """
+    import cv2
+    from PIL import Image, ImageDraw
+
+    R = atlas.resolution
+    m = atlas.mask
+    col = island_colours(atlas.n_islands) / 255.0
+    grey = np.full(atlas.tri.shape + (3,), 0.12)
+
+    isl = grey.copy()
+    isl[m] = col[atlas.island[m]] * 0.75
+    # partner map: band texels in the colour of the partner's island
+    pm = grey.copy()
+    pm[m] = col[atlas.island[m]] * 0.25
+    has = (atlas.jump_edge >= 0) & (atlas.jump_uv[..., 0] >= 0)
+    he = atlas.jump_edge[has]
+    tw = atlas.he_twin[he]
+    pm[has] = col[atlas.he_island[tw]]
+    nop = (atlas.jump_edge >= 0) & ~has
+    pm[nop] = (1.0, 1.0, 1.0)
+    jump = encode_jump(atlas)
+    lo, hi = atlas.vertices.min(0), atlas.vertices.max(0)
+    pos = np.where(m[..., None], (atlas.position - lo) / np.maximum(hi - lo, 1e-30), 0.12)
+    nrm = np.where(m[..., None], 0.5 + 0.5 * atlas.normal, 0.12)
+    H = atlas.mean_curvature
+    hs = float(np.percentile(np.abs(H), 95)) if len(H) else 1.0
+    curv = np.where(m[..., None], _diverging(H[np.maximum(atlas.tri, 0)], hs), 0.12)
+    panels = [("islands + seams (twins share a colour)", isl),
+              ("partner island of each band texel", pm),
+              ("jump texture (R,G partner uv; B on surface)", jump),
+              ("position (object space)", pos), ("normal", nrm),
+              (f"mean curvature (+-{hs:.3g} 1/m)", curv)]
+    if force is not None:
+        fmax = float(np.abs(force).max()) or 1.0
+        panels.append((f"force field (0.5 + F/2|F|max, {fmax:.3g} N)", np.where(
+            m[..., None], 0.5 + 0.5 * force / fmax, 0.12)))
+
+    def to_img(a):
+        a = np.clip(a[::-1] * 255, 0, 255).astype(np.uint8)
+        return cv2.resize(np.ascontiguousarray(a), (panel, panel),
+                          interpolation=cv2.INTER_NEAREST if R >= panel else cv2.INTER_NEAREST)
+
+    imgs = [to_img(a) for _, a in panels]
+    # seam lines on the first panel: twins in the same (hashed) colour
+    s = panel
+    first = imgs[0]
+    uv = atlas.he_uv
+    rng = np.random.default_rng(3)
+    pair_col = (rng.random((len(uv), 3)) * 200 + 55).astype(int)
+    for h in range(len(uv)):
+        t = atlas.he_twin[h]
+        c = (255, 255, 255) if t < 0 else tuple(int(x) for x in pair_col[min(h, t)])
+        p0 = (int(uv[h, 0, 0] * s), int((1 - uv[h, 0, 1]) * s))
+        p1 = (int(uv[h, 1, 0] * s), int((1 - uv[h, 1, 1]) * s))
+        cv2.line(first, p0, p1, c, 1, cv2.LINE_AA)
+    cols = 3
+    rows = (len(imgs) + cols - 1) // cols
+    label_h = 22
+    sheet = Image.new("RGB", (cols * (s + 8) + 8, rows * (s + label_h + 8) + 8), (24, 24, 24))
+    draw = ImageDraw.Draw(sheet)
+    for k, ((title, _), im) in enumerate(zip(panels, imgs)):
+        x = 8 + (k % cols) * (s + 8)
+        y = 8 + (k // cols) * (s + label_h + 8)
+        draw.text((x + 2, y + 4), title, fill=(230, 230, 230))
+        sheet.paste(Image.fromarray(im), (x, y + label_h))
+    return np.asarray(sheet)
+
+
+# ---------------------------------------------------------------------- the bake's files
+def export_bake(atlas, out_dir, *, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.0), mass=1e-5,
+                bits: int = 16, sheet: bool = True) -> dict:
+    """Write the paper's formats, lossless EXR versions and a contact sheet into ``out_dir``.
+
+    Returns the sidecar dictionary written as ``bake.json``.
+    """
+    from .forces import force_field
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    R, m = atlas.resolution, atlas.mask
+    vmax = atlas.v_max
+    files = {}
+    # coordinate transform (eq. 2, table 1)
+    write_png(out / "coords.png", encode_coords(atlas.position, m, vmax), bits=8)
+    files["coords.png"] = {"kind": "coords", "bits": 8, "channels": "RGBA",
+                           "encoding": "RGB = |x,y,z| / v_max; A = table-1 sign band, 0 off surface"}
+    # jump texture
+    write_png(out / "jump.png", encode_jump(atlas), bits=bits)
+    files["jump.png"] = {"kind": "jump", "bits": bits, "channels": "RGB",
+                         "encoding": "R,G = partner uv (own uv where no jump; 0 off surface with "
+                                     "no partner); B = on surface"}
+    # force field (eq. 12)
+    F = force_field(atlas, gravity, wind, mass)
+    fmax = float(np.abs(F).max()) or 1.0
+    write_png(out / "force.png", np.where(m[..., None], 0.5 + 0.5 * F / fmax, 0.0), bits=bits)
+    write_exr(out / "force.exr", {"Fu": F[..., 0], "Fv": F[..., 1], "Fn": F[..., 2]})
+    files["force.png"] = {"kind": "force", "bits": bits, "channels": "RGB",
+                          "encoding": "0.5 + 0.5 (F_u, F_v, F_n) / f_max", "f_max_N": fmax}
+    files["force.exr"] = {"kind": "force", "channels": ["Fu", "Fv", "Fn"], "unit": "N"}
+    # lossless float versions
+    P = atlas.position
+    write_exr(out / "position.exr", {"X": P[..., 0], "Y": P[..., 1], "Z": P[..., 2],
+                                     "A": m.astype(np.float32)})
+    files["position.exr"] = {"kind": "position", "channels": ["X", "Y", "Z", "A"], "unit": "m"}
+    tri = np.maximum(atlas.tri, 0)
+    J = np.where(m[..., None, None], atlas.jacobian[tri], 0.0)
+    S = np.where(m[..., None, None], atlas.shape[tri], 0.0)
+    N = atlas.normal
+    frame = {"Jux": J[..., 0, 0], "Juy": J[..., 1, 0], "Juz": J[..., 2, 0],
+             "Jvx": J[..., 0, 1], "Jvy": J[..., 1, 1], "Jvz": J[..., 2, 1],
+             "Nx": N[..., 0], "Ny": N[..., 1], "Nz": N[..., 2],
+             "II00": S[..., 0, 0], "II01": S[..., 0, 1], "II11": S[..., 1, 1],
+             "island": atlas.island.astype(np.float32), "tri": atlas.tri.astype(np.float32)}
+    write_exr(out / "frame.exr", frame)
+    files["frame.exr"] = {"kind": "frame", "channels": list(frame),
+                          "encoding": "J = [dP/du, dP/dv] (m per uv unit); N unit normal; II "
+                                      "shape operator in the (T, B) basis (1/m); island and "
+                                      "triangle ids, -1 off surface"}
+    he = atlas.jump_edge
+    hm = np.where((he >= 0)[..., None, None], atlas.he_map[np.maximum(he, 0)], 0.0)
+    jump = {"U": atlas.jump_uv[..., 0], "V": atlas.jump_uv[..., 1],
+            "onsurface": m.astype(np.float32), "side": atlas.jump_side.astype(np.float32),
+            "edge": he.astype(np.float32), "M00": hm[..., 0, 0], "M01": hm[..., 0, 1],
+            "M10": hm[..., 1, 0], "M11": hm[..., 1, 1]}
+    write_exr(out / "jump.exr", jump)
+    files["jump.exr"] = {"kind": "jump", "channels": list(jump),
+                         "encoding": "U,V partner uv (-1: no partner); side +1 on the island, -1 "
+                                     "off it, 0 outside the band; edge = border half-edge id; M = "
+                                     "uv step map into the partner island"}
+    if sheet:
+        write_png(out / "contact_sheet.png", contact_sheet(atlas, force=F), bits=8, flip=False)
+        files["contact_sheet.png"] = {"kind": "sheet"}
+    meta = {
+        "format": "dropsim-bake", "version": 1, "atlas": "atlas.npz",
+        "resolution": R, "band_texels": atlas.band, "v_max": vmax, "key": atlas.key,
+        "orientation": "row 0 of each image is v = 1 (top); texel (i, j) centre at "
+                       "((i + 0.5) / R, 1 - (j + 0.5) / R) in image coordinates",
+        "sign_alpha_bands": {f"{'-' if k & 4 else '+'}{'-' if k & 2 else '+'}{'-' if k & 1 else '+'}":
+                             list(map(lambda x: round(x, 3), b))
+                             for k, b in enumerate(SIGN_ALPHA_BANDS)},
+        "gravity": list(map(float, gravity)), "wind": list(map(float, wind)), "mass_kg": mass,
+        "files": files, "summary": atlas.summary(),
+    }
+    write_json(out / "bake.json", meta)
+    return meta

@@ -1,0 +1,520 @@
+"""Triangle meshes with a UV atlas: loading, validation, repair, unwrapping.
+
+A :class:`Mesh` keeps two index buffers over the same faces, as OBJ does:
+
+* ``faces`` (F, 3) index ``vertices`` (V, 3): the 3D topology, one vertex per position, so
+  that two faces that meet in space share an edge even when their UVs do not.
+* ``face_uvs`` (F, 3) index ``uvs`` (U, 2): the texture topology, split at UV seams.
+
+Files that store split vertices (an OBJ with ``vt``, a glTF primitive) are welded by exact
+position on load, so that seams become edges whose two sides have different UVs.
+
+Derived quantities (face normals, crease-aware corner normals, edges, UV islands) are computed
+once and cached on the instance, as trimesh does.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "Mesh",
+    "MeshError",
+    "MeshWarning",
+    "load_mesh",
+    "from_arrays",
+    "unwrap",
+    "LOADERS",
+]
+
+
+class MeshError(ValueError):
+    """A mesh that cannot be used. The message names the problem, the count and the fix."""
+
+
+class MeshWarning(UserWarning):
+    """A mesh problem that was repaired; the message says what was done."""
+
+
+@dataclass(eq=False)
+class Mesh:
+    """A validated triangle mesh with a UV atlas, in metres.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float64
+        Object-space positions in metres, one per distinct position.
+    faces : (F, 3) int64
+        Counter-clockwise (outward normal) triangles into ``vertices``.
+    uvs : (U, 2) float64
+        Texture coordinates in [0, 1]; v points up (OBJ / OpenGL convention).
+    face_uvs : (F, 3) int64
+        Per-corner indices into ``uvs``.
+    uv_source : (U,) int64
+        For every UV vertex, the index in ``vertices`` it belongs to (the mapping back to the
+        original vertices when the atlas was made by xatlas).
+    name : str
+        A label used in file names and messages.
+    crease_angle : float
+        Degrees. Vertex normals are averaged only over faces whose normals differ by less than
+        this, so a cube keeps flat faces and a sphere is smooth.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    uvs: np.ndarray
+    face_uvs: np.ndarray
+    uv_source: np.ndarray
+    name: str = "mesh"
+    crease_angle: float = 60.0
+    source: str = ""
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def n_faces(self) -> int:
+        return int(self.faces.shape[0])
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def extent(self) -> float:
+        """Largest side of the axis-aligned bounding box, metres."""
+        return float(np.ptp(self.vertices, axis=0).max())
+
+    def _cached(self, key, fn):
+        if key not in self._cache:
+            self._cache[key] = fn()
+        return self._cache[key]
+
+    @property
+    def triangles(self) -> np.ndarray:
+        """(F, 3, 3) float64 corner positions."""
+        return self._cached("triangles", lambda: self.vertices[self.faces])
+
+    @property
+    def uv_triangles(self) -> np.ndarray:
+        """(F, 3, 2) float64 corner UVs."""
+        return self._cached("uv_triangles", lambda: self.uvs[self.face_uvs])
+
+    @property
+    def face_normals(self) -> np.ndarray:
+        """(F, 3) unit normals from the winding (right-hand rule)."""
+
+        def make():
+            t = self.triangles
+            n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+            return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+        return self._cached("face_normals", make)
+
+    @property
+    def face_areas(self) -> np.ndarray:
+        """(F,) triangle areas in square metres."""
+        t = self.triangles
+        return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+
+    @property
+    def uv_areas(self) -> np.ndarray:
+        """(F,) signed UV areas (negative for mirrored triangles)."""
+        t = self.uv_triangles
+        e1, e2 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+        return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+    @property
+    def corner_normals(self) -> np.ndarray:
+        """(F, 3, 3) unit normals per face corner, angle-weighted within the crease angle."""
+        return self._cached("corner_normals", lambda: corner_normals(self.faces, self.triangles,
+                                                                     self.face_normals,
+                                                                     self.crease_angle))
+
+    @property
+    def edges(self) -> "EdgeTable":
+        """Half-edge classification (interior, seam, border) and twins."""
+        return self._cached("edges", lambda: edge_table(self))
+
+    @property
+    def face_islands(self) -> np.ndarray:
+        """(F,) int32 UV island id of every face (connected through UV-continuous edges)."""
+        return self._cached("face_islands", lambda: _islands(self))
+
+    @property
+    def n_islands(self) -> int:
+        return int(self.face_islands.max()) + 1 if self.n_faces else 0
+
+    def content_hash(self) -> str:
+        """SHA-256 of the arrays that define the mesh (used to key the bake cache)."""
+        h = hashlib.sha256()
+        for a in (self.vertices, self.faces, self.uvs, self.face_uvs):
+            a = np.ascontiguousarray(a)
+            h.update(str(a.dtype).encode() + str(a.shape).encode())
+            h.update(a.tobytes())
+        h.update(repr(float(self.crease_angle)).encode())
+        return h.hexdigest()
+
+    def summary(self) -> dict:
+        e = self.edges
+        return {
+            "name": self.name,
+            "vertices": self.n_vertices,
+            "faces": self.n_faces,
+            "uv_vertices": int(self.uvs.shape[0]),
+            "islands": self.n_islands,
+            "seam_edges": int(e.n_seam),
+            "border_edges": int(e.n_open),
+            "extent_m": self.extent,
+            "area_m2": float(self.face_areas.sum()),
+        }
+
+
+# ---------------------------------------------------------------------- derived data
+def corner_normals(faces, tris, fn, crease_deg):
+    """Angle-weighted vertex normals per corner, averaged only across faces within the crease.
+
+    For every corner (f, c) at vertex v, sum the normals of the faces g around v whose normal
+    is within ``crease_deg`` of f's, weighted by g's interior angle at v.
+    """
+    F = faces.shape[0]
+    # interior angle of every corner
+    ang = np.empty((F, 3))
+    for c in range(3):
+        a = tris[:, (c + 1) % 3] - tris[:, c]
+        b = tris[:, (c + 2) % 3] - tris[:, c]
+        cosang = np.einsum("ij,ij->i", a, b) / np.maximum(
+            np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
+        ang[:, c] = np.arccos(np.clip(cosang, -1.0, 1.0))
+    vert = faces.reshape(-1)
+    face = np.repeat(np.arange(F), 3)
+    weight = ang.reshape(-1)
+    order = np.argsort(vert, kind="stable")
+    vs, fs, ws = vert[order], face[order], weight[order]
+    starts = np.flatnonzero(np.r_[True, vs[1:] != vs[:-1]])
+    counts = np.diff(np.r_[starts, vs.size])
+    # all ordered pairs (i, j) of corners around the same vertex
+    rep = np.repeat(counts, counts)                      # group size per "i"
+    i_idx = np.repeat(np.arange(vs.size), rep)
+    grp_start = np.repeat(np.repeat(starts, counts), rep)
+    offs = np.arange(i_idx.size) - np.repeat(np.cumsum(rep) - rep, rep)
+    j_idx = grp_start + offs
+    fi, fj = fs[i_idx], fs[j_idx]
+    keep = np.einsum("ij,ij->i", fn[fi], fn[fj]) >= np.cos(np.radians(crease_deg)) - 1e-12
+    acc = np.zeros((vs.size, 3))
+    np.add.at(acc, i_idx[keep], fn[fj[keep]] * ws[j_idx[keep], None])
+    out = np.empty((F * 3, 3))
+    out[order] = acc
+    out = out.reshape(F, 3, 3)
+    nrm = np.linalg.norm(out, axis=2, keepdims=True)
+    bad = nrm[..., 0] < 1e-12
+    out = out / np.maximum(nrm, 1e-300)
+    if bad.any():  # isolated sliver: fall back to the face normal
+        out[bad] = np.repeat(fn[:, None, :], 3, axis=1)[bad]
+    return out
+
+
+@dataclass
+class EdgeTable:
+    """Half-edges of a mesh, one per (face, corner c) for the edge corner c -> c+1.
+
+    Attributes
+    ----------
+    v : (F*3, 2) int64   3D vertex ids of the half-edge, in face order.
+    twin : (F*3,) int64  half-edge on the other face of the same 3D edge, -1 on an open border.
+    uv_continuous : (F*3,) bool  twin exists and both ends have the same UVs on both sides.
+    n_seam, n_open, n_nonmanifold : counts of undirected seam, open-border, non-manifold edges.
+    inconsistent : int   edges whose two faces traverse them in the same direction.
+    """
+
+    v: np.ndarray
+    twin: np.ndarray
+    uv_continuous: np.ndarray
+    n_seam: int
+    n_open: int
+    n_nonmanifold: int
+    inconsistent: int
+
+    @property
+    def border(self) -> np.ndarray:
+        """(F*3,) bool: half-edges on an island border (a seam or an open border)."""
+        return ~self.uv_continuous
+
+
+def edge_table(mesh: Mesh, uv_tol: float = 1e-9) -> EdgeTable:
+    faces, fuv, uvs = mesh.faces, mesh.face_uvs, mesh.uvs
+    F = faces.shape[0]
+    a = faces.reshape(-1)
+    b = faces[:, [1, 2, 0]].reshape(-1)
+    ua = fuv.reshape(-1)
+    ub = fuv[:, [1, 2, 0]].reshape(-1)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo.astype(np.int64) * (int(mesh.vertices.shape[0]) + 1) + hi
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    counts = np.diff(np.r_[starts, ks.size])
+    twin = np.full(F * 3, -1, dtype=np.int64)
+    pair_starts = starts[counts == 2]
+    h1, h2 = order[pair_starts], order[pair_starts + 1]
+    twin[h1], twin[h2] = h2, h1
+    n_nonmanifold = int((counts > 2).sum())
+    inconsistent = int((a[h1] == a[h2]).sum())
+    # uv of vertex a and b, as seen from each side
+    same_dir = a[h1] == a[h2]
+    ua2 = np.where(same_dir, ua[h2], ub[h2])  # uv id on side 2 of side-1's vertex a
+    ub2 = np.where(same_dir, ub[h2], ua[h2])
+    cont = (np.abs(uvs[ua[h1]] - uvs[ua2]).max(axis=1) <= uv_tol) & (
+        np.abs(uvs[ub[h1]] - uvs[ub2]).max(axis=1) <= uv_tol)
+    uv_cont = np.zeros(F * 3, dtype=bool)
+    uv_cont[h1[cont]] = True
+    uv_cont[h2[cont]] = True
+    return EdgeTable(
+        v=np.stack([a, b], axis=1), twin=twin, uv_continuous=uv_cont,
+        n_seam=int((~cont).sum()), n_open=int((counts == 1).sum()),
+        n_nonmanifold=n_nonmanifold, inconsistent=inconsistent)
+
+
+def _islands(mesh: Mesh) -> np.ndarray:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e = mesh.edges
+    h = np.flatnonzero(e.uv_continuous)
+    fa, fb = h // 3, e.twin[h] // 3
+    F = mesh.n_faces
+    g = coo_matrix((np.ones(h.size), (fa, fb)), shape=(F, F))
+    n, labels = connected_components(g, directed=False)
+    # number islands by their first face so the labelling is stable
+    first = np.full(n, F, dtype=np.int64)
+    np.minimum.at(first, labels, np.arange(F))
+    rank = np.empty(n, dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(n)
+    return rank[labels].astype(np.int32)
+
+
+# ---------------------------------------------------------------------- unwrapping
+def unwrap(vertices: np.ndarray, faces: np.ndarray, padding: int = 4, resolution: int = 1024):
+    """Make a discontinuous UV atlas with xatlas.
+
+    Returns ``(uvs, face_uvs, uv_source)``; ``uv_source`` maps each UV vertex back to its
+    original vertex. ``padding`` texels are kept between charts at ``resolution``.
+    """
+    import xatlas
+
+    atlas = xatlas.Atlas()
+    atlas.add_mesh(np.ascontiguousarray(vertices, dtype=np.float32),
+                   np.ascontiguousarray(faces, dtype=np.uint32))
+    po = xatlas.PackOptions()
+    po.padding = int(padding)
+    po.resolution = int(resolution)
+    po.bilinear = True
+    atlas.generate(pack_options=po)
+    vmapping, indices, uvs = atlas[0]
+    if not np.array_equal(vmapping[indices], faces):
+        raise MeshError("xatlas changed the face order; cannot map the atlas back to the mesh")
+    return uvs.astype(np.float64), indices.astype(np.int64), vmapping.astype(np.int64)
+
+
+# ---------------------------------------------------------------------- validation
+def _warn(msg):
+    warnings.warn(msg, MeshWarning, stacklevel=3)
+
+
+def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=1.0,
+                unwrap_uvs=False, crease_angle=60.0, padding=4, source="",
+                check_overlaps=True) -> Mesh:
+    """Build a validated :class:`Mesh` from arrays, repairing what can be repaired.
+
+    Repaired, with a :class:`MeshWarning`: degenerate triangles (removed), duplicate triangles
+    (removed), UVs outside [0, 1] (the whole atlas rescaled into the unit square), missing UVs
+    (an atlas is made with xatlas). Refused with a :class:`MeshError`: NaN or infinite
+    coordinates, non-manifold edges, inconsistent winding, overlapping UV triangles.
+    """
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3) * float(scale)
+    f = np.asarray(faces)
+    if f.ndim != 2 or f.shape[1] != 3 or f.size == 0:
+        raise MeshError(f"{name}: expected triangles as an (F, 3) index array, got shape "
+                        f"{f.shape}; triangulate the mesh first")
+    f = f.astype(np.int64)
+    if f.min() < 0 or f.max() >= len(v):
+        raise MeshError(f"{name}: {int(((f < 0) | (f >= len(v))).any(axis=1).sum())} faces index "
+                        f"vertices that do not exist (the mesh has {len(v)}); the file is broken")
+    bad = ~np.isfinite(v).all(axis=1)
+    if bad.any():
+        raise MeshError(f"{name}: {int(bad.sum())} vertices have NaN or infinite coordinates; "
+                        "fix or remove them in the modelling tool")
+    has_uv = uvs is not None and face_uvs is not None and not unwrap_uvs
+    if has_uv:
+        uvs = np.asarray(uvs, dtype=np.float64).reshape(-1, 2)
+        face_uvs = np.asarray(face_uvs).astype(np.int64).reshape(-1, 3)
+        if face_uvs.shape != f.shape:
+            raise MeshError(f"{name}: {face_uvs.shape[0]} UV faces for {f.shape[0]} faces")
+        badu = ~np.isfinite(uvs).all(axis=1)
+        if badu.any():
+            raise MeshError(f"{name}: {int(badu.sum())} UV coordinates are NaN or infinite; "
+                            "fix them, or pass --unwrap to make a new atlas")
+    # -- weld split vertices by exact position (OBJ/glTF split at UV seams)
+    uniq, inv = np.unique(v, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    if has_uv:
+        uv_src_raw = np.full(len(uvs), -1, dtype=np.int64)
+        uv_src_raw[face_uvs.reshape(-1)] = inv[f.reshape(-1)]
+    f = inv[f]
+    v = uniq
+    # -- degenerate triangles: repeated index or (near) zero area
+    ext = float(np.ptp(v, axis=0).max()) if len(v) else 0.0
+    t = v[f]
+    area2 = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    degen = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2]) | (
+        area2 <= (1e-12 * ext) ** 2 + 1e-300)
+    keep = ~degen
+    if degen.any():
+        _warn(f"{name}: removed {int(degen.sum())} degenerate triangles (zero area or a repeated "
+              "vertex)")
+    # -- duplicate triangles (same three vertices, any order)
+    sf = np.sort(f, axis=1)
+    _, first = np.unique(sf[keep], axis=0, return_index=True)
+    dup = np.ones(f.shape[0], dtype=bool)
+    dup[np.flatnonzero(keep)[first]] = False
+    dup &= keep
+    if dup.any():
+        _warn(f"{name}: removed {int(dup.sum())} duplicate triangles")
+    keep &= ~dup
+    if not keep.any():
+        raise MeshError(f"{name}: no valid triangles left after removing degenerate ones")
+    f = f[keep]
+    if has_uv:
+        face_uvs = face_uvs[keep]
+    # -- UVs
+    if has_uv:
+        used = np.unique(face_uvs)
+        lo, hi = uvs[used].min(axis=0), uvs[used].max(axis=0)
+        if (lo < -1e-9).any() or (hi > 1 + 1e-9).any():
+            s = 1.0 / max(float((hi - lo).max()), 1e-300)
+            uvs = (uvs - lo) * s
+            _warn(f"{name}: UVs outside [0, 1] (range {lo.round(4).tolist()} to "
+                  f"{hi.round(4).tolist()}); rescaled the whole atlas by {s:.4g} into the unit "
+                  "square (aspect kept)")
+        uv_src = uv_src_raw
+    else:
+        if uvs is None and not unwrap_uvs:
+            _warn(f"{name}: no UVs; made a discontinuous atlas with xatlas")
+        uvs, face_uvs, uv_src = unwrap(v, f, padding=padding)
+    mesh = Mesh(vertices=v, faces=f, uvs=uvs, face_uvs=face_uvs, uv_source=uv_src, name=name,
+                crease_angle=float(crease_angle), source=source)
+    # -- topology
+    e = mesh.edges
+    if e.n_nonmanifold:
+        raise MeshError(f"{name}: {e.n_nonmanifold} non-manifold edges (shared by more than two "
+                        "faces); split or remove them in the modelling tool")
+    if e.inconsistent:
+        raise MeshError(f"{name}: {e.inconsistent} edges where neighbouring faces have opposite "
+                        "winding; recalculate normals outside (Blender: Mesh > Normals > "
+                        "Recalculate Outside)")
+    if check_overlaps:
+        n = uv_overlap_count(mesh)
+        if n:
+            raise MeshError(f"{name}: {n} triangles overlap other triangles in UV space (stacked "
+                            "or mirrored UVs); pass --unwrap (unwrap_uvs=True) to make a new "
+                            "non-overlapping atlas")
+    return mesh
+
+
+def uv_overlap_count(mesh: Mesh, resolution: int = 1024) -> int:
+    """Number of triangles that share a texel centre with another triangle's interior.
+
+    Checked by rasterising at ``resolution``: overlaps smaller than a texel go unnoticed.
+    """
+    from .raster import rasterize_overlaps
+
+    return int(rasterize_overlaps(mesh.uv_triangles, resolution).sum())
+
+
+# ---------------------------------------------------------------------- loading
+def _load_trimesh(path: Path):
+    import trimesh
+
+    try:
+        loaded = trimesh.load(str(path), process=False, maintain_order=True)
+    except Exception as exc:  # trimesh raises many types; keep the original message
+        raise MeshError(f"{path}: could not read the file ({type(exc).__name__}: {exc})") from exc
+    parts = []
+    if isinstance(loaded, trimesh.Scene):
+        for node in loaded.graph.nodes_geometry:
+            tf, gname = loaded.graph[node]
+            g = loaded.geometry[gname]
+            if isinstance(g, trimesh.Trimesh):
+                g = g.copy()
+                g.apply_transform(tf)
+                parts.append(g)
+    elif isinstance(loaded, trimesh.Trimesh):
+        parts = [loaded]
+    if not parts:
+        raise MeshError(f"{path}: the file holds no triangle mesh")
+    verts, faces, uvs, fuv = [], [], [], []
+    off = 0
+    all_uv = all(_uv_of(p) is not None for p in parts)
+    for p in parts:
+        verts.append(np.asarray(p.vertices, dtype=np.float64))
+        faces.append(np.asarray(p.faces, dtype=np.int64) + off)
+        if all_uv:
+            uvs.append(_uv_of(p))
+            fuv.append(np.asarray(p.faces, dtype=np.int64) + off)
+        off += len(p.vertices)
+    V, Fc = np.concatenate(verts), np.concatenate(faces)
+    if all_uv:
+        return V, Fc, np.concatenate(uvs), np.concatenate(fuv)
+    return V, Fc, None, None
+
+
+def _uv_of(m):
+    uv = getattr(getattr(m, "visual", None), "uv", None)
+    if uv is None or len(uv) != len(m.vertices):
+        return None
+    return np.asarray(uv, dtype=np.float64)
+
+
+#: loaders by file extension (trimesh reads all of them)
+LOADERS = {ext: _load_trimesh for ext in (".obj", ".ply", ".stl", ".gltf", ".glb", ".off")}
+
+
+def load_mesh(path, *, scale: float = 1.0, unwrap_uvs: bool = False, crease_angle: float = 60.0,
+              name: str | None = None) -> Mesh:
+    """Load OBJ, PLY, STL, glTF/GLB (through trimesh), validate and repair it.
+
+    ``scale`` converts the file's units to metres. UVs are kept when present; without them, or
+    with ``unwrap_uvs``, a discontinuous atlas is made with xatlas.
+    ``builtin:NAME`` loads one of :func:`dropsim.shapes.builtin_names`.
+    """
+    s = str(path)
+    if s.startswith("builtin:"):
+        from .shapes import builtin
+
+        m = builtin(s.split(":", 1)[1])
+        if scale != 1.0 or unwrap_uvs:
+            return from_arrays(m.vertices, m.faces, None if unwrap_uvs else m.uvs,
+                               None if unwrap_uvs else m.face_uvs, name=m.name, scale=scale,
+                               unwrap_uvs=unwrap_uvs, crease_angle=crease_angle, source=s)
+        return m
+    p = Path(path)
+    if not p.exists():
+        from .shapes import builtin_names
+
+        raise MeshError(f"{p}: no such file. Give a mesh file (OBJ, PLY, STL, glTF, GLB) or one "
+                        f"of builtin:{', builtin:'.join(builtin_names())}")
+    loader = LOADERS.get(p.suffix.lower())
+    if loader is None:
+        raise MeshError(f"{p}: unsupported file type {p.suffix!r}; supported: "
+                        f"{', '.join(sorted(LOADERS))}")
+    V, Fc, UV, FUV = loader(p)
+    if UV is None and not unwrap_uvs:
+        _warn(f"{p.name}: no UVs in the file; made a discontinuous atlas with xatlas")
+        unwrap_uvs = True
+    return from_arrays(V, Fc, UV, FUV, name=name or p.stem, scale=scale, unwrap_uvs=unwrap_uvs,
+                       crease_angle=crease_angle, source=os.fspath(p))
