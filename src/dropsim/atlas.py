@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .mesh import Mesh
+from .mesh import Mesh, corner_average
 
 FORMAT = "dropsim-atlas"
 FORMAT_VERSION = 1
@@ -82,11 +82,12 @@ def tangent_frames(J: np.ndarray, n: np.ndarray) -> np.ndarray:
     return np.stack([T, B, n], axis=-2)
 
 
-def shape_operators(mesh: Mesh, frames: np.ndarray) -> np.ndarray:
+def shape_operators(mesh: Mesh, frames: np.ndarray, smooth: bool = True) -> np.ndarray:
     """(F, 2, 2) second fundamental form per triangle in its (T, B) basis.
 
     Rusinkiewicz (2004): II maps an edge e (in the face basis) to the change of the corner
-    normals along it, dn = II e; fitted to the three edges in the least-squares sense.
+    normals along it, dn = II e; fitted to the three edges in the least-squares sense, then
+    (``smooth``) averaged over the faces around each vertex to remove per-face noise.
     """
     t, cn = mesh.triangles, mesh.corner_normals
     T, B = frames[:, 0], frames[:, 1]
@@ -106,7 +107,20 @@ def shape_operators(mesh: Mesh, frames: np.ndarray) -> np.ndarray:
     efg = np.linalg.solve(AtA, Atb[..., None])[..., 0]
     II = np.empty((len(efg), 2, 2))
     II[:, 0, 0], II[:, 0, 1], II[:, 1, 0], II[:, 1, 1] = efg[:, 0], efg[:, 1], efg[:, 1], efg[:, 2]
-    return II
+    if not smooth:
+        return II
+    # Rusinkiewicz's vertex step: average the face tensors (as 3D tensors S = [T B] II [T B]^T)
+    # around each vertex, within the crease angle, area-weighted; a face then takes the mean of
+    # its three corners, projected into its own (T, B) basis.
+    TB = frames[:, :2]                                           # (F, 2, 3)
+    S = np.einsum("fai,fab,fbj->fij", TB, II, TB)                # (F, 3, 3)
+    area = mesh.face_areas
+    Sc = corner_average(mesh.faces, mesh.face_normals, mesh.crease_angle, S,
+                        np.repeat(area[:, None], 3, 1))
+    wsum = corner_average(mesh.faces, mesh.face_normals, mesh.crease_angle, np.ones(len(area)),
+                          np.repeat(area[:, None], 3, 1))
+    Sf = (Sc / np.maximum(wsum, 1e-300)[..., None, None]).mean(axis=1)
+    return np.einsum("fai,fij,fbj->fab", TB, Sf, TB)
 
 
 def hinge_rotation(axis: np.ndarray, n_from: np.ndarray, n_to: np.ndarray) -> np.ndarray:

@@ -176,41 +176,54 @@ class Mesh:
 
 
 # ---------------------------------------------------------------------- derived data
-def corner_normals(faces, tris, fn, crease_deg):
-    """Angle-weighted vertex normals per corner, averaged only across faces within the crease.
-
-    For every corner (f, c) at vertex v, sum the normals of the faces g around v whose normal
-    is within ``crease_deg`` of f's, weighted by g's interior angle at v.
-    """
-    F = faces.shape[0]
-    # interior angle of every corner
-    ang = np.empty((F, 3))
+def corner_angles(tris):
+    """(F, 3) interior angle of every triangle corner, radians."""
+    ang = np.empty(tris.shape[:2])
     for c in range(3):
         a = tris[:, (c + 1) % 3] - tris[:, c]
         b = tris[:, (c + 2) % 3] - tris[:, c]
         cosang = np.einsum("ij,ij->i", a, b) / np.maximum(
             np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
         ang[:, c] = np.arccos(np.clip(cosang, -1.0, 1.0))
+    return ang
+
+
+def corner_average(faces, fn, crease_deg, values, weights):
+    """Per corner, the weighted sum of a per-face quantity over the faces around its vertex
+    whose normals are within ``crease_deg`` of the corner's own face normal.
+
+    ``values`` (F, ...) per face; ``weights`` (F, 3) per face corner (the weight a face gets at
+    that corner's vertex). Returns (F, 3, ...) sums (not normalised).
+    """
+    F = faces.shape[0]
     vert = faces.reshape(-1)
     face = np.repeat(np.arange(F), 3)
-    weight = ang.reshape(-1)
+    weight = np.asarray(weights, dtype=float).reshape(-1)
     order = np.argsort(vert, kind="stable")
     vs, fs, ws = vert[order], face[order], weight[order]
     starts = np.flatnonzero(np.r_[True, vs[1:] != vs[:-1]])
     counts = np.diff(np.r_[starts, vs.size])
     # all ordered pairs (i, j) of corners around the same vertex
-    rep = np.repeat(counts, counts)                      # group size per "i"
+    rep = np.repeat(counts, counts)
     i_idx = np.repeat(np.arange(vs.size), rep)
     grp_start = np.repeat(np.repeat(starts, counts), rep)
     offs = np.arange(i_idx.size) - np.repeat(np.cumsum(rep) - rep, rep)
     j_idx = grp_start + offs
     fi, fj = fs[i_idx], fs[j_idx]
     keep = np.einsum("ij,ij->i", fn[fi], fn[fj]) >= np.cos(np.radians(crease_deg)) - 1e-12
-    acc = np.zeros((vs.size, 3))
-    np.add.at(acc, i_idx[keep], fn[fj[keep]] * ws[j_idx[keep], None])
-    out = np.empty((F * 3, 3))
+    vals = np.asarray(values)
+    tail = vals.shape[1:]
+    acc = np.zeros((vs.size,) + tail)
+    w = ws[j_idx[keep]].reshape((-1,) + (1,) * len(tail))
+    np.add.at(acc, i_idx[keep], vals[fj[keep]] * w)
+    out = np.empty((F * 3,) + tail)
     out[order] = acc
-    out = out.reshape(F, 3, 3)
+    return out.reshape((F, 3) + tail)
+
+
+def corner_normals(faces, tris, fn, crease_deg):
+    """Angle-weighted vertex normals per corner, averaged only across faces within the crease."""
+    out = corner_average(faces, fn, crease_deg, fn, corner_angles(tris))
     nrm = np.linalg.norm(out, axis=2, keepdims=True)
     bad = nrm[..., 0] < 1e-12
     out = out / np.maximum(nrm, 1e-300)
