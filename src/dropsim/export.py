@@ -276,6 +276,15 @@ def contact_sheet(atlas, force=None, panel: int = 512) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- the bake's files
+def _stored_key(path):
+    """Key of the atlas stored at ``path`` (reads only its metadata), or None."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return json.loads(str(z["__meta__"])).get("key")
+    except Exception:
+        return None
+
+
 def export_bake(atlas, out_dir, *, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.0), mass=1e-5,
                 bits: int = 16, sheet: bool = True) -> dict:
     """Write the paper's formats, lossless EXR versions and a contact sheet into ``out_dir``.
@@ -286,6 +295,8 @@ def export_bake(atlas, out_dir, *, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if _stored_key(out / "atlas.npz") != atlas.key:
+        atlas.save(out / "atlas.npz")
     R, m = atlas.resolution, atlas.mask
     vmax = atlas.v_max
     files = {}

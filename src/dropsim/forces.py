@@ -20,7 +20,7 @@ def wind_force(mass, wind, normal, theta=np.pi / 2, cd=DRAG_COEFFICIENT_CAP,
 
     F = 1/2 rho_air c_d |w| (A_side w_t + A_top w_n), with w_t and w_n the tangential and normal
     parts of the wind, A_side and A_top the cap's silhouettes along and across the surface.
-    Zero where the surface faces away from the wind (w . N >= 0: the lee side, sheltered).
+    Zero where the surface faces away from the wind (w . N > 0: the lee side, sheltered).
     Broadcasts: ``normal`` (..., 3), ``wind`` (3,) or (..., 3), ``mass`` scalar or (...).
     """
     n = np.asarray(normal, dtype=float)
@@ -32,7 +32,7 @@ def wind_force(mass, wind, normal, theta=np.pi / 2, cd=DRAG_COEFFICIENT_CAP,
     a_side = np.asarray(cap.side_area(vol, theta))[..., None]
     a_top = np.asarray(cap.top_area(vol, theta))[..., None]
     f = 0.5 * rho_air * cd * speed * (a_side * wt + a_top * wn * n)
-    return np.where(wn < 0.0, f, 0.0)
+    return np.where(wn <= 0.0, f, 0.0)
 
 
 def force_field(atlas, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.0), mass=1e-5,

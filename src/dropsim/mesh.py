@@ -454,7 +454,7 @@ def _load_trimesh(path: Path):
     import trimesh
 
     try:
-        loaded = trimesh.load(str(path), process=False, maintain_order=True)
+        loaded = trimesh.load(str(path), process=False)
     except Exception as exc:  # trimesh raises many types; keep the original message
         raise MeshError(f"{path}: could not read the file ({type(exc).__name__}: {exc})") from exc
     parts = []

@@ -10,7 +10,7 @@ import warnings
 import typer
 from rich.console import Console
 
-console = Console(stderr=True, highlight=False)
+console = Console(stderr=True, highlight=False, soft_wrap=True)
 
 
 def parse_vec3(text: str, option: str) -> tuple[float, float, float]:
