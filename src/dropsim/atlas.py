@@ -333,13 +333,16 @@ def bake_key(mesh: Mesh, resolution: int, band: int, pad: float) -> str:
 
 
 def bake(mesh: Mesh, resolution: int = 1024, band: int | None = None, *, pad: float = 0.5,
-         device=None) -> Atlas:
+         device=None, timings: dict | None = None) -> Atlas:
     """Bake ``mesh`` into an :class:`Atlas` of ``resolution`` x ``resolution`` texels.
 
     ``band`` is the jump-band width in texels (default :func:`default_band`); it must be at
     least the largest per-step droplet move plus the largest droplet footprint. ``pad`` is the
-    conservative-raster margin in texels.
+    conservative-raster margin in texels. ``timings``, when given, receives the seconds spent in
+    each phase.
     """
+    import time
+
     from . import raster
     from ._warp import warp
 
@@ -352,14 +355,24 @@ def bake(mesh: Mesh, resolution: int = 1024, band: int | None = None, *, pad: fl
         raise ValueError(f"band={band}: must be between 1 and {R // 2} texels")
     F = mesh.n_faces
     uvt = mesh.uv_triangles
+    clock = [time.perf_counter()]
+
+    def lap(name):
+        now = time.perf_counter()
+        if timings is not None:
+            timings[name] = timings.get(name, 0.0) + now - clock[0]
+        clock[0] = now
+
     # -- per-face geometry
     J = face_jacobians(mesh)
     fn = mesh.face_normals
     frames = tangent_frames(J, fn)
     II = shape_operators(mesh, frames)
     isl = mesh.face_islands
+    lap("geometry")
     # -- texels
     tri = raster.rasterize_triangles(uvt, R, pad, device=device)
+    lap("raster")
     d = device
     owner = wp.array(tri, dtype=wp.int32, device=d)
     tri_w = wp.array(np.ascontiguousarray((uvt * R).reshape(-1, 2), np.float32), dtype=wp.vec2, device=d)
@@ -373,6 +386,7 @@ def bake(mesh: Mesh, resolution: int = 1024, band: int | None = None, *, pad: fl
     wp.launch(raster.resolve_texels, dim=(R, R), inputs=[owner, tri_w, cpos, cnrm, fisl],
               outputs=[bary, pos, nrm, itex], device=d)
     island_tex = itex.numpy()
+    lap("texels")
     # -- border half-edges and their twins
     e = mesh.edges
     h_all = np.flatnonzero(e.border)
@@ -402,6 +416,7 @@ def bake(mesh: Mesh, resolution: int = 1024, band: int | None = None, *, pad: fl
     he_map = pinv_jacobian(Jt) @ rot @ J[he_face]
     he_map[~has] = 0.0
     rot[~has] = np.eye(3)
+    lap("seams")
     # -- jump band
     jedge = raster.rasterize_band(he_uv * R, isl[he_face], island_tex, band, device=d)
     jw = wp.array(jedge, dtype=wp.int32, device=d)
@@ -414,7 +429,7 @@ def bake(mesh: Mesh, resolution: int = 1024, band: int | None = None, *, pad: fl
     wp.launch(raster.resolve_jump, dim=(R, R), inputs=[jw, itex, seg, twuv, hast, maps, R],
               outputs=[partner, side], device=d)
     key = bake_key(mesh, R, band, pad)
-    return Atlas(
+    out = Atlas(
         resolution=R, band=band, name=mesh.name, key=key,
         vertices=mesh.vertices, faces=mesh.faces, uvs=mesh.uvs, face_uvs=mesh.face_uvs,
         face_normals=fn, corner_normals=mesh.corner_normals, face_island=isl.astype(np.int32),
@@ -428,6 +443,8 @@ def bake(mesh: Mesh, resolution: int = 1024, band: int | None = None, *, pad: fl
         settings={"resolution": R, "band": band, "pad": pad, "mesh": mesh.name,
                   "mesh_source": mesh.source, "crease_angle": mesh.crease_angle},
     )
+    lap("jump")
+    return out
 
 
 def cache_dir() -> Path:

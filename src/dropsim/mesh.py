@@ -30,6 +30,7 @@ __all__ = [
     "load_mesh",
     "from_arrays",
     "unwrap",
+    "subdivide",
     "LOADERS",
 ]
 
@@ -531,3 +532,38 @@ def load_mesh(path, *, scale: float = 1.0, unwrap_uvs: bool = False, crease_angl
         unwrap_uvs = True
     return from_arrays(V, Fc, UV, FUV, name=name or p.stem, scale=scale, unwrap_uvs=unwrap_uvs,
                        crease_angle=crease_angle, source=os.fspath(p))
+
+
+def subdivide(mesh: Mesh, times: int = 1) -> Mesh:
+    """Midpoint subdivision (each triangle into four), of the 3D and the UV topology alike, so
+    the atlas, its islands and seams are kept. The surface stays the same piecewise-flat one."""
+    v, f, uv, fuv = mesh.vertices, mesh.faces, mesh.uvs, mesh.face_uvs
+    for _ in range(times):
+        v, f, uv, fuv = _subdivide_once(v, f, uv, fuv)
+    return from_arrays(v, f, uv, fuv, name=mesh.name, crease_angle=mesh.crease_angle,
+                       source=mesh.source, check_overlaps=False)
+
+
+def _midpoints(points, faces):
+    """New points at unique edge midpoints; returns (points, (F, 3) ids of the mids of edges
+    c -> c+1)."""
+    a = faces.reshape(-1)
+    b = faces[:, [1, 2, 0]].reshape(-1)
+    key = np.minimum(a, b).astype(np.int64) * (len(points) + 1) + np.maximum(a, b)
+    uk, inv = np.unique(key, return_inverse=True)
+    lo, hi = uk // (len(points) + 1), uk % (len(points) + 1)
+    mids = 0.5 * (points[lo] + points[hi])
+    return np.concatenate([points, mids]), (len(points) + inv.reshape(-1, 3))
+
+
+def _split(f, m):
+    a, b, c = f[:, 0], f[:, 1], f[:, 2]
+    ab, bc, ca = m[:, 0], m[:, 1], m[:, 2]
+    return np.concatenate([np.stack([a, ab, ca], 1), np.stack([ab, b, bc], 1),
+                           np.stack([ca, bc, c], 1), np.stack([ab, bc, ca], 1)])
+
+
+def _subdivide_once(v, f, uv, fuv):
+    v2, mv = _midpoints(v, f)
+    uv2, mu = _midpoints(uv, fuv)
+    return v2, _split(f, mv), uv2, _split(fuv, mu)
