@@ -1,0 +1,211 @@
+"""Parameters as validated dataclasses, with units and valid ranges.
+
+Every field is declared with :func:`param`, which records its unit, range and help text; the
+docstring of each class lists them. A wrong value raises :class:`ParameterError` naming the
+class, the field, the value and the allowed range. Scene files (TOML) map onto these one to one.
+
+Each force law can be switched off by setting its coefficient to zero, so a validation can test
+one law at a time. Where the paper's own formula differs from ours, the choice is named
+(``radius_law="paper"``, ``seam_mode="paper"``) so a user can reproduce the paper.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field
+
+__all__ = ["ParameterError", "param", "Water", "Material", "SurfaceParams", "check",
+           "from_dict"]
+
+
+class ParameterError(ValueError):
+    """A parameter outside its valid range, of the wrong type, or unknown."""
+
+
+def param(default, unit: str = "", lo=None, hi=None, doc: str = "", choices=None,
+          lo_open=False, hi_open=False):
+    """A dataclass field with unit, range [lo, hi] (open where told) or choices, and help."""
+    return field(default=default, metadata={"unit": unit, "lo": lo, "hi": hi, "doc": doc,
+                                            "choices": choices, "lo_open": lo_open,
+                                            "hi_open": hi_open})
+
+
+def _range_text(md):
+    if md["choices"]:
+        return "one of " + ", ".join(repr(c) for c in md["choices"])
+    lo = "-inf" if md["lo"] is None else f"{md['lo']:g}"
+    hi = "inf" if md["hi"] is None else f"{md['hi']:g}"
+    lb = "(" if md["lo_open"] or md["lo"] is None else "["
+    rb = ")" if md["hi_open"] or md["hi"] is None else "]"
+    unit = f" {md['unit']}" if md["unit"] else ""
+    return f"{lb}{lo}, {hi}{rb}{unit}"
+
+
+def check(obj):
+    """Validate every field of a parameter dataclass instance against its metadata."""
+    cls = type(obj).__name__
+    for f in dataclasses.fields(obj):
+        md = f.metadata
+        if not md:
+            continue
+        v = getattr(obj, f.name)
+        if md["choices"]:
+            if v not in md["choices"]:
+                raise ParameterError(f"{cls}.{f.name}={v!r}: must be {_range_text(md)}")
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            if isinstance(f.default, (tuple, list)):
+                continue
+            raise ParameterError(f"{cls}.{f.name}={v!r}: must be a number in {_range_text(md)}")
+        if isinstance(f.default, int) and not isinstance(f.default, bool) and not isinstance(v, int):
+            raise ParameterError(f"{cls}.{f.name}={v!r}: must be a whole number in "
+                                 f"{_range_text(md)}")
+        if not math.isfinite(v):
+            raise ParameterError(f"{cls}.{f.name}={v!r}: must be a finite number in "
+                                 f"{_range_text(md)}")
+        lo, hi = md["lo"], md["hi"]
+        bad = (lo is not None and (v < lo or (md["lo_open"] and v == lo))) or (
+            hi is not None and (v > hi or (md["hi_open"] and v == hi)))
+        if bad:
+            raise ParameterError(f"{cls}.{f.name}={v!r}: must be in {_range_text(md)}")
+
+
+def from_dict(cls, data: dict):
+    """Build a parameter dataclass from a mapping; unknown keys are refused with a suggestion."""
+    names = [f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")]
+    for k in data:
+        if k not in names:
+            near = difflib.get_close_matches(k, names, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise ParameterError(f"{cls.__name__}: unknown key {k!r}{hint} Valid keys: "
+                                 f"{', '.join(names)}")
+    return cls(**data)
+
+
+def _doc(cls):
+    lines = [cls.__doc__.rstrip(), "", "    Fields", "    ------"]
+    for f in dataclasses.fields(cls):
+        md = f.metadata
+        if md:
+            lines.append(f"    {f.name} : {_range_text(md)}, default {f.default!r}")
+            lines.append(f"        {md['doc']}")
+    cls.__doc__ = "\n".join(lines)
+    return cls
+
+
+class _Validated:
+    def __post_init__(self):
+        check(self)
+
+    def replace(self, **kw):
+        return dataclasses.replace(self, **kw)
+
+
+@_doc
+@dataclass(frozen=True)
+class Water(_Validated):
+    """Properties of the liquid (water at 20 C by default)."""
+
+    density: float = param(1000.0, "kg/m^3", 1.0, 30000.0, "liquid density rho")
+    surface_tension: float = param(0.072, "N/m", 0.0, 1.0, "surface tension gamma")
+    viscosity: float = param(1.0e-3, "Pa s", 0.0, 10.0, "dynamic viscosity eta")
+    air_density: float = param(1.2, "kg/m^3", 0.0, 100.0, "density of the surrounding air")
+
+
+@_doc
+@dataclass(frozen=True)
+class Material(_Validated):
+    """How water behaves on one body's surface.
+
+    Pinning (Furmidge): a droplet at rest stays while |F_t| <= mu_static F_N + F_pin, with
+    F_pin = pinning * gamma * w * (cos(receding) - cos(advancing)), w = 2a the contact width.
+    Moving: kinetic friction mu_kinetic F_N and contact-line friction beta * w * eta * |v|
+    (Li et al. 2023) oppose the velocity. Adhesion F_a = adhesion * gamma * w pushes the
+    droplet onto the surface (it is what lets small drops hang under a ceiling).
+    """
+
+    mu_kinetic: float = param(0.0, "", 0.0, 10.0, "Coulomb friction coefficient while sliding "
+                              "(eq. 17); the paper's only friction")
+    mu_static: float = param(0.0, "", 0.0, 10.0, "Coulomb friction coefficient at rest")
+    contact_angle: float = param(90.0, "deg", 1.0, 179.0, "static contact angle theta: the cap "
+                                 "shape, and so the contact radius, of a droplet")
+    advancing_angle: float = param(100.0, "deg", 1.0, 179.0, "advancing contact angle")
+    receding_angle: float = param(70.0, "deg", 1.0, 179.0, "receding contact angle (<= advancing)")
+    pinning: float = param(1.0, "", 0.0, 100.0, "scale of the Furmidge pinning force (0: off)")
+    beta: float = param(50.0, "", 0.0, 1000.0, "contact-line friction coefficient (20-200 for "
+                        "water, Li et al. 2023; 0: off)")
+    adhesion: float = param(0.0, "", 0.0, 100.0, "adhesion coefficient: F_a = adhesion gamma w "
+                            "(0: off)")
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.receding_angle > self.advancing_angle:
+            raise ParameterError(f"Material.receding_angle={self.receding_angle!r}: must be <= "
+                                 f"advancing_angle={self.advancing_angle!r}")
+
+
+@_doc
+@dataclass(frozen=True)
+class SurfaceParams(_Validated):
+    """Settings of the surface simulation (shared by all bodies)."""
+
+    radius_law: str = param("cap", choices=("cap", "paper"), doc="contact radius from mass: "
+                            "'cap' = spherical cap of the material's contact angle; 'paper' = "
+                            "linear in mass (eq. 26), r = paper_radius_per_mass * m")
+    paper_radius_per_mass: float = param(250.0, "m/kg", 0.0, 1e9, "slope of the paper's linear "
+                                         "radius law", lo_open=True)
+    seam_mode: str = param("carry", choices=("carry", "paper"), doc="seam crossing: 'carry' maps "
+                           "the rest of the step and the velocity through the hinge (METHOD.md); "
+                           "'paper' is eq. 24, B' = P' + B - P, with the velocity kept in uv")
+    rest_speed: float = param(1e-5, "m/s", 0.0, 1.0, "below this speed a droplet counts as at "
+                              "rest (static pinning applies)")
+    trail_speed: float = param(0.05, "m/s", 0.0, 1e3, "droplets faster than this shed trails "
+                               "(section 3.5)")
+    trail_subdivision: int = param(0, "", 0, 6, "trail subdivision n: 2^n - 1 trail droplets "
+                                   "inserted per step between old and new positions (0: off)")
+    trail_mass_fraction: float = param(0.01, "", 0.0, 0.5, "mass fraction of the droplet each "
+                                       "trail droplet takes")
+    trail_min_mass: float = param(1e-7, "kg", 0.0, 1.0, "no trails from droplets lighter than this")
+    coalescence: bool = param(True, choices=(True, False), doc="attract and merge neighbours")
+    attraction: float = param(1.0, "", 0.0, 100.0, "attraction between droplets closer than the "
+                              "sum of their contact radii: F = attraction gamma min(w1, w2)")
+    merge_distance: float = param(0.5, "", 0.0, 1.0, "merge when closer than this fraction of "
+                                  "the sum of the contact radii")
+    evaporation: float = param(0.0, "kg/(m s)", 0.0, 1.0, "evaporation rate per metre of contact "
+                               "radius: dm/dt = -evaporation * a (diffusion-limited; 0: off)")
+    min_mass: float = param(1e-10, "kg", 0.0, 1.0, "droplets lighter than this evaporate away")
+    max_walk: int = param(32, "", 1, 1024, "most triangle edges one droplet crosses in a step")
+
+
+def _vec3(obj, name):
+    v = getattr(obj, name)
+    try:
+        t = tuple(float(x) for x in v)
+    except (TypeError, ValueError):
+        t = ()
+    if len(t) != 3 or not all(math.isfinite(x) for x in t):
+        raise ParameterError(f"{type(obj).__name__}.{name}={v!r}: must be three finite numbers "
+                             "(x, y, z)")
+    object.__setattr__(obj, name, t)
+
+
+@_doc
+@dataclass(frozen=True)
+class Environment(_Validated):
+    """What acts on every droplet: gravity and wind, in the world frame (+Y up)."""
+
+    gravity: tuple = param((0.0, -9.81, 0.0), "m/s^2", doc="gravitational acceleration")
+    wind: tuple = param((0.0, 0.0, 0.0), "m/s", doc="air velocity (a constant; gusts come with "
+                        "scene files)")
+    drag_coefficient: float = param(1.0, "", 0.0, 10.0, "drag coefficient of a sessile cap in "
+                                    "the wind")
+
+    def __post_init__(self):
+        _vec3(self, "gravity")
+        _vec3(self, "wind")
+        super().__post_init__()
+
+
+__all__.append("Environment")

@@ -1,0 +1,441 @@
+"""A scene: bodies (atlas + rigid transform + material), the environment, one droplet pool.
+
+``Scene.step(dt)`` reads like the algorithm box::
+
+    update_bodies      gravity, wind and the frame's acceleration, in each body's frame
+    integrate_surface  forces, Velocity-Verlet in uv, seam jumps, detachment
+    emit_trails        trail droplets behind fast ones
+    coalesce           neighbours in object space: attract and merge
+"""
+
+from __future__ import annotations
+
+import math
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ._warp import warp
+from .atlas import Atlas, bake_cached
+from .droplets import AIR, FREE, SURFACE, TRAIL, DropletPool
+from .mesh import Mesh
+from .params import Environment, Material, ParameterError, SurfaceParams, Water
+
+wp = warp()
+
+__all__ = ["Scene", "Body"]
+
+
+@dataclass(eq=False)
+class Body:
+    """One object: its atlas, a rigid transform (4x4 world-from-object, or a callable of time
+    returning one) and the material of its surface."""
+
+    atlas: Atlas
+    transform: np.ndarray | Callable[[float], np.ndarray]
+    material: Material
+    name: str
+    index: int
+    face_offset: int = 0
+    wp_mesh: object = field(default=None, repr=False)
+
+    def matrix(self, t: float) -> np.ndarray:
+        m = self.transform(t) if callable(self.transform) else self.transform
+        m = np.asarray(m, dtype=float)
+        if m.shape != (4, 4) or not np.isfinite(m).all():
+            raise ParameterError(f"body {self.name!r}: transform must be a finite 4x4 matrix")
+        R = m[:3, :3]
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or abs(np.linalg.det(R) - 1) > 1e-6:
+            raise ParameterError(f"body {self.name!r}: the transform must be rigid (rotation and "
+                                 "translation); scale the mesh to metres when loading it instead")
+        return m
+
+
+def _rigid(m):
+    return m[:3, :3], m[:3, 3]
+
+
+class Scene:
+    """Bodies, environment and droplets; see the module docstring for one step.
+
+    Parameters
+    ----------
+    capacity : int
+        Most droplets alive at once (the pool is allocated once).
+    params, environment, water : parameter dataclasses (validated).
+    device : Warp device name ("cpu", "cuda:0"); None is Warp's default.
+    seed : int
+        Seed of every random choice the scene makes (``scatter``).
+    """
+
+    def __init__(self, capacity: int = 100_000, params: SurfaceParams | None = None,
+                 environment: Environment | None = None, water: Water | None = None,
+                 device: str | None = None, seed: int = 0):
+        self.device = wp.get_device(device) if device is not None else wp.get_device("cpu")
+        self.params = params or SurfaceParams()
+        self.environment = environment or Environment()
+        self.water = water or Water()
+        self.pool = DropletPool(capacity, device=self.device)
+        self.bodies: list[Body] = []
+        self.time = 0.0
+        self.steps = 0
+        self.rng = np.random.default_rng(seed)
+        self.seed = seed
+        self._model = None
+        self._events = wp.zeros(4, dtype=wp.int32, device=self.device)
+        N = self.pool.capacity
+        d = self.device
+        self._ext = wp.zeros(N, dtype=wp.vec3, device=d)
+        self._trail_face = wp.zeros(N, dtype=wp.int32, device=d)
+        self._trail_uv = wp.zeros(N, dtype=wp.vec2, device=d)
+        self._trail_d = wp.zeros(N, dtype=wp.vec3, device=d)
+        self._trail_n = wp.zeros(N, dtype=wp.int32, device=d)
+        self._partner = wp.zeros(N, dtype=wp.int32, device=d)
+        self._points = wp.zeros(N, dtype=wp.vec3, device=d)
+        self._groups = wp.zeros(N, dtype=wp.int32, device=d)
+        self._grid = wp.HashGrid(128, 128, 128, device=d)
+
+    # ------------------------------------------------------------------ building
+    def add_body(self, source, *, resolution: int = 512, transform=None,
+                 material: Material | None = None, name: str | None = None) -> Body:
+        """Add a body from a :class:`Mesh` (baked, cached) or an :class:`Atlas`."""
+        if isinstance(source, Mesh):
+            atlas, _ = bake_cached(source, resolution)
+        elif isinstance(source, Atlas):
+            atlas = source
+        else:
+            raise TypeError("add_body takes a dropsim Mesh or Atlas")
+        off = sum(len(b.atlas.faces) for b in self.bodies)
+        body = Body(atlas=atlas, transform=np.eye(4) if transform is None else transform,
+                    material=material or Material(), name=name or atlas.name,
+                    index=len(self.bodies), face_offset=off)
+        body.matrix(self.time)  # validate now
+        body.wp_mesh = wp.Mesh(points=wp.array(atlas.vertices.astype(np.float32), dtype=wp.vec3,
+                                               device=self.device),
+                               indices=wp.array(atlas.faces.reshape(-1).astype(np.int32),
+                                                dtype=wp.int32, device=self.device))
+        self.bodies.append(body)
+        self._model = None
+        self._bs_key = None
+        return body
+
+    @property
+    def model(self):
+        if self._model is None:
+            from .surface import build_model
+
+            self._model, _, _ = build_model([b.atlas for b in self.bodies], device=self.device)
+        return self._model
+
+    def _body(self, body) -> Body:
+        if isinstance(body, Body):
+            return body
+        if isinstance(body, int) and 0 <= body < len(self.bodies):
+            return self.bodies[body]
+        for b in self.bodies:
+            if b.name == body:
+                return b
+        raise ValueError(f"no body {body!r} in the scene (bodies: {[b.name for b in self.bodies]})")
+
+    def locate_uv(self, body, uv) -> np.ndarray:
+        """Faces (body-local) containing uv points; ValueError for points off the surface."""
+        b = self._body(body)
+        a = b.atlas
+        uv = np.atleast_2d(np.asarray(uv, dtype=float))
+        if not np.isfinite(uv).all():
+            raise ValueError("uv has NaN or infinite values")
+        R = a.resolution
+        rows, cols = a.uv_to_texel(uv)
+        faces = np.full(len(uv), -1, dtype=np.int64)
+        tu = a.uvs[a.face_uvs]
+        best = np.full(len(uv), -np.inf)
+        for dj in (-1, 0, 1):
+            for di in (-1, 0, 1):
+                f = a.tri[np.clip(rows + dj, 0, R - 1), np.clip(cols + di, 0, R - 1)]
+                ok = f >= 0
+                t = tu[np.maximum(f, 0)]
+                e1, e2, dd = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0], uv - t[:, 0]
+                den = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    l1 = (dd[:, 0] * e2[:, 1] - dd[:, 1] * e2[:, 0]) / den
+                    l2 = (e1[:, 0] * dd[:, 1] - e1[:, 1] * dd[:, 0]) / den
+                lmin = np.minimum(np.minimum(l1, l2), 1 - l1 - l2)
+                better = ok & np.isfinite(lmin) & (lmin > best)
+                faces[better], best[better] = f[better], lmin[better]
+        bad = (faces < 0) | (best < -1e-6)
+        if bad.any():
+            k = np.flatnonzero(bad)[0]
+            raise ValueError(f"{bad.sum()} uv points are not on the surface of body {b.name!r} "
+                             f"(first: {uv[k].tolist()}); pick uv inside an island")
+        return faces
+
+    def add_droplets(self, body, uv, mass, velocity=None) -> np.ndarray:
+        """Put droplets on a body at uv points (object-space tangent ``velocity``, m/s).
+
+        Returns their slots. ``mass`` is in kg (scalar or one per droplet)."""
+        b = self._body(body)
+        uv = np.atleast_2d(np.asarray(uv, dtype=float))
+        n = len(uv)
+        mass = np.broadcast_to(np.asarray(mass, dtype=float), (n,)).copy()
+        if not np.isfinite(mass).all() or (mass <= 0).any():
+            raise ParameterError("droplet mass must be positive and finite (kg)")
+        faces = self.locate_uv(b, uv)
+        a = b.atlas
+        pos = a.point_at(faces, uv)
+        vel = np.zeros((n, 3)) if velocity is None else np.broadcast_to(
+            np.asarray(velocity, dtype=float), (n, 3)).copy()
+        if not np.isfinite(vel).all():
+            raise ParameterError("droplet velocity must be finite (m/s)")
+        slots = self.pool.allocate(n)
+        self.pool.write(slots, phase=SURFACE, body=b.index, face=faces + b.face_offset,
+                        uv=uv.astype(np.float32), position=pos.astype(np.float32),
+                        velocity=vel.astype(np.float32), accel=0.0, mass=mass, flags=0, age=0.0)
+        return slots
+
+    def add_droplets_at_points(self, body, points, mass, velocity=None) -> np.ndarray:
+        """Put droplets at the surface points closest to object-space ``points`` (m)."""
+        b = self._body(body)
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        if not np.isfinite(pts).all():
+            raise ValueError("points have NaN or infinite values")
+        face, bary = closest_points(b, pts, self.device)
+        a = b.atlas
+        uv = np.einsum("nk,nkd->nd", bary, a.uvs[a.face_uvs[face]])
+        return self.add_droplets(b, uv, mass, velocity)
+
+    def scatter(self, body, n: int, mass) -> np.ndarray:
+        """``n`` droplets at uniformly random points of the surface (area-weighted), seeded."""
+        b = self._body(body)
+        a = b.atlas
+        t = a.vertices[a.faces]
+        area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+        f = self.rng.choice(len(area), size=n, p=area / area.sum())
+        r1, r2 = self.rng.random(n), self.rng.random(n)
+        s = np.sqrt(r1)
+        bary = np.stack([1 - s, s * (1 - r2), s * r2], 1)
+        uv = np.einsum("nk,nkd->nd", bary, a.uvs[a.face_uvs[f]])
+        m = mass(self.rng, n) if callable(mass) else mass
+        return self.add_droplets(b, uv, m)
+
+    # ------------------------------------------------------------------ stepping
+    def _frames(self, dt):
+        """Per body: rotation, translation, velocity, effective gravity and relative wind."""
+        env = self.environment
+        g = np.asarray(env.gravity)
+        wind = np.asarray(env.wind)
+        B = len(self.bodies)
+        out = np.zeros((B, 5, 3, 3))  # packed: rot | trans, vel, gravity, wind
+        for b in self.bodies:
+            i = b.index
+            R0, t0 = _rigid(b.matrix(self.time))
+            if callable(b.transform):
+                _, tm = _rigid(b.matrix(self.time - dt))
+                _, tp = _rigid(b.matrix(self.time + dt))
+                vel = (tp - tm) / (2 * dt)
+                acc = (tp - 2 * t0 + tm) / (dt * dt)
+            else:
+                vel = acc = np.zeros(3)
+            out[i, 0] = R0
+            out[i, 1, 0], out[i, 1, 1] = t0, vel
+            out[i, 1, 2] = R0.T @ (g - acc)    # droplets ride along: the frame's acceleration
+            out[i, 2, 0] = R0.T @ (wind - vel)
+        return out
+
+    def _body_state(self, dt):
+        """The device-side body state; materials are written once, frames when they change."""
+        from .surface import BodyState
+
+        d = self.device
+        B = len(self.bodies)
+        key = (B, id(self.environment))
+        if getattr(self, "_bs_key", None) != key:
+            mats = {k: np.zeros(B) for k in ("mu_k", "mu_s", "cap", "sin", "cos", "th", "dc",
+                                             "beta", "adh")}
+            for b in self.bodies:
+                i, m = b.index, b.material
+                th = math.radians(m.contact_angle)
+                c = math.cos(th)
+                mats["mu_k"][i], mats["mu_s"][i] = m.mu_kinetic, m.mu_static
+                mats["cap"][i] = math.pi * (2 - 3 * c + c ** 3) / 3
+                mats["sin"][i], mats["cos"][i], mats["th"][i] = math.sin(th), c, th
+                mats["dc"][i] = m.pinning * (math.cos(math.radians(m.receding_angle)) -
+                                             math.cos(math.radians(m.advancing_angle)))
+                mats["beta"][i], mats["adh"][i] = m.beta, m.adhesion
+            f32 = lambda a, t: wp.array(np.asarray(a, np.float32), dtype=t, device=d)  # noqa: E731
+            bs = BodyState()
+            z3 = np.zeros((B, 3))
+            bs.rot = f32(np.zeros((B, 3, 3)), wp.mat33)
+            bs.trans, bs.lin_vel = f32(z3, wp.vec3), f32(z3, wp.vec3)
+            bs.gravity, bs.wind = f32(z3, wp.vec3), f32(z3, wp.vec3)
+            bs.mu_k, bs.mu_s = f32(mats["mu_k"], float), f32(mats["mu_s"], float)
+            bs.cap_factor, bs.sin_theta = f32(mats["cap"], float), f32(mats["sin"], float)
+            bs.cos_theta, bs.theta = f32(mats["cos"], float), f32(mats["th"], float)
+            bs.delta_cos, bs.beta = f32(mats["dc"], float), f32(mats["beta"], float)
+            bs.adhesion = f32(mats["adh"], float)
+            self._bs, self._bs_key, self._bs_frames = bs, key, None
+        bs = self._bs
+        fr = self._frames(dt)
+        if self._bs_frames is None or not np.array_equal(fr, self._bs_frames):
+            bs.rot.assign(fr[:, 0].astype(np.float32))
+            bs.trans.assign(fr[:, 1, 0].astype(np.float32))
+            bs.lin_vel.assign(fr[:, 1, 1].astype(np.float32))
+            bs.gravity.assign(fr[:, 1, 2].astype(np.float32))
+            bs.wind.assign(fr[:, 2, 0].astype(np.float32))
+            self._bs_frames = fr
+        return bs
+
+    def _step_params(self, dt):
+        from .surface import StepParams
+
+        key = (dt, id(self.params), id(self.water), id(self.environment))
+        if getattr(self, "_sp_key", None) == key:
+            return self._sp
+        p, w = self.params, self.water
+        sp = StepParams()
+        sp.dt, sp.rho, sp.gamma, sp.eta = dt, w.density, w.surface_tension, w.viscosity
+        sp.rho_air, sp.cd = w.air_density, self.environment.drag_coefficient
+        sp.radius_law = 1 if p.radius_law == "paper" else 0
+        sp.paper_k = p.paper_radius_per_mass
+        sp.seam_mode = 1 if p.seam_mode == "paper" else 0
+        sp.rest_speed, sp.trail_speed = p.rest_speed, p.trail_speed
+        sp.trail_count = (1 << p.trail_subdivision) - 1
+        sp.trail_fraction, sp.trail_min_mass = p.trail_mass_fraction, p.trail_min_mass
+        sp.evaporation, sp.min_mass, sp.max_walk = p.evaporation, p.min_mass, p.max_walk
+        self._sp, self._sp_key = sp, key
+        return sp
+
+    def step(self, dt: float):
+        """Advance every droplet by ``dt`` seconds."""
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 1.0):
+            raise ParameterError(f"dt={dt!r}: must be in (0, 1] s")
+        if not self.bodies:
+            raise ValueError("the scene has no bodies; add one with add_body")
+        from . import surface as S
+
+        model = self.model
+        bs = self._body_state(dt)
+        sp = self._step_params(dt)
+        P = self.pool
+        N = P.capacity
+        d = self.device
+        wp.launch(S.integrate_surface, dim=N, inputs=[model, bs, sp, self._ext],
+                  outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.accel, P.mass,
+                           P.flags, P.age, P.id, P.evaporated, P.free_stack, P.free_top,
+                           self._trail_face, self._trail_uv, self._trail_d, self._trail_n,
+                           self._events], device=d)
+        if sp.trail_count > 0:
+            wp.launch(S.emit_trails, dim=N, inputs=[model, bs, sp, self._trail_face,
+                                                    self._trail_uv, self._trail_d, self._trail_n],
+                      outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.accel, P.mass,
+                               P.flags, P.age, P.id, P.free_stack, P.free_top, P.next_id,
+                               P.overflow], device=d)
+        if self.params.coalescence:
+            self._coalesce(model, bs, sp)
+        self.time += dt
+        self.steps += 1
+
+    def _coalesce(self, model, bs, sp):
+        from . import surface as S
+
+        P, d, N = self.pool, self.device, self.pool.capacity
+        m = P.mass.numpy()
+        ph = P.phase.numpy()
+        live = ph == SURFACE
+        if not live.any():
+            self._ext.zero_()
+            return
+        mmax = float(m[live].max())
+        if self.params.radius_law == "paper":
+            amax = self.params.paper_radius_per_mass * mmax
+        else:
+            amax = max(_cap_radius(mmax, b.material, self.water) for b in self.bodies)
+        search = max(2.0 * amax, 1e-6)
+        wp.launch(S.grid_points, dim=N, inputs=[P.phase, P.face, P.position, model.face_body],
+                  outputs=[self._points, self._groups], device=d)
+        self._grid.build(self._points, search, groups=self._groups)
+        p = self.params
+        wp.launch(S.find_partners, dim=N,
+                  inputs=[self._grid.id, model, bs, sp, search, p.attraction, p.merge_distance,
+                          P.phase, P.face, self._points, P.mass],
+                  outputs=[self._partner, self._ext], device=d)
+        wp.launch(S.merge_pairs, dim=N, inputs=[model, sp, self._partner, self._points],
+                  outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.mass, P.flags, P.id,
+                           P.free_stack, P.free_top, self._events], device=d)
+
+    def run(self, steps: int, dt: float, callback=None):
+        for k in range(int(steps)):
+            self.step(dt)
+            if callback is not None:
+                callback(self, k)
+
+    # ------------------------------------------------------------------ reading
+    def droplets(self) -> dict:
+        """Live droplets as numpy arrays, plus ``world`` positions (m)."""
+        out = self.pool.numpy(live_only=True)
+        world = out["position"].astype(float).copy()
+        for b in self.bodies:
+            sel = (out["phase"] == SURFACE) & (out["body"] == b.index)
+            R, t = _rigid(b.matrix(self.time))
+            world[sel] = world[sel] @ R.T + t
+        out["world"] = world
+        out["body"] = np.where(out["phase"] == SURFACE, self._face_body(out["face"]), out["body"])
+        return out
+
+    def _face_body(self, faces):
+        offs = np.array([b.face_offset for b in self.bodies] + [1 << 62])
+        return np.searchsorted(offs, faces, side="right") - 1
+
+    def mass_budget(self) -> dict:
+        """Where every kilogram is (float64 sums): surface, trails, air, evaporated, total."""
+        ph = self.pool.phase.numpy()
+        m = self.pool.mass.numpy()
+        fl = self.pool.flags.numpy()
+        surf = ph == SURFACE
+        trail = surf & ((fl & TRAIL) != 0)
+        out = {"surface": float(m[surf & ~trail].sum()), "trails": float(m[trail].sum()),
+               "air": float(m[ph == AIR].sum()),
+               "evaporated": float(self.pool.evaporated.numpy().sum())}
+        out["total"] = out["surface"] + out["trails"] + out["air"] + out["evaporated"]
+        return out
+
+    def counts(self) -> dict:
+        ph = self.pool.phase.numpy()
+        fl = self.pool.flags.numpy()
+        ev = self._events.numpy()
+        return {"surface": int((ph == SURFACE).sum()),
+                "trails": int(((ph == SURFACE) & ((fl & TRAIL) != 0)).sum()),
+                "air": int((ph == AIR).sum()), "free": int((ph == FREE).sum()),
+                "detached_total": int(ev[0]), "merged_total": int(ev[1]),
+                "trails_dropped_pool_full": int(self.pool.overflow.numpy()[0])}
+
+
+def _cap_radius(m, material, water):
+    th = math.radians(material.contact_angle)
+    c = math.cos(th)
+    R = (m / water.density / (math.pi * (2 - 3 * c + c ** 3) / 3)) ** (1 / 3)
+    return R * math.sin(th)
+
+
+@wp.kernel
+def _closest(mesh: wp.uint64, pts: wp.array(dtype=wp.vec3), face: wp.array(dtype=wp.int32),
+             bary: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    q = wp.mesh_query_point_no_sign(mesh, pts[i], 1.0e10)
+    face[i] = q.face
+    bary[i] = wp.vec3(q.u, q.v, 1.0 - q.u - q.v)
+
+
+def closest_points(body: Body, pts: np.ndarray, device):
+    """(faces, barycentrics) of the surface points closest to object-space points."""
+    n = len(pts)
+    face = wp.zeros(n, dtype=wp.int32, device=device)
+    bary = wp.zeros(n, dtype=wp.vec3, device=device)
+    wp.launch(_closest, dim=n, inputs=[body.wp_mesh.id, wp.array(pts.astype(np.float32),
+                                                                 dtype=wp.vec3, device=device)],
+              outputs=[face, bary], device=device)
+    return face.numpy().astype(np.int64), bary.numpy().astype(float)
+
+
+
