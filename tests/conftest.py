@@ -16,7 +16,7 @@ def baked(name: str, resolution: int = 256, **kw):
     """Bake a built-in mesh once per test session (atlases are read-only in the tests)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        mesh = shapes.builtin(name) if not kw else getattr(shapes, name)(**kw)
+        mesh = shapes.builtin(name) if not kw else getattr(shapes, name.replace("-", "_"))(**kw)
     return mesh, bake(mesh, resolution)
 
 

@@ -27,6 +27,7 @@ age        (N,)         float32  seconds since the droplet was made
 id         (N,)         int32    stable id, unique over the scene's life (-1 free)
 evaporated (N,)         float64  kg evaporated by whatever occupied this slot (kept
                                  when the slot is freed, so the budget is exact)
+trail_acc  (N,)         float32  path length (m) since the droplet last shed a trail
 =========  ===========  =======  ==================================================
 """
 
@@ -44,7 +45,7 @@ PINNED, TRAIL = 1, 2
 FIELDS = {
     "phase": wp.int32, "body": wp.int32, "face": wp.int32, "uv": wp.vec2, "position": wp.vec3,
     "velocity": wp.vec3, "accel": wp.vec3, "mass": wp.float64, "flags": wp.int32,
-    "age": wp.float32, "id": wp.int32, "evaporated": wp.float64,
+    "age": wp.float32, "id": wp.int32, "evaporated": wp.float64, "trail_acc": wp.float32,
 }
 
 

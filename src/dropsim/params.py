@@ -136,7 +136,7 @@ class Material(_Validated):
     pinning: float = param(1.0, "", 0.0, 100.0, "scale of the Furmidge pinning force (0: off)")
     beta: float = param(50.0, "", 0.0, 1000.0, "contact-line friction coefficient (20-200 for "
                         "water, Li et al. 2023; 0: off)")
-    adhesion: float = param(0.0, "", 0.0, 100.0, "adhesion coefficient: F_a = adhesion gamma w "
+    adhesion: float = param(1.0, "", 0.0, 100.0, "adhesion coefficient: F_a = adhesion gamma w "
                             "(0: off)")
 
     def __post_init__(self):
@@ -163,8 +163,12 @@ class SurfaceParams(_Validated):
                               "rest (static pinning applies)")
     trail_speed: float = param(0.05, "m/s", 0.0, 1e3, "droplets faster than this shed trails "
                                "(section 3.5)")
-    trail_subdivision: int = param(0, "", 0, 6, "trail subdivision n: 2^n - 1 trail droplets "
-                                   "inserted per step between old and new positions (0: off)")
+    trail_subdivision: int = param(0, "", 0, 6, "trail subdivision n: each time a fast droplet has "
+                                   "travelled trail_spacing, 2^n - 1 trail droplets are laid "
+                                   "evenly along that stretch of its path, behind its rear "
+                                   "contact line (0: off)")
+    trail_spacing: float = param(2.0, "", 0.1, 100.0, "length of path per trail shedding, in "
+                                 "contact radii of the droplet")
     trail_mass_fraction: float = param(0.01, "", 0.0, 0.5, "mass fraction of the droplet each "
                                        "trail droplet takes")
     trail_min_mass: float = param(1e-7, "kg", 0.0, 1.0, "no trails from droplets lighter than this")

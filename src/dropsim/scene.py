@@ -95,7 +95,8 @@ class Scene:
         self._partner = wp.zeros(N, dtype=wp.int32, device=d)
         self._points = wp.zeros(N, dtype=wp.vec3, device=d)
         self._groups = wp.zeros(N, dtype=wp.int32, device=d)
-        self._grid = wp.HashGrid(128, 128, 128, device=d)
+        self._radius = wp.zeros(N, dtype=float, device=d)
+        self._grid = wp.HashGrid(64, 64, 64, device=d)
 
     # ------------------------------------------------------------------ building
     def add_body(self, source, *, resolution: int = 512, transform=None,
@@ -165,6 +166,17 @@ class Scene:
                 better = ok & np.isfinite(lmin) & (lmin > best)
                 faces[better], best[better] = f[better], lmin[better]
         bad = (faces < 0) | (best < -1e-6)
+        for k in np.flatnonzero(bad):  # tiny triangles own no texel: search them all
+            t = tu
+            e1, e2, dd = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0], uv[k] - t[:, 0]
+            den = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                l1 = (dd[:, 0] * e2[:, 1] - dd[:, 1] * e2[:, 0]) / den
+                l2 = (e1[:, 0] * dd[:, 1] - e1[:, 1] * dd[:, 0]) / den
+            lmin = np.nan_to_num(np.minimum(np.minimum(l1, l2), 1 - l1 - l2), nan=-np.inf)
+            j = int(np.argmax(lmin))
+            if lmin[j] >= -1e-6:
+                faces[k], bad[k] = j, False
         if bad.any():
             k = np.flatnonzero(bad)[0]
             raise ValueError(f"{bad.sum()} uv points are not on the surface of body {b.name!r} "
@@ -177,11 +189,16 @@ class Scene:
         Returns their slots. ``mass`` is in kg (scalar or one per droplet)."""
         b = self._body(body)
         uv = np.atleast_2d(np.asarray(uv, dtype=float))
+        m = np.asarray(mass, dtype=float)
+        if not np.isfinite(m).all() or (m <= 0).any():
+            raise ParameterError("droplet mass must be positive and finite (kg)")
+        return self._add_on_faces(b, self.locate_uv(b, uv), uv, mass, velocity)
+
+    def _add_on_faces(self, b, faces, uv, mass, velocity):
         n = len(uv)
         mass = np.broadcast_to(np.asarray(mass, dtype=float), (n,)).copy()
         if not np.isfinite(mass).all() or (mass <= 0).any():
             raise ParameterError("droplet mass must be positive and finite (kg)")
-        faces = self.locate_uv(b, uv)
         a = b.atlas
         pos = a.point_at(faces, uv)
         vel = np.zeros((n, 3)) if velocity is None else np.broadcast_to(
@@ -191,7 +208,8 @@ class Scene:
         slots = self.pool.allocate(n)
         self.pool.write(slots, phase=SURFACE, body=b.index, face=faces + b.face_offset,
                         uv=uv.astype(np.float32), position=pos.astype(np.float32),
-                        velocity=vel.astype(np.float32), accel=0.0, mass=mass, flags=0, age=0.0)
+                        velocity=vel.astype(np.float32), accel=0.0, mass=mass, flags=0, age=0.0,
+                        trail_acc=0.0)
         return slots
 
     def add_droplets_at_points(self, body, points, mass, velocity=None) -> np.ndarray:
@@ -203,7 +221,7 @@ class Scene:
         face, bary = closest_points(b, pts, self.device)
         a = b.atlas
         uv = np.einsum("nk,nkd->nd", bary, a.uvs[a.face_uvs[face]])
-        return self.add_droplets(b, uv, mass, velocity)
+        return self._add_on_faces(b, face, uv, mass, velocity)
 
     def scatter(self, body, n: int, mass) -> np.ndarray:
         """``n`` droplets at uniformly random points of the surface (area-weighted), seeded."""
@@ -217,7 +235,7 @@ class Scene:
         bary = np.stack([1 - s, s * (1 - r2), s * r2], 1)
         uv = np.einsum("nk,nkd->nd", bary, a.uvs[a.face_uvs[f]])
         m = mass(self.rng, n) if callable(mass) else mass
-        return self.add_droplets(b, uv, m)
+        return self._add_on_faces(b, f, uv, m, None)
 
     # ------------------------------------------------------------------ stepping
     def _frames(self, dt):
@@ -302,6 +320,7 @@ class Scene:
         sp.rest_speed, sp.trail_speed = p.rest_speed, p.trail_speed
         sp.trail_count = (1 << p.trail_subdivision) - 1
         sp.trail_fraction, sp.trail_min_mass = p.trail_mass_fraction, p.trail_min_mass
+        sp.trail_spacing = p.trail_spacing
         sp.evaporation, sp.min_mass, sp.max_walk = p.evaporation, p.min_mass, p.max_walk
         self._sp, self._sp_key = sp, key
         return sp
@@ -322,15 +341,16 @@ class Scene:
         d = self.device
         wp.launch(S.integrate_surface, dim=N, inputs=[model, bs, sp, self._ext],
                   outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.accel, P.mass,
-                           P.flags, P.age, P.id, P.evaporated, P.free_stack, P.free_top,
+                           P.flags, P.age, P.id, P.evaporated, P.trail_acc, P.free_stack,
+                           P.free_top,
                            self._trail_face, self._trail_uv, self._trail_d, self._trail_n,
                            self._events], device=d)
         if sp.trail_count > 0:
             wp.launch(S.emit_trails, dim=N, inputs=[model, bs, sp, self._trail_face,
                                                     self._trail_uv, self._trail_d, self._trail_n],
                       outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.accel, P.mass,
-                               P.flags, P.age, P.id, P.free_stack, P.free_top, P.next_id,
-                               P.overflow], device=d)
+                               P.flags, P.age, P.id, P.trail_acc, P.free_stack, P.free_top,
+                               P.next_id, P.overflow], device=d)
         if self.params.coalescence:
             self._coalesce(model, bs, sp)
         self.time += dt
@@ -351,14 +371,15 @@ class Scene:
             amax = self.params.paper_radius_per_mass * mmax
         else:
             amax = max(_cap_radius(mmax, b.material, self.water) for b in self.bodies)
-        search = max(2.0 * amax, 1e-6)
-        wp.launch(S.grid_points, dim=N, inputs=[P.phase, P.face, P.position, model.face_body],
-                  outputs=[self._points, self._groups], device=d)
-        self._grid.build(self._points, search, groups=self._groups)
+        amax = max(amax, 1e-7)
+        wp.launch(S.grid_points, dim=N, inputs=[model, bs, sp, P.phase, P.face, P.position,
+                                                P.mass],
+                  outputs=[self._points, self._groups, self._radius], device=d)
+        self._grid.build(self._points, 2.0 * amax, groups=self._groups)
         p = self.params
         wp.launch(S.find_partners, dim=N,
-                  inputs=[self._grid.id, model, bs, sp, search, p.attraction, p.merge_distance,
-                          P.phase, P.face, self._points, P.mass],
+                  inputs=[self._grid.id, model, sp, amax, p.attraction, p.merge_distance,
+                          P.phase, P.face, self._points, self._radius],
                   outputs=[self._partner, self._ext], device=d)
         wp.launch(S.merge_pairs, dim=N, inputs=[model, sp, self._partner, self._points],
                   outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.mass, P.flags, P.id,

@@ -100,6 +100,7 @@ class StepParams:
     trail_count: int         # 2^n - 1
     trail_fraction: float
     trail_min_mass: float
+    trail_spacing: float
     evaporation: float
     min_mass: float
     max_walk: int
@@ -314,7 +315,8 @@ def integrate_surface(
     position: wp.array(dtype=wp.vec3), velocity: wp.array(dtype=wp.vec3),
     accel: wp.array(dtype=wp.vec3), mass: wp.array(dtype=wp.float64),
     flags: wp.array(dtype=wp.int32), age: wp.array(dtype=wp.float32), ids: wp.array(dtype=wp.int32),
-    evaporated: wp.array(dtype=wp.float64), free_stack: wp.array(dtype=wp.int32),
+    evaporated: wp.array(dtype=wp.float64), trail_acc: wp.array(dtype=wp.float32),
+    free_stack: wp.array(dtype=wp.int32),
     free_top: wp.array(dtype=wp.int32), trail_face: wp.array(dtype=wp.int32),
     trail_uv: wp.array(dtype=wp.vec2), trail_d: wp.array(dtype=wp.vec3),
     trail_n: wp.array(dtype=wp.int32), events: wp.array(dtype=wp.int32),
@@ -390,13 +392,6 @@ def integrate_surface(
     if stops:
         d = 0.5 * v * dt
 
-    # trail request (emitted by emit_trails from the old position)
-    if sp.trail_count > 0 and speed > sp.trail_speed and m > wp.float64(sp.trail_min_mass):
-        trail_face[i] = f
-        trail_uv[i] = p
-        trail_d[i] = d
-        trail_n[i] = sp.trail_count
-
     # move along the surface
     # (the drive a_n is carried into the new frame the same way as the velocity)
     f2, p2, vrot, a_rot, status = walk(model, f, p, d, v, a_drive, sp.seam_mode, sp.max_walk)
@@ -410,6 +405,19 @@ def integrate_surface(
     l2 = face_bary(model, f2, p2)
     n2 = interp_normal(model, f2, l2)
     position[i] = point_on_face(model, f2, l2)
+    # trails (section 3.5): after every trail_spacing of path, a request to lay 2^n - 1 trail
+    # droplets along that stretch, behind the rear contact line (emit_trails)
+    if sp.trail_count > 0 and speed > sp.trail_speed and m > wp.float64(sp.trail_min_mass):
+        acc = trail_acc[i] + wp.length(d)
+        if acc >= sp.trail_spacing * a:
+            acc = float(0.0)
+            trail_face[i] = f2
+            trail_uv[i] = p2
+            trail_d[i] = -wp.normalize(vrot)
+            trail_n[i] = sp.trail_count
+        trail_acc[i] = acc
+    else:
+        trail_acc[i] = 0.0
     if stops:
         velocity[i] = wp.vec3(0.0)
         accel[i] = wp.vec3(0.0)
@@ -446,23 +454,28 @@ def emit_trails(
     position: wp.array(dtype=wp.vec3), velocity: wp.array(dtype=wp.vec3),
     accel: wp.array(dtype=wp.vec3), mass: wp.array(dtype=wp.float64),
     flags: wp.array(dtype=wp.int32), age: wp.array(dtype=wp.float32), ids: wp.array(dtype=wp.int32),
+    trail_acc: wp.array(dtype=wp.float32),
     free_stack: wp.array(dtype=wp.int32), free_top: wp.array(dtype=wp.int32),
     next_id: wp.array(dtype=wp.int32), overflow: wp.array(dtype=wp.int32),
 ):
-    """Section 3.5: 2^n - 1 trail droplets evenly between the old and the new position, each
-    taking ``trail_fraction`` of the droplet's mass (taken from it, so mass is kept)."""
+    """Section 3.5: 2^n - 1 trail droplets laid evenly along the last ``trail_spacing`` contact
+    radii of path behind the droplet's rear contact line (distances a + s j / 2^n behind its
+    centre, walked back along the surface), each taking ``trail_fraction`` of its mass (taken
+    from it, so mass is kept)."""
     i = wp.tid()
     k = trail_n[i]
     if k == 0:
         return
     f0 = trail_face[i]
     p0 = trail_uv[i]
-    d = trail_d[i]
+    back = trail_d[i]
+    a = contact_radius(mass[i], model.face_body[f0], bs, sp)
+    span = sp.trail_spacing * a
     mt = mass[i] * wp.float64(sp.trail_fraction)
     made = int(0)
     for j in range(k):
-        frac = float(j + 1) / float(k + 1)
-        ft, pt, _v, _u, st = walk(model, f0, p0, d * frac, wp.vec3(0.0), wp.vec3(0.0),
+        dist = a + span * float(j + 1) / float(k + 1)
+        ft, pt, _v, _u, st = walk(model, f0, p0, back * dist, wp.vec3(0.0), wp.vec3(0.0),
                                   sp.seam_mode, sp.max_walk)
         if st != 0:
             continue
@@ -481,30 +494,37 @@ def emit_trails(
         mass[s] = mt
         flags[s] = TRAIL
         age[s] = wp.float32(0.0)
+        trail_acc[s] = wp.float32(0.0)
         ids[s] = wp.atomic_add(next_id, 0, 1)
         made += 1
     mass[i] = mass[i] - wp.float64(made) * mt
 
 
 @wp.kernel
-def grid_points(phase: wp.array(dtype=wp.int32), face: wp.array(dtype=wp.int32),
-                position: wp.array(dtype=wp.vec3), face_body: wp.array(dtype=wp.int32),
+def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams,
+                phase: wp.array(dtype=wp.int32), face: wp.array(dtype=wp.int32),
+                position: wp.array(dtype=wp.vec3), mass: wp.array(dtype=wp.float64),
                 # outputs
-                points: wp.array(dtype=wp.vec3), groups: wp.array(dtype=wp.int32)):
+                points: wp.array(dtype=wp.vec3), groups: wp.array(dtype=wp.int32),
+                radius: wp.array(dtype=float)):
+    """Points, groups (body, -1 for no surface droplet) and contact radii for the hash grid."""
     i = wp.tid()
     points[i] = position[i]
     if phase[i] == SURFACE:
-        groups[i] = face_body[face[i]]
+        b = model.face_body[face[i]]
+        groups[i] = b
+        radius[i] = contact_radius(mass[i], b, bs, sp)
     else:
         groups[i] = -1
+        radius[i] = 0.0
 
 
 @wp.kernel
 def find_partners(
-    grid: wp.uint64, model: SurfaceModel, bs: BodyState, sp: StepParams, search: float,
+    grid: wp.uint64, model: SurfaceModel, sp: StepParams, a_max: float,
     attraction: float, merge_distance: float,
     phase: wp.array(dtype=wp.int32), face: wp.array(dtype=wp.int32),
-    points: wp.array(dtype=wp.vec3), mass: wp.array(dtype=wp.float64),
+    points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
     # outputs
     partner: wp.array(dtype=wp.int32), ext_force: wp.array(dtype=wp.vec3),
 ):
@@ -517,22 +537,23 @@ def find_partners(
         return
     body = model.face_body[face[i]]
     xi = points[i]
-    ai = contact_radius(mass[i], body, bs, sp)
+    ai = radius[i]
     best = float(1.0e30)
     bj = int(-1)
     force = wp.vec3(0.0)
-    q = wp.hash_grid_query(grid, xi, search, body)
+    q = wp.hash_grid_query(grid, xi, ai + a_max, body)
     j = int(0)
     while wp.hash_grid_query_next(q, j):
-        if j == i or phase[j] != SURFACE:
-            continue
-        if model.face_body[face[j]] != body:
+        if j == i:
             continue
         dx = points[j] - xi
-        dist = wp.length(dx)
-        aj = contact_radius(mass[j], body, bs, sp)
+        aj = radius[j]
         reach = ai + aj
-        if dist < reach and dist > 0.0:
+        d2 = wp.dot(dx, dx)
+        if d2 >= reach * reach:
+            continue
+        dist = wp.sqrt(d2)
+        if dist > 0.0:
             force = force + attraction * sp.gamma * 2.0 * wp.min(ai, aj) * dx / dist
         if dist < merge_distance * reach:
             if dist < best or (dist == best and j < bj):
