@@ -319,17 +319,19 @@ def test_trails_insert_evenly_spaced_droplets():
     contact radii of path, behind the rear contact line, each taking 1 % of the mass."""
     from dropsim.cap import contact_radius
 
-    sc, b = plane_scene(angle=30.0, params=SurfaceParams(coalescence=False, trail_subdivision=2,
-                                                        trail_speed=0.01,
-                                                        trail_mass_fraction=0.01))
-    sc.add_droplets(b, [[0.5, 0.5]], 1e-5)
-    a0 = float(contact_radius(1e-5 / 1000))
+    pin = Material(mu_kinetic=0.0, mu_static=0.0, beta=0.0, adhesion=0.0, pinning=1.0)
+    sc, b = plane_scene(angle=30.0, material=pin,
+                        params=SurfaceParams(coalescence=False, trail_subdivision=2,
+                                             trail_speed=0.01, trail_mass_fraction=0.01))
+    m0 = 1e-4     # heavy enough to slide past pinning; its 1 % trails are pinned
+    sc.add_droplets(b, [[0.5, 0.5]], m0)
+    a0 = float(contact_radius(m0 / 1000))
     sc.run(300, 1e-3)
     d = sc.droplets()
     trail = (d["flags"] & TRAIL) != 0
     n = int(trail.sum())
     assert n >= 30 and n % 3 == 0
-    assert abs(d["mass"].sum() - 1e-5) < 1e-18          # mass kept exactly
+    assert abs(d["mass"].sum() - m0) < 1e-17            # mass kept exactly
     x = d["position"].astype(float)
     assert np.abs(x[:, 1:]).max() < 1e-6                  # all on the path (the line z = 0)
     parent = np.flatnonzero(~trail)[0]
