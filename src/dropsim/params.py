@@ -173,6 +173,9 @@ class SurfaceParams(_Validated):
                                        "trail droplet takes")
     trail_min_mass: float = param(1e-7, "kg", 0.0, 1.0, "no trails from droplets lighter than this")
     coalescence: bool = param(True, choices=(True, False), doc="attract and merge neighbours")
+    coalesce_every: int = param(1, "steps", 1, 1000, "run the neighbour search every this many "
+                                "steps (droplets move a small part of their radius per step; "
+                                "the attraction found is applied until the next search)")
     attraction: float = param(1.0, "", 0.0, 100.0, "attraction between droplets closer than the "
                               "sum of their contact radii: F = attraction gamma min(w1, w2)")
     merge_distance: float = param(0.5, "", 0.0, 1.0, "merge when closer than this fraction of "

@@ -351,7 +351,7 @@ class Scene:
                       outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.accel, P.mass,
                                P.flags, P.age, P.id, P.trail_acc, P.free_stack, P.free_top,
                                P.next_id, P.overflow], device=d)
-        if self.params.coalescence:
+        if self.params.coalescence and self.steps % self.params.coalesce_every == 0:
             self._coalesce(model, bs, sp)
         self.time += dt
         self.steps += 1
