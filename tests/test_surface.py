@@ -314,13 +314,13 @@ def test_rotating_gravity_into_the_body_frame():
     np.testing.assert_allclose(sc1.droplets()["position"], sc2.droplets()["position"], atol=1e-6)
 
 
-def test_trails_insert_evenly_spaced_droplets():
+def test_trails_insert_evenly_spaced_droplets(device):
     """Each shedding lays 2^n - 1 = 3 trail droplets evenly along the last trail_spacing
     contact radii of path, behind the rear contact line, each taking 1 % of the mass."""
     from dropsim.cap import contact_radius
 
     pin = Material(mu_kinetic=0.0, mu_static=0.0, beta=0.0, adhesion=0.0, pinning=1.0)
-    sc, b = plane_scene(angle=30.0, material=pin,
+    sc, b = plane_scene(device, angle=30.0, material=pin,
                         params=SurfaceParams(coalescence=False, trail_subdivision=2,
                                              trail_speed=0.01, trail_mass_fraction=0.01))
     m0 = 1e-4     # heavy enough to slide past pinning; its 1 % trails are pinned
@@ -351,12 +351,13 @@ def test_trails_insert_evenly_spaced_droplets():
     np.testing.assert_allclose(again, x[trail], atol=1e-6)
 
 
-def test_paper_radius_law_is_linear_in_mass():
-    from dropsim.cap import contact_radius
+def test_cap_radius_scales_as_cube_root_of_mass():
+    from dropsim.cap import cap_height, contact_radius
 
-    p = SurfaceParams(radius_law="paper", paper_radius_per_mass=300.0)
-    assert p.radius_law == "paper"
-    # the cap law: a ~ m^(1/3); the paper's: a = k m
+    # hemisphere: a = h = (3 V / 2 pi)^(1/3)
+    v = 1e-9
+    assert abs(contact_radius(v) - (3 * v / (2 * math.pi)) ** (1 / 3)) < 1e-15
+    assert abs(cap_height(v) - contact_radius(v)) < 1e-15
     a1, a2 = contact_radius(1e-6 / 1000), contact_radius(8e-6 / 1000)
     assert abs(a2 / a1 - 2.0) < 1e-9
 
@@ -388,3 +389,41 @@ def test_parameters_are_validated():
         sc.add_droplets(1, [[0.01, 0.01]], 1e-6)
     with pytest.raises(ValueError, match="pool full"):
         sc.add_droplets(b, np.full((100, 2), 0.5), 1e-6)
+
+
+def test_wind_drags_on_the_windward_side_only(device):
+    """Wind with a tangential part moves droplets on a face that meets it, and none on the
+    face that looks away from it (sheltered, the paper's back of the model)."""
+    _, atlas = baked("cube", 256)
+    env = Environment(gravity=(0, 0, 0), wind=(-8.0, 0.0, 4.0))
+    sc = Scene(capacity=8, params=SurfaceParams(coalescence=False), environment=env,
+               device=device)
+    b = sc.add_body(atlas, material=Material(pinning=0.0, beta=0.0, adhesion=1.0))
+    sc.add_droplets_at_points(b, [[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]], 1e-5)  # +x and -x faces
+    x0 = sc.droplets()["position"].astype(float)
+    sc.run(200, 1e-3)
+    d = sc.droplets()
+    dx = d["position"].astype(float) - x0
+    assert dx[0, 2] > 1e-3 and abs(dx[0, 1]) < 1e-6     # windward: dragged along +z
+    assert np.abs(dx[1]).max() < 1e-6                   # lee side: sheltered
+
+
+def test_paper_radius_law_changes_who_sticks():
+    """Under the cap law big drops slide down a wall and small ones stick; under the paper's
+    linear radius law (eq. 26) pinning and weight both scale with m, so all stick or all slide."""
+    ratios = np.array([0.3, 3.0])
+    results = {}
+    for law in ("cap", "paper"):
+        mat = Material(mu_kinetic=0.0, mu_static=0.0, beta=0.0, adhesion=1.0)
+        sc = Scene(capacity=8, params=SurfaceParams(coalescence=False, radius_law=law,
+                                                    paper_radius_per_mass=250.0),
+                   environment=NO_DRAG)
+        _, atlas = baked("plane", 256, size=1.0, n=8)
+        b = sc.add_body(atlas, transform=rot_x(90.0), material=mat)
+        m_star = _furmidge_mass(mat, sc.water)
+        sc.add_droplets(b, [[0.3, 0.5], [0.7, 0.5]], ratios * m_star)
+        x0 = sc.droplets()["world"]
+        sc.run(50, 1e-3)
+        results[law] = np.linalg.norm(sc.droplets()["world"] - x0, axis=1) > 1e-6
+    assert results["cap"].tolist() == [False, True]
+    assert results["paper"].tolist() == [False, False]   # 2 gamma k dcos = 18.6 > g
