@@ -623,15 +623,27 @@ def _warr(a, dtype, device):
                     dtype=dtype, device=device)
 
 
+#: SurfaceModel field, the key of its concatenated numpy array in build_model, Warp dtype
+_MODEL_FIELDS = [
+    ("corner_pos", "cpos", wp.vec3), ("corner_uv", "cuv", wp.vec2), ("corner_nrm", "cnrm", wp.vec3),
+    ("face_normal", "fn", wp.vec3), ("face_T", "T", wp.vec3), ("face_B", "B", wp.vec3),
+    ("face_shape", "II", wp.mat22), ("face_J", "J", mat32), ("face_pinv", "pinv", mat23),
+    ("face_body", "body", wp.int32), ("nbr", "nbr", wp.int32), ("nbr_corner", "nbrc", wp.int32),
+    ("border", "border", wp.int32), ("he_face", "hef", wp.int32), ("he_corner", "hec", wp.int32),
+    ("he_uv", "heuv", wp.vec2), ("he_twin", "het", wp.int32), ("he_twin_uv", "hetuv", wp.vec2),
+    ("he_rot", "her", wp.mat33),
+]
+
+
 def build_model(atlases, device=None):
     """Concatenate the atlases of every body into one :class:`SurfaceModel` on ``device``.
 
     Returns (model, face_offsets, he_offsets): body b's face f is global face face_offsets[b] + f.
     """
+    from .atlas import pinv_jacobian
     from .mesh import Mesh
 
-    parts = {k: [] for k in ("cpos", "cuv", "cnrm", "fn", "T", "B", "II", "J", "pinv", "body",
-                             "nbr", "nbrc", "border", "hef", "hec", "heuv", "het", "hetuv", "her")}
+    parts = {key: [] for _, key, _ in _MODEL_FIELDS}
     foff, hoff = [0], [0]
     for b, a in enumerate(atlases):
         F, H = len(a.faces), len(a.he_face)
@@ -647,8 +659,6 @@ def build_model(atlases, device=None):
         parts["B"].append(a.frame[:, 1])
         parts["II"].append(a.shape)
         parts["J"].append(a.jacobian)
-        from .atlas import pinv_jacobian
-
         parts["pinv"].append(pinv_jacobian(a.jacobian))
         parts["body"].append(np.full(F, b))
         cont = e.uv_continuous
@@ -668,27 +678,9 @@ def build_model(atlases, device=None):
         foff.append(fo + F)
         hoff.append(ho + H)
     cat = {k: np.concatenate(v) for k, v in parts.items()}
-    d = device
     md = SurfaceModel()
-    md.corner_pos = _warr(cat["cpos"], wp.vec3, d)
-    md.corner_uv = _warr(cat["cuv"], wp.vec2, d)
-    md.corner_nrm = _warr(cat["cnrm"], wp.vec3, d)
-    md.face_normal = _warr(cat["fn"], wp.vec3, d)
-    md.face_T = _warr(cat["T"], wp.vec3, d)
-    md.face_B = _warr(cat["B"], wp.vec3, d)
-    md.face_shape = _warr(cat["II"], wp.mat22, d)
-    md.face_J = _warr(cat["J"], mat32, d)
-    md.face_pinv = _warr(cat["pinv"], mat23, d)
-    md.face_body = _warr(cat["body"], wp.int32, d)
-    md.nbr = _warr(cat["nbr"], wp.int32, d)
-    md.nbr_corner = _warr(cat["nbrc"], wp.int32, d)
-    md.border = _warr(cat["border"], wp.int32, d)
-    md.he_face = _warr(cat["hef"], wp.int32, d)
-    md.he_corner = _warr(cat["hec"], wp.int32, d)
-    md.he_uv = _warr(cat["heuv"], wp.vec2, d)
-    md.he_twin = _warr(cat["het"], wp.int32, d)
-    md.he_twin_uv = _warr(cat["hetuv"], wp.vec2, d)
-    md.he_rot = _warr(cat["her"], wp.mat33, d)
+    for name, key, dtype in _MODEL_FIELDS:
+        setattr(md, name, _warr(cat[key], dtype, device))
     return md, np.array(foff), np.array(hoff)
 
 
