@@ -204,15 +204,32 @@ class Environment(_Validated):
     """What acts on every droplet: gravity and wind, in the world frame (+Y up)."""
 
     gravity: tuple = param((0.0, -9.81, 0.0), "m/s^2", doc="gravitational acceleration")
-    wind: tuple = param((0.0, 0.0, 0.0), "m/s", doc="air velocity (a constant; gusts come with "
-                        "scene files)")
+    wind: tuple = param((0.0, 0.0, 0.0), "m/s", doc="mean air velocity")
+    gust: tuple = param((0.0, 0.0, 0.0), "m/s", doc="gust amplitude: wind(t) = wind + gust "
+                        "sin(2 pi t / gust_period)")
+    gust_period: float = param(2.0, "s", 0.0, 1e6, "period of the gusts", lo_open=True)
     drag_coefficient: float = param(1.0, "", 0.0, 10.0, "drag coefficient of a sessile cap in "
                                     "the wind")
+    drag_law: str = param("raindrop", choices=("raindrop", "sphere", "none"), doc="drag on air "
+                          "droplets: 'raindrop' (sphere drag on the flattened drop, matches "
+                          "Gunn & Kinzer), 'sphere' (rigid sphere), 'none'")
+    kill_plane: float = param(-10.0, "m", -1e6, 1e6, "air droplets below this height are lost "
+                              "to the ground")
+    bounds: float = param(1000.0, "m", 0.0, 1e9, "air droplets farther than this from the "
+                          "origin along any axis are lost", lo_open=True)
 
     def __post_init__(self):
         _vec3(self, "gravity")
         _vec3(self, "wind")
+        _vec3(self, "gust")
         super().__post_init__()
+
+    def wind_at(self, t: float):
+        """Air velocity at time t (m/s)."""
+        import numpy as _np
+
+        return _np.asarray(self.wind) + _np.asarray(self.gust) * math.sin(
+            2 * math.pi * t / self.gust_period)
 
 
 __all__.append("Environment")

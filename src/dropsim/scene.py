@@ -1,8 +1,11 @@
-"""A scene: bodies (atlas + rigid transform + material), the environment, one droplet pool.
+"""A scene: bodies (atlas + rigid transform + material), emitters, the environment and one
+droplet pool.
 
 ``Scene.step(dt)`` reads like the algorithm box::
 
+    emit               new droplets: rain in the air, sources on surfaces
     update_bodies      gravity, wind and the frame's acceleration, in each body's frame
+    integrate_air      air droplets: drag, Velocity-Verlet, ray casts -> attach, kill plane
     integrate_surface  forces, Velocity-Verlet in uv, seam jumps, detachment
     emit_trails        trail droplets behind fast ones
     coalesce           neighbours in object space: attract and merge
@@ -97,6 +100,10 @@ class Scene:
         self._groups = wp.zeros(N, dtype=wp.int32, device=d)
         self._radius = wp.zeros(N, dtype=float, device=d)
         self._grid = wp.HashGrid(64, 64, 64, device=d)
+        # [lost to the ground, absorbed normal momentum, attached mass, -]
+        self._stats = wp.zeros(4, dtype=wp.float64, device=d)
+        self.added_mass = 0.0          # every kilogram ever put into the scene
+        self.emitters = []
 
     # ------------------------------------------------------------------ building
     def add_body(self, source, *, resolution: int = 512, transform=None,
@@ -206,6 +213,7 @@ class Scene:
         if not np.isfinite(vel).all():
             raise ParameterError("droplet velocity must be finite (m/s)")
         slots = self.pool.allocate(n)
+        self.added_mass += float(mass.sum())
         self.pool.write(slots, phase=SURFACE, body=b.index, face=faces + b.face_offset,
                         uv=uv.astype(np.float32), position=pos.astype(np.float32),
                         velocity=vel.astype(np.float32), accel=0.0, mass=mass, flags=0, age=0.0,
@@ -222,6 +230,31 @@ class Scene:
         a = b.atlas
         uv = np.einsum("nk,nkd->nd", bary, a.uvs[a.face_uvs[face]])
         return self._add_on_faces(b, face, uv, mass, velocity)
+
+    def add_air_droplets(self, positions, velocities, mass) -> np.ndarray:
+        """Put droplets in the air at world ``positions`` (m) with world ``velocities`` (m/s)."""
+        x = np.atleast_2d(np.asarray(positions, dtype=float))
+        n = len(x)
+        v = np.broadcast_to(np.asarray(velocities, dtype=float), (n, 3))
+        m = np.broadcast_to(np.asarray(mass, dtype=float), (n,)).copy()
+        if not (np.isfinite(x).all() and np.isfinite(v).all()):
+            raise ParameterError("air droplet positions and velocities must be finite")
+        if not np.isfinite(m).all() or (m <= 0).any():
+            raise ParameterError("droplet mass must be positive and finite (kg)")
+        if n == 0:
+            return np.zeros(0, dtype=np.int32)
+        slots = self.pool.allocate(n)
+        self.added_mass += float(m.sum())
+        self.pool.write(slots, phase=AIR, body=-1, face=-1, uv=0.0,
+                        position=x.astype(np.float32), velocity=v.astype(np.float32), accel=0.0,
+                        mass=m, flags=0, age=0.0, trail_acc=0.0)
+        return slots
+
+    def add_emitter(self, emitter):
+        """Add an emitter (see :mod:`dropsim.emitters`); it is called at the start of each step."""
+        emitter.bind(self)
+        self.emitters.append(emitter)
+        return emitter
 
     def scatter(self, body, n: int, mass) -> np.ndarray:
         """``n`` droplets at uniformly random points of the surface (area-weighted), seeded."""
@@ -242,7 +275,7 @@ class Scene:
         """Per body: rotation, translation, velocity, effective gravity and relative wind."""
         env = self.environment
         g = np.asarray(env.gravity)
-        wind = np.asarray(env.wind)
+        wind = env.wind_at(self.time)
         B = len(self.bodies)
         out = np.zeros((B, 5, 3, 3))  # packed: rot | trans, vel, gravity, wind
         for b in self.bodies:
@@ -329,16 +362,21 @@ class Scene:
         """Advance every droplet by ``dt`` seconds."""
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 1.0):
             raise ParameterError(f"dt={dt!r}: must be in (0, 1] s")
-        if not self.bodies:
-            raise ValueError("the scene has no bodies; add one with add_body")
         from . import surface as S
 
-        model = self.model
-        bs = self._body_state(dt)
-        sp = self._step_params(dt)
+        for e in self.emitters:
+            e.emit(self, self.time, dt)
         P = self.pool
         N = P.capacity
         d = self.device
+        self._integrate_air(dt)
+        if not self.bodies:
+            self.time += dt
+            self.steps += 1
+            return
+        model = self.model
+        bs = self._body_state(dt)
+        sp = self._step_params(dt)
         wp.launch(S.integrate_surface, dim=N, inputs=[model, bs, sp, self._ext],
                   outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.accel, P.mass,
                            P.flags, P.age, P.id, P.evaporated, P.trail_acc, P.free_stack,
@@ -355,6 +393,61 @@ class Scene:
             self._coalesce(model, bs, sp)
         self.time += dt
         self.steps += 1
+
+    def _integrate_air(self, dt):
+        from . import air as A
+
+        P, d = self.pool, self.device
+        env, w = self.environment, self.water
+        ap = A.AirParams()
+        ap.dt, ap.rho, ap.rho_air, ap.mu_air = dt, w.density, w.air_density, A.MU_AIR
+        ap.gravity = wp.vec3(*env.gravity)
+        ap.wind = wp.vec3(*env.wind_at(self.time))
+        ap.drag_law = {"raindrop": 0, "sphere": 1, "none": 2}[env.drag_law]
+        ap.kill_y = env.kill_plane
+        ap.lo, ap.hi = wp.vec3(-env.bounds, -env.bounds, -env.bounds), wp.vec3(*(env.bounds,) * 3)
+        ap.n_bodies = len(self.bodies)
+        ab = self._air_bodies(dt)
+        model = self.model if self.bodies else None
+        cuv = model.corner_uv if model is not None else self._dummy2
+        cn = model.corner_nrm if model is not None else self._dummy3
+        wp.launch(A.integrate_air, dim=P.capacity, inputs=[ap, ab, cuv, cn],
+                  outputs=[P.phase, P.body, P.face, P.uv, P.position, P.velocity, P.accel,
+                           P.mass, P.flags, P.age, P.id, P.trail_acc, P.free_stack, P.free_top,
+                           self._stats, self._events], device=d)
+
+    @property
+    def _dummy2(self):
+        return wp.zeros(3, dtype=wp.vec2, device=self.device)
+
+    @property
+    def _dummy3(self):
+        return wp.zeros(3, dtype=wp.vec3, device=self.device)
+
+    def _air_bodies(self, dt):
+        from .air import AirBodies
+
+        d = self.device
+        B = max(len(self.bodies), 1)
+        if getattr(self, "_ab_n", None) != len(self.bodies):
+            ab = AirBodies()
+            ab.mesh = wp.array(np.array([b.wp_mesh.id for b in self.bodies] or [0], np.uint64),
+                               dtype=wp.uint64, device=d)
+            ab.face_offset = wp.array(np.array([b.face_offset for b in self.bodies] or [0],
+                                               np.int32), dtype=wp.int32, device=d)
+            ab.rot = wp.zeros(B, dtype=wp.mat33, device=d)
+            ab.trans = wp.zeros(B, dtype=wp.vec3, device=d)
+            ab.lin_vel = wp.zeros(B, dtype=wp.vec3, device=d)
+            self._ab, self._ab_n, self._ab_frames = ab, len(self.bodies), None
+        ab = self._ab
+        if self.bodies:
+            fr = self._frames(dt)
+            if self._ab_frames is None or not np.array_equal(fr[:, :2], self._ab_frames):
+                ab.rot.assign(fr[:, 0].astype(np.float32))
+                ab.trans.assign(fr[:, 1, 0].astype(np.float32))
+                ab.lin_vel.assign(fr[:, 1, 1].astype(np.float32))
+                self._ab_frames = fr[:, :2].copy()
+        return ab
 
     def _coalesce(self, model, bs, sp):
         from . import surface as S
@@ -395,13 +488,15 @@ class Scene:
     def droplets(self) -> dict:
         """Live droplets as numpy arrays, plus ``world`` positions (m)."""
         out = self.pool.numpy(live_only=True)
+        if self.bodies:
+            out["body"] = np.where(out["phase"] == SURFACE, self._face_body(out["face"]),
+                                   out["body"])
         world = out["position"].astype(float).copy()
         for b in self.bodies:
             sel = (out["phase"] == SURFACE) & (out["body"] == b.index)
             R, t = _rigid(b.matrix(self.time))
             world[sel] = world[sel] @ R.T + t
         out["world"] = world
-        out["body"] = np.where(out["phase"] == SURFACE, self._face_body(out["face"]), out["body"])
         return out
 
     def _face_body(self, faces):
@@ -409,16 +504,22 @@ class Scene:
         return np.searchsorted(offs, faces, side="right") - 1
 
     def mass_budget(self) -> dict:
-        """Where every kilogram is (float64 sums): surface, trails, air, evaporated, total."""
+        """Where every kilogram is (float64 sums): surface, trails, air, lost to the ground,
+        evaporated; their ``total`` equals ``added`` (all mass ever put in) to round-off."""
         ph = self.pool.phase.numpy()
         m = self.pool.mass.numpy()
         fl = self.pool.flags.numpy()
         surf = ph == SURFACE
         trail = surf & ((fl & TRAIL) != 0)
+        st = self._stats.numpy()
         out = {"surface": float(m[surf & ~trail].sum()), "trails": float(m[trail].sum()),
-               "air": float(m[ph == AIR].sum()),
+               "air": float(m[ph == AIR].sum()), "lost": float(st[0]),
                "evaporated": float(self.pool.evaporated.numpy().sum())}
-        out["total"] = out["surface"] + out["trails"] + out["air"] + out["evaporated"]
+        out["total"] = (out["surface"] + out["trails"] + out["air"] + out["lost"] +
+                        out["evaporated"])
+        out["added"] = self.added_mass
+        out["absorbed_momentum"] = float(st[1])
+        out["attached_mass"] = float(st[2])
         return out
 
     def counts(self) -> dict:
@@ -429,6 +530,7 @@ class Scene:
                 "trails": int(((ph == SURFACE) & ((fl & TRAIL) != 0)).sum()),
                 "air": int((ph == AIR).sum()), "free": int((ph == FREE).sum()),
                 "detached_total": int(ev[0]), "merged_total": int(ev[1]),
+                "attached_total": int(ev[2]), "lost_total": int(ev[3]),
                 "trails_dropped_pool_full": int(self.pool.overflow.numpy()[0])}
 
 

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import typer
 
-from . import bake, demo, info
+from . import bake, demo, info, simulate
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="dropsim: water droplets on 3D meshes, simulated in texture space.")
 app.command("bake")(bake.main)
 app.command("info")(info.main)
 app.command("demo")(demo.main)
+app.command("simulate")(simulate.main)
+app.command("scenes")(simulate.scenes)
 
 
 @app.callback()

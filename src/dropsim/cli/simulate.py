@@ -1,0 +1,110 @@
+"""`dropsim simulate SCENE.toml` / `--builtin NAME`, and `dropsim scenes`."""
+
+from __future__ import annotations
+
+
+import time
+from pathlib import Path
+
+import typer
+
+from .common import console, user_errors
+
+
+def run_spec(spec, out: Path | None, device=None, progress: bool = True, frames: int | None = None):
+    """Run one scene spec; returns (scene, summary dict). Writes ``summary.json`` to ``out``."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from .. import __version__
+    from ..config import build_scene
+    from ..export import write_json
+
+    with console.status(f"building {spec.name} (loading and baking meshes)"):
+        sc = build_scene(spec, device=device)
+    n_frames = frames or spec.frames
+    per_frame = []
+    t0 = time.perf_counter()
+    cols = [TextColumn(f"{spec.name}"), BarColumn(), TextColumn("{task.completed}/{task.total} "
+                                                                 "frames"),
+            TextColumn("{task.fields[info]}"), TimeRemainingColumn()]
+    with Progress(*cols, console=console, disable=not progress, transient=False) as bar:
+        task = bar.add_task("sim", total=n_frames, info="")
+        for f in range(n_frames):
+            for _ in range(spec.substeps):
+                sc.step(spec.dt)
+            c = sc.counts()
+            mb = sc.mass_budget()
+            per_frame.append({"frame": f + 1, "time": sc.time, **{f"n_{k}": v for k, v in c.items()},
+                              **{f"kg_{k}": v for k, v in mb.items()}})
+            bar.update(task, advance=1, info=f"{c['surface']} on surface, {c['air']} in air")
+    wall = time.perf_counter() - t0
+    mb, c = sc.mass_budget(), sc.counts()
+    summary = {
+        "scene": spec.name, "source": spec.source, "description": spec.description,
+        "seed": spec.seed, "dropsim": __version__, "frames": n_frames, "dt": spec.dt,
+        "substeps": spec.substeps, "fps": spec.fps, "simulated_s": sc.time,
+        "steps": sc.steps, "wall_s": wall, "steps_per_s": sc.steps / wall if wall > 0 else None,
+        "mass_budget": mb, "counts": c,
+        "mass_error_rel": abs(mb["total"] - mb["added"]) / mb["added"] if mb["added"] else 0.0,
+        "per_frame": per_frame,
+    }
+    if out is not None:
+        write_json(Path(out) / "summary.json", summary)
+    return sc, summary
+
+
+def print_summary(s):
+    mb, c = s["mass_budget"], s["counts"]
+    console.print(f"[bold]{s['scene']}[/]: {s['steps']} steps ({s['simulated_s']:.3g} s simulated) "
+                  f"in {s['wall_s']:.1f} s, {s['steps_per_s']:.0f} steps/s")
+    console.print(f"  droplets: {c['surface']} on surfaces ({c['trails']} trails), {c['air']} in "
+                  f"the air; {c['attached_total']} landed, {c['detached_total']} left a surface, "
+                  f"{c['merged_total']} merges, {c['lost_total']} lost to the ground")
+    console.print(f"  mass (kg): surface {mb['surface']:.4g}, trails {mb['trails']:.4g}, air "
+                  f"{mb['air']:.4g}, ground {mb['lost']:.4g}, evaporated {mb['evaporated']:.4g}; "
+                  f"total {mb['total']:.6g} of {mb['added']:.6g} added "
+                  f"(error {s['mass_error_rel']:.1e})")
+
+
+def main(
+    scene: Path = typer.Argument(None, help="Scene file (TOML)."),
+    builtin: str = typer.Option(None, "--builtin", "-b", help="Run a built-in scene instead "
+                                                              "(see `dropsim scenes`)."),
+    out: Path = typer.Option(None, "-o", "--out", help="Output folder (default: the scene's "
+                                                       "outputs.dir, else out/NAME)."),
+    frames: int = typer.Option(None, "--frames", help="Override the number of frames."),
+    device: str = typer.Option(None, "--device", help="Warp device (cpu, cuda:0)."),
+):
+    """Run a scene and print its summary (mass budget, droplet counts, steps/s)."""
+    from ..config import SceneError, builtin_scene, load_scene
+
+    if (scene is None) == (builtin is None):
+        raise typer.BadParameter("give a scene file or --builtin NAME (not both)")
+    if frames is not None and frames < 1:
+        raise typer.BadParameter(f"{frames}: must be at least 1", param_hint="--frames")
+    with user_errors():
+        try:
+            specs = builtin_scene(builtin) if builtin else [load_scene(scene)]
+        except SceneError as exc:
+            raise ValueError(str(exc)) from None
+        for spec in specs:
+            base = out if out is not None else Path(spec.out_dir or f"out/{spec.name}")
+            target = base / spec.name if len(specs) > 1 else base
+            try:
+                _, s = run_spec(spec, target, device=device, frames=frames)
+            except SceneError as exc:
+                raise ValueError(str(exc)) from None
+            print_summary(s)
+            console.print(f"  wrote {target / 'summary.json'}")
+
+
+def scenes():
+    """List the built-in scenes."""
+    from ..config import describe_builtins
+
+    for name, desc in describe_builtins():
+        print(f"{name:>14}  {desc}")
+
+
+__all__ = ["main", "scenes", "run_spec"]
+

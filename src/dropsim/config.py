@@ -1,0 +1,386 @@
+"""Scene files (TOML) and the built-in scenes.
+
+A scene file maps one to one onto the parameter dataclasses::
+
+    [simulation]             dt (s), substeps (steps per frame), frames, seed, capacity
+    [simulation.surface]     dropsim.params.SurfaceParams
+    [environment]            dropsim.params.Environment (gravity, wind, gust, gust_period, ...)
+    [water]                  dropsim.params.Water
+    [[bodies]]               name, mesh (path relative to the file, or builtin:NAME), scale,
+                             unwrap, resolution, translate, rotate (deg, x-y-z), or
+                             keyframes = [{time, translate, rotate}, ...]
+    [bodies.material]        dropsim.params.Material
+    [[emitters]]             type = "rain" | "source" | "condensation" | "drops" and its
+                             fields (dropsim.emitters)
+    [outputs]                dir
+
+Every key is checked: a wrong value names the key, the value and the allowed range; an unknown
+key is refused with the nearest valid name.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .params import Environment, Material, ParameterError, SurfaceParams, Water, from_dict
+
+__all__ = ["SceneError", "SceneSpec", "load_scene", "parse_scene", "build_scene", "BUILTINS",
+           "builtin_scene"]
+
+
+class SceneError(ValueError):
+    """A scene file that cannot be run; the message names the key and the fix."""
+
+
+def _unknown(where, keys, allowed):
+    for k in keys:
+        if k not in allowed:
+            near = difflib.get_close_matches(k, allowed, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise SceneError(f"{where}: unknown key {k!r}{hint} Valid keys: "
+                             f"{', '.join(sorted(allowed))}")
+
+
+def _num(where, v, lo=None, hi=None, integer=False):
+    ok = isinstance(v, int) if integer else isinstance(v, (int, float))
+    if isinstance(v, bool) or not ok or not math.isfinite(v):
+        kind = "a whole number" if integer else "a finite number"
+        raise SceneError(f"{where}={v!r}: must be {kind}")
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise SceneError(f"{where}={v!r}: must be in [{lo}, {hi}]")
+    return v
+
+
+def _vec(where, v, n=3):
+    if not (isinstance(v, (list, tuple)) and len(v) == n and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+            for x in v)):
+        raise SceneError(f"{where}={v!r}: must be a list of {n} finite numbers")
+    return tuple(float(x) for x in v)
+
+
+def _params(where, cls, data):
+    if not isinstance(data, dict):
+        raise SceneError(f"{where}: must be a table")
+    try:
+        fixed = {}
+        for f in dataclasses.fields(cls):
+            if f.name in data and isinstance(f.default, tuple):
+                fixed[f.name] = _vec(f"{where}.{f.name}", data[f.name])
+        return from_dict(cls, {**data, **fixed})
+    except ParameterError as exc:
+        msg = str(exc)
+        raise SceneError(f"{where}: {msg.split(': ', 1)[-1] if 'unknown key' in msg else msg}") \
+            from None
+    except TypeError as exc:
+        raise SceneError(f"{where}: {exc}") from None
+
+
+@dataclass
+class BodySpec:
+    name: str
+    mesh: str
+    scale: float = 1.0
+    unwrap: bool = False
+    resolution: int = 512
+    translate: tuple = (0.0, 0.0, 0.0)
+    rotate: tuple = (0.0, 0.0, 0.0)
+    keyframes: list | None = None
+    material: Material = field(default_factory=Material)
+
+
+@dataclass
+class SceneSpec:
+    name: str = "scene"
+    dt: float = 1e-3
+    substeps: int = 33
+    frames: int = 30
+    seed: int = 0
+    capacity: int = 100_000
+    surface: SurfaceParams = field(default_factory=SurfaceParams)
+    environment: Environment = field(default_factory=Environment)
+    water: Water = field(default_factory=Water)
+    bodies: list = field(default_factory=list)
+    emitters: list = field(default_factory=list)     # (type, kwargs)
+    out_dir: str | None = None
+    source: str = ""
+    description: str = ""
+
+    @property
+    def fps(self) -> float:
+        return 1.0 / (self.dt * self.substeps)
+
+
+_TOP = {"simulation", "environment", "water", "bodies", "emitters", "outputs", "name",
+        "description"}
+_SIM = {"dt", "substeps", "frames", "seed", "capacity", "surface"}
+_BODY = {"name", "mesh", "scale", "unwrap", "resolution", "translate", "rotate", "keyframes",
+         "material"}
+_EMIT = {
+    "rain": {"type", "intensity", "height", "center", "shape", "size", "radius", "d_min", "d_max",
+             "normalise", "start", "stop"},
+    "source": {"type", "body", "uv", "point", "mass_rate", "droplet_mass", "start", "stop"},
+    "condensation": {"type", "body", "count", "median_diameter", "sigma"},
+    "drops": {"type", "positions", "velocity", "mass", "time"},
+}
+
+
+def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
+                source: str = "") -> SceneSpec:
+    """Validate a scene mapping (as read from TOML) into a :class:`SceneSpec`."""
+    base = Path(base_dir) if base_dir is not None else Path(".")
+    where = source or name
+    if not isinstance(data, dict):
+        raise SceneError(f"{where}: a scene is a table of tables")
+    _unknown(where, data, _TOP)
+    spec = SceneSpec(name=str(data.get("name", name)), source=source,
+                     description=str(data.get("description", "")))
+    sim = data.get("simulation", {})
+    _unknown(f"{where}: simulation", sim, _SIM)
+    spec.dt = _num("simulation.dt", sim.get("dt", spec.dt), 1e-6, 0.1)
+    spec.substeps = _num("simulation.substeps", sim.get("substeps", spec.substeps), 1, 100000,
+                         integer=True)
+    spec.frames = _num("simulation.frames", sim.get("frames", spec.frames), 1, 10 ** 7,
+                       integer=True)
+    spec.seed = _num("simulation.seed", sim.get("seed", 0), 0, 2 ** 63, integer=True)
+    spec.capacity = _num("simulation.capacity", sim.get("capacity", spec.capacity), 1, 10 ** 8,
+                         integer=True)
+    spec.surface = _params("simulation.surface", SurfaceParams, sim.get("surface", {}))
+    spec.environment = _params("environment", Environment, data.get("environment", {}))
+    spec.water = _params("water", Water, data.get("water", {}))
+    bodies = data.get("bodies", [])
+    if not isinstance(bodies, list):
+        raise SceneError("bodies: must be an array of tables ([[bodies]])")
+    names = []
+    for i, b in enumerate(bodies):
+        w = f"bodies[{i}]"
+        if not isinstance(b, dict):
+            raise SceneError(f"{w}: must be a table")
+        _unknown(w, b, _BODY)
+        if "mesh" not in b:
+            raise SceneError(f"{w}.mesh: missing; give a mesh file or builtin:NAME")
+        mesh = str(b["mesh"])
+        if not mesh.startswith("builtin:"):
+            p = Path(mesh)
+            p = p if p.is_absolute() else base / p
+            if not p.exists():
+                raise SceneError(f"{w}.mesh={mesh!r}: no such file ({p}); paths are relative to "
+                                 "the scene file")
+            mesh = str(p)
+        bs = BodySpec(name=str(b.get("name", f"body{i}")), mesh=mesh)
+        bs.scale = _num(f"{w}.scale", b.get("scale", 1.0), 1e-9, 1e9)
+        if not isinstance(b.get("unwrap", False), bool):
+            raise SceneError(f"{w}.unwrap={b['unwrap']!r}: must be true or false")
+        bs.unwrap = b.get("unwrap", False)
+        bs.resolution = _num(f"{w}.resolution", b.get("resolution", 512), 8, 16384, integer=True)
+        bs.translate = _vec(f"{w}.translate", b.get("translate", [0, 0, 0]))
+        bs.rotate = _vec(f"{w}.rotate", b.get("rotate", [0, 0, 0]))
+        if "keyframes" in b:
+            keys = b["keyframes"]
+            if not isinstance(keys, list) or not keys:
+                raise SceneError(f"{w}.keyframes: must be a non-empty array of tables")
+            kf = []
+            for k, key in enumerate(keys):
+                wk = f"{w}.keyframes[{k}]"
+                if not isinstance(key, dict):
+                    raise SceneError(f"{wk}: must be a table")
+                _unknown(wk, key, {"time", "translate", "rotate"})
+                kf.append((_num(f"{wk}.time", key.get("time", 0.0), 0.0, 1e9),
+                           _vec(f"{wk}.translate", key.get("translate", [0, 0, 0])),
+                           _vec(f"{wk}.rotate", key.get("rotate", [0, 0, 0]))))
+            if any(b2[0] <= a2[0] for a2, b2 in zip(kf, kf[1:])):
+                raise SceneError(f"{w}.keyframes: times must increase")
+            bs.keyframes = kf
+        bs.material = _params(f"{w}.material", Material, b.get("material", {}))
+        if bs.name in names:
+            raise SceneError(f"{w}.name={bs.name!r}: two bodies have this name")
+        names.append(bs.name)
+        spec.bodies.append(bs)
+    emitters = data.get("emitters", [])
+    if not isinstance(emitters, list):
+        raise SceneError("emitters: must be an array of tables ([[emitters]])")
+    for i, e in enumerate(emitters):
+        w = f"emitters[{i}]"
+        if not isinstance(e, dict) or "type" not in e:
+            raise SceneError(f"{w}: must be a table with a type ({', '.join(_EMIT)})")
+        kind = e["type"]
+        if kind not in _EMIT:
+            near = difflib.get_close_matches(str(kind), _EMIT, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise SceneError(f"{w}.type={kind!r}: unknown emitter{hint} Types: {', '.join(_EMIT)}")
+        _unknown(w, e, _EMIT[kind])
+        kw = {k: v for k, v in e.items() if k != "type"}
+        for k in ("center", "size", "uv"):
+            if k in kw:
+                kw[k] = _vec(f"{w}.{k}", kw[k], 2)
+        if "point" in kw:
+            kw["point"] = _vec(f"{w}.point", kw["point"])
+        if "velocity" in kw:
+            kw["velocity"] = _vec(f"{w}.velocity", kw["velocity"])
+        if "positions" in kw:
+            if not isinstance(kw["positions"], list) or not kw["positions"]:
+                raise SceneError(f"{w}.positions: must be a non-empty list of [x, y, z]")
+            kw["positions"] = tuple(_vec(f"{w}.positions[{j}]", p)
+                                    for j, p in enumerate(kw["positions"]))
+        if "body" in kw and kw["body"] not in names and not (
+                isinstance(kw["body"], int) and 0 <= kw["body"] < len(names)):
+            raise SceneError(f"{w}.body={kw['body']!r}: no such body (bodies: {names})")
+        for k, v in kw.items():
+            if k in ("shape", "body", "normalise") or isinstance(v, tuple):
+                if k == "normalise" and not isinstance(v, bool):
+                    raise SceneError(f"{w}.normalise={v!r}: must be true or false")
+                continue
+            _num(f"{w}.{k}", v, integer=(k == "count"))
+        try:
+            _make_emitter(kind, kw)   # validate now
+        except (ParameterError, TypeError) as exc:
+            raise SceneError(f"{w}: {exc}") from None
+        spec.emitters.append((kind, kw))
+    outs = data.get("outputs", {})
+    _unknown(f"{where}: outputs", outs, {"dir"})
+    spec.out_dir = outs.get("dir")
+    return spec
+
+
+def _make_emitter(kind, kw):
+    from .emitters import Condensation, Drops, Rain, SurfaceSource
+
+    return {"rain": Rain, "source": SurfaceSource, "condensation": Condensation,
+            "drops": Drops}[kind](**kw)
+
+
+def load_scene(path) -> SceneSpec:
+    """Read and validate a TOML scene file."""
+    p = Path(path)
+    if not p.exists():
+        raise SceneError(f"{p}: no such scene file")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{p}: not valid TOML ({exc})") from None
+    return parse_scene(data, p.parent, name=p.stem, source=str(p))
+
+
+def build_scene(spec: SceneSpec, device=None):
+    """Make a :class:`dropsim.scene.Scene` from a spec (meshes loaded and baked, cached)."""
+    from .atlas import bake_cached
+    from .mesh import MeshError, load_mesh
+    from .scene import Scene
+    from .transforms import Keyframes, rigid
+
+    sc = Scene(capacity=spec.capacity, params=spec.surface, environment=spec.environment,
+               water=spec.water, device=device, seed=spec.seed)
+    for i, b in enumerate(spec.bodies):
+        try:
+            mesh = load_mesh(b.mesh, scale=b.scale, unwrap_uvs=b.unwrap)
+        except MeshError as exc:
+            raise SceneError(f"bodies[{i}].mesh: {exc}") from None
+        atlas, _ = bake_cached(mesh, b.resolution)
+        if b.keyframes:
+            tf = Keyframes([k[0] for k in b.keyframes], [k[1] for k in b.keyframes],
+                           [k[2] for k in b.keyframes])
+        else:
+            tf = rigid(b.translate, b.rotate)
+        sc.add_body(atlas, transform=tf, material=b.material, name=b.name)
+    for kind, kw in spec.emitters:
+        sc.add_emitter(_make_emitter(kind, copy.deepcopy(kw)))
+    return sc
+
+
+# --------------------------------------------------------------------------- built-in scenes
+def _bunny_body(**material):
+    return {"name": "bunny", "mesh": "builtin:bunny", "resolution": 1024,
+            "material": {"mu_kinetic": 0.02, "pinning": 0.3, "beta": 30.0, "adhesion": 1.5,
+                         **material}}
+
+
+def _bunny_rain(intensity, wind=(0, 0, 0), frames=90, name="bunny"):
+    return {"name": name,
+            "description": f"the bunny (discontinuous UVs) under {intensity} mm/h rain, wind "
+                           f"{list(wind)} m/s",
+            "simulation": {"dt": 1e-3, "substeps": 33, "frames": frames, "capacity": 200000,
+                           "surface": {"trail_subdivision": 1, "coalesce_every": 2}},
+            "environment": {"wind": list(wind), "kill_plane": -0.5},
+            "bodies": [_bunny_body()],
+            "emitters": [{"type": "rain", "intensity": intensity, "height": 0.35,
+                          "size": [0.3, 0.25], "center": [-0.015 - 0.03 * wind[0] / 10,
+                                                          0.0 - 0.03 * wind[2] / 10]}]}
+
+
+BUILTINS = {
+    "facet": {
+        "description": "droplets on a tilted plane with continuous UVs: condensation plus a source "
+                       "at the top (the paper's facet experiment)",
+        "simulation": {"dt": 1e-3, "substeps": 33, "frames": 60, "surface": {"trail_subdivision": 2}},
+        "bodies": [{"name": "facet", "mesh": "builtin:plane", "scale": 0.3, "rotate": [0, 0, 35],
+                    "resolution": 512, "material": {"mu_kinetic": 0.02, "pinning": 0.5}}],
+        "emitters": [{"type": "condensation", "body": "facet", "count": 300,
+                      "median_diameter": 2.5e-3, "sigma": 1.4},
+                     {"type": "source", "body": "facet", "uv": [0.9, 0.5], "mass_rate": 2e-4,
+                      "droplet_mass": 2e-5}]},
+    "bunny": _bunny_rain(10.0),
+    "two-surfaces": {
+        "description": "one droplet falls on a tilted plate, runs off onto a second plate below and "
+                       "off again: the four conversions of the paper's figure 12",
+        "simulation": {"dt": 1e-3, "substeps": 33, "frames": 60, "capacity": 64,
+                       "surface": {"coalescence": False}},
+        "environment": {"kill_plane": -1.0},
+        "bodies": [{"name": "upper", "mesh": "builtin:plane", "scale": 0.2, "translate": [0, 0.5, 0],
+                    "rotate": [0, 0, -25], "material": {"pinning": 0.0, "mu_kinetic": 0.05,
+                                                         "beta": 0.0}},
+                   {"name": "lower", "mesh": "builtin:plane", "scale": 0.2,
+                    "translate": [0.2, 0.2, 0], "rotate": [0, 0, 25],
+                    "material": {"pinning": 0.0, "mu_kinetic": 0.05, "beta": 0.0}}],
+        "emitters": [{"type": "drops", "positions": [[-0.04, 0.6, 0.0]], "mass": 3e-5}]},
+    "sphere": {
+        "description": "rain on a sphere: drops slide round it and fall from the underside",
+        "simulation": {"dt": 1e-3, "substeps": 33, "frames": 60, "capacity": 100000,
+                       "surface": {"trail_subdivision": 1, "coalesce_every": 2}},
+        "environment": {"kill_plane": -0.5},
+        "bodies": [{"name": "sphere", "mesh": "builtin:sphere", "scale": 0.1, "resolution": 512,
+                    "material": {"mu_kinetic": 0.02, "pinning": 0.2, "adhesion": 1.0}}],
+        "emitters": [{"type": "rain", "intensity": 25.0, "height": 0.3, "shape": "disc",
+                      "radius": 0.12}]},
+    "wind": [
+        {**_bunny_rain(10.0, (0, 0, 0), 60, "wind-0")},
+        {**_bunny_rain(10.0, (10, 0, 0), 60, "wind-x10")},
+        {**_bunny_rain(10.0, (0, 0, 5), 60, "wind-z5")},
+    ],
+    "rain-levels": [
+        _bunny_rain(2.5, frames=60, name="rain-light"),
+        _bunny_rain(10.0, frames=60, name="rain-moderate"),
+        _bunny_rain(50.0, frames=60, name="rain-heavy"),
+    ],
+}
+
+
+def builtin_scene(name: str) -> list[SceneSpec]:
+    """The built-in scene ``name`` as a list of specs (one per variant)."""
+    if name not in BUILTINS:
+        near = difflib.get_close_matches(name, BUILTINS, n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise SceneError(f"unknown built-in scene {name!r}{hint} Choose from: "
+                         f"{', '.join(BUILTINS)}")
+    data = BUILTINS[name]
+    variants = data if isinstance(data, list) else [data]
+    out = []
+    for v in variants:
+        d = {k: val for k, val in copy.deepcopy(v).items()}
+        out.append(parse_scene(d, name=d.get("name", name), source=f"builtin:{name}"))
+    return out
+
+
+def describe_builtins() -> list[tuple[str, str]]:
+    rows = []
+    for k, v in BUILTINS.items():
+        if isinstance(v, list):
+            rows.append((k, "; ".join(x["description"] for x in v)))
+        else:
+            rows.append((k, v["description"]))
+    return rows

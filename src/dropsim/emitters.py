@@ -1,0 +1,247 @@
+"""Emitters, all seeded by the scene: rain, surface sources (tears, sweat), condensation.
+
+Rain uses the Marshall-Palmer (1948) spectrum N(D) = N0 exp(-Lambda D) with
+Lambda = 4.1 I^-0.21 mm^-1 for a rain rate I in mm/h. Drops cross a horizontal plane at the rate
+N(D) v_t(D) dD per m^2 and second (v_t: the terminal velocity of our drag law), so drops are
+spawned with diameters drawn from that flux spectrum, at their terminal velocity plus the wind.
+With the literal N0 = 8000 m^-3 mm^-1 the spectrum carries 9-18 % more water than I (with Gunn &
+Kinzer's velocities); by default (``normalise=True``) N0 is scaled so that the water flux is
+exactly the intensity asked for, with Marshall-Palmer's shape kept. ``normalise=False`` keeps the
+literal N0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .params import ParameterError
+
+__all__ = ["Rain", "SurfaceSource", "Condensation", "Drops", "marshall_palmer_lambda"]
+
+
+def marshall_palmer_lambda(intensity_mm_h: float) -> float:
+    """Slope Lambda of the Marshall-Palmer spectrum, 1/mm."""
+    return 4.1 * intensity_mm_h ** -0.21
+
+
+def _pos(name, v, lo=0.0, open_=True):
+    if not (isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if open_ else v >= lo)):
+        raise ParameterError(f"{name}={v!r}: must be a finite number {'>' if open_ else '>='} {lo}")
+
+
+@dataclass
+class Rain:
+    """Rain falling from a horizontal rectangle or disc at ``height`` (m, world y).
+
+    intensity: mm/h. shape: 'rect' (``size`` = (x, z) extent, m) or 'disc' (``radius``, m), around
+    ``center`` (x, z). Diameters between ``d_min`` and ``d_max`` (m).
+    """
+
+    intensity: float = 10.0
+    height: float = 2.0
+    center: tuple = (0.0, 0.0)
+    shape: str = "rect"
+    size: tuple = (1.0, 1.0)
+    radius: float = 0.5
+    d_min: float = 0.1e-3
+    d_max: float = 6.0e-3
+    normalise: bool = True
+    start: float = 0.0
+    stop: float = math.inf
+    emitted: int = field(default=0, init=False)
+    emitted_mass: float = field(default=0.0, init=False)
+
+    def __post_init__(self):
+        _pos("Rain.intensity", self.intensity)
+        _pos("Rain.d_min", self.d_min)
+        if not self.d_max > self.d_min:
+            raise ParameterError(f"Rain.d_max={self.d_max!r}: must be larger than d_min")
+        if self.shape not in ("rect", "disc"):
+            raise ParameterError(f"Rain.shape={self.shape!r}: must be one of 'rect', 'disc'")
+        if self.shape == "rect":
+            if len(self.size) != 2:
+                raise ParameterError(f"Rain.size={self.size!r}: must be (x, z) extents in m")
+            for s in self.size:
+                _pos("Rain.size", s)
+        else:
+            _pos("Rain.radius", self.radius)
+
+    @property
+    def area(self) -> float:
+        return self.size[0] * self.size[1] if self.shape == "rect" else math.pi * self.radius ** 2
+
+    def bind(self, scene):
+        env = scene.environment
+        g = float(np.linalg.norm(env.gravity))
+        D = np.linspace(self.d_min, self.d_max, 4001)
+        from .air import terminal_velocity
+
+        self._vt_grid = D
+        vt = terminal_velocity(D, env.drag_law, scene.water.density, scene.water.air_density,
+                               g if g > 0 else 9.81)
+        self._vt = vt
+        lam = marshall_palmer_lambda(self.intensity) * 1e3          # 1/m
+        n0 = 8000.0 * 1e3                                           # m^-3 m^-1
+        flux = n0 * np.exp(-lam * D) * vt                           # drops / (m^2 s m)
+        vol = np.trapezoid(flux * np.pi * D ** 3 / 6, D)             # m^3 / (m^2 s)
+        want = self.intensity / 1000.0 / 3600.0
+        if self.normalise:
+            flux = flux * (want / vol)
+        self.number_flux = float(np.trapezoid(flux, D))             # drops / (m^2 s)
+        self.water_flux = float(np.trapezoid(flux * np.pi * D ** 3 / 6, D))
+        cdf = np.concatenate([[0.0], np.cumsum(0.5 * (flux[1:] + flux[:-1]) * np.diff(D))])
+        self._cdf = cdf / cdf[-1]
+        self._rng = np.random.default_rng(scene.rng.integers(1 << 62))
+
+    def sample_diameters(self, n):
+        return np.interp(self._rng.random(n), self._cdf, self._vt_grid)
+
+    def emit(self, scene, t, dt):
+        if not (self.start <= t < self.stop):
+            return
+        n = int(self._rng.poisson(self.number_flux * self.area * dt))
+        if n == 0:
+            return
+        D = self.sample_diameters(n)
+        if self.shape == "rect":
+            xz = (self._rng.random((n, 2)) - 0.5) * np.asarray(self.size)
+        else:
+            r = self.radius * np.sqrt(self._rng.random(n))
+            a = self._rng.random(n) * 2 * np.pi
+            xz = np.stack([r * np.cos(a), r * np.sin(a)], 1)
+        xz = xz + np.asarray(self.center)
+        # spawned somewhere in the layer the drops cross in one step, so the flux is steady
+        vt = np.interp(D, self._vt_grid, self._vt)
+        y = self.height - self._rng.random(n) * vt * dt
+        pos = np.stack([xz[:, 0], y, xz[:, 1]], 1)
+        wind = scene.environment.wind_at(t)
+        vel = np.tile(wind, (n, 1))
+        vel[:, 1] -= vt
+        m = scene.water.density * np.pi * D ** 3 / 6
+        scene.add_air_droplets(pos, vel, m)
+        self.emitted += n
+        self.emitted_mass += float(m.sum())
+
+
+@dataclass
+class SurfaceSource:
+    """A source on a body (a tear duct, a pore): ``mass_rate`` kg/s released as droplets of
+    ``droplet_mass`` kg at a uv point, or at the surface point nearest an object-space point."""
+
+    body: object = 0
+    uv: tuple | None = None
+    point: tuple | None = None
+    mass_rate: float = 1e-6
+    droplet_mass: float = 1e-6
+    start: float = 0.0
+    stop: float = math.inf
+    emitted: int = field(default=0, init=False)
+    emitted_mass: float = field(default=0.0, init=False)
+
+    def __post_init__(self):
+        _pos("SurfaceSource.mass_rate", self.mass_rate)
+        _pos("SurfaceSource.droplet_mass", self.droplet_mass)
+        if (self.uv is None) == (self.point is None):
+            raise ParameterError("SurfaceSource: give exactly one of uv or point")
+
+    def bind(self, scene):
+        b = scene._body(self.body)
+        if self.uv is not None:
+            self._face = scene.locate_uv(b, [self.uv])
+            self._uv = np.asarray([self.uv], float)
+        else:
+            from .scene import closest_points
+
+            f, bary = closest_points(b, np.asarray([self.point], float), scene.device)
+            a = b.atlas
+            self._face = f
+            self._uv = np.einsum("nk,nkd->nd", bary, a.uvs[a.face_uvs[f]])
+        self._b = b
+        self._acc = 0.0
+
+    def emit(self, scene, t, dt):
+        if not (self.start <= t < self.stop):
+            return
+        self._acc += self.mass_rate * dt
+        n = int(self._acc // self.droplet_mass)
+        if n:
+            self._acc -= n * self.droplet_mass
+            scene._add_on_faces(self._b, np.repeat(self._face, n), np.repeat(self._uv, n, 0),
+                                self.droplet_mass, None)
+            self.emitted += n
+            self.emitted_mass += n * self.droplet_mass
+
+
+@dataclass
+class Condensation:
+    """An initial scatter of ``count`` droplets over a body (area-weighted), diameters of the
+    equivalent spheres log-normal with median ``median_diameter`` (m) and geometric standard
+    deviation ``sigma``; made once, at the first step."""
+
+    body: object = 0
+    count: int = 1000
+    median_diameter: float = 0.5e-3
+    sigma: float = 1.5
+    emitted: int = field(default=0, init=False)
+    emitted_mass: float = field(default=0.0, init=False)
+
+    def __post_init__(self):
+        if not (isinstance(self.count, int) and self.count >= 0):
+            raise ParameterError(f"Condensation.count={self.count!r}: must be a whole number >= 0")
+        _pos("Condensation.median_diameter", self.median_diameter)
+        if not self.sigma >= 1.0:
+            raise ParameterError(f"Condensation.sigma={self.sigma!r}: must be >= 1")
+
+    def bind(self, scene):
+        self._done = False
+
+    def emit(self, scene, t, dt):
+        if self._done:
+            return
+        self._done = True
+        rho = scene.water.density
+
+        def masses(rng, n):
+            D = self.median_diameter * np.exp(np.log(self.sigma) * rng.standard_normal(n))
+            return rho * np.pi * D ** 3 / 6
+
+        slots = scene.scatter(self.body, self.count, masses)
+        self.emitted = len(slots)
+        self.emitted_mass = float(scene.pool.mass.numpy()[slots].sum())
+
+
+@dataclass
+class Drops:
+    """Air droplets released once, at ``time`` (s): world ``positions`` (m), one ``velocity``
+    (m/s) and one ``mass`` (kg) for all."""
+
+    positions: tuple = ((0.0, 1.0, 0.0),)
+    velocity: tuple = (0.0, 0.0, 0.0)
+    mass: float = 1e-5
+    time: float = 0.0
+    emitted: int = field(default=0, init=False)
+    emitted_mass: float = field(default=0.0, init=False)
+
+    def __post_init__(self):
+        _pos("Drops.mass", self.mass)
+        p = np.asarray(self.positions, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 3 or not np.isfinite(p).all():
+            raise ParameterError(f"Drops.positions={self.positions!r}: must be a list of [x, y, z]")
+        v = np.asarray(self.velocity, dtype=float)
+        if v.shape != (3,) or not np.isfinite(v).all():
+            raise ParameterError(f"Drops.velocity={self.velocity!r}: must be [x, y, z]")
+
+    def bind(self, scene):
+        self._done = False
+
+    def emit(self, scene, t, dt):
+        if self._done or t + dt <= self.time:
+            return
+        self._done = True
+        p = np.asarray(self.positions, dtype=float)
+        scene.add_air_droplets(p, np.asarray(self.velocity, float), self.mass)
+        self.emitted = len(p)
+        self.emitted_mass = self.mass * len(p)

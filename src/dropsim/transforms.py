@@ -1,0 +1,61 @@
+"""Rigid 4 x 4 transforms (world-from-object) and keyframed animation.
+
+The paper composes its model matrix from eqs. (3)-(8); its rotation matrices put 0 in the
+homogeneous corner and its eq. (8) applies the model matrix where the inverse is needed. These
+helpers build the matrix from a translation and Euler angles (extrinsic x, then y, then z, in
+degrees) with scipy's rotations, and invert it as a rigid transform.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["rigid", "invert", "Keyframes"]
+
+
+def rigid(translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """World-from-object matrix: rotate by Euler angles (deg, extrinsic x-y-z), then translate."""
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", np.asarray(rotate, float), degrees=True).as_matrix()
+    T[:3, 3] = np.asarray(translate, float)
+    return T
+
+
+def invert(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid transform (object-from-world)."""
+    R, t = T[:3, :3], T[:3, 3]
+    out = np.eye(4)
+    out[:3, :3] = R.T
+    out[:3, 3] = -R.T @ t
+    return out
+
+
+class Keyframes:
+    """A transform animated through keyframes: linear in translation, slerp in rotation, held
+    constant before the first and after the last key. Callable: ``Keyframes(...)(t) -> 4x4``."""
+
+    def __init__(self, times, translations, rotations):
+        from scipy.spatial.transform import Rotation, Slerp
+
+        self.times = np.asarray(times, float)
+        if self.times.ndim != 1 or len(self.times) < 1 or np.any(np.diff(self.times) <= 0):
+            raise ValueError("keyframe times must be increasing")
+        self.translations = np.asarray(translations, float).reshape(len(self.times), 3)
+        rots = Rotation.from_euler("xyz", np.asarray(rotations, float).reshape(-1, 3),
+                                   degrees=True)
+        self._single = len(self.times) == 1
+        self._rots = rots
+        self._slerp = None if self._single else Slerp(self.times, rots)
+
+    def __call__(self, t: float) -> np.ndarray:
+        tc = float(np.clip(t, self.times[0], self.times[-1]))
+        T = np.eye(4)
+        if self._single:
+            T[:3, :3] = self._rots[0].as_matrix()
+            T[:3, 3] = self.translations[0]
+            return T
+        T[:3, :3] = self._slerp([tc]).as_matrix()[0]
+        T[:3, 3] = [np.interp(tc, self.times, self.translations[:, k]) for k in range(3)]
+        return T
