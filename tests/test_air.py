@@ -1,0 +1,213 @@
+"""Air droplets, conversions, emitters and scene files against known answers."""
+
+import math
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from dropsim.air import GUNN_KINZER, terminal_velocity
+from dropsim.cli.main import app
+from dropsim.config import BUILTINS, SceneError, builtin_scene, build_scene, load_scene, parse_scene
+from dropsim.droplets import AIR, SURFACE
+from dropsim.emitters import Rain, marshall_palmer_lambda
+from dropsim.params import Environment, Material, SurfaceParams
+from dropsim.scene import Scene
+from dropsim.transforms import Keyframes, invert, rigid
+from conftest import baked
+
+runner = CliRunner()
+
+
+def test_terminal_velocity_matches_gunn_kinzer(device):
+    """Drops released at rest reach Gunn & Kinzer's terminal velocities within 10 %."""
+    sc = Scene(capacity=8, environment=Environment(kill_plane=-1e6, bounds=1e7), device=device)
+    D = np.array(sorted(GUNN_KINZER))
+    sc.add_air_droplets(np.zeros((5, 3)), np.zeros((5, 3)), 1000 * np.pi * D ** 3 / 6)
+    sc.run(3000, 2e-3)
+    v = -sc.droplets()["velocity"][:, 1]
+    gk = np.array([GUNN_KINZER[d] for d in D])
+    np.testing.assert_allclose(v, gk, rtol=0.10)
+    # the kernel's law and the host's terminal_velocity agree
+    np.testing.assert_allclose(v, terminal_velocity(D), rtol=1e-3)
+
+
+def test_round_trip_air_surface_air_keeps_mass_and_tangential_velocity():
+    """A droplet lands on a plane, slides off its open border, and flies on: mass to 1e-6,
+    tangential velocity to 1e-5, position within the radius lift."""
+    _, atlas = baked("plane", 256, size=1.0, n=8)
+    env = Environment(gravity=(0, 0, 0), drag_law="none", drag_coefficient=0.0)
+    sc = Scene(capacity=8, params=SurfaceParams(coalescence=False), environment=env)
+    b = sc.add_body(atlas, material=Material(pinning=0.0, beta=0.0, mu_kinetic=0.0,
+                                             adhesion=1.0))
+    m = 2e-5
+    sc.add_air_droplets([[0.1, 0.05, 0.2]], [[0.8, -1.0, 0.3]], m)
+    phases = []
+    for _ in range(1500):
+        sc.step(1e-3)
+        d = sc.droplets()
+        phases.append(int(d["phase"][0]))
+        if phases[-1] == SURFACE and len(set(phases)) == 2:
+            v_surface = d["velocity"][0].astype(float)
+    seq = [p for k, p in enumerate(phases) if k == 0 or p != phases[k - 1]]
+    assert seq == [AIR, SURFACE, AIR]
+    d = sc.droplets()
+    assert abs(d["mass"][0] - m) <= 1e-6 * m
+    np.testing.assert_allclose(v_surface, [0.8, 0.0, 0.3], atol=1e-5)
+    np.testing.assert_allclose(d["velocity"][0], [0.8, 0.0, 0.3], atol=1e-5)
+    # it left through the border x = 0.5, lifted by its radius along the normal (+y)
+    r = (3 * m / (4 * math.pi * 1000)) ** (1 / 3)
+    x = d["position"][0].astype(float) - d["velocity"][0].astype(float) * 0  # world (identity)
+    assert x[1] == pytest.approx(r, rel=1e-3)
+    mb = sc.mass_budget()
+    assert mb["absorbed_momentum"] == pytest.approx(m * 1.0, rel=1e-5)   # the normal momentum
+
+
+def test_two_surfaces_four_conversions_in_order():
+    (spec,) = builtin_scene("two-surfaces")
+    sc = build_scene(spec)
+    phases = []
+    for _ in range(spec.frames * spec.substeps):
+        sc.step(spec.dt)
+        d = sc.droplets()
+        phases.append((int(d["phase"][0]), int(d["body"][0])) if len(d["phase"]) else ("lost",))
+    seq = [p for k, p in enumerate(phases) if k == 0 or p != phases[k - 1]]
+    names = [("air",) if p[0] == AIR else ("surface", p[1]) if p[0] == SURFACE else p for p in seq]
+    assert names[:5] == [("air",), ("surface", 0), ("air",), ("surface", 1), ("air",)]
+    c = sc.counts()
+    assert c["attached_total"] == 2 and c["detached_total"] == 2
+
+
+def test_plate_under_rain_gathers_rate_times_area():
+    """A horizontal 0.5 m x 0.5 m plate under 20 mm/h gathers rho I A per second within 5 %."""
+    _, atlas = baked("plane", 256, size=0.5, n=8)
+    sc = Scene(capacity=20000, params=SurfaceParams(coalesce_every=4), seed=5)
+    sc.add_body(atlas)
+    rain = sc.add_emitter(Rain(intensity=20.0, height=0.6, size=(0.5, 0.5)))
+    sc.run(400, 1e-3)                                # first drops have landed
+    m1, e1 = sc.mass_budget()["attached_mass"], rain.emitted
+    sc.run(2500, 1e-3)
+    m2, e2 = sc.mass_budget()["attached_mass"], rain.emitted
+    want = 1000 * 20.0 / 1000 / 3600 * 0.25          # kg/s
+    assert abs((m2 - m1) / 2.5 - want) <= 0.05 * want
+    # spawned drops per second: the Marshall-Palmer flux for the intensity, within 5 %
+    lam = marshall_palmer_lambda(20.0) * 1e3
+    D = np.linspace(0.1e-3, 6e-3, 20001)
+    flux = np.exp(-lam * D) * terminal_velocity(D)
+    vol = np.trapezoid(flux * np.pi * D ** 3 / 6, D)
+    n0 = (20.0 / 1000 / 3600) / vol                   # N0 that carries exactly 20 mm/h
+    expected = n0 * np.trapezoid(flux, D) * 0.25
+    assert abs((e2 - e1) / 2.5 - expected) <= 0.05 * expected
+    assert 0.8 < n0 / 8e6 < 1.0                       # the literal N0 carries ~10-18 % more
+
+
+def test_mass_budget_over_a_1000_frame_rain_scene():
+    spec = parse_scene({
+        "simulation": {"dt": 2e-3, "substeps": 1, "frames": 1000, "capacity": 20000,
+                       "surface": {"trail_subdivision": 1, "coalesce_every": 2,
+                                   "evaporation": 1e-6}},
+        "environment": {"kill_plane": -0.3, "wind": [2.0, 0, 0], "gust": [1.0, 0, 0.5]},
+        "bodies": [{"mesh": "builtin:sphere", "scale": 0.08, "resolution": 256,
+                    "material": {"pinning": 0.1}}],
+        "emitters": [{"type": "rain", "intensity": 30.0, "height": 0.25, "shape": "disc",
+                      "radius": 0.1}],
+    })
+    sc = build_scene(spec)
+    for _ in range(spec.frames):
+        sc.step(spec.dt)
+    mb, c = sc.mass_budget(), sc.counts()
+    assert abs(mb["total"] - mb["added"]) <= 1e-6 * mb["added"]
+    assert mb["lost"] > 0 and mb["surface"] > 0 and mb["air"] > 0 and mb["evaporated"] > 0
+    assert c["attached_total"] > 30 and c["detached_total"] > 0
+
+
+def test_droplets_fall_from_one_body_onto_another():
+    (spec,) = builtin_scene("two-surfaces")
+    sc = build_scene(spec)
+    sc.run(spec.frames * spec.substeps, spec.dt)
+    assert sc.counts()["attached_total"] == 2      # landed on both plates
+
+
+def test_keyframes_and_rigid_helpers():
+    T = rigid((1, 2, 3), (90, 0, 0))
+    np.testing.assert_allclose(T[:3, :3] @ [0, 1, 0], [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(invert(T) @ T, np.eye(4), atol=1e-12)
+    assert T[3, 3] == 1.0     # (the paper's eqs. 4-6 put 0 here)
+    k = Keyframes([0, 1], [[0, 0, 0], [2, 0, 0]], [[0, 0, 0], [0, 90, 0]])
+    np.testing.assert_allclose(k(0.5)[:3, 3], [1, 0, 0])
+    np.testing.assert_allclose(k(0.5)[:3, :3], rigid(rotate=(0, 45, 0))[:3, :3], atol=1e-12)
+    np.testing.assert_allclose(k(5.0), k(1.0))
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "scene.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[simulation]\ndt = 'fast'\n", "simulation.dt='fast': must be a finite number"),
+    ("[simulation]\nfrmes = 3\n", "unknown key 'frmes'; did you mean 'frames'"),
+    ("[enviroment]\n", "unknown key 'enviroment'; did you mean 'environment'"),
+    ("[environment]\ngravity = [0, 'x', 0]\n", "environment.gravity"),
+    ("[[bodies]]\nmesh = 'nope.obj'\n", "bodies[0].mesh='nope.obj': no such file"),
+    ("[[bodies]]\nname = 'a'\n", "bodies[0].mesh: missing"),
+    ("[[bodies]]\nmesh = 'builtin:plane'\n[bodies.material]\nmu_kinetic = -1\n",
+     "bodies[0].material: Material.mu_kinetic=-1: must be in [0, 10]"),
+    ("[[bodies]]\nmesh = 'builtin:plane'\n[bodies.material]\nfriction = 1\n",
+     "unknown key 'friction'"),
+    ("[[emitters]]\ntype = 'drops'\npositions = [[0, 1, 0]]\nmass = -1e-5\n",
+     "Drops.mass=-1e-05: must be a finite number > 0"),
+    ("[[emitters]]\ntype = 'rian'\n", "unknown emitter; did you mean 'rain'"),
+    ("[[emitters]]\ntype = 'rain'\nintensty = 3\n", "unknown key 'intensty'; did you mean 'intensity'"),
+    ("[[emitters]]\ntype = 'source'\nbody = 'x'\nuv = [0.5, 0.5]\n", "no such body"),
+    ("[simulation\n", "not valid TOML"),
+])
+def test_bad_scene_files_give_named_errors(tmp_path, text, message):
+    with pytest.raises(SceneError) as e:
+        load_scene(_write(tmp_path, text))
+    assert message in str(e.value)
+
+
+def test_scene_file_runs_from_the_command_line(tmp_path):
+    p = _write(tmp_path, """
+name = "plate"
+[simulation]
+dt = 0.001
+substeps = 10
+frames = 5
+seed = 4
+[[bodies]]
+name = "plate"
+mesh = "builtin:plane"
+scale = 0.3
+resolution = 128
+[[emitters]]
+type = "rain"
+intensity = 50.0
+height = 0.1
+size = [0.3, 0.3]
+""")
+    out = tmp_path / "run"
+    r = runner.invoke(app, ["simulate", str(p), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "steps/s" in r.output and "mass (kg)" in r.output
+    import json
+    s = json.loads((out / "summary.json").read_text())
+    assert s["steps"] == 50 and s["mass_error_rel"] < 1e-9 and len(s["per_frame"]) == 5
+    r = runner.invoke(app, ["simulate", str(tmp_path / "missing.toml")])
+    assert r.exit_code == 2 and "no such scene file" in r.output
+
+
+@pytest.mark.parametrize("name", list(BUILTINS))
+def test_every_builtin_scene_runs_from_the_command_line(tmp_path, name):
+    r = runner.invoke(app, ["simulate", "--builtin", name, "--frames", "2", "-o",
+                            str(tmp_path / name)])
+    assert r.exit_code == 0, r.output
+    assert r.output.count("steps/s") == (len(BUILTINS[name]) if isinstance(BUILTINS[name], list)
+                                         else 1)
+
+
+def test_scenes_lists_builtins():
+    r = runner.invoke(app, ["scenes"])
+    assert r.exit_code == 0 and all(n in r.output for n in BUILTINS)
