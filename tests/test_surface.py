@@ -206,14 +206,21 @@ def test_open_cylinder_border_detaches():
     b = sc.add_body(atlas, material=Material(pinning=0.0, beta=0.0, adhesion=1.0))
     uv = np.stack([np.linspace(0.05, 0.95, 12), np.linspace(0.3, 0.8, 12)], 1)
     sc.add_droplets(b, uv, 1e-5)
-    sc.run(800, 1e-3)
-    d = sc.droplets()
-    assert (d["phase"] == AIR).all() and sc.counts()["detached_total"] == 12
-    np.testing.assert_allclose(d["position"][:, 1], 0.0, atol=1e-3)    # at the rim y = 0
-    r = np.linalg.norm(d["position"][:, [0, 2]], axis=1)
-    assert (r > 0.5).all()                                             # lifted outwards
+    at_detach = {}
+    for _ in range(800):
+        sc.step(1e-3)
+        d = sc.droplets()
+        for k in np.flatnonzero(d["phase"] == AIR):
+            at_detach.setdefault(int(d["id"][k]), (d["position"][k].astype(float),
+                                                   d["velocity"][k].astype(float)))
+    assert len(at_detach) == 12 and sc.counts()["detached_total"] == 12
+    ids = sorted(at_detach)
+    x = np.array([at_detach[i][0] for i in ids])
+    v = np.array([at_detach[i][1] for i in ids])
+    np.testing.assert_allclose(x[:, 1], 0.0, atol=1e-3)              # at the rim y = 0
+    assert (np.linalg.norm(x[:, [0, 2]], axis=1) > 0.5).all()        # lifted outwards
     # falling at the speed of a frictionless slide from its start height, sqrt(2 g h) (1 %)
-    np.testing.assert_allclose(-d["velocity"][:, 1], np.sqrt(2 * G * uv[:, 1]), rtol=0.01)
+    np.testing.assert_allclose(-v[:, 1], np.sqrt(2 * G * uv[:, 1]), rtol=0.01)
 
 
 def test_mass_budget_constant_with_trails_merging_and_evaporation():

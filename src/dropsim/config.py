@@ -304,7 +304,7 @@ def _bunny_rain(intensity, wind=(0, 0, 0), frames=90, name="bunny"):
     return {"name": name,
             "description": f"the bunny (discontinuous UVs) under {intensity} mm/h rain, wind "
                            f"{list(wind)} m/s",
-            "simulation": {"dt": 1e-3, "substeps": 33, "frames": frames, "capacity": 200000,
+            "simulation": {"dt": 1e-3, "substeps": 33, "frames": frames, "capacity": 20000,
                            "surface": {"trail_subdivision": 1, "coalesce_every": 2}},
             "environment": {"wind": list(wind), "kill_plane": -0.5},
             "bodies": [_bunny_body()],
@@ -340,7 +340,7 @@ BUILTINS = {
         "emitters": [{"type": "drops", "positions": [[-0.04, 0.6, 0.0]], "mass": 3e-5}]},
     "sphere": {
         "description": "rain on a sphere: drops slide round it and fall from the underside",
-        "simulation": {"dt": 1e-3, "substeps": 33, "frames": 60, "capacity": 100000,
+        "simulation": {"dt": 1e-3, "substeps": 33, "frames": 60, "capacity": 20000,
                        "surface": {"trail_subdivision": 1, "coalesce_every": 2}},
         "environment": {"kill_plane": -0.5},
         "bodies": [{"name": "sphere", "mesh": "builtin:sphere", "scale": 0.1, "resolution": 512,

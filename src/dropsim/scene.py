@@ -367,9 +367,9 @@ class Scene:
         for e in self.emitters:
             e.emit(self, self.time, dt)
         P = self.pool
-        N = P.capacity
+        N = self.high_water()
         d = self.device
-        self._integrate_air(dt)
+        self._integrate_air(dt, N)
         if not self.bodies:
             self.time += dt
             self.steps += 1
@@ -390,11 +390,25 @@ class Scene:
                                P.flags, P.age, P.id, P.trail_acc, P.free_stack, P.free_top,
                                P.next_id, P.overflow], device=d)
         if self.params.coalescence and self.steps % self.params.coalesce_every == 0:
-            self._coalesce(model, bs, sp)
+            self._coalesce(model, bs, sp, self.high_water())
         self.time += dt
         self.steps += 1
 
-    def _integrate_air(self, dt):
+    def high_water(self) -> int:
+        """Slots that kernels must visit: every slot ever used (slots above it are all free).
+
+        Free slots are popped from a stack whose bottom holds the never-used slots in
+        descending order, so the never-used region is stack[:lowest top ever]. On CUDA the
+        kernels visit the whole capacity instead, so a step needs no read-back.
+        """
+        P = self.pool
+        if not self.device.is_cpu:
+            return P.capacity
+        top = int(P.free_top.numpy()[0])
+        self._min_top = min(getattr(self, "_min_top", P.capacity), top)
+        return max(P.capacity - self._min_top, 1)
+
+    def _integrate_air(self, dt, n=None):
         from . import air as A
 
         P, d = self.pool, self.device
@@ -411,7 +425,7 @@ class Scene:
         model = self.model if self.bodies else None
         cuv = model.corner_uv if model is not None else self._dummy2
         cn = model.corner_nrm if model is not None else self._dummy3
-        wp.launch(A.integrate_air, dim=P.capacity, inputs=[ap, ab, cuv, cn],
+        wp.launch(A.integrate_air, dim=n or P.capacity, inputs=[ap, ab, cuv, cn],
                   outputs=[P.phase, P.body, P.face, P.uv, P.position, P.velocity, P.accel,
                            P.mass, P.flags, P.age, P.id, P.trail_acc, P.free_stack, P.free_top,
                            self._stats, self._events], device=d)
@@ -449,12 +463,12 @@ class Scene:
                 self._ab_frames = fr[:, :2].copy()
         return ab
 
-    def _coalesce(self, model, bs, sp):
+    def _coalesce(self, model, bs, sp, N):
         from . import surface as S
 
-        P, d, N = self.pool, self.device, self.pool.capacity
-        m = P.mass.numpy()
-        ph = P.phase.numpy()
+        P, d = self.pool, self.device
+        m = P.mass.numpy()[:N]
+        ph = P.phase.numpy()[:N]
         live = ph == SURFACE
         if not live.any():
             self._ext.zero_()
@@ -468,7 +482,7 @@ class Scene:
         wp.launch(S.grid_points, dim=N, inputs=[model, bs, sp, P.phase, P.face, P.position,
                                                 P.mass],
                   outputs=[self._points, self._groups, self._radius], device=d)
-        self._grid.build(self._points, 2.0 * amax, groups=self._groups)
+        self._grid.build(self._points[:N], 2.0 * amax, groups=self._groups[:N])
         p = self.params
         wp.launch(S.find_partners, dim=N,
                   inputs=[self._grid.id, model, sp, amax, p.attraction, p.merge_distance,
