@@ -32,12 +32,13 @@ def test_terminal_velocity_matches_gunn_kinzer(device):
     np.testing.assert_allclose(v, terminal_velocity(D), rtol=1e-3)
 
 
-def test_round_trip_air_surface_air_keeps_mass_and_tangential_velocity():
+def test_round_trip_air_surface_air_keeps_mass_and_tangential_velocity(device):
     """A droplet lands on a plane, slides off its open border, and flies on: mass to 1e-6,
     tangential velocity to 1e-5, position within the radius lift."""
     _, atlas = baked("plane", 256, size=1.0, n=8)
     env = Environment(gravity=(0, 0, 0), drag_law="none", drag_coefficient=0.0)
-    sc = Scene(capacity=8, params=SurfaceParams(coalescence=False), environment=env)
+    sc = Scene(capacity=8, params=SurfaceParams(coalescence=False), environment=env,
+               device=device)
     b = sc.add_body(atlas, material=Material(pinning=0.0, beta=0.0, mu_kinetic=0.0,
                                              adhesion=1.0))
     m = 2e-5
@@ -57,7 +58,7 @@ def test_round_trip_air_surface_air_keeps_mass_and_tangential_velocity():
     np.testing.assert_allclose(d["velocity"][0], [0.8, 0.0, 0.3], atol=1e-5)
     # it left through the border x = 0.5, lifted by its radius along the normal (+y)
     r = (3 * m / (4 * math.pi * 1000)) ** (1 / 3)
-    x = d["position"][0].astype(float) - d["velocity"][0].astype(float) * 0  # world (identity)
+    x = d["position"][0].astype(float)          # world = object space (identity transform)
     assert x[1] == pytest.approx(r, rel=1e-3)
     mb = sc.mass_budget()
     assert mb["absorbed_momentum"] == pytest.approx(m * 1.0, rel=1e-5)   # the normal momentum
