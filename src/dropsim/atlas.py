@@ -218,6 +218,19 @@ class Atlas:
         return self.tri >= 0
 
     @property
+    def interior(self) -> np.ndarray:
+        """(R, R) bool: texel centre inside its triangle. The conservative margin (texels up to
+        half a texel beyond an island's edge) repeats the neighbouring surface for filtering,
+        so integrals over the surface use only interior texels."""
+        if "interior" not in self._cache:
+            tri = np.maximum(self.tri, 0)
+            uvt = self.uvs[self.face_uvs[tri]]                       # (R, R, 3, 2)
+            back = np.einsum("rck,rckd->rcd", self.bary.astype(float), uvt)
+            off = np.abs(back - self.texel_uv()).max(axis=-1)
+            self._cache["interior"] = self.mask & (off < 1e-3 / self.resolution)
+        return self._cache["interior"]
+
+    @property
     def n_islands(self) -> int:
         return int(self.face_island.max()) + 1
 

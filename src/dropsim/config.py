@@ -12,7 +12,8 @@ A scene file maps one to one onto the parameter dataclasses::
     [bodies.material]        dropsim.params.Material
     [[emitters]]             type = "rain" | "source" | "condensation" | "drops" and its
                              fields (dropsim.emitters)
-    [outputs]                dir
+    [maps]                   dropsim.params.MapParams (profile, bridge, normal convention, ...)
+    [outputs]                dir, maps (true), ply (false), usd (false)
 
 Every key is checked: a wrong value names the key, the value and the allowed range; an unknown
 key is refused with the nearest valid name.
@@ -28,7 +29,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .params import Environment, Material, ParameterError, SurfaceParams, Water, from_dict
+from .params import (Environment, MapParams, Material, ParameterError, SurfaceParams, Water,
+                     from_dict)
 
 __all__ = ["SceneError", "SceneSpec", "load_scene", "parse_scene", "build_scene", "BUILTINS",
            "builtin_scene"]
@@ -111,6 +113,12 @@ class SceneSpec:
     out_dir: str | None = None
     source: str = ""
     description: str = ""
+    maps: MapParams = field(default_factory=MapParams)
+    write_maps: bool = True
+    write_ply: bool = False
+    write_usd: bool = False
+    raw: dict = field(default_factory=dict)
+    base_dir: str = "."
 
     @property
     def fps(self) -> float:
@@ -118,7 +126,7 @@ class SceneSpec:
 
 
 _TOP = {"simulation", "environment", "water", "bodies", "emitters", "outputs", "name",
-        "description"}
+        "description", "maps"}
 _SIM = {"dt", "substeps", "frames", "seed", "capacity", "surface"}
 _BODY = {"name", "mesh", "scale", "unwrap", "resolution", "translate", "rotate", "keyframes",
          "material"}
@@ -140,7 +148,9 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
         raise SceneError(f"{where}: a scene is a table of tables")
     _unknown(where, data, _TOP)
     spec = SceneSpec(name=str(data.get("name", name)), source=source,
-                     description=str(data.get("description", "")))
+                     description=str(data.get("description", "")), raw=copy.deepcopy(data),
+                     base_dir=str(base))
+    spec.maps = _params("maps", MapParams, data.get("maps", {}))
     sim = data.get("simulation", {})
     _unknown(f"{where}: simulation", sim, _SIM)
     spec.dt = _num("simulation.dt", sim.get("dt", spec.dt), 1e-6, 0.1)
@@ -243,8 +253,14 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
             raise SceneError(f"{w}: {exc}") from None
         spec.emitters.append((kind, kw))
     outs = data.get("outputs", {})
-    _unknown(f"{where}: outputs", outs, {"dir"})
+    _unknown(f"{where}: outputs", outs, {"dir", "maps", "ply", "usd"})
     spec.out_dir = outs.get("dir")
+    for k in ("maps", "ply", "usd"):
+        if k in outs and not isinstance(outs[k], bool):
+            raise SceneError(f"outputs.{k}={outs[k]!r}: must be true or false")
+    spec.write_maps = outs.get("maps", True)
+    spec.write_ply = outs.get("ply", False)
+    spec.write_usd = outs.get("usd", False)
     return spec
 
 

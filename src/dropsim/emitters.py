@@ -96,6 +96,14 @@ class Rain:
         self._cdf = cdf / cdf[-1]
         self._rng = np.random.default_rng(scene.rng.integers(1 << 62))
 
+    def get_state(self):
+        return {"rng": self._rng.bit_generator.state, "emitted": self.emitted,
+                "emitted_mass": self.emitted_mass}
+
+    def set_state(self, st):
+        self._rng.bit_generator.state = st["rng"]
+        self.emitted, self.emitted_mass = st["emitted"], st["emitted_mass"]
+
     def sample_diameters(self, n):
         return np.interp(self._rng.random(n), self._cdf, self._vt_grid)
 
@@ -162,6 +170,12 @@ class SurfaceSource:
         self._b = b
         self._acc = 0.0
 
+    def get_state(self):
+        return {"acc": self._acc, "emitted": self.emitted, "emitted_mass": self.emitted_mass}
+
+    def set_state(self, st):
+        self._acc, self.emitted, self.emitted_mass = st["acc"], st["emitted"], st["emitted_mass"]
+
     def emit(self, scene, t, dt):
         if not (self.start <= t < self.stop):
             return
@@ -197,6 +211,12 @@ class Condensation:
 
     def bind(self, scene):
         self._done = False
+
+    def get_state(self):
+        return {"done": self._done, "emitted": self.emitted, "emitted_mass": self.emitted_mass}
+
+    def set_state(self, st):
+        self._done, self.emitted, self.emitted_mass = st["done"], st["emitted"], st["emitted_mass"]
 
     def emit(self, scene, t, dt):
         if self._done:
@@ -236,6 +256,12 @@ class Drops:
 
     def bind(self, scene):
         self._done = False
+
+    def get_state(self):
+        return {"done": self._done, "emitted": self.emitted, "emitted_mass": self.emitted_mass}
+
+    def set_state(self, st):
+        self._done, self.emitted, self.emitted_mass = st["done"], st["emitted"], st["emitted_mass"]
 
     def emit(self, scene, t, dt):
         if self._done or t + dt <= self.time:

@@ -363,3 +363,11 @@ def export_bake(atlas, out_dir, *, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.
     }
     write_json(out / "bake.json", meta)
     return meta
+
+
+def encode_normal_png(path, maps, params) -> Path:
+    """Write a frame's normal map as PNG in the convention and depth of ``params`` (MapParams)."""
+    from .paint import encode_normal
+
+    img = encode_normal(maps.normal, params.normal_convention, height=maps.height)
+    return write_png(path, img, bits=params.normal_bits)

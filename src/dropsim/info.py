@@ -16,6 +16,8 @@ def inspect(path) -> tuple[dict, list[str]]:
     if not p.exists():
         return {"path": str(p)}, [f"{p}: no such file"]
     if p.is_dir():
+        if (p / "manifest.json").exists():
+            return _manifest(p / "manifest.json")
         if (p / "bake.json").exists():
             return _bake_json(p / "bake.json")
         return {"path": str(p)}, [f"{p}: a folder without bake.json; give a file dropsim wrote"]
@@ -64,9 +66,36 @@ def _atlas(p: Path):
     return s, probs
 
 
+def _manifest(p: Path):
+    """A run folder: every listed file exists and reads, mass is conserved frame by frame."""
+    meta = json.loads(p.read_text())
+    probs = []
+    per = meta.get("per_frame", [])
+    if [r["frame"] for r in per] != list(range(1, len(per) + 1)):
+        probs.append("frames in the manifest are not 1, 2, ... in order")
+    for r in per:
+        mb = r["mass_budget"]
+        if mb["added"] and abs(mb["total"] - mb["added"]) > 1e-6 * mb["added"]:
+            probs.append(f"frame {r['frame']}: mass budget off by "
+                         f"{abs(mb['total'] - mb['added']) / mb['added']:.2e}")
+        for name in r["files"]:
+            q = p.parent / name
+            if not q.exists():
+                probs.append(f"{name}: listed in the manifest but missing")
+            elif q.suffix in (".png", ".exr"):
+                probs += [f"{name}: {x}" for x in (_png(q) if q.suffix == ".png" else _exr(q))[1]]
+    last = per[-1] if per else {}
+    return {"path": str(p), "scene": meta.get("scene"), "frames": len(per),
+            "planned": meta.get("frames_planned"), "bodies": [b["name"] for b in
+                                                             meta.get("bodies", [])],
+            "last_counts": last.get("counts"), "versions": meta.get("versions")}, probs
+
+
 def _bake_json(p: Path):
     meta = json.loads(p.read_text())
     probs = []
+    if meta.get("format") == "dropsim-run":
+        return _manifest(p)
     if meta.get("format") != "dropsim-bake":
         return {"path": str(p)}, [f"{p}: not a dropsim bake sidecar"]
     for name in list(meta.get("files", {})) + [meta.get("atlas", "atlas.npz")]:

@@ -233,3 +233,41 @@ class Environment(_Validated):
 
 
 __all__.append("Environment")
+
+
+@_doc
+@dataclass(frozen=True)
+class MapParams(_Validated):
+    """How surface droplets become textures (paper 3.6-3.7)."""
+
+    profile: str = param("cap", choices=("cap", "paper"), doc="height profile: 'cap' = the "
+                         "droplet's spherical cap; 'paper' = eqs. 26-29, a cone of the same "
+                         "contact radius and height")
+    bridge: bool = param(True, choices=(True, False), doc="liquid bridges: blur + levels of "
+                         "the coverage, mixed back into the height")
+    bridge_radius: float = param(4.0, "px", 0.0, 64.0, "Gaussian blur radius (sigma) of the "
+                                 "bridge pass")
+    levels_black: float = param(11.0, "", 0.0, 254.0, "levels black point (0-255 scale)")
+    levels_gamma: float = param(2.35, "", 0.01, 10.0, "levels gamma")
+    levels_white: float = param(255.0, "", 1.0, 255.0, "levels white point (0-255 scale)")
+    normal_strength: float = param(1.0, "", 0.0, 100.0, "multiplies the height slopes")
+    normal_convention: str = param("opengl", choices=("opengl", "directx", "paper"),
+                                   doc="'opengl' (+Y green: Blender, Unity, Godot, three.js, "
+                                   "glTF), 'directx' (-Y green: Unreal), 'paper' (eqs. 30-31)")
+    normal_bits: int = param(8, "", 8, 16, "normal map PNG depth (8 or 16)")
+    wetness_half_life: float = param(2.0, "s", 0.0, 1e6, "wetness left where water passed "
+                                     "halves in this time", lo_open=True)
+    backend: str = param("auto", choices=("auto", "numpy", "warp"), doc="image passes: "
+                         "'numpy' (OpenCV/numpy, fastest on CPU), 'warp' (Warp kernels, for "
+                         "CUDA), 'auto' picks by device")
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.normal_bits not in (8, 16):
+            raise ParameterError(f"MapParams.normal_bits={self.normal_bits!r}: must be 8 or 16")
+        if self.levels_white <= self.levels_black:
+            raise ParameterError(f"MapParams.levels_white={self.levels_white!r}: must be above "
+                                 f"levels_black={self.levels_black!r}")
+
+
+__all__.append("MapParams")

@@ -576,3 +576,36 @@ def closest_points(body: Body, pts: np.ndarray, device):
 
 
 
+
+
+def _pool_fields():
+    from .droplets import FIELDS
+
+    return list(FIELDS) + ["free_stack", "free_top", "next_id", "overflow"]
+
+
+def get_state(scene: Scene) -> dict:
+    """Everything needed to continue the scene exactly (numpy arrays and plain values)."""
+    st = {f"pool.{k}": getattr(scene.pool, k).numpy().copy() for k in _pool_fields()}
+    st.update({"ext": scene._ext.numpy().copy(), "stats": scene._stats.numpy().copy(),
+               "events": scene._events.numpy().copy()})
+    st["meta"] = {"time": scene.time, "steps": scene.steps, "added_mass": scene.added_mass,
+                  "min_top": getattr(scene, "_min_top", scene.pool.capacity),
+                  "rng": scene.rng.bit_generator.state,
+                  "emitters": [e.get_state() for e in scene.emitters]}
+    return st
+
+
+def set_state(scene: Scene, st: dict):
+    """Restore a state from :func:`get_state` into a scene built from the same spec."""
+    for k in _pool_fields():
+        getattr(scene.pool, k).assign(st[f"pool.{k}"])
+    scene._ext.assign(st["ext"])
+    scene._stats.assign(st["stats"])
+    scene._events.assign(st["events"])
+    m = st["meta"]
+    scene.time, scene.steps, scene.added_mass = m["time"], m["steps"], m["added_mass"]
+    scene._min_top = m["min_top"]
+    scene.rng.bit_generator.state = m["rng"]
+    for e, es in zip(scene.emitters, m["emitters"]):
+        e.set_state(es)

@@ -53,6 +53,24 @@ def run_spec(spec, out: Path | None, device=None, progress: bool = True, frames:
     return sc, summary
 
 
+def summary_of(spec, sc, manifest):
+    mb, c = sc.mass_budget(), sc.counts()
+    wall = manifest.get("wall_s", 0.0)
+    steps = sc.steps
+    return {
+        "scene": spec.name, "source": spec.source, "description": spec.description,
+        "seed": spec.seed, "frames": manifest.get("frames", 0), "dt": spec.dt,
+        "substeps": spec.substeps, "fps": spec.fps, "simulated_s": sc.time, "steps": steps,
+        "wall_s": wall, "steps_per_s": steps / wall if wall > 0 else 0.0,
+        "mass_budget": mb, "counts": c,
+        "mass_error_rel": abs(mb["total"] - mb["added"]) / mb["added"] if mb["added"] else 0.0,
+        "per_frame": [{"frame": r["frame"], "time": r["time"],
+                       **{f"n_{k}": v for k, v in r["counts"].items()},
+                       **{f"kg_{k}": v for k, v in r["mass_budget"].items()}}
+                      for r in manifest.get("per_frame", [])],
+    }
+
+
 def print_summary(s):
     mb, c = s["mass_budget"], s["counts"]
     console.print(f"[bold]{s['scene']}[/]: {s['steps']} steps ({s['simulated_s']:.3g} s simulated) "
@@ -74,9 +92,16 @@ def main(
                                                        "outputs.dir, else out/NAME)."),
     frames: int = typer.Option(None, "--frames", help="Override the number of frames."),
     device: str = typer.Option(None, "--device", help="Warp device (cpu, cuda:0)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace the files in a "
+                                                              "non-empty output folder."),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run from its "
+                                                        "last whole frame."),
 ):
-    """Run a scene and print its summary (mass budget, droplet counts, steps/s)."""
+    """Run a scene: per-frame maps, air droplets, manifest.json; prints its summary (mass
+    budget, droplet counts, steps/s)."""
     from ..config import SceneError, builtin_scene, load_scene
+    from ..export import write_json
+    from ..run import RunError, run_to_folder
 
     if (scene is None) == (builtin is None):
         raise typer.BadParameter("give a scene file or --builtin NAME (not both)")
@@ -91,11 +116,32 @@ def main(
             base = out if out is not None else Path(spec.out_dir or f"out/{spec.name}")
             target = base / spec.name if len(specs) > 1 else base
             try:
-                _, s = run_spec(spec, target, device=device, frames=frames)
-            except SceneError as exc:
+                sc, manifest = _run_with_bar(spec, target, overwrite, resume, frames, device)
+            except (SceneError, RunError) as exc:
                 raise ValueError(str(exc)) from None
+            s = summary_of(spec, sc, manifest)
+            write_json(target / "summary.json", s)
             print_summary(s)
-            console.print(f"  wrote {target / 'summary.json'}")
+            console.print(f"  wrote {target}/ (manifest.json, summary.json, "
+                          f"{len(manifest.get('per_frame', []))} frames of maps)")
+
+
+def _run_with_bar(spec, target, overwrite, resume, frames, device):
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from ..run import run_to_folder
+
+    n = frames or spec.frames
+    cols = [TextColumn(spec.name), BarColumn(), TextColumn("{task.completed}/{task.total} frames"),
+            TextColumn("{task.fields[info]}"), TimeRemainingColumn()]
+    with Progress(*cols, console=console) as bar:
+        task = bar.add_task("sim", total=n, info="")
+
+        def tick(f, total, c):
+            bar.update(task, completed=f, info=f"{c['surface']} on surface, {c['air']} in air")
+
+        return run_to_folder(spec, target, overwrite=overwrite, resume=resume, frames=frames,
+                             device=device, progress=tick)
 
 
 def scenes():

@@ -1,0 +1,246 @@
+"""Frame textures: splat, liquid bridges, normal and wetness maps, and the run outputs."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dropsim import shapes
+from dropsim.atlas import bake
+from dropsim.export import read_exr, read_png
+from dropsim.mesh import from_arrays
+from dropsim.paint import Painter, encode_normal
+from dropsim.params import MapParams, Material
+from dropsim.scene import Scene
+from conftest import baked
+
+NO_BRIDGE = MapParams(bridge=False)
+
+
+def _scene(atlas, material=None):
+    sc = Scene(capacity=1000)
+    b = sc.add_body(atlas, material=material or Material())
+    return sc, b
+
+
+def _texel_area(atlas):
+    """Metric area of each texel, 0 for the conservative margin (see Atlas.interior)."""
+    J = atlas.jacobian[np.maximum(atlas.tri, 0)]
+    area = np.linalg.norm(np.cross(J[..., 0], J[..., 1]), axis=-1) / atlas.resolution ** 2
+    return np.where(atlas.interior, area, 0.0)
+
+
+def test_flat_height_gives_normal_up():
+    _, atlas = baked("bunny", 256)
+    sc, b = _scene(atlas)
+    fm = Painter(sc, b).paint()
+    assert fm.height.max() == 0 and fm.coverage.max() == 0
+    np.testing.assert_array_equal(fm.normal.reshape(-1, 3), np.tile([0, 0, 1], (256 * 256, 1)))
+    rgb = encode_normal(fm.normal)
+    np.testing.assert_allclose(rgb, np.broadcast_to([0.5, 0.5, 1.0], rgb.shape))
+    paper = encode_normal(fm.normal, "paper", height=fm.height)
+    np.testing.assert_allclose(paper, np.broadcast_to([0.5, 0.5, 1.0, 1.0], paper.shape))
+
+
+def test_splat_integrates_to_the_volume():
+    _, atlas = baked("plane", 1024, size=0.1, n=8)
+    sc, b = _scene(atlas)
+    m = 2e-5
+    sc.add_droplets(b, [[0.5, 0.5]], m)
+    fm = Painter(sc, b, NO_BRIDGE).paint()
+    vol = float((fm.height * _texel_area(atlas)).sum())
+    assert abs(vol - m / 1000) <= 0.02 * m / 1000
+
+
+def test_splat_straddling_a_seam_sums_to_the_volume():
+    _, atlas = baked("plane_two_islands", 1024, size=0.1, n=8)
+    sc, b = _scene(atlas)
+    m = 2e-5
+    sc.add_droplets_at_points(b, [[0.0005, 0.0, 0.01]], m)    # just right of the cut x = 0
+    fm = Painter(sc, b, NO_BRIDGE).paint()
+    area = _texel_area(atlas)
+    parts = [float((fm.height * area)[atlas.island == k].sum()) for k in (0, 1)]
+    assert min(parts) > 0.2 * m / 1000                          # both islands got a part
+    assert abs(sum(parts) - m / 1000) <= 0.02 * m / 1000
+
+
+def test_droplet_on_a_stretched_island_is_round_on_the_model():
+    src = shapes.plane(size=0.1, n=8)
+    uv = src.uvs.copy()
+    uv[:, 1] = 0.25 + 0.5 * uv[:, 1]                            # v squashed by 2
+    mesh = from_arrays(src.vertices, src.faces, uv, src.face_uvs, name="stretched")
+    atlas = bake(mesh, 1024)
+    sc, b = _scene(atlas)
+    sc.add_droplets(b, [[0.5, 0.5]], 2e-5)
+    fm = Painter(sc, b, NO_BRIDGE).paint()
+    pts = atlas.position[fm.coverage > 0.5]
+    ex = np.ptp(pts[:, 0])
+    ez = np.ptp(pts[:, 2])
+    assert abs(ex / ez - 1.0) <= 0.05, (ex, ez)
+    # ... while in the atlas it is an ellipse twice as wide as tall
+    rows, cols = np.nonzero(fm.coverage > 0.5)
+    assert 1.8 < np.ptp(cols) / np.ptp(rows) < 2.2
+
+
+@pytest.mark.parametrize("gap_texels, regions", [(3.0, 1), (20.0, 2)])
+def test_liquid_bridge_joins_close_droplets(gap_texels, regions):
+    import cv2
+
+    from dropsim.cap import contact_radius
+
+    _, atlas = baked("plane", 512, size=0.1, n=8)
+    sc, b = _scene(atlas)
+    m = 5e-6
+    a = float(contact_radius(m / 1000))
+    texel = 0.1 / 512
+    d_uv = (2 * a + gap_texels * texel) / 0.1            # centre distance in uv
+    sc.add_droplets(b, [[0.5 - d_uv / 2, 0.5], [0.5 + d_uv / 2, 0.5]], m)
+    plain = Painter(sc, b, NO_BRIDGE).paint()
+    n0, _ = cv2.connectedComponents((plain.coverage > 0.5).astype(np.uint8))
+    assert n0 - 1 == 2                                    # apart before the bridge pass
+    fm = Painter(sc, b).paint()
+    n, _ = cv2.connectedComponents((fm.coverage > 0.5).astype(np.uint8))
+    assert n - 1 == regions
+
+
+def test_normal_map_of_a_cap_matches_the_analytic_normals():
+    _, atlas = baked("plane", 1024, size=0.05, n=8)
+    sc, b = _scene(atlas, Material(contact_angle=60.0))
+    m = 5e-6
+    sc.add_droplets(b, [[0.5, 0.5]], m)
+    fm = Painter(sc, b, NO_BRIDGE).paint()
+    th = math.radians(60.0)
+    from dropsim.cap import sphere_radius
+
+    Rs = float(sphere_radius(m / 1000, th))
+    a = Rs * math.sin(th)
+    uv = atlas.texel_uv()
+    dx = (uv[..., 0] - 0.5) * 0.05                         # along T = +x
+    dy = (uv[..., 1] - 0.5) * 0.05                         # along B = dP/dv = -z
+    r = np.hypot(dx, dy)
+    inside = r < 0.85 * a
+    n_true = np.stack([dx, dy, np.sqrt(np.maximum(Rs ** 2 - r ** 2, 0))], -1) / Rs
+    cosang = np.sum(fm.normal[inside] * n_true[inside], -1)
+    ang = np.degrees(np.arccos(np.clip(cosang, -1, 1)))
+    assert inside.sum() > 500 and ang.max() < 2.0, ang.max()
+
+
+def test_numpy_and_warp_paths_give_the_same_maps():
+    _, atlas = baked("bunny", 256)
+    sc, b = _scene(atlas)
+    sc.scatter(b, 300, lambda rng, n: rng.uniform(1e-7, 3e-6, n))
+    a = Painter(sc, b, MapParams(backend="numpy")).paint(0.1)
+    w = Painter(sc, b, MapParams(backend="warp")).paint(0.1)
+    hmax = float(a.height.max())
+    assert hmax > 0
+    np.testing.assert_allclose(w.height, a.height, atol=1e-5 * hmax)
+    np.testing.assert_allclose(w.coverage, a.coverage, atol=1e-5)
+    np.testing.assert_allclose(w.normal, a.normal, atol=1e-4)
+    np.testing.assert_allclose(w.wetness, a.wetness, atol=1e-5)
+
+
+def test_wetness_decays_with_its_half_life():
+    _, atlas = baked("plane", 256, size=0.1, n=8)
+    sc, b = _scene(atlas)
+    slots = sc.add_droplets(b, [[0.5, 0.5]], 2e-5)
+    p = Painter(sc, b, MapParams(bridge=False, wetness_half_life=0.5))
+    fm = p.paint()
+    wet = fm.coverage > 0.5
+    sc.pool.write(slots, phase=0)                          # the droplet is gone
+    fm = p.paint(0.5)
+    np.testing.assert_allclose(fm.wetness[wet], 0.5, rtol=1e-6)
+    fm = p.paint(1.0)
+    np.testing.assert_allclose(fm.wetness[wet], 0.125, rtol=1e-6)
+
+
+def test_directx_flips_green():
+    n = np.array([[[0.3, 0.4, math.sqrt(1 - 0.25)]]], np.float32)
+    gl, dx = encode_normal(n, "opengl"), encode_normal(n, "directx")
+    assert gl[0, 0, 1] == pytest.approx(0.7) and dx[0, 0, 1] == pytest.approx(0.3)
+    assert gl[0, 0, 0] == dx[0, 0, 0]
+
+
+SCENE = """
+name = "drip"
+[simulation]
+dt = 0.001
+substeps = 10
+frames = 8
+seed = 3
+capacity = 4000
+[simulation.surface]
+trail_subdivision = 1
+[[bodies]]
+name = "plate"
+mesh = "builtin:plane"
+scale = 0.1
+resolution = 128
+[[emitters]]
+type = "rain"
+intensity = 80.0
+height = 0.07
+size = [0.1, 0.1]
+[outputs]
+ply = true
+"""
+
+
+def _simulate(args, env=None):
+    e = dict(os.environ)
+    e.update(env or {})
+    return subprocess.run([sys.executable, "-m", "dropsim", "simulate", *args],
+                          capture_output=True, text=True, env=e)
+
+
+def test_outputs_interrupted_run_and_resume(tmp_path):
+    scene = tmp_path / "drip.toml"
+    scene.write_text(SCENE)
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    r = _simulate([str(scene), "-o", str(full)])
+    assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in full.iterdir())
+    for kind, ext in (("height", "exr"), ("normal", "png"), ("wetness", "png"),
+                      ("coverage", "png")):
+        assert [n for n in names if n.startswith(f"plate_{kind}.")] == [
+            f"plate_{kind}.{f:04d}.{ext}" for f in range(1, 9)]
+    assert "air.0008.ply" in names and "manifest.json" in names
+    man = json.loads((full / "manifest.json").read_text())
+    assert man["frames"] == 8 and man["seed"] == 3 and "warp" in man["versions"]
+    # killed in the middle of frame 4: only whole files, the manifest says 3 frames
+    r = _simulate([str(scene), "-o", str(cut)], env={"DROPSIM_TEST_KILL_AT_FRAME": "4"})
+    assert r.returncode == 3
+    man = json.loads((cut / "manifest.json").read_text())
+    assert man["frames"] == 3
+    for p in cut.iterdir():
+        if p.suffix == ".png":
+            read_png(p)
+        elif p.suffix == ".exr":
+            read_exr(p)
+    r = _simulate([str(scene), "-o", str(cut)])
+    assert r.returncode == 2 and "not empty" in r.stderr
+    r = _simulate([str(scene), "-o", str(cut), "--resume"])
+    assert r.returncode == 0, r.stderr
+    # the same result as the uninterrupted run, file for file
+    for name in names:
+        if name in ("manifest.json", "summary.json", "state.npz"):
+            continue
+        a, b = full / name, cut / name
+        if name.endswith(".exr"):
+            for k, v in read_exr(a).items():
+                np.testing.assert_array_equal(read_exr(b)[k], v, err_msg=name)
+        else:
+            assert a.read_bytes() == b.read_bytes(), name
+    m1 = json.loads((full / "manifest.json").read_text())["per_frame"]
+    m2 = json.loads((cut / "manifest.json").read_text())["per_frame"]
+    assert [r["mass_budget"] for r in m1] == [r["mass_budget"] for r in m2]
+    # dropsim info validates the run
+    from dropsim.info import inspect
+
+    s, problems = inspect(cut)
+    assert problems == [] and s["frames"] == 8
+    h = read_exr(full / "plate_height.0008.exr")["Y"]
+    assert h.max() > 0
