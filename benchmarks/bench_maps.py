@@ -1,0 +1,127 @@
+"""Frame textures and whole frames.
+
+A. Texture time per frame (splat + bridge + normal + wetness, CPU path) at 512^2, 1024^2 and
+   2048^2 with 1,000 and 10,000 droplets on the bunny subdivided to 14,696 triangles.
+B. The paper's table 2: frames/s for 500 to 10,000 droplets on a >10k-triangle model (the
+   subdivided bunny), a frame being one physics step of 1/60 s plus the 512^2 maps.
+C. The paper's table 3: frames/s with 5,000 droplets on models of about 300, 1,300, 15,000 and
+   20,000 triangles (icospheres and the bunny), same frame.
+
+    python benchmarks/bench_maps.py [--quick] [--device cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import print_table, write_json, yardstick  # noqa: E402
+
+PAPER_T2 = {500: 200, 1000: 143, 5000: 85, 10000: 65}
+PAPER_T3 = {200: 85, 1000: 85, 12000: 81, 23000: 79}
+
+
+def _scene(atlas, n, device):
+    from dropsim.params import Material, SurfaceParams
+    from dropsim.scene import Scene
+
+    t = atlas.vertices[atlas.faces]
+    area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
+    a = math.sqrt(0.15 * area / (n * math.pi))
+    m = 1000 * 2 / 3 * math.pi * a ** 3
+    sc = Scene(capacity=2 * n + 1000, params=SurfaceParams(trail_subdivision=1), device=device,
+               seed=2)
+    b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.5))
+    sc.scatter(b, n, lambda rng, k: m * np.exp(rng.uniform(-1, 1, k)))
+    return sc, b
+
+
+def _median_time(fn, reps):
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--out", default="benchmarks/results/maps.json")
+    args = ap.parse_args()
+    from dropsim import shapes
+    from dropsim.atlas import bake
+    from dropsim.mesh import subdivide
+    from dropsim.paint import Painter
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        bunny15 = subdivide(shapes.bunny(), 1)
+    ref = yardstick()
+    res = {"yardstick_s": ref, "textures": [], "table2": [], "table3": []}
+    sizes = [512, 1024] if args.quick else [512, 1024, 2048]
+    for R in sizes:
+        atlas = bake(bunny15, R)
+        for n in (1000, 10000):
+            sc, b = _scene(atlas, n, args.device)
+            p = Painter(sc, b)
+            p.paint()
+            t = _median_time(lambda: p.paint(1 / 60), 5)
+            ts = _median_time(p.splat, 5)
+            res["textures"].append({"R": R, "droplets": n, "paint_s": t, "splat_s": ts})
+            print(f"  maps {R}^2, {n} droplets: {t * 1e3:.1f} ms ({ts * 1e3:.1f} ms splat)",
+                  flush=True)
+
+    def frames_per_s(atlas, n):
+        sc, b = _scene(atlas, n, args.device)
+        p = Painter(sc, b)
+        sc.step(1 / 60)
+        p.paint()
+
+        def frame():
+            sc.step(1 / 60)
+            p.paint(1 / 60)
+
+        return 1.0 / _median_time(frame, 10)
+
+    atlas512 = bake(bunny15, 512)
+    for n in PAPER_T2:
+        fps = frames_per_s(atlas512, n)
+        res["table2"].append({"droplets": n, "fps": fps, "paper_fps": PAPER_T2[n]})
+        print(f"  table 2: {n} droplets {fps:.0f} fps (paper {PAPER_T2[n]})", flush=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        models = [("icosphere-2", shapes.icosphere(0.1, 2)), ("icosphere-3", shapes.icosphere(0.1, 3)),
+                  ("bunny-sub1", bunny15)]
+        if not args.quick:
+            models.append(("icosphere-5", shapes.icosphere(0.1, 5)))
+    for (name, mesh), paper_n in zip(models, PAPER_T3):
+        fps = frames_per_s(bake(mesh, 512), 5000)
+        res["table3"].append({"model": name, "triangles": mesh.n_faces, "fps": fps,
+                              "paper_triangles": paper_n, "paper_fps": PAPER_T3[paper_n]})
+        print(f"  table 3: {name} ({mesh.n_faces} triangles) {fps:.0f} fps "
+              f"(paper {PAPER_T3[paper_n]} at {paper_n})", flush=True)
+    print(f"\nyardstick (numpy sort of 2^22 float32): {ref * 1e3:.1f} ms")
+    print_table([{"R": r["R"], "droplets": r["droplets"], "maps_ms": f"{r['paint_s'] * 1e3:.1f}",
+                  "splat_ms": f"{r['splat_s'] * 1e3:.1f}", "maps/yardstick":
+                  f"{r['paint_s'] / ref:.2f}"} for r in res["textures"]],
+                ["R", "droplets", "maps_ms", "splat_ms", "maps/yardstick"])
+    print_table([{"table": "2", "case": f"{r['droplets']} droplets", "fps": f"{r['fps']:.0f}",
+                  "paper_fps": r["paper_fps"]} for r in res["table2"]] +
+                [{"table": "3", "case": f"{r['triangles']} triangles", "fps": f"{r['fps']:.0f}",
+                  "paper_fps": r["paper_fps"]} for r in res["table3"]],
+                ["table", "case", "fps", "paper_fps"])
+    write_json(args.out, {"benchmark": "maps", "device": args.device, **res})
+
+
+if __name__ == "__main__":
+    main()
