@@ -244,3 +244,30 @@ def test_outputs_interrupted_run_and_resume(tmp_path):
     assert problems == [] and s["frames"] == 8
     h = read_exr(full / "plate_height.0008.exr")["Y"]
     assert h.max() > 0
+
+
+def test_usd_point_cache_and_ply(tmp_path):
+    scene = tmp_path / "drip.toml"
+    scene.write_text(SCENE.replace("ply = true", "ply = true\nusd = true").replace(
+        "frames = 8", "frames = 4"))
+    out = tmp_path / "run"
+    r = _simulate([str(scene), "-o", str(out)])
+    assert r.returncode == 0, r.stderr
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.Open(str(out / "air.usdc"))
+    pts = UsdGeom.Points(stage.GetPrimAtPath("/air_droplets"))
+    for f in range(1, 5):
+        with np.load(out / f"air.{f:04d}.npz") as z:
+            want = z["points"]
+            ids = z["ids"]
+        got = np.asarray(pts.GetPointsAttr().Get(f))
+        np.testing.assert_allclose(got, want, rtol=1e-6)
+        np.testing.assert_array_equal(np.asarray(pts.GetIdsAttr().Get(f)), ids)
+    assert len(want) > 0
+    # the PLY holds the same points
+    raw = (out / "air.0004.ply").read_bytes()
+    head, body = raw.split(b"end_header\n", 1)
+    rec = np.frombuffer(body, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "<f4"),
+                                     ("id", "<i4")])
+    np.testing.assert_allclose(np.stack([rec["x"], rec["y"], rec["z"]], 1), want)

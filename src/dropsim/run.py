@@ -68,9 +68,11 @@ def write_usd_points(path, frames, fps):
     except ImportError as exc:
         raise RunError("USD output needs usd-core: pip install 'dropsim[usd]' "
                        f"({exc})") from None
-    from .export import atomic_path
+    from .export import set_default_mode
 
-    with atomic_path(path) as tmp:
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")  # USD needs the suffix
+    try:
         stage = Usd.Stage.CreateNew(str(tmp))
         UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
         UsdGeom.SetStageMetersPerUnit(stage, 1.0)
@@ -83,6 +85,11 @@ def write_usd_points(path, frames, fps):
             pts.GetWidthsAttr().Set(Vt.FloatArray.FromNumpy(2 * np.asarray(r, np.float32)), k)
             pts.GetIdsAttr().Set(Vt.Int64Array.FromNumpy(np.asarray(i, np.int64)), k)
         stage.GetRootLayer().Save()
+        del stage
+        set_default_mode(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _air(scene):
