@@ -227,7 +227,7 @@ def test_mass_budget_constant_with_trails_merging_and_evaporation():
     """surface + trails + air + evaporated is constant to 1e-6 relative over 10,000 steps."""
     _, atlas = baked("bunny", 256)
     params = SurfaceParams(trail_subdivision=2, trail_speed=0.02, trail_mass_fraction=0.02,
-                           evaporation=2e-6, merge_distance=0.8)
+                           trail_spacing=2.0, evaporation=2e-6, merge_distance=0.8)
     sc = Scene(capacity=3000, params=params, seed=3)
     b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.2))
     sc.scatter(b, 60, lambda rng, n: rng.uniform(2e-6, 3e-5, n))
@@ -329,7 +329,8 @@ def test_trails_insert_evenly_spaced_droplets(device):
     pin = Material(mu_kinetic=0.0, mu_static=0.0, beta=0.0, adhesion=0.0, pinning=1.0)
     sc, b = plane_scene(device, angle=30.0, material=pin,
                         params=SurfaceParams(coalescence=False, trail_subdivision=2,
-                                             trail_speed=0.01, trail_mass_fraction=0.01))
+                                             trail_speed=0.01, trail_mass_fraction=0.01,
+                                             trail_spacing=2.0))
     m0 = 1e-4     # heavy enough to slide past pinning; its 1 % trails are pinned
     sc.add_droplets(b, [[0.5, 0.5]], m0)
     a0 = float(contact_radius(m0 / 1000))

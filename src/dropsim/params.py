@@ -167,9 +167,9 @@ class SurfaceParams(_Validated):
                                    "travelled trail_spacing, 2^n - 1 trail droplets are laid "
                                    "evenly along that stretch of its path, behind its rear "
                                    "contact line (0: off)")
-    trail_spacing: float = param(2.0, "", 0.1, 100.0, "length of path per trail shedding, in "
+    trail_spacing: float = param(3.0, "", 0.1, 100.0, "length of path per trail shedding, in "
                                  "contact radii of the droplet")
-    trail_mass_fraction: float = param(0.01, "", 0.0, 0.5, "mass fraction of the droplet each "
+    trail_mass_fraction: float = param(0.003, "", 0.0, 0.5, "mass fraction of the droplet each "
                                        "trail droplet takes")
     trail_min_mass: float = param(1e-7, "kg", 0.0, 1.0, "no trails from droplets lighter than this")
     coalescence: bool = param(True, choices=(True, False), doc="attract and merge neighbours")
