@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .params import (Environment, MapParams, Material, ParameterError, SurfaceParams, Water,
-                     from_dict)
+                     from_dict, unknown_key)
 
 __all__ = ["SceneError", "SceneSpec", "load_scene", "parse_scene", "build_scene", "BUILTINS",
            "builtin_scene"]
@@ -43,10 +43,7 @@ class SceneError(ValueError):
 def _unknown(where, keys, allowed):
     for k in keys:
         if k not in allowed:
-            near = difflib.get_close_matches(k, allowed, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
-            raise SceneError(f"{where}: unknown key {k!r}{hint} Valid keys: "
-                             f"{', '.join(sorted(allowed))}")
+            raise SceneError(unknown_key(where, k, allowed))
 
 
 def _num(where, v, lo=None, hi=None, integer=False):

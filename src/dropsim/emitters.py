@@ -189,8 +189,21 @@ class SurfaceSource:
             self.emitted_mass += n * self.droplet_mass
 
 
+class _Once:
+    """State of an emitter that fires once (condensation, explicit drops)."""
+
+    def bind(self, scene):
+        self._done = False
+
+    def get_state(self):
+        return {"done": self._done, "emitted": self.emitted, "emitted_mass": self.emitted_mass}
+
+    def set_state(self, st):
+        self._done, self.emitted, self.emitted_mass = st["done"], st["emitted"], st["emitted_mass"]
+
+
 @dataclass
-class Condensation:
+class Condensation(_Once):
     """An initial scatter of ``count`` droplets over a body (area-weighted), diameters of the
     equivalent spheres log-normal with median ``median_diameter`` (m) and geometric standard
     deviation ``sigma``; made once, at the first step."""
@@ -209,15 +222,6 @@ class Condensation:
         if not self.sigma >= 1.0:
             raise ParameterError(f"Condensation.sigma={self.sigma!r}: must be >= 1")
 
-    def bind(self, scene):
-        self._done = False
-
-    def get_state(self):
-        return {"done": self._done, "emitted": self.emitted, "emitted_mass": self.emitted_mass}
-
-    def set_state(self, st):
-        self._done, self.emitted, self.emitted_mass = st["done"], st["emitted"], st["emitted_mass"]
-
     def emit(self, scene, t, dt):
         if self._done:
             return
@@ -234,7 +238,7 @@ class Condensation:
 
 
 @dataclass
-class Drops:
+class Drops(_Once):
     """Air droplets released once, at ``time`` (s): world ``positions`` (m), one ``velocity``
     (m/s) and one ``mass`` (kg) for all."""
 
@@ -253,15 +257,6 @@ class Drops:
         v = np.asarray(self.velocity, dtype=float)
         if v.shape != (3,) or not np.isfinite(v).all():
             raise ParameterError(f"Drops.velocity={self.velocity!r}: must be [x, y, z]")
-
-    def bind(self, scene):
-        self._done = False
-
-    def get_state(self):
-        return {"done": self._done, "emitted": self.emitted, "emitted_mass": self.emitted_mass}
-
-    def set_state(self, st):
-        self._done, self.emitted, self.emitted_mass = st["done"], st["emitted"], st["emitted_mass"]
 
     def emit(self, scene, t, dt):
         if self._done or t + dt <= self.time:

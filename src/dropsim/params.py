@@ -72,15 +72,19 @@ def check(obj):
             raise ParameterError(f"{cls}.{f.name}={v!r}: must be in {_range_text(md)}")
 
 
+def unknown_key(where: str, key, allowed) -> str:
+    """Message for an unknown key, with the nearest valid name when there is one."""
+    near = difflib.get_close_matches(str(key), list(allowed), n=1)
+    hint = f"; did you mean {near[0]!r}?" if near else ""
+    return f"{where}: unknown key {key!r}{hint} Valid keys: {', '.join(sorted(allowed))}"
+
+
 def from_dict(cls, data: dict):
     """Build a parameter dataclass from a mapping; unknown keys are refused with a suggestion."""
     names = [f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")]
     for k in data:
         if k not in names:
-            near = difflib.get_close_matches(k, names, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
-            raise ParameterError(f"{cls.__name__}: unknown key {k!r}{hint} Valid keys: "
-                                 f"{', '.join(names)}")
+            raise ParameterError(unknown_key(cls.__name__, k, names))
     return cls(**data)
 
 
