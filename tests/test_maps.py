@@ -271,3 +271,10 @@ def test_usd_point_cache_and_ply(tmp_path):
     rec = np.frombuffer(body, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "<f4"),
                                      ("id", "<i4")])
     np.testing.assert_allclose(np.stack([rec["x"], rec["y"], rec["z"]], 1), want)
+    # dropsim info reads every kind of file the run wrote
+    from dropsim.info import inspect
+
+    for name in ("air.usdc", "air.0004.ply", "air.0004.npz", "state.npz", "summary.json",
+                 "manifest.json", "plate_height.0004.exr", "plate_normal.0004.png"):
+        s, problems = inspect(out / name)
+        assert problems == [], (name, problems)

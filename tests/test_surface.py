@@ -284,6 +284,16 @@ def test_same_seed_same_result_bit_for_bit():
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
+def test_scene_from_a_cached_bake_file(tmp_path):
+    _, atlas = baked("cube", 64)
+    atlas.save(tmp_path / "atlas.npz")
+    sc = Scene(capacity=8)
+    b = sc.add_body(tmp_path / "atlas.npz")
+    assert b.atlas.key == atlas.key and len(b.atlas.faces) == len(atlas.faces)
+    b2 = sc.add_body("builtin:plane", resolution=64)
+    assert b2.index == 1 and b2.face_offset == len(atlas.faces)
+
+
 def test_moving_body_carries_droplets():
     """A pinned droplet on a translating, rotating body follows its transform."""
     _, atlas = baked("plane", 256, size=1.0, n=8)

@@ -24,7 +24,11 @@ def inspect(path) -> tuple[dict, list[str]]:
     kind = p.suffix.lower()
     try:
         if kind == ".npz":
-            return _atlas(p)
+            return _npz(p)
+        if kind == ".ply":
+            return _ply(p)
+        if kind in (".usd", ".usdc", ".usda"):
+            return _usd(p)
         if kind == ".json":
             return _bake_json(p)
         if kind == ".png":
@@ -33,7 +37,58 @@ def inspect(path) -> tuple[dict, list[str]]:
             return _exr(p)
     except Exception as exc:  # a broken file: report it, do not crash
         return {"path": str(p)}, [f"{p}: could not be read ({type(exc).__name__}: {exc})"]
-    return {"path": str(p)}, [f"{p}: not a file type dropsim writes (.npz, .json, .png, .exr)"]
+    return {"path": str(p)}, [f"{p}: not a file type dropsim writes (.npz, .json, .png, .exr, "
+                              ".ply, .usdc)"]
+
+
+def _npz(p: Path):
+    """An atlas, a run's state.npz, or a frame's air droplets."""
+    with np.load(p, allow_pickle=False) as z:
+        files = set(z.files)
+        if "points" in files and "radii" in files and "ids" in files:
+            pts, r, ids = z["points"], z["radii"], z["ids"]
+            probs = []
+            if pts.ndim != 2 or pts.shape[1:] != (3,) or len(r) != len(pts) or len(ids) != len(pts):
+                probs.append("points, radii and ids do not match")
+            if not (np.isfinite(pts).all() and np.isfinite(r).all()):
+                probs.append("NaN or infinite positions or radii")
+            if len(np.unique(ids)) != len(ids):
+                probs.append("ids are not unique")
+            return {"path": str(p), "kind": "air droplets", "count": int(len(pts))}, probs
+        if "pool.phase" in files:
+            meta = json.loads(str(z["__meta__"]))
+            probs = []
+            mass = z["pool.mass"]
+            if not np.isfinite(mass).all() or (mass < 0).any():
+                probs.append("negative or NaN masses in the pool")
+            return {"path": str(p), "kind": "run state", "frame": meta.get("frame"),
+                    "time": meta.get("time"), "capacity": int(len(mass))}, probs
+    return _atlas(p)
+
+
+def _ply(p: Path):
+    raw = p.read_bytes()
+    if not raw.startswith(b"ply\n") or b"end_header\n" not in raw:
+        return {"path": str(p)}, [f"{p}: not a PLY file"]
+    head, body = raw.split(b"end_header\n", 1)
+    n = int([ln for ln in head.split(b"\n") if ln.startswith(b"element vertex")][0].split()[-1])
+    probs = [] if len(body) == n * 20 else [f"expected {n} points of 20 bytes, found {len(body)} bytes"]
+    return {"path": str(p), "kind": "air droplets (PLY)", "count": n}, probs
+
+
+def _usd(p: Path):
+    try:
+        from pxr import Usd, UsdGeom
+    except ImportError:
+        return {"path": str(p)}, ["reading USD needs usd-core: pip install 'dropsim[usd]'"]
+    stage = Usd.Stage.Open(str(p))
+    prim = stage.GetPrimAtPath("/air_droplets")
+    if not prim:
+        return {"path": str(p)}, ["no /air_droplets points in the stage"]
+    pts = UsdGeom.Points(prim)
+    times = pts.GetPointsAttr().GetTimeSamples()
+    return {"path": str(p), "kind": "USD point cache", "time_samples": len(times),
+            "fps": stage.GetTimeCodesPerSecond()}, []
 
 
 def _atlas(p: Path):
@@ -96,6 +151,12 @@ def _bake_json(p: Path):
     probs = []
     if meta.get("format") == "dropsim-run":
         return _manifest(p)
+    if "mass_budget" in meta and "steps" in meta:      # summary.json of a run
+        mb = meta["mass_budget"]
+        if mb.get("added") and abs(mb["total"] - mb["added"]) > 1e-6 * mb["added"]:
+            probs.append("mass budget does not add up")
+        return {"path": str(p), "kind": "run summary", "scene": meta.get("scene"),
+                "steps": meta.get("steps"), "steps_per_s": meta.get("steps_per_s")}, probs
     if meta.get("format") != "dropsim-bake":
         return {"path": str(p)}, [f"{p}: not a dropsim bake sidecar"]
     for name in list(meta.get("files", {})) + [meta.get("atlas", "atlas.npz")]:

@@ -14,6 +14,7 @@ droplet pool.
 from __future__ import annotations
 
 import math
+import os
 
 from dataclasses import dataclass, field
 from typing import Callable
@@ -108,7 +109,15 @@ class Scene:
     # ------------------------------------------------------------------ building
     def add_body(self, source, *, resolution: int = 512, transform=None,
                  material: Material | None = None, name: str | None = None) -> Body:
-        """Add a body from a :class:`Mesh` (baked, cached) or an :class:`Atlas`."""
+        """Add a body from a :class:`Mesh` (baked, cached), an :class:`Atlas`, an atlas file
+        (``atlas.npz`` from ``dropsim bake``) or a mesh file / ``builtin:NAME``."""
+        if isinstance(source, (str, os.PathLike)):
+            if str(source).endswith(".npz"):
+                source = Atlas.load(source)
+            else:
+                from .mesh import load_mesh
+
+                source = load_mesh(source)
         if isinstance(source, Mesh):
             atlas, _ = bake_cached(source, resolution)
         elif isinstance(source, Atlas):
