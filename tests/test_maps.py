@@ -39,7 +39,8 @@ def test_flat_height_gives_normal_up():
     sc, b = _scene(atlas)
     fm = Painter(sc, b).paint()
     assert fm.height.max() == 0 and fm.coverage.max() == 0
-    np.testing.assert_array_equal(fm.normal.reshape(-1, 3), np.tile([0, 0, 1], (256 * 256, 1)))
+    np.testing.assert_allclose(fm.normal.reshape(-1, 3), np.tile([0, 0, 1], (256 * 256, 1)),
+                               atol=1e-6)   # gutter texels are rotated into place (round-off)
     rgb = encode_normal(fm.normal)
     np.testing.assert_allclose(rgb, np.broadcast_to([0.5, 0.5, 1.0], rgb.shape))
     paper = encode_normal(fm.normal, "paper", height=fm.height)

@@ -48,8 +48,9 @@ class AtlasError(ValueError):
 
 
 def default_band(resolution: int) -> int:
-    """Default jump-band width in texels: 8 at 1024^2, scaling with resolution, at least 4."""
-    return max(4, int(resolution) // 128)
+    """Default jump-band width in texels: 16 at 1024^2, scaling with resolution, at least 12
+    (wide enough for the liquid-bridge blur, 3 sigma = 12 px by default, to see across seams)."""
+    return min(max(12, int(resolution) // 64), int(resolution) // 2)
 
 
 # ---------------------------------------------------------------------- per-face geometry

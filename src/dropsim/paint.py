@@ -353,6 +353,25 @@ class Painter:
         self.gradT = G.astype(np.float32)
         self.wetness = np.zeros((R, R), np.float32)
         self._wp_cache = None
+        # gutter dilation for filtering: off-island band texels take their partner's values;
+        # a normal-map value is a perturbation of its own frame, so it is carried from the
+        # partner's frame into this island's by the rotation that takes the partner's normal
+        # onto ours: M = F_this R F_partner^T (F: rows T, B, N), and M (0, 0, 1) = (0, 0, 1)
+        from .atlas import hinge_rotation
+
+        g = np.flatnonzero(src.reshape(-1) >= 0)
+        self._g_dst, self._g_src = g, src.reshape(-1)[g]
+        he = a.jump_edge.reshape(-1)[g]
+        fa = a.he_face[he]
+        fb = a.tri.reshape(-1)[self._g_src]
+        na, nb = a.frame[fa][:, 2], a.frame[fb][:, 2]
+        axis = np.cross(nb, na)
+        par = np.linalg.norm(axis, axis=1) < 1e-12
+        axis[par] = (1.0, 0.0, 0.0)
+        Rm = hinge_rotation(axis, nb, na)
+        Rm[par] = np.eye(3)
+        self._g_rot = np.einsum("nij,njk,nlk->nil", a.frame[fa], Rm, a.frame[fb]).astype(
+            np.float32)
 
     # ------------------------------------------------------------------ passes
     def splat(self):
@@ -386,7 +405,19 @@ class Painter:
         if dt_frame > 0:
             self.wetness *= np.float32(0.5 ** (dt_frame / p.wetness_half_life))
         np.maximum(self.wetness, C, out=self.wetness)
-        return FrameMaps(height=H, coverage=C, normal=N, wetness=self.wetness.copy())
+        return self._dilate(FrameMaps(height=H, coverage=C, normal=N,
+                                      wetness=self.wetness.copy()))
+
+    def _dilate(self, fm: FrameMaps) -> FrameMaps:
+        """Fill the gutter beyond each seam with the partner island's values, so a renderer's
+        bilinear filtering at an island border blends water with water, not with nothing."""
+        d, s_ = self._g_dst, self._g_src
+        for arr in (fm.height, fm.coverage, fm.wetness):
+            flat = arr.reshape(-1)
+            flat[d] = flat[s_]
+        n = fm.normal.reshape(-1, 3)
+        n[d] = np.einsum("nij,nj->ni", self._g_rot, n[s_])
+        return fm
 
     def _stencils(self):
         """Per on-surface texel, flat indices and factors of its u and v differences (central
@@ -434,8 +465,12 @@ class Painter:
         if p.bridge and p.bridge_radius > 0:
             w, r = _gauss_weights(p.bridge_radius)
             k = 2 * r + 1
-            cb = cv2.GaussianBlur(C, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
-            hb = cv2.GaussianBlur(H, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
+            # the blur must see across seams: fill the gutter from the partner island first
+            Cg, Hg = C.copy(), H.copy()
+            for arr, src in ((Cg, C), (Hg, H)):
+                arr.reshape(-1)[st["gutter_dst"]] = src.reshape(-1)[st["gutter_src"]]
+            cb = cv2.GaussianBlur(Cg, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
+            hb = cv2.GaussianBlur(Hg, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
             L = np.zeros_like(cb)
             lit = cb * 255.0 > p.levels_black
             x = (cb[lit] * 255.0 - p.levels_black) / (p.levels_white - p.levels_black)
@@ -488,7 +523,12 @@ class Painter:
                 wp.launch(blur_pass, dim=(R, R), inputs=[tmp, ww, r, 1, out], device=d)
                 return out
 
-            cb, hb = blur(C), blur(H)
+            # the blur must see across seams: fill the gutter from the partner island first
+            Cg = wp.zeros((R, R), dtype=float, device=d)
+            Hg = wp.zeros((R, R), dtype=float, device=d)
+            wp.launch(fill_gutter, dim=(R, R), inputs=[C, cache["src"], R, Cg], device=d)
+            wp.launch(fill_gutter, dim=(R, R), inputs=[H, cache["src"], R, Hg], device=d)
+            cb, hb = blur(Cg), blur(Hg)
             C2 = wp.zeros((R, R), dtype=float, device=d)
             H2 = wp.zeros((R, R), dtype=float, device=d)
             wp.launch(bridge_mix, dim=(R, R),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from . import bake, demo, info, simulate
+from . import bake, demo, info, render, simulate
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="dropsim: water droplets on 3D meshes, simulated in texture space.")
@@ -13,6 +13,7 @@ app.command("info")(info.main)
 app.command("demo")(demo.main)
 app.command("simulate")(simulate.main)
 app.command("scenes")(simulate.scenes)
+app.command("render")(render.main)
 
 
 @app.callback()

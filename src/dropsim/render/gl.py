@@ -186,7 +186,7 @@ class Renderer:
         p["u_eye"].value = tuple(map(float, camera.eye))
         p["u_light"].value = tuple(map(float, self.light))
         p["u_size"].value = (float(w), float(h))
-        p["u_wet"].value = int(wet)
+        p["u_wet"].value = int(wet)   # 0 dry, 1 with water, 2 wet surface under the water
         p["u_mode"].value = int(mode)
         p["u_refraction"].value = float(self.refraction)
         for name, unit in (("u_normal_map", 0), ("u_coverage", 1), ("u_wetness", 2),
@@ -217,7 +217,7 @@ class Renderer:
         self.fbo_bg.use()
         ctx.clear(0.0, 0.0, 0.0, 1.0)
         self._draw_backdrop()
-        self._draw_bodies(bodies, camera, wet=False)
+        self._draw_bodies(bodies, camera, wet=2 if wet else 0)
         # pass 2: the final image
         self.fbo_ms.use()
         ctx.clear(0.0, 0.0, 0.0, 1.0)

@@ -1,7 +1,8 @@
 #version 330
 // Paper 3.7: the background behind the body (captured in a first pass) is looked up with an
 // offset from the droplet normals (refraction), plus Fresnel reflection of an environment and
-// specular highlights; wetness darkens the base colour. u_wet = 0 draws the dry body.
+// specular highlights; wetness darkens the base colour. u_wet = 0 draws the dry body, 2 the
+// wet surface without its water (what the water refracts), 1 the surface with its water.
 in vec3 v_world;
 in vec3 v_normal;
 in vec4 v_tangent;
@@ -32,10 +33,10 @@ void main() {
     if (u_mode == 1) { color = vec4(vec3(u_wet == 1 ? cov : 0.0), 1.0); return; }
     vec3 L = normalize(u_light);
     vec3 V = normalize(u_eye - v_world);
-    float wet = u_wet == 1 ? texture(u_wetness, v_uv).r : 0.0;
+    float wet = u_wet >= 1 ? texture(u_wetness, v_uv).r : 0.0;
     vec3 base = u_base * (1.0 - 0.45 * wet);
     vec3 dry = base * (0.25 + 0.75 * max(dot(N, L), 0.0));
-    if (u_wet == 0 || cov < 0.01) { color = vec4(dry, 1.0); return; }
+    if (u_wet != 1 || cov < 0.01) { color = vec4(dry, 1.0); return; }
     vec3 n_ts = texture(u_normal_map, v_uv).xyz * 2.0 - 1.0;
     vec3 Nw = normalize(T * n_ts.x + B * n_ts.y + N * n_ts.z);
     vec2 screen = gl_FragCoord.xy / u_size;

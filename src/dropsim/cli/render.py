@@ -1,0 +1,60 @@
+"""`dropsim render RUN_DIR`: PNG frames and an MP4 of a finished run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from .common import console, user_errors
+
+
+def parse_size(text: str, option: str = "--size"):
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        w = h = 0
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise typer.BadParameter(f"{text!r}: expected WIDTHxHEIGHT, 16 to 8192 each",
+                                 param_hint=option)
+    return w, h
+
+
+def run_render(run_dir, out=None, size=(640, 480), fps=None, azimuth=35.0, elevation=15.0,
+               video=True):
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from ..render.video import render_run
+
+    cols = [TextColumn("render"), BarColumn(), TextColumn("{task.completed}/{task.total} frames"),
+            TimeRemainingColumn()]
+    with Progress(*cols, console=console) as bar:
+        task = bar.add_task("render", total=None)
+
+        def tick(f, n):
+            bar.update(task, completed=f, total=n)
+
+        return render_run(run_dir, out, size=size, fps=fps, azimuth=azimuth, elevation=elevation,
+                          video=video, progress=tick)
+
+
+def main(run_dir: Path = typer.Argument(..., help="A folder written by dropsim simulate."),
+         out: Path = typer.Option(None, "-o", "--out", help="Output folder (default "
+                                                            "RUN_DIR/render)."),
+         size: str = typer.Option("640x480", "--size", help="Image size WIDTHxHEIGHT."),
+         fps: float = typer.Option(None, "--fps", help="Video frame rate (default: the run's)."),
+         azimuth: float = typer.Option(35.0, "--azimuth", help="Camera azimuth, degrees."),
+         elevation: float = typer.Option(15.0, "--elevation", help="Camera elevation, degrees."),
+         no_video: bool = typer.Option(False, "--no-video", help="PNG frames only.")):
+    """Render a finished run: PNG frames and an MP4 (needs EGL: libegl1, libgl1-mesa-dri)."""
+    from ..render.gl import RenderError
+
+    w, h = parse_size(size)
+    with user_errors():
+        try:
+            paths, video = run_render(run_dir, out, (w, h), fps, azimuth, elevation,
+                                      not no_video)
+        except RenderError as exc:
+            raise ValueError(str(exc)) from None
+    console.print(f"wrote {len(paths)} frames to {paths[0].parent if paths else out}"
+                  + (f" and {video}" if video else ""))

@@ -1,0 +1,142 @@
+"""The preview renderer, `dropsim render` and `dropsim demo` (headless EGL)."""
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from dropsim.cli.main import app
+from dropsim.paint import Painter
+from dropsim.params import MapParams
+from dropsim.render import RenderError, Renderer, orbit_camera
+from dropsim.scene import Scene
+from conftest import baked
+
+runner = CliRunner()
+W, H = 320, 240
+
+try:
+    _R = Renderer(W, H)
+except RenderError as exc:  # pragma: no cover - machines without EGL
+    _R = None
+    _WHY = str(exc)
+pytestmark = pytest.mark.skipif(_R is None, reason="no EGL: apt-get install libegl1 "
+                                                   "libgl1-mesa-dri")
+
+
+@pytest.fixture(scope="module")
+def wet_bunny():
+    _, atlas = baked("bunny", 512)
+    sc = Scene(capacity=20000, seed=4)
+    b = sc.add_body(atlas)
+    sc.scatter(b, 2500, lambda rng, n: rng.uniform(3e-6, 3e-5, n))
+    fm = Painter(sc, b).paint()
+    big = Scene(capacity=2000, seed=5)                            # fewer, larger droplets
+    bb = big.add_body(atlas)
+    big.scatter(bb, 250, lambda rng, n: rng.uniform(8e-5, 2.5e-4, n))
+    fm.plain = Painter(big, bb, MapParams(bridge=False)).paint()   # footprints only
+    view = _R.body(atlas)
+    cam = orbit_camera(atlas.vertices.mean(0), 0.32, azimuth=35, elevation=12)
+    return atlas, view, fm, cam
+
+
+def _luma(img):
+    return img.astype(float) @ [0.299, 0.587, 0.114]
+
+
+def test_render_is_not_blank_and_covers_the_body(wet_bunny):
+    import cv2
+
+    atlas, view, fm, cam = wet_bunny
+    view.base = (0.8, 0.78, 0.7)
+    a = _R.render(cam, [(view, np.eye(4))], wet=False)
+    view.base = (0.2, 0.9, 0.3)
+    b = _R.render(cam, [(view, np.eye(4))], wet=False)
+    view.base = (0.82, 0.78, 0.72)
+    assert a.std() > 20
+    body = np.abs(a.astype(int) - b.astype(int)).sum(-1) > 30
+    # the projected triangles, rasterised on the CPU, cover the same pixels
+    px = cam.project(atlas.vertices, W, H)
+    ref = np.zeros((H, W), np.uint8)
+    for f in atlas.faces:
+        cv2.fillConvexPoly(ref, np.round(px[f] * 16).astype(np.int32), 1, shift=4)
+    ref = ref.astype(bool)
+    iou = (body & ref).sum() / (body | ref).sum()
+    assert iou > 0.95, iou
+
+
+def test_wet_render_changes_where_the_droplets_are(wet_bunny):
+    """Pixels that change between the dry and the wet render vs the droplets' footprints (the
+    height map's support) projected by the same camera: IoU > 0.8."""
+    atlas, view, fm, cam = wet_bunny
+    p = fm.plain
+    view.set_maps(p.normal, p.coverage, p.wetness)
+    dry = _R.render(cam, [(view, np.eye(4))], wet=False)
+    wet = _R.render(cam, [(view, np.eye(4))], wet=True)
+    mask = _R.render(cam, [(view, np.eye(4))], wet=True, mode=1)[..., 0] > 127
+    changed = np.abs(wet.astype(int) - dry.astype(int)).sum(-1) > 12   # > 4 grey levels
+    iou = (changed & mask).sum() / (changed | mask).sum()
+    assert mask.sum() > 500 and iou > 0.8, iou
+
+
+def test_no_visible_seam(wet_bunny):
+    """Measure: for each mesh edge whose two faces face the camera and meet within 12 degrees,
+    the luminance step between
+    points 1.5 px either side of its projected midpoint in the wet render, minus the same step
+    in the dry render (what the water adds). Bound: the median over UV seams is at most 1.25 x
+    the median over ordinary edges + 2 grey levels (medians: a few droplet rims that happen to
+    sit on an edge give steps of 50+ either way)."""
+    atlas, view, fm, cam = wet_bunny
+    view.set_maps(fm.normal, fm.coverage, fm.wetness)
+    img = _luma(_R.render(cam, [(view, np.eye(4))], wet=True))
+    img_dry = _luma(_R.render(cam, [(view, np.eye(4))], wet=False))
+    from dropsim.mesh import Mesh
+
+    m = Mesh(vertices=atlas.vertices, faces=atlas.faces, uvs=atlas.uvs, face_uvs=atlas.face_uvs,
+             uv_source=np.zeros(len(atlas.uvs), np.int64))
+    e = m.edges
+    h = np.flatnonzero((e.twin >= 0) & (np.arange(len(e.twin)) < e.twin))
+    f1, f2 = h // 3, e.twin[h] // 3
+    eye = np.asarray(cam.eye)
+    cen = atlas.vertices[atlas.faces].mean(1)
+    facing = np.sum(atlas.face_normals * (eye - cen), 1) > 0
+    # xatlas cuts charts along creases, where water shades differently on the two sides of
+    # any edge; compare like with like: edges whose faces meet within 12 degrees
+    flat = np.sum(atlas.face_normals[f1] * atlas.face_normals[f2], 1) > np.cos(np.radians(12))
+    ok = facing[f1] & facing[f2] & flat
+    a, b = atlas.vertices[e.v[h, 0]], atlas.vertices[e.v[h, 1]]
+    pa, pb = cam.project(a, W, H), cam.project(b, W, H)
+    mid = (pa + pb) / 2
+    d = pb - pa
+    nrm = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+    p1, p2 = np.round(mid + 1.5 * nrm).astype(int), np.round(mid - 1.5 * nrm).astype(int)
+    inside = ok & (np.linalg.norm(d, axis=1) > 3)
+    for p in (p1, p2):
+        inside &= (p[:, 0] >= 0) & (p[:, 0] < W) & (p[:, 1] >= 0) & (p[:, 1] < H)
+    def step(im):
+        return np.abs(im[p1[inside, 1], p1[inside, 0]] - im[p2[inside, 1], p2[inside, 0]])
+
+    added = np.abs(step(img) - step(img_dry))
+    seam = ~e.uv_continuous[h][inside]
+    assert seam.sum() > 30 and (~seam).sum() > 300
+    s_med, n_med = np.median(added[seam]), np.median(added[~seam])
+    assert s_med <= 1.25 * n_med + 2.0, (s_med, n_med)
+
+
+def test_render_command_and_short_demo(tmp_path):
+    out = tmp_path / "o"
+    r = runner.invoke(app, ["demo", "-o", str(out), "--seconds", "1", "--fps", "8", "--size",
+                            "160x120", "-r", "256"])
+    assert r.exit_code == 0, r.output
+    for name in ("demo.mp4", "demo_sheet.png", "demo_still.png", "bake/contact_sheet.png",
+                 "demo/manifest.json"):
+        assert (out / name).exists() and (out / name).stat().st_size > 0, name
+    frames = sorted((out / "demo" / "render").glob("frame.*.png"))
+    assert len(frames) == 8
+    head = (out / "demo.mp4").read_bytes()[:64]
+    assert b"ftyp" in head
+    r = runner.invoke(app, ["render", str(out / "demo"), "-o", str(tmp_path / "again"),
+                            "--size", "96x64", "--no-video"])
+    assert r.exit_code == 0, r.output
+    assert len(list((tmp_path / "again").glob("frame.*.png"))) == 8
+    r = runner.invoke(app, ["render", str(tmp_path)])
+    assert r.exit_code == 2 and "no manifest.json" in r.output
