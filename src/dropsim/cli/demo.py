@@ -31,7 +31,7 @@ def demo_scene(seconds: float, fps: float, resolution: int):
         "bodies": [{"name": "bunny", "mesh": "builtin:bunny", "resolution": resolution,
                     "material": {"mu_kinetic": 0.02, "pinning": 0.3, "beta": 30.0,
                                  "adhesion": 1.5}}],
-        "emitters": [{"type": "rain", "intensity": 12.0, "height": 0.35, "size": [0.28, 0.22],
+        "emitters": [{"type": "rain", "intensity": 20.0, "height": 0.35, "size": [0.28, 0.22],
                       "center": [-0.03, 0.0]}],
     }, name="demo", source="dropsim demo")
 
