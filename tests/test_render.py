@@ -140,3 +140,16 @@ def test_render_command_and_short_demo(tmp_path):
     assert len(list((tmp_path / "again").glob("frame.*.png"))) == 8
     r = runner.invoke(app, ["render", str(tmp_path)])
     assert r.exit_code == 2 and "no manifest.json" in r.output
+
+
+def test_simulate_preview_renders_while_simulating(tmp_path):
+    out = tmp_path / "p"
+    r = runner.invoke(app, ["simulate", "--builtin", "two-surfaces", "--frames", "4", "-o",
+                            str(out), "--preview"])
+    assert r.exit_code == 0, r.output
+    frames = sorted((out / "preview").glob("frame.*.png"))
+    assert len(frames) == 4 and (out / "preview" / "video.mp4").stat().st_size > 0
+    from dropsim.export import read_png
+
+    img, _ = read_png(frames[-1], flip=False)
+    assert img.std() > 10

@@ -96,6 +96,8 @@ def main(
                                                               "non-empty output folder."),
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run from its "
                                                         "last whole frame."),
+    preview: bool = typer.Option(False, "--preview", help="Render each frame while simulating "
+                                                          "(OUT/preview/frame.####.png, video.mp4)."),
 ):
     """Run a scene: per-frame maps, air droplets, manifest.json; prints its summary (mass
     budget, droplet counts, steps/s)."""
@@ -116,7 +118,8 @@ def main(
             base = out if out is not None else Path(spec.out_dir or f"out/{spec.name}")
             target = base / spec.name if len(specs) > 1 else base
             try:
-                sc, manifest = _run_with_bar(spec, target, overwrite, resume, frames, device)
+                sc, manifest = _run_with_bar(spec, target, overwrite, resume, frames, device,
+                                             preview)
             except (SceneError, RunError) as exc:
                 raise ValueError(str(exc)) from None
             s = summary_of(spec, sc, manifest)
@@ -126,10 +129,21 @@ def main(
                           f"{len(manifest.get('per_frame', []))} frames of maps)")
 
 
-def _run_with_bar(spec, target, overwrite, resume, frames, device):
+def _run_with_bar(spec, target, overwrite, resume, frames, device, preview=False):
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     from ..run import run_to_folder
+
+    previewer = None
+    if preview:
+        from ..render.gl import RenderError, Renderer
+        from ..render.video import Previewer
+
+        try:
+            Renderer(16, 16)          # fail early, with the install hint, before simulating
+        except RenderError as exc:
+            raise ValueError(str(exc)) from None
+        previewer = Previewer(target)
 
     n = frames or spec.frames
     cols = [TextColumn(spec.name), BarColumn(), TextColumn("{task.completed}/{task.total} frames"),
@@ -138,10 +152,16 @@ def _run_with_bar(spec, target, overwrite, resume, frames, device):
         task = bar.add_task("sim", total=n, info="")
 
         def tick(f, total, c):
+            if previewer is not None:
+                previewer(f)
             bar.update(task, completed=f, info=f"{c['surface']} on surface, {c['air']} in air")
 
-        return run_to_folder(spec, target, overwrite=overwrite, resume=resume, frames=frames,
-                             device=device, progress=tick)
+        try:
+            return run_to_folder(spec, target, overwrite=overwrite, resume=resume, frames=frames,
+                                 device=device, progress=tick)
+        finally:
+            if previewer is not None:
+                previewer.close()
 
 
 def scenes():

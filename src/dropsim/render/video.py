@@ -136,3 +136,64 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
         for _ in frames():
             pass
     return paths, vpath
+
+
+class Previewer:
+    """Renders a run's frames while it is being simulated (``dropsim simulate --preview``):
+    call it after each whole frame; ``close()`` finishes ``RUN_DIR/preview/video.mp4``."""
+
+    def __init__(self, run_dir, size=(640, 480), azimuth=35.0, elevation=15.0):
+        self.run = Path(run_dir)
+        self.size, self.az, self.el = size, azimuth, elevation
+        self._ready = False
+        self._writer = None
+
+    def _setup(self):
+        from ..config import build_scene, parse_scene
+
+        man = json.loads((self.run / "manifest.json").read_text())
+        spec = parse_scene(man["scene_data"], base_dir=man.get("scene_dir", "."),
+                           name=man["scene"], source=man.get("source", ""))
+        self.sc = build_scene(spec)
+        self.renderer = Renderer(*self.size)
+        self.views = {b.name: self.renderer.body(b.atlas) for b in self.sc.bodies}
+        self.cam = frame_camera(self.sc.bodies, self.az, self.el)
+        self.frame_dt = man["dt"] * man["substeps"]
+        self.conv = man["maps"]["normal_convention"]
+        self.fps = man.get("fps", 30)
+        self.out = self.run / "preview"
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._ready = True
+
+    def __call__(self, f: int):
+        import imageio_ffmpeg
+
+        from ..export import write_png
+
+        if not self._ready:
+            self._setup()
+        for b in self.sc.bodies:
+            self.views[b.name].set_maps(*_maps(self.run, b.name, f, self.conv))
+        air = None
+        ap = self.run / f"air.{f:04d}.npz"
+        if ap.exists():
+            with np.load(ap) as z:
+                air = (z["points"], z["radii"])
+        img = self.renderer.render(self.cam, [(self.views[b.name], b.matrix(f * self.frame_dt))
+                                              for b in self.sc.bodies], air=air)
+        write_png(self.out / f"frame.{f:04d}.png", img, bits=8, flip=False)
+        if self._writer is None:
+            self._tmp = self.out / f".video.{os.getpid()}.tmp.mp4"
+            h, w = img.shape[:2]
+            self._writer = imageio_ffmpeg.write_frames(str(self._tmp), (w, h), fps=self.fps,
+                                                       codec="libx264", pix_fmt_out="yuv420p",
+                                                       macro_block_size=2, quality=7)
+            self._writer.send(None)
+        self._writer.send(np.ascontiguousarray(img))
+        return img
+
+    def close(self):
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+            os.replace(self._tmp, self.out / "video.mp4")
