@@ -40,7 +40,8 @@ from .mesh import Mesh, corner_average
 FORMAT = "dropsim-atlas"
 FORMAT_VERSION = 1
 
-__all__ = ["Atlas", "bake", "bake_cached", "default_band", "hinge_rotation", "AtlasError"]
+__all__ = ["Atlas", "bake", "bake_cached", "default_band", "hinge_rotation", "AtlasError",
+           "uv_barycentric"]
 
 
 class AtlasError(ValueError):
@@ -156,6 +157,19 @@ def pinv_jacobian(J: np.ndarray) -> np.ndarray:
     return inv @ np.swapaxes(J, 1, 2)
 
 
+def uv_barycentric(tri_uv: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(..., 3) barycentrics of uv points in (..., 3, 2) uv triangles (extrapolated outside;
+    NaN or inf for triangles with no uv area)."""
+    e1 = tri_uv[..., 1, :] - tri_uv[..., 0, :]
+    e2 = tri_uv[..., 2, :] - tri_uv[..., 0, :]
+    d = uv - tri_uv[..., 0, :]
+    den = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l1 = (d[..., 0] * e2[..., 1] - d[..., 1] * e2[..., 0]) / den
+        l2 = (e1[..., 0] * d[..., 1] - e1[..., 1] * d[..., 0]) / den
+    return np.stack([1 - l1 - l2, l1, l2], axis=-1)
+
+
 # ---------------------------------------------------------------------- the atlas
 _ARRAYS = (
     # mesh
@@ -265,14 +279,8 @@ class Atlas:
     def point_at(self, face: np.ndarray, uv: np.ndarray) -> np.ndarray:
         """Object-space points of uv on given faces (barycentric interpolation, extrapolated)."""
         face = np.asarray(face)
-        tu = self.uvs[self.face_uvs[face]]
-        tp = self.vertices[self.faces[face]]
-        e1, e2, d = tu[..., 1, :] - tu[..., 0, :], tu[..., 2, :] - tu[..., 0, :], uv - tu[..., 0, :]
-        den = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
-        l1 = (d[..., 0] * e2[..., 1] - d[..., 1] * e2[..., 0]) / den
-        l2 = (e1[..., 0] * d[..., 1] - e1[..., 1] * d[..., 0]) / den
-        l0 = 1 - l1 - l2
-        return l0[..., None] * tp[..., 0, :] + l1[..., None] * tp[..., 1, :] + l2[..., None] * tp[..., 2, :]
+        lam = uv_barycentric(self.uvs[self.face_uvs[face]], uv)
+        return np.einsum("...k,...kd->...d", lam, self.vertices[self.faces[face]])
 
     def summary(self) -> dict:
         m = self.mask

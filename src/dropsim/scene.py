@@ -22,7 +22,8 @@ from typing import Callable
 import numpy as np
 
 from ._warp import warp
-from .atlas import Atlas, bake_cached
+from .atlas import Atlas, bake_cached, uv_barycentric
+from .cap import contact_radius
 from .droplets import AIR, FREE, SURFACE, TRAIL, DropletPool
 from .mesh import Mesh
 from .params import Environment, Material, ParameterError, SurfaceParams, Water
@@ -104,6 +105,9 @@ class Scene:
         # [lost to the ground, absorbed normal momentum, attached mass, -]
         self._stats = wp.zeros(4, dtype=wp.float64, device=d)
         self.added_mass = 0.0          # every kilogram ever put into the scene
+        # stand-ins for the corner tables while the scene has no body (air droplets only)
+        self._no_uv = wp.zeros(3, dtype=wp.vec2, device=d)
+        self._no_nrm = wp.zeros(3, dtype=wp.vec3, device=d)
         self.emitters = []
 
     # ------------------------------------------------------------------ building
@@ -172,24 +176,12 @@ class Scene:
             for di in (-1, 0, 1):
                 f = a.tri[np.clip(rows + dj, 0, R - 1), np.clip(cols + di, 0, R - 1)]
                 ok = f >= 0
-                t = tu[np.maximum(f, 0)]
-                e1, e2, dd = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0], uv - t[:, 0]
-                den = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    l1 = (dd[:, 0] * e2[:, 1] - dd[:, 1] * e2[:, 0]) / den
-                    l2 = (e1[:, 0] * dd[:, 1] - e1[:, 1] * dd[:, 0]) / den
-                lmin = np.minimum(np.minimum(l1, l2), 1 - l1 - l2)
+                lmin = uv_barycentric(tu[np.maximum(f, 0)], uv).min(axis=1)
                 better = ok & np.isfinite(lmin) & (lmin > best)
                 faces[better], best[better] = f[better], lmin[better]
         bad = (faces < 0) | (best < -1e-6)
         for k in np.flatnonzero(bad):  # tiny triangles own no texel: search them all
-            t = tu
-            e1, e2, dd = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0], uv[k] - t[:, 0]
-            den = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                l1 = (dd[:, 0] * e2[:, 1] - dd[:, 1] * e2[:, 0]) / den
-                l2 = (e1[:, 0] * dd[:, 1] - e1[:, 1] * dd[:, 0]) / den
-            lmin = np.nan_to_num(np.minimum(np.minimum(l1, l2), 1 - l1 - l2), nan=-np.inf)
+            lmin = np.nan_to_num(uv_barycentric(tu, uv[k]).min(axis=1), nan=-np.inf)
             j = int(np.argmax(lmin))
             if lmin[j] >= -1e-6:
                 faces[k], bad[k] = j, False
@@ -303,7 +295,7 @@ class Scene:
             out[i, 2, 0] = R0.T @ (wind - vel)
         return out
 
-    def _body_state(self, dt):
+    def _body_state(self, dt, frames=None):
         """The device-side body state; materials are written once, frames when they change."""
         from .surface import BodyState
 
@@ -336,7 +328,7 @@ class Scene:
             bs.adhesion = f32(mats["adh"], float)
             self._bs, self._bs_key, self._bs_frames = bs, key, None
         bs = self._bs
-        fr = self._frames(dt)
+        fr = self._frames(dt) if frames is None else frames
         if self._bs_frames is None or not np.array_equal(fr, self._bs_frames):
             bs.rot.assign(fr[:, 0].astype(np.float32))
             bs.trans.assign(fr[:, 1, 0].astype(np.float32))
@@ -378,13 +370,14 @@ class Scene:
         P = self.pool
         N = self.high_water()
         d = self.device
-        self._integrate_air(dt, N)
+        frames = self._frames(dt) if self.bodies else None   # once per step, for both
+        self._integrate_air(dt, N, frames)
         if not self.bodies:
             self.time += dt
             self.steps += 1
             return
         model = self.model
-        bs = self._body_state(dt)
+        bs = self._body_state(dt, frames)
         sp = self._step_params(dt)
         wp.launch(S.integrate_surface, dim=N, inputs=[model, bs, sp, self._ext],
                   outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.accel, P.mass,
@@ -417,7 +410,7 @@ class Scene:
         self._min_top = min(getattr(self, "_min_top", P.capacity), top)
         return max(P.capacity - self._min_top, 1)
 
-    def _integrate_air(self, dt, n=None):
+    def _integrate_air(self, dt, n=None, frames=None):
         from . import air as A
 
         P, d = self.pool, self.device
@@ -430,24 +423,16 @@ class Scene:
         ap.kill_y = env.kill_plane
         ap.lo, ap.hi = wp.vec3(-env.bounds, -env.bounds, -env.bounds), wp.vec3(*(env.bounds,) * 3)
         ap.n_bodies = len(self.bodies)
-        ab = self._air_bodies(dt)
+        ab = self._air_bodies(dt, frames)
         model = self.model if self.bodies else None
-        cuv = model.corner_uv if model is not None else self._dummy2
-        cn = model.corner_nrm if model is not None else self._dummy3
+        cuv = model.corner_uv if model is not None else self._no_uv
+        cn = model.corner_nrm if model is not None else self._no_nrm
         wp.launch(A.integrate_air, dim=n or P.capacity, inputs=[ap, ab, cuv, cn],
                   outputs=[P.phase, P.body, P.face, P.uv, P.position, P.velocity, P.accel,
                            P.mass, P.flags, P.age, P.id, P.trail_acc, P.free_stack, P.free_top,
                            self._stats, self._events], device=d)
 
-    @property
-    def _dummy2(self):
-        return wp.zeros(3, dtype=wp.vec2, device=self.device)
-
-    @property
-    def _dummy3(self):
-        return wp.zeros(3, dtype=wp.vec3, device=self.device)
-
-    def _air_bodies(self, dt):
+    def _air_bodies(self, dt, frames=None):
         from .air import AirBodies
 
         d = self.device
@@ -464,7 +449,7 @@ class Scene:
             self._ab, self._ab_n, self._ab_frames = ab, len(self.bodies), None
         ab = self._ab
         if self.bodies:
-            fr = self._frames(dt)
+            fr = self._frames(dt) if frames is None else frames
             if self._ab_frames is None or not np.array_equal(fr[:, :2], self._ab_frames):
                 ab.rot.assign(fr[:, 0].astype(np.float32))
                 ab.trans.assign(fr[:, 1, 0].astype(np.float32))
@@ -486,7 +471,9 @@ class Scene:
         if self.params.radius_law == "paper":
             amax = self.params.paper_radius_per_mass * mmax
         else:
-            amax = max(_cap_radius(mmax, b.material, self.water) for b in self.bodies)
+            amax = max(float(contact_radius(mmax / self.water.density,
+                                            math.radians(b.material.contact_angle)))
+                       for b in self.bodies)
         amax = max(amax, 1e-7)
         wp.launch(S.grid_points, dim=N, inputs=[model, bs, sp, P.phase, P.face, P.position,
                                                 P.mass],
@@ -555,13 +542,6 @@ class Scene:
                 "detached_total": int(ev[0]), "merged_total": int(ev[1]),
                 "attached_total": int(ev[2]), "lost_total": int(ev[3]),
                 "trails_dropped_pool_full": int(self.pool.overflow.numpy()[0])}
-
-
-def _cap_radius(m, material, water):
-    th = math.radians(material.contact_angle)
-    c = math.cos(th)
-    R = (m / water.density / (math.pi * (2 - 3 * c + c ** 3) / 3)) ** (1 / 3)
-    return R * math.sin(th)
 
 
 @wp.kernel
