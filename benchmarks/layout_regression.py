@@ -1,0 +1,116 @@
+"""Outputs of every built-in scene (and the demo scene), fingerprinted, to show that a refactor
+changed nothing: maps byte for byte, air droplets array for array, per-frame mass budgets and
+counts value for value.
+
+    python benchmarks/layout_regression.py --record benchmarks/layout_baseline.json
+    python benchmarks/layout_regression.py --check  benchmarks/layout_baseline.json
+
+Each scene variant runs ``--frames`` frames (default 6) into a temporary run folder through
+``run_to_folder``. Map files (PNG, EXR) are hashed as bytes; ``air.####.npz`` by the bytes of each
+array (an npz's zip headers carry a timestamp); ``manifest.json``'s per-frame records (time,
+counts, mass budget, file list) are hashed as canonical JSON. ``--check`` exits 1 and names every
+file or record that differs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def _run_api():
+    """(builtin_scene, run_to_folder, demo_scene) wherever this version of dropsim keeps them."""
+    try:
+        from dropsim.io.scenefile import builtin_scene
+        from dropsim.io.run import run_to_folder
+    except ImportError:   # the flat layout of 0.1.0
+        from dropsim.config import builtin_scene
+        from dropsim.run import run_to_folder
+    from dropsim.cli.demo import demo_scene
+
+    return builtin_scene, run_to_folder, demo_scene
+
+
+def _specs():
+    builtin_scene, _, demo_scene = _run_api()
+    try:
+        from dropsim.io.scenefile import BUILTINS
+    except ImportError:
+        from dropsim.config import BUILTINS
+    for name in BUILTINS:
+        for spec in builtin_scene(name):
+            yield f"{name}/{spec.name}", spec
+    yield "demo", demo_scene(1.0, 30.0, 256)
+
+
+def fingerprint(folder: Path) -> dict:
+    out = {}
+    for f in sorted(folder.iterdir()):
+        if f.suffix in (".png", ".exr", ".ply"):
+            out[f.name] = hashlib.sha256(f.read_bytes()).hexdigest()
+        elif f.suffix == ".npz" and f.name.startswith("air."):
+            h = hashlib.sha256()
+            with np.load(f) as z:
+                for k in sorted(z.files):
+                    a = z[k]
+                    h.update(k.encode() + str(a.dtype).encode() + str(a.shape).encode())
+                    h.update(np.ascontiguousarray(a).tobytes())
+            out[f.name] = h.hexdigest()
+    man = json.loads((folder / "manifest.json").read_text())
+    for r in man["per_frame"]:
+        out[f"record.{r['frame']:04d}"] = hashlib.sha256(
+            json.dumps(r, sort_keys=True).encode()).hexdigest()
+    return out
+
+
+def run_all(frames: int) -> dict:
+    _, run_to_folder, _ = _run_api()
+    result = {}
+    for key, spec in _specs():
+        with tempfile.TemporaryDirectory() as tmp:
+            run_to_folder(spec, Path(tmp) / "run", frames=frames, device="cpu")
+            result[key] = fingerprint(Path(tmp) / "run")
+        print(f"{key}: {len(result[key])} fingerprints", flush=True)
+    return result
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    g = ap.add_mutually_exclusive_group(required=True)
+    g.add_argument("--record", type=Path, help="write the fingerprints to this JSON file")
+    g.add_argument("--check", type=Path, help="compare with fingerprints recorded earlier")
+    ap.add_argument("--frames", type=int, default=None)
+    a = ap.parse_args(argv)
+    if a.record:
+        frames = a.frames or 6
+        res = {"frames": frames, "scenes": run_all(frames)}
+        a.record.write_text(json.dumps(res, indent=1, sort_keys=True) + "\n")
+        print(f"recorded {sum(map(len, res['scenes'].values()))} fingerprints in {a.record}")
+        return 0
+    ref = json.loads(a.check.read_text())
+    res = run_all(a.frames or ref["frames"])
+    bad = []
+    for scene, fps in ref["scenes"].items():
+        got = res.get(scene, {})
+        for name, h in fps.items():
+            if got.get(name) != h:
+                bad.append(f"{scene}: {name} differs" if name in got else
+                           f"{scene}: {name} missing")
+        for name in set(got) - set(fps):
+            bad.append(f"{scene}: {name} is new")
+    n = sum(map(len, ref["scenes"].values()))
+    print(f"| scenes | fingerprints | identical |\n|---|---|---|\n"
+          f"| {len(ref['scenes'])} | {n} | {n - len(bad)} |")
+    for b in bad[:50]:
+        print("  " + b)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
