@@ -22,7 +22,7 @@ from _common import print_table, write_json, yardstick  # noqa: E402
 def air_case(atlas, n, steps, device):
     import warp as wp
 
-    from dropsim.droplets import AIR
+    from dropsim.physics.pool import AIR
     from dropsim.params import Environment, SurfaceParams
     from dropsim.scene import Scene
 
@@ -35,13 +35,13 @@ def air_case(atlas, n, steps, device):
     pos[:, 1] += 0.1
     vel = np.tile([0.5, -5.0, 0.2], (n, 1))
     sc.add_air_droplets(pos, vel, rng.uniform(1e-7, 3e-5, n))
-    sc._integrate_air(1e-3)                       # compile
+    sc.integrate_air(1e-3)                       # compile
     air_steps = 0
     wp.synchronize_device(device)
     t = time.perf_counter()
     for _ in range(steps):
         air_steps += int((sc.pool.phase.numpy() == AIR).sum())
-        sc._integrate_air(1e-3)
+        sc.integrate_air(1e-3)
         sc.time += 1e-3
     wp.synchronize_device(device)
     dt = time.perf_counter() - t
@@ -57,10 +57,10 @@ def main():
     ap.add_argument("--out", default="benchmarks/results/air.json")
     args = ap.parse_args()
     from dropsim import shapes
-    from dropsim.atlas import bake
+    from dropsim.geometry.atlas import bake
     from dropsim.cli.simulate import run_spec
-    from dropsim.config import builtin_scene
-    from dropsim.mesh import subdivide
+    from dropsim.io.scenefile import builtin_scene
+    from dropsim.geometry.mesh import subdivide
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

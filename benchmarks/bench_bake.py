@@ -21,8 +21,8 @@ def one_case(levels: int, R: int, device: str, repeat: int) -> dict:
     import warnings
 
     from dropsim import shapes
-    from dropsim.atlas import bake
-    from dropsim.mesh import subdivide
+    from dropsim.geometry.atlas import bake
+    from dropsim.geometry.mesh import subdivide
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -59,9 +59,9 @@ def main():
     ap.add_argument("--out", default="benchmarks/results/maps.json")
     args = ap.parse_args()
     from dropsim import shapes
-    from dropsim.atlas import bake
-    from dropsim.mesh import subdivide
-    from dropsim.paint import Painter
+    from dropsim.geometry.atlas import bake
+    from dropsim.geometry.mesh import subdivide
+    from dropsim.maps.painter import Painter
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -73,7 +73,7 @@ def main():
         atlas = bake(bunny15, R)
         for n in (1000, 10000):
             sc, b = _scene(atlas, n, args.device)
-            p = Painter(sc, b)
+            p = Painter.for_body(sc, b)
             p.paint()
             t = _median_time(lambda: p.paint(1 / 60), 5)
             ts = _median_time(p.splat, 5)
@@ -83,7 +83,7 @@ def main():
 
     def frames_per_s(atlas, n):
         sc, b = _scene(atlas, n, args.device)
-        p = Painter(sc, b)
+        p = Painter.for_body(sc, b)
         sc.step(1 / 60)
         p.paint()
 

@@ -82,8 +82,8 @@ def main():
     ap.add_argument("--out", default="benchmarks/results/surface.json")
     args = ap.parse_args()
     from dropsim import shapes
-    from dropsim.atlas import bake
-    from dropsim.mesh import subdivide
+    from dropsim.geometry.atlas import bake
+    from dropsim.geometry.mesh import subdivide
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

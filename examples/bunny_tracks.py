@@ -19,7 +19,7 @@ import numpy as np
 
 def simulate(steps: int, n: int, resolution: int, seed: int, every: int = 10):
     from dropsim import shapes
-    from dropsim.atlas import bake_cached
+    from dropsim.geometry.atlas import bake_cached
     from dropsim.params import Material, SurfaceParams
     from dropsim.scene import Scene
 
@@ -48,7 +48,7 @@ def simulate(steps: int, n: int, resolution: int, seed: int, every: int = 10):
 def draw(atlas, tracks, size: int = 900) -> np.ndarray:
     import cv2
 
-    from dropsim.export import island_colours
+    from dropsim.io.export import island_colours
 
     col = island_colours(atlas.n_islands)
     # -- atlas panel: islands dimmed, tracks in uv
@@ -119,7 +119,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out/examples"))
     args = ap.parse_args(argv)
-    from dropsim.export import write_png
+    from dropsim.io.files import write_png
 
     atlas, tracks, sc = simulate(args.steps, args.droplets, args.resolution, args.seed)
     img, crossings = draw(atlas, tracks)

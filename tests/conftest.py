@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from dropsim import shapes
-from dropsim.atlas import bake
-from dropsim._warp import cuda_available
+from dropsim.geometry.atlas import bake
+from dropsim.backend import cuda_available
 
 DEVICES = ["cpu"] + (["cuda:0"] if cuda_available() else [])
 

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from dropsim.air import GUNN_KINZER, terminal_velocity
+from dropsim.physics.air import GUNN_KINZER, terminal_velocity
 from dropsim.cli.main import app
-from dropsim.config import BUILTINS, SceneError, builtin_scene, build_scene, load_scene, parse_scene
-from dropsim.droplets import AIR, SURFACE
+from dropsim.io.scenefile import BUILTINS, SceneError, builtin_scene, build_scene, load_scene, parse_scene
+from dropsim.physics.pool import AIR, SURFACE
 from dropsim.emitters import Rain, marshall_palmer_lambda
 from dropsim.params import Environment, Material, SurfaceParams
 from dropsim.scene import Scene
-from dropsim.transforms import Keyframes, invert, rigid
+from dropsim.geometry.transforms import Keyframes, invert, rigid
 from conftest import baked
 
 runner = CliRunner()
@@ -147,7 +147,7 @@ def _write(tmp_path, text):
 
 
 @pytest.mark.parametrize("text, message", [
-    ("[simulation]\ndt = 'fast'\n", "simulation.dt='fast': must be a finite number"),
+    ("[simulation]\ndt = 'fast'\n", "Simulation.dt='fast': must be a number in [1e-06, 0.1] s"),
     ("[simulation]\nfrmes = 3\n", "unknown key 'frmes'; did you mean 'frames'"),
     ("[enviroment]\n", "unknown key 'enviroment'; did you mean 'environment'"),
     ("[environment]\ngravity = [0, 'x', 0]\n", "environment.gravity"),
@@ -158,7 +158,7 @@ def _write(tmp_path, text):
     ("[[bodies]]\nmesh = 'builtin:plane'\n[bodies.material]\nfriction = 1\n",
      "unknown key 'friction'"),
     ("[[emitters]]\ntype = 'drops'\npositions = [[0, 1, 0]]\nmass = -1e-5\n",
-     "Drops.mass=-1e-05: must be a finite number > 0"),
+     "Drops.mass=-1e-05: must be in (0, 1] kg"),
     ("[[emitters]]\ntype = 'rian'\n", "unknown emitter; did you mean 'rain'"),
     ("[[emitters]]\ntype = 'rain'\nintensty = 3\n", "unknown key 'intensty'; did you mean 'intensity'"),
     ("[[emitters]]\ntype = 'source'\nbody = 'x'\nuv = [0.5, 0.5]\n", "no such body"),

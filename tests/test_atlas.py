@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dropsim.atlas import bake
+from dropsim.geometry.atlas import bake
 from conftest import baked
 
 ALL = ["plane", "plane-two-islands", "cube", "sphere", "cylinder", "bunny", "icosphere"]

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dropsim.export import read_png
+from dropsim.io.files import read_png
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 

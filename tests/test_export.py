@@ -7,13 +7,13 @@ import pytest
 from typer.testing import CliRunner
 
 from dropsim import shapes
-from dropsim.atlas import Atlas, AtlasError, bake_cached
+from dropsim.geometry.atlas import Atlas, AtlasError, bake_cached
 from dropsim.cli.main import app
-from dropsim.export import (atomic_path, decode_coords, decode_sign_alpha, encode_coords,
-                            encode_sign_alpha, export_bake, read_exr, read_png, write_exr,
-                            write_png)
-from dropsim.forces import force_field, wind_force
-from dropsim.info import inspect
+from dropsim.io.export import (decode_coords, decode_sign_alpha, encode_coords,
+                               encode_sign_alpha, export_bake)
+from dropsim.io.files import atomic_path, read_exr, read_png, write_exr, write_png
+from dropsim.physics.forces import force_field, wind_force
+from dropsim.io.info import inspect
 from conftest import baked
 
 runner = CliRunner()

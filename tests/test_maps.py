@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from dropsim import shapes
-from dropsim.atlas import bake
-from dropsim.export import read_exr, read_png
-from dropsim.mesh import from_arrays
-from dropsim.paint import Painter, encode_normal
+from dropsim.geometry.atlas import bake
+from dropsim.io.files import read_exr, read_png
+from dropsim.geometry.mesh import from_arrays
+from dropsim.maps.painter import Painter, encode_normal
 from dropsim.params import MapParams, Material
 from dropsim.scene import Scene
 from conftest import baked
@@ -37,7 +37,7 @@ def _texel_area(atlas):
 def test_flat_height_gives_normal_up():
     _, atlas = baked("bunny", 256)
     sc, b = _scene(atlas)
-    fm = Painter(sc, b).paint()
+    fm = Painter.for_body(sc, b).paint()
     assert fm.height.max() == 0 and fm.coverage.max() == 0
     np.testing.assert_allclose(fm.normal.reshape(-1, 3), np.tile([0, 0, 1], (256 * 256, 1)),
                                atol=1e-6)   # gutter texels are rotated into place (round-off)
@@ -52,7 +52,7 @@ def test_splat_integrates_to_the_volume():
     sc, b = _scene(atlas)
     m = 2e-5
     sc.add_droplets(b, [[0.5, 0.5]], m)
-    fm = Painter(sc, b, NO_BRIDGE).paint()
+    fm = Painter.for_body(sc, b, NO_BRIDGE).paint()
     vol = float((fm.height * _texel_area(atlas)).sum())
     assert abs(vol - m / 1000) <= 0.02 * m / 1000
 
@@ -62,7 +62,7 @@ def test_splat_straddling_a_seam_sums_to_the_volume():
     sc, b = _scene(atlas)
     m = 2e-5
     sc.add_droplets_at_points(b, [[0.0005, 0.0, 0.01]], m)    # just right of the cut x = 0
-    fm = Painter(sc, b, NO_BRIDGE).paint()
+    fm = Painter.for_body(sc, b, NO_BRIDGE).paint()
     area = _texel_area(atlas)
     parts = [float((fm.height * area)[atlas.island == k].sum()) for k in (0, 1)]
     assert min(parts) > 0.2 * m / 1000                          # both islands got a part
@@ -77,7 +77,7 @@ def test_droplet_on_a_stretched_island_is_round_on_the_model():
     atlas = bake(mesh, 1024)
     sc, b = _scene(atlas)
     sc.add_droplets(b, [[0.5, 0.5]], 2e-5)
-    fm = Painter(sc, b, NO_BRIDGE).paint()
+    fm = Painter.for_body(sc, b, NO_BRIDGE).paint()
     pts = atlas.position[fm.coverage > 0.5]
     ex = np.ptp(pts[:, 0])
     ez = np.ptp(pts[:, 2])
@@ -91,7 +91,7 @@ def test_droplet_on_a_stretched_island_is_round_on_the_model():
 def test_liquid_bridge_joins_close_droplets(gap_texels, regions):
     import cv2
 
-    from dropsim.cap import contact_radius
+    from dropsim.physics.shape import contact_radius
 
     _, atlas = baked("plane", 512, size=0.1, n=8)
     sc, b = _scene(atlas)
@@ -100,10 +100,10 @@ def test_liquid_bridge_joins_close_droplets(gap_texels, regions):
     texel = 0.1 / 512
     d_uv = (2 * a + gap_texels * texel) / 0.1            # centre distance in uv
     sc.add_droplets(b, [[0.5 - d_uv / 2, 0.5], [0.5 + d_uv / 2, 0.5]], m)
-    plain = Painter(sc, b, NO_BRIDGE).paint()
+    plain = Painter.for_body(sc, b, NO_BRIDGE).paint()
     n0, _ = cv2.connectedComponents((plain.coverage > 0.5).astype(np.uint8))
     assert n0 - 1 == 2                                    # apart before the bridge pass
-    fm = Painter(sc, b).paint()
+    fm = Painter.for_body(sc, b).paint()
     n, _ = cv2.connectedComponents((fm.coverage > 0.5).astype(np.uint8))
     assert n - 1 == regions
 
@@ -113,9 +113,9 @@ def test_normal_map_of_a_cap_matches_the_analytic_normals():
     sc, b = _scene(atlas, Material(contact_angle=60.0))
     m = 5e-6
     sc.add_droplets(b, [[0.5, 0.5]], m)
-    fm = Painter(sc, b, NO_BRIDGE).paint()
+    fm = Painter.for_body(sc, b, NO_BRIDGE).paint()
     th = math.radians(60.0)
-    from dropsim.cap import sphere_radius
+    from dropsim.physics.shape import sphere_radius
 
     Rs = float(sphere_radius(m / 1000, th))
     a = Rs * math.sin(th)
@@ -134,8 +134,8 @@ def test_numpy_and_warp_paths_give_the_same_maps():
     _, atlas = baked("bunny", 256)
     sc, b = _scene(atlas)
     sc.scatter(b, 300, lambda rng, n: rng.uniform(1e-7, 3e-6, n))
-    a = Painter(sc, b, MapParams(backend="numpy")).paint(0.1)
-    w = Painter(sc, b, MapParams(backend="warp")).paint(0.1)
+    a = Painter.for_body(sc, b, MapParams(backend="numpy")).paint(0.1)
+    w = Painter.for_body(sc, b, MapParams(backend="warp")).paint(0.1)
     hmax = float(a.height.max())
     assert hmax > 0
     np.testing.assert_allclose(w.height, a.height, atol=1e-5 * hmax)
@@ -148,7 +148,7 @@ def test_wetness_decays_with_its_half_life():
     _, atlas = baked("plane", 256, size=0.1, n=8)
     sc, b = _scene(atlas)
     slots = sc.add_droplets(b, [[0.5, 0.5]], 2e-5)
-    p = Painter(sc, b, MapParams(bridge=False, wetness_half_life=0.5))
+    p = Painter.for_body(sc, b, MapParams(bridge=False, wetness_half_life=0.5))
     fm = p.paint()
     wet = fm.coverage > 0.5
     sc.pool.write(slots, phase=0)                          # the droplet is gone
@@ -197,6 +197,20 @@ def _simulate(args, env=None):
                           capture_output=True, text=True, env=e)
 
 
+KILL_AT_FRAME_4 = """
+import os, sys
+from pathlib import Path
+from dropsim.io.run import run_to_folder
+from dropsim.io.scenefile import load_scene
+
+def on_file(frame, path):
+    if frame == 4 and path.suffix == ".exr":
+        os._exit(3)
+
+run_to_folder(load_scene(sys.argv[1]), Path(sys.argv[2]), on_file=on_file)
+"""
+
+
 def test_outputs_interrupted_run_and_resume(tmp_path):
     scene = tmp_path / "drip.toml"
     scene.write_text(SCENE)
@@ -211,9 +225,11 @@ def test_outputs_interrupted_run_and_resume(tmp_path):
     assert "air.0008.ply" in names and "manifest.json" in names
     man = json.loads((full / "manifest.json").read_text())
     assert man["frames"] == 8 and man["seed"] == 3 and "warp" in man["versions"]
-    # killed in the middle of frame 4: only whole files, the manifest says 3 frames
-    r = _simulate([str(scene), "-o", str(cut)], env={"DROPSIM_TEST_KILL_AT_FRAME": "4"})
-    assert r.returncode == 3
+    # killed in the middle of frame 4 (by the run's file callback, right after the height map):
+    # only whole files, the manifest says 3 frames
+    r = subprocess.run([sys.executable, "-c", KILL_AT_FRAME_4, str(scene), str(cut)],
+                       capture_output=True, text=True)
+    assert r.returncode == 3, r.stderr
     man = json.loads((cut / "manifest.json").read_text())
     assert man["frames"] == 3
     for p in cut.iterdir():
@@ -239,7 +255,7 @@ def test_outputs_interrupted_run_and_resume(tmp_path):
     m2 = json.loads((cut / "manifest.json").read_text())["per_frame"]
     assert [r["mass_budget"] for r in m1] == [r["mass_budget"] for r in m2]
     # dropsim info validates the run
-    from dropsim.info import inspect
+    from dropsim.io.info import inspect
 
     s, problems = inspect(cut)
     assert problems == [] and s["frames"] == 8
@@ -273,7 +289,7 @@ def test_usd_point_cache_and_ply(tmp_path):
                                      ("id", "<i4")])
     np.testing.assert_allclose(np.stack([rec["x"], rec["y"], rec["z"]], 1), want)
     # dropsim info reads every kind of file the run wrote
-    from dropsim.info import inspect
+    from dropsim.io.info import inspect
 
     for name in ("air.usdc", "air.0004.ply", "air.0004.npz", "state.npz", "summary.json",
                  "manifest.json", "plate_height.0004.exr", "plate_normal.0004.png"):

@@ -7,7 +7,8 @@ import pytest
 import trimesh
 
 from dropsim import shapes
-from dropsim.mesh import MeshError, MeshWarning, from_arrays, load_mesh
+from dropsim.geometry.load import load_mesh
+from dropsim.geometry.mesh import MeshError, MeshWarning, from_arrays
 
 
 def _quad():

@@ -5,7 +5,7 @@ import pytest
 from typer.testing import CliRunner
 
 from dropsim.cli.main import app
-from dropsim.paint import Painter
+from dropsim.maps.painter import Painter
 from dropsim.params import MapParams
 from dropsim.render import RenderError, Renderer, orbit_camera
 from dropsim.scene import Scene
@@ -29,11 +29,11 @@ def wet_bunny():
     sc = Scene(capacity=20000, seed=4)
     b = sc.add_body(atlas)
     sc.scatter(b, 2500, lambda rng, n: rng.uniform(3e-6, 3e-5, n))
-    fm = Painter(sc, b).paint()
+    fm = Painter.for_body(sc, b).paint()
     big = Scene(capacity=2000, seed=5)                            # fewer, larger droplets
     bb = big.add_body(atlas)
     big.scatter(bb, 250, lambda rng, n: rng.uniform(8e-5, 2.5e-4, n))
-    fm.plain = Painter(big, bb, MapParams(bridge=False)).paint()   # footprints only
+    fm.plain = Painter.for_body(big, bb, MapParams(bridge=False)).paint()   # footprints only
     view = _R.body(atlas)
     cam = orbit_camera(atlas.vertices.mean(0), 0.32, azimuth=35, elevation=12)
     return atlas, view, fm, cam
@@ -89,7 +89,7 @@ def test_no_visible_seam(wet_bunny):
     view.set_maps(fm.normal, fm.coverage, fm.wetness)
     img = _luma(_R.render(cam, [(view, np.eye(4))], wet=True))
     img_dry = _luma(_R.render(cam, [(view, np.eye(4))], wet=False))
-    from dropsim.mesh import Mesh
+    from dropsim.geometry.mesh import Mesh
 
     m = Mesh(vertices=atlas.vertices, faces=atlas.faces, uvs=atlas.uvs, face_uvs=atlas.face_uvs,
              uv_source=np.zeros(len(atlas.uvs), np.int64))
@@ -149,7 +149,7 @@ def test_simulate_preview_renders_while_simulating(tmp_path):
     assert r.exit_code == 0, r.output
     frames = sorted((out / "preview").glob("frame.*.png"))
     assert len(frames) == 4 and (out / "preview" / "video.mp4").stat().st_size > 0
-    from dropsim.export import read_png
+    from dropsim.io.files import read_png
 
     img, _ = read_png(frames[-1], flip=False)
     assert img.std() > 10

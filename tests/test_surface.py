@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dropsim import shapes
-from dropsim.droplets import AIR, SURFACE, TRAIL
+from dropsim.physics.pool import AIR, SURFACE, TRAIL
 from dropsim.params import Environment, Material, ParameterError, SurfaceParams, Water
 from dropsim.scene import Scene
 from conftest import baked
@@ -334,7 +334,7 @@ def test_rotating_gravity_into_the_body_frame():
 def test_trails_insert_evenly_spaced_droplets(device):
     """Each shedding lays 2^n - 1 = 3 trail droplets evenly along the last trail_spacing
     contact radii of path, behind the rear contact line, each taking 1 % of the mass."""
-    from dropsim.cap import contact_radius
+    from dropsim.physics.shape import contact_radius
 
     pin = Material(mu_kinetic=0.0, mu_static=0.0, beta=0.0, adhesion=0.0, pinning=1.0)
     sc, b = plane_scene(device, angle=30.0, material=pin,
@@ -370,7 +370,7 @@ def test_trails_insert_evenly_spaced_droplets(device):
 
 
 def test_cap_radius_scales_as_cube_root_of_mass():
-    from dropsim.cap import cap_height, contact_radius
+    from dropsim.physics.shape import cap_height, contact_radius
 
     # hemisphere: a = h = (3 V / 2 pi)^(1/3)
     v = 1e-9

@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dropsim.export import encode_normal_png, read_png
-from dropsim.paint import Painter
+from dropsim.io.export import encode_normal_png
+from dropsim.io.files import read_png
+from dropsim.maps.painter import Painter
 from dropsim.params import MapParams, Material
 from dropsim.scene import Scene
 from conftest import baked
@@ -43,7 +44,7 @@ def served(tmp_path_factory):
     sc = Scene(capacity=64)
     b = sc.add_body(atlas, material=Material(contact_angle=60.0))
     sc.add_droplets(b, UV, 4e-5)
-    fm = Painter(sc, b, MapParams(bridge=False)).paint()
+    fm = Painter.for_body(sc, b, MapParams(bridge=False)).paint()
     encode_normal_png(root / "normal.png", fm, MapParams())
     handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(root))
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)

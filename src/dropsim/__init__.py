@@ -1,22 +1,29 @@
 """dropsim: water droplets on arbitrary 3D meshes, simulated in texture space.
 
-The flat public namespace: ``load_mesh``, ``shapes``, ``bake``, ``Atlas``.
+The flat public namespace: ``load_mesh``, ``shapes``, ``bake``, ``Atlas``, ``Scene``. The
+layers, bottom to top: ``backend``, ``params``, ``io.files``; ``geometry``; ``physics``;
+``maps``; ``scene``, ``emitters``; ``io`` (exports, scene files, run folders, info);
+``render``; ``cli``. A module imports only from its own layer or below.
 """
 
-__version__ = "0.1.0"
+from .version import __version__  # noqa: F401
+from .geometry.mesh import Mesh, MeshError, MeshWarning, from_arrays  # noqa: E402
+from .geometry.load import load_mesh  # noqa: E402
+from .geometry import shapes  # noqa: E402
 
-from .mesh import Mesh, MeshError, MeshWarning, load_mesh, from_arrays  # noqa: E402
-from . import shapes  # noqa: E402
+_LAZY = {"Atlas": "geometry.atlas", "bake": "geometry.atlas", "bake_cached": "geometry.atlas",
+         "AtlasError": "geometry.atlas", "Scene": "scene"}
 
 
 def __getattr__(name):
-    # the atlas pulls in Warp; import it on first use so `import dropsim` stays light
-    if name in ("Atlas", "bake", "bake_cached", "AtlasError"):
-        from . import atlas
+    # the atlas and the scene pull in Warp; import them on first use so `import dropsim` stays
+    # light
+    if name in _LAZY:
+        import importlib
 
-        return getattr(atlas, name)
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module 'dropsim' has no attribute {name!r}")
 
 
 __all__ = ["Mesh", "MeshError", "MeshWarning", "load_mesh", "from_arrays", "shapes", "Atlas",
-           "bake", "bake_cached", "AtlasError", "__version__"]
+           "bake", "bake_cached", "AtlasError", "Scene", "__version__"]

@@ -17,19 +17,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .params import ParameterError
+from .params import ParameterError, check, param, vector
+from .physics.air import terminal_velocity
 
-__all__ = ["Rain", "SurfaceSource", "Condensation", "Drops", "marshall_palmer_lambda"]
+__all__ = ["Rain", "SurfaceSource", "Condensation", "Drops", "marshall_palmer_lambda",
+           "EMITTERS"]
 
 
 def marshall_palmer_lambda(intensity_mm_h: float) -> float:
     """Slope Lambda of the Marshall-Palmer spectrum, 1/mm."""
     return 4.1 * intensity_mm_h ** -0.21
-
-
-def _pos(name, v, lo=0.0, open_=True):
-    if not (isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if open_ else v >= lo)):
-        raise ParameterError(f"{name}={v!r}: must be a finite number {'>' if open_ else '>='} {lo}")
 
 
 @dataclass
@@ -40,34 +37,28 @@ class Rain:
     ``center`` (x, z). Diameters between ``d_min`` and ``d_max`` (m).
     """
 
-    intensity: float = 10.0
-    height: float = 2.0
-    center: tuple = (0.0, 0.0)
-    shape: str = "rect"
-    size: tuple = (1.0, 1.0)
-    radius: float = 0.5
-    d_min: float = 0.1e-3
-    d_max: float = 6.0e-3
-    normalise: bool = True
-    start: float = 0.0
-    stop: float = math.inf
+    intensity: float = param(10.0, "mm/h", 0.0, 1000.0, "rain rate", lo_open=True)
+    height: float = param(2.0, "m", -1e6, 1e6, "world height the drops start from")
+    center: tuple = vector((0.0, 0.0), 2, "(x, z) centre of the rectangle or disc (m)")
+    shape: str = param("rect", choices=("rect", "disc"), doc="'rect' (size) or 'disc' (radius)")
+    size: tuple = vector((1.0, 1.0), 2, "(x, z) extents of the rectangle (m)")
+    radius: float = param(0.5, "m", 0.0, 1e6, "radius of the disc", lo_open=True)
+    d_min: float = param(0.1e-3, "m", 0.0, 0.02, "smallest drop diameter", lo_open=True)
+    d_max: float = param(6.0e-3, "m", 0.0, 0.02, "largest drop diameter", lo_open=True)
+    normalise: bool = param(True, choices=(True, False), doc="scale N0 so that the water flux "
+                            "is exactly the intensity")
+    start: float = param(0.0, "s", 0.0, None, "rain starts")
+    stop: float = param(math.inf, "s", 0.0, None, "rain stops", inf_ok=True)
     emitted: int = field(default=0, init=False)
     emitted_mass: float = field(default=0.0, init=False)
 
     def __post_init__(self):
-        _pos("Rain.intensity", self.intensity)
-        _pos("Rain.d_min", self.d_min)
+        check(self)
         if not self.d_max > self.d_min:
             raise ParameterError(f"Rain.d_max={self.d_max!r}: must be larger than d_min")
-        if self.shape not in ("rect", "disc"):
-            raise ParameterError(f"Rain.shape={self.shape!r}: must be one of 'rect', 'disc'")
-        if self.shape == "rect":
-            if len(self.size) != 2:
-                raise ParameterError(f"Rain.size={self.size!r}: must be (x, z) extents in m")
-            for s in self.size:
-                _pos("Rain.size", s)
-        else:
-            _pos("Rain.radius", self.radius)
+        if len(self.size) != 2 or not all(isinstance(x, (int, float)) and x > 0 and
+                                          math.isfinite(x) for x in self.size):
+            raise ParameterError(f"Rain.size={self.size!r}: must be two (x, z) extents > 0 m")
 
     @property
     def area(self) -> float:
@@ -77,11 +68,9 @@ class Rain:
         env = scene.environment
         g = float(np.linalg.norm(env.gravity))
         D = np.linspace(self.d_min, self.d_max, 4001)
-        from .air import terminal_velocity
-
         self._vt_grid = D
         vt = terminal_velocity(D, env.drag_law, scene.water.density, scene.water.air_density,
-                               g if g > 0 else 9.81)
+                               g if g > 0 else 9.81, scene.water.air_viscosity)
         self._vt = vt
         lam = marshall_palmer_lambda(self.intensity) * 1e3          # 1/m
         n0 = 8000.0 * 1e3                                           # m^-3 m^-1
@@ -139,31 +128,31 @@ class SurfaceSource:
     """A source on a body (a tear duct, a pore): ``mass_rate`` kg/s released as droplets of
     ``droplet_mass`` kg at a uv point, or at the surface point nearest an object-space point."""
 
-    body: object = 0
-    uv: tuple | None = None
-    point: tuple | None = None
-    mass_rate: float = 1e-6
-    droplet_mass: float = 1e-6
-    start: float = 0.0
-    stop: float = math.inf
+    body: object = field(default=0, metadata={"body": True, "doc": "body name or index"})
+    uv: tuple | None = vector(None, 2, "uv point of the source")
+    point: tuple | None = vector(None, 3, "object-space point; the source sits at the nearest "
+                                 "surface point")
+    mass_rate: float = param(1e-6, "kg/s", 0.0, 1.0, "water released per second", lo_open=True)
+    droplet_mass: float = param(1e-6, "kg", 0.0, 1.0, "mass of each droplet", lo_open=True)
+    start: float = param(0.0, "s", 0.0, None, "the source opens")
+    stop: float = param(math.inf, "s", 0.0, None, "the source closes", inf_ok=True)
     emitted: int = field(default=0, init=False)
     emitted_mass: float = field(default=0.0, init=False)
 
     def __post_init__(self):
-        _pos("SurfaceSource.mass_rate", self.mass_rate)
-        _pos("SurfaceSource.droplet_mass", self.droplet_mass)
+        check(self)
         if (self.uv is None) == (self.point is None):
             raise ParameterError("SurfaceSource: give exactly one of uv or point")
 
     def bind(self, scene):
-        b = scene._body(self.body)
+        b = scene.body(self.body)
         if self.uv is not None:
             self._face = scene.locate_uv(b, [self.uv])
             self._uv = np.asarray([self.uv], float)
         else:
-            from .scene import closest_points
+            from .geometry.bvh import closest_points
 
-            f, bary = closest_points(b, np.asarray([self.point], float), scene.device)
+            f, bary = closest_points(b.wp_mesh, np.asarray([self.point], float), scene.device)
             a = b.atlas
             self._face = f
             self._uv = np.einsum("nk,nkd->nd", bary, a.uvs[a.face_uvs[f]])
@@ -183,8 +172,8 @@ class SurfaceSource:
         n = int(self._acc // self.droplet_mass)
         if n:
             self._acc -= n * self.droplet_mass
-            scene._add_on_faces(self._b, np.repeat(self._face, n), np.repeat(self._uv, n, 0),
-                                self.droplet_mass, None)
+            scene.add_droplets_on_faces(self._b, np.repeat(self._face, n),
+                                        np.repeat(self._uv, n, 0), self.droplet_mass)
             self.emitted += n
             self.emitted_mass += n * self.droplet_mass
 
@@ -208,19 +197,16 @@ class Condensation(_Once):
     equivalent spheres log-normal with median ``median_diameter`` (m) and geometric standard
     deviation ``sigma``; made once, at the first step."""
 
-    body: object = 0
-    count: int = 1000
-    median_diameter: float = 0.5e-3
-    sigma: float = 1.5
+    body: object = field(default=0, metadata={"body": True, "doc": "body name or index"})
+    count: int = param(1000, "droplets", 0, 10 ** 8, "droplets made")
+    median_diameter: float = param(0.5e-3, "m", 0.0, 0.02, "median diameter of the equivalent "
+                                   "spheres", lo_open=True)
+    sigma: float = param(1.5, "", 1.0, 10.0, "geometric standard deviation of the diameters")
     emitted: int = field(default=0, init=False)
     emitted_mass: float = field(default=0.0, init=False)
 
     def __post_init__(self):
-        if not (isinstance(self.count, int) and self.count >= 0):
-            raise ParameterError(f"Condensation.count={self.count!r}: must be a whole number >= 0")
-        _pos("Condensation.median_diameter", self.median_diameter)
-        if not self.sigma >= 1.0:
-            raise ParameterError(f"Condensation.sigma={self.sigma!r}: must be >= 1")
+        check(self)
 
     def emit(self, scene, t, dt):
         if self._done:
@@ -242,15 +228,15 @@ class Drops(_Once):
     """Air droplets released once, at ``time`` (s): world ``positions`` (m), one ``velocity``
     (m/s) and one ``mass`` (kg) for all."""
 
-    positions: tuple = ((0.0, 1.0, 0.0),)
-    velocity: tuple = (0.0, 0.0, 0.0)
-    mass: float = 1e-5
-    time: float = 0.0
+    positions: tuple = vector(((0.0, 1.0, 0.0),), 3, "world positions (m)", many=True)
+    velocity: tuple = vector((0.0, 0.0, 0.0), 3, "world velocity of every drop (m/s)")
+    mass: float = param(1e-5, "kg", 0.0, 1.0, "mass of every drop", lo_open=True)
+    time: float = param(0.0, "s", 0.0, None, "release time")
     emitted: int = field(default=0, init=False)
     emitted_mass: float = field(default=0.0, init=False)
 
     def __post_init__(self):
-        _pos("Drops.mass", self.mass)
+        check(self)
         p = np.asarray(self.positions, dtype=float)
         if p.ndim != 2 or p.shape[1] != 3 or not np.isfinite(p).all():
             raise ParameterError(f"Drops.positions={self.positions!r}: must be a list of [x, y, z]")
@@ -266,3 +252,7 @@ class Drops(_Once):
         scene.add_air_droplets(p, np.asarray(self.velocity, float), self.mass)
         self.emitted = len(p)
         self.emitted_mass = self.mass * len(p)
+
+
+#: emitter classes by the ``type`` a scene file gives
+EMITTERS = {"rain": Rain, "source": SurfaceSource, "condensation": Condensation, "drops": Drops}

@@ -16,8 +16,8 @@ import difflib
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["ParameterError", "param", "Water", "Material", "SurfaceParams", "check",
-           "from_dict"]
+__all__ = ["ParameterError", "param", "Water", "Material", "SurfaceParams", "Simulation",
+           "check", "from_dict", "choices", "vector", "choice_code", "check_dt"]
 
 
 class ParameterError(ValueError):
@@ -25,11 +25,38 @@ class ParameterError(ValueError):
 
 
 def param(default, unit: str = "", lo=None, hi=None, doc: str = "", choices=None,
-          lo_open=False, hi_open=False):
-    """A dataclass field with unit, range [lo, hi] (open where told) or choices, and help."""
+          lo_open=False, hi_open=False, inf_ok=False):
+    """A dataclass field with unit, range [lo, hi] (open where told) or choices, and help.
+    ``inf_ok``: infinity is a valid value (an emitter that never stops)."""
     return field(default=default, metadata={"unit": unit, "lo": lo, "hi": hi, "doc": doc,
                                             "choices": choices, "lo_open": lo_open,
-                                            "hi_open": hi_open})
+                                            "hi_open": hi_open, "inf_ok": inf_ok})
+
+
+def vector(default, n: int, doc: str = "", many: bool = False):
+    """A dataclass field holding ``n`` numbers (or, with ``many``, a list of n-vectors); scene
+    files convert lists to tuples of floats and check them."""
+    return field(default=default, metadata={"vector": n, "many": many, "doc": doc})
+
+
+def choices(cls, name: str) -> tuple:
+    """The allowed values of a named choice (``choices(SurfaceParams, "radius_law")``)."""
+    for f in dataclasses.fields(cls):
+        if f.name == name and f.metadata.get("choices"):
+            return tuple(f.metadata["choices"])
+    raise KeyError(f"{cls.__name__}.{name} is not a named choice")
+
+
+def choice_code(cls, name: str, value) -> int:
+    """The integer a kernel sees for a named choice: its index in the field's ``choices``.
+
+    Choices are declared once, on the dataclass field; kernels compare against constants made
+    with this function, never against literal numbers."""
+    opts = choices(cls, name)
+    if value not in opts:
+        raise ParameterError(f"{cls.__name__}.{name}={value!r}: must be one of "
+                             f"{', '.join(repr(o) for o in opts)}")
+    return opts.index(value)
 
 
 def _range_text(md):
@@ -48,7 +75,7 @@ def check(obj):
     cls = type(obj).__name__
     for f in dataclasses.fields(obj):
         md = f.metadata
-        if not md:
+        if "unit" not in md:
             continue
         v = getattr(obj, f.name)
         if md["choices"]:
@@ -62,7 +89,7 @@ def check(obj):
         if isinstance(f.default, int) and not isinstance(f.default, bool) and not isinstance(v, int):
             raise ParameterError(f"{cls}.{f.name}={v!r}: must be a whole number in "
                                  f"{_range_text(md)}")
-        if not math.isfinite(v):
+        if not math.isfinite(v) and not (md.get("inf_ok") and v == math.inf):
             raise ParameterError(f"{cls}.{f.name}={v!r}: must be a finite number in "
                                  f"{_range_text(md)}")
         lo, hi = md["lo"], md["hi"]
@@ -92,7 +119,7 @@ def _doc(cls):
     lines = [cls.__doc__.rstrip(), "", "    Fields", "    ------"]
     for f in dataclasses.fields(cls):
         md = f.metadata
-        if md:
+        if "unit" in md:
             lines.append(f"    {f.name} : {_range_text(md)}, default {f.default!r}")
             lines.append(f"        {md['doc']}")
     cls.__doc__ = "\n".join(lines)
@@ -116,6 +143,8 @@ class Water(_Validated):
     surface_tension: float = param(0.072, "N/m", 0.0, 1.0, "surface tension gamma")
     viscosity: float = param(1.0e-3, "Pa s", 0.0, 10.0, "dynamic viscosity eta")
     air_density: float = param(1.2, "kg/m^3", 0.0, 100.0, "density of the surrounding air")
+    air_viscosity: float = param(1.81e-5, "Pa s", 1e-7, 1.0, "dynamic viscosity of the air "
+                                 "(20 C); sets the Reynolds number of air droplets")
 
 
 @_doc
@@ -275,3 +304,28 @@ class MapParams(_Validated):
 
 
 __all__.append("MapParams")
+
+
+@_doc
+@dataclass(frozen=True)
+class Simulation(_Validated):
+    """Time stepping and size of a run (a scene file's ``[simulation]`` table)."""
+
+    dt: float = param(1e-3, "s", 1e-6, 0.1, "time step")
+    substeps: int = param(33, "steps", 1, 100000, "steps per output frame")
+    frames: int = param(30, "", 1, 10 ** 7, "frames to run")
+    seed: int = param(0, "", 0, 2 ** 63, "seed of every random choice (emitters, scatter)")
+    capacity: int = param(100_000, "droplets", 1, 10 ** 8, "most droplets alive at once")
+
+
+__all__.append("Simulation")
+
+_DT = next(f for f in dataclasses.fields(Simulation) if f.name == "dt").metadata
+
+
+def check_dt(dt) -> float:
+    """A time step in Simulation.dt's range (the one range for scene files and ``Scene.step``)."""
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or not (
+            _DT["lo"] <= dt <= _DT["hi"]):
+        raise ParameterError(f"dt={dt!r}: must be in {_range_text(_DT)}")
+    return float(dt)

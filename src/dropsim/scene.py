@@ -1,32 +1,36 @@
 """A scene: bodies (atlas + rigid transform + material), emitters, the environment and one
 droplet pool.
 
-``Scene.step(dt)`` reads like the algorithm box::
+``Scene.step(dt)`` is the algorithm box, one named stage per line::
 
-    emit               new droplets: rain in the air, sources on surfaces
-    update_bodies      gravity, wind and the frame's acceleration, in each body's frame
-    integrate_air      air droplets: drag, Velocity-Verlet, ray casts -> attach, kill plane
-    integrate_surface  forces, Velocity-Verlet in uv, seam jumps, detachment
-    emit_trails        trail droplets behind fast ones
-    coalesce           neighbours in object space: attract and merge
+    self.emit(dt)                  # new droplets: rain in the air, sources on surfaces
+    self.update_bodies(dt)         # each body's frame: gravity, wind, its acceleration
+    self.integrate_air(dt, n)      # air droplets: drag, Velocity-Verlet, ray casts -> attach
+    self.integrate_surface(n)      # forces, Velocity-Verlet in uv, seam jumps, detachment
+    self.emit_trails(n)            # trail droplets behind fast ones
+    self.coalesce()                # neighbours in object space: attract and merge
+
+Each stage is a launch wrapper of :mod:`dropsim.physics` that owns its kernel's arguments; the
+pool goes to every kernel as one struct.
 """
 
 from __future__ import annotations
 
-import math
 import os
-
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
-from ._warp import warp
-from .atlas import Atlas, bake_cached, uv_barycentric
-from .cap import contact_radius
-from .droplets import AIR, FREE, SURFACE, TRAIL, DropletPool
-from .mesh import Mesh
-from .params import Environment, Material, ParameterError, SurfaceParams, Water
+from .backend import warp
+from .geometry.atlas import Atlas, bake_cached, uv_barycentric
+from .geometry.bvh import closest_points, mesh_bvh
+from .geometry.mesh import Mesh
+from .params import Environment, Material, ParameterError, SurfaceParams, Water, check_dt
+from .physics import air, model as M, surface
+from .physics.coalesce import Coalescer
+from .physics.pool import AIR, FREE, SURFACE, TRAIL, DropletPool
+from .physics.trails import Trails
 
 wp = warp()
 
@@ -70,45 +74,36 @@ class Scene:
     capacity : int
         Most droplets alive at once (the pool is allocated once).
     params, environment, water : parameter dataclasses (validated).
-    device : Warp device name ("cpu", "cuda:0"); None is Warp's default.
+    device : Warp device name ("cpu", "cuda:0"); None is Warp's default device.
     seed : int
-        Seed of every random choice the scene makes (``scatter``).
+        Seed of every random choice the scene makes (``scatter``, emitters).
     """
 
     def __init__(self, capacity: int = 100_000, params: SurfaceParams | None = None,
                  environment: Environment | None = None, water: Water | None = None,
                  device: str | None = None, seed: int = 0):
-        self.device = wp.get_device(device) if device is not None else wp.get_device("cpu")
+        self.device = wp.get_device(device)
         self.params = params or SurfaceParams()
         self.environment = environment or Environment()
         self.water = water or Water()
         self.pool = DropletPool(capacity, device=self.device)
+        self.trails = Trails(self.pool.capacity, self.device)
+        self.coalescer = Coalescer(self.pool.capacity, self.device)
         self.bodies: list[Body] = []
+        self.emitters = []
         self.time = 0.0
         self.steps = 0
         self.rng = np.random.default_rng(seed)
         self.seed = seed
-        self._model = None
-        self._events = wp.zeros(4, dtype=wp.int32, device=self.device)
-        N = self.pool.capacity
-        d = self.device
-        self._ext = wp.zeros(N, dtype=wp.vec3, device=d)
-        self._trail_face = wp.zeros(N, dtype=wp.int32, device=d)
-        self._trail_uv = wp.zeros(N, dtype=wp.vec2, device=d)
-        self._trail_d = wp.zeros(N, dtype=wp.vec3, device=d)
-        self._trail_n = wp.zeros(N, dtype=wp.int32, device=d)
-        self._partner = wp.zeros(N, dtype=wp.int32, device=d)
-        self._points = wp.zeros(N, dtype=wp.vec3, device=d)
-        self._groups = wp.zeros(N, dtype=wp.int32, device=d)
-        self._radius = wp.zeros(N, dtype=float, device=d)
-        self._grid = wp.HashGrid(64, 64, 64, device=d)
-        # [lost to the ground, absorbed normal momentum, attached mass, -]
-        self._stats = wp.zeros(4, dtype=wp.float64, device=d)
         self.added_mass = 0.0          # every kilogram ever put into the scene
+        self._model = None
+        self._bs = self._bs_key = self._bs_frames = None
+        self._ab = self._ab_frames = None
+        self._sp = self._sp_key = None
+        self._frames = None
         # stand-ins for the corner tables while the scene has no body (air droplets only)
-        self._no_uv = wp.zeros(3, dtype=wp.vec2, device=d)
-        self._no_nrm = wp.zeros(3, dtype=wp.vec3, device=d)
-        self.emitters = []
+        self._no_uv = wp.zeros(3, dtype=wp.vec2, device=self.device)
+        self._no_nrm = wp.zeros(3, dtype=wp.vec3, device=self.device)
 
     # ------------------------------------------------------------------ building
     def add_body(self, source, *, resolution: int = 512, transform=None,
@@ -119,7 +114,7 @@ class Scene:
             if str(source).endswith(".npz"):
                 source = Atlas.load(source)
             else:
-                from .mesh import load_mesh
+                from .geometry.load import load_mesh
 
                 source = load_mesh(source)
         if isinstance(source, Mesh):
@@ -133,24 +128,22 @@ class Scene:
                     material=material or Material(), name=name or atlas.name,
                     index=len(self.bodies), face_offset=off)
         body.matrix(self.time)  # validate now
-        body.wp_mesh = wp.Mesh(points=wp.array(atlas.vertices.astype(np.float32), dtype=wp.vec3,
-                                               device=self.device),
-                               indices=wp.array(atlas.faces.reshape(-1).astype(np.int32),
-                                                dtype=wp.int32, device=self.device))
+        body.wp_mesh = mesh_bvh(atlas, self.device)
         self.bodies.append(body)
         self._model = None
         self._bs_key = None
+        self._ab = None
         return body
 
     @property
-    def model(self):
+    def model(self) -> M.SurfaceModel:
+        """Every body's faces and seams on the device (built when first needed)."""
         if self._model is None:
-            from .surface import build_model
-
-            self._model, _, _ = build_model([b.atlas for b in self.bodies], device=self.device)
+            self._model, _, _ = M.build_model([b.atlas for b in self.bodies], device=self.device)
         return self._model
 
-    def _body(self, body) -> Body:
+    def body(self, body) -> Body:
+        """A body by :class:`Body`, index or name."""
         if isinstance(body, Body):
             return body
         if isinstance(body, int) and 0 <= body < len(self.bodies):
@@ -162,7 +155,7 @@ class Scene:
 
     def locate_uv(self, body, uv) -> np.ndarray:
         """Faces (body-local) containing uv points; ValueError for points off the surface."""
-        b = self._body(body)
+        b = self.body(body)
         a = b.atlas
         uv = np.atleast_2d(np.asarray(uv, dtype=float))
         if not np.isfinite(uv).all():
@@ -195,14 +188,16 @@ class Scene:
         """Put droplets on a body at uv points (object-space tangent ``velocity``, m/s).
 
         Returns their slots. ``mass`` is in kg (scalar or one per droplet)."""
-        b = self._body(body)
+        b = self.body(body)
         uv = np.atleast_2d(np.asarray(uv, dtype=float))
         m = np.asarray(mass, dtype=float)
         if not np.isfinite(m).all() or (m <= 0).any():
             raise ParameterError("droplet mass must be positive and finite (kg)")
-        return self._add_on_faces(b, self.locate_uv(b, uv), uv, mass, velocity)
+        return self.add_droplets_on_faces(b, self.locate_uv(b, uv), uv, mass, velocity)
 
-    def _add_on_faces(self, b, faces, uv, mass, velocity):
+    def add_droplets_on_faces(self, body, faces, uv, mass, velocity=None) -> np.ndarray:
+        """Put droplets on body-local ``faces`` at their ``uv`` points (no search)."""
+        b = self.body(body)
         n = len(uv)
         mass = np.broadcast_to(np.asarray(mass, dtype=float), (n,)).copy()
         if not np.isfinite(mass).all() or (mass <= 0).any():
@@ -223,14 +218,14 @@ class Scene:
 
     def add_droplets_at_points(self, body, points, mass, velocity=None) -> np.ndarray:
         """Put droplets at the surface points closest to object-space ``points`` (m)."""
-        b = self._body(body)
+        b = self.body(body)
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         if not np.isfinite(pts).all():
             raise ValueError("points have NaN or infinite values")
-        face, bary = closest_points(b, pts, self.device)
+        face, bary = closest_points(b.wp_mesh, pts, self.device)
         a = b.atlas
         uv = np.einsum("nk,nkd->nd", bary, a.uvs[a.face_uvs[face]])
-        return self._add_on_faces(b, face, uv, mass, velocity)
+        return self.add_droplets_on_faces(b, face, uv, mass, velocity)
 
     def add_air_droplets(self, positions, velocities, mass) -> np.ndarray:
         """Put droplets in the air at world ``positions`` (m) with world ``velocities`` (m/s)."""
@@ -259,7 +254,7 @@ class Scene:
 
     def scatter(self, body, n: int, mass) -> np.ndarray:
         """``n`` droplets at uniformly random points of the surface (area-weighted), seeded."""
-        b = self._body(body)
+        b = self.body(body)
         a = b.atlas
         t = a.vertices[a.faces]
         area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
@@ -269,16 +264,39 @@ class Scene:
         bary = np.stack([1 - s, s * (1 - r2), s * r2], 1)
         uv = np.einsum("nk,nkd->nd", bary, a.uvs[a.face_uvs[f]])
         m = mass(self.rng, n) if callable(mass) else mass
-        return self._add_on_faces(b, f, uv, m, None)
+        return self.add_droplets_on_faces(b, f, uv, m, None)
 
     # ------------------------------------------------------------------ stepping
-    def _frames(self, dt):
-        """Per body: rotation, translation, velocity, effective gravity and relative wind."""
+    def step(self, dt: float):
+        """Advance every droplet by ``dt`` seconds (the algorithm box)."""
+        dt = check_dt(dt)
+        self.emit(dt)
+        self.update_bodies(dt)
+        n = self.pool.high_water()
+        self.integrate_air(dt, n)
+        if self.bodies:
+            self.integrate_surface(dt, n)
+            self.emit_trails(n)
+            self.coalesce()
+        self.time += dt
+        self.steps += 1
+
+    def emit(self, dt: float):
+        """Stage 1: every emitter adds its droplets for the step starting now."""
+        for e in self.emitters:
+            e.emit(self, self.time, dt)
+
+    def update_bodies(self, dt: float):
+        """Stage 2: each body's frame at this time (rotation, translation, velocity), gravity
+        minus the frame's acceleration and the wind relative to it, in its object frame; written
+        to the device structs when they change."""
+        if not self.bodies:
+            self._frames = None
+            return None
         env = self.environment
         g = np.asarray(env.gravity)
         wind = env.wind_at(self.time)
-        B = len(self.bodies)
-        out = np.zeros((B, 5, 3, 3))  # packed: rot | trans, vel, gravity, wind
+        fr = np.zeros((len(self.bodies), 5, 3, 3))  # packed: rot | trans, vel, gravity | wind
         for b in self.bodies:
             i = b.index
             R0, t0 = _rigid(b.matrix(self.time))
@@ -289,204 +307,62 @@ class Scene:
                 acc = (tp - 2 * t0 + tm) / (dt * dt)
             else:
                 vel = acc = np.zeros(3)
-            out[i, 0] = R0
-            out[i, 1, 0], out[i, 1, 1] = t0, vel
-            out[i, 1, 2] = R0.T @ (g - acc)    # droplets ride along: the frame's acceleration
-            out[i, 2, 0] = R0.T @ (wind - vel)
-        return out
-
-    def _body_state(self, dt, frames=None):
-        """The device-side body state; materials are written once, frames when they change."""
-        from .surface import BodyState
-
-        d = self.device
-        B = len(self.bodies)
-        key = (B, id(self.environment))
-        if getattr(self, "_bs_key", None) != key:
-            mats = {k: np.zeros(B) for k in ("mu_k", "mu_s", "cap", "sin", "cos", "th", "dc",
-                                             "beta", "adh")}
-            for b in self.bodies:
-                i, m = b.index, b.material
-                th = math.radians(m.contact_angle)
-                c = math.cos(th)
-                mats["mu_k"][i], mats["mu_s"][i] = m.mu_kinetic, m.mu_static
-                mats["cap"][i] = math.pi * (2 - 3 * c + c ** 3) / 3
-                mats["sin"][i], mats["cos"][i], mats["th"][i] = math.sin(th), c, th
-                mats["dc"][i] = m.pinning * (math.cos(math.radians(m.receding_angle)) -
-                                             math.cos(math.radians(m.advancing_angle)))
-                mats["beta"][i], mats["adh"][i] = m.beta, m.adhesion
-            f32 = lambda a, t: wp.array(np.asarray(a, np.float32), dtype=t, device=d)  # noqa: E731
-            bs = BodyState()
-            z3 = np.zeros((B, 3))
-            bs.rot = f32(np.zeros((B, 3, 3)), wp.mat33)
-            bs.trans, bs.lin_vel = f32(z3, wp.vec3), f32(z3, wp.vec3)
-            bs.gravity, bs.wind = f32(z3, wp.vec3), f32(z3, wp.vec3)
-            bs.mu_k, bs.mu_s = f32(mats["mu_k"], float), f32(mats["mu_s"], float)
-            bs.cap_factor, bs.sin_theta = f32(mats["cap"], float), f32(mats["sin"], float)
-            bs.cos_theta, bs.theta = f32(mats["cos"], float), f32(mats["th"], float)
-            bs.delta_cos, bs.beta = f32(mats["dc"], float), f32(mats["beta"], float)
-            bs.adhesion = f32(mats["adh"], float)
-            self._bs, self._bs_key, self._bs_frames = bs, key, None
-        bs = self._bs
-        fr = self._frames(dt) if frames is None else frames
+            fr[i, 0] = R0
+            fr[i, 1, 0], fr[i, 1, 1] = t0, vel
+            fr[i, 1, 2] = R0.T @ (g - acc)    # droplets ride along: the frame's acceleration
+            fr[i, 2, 0] = R0.T @ (wind - vel)
+        self._frames = fr
+        key = (len(self.bodies), tuple(id(b.material) for b in self.bodies))
+        if self._bs_key != key:
+            self._bs = M.pack_materials([b.material for b in self.bodies], self.device)
+            self._bs_key, self._bs_frames = key, None
         if self._bs_frames is None or not np.array_equal(fr, self._bs_frames):
-            bs.rot.assign(fr[:, 0].astype(np.float32))
-            bs.trans.assign(fr[:, 1, 0].astype(np.float32))
-            bs.lin_vel.assign(fr[:, 1, 1].astype(np.float32))
-            bs.gravity.assign(fr[:, 1, 2].astype(np.float32))
-            bs.wind.assign(fr[:, 2, 0].astype(np.float32))
+            M.write_frames(self._bs, fr)
             self._bs_frames = fr
-        return bs
+        if self._ab is None:
+            self._ab = M.air_bodies([b.wp_mesh.id for b in self.bodies],
+                                    [b.face_offset for b in self.bodies], self.device)
+            self._ab_frames = None
+        if self._ab_frames is None or not np.array_equal(fr[:, :2], self._ab_frames):
+            M.write_air_frames(self._ab, fr)
+            self._ab_frames = fr[:, :2].copy()
+        return fr
 
-    def _step_params(self, dt):
-        from .surface import StepParams
+    def integrate_air(self, dt: float, n: int | None = None):
+        """Stage 3: air droplets among slots < n (all when None)."""
+        if self._ab is None:
+            self._ab = M.air_bodies([b.wp_mesh.id for b in self.bodies],
+                                    [b.face_offset for b in self.bodies], self.device)
+        ap = M.air_params(self.environment, self.water, self.time, dt, len(self.bodies))
+        md = self.model if self.bodies else None
+        cuv = md.corner_uv if md is not None else self._no_uv
+        cn = md.corner_nrm if md is not None else self._no_nrm
+        air.integrate(ap, self._ab, cuv, cn, self.pool.struct, n or self.pool.capacity,
+                      self.device)
 
+    def step_params(self, dt: float) -> M.StepParams:
+        """The surface step's parameters for ``dt`` (cached while nothing changes)."""
         key = (dt, id(self.params), id(self.water), id(self.environment))
-        if getattr(self, "_sp_key", None) == key:
-            return self._sp
-        p, w = self.params, self.water
-        sp = StepParams()
-        sp.dt, sp.rho, sp.gamma, sp.eta = dt, w.density, w.surface_tension, w.viscosity
-        sp.rho_air, sp.cd = w.air_density, self.environment.drag_coefficient
-        sp.radius_law = 1 if p.radius_law == "paper" else 0
-        sp.paper_k = p.paper_radius_per_mass
-        sp.seam_mode = 1 if p.seam_mode == "paper" else 0
-        sp.rest_speed, sp.trail_speed = p.rest_speed, p.trail_speed
-        sp.trail_count = (1 << p.trail_subdivision) - 1
-        sp.trail_fraction, sp.trail_min_mass = p.trail_mass_fraction, p.trail_min_mass
-        sp.trail_spacing = p.trail_spacing
-        sp.evaporation, sp.min_mass, sp.max_walk = p.evaporation, p.min_mass, p.max_walk
-        self._sp, self._sp_key = sp, key
-        return sp
+        if self._sp_key != key:
+            self._sp = M.step_params(self.params, self.water, self.environment, dt)
+            self._sp_key = key
+        return self._sp
 
-    def step(self, dt: float):
-        """Advance every droplet by ``dt`` seconds."""
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 1.0):
-            raise ParameterError(f"dt={dt!r}: must be in (0, 1] s")
-        from . import surface as S
+    def integrate_surface(self, dt: float, n: int):
+        """Stage 4: surface droplets among slots < n."""
+        surface.integrate(self.model, self._bs, self.step_params(dt), self.pool.struct,
+                          self.trails.requests, n, self.device)
 
-        for e in self.emitters:
-            e.emit(self, self.time, dt)
-        P = self.pool
-        N = self.high_water()
-        d = self.device
-        frames = self._frames(dt) if self.bodies else None   # once per step, for both
-        self._integrate_air(dt, N, frames)
-        if not self.bodies:
-            self.time += dt
-            self.steps += 1
-            return
-        model = self.model
-        bs = self._body_state(dt, frames)
-        sp = self._step_params(dt)
-        wp.launch(S.integrate_surface, dim=N, inputs=[model, bs, sp, self._ext],
-                  outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.accel, P.mass,
-                           P.flags, P.age, P.id, P.evaporated, P.trail_acc, P.free_stack,
-                           P.free_top,
-                           self._trail_face, self._trail_uv, self._trail_d, self._trail_n,
-                           self._events], device=d)
-        if sp.trail_count > 0:
-            wp.launch(S.emit_trails, dim=N, inputs=[model, bs, sp, self._trail_face,
-                                                    self._trail_uv, self._trail_d, self._trail_n],
-                      outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.accel, P.mass,
-                               P.flags, P.age, P.id, P.trail_acc, P.free_stack, P.free_top,
-                               P.next_id, P.overflow], device=d)
-        if self.params.coalescence and self.steps % self.params.coalesce_every == 0:
-            self._coalesce(model, bs, sp, self.high_water())
-        self.time += dt
-        self.steps += 1
+    def emit_trails(self, n: int):
+        """Stage 5: the trail droplets the surface stage asked for."""
+        self.trails.emit(self.model, self._bs, self._sp, self.pool.struct, n)
 
-    def high_water(self) -> int:
-        """Slots that kernels must visit: every slot ever used (slots above it are all free).
-
-        Free slots are popped from a stack whose bottom holds the never-used slots in
-        descending order, so the never-used region is stack[:lowest top ever]. On CUDA the
-        kernels visit the whole capacity instead, so a step needs no read-back.
-        """
-        P = self.pool
-        if not self.device.is_cpu:
-            return P.capacity
-        top = int(P.free_top.numpy()[0])
-        self._min_top = min(getattr(self, "_min_top", P.capacity), top)
-        return max(P.capacity - self._min_top, 1)
-
-    def _integrate_air(self, dt, n=None, frames=None):
-        from . import air as A
-
-        P, d = self.pool, self.device
-        env, w = self.environment, self.water
-        ap = A.AirParams()
-        ap.dt, ap.rho, ap.rho_air, ap.mu_air = dt, w.density, w.air_density, A.MU_AIR
-        ap.gravity = wp.vec3(*env.gravity)
-        ap.wind = wp.vec3(*env.wind_at(self.time))
-        ap.drag_law = {"raindrop": 0, "sphere": 1, "none": 2}[env.drag_law]
-        ap.kill_y = env.kill_plane
-        ap.lo, ap.hi = wp.vec3(-env.bounds, -env.bounds, -env.bounds), wp.vec3(*(env.bounds,) * 3)
-        ap.n_bodies = len(self.bodies)
-        ab = self._air_bodies(dt, frames)
-        model = self.model if self.bodies else None
-        cuv = model.corner_uv if model is not None else self._no_uv
-        cn = model.corner_nrm if model is not None else self._no_nrm
-        wp.launch(A.integrate_air, dim=n or P.capacity, inputs=[ap, ab, cuv, cn],
-                  outputs=[P.phase, P.body, P.face, P.uv, P.position, P.velocity, P.accel,
-                           P.mass, P.flags, P.age, P.id, P.trail_acc, P.free_stack, P.free_top,
-                           self._stats, self._events], device=d)
-
-    def _air_bodies(self, dt, frames=None):
-        from .air import AirBodies
-
-        d = self.device
-        B = max(len(self.bodies), 1)
-        if getattr(self, "_ab_n", None) != len(self.bodies):
-            ab = AirBodies()
-            ab.mesh = wp.array(np.array([b.wp_mesh.id for b in self.bodies] or [0], np.uint64),
-                               dtype=wp.uint64, device=d)
-            ab.face_offset = wp.array(np.array([b.face_offset for b in self.bodies] or [0],
-                                               np.int32), dtype=wp.int32, device=d)
-            ab.rot = wp.zeros(B, dtype=wp.mat33, device=d)
-            ab.trans = wp.zeros(B, dtype=wp.vec3, device=d)
-            ab.lin_vel = wp.zeros(B, dtype=wp.vec3, device=d)
-            self._ab, self._ab_n, self._ab_frames = ab, len(self.bodies), None
-        ab = self._ab
-        if self.bodies:
-            fr = self._frames(dt) if frames is None else frames
-            if self._ab_frames is None or not np.array_equal(fr[:, :2], self._ab_frames):
-                ab.rot.assign(fr[:, 0].astype(np.float32))
-                ab.trans.assign(fr[:, 1, 0].astype(np.float32))
-                ab.lin_vel.assign(fr[:, 1, 1].astype(np.float32))
-                self._ab_frames = fr[:, :2].copy()
-        return ab
-
-    def _coalesce(self, model, bs, sp, N):
-        from . import surface as S
-
-        P, d = self.pool, self.device
-        m = P.mass.numpy()[:N]
-        ph = P.phase.numpy()[:N]
-        live = ph == SURFACE
-        if not live.any():
-            self._ext.zero_()
-            return
-        mmax = float(m[live].max())
-        if self.params.radius_law == "paper":
-            amax = self.params.paper_radius_per_mass * mmax
-        else:
-            amax = max(float(contact_radius(mmax / self.water.density,
-                                            math.radians(b.material.contact_angle)))
-                       for b in self.bodies)
-        amax = max(amax, 1e-7)
-        wp.launch(S.grid_points, dim=N, inputs=[model, bs, sp, P.phase, P.face, P.position,
-                                                P.mass],
-                  outputs=[self._points, self._groups, self._radius], device=d)
-        self._grid.build(self._points[:N], 2.0 * amax, groups=self._groups[:N])
+    def coalesce(self):
+        """Stage 6: attraction and merging (every ``coalesce_every`` steps)."""
         p = self.params
-        wp.launch(S.find_partners, dim=N,
-                  inputs=[self._grid.id, model, sp, amax, p.attraction, p.merge_distance,
-                          P.phase, P.face, self._points, self._radius],
-                  outputs=[self._partner, self._ext], device=d)
-        wp.launch(S.merge_pairs, dim=N, inputs=[model, sp, self._partner, self._points],
-                  outputs=[P.phase, P.face, P.uv, P.position, P.velocity, P.mass, P.flags, P.id,
-                           P.free_stack, P.free_top, self._events], device=d)
+        if p.coalescence and self.steps % p.coalesce_every == 0:
+            self.coalescer.run(self.model, self._bs, self._sp, self.pool, self.pool.high_water(),
+                               p, self.water, [b.material for b in self.bodies])
 
     def run(self, steps: int, dt: float, callback=None):
         for k in range(int(steps)):
@@ -494,12 +370,20 @@ class Scene:
             if callback is not None:
                 callback(self, k)
 
+    def run_frames(self, frames: int, dt: float, substeps: int, start: int = 0):
+        """Step frame by frame: yields each frame number (start + 1 .. frames) after its
+        ``substeps`` steps of ``dt``. The one frame loop of every command that runs a scene."""
+        for f in range(start + 1, int(frames) + 1):
+            for _ in range(substeps):
+                self.step(dt)
+            yield f
+
     # ------------------------------------------------------------------ reading
     def droplets(self) -> dict:
         """Live droplets as numpy arrays, plus ``world`` positions (m)."""
         out = self.pool.numpy(live_only=True)
         if self.bodies:
-            out["body"] = np.where(out["phase"] == SURFACE, self._face_body(out["face"]),
+            out["body"] = np.where(out["phase"] == SURFACE, self.face_body(out["face"]),
                                    out["body"])
         world = out["position"].astype(float).copy()
         for b in self.bodies:
@@ -509,7 +393,8 @@ class Scene:
         out["world"] = world
         return out
 
-    def _face_body(self, faces):
+    def face_body(self, faces) -> np.ndarray:
+        """Body index of global face indices."""
         offs = np.array([b.face_offset for b in self.bodies] + [1 << 62])
         return np.searchsorted(offs, faces, side="right") - 1
 
@@ -521,7 +406,7 @@ class Scene:
         fl = self.pool.flags.numpy()
         surf = ph == SURFACE
         trail = surf & ((fl & TRAIL) != 0)
-        st = self._stats.numpy()
+        st = self.pool.stats.numpy()
         out = {"surface": float(m[surf & ~trail].sum()), "trails": float(m[trail].sum()),
                "air": float(m[ph == AIR].sum()), "lost": float(st[0]),
                "evaporated": float(self.pool.evaporated.numpy().sum())}
@@ -535,7 +420,7 @@ class Scene:
     def counts(self) -> dict:
         ph = self.pool.phase.numpy()
         fl = self.pool.flags.numpy()
-        ev = self._events.numpy()
+        ev = self.pool.events.numpy()
         return {"surface": int((ph == SURFACE).sum()),
                 "trails": int(((ph == SURFACE) & ((fl & TRAIL) != 0)).sum()),
                 "air": int((ph == AIR).sum()), "free": int((ph == FREE).sum()),
@@ -543,58 +428,20 @@ class Scene:
                 "attached_total": int(ev[2]), "lost_total": int(ev[3]),
                 "trails_dropped_pool_full": int(self.pool.overflow.numpy()[0])}
 
+    # ------------------------------------------------------------------ checkpoints
+    def get_state(self) -> dict:
+        """Everything needed to continue the scene exactly (numpy arrays and plain values)."""
+        st = self.pool.state()
+        st["meta"] = {"time": self.time, "steps": self.steps, "added_mass": self.added_mass,
+                      "min_top": self.pool.min_top, "rng": self.rng.bit_generator.state,
+                      "emitters": [e.get_state() for e in self.emitters]}
+        return st
 
-@wp.kernel
-def _closest(mesh: wp.uint64, pts: wp.array(dtype=wp.vec3), face: wp.array(dtype=wp.int32),
-             bary: wp.array(dtype=wp.vec3)):
-    i = wp.tid()
-    q = wp.mesh_query_point_no_sign(mesh, pts[i], 1.0e10)
-    face[i] = q.face
-    bary[i] = wp.vec3(q.u, q.v, 1.0 - q.u - q.v)
-
-
-def closest_points(body: Body, pts: np.ndarray, device):
-    """(faces, barycentrics) of the surface points closest to object-space points."""
-    n = len(pts)
-    face = wp.zeros(n, dtype=wp.int32, device=device)
-    bary = wp.zeros(n, dtype=wp.vec3, device=device)
-    wp.launch(_closest, dim=n, inputs=[body.wp_mesh.id, wp.array(pts.astype(np.float32),
-                                                                 dtype=wp.vec3, device=device)],
-              outputs=[face, bary], device=device)
-    return face.numpy().astype(np.int64), bary.numpy().astype(float)
-
-
-
-
-
-def _pool_fields():
-    from .droplets import FIELDS
-
-    return list(FIELDS) + ["free_stack", "free_top", "next_id", "overflow"]
-
-
-def get_state(scene: Scene) -> dict:
-    """Everything needed to continue the scene exactly (numpy arrays and plain values)."""
-    st = {f"pool.{k}": getattr(scene.pool, k).numpy().copy() for k in _pool_fields()}
-    st.update({"ext": scene._ext.numpy().copy(), "stats": scene._stats.numpy().copy(),
-               "events": scene._events.numpy().copy()})
-    st["meta"] = {"time": scene.time, "steps": scene.steps, "added_mass": scene.added_mass,
-                  "min_top": getattr(scene, "_min_top", scene.pool.capacity),
-                  "rng": scene.rng.bit_generator.state,
-                  "emitters": [e.get_state() for e in scene.emitters]}
-    return st
-
-
-def set_state(scene: Scene, st: dict):
-    """Restore a state from :func:`get_state` into a scene built from the same spec."""
-    for k in _pool_fields():
-        getattr(scene.pool, k).assign(st[f"pool.{k}"])
-    scene._ext.assign(st["ext"])
-    scene._stats.assign(st["stats"])
-    scene._events.assign(st["events"])
-    m = st["meta"]
-    scene.time, scene.steps, scene.added_mass = m["time"], m["steps"], m["added_mass"]
-    scene._min_top = m["min_top"]
-    scene.rng.bit_generator.state = m["rng"]
-    for e, es in zip(scene.emitters, m["emitters"]):
-        e.set_state(es)
+    def set_state(self, st: dict):
+        """Restore a state from :meth:`get_state` into a scene built from the same spec."""
+        m = st["meta"]
+        self.pool.restore(st, m["min_top"])
+        self.time, self.steps, self.added_mass = m["time"], m["steps"], m["added_mass"]
+        self.rng.bit_generator.state = m["rng"]
+        for e, es in zip(self.emitters, m["emitters"]):
+            e.set_state(es)

@@ -14,9 +14,9 @@ def run_bake(mesh_path: str, resolution: int, out: Path, *, band: int | None = N
              scale: float = 1.0, unwrap: bool = False, gravity=(0.0, -9.81, 0.0),
              wind=(0.0, 0.0, 0.0), mass: float = 1e-5, bits: int = 16, device: str | None = None):
     """Bake (or reuse the cached bake in ``out/atlas.npz``) and export; returns (atlas, meta)."""
-    from ..atlas import bake_cached
-    from ..export import export_bake
-    from ..mesh import load_mesh
+    from ..geometry.atlas import bake_cached
+    from ..io.export import export_bake
+    from ..geometry.load import load_mesh
 
     if mass <= 0 or not mass < 1.0:
         raise ValueError(f"--mass={mass}: must be in (0, 1) kg")

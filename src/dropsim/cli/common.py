@@ -28,8 +28,8 @@ def parse_vec3(text: str, option: str) -> tuple[float, float, float]:
 @contextlib.contextmanager
 def user_errors():
     """Show warnings as 'warning:' lines and turn the library's user errors into exit code 2."""
-    from ..atlas import AtlasError
-    from ..mesh import MeshError
+    from ..geometry.atlas import AtlasError
+    from ..geometry.mesh import MeshError
 
     def show(message, category, filename, lineno, file=None, line=None):
         console.print(f"[yellow]warning:[/] {message}")

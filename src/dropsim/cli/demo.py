@@ -16,7 +16,7 @@ from .common import console, user_errors
 
 
 def demo_scene(seconds: float, fps: float, resolution: int):
-    from ..config import parse_scene
+    from ..io.scenefile import parse_scene
 
     substeps = 17
     frames = max(int(round(seconds * fps)), 1)
@@ -44,7 +44,7 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
     """Rain on the bunny: maps, a video, a contact sheet and the bake's textures in out/."""
     import numpy as np
 
-    from ..export import write_png
+    from ..io.files import write_png
     from ..render.gl import RenderError
     from ..render.video import contact_sheet_of
     from .bake import run_bake
@@ -65,7 +65,7 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
             console.print(f"[yellow]no video:[/] {exc}")
             console.print(f"the maps are in {out / 'demo'}/")
             return
-        from ..export import read_png
+        from ..io.files import read_png
 
         pick = np.linspace(0, len(paths) - 1, 6).round().astype(int)
         imgs = [read_png(paths[k], flip=False)[0] for k in pick]

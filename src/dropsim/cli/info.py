@@ -15,7 +15,7 @@ def main(path: Path = typer.Argument(..., help="A file dropsim wrote (atlas.npz,
                                                "a PNG or EXR texture) or a bake folder."),
          as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON.")):
     """Validate and summarise a file dropsim wrote; exit 1 when it has problems."""
-    from ..info import inspect
+    from ..io.info import inspect
 
     summary, problems = inspect(path)
     if as_json:

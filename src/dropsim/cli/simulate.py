@@ -15,9 +15,9 @@ def run_spec(spec, out: Path | None, device=None, progress: bool = True, frames:
     """Run one scene spec; returns (scene, summary dict). Writes ``summary.json`` to ``out``."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from .. import __version__
-    from ..config import build_scene
-    from ..export import write_json
+    from ..version import __version__
+    from ..io.scenefile import build_scene
+    from ..io.files import write_json
 
     with console.status(f"building {spec.name} (loading and baking meshes)"):
         sc = build_scene(spec, device=device)
@@ -29,12 +29,10 @@ def run_spec(spec, out: Path | None, device=None, progress: bool = True, frames:
             TextColumn("{task.fields[info]}"), TimeRemainingColumn()]
     with Progress(*cols, console=console, disable=not progress, transient=False) as bar:
         task = bar.add_task("sim", total=n_frames, info="")
-        for f in range(n_frames):
-            for _ in range(spec.substeps):
-                sc.step(spec.dt)
+        for f in sc.run_frames(n_frames, spec.dt, spec.substeps):
             c = sc.counts()
             mb = sc.mass_budget()
-            per_frame.append({"frame": f + 1, "time": sc.time, **{f"n_{k}": v for k, v in c.items()},
+            per_frame.append({"frame": f, "time": sc.time, **{f"n_{k}": v for k, v in c.items()},
                               **{f"kg_{k}": v for k, v in mb.items()}})
             bar.update(task, advance=1, info=f"{c['surface']} on surface, {c['air']} in air")
     wall = time.perf_counter() - t0
@@ -101,9 +99,9 @@ def main(
 ):
     """Run a scene: per-frame maps, air droplets, manifest.json; prints its summary (mass
     budget, droplet counts, steps/s)."""
-    from ..config import SceneError, builtin_scene, load_scene
-    from ..export import write_json
-    from ..run import RunError, run_to_folder
+    from ..io.scenefile import SceneError, builtin_scene, load_scene
+    from ..io.files import write_json
+    from ..io.run import RunError
 
     if (scene is None) == (builtin is None):
         raise typer.BadParameter("give a scene file or --builtin NAME (not both)")
@@ -132,7 +130,7 @@ def main(
 def _run_with_bar(spec, target, overwrite, resume, frames, device, preview=False):
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from ..run import run_to_folder
+    from ..io.run import run_to_folder
 
     previewer = None
     if preview:
@@ -166,7 +164,7 @@ def _run_with_bar(spec, target, overwrite, resume, frames, device, preview=False
 
 def scenes():
     """List the built-in scenes."""
-    from ..config import describe_builtins
+    from ..io.scenefile import describe_builtins
 
     for name, desc in describe_builtins():
         print(f"{name:>14}  {desc}")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -69,7 +70,7 @@ def contact_sheet_of(images, cols=3, label=None):
 
 
 def _maps(run, name, f, convention):
-    from ..export import read_png
+    from ..io.files import read_png
 
     n, bits = read_png(run / f"{name}_normal.{f:04d}.png")
     n = n[..., :3].astype(np.float32) / (2 ** bits - 1)
@@ -84,12 +85,33 @@ def _maps(run, name, f, convention):
         wet.astype(np.float32) / 255
 
 
+@dataclass
+class RenderBody:
+    """What the renderer needs of a body: its name, atlas and transform (no pool, no BVH)."""
+
+    name: str
+    atlas: object
+    transform: object
+
+    def matrix(self, t: float) -> np.ndarray:
+        return np.asarray(self.transform(t) if callable(self.transform) else self.transform,
+                          dtype=float)
+
+
+def run_bodies(manifest) -> list[RenderBody]:
+    """The bodies of a run folder's scene, as the renderer draws them."""
+    from ..io.scenefile import build_bodies, parse_scene
+
+    spec = parse_scene(manifest["scene_data"], base_dir=manifest.get("scene_dir", "."),
+                       name=manifest["scene"], source=manifest.get("source", ""))
+    return [RenderBody(b.name, atlas, tf) for b, atlas, tf in build_bodies(spec)]
+
+
 def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, elevation=15.0,
                samples=4, video=True, progress=None):
     """Render every frame of a run folder into ``out_dir`` (default RUN_DIR/render): PNG frames
     and ``video.mp4``. Returns the list of frame paths and the video path (or None)."""
-    from ..config import build_scene, parse_scene
-    from ..export import write_png
+    from ..io.files import write_png
 
     run = Path(run_dir)
     mpath = run / "manifest.json"
@@ -98,12 +120,10 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
     man = json.loads(mpath.read_text())
     if not man.get("outputs", {}).get("maps", True):
         raise RenderError(f"{run}: the run wrote no maps (outputs.maps = false)")
-    spec = parse_scene(man["scene_data"], base_dir=man.get("scene_dir", "."),
-                       name=man["scene"], source=man.get("source", ""))
-    sc = build_scene(spec)
+    bodies = run_bodies(man)
     renderer = Renderer(*size, samples=samples)
-    views = {b.name: renderer.body(b.atlas) for b in sc.bodies}
-    cam = frame_camera(sc.bodies, azimuth, elevation)
+    views = {b.name: renderer.body(b.atlas) for b in bodies}
+    cam = frame_camera(bodies, azimuth, elevation)
     out = Path(out_dir) if out_dir is not None else run / "render"
     out.mkdir(parents=True, exist_ok=True)
     frame_dt = man["dt"] * man["substeps"]
@@ -113,7 +133,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
 
     def frames():
         for f in range(1, n + 1):
-            for b in sc.bodies:
+            for b in bodies:
                 views[b.name].set_maps(*_maps(run, b.name, f, conv))
             air = None
             ap = run / f"air.{f:04d}.npz"
@@ -121,7 +141,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
                 with np.load(ap) as z:
                     air = (z["points"], z["radii"])
             img = renderer.render(cam, [(views[b.name], b.matrix(f * frame_dt))
-                                        for b in sc.bodies], air=air)
+                                        for b in bodies], air=air)
             p = out / f"frame.{f:04d}.png"
             write_png(p, img, bits=8, flip=False)
             paths.append(p)
@@ -149,15 +169,11 @@ class Previewer:
         self._writer = None
 
     def _setup(self):
-        from ..config import build_scene, parse_scene
-
         man = json.loads((self.run / "manifest.json").read_text())
-        spec = parse_scene(man["scene_data"], base_dir=man.get("scene_dir", "."),
-                           name=man["scene"], source=man.get("source", ""))
-        self.sc = build_scene(spec)
+        self.bodies = run_bodies(man)
         self.renderer = Renderer(*self.size)
-        self.views = {b.name: self.renderer.body(b.atlas) for b in self.sc.bodies}
-        self.cam = frame_camera(self.sc.bodies, self.az, self.el)
+        self.views = {b.name: self.renderer.body(b.atlas) for b in self.bodies}
+        self.cam = frame_camera(self.bodies, self.az, self.el)
         self.frame_dt = man["dt"] * man["substeps"]
         self.conv = man["maps"]["normal_convention"]
         self.fps = man.get("fps", 30)
@@ -168,11 +184,11 @@ class Previewer:
     def __call__(self, f: int):
         import imageio_ffmpeg
 
-        from ..export import write_png
+        from ..io.files import write_png
 
         if not self._ready:
             self._setup()
-        for b in self.sc.bodies:
+        for b in self.bodies:
             self.views[b.name].set_maps(*_maps(self.run, b.name, f, self.conv))
         air = None
         ap = self.run / f"air.{f:04d}.npz"
@@ -180,7 +196,7 @@ class Previewer:
             with np.load(ap) as z:
                 air = (z["points"], z["radii"])
         img = self.renderer.render(self.cam, [(self.views[b.name], b.matrix(f * self.frame_dt))
-                                              for b in self.sc.bodies], air=air)
+                                              for b in self.bodies], air=air)
         write_png(self.out / f"frame.{f:04d}.png", img, bits=8, flip=False)
         if self._writer is None:
             self._tmp = self.out / f".video.{os.getpid()}.tmp.mp4"

@@ -1,129 +1,20 @@
-"""Files for engines and for the paper's formats: PNG and EXR textures, the bake's sidecar JSON
-and a contact sheet.
-
-Every file is written to a temporary name in its folder and renamed into place, so a crash never
-leaves a half-written file nor destroys the previous one.
-
-Orientation: arrays are indexed [row j, column i] with v = (j + 0.5) / R; images on disk have
-v = 1 at the top row (Blender, Unity, OpenGL-style UVs). ``read_*`` flip back.
-"""
+"""The bake's files for engines and for the paper's formats: coordinate, jump and force
+textures (PNG and lossless EXR), the sidecar ``bake.json``, the contact sheet, and a frame's
+normal map in the user's convention. Written through :mod:`dropsim.io.files` (atomic)."""
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .files import write_exr, write_json, write_png
+
 __all__ = [
-    "atomic_path", "write_png", "read_png", "write_exr", "read_exr", "write_json",
     "encode_sign_alpha", "decode_sign_alpha", "encode_coords", "decode_coords", "encode_jump",
-    "export_bake", "contact_sheet", "island_colours",
+    "export_bake", "contact_sheet", "island_colours", "encode_normal_png",
 ]
-
-
-@contextlib.contextmanager
-def atomic_path(path):
-    """Yield a temporary path beside ``path``; rename it onto ``path`` if the block succeeds."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix + ".part",
-                               dir=path.parent)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        set_default_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def set_default_mode(path):
-    """Give a file made by mkstemp (mode 0600) the usual mode for new files (0666 & ~umask)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)
-
-
-# ---------------------------------------------------------------------- PNG
-def write_png(path, img, bits: int = 8, flip: bool = True) -> Path:
-    """Write a (H, W), (H, W, 3) or (H, W, 4) image of floats in [0, 1] (or uint8/uint16 as is).
-
-    ``bits`` 8 or 16. 16-bit colour is written with pypng (Pillow cannot).
-    """
-    import png
-
-    a = np.asarray(img)
-    if bits not in (8, 16):
-        raise ValueError(f"bits={bits}: PNG depth must be 8 or 16")
-    if a.dtype.kind == "f":
-        if not np.isfinite(a).all():
-            raise ValueError(f"{path}: image has NaN or infinite values")
-        a = np.round(np.clip(a, 0.0, 1.0) * (2 ** bits - 1))
-    a = a.astype(np.uint16 if bits == 16 else np.uint8)
-    if flip:
-        a = a[::-1]
-    h, w = a.shape[:2]
-    planes = 1 if a.ndim == 2 else a.shape[2]
-    if planes not in (1, 2, 3, 4):
-        raise ValueError(f"{path}: {planes} channels; PNG holds 1 to 4")
-    writer = png.Writer(w, h, greyscale=planes <= 2, alpha=planes in (2, 4), bitdepth=bits)
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        writer.write(fh, a.reshape(h, w * planes))
-    return Path(path)
-
-
-def read_png(path, flip: bool = True):
-    """Read a PNG as (array of uint, bit depth); channels last."""
-    import png
-
-    w, h, rows, info = png.Reader(filename=str(path)).read()
-    planes = info["planes"]
-    a = np.vstack([np.asarray(r, dtype=np.uint16) for r in rows]).reshape(h, w, planes)
-    if planes == 1:
-        a = a[..., 0]
-    if flip:
-        a = a[::-1]
-    bits = info["bitdepth"]
-    return (a.astype(np.uint8) if bits <= 8 else a), bits
-
-
-# ---------------------------------------------------------------------- EXR
-def write_exr(path, channels: dict, flip: bool = True) -> Path:
-    """Write float32 channels {name: (H, W) array} to a lossless (ZIP) EXR."""
-    import OpenEXR
-
-    data = {}
-    for k, v in channels.items():
-        v = np.asarray(v, dtype=np.float32)
-        data[k] = np.ascontiguousarray(v[::-1] if flip else v)
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    with atomic_path(path) as tmp:
-        with OpenEXR.File(header, data) as f:
-            f.write(str(tmp))
-    return Path(path)
-
-
-def read_exr(path, flip: bool = True) -> dict:
-    """Read an EXR into {channel name: (H, W) float32}."""
-    import OpenEXR
-
-    out = {}
-    with OpenEXR.File(str(path), separate_channels=True) as f:
-        for name, ch in f.channels().items():
-            a = np.asarray(ch.pixels, dtype=np.float32)
-            out[name] = a[::-1].copy() if flip else a
-    return out
-
-
-def write_json(path, obj) -> Path:
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n")
-    return Path(path)
 
 
 # ---------------------------------------------------------------------- paper encodings
@@ -291,7 +182,7 @@ def export_bake(atlas, out_dir, *, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.
 
     Returns the sidecar dictionary written as ``bake.json``.
     """
-    from .forces import force_field
+    from ..physics.forces import force_field
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -367,7 +258,7 @@ def export_bake(atlas, out_dir, *, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.
 
 def encode_normal_png(path, maps, params) -> Path:
     """Write a frame's normal map as PNG in the convention and depth of ``params`` (MapParams)."""
-    from .paint import encode_normal
+    from ..maps.normal import encode_normal
 
     img = encode_normal(maps.normal, params.normal_convention, height=maps.height)
     return write_png(path, img, bits=params.normal_bits)

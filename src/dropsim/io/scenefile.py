@@ -2,7 +2,7 @@
 
 A scene file maps one to one onto the parameter dataclasses::
 
-    [simulation]             dt (s), substeps (steps per frame), frames, seed, capacity
+    [simulation]             dropsim.params.Simulation (dt, substeps, frames, seed, capacity)
     [simulation.surface]     dropsim.params.SurfaceParams
     [environment]            dropsim.params.Environment (gravity, wind, gust, gust_period, ...)
     [water]                  dropsim.params.Water
@@ -10,13 +10,14 @@ A scene file maps one to one onto the parameter dataclasses::
                              unwrap, resolution, translate, rotate (deg, x-y-z), or
                              keyframes = [{time, translate, rotate}, ...]
     [bodies.material]        dropsim.params.Material
-    [[emitters]]             type = "rain" | "source" | "condensation" | "drops" and its
-                             fields (dropsim.emitters)
+    [[emitters]]             type = "rain" | "source" | "condensation" | "drops" and the
+                             fields of its dataclass (dropsim.emitters.EMITTERS)
     [maps]                   dropsim.params.MapParams (profile, bridge, normal convention, ...)
     [outputs]                dir, maps (true), ply (false), usd (false)
 
 Every key is checked: a wrong value names the key, the value and the allowed range; an unknown
-key is refused with the nearest valid name.
+key is refused with the nearest valid name. Keys and ranges come from the dataclasses' fields
+(``dataclasses.fields``), so each parameter has one range, declared once.
 """
 
 from __future__ import annotations
@@ -29,11 +30,12 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .params import (Environment, MapParams, Material, ParameterError, SurfaceParams, Water,
-                     from_dict, unknown_key)
+from ..emitters import EMITTERS
+from ..params import (Environment, MapParams, Material, ParameterError, Simulation,
+                      SurfaceParams, Water, from_dict, unknown_key)
 
 __all__ = ["SceneError", "SceneSpec", "load_scene", "parse_scene", "build_scene", "BUILTINS",
-           "builtin_scene"]
+           "builtin_scene", "build_bodies", "describe_builtins"]
 
 
 class SceneError(ValueError):
@@ -124,16 +126,15 @@ class SceneSpec:
 
 _TOP = {"simulation", "environment", "water", "bodies", "emitters", "outputs", "name",
         "description", "maps"}
-_SIM = {"dt", "substeps", "frames", "seed", "capacity", "surface"}
-_BODY = {"name", "mesh", "scale", "unwrap", "resolution", "translate", "rotate", "keyframes",
-         "material"}
-_EMIT = {
-    "rain": {"type", "intensity", "height", "center", "shape", "size", "radius", "d_min", "d_max",
-             "normalise", "start", "stop"},
-    "source": {"type", "body", "uv", "point", "mass_rate", "droplet_mass", "start", "stop"},
-    "condensation": {"type", "body", "count", "median_diameter", "sigma"},
-    "drops": {"type", "positions", "velocity", "mass", "time"},
-}
+_SIM = {f.name for f in dataclasses.fields(Simulation)} | {"surface"}
+_BODY = {f.name for f in dataclasses.fields(BodySpec)}
+
+
+def _emitter_keys(cls):
+    return {f.name for f in dataclasses.fields(cls) if f.init} | {"type"}
+
+
+_EMIT = {kind: _emitter_keys(cls) for kind, cls in EMITTERS.items()}
 
 
 def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
@@ -149,15 +150,12 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
                      base_dir=str(base))
     spec.maps = _params("maps", MapParams, data.get("maps", {}))
     sim = data.get("simulation", {})
+    if not isinstance(sim, dict):
+        raise SceneError("simulation: must be a table")
     _unknown(f"{where}: simulation", sim, _SIM)
-    spec.dt = _num("simulation.dt", sim.get("dt", spec.dt), 1e-6, 0.1)
-    spec.substeps = _num("simulation.substeps", sim.get("substeps", spec.substeps), 1, 100000,
-                         integer=True)
-    spec.frames = _num("simulation.frames", sim.get("frames", spec.frames), 1, 10 ** 7,
-                       integer=True)
-    spec.seed = _num("simulation.seed", sim.get("seed", 0), 0, 2 ** 63, integer=True)
-    spec.capacity = _num("simulation.capacity", sim.get("capacity", spec.capacity), 1, 10 ** 8,
-                         integer=True)
+    run = _params("simulation", Simulation, {k: v for k, v in sim.items() if k != "surface"})
+    spec.dt, spec.substeps, spec.frames = run.dt, run.substeps, run.frames
+    spec.seed, spec.capacity = run.seed, run.capacity
     spec.surface = _params("simulation.surface", SurfaceParams, sim.get("surface", {}))
     spec.environment = _params("environment", Environment, data.get("environment", {}))
     spec.water = _params("water", Water, data.get("water", {}))
@@ -223,27 +221,26 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
             raise SceneError(f"{w}.type={kind!r}: unknown emitter{hint} Types: {', '.join(_EMIT)}")
         _unknown(w, e, _EMIT[kind])
         kw = {k: v for k, v in e.items() if k != "type"}
-        for k in ("center", "size", "uv"):
-            if k in kw:
-                kw[k] = _vec(f"{w}.{k}", kw[k], 2)
-        if "point" in kw:
-            kw["point"] = _vec(f"{w}.point", kw["point"])
-        if "velocity" in kw:
-            kw["velocity"] = _vec(f"{w}.velocity", kw["velocity"])
-        if "positions" in kw:
-            if not isinstance(kw["positions"], list) or not kw["positions"]:
-                raise SceneError(f"{w}.positions: must be a non-empty list of [x, y, z]")
-            kw["positions"] = tuple(_vec(f"{w}.positions[{j}]", p)
-                                    for j, p in enumerate(kw["positions"]))
-        if "body" in kw and kw["body"] not in names and not (
-                isinstance(kw["body"], int) and 0 <= kw["body"] < len(names)):
-            raise SceneError(f"{w}.body={kw['body']!r}: no such body (bodies: {names})")
-        for k, v in kw.items():
-            if k in ("shape", "body", "normalise") or isinstance(v, tuple):
-                if k == "normalise" and not isinstance(v, bool):
-                    raise SceneError(f"{w}.normalise={v!r}: must be true or false")
-                continue
-            _num(f"{w}.{k}", v, integer=(k == "count"))
+        fields = {f.name: f for f in dataclasses.fields(EMITTERS[kind])}
+        for k, v in list(kw.items()):
+            md = fields[k].metadata
+            if "vector" in md and md.get("many"):
+                if not isinstance(v, list) or not v:
+                    raise SceneError(f"{w}.{k}: must be a non-empty list of "
+                                     f"{md['vector']}-vectors")
+                kw[k] = tuple(_vec(f"{w}.{k}[{j}]", x, md["vector"]) for j, x in enumerate(v))
+            elif "vector" in md:
+                kw[k] = _vec(f"{w}.{k}", v, md["vector"])
+            elif md.get("body"):
+                if v not in names and not (isinstance(v, int) and not isinstance(v, bool)
+                                           and 0 <= v < len(names)):
+                    raise SceneError(f"{w}.{k}={v!r}: no such body (bodies: {names})")
+            elif md.get("choices"):
+                if v not in md["choices"] or type(v) is not type(md["choices"][0]):
+                    raise SceneError(f"{w}.{k}={v!r}: must be one of "
+                                     f"{', '.join(repr(c) for c in md['choices'])}")
+            else:
+                _num(f"{w}.{k}", v, integer=isinstance(fields[k].default, int))
         try:
             _make_emitter(kind, kw)   # validate now
         except (ParameterError, TypeError) as exc:
@@ -262,10 +259,7 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
 
 
 def _make_emitter(kind, kw):
-    from .emitters import Condensation, Drops, Rain, SurfaceSource
-
-    return {"rain": Rain, "source": SurfaceSource, "condensation": Condensation,
-            "drops": Drops}[kind](**kw)
+    return EMITTERS[kind](**kw)
 
 
 def load_scene(path) -> SceneSpec:
@@ -282,13 +276,26 @@ def load_scene(path) -> SceneSpec:
 
 def build_scene(spec: SceneSpec, device=None):
     """Make a :class:`dropsim.scene.Scene` from a spec (meshes loaded and baked, cached)."""
-    from .atlas import bake_cached
-    from .mesh import MeshError, load_mesh
-    from .scene import Scene
-    from .transforms import Keyframes, rigid
+    from ..scene import Scene
 
     sc = Scene(capacity=spec.capacity, params=spec.surface, environment=spec.environment,
                water=spec.water, device=device, seed=spec.seed)
+    for b, atlas, tf in build_bodies(spec):
+        sc.add_body(atlas, transform=tf, material=b.material, name=b.name)
+    for kind, kw in spec.emitters:
+        sc.add_emitter(_make_emitter(kind, copy.deepcopy(kw)))
+    return sc
+
+
+def build_bodies(spec: SceneSpec):
+    """[(BodySpec, Atlas, transform)] of a spec: meshes loaded and baked (cached), transforms
+    made; nothing else (no pool, no BVH), for readers such as the renderer."""
+    from ..geometry.atlas import bake_cached
+    from ..geometry.load import load_mesh
+    from ..geometry.mesh import MeshError
+    from ..geometry.transforms import Keyframes, rigid
+
+    out = []
     for i, b in enumerate(spec.bodies):
         try:
             mesh = load_mesh(b.mesh, scale=b.scale, unwrap_uvs=b.unwrap)
@@ -300,10 +307,8 @@ def build_scene(spec: SceneSpec, device=None):
                            [k[2] for k in b.keyframes])
         else:
             tf = rigid(b.translate, b.rotate)
-        sc.add_body(atlas, transform=tf, material=b.material, name=b.name)
-    for kind, kw in spec.emitters:
-        sc.add_emitter(_make_emitter(kind, copy.deepcopy(kw)))
-    return sc
+        out.append((b, atlas, tf))
+    return out
 
 
 # --------------------------------------------------------------------------- built-in scenes

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._warp import warp
+from ..backend import warp
 
 wp = warp()
 

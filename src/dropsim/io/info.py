@@ -92,7 +92,7 @@ def _usd(p: Path):
 
 
 def _atlas(p: Path):
-    from .atlas import Atlas, AtlasError
+    from ..geometry.atlas import Atlas, AtlasError
 
     try:
         a = Atlas.load(p)
@@ -188,7 +188,8 @@ def _sidecar(p: Path):
 
 
 def _png(p: Path):
-    from .export import decode_sign_alpha, read_png
+    from .export import decode_sign_alpha
+    from .files import read_png
 
     a, bits = read_png(p)
     ch = 1 if a.ndim == 2 else a.shape[2]
@@ -213,7 +214,7 @@ def _png(p: Path):
 
 
 def _exr(p: Path):
-    from .export import read_exr
+    from .files import read_exr
 
     ch = read_exr(p)
     shapes = {k: v.shape for k, v in ch.items()}

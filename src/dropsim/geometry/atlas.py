@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from ..version import __version__
 from .mesh import Mesh, corner_average
 
 FORMAT = "dropsim-atlas"
@@ -300,7 +300,7 @@ class Atlas:
     # -------------------------------------------------------------- files
     def save(self, path) -> Path:
         """Write the atlas as an uncompressed ``.npz`` (temporary file, then rename)."""
-        from .export import set_default_mode
+        from ..io.files import set_default_mode
 
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -366,7 +366,7 @@ def bake(mesh: Mesh, resolution: int = 1024, band: int | None = None, *, pad: fl
     import time
 
     from . import raster
-    from ._warp import warp
+    from ..backend import warp
 
     wp = warp()
     R = int(resolution)

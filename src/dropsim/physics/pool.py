@@ -1,11 +1,10 @@
 """The droplet pool: one structure-of-arrays of fixed capacity for every droplet in a scene.
 
 Each slot has a ``phase``: FREE, SURFACE (on a body, in its texture space) or AIR (in world
-space; in this release a droplet that leaves a surface becomes AIR and stays where it left,
-with its 3D position and velocity, until the air step exists). Attaching or detaching flips the
-phase and rewrites a few fields in place; nothing in a step allocates, so a CUDA graph can
-capture a step. Free slots are kept on a stack (``free_stack[:free_top]``) that kernels pop
-(trails) and push (merges, evaporation) with atomics.
+space). Attaching or detaching flips the phase and rewrites a few fields in place; nothing in a
+step allocates, so a CUDA graph can capture a step. Free slots are kept on a stack
+(``free_stack[:free_top]``) that kernels pop (trails) and push (merges, evaporation) with
+atomics. Kernels take the whole pool as one :class:`Pool` struct (``DropletPool.struct``).
 
 Fields (capacity N):
 
@@ -29,24 +28,62 @@ evaporated (N,)         float64  kg evaporated by whatever occupied this slot (k
                                  when the slot is freed, so the budget is exact)
 trail_acc  (N,)         float32  path length (m) since the droplet last shed a trail
 =========  ===========  =======  ==================================================
+
+Beside the slots: ``attract`` (N, vec3), the attraction force found by the last coalescence
+pass; ``events`` (4, int32) counts of [detached, merged, attached, lost]; ``stats`` (4,
+float64) [mass lost to the ground, absorbed normal momentum, attached mass, unused].
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ._warp import warp
+from ..backend import warp
 
 wp = warp()
 
 FREE, SURFACE, AIR = 0, 1, 2
 PINNED, TRAIL = 1, 2
+#: indices into DropletPool.events: [detached, merged, attached, lost]
+EV_DETACHED, EV_MERGED, EV_ATTACHED, EV_LOST = 0, 1, 2, 3
+#: indices into DropletPool.stats: [lost to the ground, absorbed normal momentum, attached mass]
+ST_LOST, ST_ABSORBED, ST_ATTACHED = 0, 1, 2
 
 FIELDS = {
     "phase": wp.int32, "body": wp.int32, "face": wp.int32, "uv": wp.vec2, "position": wp.vec3,
     "velocity": wp.vec3, "accel": wp.vec3, "mass": wp.float64, "flags": wp.int32,
     "age": wp.float32, "id": wp.int32, "evaporated": wp.float64, "trail_acc": wp.float32,
 }
+
+
+@wp.struct
+class Pool:
+    """Every array of a :class:`DropletPool`, as one kernel argument."""
+
+    phase: wp.array(dtype=wp.int32)
+    body: wp.array(dtype=wp.int32)
+    face: wp.array(dtype=wp.int32)
+    uv: wp.array(dtype=wp.vec2)
+    position: wp.array(dtype=wp.vec3)
+    velocity: wp.array(dtype=wp.vec3)
+    accel: wp.array(dtype=wp.vec3)
+    mass: wp.array(dtype=wp.float64)
+    flags: wp.array(dtype=wp.int32)
+    age: wp.array(dtype=wp.float32)
+    id: wp.array(dtype=wp.int32)
+    evaporated: wp.array(dtype=wp.float64)
+    trail_acc: wp.array(dtype=wp.float32)
+    free_stack: wp.array(dtype=wp.int32)
+    free_top: wp.array(dtype=wp.int32)
+    next_id: wp.array(dtype=wp.int32)
+    overflow: wp.array(dtype=wp.int32)
+    attract: wp.array(dtype=wp.vec3)
+    events: wp.array(dtype=wp.int32)
+    stats: wp.array(dtype=wp.float64)
+
+
+#: pool arrays beside FIELDS that a state file keeps as ``pool.NAME``
+BOOKKEEPING = ("free_stack", "free_top", "next_id", "overflow")
 
 
 class DropletPool:
@@ -56,7 +93,8 @@ class DropletPool:
         if capacity < 1:
             raise ValueError(f"capacity={capacity}: must be at least 1")
         self.capacity = int(capacity)
-        self.device = device
+        self.device = wp.get_device(device)
+        device = self.device
         for name, dt in FIELDS.items():
             setattr(self, name, wp.zeros(self.capacity, dtype=dt, device=device))
         self.id.fill_(-1)
@@ -66,6 +104,13 @@ class DropletPool:
         self.free_top = wp.array([self.capacity], dtype=wp.int32, device=device)
         self.next_id = wp.zeros(1, dtype=wp.int32, device=device)
         self.overflow = wp.zeros(1, dtype=wp.int32, device=device)  # trails not made: pool full
+        self.attract = wp.zeros(self.capacity, dtype=wp.vec3, device=device)
+        self.events = wp.zeros(4, dtype=wp.int32, device=device)
+        self.stats = wp.zeros(4, dtype=wp.float64, device=device)
+        self.min_top = self.capacity     # lowest free_top seen (see high_water)
+        self.struct = Pool()
+        for name in (*FIELDS, *BOOKKEEPING, "attract", "events", "stats"):
+            setattr(self.struct, name, getattr(self, name))
 
     # ------------------------------------------------------------------ host access
     def numpy(self, live_only: bool = True) -> dict:
@@ -76,6 +121,35 @@ class DropletPool:
             out = {k: (v if k == "evaporated" else v[keep]) for k, v in out.items()}
             out["slot"] = np.flatnonzero(keep)
         return out
+
+    def high_water(self) -> int:
+        """Slots that kernels must visit: every slot ever used (slots above it are all free).
+
+        Free slots are popped from a stack whose bottom holds the never-used slots in
+        descending order, so the never-used region is stack[:lowest top ever]. On CUDA the
+        kernels visit the whole capacity instead, so a step needs no read-back.
+        """
+        if not self.device.is_cpu:
+            return self.capacity
+        top = int(self.free_top.numpy()[0])
+        self.min_top = min(self.min_top, top)
+        return max(self.capacity - self.min_top, 1)
+
+    def state(self) -> dict:
+        """Every array of the pool (copies), keyed as in a state file."""
+        st = {f"pool.{k}": getattr(self, k).numpy().copy() for k in (*FIELDS, *BOOKKEEPING)}
+        st.update({"ext": self.attract.numpy().copy(), "stats": self.stats.numpy().copy(),
+                   "events": self.events.numpy().copy()})
+        return st
+
+    def restore(self, st: dict, min_top: int):
+        """Load arrays saved by :meth:`state` (same capacity)."""
+        for k in (*FIELDS, *BOOKKEEPING):
+            getattr(self, k).assign(st[f"pool.{k}"])
+        self.attract.assign(st["ext"])
+        self.stats.assign(st["stats"])
+        self.events.assign(st["events"])
+        self.min_top = int(min_top)
 
     @property
     def n_free(self) -> int:

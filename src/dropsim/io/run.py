@@ -28,7 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from ..physics.pool import AIR
+from ..physics.shape import free_radius
+from ..version import __version__
+from .files import atomic_path, set_default_mode, write_exr, write_json, write_png
 
 __all__ = ["run_to_folder", "RunError", "write_ply", "write_usd_points"]
 
@@ -46,8 +49,6 @@ def _versions():
 
 def write_ply(path, points, radii, ids):
     """Binary little-endian PLY point cloud with radius and id properties."""
-    from .export import atomic_path
-
     n = len(points)
     head = ("ply\nformat binary_little_endian 1.0\n"
             f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
@@ -68,8 +69,6 @@ def write_usd_points(path, frames, fps):
     except ImportError as exc:
         raise RunError("USD output needs usd-core: pip install 'dropsim[usd]' "
                        f"({exc})") from None
-    from .export import set_default_mode
-
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")  # USD needs the suffix
     try:
@@ -93,20 +92,15 @@ def write_usd_points(path, frames, fps):
 
 
 def _air(scene):
-    from .droplets import AIR
-
     d = scene.pool.numpy(live_only=True)
     air = d["phase"] == AIR
     p = d["position"][air].astype(np.float32)
-    r = np.cbrt(3 * d["mass"][air] / (4 * np.pi * scene.water.density)).astype(np.float32)
+    r = free_radius(d["mass"][air], scene.water.density).astype(np.float32)
     return p, r, d["id"][air].astype(np.int32)
 
 
 def _save_state(path, scene, painters, frame, records):
-    from .export import atomic_path
-    from .scene import get_state
-
-    st = get_state(scene)
+    st = scene.get_state()
     meta = st.pop("meta")
     arrays = {k: v for k, v in st.items()}
     for name, p in painters.items():
@@ -124,12 +118,15 @@ def _load_state(path):
 
 
 def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, device=None,
-                  progress=None):
-    """Run ``spec`` writing every output to ``out``; returns (scene, manifest)."""
-    from .config import build_scene
-    from .export import encode_normal_png, write_exr, write_json, write_png
-    from .paint import Painter
-    from .scene import set_state
+                  progress=None, on_file=None):
+    """Run ``spec`` writing every output to ``out``; returns (scene, manifest).
+
+    ``progress(frame, frames, counts)`` is called after each whole frame; ``on_file(frame,
+    path)`` after each file is written (a test uses it to kill a run in the middle of a frame).
+    """
+    from ..maps.painter import Painter
+    from .export import encode_normal_png
+    from .scenefile import build_scene
 
     out = Path(out)
     n_frames = frames or spec.frames
@@ -144,13 +141,14 @@ def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, devi
                 f.unlink()
     out.mkdir(parents=True, exist_ok=True)
     sc = build_scene(spec, device=device)
-    painters = {b.name: Painter(sc, b, spec.maps) for b in sc.bodies} if spec.write_maps else {}
+    painters = ({b.name: Painter.for_body(sc, b, spec.maps) for b in sc.bodies}
+                if spec.write_maps else {})
     records, start = [], 0
     if resume:
         meta, arrays = _load_state(out / "state.npz")
         st = {k: v for k, v in arrays.items() if not k.startswith("wetness.")}
         st["meta"] = meta
-        set_state(sc, st)
+        sc.set_state(st)
         for name, p in painters.items():
             p.wetness = arrays[f"wetness.{name}"].copy()
         records, start = meta["records"], meta["frame"]
@@ -158,7 +156,6 @@ def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, devi
             if f.name.endswith(".part"):
                 f.unlink()
     frame_dt = spec.dt * spec.substeps
-    kill_at = int(os.environ.get("DROPSIM_TEST_KILL_AT_FRAME", "0"))
     manifest = {
         "format": "dropsim-run", "version": 1, "scene": spec.name, "source": spec.source,
         "scene_data": spec.raw, "scene_dir": spec.base_dir, "seed": spec.seed,
@@ -171,30 +168,31 @@ def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, devi
         "outputs": {"maps": spec.write_maps, "ply": spec.write_ply, "usd": spec.write_usd},
     }
     t0 = time.perf_counter()
-    for f in range(start + 1, n_frames + 1):
-        for _ in range(spec.substeps):
-            sc.step(spec.dt)
+
+    def wrote(f, name):
+        files.append(name)
+        if on_file is not None:
+            on_file(f, out / name)
+
+    for f in sc.run_frames(n_frames, spec.dt, spec.substeps, start):
         files = []
         for name, p in painters.items():
             fm = p.paint(frame_dt)
             write_exr(out / f"{name}_height.{f:04d}.exr", {"Y": fm.height})
-            files.append(f"{name}_height.{f:04d}.exr")
-            if kill_at and f == kill_at:
-                os._exit(3)           # test hook: die in the middle of a frame
+            wrote(f, f"{name}_height.{f:04d}.exr")
             encode_normal_png(out / f"{name}_normal.{f:04d}.png", fm, spec.maps)
+            wrote(f, f"{name}_normal.{f:04d}.png")
             write_png(out / f"{name}_wetness.{f:04d}.png", fm.wetness, bits=8)
+            wrote(f, f"{name}_wetness.{f:04d}.png")
             write_png(out / f"{name}_coverage.{f:04d}.png", fm.coverage, bits=8)
-            files += [f"{name}_normal.{f:04d}.png", f"{name}_wetness.{f:04d}.png",
-                      f"{name}_coverage.{f:04d}.png"]
+            wrote(f, f"{name}_coverage.{f:04d}.png")
         p_, r_, i_ = _air(sc)
-        from .export import atomic_path
-
         with atomic_path(out / f"air.{f:04d}.npz") as tmp, open(tmp, "wb") as fh:
             np.savez(fh, points=p_, radii=r_, ids=i_)
-        files.append(f"air.{f:04d}.npz")
+        wrote(f, f"air.{f:04d}.npz")
         if spec.write_ply:
             write_ply(out / f"air.{f:04d}.ply", p_, r_, i_)
-            files.append(f"air.{f:04d}.ply")
+            wrote(f, f"air.{f:04d}.ply")
         c, mb = sc.counts(), sc.mass_budget()
         records.append({"frame": f, "time": sc.time, "counts": c, "mass_budget": mb,
                         "files": files})

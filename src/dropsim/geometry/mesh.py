@@ -1,4 +1,5 @@
-"""Triangle meshes with a UV atlas: loading, validation, repair, unwrapping.
+"""Triangle meshes with a UV atlas: validation, repair, unwrapping, subdivision (files are
+read by :mod:`dropsim.geometry.load`).
 
 A :class:`Mesh` keeps two index buffers over the same faces, as OBJ does:
 
@@ -16,10 +17,8 @@ once and cached on the instance, as trimesh does.
 from __future__ import annotations
 
 import hashlib
-import os
 import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -27,11 +26,10 @@ __all__ = [
     "Mesh",
     "MeshError",
     "MeshWarning",
-    "load_mesh",
     "from_arrays",
     "unwrap",
     "subdivide",
-    "LOADERS",
+    "warn",
 ]
 
 
@@ -336,7 +334,7 @@ def unwrap(vertices: np.ndarray, faces: np.ndarray, padding: int = 4, resolution
 
 
 # ---------------------------------------------------------------------- validation
-def _warn(msg):
+def warn(msg):
     warnings.warn(msg, MeshWarning, stacklevel=3)
 
 
@@ -389,7 +387,7 @@ def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=
         area2 <= (1e-12 * ext) ** 2 + 1e-300)
     keep = ~degen
     if degen.any():
-        _warn(f"{name}: removed {int(degen.sum())} degenerate triangles (zero area or a repeated "
+        warn(f"{name}: removed {int(degen.sum())} degenerate triangles (zero area or a repeated "
               "vertex)")
     # -- duplicate triangles (same three vertices, any order)
     sf = np.sort(f, axis=1)
@@ -398,7 +396,7 @@ def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=
     dup[np.flatnonzero(keep)[first]] = False
     dup &= keep
     if dup.any():
-        _warn(f"{name}: removed {int(dup.sum())} duplicate triangles")
+        warn(f"{name}: removed {int(dup.sum())} duplicate triangles")
     keep &= ~dup
     if not keep.any():
         raise MeshError(f"{name}: no valid triangles left after removing degenerate ones")
@@ -412,13 +410,13 @@ def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=
         if (lo < -1e-9).any() or (hi > 1 + 1e-9).any():
             s = 1.0 / max(float((hi - lo).max()), 1e-300)
             uvs = (uvs - lo) * s
-            _warn(f"{name}: UVs outside [0, 1] (range {lo.round(4).tolist()} to "
+            warn(f"{name}: UVs outside [0, 1] (range {lo.round(4).tolist()} to "
                   f"{hi.round(4).tolist()}); rescaled the whole atlas by {s:.4g} into the unit "
                   "square (aspect kept)")
         uv_src = uv_src_raw
     else:
         if uvs is None and not unwrap_uvs:
-            _warn(f"{name}: no UVs; made a discontinuous atlas with xatlas")
+            warn(f"{name}: no UVs; made a discontinuous atlas with xatlas")
         uvs, face_uvs, uv_src = unwrap(v, f, padding=padding)
     mesh = Mesh(vertices=v, faces=f, uvs=uvs, face_uvs=face_uvs, uv_source=uv_src, name=name,
                 crease_angle=float(crease_angle), source=source)
@@ -448,90 +446,6 @@ def uv_overlap_count(mesh: Mesh, resolution: int = 1024) -> int:
     from .raster import rasterize_overlaps
 
     return int(rasterize_overlaps(mesh.uv_triangles, resolution).sum())
-
-
-# ---------------------------------------------------------------------- loading
-def _load_trimesh(path: Path):
-    import trimesh
-
-    try:
-        loaded = trimesh.load(str(path), process=False)
-    except Exception as exc:  # trimesh raises many types; keep the original message
-        raise MeshError(f"{path}: could not read the file ({type(exc).__name__}: {exc})") from exc
-    parts = []
-    if isinstance(loaded, trimesh.Scene):
-        for node in loaded.graph.nodes_geometry:
-            tf, gname = loaded.graph[node]
-            g = loaded.geometry[gname]
-            if isinstance(g, trimesh.Trimesh):
-                g = g.copy()
-                g.apply_transform(tf)
-                parts.append(g)
-    elif isinstance(loaded, trimesh.Trimesh):
-        parts = [loaded]
-    if not parts:
-        raise MeshError(f"{path}: the file holds no triangle mesh")
-    verts, faces, uvs, fuv = [], [], [], []
-    off = 0
-    all_uv = all(_uv_of(p) is not None for p in parts)
-    for p in parts:
-        verts.append(np.asarray(p.vertices, dtype=np.float64))
-        faces.append(np.asarray(p.faces, dtype=np.int64) + off)
-        if all_uv:
-            uvs.append(_uv_of(p))
-            fuv.append(np.asarray(p.faces, dtype=np.int64) + off)
-        off += len(p.vertices)
-    V, Fc = np.concatenate(verts), np.concatenate(faces)
-    if all_uv:
-        return V, Fc, np.concatenate(uvs), np.concatenate(fuv)
-    return V, Fc, None, None
-
-
-def _uv_of(m):
-    uv = getattr(getattr(m, "visual", None), "uv", None)
-    if uv is None or len(uv) != len(m.vertices):
-        return None
-    return np.asarray(uv, dtype=np.float64)
-
-
-#: loaders by file extension (trimesh reads all of them)
-LOADERS = {ext: _load_trimesh for ext in (".obj", ".ply", ".stl", ".gltf", ".glb", ".off")}
-
-
-def load_mesh(path, *, scale: float = 1.0, unwrap_uvs: bool = False, crease_angle: float = 60.0,
-              name: str | None = None) -> Mesh:
-    """Load OBJ, PLY, STL, glTF/GLB (through trimesh), validate and repair it.
-
-    ``scale`` converts the file's units to metres. UVs are kept when present; without them, or
-    with ``unwrap_uvs``, a discontinuous atlas is made with xatlas.
-    ``builtin:NAME`` loads one of :func:`dropsim.shapes.builtin_names`.
-    """
-    s = str(path)
-    if s.startswith("builtin:"):
-        from .shapes import builtin
-
-        m = builtin(s.split(":", 1)[1])
-        if scale != 1.0 or unwrap_uvs:
-            return from_arrays(m.vertices, m.faces, None if unwrap_uvs else m.uvs,
-                               None if unwrap_uvs else m.face_uvs, name=m.name, scale=scale,
-                               unwrap_uvs=unwrap_uvs, crease_angle=crease_angle, source=s)
-        return m
-    p = Path(path)
-    if not p.exists():
-        from .shapes import builtin_names
-
-        raise MeshError(f"{p}: no such file. Give a mesh file (OBJ, PLY, STL, glTF, GLB) or one "
-                        f"of builtin:{', builtin:'.join(builtin_names())}")
-    loader = LOADERS.get(p.suffix.lower())
-    if loader is None:
-        raise MeshError(f"{p}: unsupported file type {p.suffix!r}; supported: "
-                        f"{', '.join(sorted(LOADERS))}")
-    V, Fc, UV, FUV = loader(p)
-    if UV is None and not unwrap_uvs:
-        _warn(f"{p.name}: no UVs in the file; made a discontinuous atlas with xatlas")
-        unwrap_uvs = True
-    return from_arrays(V, Fc, UV, FUV, name=name or p.stem, scale=scale, unwrap_uvs=unwrap_uvs,
-                       crease_angle=crease_angle, source=os.fspath(p))
 
 
 def subdivide(mesh: Mesh, times: int = 1) -> Mesh:

@@ -1,0 +1,69 @@
+"""The gutter: texels just off an island, within the jump band, that stand for the partner
+island across the seam.
+
+Filled with the partner's values (:func:`fill_gutter`, :func:`dilate`), so the bridge blur and
+the normal differences see across seams, and so a renderer's bilinear filtering at an island
+border blends water with water, not with nothing. A normal-map value is a perturbation of its
+own frame, so it is carried from the partner's frame into this island's by the rotation that
+takes the partner's normal onto ours: M = F_this R F_partner^T (F: rows T, B, N).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..backend import warp
+from ..geometry.atlas import hinge_rotation
+
+wp = warp()
+
+__all__ = ["fill_gutter", "gutter_source", "gutter_rotations", "dilate"]
+
+
+@wp.kernel
+def fill_gutter(h: wp.array2d(dtype=float), gutter_src: wp.array2d(dtype=wp.int32),
+                res: int, out: wp.array2d(dtype=float)):
+    j, i = wp.tid()
+    s = gutter_src[j, i]
+    if s >= 0:
+        out[j, i] = h[s // res, s % res]
+    else:
+        out[j, i] = h[j, i]
+
+
+def gutter_source(atlas) -> np.ndarray:
+    """(R, R) int32: per off-island band texel, the flat index of its partner texel (-1: none)."""
+    a = atlas
+    R = a.resolution
+    has = (a.jump_side < 0) & (a.jump_edge >= 0) & (a.jump_uv[..., 0] >= 0)
+    pr, pc = a.uv_to_texel(a.jump_uv)
+    return np.where(has & a.mask[pr, pc], pr * R + pc, -1).astype(np.int32)
+
+
+def gutter_rotations(atlas, src: np.ndarray):
+    """(dst, src, M): flat gutter texels, their partner texels and the frame rotations (n, 3, 3)
+    that carry a tangent-space normal from the partner's frame into the gutter's."""
+    a = atlas
+    g = np.flatnonzero(src.reshape(-1) >= 0)
+    g_src = src.reshape(-1)[g]
+    he = a.jump_edge.reshape(-1)[g]
+    fa = a.he_face[he]
+    fb = a.tri.reshape(-1)[g_src]
+    na, nb = a.frame[fa][:, 2], a.frame[fb][:, 2]
+    axis = np.cross(nb, na)
+    par = np.linalg.norm(axis, axis=1) < 1e-12
+    axis[par] = (1.0, 0.0, 0.0)
+    Rm = hinge_rotation(axis, nb, na)
+    Rm[par] = np.eye(3)
+    rot = np.einsum("nij,njk,nlk->nil", a.frame[fa], Rm, a.frame[fb]).astype(np.float32)
+    return g, g_src, rot
+
+
+def dilate(fm, dst, src, rot):
+    """Fill the gutter of a frame's maps (in place) from the partner island's values."""
+    for arr in (fm.height, fm.coverage, fm.wetness):
+        flat = arr.reshape(-1)
+        flat[dst] = flat[src]
+    n = fm.normal.reshape(-1, 3)
+    n[dst] = np.einsum("nij,nj->ni", rot, n[src])
+    return fm

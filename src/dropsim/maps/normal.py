@@ -1,0 +1,185 @@
+"""Normal maps (paper 3.7, eqs. 30-31): tangent-space normals from the height in metres.
+
+Central differences of the height (one-sided at island borders, where a neighbour is off the
+island and not a filled gutter texel), taken to the frame T = dP/du, B towards dP/dv, N through
+pinv(J). Two implementations, :func:`normals_numpy` (OpenCV) and the Warp kernel
+:func:`normal_from_height`; and the encodings users ask for (:func:`encode_normal`: OpenGL +Y,
+DirectX -Y, the paper's).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..backend import warp
+from ..geometry.atlas import pinv_jacobian, tangent_frames
+from .gutter import fill_gutter
+
+wp = warp()
+
+__all__ = ["encode_normal", "normal_from_height", "gradient_frames", "normal_stencils",
+           "normals_numpy", "normals_warp"]
+
+
+@wp.func
+def _diff(hf: wp.array2d(dtype=float), ok_m: int, ok_p: int, hm: float, hc: float, hp: float,
+          step: float) -> float:
+    if ok_m == 1 and ok_p == 1:
+        return (hp - hm) / (2.0 * step)
+    if ok_p == 1:
+        return (hp - hc) / step
+    if ok_m == 1:
+        return (hc - hm) / step
+    return 0.0
+
+
+@wp.kernel
+def normal_from_height(hf: wp.array2d(dtype=float), valid: wp.array2d(dtype=wp.int32),
+                       island: wp.array2d(dtype=wp.int32), gradT: wp.array2d(dtype=wp.mat22),
+                       strength: float,
+                       # outputs
+                       normal: wp.array2d(dtype=wp.vec3)):
+    """Tangent-space normal from central differences; gradT maps (dh/du, dh/dv) to the
+    (T, B) components of the 3D height gradient (rows 0, 1)."""
+    j, i = wp.tid()
+    n = hf.shape[0]
+    isl = island[j, i]
+    if isl < 0:
+        normal[j, i] = wp.vec3(0.0, 0.0, 1.0)
+        return
+    im = wp.max(i - 1, 0)
+    ip = wp.min(i + 1, n - 1)
+    jm = wp.max(j - 1, 0)
+    jp = wp.min(j + 1, n - 1)
+    ok_im = int(0)
+    ok_ip = int(0)
+    ok_jm = int(0)
+    ok_jp = int(0)
+    if im != i and (island[j, im] == isl or (island[j, im] < 0 and valid[j, im] == 1)):
+        ok_im = 1
+    if ip != i and (island[j, ip] == isl or (island[j, ip] < 0 and valid[j, ip] == 1)):
+        ok_ip = 1
+    if jm != j and (island[jm, i] == isl or (island[jm, i] < 0 and valid[jm, i] == 1)):
+        ok_jm = 1
+    if jp != j and (island[jp, i] == isl or (island[jp, i] < 0 and valid[jp, i] == 1)):
+        ok_jp = 1
+    step = 1.0 / float(n)
+    du = _diff(hf, ok_im, ok_ip, hf[j, im], hf[j, i], hf[j, ip], step)
+    dv = _diff(hf, ok_jm, ok_jp, hf[jm, i], hf[j, i], hf[jp, i], step)
+    G = gradT[j, i]
+    gT = G[0, 0] * du + G[0, 1] * dv
+    gB = G[1, 0] * du + G[1, 1] * dv
+    normal[j, i] = wp.normalize(wp.vec3(-strength * gT, -strength * gB, 1.0))
+
+
+def encode_normal(n, convention="opengl", height=None):
+    """RGB(A) image in [0, 1] from tangent-space normals.
+
+    'opengl': 0.5 + n / 2; 'directx': green flipped; 'paper': eqs. 30-31, (dx, dy, 1, 1) with
+    dx = (l - r + 1) / 2, dy = (u - d + 1) / 2 on the height normalised to [0, 1] (needs
+    ``height``).
+    """
+    if convention == "paper":
+        if height is None:
+            raise ValueError("the paper's normal encoding needs the height map")
+        h = np.asarray(height, np.float32)
+        g = h / max(float(h.max()), 1e-30)
+        p = np.pad(g, 1, mode="edge")
+        left, right = p[1:-1, :-2], p[1:-1, 2:]
+        up, down = p[2:, 1:-1], p[:-2, 1:-1]
+        out = np.ones(h.shape + (4,), np.float32)
+        out[..., 0] = (left - right + 1) / 2
+        out[..., 1] = (up - down + 1) / 2
+        return out
+    rgb = 0.5 + 0.5 * np.asarray(n, np.float32)
+    if convention == "directx":
+        rgb[..., 1] = 1.0 - rgb[..., 1]
+    return rgb
+
+
+def gradient_frames(atlas) -> np.ndarray:
+    """(R, R, 2, 2) per texel: the (T, B) components of the 3D height gradient from
+    (dh/du, dh/dv), i.e. rows T, B of the frame applied to pinv(J)^T (zero off the surface)."""
+    a = atlas
+    R = a.resolution
+    tri = np.maximum(a.tri, 0)
+    J = a.jacobian[tri]                                   # (R, R, 3, 2)
+    fr = tangent_frames(J, a.normal.astype(float))        # (R, R, 3, 3)
+    P = pinv_jacobian(J.reshape(-1, 3, 2)).reshape(R, R, 2, 3)
+    G = np.einsum("rcai,rcbi->rcab", fr[..., :2, :], P)   # (R, R, 2, 2): T . pinv^T
+    G[~a.mask] = 0.0
+    return G.astype(np.float32)
+
+
+def normal_stencils(atlas, gutter_src, gradT) -> dict:
+    """Per on-surface texel, flat indices and factors of its u and v differences (central
+    where both neighbours are usable, one-sided where one is, none where neither is); a
+    neighbour is usable when on the same island, or a gutter texel filled from the partner.
+    Static for an atlas, so computed once."""
+    a = atlas
+    R = a.resolution
+    isl = a.island
+    on = np.flatnonzero(a.mask.reshape(-1))
+    jj, ii = on // R, on % R
+    valid_off = (isl < 0) & (gutter_src >= 0)
+
+    def usable(j2, i2):
+        inside = (j2 >= 0) & (j2 < R) & (i2 >= 0) & (i2 < R)
+        j2c, i2c = np.clip(j2, 0, R - 1), np.clip(i2, 0, R - 1)
+        return inside & ((isl[j2c, i2c] == isl[jj, ii]) | valid_off[j2c, i2c]), j2c * R + i2c
+
+    out = {"on": on}
+    step = 1.0 / R
+    for name, (dj, di) in (("u", (0, 1)), ("v", (1, 0))):
+        okm, im = usable(jj - dj, ii - di)
+        okp, ip = usable(jj + dj, ii + di)
+        fix = ~(okm & okp)     # where the full-image central difference is not right
+        lo = np.where(okm, im, on)[fix]
+        hi = np.where(okp, ip, on)[fix]
+        k = np.where(okm | okp, 1 / step, 0.0)[fix]
+        out[name] = (on[fix], lo, hi, k.astype(np.float32))
+    out["G"] = [np.ascontiguousarray(gradT[..., a_, b_]) for a_ in (0, 1) for b_ in (0, 1)]
+    g = gutter_src.reshape(-1)
+    out["gutter_dst"] = np.flatnonzero(g >= 0)
+    out["gutter_src"] = g[out["gutter_dst"]]
+    out["mask"] = a.mask.astype(np.float32)
+    return out
+
+
+def normals_numpy(H, st, strength):
+    """(R, R, 3) unit tangent-space normals of the height H (numpy, stencils ``st``)."""
+    import cv2
+
+    R = H.shape[0]
+    # gutter filled from the partner island; central differences on the whole image (OpenCV),
+    # then one-sided ones at the island borders (precomputed stencils)
+    hf = H.reshape(-1).copy()
+    hf[st["gutter_dst"]] = hf[st["gutter_src"]]
+    img = hf.reshape(R, R)
+    half = np.float32(R / 2.0)
+    du = cv2.filter2D(img, -1, np.array([[-half, 0, half]], np.float32),
+                      borderType=cv2.BORDER_REPLICATE)
+    dv = cv2.filter2D(img, -1, np.array([[-half], [0], [half]], np.float32),
+                      borderType=cv2.BORDER_REPLICATE)
+    for d_, key in ((du, "u"), (dv, "v")):
+        idx, lo, hi, k = st[key]
+        d_.reshape(-1)[idx] = (hf[hi] - hf[lo]) * k
+    g00, g01, g10, g11 = st["G"]
+    ms = np.float32(-strength)
+    gT = (g00 * du + g01 * dv) * ms
+    gB = (g10 * du + g11 * dv) * ms
+    inv = 1.0 / np.sqrt(gT * gT + gB * gB + 1.0)
+    N = np.empty((R, R, 3), np.float32)
+    N[..., 0], N[..., 1], N[..., 2] = gT * inv, gB * inv, inv
+    return N
+
+
+def normals_warp(H, gutter_src, valid, island, gradT, strength, device):
+    """(R, R) vec3 Warp array of unit tangent-space normals of the height H (Warp kernels)."""
+    R = H.shape[0]
+    hf = wp.zeros((R, R), dtype=float, device=device)
+    wp.launch(fill_gutter, dim=(R, R), inputs=[H, gutter_src, R, hf], device=device)
+    N = wp.zeros((R, R), dtype=wp.vec3, device=device)
+    wp.launch(normal_from_height, dim=(R, R), inputs=[hf, valid, island, gradT, strength],
+              outputs=[N], device=device)
+    return N

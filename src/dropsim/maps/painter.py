@@ -1,0 +1,140 @@
+"""Frame textures (paper 3.6-3.7): height, coverage, liquid bridges, normal and wetness maps.
+
+``Painter.for_body(scene, body).paint()`` draws every surface droplet of a body into its atlas:
+
+1. **splat** (:mod:`.splat`, a Warp kernel, one thread per droplet): the droplet's profile over
+   its contact disc, measured in metres, carried across seams;
+2. **liquid bridge** (:mod:`.bridge`): blur + levels of the coverage, mixed back;
+3. **normal** (:mod:`.normal`) by central differences of the height in metres, as a
+   tangent-space normal in the frame T = dP/du, B towards dP/dv, N; heights across an island
+   border are read from the partner island (:mod:`.gutter`), so seams do not show;
+4. **wetness**: where water has been, decaying with a half-life.
+
+A painter takes an atlas, the body's material, the water and surface parameters and the pool;
+it reads nothing else of a scene. The image passes run with OpenCV/numpy (``backend="numpy"``,
+fastest on a CPU) or Warp kernels (``backend="warp"``, for CUDA); a test checks that both give
+the same maps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..backend import warp
+from ..params import MapParams, Material, SurfaceParams, Water
+from .bridge import bridge_numpy, bridge_warp
+from .gutter import dilate, gutter_rotations, gutter_source
+from .normal import encode_normal, gradient_frames, normal_stencils, normals_numpy, normals_warp
+from .splat import drop_shape, paint_model, splat
+
+wp = warp()
+
+__all__ = ["Painter", "FrameMaps", "encode_normal", "age_wetness"]
+
+
+@dataclass
+class FrameMaps:
+    """One body's maps for one frame, arrays [row j = v, column i = u]."""
+
+    height: np.ndarray      # (R, R) float32, metres
+    coverage: np.ndarray    # (R, R) float32 in [0, 1]
+    normal: np.ndarray      # (R, R, 3) float32 unit tangent-space normals
+    wetness: np.ndarray     # (R, R) float32 in [0, 1]
+
+
+def age_wetness(wetness, coverage, dt_frame, half_life):
+    """Wetness (in place): decays by half every ``half_life`` seconds, at least the coverage."""
+    if dt_frame > 0:
+        wetness *= np.float32(0.5 ** (dt_frame / half_life))
+    np.maximum(wetness, coverage, out=wetness)
+    return wetness
+
+
+class Painter:
+    """Paints one body's droplets; keeps the per-texel frame data and the wetness map.
+
+    ``atlas``: the body's atlas; ``pool``: the droplet pool; the body's faces are
+    ``face_offset ..`` in it; ``material``, ``water``, ``surface``: what sizes a droplet.
+    """
+
+    def __init__(self, atlas, pool, *, face_offset: int = 0, material: Material | None = None,
+                 water: Water | None = None, surface: SurfaceParams | None = None,
+                 params: MapParams | None = None, device=None):
+        self.atlas = a = atlas
+        self.pool = pool
+        self.params = params or MapParams()
+        self.device = pool.device if device is None else device
+        R = a.resolution
+        self.pm = paint_model(a, face_offset, self.device)
+        self.shape = drop_shape(material or Material(), water or Water(),
+                                surface or SurfaceParams())
+        # gutter: off-island band texels read the height at their partner texel
+        self.gutter_src = gutter_source(a)
+        self.gutter_valid = (self.gutter_src >= 0).astype(np.int32)
+        self.gradT = gradient_frames(a)
+        self.wetness = np.zeros((R, R), np.float32)
+        self._g_dst, self._g_src, self._g_rot = gutter_rotations(a, self.gutter_src)
+        self._st = None
+        self._wp_cache = None
+
+    @classmethod
+    def for_body(cls, scene, body, params: MapParams | None = None) -> "Painter":
+        """The painter of one body of a scene (a Body, its index or its name)."""
+        b = scene.body(body)
+        return cls(b.atlas, scene.pool, face_offset=b.face_offset, material=b.material,
+                   water=scene.water, surface=scene.params, params=params, device=scene.device)
+
+    # ------------------------------------------------------------------ passes
+    def splat(self):
+        """(height, coverage) Warp arrays of the body's surface droplets, before bridging."""
+        return splat(self.pm, self.shape, self.params.profile, self.pool,
+                     self.pool.high_water(), self.device)
+
+    def _backend(self):
+        b = self.params.backend
+        if b == "auto":
+            return "numpy" if self.device.is_cpu else "warp"
+        return b
+
+    def paint(self, dt_frame: float = 0.0) -> FrameMaps:
+        """Maps of the current state; ``dt_frame`` (s) since the last call ages the wetness."""
+        hw, cw = self.splat()
+        if self._backend() == "numpy":
+            H, C, N = self._passes_numpy(hw.numpy(), cw.numpy())
+        else:
+            H, C, N = self._passes_warp(hw, cw)
+        age_wetness(self.wetness, C, dt_frame, self.params.wetness_half_life)
+        fm = FrameMaps(height=H, coverage=C, normal=N, wetness=self.wetness.copy())
+        return dilate(fm, self._g_dst, self._g_src, self._g_rot)
+
+    def _stencils(self):
+        if self._st is None:
+            self._st = normal_stencils(self.atlas, self.gutter_src, self.gradT)
+        return self._st
+
+    def _passes_numpy(self, H, C):
+        p = self.params
+        st = self._stencils()
+        if p.bridge and p.bridge_radius > 0:
+            H, C = bridge_numpy(H, C, p, st["gutter_dst"], st["gutter_src"], st["mask"])
+        N = normals_numpy(H, st, p.normal_strength)
+        return H.astype(np.float32), C.astype(np.float32), N
+
+    def _passes_warp(self, hw, cw):
+        p, a, d = self.params, self.atlas, self.device
+        if self._wp_cache is None:
+            self._wp_cache = {
+                "on": wp.array(a.mask.astype(np.int32), dtype=wp.int32, device=d),
+                "src": wp.array(self.gutter_src, dtype=wp.int32, device=d),
+                "valid": wp.array(self.gutter_valid, dtype=wp.int32, device=d),
+                "gradT": wp.array(np.ascontiguousarray(self.gradT), dtype=wp.mat22, device=d),
+            }
+        c = self._wp_cache
+        H, C = hw, cw
+        if p.bridge and p.bridge_radius > 0:
+            H, C = bridge_warp(H, C, p, c["src"], c["on"], d)
+        N = normals_warp(H, c["src"], c["valid"], self.pm.island, c["gradT"], p.normal_strength,
+                         d)
+        return H.numpy(), C.numpy(), N.numpy()

@@ -1,0 +1,175 @@
+"""Coalescence: neighbouring surface droplets attract and merge (paper 3.4).
+
+Neighbours are found in object space with a hash grid, one group per body, so droplets on
+either side of a seam meet. Two droplets closer than the sum of their contact radii attract with
+F = attraction gamma min(w1, w2) along the line between them (kept in ``pool.attract`` until the
+next search); mutual nearest neighbours closer than ``merge_distance`` times that sum merge into
+one at their centre of mass, with mass and momentum conserved. :class:`Coalescer` is the stage:
+it owns the grid and the scratch arrays and launches the three kernels.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..backend import warp
+from .model import BodyState, StepParams, SurfaceModel, body_contact_radius
+from .pool import EV_MERGED, FREE, SURFACE, TRAIL, Pool
+from .shape import droplet_contact_radius
+from .walk import ARRIVED, face_bary, point_on_face, walk
+
+wp = warp()
+
+__all__ = ["grid_points", "find_partners", "merge_pairs", "Coalescer"]
+
+
+@wp.kernel
+def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
+                # outputs
+                points: wp.array(dtype=wp.vec3), groups: wp.array(dtype=wp.int32),
+                radius: wp.array(dtype=float)):
+    """Points, groups (body, -1 for no surface droplet) and contact radii for the hash grid."""
+    i = wp.tid()
+    points[i] = pool.position[i]
+    if pool.phase[i] == SURFACE:
+        b = model.face_body[pool.face[i]]
+        groups[i] = b
+        radius[i] = body_contact_radius(pool.mass[i], b, bs, sp)
+    else:
+        groups[i] = -1
+        radius[i] = 0.0
+
+
+@wp.kernel
+def find_partners(
+    grid: wp.uint64, model: SurfaceModel, sp: StepParams, a_max: float,
+    attraction: float, merge_distance: float, pool: Pool,
+    points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
+    # outputs
+    partner: wp.array(dtype=wp.int32),
+):
+    """Neighbours in object space (hash grid): attraction within the sum of contact radii
+    (written to pool.attract), and the nearest neighbour within the merge distance as merge
+    partner."""
+    i = wp.tid()
+    partner[i] = -1
+    pool.attract[i] = wp.vec3(0.0)
+    if pool.phase[i] != SURFACE:
+        return
+    body = model.face_body[pool.face[i]]
+    xi = points[i]
+    ai = radius[i]
+    best = float(1.0e30)
+    bj = int(-1)
+    force = wp.vec3(0.0)
+    q = wp.hash_grid_query(grid, xi, ai + a_max, body)
+    j = int(0)
+    while wp.hash_grid_query_next(q, j):
+        if j == i:
+            continue
+        dx = points[j] - xi
+        aj = radius[j]
+        reach = ai + aj
+        d2 = wp.dot(dx, dx)
+        if d2 >= reach * reach:
+            continue
+        dist = wp.sqrt(d2)
+        if dist > 0.0:
+            force = force + attraction * sp.gamma * 2.0 * wp.min(ai, aj) * dx / dist
+        if dist < merge_distance * reach:
+            if dist < best or (dist == best and j < bj):
+                best = dist
+                bj = j
+    partner[i] = bj
+    pool.attract[i] = force
+
+
+@wp.kernel
+def merge_pairs(model: SurfaceModel, sp: StepParams, partner: wp.array(dtype=wp.int32),
+                points: wp.array(dtype=wp.vec3), pool: Pool):
+    """Mutual nearest partners merge (the lower slot keeps the droplet): mass and momentum are
+    conserved; the droplet sits at the centre of mass, walked from the heavier one."""
+    i = wp.tid()
+    j = partner[i]
+    if j < 0 or j < i or partner[j] != i:
+        return
+    mi = pool.mass[i]
+    mj = pool.mass[j]
+    m = mi + mj
+    vi = pool.velocity[i]
+    vj = pool.velocity[j]
+    vel = (float(mi) * vi + float(mj) * vj) / float(m)
+    # centre of mass: from the heavier droplet, towards the lighter, by m_light / m
+    src = i
+    dst = j
+    ml = mj
+    if mj > mi:
+        src = j
+        dst = i
+        ml = mi
+    d = (points[dst] - points[src]) * float(ml / m)
+    fs, ps, _v, _u, st = walk(model, pool.face[src], pool.uv[src], d, wp.vec3(0.0),
+                              wp.vec3(0.0), sp.seam_mode, sp.max_walk)
+    if st != ARRIVED:
+        fs = pool.face[src]
+        ps = pool.uv[src]
+    pool.face[i] = fs
+    pool.uv[i] = ps
+    pool.position[i] = point_on_face(model, fs, face_bary(model, fs, ps))
+    pool.velocity[i] = vel
+    pool.mass[i] = m
+    # a merged droplet is a trail only if both were
+    pool.flags[i] = (pool.flags[i] & pool.flags[j] & TRAIL)
+    pool.phase[j] = FREE
+    pool.mass[j] = wp.float64(0.0)
+    pool.id[j] = -1
+    pool.flags[j] = 0
+    pool.velocity[j] = wp.vec3(0.0)
+    slot = wp.atomic_add(pool.free_top, 0, 1)
+    pool.free_stack[slot] = j
+    wp.atomic_add(pool.events, EV_MERGED, 1)
+
+
+class Coalescer:
+    """The coalescence stage: a hash grid and per-slot scratch arrays, allocated once."""
+
+    def __init__(self, capacity: int, device):
+        d = device
+        self.device = d
+        self.partner = wp.zeros(capacity, dtype=wp.int32, device=d)
+        self.points = wp.zeros(capacity, dtype=wp.vec3, device=d)
+        self.groups = wp.zeros(capacity, dtype=wp.int32, device=d)
+        self.radius = wp.zeros(capacity, dtype=float, device=d)
+        self.grid = wp.HashGrid(64, 64, 64, device=d)
+
+    def largest_radius(self, pool, n, params, water, materials) -> float | None:
+        """Largest contact radius among the surface droplets of slots < n (None: there are
+        none); it sizes the grid cells and the query radius."""
+        m = pool.mass.numpy()[:n]
+        live = pool.phase.numpy()[:n] == SURFACE
+        if not live.any():
+            return None
+        mmax = float(m[live].max())
+        amax = max(float(droplet_contact_radius(mmax, water.density,
+                                                math.radians(mat.contact_angle),
+                                                params.radius_law, params.paper_radius_per_mass))
+                   for mat in materials)
+        return max(amax, 1e-7)
+
+    def run(self, model: SurfaceModel, bs: BodyState, sp: StepParams, pool, n: int, params,
+            water, materials):
+        """Attract and merge the surface droplets among slots < n."""
+        amax = self.largest_radius(pool, n, params, water, materials)
+        if amax is None:
+            pool.attract.zero_()
+            return
+        d, ps = self.device, pool.struct
+        wp.launch(grid_points, dim=n, inputs=[model, bs, sp, ps],
+                  outputs=[self.points, self.groups, self.radius], device=d)
+        self.grid.build(self.points[:n], 2.0 * amax, groups=self.groups[:n])
+        wp.launch(find_partners, dim=n,
+                  inputs=[self.grid.id, model, sp, amax, params.attraction,
+                          params.merge_distance, ps, self.points, self.radius],
+                  outputs=[self.partner], device=d)
+        wp.launch(merge_pairs, dim=n, inputs=[model, sp, self.partner, self.points, ps],
+                  device=d)

@@ -1,0 +1,135 @@
+"""Forces on a surface droplet, each law once as a numpy function and its ``wp.func`` twin:
+
+* wind drag on the sessile cap, zero on the lee side (``wind_drag`` / ``wp_wind_drag``);
+* the normal balance F_N = P + F_a - m k_n(v) |v|^2 with P = -(F_e . N) and adhesion
+  F_a = adhesion gamma w (``normal_force`` / ``wp_normal_force``);
+* friction while sliding: Coulomb mu_k F_N plus contact-line friction beta w eta |v|
+  (``friction`` / ``wp_friction``);
+* static pinning (Furmidge): the largest tangential force a resting droplet withstands,
+  mu_s F_N + gamma w (cos theta_r - cos theta_a) (``pinning_hold`` / ``wp_pinning_hold``);
+
+and the force-field texture of the paper's eq. (12) for a fixed gravity and wind (an export: the
+runtime computes forces per droplet every step). ``tests/test_laws.py`` compares the twins.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..backend import warp
+from ..params import Environment, Water
+from .shape import cap_areas, contact_radius, wp_cap_areas
+
+wp = warp()
+
+__all__ = ["wind_drag", "wind_force", "normal_force", "friction", "pinning_hold",
+           "furmidge_delta_cos", "force_field", "wp_wind_drag", "wp_normal_force",
+           "wp_friction", "wp_pinning_hold"]
+
+
+# --------------------------------------------------------------------------- numpy
+def wind_drag(a, theta, normal, wind, rel, rho_air, cd):
+    """Drag (N) of the air on a sessile cap of contact radius ``a`` (m) at contact angle
+    ``theta`` (rad): F = 1/2 rho_air c_d |u| (A_side u_t + A_top u_n n), u = ``rel`` the air's
+    velocity relative to the droplet, u_t and u_n its tangential and normal parts, A_side and
+    A_top the cap's silhouettes along and across the surface. Zero where the surface faces away
+    from the ``wind`` (w . n > 0: the lee side, sheltered). Vectors broadcast over (..., 3)."""
+    n = np.asarray(normal, dtype=float)
+    w = np.broadcast_to(np.asarray(wind, dtype=float), n.shape)
+    u = np.broadcast_to(np.asarray(rel, dtype=float), n.shape)
+    a_side, a_top = cap_areas(a, theta)
+    a_side = np.asarray(a_side)[..., None]
+    a_top = np.asarray(a_top)[..., None]
+    un = np.sum(u * n, axis=-1, keepdims=True)
+    ut = u - un * n
+    speed = np.linalg.norm(u, axis=-1, keepdims=True)
+    f = 0.5 * rho_air * cd * speed * (a_side * ut + a_top * un * n)
+    return np.where(np.sum(w * n, axis=-1, keepdims=True) <= 0.0, f, 0.0)
+
+
+def wind_force(mass, wind, normal, theta=np.pi / 2, cd=None, rho=None, rho_air=None):
+    """:func:`wind_drag` on a droplet of ``mass`` (kg) at rest (defaults: water at 20 C and
+    ``Environment.drag_coefficient``)."""
+    rho = Water().density if rho is None else rho
+    rho_air = Water().air_density if rho_air is None else rho_air
+    cd = Environment().drag_coefficient if cd is None else cd
+    a = contact_radius(np.asarray(mass, dtype=float) / rho, theta)
+    return wind_drag(a, theta, normal, wind, wind, rho_air, cd)
+
+
+def normal_force(fe, n, m, a, speed, kn, adhesion, gamma):
+    """F_N (N): pressure -(F_e . n) + adhesion gamma 2a - m k_n speed^2 (k_n: the normal
+    curvature along the velocity)."""
+    P = -np.sum(np.asarray(fe, float) * np.asarray(n, float), axis=-1)
+    return P + adhesion * gamma * 2.0 * a - kn * m * speed * speed
+
+
+def friction(mu_k, fN, visc, speed):
+    """Sliding friction magnitude (N): mu_k F_N + visc |v|, visc = beta w eta."""
+    return mu_k * fN + visc * speed
+
+
+def pinning_hold(mu_s, fN, gamma, w, delta_cos):
+    """Largest tangential force (N) a droplet at rest withstands (Furmidge)."""
+    return mu_s * fN + gamma * w * delta_cos
+
+
+def furmidge_delta_cos(pinning, receding_deg, advancing_deg):
+    """pinning (cos theta_r - cos theta_a), the contact-angle hysteresis factor of Furmidge's law."""
+    return pinning * (math.cos(math.radians(receding_deg)) -
+                      math.cos(math.radians(advancing_deg)))
+
+
+def force_field(atlas, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.0), mass=1e-5,
+                theta=np.pi / 2) -> np.ndarray:
+    """(R, R, 3) external force F_e = m g + F_wind at every texel in its tangent frame (eq. 12).
+
+    Channels (F_u, F_v, F_n): components along T (dP/du), B (towards dP/dv) and the outward
+    normal N of the texel; the pressure on the surface is -F_n. Zero off the surface. Forces in
+    newtons for a droplet of ``mass`` kg; the object frame is taken as the world frame.
+    """
+    from ..geometry.atlas import tangent_frames
+
+    m = atlas.mask
+    n = atlas.normal[m].astype(float)
+    J = atlas.jacobian[atlas.tri[m]]
+    fr = tangent_frames(J, n)
+    fe = mass * np.asarray(gravity, dtype=float) + wind_force(mass, wind, n, theta)
+    out = np.zeros(atlas.tri.shape + (3,), dtype=np.float32)
+    out[m] = np.einsum("nij,nj->ni", fr, fe)
+    return out
+
+
+# --------------------------------------------------------------------------- Warp twins
+@wp.func
+def wp_wind_drag(a: float, theta: float, sin_theta: float, cos_theta: float, n: wp.vec3,
+                 wind: wp.vec3, rel: wp.vec3, rho_air: float, cd: float) -> wp.vec3:
+    """Drag of the relative air velocity on the cap; zero where the surface faces away."""
+    if wp.dot(wind, n) > 0.0:
+        return wp.vec3(0.0)
+    areas = wp_cap_areas(a, theta, sin_theta, cos_theta)
+    rn = wp.dot(rel, n)
+    rt = rel - rn * n
+    return 0.5 * rho_air * cd * wp.length(rel) * (areas[0] * rt + areas[1] * rn * n)
+
+
+@wp.func
+def wp_normal_force(fe: wp.vec3, n: wp.vec3, m: wp.float64, a: float, speed: float, kn: float,
+                    adhesion: float, gamma: float) -> float:
+    """F_N = P + F_a - m k_n |v|^2 with P = -(F_e . N), F_a = adhesion gamma 2a."""
+    P = -wp.dot(fe, n)
+    Fa = adhesion * gamma * 2.0 * a
+    curv = kn * float(m) * speed * speed
+    return P + Fa - curv
+
+
+@wp.func
+def wp_friction(mu_k: float, fN: float, visc: float, speed: float) -> float:
+    return mu_k * fN + visc * speed
+
+
+@wp.func
+def wp_pinning_hold(mu_s: float, fN: float, gamma: float, w: float, delta_cos: float) -> float:
+    return mu_s * fN + gamma * w * delta_cos
