@@ -49,7 +49,7 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
     from ..render.video import contact_sheet_of
     from .bake import run_bake
     from .render import parse_size, run_render
-    from .simulate import _run_with_bar, print_summary, summary_of
+    from .simulate import run_with_bar, print_summary, summary_of
 
     if not (0 < seconds <= 600) or not (1 <= fps <= 120):
         raise typer.BadParameter("--seconds must be in (0, 600] and --fps in [1, 120]")
@@ -57,7 +57,7 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
     with user_errors():
         run_bake("builtin:bunny", resolution, out / "bake")
         spec = demo_scene(seconds, fps, resolution)
-        sc, manifest = _run_with_bar(spec, out / "demo", True, False, None, None)
+        sc, manifest = run_with_bar(spec, out / "demo", True, False, None, None)
         print_summary(summary_of(spec, sc, manifest))
         try:
             paths, video = run_render(out / "demo", out / "demo" / "render", (w, h), fps)

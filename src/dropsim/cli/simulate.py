@@ -116,7 +116,7 @@ def main(
             base = out if out is not None else Path(spec.out_dir or f"out/{spec.name}")
             target = base / spec.name if len(specs) > 1 else base
             try:
-                sc, manifest = _run_with_bar(spec, target, overwrite, resume, frames, device,
+                sc, manifest = run_with_bar(spec, target, overwrite, resume, frames, device,
                                              preview)
             except (SceneError, RunError) as exc:
                 raise ValueError(str(exc)) from None
@@ -127,7 +127,7 @@ def main(
                           f"{len(manifest.get('per_frame', []))} frames of maps)")
 
 
-def _run_with_bar(spec, target, overwrite, resume, frames, device, preview=False):
+def run_with_bar(spec, target, overwrite, resume, frames, device, preview=False):
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     from ..io.run import run_to_folder
