@@ -79,10 +79,10 @@ def test_two_surfaces_four_conversions_in_order():
     assert c["attached_total"] == 2 and c["detached_total"] == 2
 
 
-def test_plate_under_rain_gathers_rate_times_area():
+def test_plate_under_rain_gathers_rate_times_area(device):
     """A horizontal 0.5 m x 0.5 m plate under 20 mm/h gathers rho I A per second within 5 %."""
     _, atlas = baked("plane", 256, size=0.5, n=8)
-    sc = Scene(capacity=20000, params=SurfaceParams(coalesce_every=4), seed=5)
+    sc = Scene(device=device, capacity=20000, params=SurfaceParams(coalesce_every=4), seed=5)
     sc.add_body(atlas)
     rain = sc.add_emitter(Rain(intensity=20.0, height=0.6, size=(0.5, 0.5)))
     sc.run(400, 1e-3)                                # first drops have landed

@@ -154,11 +154,11 @@ def test_seam_does_not_bend_the_path(record_property):
     assert dev > 10 * texel, dev
 
 
-def test_cube_round_the_edges_without_jumps():
+def test_cube_round_the_edges_without_jumps(device):
     """No gravity, no friction: a droplet sent along +x on the top face goes over four edges
     round the cube and comes back to its start with the same speed."""
     _, atlas = baked("cube", 256)
-    sc = Scene(capacity=4, params=SurfaceParams(coalescence=False),
+    sc = Scene(device=device, capacity=4, params=SurfaceParams(coalescence=False),
                environment=Environment(gravity=(0, 0, 0), drag_coefficient=0.0))
     b = sc.add_body(atlas, material=Material(pinning=0.0, beta=0.0, adhesion=1.0))
     start = np.array([-0.2, 0.5, 0.1])
@@ -181,9 +181,9 @@ def test_cube_round_the_edges_without_jumps():
     assert np.linalg.norm(pos[-1] - start) < 3 * texel + 4 * (1 - 0.7) * dt
 
 
-def test_cube_edge_with_gravity_keeps_speed():
+def test_cube_edge_with_gravity_keeps_speed(device):
     _, atlas = baked("cube", 256)
-    sc = Scene(capacity=4, params=SurfaceParams(coalescence=False), environment=NO_DRAG)
+    sc = Scene(device=device, capacity=4, params=SurfaceParams(coalescence=False), environment=NO_DRAG)
     b = sc.add_body(atlas, material=Material(pinning=0.0, beta=0.0, adhesion=1.0))
     sc.add_droplets_at_points(b, [[0.45, 0.5, 0.0]], 1e-5, velocity=[[0.5, 0, 0]])
     v_prev, x_prev = None, None
@@ -200,9 +200,9 @@ def test_cube_edge_with_gravity_keeps_speed():
     assert v[1] < -0.5 and abs(v[0]) < 1e-3
 
 
-def test_open_cylinder_border_detaches():
+def test_open_cylinder_border_detaches(device):
     _, atlas = baked("cylinder", 256)
-    sc = Scene(capacity=64, params=SurfaceParams(coalescence=False), environment=NO_DRAG)
+    sc = Scene(device=device, capacity=64, params=SurfaceParams(coalescence=False), environment=NO_DRAG)
     b = sc.add_body(atlas, material=Material(pinning=0.0, beta=0.0, adhesion=1.0))
     uv = np.stack([np.linspace(0.05, 0.95, 12), np.linspace(0.3, 0.8, 12)], 1)
     sc.add_droplets(b, uv, 1e-5)
@@ -223,12 +223,12 @@ def test_open_cylinder_border_detaches():
     np.testing.assert_allclose(-v[:, 1], np.sqrt(2 * G * uv[:, 1]), rtol=0.01)
 
 
-def test_mass_budget_constant_with_trails_merging_and_evaporation():
+def test_mass_budget_constant_with_trails_merging_and_evaporation(device):
     """surface + trails + air + evaporated is constant to 1e-6 relative over 10,000 steps."""
     _, atlas = baked("bunny", 256)
     params = SurfaceParams(trail_subdivision=2, trail_speed=0.02, trail_mass_fraction=0.02,
                            trail_spacing=2.0, evaporation=2e-6, merge_distance=0.8)
-    sc = Scene(capacity=3000, params=params, seed=3)
+    sc = Scene(device=device, capacity=3000, params=params, seed=3)
     b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.2))
     sc.scatter(b, 60, lambda rng, n: rng.uniform(2e-6, 3e-5, n))
     m0 = sc.mass_budget()["total"]
@@ -257,9 +257,9 @@ def test_merging_conserves_momentum(device):
     np.testing.assert_allclose(p1, p0, rtol=1e-6, atol=1e-6 * np.linalg.norm(p0))
 
 
-def test_droplets_on_either_side_of_a_seam_merge():
+def test_droplets_on_either_side_of_a_seam_merge(device):
     _, atlas = baked("plane_two_islands", 256, size=1.0, n=8)
-    sc = Scene(capacity=16, params=SurfaceParams(merge_distance=0.9),
+    sc = Scene(device=device, capacity=16, params=SurfaceParams(merge_distance=0.9),
                environment=Environment(gravity=(0, 0, 0), drag_coefficient=0.0))
     b = sc.add_body(atlas)
     sc.add_droplets_at_points(b, [[-0.0015, 0, 0.1], [0.0015, 0, 0.1]], [1e-5, 1e-5])
@@ -271,10 +271,10 @@ def test_droplets_on_either_side_of_a_seam_merge():
     assert abs(d["position"][0][0]) < 1e-4
 
 
-def test_same_seed_same_result_bit_for_bit():
+def test_same_seed_same_result_bit_for_bit(device):
     def run():
         _, atlas = baked("bunny", 256)
-        sc = Scene(capacity=5000, params=SurfaceParams(trail_subdivision=1), seed=11)
+        sc = Scene(device=device, capacity=5000, params=SurfaceParams(trail_subdivision=1), seed=11)
         b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.3))
         sc.scatter(b, 200, lambda rng, n: rng.uniform(1e-6, 2e-5, n))
         sc.run(300, 1e-3)
@@ -284,17 +284,17 @@ def test_same_seed_same_result_bit_for_bit():
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
-def test_scene_from_a_cached_bake_file(tmp_path):
+def test_scene_from_a_cached_bake_file(device, tmp_path):
     _, atlas = baked("cube", 64)
     atlas.save(tmp_path / "atlas.npz")
-    sc = Scene(capacity=8)
+    sc = Scene(device=device, capacity=8)
     b = sc.add_body(tmp_path / "atlas.npz")
     assert b.atlas.key == atlas.key and len(b.atlas.faces) == len(atlas.faces)
     b2 = sc.add_body("builtin:plane", resolution=64)
     assert b2.index == 1 and b2.face_offset == len(atlas.faces)
 
 
-def test_moving_body_carries_droplets():
+def test_moving_body_carries_droplets(device):
     """A pinned droplet on a translating, rotating body follows its transform."""
     _, atlas = baked("plane", 256, size=1.0, n=8)
 
@@ -305,7 +305,7 @@ def test_moving_body_carries_droplets():
         T[:3, 3] = [0.5 * t, 0.2, 0.0]
         return T
 
-    sc = Scene(capacity=4, params=SurfaceParams(coalescence=False))
+    sc = Scene(device=device, capacity=4, params=SurfaceParams(coalescence=False))
     b = sc.add_body(atlas, transform=tf, material=Material(mu_static=0.5))
     sc.add_droplets(b, [[0.7, 0.6]], 1e-6)
     local = sc.droplets()["position"][0].astype(float)
@@ -315,12 +315,12 @@ def test_moving_body_carries_droplets():
     np.testing.assert_allclose(d["world"][0], T[:3, :3] @ local + T[:3, 3], atol=1e-6)
 
 
-def test_rotating_gravity_into_the_body_frame():
+def test_rotating_gravity_into_the_body_frame(device):
     """A plane tilted by its transform slides the same as gravity tilted the other way."""
     sc1, b1 = plane_scene(angle=20.0)
     g = 9.81
     a = math.radians(20.0)
-    sc2 = Scene(capacity=4, params=SurfaceParams(coalescence=False),
+    sc2 = Scene(device=device, capacity=4, params=SurfaceParams(coalescence=False),
                 environment=Environment(gravity=(-g * math.sin(a), -g * math.cos(a), 0),
                                         drag_coefficient=0.0))
     _, atlas = baked("plane", 256, size=6.0, n=8)
@@ -426,14 +426,14 @@ def test_wind_drags_on_the_windward_side_only(device):
     assert np.abs(dx[1]).max() < 1e-6                   # lee side: sheltered
 
 
-def test_paper_radius_law_changes_who_sticks():
+def test_paper_radius_law_changes_who_sticks(device):
     """Under the cap law big drops slide down a wall and small ones stick; under the paper's
     linear radius law (eq. 26) pinning and weight both scale with m, so all stick or all slide."""
     ratios = np.array([0.3, 3.0])
     results = {}
     for law in ("cap", "paper"):
         mat = Material(mu_kinetic=0.0, mu_static=0.0, beta=0.0, adhesion=1.0)
-        sc = Scene(capacity=8, params=SurfaceParams(coalescence=False, radius_law=law,
+        sc = Scene(device=device, capacity=8, params=SurfaceParams(coalescence=False, radius_law=law,
                                                     paper_radius_per_mass=250.0),
                    environment=NO_DRAG)
         _, atlas = baked("plane", 256, size=1.0, n=8)

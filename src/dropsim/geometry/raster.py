@@ -219,7 +219,7 @@ def resolve_jump(owner: wp.array2d(dtype=wp.int32), island: wp.array2d(dtype=wp.
 
     Inside the island the partner is the twin of the nearest edge point Q (the same 3D point);
     outside it is Q' + M (p - Q), the hinge continuation of the overshoot onto the partner
-    island (M carries a uv step across the seam, see :mod:`dropsim.atlas`).
+    island (M carries a uv step across the seam, see :mod:`dropsim.geometry.atlas`).
     """
     j, i = wp.tid()
     h = owner[j, i]
