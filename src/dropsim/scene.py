@@ -29,7 +29,8 @@ from .geometry.mesh import Mesh
 from .params import Environment, Material, ParameterError, SurfaceParams, Water, check_dt
 from .physics import air, model as M, surface
 from .physics.coalesce import Coalescer
-from .physics.pool import AIR, FREE, SURFACE, TRAIL, DropletPool
+from .physics.pool import (AIR, EV_ATTACHED, EV_DETACHED, EV_LOST, EV_MERGED, FREE, ST_ABSORBED,
+                           ST_ATTACHED, ST_LOST, SURFACE, TRAIL, DropletPool)
 from .physics.trails import Trails
 
 wp = warp()
@@ -100,7 +101,6 @@ class Scene:
         self._bs = self._bs_key = self._bs_frames = None
         self._ab = self._ab_frames = None
         self._sp = self._sp_key = None
-        self._frames = None
         # stand-ins for the corner tables while the scene has no body (air droplets only)
         self._no_uv = wp.zeros(3, dtype=wp.vec2, device=self.device)
         self._no_nrm = wp.zeros(3, dtype=wp.vec3, device=self.device)
@@ -291,8 +291,7 @@ class Scene:
         minus the frame's acceleration and the wind relative to it, in its object frame; written
         to the device structs when they change."""
         if not self.bodies:
-            self._frames = None
-            return None
+            return
         env = self.environment
         g = np.asarray(env.gravity)
         wind = env.wind_at(self.time)
@@ -311,7 +310,6 @@ class Scene:
             fr[i, 1, 0], fr[i, 1, 1] = t0, vel
             fr[i, 1, 2] = R0.T @ (g - acc)    # droplets ride along: the frame's acceleration
             fr[i, 2, 0] = R0.T @ (wind - vel)
-        self._frames = fr
         key = (len(self.bodies), tuple(id(b.material) for b in self.bodies))
         if self._bs_key != key:
             self._bs = M.pack_materials([b.material for b in self.bodies], self.device)
@@ -319,25 +317,27 @@ class Scene:
         if self._bs_frames is None or not np.array_equal(fr, self._bs_frames):
             M.write_frames(self._bs, fr)
             self._bs_frames = fr
+        ab = self._air_bodies()
+        if self._ab_frames is None or not np.array_equal(fr[:, :2], self._ab_frames):
+            M.write_air_frames(ab, fr)
+            self._ab_frames = fr[:, :2].copy()
+
+    def _air_bodies(self) -> M.AirBodies:
+        """The bodies as the air step sees them (rebuilt when a body is added)."""
         if self._ab is None:
             self._ab = M.air_bodies([b.wp_mesh.id for b in self.bodies],
                                     [b.face_offset for b in self.bodies], self.device)
             self._ab_frames = None
-        if self._ab_frames is None or not np.array_equal(fr[:, :2], self._ab_frames):
-            M.write_air_frames(self._ab, fr)
-            self._ab_frames = fr[:, :2].copy()
-        return fr
+        return self._ab
 
     def integrate_air(self, dt: float, n: int | None = None):
         """Stage 3: air droplets among slots < n (all when None)."""
-        if self._ab is None:
-            self._ab = M.air_bodies([b.wp_mesh.id for b in self.bodies],
-                                    [b.face_offset for b in self.bodies], self.device)
+        ab = self._air_bodies()
         ap = M.air_params(self.environment, self.water, self.time, dt, len(self.bodies))
         md = self.model if self.bodies else None
         cuv = md.corner_uv if md is not None else self._no_uv
         cn = md.corner_nrm if md is not None else self._no_nrm
-        air.integrate(ap, self._ab, cuv, cn, self.pool.struct, n or self.pool.capacity,
+        air.integrate(ap, ab, cuv, cn, self.pool.struct, n or self.pool.capacity,
                       self.device)
 
     def step_params(self, dt: float) -> M.StepParams:
@@ -408,13 +408,13 @@ class Scene:
         trail = surf & ((fl & TRAIL) != 0)
         st = self.pool.stats.numpy()
         out = {"surface": float(m[surf & ~trail].sum()), "trails": float(m[trail].sum()),
-               "air": float(m[ph == AIR].sum()), "lost": float(st[0]),
+               "air": float(m[ph == AIR].sum()), "lost": float(st[ST_LOST]),
                "evaporated": float(self.pool.evaporated.numpy().sum())}
         out["total"] = (out["surface"] + out["trails"] + out["air"] + out["lost"] +
                         out["evaporated"])
         out["added"] = self.added_mass
-        out["absorbed_momentum"] = float(st[1])
-        out["attached_mass"] = float(st[2])
+        out["absorbed_momentum"] = float(st[ST_ABSORBED])
+        out["attached_mass"] = float(st[ST_ATTACHED])
         return out
 
     def counts(self) -> dict:
@@ -424,8 +424,8 @@ class Scene:
         return {"surface": int((ph == SURFACE).sum()),
                 "trails": int(((ph == SURFACE) & ((fl & TRAIL) != 0)).sum()),
                 "air": int((ph == AIR).sum()), "free": int((ph == FREE).sum()),
-                "detached_total": int(ev[0]), "merged_total": int(ev[1]),
-                "attached_total": int(ev[2]), "lost_total": int(ev[3]),
+                "detached_total": int(ev[EV_DETACHED]), "merged_total": int(ev[EV_MERGED]),
+                "attached_total": int(ev[EV_ATTACHED]), "lost_total": int(ev[EV_LOST]),
                 "trails_dropped_pool_full": int(self.pool.overflow.numpy()[0])}
 
     # ------------------------------------------------------------------ checkpoints
