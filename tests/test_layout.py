@@ -18,6 +18,7 @@ ROOT = Path(dropsim.__file__).parent
 #: its own layer or below
 LAYERS = {
     "dropsim.version": 0, "dropsim.backend": 0, "dropsim.params": 0, "dropsim.io.files": 0,
+    "dropsim.io.safety": 0,
     "dropsim.geometry": 1,
     "dropsim.physics": 2,
     "dropsim.maps": 3,

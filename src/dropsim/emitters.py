@@ -56,9 +56,13 @@ class Rain:
         check(self)
         if not self.d_max > self.d_min:
             raise ParameterError(f"Rain.d_max={self.d_max!r}: must be larger than d_min")
-        if len(self.size) != 2 or not all(isinstance(x, (int, float)) and x > 0 and
+        if len(self.size) != 2 or not all(isinstance(x, (int, float)) and 0 < x <= 1e6 and
                                           math.isfinite(x) for x in self.size):
-            raise ParameterError(f"Rain.size={self.size!r}: must be two (x, z) extents > 0 m")
+            raise ParameterError(f"Rain.size={self.size!r}: must be two (x, z) extents in "
+                                 "(0, 1e6] m")
+        if not all(isinstance(x, (int, float)) and abs(x) <= 1e6 for x in self.center):
+            raise ParameterError(f"Rain.center={self.center!r}: must be two numbers in "
+                                 "[-1e6, 1e6] m")
 
     @property
     def area(self) -> float:
@@ -92,6 +96,10 @@ class Rain:
     def set_state(self, st):
         self._rng.bit_generator.state = st["rng"]
         self.emitted, self.emitted_mass = st["emitted"], st["emitted_mass"]
+
+    def per_step(self, dt: float) -> float:
+        """Expected droplets made in one step of ``dt`` (after :meth:`bind`)."""
+        return self.number_flux * self.area * dt
 
     def sample_diameters(self, n):
         return np.interp(self._rng.random(n), self._cdf, self._vt_grid)
@@ -159,6 +167,10 @@ class SurfaceSource:
         self._b = b
         self._acc = 0.0
 
+    def per_step(self, dt: float) -> float:
+        """Droplets made in one step of ``dt``."""
+        return self.mass_rate * dt / self.droplet_mass
+
     def get_state(self):
         return {"acc": self._acc, "emitted": self.emitted, "emitted_mass": self.emitted_mass}
 
@@ -208,6 +220,10 @@ class Condensation(_Once):
     def __post_init__(self):
         check(self)
 
+    def per_step(self, dt: float) -> float:
+        """Droplets made in the step it fires."""
+        return float(self.count)
+
     def emit(self, scene, t, dt):
         if self._done:
             return
@@ -240,9 +256,18 @@ class Drops(_Once):
         p = np.asarray(self.positions, dtype=float)
         if p.ndim != 2 or p.shape[1] != 3 or not np.isfinite(p).all():
             raise ParameterError(f"Drops.positions={self.positions!r}: must be a list of [x, y, z]")
+        if (np.abs(p) > 1e6).any():
+            raise ParameterError("Drops.positions: coordinates must be within [-1e6, 1e6] m")
         v = np.asarray(self.velocity, dtype=float)
         if v.shape != (3,) or not np.isfinite(v).all():
             raise ParameterError(f"Drops.velocity={self.velocity!r}: must be [x, y, z]")
+        if np.linalg.norm(v) > 1000.0:
+            raise ParameterError(f"Drops.velocity={self.velocity!r}: its length must be at most "
+                                 "1000 m/s")
+
+    def per_step(self, dt: float) -> float:
+        """Droplets made in the step it fires."""
+        return float(len(self.positions))
 
     def emit(self, scene, t, dt):
         if self._done or t + dt <= self.time:

@@ -79,7 +79,7 @@ def check(obj):
             continue
         v = getattr(obj, f.name)
         if md["choices"]:
-            if v not in md["choices"]:
+            if v not in md["choices"] or type(v) is not type(md["choices"][0]):
                 raise ParameterError(f"{cls}.{f.name}={v!r}: must be {_range_text(md)}")
             continue
         if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -140,9 +140,11 @@ class Water(_Validated):
     """Properties of the liquid (water at 20 C by default)."""
 
     density: float = param(1000.0, "kg/m^3", 1.0, 30000.0, "liquid density rho")
-    surface_tension: float = param(0.072, "N/m", 0.0, 1.0, "surface tension gamma")
-    viscosity: float = param(1.0e-3, "Pa s", 0.0, 10.0, "dynamic viscosity eta")
-    air_density: float = param(1.2, "kg/m^3", 0.0, 100.0, "density of the surrounding air")
+    surface_tension: float = param(0.072, "N/m", 1e-4, 1.0, "surface tension gamma (liquids "
+                                   "have 0.01-0.6 N/m)")
+    viscosity: float = param(1.0e-3, "Pa s", 1e-6, 10.0, "dynamic viscosity eta")
+    air_density: float = param(1.2, "kg/m^3", 1e-3, 100.0, "density of the surrounding air "
+                               "(0.02 on Mars; drag and the Reynolds number divide by it)")
     air_viscosity: float = param(1.81e-5, "Pa s", 1e-7, 1.0, "dynamic viscosity of the air "
                                  "(20 C); sets the Reynolds number of air droplets")
 
@@ -216,18 +218,26 @@ class SurfaceParams(_Validated):
     evaporation: float = param(0.0, "kg/(m s)", 0.0, 1.0, "evaporation rate per metre of contact "
                                "radius: dm/dt = -evaporation * a (diffusion-limited; 0: off)")
     min_mass: float = param(1e-10, "kg", 0.0, 1.0, "droplets lighter than this evaporate away")
+    film_mass: float = param(3e-8, "kg", 0.0, 1.0, "trail droplets lighter than this (a 0.39 mm "
+                             "sphere) join the wetness film once older than film_age; their "
+                             "mass is counted as 'film' (0: off)")
+    film_age: float = param(2.0, "s", 0.0, 1e6, "age at which a small trail droplet joins the "
+                            "wetness film")
     max_walk: int = param(32, "", 1, 1024, "most triangle edges one droplet crosses in a step")
 
 
-def _vec3(obj, name):
+def _vec3(obj, name, most=None, unit=""):
     v = getattr(obj, name)
     try:
-        t = tuple(float(x) for x in v)
+        t = tuple(float(x) for x in v if not isinstance(x, bool))
     except (TypeError, ValueError):
         t = ()
     if len(t) != 3 or not all(math.isfinite(x) for x in t):
         raise ParameterError(f"{type(obj).__name__}.{name}={v!r}: must be three finite numbers "
                              "(x, y, z)")
+    if most is not None and math.hypot(*t) > most:
+        raise ParameterError(f"{type(obj).__name__}.{name}={v!r}: its length must be at most "
+                             f"{most:g} {unit}")
     object.__setattr__(obj, name, t)
 
 
@@ -252,9 +262,9 @@ class Environment(_Validated):
                           "origin along any axis are lost", lo_open=True)
 
     def __post_init__(self):
-        _vec3(self, "gravity")
-        _vec3(self, "wind")
-        _vec3(self, "gust")
+        _vec3(self, "gravity", 1000.0, "m/s^2 (100 g)")
+        _vec3(self, "wind", 300.0, "m/s")
+        _vec3(self, "gust", 300.0, "m/s")
         super().__post_init__()
 
     def wind_at(self, t: float):

@@ -30,7 +30,8 @@ from .params import Environment, Material, ParameterError, SurfaceParams, Water,
 from .physics import air, model as M, surface
 from .physics.coalesce import Coalescer
 from .physics.pool import (AIR, EV_ATTACHED, EV_DETACHED, EV_LOST, EV_MERGED, FREE, ST_ABSORBED,
-                           ST_ATTACHED, ST_LOST, SURFACE, TRAIL, DropletPool)
+                           ST_ATTACHED, ST_FILM, ST_LOST, SURFACE, TRAIL, DropletPool,
+                           PoolFull)
 from .physics.trails import Trails
 
 wp = warp()
@@ -283,8 +284,14 @@ class Scene:
 
     def emit(self, dt: float):
         """Stage 1: every emitter adds its droplets for the step starting now."""
-        for e in self.emitters:
-            e.emit(self, self.time, dt)
+        for k, e in enumerate(self.emitters):
+            try:
+                e.emit(self, self.time, dt)
+            except PoolFull as exc:
+                raise PoolFull(f"emitters[{k}] ({type(e).__name__}) at t = {self.time:.4g} s: "
+                               f"{exc} or lower the emitter's rate "
+                               f"({self.pool.capacity - self.pool.n_free} droplets alive: "
+                               f"{self.counts_brief()})") from None
 
     def update_bodies(self, dt: float):
         """Stage 2: each body's frame at this time (rotation, translation, velocity), gravity
@@ -400,7 +407,8 @@ class Scene:
 
     def mass_budget(self) -> dict:
         """Where every kilogram is (float64 sums): surface, trails, air, lost to the ground,
-        evaporated; their ``total`` equals ``added`` (all mass ever put in) to round-off."""
+        evaporated, joined to the wetness film; their ``total`` equals ``added`` (all mass ever
+        put in) to round-off."""
         ph = self.pool.phase.numpy()
         m = self.pool.mass.numpy()
         fl = self.pool.flags.numpy()
@@ -409,13 +417,46 @@ class Scene:
         st = self.pool.stats.numpy()
         out = {"surface": float(m[surf & ~trail].sum()), "trails": float(m[trail].sum()),
                "air": float(m[ph == AIR].sum()), "lost": float(st[ST_LOST]),
-               "evaporated": float(self.pool.evaporated.numpy().sum())}
+               "evaporated": float(self.pool.evaporated.numpy().sum()),
+               "film": float(st[ST_FILM])}
         out["total"] = (out["surface"] + out["trails"] + out["air"] + out["lost"] +
-                        out["evaporated"])
+                        out["evaporated"] + out["film"])
         out["added"] = self.added_mass
         out["absorbed_momentum"] = float(st[ST_ABSORBED])
         out["attached_mass"] = float(st[ST_ATTACHED])
         return out
+
+    def counts_brief(self) -> str:
+        c = self.counts()
+        return f"{c['surface'] - c['trails']} on surfaces, {c['trails']} trails, {c['air']} in the air"
+
+    def check_emitters(self, dt: float):
+        """Refuse, before the first step, an emitter that would make more droplets in one step
+        of ``dt`` than the pool holds (it could never run)."""
+        for k, e in enumerate(self.emitters):
+            per = e.per_step(dt) if hasattr(e, "per_step") else 0.0
+            if not per <= self.pool.capacity:
+                raise PoolFull(f"emitters[{k}] ({type(e).__name__}) makes about {per:.3g} "
+                               f"droplets per step of {dt:g} s, more than the pool's capacity "
+                               f"{self.pool.capacity}; lower its rate or raise the capacity "
+                               "([simulation] capacity)")
+
+    def first_non_finite(self):
+        """None, or (slot, id, phase, field) of the first live droplet with a NaN or infinite
+        value (position, velocity, uv, mass)."""
+        ph = self.pool.phase.numpy()
+        live = ph != FREE
+        bad = {}
+        for name in ("mass", "position", "velocity", "uv", "accel"):
+            a = getattr(self.pool, name).numpy()
+            b = np.flatnonzero(~np.isfinite(a.reshape(len(a), -1)).all(axis=1) & live)
+            if len(b):
+                bad[name] = int(b[0])
+        if not bad:
+            return None
+        name = min(bad, key=bad.get)
+        s = bad[name]
+        return s, int(self.pool.id.numpy()[s]), ("surface" if ph[s] == SURFACE else "air"), name
 
     def counts(self) -> dict:
         ph = self.pool.phase.numpy()

@@ -17,8 +17,12 @@ app.command("render")(render.main)
 
 
 @app.callback()
-def _root():
+def _root(debug: bool = typer.Option(False, "--debug", help="Show tracebacks instead of "
+                                                            "one-line errors.")):
     """dropsim: water droplets on 3D meshes, simulated in texture space."""
+    from .common import DEBUG
+
+    DEBUG["on"] = debug
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -30,11 +30,16 @@ def run_spec(spec, out: Path | None, device=None, progress: bool = True, frames:
     with Progress(*cols, console=console, disable=not progress, transient=False) as bar:
         task = bar.add_task("sim", total=n_frames, info="")
         for f in sc.run_frames(n_frames, spec.dt, spec.substeps):
+            bad = sc.first_non_finite()
+            if bad is not None:
+                raise ValueError(f"frame {f}: droplet {bad[1]} ({bad[2]}) has a NaN or infinite "
+                                 f"{bad[3]}: the simulation blew up; check the scene's extreme "
+                                 "values or use a smaller dt")
             c = sc.counts()
             mb = sc.mass_budget()
             per_frame.append({"frame": f, "time": sc.time, **{f"n_{k}": v for k, v in c.items()},
                               **{f"kg_{k}": v for k, v in mb.items()}})
-            bar.update(task, advance=1, info=f"{c['surface']} on surface, {c['air']} in air")
+            bar.update(task, advance=1, info=progress_info(c))
     wall = time.perf_counter() - t0
     mb, c = sc.mass_budget(), sc.counts()
     summary = {
@@ -49,6 +54,14 @@ def run_spec(spec, out: Path | None, device=None, progress: bool = True, frames:
     if out is not None:
         write_json(Path(out) / "summary.json", summary)
     return sc, summary
+
+
+def progress_info(c) -> str:
+    """The progress line's counts, with the trails the pool had no room for."""
+    text = f"{c['surface']} on surface, {c['air']} in air"
+    if c.get("trails_dropped_pool_full"):
+        text += f", [yellow]{c['trails_dropped_pool_full']} trails dropped (pool full)[/]"
+    return text
 
 
 def summary_of(spec, sc, manifest):
@@ -77,9 +90,14 @@ def print_summary(s):
                   f"the air; {c['attached_total']} landed, {c['detached_total']} left a surface, "
                   f"{c['merged_total']} merges, {c['lost_total']} lost to the ground")
     console.print(f"  mass (kg): surface {mb['surface']:.4g}, trails {mb['trails']:.4g}, air "
-                  f"{mb['air']:.4g}, ground {mb['lost']:.4g}, evaporated {mb['evaporated']:.4g}; "
-                  f"total {mb['total']:.6g} of {mb['added']:.6g} added "
-                  f"(error {s['mass_error_rel']:.1e})")
+                  f"{mb['air']:.4g}, ground {mb['lost']:.4g}, evaporated {mb['evaporated']:.4g}, "
+                  f"film {mb.get('film', 0.0):.4g}; total {mb['total']:.6g} of "
+                  f"{mb['added']:.6g} added (error {s['mass_error_rel']:.1e})")
+    dropped = c.get("trails_dropped_pool_full", 0)
+    if dropped:
+        console.print(f"  [yellow]warning:[/] {dropped} trail droplets were not made: the pool "
+                      f"was full ({c['surface'] + c['air']} droplets alive); raise [simulation] "
+                      "capacity to keep every trail")
 
 
 def main(
@@ -99,28 +117,28 @@ def main(
 ):
     """Run a scene: per-frame maps, air droplets, manifest.json; prints its summary (mass
     budget, droplet counts, steps/s)."""
-    from ..io.scenefile import SceneError, builtin_scene, load_scene
+    from ..io.scenefile import builtin_scene, load_scene
     from ..io.files import write_json
-    from ..io.run import RunError
 
     if (scene is None) == (builtin is None):
         raise typer.BadParameter("give a scene file or --builtin NAME (not both)")
-    if frames is not None and frames < 1:
-        raise typer.BadParameter(f"{frames}: must be at least 1", param_hint="--frames")
+    if frames is not None and not 1 <= frames <= 10 ** 7:
+        raise typer.BadParameter(f"{frames}: must be in [1, 10000000]", param_hint="--frames")
+    if overwrite and resume:
+        raise typer.BadParameter("give --overwrite (start over) or --resume (continue), not both")
     with user_errors():
-        try:
-            specs = builtin_scene(builtin) if builtin else [load_scene(scene)]
-        except SceneError as exc:
-            raise ValueError(str(exc)) from None
+        specs = builtin_scene(builtin) if builtin else [load_scene(scene)]
         for spec in specs:
             base = out if out is not None else Path(spec.out_dir or f"out/{spec.name}")
             target = base / spec.name if len(specs) > 1 else base
-            try:
-                sc, manifest = run_with_bar(spec, target, overwrite, resume, frames, device,
-                                             preview)
-            except (SceneError, RunError) as exc:
-                raise ValueError(str(exc)) from None
+            sc, manifest = run_with_bar(spec, target, overwrite, resume, frames, device, preview)
             s = summary_of(spec, sc, manifest)
+            if manifest.get("unchanged"):
+                console.print(f"{target}: the run already has {manifest.get('frames', 0)} frames "
+                              f"(asked for {frames or spec.frames}); nothing to resume, nothing "
+                              "changed")
+                print_summary(s)
+                continue
             write_json(target / "summary.json", s)
             print_summary(s)
             console.print(f"  wrote {target}/ (manifest.json, summary.json, "
@@ -152,7 +170,7 @@ def run_with_bar(spec, target, overwrite, resume, frames, device, preview=False)
         def tick(f, total, c):
             if previewer is not None:
                 previewer(f)
-            bar.update(task, completed=f, info=f"{c['surface']} on surface, {c['air']} in air")
+            bar.update(task, completed=f, info=progress_info(c))
 
         try:
             return run_to_folder(spec, target, overwrite=overwrite, resume=resume, frames=frames,

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.safety import FileProblem, regular_file
 from .mesh import Mesh, MeshError, from_arrays, warn
 from .shapes import builtin, builtin_names
 
@@ -58,6 +59,9 @@ def _uv_of(m):
     return np.asarray(uv, dtype=np.float64)
 
 
+#: largest mesh file read (bytes)
+MAX_MESH_BYTES = 4 << 30
+
 #: loaders by file extension (trimesh reads all of them)
 LOADERS = {ext: _load_trimesh for ext in (".obj", ".ply", ".stl", ".gltf", ".glb", ".off")}
 
@@ -82,6 +86,10 @@ def load_mesh(path, *, scale: float = 1.0, unwrap_uvs: bool = False, crease_angl
     if not p.exists():
         raise MeshError(f"{p}: no such file. Give a mesh file (OBJ, PLY, STL, glTF, GLB) or one "
                         f"of builtin:{', builtin:'.join(builtin_names())}")
+    try:
+        regular_file(p, "mesh file", MAX_MESH_BYTES)
+    except FileProblem as exc:
+        raise MeshError(str(exc)) from None
     loader = LOADERS.get(p.suffix.lower())
     if loader is None:
         raise MeshError(f"{p}: unsupported file type {p.suffix!r}; supported: "

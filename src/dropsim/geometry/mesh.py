@@ -17,6 +17,7 @@ once and cached on the instance, as trimesh does.
 from __future__ import annotations
 
 import hashlib
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -338,6 +339,22 @@ def warn(msg):
     warnings.warn(msg, MeshWarning, stacklevel=3)
 
 
+#: farthest a vertex may be from the origin, metres (beyond it float32 positions lose the
+#: millimetre resolution droplets need, and products of coordinates overflow)
+MAX_COORD = 1e6
+
+
+def _flat_uv_fraction(v, f, uvs, face_uvs) -> float:
+    """Fraction of the 3D area whose triangles have (near) zero area in UV space."""
+    t = v[f]
+    a3 = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    u = uvs[face_uvs]
+    e1, e2 = u[:, 1] - u[:, 0], u[:, 2] - u[:, 0]
+    a2 = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    flat = a2 <= 1e-14
+    return float(a3[flat].sum() / max(a3.sum(), 1e-300))
+
+
 def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=1.0,
                 unwrap_uvs=False, crease_angle=60.0, padding=4, source="",
                 check_overlaps=True) -> Mesh:
@@ -348,7 +365,13 @@ def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=
     (an atlas is made with xatlas). Refused with a :class:`MeshError`: NaN or infinite
     coordinates, non-manifold edges, inconsistent winding, overlapping UV triangles.
     """
-    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3) * float(scale)
+    if isinstance(scale, bool) or not isinstance(scale, (int, float, np.floating)) or not (
+            math.isfinite(scale) and scale > 0):
+        raise MeshError(f"{name}: scale={scale!r}; the scale converts the file's units to metres "
+                        "and must be a finite number > 0 (a negative scale would turn the mesh "
+                        "inside out; mirror it in the modelling tool instead)")
+    with np.errstate(over="ignore", invalid="ignore"):
+        v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3) * float(scale)
     f = np.asarray(faces)
     if f.ndim != 2 or f.shape[1] != 3 or f.size == 0:
         raise MeshError(f"{name}: expected triangles as an (F, 3) index array, got shape "
@@ -361,6 +384,11 @@ def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=
     if bad.any():
         raise MeshError(f"{name}: {int(bad.sum())} vertices have NaN or infinite coordinates; "
                         "fix or remove them in the modelling tool")
+    big = (np.abs(v) > MAX_COORD).any(axis=1)
+    if big.any():
+        raise MeshError(f"{name}: {int(big.sum())} vertices lie farther than {MAX_COORD:g} m from "
+                        f"the origin (largest {float(np.abs(v).max()):.3g} m after scale "
+                        f"{float(scale):g}); check the file's units and the scale")
     has_uv = uvs is not None and face_uvs is not None and not unwrap_uvs
     if has_uv:
         uvs = np.asarray(uvs, dtype=np.float64).reshape(-1, 2)
@@ -404,6 +432,19 @@ def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=
     if has_uv:
         face_uvs = face_uvs[keep]
     # -- UVs
+    if has_uv:
+        flat = _flat_uv_fraction(v, f, uvs, face_uvs)
+        if flat > 0.0:
+            if flat > 0.01:
+                warn(f"{name}: {flat:.0%} of the surface has degenerate UVs (triangles of zero "
+                     "area in the atlas: droplets there could not move or be painted); made a "
+                     "new discontinuous atlas with xatlas instead (unwrap = true / --unwrap "
+                     "says so explicitly)")
+                has_uv, uvs, face_uvs = False, None, None
+                unwrap_uvs = True
+            else:
+                warn(f"{name}: {flat:.2%} of the surface has degenerate UVs (zero area in the "
+                     "atlas); droplets cannot enter those triangles")
     if has_uv:
         used = np.unique(face_uvs)
         lo, hi = uvs[used].min(axis=0), uvs[used].max(axis=0)

@@ -20,10 +20,14 @@ same result as an uninterrupted run.
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import json
 import os
 import platform
+import re
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -32,12 +36,19 @@ from ..physics.pool import AIR
 from ..physics.shape import free_radius
 from ..version import __version__
 from .files import atomic_path, set_default_mode, write_exr, write_json, write_png
+from .safety import FileProblem, FolderLock, inside, read_json
+from .state import load_state, save_state
 
-__all__ = ["run_to_folder", "RunError", "write_ply", "write_usd_points"]
+__all__ = ["run_to_folder", "RunError", "RunWarning", "write_ply", "write_usd_points",
+           "read_manifest", "listed_files", "scene_hash", "MARKER"]
 
 
 class RunError(ValueError):
     """An output folder that cannot be used as asked (not empty, nothing to resume, ...)."""
+
+
+class RunWarning(UserWarning):
+    """Something about a run folder the user should know (files kept on --overwrite)."""
 
 
 def _versions():
@@ -99,66 +110,250 @@ def _air(scene):
     return p, r, d["id"][air].astype(np.int32)
 
 
-def _save_state(path, scene, painters, frame, records):
-    st = scene.get_state()
-    meta = st.pop("meta")
-    arrays = {k: v for k, v in st.items()}
-    for name, p in painters.items():
-        arrays[f"wetness.{name}"] = p.wetness
-    meta.update({"frame": frame, "records": records})
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, __meta__=np.array(json.dumps(meta)), **arrays)
+# ---------------------------------------------------------------------- the run folder
+MARKER = ".dropsim-run"
+#: files of a run folder that are not per frame
+FIXED = ("manifest.json", "state.npz", "summary.json", "air.usdc", MARKER)
+_FRAME_FILE = re.compile(r"^(?P<body>[A-Za-z0-9_][A-Za-z0-9_.\-]*)_(height|normal|wetness|"
+                         r"coverage)\.\d{4,}\.(exr|png)$")
+_AIR_FILE = re.compile(r"^air\.\d{4,}\.(npz|ply)$")
+_RENDER_FILE = re.compile(r"^(frame\.\d{4,}\.png|video\.mp4)$")
 
 
-def _load_state(path):
-    with np.load(path, allow_pickle=False) as z:
-        meta = json.loads(str(z["__meta__"]))
-        arrays = {k: z[k] for k in z.files if k != "__meta__"}
-    return meta, arrays
+def scene_hash(spec) -> str:
+    """SHA-256 of the scene's data without ``simulation.frames`` (a run may be extended)."""
+    raw = copy.deepcopy(spec.raw)
+    if isinstance(raw.get("simulation"), dict):
+        raw["simulation"].pop("frames", None)
+    text = json.dumps(raw, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def read_manifest(out: Path):
+    """The manifest of a run folder, checked to be one; None when the folder has none."""
+    p = out / "manifest.json"
+    if not p.exists():
+        return None
+    man = read_json(p, "run manifest")
+    if not isinstance(man, dict) or man.get("format") != "dropsim-run":
+        raise RunError(f"{p}: not a dropsim run manifest")
+    per = man.get("per_frame", [])
+    if not isinstance(per, list) or not all(isinstance(r, dict) for r in per):
+        raise RunError(f"{p}: per_frame must be a list of frame records; the manifest is "
+                       "damaged")
+    return man
+
+
+def listed_files(out: Path, man) -> list[Path]:
+    """Every file a manifest lists, each checked to lie inside the run folder."""
+    out_files = []
+    for r in (man or {}).get("per_frame", []):
+        files = r.get("files", [])
+        if not isinstance(files, list):
+            raise RunError(f"{out / 'manifest.json'}: frame {r.get('frame')!r}: files must be "
+                           "a list; the manifest is damaged")
+        out_files += [inside(out, f, "manifest entry") for f in files]
+    return out_files
+
+
+def _marker(out: Path):
+    p = out / MARKER
+    if not p.exists():
+        return None
+    try:
+        m = read_json(p, "run folder marker")
+    except FileProblem:
+        return {}
+    return m if isinstance(m, dict) else {}
+
+
+def _owned(out: Path, man, marker) -> set[Path]:
+    """Files of ``out`` that dropsim wrote: the manifest's, the fixed names, per-frame files of
+    the bodies the folder's marker names, temporary files, preview and render frames."""
+    owned = {f for f in listed_files(out, man) if f.parent == out and (
+        _FRAME_FILE.match(f.name) or _AIR_FILE.match(f.name))}
+    bodies = set((marker or {}).get("bodies", []) if isinstance(marker, dict) else [])
+    bodies |= {b.get("name") for b in (man or {}).get("bodies", []) if isinstance(b, dict)}
+    for f in out.iterdir():
+        m = _FRAME_FILE.match(f.name)
+        if f.name in FIXED or _AIR_FILE.match(f.name) or (m and m["body"] in bodies) or (
+                f.name.startswith(".") and f.name.endswith(".part")):
+            owned.add(f)
+    for sub in ("preview", "render"):
+        d = out / sub
+        if d.is_dir() and not d.is_symlink():
+            owned |= {f for f in d.iterdir() if _RENDER_FILE.match(f.name) or (
+                f.name.startswith(".") and ".tmp" in f.name)}
+    return {f for f in owned if f.is_symlink() or f.is_file()}
+
+
+def _foreign(out: Path, owned) -> list[str]:
+    keep = []
+    for f in sorted(out.rglob("*")):
+        if f.name == FolderLock.NAME or f in owned or (f.is_dir() and not f.is_symlink()):
+            continue
+        keep.append(str(f.relative_to(out)))
+    return keep
+
+
+def _open_folder(out: Path, spec, overwrite: bool, resume: bool):
+    """Make or check the run folder and lock it; returns (lock, manifest or None)."""
+    if overwrite and resume:
+        raise RunError("give --overwrite (start over) or --resume (continue), not both")
+    if out.exists() and not out.is_dir():
+        raise RunError(f"{out}: exists and is not a folder; choose another output folder (-o)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunError(f"{out}: cannot make the output folder ({exc.strerror or exc}); check "
+                       "the parent folder's permissions or choose another -o") from None
+    lock = FolderLock(out).acquire()
+    try:
+        entries = [f for f in out.iterdir() if f.name != FolderLock.NAME]
+        man = None
+        if entries:
+            marker = _marker(out)
+            try:
+                man = read_manifest(out)
+            except (RunError, FileProblem):
+                if resume or marker is None:
+                    raise
+                man = None        # a damaged manifest in our own folder: overwrite may go on
+            if not (overwrite or resume):
+                raise RunError(f"{out} is not empty; pass --overwrite to replace the run in it "
+                               "or --resume to continue an interrupted run")
+            owned = _owned(out, man, marker) if (marker is not None or man is not None) else set()
+            if marker is None and man is None:
+                foreign = _foreign(out, owned)
+                raise RunError(f"{out}: not a dropsim run folder, and it holds files dropsim did "
+                               f"not write ({', '.join(foreign[:5])}"
+                               f"{', ...' if len(foreign) > 5 else ''}); refusing to "
+                               f"{'overwrite' if overwrite else 'resume'} it. Choose another "
+                               "output folder (-o)")
+            if overwrite:
+                for f in owned:
+                    f.unlink(missing_ok=True)
+                for sub in ("preview", "render"):
+                    d = out / sub
+                    if d.is_dir() and not d.is_symlink() and not any(d.iterdir()):
+                        d.rmdir()
+                foreign = _foreign(out, set())
+                if foreign:
+                    warnings.warn(f"{out}: kept {len(foreign)} files dropsim did not write "
+                                  f"({', '.join(foreign[:5])}{', ...' if len(foreign) > 5 else ''})",
+                                  RunWarning, stacklevel=3)
+                man = None
+        elif resume:
+            raise RunError(f"{out}: nothing to resume (the folder is empty); run without --resume")
+        if not resume:
+            write_json(out / MARKER, {"format": "dropsim-run-folder", "dropsim": __version__,
+                                      "bodies": [b.name for b in spec.bodies]})
+        return lock, man
+    except BaseException:
+        lock.release()
+        raise
+
+
+def _check_resumable(out: Path, man, spec, sc):
+    if man is None:
+        raise RunError(f"{out}: nothing to resume (no manifest.json); run without --resume")
+    if not (out / "state.npz").exists():
+        raise RunError(f"{out}: nothing to resume (no state.npz); run without --resume")
+    diffs = []
+    if man.get("scene_hash") not in (None, scene_hash(spec)):
+        diffs = _differences(man.get("scene_data"), spec.raw) or ["the scene data"]
+    for key, now in (("seed", spec.seed), ("capacity", spec.capacity)):
+        if key in man and man[key] != now:
+            diffs.append(f"{key} {man[key]!r} -> {now!r}")
+    names = [b.get("name") for b in man.get("bodies", []) if isinstance(b, dict)]
+    if names != [b.name for b in sc.bodies]:
+        diffs.append(f"bodies {names} -> {[b.name for b in sc.bodies]}")
+    if diffs:
+        raise RunError(f"{out}: the run was made with another scene ({'; '.join(diffs[:6])}); "
+                       "resume it with the scene it was made with, or start over with "
+                       "--overwrite")
+
+
+def _differences(a, b, where="", out=None, limit=6):
+    """Dotted keys where two scene mappings differ (``simulation.frames`` ignored)."""
+    out = [] if out is None else out
+    if len(out) >= limit:
+        return out
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b), key=str):
+            key = f"{where}.{k}" if where else str(k)
+            if key == "simulation.frames":
+                continue
+            if k not in a or k not in b:
+                out.append(f"{key} {'added' if k in b else 'removed'}")
+            else:
+                _differences(a[k], b[k], key, out, limit)
+    elif isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for k, (x, y) in enumerate(zip(a, b)):
+            _differences(x, y, f"{where}[{k}]", out, limit)
+    elif a != b:
+        out.append(f"{where or 'scene'} {a!r:.40} -> {b!r:.40}")
+    return out[:limit]
 
 
 def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, device=None,
                   progress=None, on_file=None):
     """Run ``spec`` writing every output to ``out``; returns (scene, manifest).
 
+    The folder is dropsim's: it gets a marker file and, while the run lasts, a lock
+    (:class:`dropsim.io.safety.FolderLock`). ``overwrite`` removes only what dropsim wrote
+    there; ``resume`` checks that the scene is the one the run was made with and validates
+    ``state.npz`` before loading it. Resuming a run that already has the frames asked for
+    changes nothing (the manifest returned has ``"unchanged": True``).
+
     ``progress(frame, frames, counts)`` is called after each whole frame; ``on_file(frame,
     path)`` after each file is written (a test uses it to kill a run in the middle of a frame).
     """
     from ..maps.painter import Painter
-    from .export import encode_normal_png
     from .scenefile import build_scene
 
     out = Path(out)
     n_frames = frames or spec.frames
-    if out.exists() and any(out.iterdir()) and not (overwrite or resume):
-        raise RunError(f"{out} is not empty; pass --overwrite to replace its contents or "
-                       "--resume to continue an interrupted run")
-    if resume and not (out / "state.npz").exists():
-        raise RunError(f"{out}: nothing to resume (no state.npz); run without --resume")
-    if overwrite and out.exists():
-        for f in out.iterdir():
-            if f.is_file():
-                f.unlink()
-    out.mkdir(parents=True, exist_ok=True)
-    sc = build_scene(spec, device=device)
-    painters = ({b.name: Painter.for_body(sc, b, spec.maps) for b in sc.bodies}
-                if spec.write_maps else {})
-    records, start = [], 0
-    if resume:
-        meta, arrays = _load_state(out / "state.npz")
-        st = {k: v for k, v in arrays.items() if not k.startswith("wetness.")}
-        st["meta"] = meta
-        sc.set_state(st)
-        for name, p in painters.items():
-            p.wetness = arrays[f"wetness.{name}"].copy()
-        records, start = meta["records"], meta["frame"]
-        for f in out.iterdir():   # leftovers of the interrupted frame
-            if f.name.endswith(".part"):
-                f.unlink()
+    lock, man = _open_folder(out, spec, overwrite, resume)
+    try:
+        sc = build_scene(spec, device=device)
+        painters = ({b.name: Painter.for_body(sc, b, spec.maps) for b in sc.bodies}
+                    if spec.write_maps else {})
+        records, start = [], 0
+        if resume:
+            _check_resumable(out, man, spec, sc)
+            meta, arrays = load_state(out / "state.npz", sc, painters)
+            st = {k: v for k, v in arrays.items() if not k.startswith("wetness.")}
+            st["meta"] = meta
+            try:
+                sc.set_state(st)
+            except (KeyError, TypeError, ValueError) as exc:
+                raise FileProblem(f"{out / 'state.npz'}: the random generators' or emitters' "
+                                  f"state is damaged ({type(exc).__name__}: {exc}); start over "
+                                  "with --overwrite") from None
+            for name, p in painters.items():
+                p.wetness = arrays[f"wetness.{name}"].copy()
+            records, start = meta["records"], meta["frame"]
+            if start >= n_frames:
+                man = dict(man)
+                man["unchanged"] = True
+                return sc, man
+            for f in out.iterdir():   # leftovers of the interrupted frame
+                if f.name.startswith(".") and f.name.endswith(".part"):
+                    f.unlink()
+        return sc, _run(spec, sc, painters, out, n_frames, records, start, progress, on_file)
+    finally:
+        lock.release()
+
+
+def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
+    from .export import encode_normal_png
+
     frame_dt = spec.dt * spec.substeps
     manifest = {
         "format": "dropsim-run", "version": 1, "scene": spec.name, "source": spec.source,
-        "scene_data": spec.raw, "scene_dir": spec.base_dir, "seed": spec.seed,
+        "scene_data": spec.raw, "scene_dir": spec.base_dir, "scene_hash": scene_hash(spec),
+        "seed": spec.seed, "capacity": spec.capacity,
         "versions": _versions(), "frames_planned": n_frames, "dt": spec.dt,
         "substeps": spec.substeps, "fps": spec.fps,
         "bodies": [{"name": b.name, "resolution": b.atlas.resolution} for b in sc.bodies],
@@ -168,46 +363,61 @@ def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, devi
         "outputs": {"maps": spec.write_maps, "ply": spec.write_ply, "usd": spec.write_usd},
     }
     t0 = time.perf_counter()
+    done = start
 
     def wrote(f, name):
         files.append(name)
         if on_file is not None:
             on_file(f, out / name)
 
-    for f in sc.run_frames(n_frames, spec.dt, spec.substeps, start):
-        files = []
-        for name, p in painters.items():
-            fm = p.paint(frame_dt)
-            write_exr(out / f"{name}_height.{f:04d}.exr", {"Y": fm.height})
-            wrote(f, f"{name}_height.{f:04d}.exr")
-            encode_normal_png(out / f"{name}_normal.{f:04d}.png", fm, spec.maps)
-            wrote(f, f"{name}_normal.{f:04d}.png")
-            write_png(out / f"{name}_wetness.{f:04d}.png", fm.wetness, bits=8)
-            wrote(f, f"{name}_wetness.{f:04d}.png")
-            write_png(out / f"{name}_coverage.{f:04d}.png", fm.coverage, bits=8)
-            wrote(f, f"{name}_coverage.{f:04d}.png")
-        p_, r_, i_ = _air(sc)
-        with atomic_path(out / f"air.{f:04d}.npz") as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, points=p_, radii=r_, ids=i_)
-        wrote(f, f"air.{f:04d}.npz")
-        if spec.write_ply:
-            write_ply(out / f"air.{f:04d}.ply", p_, r_, i_)
-            wrote(f, f"air.{f:04d}.ply")
-        c, mb = sc.counts(), sc.mass_budget()
-        records.append({"frame": f, "time": sc.time, "counts": c, "mass_budget": mb,
-                        "files": files})
-        manifest.update({"frames": f, "per_frame": records,
-                         "wall_s": time.perf_counter() - t0})
-        write_json(out / "manifest.json", manifest)
-        _save_state(out / "state.npz", sc, painters, f, records)
-        if progress is not None:
-            progress(f, n_frames, c)
-    if spec.write_usd:
-        data = []
-        for f in range(1, n_frames + 1):
-            with np.load(out / f"air.{f:04d}.npz") as z:
-                data.append((z["points"], z["radii"], z["ids"]))
-        write_usd_points(out / "air.usdc", data, spec.fps)
-        manifest["usd"] = "air.usdc"
-        write_json(out / "manifest.json", manifest)
-    return sc, manifest
+    try:
+        for f in sc.run_frames(n_frames, spec.dt, spec.substeps, start):
+            bad = sc.first_non_finite()
+            if bad is not None:
+                slot, did, phase, field = bad
+                raise RunError(f"frame {f}: droplet {did} ({phase}, slot {slot}) has a NaN or "
+                               f"infinite {field}: the simulation blew up. Frames 1-{done} in "
+                               f"{out} are kept. Check the scene's extreme values (gravity, "
+                               "wind, water, emitter velocities) or use a smaller dt")
+            files = []
+            for name, p in painters.items():
+                fm = p.paint(frame_dt)
+                write_exr(out / f"{name}_height.{f:04d}.exr", {"Y": fm.height})
+                wrote(f, f"{name}_height.{f:04d}.exr")
+                encode_normal_png(out / f"{name}_normal.{f:04d}.png", fm, spec.maps)
+                wrote(f, f"{name}_normal.{f:04d}.png")
+                write_png(out / f"{name}_wetness.{f:04d}.png", fm.wetness, bits=8)
+                wrote(f, f"{name}_wetness.{f:04d}.png")
+                write_png(out / f"{name}_coverage.{f:04d}.png", fm.coverage, bits=8)
+                wrote(f, f"{name}_coverage.{f:04d}.png")
+            p_, r_, i_ = _air(sc)
+            with atomic_path(out / f"air.{f:04d}.npz") as tmp, open(tmp, "wb") as fh:
+                np.savez(fh, points=p_, radii=r_, ids=i_)
+            wrote(f, f"air.{f:04d}.npz")
+            if spec.write_ply:
+                write_ply(out / f"air.{f:04d}.ply", p_, r_, i_)
+                wrote(f, f"air.{f:04d}.ply")
+            c, mb = sc.counts(), sc.mass_budget()
+            records.append({"frame": f, "time": sc.time, "counts": c, "mass_budget": mb,
+                            "files": files})
+            manifest.update({"frames": f, "per_frame": records,
+                             "wall_s": time.perf_counter() - t0})
+            write_json(out / "manifest.json", manifest)
+            save_state(out / "state.npz", sc, painters, f, records)
+            done = f
+            if progress is not None:
+                progress(f, n_frames, c)
+        if spec.write_usd:
+            data = []
+            for f in range(1, n_frames + 1):
+                with np.load(inside(out, f"air.{f:04d}.npz"), allow_pickle=False) as z:
+                    data.append((z["points"], z["radii"], z["ids"]))
+            write_usd_points(out / "air.usdc", data, spec.fps)
+            manifest["usd"] = "air.usdc"
+            write_json(out / "manifest.json", manifest)
+    except OSError as exc:
+        where = exc.filename or out
+        raise RunError(f"{where}: cannot write ({exc.strerror or exc}); free disk space or fix "
+                       f"the folder's permissions. Frames 1-{done} are complete; continue with "
+                       "--resume") from None
+    return manifest

@@ -26,11 +26,13 @@ import copy
 import dataclasses
 import difflib
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..emitters import EMITTERS
+from .safety import FileProblem, check_memory, read_text, safe_name
 from ..params import (Environment, MapParams, Material, ParameterError, Simulation,
                       SurfaceParams, Water, from_dict, unknown_key)
 
@@ -40,6 +42,37 @@ __all__ = ["SceneError", "SceneSpec", "load_scene", "parse_scene", "build_scene"
 
 class SceneError(ValueError):
     """A scene file that cannot be run; the message names the key and the fix."""
+
+
+#: largest scene file read (bytes)
+MAX_SCENE_BYTES = 4 << 20
+
+#: bytes per pool slot (the pool's fields, the free stack, trail and coalescence scratch), and
+#: per texel of a body (atlas textures, painter buffers and the bake's temporaries), measured
+#: on CPU with some margin; used to refuse a scene that cannot fit before allocating it
+BYTES_PER_SLOT = 320
+BYTES_PER_TEXEL = 400
+
+
+def estimate_bytes(spec: "SceneSpec") -> dict:
+    """Memory a spec needs, by part (bytes): the pool and each body's textures."""
+    out = {"pool": spec.capacity * BYTES_PER_SLOT}
+    for b in spec.bodies:
+        out[f"body {b.name}"] = b.resolution ** 2 * BYTES_PER_TEXEL
+    return out
+
+
+def check_fits(spec: "SceneSpec"):
+    """Refuse a spec whose pool and textures cannot fit in the memory available."""
+    est = estimate_bytes(spec)
+    big = max(est, key=est.get)
+    fix = ("lower [simulation] capacity" if big == "pool" else
+           f"lower the resolution of {big}")
+    parts = ", ".join(f"{k} {v / 2 ** 20:.0f} MiB" for k, v in est.items())
+    try:
+        check_memory(f"scene {spec.name!r} ({parts})", sum(est.values()), fix)
+    except ValueError as exc:
+        raise SceneError(str(exc)) from None
 
 
 def _unknown(where, keys, allowed):
@@ -145,8 +178,15 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
     if not isinstance(data, dict):
         raise SceneError(f"{where}: a scene is a table of tables")
     _unknown(where, data, _TOP)
-    spec = SceneSpec(name=str(data.get("name", name)), source=source,
-                     description=str(data.get("description", "")), raw=copy.deepcopy(data),
+    for k in ("name", "description"):
+        if k in data and not isinstance(data[k], str):
+            raise SceneError(f"{k}={data[k]!r}: must be a string")
+    try:
+        scene_name = safe_name("name", data.get("name", name))
+    except FileProblem as exc:
+        raise SceneError(f"{where}: {exc}") from None
+    spec = SceneSpec(name=scene_name, source=source,
+                     description=data.get("description", ""), raw=copy.deepcopy(data),
                      base_dir=str(base))
     spec.maps = _params("maps", MapParams, data.get("maps", {}))
     sim = data.get("simulation", {})
@@ -170,7 +210,9 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
         _unknown(w, b, _BODY)
         if "mesh" not in b:
             raise SceneError(f"{w}.mesh: missing; give a mesh file or builtin:NAME")
-        mesh = str(b["mesh"])
+        mesh = b["mesh"]
+        if not isinstance(mesh, str) or not mesh or "\x00" in mesh:
+            raise SceneError(f"{w}.mesh={mesh!r}: must be a file path or builtin:NAME")
         if not mesh.startswith("builtin:"):
             p = Path(mesh)
             p = p if p.is_absolute() else base / p
@@ -178,7 +220,11 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
                 raise SceneError(f"{w}.mesh={mesh!r}: no such file ({p}); paths are relative to "
                                  "the scene file")
             mesh = str(p)
-        bs = BodySpec(name=str(b.get("name", f"body{i}")), mesh=mesh)
+        try:
+            body_name = safe_name(f"{w}.name", b.get("name", f"body{i}"))
+        except FileProblem as exc:
+            raise SceneError(str(exc)) from None
+        bs = BodySpec(name=body_name, mesh=mesh)
         bs.scale = _num(f"{w}.scale", b.get("scale", 1.0), 1e-9, 1e9)
         if not isinstance(b.get("unwrap", False), bool):
             raise SceneError(f"{w}.unwrap={b['unwrap']!r}: must be true or false")
@@ -215,7 +261,7 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
         if not isinstance(e, dict) or "type" not in e:
             raise SceneError(f"{w}: must be a table with a type ({', '.join(_EMIT)})")
         kind = e["type"]
-        if kind not in _EMIT:
+        if not isinstance(kind, str) or kind not in _EMIT:
             near = difflib.get_close_matches(str(kind), _EMIT, n=1)
             hint = f"; did you mean {near[0]!r}?" if near else ""
             raise SceneError(f"{w}.type={kind!r}: unknown emitter{hint} Types: {', '.join(_EMIT)}")
@@ -247,7 +293,12 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
             raise SceneError(f"{w}: {exc}") from None
         spec.emitters.append((kind, kw))
     outs = data.get("outputs", {})
+    if not isinstance(outs, dict):
+        raise SceneError("outputs: must be a table")
     _unknown(f"{where}: outputs", outs, {"dir", "maps", "ply", "usd"})
+    if "dir" in outs and (not isinstance(outs["dir"], str) or not outs["dir"].strip()
+                          or "\x00" in outs["dir"]):
+        raise SceneError(f"outputs.dir={outs['dir']!r}: must be a folder path")
     spec.out_dir = outs.get("dir")
     for k in ("maps", "ply", "usd"):
         if k in outs and not isinstance(outs[k], bool):
@@ -265,25 +316,38 @@ def _make_emitter(kind, kw):
 def load_scene(path) -> SceneSpec:
     """Read and validate a TOML scene file."""
     p = Path(path)
-    if not p.exists():
-        raise SceneError(f"{p}: no such scene file")
     try:
-        data = tomllib.loads(p.read_text())
+        text = read_text(p, "scene file", MAX_SCENE_BYTES)
+    except FileProblem as exc:
+        raise SceneError(str(exc)) from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{p}: not valid TOML ({exc})") from None
-    return parse_scene(data, p.parent, name=p.stem, source=str(p))
+    except RecursionError:
+        raise SceneError(f"{p}: tables or arrays nested too deep to be a scene file") from None
+    stem = re.sub(r"[^A-Za-z0-9_.\-]", "_", p.stem).lstrip(".-").replace("..", "_")[:64]
+    try:
+        return parse_scene(data, p.parent, name=stem or "scene", source=str(p))
+    except RecursionError:
+        raise SceneError(f"{p}: tables or arrays nested too deep to be a scene file") from None
 
 
 def build_scene(spec: SceneSpec, device=None):
     """Make a :class:`dropsim.scene.Scene` from a spec (meshes loaded and baked, cached)."""
     from ..scene import Scene
 
+    check_fits(spec)
     sc = Scene(capacity=spec.capacity, params=spec.surface, environment=spec.environment,
                water=spec.water, device=device, seed=spec.seed)
     for b, atlas, tf in build_bodies(spec):
         sc.add_body(atlas, transform=tf, material=b.material, name=b.name)
     for kind, kw in spec.emitters:
         sc.add_emitter(_make_emitter(kind, copy.deepcopy(kw)))
+    try:
+        sc.check_emitters(spec.dt)
+    except ValueError as exc:
+        raise SceneError(str(exc)) from None
     return sc
 
 

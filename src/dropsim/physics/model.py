@@ -99,6 +99,8 @@ class StepParams:
     evaporation: float
     min_mass: float
     max_walk: int
+    film_mass: float
+    film_age: float
 
 
 @wp.struct
@@ -256,6 +258,7 @@ def step_params(surface: SurfaceParams, water, env: Environment, dt: float) -> S
     sp.trail_fraction, sp.trail_min_mass = p.trail_mass_fraction, p.trail_min_mass
     sp.trail_spacing = p.trail_spacing
     sp.evaporation, sp.min_mass, sp.max_walk = p.evaporation, p.min_mass, p.max_walk
+    sp.film_mass, sp.film_age = p.film_mass, p.film_age
     return sp
 
 

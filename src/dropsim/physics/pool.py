@@ -31,7 +31,8 @@ trail_acc  (N,)         float32  path length (m) since the droplet last shed a t
 
 Beside the slots: ``attract`` (N, vec3), the attraction force found by the last coalescence
 pass; ``events`` (4, int32) counts of [detached, merged, attached, lost]; ``stats`` (4,
-float64) [mass lost to the ground, absorbed normal momentum, attached mass, unused].
+float64) [mass lost to the ground, absorbed normal momentum, attached mass, mass of trail droplets
+that joined the wetness film].
 """
 
 from __future__ import annotations
@@ -46,8 +47,9 @@ FREE, SURFACE, AIR = 0, 1, 2
 PINNED, TRAIL = 1, 2
 #: indices into DropletPool.events: [detached, merged, attached, lost]
 EV_DETACHED, EV_MERGED, EV_ATTACHED, EV_LOST = 0, 1, 2, 3
-#: indices into DropletPool.stats: [lost to the ground, absorbed normal momentum, attached mass]
-ST_LOST, ST_ABSORBED, ST_ATTACHED = 0, 1, 2
+#: indices into DropletPool.stats: [lost to the ground, absorbed normal momentum, attached mass,
+#: mass of trail droplets that joined the wetness film]
+ST_LOST, ST_ABSORBED, ST_ATTACHED, ST_FILM = 0, 1, 2, 3
 
 FIELDS = {
     "phase": wp.int32, "body": wp.int32, "face": wp.int32, "uv": wp.vec2, "position": wp.vec3,
@@ -84,6 +86,10 @@ class Pool:
 
 #: pool arrays beside FIELDS that a state file keeps as ``pool.NAME``
 BOOKKEEPING = ("free_stack", "free_top", "next_id", "overflow")
+
+
+class PoolFull(ValueError):
+    """More droplets asked for than the pool has free slots."""
 
 
 class DropletPool:
@@ -159,8 +165,9 @@ class DropletPool:
         """Pop ``n`` free slots (host side, between steps) and give them fresh ids."""
         top = self.n_free
         if n > top:
-            raise ValueError(f"droplet pool full: asked for {n} slots, {top} free of "
-                             f"{self.capacity}; make the scene with a larger capacity")
+            raise PoolFull(f"droplet pool full: asked for {n} slots, {top} free of "
+                           f"{self.capacity}; raise the capacity ([simulation] capacity, or "
+                           f"Scene(capacity=...))")
         stack = self.free_stack.numpy()
         slots = stack[top - n:top][::-1].copy()
         self.free_top.assign(np.array([top - n], dtype=np.int32))

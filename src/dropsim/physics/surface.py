@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from ..backend import warp
 from .convert import detach
-from .evaporate import evaporate
+from .evaporate import evaporate, join_film
 from .forces import wp_friction, wp_normal_force, wp_pinning_hold, wp_wind_drag
 from .model import BodyState, StepParams, SurfaceModel, body_contact_radius
 from .pool import PINNED, SURFACE, Pool
@@ -69,6 +69,8 @@ def integrate_surface(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: 
     v = pool.velocity[i]
     body = model.face_body[f]
     pool.age[i] = pool.age[i] + wp.float32(dt)
+    if join_film(i, sp, pool) == 1:
+        return
 
     # evaporation (diffusion-limited: dm/dt = -k a); the slot is freed when it is used up
     a = body_contact_radius(pool.mass[i], body, bs, sp)

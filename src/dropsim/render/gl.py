@@ -15,10 +15,12 @@ from importlib import resources
 
 import numpy as np
 
+from ..io.safety import UserError
+
 __all__ = ["Renderer", "Camera", "RenderError", "orbit_camera", "BodyView"]
 
 
-class RenderError(RuntimeError):
+class RenderError(UserError, RuntimeError):
     """Rendering is not possible here; the message says what to install."""
 
 
