@@ -39,7 +39,7 @@ def test_round_trip_air_surface_air_keeps_mass_and_tangential_velocity(device):
     env = Environment(gravity=(0, 0, 0), drag_law="none", drag_coefficient=0.0)
     sc = Scene(capacity=8, params=SurfaceParams(coalescence=False), environment=env,
                device=device)
-    b = sc.add_body(atlas, material=Material(pinning=0.0, beta=0.0, mu_kinetic=0.0,
+    sc.add_body(atlas, material=Material(pinning=0.0, beta=0.0, mu_kinetic=0.0,
                                              adhesion=1.0))
     m = 2e-5
     sc.add_air_droplets([[0.1, 0.05, 0.2]], [[0.8, -1.0, 0.3]], m)

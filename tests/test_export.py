@@ -144,7 +144,7 @@ def test_info_reports_problems(tmp_path):
     assert pr and "no such file" in pr[0]
     (tmp_path / "bad.png").write_bytes(b"\x89PNG not really")
     s, pr = inspect(tmp_path / "bad.png")
-    assert pr and "could not be read" in pr[0]
+    assert pr and "not a PNG image" in pr[0]
     (tmp_path / "bake.json").write_text(json.dumps({"format": "other"}))
     s, pr = inspect(tmp_path / "bake.json")
     assert pr and "not a dropsim bake" in pr[0]

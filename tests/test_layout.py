@@ -141,7 +141,7 @@ def test_every_module_says_what_it_holds():
 def kernel_modules():
     from dropsim.backend import warp
 
-    wp = warp()
+    warp()   # initialise Warp before importing kernel modules
     out = []
     for info in pkgutil.walk_packages(dropsim.__path__, "dropsim."):
         if info.name.startswith(("dropsim.cli", "dropsim.render", "dropsim.__main__")):

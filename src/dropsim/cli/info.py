@@ -7,8 +7,9 @@ import sys
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
-from .common import console
+from .common import console, user_errors
 
 
 def main(path: Path = typer.Argument(..., help="A file dropsim wrote (atlas.npz, bake.json, "
@@ -17,7 +18,8 @@ def main(path: Path = typer.Argument(..., help="A file dropsim wrote (atlas.npz,
     """Validate and summarise a file dropsim wrote; exit 1 when it has problems."""
     from ..io.info import inspect
 
-    summary, problems = inspect(path)
+    with user_errors():
+        summary, problems = inspect(path)
     if as_json:
         print(json.dumps({"summary": summary, "problems": problems}, indent=2, default=str))
     else:
@@ -26,6 +28,6 @@ def main(path: Path = typer.Argument(..., help="A file dropsim wrote (atlas.npz,
                 v = ", ".join(f"{kk}={vv}" for kk, vv in v.items())
             print(f"{k:>22}: {v}")
         for pr in problems:
-            console.print(f"[red]problem:[/] {pr}")
+            console.print(f"[red]problem:[/] {escape(pr)}")
         console.print("[green]valid[/]" if not problems else f"[red]{len(problems)} problem(s)[/]")
     sys.exit(1 if problems else 0)

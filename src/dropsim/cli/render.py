@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from .common import console, user_errors
+from .common import console, finite, user_errors
 
 
 def parse_size(text: str, option: str = "--size"):
@@ -50,6 +50,9 @@ def main(run_dir: Path = typer.Argument(..., help="A folder written by dropsim s
     from ..render.gl import RenderError
 
     w, h = parse_size(size)
+    finite(fps, "--fps", 0, 240, lo_open=True)
+    finite(azimuth, "--azimuth", -360, 360)
+    finite(elevation, "--elevation", -89, 89)
     with user_errors():
         try:
             paths, video = run_render(run_dir, out, (w, h), fps, azimuth, elevation,

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.safety import FileProblem, memory_limit, npz_members
 from ..version import __version__
 from .mesh import Mesh, corner_average
 
@@ -326,8 +327,16 @@ class Atlas:
         if not path.exists():
             raise AtlasError(f"{path}: no such atlas file; make one with `dropsim bake MESH -o DIR`")
         try:
+            members = npz_members(path, memory_limit() // 2)
+        except FileProblem as exc:
+            raise AtlasError(f"{exc}; bake the mesh again") from None
+        if "__meta__" not in members or members["__meta__"][0].kind != "U":
+            raise AtlasError(f"{path}: not a readable dropsim atlas (no __meta__ record); bake it again")
+        try:
             with np.load(path, allow_pickle=False) as z:
                 meta = json.loads(str(z["__meta__"]))
+                if not isinstance(meta, dict):
+                    raise AtlasError(f"{path}: not a dropsim atlas (bad __meta__)")
                 if meta.get("format") != FORMAT:
                     raise AtlasError(f"{path}: not a dropsim atlas (format {meta.get('format')!r})")
                 if meta.get("version") != FORMAT_VERSION:
@@ -337,12 +346,47 @@ class Atlas:
                 if missing:
                     raise AtlasError(f"{path}: atlas is missing arrays {missing}; bake it again")
                 arrays = {k: z[k] for k in _ARRAYS}
-        except (OSError, ValueError, KeyError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, RecursionError) as exc:
             if isinstance(exc, AtlasError):
                 raise
-            raise AtlasError(f"{path}: not a readable dropsim atlas ({exc}); bake it again") from exc
+            raise AtlasError(f"{path}: not a readable dropsim atlas ({exc}); bake it again") \
+                from None
+        _check_loaded(path, meta, arrays)
         return cls(resolution=int(meta["resolution"]), band=int(meta["band"]), name=meta["name"],
                    key=meta["key"], settings=meta.get("settings", {}), **arrays)
+
+
+def _check_loaded(path, meta, a):
+    """Shapes, index ranges and finiteness of a loaded atlas (a damaged or tampered file must
+    not reach a kernel)."""
+    def bad(what):
+        return AtlasError(f"{path}: {what}; the atlas is damaged, bake the mesh again")
+
+    R = meta.get("resolution")
+    if isinstance(R, bool) or not isinstance(R, int) or not 8 <= R <= 16384:
+        raise bad(f"resolution {R!r} out of range")
+    if not isinstance(meta.get("band"), int) or not isinstance(meta.get("key"), str) or \
+            not isinstance(meta.get("name"), str):
+        raise bad("band, key or name missing")
+    F, V, U, H = len(a["faces"]), len(a["vertices"]), len(a["uvs"]), len(a["he_face"])
+    shapes = {"vertices": (V, 3), "faces": (F, 3), "uvs": (U, 2), "face_uvs": (F, 3),
+              "face_normals": (F, 3), "corner_normals": (F, 3, 3), "face_island": (F,),
+              "jacobian": (F, 3, 2), "frame": (F, 3, 3), "shape": (F, 2, 2), "tri": (R, R),
+              "bary": (R, R, 3), "position": (R, R, 3), "normal": (R, R, 3), "island": (R, R),
+              "jump_edge": (R, R), "jump_side": (R, R), "jump_uv": (R, R, 2), "he_face": (H,),
+              "he_corner": (H,), "he_island": (H,), "he_uv": (H, 2, 2), "he_xyz": (H, 2, 3),
+              "he_twin": (H,), "he_twin_uv": (H, 2, 2), "he_rot": (H, 3, 3),
+              "he_map": (H, 2, 2)}
+    for k, s in shapes.items():
+        if a[k].shape != s:
+            raise bad(f"array {k} has shape {a[k].shape}, expected {s}")
+        if a[k].dtype.kind == "f" and not np.isfinite(a[k]).all():
+            raise bad(f"array {k} has NaN or infinite values")
+    ranges = {"faces": (0, V), "face_uvs": (0, U), "tri": (-1, F), "jump_edge": (-1, H),
+              "he_face": (0, F), "he_corner": (0, 3), "he_twin": (-1, H)}
+    for k, (lo, hi) in ranges.items():
+        if a[k].size and (a[k].min() < lo or a[k].max() >= hi):
+            raise bad(f"array {k} has indices outside [{lo}, {hi})")
 
 
 # ---------------------------------------------------------------------- the bake

@@ -77,9 +77,13 @@ def read_png(path, flip: bool = True):
     """Read a PNG as (array of uint, bit depth); channels last."""
     import png
 
-    w, h, rows, info = png.Reader(filename=str(path)).read()
-    planes = info["planes"]
-    a = np.vstack([np.asarray(r, dtype=np.uint16) for r in rows]).reshape(h, w, planes)
+    try:
+        w, h, rows, info = png.Reader(filename=str(path)).read()
+        planes = info["planes"]
+        a = np.vstack([np.asarray(r, dtype=np.uint16) for r in rows]).reshape(h, w, planes)
+    except (png.Error, EOFError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable PNG ({exc}); the file is damaged or "
+                         "truncated") from None
     if planes == 1:
         a = a[..., 0]
     if flip:
@@ -109,10 +113,14 @@ def read_exr(path, flip: bool = True) -> dict:
     import OpenEXR
 
     out = {}
-    with OpenEXR.File(str(path), separate_channels=True) as f:
-        for name, ch in f.channels().items():
-            a = np.asarray(ch.pixels, dtype=np.float32)
-            out[name] = a[::-1].copy() if flip else a
+    try:
+        with OpenEXR.File(str(path), separate_channels=True) as f:
+            for name, ch in f.channels().items():
+                a = np.asarray(ch.pixels, dtype=np.float32)
+                out[name] = a[::-1].copy() if flip else a
+    except (RuntimeError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable EXR ({exc}); the file is damaged or "
+                         "truncated") from None
     return out
 
 

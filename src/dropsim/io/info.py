@@ -7,12 +7,32 @@ from pathlib import Path
 
 import numpy as np
 
+from .safety import FileProblem, check_memory, inside, memory_limit, npz_members, png_header, read_json, \
+    regular_file
+
 __all__ = ["inspect"]
 
 
+#: largest image ``info`` decodes (texels); dropsim never writes more than 16384 x 16384
+MAX_TEXELS = 16384 * 16384
+
+
 def inspect(path) -> tuple[dict, list[str]]:
-    """Return a summary dictionary and the list of problems found (empty when valid)."""
+    """Return a summary dictionary and the list of problems found (empty when valid).
+
+    Never raises for a bad file: every problem (unreadable, damaged, too large, not a regular
+    file, a path outside its run folder) is one line in the list."""
     p = Path(path)
+    try:
+        return _inspect(p)
+    except Exception as exc:  # a broken file of any kind: report it, never crash
+        if isinstance(exc, ValueError):
+            msg = str(exc)
+            return {"path": str(p)}, [msg if msg.startswith(str(p)) else f"{p}: {msg}"]
+        return {"path": str(p)}, [f"{p}: could not be read ({type(exc).__name__}: {exc})"]
+
+
+def _inspect(p: Path):
     if not p.exists():
         return {"path": str(p)}, [f"{p}: no such file"]
     if p.is_dir():
@@ -20,59 +40,79 @@ def inspect(path) -> tuple[dict, list[str]]:
             return _manifest(p / "manifest.json")
         if (p / "bake.json").exists():
             return _bake_json(p / "bake.json")
-        return {"path": str(p)}, [f"{p}: a folder without bake.json; give a file dropsim wrote"]
+        return {"path": str(p)}, [f"{p}: a folder without manifest.json or bake.json; give a "
+                                  "file or folder dropsim wrote"]
+    regular_file(p)
     kind = p.suffix.lower()
-    try:
-        if kind == ".npz":
-            return _npz(p)
-        if kind == ".ply":
-            return _ply(p)
-        if kind in (".usd", ".usdc", ".usda"):
-            return _usd(p)
-        if kind == ".json":
-            return _bake_json(p)
-        if kind == ".png":
-            return _png(p)
-        if kind == ".exr":
-            return _exr(p)
-    except Exception as exc:  # a broken file: report it, do not crash
-        return {"path": str(p)}, [f"{p}: could not be read ({type(exc).__name__}: {exc})"]
-    return {"path": str(p)}, [f"{p}: not a file type dropsim writes (.npz, .json, .png, .exr, "
-                              ".ply, .usdc)"]
+    readers = {".npz": _npz, ".ply": _ply, ".usd": _usd, ".usdc": _usd, ".usda": _usd,
+               ".json": _bake_json, ".png": _png, ".exr": _exr}
+    if kind not in readers:
+        return {"path": str(p)}, [f"{p}: not a file type dropsim writes (.npz, .json, .png, "
+                                  ".exr, .ply, .usdc)"]
+    return readers[kind](p)
+
+
+def _check(q: Path, name: str) -> list[str]:
+    """Problems of one file listed by a manifest or sidecar, each prefixed with its name."""
+    _, probs = inspect(q)
+    return [x if x.startswith(name) or x.startswith(str(q)) else f"{name}: {x}" for x in probs]
 
 
 def _npz(p: Path):
     """An atlas, a run's state.npz, or a frame's air droplets."""
-    with np.load(p, allow_pickle=False) as z:
-        files = set(z.files)
-        if "points" in files and "radii" in files and "ids" in files:
+    members = npz_members(p, memory_limit() // 2)
+    if {"points", "radii", "ids"} <= set(members):
+        (_, ps), (_, rs), (_, is_) = members["points"], members["radii"], members["ids"]
+        if len(ps) != 2 or ps[1] != 3 or rs != (ps[0],) or is_ != (ps[0],):
+            return {"path": str(p), "kind": "air droplets"}, [
+                "points, radii and ids do not match"]
+        with np.load(p, allow_pickle=False) as z:
             pts, r, ids = z["points"], z["radii"], z["ids"]
-            probs = []
-            if pts.ndim != 2 or pts.shape[1:] != (3,) or len(r) != len(pts) or len(ids) != len(pts):
-                probs.append("points, radii and ids do not match")
-            if not (np.isfinite(pts).all() and np.isfinite(r).all()):
-                probs.append("NaN or infinite positions or radii")
-            if len(np.unique(ids)) != len(ids):
-                probs.append("ids are not unique")
-            return {"path": str(p), "kind": "air droplets", "count": int(len(pts))}, probs
-        if "pool.phase" in files:
+        probs = []
+        if not (np.isfinite(pts).all() and np.isfinite(r).all()):
+            probs.append("NaN or infinite positions or radii")
+        if (r < 0).any():
+            probs.append("negative radii")
+        if len(np.unique(ids)) != len(ids):
+            probs.append("ids are not unique")
+        return {"path": str(p), "kind": "air droplets", "count": int(len(pts))}, probs
+    if "pool.phase" in members:
+        with np.load(p, allow_pickle=False) as z:
+            if "__meta__" not in z.files or z["__meta__"].dtype.kind != "U":
+                return {"path": str(p), "kind": "run state"}, ["no __meta__ record"]
             meta = json.loads(str(z["__meta__"]))
-            probs = []
-            mass = z["pool.mass"]
-            if not np.isfinite(mass).all() or (mass < 0).any():
-                probs.append("negative or NaN masses in the pool")
-            return {"path": str(p), "kind": "run state", "frame": meta.get("frame"),
-                    "time": meta.get("time"), "capacity": int(len(mass))}, probs
+            arrays = {k: z[k] for k in z.files if k != "__meta__"}
+        if not isinstance(meta, dict):
+            return {"path": str(p), "kind": "run state"}, ["__meta__ is not a mapping"]
+        probs = [f"{k} has NaN or infinite values" for k, v in arrays.items()
+                 if v.dtype.kind == "f" and not np.isfinite(v).all()]
+        mass = arrays.get("pool.mass", np.zeros(0))
+        if (mass < 0).any():
+            probs.append("negative masses in the pool")
+        return {"path": str(p), "kind": "run state", "frame": meta.get("frame"),
+                "time": meta.get("time"), "capacity": int(len(mass))}, probs
     return _atlas(p)
 
 
 def _ply(p: Path):
-    raw = p.read_bytes()
-    if not raw.startswith(b"ply\n") or b"end_header\n" not in raw:
+    size = p.stat().st_size
+    with open(p, "rb") as fh:
+        head = fh.read(4096)
+    if not head.startswith(b"ply\n") or b"end_header\n" not in head:
         return {"path": str(p)}, [f"{p}: not a PLY file"]
-    head, body = raw.split(b"end_header\n", 1)
-    n = int([ln for ln in head.split(b"\n") if ln.startswith(b"element vertex")][0].split()[-1])
-    probs = [] if len(body) == n * 20 else [f"expected {n} points of 20 bytes, found {len(body)} bytes"]
+    head = head.split(b"end_header\n", 1)[0]
+    counts = [ln.split()[-1] for ln in head.split(b"\n") if ln.startswith(b"element vertex")]
+    if len(counts) != 1 or not counts[0].isdigit():
+        return {"path": str(p)}, [f"{p}: PLY header has no vertex count"]
+    n = int(counts[0])
+    body = size - len(head) - len(b"end_header\n")
+    probs = [] if body == n * 20 else [f"expected {n} points of 20 bytes, found {body} bytes"]
+    if not probs and n:
+        with open(p, "rb") as fh:
+            fh.seek(size - body)
+            rec = np.frombuffer(fh.read(), dtype=[("xyz", "<f4", 3), ("r", "<f4"), ("id", "<i4")])
+        if not (np.isfinite(rec["xyz"]).all() and np.isfinite(rec["r"]).all()):
+            probs.append("NaN or infinite positions or radii")
     return {"path": str(p), "kind": "air droplets (PLY)", "count": n}, probs
 
 
@@ -121,76 +161,135 @@ def _atlas(p: Path):
     return s, probs
 
 
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x)
+
+
 def _manifest(p: Path):
-    """A run folder: every listed file exists and reads, mass is conserved frame by frame."""
-    meta = json.loads(p.read_text())
+    """A run folder: every listed file lies inside it, exists and reads; mass is conserved
+    frame by frame; the state file is finite."""
+    meta = read_json(p, "run manifest")
+    if not isinstance(meta, dict) or meta.get("format") != "dropsim-run":
+        return {"path": str(p)}, [f"{p}: not a dropsim run manifest"]
+    missing = [k for k in ("scene", "frames", "per_frame", "bodies", "dt", "substeps")
+               if k not in meta]
+    if missing:
+        return {"path": str(p)}, [f"{p}: a run manifest without {', '.join(missing)}; the "
+                                  "file is damaged"]
     probs = []
     per = meta.get("per_frame", [])
-    if [r["frame"] for r in per] != list(range(1, len(per) + 1)):
+    if not isinstance(per, list) or not all(isinstance(r, dict) for r in per):
+        return {"path": str(p)}, [f"{p}: per_frame must be a list of frame records"]
+    bodies = meta.get("bodies", [])
+    if not isinstance(bodies, list) or not all(isinstance(b, dict) for b in bodies):
+        probs.append("bodies must be a list of {name, resolution}")
+        bodies = []
+    res = {b.get("name"): b.get("resolution") for b in bodies}
+    if meta.get("frames", len(per)) != len(per):
+        probs.append(f"manifest says {meta.get('frames')!r} frames but has {len(per)} records")
+    if [r.get("frame") for r in per] != list(range(1, len(per) + 1)):
         probs.append("frames in the manifest are not 1, 2, ... in order")
-    for r in per:
-        mb = r["mass_budget"]
-        if mb["added"] and abs(mb["total"] - mb["added"]) > 1e-6 * mb["added"]:
-            probs.append(f"frame {r['frame']}: mass budget off by "
+    for k, r in enumerate(per, start=1):
+        mb = r.get("mass_budget")
+        if not isinstance(mb, dict) or not all(_finite(mb.get(x)) for x in ("added", "total")):
+            probs.append(f"frame {k}: mass budget missing or not finite")
+        elif mb["added"] and abs(mb["total"] - mb["added"]) > 1e-6 * mb["added"]:
+            probs.append(f"frame {k}: mass budget off by "
                          f"{abs(mb['total'] - mb['added']) / mb['added']:.2e}")
-        for name in r["files"]:
-            q = p.parent / name
+        files = r.get("files", [])
+        if not isinstance(files, list):
+            probs.append(f"frame {k}: files must be a list")
+            continue
+        for name in files:
+            try:
+                q = inside(p.parent, name, "manifest entry")
+            except FileProblem as exc:
+                probs.append(str(exc))
+                continue
             if not q.exists():
                 probs.append(f"{name}: listed in the manifest but missing")
-            elif q.suffix in (".png", ".exr"):
-                probs += [f"{name}: {x}" for x in (_png(q) if q.suffix == ".png" else _exr(q))[1]]
+                continue
+            probs += _check(q, name)
+            body = name.rsplit("_", 1)[0]
+            if q.suffix == ".png" and body in res and not any(x.startswith(name)
+                                                                for x in probs):
+                w, h = png_header(q)[:2]
+                if (w, h) != (res[body], res[body]):
+                    probs.append(f"{name}: {w}x{h}, the body's maps are "
+                                 f"{res[body]}x{res[body]}")
+    st = p.parent / "state.npz"
+    if st.exists():
+        probs += _check(st, "state.npz")
     last = per[-1] if per else {}
     return {"path": str(p), "scene": meta.get("scene"), "frames": len(per),
-            "planned": meta.get("frames_planned"), "bodies": [b["name"] for b in
-                                                             meta.get("bodies", [])],
+            "planned": meta.get("frames_planned"), "bodies": list(res),
             "last_counts": last.get("counts"), "versions": meta.get("versions")}, probs
 
 
 def _bake_json(p: Path):
-    meta = json.loads(p.read_text())
+    meta = read_json(p, "JSON file")
+    if not isinstance(meta, dict):
+        return {"path": str(p)}, [f"{p}: not a file dropsim writes (a JSON {type(meta).__name__})"]
     probs = []
     if meta.get("format") == "dropsim-run":
         return _manifest(p)
     if "mass_budget" in meta and "steps" in meta:      # summary.json of a run
         mb = meta["mass_budget"]
-        if mb.get("added") and abs(mb["total"] - mb["added"]) > 1e-6 * mb["added"]:
+        if not isinstance(mb, dict) or not all(_finite(mb.get(x)) for x in ("added", "total")):
+            probs.append("mass budget missing or not finite")
+        elif mb["added"] and abs(mb["total"] - mb["added"]) > 1e-6 * mb["added"]:
             probs.append("mass budget does not add up")
         return {"path": str(p), "kind": "run summary", "scene": meta.get("scene"),
                 "steps": meta.get("steps"), "steps_per_s": meta.get("steps_per_s")}, probs
     if meta.get("format") != "dropsim-bake":
         return {"path": str(p)}, [f"{p}: not a dropsim bake sidecar"]
-    for name in list(meta.get("files", {})) + [meta.get("atlas", "atlas.npz")]:
-        if not (p.parent / name).exists():
+    files = meta.get("files", {})
+    if not isinstance(files, dict):
+        return {"path": str(p)}, [f"{p}: files must be a mapping of name to description"]
+    atlas = meta.get("atlas", "atlas.npz")
+    for name in list(files) + [atlas]:
+        try:
+            q = inside(p.parent, name, "bake.json entry")
+        except FileProblem as exc:
+            probs.append(str(exc))
+            continue
+        if not q.exists():
             probs.append(f"{name}: listed in bake.json but missing")
-    a = p.parent / meta.get("atlas", "atlas.npz")
-    if a.exists():
-        s, pr = _atlas(a)
-        probs += pr
-        if s.get("key") and s["key"] != meta.get("key"):
-            probs.append("atlas.npz was baked with other settings than the textures")
-    for name, f in meta.get("files", {}).items():
-        q = p.parent / name
-        if q.exists():
-            probs += [f"{name}: {x}" for x in _png(q)[1]] if q.suffix == ".png" else []
-            probs += [f"{name}: {x}" for x in _exr(q)[1]] if q.suffix == ".exr" else []
+        elif name == atlas:
+            s, pr = _atlas(q)
+            probs += pr
+            if s.get("key") and s["key"] != meta.get("key"):
+                probs.append("atlas.npz was baked with other settings than the textures")
+        elif q.suffix in (".png", ".exr"):
+            probs += _check(q, name)
     return {"path": str(p), "resolution": meta.get("resolution"), "v_max": meta.get("v_max"),
-            "files": sorted(meta.get("files", {})), "summary": meta.get("summary", {})}, probs
+            "files": sorted(files), "summary": meta.get("summary", {})}, probs
 
 
 def _sidecar(p: Path):
     side = p.parent / "bake.json"
     if side.exists():
         try:
-            return json.loads(side.read_text()).get("files", {}).get(p.name)
-        except json.JSONDecodeError:
+            f = read_json(side, "bake sidecar").get("files", {}).get(p.name)
+        except (FileProblem, AttributeError):
             return None
+        return f if isinstance(f, dict) else None
     return None
+
+
+def _decode_budget(p: Path, texels: int, channels: int):
+    if texels > MAX_TEXELS:
+        raise FileProblem(f"{p}: {texels:,} texels, more than any image dropsim writes "
+                          f"({MAX_TEXELS:,}); refusing to decode it")
+    check_memory(f"decoding {p}", texels * channels * 8, "this is not an image dropsim wrote")
 
 
 def _png(p: Path):
     from .export import decode_sign_alpha
     from .files import read_png
 
+    w, h, _, ctype = png_header(p)
+    _decode_budget(p, w * h, {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}.get(ctype, 4))
     a, bits = read_png(p)
     ch = 1 if a.ndim == 2 else a.shape[2]
     s = {"path": str(p), "width": a.shape[1], "height": a.shape[0], "bits": bits, "channels": ch}
@@ -214,11 +313,23 @@ def _png(p: Path):
 
 
 def _exr(p: Path):
+    import OpenEXR
+
     from .files import read_exr
 
+    with OpenEXR.File(str(p), header_only=True) as f:
+        (x0, y0), (x1, y1) = f.header()["dataWindow"]
+    n_ch = 4
+    w, h = int(x1) - int(x0) + 1, int(y1) - int(y0) + 1
+    if w <= 0 or h <= 0:
+        return {"path": str(p)}, [f"{p}: EXR data window {w}x{h}; the file is damaged"]
+    _decode_budget(p, w * h, n_ch)
     ch = read_exr(p)
+    if not ch:
+        return {"path": str(p)}, [f"{p}: EXR has no channels"]
     shapes = {k: v.shape for k, v in ch.items()}
-    probs = [f"channel {k} has NaN or infinite values" for k, v in ch.items() if not np.isfinite(v).all()]
+    probs = [f"channel {k} has NaN or infinite values" for k, v in ch.items()
+             if not np.isfinite(v).all()]
     if len(set(shapes.values())) > 1:
         probs.append("channels differ in size")
     first = next(iter(ch.values()))

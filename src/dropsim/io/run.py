@@ -20,6 +20,7 @@ same result as an uninterrupted run.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import json
@@ -209,7 +210,7 @@ def _open_folder(out: Path, spec, overwrite: bool, resume: bool):
                        "the parent folder's permissions or choose another -o") from None
     lock = FolderLock(out).acquire()
     try:
-        entries = [f for f in out.iterdir() if f.name != FolderLock.NAME]
+        entries = [f for f in out.iterdir() if f.name not in (FolderLock.NAME, MARKER)]
         man = None
         if entries:
             marker = _marker(out)
@@ -314,9 +315,18 @@ def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, devi
 
     out = Path(out)
     n_frames = frames or spec.frames
+    existed = out.exists()
     lock, man = _open_folder(out, spec, overwrite, resume)
     try:
-        sc = build_scene(spec, device=device)
+        try:
+            sc = build_scene(spec, device=device)
+        except BaseException:
+            if not existed:        # leave no trace of a run that never started
+                lock.release()
+                (out / MARKER).unlink(missing_ok=True)
+                with contextlib.suppress(OSError):
+                    out.rmdir()
+            raise
         painters = ({b.name: Painter.for_body(sc, b, spec.maps) for b in sc.bodies}
                     if spec.write_maps else {})
         records, start = [], 0

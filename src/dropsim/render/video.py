@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,18 +68,32 @@ def contact_sheet_of(images, cols=3, label=None):
     return sheet
 
 
-def _maps(run, name, f, convention):
+def _map_png(run, name, resolution):
+    """A map PNG of a run folder: inside it, a regular file, of the body's size."""
     from ..io.files import read_png
+    from ..io.safety import inside, png_header
 
-    n, bits = read_png(run / f"{name}_normal.{f:04d}.png")
+    p = inside(run, name, "map")
+    w, h = png_header(p)[:2]
+    if (w, h) != (resolution, resolution):
+        raise RenderError(f"{p}: {w}x{h}, but the body's maps are {resolution}x{resolution}; "
+                          "the run folder is damaged, simulate it again")
+    return read_png(p)
+
+
+def _maps(run, name, f, convention, resolution):
+    n, bits = _map_png(run, f"{name}_normal.{f:04d}.png", resolution)
     n = n[..., :3].astype(np.float32) / (2 ** bits - 1)
     if convention == "directx":
         n[..., 1] = 1.0 - n[..., 1]
     elif convention != "opengl":
         raise RenderError(f"the preview renderer reads OpenGL or DirectX normal maps, not "
                           f"{convention!r}")
-    cov, _ = read_png(run / f"{name}_coverage.{f:04d}.png")
-    wet, _ = read_png(run / f"{name}_wetness.{f:04d}.png")
+    cov, _ = _map_png(run, f"{name}_coverage.{f:04d}.png", resolution)
+    wet, _ = _map_png(run, f"{name}_wetness.{f:04d}.png", resolution)
+    if n.ndim != 3 or cov.ndim != 2 or wet.ndim != 2:
+        raise RenderError(f"{run}: frame {f} of {name}: the maps have the wrong channels; the run "
+                          "folder is damaged, simulate it again")
     return (n * 255).round().astype(np.uint8), cov.astype(np.float32) / 255, \
         wet.astype(np.float32) / 255
 
@@ -102,9 +115,45 @@ def run_bodies(manifest) -> list[RenderBody]:
     """The bodies of a run folder's scene, as the renderer draws them."""
     from ..io.scenefile import build_bodies, parse_scene
 
-    spec = parse_scene(manifest["scene_data"], base_dir=manifest.get("scene_dir", "."),
-                       name=manifest["scene"], source=manifest.get("source", ""))
+    data = manifest.get("scene_data")
+    if not isinstance(data, dict):
+        raise RenderError("the run's manifest.json has no scene_data (the scene it ran); "
+                          "simulate the scene again")
+    name = manifest.get("scene")
+    spec = parse_scene(data, base_dir=str(manifest.get("scene_dir", ".")),
+                       name=name if isinstance(name, str) else "scene",
+                       source=str(manifest.get("source", "")))
     return [RenderBody(b.name, atlas, tf) for b, atlas, tf in build_bodies(spec)]
+
+
+def _timing(man, run):
+    """(frame dt, normal convention, fps) of a manifest, checked."""
+    dt, sub, fps = man.get("dt"), man.get("substeps"), man.get("fps", 30)
+    conv = (man.get("maps") or {}).get("normal_convention") if isinstance(man.get("maps"), dict) \
+        else None
+    ok = all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) and x > 0
+             for x in (dt, sub, fps))
+    if not ok or not isinstance(conv, str):
+        raise RenderError(f"{run}: manifest.json lacks dt, substeps, fps or maps.normal_convention; "
+                          "the run folder is damaged")
+    return dt * sub, conv, fps
+
+
+def _air_of(run, f):
+    """(points, radii) of frame f's air droplets, or None."""
+    from ..io.safety import inside, npz_members
+
+    ap = inside(run, f"air.{f:04d}.npz", "air droplets")
+    if not ap.exists():
+        return None
+    m = npz_members(ap, 1 << 30)
+    if "points" not in m or "radii" not in m or len(m["points"][1]) != 2 or \
+            m["points"][1][1:] != (3,) or m["radii"][1] != m["points"][1][:1]:
+        raise RenderError(f"{ap}: not a frame of air droplets; the run folder is damaged")
+    with np.load(ap, allow_pickle=False) as z:
+        pts, r = z["points"], z["radii"]
+    keep = np.isfinite(pts).all(axis=1) & np.isfinite(r)
+    return pts[keep], r[keep]
 
 
 def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, elevation=15.0,
@@ -113,33 +162,32 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
     and ``video.mp4``. Returns the list of frame paths and the video path (or None)."""
     from ..io.files import write_png
 
+    from ..io.run import read_manifest
+
     run = Path(run_dir)
-    mpath = run / "manifest.json"
-    if not mpath.exists():
+    if not run.is_dir():
+        raise RenderError(f"{run}: not a folder; give a folder written by dropsim simulate")
+    man = read_manifest(run)
+    if man is None:
         raise RenderError(f"{run}: no manifest.json; give a folder written by dropsim simulate")
-    man = json.loads(mpath.read_text())
-    if not man.get("outputs", {}).get("maps", True):
+    outs = man.get("outputs", {})
+    if not isinstance(outs, dict) or not outs.get("maps", True):
         raise RenderError(f"{run}: the run wrote no maps (outputs.maps = false)")
+    frame_dt, conv, run_fps = _timing(man, run)
     bodies = run_bodies(man)
     renderer = Renderer(*size, samples=samples)
     views = {b.name: renderer.body(b.atlas) for b in bodies}
     cam = frame_camera(bodies, azimuth, elevation)
     out = Path(out_dir) if out_dir is not None else run / "render"
     out.mkdir(parents=True, exist_ok=True)
-    frame_dt = man["dt"] * man["substeps"]
-    conv = man["maps"]["normal_convention"]
     paths = []
     n = len(man["per_frame"])
 
     def frames():
         for f in range(1, n + 1):
             for b in bodies:
-                views[b.name].set_maps(*_maps(run, b.name, f, conv))
-            air = None
-            ap = run / f"air.{f:04d}.npz"
-            if ap.exists():
-                with np.load(ap) as z:
-                    air = (z["points"], z["radii"])
+                views[b.name].set_maps(*_maps(run, b.name, f, conv, b.atlas.resolution))
+            air = _air_of(run, f)
             img = renderer.render(cam, [(views[b.name], b.matrix(f * frame_dt))
                                         for b in bodies], air=air)
             p = out / f"frame.{f:04d}.png"
@@ -151,7 +199,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
 
     vpath = None
     if video and n:
-        vpath = write_video(out / "video.mp4", frames(), fps or man.get("fps", 30))
+        vpath = write_video(out / "video.mp4", frames(), fps or run_fps)
     else:
         for _ in frames():
             pass
@@ -169,14 +217,14 @@ class Previewer:
         self._writer = None
 
     def _setup(self):
-        man = json.loads((self.run / "manifest.json").read_text())
+        from ..io.run import read_manifest
+
+        man = read_manifest(self.run)
         self.bodies = run_bodies(man)
         self.renderer = Renderer(*self.size)
         self.views = {b.name: self.renderer.body(b.atlas) for b in self.bodies}
         self.cam = frame_camera(self.bodies, self.az, self.el)
-        self.frame_dt = man["dt"] * man["substeps"]
-        self.conv = man["maps"]["normal_convention"]
-        self.fps = man.get("fps", 30)
+        self.frame_dt, self.conv, self.fps = _timing(man, self.run)
         self.out = self.run / "preview"
         self.out.mkdir(parents=True, exist_ok=True)
         self._ready = True
@@ -189,12 +237,9 @@ class Previewer:
         if not self._ready:
             self._setup()
         for b in self.bodies:
-            self.views[b.name].set_maps(*_maps(self.run, b.name, f, self.conv))
-        air = None
-        ap = self.run / f"air.{f:04d}.npz"
-        if ap.exists():
-            with np.load(ap) as z:
-                air = (z["points"], z["radii"])
+            self.views[b.name].set_maps(*_maps(self.run, b.name, f, self.conv,
+                                               b.atlas.resolution))
+        air = _air_of(self.run, f)
         img = self.renderer.render(self.cam, [(self.views[b.name], b.matrix(f * self.frame_dt))
                                               for b in self.bodies], air=air)
         write_png(self.out / f"frame.{f:04d}.png", img, bits=8, flip=False)
