@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .params import ParameterError, check, param, vector
+from .params import ParameterError, check, param, short, vector
 from .physics.air import terminal_velocity
 
 __all__ = ["Rain", "SurfaceSource", "Condensation", "Drops", "marshall_palmer_lambda",
@@ -55,13 +55,13 @@ class Rain:
     def __post_init__(self):
         check(self)
         if not self.d_max > self.d_min:
-            raise ParameterError(f"Rain.d_max={self.d_max!r}: must be larger than d_min")
+            raise ParameterError(f"Rain.d_max={short(self.d_max)}: must be larger than d_min")
         if len(self.size) != 2 or not all(isinstance(x, (int, float)) and 0 < x <= 1e6 and
                                           math.isfinite(x) for x in self.size):
-            raise ParameterError(f"Rain.size={self.size!r}: must be two (x, z) extents in "
+            raise ParameterError(f"Rain.size={short(self.size)}: must be two (x, z) extents in "
                                  "(0, 1e6] m")
         if not all(isinstance(x, (int, float)) and abs(x) <= 1e6 for x in self.center):
-            raise ParameterError(f"Rain.center={self.center!r}: must be two numbers in "
+            raise ParameterError(f"Rain.center={short(self.center)}: must be two numbers in "
                                  "[-1e6, 1e6] m")
 
     @property
@@ -255,14 +255,14 @@ class Drops(_Once):
         check(self)
         p = np.asarray(self.positions, dtype=float)
         if p.ndim != 2 or p.shape[1] != 3 or not np.isfinite(p).all():
-            raise ParameterError(f"Drops.positions={self.positions!r}: must be a list of [x, y, z]")
+            raise ParameterError(f"Drops.positions={short(self.positions)}: must be a list of [x, y, z]")
         if (np.abs(p) > 1e6).any():
             raise ParameterError("Drops.positions: coordinates must be within [-1e6, 1e6] m")
         v = np.asarray(self.velocity, dtype=float)
         if v.shape != (3,) or not np.isfinite(v).all():
-            raise ParameterError(f"Drops.velocity={self.velocity!r}: must be [x, y, z]")
+            raise ParameterError(f"Drops.velocity={short(self.velocity)}: must be [x, y, z]")
         if np.linalg.norm(v) > 1000.0:
-            raise ParameterError(f"Drops.velocity={self.velocity!r}: its length must be at most "
+            raise ParameterError(f"Drops.velocity={short(self.velocity)}: its length must be at most "
                                  "1000 m/s")
 
     def per_step(self, dt: float) -> float:

@@ -17,11 +17,17 @@ import math
 from dataclasses import dataclass, field
 
 __all__ = ["ParameterError", "param", "Water", "Material", "SurfaceParams", "Simulation",
-           "check", "from_dict", "choices", "vector", "choice_code", "check_dt"]
+           "check", "short", "from_dict", "choices", "vector", "choice_code", "check_dt"]
 
 
 class ParameterError(ValueError):
     """A parameter outside its valid range, of the wrong type, or unknown."""
+
+
+def short(value, n: int = 60) -> str:
+    """``repr(value)``, cut to about ``n`` characters (error messages quote user values)."""
+    r = repr(value)
+    return r if len(r) <= n else f"{r[: n - 4]} ..."
 
 
 def param(default, unit: str = "", lo=None, hi=None, doc: str = "", choices=None,
@@ -54,7 +60,7 @@ def choice_code(cls, name: str, value) -> int:
     with this function, never against literal numbers."""
     opts = choices(cls, name)
     if value not in opts:
-        raise ParameterError(f"{cls.__name__}.{name}={value!r}: must be one of "
+        raise ParameterError(f"{cls.__name__}.{name}={short(value)}: must be one of "
                              f"{', '.join(repr(o) for o in opts)}")
     return opts.index(value)
 
@@ -80,23 +86,23 @@ def check(obj):
         v = getattr(obj, f.name)
         if md["choices"]:
             if v not in md["choices"] or type(v) is not type(md["choices"][0]):
-                raise ParameterError(f"{cls}.{f.name}={v!r}: must be {_range_text(md)}")
+                raise ParameterError(f"{cls}.{f.name}={short(v)}: must be {_range_text(md)}")
             continue
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             if isinstance(f.default, (tuple, list)):
                 continue
-            raise ParameterError(f"{cls}.{f.name}={v!r}: must be a number in {_range_text(md)}")
+            raise ParameterError(f"{cls}.{f.name}={short(v)}: must be a number in {_range_text(md)}")
         if isinstance(f.default, int) and not isinstance(f.default, bool) and not isinstance(v, int):
-            raise ParameterError(f"{cls}.{f.name}={v!r}: must be a whole number in "
+            raise ParameterError(f"{cls}.{f.name}={short(v)}: must be a whole number in "
                                  f"{_range_text(md)}")
         if not math.isfinite(v) and not (md.get("inf_ok") and v == math.inf):
-            raise ParameterError(f"{cls}.{f.name}={v!r}: must be a finite number in "
+            raise ParameterError(f"{cls}.{f.name}={short(v)}: must be a finite number in "
                                  f"{_range_text(md)}")
         lo, hi = md["lo"], md["hi"]
         bad = (lo is not None and (v < lo or (md["lo_open"] and v == lo))) or (
             hi is not None and (v > hi or (md["hi_open"] and v == hi)))
         if bad:
-            raise ParameterError(f"{cls}.{f.name}={v!r}: must be in {_range_text(md)}")
+            raise ParameterError(f"{cls}.{f.name}={short(v)}: must be in {_range_text(md)}")
 
 
 def unknown_key(where: str, key, allowed) -> str:
@@ -177,8 +183,8 @@ class Material(_Validated):
     def __post_init__(self):
         super().__post_init__()
         if self.receding_angle > self.advancing_angle:
-            raise ParameterError(f"Material.receding_angle={self.receding_angle!r}: must be <= "
-                                 f"advancing_angle={self.advancing_angle!r}")
+            raise ParameterError(f"Material.receding_angle={short(self.receding_angle)}: must be <= "
+                                 f"advancing_angle={short(self.advancing_angle)}")
 
 
 @_doc
@@ -233,10 +239,10 @@ def _vec3(obj, name, most=None, unit=""):
     except (TypeError, ValueError):
         t = ()
     if len(t) != 3 or not all(math.isfinite(x) for x in t):
-        raise ParameterError(f"{type(obj).__name__}.{name}={v!r}: must be three finite numbers "
+        raise ParameterError(f"{type(obj).__name__}.{name}={short(v)}: must be three finite numbers "
                              "(x, y, z)")
     if most is not None and math.hypot(*t) > most:
-        raise ParameterError(f"{type(obj).__name__}.{name}={v!r}: its length must be at most "
+        raise ParameterError(f"{type(obj).__name__}.{name}={short(v)}: its length must be at most "
                              f"{most:g} {unit}")
     object.__setattr__(obj, name, t)
 
@@ -307,10 +313,10 @@ class MapParams(_Validated):
     def __post_init__(self):
         super().__post_init__()
         if self.normal_bits not in (8, 16):
-            raise ParameterError(f"MapParams.normal_bits={self.normal_bits!r}: must be 8 or 16")
+            raise ParameterError(f"MapParams.normal_bits={short(self.normal_bits)}: must be 8 or 16")
         if self.levels_white <= self.levels_black:
-            raise ParameterError(f"MapParams.levels_white={self.levels_white!r}: must be above "
-                                 f"levels_black={self.levels_black!r}")
+            raise ParameterError(f"MapParams.levels_white={short(self.levels_white)}: must be above "
+                                 f"levels_black={short(self.levels_black)}")
 
 
 __all__.append("MapParams")
@@ -337,5 +343,5 @@ def check_dt(dt) -> float:
     """A time step in Simulation.dt's range (the one range for scene files and ``Scene.step``)."""
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or not (
             _DT["lo"] <= dt <= _DT["hi"]):
-        raise ParameterError(f"dt={dt!r}: must be in {_range_text(_DT)}")
+        raise ParameterError(f"dt={short(dt)}: must be in {_range_text(_DT)}")
     return float(dt)

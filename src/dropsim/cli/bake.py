@@ -15,11 +15,17 @@ def run_bake(mesh_path: str, resolution: int, out: Path, *, band: int | None = N
              wind=(0.0, 0.0, 0.0), mass: float = 1e-5, bits: int = 16, device: str | None = None):
     """Bake (or reuse the cached bake in ``out/atlas.npz``) and export; returns (atlas, meta)."""
     from ..geometry.atlas import bake_cached
-    from ..io.export import export_bake
     from ..geometry.load import load_mesh
+    from ..io.export import export_bake
+    from ..io.safety import check_memory
+    from ..io.scenefile import BYTES_PER_TEXEL
 
     if mass <= 0 or not mass < 1.0:
         raise ValueError(f"--mass={mass}: must be in (0, 1) kg")
+    if not 8 <= resolution <= 16384:
+        raise ValueError(f"--resolution={resolution}: must be between 8 and 16384 texels")
+    check_memory(f"baking and exporting {resolution}x{resolution} textures",
+                 resolution ** 2 * BYTES_PER_TEXEL, "lower the resolution (-r)")
     t0 = time.perf_counter()
     with console.status(f"loading {mesh_path}"):
         mesh = load_mesh(mesh_path, scale=scale, unwrap_uvs=unwrap)

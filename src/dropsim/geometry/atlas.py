@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.safety import FileProblem, memory_limit, npz_members
+from ..io.safety import FileProblem, check_memory, memory_limit, npz_members
 from ..version import __version__
 from .mesh import Mesh, corner_average
 
@@ -172,6 +172,9 @@ def uv_barycentric(tri_uv: np.ndarray, uv: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- the atlas
+#: peak bytes per texel of a bake (its textures and temporaries, measured with some margin)
+BAKE_BYTES_PER_TEXEL = 120
+
 _ARRAYS = (
     # mesh
     "vertices", "faces", "uvs", "face_uvs", "face_normals", "corner_normals", "face_island",
@@ -419,6 +422,8 @@ def bake(mesh: Mesh, resolution: int = 1024, band: int | None = None, *, pad: fl
     band = default_band(R) if band is None else int(band)
     if not 1 <= band <= R // 2:
         raise ValueError(f"band={band}: must be between 1 and {R // 2} texels")
+    check_memory(f"baking {mesh.name} at {R}x{R}", R * R * BAKE_BYTES_PER_TEXEL,
+                 "lower the resolution")
     F = mesh.n_faces
     uvt = mesh.uv_triangles
     clock = [time.perf_counter()]

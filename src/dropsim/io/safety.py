@@ -246,8 +246,10 @@ def check_memory(what: str, nbytes: float, fix: str, limit: int | None = None):
     """Refuse ``nbytes`` of ``what`` when more than the limit, with the estimate and the fix."""
     lim = memory_limit() if limit is None else limit
     if not nbytes <= lim:
+        where = ("DROPSIM_MEMORY_LIMIT allows" if os.environ.get("DROPSIM_MEMORY_LIMIT") and
+                 limit is None else "this machine has free")
         raise ResourceProblem(f"{what} needs about {_gib(nbytes)}, more than the {_gib(lim)} "
-                              f"this machine has free; {fix}")
+                              f"{where}; {fix}")
 
 
 # ---------------------------------------------------------------------- headers

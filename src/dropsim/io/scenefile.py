@@ -34,7 +34,7 @@ from pathlib import Path
 from ..emitters import EMITTERS
 from .safety import FileProblem, check_memory, read_text, safe_name
 from ..params import (Environment, MapParams, Material, ParameterError, Simulation,
-                      SurfaceParams, Water, from_dict, unknown_key)
+                      SurfaceParams, Water, from_dict, short, unknown_key)
 
 __all__ = ["SceneError", "SceneSpec", "load_scene", "parse_scene", "build_scene", "BUILTINS",
            "builtin_scene", "build_bodies", "describe_builtins"]
@@ -43,6 +43,8 @@ __all__ = ["SceneError", "SceneSpec", "load_scene", "parse_scene", "build_scene"
 class SceneError(ValueError):
     """A scene file that cannot be run; the message names the key and the fix."""
 
+
+_NAME_PART = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,63}$")
 
 #: largest scene file read (bytes)
 MAX_SCENE_BYTES = 4 << 20
@@ -85,9 +87,9 @@ def _num(where, v, lo=None, hi=None, integer=False):
     ok = isinstance(v, int) if integer else isinstance(v, (int, float))
     if isinstance(v, bool) or not ok or not math.isfinite(v):
         kind = "a whole number" if integer else "a finite number"
-        raise SceneError(f"{where}={v!r}: must be {kind}")
+        raise SceneError(f"{where}={short(v)}: must be {kind}")
     if (lo is not None and v < lo) or (hi is not None and v > hi):
-        raise SceneError(f"{where}={v!r}: must be in [{lo}, {hi}]")
+        raise SceneError(f"{where}={short(v)}: must be in [{lo}, {hi}]")
     return v
 
 
@@ -95,7 +97,7 @@ def _vec(where, v, n=3):
     if not (isinstance(v, (list, tuple)) and len(v) == n and all(
             isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
             for x in v)):
-        raise SceneError(f"{where}={v!r}: must be a list of {n} finite numbers")
+        raise SceneError(f"{where}={short(v)}: must be a list of {n} finite numbers")
     return tuple(float(x) for x in v)
 
 
@@ -180,7 +182,7 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
     _unknown(where, data, _TOP)
     for k in ("name", "description"):
         if k in data and not isinstance(data[k], str):
-            raise SceneError(f"{k}={data[k]!r}: must be a string")
+            raise SceneError(f"{k}={short(data[k])}: must be a string")
     try:
         scene_name = safe_name("name", data.get("name", name))
     except FileProblem as exc:
@@ -212,12 +214,12 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
             raise SceneError(f"{w}.mesh: missing; give a mesh file or builtin:NAME")
         mesh = b["mesh"]
         if not isinstance(mesh, str) or not mesh or "\x00" in mesh:
-            raise SceneError(f"{w}.mesh={mesh!r}: must be a file path or builtin:NAME")
+            raise SceneError(f"{w}.mesh={short(mesh)}: must be a file path or builtin:NAME")
         if not mesh.startswith("builtin:"):
             p = Path(mesh)
             p = p if p.is_absolute() else base / p
             if not p.exists():
-                raise SceneError(f"{w}.mesh={mesh!r}: no such file ({p}); paths are relative to "
+                raise SceneError(f"{w}.mesh={short(mesh)}: no such file ({p}); paths are relative to "
                                  "the scene file")
             mesh = str(p)
         try:
@@ -227,7 +229,7 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
         bs = BodySpec(name=body_name, mesh=mesh)
         bs.scale = _num(f"{w}.scale", b.get("scale", 1.0), 1e-9, 1e9)
         if not isinstance(b.get("unwrap", False), bool):
-            raise SceneError(f"{w}.unwrap={b['unwrap']!r}: must be true or false")
+            raise SceneError(f"{w}.unwrap={short(b['unwrap'])}: must be true or false")
         bs.unwrap = b.get("unwrap", False)
         bs.resolution = _num(f"{w}.resolution", b.get("resolution", 512), 8, 16384, integer=True)
         bs.translate = _vec(f"{w}.translate", b.get("translate", [0, 0, 0]))
@@ -250,7 +252,7 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
             bs.keyframes = kf
         bs.material = _params(f"{w}.material", Material, b.get("material", {}))
         if bs.name in names:
-            raise SceneError(f"{w}.name={bs.name!r}: two bodies have this name")
+            raise SceneError(f"{w}.name={short(bs.name)}: two bodies have this name")
         names.append(bs.name)
         spec.bodies.append(bs)
     emitters = data.get("emitters", [])
@@ -264,7 +266,7 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
         if not isinstance(kind, str) or kind not in _EMIT:
             near = difflib.get_close_matches(str(kind), _EMIT, n=1)
             hint = f"; did you mean {near[0]!r}?" if near else ""
-            raise SceneError(f"{w}.type={kind!r}: unknown emitter{hint} Types: {', '.join(_EMIT)}")
+            raise SceneError(f"{w}.type={short(kind)}: unknown emitter{hint} Types: {', '.join(_EMIT)}")
         _unknown(w, e, _EMIT[kind])
         kw = {k: v for k, v in e.items() if k != "type"}
         fields = {f.name: f for f in dataclasses.fields(EMITTERS[kind])}
@@ -280,10 +282,10 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
             elif md.get("body"):
                 if v not in names and not (isinstance(v, int) and not isinstance(v, bool)
                                            and 0 <= v < len(names)):
-                    raise SceneError(f"{w}.{k}={v!r}: no such body (bodies: {names})")
+                    raise SceneError(f"{w}.{k}={short(v)}: no such body (bodies: {names})")
             elif md.get("choices"):
                 if v not in md["choices"] or type(v) is not type(md["choices"][0]):
-                    raise SceneError(f"{w}.{k}={v!r}: must be one of "
+                    raise SceneError(f"{w}.{k}={short(v)}: must be one of "
                                      f"{', '.join(repr(c) for c in md['choices'])}")
             else:
                 _num(f"{w}.{k}", v, integer=isinstance(fields[k].default, int))
@@ -296,13 +298,18 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
     if not isinstance(outs, dict):
         raise SceneError("outputs: must be a table")
     _unknown(f"{where}: outputs", outs, {"dir", "maps", "ply", "usd"})
-    if "dir" in outs and (not isinstance(outs["dir"], str) or not outs["dir"].strip()
-                          or "\x00" in outs["dir"]):
-        raise SceneError(f"outputs.dir={outs['dir']!r}: must be a folder path")
+    if "dir" in outs:
+        d = outs["dir"]
+        parts = Path(d).parts if isinstance(d, str) else ()
+        if not isinstance(d, str) or not parts or Path(d).is_absolute() or "\\" in d or not all(
+                _NAME_PART.match(x) and x != ".." for x in parts):
+            raise SceneError(f"outputs.dir={short(d)}: must be a relative folder path of safe names "
+                             "(letters, digits, '_', '.', '-'; no '..', not absolute), resolved "
+                             "from the current folder; pass -o to write anywhere else")
     spec.out_dir = outs.get("dir")
     for k in ("maps", "ply", "usd"):
         if k in outs and not isinstance(outs[k], bool):
-            raise SceneError(f"outputs.{k}={outs[k]!r}: must be true or false")
+            raise SceneError(f"outputs.{k}={short(outs[k])}: must be true or false")
     spec.write_maps = outs.get("maps", True)
     spec.write_ply = outs.get("ply", False)
     spec.write_usd = outs.get("usd", False)
