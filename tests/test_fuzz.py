@@ -276,7 +276,7 @@ def obj_text(draw):
 
 @st.composite
 def mesh_file(draw):
-    kind = draw(st.sampled_from(["obj"] * 4 + ["grid", "stl", "ply", "glb", "off"]))
+    kind = draw(st.sampled_from(["obj"] * 3 + ["grid"] * 3 + ["stl", "ply", "glb", "off"]))
     if kind == "obj":
         return "mesh.obj", draw(obj_text()).encode("utf-8", "surrogatepass")
     if kind == "grid":      # a valid mesh with hostile UVs or scale folded into the vertices
@@ -301,7 +301,7 @@ def mesh_file(draw):
 
 
 @FUZZ
-@given(mesh=mesh_file(), scale=st.sampled_from(["1", "1", "0.01", "-1", "0", "nan", "1e300"]),
+@given(mesh=mesh_file(), scale=st.sampled_from(["1"] * 5 + ["0.01", "-1", "0", "nan", "1e300"]),
        unwrap=st.booleans())
 def test_fuzz_meshes(mesh, scale, unwrap):
     name, data = mesh

@@ -723,6 +723,27 @@ def test_trail_droplets_join_the_film_with_mass_kept(device):
     assert sc.mass_budget()["film"] == pytest.approx(3e-8, rel=1e-12)
 
 
+def test_sphere_scene_runs_past_the_frame_its_pool_used_to_fill():
+    """The built-in `sphere` scene filled its 20,000 slots at frame 348 when trail droplets
+    never left; with the film they leave after 2 s and the pool stays well below full (a 5-minute
+    run is measured by benchmarks/pool_occupancy.py)."""
+    from dropsim.io.scenefile import build_scene, builtin_scene
+
+    spec = builtin_scene("sphere")[0]
+    sc = build_scene(spec)
+    live = {}
+    for f in sc.run_frames(400, spec.dt, spec.substeps):
+        if f in (200, 400):
+            c = sc.counts()
+            live[f] = c["surface"] + c["air"]
+    c, mb = sc.counts(), sc.mass_budget()
+    assert c["trails_dropped_pool_full"] == 0
+    assert c["free"] > 0.5 * spec.capacity, c
+    assert live[400] < 1.5 * live[200], live          # levelling off, not filling up
+    assert mb["film"] > 0
+    assert abs(mb["total"] - mb["added"]) <= 1e-9 * mb["added"]
+
+
 def test_marker_written_and_lock_released(run):
     _, out = run
     assert json.loads((out / MARKER).read_text())["bodies"] == ["plate"]
