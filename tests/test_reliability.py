@@ -231,6 +231,49 @@ def test_a_second_run_into_a_locked_folder_is_refused(run):
     assert not (out / FolderLock.NAME).exists()
 
 
+HOLD_AT_FRAME_2 = """
+import sys, time
+from pathlib import Path
+from dropsim.io.run import run_to_folder
+from dropsim.io.scenefile import load_scene
+
+def on_file(frame, path):
+    if frame == 2:
+        Path(sys.argv[3]).write_text("ready")
+        time.sleep(120)
+
+run_to_folder(load_scene(sys.argv[1]), Path(sys.argv[2]), on_file=on_file)
+"""
+
+
+def test_two_real_runs_into_one_folder_and_a_kill_9(tmp_path):
+    """A run holds the lock while it writes; a second run is refused naming its PID; after
+    the first is killed (-9) its lock is stale and the folder resumes."""
+    s = scene_file(tmp_path)
+    out, ready = tmp_path / "o", tmp_path / "ready"
+    first = subprocess.Popen([sys.executable, "-c", HOLD_AT_FRAME_2, str(s), str(out),
+                              str(ready)])
+    try:
+        for _ in range(600):
+            if ready.exists() or first.poll() is not None:
+                break
+            __import__("time").sleep(0.1)
+        assert ready.exists(), "the first run did not start"
+        before = snapshot(out)
+        for args in (["--overwrite"], ["--resume"], []):
+            msg = error_of("simulate", s, "-o", out, *args)
+            assert f"PID {first.pid}" in msg or "not empty" in msg, msg
+        assert snapshot(out) == before
+    finally:
+        first.kill()
+        first.wait()
+    assert (out / FolderLock.NAME).exists()            # left behind by the killed run
+    code, text = cli("simulate", s, "-o", out, "--resume")
+    assert code == 0, text
+    assert json.loads((out / "manifest.json").read_text())["frames"] == 3
+    assert inspect(out)[1] == []
+
+
 def test_lock_is_exclusive_in_one_process(tmp_path):
     with FolderLock(tmp_path):
         h = json.loads((tmp_path / FolderLock.NAME).read_text())
@@ -589,6 +632,11 @@ def test_render_errors_are_named(run, tmp_path):
     assert "scene_data" in error_of("render", out)
     (out / "manifest.json").write_text("[1, 2]")
     assert "not a dropsim run manifest" in error_of("render", out)
+    from dropsim.render.video import _map_png
+
+    (out / "plate_coverage.0002.png").unlink()
+    with pytest.raises(FileProblem, match="no such PNG image"):
+        _map_png(out, "plate_coverage.0002.png", 32)
     assert "no manifest.json" in error_of("render", tmp_path)
 
 
