@@ -26,7 +26,7 @@ from ..backend import warp
 from ..params import Environment, Water, choice_code
 from .convert import attach
 from .model import AirBodies, AirParams
-from .pool import AIR, EV_LOST, FREE, ST_LOST, Pool
+from .pool import AIR, EV_LOST, ST_LOST, Pool, free_slot
 from .shape import free_diameter, wp_free_diameter
 
 wp = warp()
@@ -171,12 +171,8 @@ def integrate_air(ap: AirParams, bodies: AirBodies, corner_uv: wp.array(dtype=wp
             out = True
     if out:
         wp.atomic_add(pool.stats, ST_LOST, pool.mass[i])
-        pool.mass[i] = wp.float64(0.0)
-        pool.phase[i] = FREE
-        pool.id[i] = -1
         pool.velocity[i] = wp.vec3(0.0)
-        slot = wp.atomic_add(pool.free_top, 0, 1)
-        pool.free_stack[slot] = i
+        free_slot(pool, i)
         wp.atomic_add(pool.events, EV_LOST, 1)
         return
     pool.position[i] = x1

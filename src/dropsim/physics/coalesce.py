@@ -14,7 +14,7 @@ import math
 
 from ..backend import warp
 from .model import BodyState, StepParams, SurfaceModel, body_contact_radius
-from .pool import EV_MERGED, FREE, SURFACE, TRAIL, Pool
+from .pool import EV_MERGED, SURFACE, TRAIL, Pool, free_slot
 from .shape import droplet_contact_radius
 from .walk import ARRIVED, face_bary, point_on_face, walk
 
@@ -120,13 +120,9 @@ def merge_pairs(model: SurfaceModel, sp: StepParams, partner: wp.array(dtype=wp.
     pool.mass[i] = m
     # a merged droplet is a trail only if both were
     pool.flags[i] = (pool.flags[i] & pool.flags[j] & TRAIL)
-    pool.phase[j] = FREE
-    pool.mass[j] = wp.float64(0.0)
-    pool.id[j] = -1
     pool.flags[j] = 0
     pool.velocity[j] = wp.vec3(0.0)
-    slot = wp.atomic_add(pool.free_top, 0, 1)
-    pool.free_stack[slot] = j
+    free_slot(pool, j)
     wp.atomic_add(pool.events, EV_MERGED, 1)
 
 

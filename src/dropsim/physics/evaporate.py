@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from ..backend import warp
 from .model import StepParams
-from .pool import FREE, ST_FILM, TRAIL, Pool
+from .pool import ST_FILM, TRAIL, Pool, free_slot
 
 wp = warp()
 
@@ -37,11 +37,7 @@ def evaporate(i: int, a: float, sp: StepParams, pool: Pool) -> int:
     dm = wp.float64(sp.evaporation * a * sp.dt)
     if m - dm < wp.float64(sp.min_mass):
         pool.evaporated[i] = pool.evaporated[i] + m
-        pool.mass[i] = wp.float64(0.0)
-        pool.phase[i] = FREE
-        pool.id[i] = -1
-        slot = wp.atomic_add(pool.free_top, 0, 1)
-        pool.free_stack[slot] = i
+        free_slot(pool, i)
         return 0
     pool.evaporated[i] = pool.evaporated[i] + dm
     pool.mass[i] = m - dm
@@ -57,9 +53,5 @@ def join_film(i: int, sp: StepParams, pool: Pool) -> int:
     if m >= wp.float64(sp.film_mass) or float(pool.age[i]) <= sp.film_age:
         return 0
     wp.atomic_add(pool.stats, ST_FILM, m)
-    pool.mass[i] = wp.float64(0.0)
-    pool.phase[i] = FREE
-    pool.id[i] = -1
-    slot = wp.atomic_add(pool.free_top, 0, 1)
-    pool.free_stack[slot] = i
+    free_slot(pool, i)
     return 1

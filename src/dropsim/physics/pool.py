@@ -84,6 +84,16 @@ class Pool:
     stats: wp.array(dtype=wp.float64)
 
 
+@wp.func
+def free_slot(pool: Pool, i: int):
+    """Empty slot i (its mass already counted elsewhere) and push it on the free stack."""
+    pool.mass[i] = wp.float64(0.0)
+    pool.phase[i] = FREE
+    pool.id[i] = -1
+    slot = wp.atomic_add(pool.free_top, 0, 1)
+    pool.free_stack[slot] = i
+
+
 #: pool arrays beside FIELDS that a state file keeps as ``pool.NAME``
 BOOKKEEPING = ("free_stack", "free_top", "next_id", "overflow")
 
