@@ -20,14 +20,17 @@ runner = CliRunner()
 
 
 def test_terminal_velocity_matches_gunn_kinzer(device):
-    """Drops released at rest reach Gunn & Kinzer's terminal velocities within 10 %."""
+    """Drops released at rest reach Gunn & Kinzer's terminal velocities within 5 % at every
+    diameter of their table from 0.5 to 5 mm (the law's worst case is -2.8 % at 1.0 mm)."""
     sc = Scene(capacity=8, environment=Environment(kill_plane=-1e6, bounds=1e7), device=device)
     D = np.array(sorted(GUNN_KINZER))
-    sc.add_air_droplets(np.zeros((5, 3)), np.zeros((5, 3)), 1000 * np.pi * D ** 3 / 6)
+    assert D.min() == 0.5e-3 and D.max() == 5e-3 and len(D) == 7
+    sc.add_air_droplets(np.zeros((len(D), 3)), np.zeros((len(D), 3)), 1000 * np.pi * D ** 3 / 6)
     sc.run(3000, 2e-3)
     v = -sc.droplets()["velocity"][:, 1]
     gk = np.array([GUNN_KINZER[d] for d in D])
-    np.testing.assert_allclose(v, gk, rtol=0.10)
+    np.testing.assert_allclose(v, gk, rtol=0.05)
+    assert np.abs(v / gk - 1).max() < 0.03
     # the kernel's law and the host's terminal_velocity agree
     np.testing.assert_allclose(v, terminal_velocity(D), rtol=1e-3)
 

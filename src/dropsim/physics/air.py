@@ -3,10 +3,13 @@ attach them to bodies, and the kill plane / scene bounds.
 
 Drag law (``drag_law="raindrop"``): the drag of a falling drop of volume-equivalent diameter D
 is that of a rigid sphere (Clift and Gauvin 1971, C_d(Re) = 24/Re (1 + 0.15 Re^0.687) +
-0.42 / (1 + 42500 Re^-1.16)) times (2 - b/a), on the frontal area of the oblate spheroid the drop
-flattens into, b/a = 1.03 - 0.062 D[mm] for D > 1 mm (Pruppacher and Beard 1970). Terminal
-velocities come out within 5 % of Gunn and Kinzer (1949) from 0.2 to 5 mm (tested within 10 %
-at 0.5 to 4 mm). ``drag_law="sphere"`` is the rigid sphere alone.
+0.42 / (1 + 42500 Re^-1.16)) on the frontal area of the oblate spheroid the drop flattens into
+(area ratio (b/a)^(-2/3), axis ratio b/a of Beard and Chuang 1987), with C_d times
+0.94 (1 + 1.25 (1 - b/a)): the 0.94 for a water drop's mobile surface, the second factor for the
+spheroid's bluntness; the two constants are fitted to Gunn and Kinzer (1949). Terminal
+velocities then agree with Gunn and Kinzer within 3 % at every diameter of their table from 0.5
+to 5.0 mm (worst: -2.8 % at 1.0 mm; tested within 5 %). ``drag_law="sphere"`` is the rigid
+sphere alone (20-30 % too fast above 3 mm).
 
 One step (kernel :func:`integrate_air`, one thread per air droplet): a(v) = g (1 - rho_a/rho)
 + F_d(v - wind) / m; x' = x + v dt + a dt^2 / 2; v' = v + (a(v) + a(v + a dt)) dt / 2. The
@@ -37,7 +40,18 @@ DRAG_SPHERE = choice_code(Environment, "drag_law", "sphere")
 DRAG_NONE = choice_code(Environment, "drag_law", "none")
 
 #: Gunn and Kinzer (1949), terminal velocity of water drops in still air at sea level (m/s)
-GUNN_KINZER = {0.5e-3: 2.06, 1.0e-3: 4.03, 2.0e-3: 6.49, 3.0e-3: 8.06, 4.0e-3: 8.83}
+GUNN_KINZER = {0.5e-3: 2.06, 1.0e-3: 4.03, 1.4e-3: 5.17, 2.0e-3: 6.49, 3.0e-3: 8.06,
+               4.0e-3: 8.83, 5.0e-3: 9.09}
+
+#: the raindrop law's fitted constants: C_d = C_d,sphere * MOBILE * (1 + BLUNT (1 - b/a))
+MOBILE, BLUNT = 0.94, 1.25
+
+
+def axis_ratio(D):
+    """b/a of a falling raindrop of diameter D (m): Beard and Chuang (1987), 1 for small drops."""
+    d = np.asarray(D, float) * 100.0                      # cm
+    return np.clip(1.0048 + 0.0057 * d - 2.628 * d ** 2 + 3.682 * d ** 3 - 1.677 * d ** 4,
+                   0.3, 1.0)
 
 __all__ = ["integrate_air", "integrate", "terminal_velocity", "drag_numpy", "drag_force",
            "GUNN_KINZER"]
@@ -59,10 +73,9 @@ def drag_numpy(speed, D, law="raindrop", rho_air=None, mu_air=None):
     cd = _cd_sphere(Re)
     area = 0.25 * np.pi * D * D
     if law == "raindrop":
-        dmm = D * 1000.0
-        ar = np.where(dmm > 1.0, np.maximum(1.03 - 0.062 * dmm, 0.3), 1.0)
+        ar = axis_ratio(D)
         area = area * ar ** (-2.0 / 3.0)
-        cd = cd * (2.0 - ar)
+        cd = cd * MOBILE * (1.0 + BLUNT * (1.0 - ar))
     elif law == "none":
         return np.zeros_like(speed * D)
     return 0.5 * rho_air * cd * area * speed * speed
@@ -106,12 +119,11 @@ def drag_force(v_rel: wp.vec3, m: float, ap: AirParams) -> wp.vec3:
     cd = 24.0 / Re * (1.0 + 0.15 * wp.pow(Re, 0.687)) + 0.42 / (1.0 + 42500.0 * wp.pow(Re, -1.16))
     area = 0.25 * 3.141592653589793 * D * D
     if ap.drag_law == DRAG_RAINDROP:
-        dmm = D * 1000.0
-        ar = float(1.0)
-        if dmm > 1.0:
-            ar = wp.max(1.03 - 0.062 * dmm, 0.3)
+        d = D * 100.0                            # cm
+        ar = wp.clamp(1.0048 + 0.0057 * d - 2.628 * d * d + 3.682 * d * d * d
+                      - 1.677 * d * d * d * d, 0.3, 1.0)
         area = area * wp.pow(ar, -2.0 / 3.0)     # equatorial radius (D/2) ar^(-1/3)
-        cd = cd * (2.0 - ar)
+        cd = cd * MOBILE * (1.0 + BLUNT * (1.0 - ar))
     return -0.5 * ap.rho_air * cd * area * s * v_rel
 
 
