@@ -45,7 +45,7 @@ def k_forces(a: wp.array(dtype=float), th: wp.array(dtype=float), n: wp.array(dt
     drag[i] = forces.wp_wind_drag(a[i], th[i], s, c, n[i], wind[i], rel[i], rho_air, cd)
     f = forces.wp_normal_force(fe[i], n[i], m[i], a[i], speed[i], kn[i], adhesion, gamma)
     fN[i] = f
-    fric[i] = forces.wp_friction(mu, f, visc, speed[i])
+    fric[i] = forces.wp_friction(mu, f, visc)   # visc: a retention force F_0 here
     hold[i] = forces.wp_pinning_hold(mu, f, gamma, 2.0 * a[i], dcos)
 
 
@@ -121,7 +121,7 @@ def test_force_law_twins(device, rng):
     fN_ref = forces.normal_force(fe, n, m, a, speed, kn, adh, gamma)
     tol = 1e-5 * (np.abs(np.sum(fe * n, 1)) + adh * gamma * 2 * a + np.abs(kn * m * speed ** 2))
     assert np.all(np.abs(fN - fN_ref) <= tol + 1e-12)
-    np.testing.assert_allclose(fric, forces.friction(mu, fN_ref, visc, speed), rtol=1e-4,
+    np.testing.assert_allclose(fric, forces.friction(mu, fN_ref, visc), rtol=1e-4,
                                atol=1e-9)
     np.testing.assert_allclose(hold, forces.pinning_hold(mu, fN_ref, gamma, 2 * a, dcos),
                                rtol=1e-4, atol=1e-9)

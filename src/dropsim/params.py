@@ -229,7 +229,13 @@ class SurfaceParams(_Validated):
                              "mass is counted as 'film' (0: off)")
     film_age: float = param(2.0, "s", 0.0, 1e6, "age at which a small trail droplet joins the "
                             "wetness film")
-    max_walk: int = param(32, "", 1, 1024, "most triangle edges one droplet crosses in a step")
+    max_walk: int = param(32, "", 1, 1024, "most triangle edges one droplet crosses in a substep")
+    substep_length: float = param(0.5, "", 0.01, 100.0, "a moving droplet splits a step into "
+                                  "substeps that each move at most this many contact radii")
+    substep_curvature: float = param(0.05, "", 0.001, 10.0, "... and at most this fraction of "
+                                     "the local radius of curvature of the surface")
+    max_substeps: int = param(64, "", 1, 4096, "most substeps of one droplet in one step (a "
+                              "resting droplet takes one)")
 
 
 def _vec3(obj, name, most=None, unit=""):

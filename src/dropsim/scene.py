@@ -26,6 +26,7 @@ from .backend import warp
 from .geometry.atlas import Atlas, bake_cached, uv_barycentric
 from .geometry.bvh import closest_points, mesh_bvh
 from .geometry.mesh import Mesh
+from .geometry.transforms import angular_motion
 from .params import Environment, Material, ParameterError, SurfaceParams, Water, check_dt
 from .physics import air, model as M, surface
 from .physics.coalesce import Coalescer
@@ -313,10 +314,14 @@ class Scene:
                 acc = (tp - 2 * t0 + tm) / (dt * dt)
             else:
                 vel = acc = np.zeros(3)
+            w, al = angular_motion(b.transform, self.time, dt)
             fr[i, 0] = R0
             fr[i, 1, 0], fr[i, 1, 1] = t0, vel
             fr[i, 1, 2] = R0.T @ (g - acc)    # droplets ride along: the frame's acceleration
             fr[i, 2, 0] = R0.T @ (wind - vel)
+            # turning frames: the surface step adds -w x (w x r) - dw/dt x r - 2 w x v
+            fr[i, 2, 1], fr[i, 2, 2] = R0.T @ w, R0.T @ al
+            fr[i, 3, 0] = w
         key = (len(self.bodies), tuple(id(b.material) for b in self.bodies))
         if self._bs_key != key:
             self._bs = M.pack_materials([b.material for b in self.bodies], self.device)
@@ -325,9 +330,9 @@ class Scene:
             M.write_frames(self._bs, fr)
             self._bs_frames = fr
         ab = self._air_bodies()
-        if self._ab_frames is None or not np.array_equal(fr[:, :2], self._ab_frames):
+        if self._ab_frames is None or not np.array_equal(fr[:, :4], self._ab_frames):
             M.write_air_frames(ab, fr)
-            self._ab_frames = fr[:, :2].copy()
+            self._ab_frames = fr[:, :4].copy()
 
     def _air_bodies(self) -> M.AirBodies:
         """The bodies as the air step sees them (rebuilt when a body is added)."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rigid", "invert", "Keyframes"]
+__all__ = ["rigid", "invert", "Keyframes", "Spin", "rotation_vector", "angular_motion"]
 
 
 def rigid(translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -59,3 +59,51 @@ class Keyframes:
         T[:3, :3] = self._slerp([tc]).as_matrix()[0]
         T[:3, 3] = [np.interp(tc, self.times, self.translations[:, k]) for k in range(3)]
         return T
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Axis times angle (rad) of a rotation matrix."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(np.asarray(R, float)).as_rotvec()
+
+
+class Spin:
+    """A body turning at a constant angular velocity ``omega`` (rad/s, world axes) about its
+    origin, which sits at ``translate``; at t = 0 it is rotated by ``rotate`` (Euler degrees,
+    extrinsic x-y-z). Callable like every transform; :func:`angular_motion` reads its exact
+    angular velocity instead of differencing."""
+
+    def __init__(self, omega, translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0)):
+        self.omega = np.asarray(omega, float).reshape(3)
+        if not np.isfinite(self.omega).all():
+            raise ValueError("Spin: omega must be three finite numbers (rad/s)")
+        self.base = rigid(translate, rotate)
+
+    def __call__(self, t: float) -> np.ndarray:
+        from scipy.spatial.transform import Rotation
+
+        T = self.base.copy()
+        T[:3, :3] = Rotation.from_rotvec(self.omega * float(t)).as_matrix() @ self.base[:3, :3]
+        return T
+
+    def angular(self, t: float):
+        """(angular velocity, angular acceleration), world frame."""
+        return self.omega.copy(), np.zeros(3)
+
+
+def angular_motion(transform, t: float, dt: float):
+    """(angular velocity, angular acceleration) in world axes of a transform at time t: its own
+    ``angular(t)`` when it has one, else central differences of its rotation over dt
+    (zero for a fixed matrix)."""
+    if not callable(transform):
+        return np.zeros(3), np.zeros(3)
+    if hasattr(transform, "angular"):
+        w, a = transform.angular(t)
+        return np.asarray(w, float), np.asarray(a, float)
+    Rm = np.asarray(transform(t - dt), float)[:3, :3]
+    R0 = np.asarray(transform(t), float)[:3, :3]
+    Rp = np.asarray(transform(t + dt), float)[:3, :3]
+    w_minus = rotation_vector(R0 @ Rm.T) / dt        # over [t - dt, t]
+    w_plus = rotation_vector(Rp @ R0.T) / dt         # over [t, t + dt]
+    return 0.5 * (w_minus + w_plus), (w_plus - w_minus) / dt

@@ -175,7 +175,8 @@ def integrate_air(ap: AirParams, bodies: AirBodies, corner_uv: wp.array(dtype=wp
         gf = bodies.face_offset[hb] + hf
         v_hit = v + (a0 + (a1 - a0) * (0.5 * best)) * (best * dt)
         attach(i, pool, hb, gf, wp.vec3(hu, hv, 1.0 - hu - hv), x + seg * best, v_hit,
-               bodies.rot[hb], bodies.trans[hb], bodies.lin_vel[hb], corner_uv, corner_nrm)
+               bodies.rot[hb], bodies.trans[hb], bodies.lin_vel[hb], bodies.ang_vel[hb],
+               corner_uv, corner_nrm)
         return
     out = x1[1] < ap.kill_y
     for k in range(3):

@@ -3,8 +3,11 @@
 * wind drag on the sessile cap, zero on the lee side (``wind_drag`` / ``wp_wind_drag``);
 * the normal balance F_N = P + F_a - m k_n(v) |v|^2 with P = -(F_e . N) and adhesion
   F_a = adhesion gamma w (``normal_force`` / ``wp_normal_force``);
-* friction while sliding: Coulomb mu_k F_N plus contact-line friction beta w eta |v|
-  (``friction`` / ``wp_friction``);
+* friction while sliding (Li et al. 2023): the velocity-independent resistance F_c = F_0 +
+  mu_k F_N, F_0 = gamma w dcos the Furmidge retention of the contact line (``friction`` /
+  ``wp_friction``), plus contact-line viscous friction beta w eta |v|, both against the
+  velocity (the surface step treats them implicitly); the steady slide down a drive F_t is
+  U = (F_t - F_c) / (beta w eta) (``steady_speed``);
 * static pinning (Furmidge): the largest tangential force a resting droplet withstands,
   mu_s F_N + gamma w (cos theta_r - cos theta_a) (``pinning_hold`` / ``wp_pinning_hold``);
 
@@ -24,7 +27,7 @@ from .shape import cap_areas, contact_radius, wp_cap_areas
 
 wp = warp()
 
-__all__ = ["wind_drag", "wind_force", "normal_force", "friction", "pinning_hold",
+__all__ = ["wind_drag", "wind_force", "normal_force", "friction", "steady_speed", "pinning_hold",
            "furmidge_delta_cos", "force_field", "wp_wind_drag", "wp_normal_force",
            "wp_friction", "wp_pinning_hold"]
 
@@ -66,9 +69,15 @@ def normal_force(fe, n, m, a, speed, kn, adhesion, gamma):
     return P + adhesion * gamma * 2.0 * a - kn * m * speed * speed
 
 
-def friction(mu_k, fN, visc, speed):
-    """Sliding friction magnitude (N): mu_k F_N + visc |v|, visc = beta w eta."""
-    return mu_k * fN + visc * speed
+def friction(mu_k, fN, f0):
+    """Velocity-independent sliding resistance (N): F_0 + mu_k F_N (F_0 the retention)."""
+    return f0 + mu_k * np.maximum(fN, 0.0)
+
+
+def steady_speed(drive, mu_k, fN, f0, visc):
+    """Steady sliding speed (m/s) under a tangential drive (N): (F_t - F_c) / (beta w eta),
+    zero when the drive does not beat the resistance (Li et al. 2023)."""
+    return np.maximum(drive - friction(mu_k, fN, f0), 0.0) / visc
 
 
 def pinning_hold(mu_s, fN, gamma, w, delta_cos):
@@ -126,8 +135,8 @@ def wp_normal_force(fe: wp.vec3, n: wp.vec3, m: wp.float64, a: float, speed: flo
 
 
 @wp.func
-def wp_friction(mu_k: float, fN: float, visc: float, speed: float) -> float:
-    return mu_k * fN + visc * speed
+def wp_friction(mu_k: float, fN: float, f0: float) -> float:
+    return f0 + mu_k * wp.max(fN, 0.0)
 
 
 @wp.func

@@ -67,7 +67,9 @@ class BodyState:
     trans: wp.array(dtype=wp.vec3)          # world position of the object origin
     lin_vel: wp.array(dtype=wp.vec3)        # world velocity of the object origin
     gravity: wp.array(dtype=wp.vec3)        # effective gravity in the object frame (g - a_body)
-    wind: wp.array(dtype=wp.vec3)           # air velocity relative to the body, object frame
+    wind: wp.array(dtype=wp.vec3)           # air velocity relative to the body origin, object
+    omega: wp.array(dtype=wp.vec3)          # angular velocity, object frame (rad/s)
+    alpha: wp.array(dtype=wp.vec3)          # angular acceleration, object frame (rad/s^2)
     mu_k: wp.array(dtype=float)
     mu_s: wp.array(dtype=float)
     cap_factor: wp.array(dtype=float)       # V = cap_factor R^3
@@ -101,6 +103,9 @@ class StepParams:
     max_walk: int
     film_mass: float
     film_age: float
+    substep_length: float    # a substep moves at most this many contact radii
+    substep_curvature: float  # ... and this fraction of the local radius of curvature
+    max_substeps: int
 
 
 @wp.struct
@@ -124,6 +129,7 @@ class AirBodies:
     rot: wp.array(dtype=wp.mat33)        # world-from-object
     trans: wp.array(dtype=wp.vec3)
     lin_vel: wp.array(dtype=wp.vec3)
+    ang_vel: wp.array(dtype=wp.vec3)     # world frame (rad/s)
     face_offset: wp.array(dtype=wp.int32)
 
 
@@ -225,6 +231,7 @@ def pack_materials(materials, device) -> BodyState:
     bs.rot = _f32(np.zeros((B, 3, 3)), wp.mat33, device)
     bs.trans, bs.lin_vel = _f32(z3, wp.vec3, device), _f32(z3, wp.vec3, device)
     bs.gravity, bs.wind = _f32(z3, wp.vec3, device), _f32(z3, wp.vec3, device)
+    bs.omega, bs.alpha = _f32(z3, wp.vec3, device), _f32(z3, wp.vec3, device)
     bs.mu_k, bs.mu_s = _f32(cols["mu_k"], float, device), _f32(cols["mu_s"], float, device)
     bs.cap_factor = _f32(cols["cap"], float, device)
     bs.sin_theta = _f32(cols["sin"], float, device)
@@ -236,12 +243,15 @@ def pack_materials(materials, device) -> BodyState:
 
 def write_frames(bs: BodyState, frames: np.ndarray):
     """Write per-body frames (B, 5, 3, 3 packed as ``Scene.update_bodies`` makes them: rotation
-    | translation, velocity, effective gravity | relative wind) into a BodyState."""
+    | translation, velocity, effective gravity | relative wind, angular velocity and
+    acceleration (object frame) | angular velocity (world)) into a BodyState."""
     bs.rot.assign(frames[:, 0].astype(np.float32))
     bs.trans.assign(frames[:, 1, 0].astype(np.float32))
     bs.lin_vel.assign(frames[:, 1, 1].astype(np.float32))
     bs.gravity.assign(frames[:, 1, 2].astype(np.float32))
     bs.wind.assign(frames[:, 2, 0].astype(np.float32))
+    bs.omega.assign(frames[:, 2, 1].astype(np.float32))
+    bs.alpha.assign(frames[:, 2, 2].astype(np.float32))
 
 
 def step_params(surface: SurfaceParams, water, env: Environment, dt: float) -> StepParams:
@@ -259,6 +269,8 @@ def step_params(surface: SurfaceParams, water, env: Environment, dt: float) -> S
     sp.trail_spacing = p.trail_spacing
     sp.evaporation, sp.min_mass, sp.max_walk = p.evaporation, p.min_mass, p.max_walk
     sp.film_mass, sp.film_age = p.film_mass, p.film_age
+    sp.substep_length, sp.substep_curvature = p.substep_length, p.substep_curvature
+    sp.max_substeps = p.max_substeps
     return sp
 
 
@@ -287,6 +299,7 @@ def air_bodies(mesh_ids, face_offsets, device) -> AirBodies:
     ab.rot = wp.zeros(B, dtype=wp.mat33, device=device)
     ab.trans = wp.zeros(B, dtype=wp.vec3, device=device)
     ab.lin_vel = wp.zeros(B, dtype=wp.vec3, device=device)
+    ab.ang_vel = wp.zeros(B, dtype=wp.vec3, device=device)
     return ab
 
 
@@ -295,3 +308,4 @@ def write_air_frames(ab: AirBodies, frames: np.ndarray):
     ab.rot.assign(frames[:, 0].astype(np.float32))
     ab.trans.assign(frames[:, 1, 0].astype(np.float32))
     ab.lin_vel.assign(frames[:, 1, 1].astype(np.float32))
+    ab.ang_vel.assign(frames[:, 3, 0].astype(np.float32))

@@ -49,11 +49,109 @@ def curvature_along(model: SurfaceModel, f: int, v: wp.vec3, speed: float) -> fl
 
 
 @wp.func
-def external_force(mf: float, g: wp.vec3, a: float, body: int, n: wp.vec3, v: wp.vec3,
+def transport(v: wp.vec3, n_from: wp.vec3, n_to: wp.vec3) -> wp.vec3:
+    """Parallel transport of a tangent vector: the minimal rotation taking unit normal n_from
+    to n_to, applied to v (never a projection, which would shrink it)."""
+    c = wp.dot(n_from, n_to)
+    ax = wp.cross(n_from, n_to)
+    if c < -0.999:
+        return keep_speed_tangent(v, n_to)
+    return v * c + wp.cross(ax, v) + ax * (wp.dot(ax, v) / (1.0 + c))
+
+
+@wp.func
+def frame_accel(x: wp.vec3, v: wp.vec3, body: int, bs: BodyState) -> wp.vec3:
+    """Acceleration of a droplet at object point x moving at v in the body's frame from the
+    frame's turning: centrifugal -w x (w x x), Euler -dw/dt x x, Coriolis -2 w x v."""
+    w = bs.omega[body]
+    return -wp.cross(w, wp.cross(w, x)) - wp.cross(bs.alpha[body], x) - 2.0 * wp.cross(w, v)
+
+
+@wp.func
+def external_force(mf: float, x: wp.vec3, v: wp.vec3, a: float, body: int, n: wp.vec3,
                    bs: BodyState, sp: StepParams) -> wp.vec3:
-    """F_e = m g + wind drag on the relative air velocity."""
-    return mf * g + wp_wind_drag(a, bs.theta[body], bs.sin_theta[body], bs.cos_theta[body], n,
-                                 bs.wind[body], bs.wind[body] - v, sp.rho_air, sp.cd)
+    """F_e = m (g_eff + frame terms) + wind drag on the air's velocity relative to the droplet
+    (the surface point moves with the body: wind - w x x)."""
+    rel = bs.wind[body] - wp.cross(bs.omega[body], x) - v
+    return mf * (bs.gravity[body] + frame_accel(x, v, body, bs)) + wp_wind_drag(
+        a, bs.theta[body], bs.sin_theta[body], bs.cos_theta[body], n, bs.wind[body], rel,
+        sp.rho_air, sp.cd)
+
+
+@wp.func
+def radius_of_curvature(model: SurfaceModel, f: int) -> float:
+    """1 / (largest normal curvature) of face f (Frobenius bound of its shape operator)."""
+    S = model.face_shape[f]
+    k = wp.sqrt(S[0, 0] * S[0, 0] + S[0, 1] * S[0, 1] + S[1, 0] * S[1, 0] + S[1, 1] * S[1, 1])
+    return 1.0 / wp.max(k, 1.0e-6)
+
+
+#: substep outcomes
+MOVING, STOPPED, PINNED_AT_REST, LEFT = 0, 1, 2, 3
+
+
+@wp.func
+def substep(i: int, model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
+            f: int, p: wp.vec2, v: wp.vec3, h: float, m: wp.float64, a: float):
+    """One substep of h seconds from (f, p) at velocity v (tangent at the interpolated normal).
+
+    Forces at the start; friction and viscosity implicit: v' = e max(|v*| - F_c h / m, 0) /
+    (1 + c h / m) with v* = v + F_t h / m, e = v* / |v*|, F_c = F_0 + mu_k F_N the velocity-
+    independent resistance (Furmidge retention F_0 = gamma w dcos acts while sliding too, Li et
+    al. 2023) and c = beta w eta; so friction can stop a droplet but never push it back, and a
+    steady slide has no dt bias. The path is d = (v + v') h / 2, walked across edges and seams
+    with the velocity carried by parallel transport. Returns (face, uv, v, drive, event)."""
+    mf = float(m)
+    body = model.face_body[f]
+    w = 2.0 * a
+    l = face_bary(model, f, p)
+    n = interp_normal(model, f, l)
+    x = point_on_face(model, f, l)
+    fe = external_force(mf, x, v, a, body, n, bs, sp)
+    speed = wp.length(v)
+    fN = wp_normal_force(fe, n, m, a, speed, curvature_along(model, f, v, speed),
+                         bs.adhesion[body], sp.gamma)
+    if fN < 0.0:
+        detach(i, model, f, p, v, -fN, m, body, bs, sp, pool, h)
+        return f, p, v, wp.vec3(0.0), LEFT
+    ft = tangent(fe + pool.attract[i], n)
+    f0 = sp.gamma * w * bs.delta_cos[body]                 # Furmidge retention
+    if speed <= sp.rest_speed:
+        hold = wp_pinning_hold(bs.mu_s[body], fN, sp.gamma, w, bs.delta_cos[body])
+        if wp.length(ft) <= hold:
+            return f, p, wp.vec3(0.0), ft / mf, PINNED_AT_REST
+    fc = wp_friction(bs.mu_k[body], fN, f0)
+    visc = bs.beta[body] * w * sp.eta
+    vstar = v + ft * (h / mf)
+    s_star = wp.length(vstar)
+    vnew = wp.vec3(0.0)
+    event = STOPPED
+    if s_star > fc * h / mf:
+        vnew = vstar * ((1.0 - fc * h / (mf * s_star)) / (1.0 + visc * h / mf))
+        event = MOVING
+    d = 0.5 * (v + vnew) * h
+    if wp.length(d) <= 0.0:
+        return f, p, vnew, ft / mf, event
+    nf = model.face_normal[f]
+    f2, p2, v2, u2, status = walk(model, f, p, transport(d, n, nf), transport(vnew, n, nf),
+                                  wp.vec3(0.0), sp.seam_mode, sp.max_walk)
+    n2 = interp_normal(model, f2, face_bary(model, f2, p2))
+    v2 = transport(v2, model.face_normal[f2], n2)
+    if status == LEFT_BORDER:
+        detach(i, model, f2, p2, v2, 0.0, m, model.face_body[f2], bs, sp, pool, h)
+        return f2, p2, v2, wp.vec3(0.0), LEFT
+    return f2, p2, v2, ft / mf, event
+
+
+@wp.func
+def substeps_for(model: SurfaceModel, f: int, speed: float, drive: float, dt: float, a: float,
+                 sp: StepParams) -> int:
+    """Substeps of a moving droplet: each moves at most substep_length contact radii and
+    substep_curvature of the local radius of curvature."""
+    L = speed * dt + 0.5 * drive * dt * dt
+    lim = wp.min(sp.substep_length * a, sp.substep_curvature * radius_of_curvature(model, f))
+    n = int(wp.ceil(L / wp.max(lim, 1.0e-9)))
+    return wp.clamp(n, 1, sp.max_substeps)
 
 
 @wp.kernel
@@ -79,98 +177,55 @@ def integrate_surface(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: 
             return
         a = body_contact_radius(pool.mass[i], body, bs, sp)
     m = pool.mass[i]
-    mf = float(m)
-    w = 2.0 * a
-    g = bs.gravity[body]
-
-    # forces at the current position
-    l = face_bary(model, f, p)
-    n = interp_normal(model, f, l)
-    v = keep_speed_tangent(v, n)
-    fe = external_force(mf, g, a, body, n, v, bs, sp)
-    speed = wp.length(v)
-    fN = wp_normal_force(fe, n, m, a, speed, curvature_along(model, f, v, speed),
-                         bs.adhesion[body], sp.gamma)
-    if fN < 0.0:
-        detach(i, model, f, p, v, -fN, m, body, bs, sp, pool)
-        return
-    ft = tangent(fe + pool.attract[i], n)
-    if speed <= sp.rest_speed:
-        hold = wp_pinning_hold(bs.mu_s[body], fN, sp.gamma, w, bs.delta_cos[body])
-        if wp.length(ft) <= hold:
-            pool.velocity[i] = wp.vec3(0.0)
-            pool.accel[i] = wp.vec3(0.0)
-            pool.flags[i] = pool.flags[i] | PINNED
-            pool.position[i] = point_on_face(model, f, l)
+    n0 = interp_normal(model, f, face_bary(model, f, p))
+    v = keep_speed_tangent(v, n0)
+    speed0 = wp.length(v)
+    nsub = int(1)
+    if speed0 > sp.rest_speed or (pool.flags[i] & PINNED) == 0:
+        drive = wp.length(pool.accel[i])
+        nsub = substeps_for(model, f, speed0, drive, dt, a, sp)
+    h = dt / float(nsub)
+    path = float(0.0)
+    fast = float(0.0)
+    drive_acc = wp.vec3(0.0)
+    event = MOVING
+    for k in range(nsub):
+        f0 = f
+        p0 = p
+        f, p, v, drive_acc, event = substep(i, model, bs, sp, pool, f, p, v, h, m, a)
+        if event == LEFT:
             return
-    pool.flags[i] = pool.flags[i] & ~PINNED
-    # direction of motion (or of the drive, when starting from rest)
-    dirv = wp.vec3(0.0)
-    if speed > 0.0:
-        dirv = v / speed
-    elif wp.length(ft) > 0.0:
-        dirv = wp.normalize(ft)
-    visc = bs.beta[body] * w * sp.eta
-    fric0 = wp_friction(bs.mu_k[body], fN, visc, speed)
-    a_drive = ft / mf
-    a_tot = a_drive - (fric0 / mf) * dirv
-    # no reversal within the step: if friction would stop the droplet, it covers half its
-    # current velocity's distance and stops
-    vpred = v + a_tot * dt
-    d = v * dt + 0.5 * a_tot * (dt * dt)
-    stops = speed > 0.0 and wp.dot(vpred, dirv) < 0.0 and wp.length(a_drive) * mf <= fric0
-    if stops:
-        d = 0.5 * v * dt
-
-    # move along the surface
-    # (the drive a_n is carried into the new frame the same way as the velocity)
-    f2, p2, vrot, a_rot, status = walk(model, f, p, d, v, a_drive, sp.seam_mode, sp.max_walk)
-    pool.face[i] = f2
-    pool.uv[i] = p2
-    if status == LEFT_BORDER:
-        detach(i, model, f2, p2, vrot, 0.0, m, body, bs, sp, pool)
-        return
-    body2 = model.face_body[f2]
-    l2 = face_bary(model, f2, p2)
-    n2 = interp_normal(model, f2, l2)
-    pool.position[i] = point_on_face(model, f2, l2)
+        if event == PINNED_AT_REST:
+            break
+        x0 = point_on_face(model, f0, face_bary(model, f0, p0))
+        path = path + wp.length(point_on_face(model, f, face_bary(model, f, p)) - x0)
+        fast = wp.max(fast, wp.length(v))
+        if event == STOPPED:
+            break
+    pool.face[i] = f
+    pool.uv[i] = p
+    pool.velocity[i] = v
+    pool.accel[i] = drive_acc
+    l2 = face_bary(model, f, p)
+    pool.position[i] = point_on_face(model, f, l2)
+    if event == PINNED_AT_REST:
+        pool.flags[i] = pool.flags[i] | PINNED
+    else:
+        pool.flags[i] = pool.flags[i] & ~PINNED
     # trails (section 3.5): after every trail_spacing of path, a request to lay 2^n - 1 trail
     # droplets along that stretch, behind the rear contact line (dropsim.physics.trails)
-    if sp.trail_count > 0 and speed > sp.trail_speed and m > wp.float64(sp.trail_min_mass):
-        acc = pool.trail_acc[i] + wp.length(d)
+    if sp.trail_count > 0 and fast > sp.trail_speed and m > wp.float64(sp.trail_min_mass) \
+            and wp.length(v) > 0.0:
+        acc = pool.trail_acc[i] + path
         if acc >= sp.trail_spacing * a:
             acc = float(0.0)
-            req.face[i] = f2
-            req.uv[i] = p2
-            req.back[i] = -wp.normalize(vrot)
+            req.face[i] = f
+            req.uv[i] = p
+            req.back[i] = -wp.normalize(v)
             req.count[i] = sp.trail_count
         pool.trail_acc[i] = acc
     else:
         pool.trail_acc[i] = 0.0
-    if stops:
-        pool.velocity[i] = wp.vec3(0.0)
-        pool.accel[i] = wp.vec3(0.0)
-        return
-    # forces at the new position (eq. 21)
-    v1 = keep_speed_tangent(vrot, n2)
-    fe2 = external_force(mf, g, a, body2, n2, v1, bs, sp)
-    a_drive2 = tangent(fe2 + pool.attract[i], n2) / mf
-    vnew = v1 + 0.5 * (tangent(a_rot, n2) + a_drive2) * dt
-    s_new = wp.length(vnew)
-    fN2 = wp_normal_force(fe2, n2, m, a, s_new, curvature_along(model, f2, vnew, s_new),
-                          bs.adhesion[body2], sp.gamma)
-    if s_new > 0.0:
-        fric1 = wp_friction(bs.mu_k[body2], wp.max(fN2, 0.0), visc, s_new)
-        imp = 0.5 * (fric0 + fric1) / mf * dt
-        if imp >= s_new:
-            vnew = wp.vec3(0.0)
-        else:
-            vnew = vnew * (1.0 - imp / s_new)
-    vnew = keep_speed_tangent(vnew, n2)
-    pool.velocity[i] = vnew
-    pool.accel[i] = a_drive2
-    if fN2 < 0.0:
-        detach(i, model, f2, p2, vnew, -fN2, m, body2, bs, sp, pool)
 
 
 def integrate(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
