@@ -71,7 +71,7 @@ def test_unwrap_flag_replaces_uvs(tmp_path):
     src = shapes.plane(n=4)
     p = tmp_path / "plane.obj"
     _write_obj(p, src.vertices, src.faces, src.uvs, src.face_uvs)
-    m = load_mesh(p, unwrap_uvs=True)
+    m = load_mesh(p, unwrap=True)
     assert not np.allclose(m.uv_triangles, src.uv_triangles)
 
 
@@ -124,7 +124,7 @@ def test_non_manifold_edges_refused():
     uv = np.vstack([uv, [[0.05, 0.05]], [[0.95, 0.95]]])
     f2 = np.vstack([f, [[0, 2, 4]], [[2, 0, 5]]])  # edge 0-2 now has four faces
     with pytest.raises(MeshError, match="1 non-manifold edges"):
-        from_arrays(v, f2, None, None, unwrap_uvs=True)
+        from_arrays(v, f2, None, None, unwrap=True)
 
 
 def test_inconsistent_winding_refused():

@@ -60,8 +60,9 @@ class Body:
             raise ParameterError(f"body {self.name!r}: transform must be a finite 4x4 matrix")
         R = m[:3, :3]
         if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or abs(np.linalg.det(R) - 1) > 1e-6:
-            raise ParameterError(f"body {self.name!r}: the transform must be rigid (rotation and "
-                                 "translation); scale the mesh to metres when loading it instead")
+            raise ParameterError(f"body {self.name!r}: the transform at t = {t:g} s is not rigid "
+                                 "(rotation and translation); a constant scale is applied when "
+                                 "the body is added, a scale that changes with time cannot be")
         return m
 
 
@@ -111,7 +112,34 @@ class Scene:
     def add_body(self, source, *, resolution: int = 512, transform=None,
                  material: Material | None = None, name: str | None = None) -> Body:
         """Add a body from a :class:`Mesh` (baked, cached), an :class:`Atlas`, an atlas file
-        (``atlas.npz`` from ``dropsim bake``) or a mesh file / ``builtin:NAME``."""
+        (``atlas.npz`` from ``dropsim bake``) or a mesh file / ``builtin:NAME``.
+
+        ``transform``: a 4x4 world-from-object matrix or a callable of time returning one
+        (:class:`dropsim.geometry.transforms.Spin`, ``Keyframes``). A constant matrix may carry a
+        uniform or per-axis scale: it is applied to the mesh before baking (a Mesh or a mesh
+        file only; a baked Atlas cannot be rescaled) and the body keeps the rigid part. A
+        scale that changes with time is refused."""
+        if transform is not None and not callable(transform):
+            m = np.asarray(transform, dtype=float)
+            if m.shape == (4, 4) and np.isfinite(m).all():
+                s = np.linalg.norm(m[:3, :3], axis=0)
+                if not np.allclose(s, 1.0, rtol=1e-6):
+                    if isinstance(source, Atlas) or (isinstance(source, (str, os.PathLike))
+                                                     and str(source).endswith(".npz")):
+                        raise ParameterError(f"body {name or ''!r}: the transform scales by "
+                                             f"{s.round(6).tolist()}, but a baked atlas cannot "
+                                             "be rescaled; give the mesh, or bake it scaled")
+                    if isinstance(source, (str, os.PathLike)):
+                        from .geometry.load import load_mesh
+
+                        source = load_mesh(source)
+                    from .geometry.mesh import from_arrays
+
+                    source = from_arrays(source.vertices * s, source.faces, source.uvs,
+                                         source.face_uvs, name=source.name,
+                                         crease_angle=source.crease_angle, source=source.source)
+                    transform = m.copy()
+                    transform[:3, :3] = m[:3, :3] / s
         if isinstance(source, (str, os.PathLike)):
             if str(source).endswith(".npz"):
                 source = Atlas.load(source)
@@ -392,17 +420,35 @@ class Scene:
 
     # ------------------------------------------------------------------ reading
     def droplets(self) -> dict:
-        """Live droplets as numpy arrays, plus ``world`` positions (m)."""
+        """Live droplets as numpy arrays, plus ``world`` positions (m), ``world_velocity``
+        (m/s: for a surface droplet its velocity on the body plus the body's v + w x r) and
+        ``island`` (the UV island of a surface droplet's triangle, -1 in the air)."""
         out = self.pool.numpy(live_only=True)
         if self.bodies:
             out["body"] = np.where(out["phase"] == SURFACE, self.face_body(out["face"]),
                                    out["body"])
         world = out["position"].astype(float).copy()
+        wvel = out["velocity"].astype(float).copy()
+        island = np.full(len(world), -1, dtype=np.int64)
         for b in self.bodies:
             sel = (out["phase"] == SURFACE) & (out["body"] == b.index)
+            if not sel.any():
+                continue
             R, t = _rigid(b.matrix(self.time))
-            world[sel] = world[sel] @ R.T + t
+            x = world[sel]
+            if callable(b.transform):
+                _, tm = _rigid(b.matrix(self.time - 1e-4))
+                _, tp = _rigid(b.matrix(self.time + 1e-4))
+                v0 = (tp - tm) / 2e-4
+            else:
+                v0 = np.zeros(3)
+            w, _ = angular_motion(b.transform, self.time, 1e-4)
+            world[sel] = x @ R.T + t
+            wvel[sel] = wvel[sel] @ R.T + v0 + np.cross(w, x @ R.T)
+            island[sel] = b.atlas.face_island[out["face"][sel] - b.face_offset]
         out["world"] = world
+        out["world_velocity"] = wvel
+        out["island"] = island
         return out
 
     def face_body(self, faces) -> np.ndarray:

@@ -28,7 +28,7 @@ def run_bake(mesh_path: str, resolution: int, out: Path, *, band: int | None = N
                  resolution ** 2 * BYTES_PER_TEXEL, "lower the resolution (-r)")
     t0 = time.perf_counter()
     with console.status(f"loading {mesh_path}"):
-        mesh = load_mesh(mesh_path, scale=scale, unwrap_uvs=unwrap)
+        mesh = load_mesh(mesh_path, scale=scale, unwrap=unwrap)
     s = mesh.summary()
     console.print(f"mesh [bold]{s['name']}[/]: {s['faces']:,} faces, {s['islands']} UV islands, "
                   f"{s['seam_edges']} seam edges, {s['border_edges']} open border edges, "

@@ -66,21 +66,21 @@ MAX_MESH_BYTES = 4 << 30
 LOADERS = {ext: _load_trimesh for ext in (".obj", ".ply", ".stl", ".gltf", ".glb", ".off")}
 
 
-def load_mesh(path, *, scale: float = 1.0, unwrap_uvs: bool = False, crease_angle: float = 60.0,
+def load_mesh(path, *, scale: float = 1.0, unwrap: bool = False, crease_angle: float = 60.0,
               name: str | None = None) -> Mesh:
     """Load OBJ, PLY, STL, glTF/GLB (through trimesh), validate and repair it.
 
     ``scale`` converts the file's units to metres. UVs are kept when present; without them, or
-    with ``unwrap_uvs``, a discontinuous atlas is made with xatlas.
+    with ``unwrap``, a discontinuous atlas is made with xatlas.
     ``builtin:NAME`` loads one of :func:`dropsim.geometry.shapes.builtin_names`.
     """
     s = str(path)
     if s.startswith("builtin:"):
         m = builtin(s.split(":", 1)[1])
-        if scale != 1.0 or unwrap_uvs:
-            return from_arrays(m.vertices, m.faces, None if unwrap_uvs else m.uvs,
-                               None if unwrap_uvs else m.face_uvs, name=m.name, scale=scale,
-                               unwrap_uvs=unwrap_uvs, crease_angle=crease_angle, source=s)
+        if np.any(np.asarray(scale) != 1.0) or unwrap:
+            return from_arrays(m.vertices, m.faces, None if unwrap else m.uvs,
+                               None if unwrap else m.face_uvs, name=m.name, scale=scale,
+                               unwrap=unwrap, crease_angle=crease_angle, source=s)
         return m
     p = Path(path)
     if not p.exists():
@@ -95,10 +95,10 @@ def load_mesh(path, *, scale: float = 1.0, unwrap_uvs: bool = False, crease_angl
         raise MeshError(f"{p}: unsupported file type {p.suffix!r}; supported: "
                         f"{', '.join(sorted(LOADERS))}")
     V, Fc, UV, FUV = loader(p)
-    if UV is None and not unwrap_uvs:
+    if UV is None and not unwrap:
         warn(f"{p.name}: no UVs in the file; made a discontinuous atlas with xatlas")
-        unwrap_uvs = True
-    return from_arrays(V, Fc, UV, FUV, name=name or p.stem, scale=scale, unwrap_uvs=unwrap_uvs,
+        unwrap = True
+    return from_arrays(V, Fc, UV, FUV, name=name or p.stem, scale=scale, unwrap=unwrap,
                        crease_angle=crease_angle, source=os.fspath(p))
 
 

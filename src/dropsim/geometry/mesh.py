@@ -17,7 +17,6 @@ once and cached on the instance, as trimesh does.
 from __future__ import annotations
 
 import hashlib
-import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -335,6 +334,9 @@ def unwrap(vertices: np.ndarray, faces: np.ndarray, padding: int = 4, resolution
 
 
 # ---------------------------------------------------------------------- validation
+_xatlas_unwrap = unwrap   # from_arrays' `unwrap` flag shadows the function's name there
+
+
 def warn(msg):
     warnings.warn(msg, MeshWarning, stacklevel=3)
 
@@ -356,7 +358,7 @@ def _flat_uv_fraction(v, f, uvs, face_uvs) -> float:
 
 
 def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=1.0,
-                unwrap_uvs=False, crease_angle=60.0, padding=4, source="",
+                unwrap=False, crease_angle=60.0, padding=4, source="",
                 check_overlaps=True) -> Mesh:
     """Build a validated :class:`Mesh` from arrays, repairing what can be repaired.
 
@@ -365,13 +367,18 @@ def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=
     (an atlas is made with xatlas). Refused with a :class:`MeshError`: NaN or infinite
     coordinates, non-manifold edges, inconsistent winding, overlapping UV triangles.
     """
-    if isinstance(scale, bool) or not isinstance(scale, (int, float, np.floating)) or not (
-            math.isfinite(scale) and scale > 0):
+    try:
+        sc = np.asarray(scale, dtype=np.float64)
+    except (TypeError, ValueError):
+        sc = np.array(np.nan)
+    if isinstance(scale, bool) or sc.shape not in ((), (3,)) or not (
+            np.isfinite(sc).all() and (sc > 0).all()):
         raise MeshError(f"{name}: scale={scale!r}; the scale converts the file's units to metres "
-                        "and must be a finite number > 0 (a negative scale would turn the mesh "
-                        "inside out; mirror it in the modelling tool instead)")
+                        "and must be a finite number > 0, or three of them (x, y, z); a "
+                        "negative scale would turn the mesh inside out (mirror it in the "
+                        "modelling tool instead)")
     with np.errstate(over="ignore", invalid="ignore"):
-        v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3) * float(scale)
+        v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3) * sc
     f = np.asarray(faces)
     if f.ndim != 2 or f.shape[1] != 3 or f.size == 0:
         raise MeshError(f"{name}: expected triangles as an (F, 3) index array, got shape "
@@ -388,8 +395,8 @@ def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=
     if big.any():
         raise MeshError(f"{name}: {int(big.sum())} vertices lie farther than {MAX_COORD:g} m from "
                         f"the origin (largest {float(np.abs(v).max()):.3g} m after scale "
-                        f"{float(scale):g}); check the file's units and the scale")
-    has_uv = uvs is not None and face_uvs is not None and not unwrap_uvs
+                        f"{sc.tolist()}); check the file's units and the scale")
+    has_uv = uvs is not None and face_uvs is not None and not unwrap
     if has_uv:
         uvs = np.asarray(uvs, dtype=np.float64).reshape(-1, 2)
         face_uvs = np.asarray(face_uvs).astype(np.int64).reshape(-1, 3)
@@ -441,7 +448,7 @@ def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=
                      "new discontinuous atlas with xatlas instead (unwrap = true / --unwrap "
                      "says so explicitly)")
                 has_uv, uvs, face_uvs = False, None, None
-                unwrap_uvs = True
+                unwrap = True
             else:
                 warn(f"{name}: {flat:.2%} of the surface has degenerate UVs (zero area in the "
                      "atlas); droplets cannot enter those triangles")
@@ -456,9 +463,9 @@ def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=
                   "square (aspect kept)")
         uv_src = uv_src_raw
     else:
-        if uvs is None and not unwrap_uvs:
+        if uvs is None and not unwrap:
             warn(f"{name}: no UVs; made a discontinuous atlas with xatlas")
-        uvs, face_uvs, uv_src = unwrap(v, f, padding=padding)
+        uvs, face_uvs, uv_src = _xatlas_unwrap(v, f, padding=padding)
     mesh = Mesh(vertices=v, faces=f, uvs=uvs, face_uvs=face_uvs, uv_source=uv_src, name=name,
                 crease_angle=float(crease_angle), source=source)
     # -- topology
@@ -474,7 +481,7 @@ def from_arrays(vertices, faces, uvs=None, face_uvs=None, *, name="mesh", scale=
         n = uv_overlap_count(mesh)
         if n:
             raise MeshError(f"{name}: {n} triangles overlap other triangles in UV space (stacked "
-                            "or mirrored UVs); pass --unwrap (unwrap_uvs=True) to make a new "
+                            "or mirrored UVs); pass --unwrap (unwrap=True) to make a new "
                             "non-overlapping atlas")
     return mesh
 

@@ -144,7 +144,7 @@ def icosphere(radius: float = 1.0, subdivisions: int = 3, name: str = "icosphere
     import trimesh
 
     ico = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
-    return from_arrays(ico.vertices, ico.faces, name=name, unwrap_uvs=True, source=f"builtin:{name}")
+    return from_arrays(ico.vertices, ico.faces, name=name, unwrap=True, source=f"builtin:{name}")
 
 
 def cylinder(radius: float = 0.5, height: float = 1.0, n_around: int = 48, n_up: int = 16,
@@ -165,7 +165,7 @@ def bunny(scale: float = BUNNY_SCALE, unwrap_padding: int = 4, name: str = "bunn
 
     with resources.as_file(resources.files("dropsim") / "data" / "bunny.obj") as p:
         tm = trimesh.load(str(p), process=False, force="mesh")
-    return from_arrays(tm.vertices, tm.faces, name=name, scale=scale, unwrap_uvs=True,
+    return from_arrays(tm.vertices, tm.faces, name=name, scale=scale, unwrap=True,
                        padding=unwrap_padding, source="builtin:bunny")
 
 

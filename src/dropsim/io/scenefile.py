@@ -6,9 +6,11 @@ A scene file maps one to one onto the parameter dataclasses::
     [simulation.surface]     dropsim.params.SurfaceParams
     [environment]            dropsim.params.Environment (gravity, wind, gust, gust_period, ...)
     [water]                  dropsim.params.Water
-    [[bodies]]               name, mesh (path relative to the file, or builtin:NAME), scale,
-                             unwrap, resolution, translate, rotate (deg, x-y-z), or
-                             keyframes = [{time, translate, rotate}, ...]
+    [[bodies]]               name, mesh (path relative to the file, or builtin:NAME), scale
+                             (one number or [x, y, z], applied at load), unwrap, resolution,
+                             translate, rotate (deg, x-y-z), and either
+                             angular_velocity = [wx, wy, wz] (rad/s, world axes, about the
+                             body's origin) or keyframes = [{time, translate, rotate}, ...]
     [bodies.material]        dropsim.params.Material
     [[emitters]]             type = "rain" | "source" | "condensation" | "drops" and the
                              fields of its dataclass (dropsim.emitters.EMITTERS)
@@ -128,6 +130,7 @@ class BodySpec:
     translate: tuple = (0.0, 0.0, 0.0)
     rotate: tuple = (0.0, 0.0, 0.0)
     keyframes: list | None = None
+    angular_velocity: tuple | None = None
     material: Material = field(default_factory=Material)
 
 
@@ -227,7 +230,17 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
         except FileProblem as exc:
             raise SceneError(str(exc)) from None
         bs = BodySpec(name=body_name, mesh=mesh)
-        bs.scale = _num(f"{w}.scale", b.get("scale", 1.0), 1e-9, 1e9)
+        sc_ = b.get("scale", 1.0)
+        if isinstance(sc_, list):
+            bs.scale = _vec(f"{w}.scale", sc_)
+            if not all(1e-9 <= x <= 1e9 for x in bs.scale):
+                raise SceneError(f"{w}.scale={short(sc_)}: each must be in [1e-09, 1e9]")
+        else:
+            bs.scale = _num(f"{w}.scale", sc_, 1e-9, 1e9)
+        if "angular_velocity" in b:
+            bs.angular_velocity = _vec(f"{w}.angular_velocity", b["angular_velocity"])
+            if math.hypot(*bs.angular_velocity) > 1e4:
+                raise SceneError(f"{w}.angular_velocity: at most 1e4 rad/s")
         if not isinstance(b.get("unwrap", False), bool):
             raise SceneError(f"{w}.unwrap={short(b['unwrap'])}: must be true or false")
         bs.unwrap = b.get("unwrap", False)
@@ -249,6 +262,8 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
                            _vec(f"{wk}.rotate", key.get("rotate", [0, 0, 0]))))
             if any(b2[0] <= a2[0] for a2, b2 in zip(kf, kf[1:])):
                 raise SceneError(f"{w}.keyframes: times must increase")
+            if bs.angular_velocity is not None:
+                raise SceneError(f"{w}: give keyframes or angular_velocity, not both")
             bs.keyframes = kf
         bs.material = _params(f"{w}.material", Material, b.get("material", {}))
         if bs.name in names:
@@ -364,18 +379,20 @@ def build_bodies(spec: SceneSpec):
     from ..geometry.atlas import bake_cached
     from ..geometry.load import load_mesh
     from ..geometry.mesh import MeshError
-    from ..geometry.transforms import Keyframes, rigid
+    from ..geometry.transforms import Keyframes, Spin, rigid
 
     out = []
     for i, b in enumerate(spec.bodies):
         try:
-            mesh = load_mesh(b.mesh, scale=b.scale, unwrap_uvs=b.unwrap)
+            mesh = load_mesh(b.mesh, scale=b.scale, unwrap=b.unwrap)
         except MeshError as exc:
             raise SceneError(f"bodies[{i}].mesh: {exc}") from None
         atlas, _ = bake_cached(mesh, b.resolution)
         if b.keyframes:
             tf = Keyframes([k[0] for k in b.keyframes], [k[1] for k in b.keyframes],
                            [k[2] for k in b.keyframes])
+        elif b.angular_velocity is not None:
+            tf = Spin(b.angular_velocity, b.translate, b.rotate)
         else:
             tf = rigid(b.translate, b.rotate)
         out.append((b, atlas, tf))

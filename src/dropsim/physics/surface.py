@@ -36,7 +36,7 @@ from .walk import (LEFT_BORDER, face_bary, interp_normal, keep_speed_tangent, no
 
 wp = warp()
 
-__all__ = ["integrate_surface", "integrate"]
+__all__ = ["integrate_surface", "integrate", "substep_counts", "transport"]
 
 
 @wp.func
@@ -60,11 +60,14 @@ def transport(v: wp.vec3, n_from: wp.vec3, n_to: wp.vec3) -> wp.vec3:
 
 
 @wp.func
-def frame_accel(x: wp.vec3, v: wp.vec3, body: int, bs: BodyState) -> wp.vec3:
-    """Acceleration of a droplet at object point x moving at v in the body's frame from the
-    frame's turning: centrifugal -w x (w x x), Euler -dw/dt x x, Coriolis -2 w x v."""
+def frame_accel(x: wp.vec3, v: wp.vec3, n: wp.vec3, body: int, bs: BodyState) -> wp.vec3:
+    """Acceleration of a droplet at object point x moving at v (tangent to n) in the body's
+    frame from the frame's turning: centrifugal -w x (w x x), Euler -dw/dt x x, and the normal
+    part of Coriolis -2 w x v. Coriolis' tangential part -2 (w . n) n x v only turns the
+    velocity: :func:`substep` applies it as an exact rotation about n."""
     w = bs.omega[body]
-    return -wp.cross(w, wp.cross(w, x)) - wp.cross(bs.alpha[body], x) - 2.0 * wp.cross(w, v)
+    wt = w - wp.dot(w, n) * n
+    return -wp.cross(w, wp.cross(w, x)) - wp.cross(bs.alpha[body], x) - 2.0 * wp.cross(wt, v)
 
 
 @wp.func
@@ -73,7 +76,7 @@ def external_force(mf: float, x: wp.vec3, v: wp.vec3, a: float, body: int, n: wp
     """F_e = m (g_eff + frame terms) + wind drag on the air's velocity relative to the droplet
     (the surface point moves with the body: wind - w x x)."""
     rel = bs.wind[body] - wp.cross(bs.omega[body], x) - v
-    return mf * (bs.gravity[body] + frame_accel(x, v, body, bs)) + wp_wind_drag(
+    return mf * (bs.gravity[body] + frame_accel(x, v, n, body, bs)) + wp_wind_drag(
         a, bs.theta[body], bs.sin_theta[body], bs.cos_theta[body], n, bs.wind[body], rel,
         sp.rho_air, sp.cd)
 
@@ -122,7 +125,15 @@ def substep(i: int, model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Po
             return f, p, wp.vec3(0.0), ft / mf, PINNED_AT_REST
     fc = wp_friction(bs.mu_k[body], fN, f0)
     visc = bs.beta[body] * w * sp.eta
-    vstar = v + ft * (h / mf)
+    # Coriolis in the tangent plane turns the velocity by -2 (w . n) h about n (speed kept
+    # exactly), split in halves around the kick of the other forces (Strang: second order)
+    half = -wp.dot(bs.omega[body], n) * h
+    vstar = v
+    if half != 0.0:
+        vstar = vstar * wp.cos(half) + wp.cross(n, vstar) * wp.sin(half)
+    vstar = vstar + ft * (h / mf)
+    if half != 0.0:
+        vstar = vstar * wp.cos(half) + wp.cross(n, vstar) * wp.sin(half)
     s_star = wp.length(vstar)
     vnew = wp.vec3(0.0)
     event = STOPPED
@@ -135,8 +146,18 @@ def substep(i: int, model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Po
     nf = model.face_normal[f]
     f2, p2, v2, u2, status = walk(model, f, p, transport(d, n, nf), transport(vnew, n, nf),
                                   wp.vec3(0.0), sp.seam_mode, sp.max_walk)
-    n2 = interp_normal(model, f2, face_bary(model, f2, p2))
+    l2 = face_bary(model, f2, p2)
+    n2 = interp_normal(model, f2, l2)
     v2 = transport(v2, model.face_normal[f2], n2)
+    om = bs.omega[body]
+    al = bs.alpha[body]
+    if event == MOVING and (wp.length(om) > 0.0 or wp.length(al) > 0.0):
+        # the centrifugal and Euler terms depend on position: trapezoidal in them (second
+        # order), so a free droplet's path on a spinning body stays straight in the world
+        x2 = point_on_face(model, f2, l2)
+        c0 = transport(tangent(-wp.cross(om, wp.cross(om, x)) - wp.cross(al, x), n), n, n2)
+        c1 = tangent(-wp.cross(om, wp.cross(om, x2)) - wp.cross(al, x2), n2)
+        v2 = v2 + 0.5 * h * (c1 - c0)
     if status == LEFT_BORDER:
         detach(i, model, f2, p2, v2, 0.0, m, model.face_body[f2], bs, sp, pool, h)
         return f2, p2, v2, wp.vec3(0.0), LEFT
@@ -226,6 +247,38 @@ def integrate_surface(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: 
         pool.trail_acc[i] = acc
     else:
         pool.trail_acc[i] = 0.0
+
+
+def substep_counts(scene, dt: float):
+    """Substeps each live surface droplet takes in its next step of ``dt`` (host twin of
+    :func:`substeps_for`, from the droplets' speed and last drive; 1 for pinned droplets)."""
+    import math
+
+    import numpy as np
+
+    from .pool import PINNED as _PINNED, SURFACE as _SURFACE
+    from .shape import droplet_contact_radius
+
+    d = scene.pool.numpy(live_only=True)
+    surf = d["phase"] == _SURFACE
+    if not surf.any():
+        return np.zeros(0, dtype=int)
+    p = scene.params
+    face = d["face"][surf]
+    shape = np.concatenate([b.atlas.shape for b in scene.bodies])[face]
+    kmax = np.maximum(np.sqrt((shape ** 2).sum(axis=(1, 2))), 1e-6)
+    body = scene.face_body(face)
+    theta = np.array([math.radians(b.material.contact_angle) for b in scene.bodies])[body]
+    a = droplet_contact_radius(d["mass"][surf], scene.water.density, theta, p.radius_law,
+                               p.paper_radius_per_mass)
+    speed = np.linalg.norm(d["velocity"][surf], axis=1)
+    drive = np.linalg.norm(d["accel"][surf], axis=1)
+    L = speed * dt + 0.5 * drive * dt * dt
+    lim = np.minimum(p.substep_length * a, p.substep_curvature / kmax)
+    n = np.clip(np.ceil(L / np.maximum(lim, 1e-9)), 1, p.max_substeps).astype(int)
+    at_rest = (speed <= p.rest_speed) & ((d["flags"][surf] & _PINNED) != 0)
+    n[at_rest] = 1
+    return n
 
 
 def integrate(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,

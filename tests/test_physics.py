@@ -1,0 +1,320 @@
+"""Curved, moving bodies and frame-rate steps against analytic mechanics (tolerances stated).
+
+* geodesics: an exact polyhedral geodesic across a cube's edges (unfolded path); Clairaut's
+  relation (axial angular momentum) on a torus with an xatlas atlas (seams);
+* rotating bodies: a free droplet on a spinning frictionless plate moves straight in the world;
+  a droplet leaving a spinning plate's rim has the rim's velocity; a pinned droplet lets go when
+  the centrifugal force beats the Furmidge retention;
+* the Li et al. (2023) sliding law U = (m g sin a - F_0) / (beta w eta), F_0 the retention;
+* frame-rate steps: incline, steady slide, Furmidge threshold, sphere detachment at dt = 1/60
+  and dt = 1e-4 alike; no creep from rest when mu_s < mu_k.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from dropsim import shapes
+from dropsim.geometry.mesh import from_arrays
+from dropsim.geometry.transforms import Spin, rigid
+from dropsim.params import Environment, Material, SurfaceParams, Water
+from dropsim.physics.pool import AIR, SURFACE
+from dropsim.physics.shape import contact_radius
+from dropsim.scene import Scene
+from conftest import baked
+
+G = 9.81
+FREE = Environment(gravity=(0, 0, 0), drag_coefficient=0.0)
+NO_DRAG = Environment(drag_coefficient=0.0)
+NOMERGE = SurfaceParams(coalescence=False)
+
+
+def slick(**kw):
+    """No friction, no retention, adhesion kept (it holds droplets on convex surfaces)."""
+    return Material(**{"mu_kinetic": 0.0, "mu_static": 0.0, "pinning": 0.0, "beta": 0.0,
+                       "adhesion": 1.0, **kw})
+
+
+def rot_z(deg):
+    return rigid(rotate=(0, 0, deg))
+
+
+# ---------------------------------------------------------------------- geodesics
+def test_cube_path_is_the_unfolded_straight_line(device):
+    """No forces: a droplet crossing a cube's edge at 20 degrees follows the unfolded straight
+    line exactly (within a texel): polyhedral geodesic, speed kept."""
+    _, atlas = baked("cube", 256)
+    sc = Scene(capacity=4, params=NOMERGE, environment=FREE, device=device)
+    b = sc.add_body(atlas, material=slick())
+    phi = math.radians(20.0)
+    x0, z0, speed = -0.3, -0.2, 0.5
+    sc.add_droplets_at_points(b, [[x0, 0.5, z0]], 1e-5,
+                              velocity=[[speed * math.cos(phi), 0, speed * math.sin(phi)]])
+    dt, n = 1e-3, 2000
+    sc.run(n, dt)
+    d = sc.droplets()
+    s = speed * n * dt                       # path length
+    s1 = (0.5 - x0) / math.cos(phi)          # where it reaches the top's +x edge
+    assert s > s1 and z0 + s * math.sin(phi) < 0.5   # on the +x face, not past it
+    want = np.array([0.5, 0.5 - (s - s1) * math.cos(phi), z0 + s * math.sin(phi)])
+    texel = atlas.texel_size().max()
+    assert np.linalg.norm(d["position"][0] - want) < 2 * texel
+    assert abs(np.linalg.norm(d["velocity"][0]) - speed) < 1e-4 * speed
+
+
+def torus(R=0.3, r=0.1, n_major=96, n_minor=48):
+    u = np.linspace(0, 2 * np.pi, n_major, endpoint=False)
+    v = np.linspace(0, 2 * np.pi, n_minor, endpoint=False)
+    U, V = np.meshgrid(u, v, indexing="ij")
+    P = np.stack([(R + r * np.cos(V)) * np.cos(U), (R + r * np.cos(V)) * np.sin(U),
+                  r * np.sin(V)], -1).reshape(-1, 3)
+    idx = np.arange(n_major * n_minor).reshape(n_major, n_minor)
+    a, b_ = idx, np.roll(idx, -1, 0)
+    c, d = np.roll(idx, -1, 1), np.roll(np.roll(idx, -1, 0), -1, 1)
+    F = np.concatenate([np.stack([a, b_, d], -1).reshape(-1, 3),
+                        np.stack([a, d, c], -1).reshape(-1, 3)])
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return from_arrays(P, F, name="torus", unwrap=True)
+
+
+def test_clairaut_on_a_torus(device):
+    """No forces: on a torus about z the axial angular momentum L_z = x v_y - y v_x of a free
+    droplet stays within 10 % of its start over several revolutions (~6 m of path, hundreds of
+    edge and seam crossings)."""
+    mesh = torus()
+    sc = Scene(capacity=4, params=NOMERGE, environment=FREE, device=device)
+    b = sc.add_body(mesh, resolution=512, material=slick())
+    start = np.array([0.4, 0.0, 0.0])                 # outer equator
+    v0 = np.array([0.0, 0.8, 0.6]) * 1.0              # toroidal and poloidal
+    sc.add_droplets_at_points(b, [start], 1e-6, velocity=[v0])
+    L0 = start[0] * v0[1] - start[1] * v0[0]
+    Ls, turns = [], 0.0
+    last_angle = 0.0
+    for _ in range(600):
+        sc.run(10, 1e-3)
+        d = sc.droplets()
+        assert d["phase"][0] == SURFACE
+        x, v = d["position"][0].astype(float), d["velocity"][0].astype(float)
+        Ls.append(x[0] * v[1] - x[1] * v[0])
+        ang = math.atan2(x[1], x[0])
+        turns += ((ang - last_angle + math.pi) % (2 * math.pi) - math.pi) / (2 * math.pi)
+        last_angle = ang
+    Ls = np.array(Ls)
+    assert abs(turns) > 2.0                            # several revolutions about the axis
+    assert np.abs(Ls / L0 - 1).max() < 0.10, (Ls.min() / L0, Ls.max() / L0)
+    assert abs(np.linalg.norm(v) - 1.0) < 0.01         # speed kept
+
+
+# ---------------------------------------------------------------------- rotating bodies
+def plate(device, transform, material, env=NO_DRAG, size=1.0, capacity=8):
+    _, atlas = baked("plane", 256, size=size, n=8)
+    sc = Scene(capacity=capacity, params=NOMERGE, environment=env, device=device)
+    b = sc.add_body(atlas, transform=transform, material=material)
+    return sc, b
+
+
+@pytest.mark.parametrize("omega", [2.0, 6.0])
+def test_free_droplet_on_a_spinning_plate_moves_straight(device, omega):
+    """A frictionless droplet on a horizontal plate spinning about its normal moves on a
+    straight line at constant velocity in the world (within 2 % of the distance travelled)."""
+    sc, b = plate(device, Spin((0, omega, 0)), slick())
+    x0 = np.array([0.1, 0.0, 0.05])
+    u = np.array([0.05, 0.0, 0.12])                         # world velocity
+    v_rel = u - np.cross([0, omega, 0], x0)                 # relative to the plate at t = 0
+    sc.add_droplets_at_points(b, [x0], 1e-5, velocity=[v_rel])
+    T = 2.0
+    sc.run(int(T / 1e-3), 1e-3)
+    d = sc.droplets()
+    assert d["phase"][0] == SURFACE
+    want = x0 + u * T
+    dist = np.linalg.norm(u) * T
+    assert np.linalg.norm(d["world"][0] - want) < 0.02 * dist, (d["world"][0], want)
+
+
+@pytest.mark.parametrize("omega", [4.0, 10.0])
+def test_droplet_leaves_a_spinning_rim_with_the_rims_velocity(device, omega):
+    """A droplet creeping outward on a spinning plate (strong contact-line friction) leaves the
+    rim with the rim's velocity w R tangentially (within 1 %)."""
+    sc, b = plate(device, Spin((0, omega, 0)), slick(beta=800.0),
+                  env=Environment(drag_coefficient=0.0, kill_plane=-5.0))
+    sc.add_droplets_at_points(b, [[0.47, 0.0, 0.0]], 2e-5)
+    for _ in range(20000):
+        sc.step(1e-3)
+        d = sc.droplets()
+        if d["phase"][0] == AIR:
+            break
+    assert d["phase"][0] == AIR
+    p, v = d["position"][0].astype(float), d["velocity"][0].astype(float)
+    r = math.hypot(p[0], p[2])
+    tangent = np.cross([0, 1, 0], [p[0], 0, p[2]]) / r
+    assert abs(v @ tangent - omega * r) <= 0.01 * omega * r, (v @ tangent, omega * r)
+
+
+class SpinUp:
+    """A plate about y spun up from rest at constant angular acceleration (rad/s^2)."""
+
+    def __init__(self, alpha):
+        self.alpha = alpha
+
+    def __call__(self, t):
+        return rigid(rotate=(0, math.degrees(0.5 * self.alpha * t * t), 0))
+
+    def angular(self, t):
+        return np.array([0, self.alpha * t, 0.0]), np.array([0, self.alpha, 0.0])
+
+
+def test_pinned_droplet_lets_go_when_centrifugal_beats_retention(device):
+    """A droplet at radius r on a horizontal plate spun up slowly is held while
+    m r sqrt(w^4 + alpha^2) <= F_0 = gamma w_c dcos (Furmidge) and lets go at that w (5 %)."""
+    mat = Material(mu_kinetic=0.0, mu_static=0.0, beta=50.0, pinning=1.0, adhesion=1.0,
+                   contact_angle=90.0, advancing_angle=100.0, receding_angle=70.0)
+    alpha, r, m = 0.5, 0.3, 2e-5
+    sc, b = plate(device, SpinUp(alpha), mat)
+    sc.add_droplets_at_points(b, [[r, 0.0, 0.0]], m)
+    w = Water()
+    a = float(contact_radius(m / w.density, math.radians(90.0)))
+    F0 = w.surface_tension * 2 * a * (math.cos(math.radians(70)) - math.cos(math.radians(100)))
+    w_pred = ((F0 / (m * r)) ** 2 - alpha ** 2) ** 0.25
+    dt = 1e-3
+    while sc.time < 3 * w_pred / alpha:
+        sc.step(dt)
+        if np.linalg.norm(sc.droplets()["velocity"][0]) > 0:
+            break
+    w_release = alpha * sc.time
+    assert abs(w_release - w_pred) <= 0.05 * w_pred, (w_release, w_pred)
+
+
+def test_spin_in_scene_files_and_differenced_keyframes(tmp_path):
+    """`angular_velocity` in a scene file makes a Spin; keyframed rotation gives the same
+    angular velocity by differences."""
+    from dropsim.geometry.transforms import Keyframes, angular_motion
+    from dropsim.io.scenefile import build_bodies, parse_scene
+
+    spec = parse_scene({"bodies": [{"name": "p", "mesh": "builtin:plane", "resolution": 16,
+                                    "angular_velocity": [0, 3.0, 0]}]})
+    (_, _, tf), = build_bodies(spec)
+    np.testing.assert_allclose(angular_motion(tf, 0.4, 1e-3)[0], [0, 3.0, 0])
+    kf = Keyframes([0, 1], [[0, 0, 0]] * 2, [[0, 0, 0], [0, math.degrees(3.0), 0]])
+    w, al = angular_motion(kf, 0.5, 1e-3)
+    np.testing.assert_allclose(w, [0, 3.0, 0], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(al, 0, atol=1e-3)
+
+
+# ---------------------------------------------------------------------- sliding law, frame rate
+def li_speed(m, alpha_deg, mat, water=Water()):
+    a = float(contact_radius(m / water.density, math.radians(mat.contact_angle)))
+    w = 2 * a
+    F0 = mat.pinning * water.surface_tension * w * (
+        math.cos(math.radians(mat.receding_angle)) - math.cos(math.radians(mat.advancing_angle)))
+    drive = m * G * math.sin(math.radians(alpha_deg))
+    return (drive - F0) / (mat.beta * w * water.viscosity), F0, drive
+
+
+@pytest.mark.parametrize("dt", [1e-3, 1 / 60])
+@pytest.mark.parametrize("m, angle, beta", [(3e-5, 30.0, 50.0), (6e-5, 60.0, 100.0),
+                                            (2e-5, 45.0, 30.0)])
+def test_li_steady_sliding_speed(device, dt, m, angle, beta):
+    """Steady speed on an incline = (m g sin a - F_0) / (beta w eta) within 2 %, at dt = 1 ms
+    and at frame-rate steps."""
+    mat = Material(mu_kinetic=0.0, mu_static=0.0, pinning=0.5, beta=beta, adhesion=1.0)
+    U, F0, drive = li_speed(m, angle, mat)
+    assert drive > 1.5 * F0 and U > 0
+    sc = Scene(capacity=4, params=NOMERGE, environment=NO_DRAG, device=device)
+    _, atlas = baked("plane", 256, size=40.0, n=8)
+    b = sc.add_body(atlas, transform=rot_z(angle), material=mat)
+    sc.add_droplets(b, [[0.5, 0.8]], m)
+    tau = m / (beta * 2 * float(contact_radius(m / 1000, math.pi / 2)) * 1e-3)
+    sc.run(int(max(8 * tau, 0.5) / dt), dt)
+    v = np.linalg.norm(sc.droplets()["velocity"][0])
+    assert abs(v - U) <= 0.02 * U, (v, U)
+
+
+@pytest.mark.parametrize("dt", [1e-4, 1 / 60])
+@pytest.mark.parametrize("mu", [0.0, 0.3])
+def test_incline_acceleration_at_any_step(device, dt, mu):
+    """a = g (sin a - mu cos a) within 2 % from the distance slid in 1 s."""
+    alpha = 30.0
+    mat = Material(mu_kinetic=mu, mu_static=mu, pinning=0.0, beta=0.0, adhesion=0.0)
+    sc = Scene(capacity=4, params=NOMERGE, environment=NO_DRAG, device=device)
+    _, atlas = baked("plane", 256, size=12.0, n=8)
+    b = sc.add_body(atlas, transform=rot_z(alpha), material=mat)
+    sc.add_droplets(b, [[0.5, 0.5]], 1e-5)
+    x0 = sc.droplets()["world"][0]
+    n = int(round(1.0 / dt))
+    sc.run(n, dt)
+    s = np.linalg.norm(sc.droplets()["world"][0] - x0)
+    a_true = G * (math.sin(math.radians(alpha)) - mu * math.cos(math.radians(alpha)))
+    assert abs(2 * s / (n * dt) ** 2 - a_true) <= 0.02 * a_true
+
+
+@pytest.mark.parametrize("dt", [1e-4, 1 / 60])
+def test_furmidge_threshold_at_any_step(device, dt):
+    """On a vertical wall, the largest droplet that stays has m g = F_0 (within 5 %)."""
+    w = Water()
+    mat = Material(mu_kinetic=0.0, mu_static=0.0, beta=50.0, adhesion=1.0, contact_angle=90.0,
+                   pinning=1.0)
+    dc = math.cos(math.radians(mat.receding_angle)) - math.cos(math.radians(mat.advancing_angle))
+    # m g = gamma 2 a dc with a the hemisphere radius: a^2 = 3 gamma dc / (pi rho g)
+    a = math.sqrt(3 * w.surface_tension * dc / (math.pi * w.density * G))
+    m_crit = w.density * 2 * math.pi / 3 * a ** 3
+    masses = m_crit * np.array([0.9, 0.95, 1.05, 1.1])
+    sc = Scene(capacity=8, params=NOMERGE, environment=NO_DRAG, device=device)
+    _, atlas = baked("plane", 256, size=1.0, n=8)
+    b = sc.add_body(atlas, transform=rot_z(90.0), material=mat)
+    uv = np.array([[0.2, 0.8], [0.4, 0.8], [0.6, 0.8], [0.8, 0.8]])
+    sc.add_droplets(b, uv, masses)
+    x0 = sc.droplets()["world"]
+    sc.run(int(round(0.5 / dt)), dt)
+    moved = np.linalg.norm(sc.droplets()["world"] - x0, axis=1) > 1e-4
+    assert list(moved) == [False, False, True, True]
+
+
+@pytest.mark.parametrize("dt", [1e-4, 1 / 60])
+def test_sphere_detach_at_cos_two_thirds_at_any_step(device, dt):
+    sph = shapes.uv_sphere(radius=1.0, n_lat=64, n_lon=128)
+    sc = Scene(capacity=4, params=NOMERGE, environment=NO_DRAG, device=device)
+    b = sc.add_body(sph, resolution=256, material=Material(mu_kinetic=0.0, mu_static=0.0,
+                                                           pinning=0.0, beta=0.0, adhesion=0.0))
+    th = 0.02
+    sc.add_droplets_at_points(b, [[math.sin(th), math.cos(th), 0.3 * th]], 1e-5,
+                              velocity=[[1e-3 * math.cos(th), -1e-3 * math.sin(th), 0]])
+    last = None
+    for _ in range(int(10 / dt)):
+        sc.step(dt)
+        d = sc.droplets()
+        if d["phase"][0] != SURFACE:
+            break
+        last = d["position"][0].astype(float)
+    assert d["phase"][0] == AIR
+    cos_leave = last[1] / np.linalg.norm(last)
+    assert abs(cos_leave - 2 / 3) <= 0.03, cos_leave
+
+
+@pytest.mark.parametrize("dt", [1e-3, 1 / 60])
+def test_no_creep_from_rest_when_static_below_kinetic(device, dt):
+    """mu_s = 0 < mu_k with a drive below mu_k F_N: the droplet does not move at all."""
+    mat = Material(mu_kinetic=0.8, mu_static=0.0, pinning=0.0, beta=0.0, adhesion=0.0)
+    sc = Scene(capacity=4, params=NOMERGE, environment=NO_DRAG, device=device)
+    _, atlas = baked("plane", 256, size=6.0, n=8)
+    b = sc.add_body(atlas, transform=rot_z(30.0), material=mat)
+    sc.add_droplets(b, [[0.5, 0.5]], 1e-5)
+    x0 = sc.droplets()["world"][0]
+    sc.run(int(2 / dt), dt)
+    assert np.linalg.norm(sc.droplets()["world"][0] - x0) < 1e-7
+
+
+def test_moving_droplets_take_substeps_resting_ones_one(device):
+    from dropsim.physics.surface import substep_counts
+
+    mat = Material(mu_kinetic=0.0, mu_static=0.0, pinning=0.0, beta=0.0, adhesion=0.0)
+    sc = Scene(capacity=4, params=NOMERGE, environment=NO_DRAG, device=device)
+    _, atlas = baked("plane", 256, size=12.0, n=8)
+    b = sc.add_body(atlas, transform=rot_z(30.0), material=mat)
+    sc.add_droplets(b, [[0.5, 0.5]], 1e-5)
+    sc.run(30, 1 / 60)
+    n = substep_counts(sc, 1 / 60)
+    assert n[0] > 8
