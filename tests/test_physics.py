@@ -318,3 +318,34 @@ def test_moving_droplets_take_substeps_resting_ones_one(device):
     sc.run(30, 1 / 60)
     n = substep_counts(sc, 1 / 60)
     assert n[0] > 8
+
+
+# ---------------------------------------------------------------------- API
+def test_droplets_report_world_velocity_and_island(device):
+    """A droplet resting on a spinning plate moves with the plate: world velocity w x r."""
+    sc, b = plate(device, Spin((0, 2.0, 0)), Material(pinning=5.0, adhesion=1.0))
+    sc.add_droplets_at_points(b, [[0.2, 0.0, 0.0]], 1e-6)
+    sc.run(5, 1e-3)
+    d = sc.droplets()
+    r = d["world"][0]
+    np.testing.assert_allclose(d["world_velocity"][0], np.cross([0, 2.0, 0], r), atol=1e-4)
+    assert d["island"][0] == b.atlas.face_island[d["face"][0] - b.face_offset] >= 0
+
+
+def test_constant_scale_in_a_transform_is_applied_at_load(device):
+    mesh, _ = baked("plane", 64)
+    S = np.diag([2.0, 1.0, 3.0, 1.0])
+    sc = Scene(capacity=4, device=device)
+    b = sc.add_body(mesh, resolution=64, transform=S)
+    ext = np.ptp(b.atlas.vertices, axis=0)
+    np.testing.assert_allclose(ext / np.ptp(mesh.vertices, axis=0).clip(1e-12)
+                               * (np.ptp(mesh.vertices, axis=0) > 0), [2.0, 0.0, 3.0],
+                               atol=1e-9)
+    np.testing.assert_allclose(b.matrix(0.0), np.eye(4))
+    from dropsim.params import ParameterError
+
+    with pytest.raises(ParameterError, match="baked atlas cannot be rescaled"):
+        sc.add_body(b.atlas, transform=S)
+    with pytest.raises(ParameterError, match="scale that changes with time"):
+        sc.add_body(mesh, resolution=64, transform=lambda t: np.diag([1 + t, 1, 1, 1]))
+        sc.bodies[-1].matrix(1.0)
