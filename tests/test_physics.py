@@ -349,3 +349,22 @@ def test_constant_scale_in_a_transform_is_applied_at_load(device):
     with pytest.raises(ParameterError, match="scale that changes with time"):
         sc.add_body(mesh, resolution=64, transform=lambda t: np.diag([1 + t, 1, 1, 1]))
         sc.bodies[-1].matrix(1.0)
+
+
+def test_landing_on_a_spinning_plate_keeps_the_world_velocity(device):
+    """A drop falling straight down onto a spinning frictionless plate lands with the velocity
+    relative to the surface point, -w x r: in the world it keeps its (zero) horizontal
+    velocity (within 1 % of w r) and then moves straight."""
+    omega = 3.0
+    sc, b = plate(device, Spin((0, omega, 0)), slick())
+    x = np.array([0.2, 0.01, 0.1])
+    sc.add_air_droplets([x], [[0.0, -0.5, 0.0]], 1e-5)
+    for _ in range(200):
+        sc.step(1e-4)
+        d = sc.droplets()
+        if d["phase"][0] == SURFACE:
+            break
+    assert d["phase"][0] == SURFACE
+    vw = d["world_velocity"][0]
+    r = np.linalg.norm(d["world"][0][[0, 2]])
+    assert np.hypot(vw[0], vw[2]) <= 0.01 * omega * r, (vw, omega * r)
