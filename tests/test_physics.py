@@ -117,11 +117,23 @@ def plate(device, transform, material, env=NO_DRAG, size=1.0, capacity=8):
     return sc, b
 
 
+def keyframed_spin(omega):
+    """The same spin as keyframes every 0.25 s (already turning before t = 0): its angular
+    velocity comes from differences of the rotation."""
+    from dropsim.geometry.transforms import Keyframes
+
+    ts = np.arange(-0.5, 3.01, 0.25)
+    return Keyframes(ts, [[0, 0, 0]] * len(ts), [[0, math.degrees(omega * t), 0] for t in ts])
+
+
+@pytest.mark.parametrize("kind", ["spin", "keyframes"])
 @pytest.mark.parametrize("omega", [2.0, 6.0])
-def test_free_droplet_on_a_spinning_plate_moves_straight(device, omega):
+def test_free_droplet_on_a_spinning_plate_moves_straight(device, omega, kind):
     """A frictionless droplet on a horizontal plate spinning about its normal moves on a
-    straight line at constant velocity in the world (within 2 % of the distance travelled)."""
-    sc, b = plate(device, Spin((0, omega, 0)), slick())
+    straight line at constant velocity in the world (within 2 % of the distance travelled),
+    whether the spin is given exactly (Spin) or differenced from keyframes."""
+    tf = Spin((0, omega, 0)) if kind == "spin" else keyframed_spin(omega)
+    sc, b = plate(device, tf, slick())
     x0 = np.array([0.1, 0.0, 0.05])
     u = np.array([0.05, 0.0, 0.12])                         # world velocity
     v_rel = u - np.cross([0, omega, 0], x0)                 # relative to the plate at t = 0
@@ -368,3 +380,21 @@ def test_landing_on_a_spinning_plate_keeps_the_world_velocity(device):
     vw = d["world_velocity"][0]
     r = np.linalg.norm(d["world"][0][[0, 2]])
     assert np.hypot(vw[0], vw[2]) <= 0.01 * omega * r, (vw, omega * r)
+
+
+def test_helix_on_a_cylinder(device):
+    """No forces: on the built-in cylinder (axis y) a free droplet follows a helix: its axial
+    velocity and its angular momentum about the axis stay within 1 % (Clairaut, r constant)."""
+    cyl = shapes.builtin("cylinder")
+    sc = Scene(capacity=4, params=NOMERGE, environment=FREE, device=device)
+    b = sc.add_body(cyl, resolution=512, material=slick())
+    x0, v0 = np.array([0.5, 0.1, 0.0]), np.array([0.0, 0.05, 1.0])
+    sc.add_droplets_at_points(b, [x0], 1e-6, velocity=[v0])
+    L0 = x0[2] * v0[0] - x0[0] * v0[2]
+    for _ in range(50):
+        sc.run(100, 1e-3)
+        d = sc.droplets()
+        assert d["phase"][0] == SURFACE
+        x, v = d["position"][0].astype(float), d["velocity"][0].astype(float)
+        assert abs(v[1] - v0[1]) <= 0.01 * v0[1]
+        assert abs((x[2] * v[0] - x[0] * v[2]) / L0 - 1) <= 0.01
