@@ -232,6 +232,8 @@ class SurfaceParams(_Validated):
     max_walk: int = param(32, "", 1, 1024, "most triangle edges one droplet crosses in a substep")
     substep_length: float = param(0.5, "", 0.01, 100.0, "a moving droplet splits a step into "
                                   "substeps that each move at most this many contact radii")
+    substep_floor: float = param(5e-4, "m", 0.0, 1.0, "... but never less than this many metres "
+                                 "(tiny droplets pulled by attraction do not need more)")
     substep_curvature: float = param(0.05, "", 0.001, 10.0, "... and at most this fraction of "
                                      "the local radius of curvature of the surface")
     max_substeps: int = param(64, "", 1, 4096, "most substeps of one droplet in one step (a "

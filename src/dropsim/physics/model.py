@@ -104,6 +104,7 @@ class StepParams:
     film_mass: float
     film_age: float
     substep_length: float    # a substep moves at most this many contact radii
+    substep_floor: float      # ... but at least this many metres
     substep_curvature: float  # ... and this fraction of the local radius of curvature
     max_substeps: int
 
@@ -270,6 +271,7 @@ def step_params(surface: SurfaceParams, water, env: Environment, dt: float) -> S
     sp.evaporation, sp.min_mass, sp.max_walk = p.evaporation, p.min_mass, p.max_walk
     sp.film_mass, sp.film_age = p.film_mass, p.film_age
     sp.substep_length, sp.substep_curvature = p.substep_length, p.substep_curvature
+    sp.substep_floor = p.substep_floor
     sp.max_substeps = p.max_substeps
     return sp
 

@@ -5,8 +5,8 @@ interpolated normal. One step (kernel :func:`integrate_surface`, one thread per 
 
 1. age, the wetness film (small old trail droplets leave), evaporation: once per step;
 2. a moving droplet splits the step into n substeps (:func:`substeps_for`: each moves at most
-   ``substep_length`` contact radii and ``substep_curvature`` of the local radius of
-   curvature; a pinned droplet takes one);
+   ``substep_length`` contact radii (but at least ``substep_floor`` metres) and
+   ``substep_curvature`` of the local radius of curvature; a pinned droplet takes one);
 3. each substep (:func:`substep`): forces at the current point, in the body's frame: F_e =
    m (g_eff - w x (w x r) - dw/dt x r - 2 (w_t x v)) + wind drag on the air's velocity relative
    to the surface point (the laws of :mod:`dropsim.physics.forces`); the normal balance
@@ -173,7 +173,8 @@ def substeps_for(model: SurfaceModel, f: int, speed: float, drive: float, dt: fl
     """Substeps of a moving droplet: each moves at most substep_length contact radii and
     substep_curvature of the local radius of curvature."""
     L = speed * dt + 0.5 * drive * dt * dt
-    lim = wp.min(sp.substep_length * a, sp.substep_curvature * radius_of_curvature(model, f))
+    lim = wp.min(wp.max(sp.substep_length * a, sp.substep_floor),
+                 sp.substep_curvature * radius_of_curvature(model, f))
     n = int(wp.ceil(L / wp.max(lim, 1.0e-9)))
     return wp.clamp(n, 1, sp.max_substeps)
 
@@ -277,7 +278,7 @@ def substep_counts(scene, dt: float):
     speed = np.linalg.norm(d["velocity"][surf], axis=1)
     drive = np.linalg.norm(d["accel"][surf], axis=1)
     L = speed * dt + 0.5 * drive * dt * dt
-    lim = np.minimum(p.substep_length * a, p.substep_curvature / kmax)
+    lim = np.minimum(np.maximum(p.substep_length * a, p.substep_floor), p.substep_curvature / kmax)
     n = np.clip(np.ceil(L / np.maximum(lim, 1e-9)), 1, p.max_substeps).astype(int)
     at_rest = (speed <= p.rest_speed) & ((d["flags"][surf] & _PINNED) != 0)
     n[at_rest] = 1
