@@ -285,8 +285,11 @@ def test_furmidge_threshold_at_any_step(device, dt):
     assert list(moved) == [False, False, True, True]
 
 
-@pytest.mark.parametrize("dt", [1e-4, 1 / 60])
+@pytest.mark.parametrize("dt", [1e-4, 5e-4, 1 / 60])
 def test_sphere_detach_at_cos_two_thirds_at_any_step(device, dt):
+    """A droplet released near the top of a frictionless sphere with a tiny push leaves it at
+    cos(theta) = 2/3 +- 0.02 (the curvature term of the normal balance; the issue asks 0.03)
+    at every step size."""
     sph = shapes.uv_sphere(radius=1.0, n_lat=64, n_lon=128)
     sc = Scene(capacity=4, params=NOMERGE, environment=NO_DRAG, device=device)
     b = sc.add_body(sph, resolution=256, material=Material(mu_kinetic=0.0, mu_static=0.0,
@@ -303,7 +306,7 @@ def test_sphere_detach_at_cos_two_thirds_at_any_step(device, dt):
         last = d["position"][0].astype(float)
     assert d["phase"][0] == AIR
     cos_leave = last[1] / np.linalg.norm(last)
-    assert abs(cos_leave - 2 / 3) <= 0.03, cos_leave
+    assert abs(cos_leave - 2 / 3) <= 0.02, cos_leave
 
 
 @pytest.mark.parametrize("dt", [1e-3, 1 / 60])

@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from dropsim import shapes
 from dropsim.physics.pool import AIR, SURFACE, TRAIL
 from dropsim.params import Environment, Material, ParameterError, SurfaceParams, Water
 from dropsim.scene import Scene
@@ -72,28 +71,6 @@ def test_incline_at_rest_stays_at_rest(device, mu):
     sc.run(500, 1e-3)
     d = sc.droplets()
     assert np.linalg.norm(d["world"][0] - x0) < 1e-6 and np.linalg.norm(d["velocity"][0]) == 0
-
-
-def test_frictionless_sphere_leaves_at_cos_two_thirds(device):
-    """A droplet released near the top of a frictionless sphere with a tiny push leaves it at
-    cos(theta) = 2/3 +- 0.02 (the curvature term of the normal balance)."""
-    sph = shapes.uv_sphere(radius=1.0, n_lat=64, n_lon=128)
-    sc = Scene(capacity=4, params=SurfaceParams(coalescence=False), environment=NO_DRAG,
-               device=device)
-    b = sc.add_body(sph, resolution=256, material=coulomb(0.0))
-    th = 0.02
-    sc.add_droplets_at_points(b, [[math.sin(th), math.cos(th), 0.3 * th]], 1e-5,
-                              velocity=[[1e-3 * math.cos(th), -1e-3 * math.sin(th), 0]])
-    last = None
-    for _ in range(20000):
-        sc.step(5e-4)
-        d = sc.droplets()
-        if d["phase"][0] != SURFACE:
-            break
-        last = d["position"][0].astype(float)
-    assert d["phase"][0] == AIR
-    cos_leave = last[1] / np.linalg.norm(last)
-    assert abs(cos_leave - 2 / 3) <= 0.02, cos_leave
 
 
 def _furmidge_mass(mat, water):
