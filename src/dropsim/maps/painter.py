@@ -18,6 +18,8 @@ the same maps.
 
 from __future__ import annotations
 
+import time
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,16 +100,28 @@ class Painter:
             return "numpy" if self.device.is_cpu else "warp"
         return b
 
-    def paint(self, dt_frame: float = 0.0) -> FrameMaps:
-        """Maps of the current state; ``dt_frame`` (s) since the last call ages the wetness."""
+    def paint(self, dt_frame: float = 0.0, timings: dict | None = None) -> FrameMaps:
+        """Maps of the current state; ``dt_frame`` (s) since the last call ages the wetness.
+        ``timings``, when given, gets the seconds of each pass added ("splat", "passes": bridge
+        and normals, "wetness+gutter")."""
+        t0 = time.perf_counter()
         hw, cw = self.splat()
+        if timings is not None:
+            wp.synchronize_device(self.device)
+        t1 = time.perf_counter()
         if self._backend() == "numpy":
             H, C, N = self._passes_numpy(hw.numpy(), cw.numpy())
         else:
             H, C, N = self._passes_warp(hw, cw)
+        t2 = time.perf_counter()
         age_wetness(self.wetness, C, dt_frame, self.params.wetness_half_life)
         fm = FrameMaps(height=H, coverage=C, normal=N, wetness=self.wetness.copy())
-        return dilate(fm, self._g_dst, self._g_src, self._g_rot)
+        out = dilate(fm, self._g_dst, self._g_src, self._g_rot)
+        if timings is not None:
+            for k, v in (("splat", t1 - t0), ("passes", t2 - t1),
+                         ("wetness+gutter", time.perf_counter() - t2)):
+                timings[k] = timings.get(k, 0.0) + v
+        return out
 
     def _stencils(self):
         if self._st is None:
