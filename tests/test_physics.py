@@ -401,3 +401,55 @@ def test_helix_on_a_cylinder(device):
         x, v = d["position"][0].astype(float), d["velocity"][0].astype(float)
         assert abs(v[1] - v0[1]) <= 0.01 * v0[1]
         assert abs((x[2] * v[0] - x[0] * v[2]) / L0 - 1) <= 0.01
+
+
+# ---------------------------------------------------------------------- sleeping droplets
+@pytest.mark.parametrize("moving_body", [False, True])
+def test_sleeping_droplets_change_nothing(device, moving_body):
+    """Pinned droplets that sleep (skip the step while nothing acting on them changes) give the
+    same trajectories and maps, bit for bit, as when every droplet is integrated: with rain
+    landing and merging among them, and with the body keyframed to tilt half-way through."""
+    from dropsim.emitters import Condensation, Rain
+    from dropsim.geometry.transforms import Keyframes
+    from dropsim.maps.painter import Painter
+
+    _, atlas = baked("plane", 256, size=0.3, n=8)
+    out, sleepers = [], []
+    for sleep in (True, False):
+        params = SurfaceParams(sleep=sleep, trail_subdivision=1)
+        sc = Scene(capacity=3000, params=params, device=device, seed=5,
+                   environment=Environment(wind=(1.0, 0, 0), kill_plane=-1.0))
+        tf = (Keyframes([0.0, 0.15, 0.25], [[0, 0, 0]] * 3, [[0, 0, 10], [0, 0, 10], [0, 0, 40]])
+              if moving_body else rigid(rotate=(0, 0, 10)))
+        b = sc.add_body(atlas, transform=tf, material=Material(pinning=1.0))
+        sc.add_emitter(Condensation(body=0, count=300, median_diameter=1.5e-3))
+        sc.add_emitter(Rain(intensity=200.0, height=0.2, size=(0.25, 0.25)))
+        p = Painter.for_body(sc, b)
+        maps = []
+        for _ in range(12):
+            sc.run(33, 1e-3)
+            maps.append(p.paint(0.033).height.copy())
+        d = sc.droplets()
+        out.append((d, maps, sc.mass_budget(), sc.counts()))
+        sleepers.append(int(((d["flags"] & 4) != 0).sum()))
+    (d1, m1, b1, c1), (d2, m2, b2, c2) = out
+    for k in ("position", "velocity", "mass", "face", "uv", "id", "accel"):
+        np.testing.assert_array_equal(d1[k], d2[k], err_msg=k)
+    for a, b_ in zip(m1, m2):
+        np.testing.assert_array_equal(a, b_)
+    assert b1 == b2 and c1 == c2
+    assert c1["merged_total"] > 0 and c1["attached_total"] > 0
+    assert sleepers[0] > 20 and sleepers[1] == 0    # some slept; without sleeping none do
+
+
+def test_most_resting_droplets_sleep(device):
+    from dropsim.emitters import Condensation
+
+    _, atlas = baked("plane", 256, size=0.3, n=8)
+    sc = Scene(capacity=1000, params=SurfaceParams(), device=device, seed=1)
+    sc.add_body(atlas, transform=rigid(rotate=(0, 0, 10)), material=Material(pinning=1.0))
+    sc.add_emitter(Condensation(body=0, count=300, median_diameter=1e-3))
+    sc.run(50, 1e-3)
+    d = sc.droplets()
+    asleep = (d["flags"] & 4) != 0
+    assert asleep.mean() > 0.5, asleep.mean()

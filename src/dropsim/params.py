@@ -238,6 +238,9 @@ class SurfaceParams(_Validated):
                                      "the local radius of curvature of the surface")
     max_substeps: int = param(64, "", 1, 4096, "most substeps of one droplet in one step (a "
                               "resting droplet takes one)")
+    sleep: bool = param(True, choices=(True, False), doc="a pinned droplet whose forces cannot "
+                        "have changed (same body frame and wind, no attraction, no merge, no "
+                        "evaporation) skips the step; the results are the same either way")
 
 
 def _vec3(obj, name, most=None, unit=""):

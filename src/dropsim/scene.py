@@ -102,6 +102,7 @@ class Scene:
         self.added_mass = 0.0          # every kilogram ever put into the scene
         self._model = None
         self._bs = self._bs_key = self._bs_frames = None
+        self._serial = np.zeros(0, np.int32)     # per body: bumped when its frame changes
         self._ab = self._ab_frames = None
         self._sp = self._sp_key = None
         # stand-ins for the corner tables while the scene has no body (air droplets only)
@@ -356,6 +357,15 @@ class Scene:
             self._bs_key, self._bs_frames = key, None
         if self._bs_frames is None or not np.array_equal(fr, self._bs_frames):
             M.write_frames(self._bs, fr)
+            # a body whose frame (or material) changed wakes its sleeping droplets
+            if self._bs_frames is None or len(self._serial) != len(fr):
+                changed = np.ones(len(fr), bool)
+            else:
+                changed = ~np.all(fr == self._bs_frames, axis=(1, 2, 3))
+            if len(self._serial) != len(fr):
+                self._serial = np.zeros(len(fr), np.int32)
+            self._serial = (self._serial + changed).astype(np.int32)
+            self._bs.serial.assign(self._serial)
             self._bs_frames = fr
         ab = self._air_bodies()
         if self._ab_frames is None or not np.array_equal(fr[:, :4], self._ab_frames):

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from ..physics.pool import AIR, FREE, PINNED, SURFACE, TRAIL
+from ..physics.pool import AIR, FREE, PINNED, SLEEP, SURFACE, TRAIL
 from .files import atomic_path
 from .safety import FileProblem, npz_members
 
@@ -137,7 +137,7 @@ def _check_arrays(path, a, scene, painters):
         raise _bad(path, "pool.mass has negative masses, or live droplets without mass")
     if (a["pool.evaporated"] < 0).any():
         raise _bad(path, "pool.evaporated has negative values")
-    if (a["pool.flags"] & ~(PINNED | TRAIL)).any():
+    if (a["pool.flags"] & ~(PINNED | TRAIL | SLEEP)).any():
         raise _bad(path, "pool.flags has unknown bits")
     top = int(a["pool.free_top"][0])
     if not 0 <= top <= cap:

@@ -70,6 +70,7 @@ class BodyState:
     wind: wp.array(dtype=wp.vec3)           # air velocity relative to the body origin, object
     omega: wp.array(dtype=wp.vec3)          # angular velocity, object frame (rad/s)
     alpha: wp.array(dtype=wp.vec3)          # angular acceleration, object frame (rad/s^2)
+    serial: wp.array(dtype=wp.int32)        # bumped whenever the frame changes (wakes sleepers)
     mu_k: wp.array(dtype=float)
     mu_s: wp.array(dtype=float)
     cap_factor: wp.array(dtype=float)       # V = cap_factor R^3
@@ -103,6 +104,7 @@ class StepParams:
     max_walk: int
     film_mass: float
     film_age: float
+    sleep: int               # 1: pinned droplets whose forces cannot have changed skip the step
     substep_length: float    # a substep moves at most this many contact radii
     substep_floor: float      # ... but at least this many metres
     substep_curvature: float  # ... and this fraction of the local radius of curvature
@@ -233,6 +235,7 @@ def pack_materials(materials, device) -> BodyState:
     bs.trans, bs.lin_vel = _f32(z3, wp.vec3, device), _f32(z3, wp.vec3, device)
     bs.gravity, bs.wind = _f32(z3, wp.vec3, device), _f32(z3, wp.vec3, device)
     bs.omega, bs.alpha = _f32(z3, wp.vec3, device), _f32(z3, wp.vec3, device)
+    bs.serial = wp.zeros(B, dtype=wp.int32, device=device)
     bs.mu_k, bs.mu_s = _f32(cols["mu_k"], float, device), _f32(cols["mu_s"], float, device)
     bs.cap_factor = _f32(cols["cap"], float, device)
     bs.sin_theta = _f32(cols["sin"], float, device)
@@ -270,6 +273,7 @@ def step_params(surface: SurfaceParams, water, env: Environment, dt: float) -> S
     sp.trail_spacing = p.trail_spacing
     sp.evaporation, sp.min_mass, sp.max_walk = p.evaporation, p.min_mass, p.max_walk
     sp.film_mass, sp.film_age = p.film_mass, p.film_age
+    sp.sleep = int(p.sleep and p.evaporation == 0.0)
     sp.substep_length, sp.substep_curvature = p.substep_length, p.substep_curvature
     sp.substep_floor = p.substep_floor
     sp.max_substeps = p.max_substeps

@@ -27,6 +27,8 @@ id         (N,)         int32    stable id, unique over the scene's life (-1 fre
 evaporated (N,)         float64  kg evaporated by whatever occupied this slot (kept
                                  when the slot is freed, so the budget is exact)
 trail_acc  (N,)         float32  path length (m) since the droplet last shed a trail
+sleep_ser  (N,)         int32    ``sleep_serial``: its body's frame serial when it fell
+                                 asleep (flag SLEEP 4: pinned, nothing has changed since)
 =========  ===========  =======  ==================================================
 
 Beside the slots: ``attract`` (N, vec3), the attraction force found by the last coalescence
@@ -44,7 +46,7 @@ from ..backend import warp
 wp = warp()
 
 FREE, SURFACE, AIR = 0, 1, 2
-PINNED, TRAIL = 1, 2
+PINNED, TRAIL, SLEEP = 1, 2, 4
 #: indices into DropletPool.events: [detached, merged, attached, lost]
 EV_DETACHED, EV_MERGED, EV_ATTACHED, EV_LOST = 0, 1, 2, 3
 #: indices into DropletPool.stats: [lost to the ground, absorbed normal momentum, attached mass,
@@ -55,6 +57,7 @@ FIELDS = {
     "phase": wp.int32, "body": wp.int32, "face": wp.int32, "uv": wp.vec2, "position": wp.vec3,
     "velocity": wp.vec3, "accel": wp.vec3, "mass": wp.float64, "flags": wp.int32,
     "age": wp.float32, "id": wp.int32, "evaporated": wp.float64, "trail_acc": wp.float32,
+    "sleep_serial": wp.int32,
 }
 
 
@@ -75,6 +78,7 @@ class Pool:
     id: wp.array(dtype=wp.int32)
     evaporated: wp.array(dtype=wp.float64)
     trail_acc: wp.array(dtype=wp.float32)
+    sleep_serial: wp.array(dtype=wp.int32)
     free_stack: wp.array(dtype=wp.int32)
     free_top: wp.array(dtype=wp.int32)
     next_id: wp.array(dtype=wp.int32)

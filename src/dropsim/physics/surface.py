@@ -32,7 +32,7 @@ from .convert import detach
 from .evaporate import evaporate, join_film
 from .forces import wp_friction, wp_normal_force, wp_pinning_hold, wp_wind_drag
 from .model import BodyState, StepParams, SurfaceModel, body_contact_radius
-from .pool import PINNED, SURFACE, Pool
+from .pool import PINNED, SLEEP, SURFACE, Pool
 from .trails import TrailRequests
 from .walk import (LEFT_BORDER, face_bary, interp_normal, keep_speed_tangent, normal_curvature,
                    point_on_face, tangent, walk)
@@ -195,6 +195,14 @@ def integrate_surface(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: 
     if join_film(i, sp, pool) == 1:
         return
 
+    # asleep: pinned, and nothing that acts on it has changed since (its body's frame serial,
+    # no attraction; a merge or landing clears the flag): it would come out the same
+    if (pool.flags[i] & SLEEP) != 0:
+        if sp.sleep == 1 and bs.serial[body] == pool.sleep_serial[i] and \
+                wp.length(pool.attract[i]) == 0.0:
+            pool.trail_acc[i] = 0.0
+            return
+        pool.flags[i] = pool.flags[i] & ~SLEEP
     # evaporation (diffusion-limited: dm/dt = -k a); the slot is freed when it is used up
     a = body_contact_radius(pool.mass[i], body, bs, sp)
     if sp.evaporation > 0.0:
@@ -235,6 +243,9 @@ def integrate_surface(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: 
     pool.position[i] = point_on_face(model, f, l2)
     if event == PINNED_AT_REST:
         pool.flags[i] = pool.flags[i] | PINNED
+        if sp.sleep == 1 and nsub == 1 and wp.length(pool.attract[i]) == 0.0:
+            pool.flags[i] = pool.flags[i] | SLEEP
+            pool.sleep_serial[i] = bs.serial[body]
     else:
         pool.flags[i] = pool.flags[i] & ~PINNED
     # trails (section 3.5): after every trail_spacing of path, a request to lay 2^n - 1 trail
