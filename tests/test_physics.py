@@ -404,11 +404,13 @@ def test_helix_on_a_cylinder(device):
 
 
 # ---------------------------------------------------------------------- sleeping droplets
+@pytest.mark.parametrize("every", [1, 3])
 @pytest.mark.parametrize("moving_body", [False, True])
-def test_sleeping_droplets_change_nothing(device, moving_body):
+def test_sleeping_droplets_change_nothing(device, moving_body, every):
     """Pinned droplets that sleep (skip the step while nothing acting on them changes) give the
-    same trajectories and maps, bit for bit, as when every droplet is integrated: with rain
-    landing and merging among them, and with the body keyframed to tilt half-way through."""
+    same trajectories and maps, bit for bit, as when every droplet is integrated and searched
+    for neighbours: with rain landing and merging among them, with the body keyframed to tilt
+    half-way through, with the neighbour search every step (sleepers skip it) and every third."""
     from dropsim.emitters import Condensation, Rain
     from dropsim.geometry.transforms import Keyframes
     from dropsim.maps.painter import Painter
@@ -416,7 +418,7 @@ def test_sleeping_droplets_change_nothing(device, moving_body):
     _, atlas = baked("plane", 256, size=0.3, n=8)
     out, sleepers = [], []
     for sleep in (True, False):
-        params = SurfaceParams(sleep=sleep, trail_subdivision=1)
+        params = SurfaceParams(sleep=sleep, trail_subdivision=1, coalesce_every=every)
         sc = Scene(capacity=3000, params=params, device=device, seed=5,
                    environment=Environment(wind=(1.0, 0, 0), kill_plane=-1.0))
         tf = (Keyframes([0.0, 0.15, 0.25], [[0, 0, 0]] * 3, [[0, 0, 10], [0, 0, 10], [0, 0, 40]])

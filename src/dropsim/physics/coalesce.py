@@ -14,7 +14,7 @@ import math
 
 from ..backend import warp
 from .model import BodyState, StepParams, SurfaceModel, body_contact_radius
-from .pool import EV_MERGED, SURFACE, TRAIL, Pool, free_slot
+from .pool import EV_MERGED, SLEEP, SURFACE, TRAIL, Pool, free_slot
 from .shape import droplet_contact_radius
 from .walk import ARRIVED, face_bary, point_on_face, walk
 
@@ -44,17 +44,30 @@ def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
 def find_partners(
     grid: wp.uint64, model: SurfaceModel, sp: StepParams, a_max: float,
     attraction: float, merge_distance: float, pool: Pool,
-    points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
+    points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float), skip: int, second: int,
     # outputs
-    partner: wp.array(dtype=wp.int32),
+    partner: wp.array(dtype=wp.int32), wake: wp.array(dtype=wp.int32),
 ):
     """Neighbours in object space (hash grid): attraction within the sum of contact radii
     (written to pool.attract), and the nearest neighbour within the merge distance as merge
-    partner."""
+    partner.
+
+    With ``skip`` (searches every step): a sleeping droplet (flag SLEEP) was at rest through a
+    whole step after a search found no neighbour within its reach, and has not moved since, so
+    only an awake droplet can have come within its reach: the first pass (``second`` = 0)
+    skips sleepers, and an awake droplet that finds one within reach marks it in ``wake``; the
+    second pass searches for the marked ones only. The result is that of searching for
+    everyone."""
     i = wp.tid()
+    if second == 1:
+        if wake[i] == 0:
+            return
+        wake[i] = 0
     partner[i] = -1
     pool.attract[i] = wp.vec3(0.0)
     if pool.phase[i] != SURFACE:
+        return
+    if second == 0 and skip == 1 and (pool.flags[i] & SLEEP) != 0:
         return
     body = model.face_body[pool.face[i]]
     xi = points[i]
@@ -73,6 +86,8 @@ def find_partners(
         d2 = wp.dot(dx, dx)
         if d2 >= reach * reach:
             continue
+        if second == 0 and skip == 1 and (pool.flags[j] & SLEEP) != 0:
+            wake[j] = 1
         dist = wp.sqrt(d2)
         if dist > 0.0:
             force = force + attraction * sp.gamma * 2.0 * wp.min(ai, aj) * dx / dist
@@ -136,6 +151,7 @@ class Coalescer:
         self.points = wp.zeros(capacity, dtype=wp.vec3, device=d)
         self.groups = wp.zeros(capacity, dtype=wp.int32, device=d)
         self.radius = wp.zeros(capacity, dtype=float, device=d)
+        self.wake = wp.zeros(capacity, dtype=wp.int32, device=d)
         self.grid = wp.HashGrid(64, 64, 64, device=d)
 
     def largest_radius(self, pool, n, params, water, materials) -> float | None:
@@ -163,9 +179,14 @@ class Coalescer:
         wp.launch(grid_points, dim=n, inputs=[model, bs, sp, ps],
                   outputs=[self.points, self.groups, self.radius], device=d)
         self.grid.build(self.points[:n], 2.0 * amax, groups=self.groups[:n])
-        wp.launch(find_partners, dim=n,
-                  inputs=[self.grid.id, model, sp, amax, params.attraction,
-                          params.merge_distance, ps, self.points, self.radius],
-                  outputs=[self.partner], device=d)
+        # sleepers skip the search only when it runs every step (then none has come within
+        # reach of another unseen: see find_partners)
+        skip = int(params.sleep and params.evaporation == 0.0 and params.coalesce_every == 1)
+        for second in ((0, 1) if skip else (0,)):
+            wp.launch(find_partners, dim=n,
+                      inputs=[self.grid.id, model, sp, amax, params.attraction,
+                              params.merge_distance, ps, self.points, self.radius, skip,
+                              second],
+                      outputs=[self.partner, self.wake], device=d)
         wp.launch(merge_pairs, dim=n, inputs=[model, sp, self.partner, self.points, ps],
                   device=d)

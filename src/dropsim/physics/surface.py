@@ -191,6 +191,7 @@ def integrate_surface(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: 
     p = pool.uv[i]
     v = pool.velocity[i]
     body = model.face_body[f]
+    was_pinned = (pool.flags[i] & PINNED) != 0
     pool.age[i] = pool.age[i] + wp.float32(dt)
     if join_film(i, sp, pool) == 1:
         return
@@ -243,7 +244,9 @@ def integrate_surface(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: 
     pool.position[i] = point_on_face(model, f, l2)
     if event == PINNED_AT_REST:
         pool.flags[i] = pool.flags[i] | PINNED
-        if sp.sleep == 1 and nsub == 1 and wp.length(pool.attract[i]) == 0.0:
+        # asleep only after a whole step at rest with nothing pulling: a droplet that came to
+        # rest in this step must first be seen by a neighbour search
+        if sp.sleep == 1 and was_pinned and nsub == 1 and wp.length(pool.attract[i]) == 0.0:
             pool.flags[i] = pool.flags[i] | SLEEP
             pool.sleep_serial[i] = bs.serial[body]
     else:
