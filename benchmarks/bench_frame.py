@@ -16,7 +16,6 @@ yardstick (the numpy sort of ``_common.yardstick``) measured in the same run. JS
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 import warnings
@@ -25,26 +24,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _common import print_table, write_json, yardstick  # noqa: E402
+from _common import frame_scene, print_table, write_json, yardstick  # noqa: E402
 
 STAGES = ("emit", "update_bodies", "integrate_air", "integrate_surface", "emit_trails",
           "coalesce")
 MAP_STAGES = ("splat", "passes", "wetness+gutter")
-
-
-def _scene(atlas, n, device):
-    from dropsim.params import Material, SurfaceParams
-    from dropsim.scene import Scene
-
-    t = atlas.vertices[atlas.faces]
-    area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
-    a = math.sqrt(0.15 * area / (n * math.pi))
-    m = 1000 * 2 / 3 * math.pi * a ** 3
-    sc = Scene(capacity=2 * n + 1000, params=SurfaceParams(trail_subdivision=1), device=device,
-               seed=2)
-    b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.5))
-    sc.scatter(b, n, lambda rng, k: m * np.exp(rng.uniform(-1, 1, k)))
-    return sc, b
 
 
 def _timed(obj, name, acc, sync):
@@ -69,7 +53,7 @@ def frame_row(atlas, n, device, frames):
     def sync():
         wp.synchronize_device(device)
 
-    sc, b = _scene(atlas, n, device)
+    sc, b = frame_scene(atlas, n, device)
     p = Painter.for_body(sc, b)
     sc.step(1 / 60)
     p.paint(1 / 60)                       # compile, stencils

@@ -13,7 +13,6 @@ C. The paper's table 3: frames/s with 5,000 droplets on models of about 300, 1,3
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 import warnings
@@ -22,25 +21,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _common import print_table, write_json, yardstick  # noqa: E402
+from _common import frame_scene, print_table, write_json, yardstick  # noqa: E402
 
 PAPER_T2 = {500: 200, 1000: 143, 5000: 85, 10000: 65}
 PAPER_T3 = {200: 85, 1000: 85, 12000: 81, 23000: 79}
-
-
-def _scene(atlas, n, device):
-    from dropsim.params import Material, SurfaceParams
-    from dropsim.scene import Scene
-
-    t = atlas.vertices[atlas.faces]
-    area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
-    a = math.sqrt(0.15 * area / (n * math.pi))
-    m = 1000 * 2 / 3 * math.pi * a ** 3
-    sc = Scene(capacity=2 * n + 1000, params=SurfaceParams(trail_subdivision=1), device=device,
-               seed=2)
-    b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.5))
-    sc.scatter(b, n, lambda rng, k: m * np.exp(rng.uniform(-1, 1, k)))
-    return sc, b
 
 
 def _median_time(fn, reps):
@@ -72,7 +56,7 @@ def main():
     for R in sizes:
         atlas = bake(bunny15, R)
         for n in (1000, 10000):
-            sc, b = _scene(atlas, n, args.device)
+            sc, b = frame_scene(atlas, n, args.device)
             p = Painter.for_body(sc, b)
             p.paint()
             t = _median_time(lambda: p.paint(1 / 60), 5)
@@ -82,7 +66,7 @@ def main():
                   flush=True)
 
     def frames_per_s(atlas, n):
-        sc, b = _scene(atlas, n, args.device)
+        sc, b = frame_scene(atlas, n, args.device)
         p = Painter.for_body(sc, b)
         sc.step(1 / 60)
         p.paint()
