@@ -98,6 +98,27 @@ def closest_on_triangle(p: wp.vec2, a: wp.vec2, b: wp.vec2, c: wp.vec2) -> wp.ve
     return q
 
 
+@wp.func
+def texel_window(lo: wp.vec2, hi: wp.vec2, pad: float, res: int):
+    """(i0, i1, j0, j1): the texels whose centres may lie within ``pad`` of the box lo..hi."""
+    i0 = wp.max(int(wp.floor(lo[0] - pad - 0.5)), 0)
+    i1 = wp.min(int(wp.ceil(hi[0] + pad - 0.5)), res - 1)
+    j0 = wp.max(int(wp.floor(lo[1] - pad - 0.5)), 0)
+    j1 = wp.min(int(wp.ceil(hi[1] + pad - 0.5)), res - 1)
+    return i0, i1, j0, j1
+
+
+@wp.func
+def claim(best: wp.array2d(dtype=float), owner: wp.array2d(dtype=wp.int32), j: int, i: int,
+          d: float, pass_id: int, who: int):
+    """Two-pass claim of texel (j, i) at distance d: pass 0 keeps the least distance, pass 1
+    gives the texel to the lowest id at that distance (deterministic under races)."""
+    if pass_id == 0:
+        wp.atomic_min(best, j, i, d)
+    elif d == best[j, i]:
+        wp.atomic_min(owner, j, i, who)
+
+
 @wp.kernel
 def raster_triangles(tri: wp.array(dtype=wp.vec2), res: int, pad: float, pass_id: int,
                      # outputs
@@ -107,21 +128,13 @@ def raster_triangles(tri: wp.array(dtype=wp.vec2), res: int, pad: float, pass_id
     a = tri[3 * f]
     b = tri[3 * f + 1]
     c = tri[3 * f + 2]
-    lo = wp.min(a, wp.min(b, c))
-    hi = wp.max(a, wp.max(b, c))
-    i0 = wp.max(int(wp.floor(lo[0] - pad - 0.5)), 0)
-    i1 = wp.min(int(wp.ceil(hi[0] + pad - 0.5)), res - 1)
-    j0 = wp.max(int(wp.floor(lo[1] - pad - 0.5)), 0)
-    j1 = wp.min(int(wp.ceil(hi[1] + pad - 0.5)), res - 1)
+    i0, i1, j0, j1 = texel_window(wp.min(a, wp.min(b, c)), wp.max(a, wp.max(b, c)), pad, res)
     for j in range(j0, j1 + 1):
         for i in range(i0, i1 + 1):
             p = wp.vec2(float(i) + 0.5, float(j) + 0.5)
             d = triangle_distance(p, a, b, c)
             if d <= pad:
-                if pass_id == 0:
-                    wp.atomic_min(best, j, i, d)
-                elif d == best[j, i]:
-                    wp.atomic_min(owner, j, i, f)
+                claim(best, owner, j, i, d, pass_id, f)
 
 
 @wp.kernel
@@ -134,12 +147,7 @@ def count_cover(tri: wp.array(dtype=wp.vec2), res: int, pass_id: int,
     a = tri[3 * f]
     b = tri[3 * f + 1]
     c = tri[3 * f + 2]
-    lo = wp.min(a, wp.min(b, c))
-    hi = wp.max(a, wp.max(b, c))
-    i0 = wp.max(int(wp.floor(lo[0] - 0.5)), 0)
-    i1 = wp.min(int(wp.ceil(hi[0] - 0.5)), res - 1)
-    j0 = wp.max(int(wp.floor(lo[1] - 0.5)), 0)
-    j1 = wp.min(int(wp.ceil(hi[1] - 0.5)), res - 1)
+    i0, i1, j0, j1 = texel_window(wp.min(a, wp.min(b, c)), wp.max(a, wp.max(b, c)), 0.0, res)
     for j in range(j0, j1 + 1):
         for i in range(i0, i1 + 1):
             p = wp.vec2(float(i) + 0.5, float(j) + 0.5)
@@ -190,22 +198,14 @@ def raster_band(seg: wp.array(dtype=wp.vec2), seg_island: wp.array(dtype=wp.int3
     a = seg[2 * h]
     b = seg[2 * h + 1]
     isl = seg_island[h]
-    lo = wp.min(a, b)
-    hi = wp.max(a, b)
-    i0 = wp.max(int(wp.floor(lo[0] - width - 0.5)), 0)
-    i1 = wp.min(int(wp.ceil(hi[0] + width - 0.5)), res - 1)
-    j0 = wp.max(int(wp.floor(lo[1] - width - 0.5)), 0)
-    j1 = wp.min(int(wp.ceil(hi[1] + width - 0.5)), res - 1)
+    i0, i1, j0, j1 = texel_window(wp.min(a, b), wp.max(a, b), width, res)
     for j in range(j0, j1 + 1):
         for i in range(i0, i1 + 1):
             t = island[j, i]
             if t == isl or t < 0:
                 d = segment_distance(wp.vec2(float(i) + 0.5, float(j) + 0.5), a, b)
                 if d <= width:
-                    if pass_id == 0:
-                        wp.atomic_min(best, j, i, d)
-                    elif d == best[j, i]:
-                        wp.atomic_min(owner, j, i, h)
+                    claim(best, owner, j, i, d, pass_id, h)
 
 
 @wp.kernel
