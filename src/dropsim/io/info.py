@@ -52,6 +52,21 @@ def _inspect(p: Path):
     return readers[kind](p)
 
 
+def _listed(folder: Path, name, lister: str, probs: list) -> Path | None:
+    """The path of a file a manifest or sidecar lists, or None with the problem appended (a
+    path outside the folder is never returned, a missing file is named)."""
+    try:
+        q = inside(folder, name, f"{lister} entry")
+    except FileProblem as exc:
+        probs.append(str(exc))
+        return None
+    if not q.exists():
+        probs.append(f"{name}: listed in {'the manifest' if lister == 'manifest' else lister} "
+                     "but missing")
+        return None
+    return q
+
+
 def _check(q: Path, name: str) -> list[str]:
     """Problems of one file listed by a manifest or sidecar, each prefixed with its name."""
     _, probs = inspect(q)
@@ -201,18 +216,13 @@ def _manifest(p: Path):
             probs.append(f"frame {k}: files must be a list")
             continue
         for name in files:
-            try:
-                q = inside(p.parent, name, "manifest entry")
-            except FileProblem as exc:
-                probs.append(str(exc))
+            q = _listed(p.parent, name, "manifest", probs)
+            if q is None:
                 continue
-            if not q.exists():
-                probs.append(f"{name}: listed in the manifest but missing")
-                continue
-            probs += _check(q, name)
+            own = _check(q, name)
+            probs += own
             body = name.rsplit("_", 1)[0]
-            if q.suffix == ".png" and body in res and not any(x.startswith(name)
-                                                                for x in probs):
+            if q.suffix == ".png" and body in res and not own:
                 w, h = png_header(q)[:2]
                 if (w, h) != (res[body], res[body]):
                     probs.append(f"{name}: {w}x{h}, the body's maps are "
@@ -248,14 +258,10 @@ def _bake_json(p: Path):
         return {"path": str(p)}, [f"{p}: files must be a mapping of name to description"]
     atlas = meta.get("atlas", "atlas.npz")
     for name in list(files) + [atlas]:
-        try:
-            q = inside(p.parent, name, "bake.json entry")
-        except FileProblem as exc:
-            probs.append(str(exc))
+        q = _listed(p.parent, name, "bake.json", probs)
+        if q is None:
             continue
-        if not q.exists():
-            probs.append(f"{name}: listed in bake.json but missing")
-        elif name == atlas:
+        if name == atlas:
             s, pr = _atlas(q)
             probs += pr
             if s.get("key") and s["key"] != meta.get("key"):
