@@ -29,14 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["UserError", "FileProblem", "ResourceProblem", "safe_name", "regular_file", "read_text",
+__all__ = ["NAME_PATTERN", "UserError", "FileProblem", "ResourceProblem", "safe_name", "regular_file", "read_text",
            "inside", "FolderLock", "check_memory", "memory_limit", "png_header",
            "npz_members", "MAX_TEXT_BYTES"]
 
 #: largest scene file, manifest or sidecar read as text
 MAX_TEXT_BYTES = 64 << 20
 
-_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,63}$")
+#: a name that may be part of a path: 1 to 64 of A-Z a-z 0-9 _ . -, not starting with . or -
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,63}$")
 
 
 class UserError(Exception):
@@ -54,7 +55,7 @@ class ResourceProblem(ValueError):
 def safe_name(where: str, name) -> str:
     """``name`` if it can be part of a file name: 1 to 64 of A-Z a-z 0-9 _ . - (not starting
     with . or -), no ``..``; else a FileProblem naming ``where``."""
-    if not isinstance(name, str) or not _NAME.match(name) or ".." in name:
+    if not isinstance(name, str) or not NAME_PATTERN.match(name) or ".." in name:
         raise FileProblem(f"{where}={name!r}: names become file names; use 1 to 64 letters, "
                           "digits, '_', '.' or '-' (not starting with '.' or '-', no '..', no "
                           "'/' or '\\')")

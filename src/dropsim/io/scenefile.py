@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..emitters import EMITTERS
-from .safety import FileProblem, check_memory, read_text, safe_name
+from .safety import NAME_PATTERN, FileProblem, check_memory, read_text, safe_name
 from ..params import (Environment, MapParams, Material, ParameterError, Simulation,
                       SurfaceParams, Water, from_dict, short, unknown_key)
 
@@ -45,8 +45,6 @@ __all__ = ["SceneError", "SceneSpec", "load_scene", "parse_scene", "build_scene"
 class SceneError(ValueError):
     """A scene file that cannot be run; the message names the key and the fix."""
 
-
-_NAME_PART = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,63}$")
 
 #: largest scene file read (bytes)
 MAX_SCENE_BYTES = 4 << 20
@@ -317,7 +315,7 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
         d = outs["dir"]
         parts = Path(d).parts if isinstance(d, str) else ()
         if not isinstance(d, str) or not parts or Path(d).is_absolute() or "\\" in d or not all(
-                _NAME_PART.match(x) and x != ".." for x in parts):
+                NAME_PATTERN.match(x) for x in parts):
             raise SceneError(f"outputs.dir={short(d)}: must be a relative folder path of safe names "
                              "(letters, digits, '_', '.', '-'; no '..', not absolute), resolved "
                              "from the current folder; pass -o to write anywhere else")
