@@ -65,6 +65,20 @@ class Body:
                                  "the body is added, a scale that changes with time cannot be")
         return m
 
+    def motion(self, t: float, dt: float):
+        """(R, origin, velocity, acceleration, angular velocity, angular acceleration) of the
+        body's frame at t, world axes: central differences over dt for a callable transform
+        (angular ones exact where the transform gives them), zero motion for a fixed one."""
+        R0, t0 = _rigid(self.matrix(t))
+        if callable(self.transform):
+            _, tm = _rigid(self.matrix(t - dt))
+            _, tp = _rigid(self.matrix(t + dt))
+            vel, acc = (tp - tm) / (2 * dt), (tp - 2 * t0 + tm) / (dt * dt)
+        else:
+            vel = acc = np.zeros(3)
+        w, al = angular_motion(self.transform, t, dt)
+        return R0, t0, vel, acc, w, al
+
 
 def _rigid(m):
     return m[:3, :3], m[:3, 3]
@@ -335,15 +349,7 @@ class Scene:
         fr = np.zeros((len(self.bodies), 5, 3, 3))  # packed: rot | trans, vel, gravity | wind
         for b in self.bodies:
             i = b.index
-            R0, t0 = _rigid(b.matrix(self.time))
-            if callable(b.transform):
-                _, tm = _rigid(b.matrix(self.time - dt))
-                _, tp = _rigid(b.matrix(self.time + dt))
-                vel = (tp - tm) / (2 * dt)
-                acc = (tp - 2 * t0 + tm) / (dt * dt)
-            else:
-                vel = acc = np.zeros(3)
-            w, al = angular_motion(b.transform, self.time, dt)
+            R0, t0, vel, acc, w, al = b.motion(self.time, dt)
             fr[i, 0] = R0
             fr[i, 1, 0], fr[i, 1, 1] = t0, vel
             fr[i, 1, 2] = R0.T @ (g - acc)    # droplets ride along: the frame's acceleration
@@ -444,15 +450,8 @@ class Scene:
             sel = (out["phase"] == SURFACE) & (out["body"] == b.index)
             if not sel.any():
                 continue
-            R, t = _rigid(b.matrix(self.time))
+            R, t, v0, _, w, _ = b.motion(self.time, 1e-4)
             x = world[sel]
-            if callable(b.transform):
-                _, tm = _rigid(b.matrix(self.time - 1e-4))
-                _, tp = _rigid(b.matrix(self.time + 1e-4))
-                v0 = (tp - tm) / 2e-4
-            else:
-                v0 = np.zeros(3)
-            w, _ = angular_motion(b.transform, self.time, 1e-4)
             world[sel] = x @ R.T + t
             wvel[sel] = wvel[sel] @ R.T + v0 + np.cross(w, x @ R.T)
             island[sel] = b.atlas.face_island[out["face"][sel] - b.face_offset]
