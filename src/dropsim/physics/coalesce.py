@@ -181,7 +181,7 @@ class Coalescer:
         self.grid.build(self.points[:n], 2.0 * amax, groups=self.groups[:n])
         # sleepers skip the search only when it runs every step (then none has come within
         # reach of another unseen: see find_partners)
-        skip = int(params.sleep and params.evaporation == 0.0 and params.coalesce_every == 1)
+        skip = int(sp.sleep == 1 and params.coalesce_every == 1)
         for second in ((0, 1) if skip else (0,)):
             wp.launch(find_partners, dim=n,
                       inputs=[self.grid.id, model, sp, amax, params.attraction,

@@ -63,6 +63,13 @@ def transport(v: wp.vec3, n_from: wp.vec3, n_to: wp.vec3) -> wp.vec3:
 
 
 @wp.func
+def spin_accel(w: wp.vec3, al: wp.vec3, x: wp.vec3) -> wp.vec3:
+    """The position-dependent frame terms at object point x: centrifugal -w x (w x x) and
+    Euler -dw/dt x x."""
+    return -wp.cross(w, wp.cross(w, x)) - wp.cross(al, x)
+
+
+@wp.func
 def frame_accel(x: wp.vec3, v: wp.vec3, n: wp.vec3, body: int, bs: BodyState) -> wp.vec3:
     """Acceleration of a droplet at object point x moving at v (tangent to n) in the body's
     frame from the frame's turning: centrifugal -w x (w x x), Euler -dw/dt x x, and the normal
@@ -70,7 +77,7 @@ def frame_accel(x: wp.vec3, v: wp.vec3, n: wp.vec3, body: int, bs: BodyState) ->
     velocity: :func:`substep` applies it as an exact rotation about n."""
     w = bs.omega[body]
     wt = w - wp.dot(w, n) * n
-    return -wp.cross(w, wp.cross(w, x)) - wp.cross(bs.alpha[body], x) - 2.0 * wp.cross(wt, v)
+    return spin_accel(w, bs.alpha[body], x) - 2.0 * wp.cross(wt, v)
 
 
 @wp.func
@@ -158,8 +165,8 @@ def substep(i: int, model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Po
         # the centrifugal and Euler terms depend on position: trapezoidal in them (second
         # order), so a free droplet's path on a spinning body stays straight in the world
         x2 = point_on_face(model, f2, l2)
-        c0 = transport(tangent(-wp.cross(om, wp.cross(om, x)) - wp.cross(al, x), n), n, n2)
-        c1 = tangent(-wp.cross(om, wp.cross(om, x2)) - wp.cross(al, x2), n2)
+        c0 = transport(tangent(spin_accel(om, al, x), n), n, n2)
+        c1 = tangent(spin_accel(om, al, x2), n2)
         v2 = v2 + 0.5 * h * (c1 - c0)
     if status == LEFT_BORDER:
         detach(i, model, f2, p2, v2, 0.0, m, model.face_body[f2], bs, sp, pool, h)
