@@ -37,7 +37,7 @@ from .physics.trails import Trails
 
 wp = warp()
 
-__all__ = ["Scene", "Body"]
+__all__ = ["Scene", "Body", "NonFinite"]
 
 
 @dataclass(eq=False)
@@ -78,6 +78,10 @@ class Body:
             vel = acc = np.zeros(3)
         w, al = angular_motion(self.transform, t, dt)
         return R0, t0, vel, acc, w, al
+
+
+class NonFinite(ValueError):
+    """A droplet's state became NaN or infinite (the simulation blew up)."""
 
 
 def _rigid(m):
@@ -517,6 +521,17 @@ class Scene:
         name = min(bad, key=bad.get)
         s = bad[name]
         return s, int(self.pool.id.numpy()[s]), ("surface" if ph[s] == SURFACE else "air"), name
+
+    def check_finite(self, frame: int):
+        """Raise :class:`NonFinite` naming the frame and the first live droplet with a NaN or
+        infinite value (see :meth:`first_non_finite`)."""
+        bad = self.first_non_finite()
+        if bad is not None:
+            slot, did, phase, name = bad
+            raise NonFinite(f"frame {frame}: droplet {did} ({phase}, slot {slot}) has a NaN or "
+                            f"infinite {name}: the simulation blew up. Check the scene's extreme "
+                            "values (gravity, wind, water, emitter velocities) or use a smaller "
+                            "dt")
 
     def counts(self) -> dict:
         ph = self.pool.phase.numpy()

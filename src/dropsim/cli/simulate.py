@@ -30,11 +30,7 @@ def run_spec(spec, out: Path | None, device=None, progress: bool = True, frames:
     with Progress(*cols, console=console, disable=not progress, transient=False) as bar:
         task = bar.add_task("sim", total=n_frames, info="")
         for f in sc.run_frames(n_frames, spec.dt, spec.substeps):
-            bad = sc.first_non_finite()
-            if bad is not None:
-                raise ValueError(f"frame {f}: droplet {bad[1]} ({bad[2]}) has a NaN or infinite "
-                                 f"{bad[3]}: the simulation blew up; check the scene's extreme "
-                                 "values or use a smaller dt")
+            sc.check_finite(f)
             c = sc.counts()
             mb = sc.mass_budget()
             per_frame.append({"frame": f, "time": sc.time, **{f"n_{k}": v for k, v in c.items()},

@@ -382,13 +382,10 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
 
     try:
         for f in sc.run_frames(n_frames, spec.dt, spec.substeps, start):
-            bad = sc.first_non_finite()
-            if bad is not None:
-                slot, did, phase, field = bad
-                raise RunError(f"frame {f}: droplet {did} ({phase}, slot {slot}) has a NaN or "
-                               f"infinite {field}: the simulation blew up. Frames 1-{done} in "
-                               f"{out} are kept. Check the scene's extreme values (gravity, "
-                               "wind, water, emitter velocities) or use a smaller dt")
+            try:
+                sc.check_finite(f)
+            except ValueError as exc:
+                raise RunError(f"{exc}. Frames 1-{done} in {out} are kept") from None
             files = []
             for name, p in painters.items():
                 fm = p.paint(frame_dt)
