@@ -118,15 +118,12 @@ class Mesh:
     @property
     def face_areas(self) -> np.ndarray:
         """(F,) triangle areas in square metres."""
-        t = self.triangles
-        return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+        return triangle_areas(self.triangles)
 
     @property
     def uv_areas(self) -> np.ndarray:
         """(F,) signed UV areas (negative for mirrored triangles)."""
-        t = self.uv_triangles
-        e1, e2 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
-        return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        return signed_uv_areas(self.uv_triangles)
 
     @property
     def corner_normals(self) -> np.ndarray:
@@ -346,14 +343,21 @@ def warn(msg):
 MAX_COORD = 1e6
 
 
+def triangle_areas(t: np.ndarray) -> np.ndarray:
+    """(F,) areas of (F, 3, 3) triangles."""
+    return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+
+
+def signed_uv_areas(t: np.ndarray) -> np.ndarray:
+    """(F,) signed areas of (F, 3, 2) UV triangles (negative for mirrored ones)."""
+    e1, e2 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+    return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+
 def _flat_uv_fraction(v, f, uvs, face_uvs) -> float:
     """Fraction of the 3D area whose triangles have (near) zero area in UV space."""
-    t = v[f]
-    a3 = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
-    u = uvs[face_uvs]
-    e1, e2 = u[:, 1] - u[:, 0], u[:, 2] - u[:, 0]
-    a2 = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-    flat = a2 <= 1e-14
+    a3 = triangle_areas(v[f])
+    flat = np.abs(signed_uv_areas(uvs[face_uvs])) <= 1e-14
     return float(a3[flat].sum() / max(a3.sum(), 1e-300))
 
 
