@@ -25,7 +25,7 @@ import numpy as np
 from .backend import warp
 from .geometry.atlas import Atlas, bake_cached, uv_barycentric
 from .geometry.bvh import closest_points, mesh_bvh
-from .geometry.mesh import Mesh
+from .geometry.mesh import Mesh, triangle_areas
 from .geometry.transforms import angular_motion
 from .params import Environment, Material, ParameterError, SurfaceParams, Water, check_dt
 from .physics import air, model as M, surface
@@ -305,8 +305,7 @@ class Scene:
         """``n`` droplets at uniformly random points of the surface (area-weighted), seeded."""
         b = self.body(body)
         a = b.atlas
-        t = a.vertices[a.faces]
-        area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+        area = triangle_areas(a.vertices[a.faces])
         f = self.rng.choice(len(area), size=n, p=area / area.sum())
         r1, r2 = self.rng.random(n), self.rng.random(n)
         s = np.sqrt(r1)
