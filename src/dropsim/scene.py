@@ -70,13 +70,13 @@ class Body:
         body's frame at t, world axes: central differences over dt for a callable transform
         (angular ones exact where the transform gives them), zero motion for a fixed one."""
         R0, t0 = _rigid(self.matrix(t))
-        if callable(self.transform):
-            _, tm = _rigid(self.matrix(t - dt))
-            _, tp = _rigid(self.matrix(t + dt))
-            vel, acc = (tp - tm) / (2 * dt), (tp - 2 * t0 + tm) / (dt * dt)
-        else:
-            vel = acc = np.zeros(3)
-        w, al = angular_motion(self.transform, t, dt)
+        if not callable(self.transform):
+            z = np.zeros(3)
+            return R0, t0, z, z, z, z
+        Rm, tm = _rigid(self.matrix(t - dt))
+        Rp, tp = _rigid(self.matrix(t + dt))
+        vel, acc = (tp - tm) / (2 * dt), (tp - 2 * t0 + tm) / (dt * dt)
+        w, al = angular_motion(self.transform, t, dt, rotations=(Rm, R0, Rp))
         return R0, t0, vel, acc, w, al
 
 

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rigid", "invert", "Keyframes", "Spin", "rotation_vector", "angular_motion"]
+__all__ = ["rigid", "invert", "Keyframes", "Spin", "rotation_vector", "angular_motion",
+           "angular_differences"]
 
 
 def rigid(translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -92,18 +93,24 @@ class Spin:
         return self.omega.copy(), np.zeros(3)
 
 
-def angular_motion(transform, t: float, dt: float):
+def angular_motion(transform, t: float, dt: float, rotations=None):
     """(angular velocity, angular acceleration) in world axes of a transform at time t: its own
     ``angular(t)`` when it has one, else central differences of its rotation over dt
-    (zero for a fixed matrix)."""
+    (zero for a fixed matrix). ``rotations``: its rotation matrices at t - dt, t, t + dt when
+    the caller has them already."""
     if not callable(transform):
         return np.zeros(3), np.zeros(3)
     if hasattr(transform, "angular"):
         w, a = transform.angular(t)
         return np.asarray(w, float), np.asarray(a, float)
-    Rm = np.asarray(transform(t - dt), float)[:3, :3]
-    R0 = np.asarray(transform(t), float)[:3, :3]
-    Rp = np.asarray(transform(t + dt), float)[:3, :3]
+    if rotations is None:
+        rotations = [np.asarray(transform(s), float)[:3, :3] for s in (t - dt, t, t + dt)]
+    return angular_differences(*rotations, dt)
+
+
+def angular_differences(Rm, R0, Rp, dt: float):
+    """(angular velocity, angular acceleration), world axes, from the rotations at t - dt, t
+    and t + dt (central differences of the rotation vectors)."""
     w_minus = rotation_vector(R0 @ Rm.T) / dt        # over [t - dt, t]
     w_plus = rotation_vector(Rp @ R0.T) / dt         # over [t, t + dt]
     return 0.5 * (w_minus + w_plus), (w_plus - w_minus) / dt
