@@ -3,7 +3,8 @@
 Neighbours are found in object space with a hash grid, one group per body, so droplets on
 either side of a seam meet. Two droplets closer than the sum of their contact radii attract with
 F = attraction gamma min(w1, w2) along the line between them (kept in ``pool.attract`` until the
-next search); mutual nearest neighbours closer than ``merge_distance`` times that sum merge into
+next search), limited so that over the time to that search it can draw a droplet at most to
+the merge distance of its nearest neighbour, never past it; mutual nearest neighbours closer than ``merge_distance`` times that sum merge into
 one at their centre of mass, with mass and momentum conserved. :class:`Coalescer` is the stage:
 it owns the grid and the scratch arrays and launches the three kernels.
 """
@@ -43,7 +44,7 @@ def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
 @wp.kernel
 def find_partners(
     grid: wp.uint64, model: SurfaceModel, sp: StepParams, a_max: float,
-    attraction: float, merge_distance: float, pool: Pool,
+    attraction: float, merge_distance: float, interval: float, pool: Pool,
     points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float), skip: int, second: int,
     # outputs
     partner: wp.array(dtype=wp.int32), wake: wp.array(dtype=wp.int32),
@@ -51,6 +52,11 @@ def find_partners(
     """Neighbours in object space (hash grid): attraction within the sum of contact radii
     (written to pool.attract), and the nearest neighbour within the merge distance as merge
     partner.
+
+    The attraction is held for ``interval`` (s, until the next search): its acceleration is
+    capped at 2 gap / interval^2, gap = the distance the nearest attracting neighbour is from
+    merging, so a droplet is drawn to that neighbour, not flung past it (a 1e-9 kg trail droplet
+    feels ~1e4 m/s^2 uncapped, which at 1 ms carries it 5 mm past a 0.1 mm gap).
 
     With ``skip`` (searches every step): a sleeping droplet (flag SLEEP) was at rest through a
     whole step after a search found no neighbour within its reach, and has not moved since, so
@@ -75,6 +81,7 @@ def find_partners(
     best = float(1.0e30)
     bj = int(-1)
     force = wp.vec3(0.0)
+    gap = float(1.0e30)
     q = wp.hash_grid_query(grid, xi, ai + a_max, body)
     j = int(0)
     while wp.hash_grid_query_next(q, j):
@@ -91,11 +98,16 @@ def find_partners(
         dist = wp.sqrt(d2)
         if dist > 0.0:
             force = force + attraction * sp.gamma * 2.0 * wp.min(ai, aj) * dx / dist
+            gap = wp.min(gap, dist - merge_distance * reach)
         if dist < merge_distance * reach:
             if dist < best or (dist == best and j < bj):
                 best = dist
                 bj = j
     partner[i] = bj
+    fmax = 2.0 * wp.max(gap, 0.0) * float(pool.mass[i]) / (interval * interval)
+    fl = wp.length(force)
+    if fl > fmax:
+        force = force * (fmax / fl)
     pool.attract[i] = force
 
 
@@ -185,7 +197,7 @@ class Coalescer:
         for second in ((0, 1) if skip else (0,)):
             wp.launch(find_partners, dim=n,
                       inputs=[self.grid.id, model, sp, amax, params.attraction,
-                              params.merge_distance, ps, self.points, self.radius, skip,
+                              params.merge_distance, sp.dt * params.coalesce_every, ps, self.points, self.radius, skip,
                               second],
                       outputs=[self.partner, self.wake], device=d)
         wp.launch(merge_pairs, dim=n, inputs=[model, sp, self.partner, self.points, ps],
