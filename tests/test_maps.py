@@ -144,6 +144,61 @@ def test_numpy_and_warp_paths_give_the_same_maps():
     np.testing.assert_allclose(w.wetness, a.wetness, atol=1e-5)
 
 
+@pytest.mark.parametrize("backend", ["numpy", "warp"])
+def test_repainting_only_changed_tiles_gives_the_same_maps(backend):
+    """MapParams.repaint = 'changed' (tiles that droplets touched, followed through the gutter,
+    the blur and the differences) gives the maps of repainting everything, frame after frame,
+    while droplets rest, slide across seams, leave trails, merge and vanish. Tolerance: 1e-6
+    of the highest height, 1e-6 in coverage, normal and wetness (float32 rounding; in practice
+    they are equal)."""
+    from dropsim.params import SurfaceParams
+
+    _, atlas = baked("bunny", 256)
+    sc = Scene(capacity=4000, params=SurfaceParams(trail_subdivision=1), seed=3)
+    b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.5))
+    sc.scatter(b, 600, lambda rng, n: rng.uniform(2e-8, 3e-7, n))
+    for _ in range(6):
+        sc.step(1 / 60)
+    changed = Painter.for_body(sc, b, MapParams(backend=backend))
+    every = Painter.for_body(sc, b, MapParams(backend=backend, repaint="all"))
+    changed.paint(), every.paint()
+    movers = sc.scatter(b, 4, lambda rng, n: np.full(n, 4e-5))
+    islands, partial, tiled, total = set(), 0, 0, None
+    for f in range(14):
+        if f == 9:                                            # one droplet vanishes
+            sc.pool.write(np.asarray(movers)[:1], phase=0)
+        sc.step(1 / 60)
+        A, F = changed.paint(1 / 60), every.paint(1 / 60)
+        hmax = float(F.height.max())
+        assert hmax > 0
+        np.testing.assert_allclose(A.height, F.height, atol=1e-6 * hmax, rtol=0)
+        for k in ("coverage", "normal", "wetness"):
+            np.testing.assert_allclose(getattr(A, k), getattr(F, k), atol=1e-6, rtol=0)
+        st = changed.changed_tiles()
+        total = st["tiles"]
+        partial += 0 < st["splat"] < total
+        if backend == "numpy":                 # the tile-by-tile passes ran, not the whole image
+            tiled += 0 < st["normal"] < 0.3 * total
+        islands |= set(sc.droplets()["island"][-4:].tolist())
+    assert partial >= 8                    # most frames redrew only some tiles
+    assert tiled >= 3 or backend == "warp"
+    assert len(islands) > 2                # the movers crossed seams
+
+
+def test_repaint_skips_a_frame_where_nothing_changed():
+    _, atlas = baked("bunny", 256)
+    sc, b = _scene(atlas)
+    sc.scatter(b, 200, lambda rng, n: rng.uniform(1e-8, 1e-7, n))
+    p = Painter.for_body(sc, b)
+    first = p.paint()
+    again = p.paint(0.0)
+    assert p.changed_tiles()["splat"] == 0
+    for k in ("height", "coverage", "normal", "wetness"):
+        np.testing.assert_array_equal(getattr(first, k), getattr(again, k))
+    p.wetness = np.zeros_like(p.wetness)           # a resumed run's wetness: gutter refilled
+    np.testing.assert_array_equal(p.paint(0.0).wetness, first.wetness)
+
+
 def test_wetness_decays_with_its_half_life():
     _, atlas = baked("plane", 256, size=0.1, n=8)
     sc, b = _scene(atlas)

@@ -317,6 +317,9 @@ class MapParams(_Validated):
     normal_bits: int = param(8, "", 8, 16, "normal map PNG depth (8 or 16)")
     wetness_half_life: float = param(2.0, "s", 0.0, 1e6, "wetness left where water passed "
                                      "halves in this time", lo_open=True)
+    repaint: str = param("changed", choices=("changed", "all"), doc="'changed': a frame redraws "
+                         "only the tiles that droplets which moved, grew, appeared or left touch "
+                         "(the same maps, faster); 'all': every texel every frame")
     backend: str = param("auto", choices=("auto", "numpy", "warp"), doc="image passes: "
                          "'numpy' (OpenCV/numpy, fastest on CPU), 'warp' (Warp kernels, for "
                          "CUDA), 'auto' picks by device")

@@ -388,7 +388,7 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                 raise RunError(f"{exc}. Frames 1-{done} in {out} are kept") from None
             files = []
             for name, p in painters.items():
-                fm = p.paint(frame_dt)
+                fm = p.paint(frame_dt, copy=False)          # written out at once
                 write_exr(out / f"{name}_height.{f:04d}.exr", {"Y": fm.height})
                 wrote(f, f"{name}_height.{f:04d}.exr")
                 encode_normal_png(out / f"{name}_normal.{f:04d}.png", fm, spec.maps)

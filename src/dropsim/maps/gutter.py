@@ -59,11 +59,11 @@ def gutter_rotations(atlas, src: np.ndarray):
     return g, g_src, rot
 
 
-def dilate(fm, dst, src, rot):
-    """Fill the gutter of a frame's maps (in place) from the partner island's values."""
-    for arr in (fm.height, fm.coverage, fm.wetness):
+def dilate(height, coverage, normal, dst, src, rot):
+    """Fill the gutter of a frame's height, coverage and normal maps (in place) from the
+    partner island's values."""
+    for arr in (height, coverage):
         flat = arr.reshape(-1)
         flat[dst] = flat[src]
-    n = fm.normal.reshape(-1, 3)
+    n = normal.reshape(-1, 3)
     n[dst] = np.einsum("nij,nj->ni", rot, n[src])
-    return fm

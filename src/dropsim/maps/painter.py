@@ -29,7 +29,8 @@ from ..params import MapParams, Material, SurfaceParams, Water
 from .bridge import bridge_numpy, bridge_warp
 from .gutter import dilate, gutter_rotations, gutter_source
 from .normal import encode_normal, gradient_frames, normal_stencils, normals_numpy, normals_warp
-from .splat import drop_shape, paint_model, splat
+from .repaint import TiledPasses, tile_size
+from .splat import Splatter, drop_shape, paint_model, splat
 
 wp = warp()
 
@@ -59,6 +60,11 @@ class Painter:
 
     ``atlas``: the body's atlas; ``pool``: the droplet pool; the body's faces are
     ``face_offset ..`` in it; ``material``, ``water``, ``surface``: what sizes a droplet.
+
+    Between frames it keeps what it drew: a frame redraws only the tiles a droplet that moved,
+    grew, appeared or left touches, before or after, and the image passes follow the change
+    there (:mod:`.repaint`; ``MapParams.repaint = "all"`` redraws everything every frame, with
+    the same result).
     """
 
     def __init__(self, atlas, pool, *, face_offset: int = 0, material: Material | None = None,
@@ -76,10 +82,14 @@ class Painter:
         self.gutter_src = gutter_source(a)
         self.gutter_valid = (self.gutter_src >= 0).astype(np.int32)
         self.gradT = gradient_frames(a)
-        self.wetness = np.zeros((R, R), np.float32)
+        self._wet = np.zeros((R, R), np.float32)
         self._g_dst, self._g_src, self._g_rot = gutter_rotations(a, self.gutter_src)
         self._st = None
         self._wp_cache = None
+        self.tile = tile_size(R)
+        self.splatter = Splatter(self.pm, self.shape, self.params.profile, pool.capacity,
+                                 self.device, self.tile or 32)
+        self._tiled = None
 
     @classmethod
     def for_body(cls, scene, body, params: MapParams | None = None) -> "Painter":
@@ -88,9 +98,23 @@ class Painter:
         return cls(b.atlas, scene.pool, face_offset=b.face_offset, material=b.material,
                    water=scene.water, surface=scene.params, params=params, device=scene.device)
 
+    @property
+    def wetness(self) -> np.ndarray:
+        """(R, R) float32 wetness in [0, 1] (the painter's own array, gutter filled)."""
+        return self._wet
+
+    @wetness.setter
+    def wetness(self, w):
+        w = np.array(w, dtype=np.float32)
+        if w.shape != self._wet.shape:
+            raise ValueError(f"wetness of shape {w.shape}: the atlas is {self._wet.shape}")
+        w.reshape(-1)[self._g_dst] = w.reshape(-1)[self._g_src]
+        self._wet = w
+
     # ------------------------------------------------------------------ passes
     def splat(self):
-        """(height, coverage) Warp arrays of the body's surface droplets, before bridging."""
+        """(height, coverage) Warp arrays of the body's surface droplets, before bridging
+        (fresh arrays, everything drawn)."""
         return splat(self.pm, self.shape, self.params.profile, self.pool,
                      self.pool.high_water(), self.device)
 
@@ -100,28 +124,50 @@ class Painter:
             return "numpy" if self.device.is_cpu else "warp"
         return b
 
-    def paint(self, dt_frame: float = 0.0, timings: dict | None = None) -> FrameMaps:
+    def paint(self, dt_frame: float = 0.0, timings: dict | None = None,
+              copy: bool = True) -> FrameMaps:
         """Maps of the current state; ``dt_frame`` (s) since the last call ages the wetness.
         ``timings``, when given, gets the seconds of each pass added ("splat", "passes": bridge
-        and normals, "wetness+gutter")."""
+        and normals, "wetness+gutter"). ``copy=False`` returns the painter's own arrays, valid
+        until the next call (no copy: for a caller that writes them out at once)."""
         t0 = time.perf_counter()
-        hw, cw = self.splat()
+        full = self.params.repaint == "all"
+        hw, cw = self.splatter.update(self.pool, full=full)
         if timings is not None:
             wp.synchronize_device(self.device)
         t1 = time.perf_counter()
-        if self._backend() == "numpy":
-            H, C, N = self._passes_numpy(hw.numpy(), cw.numpy())
+        if self._backend() == "numpy" and self.tile is not None:
+            if self._tiled is None:
+                self._tiled = TiledPasses(self.atlas.resolution, self.tile, self.params,
+                                          self._stencils(), self._g_dst, self._g_src,
+                                          self._g_rot)
+            H, C, N = self._tiled.run(hw.numpy(), cw.numpy(), self.splatter.dirty.numpy())
+            t2 = time.perf_counter()
         else:
-            H, C, N = self._passes_warp(hw, cw)
-        t2 = time.perf_counter()
-        age_wetness(self.wetness, C, dt_frame, self.params.wetness_half_life)
-        fm = FrameMaps(height=H, coverage=C, normal=N, wetness=self.wetness.copy())
-        out = dilate(fm, self._g_dst, self._g_src, self._g_rot)
+            if self._backend() == "numpy":
+                H, C, N = self._passes_numpy(hw.numpy(), cw.numpy())
+            else:
+                H, C, N = self._passes_warp(hw, cw)
+            t2 = time.perf_counter()
+            dilate(H, C, N, self._g_dst, self._g_src, self._g_rot)
+        age_wetness(self._wet, C, dt_frame, self.params.wetness_half_life)
+        if copy:
+            H, C, N = H.copy(), C.copy(), N.copy()
+        fm = FrameMaps(height=H, coverage=C, normal=N,
+                       wetness=self._wet.copy() if copy else self._wet)
         if timings is not None:
             for k, v in (("splat", t1 - t0), ("passes", t2 - t1),
                          ("wetness+gutter", time.perf_counter() - t2)):
                 timings[k] = timings.get(k, 0.0) + v
-        return out
+        return fm
+
+    def changed_tiles(self) -> dict:
+        """How much the last :meth:`paint` redrew: tiles in all, and tiles splatted, bridged
+        and differentiated again (numpy backend; the splat count on every backend)."""
+        if self._tiled is not None:
+            return dict(self._tiled.stats)
+        d = self.splatter.dirty.numpy()
+        return {"tiles": int(d.size), "splat": int((d != 0).sum())}
 
     def _stencils(self):
         if self._st is None:
@@ -129,6 +175,7 @@ class Painter:
         return self._st
 
     def _passes_numpy(self, H, C):
+        """Whole-image passes (atlases whose resolution no tile size divides)."""
         p = self.params
         st = self._stencils()
         if p.bridge and p.bridge_radius > 0:
@@ -151,4 +198,4 @@ class Painter:
             H, C = bridge_warp(H, C, p, c["src"], c["on"], d)
         N = normals_warp(H, c["src"], c["valid"], self.pm.island, c["gradT"], p.normal_strength,
                          d)
-        return H.numpy(), C.numpy(), N.numpy()
+        return np.array(H.numpy()), np.array(C.numpy()), np.array(N.numpy())

@@ -27,7 +27,8 @@ wp = warp()
 PROFILE_CAP = choice_code(MapParams, "profile", "cap")
 PROFILE_PAPER = choice_code(MapParams, "profile", "paper")
 
-__all__ = ["PaintModel", "DropShape", "paint_model", "drop_shape", "splat_droplets", "splat"]
+__all__ = ["PaintModel", "DropShape", "Footprints", "Splatter", "paint_model", "drop_shape",
+           "find_changes", "splat_droplets", "splat"]
 
 
 @wp.struct
@@ -99,9 +100,9 @@ def cap_profile(d: float, a: float, Rs: float, h0: float, profile: int) -> float
 
 
 @wp.func
-def splat_disc(pm: PaintModel, c: wp.vec2, J: mat32, isl: int, a: float, Rs: float, h0: float,
-               profile: int, height: wp.array2d(dtype=float), cover: wp.array2d(dtype=float)):
-    """Draw one contact disc of metric radius a centred at uv c, on the texels of island isl."""
+def disc_box(pm: PaintModel, c: wp.vec2, J: mat32, a: float) -> wp.vec4i:
+    """Texel window (i0, i1, j0, j1) holding a contact disc of metric radius a centred at uv c
+    (empty, i1 < i0, where the face's metric is degenerate)."""
     ju = wp.vec3(J[0, 0], J[1, 0], J[2, 0])
     jv = wp.vec3(J[0, 1], J[1, 1], J[2, 1])
     g00 = wp.dot(ju, ju)
@@ -111,18 +112,27 @@ def splat_disc(pm: PaintModel, c: wp.vec2, J: mat32, isl: int, a: float, Rs: flo
     det = g00 * g11 - g01 * g01
     lam = 0.5 * tr - wp.sqrt(wp.max(0.25 * tr * tr - det, 0.0))
     if lam <= 0.0:
-        return
+        return wp.vec4i(0, -1, 0, -1)
     res = pm.res
     r_t = int(wp.ceil(a / wp.sqrt(lam) * float(res))) + 1
     ci = int(wp.floor(c[0] * float(res)))
     cj = int(wp.floor(c[1] * float(res)))
-    j0 = wp.max(cj - r_t, 0)
-    j1 = wp.min(cj + r_t, res - 1)
-    i0 = wp.max(ci - r_t, 0)
-    i1 = wp.min(ci + r_t, res - 1)
-    for j in range(j0, j1 + 1):
-        for i in range(i0, i1 + 1):
-            if pm.island[j, i] != isl:
+    return wp.vec4i(wp.max(ci - r_t, 0), wp.min(ci + r_t, res - 1), wp.max(cj - r_t, 0),
+                    wp.min(cj + r_t, res - 1))
+
+
+@wp.func
+def splat_disc(pm: PaintModel, c: wp.vec2, J: mat32, isl: int, a: float, Rs: float, h0: float,
+               profile: int, box: wp.vec4i, dirty: wp.array2d(dtype=wp.int32), tile: int,
+               height: wp.array2d(dtype=float), cover: wp.array2d(dtype=float)):
+    """Draw one contact disc of metric radius a centred at uv c, on the texels of island isl
+    inside ``box`` that lie in dirty tiles."""
+    ju = wp.vec3(J[0, 0], J[1, 0], J[2, 0])
+    jv = wp.vec3(J[0, 1], J[1, 1], J[2, 1])
+    res = pm.res
+    for j in range(box[2], box[3] + 1):
+        for i in range(box[0], box[1] + 1):
+            if pm.island[j, i] != isl or dirty[j // tile, i // tile] == 0:
                 continue
             du = (float(i) + 0.5) / float(res) - c[0]
             dv = (float(j) + 0.5) / float(res) - c[1]
@@ -132,30 +142,46 @@ def splat_disc(pm: PaintModel, c: wp.vec2, J: mat32, isl: int, a: float, Rs: flo
                 wp.atomic_max(cover, j, i, 1.0)
 
 
-@wp.kernel
-def splat_droplets(pm: PaintModel, shape: DropShape, profile: int, pool: Pool,
-                   # outputs
-                   height: wp.array2d(dtype=float), cover: wp.array2d(dtype=float)):
-    i = wp.tid()
-    if pool.phase[i] != SURFACE:
+@wp.func
+def mark_box(box: wp.vec4i, tile: int, dirty: wp.array2d(dtype=wp.int32)):
+    if box[1] < box[0]:
         return
-    f = pool.face[i] - pm.face_offset
-    if f < 0 or f >= pm.n_faces:
-        return
-    a = wp_contact_radius(pool.mass[i], shape.rho, shape.cap_factor, shape.sin_theta,
-                          shape.radius_law, shape.paper_k)
-    Rs = a / shape.sin_theta
-    h0 = Rs * (1.0 - shape.cos_theta)
-    J = pm.face_J[f]
-    isl = pm.face_island[f]
-    c = pool.uv[i]
-    splat_disc(pm, c, J, isl, a, Rs, h0, profile, height, cover)
-    # parts of the footprint beyond the island's border: find the border edges under its rim
-    ju = wp.vec3(J[0, 0], J[1, 0], J[2, 0])
-    jv = wp.vec3(J[0, 1], J[1, 1], J[2, 1])
+    for tj in range(box[2] // tile, box[3] // tile + 1):
+        for ti in range(box[0] // tile, box[1] // tile + 1):
+            dirty[tj, ti] = 1
+
+
+@wp.func
+def box_is_dirty(box: wp.vec4i, tile: int, dirty: wp.array2d(dtype=wp.int32)) -> int:
+    if box[1] < box[0]:
+        return 0
+    for tj in range(box[2] // tile, box[3] // tile + 1):
+        for ti in range(box[0] // tile, box[1] // tile + 1):
+            if dirty[tj, ti] != 0:
+                return 1
+    return 0
+
+
+@wp.struct
+class Footprints:
+    """What the painter drew of each slot at its last paint: whether it was drawn (on), the
+    state it was drawn from (uv, mass, face of the body) and its discs (up to 3: its own and
+    the parts carried across seams; face -1 = none) with their texel windows."""
+
+    on: wp.array(dtype=wp.int32)
+    uv: wp.array(dtype=wp.vec2)
+    mass: wp.array(dtype=wp.float64)
+    face: wp.array(dtype=wp.int32)
+    disc_c: wp.array2d(dtype=wp.vec2)
+    disc_f: wp.array2d(dtype=wp.int32)
+    box: wp.array2d(dtype=wp.vec4i)
+
+
+@wp.func
+def seam_edge(pm: PaintModel, c: wp.vec2, ju: wp.vec3, jv: wp.vec3, a: float, isl: int,
+              skip: int) -> int:
+    """A border edge of island isl under the rim of the disc (not ``skip``; -1: none)."""
     res = pm.res
-    e1 = int(-1)
-    e2 = int(-1)
     for k in range(12):
         phi = float(k) * 0.5235987755982988
         e = wp.vec2(wp.cos(phi), wp.sin(phi))
@@ -172,36 +198,201 @@ def splat_droplets(pm: PaintModel, shape: DropShape, profile: int, pool: Pool,
             continue
         if pm.he_island[h] != isl or pm.he_twin[h] < 0:
             continue
-        if h == e1 or h == e2:
+        if h == skip:
             continue
-        if e1 < 0:
-            e1 = h
-        elif e2 < 0:
-            e2 = h
+        return h
+    return -1
+
+
+@wp.func
+def across(pm: PaintModel, h: int, c: wp.vec2) -> wp.vec2:
+    """The disc centre c carried across border edge h onto the partner island (eq. 25)."""
+    ua = pm.he_uv[2 * h]
+    ub = pm.he_uv[2 * h + 1]
+    ab = ub - ua
+    t = wp.clamp(wp.dot(c - ua, ab) / wp.dot(ab, ab), 0.0, 1.0)
+    Q = ua + t * ab
+    Q2 = pm.he_twin_uv[2 * h] + t * (pm.he_twin_uv[2 * h + 1] - pm.he_twin_uv[2 * h])
+    return Q2 + pm.he_map[h] * (c - Q)
+
+
+@wp.kernel
+def find_changes(pm: PaintModel, shape: DropShape, pool: Pool, full: int, tile: int,
+                 fp: Footprints, dirty: wp.array2d(dtype=wp.int32)):
+    """Per slot: if what it would draw differs from what it drew (moved, grew, appeared, left,
+    ``full``), mark the tiles of its old and new discs dirty and record the new footprint."""
+    i = wp.tid()
+    on = int(0)
+    f = int(-1)
+    if pool.phase[i] == SURFACE:
+        f = pool.face[i] - pm.face_offset
+        if f >= 0 and f < pm.n_faces:
+            on = 1
+    if full == 0 and on == fp.on[i]:
+        if on == 0:
+            return
+        if pool.uv[i] == fp.uv[i] and pool.mass[i] == fp.mass[i] and f == fp.face[i]:
+            return
+    if fp.on[i] == 1:
+        for k in range(3):
+            if fp.disc_f[i, k] >= 0:
+                mark_box(fp.box[i, k], tile, dirty)
+    fp.on[i] = on
+    for k in range(3):
+        fp.disc_f[i, k] = -1
+    if on == 0:
+        return
+    c = pool.uv[i]
+    fp.uv[i] = c
+    fp.mass[i] = pool.mass[i]
+    fp.face[i] = f
+    a = wp_contact_radius(pool.mass[i], shape.rho, shape.cap_factor, shape.sin_theta,
+                          shape.radius_law, shape.paper_k)
+    J = pm.face_J[f]
+    fp.disc_c[i, 0] = c
+    fp.disc_f[i, 0] = f
+    fp.box[i, 0] = disc_box(pm, c, J, a)
+    mark_box(fp.box[i, 0], tile, dirty)
+    # parts of the footprint beyond the island's border: the border edges under its rim
+    ju = wp.vec3(J[0, 0], J[1, 0], J[2, 0])
+    jv = wp.vec3(J[0, 1], J[1, 1], J[2, 1])
+    isl = pm.face_island[f]
+    e1 = seam_edge(pm, c, ju, jv, a, isl, -1)
+    e2 = int(-1)
+    if e1 >= 0:
+        e2 = seam_edge(pm, c, ju, jv, a, isl, e1)
     for n in range(2):
         h = e1
         if n == 1:
             h = e2
         if h < 0:
             continue
-        tw = pm.he_twin[h]
-        ua = pm.he_uv[2 * h]
-        ub = pm.he_uv[2 * h + 1]
-        ab = ub - ua
-        t = wp.clamp(wp.dot(c - ua, ab) / wp.dot(ab, ab), 0.0, 1.0)
-        Q = ua + t * ab
-        Q2 = pm.he_twin_uv[2 * h] + t * (pm.he_twin_uv[2 * h + 1] - pm.he_twin_uv[2 * h])
-        c2 = Q2 + pm.he_map[h] * (c - Q)
-        f2 = pm.he_face[tw]
-        splat_disc(pm, c2, pm.face_J[f2], pm.face_island[f2], a, Rs, h0, profile, height, cover)
+        c2 = across(pm, h, c)
+        f2 = pm.he_face[pm.he_twin[h]]
+        fp.disc_c[i, n + 1] = c2
+        fp.disc_f[i, n + 1] = f2
+        fp.box[i, n + 1] = disc_box(pm, c2, pm.face_J[f2], a)
+        mark_box(fp.box[i, n + 1], tile, dirty)
+
+
+@wp.kernel
+def clear_dirty(dirty: wp.array2d(dtype=wp.int32), tile: int, height: wp.array2d(dtype=float),
+                cover: wp.array2d(dtype=float)):
+    j, i = wp.tid()
+    if dirty[j // tile, i // tile] != 0:
+        height[j, i] = 0.0
+        cover[j, i] = 0.0
+
+
+@wp.kernel
+def splat_droplets(pm: PaintModel, shape: DropShape, profile: int, fp: Footprints, tile: int,
+                   dirty: wp.array2d(dtype=wp.int32),
+                   # outputs
+                   height: wp.array2d(dtype=float), cover: wp.array2d(dtype=float)):
+    """Draw the recorded footprints of every slot into the dirty tiles (overlaps keep the
+    higher surface)."""
+    i = wp.tid()
+    if fp.on[i] == 0:
+        return
+    a = float(-1.0)
+    Rs = float(0.0)
+    h0 = float(0.0)
+    for k in range(3):
+        f = fp.disc_f[i, k]
+        if f < 0:
+            continue
+        box = fp.box[i, k]
+        if box_is_dirty(box, tile, dirty) == 0:
+            continue
+        if a < 0.0:
+            a = wp_contact_radius(fp.mass[i], shape.rho, shape.cap_factor, shape.sin_theta,
+                                  shape.radius_law, shape.paper_k)
+            Rs = a / shape.sin_theta
+            h0 = Rs * (1.0 - shape.cos_theta)
+        splat_disc(pm, fp.disc_c[i, k], pm.face_J[f], pm.face_island[f], a, Rs, h0, profile,
+                   box, dirty, tile, height, cover)
+
+
+class Splatter:
+    """The splat stage of one painter: the raw (height, coverage) images, kept between frames,
+    and what each slot drew. :meth:`update` redraws only the tiles (``tile`` texels square)
+    that a changed slot touches, before or after its change, unless ``full``."""
+
+    def __init__(self, pm: PaintModel, shape: DropShape, profile: str, capacity: int, device,
+                 tile: int = 32):
+        d, R = device, pm.res
+        self.pm, self.shape, self.device, self.tile = pm, shape, d, int(tile)
+        self.profile = choice_code(MapParams, "profile", profile)
+        nt = (R + self.tile - 1) // self.tile
+        self.dirty = wp.zeros((nt, nt), dtype=wp.int32, device=d)
+        self.height = wp.zeros((R, R), dtype=float, device=d)
+        self.cover = wp.zeros((R, R), dtype=float, device=d)
+        fp = Footprints()
+        fp.on = wp.zeros(capacity, dtype=wp.int32, device=d)
+        fp.uv = wp.zeros(capacity, dtype=wp.vec2, device=d)
+        fp.mass = wp.zeros(capacity, dtype=wp.float64, device=d)
+        fp.face = wp.zeros(capacity, dtype=wp.int32, device=d)
+        fp.disc_c = wp.zeros((capacity, 3), dtype=wp.vec2, device=d)
+        fp.disc_f = wp.full((capacity, 3), -1, dtype=wp.int32, device=d)
+        fp.box = wp.zeros((capacity, 3), dtype=wp.vec4i, device=d)
+        self.fp = fp
+        self.capacity = capacity
+        self.n = 0                 # slots looked at by the last update
+        self.fresh = True          # nothing drawn yet: the first update is full
+
+    def update(self, pool, full: bool = False):
+        """Bring the raw images up to date with the pool; the dirty tiles stay marked in
+        ``self.dirty`` (int32, 1 = redrawn) until the next update."""
+        d = self.device
+        full = bool(full or self.fresh)
+        self.fresh = False
+        n = min(max(pool.high_water(), self.n), self.capacity)
+        self.n = pool.high_water()
+        if full:
+            self.dirty.fill_(1)
+        else:
+            self.dirty.zero_()
+        args = [self.pm, self.shape]
+        if n > 0:
+            wp.launch(find_changes, dim=n,
+                      inputs=[*args, pool.struct, int(full), self.tile, self.fp, self.dirty],
+                      device=d)
+        R, T = self.pm.res, self.tile
+        if d.is_cpu:
+            # on the host: skip what nothing touched, clear tile by tile
+            dt = np.flatnonzero(self.dirty.numpy().reshape(-1))
+            if len(dt) == 0:
+                return self.height, self.cover
+            nt = self.dirty.shape[1]
+            for img in (self.height.numpy(), self.cover.numpy()):
+                if R % T == 0:
+                    img.reshape(nt, T, nt, T).swapaxes(1, 2)[dt // nt, dt % nt] = 0.0
+                else:
+                    for t in dt:
+                        img[(t // nt) * T:(t // nt + 1) * T, (t % nt) * T:(t % nt + 1) * T] = 0
+        else:
+            wp.launch(clear_dirty, dim=(R, R), inputs=[self.dirty, T, self.height,
+                                                       self.cover], device=d)
+        if n > 0:
+            wp.launch(splat_droplets, dim=n,
+                      inputs=[*args, self.profile, self.fp, self.tile, self.dirty],
+                      outputs=[self.height, self.cover], device=d)
+        return self.height, self.cover
 
 
 def splat(pm: PaintModel, shape: DropShape, profile: str, pool, n: int, device):
-    """(height, coverage) Warp arrays of the body's surface droplets among slots < n."""
-    R = pm.res
-    h = wp.zeros((R, R), dtype=float, device=device)
-    c = wp.zeros((R, R), dtype=float, device=device)
-    wp.launch(splat_droplets, dim=n,
-              inputs=[pm, shape, choice_code(MapParams, "profile", profile), pool.struct],
-              outputs=[h, c], device=device)
-    return h, c
+    """(height, coverage) Warp arrays of the body's surface droplets among slots < n, drawn
+    afresh."""
+    s = Splatter(pm, shape, profile, max(int(n), 1), device)
+    s.n = int(n)
+    return s.update(_Prefix(pool, n), full=True)
+
+
+class _Prefix:
+    """A pool seen through its first n slots (what :func:`splat` draws)."""
+
+    def __init__(self, pool, n):
+        self.struct, self._n = pool.struct, int(n)
+
+    def high_water(self):
+        return self._n

@@ -1,0 +1,292 @@
+"""The image passes of the maps on the tiles that changed (numpy/OpenCV backend).
+
+The splat (:class:`~dropsim.maps.splat.Splatter`) marks the tiles whose raw height or coverage
+it redrew. A change spreads: across seams through the gutter (a gutter texel reads its partner
+texel, which can lie anywhere in the atlas), by the bridge blur's radius, and by one texel for
+the normal differences. :class:`TiledPasses` follows it stage by stage and recomputes each
+stage on the tiles it reached only, keeping every intermediate image between frames:
+
+    raw  --gutter-->  Hg, Cg  --blur, levels, mix-->  H2, C2  --gutter-->  hf
+         --differences-->  N  --gutter (rotated)-->  the frame's maps
+
+Each tile is cut out with a border as wide as the blur (indices clamped at the image's edges,
+which is OpenCV's BORDER_REPLICATE), the cut-outs are stacked into one tall image and blurred
+in one call; only their centres are kept. Where most tiles changed, the whole image is blurred
+instead. The result equals that of the whole-image passes (a test compares them).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .bridge import gauss_weights
+
+__all__ = ["TiledPasses", "tile_size"]
+
+
+def tile_size(resolution: int) -> int | None:
+    """The tile edge (texels) the passes use at ``resolution``: 16, 32 or 8, whichever first
+    divides it; None when none does (then every pass runs on the whole image)."""
+    for t in (16, 32, 8):
+        if resolution % t == 0 and resolution >= 2 * t:
+            return t
+    return None
+
+
+class TiledPasses:
+    """Bridge, normals and gutter of one atlas, recomputed on changed tiles.
+
+    ``st``: the normal stencils (:func:`~dropsim.maps.normal.normal_stencils`); ``g_dst``,
+    ``g_src``, ``g_rot``: the gutter texels, their partner texels and the normal rotations
+    (:func:`~dropsim.maps.gutter.gutter_rotations`); ``tile``: the tile edge (it divides R).
+    """
+
+    #: above this fraction of tiles a stage runs on the whole image (cheaper than gathers)
+    WHOLE = 0.35
+
+    def __init__(self, R: int, tile: int, params, st: dict, g_dst, g_src, g_rot):
+        self.R, self.T, self.p = R, tile, params
+        n = self.n = R // tile
+        self.st = st
+        # gutter pairs sorted by the tile of their gutter texel, with each tile's range
+        dst_tile = self._tile_of(g_dst)
+        order = np.argsort(dst_tile, kind="stable")
+        self.g_dst, self.g_src, self.g_rot = g_dst[order], g_src[order], g_rot[order]
+        self.g_dst_tile = dst_tile[order]
+        self.g_start = np.searchsorted(self.g_dst_tile, np.arange(n * n + 1))
+        dep = np.unique(np.stack([self._tile_of(g_src), dst_tile]), axis=1)
+        self.dep_src, self.dep_dst = dep[0], dep[1]
+        self.fix = {k: self._tile_of(st[k][0]) for k in ("u", "v")}
+        self.bridge = bool(params.bridge and params.bridge_radius > 0)
+        self.w, self.r = gauss_weights(params.bridge_radius) if self.bridge else (None, 0)
+        self.grow_b = int(math.ceil(self.r / tile)) if self.bridge else 0
+        self.mask = st["mask"]
+        self.G = st["G"]
+        f32 = np.float32
+        z = lambda *s: np.zeros((R, R) + s, f32)     # noqa: E731
+        self.Hg, self.Cg, self.H2, self.C2, self.hf = z(), z(), z(), z(), z()
+        self.du, self.dv = z(), z()
+        self.N = z(3)
+        self.N[..., 2] = 1.0
+        self.H, self.C, self.No = z(), z(), z(3)       # the frame's maps (gutter filled)
+        self.No[..., 2] = 1.0
+        self.stats = {"tiles": n * n, "splat": 0, "bridge": 0, "normal": 0}
+
+    # ------------------------------------------------------------------ tiles
+    def _tile_of(self, flat):
+        flat = np.asarray(flat, np.int64)
+        return (flat // self.R // self.T) * self.n + (flat % self.R) // self.T
+
+    def _view(self, img):
+        n, T = self.n, self.T
+        return img.reshape((n, T, n, T) + img.shape[2:]).swapaxes(1, 2)
+
+    def _spread(self, D):
+        """Tiles D and the tiles whose gutter reads from them."""
+        out = D.copy()
+        out[self.dep_dst[D[self.dep_src]]] = True
+        return out
+
+    def _grow(self, D, k):
+        if k <= 0:
+            return D
+        import cv2
+
+        img = D.reshape(self.n, self.n).astype(np.uint8)
+        img = cv2.dilate(img, np.ones((2 * k + 1, 2 * k + 1), np.uint8))
+        return img.reshape(-1).astype(bool)
+
+    def _crops(self, img, ty, tx, pad):
+        """(m, T + 2 pad, T + 2 pad) cut-outs of tiles (ty, tx), borders clamped."""
+        a = np.arange(-pad, self.T + pad)
+        rows = np.clip(ty[:, None] * self.T + a, 0, self.R - 1)
+        cols = np.clip(tx[:, None] * self.T + a, 0, self.R - 1)
+        return img[rows[:, :, None], cols[:, None, :]]
+
+    def _many(self, D) -> bool:
+        """Whether a stage is cheaper on the whole image than tile by tile."""
+        return D.sum() > self.WHOLE * D.size
+
+    def _snap(self, arrs, D):
+        """Copies of arrays ``arrs`` on tiles D (the whole arrays when D is most of them)."""
+        if self._many(D):
+            return [a.copy() for a in arrs]
+        t = np.flatnonzero(D)
+        return [self._view(a)[t // self.n, t % self.n] for a in arrs]
+
+    def _changed(self, before, arrs, D):
+        """Tiles of D where any of ``arrs`` differs from its snapshot ``before``."""
+        out = np.zeros(self.n * self.n, bool)
+        if not D.any():
+            return out
+        if self._many(D):
+            for b, a in zip(before, arrs):
+                ne = (b != a).reshape(self.n, self.T, self.n, self.T, -1)
+                out |= ne.any(axis=(1, 3, 4)).reshape(-1)
+            return out & D
+        t = np.flatnonzero(D)
+        for b, a in zip(before, arrs):
+            now = self._view(a)[t // self.n, t % self.n]
+            out[t[(b != now).reshape(len(t), -1).any(axis=1)]] = True
+        return out
+
+    def _gutter(self, dst_img, src_img, D, rot=None):
+        """Gutter texels in tiles D take their partner's value (normals: rotated by ``rot``)."""
+        if self._many(D):
+            dst, src, r = self.g_dst, self.g_src, self.g_rot
+        else:
+            t = np.flatnonzero(D)
+            lo, hi = self.g_start[t], self.g_start[t + 1]
+            ln = hi - lo
+            sel = np.repeat(lo - np.cumsum(ln) + ln, ln) + np.arange(ln.sum())
+            dst, src = self.g_dst[sel], self.g_src[sel]
+            r = self.g_rot[sel] if rot is not None else None
+        if rot is None:
+            dst_img.reshape(-1)[dst] = src_img.reshape(-1)[src]
+        else:
+            n = src_img.reshape(-1, 3)[src]
+            dst_img.reshape(-1, 3)[dst] = (r[:, :, 0] * n[:, :1] + r[:, :, 1] * n[:, 1:2] +
+                                          r[:, :, 2] * n[:, 2:])
+
+    def _copy(self, dst, src, D):
+        """dst = src on tiles D (src is up to date everywhere)."""
+        if self._many(D):
+            np.copyto(dst, src)
+            return
+        t = np.flatnonzero(D)
+        self._view(dst)[t // self.n, t % self.n] = self._view(src)[t // self.n, t % self.n]
+
+    # ------------------------------------------------------------------ passes
+    def run(self, H, C, dirty):
+        """Update every stage from the raw images ``H``, ``C`` ((R, R) float32) where the tiles
+        of ``dirty`` ((n, n) bool or int) were redrawn; returns (height, coverage, normal) of
+        the frame, the passes' own arrays (valid until the next call).
+
+        A stage is recomputed on the tiles that an actual change of the stage before can
+        reach (its inputs are compared before and after), so a redraw that changed nothing
+        goes no further."""
+        D0 = np.asarray(dirty).reshape(-1) != 0
+        st = self.stats
+        st["splat"] = int(D0.sum())
+        st["bridge"] = st["normal"] = 0
+        if not D0.any():
+            return self.H, self.C, self.No
+        if self.bridge:
+            S1 = self._spread(D0)
+            before = self._snap([self.Hg, self.Cg], S1)
+            self._copy(self.Hg, H, D0)
+            self._copy(self.Cg, C, D0)
+            self._gutter(self.Hg, H, S1)
+            self._gutter(self.Cg, C, S1)
+            A = self._changed(before, [self.Hg, self.Cg], S1)
+            B = self._grow(A, self.grow_b)
+            before = self._snap([self.H2, self.C2], B)
+            self._bridge(H, C, B)
+        else:
+            B = D0
+            before = self._snap([self.H2, self.C2], B)
+            self._copy(self.H2, H, B)
+            self._copy(self.C2, C, B)
+        st["bridge"] = int(B.sum())
+        B = self._changed(before, [self.H2, self.C2], B)
+        S3 = self._spread(B)
+        before = self._snap([self.hf], S3)
+        for dst, src in ((self.hf, self.H2), (self.H, self.H2), (self.C, self.C2)):
+            self._copy(dst, src, B)
+            self._gutter(dst, src, S3)
+        Dn = self._grow(self._changed(before, [self.hf], S3), 1)
+        st["normal"] = int(Dn.sum())
+        before = self._snap([self.N], Dn)
+        self._normals(Dn)
+        Dn = self._changed(before, [self.N], Dn)
+        # the frame's normals: the gutter from the partner, rotated into our frame
+        self._copy(self.No, self.N, Dn)
+        self._gutter(self.No, self.N, self._spread(Dn), rot=True)
+        return self.H, self.C, self.No
+
+    def _bridge(self, H, C, B):
+        """H2, C2 on tiles B: blur of the gutter-filled coverage and height, levels, mix."""
+        import cv2
+
+        p, r, T = self.p, self.r, self.T
+        k = 2 * r + 1
+        tb = np.flatnonzero(B)
+        if len(tb) == 0:
+            return
+        ty, tx = tb // self.n, tb % self.n
+        if self._many(B):                                   # the whole image
+            cb = cv2.GaussianBlur(self.Cg, (k, k), p.bridge_radius,
+                                  borderType=cv2.BORDER_REPLICATE)
+            hb = cv2.GaussianBlur(self.Hg, (k, k), p.bridge_radius,
+                                  borderType=cv2.BORDER_REPLICATE)
+            self._mix(H, C, cb, hb, self.C2, self.H2, self.mask)
+            return
+        else:
+            P = T + 2 * r
+
+            def blur(img):
+                st = self._crops(img, ty, tx, r).reshape(-1, P)
+                out = cv2.GaussianBlur(st, (k, k), p.bridge_radius,
+                                       borderType=cv2.BORDER_REPLICATE)
+                return out.reshape(-1, P, P)[:, r:r + T, r:r + T]
+
+            cb, hb = blur(self.Cg), blur(self.Hg)
+        m = self._view(self.mask)[ty, tx]
+        c2, h2 = np.empty_like(cb), np.empty_like(cb)
+        self._mix(self._view(H)[ty, tx], self._view(C)[ty, tx], cb, hb, c2, h2, m)
+        self._view(self.C2)[ty, tx] = c2
+        self._view(self.H2)[ty, tx] = h2
+
+    def _mix(self, h0, c0, cb, hb, c_out, h_out, m):
+        """Levels of the blurred coverage, mixed back (as :func:`~.bridge.bridge_numpy`)."""
+        p = self.p
+        L = np.zeros_like(cb)
+        lit = cb * 255.0 > p.levels_black
+        x = (cb[lit] * 255.0 - p.levels_black) / (p.levels_white - p.levels_black)
+        L[lit] = np.minimum(x, 1.0) ** (1.0 / p.levels_gamma)
+        np.multiply(np.maximum(c0, L), m, out=c_out)
+        np.multiply(np.maximum(h0, L * hb / np.maximum(cb, 1e-6)), m, out=h_out)
+
+    def _normals(self, Dn):
+        """N on tiles Dn: central differences of hf (one-sided at island borders), to the
+        tangent frame."""
+        T = self.T
+        if not Dn.any():
+            return
+        half = np.float32(self.R / 2.0)
+        whole = self._many(Dn)
+        if whole:
+            x = np.pad(self.hf, 1, mode="edge")
+            np.multiply(x[1:-1, 2:] - x[1:-1, :-2], half, out=self.du)
+            np.multiply(x[2:, 1:-1] - x[:-2, 1:-1], half, out=self.dv)
+        else:
+            tn = np.flatnonzero(Dn)
+            ty, tx = tn // self.n, tn % self.n
+            x = self._crops(self.hf, ty, tx, 1)
+            self._view(self.du)[ty, tx] = (x[:, 1:-1, 2:] - x[:, 1:-1, :-2]) * half
+            self._view(self.dv)[ty, tx] = (x[:, 2:, 1:-1] - x[:, :-2, 1:-1]) * half
+        hf = self.hf.reshape(-1)
+        for d_, key in ((self.du, "u"), (self.dv, "v")):
+            idx, lo, hi, kk = self.st[key]
+            if not whole:
+                sel = Dn[self.fix[key]]
+                idx, lo, hi, kk = idx[sel], lo[sel], hi[sel], kk[sel]
+            d_.reshape(-1)[idx] = (hf[hi] - hf[lo]) * kk
+        if whole:
+            du, dv, (g00, g01, g10, g11) = self.du, self.dv, self.G
+        else:
+            du, dv = self._view(self.du)[ty, tx], self._view(self.dv)[ty, tx]
+            g00, g01, g10, g11 = (self._view(g)[ty, tx] for g in self.G)
+        ms = np.float32(-self.p.normal_strength)
+        gT = (g00 * du + g01 * dv) * ms
+        gB = (g10 * du + g11 * dv) * ms
+        inv = 1.0 / np.sqrt(gT * gT + gB * gB + 1.0)
+        if whole:
+            N = self.N
+            N[..., 0], N[..., 1], N[..., 2] = gT * inv, gB * inv, inv
+            return
+        out = np.empty((len(tn), T, T, 3), np.float32)
+        out[..., 0], out[..., 1], out[..., 2] = gT * inv, gB * inv, inv
+        self._view(self.N)[ty, tx] = out
