@@ -11,12 +11,9 @@ it owns the grid and the scratch arrays and launches the three kernels.
 
 from __future__ import annotations
 
-import math
-
 from ..backend import warp
 from .model import BodyState, StepParams, SurfaceModel, body_contact_radius
 from .pool import EV_MERGED, SLEEP, SURFACE, TRAIL, Pool, free_slot
-from .shape import droplet_contact_radius
 from .walk import ARRIVED, face_bary, point_on_face, walk
 
 wp = warp()
@@ -28,14 +25,16 @@ __all__ = ["grid_points", "find_partners", "merge_pairs", "Coalescer"]
 def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
                 # outputs
                 points: wp.array(dtype=wp.vec3), groups: wp.array(dtype=wp.int32),
-                radius: wp.array(dtype=float)):
-    """Points, groups (body, -1 for no surface droplet) and contact radii for the hash grid."""
+                radius: wp.array(dtype=float), a_max: wp.array(dtype=float)):
+    """Points, groups (body, -1 for no surface droplet) and contact radii for the hash grid;
+    the largest radius into a_max[0] (zeroed before)."""
     i = wp.tid()
     points[i] = pool.position[i]
     if pool.phase[i] == SURFACE:
         b = model.face_body[pool.face[i]]
         groups[i] = b
         radius[i] = body_contact_radius(pool.mass[i], b, bs, sp)
+        wp.atomic_max(a_max, 0, radius[i])
     else:
         groups[i] = -1
         radius[i] = 0.0
@@ -43,7 +42,7 @@ def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
 
 @wp.kernel
 def find_partners(
-    grid: wp.uint64, model: SurfaceModel, sp: StepParams, a_max: float,
+    grid: wp.uint64, model: SurfaceModel, sp: StepParams, a_max: wp.array(dtype=float),
     attraction: float, merge_distance: float, interval: float, pool: Pool,
     points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float), skip: int, second: int,
     # outputs
@@ -58,22 +57,31 @@ def find_partners(
     merging, so a droplet is drawn to that neighbour, not flung past it (a 1e-9 kg trail droplet
     feels ~1e4 m/s^2 uncapped, which at 1 ms carries it 5 mm past a 0.1 mm gap).
 
-    With ``skip`` (searches every step): a sleeping droplet (flag SLEEP) was at rest through a
-    whole step after a search found no neighbour within its reach, and has not moved since, so
-    only an awake droplet can have come within its reach: the first pass (``second`` = 0)
-    skips sleepers, and an awake droplet that finds one within reach marks it in ``wake``; the
-    second pass searches for the marked ones only. The result is that of searching for
-    everyone."""
-    i = wp.tid()
+    A droplet whose attraction comes out different from the last search's is woken (flag
+    SLEEP cleared): a sleeper stays asleep only while every force on it is what it was.
+
+    With ``skip`` (searches every step): a sleeping droplet (flag SLEEP) with no attraction was
+    at rest through a whole step after a search found no neighbour within its reach, and has
+    not moved since, so only a droplet that searches can have come within its reach: the
+    first pass (``second`` = 0) skips such sleepers, and a searching droplet that finds one
+    within reach marks it in ``wake``; the second pass searches for the marked ones only. The
+    result is that of searching for everyone.
+
+    Threads take the droplets in the grid's cell order (``hash_grid_point_id``), so
+    neighbouring threads read neighbouring droplets; each writes only its own slot's results
+    (and wake flags), so the order changes nothing."""
+    i = wp.hash_grid_point_id(grid, wp.tid())
     if second == 1:
         if wake[i] == 0:
             return
         wake[i] = 0
+    old = pool.attract[i]
     partner[i] = -1
     pool.attract[i] = wp.vec3(0.0)
     if pool.phase[i] != SURFACE:
         return
-    if second == 0 and skip == 1 and (pool.flags[i] & SLEEP) != 0:
+    asleep = (pool.flags[i] & SLEEP) != 0
+    if second == 0 and skip == 1 and asleep and wp.length(old) == 0.0:
         return
     body = model.face_body[pool.face[i]]
     xi = points[i]
@@ -82,7 +90,7 @@ def find_partners(
     bj = int(-1)
     force = wp.vec3(0.0)
     gap = float(1.0e30)
-    q = wp.hash_grid_query(grid, xi, ai + a_max, body)
+    q = wp.hash_grid_query(grid, xi, ai + a_max[0], body)
     j = int(0)
     while wp.hash_grid_query_next(q, j):
         if j == i:
@@ -93,7 +101,8 @@ def find_partners(
         d2 = wp.dot(dx, dx)
         if d2 >= reach * reach:
             continue
-        if second == 0 and skip == 1 and (pool.flags[j] & SLEEP) != 0:
+        if second == 0 and skip == 1 and (pool.flags[j] & SLEEP) != 0 and \
+                wp.length(pool.attract[j]) == 0.0:
             wake[j] = 1
         dist = wp.sqrt(d2)
         if dist > 0.0:
@@ -109,6 +118,8 @@ def find_partners(
     if fl > fmax:
         force = force * (fmax / fl)
     pool.attract[i] = force
+    if asleep and (force[0] != old[0] or force[1] != old[1] or force[2] != old[2]):
+        pool.flags[i] = pool.flags[i] & ~SLEEP
 
 
 @wp.kernel
@@ -154,9 +165,14 @@ def merge_pairs(model: SurfaceModel, sp: StepParams, partner: wp.array(dtype=wp.
 
 
 class Coalescer:
-    """The coalescence stage: a hash grid and per-slot scratch arrays, allocated once."""
+    """The coalescence stage: a hash grid and per-slot scratch arrays, allocated once.
 
-    def __init__(self, capacity: int, device):
+    The largest contact radius (the query reach) stays on the device. The grid's cell size
+    (twice it) is read back every step on a CPU, where that costs nothing, and every
+    ``refresh`` searches on a GPU, so steps in between need no host read (a stale cell size
+    costs speed, never a neighbour: the query reads the current radius)."""
+
+    def __init__(self, capacity: int, device, refresh: int = 32):
         d = device
         self.device = d
         self.partner = wp.zeros(capacity, dtype=wp.int32, device=d)
@@ -164,41 +180,35 @@ class Coalescer:
         self.groups = wp.zeros(capacity, dtype=wp.int32, device=d)
         self.radius = wp.zeros(capacity, dtype=float, device=d)
         self.wake = wp.zeros(capacity, dtype=wp.int32, device=d)
+        self.a_max = wp.zeros(1, dtype=float, device=d)
         self.grid = wp.HashGrid(64, 64, 64, device=d)
-
-    def largest_radius(self, pool, n, params, water, materials) -> float | None:
-        """Largest contact radius among the surface droplets of slots < n (None: there are
-        none); it sizes the grid cells and the query radius."""
-        m = pool.mass.numpy()[:n]
-        live = pool.phase.numpy()[:n] == SURFACE
-        if not live.any():
-            return None
-        mmax = float(m[live].max())
-        amax = max(float(droplet_contact_radius(mmax, water.density,
-                                                math.radians(mat.contact_angle),
-                                                params.radius_law, params.paper_radius_per_mass))
-                   for mat in materials)
-        return max(amax, 1e-7)
+        self.refresh = max(int(refresh), 1)
+        self.cell = None
+        self.searches = 0
 
     def run(self, model: SurfaceModel, bs: BodyState, sp: StepParams, pool, n: int, params,
-            water, materials):
+            water=None, materials=None):
         """Attract and merge the surface droplets among slots < n."""
-        amax = self.largest_radius(pool, n, params, water, materials)
-        if amax is None:
-            pool.attract.zero_()
-            return
         d, ps = self.device, pool.struct
+        self.a_max.zero_()
         wp.launch(grid_points, dim=n, inputs=[model, bs, sp, ps],
-                  outputs=[self.points, self.groups, self.radius], device=d)
-        self.grid.build(self.points[:n], 2.0 * amax, groups=self.groups[:n])
+                  outputs=[self.points, self.groups, self.radius, self.a_max], device=d)
+        if d.is_cpu or self.cell is None or self.searches % self.refresh == 0:
+            amax = float(self.a_max.numpy()[0])
+            if amax <= 0.0 and d.is_cpu:             # no surface droplet
+                pool.attract.zero_()
+                return
+            self.cell = 2.0 * max(amax, 1e-7)
+        self.searches += 1
+        self.grid.build(self.points[:n], self.cell, groups=self.groups[:n])
         # sleepers skip the search only when it runs every step (then none has come within
         # reach of another unseen: see find_partners)
         skip = int(sp.sleep == 1 and params.coalesce_every == 1)
         for second in ((0, 1) if skip else (0,)):
             wp.launch(find_partners, dim=n,
-                      inputs=[self.grid.id, model, sp, amax, params.attraction,
-                              params.merge_distance, sp.dt * params.coalesce_every, ps, self.points, self.radius, skip,
-                              second],
+                      inputs=[self.grid.id, model, sp, self.a_max, params.attraction,
+                              params.merge_distance, sp.dt * params.coalesce_every, ps,
+                              self.points, self.radius, skip, second],
                       outputs=[self.partner, self.wake], device=d)
         wp.launch(merge_pairs, dim=n, inputs=[model, sp, self.partner, self.points, ps],
                   device=d)

@@ -203,11 +203,11 @@ def integrate_surface(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: 
     if join_film(i, sp, pool) == 1:
         return
 
-    # asleep: pinned, and nothing that acts on it has changed since (its body's frame serial,
-    # no attraction; a merge or landing clears the flag): it would come out the same
+    # asleep: pinned, and nothing that acts on it has changed since (its body's frame serial;
+    # a search that changes its attraction, a merge or a landing clears the flag): it would
+    # come out the same
     if (pool.flags[i] & SLEEP) != 0:
-        if sp.sleep == 1 and bs.serial[body] == pool.sleep_serial[i] and \
-                wp.length(pool.attract[i]) == 0.0:
+        if sp.sleep == 1 and bs.serial[body] == pool.sleep_serial[i]:
             pool.trail_acc[i] = 0.0
             return
         pool.flags[i] = pool.flags[i] & ~SLEEP
@@ -251,9 +251,9 @@ def integrate_surface(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: 
     pool.position[i] = point_on_face(model, f, l2)
     if event == PINNED_AT_REST:
         pool.flags[i] = pool.flags[i] | PINNED
-        # asleep only after a whole step at rest with nothing pulling: a droplet that came to
-        # rest in this step must first be seen by a neighbour search
-        if sp.sleep == 1 and was_pinned and nsub == 1 and wp.length(pool.attract[i]) == 0.0:
+        # asleep only after a whole step at rest: a droplet that came to rest in this step
+        # must first be seen by a neighbour search
+        if sp.sleep == 1 and was_pinned and nsub == 1:
             pool.flags[i] = pool.flags[i] | SLEEP
             pool.sleep_serial[i] = bs.serial[body]
     else:
