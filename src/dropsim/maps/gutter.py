@@ -17,7 +17,7 @@ from ..geometry.atlas import hinge_rotation
 
 wp = warp()
 
-__all__ = ["fill_gutter", "gutter_source", "gutter_rotations", "dilate"]
+__all__ = ["fill_gutter", "gutter_source", "gutter_rotations", "rotate", "dilate"]
 
 
 @wp.kernel
@@ -41,29 +41,38 @@ def gutter_source(atlas) -> np.ndarray:
 
 
 def gutter_rotations(atlas, src: np.ndarray):
-    """(dst, src, M): flat gutter texels, their partner texels and the frame rotations (n, 3, 3)
-    that carry a tangent-space normal from the partner's frame into the gutter's."""
+    """(dst, src, table, which): flat gutter texels and their partner texels (int32), and the
+    frame rotations that carry a tangent-space normal from the partner's frame into the
+    gutter's: ``table[which[k]]`` (3, 3) for gutter texel k. A rotation depends only on the
+    two triangles, so the table holds one per pair of triangles."""
     a = atlas
     g = np.flatnonzero(src.reshape(-1) >= 0)
     g_src = src.reshape(-1)[g]
-    he = a.jump_edge.reshape(-1)[g]
-    fa = a.he_face[he]
-    fb = a.tri.reshape(-1)[g_src]
+    fa = a.he_face[a.jump_edge.reshape(-1)[g]].astype(np.int64)
+    fb = a.tri.reshape(-1)[g_src].astype(np.int64)
+    pairs, which = np.unique(fa * len(a.faces) + fb, return_inverse=True)
+    fa, fb = pairs // len(a.faces), pairs % len(a.faces)
     na, nb = a.frame[fa][:, 2], a.frame[fb][:, 2]
     axis = np.cross(nb, na)
     par = np.linalg.norm(axis, axis=1) < 1e-12
     axis[par] = (1.0, 0.0, 0.0)
     Rm = hinge_rotation(axis, nb, na)
     Rm[par] = np.eye(3)
-    rot = np.einsum("nij,njk,nlk->nil", a.frame[fa], Rm, a.frame[fb]).astype(np.float32)
-    return g, g_src, rot
+    table = np.einsum("nij,njk,nlk->nil", a.frame[fa], Rm, a.frame[fb]).astype(np.float32)
+    return g.astype(np.int32), g_src.astype(np.int32), table, which.astype(np.int32)
 
 
-def dilate(height, coverage, normal, dst, src, rot):
+def rotate(table, which, n):
+    """(k, 3) normals ``n`` turned by ``table[which]``."""
+    r = table[which]
+    return r[:, :, 0] * n[:, :1] + r[:, :, 1] * n[:, 1:2] + r[:, :, 2] * n[:, 2:]
+
+
+def dilate(height, coverage, normal, dst, src, table, which):
     """Fill the gutter of a frame's height, coverage and normal maps (in place) from the
     partner island's values."""
     for arr in (height, coverage):
         flat = arr.reshape(-1)
         flat[dst] = flat[src]
     n = normal.reshape(-1, 3)
-    n[dst] = np.einsum("nij,nj->ni", rot, n[src])
+    n[dst] = rotate(table, which, n[src])

@@ -17,7 +17,8 @@ from .gutter import fill_gutter
 
 wp = warp()
 
-__all__ = ["encode_normal", "normal_from_height", "gradient_frames", "normal_stencils",
+__all__ = ["encode_normal", "normal_from_height", "gradient_frames", "gradient_planes",
+           "normal_stencils",
            "normals_numpy", "normals_warp"]
 
 
@@ -97,25 +98,37 @@ def encode_normal(n, convention="opengl", height=None):
     return rgb
 
 
-def gradient_frames(atlas) -> np.ndarray:
+def gradient_frames(atlas, chunk: int = 1 << 20) -> np.ndarray:
     """(R, R, 2, 2) per texel: the (T, B) components of the 3D height gradient from
-    (dh/du, dh/dv), i.e. rows T, B of the frame applied to pinv(J)^T (zero off the surface)."""
+    (dh/du, dh/dv), i.e. rows T, B of the frame applied to pinv(J)^T (zero off the surface).
+
+    pinv(J) is per triangle; the frame follows the texel's interpolated normal. Computed over
+    the surface texels only, ``chunk`` at a time (float64, stored float32)."""
     a = atlas
     R = a.resolution
-    tri = np.maximum(a.tri, 0)
-    J = a.jacobian[tri]                                   # (R, R, 3, 2)
-    fr = tangent_frames(J, a.normal.astype(float))        # (R, R, 3, 3)
-    P = pinv_jacobian(J.reshape(-1, 3, 2)).reshape(R, R, 2, 3)
-    G = np.einsum("rcai,rcbi->rcab", fr[..., :2, :], P)   # (R, R, 2, 2): T . pinv^T
-    G[~a.mask] = 0.0
-    return G.astype(np.float32)
+    G = np.zeros((R * R, 2, 2), np.float32)
+    on = np.flatnonzero(a.mask.reshape(-1))
+    tri_all = a.tri.reshape(-1)
+    normal = a.normal.reshape(-1, 3)
+    P = pinv_jacobian(a.jacobian)                          # (F, 2, 3)
+    for k in range(0, len(on), chunk):
+        idx = on[k:k + chunk]
+        f = tri_all[idx]
+        fr = tangent_frames(a.jacobian[f], normal[idx].astype(float))   # (m, 3, 3)
+        Pf = P[f]
+        for r in (0, 1):
+            for c in (0, 1):
+                G[idx, r, c] = np.sum(fr[:, r, :] * Pf[:, c, :], axis=1)
+    return G.reshape(R, R, 2, 2)
 
 
-def normal_stencils(atlas, gutter_src, gradT) -> dict:
-    """Per on-surface texel, flat indices and factors of its u and v differences (central
-    where both neighbours are usable, one-sided where one is, none where neither is); a
-    neighbour is usable when on the same island, or a gutter texel filled from the partner.
-    Static for an atlas, so computed once."""
+def normal_stencils(atlas, gutter_src, G, gutter=None) -> dict:
+    """Per on-surface texel where the plain central difference is not right, flat indices and
+    factors of its u and v differences (one-sided where one neighbour is usable, none where
+    neither is); a neighbour is usable when on the same island, or a gutter texel filled from
+    the partner. ``G``: the gradient frames as four (R, R) planes G00, G01, G10, G11 (kept, not
+    copied); ``gutter``: (dst, src) flat gutter texels, if already at hand. Static for an
+    atlas, so computed once."""
     a = atlas
     R = a.resolution
     isl = a.island
@@ -128,7 +141,7 @@ def normal_stencils(atlas, gutter_src, gradT) -> dict:
         j2c, i2c = np.clip(j2, 0, R - 1), np.clip(i2, 0, R - 1)
         return inside & ((isl[j2c, i2c] == isl[jj, ii]) | valid_off[j2c, i2c]), j2c * R + i2c
 
-    out = {"on": on}
+    out = {}
     step = 1.0 / R
     for name, (dj, di) in (("u", (0, 1)), ("v", (1, 0))):
         okm, im = usable(jj - dj, ii - di)
@@ -137,13 +150,21 @@ def normal_stencils(atlas, gutter_src, gradT) -> dict:
         lo = np.where(okm, im, on)[fix]
         hi = np.where(okp, ip, on)[fix]
         k = np.where(okm | okp, 1 / step, 0.0)[fix]
-        out[name] = (on[fix], lo, hi, k.astype(np.float32))
-    out["G"] = [np.ascontiguousarray(gradT[..., a_, b_]) for a_ in (0, 1) for b_ in (0, 1)]
-    g = gutter_src.reshape(-1)
-    out["gutter_dst"] = np.flatnonzero(g >= 0)
-    out["gutter_src"] = g[out["gutter_dst"]]
-    out["mask"] = a.mask.astype(np.float32)
+        out[name] = (on[fix].astype(np.int32), lo.astype(np.int32), hi.astype(np.int32),
+                     k.astype(np.float32))
+    out["G"] = list(G)
+    if gutter is None:
+        g = gutter_src.reshape(-1)
+        dst = np.flatnonzero(g >= 0).astype(np.int32)
+        gutter = (dst, g[dst])
+    out["gutter_dst"], out["gutter_src"] = gutter
+    out["mask"] = a.mask
     return out
+
+
+def gradient_planes(gradT):
+    """The four (R, R) contiguous planes G00, G01, G10, G11 of (R, R, 2, 2) gradient frames."""
+    return [np.ascontiguousarray(gradT[..., a_, b_]) for a_ in (0, 1) for b_ in (0, 1)]
 
 
 def normals_numpy(H, st, strength):

@@ -28,7 +28,8 @@ from ..backend import warp
 from ..params import MapParams, Material, SurfaceParams, Water
 from .bridge import bridge_numpy, bridge_warp
 from .gutter import dilate, gutter_rotations, gutter_source
-from .normal import encode_normal, gradient_frames, normal_stencils, normals_numpy, normals_warp
+from .normal import (encode_normal, gradient_frames, gradient_planes, normal_stencils,
+                     normals_numpy, normals_warp)
 from .repaint import TiledPasses, tile_size
 from .splat import Splatter, drop_shape, paint_model, splat
 
@@ -80,16 +81,20 @@ class Painter:
                                 surface or SurfaceParams())
         # gutter: off-island band texels read the height at their partner texel
         self.gutter_src = gutter_source(a)
-        self.gutter_valid = (self.gutter_src >= 0).astype(np.int32)
-        self.gradT = gradient_frames(a)
+        self._gutter = gutter_rotations(a, self.gutter_src)
+        self._G = gradient_planes(gradient_frames(a))
         self._wet = np.zeros((R, R), np.float32)
-        self._g_dst, self._g_src, self._g_rot = gutter_rotations(a, self.gutter_src)
         self._st = None
         self._wp_cache = None
         self.tile = tile_size(R)
         self.splatter = Splatter(self.pm, self.shape, self.params.profile, pool.capacity,
                                  self.device, self.tile or 32)
         self._tiled = None
+        if self._backend() == "numpy" and self.tile is not None:
+            self._tiled = TiledPasses(R, self.tile, self.params, self._stencils(),
+                                      self._gutter, a.mask)
+            self._gutter = (self._tiled.g_dst, self._tiled.g_src, self._tiled.g_table,
+                            self._tiled.g_which)
 
     @classmethod
     def for_body(cls, scene, body, params: MapParams | None = None) -> "Painter":
@@ -108,7 +113,8 @@ class Painter:
         w = np.array(w, dtype=np.float32)
         if w.shape != self._wet.shape:
             raise ValueError(f"wetness of shape {w.shape}: the atlas is {self._wet.shape}")
-        w.reshape(-1)[self._g_dst] = w.reshape(-1)[self._g_src]
+        dst, src = self._gutter[:2]
+        w.reshape(-1)[dst] = w.reshape(-1)[src]
         self._wet = w
 
     # ------------------------------------------------------------------ passes
@@ -136,11 +142,7 @@ class Painter:
         if timings is not None:
             wp.synchronize_device(self.device)
         t1 = time.perf_counter()
-        if self._backend() == "numpy" and self.tile is not None:
-            if self._tiled is None:
-                self._tiled = TiledPasses(self.atlas.resolution, self.tile, self.params,
-                                          self._stencils(), self._g_dst, self._g_src,
-                                          self._g_rot)
+        if self._tiled is not None:
             H, C, N = self._tiled.run(hw.numpy(), cw.numpy(), self.splatter.dirty.numpy())
             t2 = time.perf_counter()
         else:
@@ -149,7 +151,7 @@ class Painter:
             else:
                 H, C, N = self._passes_warp(hw, cw)
             t2 = time.perf_counter()
-            dilate(H, C, N, self._g_dst, self._g_src, self._g_rot)
+            dilate(H, C, N, *self._gutter)
         age_wetness(self._wet, C, dt_frame, self.params.wetness_half_life)
         if copy:
             H, C, N = H.copy(), C.copy(), N.copy()
@@ -171,7 +173,7 @@ class Painter:
 
     def _stencils(self):
         if self._st is None:
-            self._st = normal_stencils(self.atlas, self.gutter_src, self.gradT)
+            self._st = normal_stencils(self.atlas, self.gutter_src, self._G, self._gutter[:2])
         return self._st
 
     def _passes_numpy(self, H, C):
@@ -186,11 +188,14 @@ class Painter:
     def _passes_warp(self, hw, cw):
         p, a, d = self.params, self.atlas, self.device
         if self._wp_cache is None:
+            R = a.resolution
+            gradT = np.stack(self._G, axis=-1).reshape(R, R, 2, 2)
             self._wp_cache = {
                 "on": wp.array(a.mask.astype(np.int32), dtype=wp.int32, device=d),
                 "src": wp.array(self.gutter_src, dtype=wp.int32, device=d),
-                "valid": wp.array(self.gutter_valid, dtype=wp.int32, device=d),
-                "gradT": wp.array(np.ascontiguousarray(self.gradT), dtype=wp.mat22, device=d),
+                "valid": wp.array((self.gutter_src >= 0).astype(np.int32), dtype=wp.int32,
+                                  device=d),
+                "gradT": wp.array(gradT, dtype=wp.mat22, device=d),
             }
         c = self._wp_cache
         H, C = hw, cw

@@ -6,8 +6,11 @@ texel, which can lie anywhere in the atlas), by the bridge blur's radius, and by
 the normal differences. :class:`TiledPasses` follows it stage by stage and recomputes each
 stage on the tiles it reached only, keeping every intermediate image between frames:
 
-    raw  --gutter-->  Hg, Cg  --blur, levels, mix-->  H2, C2  --gutter-->  hf
-         --differences-->  N  --gutter (rotated)-->  the frame's maps
+    raw  --gutter-->  Hg, Cg  --blur, levels, mix-->  H, C (surface texels)  --gutter-->  H, C
+         --differences of H-->  N (surface texels)  --gutter, rotated-->  N
+
+H, C and N are the frame's maps themselves: a stage writes only its own texels (the surface's,
+or the gutter's), so no image is kept twice.
 
 Each tile is cut out with a border as wide as the blur (indices clamped at the image's edges,
 which is OpenCV's BORDER_REPLICATE), the cut-outs are stacked into one tall image and blurred
@@ -22,6 +25,7 @@ import math
 import numpy as np
 
 from .bridge import gauss_weights
+from .gutter import rotate
 
 __all__ = ["TiledPasses", "tile_size"]
 
@@ -38,41 +42,48 @@ def tile_size(resolution: int) -> int | None:
 class TiledPasses:
     """Bridge, normals and gutter of one atlas, recomputed on changed tiles.
 
-    ``st``: the normal stencils (:func:`~dropsim.maps.normal.normal_stencils`); ``g_dst``,
-    ``g_src``, ``g_rot``: the gutter texels, their partner texels and the normal rotations
-    (:func:`~dropsim.maps.gutter.gutter_rotations`); ``tile``: the tile edge (it divides R).
+    ``st``: the normal stencils (:func:`~dropsim.maps.normal.normal_stencils`); ``gutter``:
+    (dst, src, table, which), the gutter texels, their partner texels and the normal
+    rotations (:func:`~dropsim.maps.gutter.gutter_rotations`); ``mask``: (R, R) bool, the
+    surface texels; ``tile``: the tile edge (it divides R).
     """
 
     #: above this fraction of tiles a stage runs on the whole image (cheaper than gathers)
     WHOLE = 0.35
 
-    def __init__(self, R: int, tile: int, params, st: dict, g_dst, g_src, g_rot):
+    def __init__(self, R: int, tile: int, params, st: dict, gutter, mask):
         self.R, self.T, self.p = R, tile, params
         n = self.n = R // tile
         self.st = st
         # gutter pairs sorted by the tile of their gutter texel, with each tile's range
+        g_dst, g_src, self.g_table, g_which = gutter
         dst_tile = self._tile_of(g_dst)
         order = np.argsort(dst_tile, kind="stable")
-        self.g_dst, self.g_src, self.g_rot = g_dst[order], g_src[order], g_rot[order]
-        self.g_dst_tile = dst_tile[order]
-        self.g_start = np.searchsorted(self.g_dst_tile, np.arange(n * n + 1))
-        dep = np.unique(np.stack([self._tile_of(g_src), dst_tile]), axis=1)
-        self.dep_src, self.dep_dst = dep[0], dep[1]
+        self.g_dst, self.g_src, self.g_which = g_dst[order], g_src[order], g_which[order]
+        self.g_start = np.searchsorted(dst_tile[order], np.arange(n * n + 1)).astype(np.int64)
+        dep = np.unique(self._tile_of(g_src) * (n * n) + dst_tile)
+        self.dep_src, self.dep_dst = dep // (n * n), dep % (n * n)
         self.fix = {k: self._tile_of(st[k][0]) for k in ("u", "v")}
         self.bridge = bool(params.bridge and params.bridge_radius > 0)
         self.w, self.r = gauss_weights(params.bridge_radius) if self.bridge else (None, 0)
         self.grow_b = int(math.ceil(self.r / tile)) if self.bridge else 0
-        self.mask = st["mask"]
+        self.mask = mask
         self.G = st["G"]
         f32 = np.float32
         z = lambda *s: np.zeros((R, R) + s, f32)     # noqa: E731
-        self.Hg, self.Cg, self.H2, self.C2, self.hf = z(), z(), z(), z(), z()
+        self.Hg, self.Cg = (z(), z()) if self.bridge else (None, None)
         self.du, self.dv = z(), z()
-        self.N = z(3)
+        self.H, self.C, self.N = z(), z(), z(3)        # the frame's maps (gutter filled)
         self.N[..., 2] = 1.0
-        self.H, self.C, self.No = z(), z(), z(3)       # the frame's maps (gutter filled)
-        self.No[..., 2] = 1.0
         self.stats = {"tiles": n * n, "splat": 0, "bridge": 0, "normal": 0}
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the images and tables kept."""
+        arrs = [self.Hg, self.Cg, self.du, self.dv, self.H, self.C, self.N, self.g_dst,
+                self.g_src, self.g_which, self.g_table, self.g_start, self.dep_src,
+                self.dep_dst, *self.fix.values()]
+        return sum(a.nbytes for a in arrs if a is not None)
 
     # ------------------------------------------------------------------ tiles
     def _tile_of(self, flat):
@@ -132,31 +143,34 @@ class TiledPasses:
             out[t[(b != now).reshape(len(t), -1).any(axis=1)]] = True
         return out
 
-    def _gutter(self, dst_img, src_img, D, rot=None):
-        """Gutter texels in tiles D take their partner's value (normals: rotated by ``rot``)."""
+    def _gutter(self, img, D, rotated=False):
+        """Gutter texels in tiles D take their partner's value (normals: rotated into the
+        gutter's frame)."""
         if self._many(D):
-            dst, src, r = self.g_dst, self.g_src, self.g_rot
+            dst, src, which = self.g_dst, self.g_src, self.g_which
         else:
             t = np.flatnonzero(D)
             lo, hi = self.g_start[t], self.g_start[t + 1]
             ln = hi - lo
             sel = np.repeat(lo - np.cumsum(ln) + ln, ln) + np.arange(ln.sum())
-            dst, src = self.g_dst[sel], self.g_src[sel]
-            r = self.g_rot[sel] if rot is not None else None
-        if rot is None:
-            dst_img.reshape(-1)[dst] = src_img.reshape(-1)[src]
+            dst, src, which = self.g_dst[sel], self.g_src[sel], self.g_which[sel]
+        if rotated:
+            flat = img.reshape(-1, 3)
+            flat[dst] = rotate(self.g_table, which, flat[src])
         else:
-            n = src_img.reshape(-1, 3)[src]
-            dst_img.reshape(-1, 3)[dst] = (r[:, :, 0] * n[:, :1] + r[:, :, 1] * n[:, 1:2] +
-                                          r[:, :, 2] * n[:, 2:])
+            flat = img.reshape(-1)
+            flat[dst] = flat[src]
 
-    def _copy(self, dst, src, D):
-        """dst = src on tiles D (src is up to date everywhere)."""
-        if self._many(D):
-            np.copyto(dst, src)
+    def _put(self, img, D, values):
+        """Surface texels of tiles D (or of the whole image) take ``values``."""
+        if values.shape[:2] == img.shape[:2]:
+            np.copyto(img, values, where=self.mask if img.ndim == 2 else self.mask[..., None])
             return
         t = np.flatnonzero(D)
-        self._view(dst)[t // self.n, t % self.n] = self._view(src)[t // self.n, t % self.n]
+        ty, tx = t // self.n, t % self.n
+        m = self._view(self.mask)[ty, tx]
+        v = self._view(img)
+        v[ty, tx] = np.where(m if img.ndim == 2 else m[..., None], values, v[ty, tx])
 
     # ------------------------------------------------------------------ passes
     def run(self, H, C, dirty):
@@ -165,49 +179,70 @@ class TiledPasses:
         the frame, the passes' own arrays (valid until the next call).
 
         A stage is recomputed on the tiles that an actual change of the stage before can
-        reach (its inputs are compared before and after), so a redraw that changed nothing
+        reach (its output is compared before and after), so a redraw that changed nothing
         goes no further."""
         D0 = np.asarray(dirty).reshape(-1) != 0
         st = self.stats
         st["splat"] = int(D0.sum())
         st["bridge"] = st["normal"] = 0
         if not D0.any():
-            return self.H, self.C, self.No
+            return self.H, self.C, self.N
         if self.bridge:
             S1 = self._spread(D0)
             before = self._snap([self.Hg, self.Cg], S1)
-            self._copy(self.Hg, H, D0)
-            self._copy(self.Cg, C, D0)
-            self._gutter(self.Hg, H, S1)
-            self._gutter(self.Cg, C, S1)
-            A = self._changed(before, [self.Hg, self.Cg], S1)
-            B = self._grow(A, self.grow_b)
-            before = self._snap([self.H2, self.C2], B)
+            for dst, src in ((self.Hg, H), (self.Cg, C)):
+                self._copy(dst, src, D0)
+                flat = dst.reshape(-1)
+                self._gutter_from(flat, src.reshape(-1), S1)
+            B = self._grow(self._changed(before, [self.Hg, self.Cg], S1), self.grow_b)
+            before = self._snap([self.H, self.C], B)
             self._bridge(H, C, B)
         else:
             B = D0
-            before = self._snap([self.H2, self.C2], B)
-            self._copy(self.H2, H, B)
-            self._copy(self.C2, C, B)
+            before = self._snap([self.H, self.C], B)
+            for dst, src in ((self.H, H), (self.C, C)):
+                self._put(dst, B, src if self._many(B) else self._tiles(src, B))
         st["bridge"] = int(B.sum())
-        B = self._changed(before, [self.H2, self.C2], B)
+        B = self._changed(before, [self.H, self.C], B)       # surface texels that changed
         S3 = self._spread(B)
-        before = self._snap([self.hf], S3)
-        for dst, src in ((self.hf, self.H2), (self.H, self.H2), (self.C, self.C2)):
-            self._copy(dst, src, B)
-            self._gutter(dst, src, S3)
-        Dn = self._grow(self._changed(before, [self.hf], S3), 1)
+        before = self._snap([self.H], S3)
+        self._gutter(self.H, S3)
+        self._gutter(self.C, S3)
+        Dn = self._grow(B | self._changed(before, [self.H], S3), 1)
         st["normal"] = int(Dn.sum())
         before = self._snap([self.N], Dn)
         self._normals(Dn)
         Dn = self._changed(before, [self.N], Dn)
-        # the frame's normals: the gutter from the partner, rotated into our frame
-        self._copy(self.No, self.N, Dn)
-        self._gutter(self.No, self.N, self._spread(Dn), rot=True)
-        return self.H, self.C, self.No
+        self._gutter(self.N, self._spread(Dn), rotated=True)
+        return self.H, self.C, self.N
+
+    def _tiles(self, img, D):
+        t = np.flatnonzero(D)
+        return self._view(img)[t // self.n, t % self.n]
+
+    def _copy(self, dst, src, D):
+        """dst = src on tiles D."""
+        if self._many(D):
+            np.copyto(dst, src)
+            return
+        t = np.flatnonzero(D)
+        self._view(dst)[t // self.n, t % self.n] = self._view(src)[t // self.n, t % self.n]
+
+    def _gutter_from(self, dst_flat, src_flat, D):
+        """Gutter texels of tiles D in dst take the partner texel's value in src."""
+        if self._many(D):
+            dst, src = self.g_dst, self.g_src
+        else:
+            t = np.flatnonzero(D)
+            lo, hi = self.g_start[t], self.g_start[t + 1]
+            ln = hi - lo
+            sel = np.repeat(lo - np.cumsum(ln) + ln, ln) + np.arange(ln.sum())
+            dst, src = self.g_dst[sel], self.g_src[sel]
+        dst_flat[dst] = src_flat[src]
 
     def _bridge(self, H, C, B):
-        """H2, C2 on tiles B: blur of the gutter-filled coverage and height, levels, mix."""
+        """H, C on the surface texels of tiles B: blur of the gutter-filled coverage and
+        height, levels, mixed with the raw H, C."""
         import cv2
 
         p, r, T = self.p, self.r, self.T
@@ -221,53 +256,50 @@ class TiledPasses:
                                   borderType=cv2.BORDER_REPLICATE)
             hb = cv2.GaussianBlur(self.Hg, (k, k), p.bridge_radius,
                                   borderType=cv2.BORDER_REPLICATE)
-            self._mix(H, C, cb, hb, self.C2, self.H2, self.mask)
+            c2, h2 = self._mix(H, C, cb, hb)
+            self._put(self.C, B, c2)
+            self._put(self.H, B, h2)
             return
-        else:
-            P = T + 2 * r
+        P = T + 2 * r
 
-            def blur(img):
-                st = self._crops(img, ty, tx, r).reshape(-1, P)
-                out = cv2.GaussianBlur(st, (k, k), p.bridge_radius,
-                                       borderType=cv2.BORDER_REPLICATE)
-                return out.reshape(-1, P, P)[:, r:r + T, r:r + T]
+        def blur(img):
+            st = self._crops(img, ty, tx, r).reshape(-1, P)
+            out = cv2.GaussianBlur(st, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
+            return out.reshape(-1, P, P)[:, r:r + T, r:r + T]
 
-            cb, hb = blur(self.Cg), blur(self.Hg)
-        m = self._view(self.mask)[ty, tx]
-        c2, h2 = np.empty_like(cb), np.empty_like(cb)
-        self._mix(self._view(H)[ty, tx], self._view(C)[ty, tx], cb, hb, c2, h2, m)
-        self._view(self.C2)[ty, tx] = c2
-        self._view(self.H2)[ty, tx] = h2
+        c2, h2 = self._mix(self._view(H)[ty, tx], self._view(C)[ty, tx], blur(self.Cg),
+                           blur(self.Hg))
+        self._put(self.C, B, c2)
+        self._put(self.H, B, h2)
 
-    def _mix(self, h0, c0, cb, hb, c_out, h_out, m):
-        """Levels of the blurred coverage, mixed back (as :func:`~.bridge.bridge_numpy`)."""
+    def _mix(self, h0, c0, cb, hb):
+        """Levels of the blurred coverage, mixed back (as :func:`~.bridge.bridge_numpy`,
+        before its mask)."""
         p = self.p
         L = np.zeros_like(cb)
         lit = cb * 255.0 > p.levels_black
         x = (cb[lit] * 255.0 - p.levels_black) / (p.levels_white - p.levels_black)
         L[lit] = np.minimum(x, 1.0) ** (1.0 / p.levels_gamma)
-        np.multiply(np.maximum(c0, L), m, out=c_out)
-        np.multiply(np.maximum(h0, L * hb / np.maximum(cb, 1e-6)), m, out=h_out)
+        return np.maximum(c0, L), np.maximum(h0, L * hb / np.maximum(cb, 1e-6))
 
     def _normals(self, Dn):
-        """N on tiles Dn: central differences of hf (one-sided at island borders), to the
-        tangent frame."""
-        T = self.T
+        """N on the surface texels of tiles Dn: central differences of H (one-sided at island
+        borders), to the tangent frame."""
         if not Dn.any():
             return
         half = np.float32(self.R / 2.0)
         whole = self._many(Dn)
         if whole:
-            x = np.pad(self.hf, 1, mode="edge")
+            x = np.pad(self.H, 1, mode="edge")
             np.multiply(x[1:-1, 2:] - x[1:-1, :-2], half, out=self.du)
             np.multiply(x[2:, 1:-1] - x[:-2, 1:-1], half, out=self.dv)
         else:
             tn = np.flatnonzero(Dn)
             ty, tx = tn // self.n, tn % self.n
-            x = self._crops(self.hf, ty, tx, 1)
+            x = self._crops(self.H, ty, tx, 1)
             self._view(self.du)[ty, tx] = (x[:, 1:-1, 2:] - x[:, 1:-1, :-2]) * half
             self._view(self.dv)[ty, tx] = (x[:, 2:, 1:-1] - x[:, :-2, 1:-1]) * half
-        hf = self.hf.reshape(-1)
+        hf = self.H.reshape(-1)
         for d_, key in ((self.du, "u"), (self.dv, "v")):
             idx, lo, hi, kk = self.st[key]
             if not whole:
@@ -283,10 +315,6 @@ class TiledPasses:
         gT = (g00 * du + g01 * dv) * ms
         gB = (g10 * du + g11 * dv) * ms
         inv = 1.0 / np.sqrt(gT * gT + gB * gB + 1.0)
-        if whole:
-            N = self.N
-            N[..., 0], N[..., 1], N[..., 2] = gT * inv, gB * inv, inv
-            return
-        out = np.empty((len(tn), T, T, 3), np.float32)
+        out = np.empty(gT.shape + (3,), np.float32)
         out[..., 0], out[..., 1], out[..., 2] = gT * inv, gB * inv, inv
-        self._view(self.N)[ty, tx] = out
+        self._put(self.N, Dn, out)
