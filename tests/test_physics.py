@@ -444,6 +444,41 @@ def test_sleeping_droplets_change_nothing(device, moving_body, every):
     assert sleepers[0] > 20 and sleepers[1] == 0    # some slept; without sleeping none do
 
 
+def test_reused_grid_and_sleepers_find_every_neighbour(device):
+    """The neighbour search that reuses its hash grid (droplets that joined or moved far are
+    found through a small second grid) and lets sleepers skip (woken by any neighbour that
+    came, went, grew or merged) gives the merges and trajectories of searching for everyone
+    in a fresh grid every step: the same merges, landings and counts, positions within 1e-6
+    m (only the order of summing the attractions differs)."""
+    from dropsim.emitters import Condensation, Rain
+
+    _, atlas = baked("plane", 256, size=0.3, n=8)
+    out, builds = [], []
+    for fast in (True, False):
+        params = SurfaceParams(sleep=fast, trail_subdivision=1)
+        sc = Scene(capacity=4000, params=params, device=device, seed=7,
+                   environment=Environment(kill_plane=-1.0))
+        sc.add_body(atlas, transform=rigid(rotate=(0, 0, 25)), material=Material(pinning=0.6))
+        sc.coalescer.reuse = fast
+        sc.add_emitter(Condensation(body=0, count=600, median_diameter=1.2e-3))
+        sc.add_emitter(Rain(intensity=300.0, height=0.2, size=(0.25, 0.25)))
+        sc.run(300, 1e-3)
+        d = sc.droplets()
+        order = np.argsort(d["id"])
+        out.append(({k: d[k][order] for k in ("id", "position", "mass", "face")},
+                    sc.counts(), sc.mass_budget()))
+        builds.append(sc.coalescer.builds)
+    (d1, c1, b1), (d2, c2, b2) = out
+    assert c1 == c2, (c1, c2)
+    assert c1["merged_total"] > 50 and c1["attached_total"] > 0
+    np.testing.assert_array_equal(d1["id"], d2["id"])
+    np.testing.assert_array_equal(d1["face"], d2["face"])
+    np.testing.assert_allclose(d1["position"], d2["position"], atol=1e-6, rtol=0)
+    np.testing.assert_allclose(d1["mass"], d2["mass"], rtol=1e-12)
+    if str(device) == "cpu":
+        assert builds[0] < 0.5 * builds[1], builds       # the grid was reused
+
+
 def test_most_resting_droplets_sleep(device):
     from dropsim.emitters import Condensation
 

@@ -66,7 +66,6 @@ class TiledPasses:
         self.fix = {k: self._tile_of(st[k][0]) for k in ("u", "v")}
         self.bridge = bool(params.bridge and params.bridge_radius > 0)
         self.w, self.r = gauss_weights(params.bridge_radius) if self.bridge else (None, 0)
-        self.grow_b = int(math.ceil(self.r / tile)) if self.bridge else 0
         self.mask = mask
         self.G = st["G"]
         f32 = np.float32
@@ -143,6 +142,47 @@ class TiledPasses:
             out[t[(b != now).reshape(len(t), -1).any(axis=1)]] = True
         return out
 
+    def _affected(self, before, arrs, D, k):
+        """Tiles within k texels of a texel of tiles D where any of ``arrs`` differs from its
+        snapshot ``before`` (k <= T: the change's extent in its tile decides which
+        neighbours it reaches)."""
+        n, T = self.n, self.T
+        out = np.zeros(n * n, bool)
+        if not D.any():
+            return out
+        if self._many(D):
+            ne = np.zeros((self.R, self.R), bool)
+            for b, a in zip(before, arrs):
+                d = b != a
+                ne |= d if d.ndim == 2 else d.any(axis=-1)
+            if k > 0:
+                import cv2
+
+                ne = cv2.dilate(ne.view(np.uint8), np.ones((2 * k + 1, 2 * k + 1), np.uint8))
+            return ne.reshape(n, T, n, T).any(axis=(1, 3)).reshape(-1)
+        t = np.flatnonzero(D)
+        ne = np.zeros((len(t), T, T), bool)
+        for b, a in zip(before, arrs):
+            d = b != self._view(a)[t // n, t % n]
+            ne |= d if d.ndim == 3 else d.any(axis=-1)
+        rows, cols = ne.any(axis=2), ne.any(axis=1)
+        has = rows.any(axis=1)
+        t, rows, cols = t[has], rows[has], cols[has]
+        if k > T:
+            out[t] = True
+            return self._grow(out, int(math.ceil(k / T)))
+        r0, r1 = rows.argmax(1), T - 1 - rows[:, ::-1].argmax(1)
+        c0, c1 = cols.argmax(1), T - 1 - cols[:, ::-1].argmax(1)
+        ty, tx = t // n, t % n
+        reach_y = {-1: r0 - k < 0, 0: np.ones(len(t), bool), 1: r1 + k > T - 1}
+        reach_x = {-1: c0 - k < 0, 0: np.ones(len(t), bool), 1: c1 + k > T - 1}
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                y, x = ty + dy, tx + dx
+                ok = reach_y[dy] & reach_x[dx] & (y >= 0) & (y < n) & (x >= 0) & (x < n)
+                out[y[ok] * n + x[ok]] = True
+        return out
+
     def _gutter(self, img, D, rotated=False):
         """Gutter texels in tiles D take their partner's value (normals: rotated into the
         gutter's frame)."""
@@ -194,7 +234,7 @@ class TiledPasses:
                 self._copy(dst, src, D0)
                 flat = dst.reshape(-1)
                 self._gutter_from(flat, src.reshape(-1), S1)
-            B = self._grow(self._changed(before, [self.Hg, self.Cg], S1), self.grow_b)
+            B = self._affected(before, [self.Hg, self.Cg], S1, self.r)
             before = self._snap([self.H, self.C], B)
             self._bridge(H, C, B)
         else:
@@ -203,12 +243,13 @@ class TiledPasses:
             for dst, src in ((self.H, H), (self.C, C)):
                 self._put(dst, B, src if self._many(B) else self._tiles(src, B))
         st["bridge"] = int(B.sum())
+        Dn = self._affected(before[:1], [self.H], B, 1)       # the normals the change reaches
         B = self._changed(before, [self.H, self.C], B)       # surface texels that changed
         S3 = self._spread(B)
         before = self._snap([self.H], S3)
         self._gutter(self.H, S3)
         self._gutter(self.C, S3)
-        Dn = self._grow(B | self._changed(before, [self.H], S3), 1)
+        Dn |= self._affected(before, [self.H], S3, 1)
         st["normal"] = int(Dn.sum())
         before = self._snap([self.N], Dn)
         self._normals(Dn)
@@ -247,10 +288,8 @@ class TiledPasses:
 
         p, r, T = self.p, self.r, self.T
         k = 2 * r + 1
-        tb = np.flatnonzero(B)
-        if len(tb) == 0:
+        if not B.any():
             return
-        ty, tx = tb // self.n, tb % self.n
         if self._many(B):                                   # the whole image
             cb = cv2.GaussianBlur(self.Cg, (k, k), p.bridge_radius,
                                   borderType=cv2.BORDER_REPLICATE)
@@ -260,17 +299,23 @@ class TiledPasses:
             self._put(self.C, B, c2)
             self._put(self.H, B, h2)
             return
-        P = T + 2 * r
-
-        def blur(img):
-            st = self._crops(img, ty, tx, r).reshape(-1, P)
-            out = cv2.GaussianBlur(st, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
-            return out.reshape(-1, P, P)[:, r:r + T, r:r + T]
-
-        c2, h2 = self._mix(self._view(H)[ty, tx], self._view(C)[ty, tx], blur(self.Cg),
-                           blur(self.Hg))
-        self._put(self.C, B, c2)
-        self._put(self.H, B, h2)
+        # each connected group of tiles: its bounding box, with a border as wide as the blur
+        # (clamped at the image's edges, where OpenCV replicates as on the whole image)
+        n, R = self.n, self.R
+        Bt = B.reshape(n, n)
+        count, _, boxes, _ = cv2.connectedComponentsWithStats(Bt.view(np.uint8), connectivity=8)
+        for x0, y0, w, h, _ in boxes[1:count]:
+            rs, re, cs, ce = y0 * T, (y0 + h) * T, x0 * T, (x0 + w) * T
+            pr0, pr1, pc0, pc1 = max(rs - r, 0), min(re + r, R), max(cs - r, 0), min(ce + r, R)
+            inner = (slice(rs - pr0, re - pr0), slice(cs - pc0, ce - pc0))
+            cb, hb = (cv2.GaussianBlur(np.ascontiguousarray(img[pr0:pr1, pc0:pc1]), (k, k),
+                                       p.bridge_radius, borderType=cv2.BORDER_REPLICATE)[inner]
+                      for img in (self.Cg, self.Hg))
+            box = (slice(rs, re), slice(cs, ce))
+            c2, h2 = self._mix(H[box], C[box], cb, hb)
+            put = self.mask[box] & np.repeat(np.repeat(Bt[y0:y0 + h, x0:x0 + w], T, 0), T, 1)
+            np.copyto(self.C[box], c2, where=put)
+            np.copyto(self.H[box], h2, where=put)
 
     def _mix(self, h0, c0, cb, hb):
         """Levels of the blurred coverage, mixed back (as :func:`~.bridge.bridge_numpy`,

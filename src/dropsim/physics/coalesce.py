@@ -21,36 +21,145 @@ wp = warp()
 __all__ = ["grid_points", "find_partners", "merge_pairs", "Coalescer"]
 
 
+@wp.struct
+class GridState:
+    """What the hash grid holds: each slot's point and group when it was built (``built_*``);
+    since then (``watch[0]``) the farthest a droplet still counted in it has moved (at most
+    ``slack``); the droplets that joined a group since (trail droplets laid, landings) or
+    moved farther than ``slack`` are listed in ``recent`` (``recent_count`` of them), and
+    ``n_recent`` of them sit in a second, small grid (``recent_grid``) rebuilt every search.
+    ``prev_*``: each slot's point, radius and group at the previous search."""
+
+    built_points: wp.array(dtype=wp.vec3)
+    built_groups: wp.array(dtype=wp.int32)
+    n_built: int
+    slack: float
+    watch: wp.array(dtype=float)
+    recent: wp.array(dtype=wp.int32)
+    recent_count: wp.array(dtype=wp.int32)
+    recent_points: wp.array(dtype=wp.vec3)
+    recent_groups: wp.array(dtype=wp.int32)
+    recent_grid: wp.uint64
+    n_recent: int
+    prev_points: wp.array(dtype=wp.vec3)
+    prev_radius: wp.array(dtype=float)
+    prev_groups: wp.array(dtype=wp.int32)
+
+
 @wp.kernel
 def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
+                gs: GridState,
                 # outputs
                 points: wp.array(dtype=wp.vec3), groups: wp.array(dtype=wp.int32),
                 radius: wp.array(dtype=float), a_max: wp.array(dtype=float)):
     """Points, groups (body, -1 for no surface droplet) and contact radii for the hash grid;
-    the largest radius into a_max[0] (zeroed before)."""
+    the largest radius into a_max[0] (zeroed before); against the grid as built: how far
+    droplets have moved (gs.watch[0], a maximum) and which have joined a group since
+    (gs.recent)."""
     i = wp.tid()
-    points[i] = pool.position[i]
+    x = pool.position[i]
+    points[i] = x
     if pool.phase[i] == SURFACE:
         b = model.face_body[pool.face[i]]
         groups[i] = b
         radius[i] = body_contact_radius(pool.mass[i], b, bs, sp)
         wp.atomic_max(a_max, 0, radius[i])
+        moved = float(1.0e30)
+        if i < gs.n_built and gs.built_groups[i] == b:
+            moved = wp.length(x - gs.built_points[i])
+        if moved <= gs.slack:
+            wp.atomic_max(gs.watch, 0, moved)
+        else:
+            k = wp.atomic_add(gs.recent_count, 0, 1)
+            if k < gs.recent.shape[0]:
+                gs.recent[k] = i
+                gs.recent_points[k] = x
+                gs.recent_groups[k] = b
     else:
         groups[i] = -1
         radius[i] = 0.0
+
+
+@wp.func
+def partner_candidate(i: int, j: int, body: int, xi: wp.vec3, ai: float, skip: int,
+                      second: int, attraction: float, merge_distance: float, pool: Pool,
+                      points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
+                      groups: wp.array(dtype=wp.int32), sp: StepParams,
+                      wake: wp.array(dtype=wp.int32), gs: GridState, from_recent: int,
+                      force: wp.vec3, gap: float, best: float, bj: int):
+    """One neighbour j of droplet i: its attraction, gap and merge candidacy added in."""
+    if j == i or groups[j] != body:         # itself, or a stale grid entry (freed, left)
+        return force, gap, best, bj
+    if j < gs.n_built and gs.built_groups[j] == body and \
+            wp.length(points[j] - gs.built_points[j]) > gs.slack and from_recent == 0:
+        return force, gap, best, bj          # moved too far: found through the recent grid
+    dx = points[j] - xi
+    aj = radius[j]
+    reach = ai + aj
+    d2 = wp.dot(dx, dx)
+    if d2 >= reach * reach:
+        return force, gap, best, bj
+    if second == 0 and skip == 1 and (pool.flags[j] & SLEEP) != 0:
+        wake[j] = 1
+    dist = wp.sqrt(d2)
+    f = force
+    g = gap
+    if dist > 0.0:
+        f = force + attraction * sp.gamma * 2.0 * wp.min(ai, aj) * dx / dist
+        g = wp.min(gap, dist - merge_distance * reach)
+    b = best
+    k = bj
+    if dist < merge_distance * reach:
+        if dist < best or (dist == best and j < bj):
+            b = dist
+            k = j
+    return f, g, b, k
+
+
+@wp.func
+def wake_near(grid: wp.uint64, i: int, x: wp.vec3, a: float, body: int,
+              a_max: wp.array(dtype=float), pool: Pool, points: wp.array(dtype=wp.vec3),
+              radius: wp.array(dtype=float), groups: wp.array(dtype=wp.int32), gs: GridState,
+              wake: wp.array(dtype=wp.int32)):
+    """Mark the sleepers within reach of a droplet of radius a at x (where one was)."""
+    q = wp.hash_grid_query(grid, x, a + a_max[0] + gs.watch[0], body)
+    j = int(0)
+    while wp.hash_grid_query_next(q, j):
+        if j != i and groups[j] == body and (pool.flags[j] & SLEEP) != 0:
+            d = points[j] - x
+            r = a + radius[j]
+            if wp.dot(d, d) < r * r:
+                wake[j] = 1
+    if gs.n_recent > 0:
+        q2 = wp.hash_grid_query(gs.recent_grid, x, a + a_max[0], body)
+        k = int(0)
+        while wp.hash_grid_query_next(q2, k):
+            j = gs.recent[k]
+            if j != i and groups[j] == body and (pool.flags[j] & SLEEP) != 0:
+                d = points[j] - x
+                r = a + radius[j]
+                if wp.dot(d, d) < r * r:
+                    wake[j] = 1
 
 
 @wp.kernel
 def find_partners(
     grid: wp.uint64, model: SurfaceModel, sp: StepParams, a_max: wp.array(dtype=float),
     attraction: float, merge_distance: float, interval: float, pool: Pool,
-    points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float), skip: int, second: int,
+    points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
+    groups: wp.array(dtype=wp.int32), gs: GridState, skip: int, second: int,
     # outputs
     partner: wp.array(dtype=wp.int32), wake: wp.array(dtype=wp.int32),
 ):
     """Neighbours in object space (hash grid): attraction within the sum of contact radii
     (written to pool.attract), and the nearest neighbour within the merge distance as merge
     partner.
+
+    The grid may be older than this step (:class:`Coalescer`): its entries sit where the
+    droplets were when it was built, at most gs.watch[0] from where they are, so the query
+    reaches that much farther; droplets that joined since, or moved farther than gs.slack, are
+    found through the small grid of gs.recent instead; entries of droplets that left their
+    group, or moved too far, are skipped in the big one.
 
     The attraction is held for ``interval`` (s, until the next search): its acceleration is
     capped at 2 gap / interval^2, gap = the distance the nearest attracting neighbour is from
@@ -60,58 +169,64 @@ def find_partners(
     A droplet whose attraction comes out different from the last search's is woken (flag
     SLEEP cleared): a sleeper stays asleep only while every force on it is what it was.
 
-    With ``skip`` (searches every step): a sleeping droplet (flag SLEEP) with no attraction was
-    at rest through a whole step after a search found no neighbour within its reach, and has
-    not moved since, so only a droplet that searches can have come within its reach: the
-    first pass (``second`` = 0) skips such sleepers, and a searching droplet that finds one
-    within reach marks it in ``wake``; the second pass searches for the marked ones only. The
-    result is that of searching for everyone.
+    With ``skip`` (searches every step): a sleeping droplet (flag SLEEP) has not moved since
+    the last search, so its attraction and partner can only have changed if a neighbour
+    within its reach changed: one that came within reach searches and finds it there; one
+    that moved away, grew, merged into another or left the surface looks where it was at the
+    last search (``gs.prev_*``). Either marks the sleeper in ``wake``; the first pass
+    (``second`` = 0) skips sleepers, the second searches for the marked ones only (a marked
+    sleeper whose attraction comes out the same sleeps on). The result is that of searching
+    for everyone.
 
     Threads take the droplets in the grid's cell order (``hash_grid_point_id``), so
     neighbouring threads read neighbouring droplets; each writes only its own slot's results
     (and wake flags), so the order changes nothing."""
-    i = wp.hash_grid_point_id(grid, wp.tid())
+    t = wp.tid()
+    i = t
+    if t < gs.n_built:
+        i = wp.hash_grid_point_id(grid, t)
     if second == 1:
         if wake[i] == 0:
             return
         wake[i] = 0
-    old = pool.attract[i]
+    elif skip == 1:
+        # a droplet that left, moved or changed size since the last search wakes the
+        # sleepers that were within its reach there
+        pg = gs.prev_groups[i]
+        x, x0 = points[i], gs.prev_points[i]
+        if pg >= 0 and (groups[i] != pg or x[0] != x0[0] or x[1] != x0[1] or x[2] != x0[2] or
+                        radius[i] != gs.prev_radius[i]):
+            wake_near(grid, i, gs.prev_points[i], gs.prev_radius[i], pg, a_max, pool, points,
+                      radius, groups, gs, wake)
     partner[i] = -1
-    pool.attract[i] = wp.vec3(0.0)
     if pool.phase[i] != SURFACE:
+        pool.attract[i] = wp.vec3(0.0)
         return
     asleep = (pool.flags[i] & SLEEP) != 0
-    if second == 0 and skip == 1 and asleep and wp.length(old) == 0.0:
-        return
-    body = model.face_body[pool.face[i]]
+    if second == 0 and skip == 1 and asleep:
+        return                              # its neighbours are as they were: nothing changes
+    old = pool.attract[i]
+    body = groups[i]
     xi = points[i]
     ai = radius[i]
     best = float(1.0e30)
     bj = int(-1)
     force = wp.vec3(0.0)
     gap = float(1.0e30)
-    q = wp.hash_grid_query(grid, xi, ai + a_max[0], body)
+    q = wp.hash_grid_query(grid, xi, ai + a_max[0] + gs.watch[0], body)
     j = int(0)
     while wp.hash_grid_query_next(q, j):
-        if j == i:
-            continue
-        dx = points[j] - xi
-        aj = radius[j]
-        reach = ai + aj
-        d2 = wp.dot(dx, dx)
-        if d2 >= reach * reach:
-            continue
-        if second == 0 and skip == 1 and (pool.flags[j] & SLEEP) != 0 and \
-                wp.length(pool.attract[j]) == 0.0:
-            wake[j] = 1
-        dist = wp.sqrt(d2)
-        if dist > 0.0:
-            force = force + attraction * sp.gamma * 2.0 * wp.min(ai, aj) * dx / dist
-            gap = wp.min(gap, dist - merge_distance * reach)
-        if dist < merge_distance * reach:
-            if dist < best or (dist == best and j < bj):
-                best = dist
-                bj = j
+        force, gap, best, bj = partner_candidate(i, j, body, xi, ai, skip, second, attraction,
+                                                 merge_distance, pool, points, radius, groups,
+                                                 sp, wake, gs, 0, force, gap, best, bj)
+    if gs.n_recent > 0:
+        q2 = wp.hash_grid_query(gs.recent_grid, xi, ai + a_max[0], body)
+        k = int(0)
+        while wp.hash_grid_query_next(q2, k):
+            force, gap, best, bj = partner_candidate(i, gs.recent[k], body, xi, ai, skip,
+                                                     second, attraction, merge_distance, pool,
+                                                     points, radius, groups, sp, wake, gs, 1,
+                                                     force, gap, best, bj)
     partner[i] = bj
     fmax = 2.0 * wp.max(gap, 0.0) * float(pool.mass[i]) / (interval * interval)
     fl = wp.length(force)
@@ -165,14 +280,19 @@ def merge_pairs(model: SurfaceModel, sp: StepParams, partner: wp.array(dtype=wp.
 
 
 class Coalescer:
-    """The coalescence stage: a hash grid and per-slot scratch arrays, allocated once.
+    """The coalescence stage: hash grids and per-slot scratch arrays, allocated once.
 
-    The largest contact radius (the query reach) stays on the device. The grid's cell size
-    (twice it) is read back every step on a CPU, where that costs nothing, and every
-    ``refresh`` searches on a GPU, so steps in between need no host read (a stale cell size
-    costs speed, never a neighbour: the query reads the current radius)."""
+    The big grid is rebuilt only when it has to be: when more than ``recent`` droplets have
+    joined a group or moved more than ``slack`` largest contact radii since it was built (those
+    sit in a second, small grid rebuilt every search), or when the largest radius has
+    outgrown its cells. In between, queries reach ``watch[0]`` farther (see
+    :func:`find_partners`); every neighbour is found either way. The largest contact radius
+    (the query reach) stays on the device; the decision reads three numbers back, which costs
+    nothing on a CPU; on a GPU the big grid is rebuilt every search and the cell size read
+    back every ``refresh`` searches, so steps in between need no host read."""
 
-    def __init__(self, capacity: int, device, refresh: int = 32):
+    def __init__(self, capacity: int, device, refresh: int = 32, recent: int = 512,
+                 slack: float = 0.25):
         d = device
         self.device = d
         self.partner = wp.zeros(capacity, dtype=wp.int32, device=d)
@@ -181,26 +301,80 @@ class Coalescer:
         self.radius = wp.zeros(capacity, dtype=float, device=d)
         self.wake = wp.zeros(capacity, dtype=wp.int32, device=d)
         self.a_max = wp.zeros(1, dtype=float, device=d)
-        self.grid = wp.HashGrid(64, 64, 64, device=d)
+        dim = 32 if capacity <= 65536 else 64 if capacity <= 1 << 20 else 128
+        self.grid = wp.HashGrid(dim, dim, dim, device=d)
+        self.recent_grid = wp.HashGrid(16, 16, 16, device=d)
+        K = max(int(recent), 1)
+        gs = GridState()
+        gs.built_points = wp.zeros(capacity, dtype=wp.vec3, device=d)
+        gs.built_groups = wp.full(capacity, -2, dtype=wp.int32, device=d)
+        gs.n_built = 0
+        gs.slack = 0.0
+        gs.watch = wp.zeros(1, dtype=float, device=d)
+        gs.recent = wp.zeros(K, dtype=wp.int32, device=d)
+        gs.recent_count = wp.zeros(1, dtype=wp.int32, device=d)
+        gs.recent_points = wp.zeros(K, dtype=wp.vec3, device=d)
+        gs.recent_groups = wp.zeros(K, dtype=wp.int32, device=d)
+        gs.recent_grid = self.recent_grid.id
+        gs.n_recent = 0
+        self._bufs = [(self.points, self.radius, self.groups),
+                      (wp.zeros(capacity, dtype=wp.vec3, device=d),
+                       wp.zeros(capacity, dtype=float, device=d),
+                       wp.full(capacity, -1, dtype=wp.int32, device=d))]
+        self.groups.fill_(-1)
+        gs.prev_points, gs.prev_radius, gs.prev_groups = self._bufs[1]
+        self.gs = gs
         self.refresh = max(int(refresh), 1)
+        self.slack = float(slack)
         self.cell = None
         self.searches = 0
+        self.builds = 0
+        self.reuse = True           # False: rebuild the big grid every search (for tests)
+
+    def _needs_build(self, n) -> bool:
+        if (not self.reuse or self.cell is None or not self.device.is_cpu or
+                n < self.gs.n_built):
+            return True
+        joined = int(self.gs.recent_count.numpy()[0])
+        amax = float(self.a_max.numpy()[0])
+        return joined > self.gs.recent.shape[0] or 2.0 * amax > 1.5 * self.cell
 
     def run(self, model: SurfaceModel, bs: BodyState, sp: StepParams, pool, n: int, params,
             water=None, materials=None):
         """Attract and merge the surface droplets among slots < n."""
-        d, ps = self.device, pool.struct
+        d, ps, gs = self.device, pool.struct, self.gs
+        # this search's points, radii and groups go where the last but one's were
+        self._bufs.reverse()
+        self.points, self.radius, self.groups = self._bufs[0]
+        gs.prev_points, gs.prev_radius, gs.prev_groups = self._bufs[1]
         self.a_max.zero_()
-        wp.launch(grid_points, dim=n, inputs=[model, bs, sp, ps],
+        gs.watch.zero_()
+        gs.recent_count.zero_()
+        wp.launch(grid_points, dim=n, inputs=[model, bs, sp, ps, gs],
                   outputs=[self.points, self.groups, self.radius, self.a_max], device=d)
-        if d.is_cpu or self.cell is None or self.searches % self.refresh == 0:
-            amax = float(self.a_max.numpy()[0])
-            if amax <= 0.0 and d.is_cpu:             # no surface droplet
-                pool.attract.zero_()
-                return
-            self.cell = 2.0 * max(amax, 1e-7)
+        if self._needs_build(n):
+            if d.is_cpu or self.cell is None or self.searches % self.refresh == 0:
+                amax = float(self.a_max.numpy()[0])
+                if amax <= 0.0 and d.is_cpu:             # no surface droplet
+                    pool.attract.zero_()
+                    self.cell = None
+                    return
+                self.cell = 2.0 * max(amax, 1e-7)
+            self.grid.build(self.points[:n], self.cell, groups=self.groups[:n])
+            wp.copy(gs.built_points, self.points, count=n)
+            wp.copy(gs.built_groups, self.groups, count=n)
+            gs.n_built = n
+            gs.slack = self.slack * self.cell
+            gs.watch.zero_()
+            gs.n_recent = 0
+            self.builds += 1
+        else:
+            k = min(int(gs.recent_count.numpy()[0]), gs.recent.shape[0])
+            gs.n_recent = k
+            if k > 0:
+                self.recent_grid.build(gs.recent_points[:k], self.cell,
+                                       groups=gs.recent_groups[:k])
         self.searches += 1
-        self.grid.build(self.points[:n], self.cell, groups=self.groups[:n])
         # sleepers skip the search only when it runs every step (then none has come within
         # reach of another unseen: see find_partners)
         skip = int(sp.sleep == 1 and params.coalesce_every == 1)
@@ -208,7 +382,7 @@ class Coalescer:
             wp.launch(find_partners, dim=n,
                       inputs=[self.grid.id, model, sp, self.a_max, params.attraction,
                               params.merge_distance, sp.dt * params.coalesce_every, ps,
-                              self.points, self.radius, skip, second],
+                              self.points, self.radius, self.groups, gs, skip, second],
                       outputs=[self.partner, self.wake], device=d)
         wp.launch(merge_pairs, dim=n, inputs=[model, sp, self.partner, self.points, ps],
                   device=d)
