@@ -54,6 +54,12 @@ class Body:
     wp_mesh: object = field(default=None, repr=False)
 
     def matrix(self, t: float) -> np.ndarray:
+        if not callable(self.transform):
+            # a fixed matrix is checked once (again only if it is replaced or changed)
+            fixed = getattr(self, "_fixed", None)
+            if fixed is not None and fixed[0] is self.transform and \
+                    np.array_equal(fixed[1], self.transform):
+                return fixed[1]
         m = self.transform(t) if callable(self.transform) else self.transform
         m = np.asarray(m, dtype=float)
         if m.shape != (4, 4) or not np.isfinite(m).all():
@@ -63,6 +69,8 @@ class Body:
             raise ParameterError(f"body {self.name!r}: the transform at t = {t:g} s is not rigid "
                                  "(rotation and translation); a constant scale is applied when "
                                  "the body is added, a scale that changes with time cannot be")
+        if not callable(self.transform):
+            self._fixed = (self.transform, m.copy())
         return m
 
     def motion(self, t: float, dt: float):
@@ -123,6 +131,7 @@ class Scene:
         self._serial = np.zeros(0, np.int32)     # per body: bumped when its frame changes
         self._ab = self._ab_frames = None
         self._sp = self._sp_key = None
+        self._ap = self._ap_key = None
         # stand-ins for the corner tables while the scene has no body (air droplets only)
         self._no_uv = wp.zeros(3, dtype=wp.vec2, device=self.device)
         self._no_nrm = wp.zeros(3, dtype=wp.vec3, device=self.device)
@@ -392,7 +401,12 @@ class Scene:
     def integrate_air(self, dt: float, n: int | None = None):
         """Stage 3: air droplets among slots < n (all when None)."""
         ab = self._air_bodies()
-        ap = M.air_params(self.environment, self.water, self.time, dt, len(self.bodies))
+        env = self.environment
+        key = (dt, id(env), id(self.water), tuple(env.wind_at(self.time)), len(self.bodies))
+        if self._ap_key != key:
+            self._ap = M.air_params(env, self.water, self.time, dt, len(self.bodies))
+            self._ap_key = key
+        ap = self._ap
         md = self.model if self.bodies else None
         cuv = md.corner_uv if md is not None else self._no_uv
         cn = md.corner_nrm if md is not None else self._no_nrm
