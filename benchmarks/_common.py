@@ -32,6 +32,31 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def warp_bytes(*objs) -> int:
+    """Bytes of every Warp array reachable from ``objs`` (attributes, Warp struct fields,
+    lists, tuples, dicts; hash grids by their point capacity), each array counted once."""
+    import warp as wp
+
+    seen, total, stack = set(), 0, list(objs)
+    while stack:
+        o = stack.pop()
+        if id(o) in seen or o is None or isinstance(o, (int, float, str, bytes, np.ndarray)):
+            continue
+        seen.add(id(o))
+        if isinstance(o, wp.array):
+            total += o.capacity if o.capacity else o.size * wp.types.type_size_in_bytes(o.dtype)
+            continue
+        if isinstance(o, (list, tuple, set)):
+            stack.extend(o)
+        elif isinstance(o, dict):
+            stack.extend(o.values())
+        elif hasattr(o, "_cls") and hasattr(o, "_ctype"):           # a Warp struct instance
+            stack.extend(getattr(o, k) for k in o._cls.vars)
+        elif hasattr(o, "__dict__") and type(o).__module__.startswith("dropsim"):
+            stack.extend(vars(o).values())
+    return total
+
+
 def print_table(rows: list[dict], cols: list[str]):
     w = {c: max(len(c), *(len(str(r.get(c, ""))) for r in rows)) for c in cols}
     print("  ".join(c.rjust(w[c]) for c in cols))

@@ -1,7 +1,7 @@
 """Surface-droplet steps per second on the bunny subdivided to 14,696 triangles, trails and
 merging on, for 500 to 1,000,000 droplets, atlas 512^2 and 1024^2; with where the time goes,
-the cost per live droplet and step (ns) and the scene's memory (MB of resident memory the
-scene added, pool, grid and scratch arrays included).
+the cost per live droplet and step (ns) and the scene's memory (MB of the Warp arrays it holds:
+pool, scratch, grid state, bodies; the pool has room for twice the droplets).
 
     python benchmarks/bench_surface.py [--quick] [--device cpu|cuda] [--steps 200]
 
@@ -21,14 +21,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _common import print_table, write_json, yardstick  # noqa: E402
-
-
-def _rss_mb():
-    import os
-
-    with open("/proc/self/statm") as fh:
-        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+from _common import print_table, warp_bytes, write_json, yardstick  # noqa: E402
 
 
 def run_case(atlas, n, steps, device, every=1):
@@ -43,12 +36,11 @@ def run_case(atlas, n, steps, device, every=1):
     a = math.sqrt(0.2 * area / (n * math.pi))          # contact radius for 20 % cover
     m_mid = 1000 * 2 / 3 * math.pi * a ** 3
     params = SurfaceParams(trail_subdivision=2, trail_speed=0.02, coalesce_every=every)
-    rss0 = _rss_mb()
     sc = Scene(capacity=2 * n + 1000, params=params, device=device, seed=1)
     b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.5))
     sc.scatter(b, n, lambda rng, k: m_mid * np.exp(rng.uniform(-1, 1, k) * math.log(8) / 2))
     sc.run(20, 1e-3)                                    # compile, first merges
-    mem = _rss_mb() - rss0
+    mem = warp_bytes(sc) / 2 ** 20
     timing = {}
     orig_launch, orig_build = wp.launch, wp.HashGrid.build
 

@@ -90,15 +90,15 @@ def partner_candidate(i: int, j: int, body: int, xi: wp.vec3, ai: float, skip: i
     """One neighbour j of droplet i: its attraction, gap and merge candidacy added in."""
     if j == i or groups[j] != body:         # itself, or a stale grid entry (freed, left)
         return force, gap, best, bj
-    if j < gs.n_built and gs.built_groups[j] == body and \
-            wp.length(points[j] - gs.built_points[j]) > gs.slack and from_recent == 0:
-        return force, gap, best, bj          # moved too far: found through the recent grid
     dx = points[j] - xi
     aj = radius[j]
     reach = ai + aj
     d2 = wp.dot(dx, dx)
     if d2 >= reach * reach:
         return force, gap, best, bj
+    if from_recent == 0 and j < gs.n_built and gs.built_groups[j] == body and \
+            wp.length(points[j] - gs.built_points[j]) > gs.slack:
+        return force, gap, best, bj          # moved too far: found through the recent grid
     if second == 0 and skip == 1 and (pool.flags[j] & SLEEP) != 0:
         wake[j] = 1
     dist = wp.sqrt(d2)
@@ -282,14 +282,16 @@ def merge_pairs(model: SurfaceModel, sp: StepParams, partner: wp.array(dtype=wp.
 class Coalescer:
     """The coalescence stage: hash grids and per-slot scratch arrays, allocated once.
 
-    The big grid is rebuilt only when it has to be: when more than ``recent`` droplets have
-    joined a group or moved more than ``slack`` largest contact radii since it was built (those
-    sit in a second, small grid rebuilt every search), or when the largest radius has
-    outgrown its cells. In between, queries reach ``watch[0]`` farther (see
-    :func:`find_partners`); every neighbour is found either way. The largest contact radius
-    (the query reach) stays on the device; the decision reads three numbers back, which costs
-    nothing on a CPU; on a GPU the big grid is rebuilt every search and the cell size read
-    back every ``refresh`` searches, so steps in between need no host read."""
+    When sleepers skip the search (it runs every step), the big grid is rebuilt only when it
+    has to be: when more than ``recent`` droplets have joined a group or moved more than
+    ``slack`` cells since it was built (those sit in a second, small grid rebuilt every
+    search), or when the largest radius has outgrown its cells. In between, queries reach
+    ``watch[0]`` farther (see :func:`find_partners`); every neighbour is found either way.
+    When everyone searches (``coalesce_every`` > 1, or no sleeping), the grid is built afresh
+    every search: its tighter queries pay for the build. The largest contact radius (the query
+    reach) stays on the device; the decision reads three numbers back, which costs nothing on
+    a CPU; on a GPU the big grid is rebuilt every search and the cell size read back every
+    ``refresh`` searches, so steps in between need no host read."""
 
     def __init__(self, capacity: int, device, refresh: int = 32, recent: int = 512,
                  slack: float = 0.25):
@@ -301,7 +303,7 @@ class Coalescer:
         self.radius = wp.zeros(capacity, dtype=float, device=d)
         self.wake = wp.zeros(capacity, dtype=wp.int32, device=d)
         self.a_max = wp.zeros(1, dtype=float, device=d)
-        dim = 32 if capacity <= 65536 else 64 if capacity <= 1 << 20 else 128
+        dim = 64 if capacity <= 1 << 20 else 128        # builds are rare: room over speed
         self.grid = wp.HashGrid(dim, dim, dim, device=d)
         self.recent_grid = wp.HashGrid(16, 16, 16, device=d)
         K = max(int(recent), 1)
@@ -331,8 +333,9 @@ class Coalescer:
         self.builds = 0
         self.reuse = True           # False: rebuild the big grid every search (for tests)
 
-    def _needs_build(self, n) -> bool:
-        if (not self.reuse or self.cell is None or not self.device.is_cpu or
+    def _needs_build(self, n, everyone: bool) -> bool:
+        # when everyone searches, a fresh grid's tighter queries pay for the build
+        if (not self.reuse or everyone or self.cell is None or not self.device.is_cpu or
                 n < self.gs.n_built):
             return True
         joined = int(self.gs.recent_count.numpy()[0])
@@ -352,7 +355,8 @@ class Coalescer:
         gs.recent_count.zero_()
         wp.launch(grid_points, dim=n, inputs=[model, bs, sp, ps, gs],
                   outputs=[self.points, self.groups, self.radius, self.a_max], device=d)
-        if self._needs_build(n):
+        skip = int(sp.sleep == 1 and params.coalesce_every == 1)
+        if self._needs_build(n, everyone=not skip):
             if d.is_cpu or self.cell is None or self.searches % self.refresh == 0:
                 amax = float(self.a_max.numpy()[0])
                 if amax <= 0.0 and d.is_cpu:             # no surface droplet
@@ -377,7 +381,6 @@ class Coalescer:
         self.searches += 1
         # sleepers skip the search only when it runs every step (then none has come within
         # reach of another unseen: see find_partners)
-        skip = int(sp.sleep == 1 and params.coalesce_every == 1)
         for second in ((0, 1) if skip else (0,)):
             wp.launch(find_partners, dim=n,
                       inputs=[self.grid.id, model, sp, self.a_max, params.attraction,
