@@ -1,7 +1,10 @@
 """Frame textures and whole frames.
 
 A. Texture time per frame (splat + bridge + normal + wetness, CPU path) at 512^2, 1024^2 and
-   2048^2 with 1,000 and 10,000 droplets on the bunny subdivided to 14,696 triangles.
+   2048^2 with 1,000, 5,000 and 10,000 droplets on the bunny subdivided to 14,696 triangles,
+   over 60 Hz frames after 10 frames of settling: repainting only what changed (the default)
+   against repainting everything (MapParams(repaint="all")), both in the same frames, with
+   the share of tiles redrawn.
 B. The paper's table 2: frames/s for 500 to 10,000 droplets on a >10k-triangle model (the
    subdivided bunny), a frame being one physics step of 1/60 s plus the 512^2 maps.
 C. The paper's table 3: frames/s with 5,000 droplets on models of about 300, 1,300, 15,000 and
@@ -53,17 +56,33 @@ def main():
     ref = yardstick()
     res = {"yardstick_s": ref, "textures": [], "table2": [], "table3": []}
     sizes = [512, 1024] if args.quick else [512, 1024, 2048]
+    from dropsim.params import MapParams
+
     for R in sizes:
         atlas = bake(bunny15, R)
-        for n in (1000, 10000):
+        for n in (1000, 5000, 10000):
             sc, b = frame_scene(atlas, n, args.device)
-            p = Painter.for_body(sc, b)
-            p.paint()
-            t = _median_time(lambda: p.paint(1 / 60), 5)
-            ts = _median_time(p.splat, 5)
-            res["textures"].append({"R": R, "droplets": n, "paint_s": t, "splat_s": ts})
-            print(f"  maps {R}^2, {n} droplets: {t * 1e3:.1f} ms ({ts * 1e3:.1f} ms splat)",
-                  flush=True)
+            changed = Painter.for_body(sc, b)
+            every = Painter.for_body(sc, b, MapParams(repaint="all"))
+            for _ in range(10):
+                sc.step(1 / 60)
+                changed.paint(1 / 60, copy=False), every.paint(1 / 60, copy=False)
+            tc, ta, share = [], [], []
+            for _ in range(8):
+                sc.step(1 / 60)
+                t = time.perf_counter()
+                changed.paint(1 / 60, copy=False)
+                tc.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                every.paint(1 / 60, copy=False)
+                ta.append(time.perf_counter() - t)
+                st = changed.changed_tiles()
+                share.append(st["splat"] / st["tiles"])
+            t, t_all = float(np.median(tc)), float(np.median(ta))
+            res["textures"].append({"R": R, "droplets": n, "paint_s": t, "paint_all_s": t_all,
+                                    "tiles_redrawn": float(np.median(share))})
+            print(f"  maps {R}^2, {n} droplets: {t * 1e3:.1f} ms ({t_all * 1e3:.1f} ms "
+                  "repainting everything)", flush=True)
 
     def frames_per_s(atlas, n):
         sc, b = frame_scene(atlas, n, args.device)
@@ -73,7 +92,7 @@ def main():
 
         def frame():
             sc.step(1 / 60)
-            p.paint(1 / 60)
+            p.paint(1 / 60, copy=False)
 
         return 1.0 / _median_time(frame, 10)
 
@@ -96,9 +115,12 @@ def main():
               f"(paper {PAPER_T3[paper_n]} at {paper_n})", flush=True)
     print(f"\nyardstick (numpy sort of 2^22 float32): {ref * 1e3:.1f} ms")
     print_table([{"R": r["R"], "droplets": r["droplets"], "maps_ms": f"{r['paint_s'] * 1e3:.1f}",
-                  "splat_ms": f"{r['splat_s'] * 1e3:.1f}", "maps/yardstick":
-                  f"{r['paint_s'] / ref:.2f}"} for r in res["textures"]],
-                ["R", "droplets", "maps_ms", "splat_ms", "maps/yardstick"])
+                  "repaint_all_ms": f"{r['paint_all_s'] * 1e3:.1f}",
+                  "speed-up": f"{r['paint_all_s'] / r['paint_s']:.1f}x",
+                  "tiles redrawn": f"{r['tiles_redrawn']:.0%}",
+                  "maps/yardstick": f"{r['paint_s'] / ref:.2f}"} for r in res["textures"]],
+                ["R", "droplets", "maps_ms", "repaint_all_ms", "speed-up", "tiles redrawn",
+                 "maps/yardstick"])
     print_table([{"table": "2", "case": f"{r['droplets']} droplets", "fps": f"{r['fps']:.0f}",
                   "paper_fps": r["paper_fps"]} for r in res["table2"]] +
                 [{"table": "3", "case": f"{r['triangles']} triangles", "fps": f"{r['fps']:.0f}",

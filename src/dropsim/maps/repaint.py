@@ -227,6 +227,8 @@ class TiledPasses:
         st["bridge"] = st["normal"] = 0
         if not D0.any():
             return self.H, self.C, self.N
+        if self._many(D0):                    # most of it: every stage on the whole image
+            return self._run_whole(H, C)
         if self.bridge:
             S1 = self._spread(D0)
             before = self._snap([self.Hg, self.Cg], S1)
@@ -255,6 +257,24 @@ class TiledPasses:
         self._normals(Dn)
         Dn = self._changed(before, [self.N], Dn)
         self._gutter(self.N, self._spread(Dn), rotated=True)
+        return self.H, self.C, self.N
+
+    def _run_whole(self, H, C):
+        """Every stage on the whole image, nothing compared."""
+        every = np.ones(self.n * self.n, bool)
+        self.stats["bridge"] = self.stats["normal"] = int(every.sum())
+        if self.bridge:
+            for dst, src in ((self.Hg, H), (self.Cg, C)):
+                np.copyto(dst, src)
+                self._gutter_from(dst.reshape(-1), src.reshape(-1), every)
+            self._bridge(H, C, every)
+        else:
+            np.copyto(self.H, H, where=self.mask)
+            np.copyto(self.C, C, where=self.mask)
+        self._gutter(self.H, every)
+        self._gutter(self.C, every)
+        self._normals(every)
+        self._gutter(self.N, every, rotated=True)
         return self.H, self.C, self.N
 
     def _tiles(self, img, D):
