@@ -235,6 +235,35 @@ def test_merging_conserves_momentum(device):
     np.testing.assert_allclose(p1, p0, rtol=1e-6, atol=1e-6 * np.linalg.norm(p0))
 
 
+@pytest.mark.parametrize("dt", [1e-3, 1 / 60])
+@pytest.mark.parametrize("mass", [1e-9, 1e-7])
+def test_attraction_draws_droplets_together_not_past(device, dt, mass):
+    """Two resting droplets closer than the sum of their contact radii but beyond the merge
+    distance: the attraction (beyond what holds a droplet, capped to close at most the gap in
+    one search interval) brings them together and they merge near their midpoint within 30
+    steps of 1 ms or of a frame. Uncapped,
+    gamma 2 min(a1, a2) on a 1e-9 kg droplet is ~1e4 m/s^2, which flings it millimetres past."""
+    from dropsim.physics.shape import droplet_contact_radius
+
+    _, atlas = baked("plane", 256, size=0.2, n=8)
+    sc = Scene(capacity=16, params=SurfaceParams(), device=device,
+               environment=Environment(gravity=(0, 0, 0), drag_coefficient=0.0))
+    b = sc.add_body(atlas, material=Material(pinning=0.0))
+    a = float(droplet_contact_radius(mass, 1000.0, np.radians(Material().contact_angle),
+                                     "cap", 0.0))
+    gap = 1.6 * a                             # reach 2a, merge distance 0.5 * 2a = a
+    du = gap / 0.2                            # plane of 0.2 m in uv [0, 1]
+    sc.add_droplets(b, [[0.5 - du / 2, 0.5], [0.5 + du / 2, 0.5]], [mass, mass])
+    x0 = sc.droplets()["position"].astype(float).mean(axis=0)
+    for _ in range(30):
+        sc.step(dt)
+    d = sc.droplets()
+    assert sc.counts()["merged_total"] == 1 and len(d["mass"]) == 1
+    # the merged droplet sits within a contact radius of the midpoint and is nearly at rest
+    assert np.linalg.norm(d["position"][0].astype(float) - x0) < a
+    assert np.linalg.norm(d["velocity"][0].astype(float)) * dt < a
+
+
 def test_droplets_on_either_side_of_a_seam_merge(device):
     _, atlas = baked("plane_two_islands", 256, size=1.0, n=8)
     sc = Scene(device=device, capacity=16, params=SurfaceParams(merge_distance=0.9),

@@ -4,7 +4,8 @@ Neighbours are found in object space with a hash grid, one group per body, so dr
 either side of a seam meet. Two droplets closer than the sum of their contact radii attract with
 F = attraction gamma min(w1, w2) along the line between them (kept in ``pool.attract`` until the
 next search), limited so that over the time to that search it can draw a droplet at most to
-the merge distance of its nearest neighbour, never past it; mutual nearest neighbours closer than ``merge_distance`` times that sum merge into
+the merge distance of its nearest neighbour, never past it; mutual nearest neighbours closer
+than ``merge_distance`` times that sum merge into
 one at their centre of mass, with mass and momentum conserved. :class:`Coalescer` is the stage:
 it owns the grid and the scratch arrays and launches the three kernels.
 """
@@ -144,8 +145,9 @@ def wake_near(grid: wp.uint64, i: int, x: wp.vec3, a: float, body: int,
 
 @wp.kernel
 def find_partners(
-    grid: wp.uint64, model: SurfaceModel, sp: StepParams, a_max: wp.array(dtype=float),
-    attraction: float, merge_distance: float, interval: float, pool: Pool,
+    grid: wp.uint64, model: SurfaceModel, bs: BodyState, sp: StepParams,
+    a_max: wp.array(dtype=float), attraction: float, merge_distance: float, interval: float,
+    pool: Pool,
     points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
     groups: wp.array(dtype=wp.int32), gs: GridState, skip: int, second: int,
     # outputs
@@ -161,10 +163,13 @@ def find_partners(
     found through the small grid of gs.recent instead; entries of droplets that left their
     group, or moved too far, are skipped in the big one.
 
-    The attraction is held for ``interval`` (s, until the next search): its acceleration is
-    capped at 2 gap / interval^2, gap = the distance the nearest attracting neighbour is from
-    merging, so a droplet is drawn to that neighbour, not flung past it (a 1e-9 kg trail droplet
-    feels ~1e4 m/s^2 uncapped, which at 1 ms carries it 5 mm past a 0.1 mm gap).
+    The attraction is held for ``interval`` (s, until the next search): beyond the most that
+    can hold the droplet in place (static friction under its weight and adhesion, and the
+    contact-line retention), it is capped at what carries the droplet, against its inertia
+    and viscous drag, over the gap in that time (2 gap m / interval^2 without drag), gap = the
+    distance the nearest attracting neighbour is from merging, so a droplet is drawn to that
+    neighbour, not flung past it (a 1e-9 kg trail droplet feels ~1e4 m/s^2 uncapped, which at 1 ms carries it
+    5 mm past a 0.1 mm gap).
 
     A droplet whose attraction comes out different from the last search's is woken (flag
     SLEEP cleared): a sleeper stays asleep only while every force on it is what it was.
@@ -228,7 +233,21 @@ def find_partners(
                                                      points, radius, groups, sp, wake, gs, 1,
                                                      force, gap, best, bj)
     partner[i] = bj
-    fmax = 2.0 * wp.max(gap, 0.0) * float(pool.mass[i]) / (interval * interval)
+    # beyond the most that can hold the droplet (static friction under its weight and
+    # adhesion, and the contact-line retention), at most what closes the gap in the interval
+    m = float(pool.mass[i])
+    hold = bs.mu_s[body] * (m * wp.length(bs.gravity[body]) +
+                            bs.adhesion[body] * sp.gamma * 2.0 * ai) + \
+        sp.gamma * 2.0 * ai * bs.delta_cos[body]
+    # moving against the viscous drag c v (c = beta w eta), a force F carries it
+    # (F / c) (T - tau (1 - e^(-T / tau))) in T, tau = m / c: at most the gap
+    T = interval
+    c = bs.beta[body] * 2.0 * ai * sp.eta
+    reach_t = 0.5 * T * T / m                      # inertia only (tau >> T)
+    if c * T > 1.0e-4 * m:
+        tau = m / c
+        reach_t = (T - tau * (1.0 - wp.exp(-T / tau))) / c
+    fmax = hold + wp.max(gap, 0.0) / reach_t
     fl = wp.length(force)
     if fl > fmax:
         force = force * (fmax / fl)
@@ -383,7 +402,7 @@ class Coalescer:
         # reach of another unseen: see find_partners)
         for second in ((0, 1) if skip else (0,)):
             wp.launch(find_partners, dim=n,
-                      inputs=[self.grid.id, model, sp, self.a_max, params.attraction,
+                      inputs=[self.grid.id, model, bs, sp, self.a_max, params.attraction,
                               params.merge_distance, sp.dt * params.coalesce_every, ps,
                               self.points, self.radius, self.groups, gs, skip, second],
                       outputs=[self.partner, self.wake], device=d)
