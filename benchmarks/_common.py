@@ -32,6 +32,14 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def rss_mb() -> float:
+    """Resident memory of this process now (MB)."""
+    import os
+
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+
+
 def warp_bytes(*objs) -> int:
     """Bytes of every Warp array reachable from ``objs`` (attributes, Warp struct fields,
     lists, tuples, dicts; hash grids by their point capacity), each array counted once."""

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _common import frame_scene, print_table, write_json, yardstick  # noqa: E402
+from _common import frame_scene, print_table, rss_mb, write_json, yardstick  # noqa: E402
 
 STAGES = ("emit", "update_bodies", "integrate_air", "integrate_surface", "emit_trails",
           "coalesce")
@@ -50,13 +50,6 @@ def _timed(obj, name, acc, sync):
     setattr(obj, name, wrapper)
 
 
-def _rss_mb():
-    with open("/proc/self/statm") as fh:
-        import os
-
-        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
-
-
 def frame_row(atlas, n, device, frames, settle=10):
     """Per-stage ms of a frame (median frame of ``frames``), steps/s and frames/s."""
     import warp as wp
@@ -67,12 +60,12 @@ def frame_row(atlas, n, device, frames, settle=10):
         wp.synchronize_device(device)
 
     sc, b = frame_scene(atlas, n, device)
-    rss0 = _rss_mb()
+    rss0 = rss_mb()
     t = time.perf_counter()
     p = Painter.for_body(sc, b)
     p.paint(1 / 60, copy=False)           # compile, stencils, first full paint
     setup = time.perf_counter() - t
-    painter_mb = _rss_mb() - rss0
+    painter_mb = rss_mb() - rss0
     for _ in range(settle):
         sc.step(1 / 60)
         p.paint(1 / 60, copy=False)

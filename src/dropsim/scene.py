@@ -52,11 +52,12 @@ class Body:
     index: int
     face_offset: int = 0
     wp_mesh: object = field(default=None, repr=False)
+    _fixed: tuple | None = field(default=None, init=False, repr=False)   # (matrix given, checked)
 
     def matrix(self, t: float) -> np.ndarray:
         if not callable(self.transform):
             # a fixed matrix is checked once (again only if it is replaced or changed)
-            fixed = getattr(self, "_fixed", None)
+            fixed = self._fixed
             if fixed is not None and fixed[0] is self.transform and \
                     np.array_equal(fixed[1], self.transform):
                 return fixed[1]
@@ -435,7 +436,7 @@ class Scene:
         p = self.params
         if p.coalescence and self.steps % p.coalesce_every == 0:
             self.coalescer.run(self.model, self._bs, self._sp, self.pool, self.pool.high_water(),
-                               p, self.water, [b.material for b in self.bodies])
+                               p)
 
     def run(self, steps: int, dt: float, callback=None):
         for k in range(int(steps)):

@@ -65,7 +65,7 @@ class TiledPasses:
         self.dep_src, self.dep_dst = dep // (n * n), dep % (n * n)
         self.fix = {k: self._tile_of(st[k][0]) for k in ("u", "v")}
         self.bridge = bool(params.bridge and params.bridge_radius > 0)
-        self.w, self.r = gauss_weights(params.bridge_radius) if self.bridge else (None, 0)
+        self.r = gauss_weights(params.bridge_radius)[1] if self.bridge else 0
         self.mask = mask
         self.G = st["G"]
         f32 = np.float32
@@ -75,14 +75,6 @@ class TiledPasses:
         self.H, self.C, self.N = z(), z(), z(3)        # the frame's maps (gutter filled)
         self.N[..., 2] = 1.0
         self.stats = {"tiles": n * n, "splat": 0, "bridge": 0, "normal": 0}
-
-    @property
-    def nbytes(self) -> int:
-        """Bytes of the images and tables kept."""
-        arrs = [self.Hg, self.Cg, self.du, self.dv, self.H, self.C, self.N, self.g_dst,
-                self.g_src, self.g_which, self.g_table, self.g_start, self.dep_src,
-                self.dep_dst, *self.fix.values()]
-        return sum(a.nbytes for a in arrs if a is not None)
 
     # ------------------------------------------------------------------ tiles
     def _tile_of(self, flat):
@@ -183,23 +175,25 @@ class TiledPasses:
                 out[y[ok] * n + x[ok]] = True
         return out
 
-    def _gutter(self, img, D, rotated=False):
-        """Gutter texels in tiles D take their partner's value (normals: rotated into the
-        gutter's frame)."""
+    def _gutter_pairs(self, D):
+        """(dst, src, which) of the gutter texels in tiles D (all of them when D is most)."""
         if self._many(D):
-            dst, src, which = self.g_dst, self.g_src, self.g_which
-        else:
-            t = np.flatnonzero(D)
-            lo, hi = self.g_start[t], self.g_start[t + 1]
-            ln = hi - lo
-            sel = np.repeat(lo - np.cumsum(ln) + ln, ln) + np.arange(ln.sum())
-            dst, src, which = self.g_dst[sel], self.g_src[sel], self.g_which[sel]
+            return self.g_dst, self.g_src, self.g_which
+        t = np.flatnonzero(D)
+        lo, hi = self.g_start[t], self.g_start[t + 1]
+        ln = hi - lo
+        sel = np.repeat(lo - np.cumsum(ln) + ln, ln) + np.arange(ln.sum())
+        return self.g_dst[sel], self.g_src[sel], self.g_which[sel]
+
+    def _gutter(self, img, D, rotated=False, src_img=None):
+        """Gutter texels of ``img`` in tiles D take their partner texel's value, in ``img``
+        itself or in ``src_img`` (normals: rotated into the gutter's frame)."""
+        dst, src, which = self._gutter_pairs(D)
+        src_img = img if src_img is None else src_img
         if rotated:
-            flat = img.reshape(-1, 3)
-            flat[dst] = rotate(self.g_table, which, flat[src])
+            img.reshape(-1, 3)[dst] = rotate(self.g_table, which, src_img.reshape(-1, 3)[src])
         else:
-            flat = img.reshape(-1)
-            flat[dst] = flat[src]
+            img.reshape(-1)[dst] = src_img.reshape(-1)[src]
 
     def _put(self, img, D, values):
         """Surface texels of tiles D (or of the whole image) take ``values``."""
@@ -234,8 +228,7 @@ class TiledPasses:
             before = self._snap([self.Hg, self.Cg], S1)
             for dst, src in ((self.Hg, H), (self.Cg, C)):
                 self._copy(dst, src, D0)
-                flat = dst.reshape(-1)
-                self._gutter_from(flat, src.reshape(-1), S1)
+                self._gutter(dst, S1, src_img=src)
             B = self._affected(before, [self.Hg, self.Cg], S1, self.r)
             before = self._snap([self.H, self.C], B)
             self._bridge(H, C, B)
@@ -266,7 +259,7 @@ class TiledPasses:
         if self.bridge:
             for dst, src in ((self.Hg, H), (self.Cg, C)):
                 np.copyto(dst, src)
-                self._gutter_from(dst.reshape(-1), src.reshape(-1), every)
+                self._gutter(dst, every, src_img=src)
             self._bridge(H, C, every)
         else:
             np.copyto(self.H, H, where=self.mask)
@@ -288,18 +281,6 @@ class TiledPasses:
             return
         t = np.flatnonzero(D)
         self._view(dst)[t // self.n, t % self.n] = self._view(src)[t // self.n, t % self.n]
-
-    def _gutter_from(self, dst_flat, src_flat, D):
-        """Gutter texels of tiles D in dst take the partner texel's value in src."""
-        if self._many(D):
-            dst, src = self.g_dst, self.g_src
-        else:
-            t = np.flatnonzero(D)
-            lo, hi = self.g_start[t], self.g_start[t + 1]
-            ln = hi - lo
-            sel = np.repeat(lo - np.cumsum(ln) + ln, ln) + np.arange(ln.sum())
-            dst, src = self.g_dst[sel], self.g_src[sel]
-        dst_flat[dst] = src_flat[src]
 
     def _bridge(self, H, C, B):
         """H, C on the surface texels of tiles B: blur of the gutter-filled coverage and

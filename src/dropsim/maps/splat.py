@@ -340,14 +340,16 @@ class Splatter:
         self.n = 0                 # slots looked at by the last update
         self.fresh = True          # nothing drawn yet: the first update is full
 
-    def update(self, pool, full: bool = False):
-        """Bring the raw images up to date with the pool; the dirty tiles stay marked in
-        ``self.dirty`` (int32, 1 = redrawn) until the next update."""
+    def update(self, pool, full: bool = False, slots: int | None = None):
+        """Bring the raw images up to date with the pool's first ``slots`` slots (default: the
+        pool's high-water mark); the dirty tiles stay marked in ``self.dirty`` (int32, 1 =
+        redrawn) until the next update."""
         d = self.device
         full = bool(full or self.fresh)
         self.fresh = False
-        n = min(max(pool.high_water(), self.n), self.capacity)
-        self.n = pool.high_water()
+        hw = pool.high_water() if slots is None else int(slots)
+        n = min(max(hw, self.n), self.capacity)
+        self.n = hw
         if full:
             self.dirty.fill_(1)
         else:
@@ -383,16 +385,4 @@ class Splatter:
 def splat(pm: PaintModel, shape: DropShape, profile: str, pool, n: int, device):
     """(height, coverage) Warp arrays of the body's surface droplets among slots < n, drawn
     afresh."""
-    s = Splatter(pm, shape, profile, max(int(n), 1), device)
-    s.n = int(n)
-    return s.update(_Prefix(pool, n), full=True)
-
-
-class _Prefix:
-    """A pool seen through its first n slots (what :func:`splat` draws)."""
-
-    def __init__(self, pool, n):
-        self.struct, self._n = pool.struct, int(n)
-
-    def high_water(self):
-        return self._n
+    return Splatter(pm, shape, profile, max(int(n), 1), device).update(pool, full=True, slots=n)

@@ -97,8 +97,7 @@ def partner_candidate(i: int, j: int, body: int, xi: wp.vec3, ai: float, skip: i
     d2 = wp.dot(dx, dx)
     if d2 >= reach * reach:
         return force, gap, best, bj
-    if from_recent == 0 and j < gs.n_built and gs.built_groups[j] == body and \
-            wp.length(points[j] - gs.built_points[j]) > gs.slack:
+    if from_recent == 0 and wp.length(points[j] - gs.built_points[j]) > gs.slack:
         return force, gap, best, bj          # moved too far: found through the recent grid
     if second == 0 and skip == 1 and (pool.flags[j] & SLEEP) != 0:
         wake[j] = 1
@@ -352,17 +351,7 @@ class Coalescer:
         self.builds = 0
         self.reuse = True           # False: rebuild the big grid every search (for tests)
 
-    def _needs_build(self, n, everyone: bool) -> bool:
-        # when everyone searches, a fresh grid's tighter queries pay for the build
-        if (not self.reuse or everyone or self.cell is None or not self.device.is_cpu or
-                n < self.gs.n_built):
-            return True
-        joined = int(self.gs.recent_count.numpy()[0])
-        amax = float(self.a_max.numpy()[0])
-        return joined > self.gs.recent.shape[0] or 2.0 * amax > 1.5 * self.cell
-
-    def run(self, model: SurfaceModel, bs: BodyState, sp: StepParams, pool, n: int, params,
-            water=None, materials=None):
+    def run(self, model: SurfaceModel, bs: BodyState, sp: StepParams, pool, n: int, params):
         """Attract and merge the surface droplets among slots < n."""
         d, ps, gs = self.device, pool.struct, self.gs
         # this search's points, radii and groups go where the last but one's were
@@ -375,13 +364,20 @@ class Coalescer:
         wp.launch(grid_points, dim=n, inputs=[model, bs, sp, ps, gs],
                   outputs=[self.points, self.groups, self.radius, self.a_max], device=d)
         skip = int(sp.sleep == 1 and params.coalesce_every == 1)
-        if self._needs_build(n, everyone=not skip):
-            if d.is_cpu or self.cell is None or self.searches % self.refresh == 0:
-                amax = float(self.a_max.numpy()[0])
-                if amax <= 0.0 and d.is_cpu:             # no surface droplet
-                    pool.attract.zero_()
-                    self.cell = None
-                    return
+        host = d.is_cpu                    # reading the counters back costs nothing there
+        amax = float(self.a_max.numpy()[0]) if host else None
+        joined = int(gs.recent_count.numpy()[0]) if host else 0
+        if host and amax <= 0.0:           # no surface droplet
+            pool.attract.zero_()
+            self.cell = None
+            return
+        K = gs.recent.shape[0]
+        # when everyone searches, a fresh grid's tighter queries pay for the build
+        if (not self.reuse or not skip or self.cell is None or not host or n < gs.n_built or
+                joined > K or 2.0 * amax > 1.5 * self.cell):
+            if host or self.cell is None or self.searches % self.refresh == 0:
+                if amax is None:
+                    amax = float(self.a_max.numpy()[0])
                 self.cell = 2.0 * max(amax, 1e-7)
             self.grid.build(self.points[:n], self.cell, groups=self.groups[:n])
             wp.copy(gs.built_points, self.points, count=n)
@@ -392,11 +388,10 @@ class Coalescer:
             gs.n_recent = 0
             self.builds += 1
         else:
-            k = min(int(gs.recent_count.numpy()[0]), gs.recent.shape[0])
-            gs.n_recent = k
-            if k > 0:
-                self.recent_grid.build(gs.recent_points[:k], self.cell,
-                                       groups=gs.recent_groups[:k])
+            gs.n_recent = min(joined, K)
+            if gs.n_recent > 0:
+                self.recent_grid.build(gs.recent_points[:gs.n_recent], self.cell,
+                                       groups=gs.recent_groups[:gs.n_recent])
         self.searches += 1
         # sleepers skip the search only when it runs every step (then none has come within
         # reach of another unseen: see find_partners)
