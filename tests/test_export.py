@@ -72,7 +72,9 @@ def test_export_bake_files_decode_back_to_the_atlas(tmp_path):
     mesh, a = baked("cube", 128)
     meta = export_bake(a, tmp_path, wind=(3.0, 0, 0), bits=16)
     assert set(meta["files"]) >= {"coords.png", "jump.png", "force.png", "force.exr",
-                                  "position.exr", "frame.exr", "jump.exr", "contact_sheet.png"}
+                                  "position.exr", "normal.exr", "dpdu.exr", "dpdv.exr",
+                                  "shape.exr", "ids.exr", "jump.exr", "jump_edge.exr",
+                                  "jump_map.exr", "contact_sheet.png", "cube.obj", "cube.glb"}
     rgba, _ = read_png(tmp_path / "coords.png")
     pos, mask = decode_coords(rgba / 255.0, meta["v_max"])
     np.testing.assert_array_equal(mask, a.mask)
@@ -83,13 +85,33 @@ def test_export_bake_files_decode_back_to_the_atlas(tmp_path):
     np.testing.assert_allclose(jump[has][:, :2] / 65535.0, a.jump_uv[has], atol=1e-4)
     np.testing.assert_array_equal(jump[..., 2] > 0, a.mask)
     ex = read_exr(tmp_path / "jump.exr")
-    np.testing.assert_array_equal(ex["U"], a.jump_uv[..., 0])
-    np.testing.assert_array_equal(ex["edge"].astype(int), a.jump_edge)
+    np.testing.assert_array_equal(ex["R"], a.jump_uv[..., 0])
+    np.testing.assert_array_equal(ex["G"], a.jump_uv[..., 1])
+    np.testing.assert_array_equal(ex["B"], a.jump_side)
+    np.testing.assert_array_equal(ex["A"], a.mask)
+    np.testing.assert_array_equal(read_exr(tmp_path / "jump_edge.exr")["Y"].astype(int),
+                                  a.jump_edge)
+    ids = read_exr(tmp_path / "ids.exr")
+    np.testing.assert_array_equal(ids["R"].astype(int), a.island)
+    np.testing.assert_array_equal(ids["G"].astype(int), a.tri)
     P = read_exr(tmp_path / "position.exr")
-    np.testing.assert_array_equal(P["X"], a.position[..., 0])
+    for k, c in enumerate("RGB"):
+        np.testing.assert_array_equal(P[c], a.position[..., k])
+    N = read_exr(tmp_path / "normal.exr")
+    np.testing.assert_array_equal(np.stack([N[c] for c in "RGB"], -1), a.normal)
+    tri = np.maximum(a.tri, 0)
+    for name, col in (("dpdu.exr", 0), ("dpdv.exr", 1)):
+        J = read_exr(tmp_path / name)
+        np.testing.assert_allclose(np.stack([J[c] for c in "RGB"], -1)[a.mask],
+                                   a.jacobian[tri][a.mask][:, :, col], rtol=1e-6)
     F = read_exr(tmp_path / "force.exr")
-    np.testing.assert_allclose(np.stack([F["Fu"], F["Fv"], F["Fn"]], -1),
+    np.testing.assert_allclose(np.stack([F["R"], F["G"], F["B"]], -1),
                                force_field(a, wind=(3.0, 0, 0)), rtol=1e-6)
+    # every EXR has channels that common readers map: R, G, B(, A) or Y alone
+    for name, f in meta["files"].items():
+        if name.endswith(".exr"):
+            assert f["channels"] in (["Y"], ["R", "G", "B"], ["R", "G", "B", "A"]), name
+            assert sorted(read_exr(tmp_path / name)) == sorted(f["channels"])
     s, problems = inspect(tmp_path / "bake.json")
     assert problems == []
 
@@ -158,7 +180,8 @@ def test_cli_bake_info_and_errors(tmp_path):
     assert (out / "atlas.npz").exists() and (out / "contact_sheet.png").exists()
     r = runner.invoke(app, ["bake", "builtin:plane-two-islands", "-r", "64", "-o", str(out)])
     assert r.exit_code == 0 and "reused cached bake" in r.output
-    for f in ["atlas.npz", "bake.json", "jump.png", "coords.png", "frame.exr"]:
+    for f in ["atlas.npz", "bake.json", "jump.png", "coords.png", "dpdu.exr", "jump.exr",
+              "plane-two-islands.obj", "plane-two-islands.glb"]:
         r = runner.invoke(app, ["info", str(out / f)])
         assert r.exit_code == 0 and "valid" in r.output, (f, r.output)
     # a tampered texture is caught

@@ -4,6 +4,7 @@ their node transforms) and ``builtin:NAME``; every mesh then goes through
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -16,11 +17,81 @@ from .shapes import builtin, builtin_names
 __all__ = ["load_mesh", "LOADERS"]
 
 
+#: glTF extensions whose data trimesh reads (with DracoPy for Draco); a file that *requires*
+#: another one cannot be read correctly and is refused by name
+_GLTF_READABLE = {"KHR_draco_mesh_compression", "KHR_materials_pbrSpecularGlossiness",
+                  "KHR_texture_transform", "KHR_materials_emissive_strength",
+                  "KHR_materials_unlit", "KHR_mesh_quantization"}
+
+
+def _gltf_prepared(path: Path):
+    """(file object, file type, resolver) of a glTF/GLB file for trimesh, its JSON fixed up.
+
+    trimesh keeps TEXCOORD_0 only on primitives with a material, so a primitive with UVs and
+    no material gets a plain one here: the file's UVs are kept whatever its materials. A file
+    that requires an extension we cannot decode (Draco without DracoPy, meshopt, ...) is
+    refused naming it, instead of loading placeholder zeros.
+    """
+    import io
+
+    import trimesh
+
+    from ..io.files import glb_pack, glb_unpack
+
+    data = path.read_bytes()
+    glb = path.suffix.lower() == ".glb"
+    try:
+        if glb:
+            gltf, binary = glb_unpack(data, str(path))
+        else:
+            gltf, binary = json.loads(data.decode("utf-8")), b""
+    except (UnicodeDecodeError, json.JSONDecodeError, ValueError) as exc:
+        raise MeshError(f"{path}: not a readable glTF file ({exc})") from None
+    if not isinstance(gltf, dict):
+        raise MeshError(f"{path}: not a glTF file (its JSON is not an object)")
+    required = gltf.get("extensionsRequired") or []
+    used = set(required) | set(gltf.get("extensionsUsed") or [])
+    if "KHR_draco_mesh_compression" in used:
+        try:
+            import DracoPy  # noqa: F401
+        except ImportError:
+            raise MeshError(f"{path}: the mesh is Draco-compressed (KHR_draco_mesh_compression) "
+                            "and DracoPy is not installed; pip install DracoPy, or export the "
+                            "glTF without compression") from None
+    unknown = sorted(set(required) - _GLTF_READABLE)
+    if unknown:
+        raise MeshError(f"{path}: the file requires the glTF extension(s) {', '.join(unknown)}, "
+                        "which dropsim cannot decode; export it without them (in Blender: "
+                        "File > Export > glTF, Compression off)")
+    fixed = False
+    for mesh in gltf.get("meshes") or []:
+        for prim in (mesh.get("primitives") or []) if isinstance(mesh, dict) else []:
+            if isinstance(prim, dict) and "TEXCOORD_0" in (prim.get("attributes") or {}) \
+                    and "material" not in prim:
+                mats = gltf.setdefault("materials", [])
+                if not fixed:
+                    mats.append({"name": "dropsim_default"})
+                prim["material"] = len(mats) - 1
+                fixed = True
+    if glb:
+        data = glb_pack(gltf, binary) if fixed else data
+    elif fixed:
+        data = json.dumps(gltf).encode()
+    resolver = trimesh.resolvers.FilePathResolver(str(path))
+    return io.BytesIO(data), path.suffix.lower()[1:], resolver
+
+
 def _load_trimesh(path: Path):
     import trimesh
 
     try:
-        loaded = trimesh.load(str(path), process=False)
+        if path.suffix.lower() in (".gltf", ".glb"):
+            obj, kind, resolver = _gltf_prepared(path)
+            loaded = trimesh.load(obj, file_type=kind, resolver=resolver, process=False)
+        else:
+            loaded = trimesh.load(str(path), process=False)
+    except MeshError:
+        raise
     except Exception as exc:  # trimesh raises many types; keep the original message
         raise MeshError(f"{path}: could not read the file ({type(exc).__name__}: {exc})") from exc
     parts = []

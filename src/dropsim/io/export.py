@@ -177,8 +177,9 @@ def _stored_key(path):
 
 
 def export_bake(atlas, out_dir, *, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.0), mass=1e-5,
-                bits: int = 16, sheet: bool = True) -> dict:
-    """Write the paper's formats, lossless EXR versions and a contact sheet into ``out_dir``.
+                bits: int = 16, sheet: bool = True, mesh: bool = True) -> dict:
+    """Write the paper's formats, lossless EXR versions, a contact sheet and (``mesh``) the
+    mesh with the atlas's UVs (``NAME.obj``, ``NAME.glb``) into ``out_dir``.
 
     Returns the sidecar dictionary written as ``bake.json``.
     """
@@ -204,40 +205,52 @@ def export_bake(atlas, out_dir, *, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.
     F = force_field(atlas, gravity, wind, mass)
     fmax = float(np.abs(F).max()) or 1.0
     write_png(out / "force.png", np.where(m[..., None], 0.5 + 0.5 * F / fmax, 0.0), bits=bits)
-    write_exr(out / "force.exr", {"Fu": F[..., 0], "Fv": F[..., 1], "Fn": F[..., 2]})
     files["force.png"] = {"kind": "force", "bits": bits, "channels": "RGB",
                           "encoding": "0.5 + 0.5 (F_u, F_v, F_n) / f_max", "f_max_N": fmax}
-    files["force.exr"] = {"kind": "force", "channels": ["Fu", "Fv", "Fn"], "unit": "N"}
-    # lossless float versions
-    P = atlas.position
-    write_exr(out / "position.exr", {"X": P[..., 0], "Y": P[..., 1], "Z": P[..., 2],
-                                     "A": m.astype(np.float32)})
-    files["position.exr"] = {"kind": "position", "channels": ["X", "Y", "Z", "A"], "unit": "m"}
+    # lossless float versions, one quantity a file, channels named R, G, B, A (vectors) or Y
+    # (scalars) so that every EXR reader (OpenEXR, OpenCV, Blender, Nuke) maps them
     tri = np.maximum(atlas.tri, 0)
     J = np.where(m[..., None, None], atlas.jacobian[tri], 0.0)
     S = np.where(m[..., None, None], atlas.shape[tri], 0.0)
-    N = atlas.normal
-    frame = {"Jux": J[..., 0, 0], "Juy": J[..., 1, 0], "Juz": J[..., 2, 0],
-             "Jvx": J[..., 0, 1], "Jvy": J[..., 1, 1], "Jvz": J[..., 2, 1],
-             "Nx": N[..., 0], "Ny": N[..., 1], "Nz": N[..., 2],
-             "II00": S[..., 0, 0], "II01": S[..., 0, 1], "II11": S[..., 1, 1],
-             "island": atlas.island.astype(np.float32), "tri": atlas.tri.astype(np.float32)}
-    write_exr(out / "frame.exr", frame)
-    files["frame.exr"] = {"kind": "frame", "channels": list(frame),
-                          "encoding": "J = [dP/du, dP/dv] (m per uv unit); N unit normal; II "
-                                      "shape operator in the (T, B) basis (1/m); island and "
-                                      "triangle ids, -1 off surface"}
+    on = m.astype(np.float32)
     he = atlas.jump_edge
     hm = np.where((he >= 0)[..., None, None], atlas.he_map[np.maximum(he, 0)], 0.0)
-    jump = {"U": atlas.jump_uv[..., 0], "V": atlas.jump_uv[..., 1],
-            "onsurface": m.astype(np.float32), "side": atlas.jump_side.astype(np.float32),
-            "edge": he.astype(np.float32), "M00": hm[..., 0, 0], "M01": hm[..., 0, 1],
-            "M10": hm[..., 1, 0], "M11": hm[..., 1, 1]}
-    write_exr(out / "jump.exr", jump)
-    files["jump.exr"] = {"kind": "jump", "channels": list(jump),
-                         "encoding": "U,V partner uv (-1: no partner); side +1 on the island, -1 "
-                                     "off it, 0 outside the band; edge = border half-edge id; M = "
-                                     "uv step map into the partner island"}
+    exrs = {
+        "force.exr": ((F[..., 0], F[..., 1], F[..., 2]), "N",
+                      "R, G, B = F_u, F_v, F_n: the eq. 12 force in the texel's (T, B, N) frame"),
+        "position.exr": ((*np.moveaxis(atlas.position, -1, 0), on), "m",
+                         "R, G, B = x, y, z object-space position; A = 1 on the surface"),
+        "normal.exr": (tuple(np.moveaxis(atlas.normal, -1, 0)), "",
+                       "R, G, B = unit normal (object space); 0 off the surface"),
+        "dpdu.exr": (tuple(np.moveaxis(J[..., 0], -1, 0)), "m per uv unit",
+                     "R, G, B = dP/du (x, y, z)"),
+        "dpdv.exr": (tuple(np.moveaxis(J[..., 1], -1, 0)), "m per uv unit",
+                     "R, G, B = dP/dv (x, y, z)"),
+        "shape.exr": ((S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]), "1/m",
+                      "R, G, B = shape operator II00, II01, II11 in the (T, B) basis"),
+        "ids.exr": ((atlas.island, atlas.tri, on), "",
+                    "R = island id, G = triangle id (-1 off the surface, exact as float32 up to "
+                    "2^24), B = 1 on the surface"),
+        "jump.exr": ((atlas.jump_uv[..., 0], atlas.jump_uv[..., 1], atlas.jump_side, on), "uv",
+                     "R, G = partner uv (-1: no partner); B = side (+1 on the island, -1 off it, "
+                     "0 outside the band); A = 1 on the surface"),
+        "jump_edge.exr": ((he,), "", "Y = border half-edge id of the band texel, -1 outside the "
+                                     "band (atlas.npz holds the half-edge table)"),
+        "jump_map.exr": ((hm[..., 0, 0], hm[..., 0, 1], hm[..., 1, 0], hm[..., 1, 1]), "",
+                         "R, G, B, A = M00, M01, M10, M11: the uv step map into the partner "
+                         "island (0 outside the band)"),
+    }
+    for name, (planes, unit, enc) in exrs.items():
+        names = ("Y",) if len(planes) == 1 else "RGBA"[:len(planes)]
+        write_exr(out / name, dict(zip(names, planes)))
+        files[name] = {"kind": name[:-4], "channels": list(names), "unit": unit,
+                       "encoding": enc}
+    if mesh:
+        from .meshfile import export_mesh
+
+        for p in export_mesh(atlas, out):
+            files[p.name] = {"kind": "mesh", "format": p.suffix[1:],
+                             "encoding": "the mesh with the UVs the maps use, object space, m"}
     if sheet:
         write_png(out / "contact_sheet.png", contact_sheet(atlas, force=F), bits=8, flip=False)
         files["contact_sheet.png"] = {"kind": "sheet"}

@@ -12,13 +12,14 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import struct
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 __all__ = ["atomic_path", "set_default_mode", "write_png", "read_png", "write_exr", "read_exr",
-           "write_json"]
+           "write_json", "glb_unpack", "glb_pack"]
 
 
 @contextlib.contextmanager
@@ -128,3 +129,41 @@ def write_json(path, obj) -> Path:
     with atomic_path(path) as tmp:
         Path(tmp).write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n")
     return Path(path)
+
+
+# ---------------------------------------------------------------------- GLB container
+def glb_unpack(data: bytes, where="GLB file"):
+    """(json dict, binary chunk) of a binary glTF 2.0 file's bytes; ValueError if it is not one."""
+    if len(data) < 20 or data[:4] != b"glTF":
+        raise ValueError(f"{where}: not a binary glTF (GLB) file")
+    _, version, total = struct.unpack_from("<4sII", data, 0)
+    if version != 2 or total > len(data):
+        raise ValueError(f"{where}: GLB version {version}, length {total}: not a whole glTF 2.0 "
+                         "file")
+    off, js, binary = 12, None, b""
+    while off + 8 <= total:
+        ln, kind = struct.unpack_from("<I4s", data, off)
+        chunk = data[off + 8: off + 8 + ln]
+        if kind == b"JSON":
+            try:
+                js = json.loads(chunk.decode("utf-8"))
+            except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise ValueError(f"{where}: its JSON chunk does not read ({exc})") from None
+        elif kind == b"BIN\x00":
+            binary = chunk
+        off += 8 + ln
+    if not isinstance(js, dict):
+        raise ValueError(f"{where}: GLB file without a JSON chunk")
+    return js, binary
+
+
+def glb_pack(gltf: dict, binary: bytes) -> bytes:
+    """The bytes of a binary glTF 2.0 file with one JSON and one BIN chunk."""
+    js = json.dumps(gltf, separators=(",", ":")).encode()
+    js += b" " * (-len(js) % 4)
+    binary = binary + b"\x00" * (-len(binary) % 4)
+    total = 12 + 8 + len(js) + (8 + len(binary) if binary else 0)
+    out = struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<I4s", len(js), b"JSON") + js
+    if binary:
+        out += struct.pack("<I4s", len(binary), b"BIN\x00") + binary
+    return out

@@ -45,10 +45,10 @@ def _inspect(p: Path):
     regular_file(p)
     kind = p.suffix.lower()
     readers = {".npz": _npz, ".ply": _ply, ".usd": _usd, ".usdc": _usd, ".usda": _usd,
-               ".json": _bake_json, ".png": _png, ".exr": _exr}
+               ".json": _bake_json, ".png": _png, ".exr": _exr, ".obj": _mesh, ".glb": _mesh}
     if kind not in readers:
         return {"path": str(p)}, [f"{p}: not a file type dropsim writes (.npz, .json, .png, "
-                                  ".exr, .ply, .usdc)"]
+                                  ".exr, .ply, .usdc, .obj, .glb)"]
     return readers[kind](p)
 
 
@@ -227,6 +227,15 @@ def _manifest(p: Path):
                 if (w, h) != (res[body], res[body]):
                     probs.append(f"{name}: {w}x{h}, the body's maps are "
                                  f"{res[body]}x{res[body]}")
+    meshes = meta.get("meshes", {})
+    if not isinstance(meshes, dict) or not all(isinstance(v, list) for v in meshes.values()):
+        probs.append("meshes must map each body to its mesh files")
+        meshes = {}
+    for names in meshes.values():
+        for name in names:
+            q = _listed(p.parent, name, "manifest", probs)
+            if q is not None:
+                probs += _check(q, name)
     st = p.parent / "state.npz"
     if st.exists():
         probs += _check(st, "state.npz")
@@ -316,6 +325,24 @@ def _png(p: Path):
                 probs.append(f"{bad} texels have an alpha outside the table-1 sign bands")
             s["on_surface"] = float(on.mean())
     return s, probs
+
+
+def _mesh(p: Path):
+    """A mesh dropsim wrote (BODY.obj, BODY.glb): it loads, with its own UVs."""
+    import warnings
+
+    from ..geometry.load import load_mesh
+    from ..geometry.mesh import MeshError
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            m = load_mesh(p)
+        except MeshError as exc:
+            return {"path": str(p), "kind": "mesh"}, [str(exc)]
+    s = m.summary()
+    probs = [f"{p}: {w.message}" for w in caught if "no UVs" in str(w.message)]
+    return {"path": str(p), "kind": "mesh", "faces": s["faces"], "islands": s["islands"]}, probs
 
 
 def _exr(p: Path):

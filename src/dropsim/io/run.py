@@ -6,6 +6,7 @@ Per body and frame (``NAME.####.EXT``, frames counted from 1)::
     BODY_normal.####.png     tangent-space normal map (8-bit, or 16-bit), OpenGL +Y by default
     BODY_wetness.####.png    8-bit wetness
     BODY_coverage.####.png   8-bit coverage
+    BODY.obj, BODY.glb       the body's mesh with the UVs the maps use (object space, metres)
     air.####.npz             air droplets (positions, radii, ids): always, small
     air.####.ply             air droplets as a PLY point cloud (outputs.ply = true)
     air.usdc                 air droplets as a USD point cache (outputs.usd = true; usd-core)
@@ -117,6 +118,7 @@ MARKER = ".dropsim-run"
 FIXED = ("manifest.json", "state.npz", "summary.json", "air.usdc", MARKER)
 _FRAME_FILE = re.compile(r"^(?P<body>[A-Za-z0-9_][A-Za-z0-9_.\-]*)_(height|normal|wetness|"
                          r"coverage)\.\d{4,}\.(exr|png)$")
+_MESH_FILE = re.compile(r"^(?P<body>[A-Za-z0-9_][A-Za-z0-9_.\-]*)\.(obj|glb)$")
 _AIR_FILE = re.compile(r"^air\.\d{4,}\.(npz|ply)$")
 _RENDER_FILE = re.compile(r"^(frame\.\d{4,}\.png|video\.mp4)$")
 
@@ -176,7 +178,7 @@ def _owned(out: Path, man, marker) -> set[Path]:
     bodies = set((marker or {}).get("bodies", []) if isinstance(marker, dict) else [])
     bodies |= {b.get("name") for b in (man or {}).get("bodies", []) if isinstance(b, dict)}
     for f in out.iterdir():
-        m = _FRAME_FILE.match(f.name)
+        m = _FRAME_FILE.match(f.name) or _MESH_FILE.match(f.name)
         if f.name in FIXED or _AIR_FILE.match(f.name) or (m and m["body"] in bodies) or (
                 f.name.startswith(".") and f.name.endswith(".part")):
             owned.add(f)
@@ -372,6 +374,11 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                  "orientation": "row 0 is v = 1 (top)", "profile": spec.maps.profile},
         "outputs": {"maps": spec.write_maps, "ply": spec.write_ply, "usd": spec.write_usd},
     }
+    from .meshfile import export_mesh
+
+    if spec.write_maps:                 # the mesh with the UVs the maps use, once per run
+        manifest["meshes"] = {b.name: [p.name for p in export_mesh(b.atlas, out, b.name)]
+                              for b in sc.bodies}
     t0 = time.perf_counter()
     done = start
 
