@@ -133,7 +133,7 @@ def test_air_drag_twins(device, rng, law):
     m = 1000 * np.pi / 6 * (10 ** rng.uniform(-4, -2.2, N)) ** 3      # 0.1 to 6 mm drops
     v = rng.normal(scale=4.0, size=(N, 3))
     env = Environment(drag_law=law, wind=(0.0, 0.0, 0.0))
-    ap = model.air_params(env, Water(), 0.0, 1e-3, 0)
+    ap = model.air_params(env, Water(), 0.0, 1e-3, 0, -10.0)
     out = wp.zeros(N, dtype=wp.vec3, device=d)
     wp.launch(k_air_drag, dim=N, inputs=[wp.array(v.astype(np.float32), dtype=wp.vec3, device=d),
                                          wp.array(m.astype(np.float32), dtype=float, device=d),

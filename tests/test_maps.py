@@ -328,7 +328,7 @@ def test_usd_point_cache_and_ply(tmp_path):
     from pxr import Usd, UsdGeom
 
     stage = Usd.Stage.Open(str(out / "air.usdc"))
-    pts = UsdGeom.Points(stage.GetPrimAtPath("/air_droplets"))
+    pts = UsdGeom.Points(stage.GetPrimAtPath("/World/air_droplets"))
     for f in range(1, 5):
         with np.load(out / f"air.{f:04d}.npz") as z:
             want = z["points"]
@@ -337,6 +337,26 @@ def test_usd_point_cache_and_ply(tmp_path):
         np.testing.assert_allclose(got, want, rtol=1e-6)
         np.testing.assert_array_equal(np.asarray(pts.GetIdsAttr().Get(f)), ids)
     assert len(want) > 0
+    # a valid stage: UsdValidation finds no error; frame rates, units and extent are set
+    from pxr import UsdShade
+    from dropsim.io.usd import validate
+
+    assert validate(out / "air.usdc") == []
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["fps"] == 100.0                       # dt 0.001 x 10 substeps
+    assert stage.GetTimeCodesPerSecond() == stage.GetFramesPerSecond() == man["fps"]
+    assert stage.GetDefaultPrim().GetPath() == "/World"
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0 and UsdGeom.GetStageUpAxis(stage) == "Y"
+    lo, hi = np.asarray(pts.GetExtentAttr().Get(4))
+    assert (want >= lo).all() and (want <= hi).all()
+    # the body as a mesh with the maps' UVs and its map sequences bound
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/plate"))
+    st = np.asarray(UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st").Get())
+    assert len(st) == 3 * len(np.asarray(mesh.GetFaceVertexCountsAttr().Get()))
+    mat = UsdShade.MaterialBindingAPI(mesh.GetPrim()).ComputeBoundMaterial()[0]
+    normal = UsdShade.Shader(stage.GetPrimAtPath(mat.GetPath().AppendChild("normal")))
+    f2 = normal.GetInput("file").Get(2).path
+    assert f2 == "./plate_normal.0002.png" and (out / f2).exists()
     # the PLY holds the same points
     raw = (out / "air.0004.ply").read_bytes()
     head, body = raw.split(b"end_header\n", 1)

@@ -13,6 +13,7 @@ literal N0.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,8 +21,12 @@ import numpy as np
 from .params import ParameterError, check, param, short, vector
 from .physics.air import terminal_velocity
 
-__all__ = ["Rain", "SurfaceSource", "Condensation", "Drops", "marshall_palmer_lambda",
+__all__ = ["AimWarning", "Rain", "SurfaceSource", "Condensation", "Drops", "marshall_palmer_lambda",
            "EMITTERS"]
+
+
+class AimWarning(UserWarning):
+    """Rain that the wind carries past the bodies."""
 
 
 def marshall_palmer_lambda(intensity_mm_h: float) -> float:
@@ -49,11 +54,16 @@ class Rain:
                             "is exactly the intensity")
     start: float = param(0.0, "s", 0.0, None, "rain starts")
     stop: float = param(math.inf, "s", 0.0, None, "rain stops", inf_ok=True)
+    aim: str = param("center", choices=("center", "upwind"), doc="'center': the drops start "
+                     "above center; 'upwind': the start area is moved upwind by the mean wind "
+                     "drift of the water over its fall to the bodies' middle height, so that "
+                     "the rain lands around center")
     emitted: int = field(default=0, init=False)
     emitted_mass: float = field(default=0.0, init=False)
 
     def __post_init__(self):
         check(self)
+        self._start_center = None
         if not self.d_max > self.d_min:
             raise ParameterError(f"Rain.d_max={short(self.d_max)}: must be larger than d_min")
         if len(self.size) != 2 or not all(isinstance(x, (int, float)) and 0 < x <= 1e6 and
@@ -83,6 +93,7 @@ class Rain:
         want = self.intensity / 1000.0 / 3600.0
         if self.normalise:
             flux = flux * (want / vol)
+        self._water_weight = flux * D ** 3 / max(float(np.trapezoid(flux * D ** 3, D)), 1e-300)
         self.number_flux = float(np.trapezoid(flux, D))             # drops / (m^2 s)
         self.water_flux = float(np.trapezoid(flux * np.pi * D ** 3 / 6, D))
         cdf = np.concatenate([[0.0], np.cumsum(0.5 * (flux[1:] + flux[:-1]) * np.diff(D))])
@@ -101,8 +112,82 @@ class Rain:
         """Expected droplets made in one step of ``dt`` (after :meth:`bind`)."""
         return self.number_flux * self.area * dt
 
-    def sample_diameters(self, n):
-        return np.interp(self._rng.random(n), self._cdf, self._vt_grid)
+    def sample_diameters(self, n, rng=None):
+        return np.interp((rng or self._rng).random(n), self._cdf, self._vt_grid)
+
+    def drift(self, scene) -> tuple[np.ndarray, float]:
+        """(x, z) drift of the water (m) under the mean wind over its fall from ``height`` to
+        the bodies' middle height, and that fall's water-weighted mean time (s)."""
+        if not scene.bodies:
+            return np.zeros(2), 0.0
+        lo, hi = scene.bodies_height_range()
+        fall = max(self.height - 0.5 * (lo + hi), 0.0)
+        t = fall * float(np.trapezoid(self._water_weight / self._vt, self._vt_grid))
+        w = np.asarray(scene.environment.wind, dtype=float)
+        return w[[0, 2]] * t, t
+
+    def start_center(self, scene) -> np.ndarray:
+        """(x, z) centre the drops start around: ``center``, moved upwind by :meth:`drift`
+        with ``aim = "upwind"``."""
+        if self._start_center is None:
+            c = np.asarray(self.center, dtype=float)
+            self._start_center = c - self.drift(scene)[0] if self.aim == "upwind" else c
+        return self._start_center
+
+    def hit_fraction(self, scene, wind=True, n: int = 2048) -> float:
+        """Fraction of drops (a fixed sample, not the emitter's own) whose straight fall at the
+        wind's drift meets a body (ray casts against each body's BVH at t = 0)."""
+        from .geometry.bvh import ray_hits
+
+        if not scene.bodies:
+            return 0.0
+        rng = np.random.default_rng(12345)
+        D = self.sample_diameters(n, rng)
+        xz = self._area_points(rng, n) + (self.start_center(scene) if wind else
+                                           np.asarray(self.center, dtype=float))
+        vt = np.interp(D, self._vt_grid, self._vt)
+        vel = np.zeros((n, 3))
+        if wind:
+            vel[:] = scene.environment.wind
+        vel[:, 1] -= vt
+        speed = np.linalg.norm(vel, axis=1)
+        o = np.stack([xz[:, 0], np.full(n, self.height), xz[:, 1]], 1)
+        d = vel / speed[:, None]
+        reach = (self.height - scene.kill_height()) / vt * speed
+        hit = np.zeros(n, bool)
+        for b in scene.bodies:
+            m = b.matrix(0.0)
+            R, t = m[:3, :3], m[:3, 3]
+            hit |= ray_hits(b.wp_mesh, (o - t) @ R, d @ R, reach, scene.device) >= 0
+        return float(hit.mean())
+
+    def _area_points(self, rng, n):
+        if self.shape == "rect":
+            return (rng.random((n, 2)) - 0.5) * np.asarray(self.size)
+        r = self.radius * np.sqrt(rng.random(n))
+        a = rng.random(n) * 2 * np.pi
+        return np.stack([r * np.cos(a), r * np.sin(a)], 1)
+
+    def check_aim(self, scene, where: str = "rain"):
+        """Warn when the wind carries most of the drops that would land on a body off it."""
+        w = np.asarray(scene.environment.wind, dtype=float)
+        if not scene.bodies:
+            return
+        windy = self.hit_fraction(scene, wind=True)
+        calm = self.hit_fraction(scene, wind=False) if np.hypot(w[0], w[2]) > 0 else windy
+        if windy == 0 and calm == 0:
+            warnings.warn(f"{where}: no drop falls onto a body (a sample of 2048 straight "
+                          f"falls from the start area at height {self.height:g} m); move "
+                          "center over the bodies, enlarge size, or tilt the bodies towards "
+                          "the rain", AimWarning, stacklevel=3)
+        elif calm > 0 and windy < 0.5 * calm:
+            dxz, t = self.drift(scene)
+            fix = ('set aim = "upwind"' if self.aim == "center" else
+                   "enlarge size or move center")
+            warnings.warn(f"{where}: with the wind {tuple(float(x) for x in w)} m/s about "
+                          f"{100 * windy:.0f} % of the drops land on a body ({100 * calm:.0f} % "
+                          f"without wind): they drift about {np.hypot(*dxz):.2g} m downwind in "
+                          f"their {t:.2g} s fall; {fix}", AimWarning, stacklevel=3)
 
     def emit(self, scene, t, dt):
         if not (self.start <= t < self.stop):
@@ -111,13 +196,7 @@ class Rain:
         if n == 0:
             return
         D = self.sample_diameters(n)
-        if self.shape == "rect":
-            xz = (self._rng.random((n, 2)) - 0.5) * np.asarray(self.size)
-        else:
-            r = self.radius * np.sqrt(self._rng.random(n))
-            a = self._rng.random(n) * 2 * np.pi
-            xz = np.stack([r * np.cos(a), r * np.sin(a)], 1)
-        xz = xz + np.asarray(self.center)
+        xz = self._area_points(self._rng, n) + self.start_center(scene)
         # spawned somewhere in the layer the drops cross in one step, so the flux is steady
         vt = np.interp(D, self._vt_grid, self._vt)
         y = self.height - self._rng.random(n) * vt * dt

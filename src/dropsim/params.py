@@ -31,12 +31,13 @@ def short(value, n: int = 60) -> str:
 
 
 def param(default, unit: str = "", lo=None, hi=None, doc: str = "", choices=None,
-          lo_open=False, hi_open=False, inf_ok=False):
+          lo_open=False, hi_open=False, inf_ok=False, auto: str = ""):
     """A dataclass field with unit, range [lo, hi] (open where told) or choices, and help.
-    ``inf_ok``: infinity is a valid value (an emitter that never stops)."""
+    ``inf_ok``: infinity is a valid value (an emitter that never stops). ``auto``: the field
+    may be None (its default), chosen as this text says."""
     return field(default=default, metadata={"unit": unit, "lo": lo, "hi": hi, "doc": doc,
                                             "choices": choices, "lo_open": lo_open,
-                                            "hi_open": hi_open, "inf_ok": inf_ok})
+                                            "hi_open": hi_open, "inf_ok": inf_ok, "auto": auto})
 
 
 def vector(default, n: int, doc: str = "", many: bool = False):
@@ -84,6 +85,8 @@ def check(obj):
         if "unit" not in md:
             continue
         v = getattr(obj, f.name)
+        if v is None and md.get("auto"):
+            continue
         if md["choices"]:
             if v not in md["choices"] or type(v) is not type(md["choices"][0]):
                 raise ParameterError(f"{cls}.{f.name}={short(v)}: must be {_range_text(md)}")
@@ -126,7 +129,8 @@ def _doc(cls):
     for f in dataclasses.fields(cls):
         md = f.metadata
         if "unit" in md:
-            lines.append(f"    {f.name} : {_range_text(md)}, default {f.default!r}")
+            default = f"auto: {md['auto']}" if md.get("auto") else f"default {f.default!r}"
+            lines.append(f"    {f.name} : {_range_text(md)}, {default}")
             lines.append(f"        {md['doc']}")
     cls.__doc__ = "\n".join(lines)
     return cls
@@ -273,8 +277,10 @@ class Environment(_Validated):
     drag_law: str = param("raindrop", choices=("raindrop", "sphere", "none"), doc="drag on air "
                           "droplets: 'raindrop' (sphere drag on the flattened drop, matches "
                           "Gunn & Kinzer), 'sphere' (rigid sphere), 'none'")
-    kill_plane: float = param(-10.0, "m", -1e6, 1e6, "air droplets below this height are lost "
-                              "to the ground")
+    kill_plane: float | None = param(None, "m", -1e6, 1e6, "air droplets below this height "
+                                     "are lost to the ground",
+                                     auto="just below the lowest body (5 % of the bodies' "
+                                          "extent, at least 1 cm); -10 m with no bodies")
     bounds: float = param(1000.0, "m", 0.0, 1e9, "air droplets farther than this from the "
                           "origin along any axis are lost", lo_open=True)
 
@@ -339,18 +345,41 @@ __all__.append("MapParams")
 @_doc
 @dataclass(frozen=True)
 class Simulation(_Validated):
-    """Time stepping and size of a run (a scene file's ``[simulation]`` table)."""
+    """Time stepping and size of a run (a scene file's ``[simulation]`` table).
 
-    dt: float = param(1e-3, "s", 1e-6, 0.1, "time step")
-    substeps: int = param(33, "steps", 1, 100000, "steps per output frame")
+    Frames come at exactly ``fps`` per second. Each frame is ``substeps`` equal steps of
+    dt = 1 / (fps substeps); with ``substeps = 0`` (the default) it takes as many as keep the
+    step at most ``dt``. :meth:`timing` gives the (dt, substeps, fps) a run uses."""
+
+    fps: float = param(30.0, "1/s", 0.0, 1000.0, "output frames per second (exact: video, USD "
+                       "and manifest use it)", lo_open=True)
+    substeps: int = param(0, "steps", 0, 100000, "steps per output frame; 0: as many as keep "
+                          "each step at most dt")
+    dt: float = param(1e-3, "s", 1e-6, 0.1, "largest time step (the step used is "
+                      "1 / (fps substeps))")
     frames: int = param(30, "", 1, 10 ** 7, "frames to run")
     seed: int = param(0, "", 0, 2 ** 63, "seed of every random choice (emitters, scatter)")
     capacity: int = param(100_000, "droplets", 1, 10 ** 8, "most droplets alive at once")
 
+    def timing(self) -> tuple[float, int, float]:
+        """(dt, substeps, fps): dt = 1 / (fps substeps) exactly."""
+        sub = self.substeps or max(1, math.ceil(1.0 / (self.fps * self.dt) - 1e-9))
+        dt = 1.0 / (self.fps * sub)
+        md = _field_md(Simulation, "dt")
+        if not md["lo"] <= dt <= md["hi"]:
+            raise ParameterError(f"Simulation: fps={short(self.fps)} with substeps={sub} gives "
+                                 f"steps of {dt:.3g} s; steps must be in {_range_text(md)}, so "
+                                 "change fps or substeps")
+        return dt, sub, float(self.fps)
+
+
+def _field_md(cls, name):
+    return next(f for f in dataclasses.fields(cls) if f.name == name).metadata
+
 
 __all__.append("Simulation")
 
-_DT = next(f for f in dataclasses.fields(Simulation) if f.name == "dt").metadata
+_DT = _field_md(Simulation, "dt")
 
 
 def check_dt(dt) -> float:

@@ -133,6 +133,7 @@ class Scene:
         self._ab = self._ab_frames = None
         self._sp = self._sp_key = None
         self._ap = self._ap_key = None
+        self._kill_y = None
         # stand-ins for the corner tables while the scene has no body (air droplets only)
         self._no_uv = wp.zeros(3, dtype=wp.vec2, device=self.device)
         self._no_nrm = wp.zeros(3, dtype=wp.vec3, device=self.device)
@@ -391,6 +392,37 @@ class Scene:
             M.write_air_frames(ab, fr)
             self._ab_frames = fr[:, :4].copy()
 
+    def kill_height(self) -> float:
+        """Height (m, world y) below which air droplets are lost: ``Environment.kill_plane``,
+        or, when that is None, just below the lowest body at t = 0 (5 % of the bodies'
+        extent, at least 1 cm; a moving body's reach counted from its bounding sphere)."""
+        env = self.environment
+        if env.kill_plane is not None:
+            return float(env.kill_plane)
+        if not self.bodies:
+            return -10.0
+        if self._kill_y is None or self._kill_y[0] != len(self.bodies):
+            lo, hi = self.bodies_height_range()
+            self._kill_y = (len(self.bodies), float(lo - max(0.01, 0.05 * (hi - lo))))
+        return self._kill_y[1]
+
+    def bodies_height_range(self) -> tuple[float, float]:
+        """Lowest and highest world y (m) of the bodies at t = 0; a moving body (a callable
+        transform) counts with its bounding sphere, since it may turn or move."""
+        lows, highs = [], []
+        for b in self.bodies:
+            v = np.asarray(b.atlas.vertices)
+            m = b.matrix(0.0)
+            w = v @ m[:3, :3].T + m[:3, 3]
+            lo, hi = w[:, 1].min(), w[:, 1].max()
+            if callable(b.transform):
+                c = w.mean(0)
+                r = np.linalg.norm(w - c, axis=1).max()
+                lo, hi = min(lo, c[1] - r), max(hi, c[1] + r)
+            lows.append(lo)
+            highs.append(hi)
+        return float(min(lows)), float(max(highs))
+
     def _air_bodies(self) -> M.AirBodies:
         """The bodies as the air step sees them (rebuilt when a body is added)."""
         if self._ab is None:
@@ -405,7 +437,8 @@ class Scene:
         env = self.environment
         key = (dt, id(env), id(self.water), tuple(env.wind_at(self.time)), len(self.bodies))
         if self._ap_key != key:
-            self._ap = M.air_params(env, self.water, self.time, dt, len(self.bodies))
+            self._ap = M.air_params(env, self.water, self.time, dt, len(self.bodies),
+                                    self.kill_height())
             self._ap_key = key
         ap = self._ap
         md = self.model if self.bodies else None
@@ -510,8 +543,11 @@ class Scene:
 
     def check_emitters(self, dt: float):
         """Refuse, before the first step, an emitter that would make more droplets in one step
-        of ``dt`` than the pool holds (it could never run)."""
+        of ``dt`` than the pool holds (it could never run); warn (:class:`AimWarning`) about
+        rain that the wind carries off the bodies."""
         for k, e in enumerate(self.emitters):
+            if hasattr(e, "check_aim"):
+                e.check_aim(self, f"emitters[{k}] ({type(e).__name__})")
             per = e.per_step(dt) if hasattr(e, "per_step") else 0.0
             if not per <= self.pool.capacity:
                 raise PoolFull(f"emitters[{k}] ({type(e).__name__}) makes about {per:.3g} "

@@ -23,7 +23,7 @@ def demo_scene(seconds: float, fps: float, resolution: int):
     return parse_scene({
         "name": "demo",
         "description": "moderate rain and a breeze on the Stanford bunny",
-        "simulation": {"dt": 1.0 / (fps * substeps), "substeps": substeps, "frames": frames,
+        "simulation": {"fps": fps, "substeps": substeps, "frames": frames,
                        "seed": 7, "capacity": 40000,
                        "surface": {"trail_subdivision": 1, "coalesce_every": 2}},
         "environment": {"wind": [1.5, 0.0, 0.4], "gust": [1.0, 0.0, 0.0], "gust_period": 3.0,

@@ -8,7 +8,7 @@ from ..backend import warp
 
 wp = warp()
 
-__all__ = ["mesh_bvh", "closest_points"]
+__all__ = ["mesh_bvh", "closest_points", "ray_hits"]
 
 
 def mesh_bvh(atlas, device):
@@ -37,3 +37,27 @@ def closest_points(bvh, pts: np.ndarray, device):
                                                               dtype=wp.vec3, device=device)],
               outputs=[face, bary], device=device)
     return face.numpy().astype(np.int64), bary.numpy().astype(float)
+
+
+@wp.kernel
+def ray_kernel(mesh: wp.uint64, origin: wp.array(dtype=wp.vec3), direction: wp.array(dtype=wp.vec3),
+               max_t: wp.array(dtype=float), hit_t: wp.array(dtype=float)):
+    i = wp.tid()
+    q = wp.mesh_query_ray(mesh, origin[i], direction[i], max_t[i])
+    if q.result:
+        hit_t[i] = q.t
+    else:
+        hit_t[i] = -1.0
+
+
+def ray_hits(bvh, origins: np.ndarray, directions: np.ndarray, max_t: np.ndarray, device):
+    """Distance along each object-space ray (unit ``directions``) to its first hit, -1 for a
+    miss within ``max_t``."""
+    n = len(origins)
+    out = wp.zeros(n, dtype=float, device=device)
+    wp.launch(ray_kernel, dim=n, inputs=[
+        bvh.id, wp.array(origins.astype(np.float32), dtype=wp.vec3, device=device),
+        wp.array(directions.astype(np.float32), dtype=wp.vec3, device=device),
+        wp.array(np.asarray(max_t, np.float32), dtype=float, device=device)],
+        outputs=[out], device=device)
+    return out.numpy().astype(float)

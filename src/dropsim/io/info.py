@@ -136,14 +136,21 @@ def _usd(p: Path):
         from pxr import Usd, UsdGeom
     except ImportError:
         return {"path": str(p)}, ["reading USD needs usd-core: pip install 'dropsim[usd]'"]
+    from .usd import validate
+
     stage = Usd.Stage.Open(str(p))
-    prim = stage.GetPrimAtPath("/air_droplets")
+    prim = stage.GetPrimAtPath("/World/air_droplets")
     if not prim:
-        return {"path": str(p)}, ["no /air_droplets points in the stage"]
+        return {"path": str(p)}, ["no /World/air_droplets points in the stage"]
     pts = UsdGeom.Points(prim)
     times = pts.GetPointsAttr().GetTimeSamples()
-    return {"path": str(p), "kind": "USD point cache", "time_samples": len(times),
-            "fps": stage.GetTimeCodesPerSecond()}, []
+    probs = [f"{p}: UsdValidation: {e}" for e in validate(p)]
+    if stage.GetFramesPerSecond() != stage.GetTimeCodesPerSecond():
+        probs.append(f"{p}: framesPerSecond {stage.GetFramesPerSecond():g} differs from "
+                     f"timeCodesPerSecond {stage.GetTimeCodesPerSecond():g}")
+    meshes = [str(q.GetPath()) for q in stage.Traverse() if q.IsA(UsdGeom.Mesh)]
+    return {"path": str(p), "kind": "USD stage", "time_samples": len(times),
+            "fps": stage.GetTimeCodesPerSecond(), "meshes": meshes}, probs
 
 
 def _atlas(p: Path):

@@ -9,7 +9,9 @@ Per body and frame (``NAME.####.EXT``, frames counted from 1)::
     BODY.obj, BODY.glb       the body's mesh with the UVs the maps use (object space, metres)
     air.####.npz             air droplets (positions, radii, ids): always, small
     air.####.ply             air droplets as a PLY point cloud (outputs.ply = true)
-    air.usdc                 air droplets as a USD point cache (outputs.usd = true; usd-core)
+    air.usdc                 the run as a USD stage: air droplets as a point cache, bodies as
+                             meshes with their map sequences in a UsdPreviewSurface material
+                             (outputs.usd = true; usd-core)
     manifest.json            scene, seed, versions, frames, per-frame mass budget and counts
     state.npz                the simulation state after the last whole frame (for --resume)
 
@@ -75,33 +77,15 @@ def write_ply(path, points, radii, ids):
         Path(tmp).write_bytes(head + rec.tobytes())
 
 
-def write_usd_points(path, frames, fps):
-    """USD point cache: one UsdGeom.Points with time-sampled points, widths and ids."""
+def write_usd_points(path, frames, fps, bodies=(), frame_dt=None):
+    """The run's USD stage: air droplets as a point cache (and bodies with their maps); see
+    :mod:`dropsim.io.usd`."""
+    from .usd import UsdMissing, write_usd
+
     try:
-        from pxr import Sdf, Usd, UsdGeom, Vt
-    except ImportError as exc:
-        raise RunError("USD output needs usd-core: pip install 'dropsim[usd]' "
-                       f"({exc})") from None
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")  # USD needs the suffix
-    try:
-        stage = Usd.Stage.CreateNew(str(tmp))
-        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-        UsdGeom.SetStageMetersPerUnit(stage, 1.0)
-        stage.SetStartTimeCode(1)
-        stage.SetEndTimeCode(max(len(frames), 1))
-        stage.SetTimeCodesPerSecond(fps)
-        pts = UsdGeom.Points.Define(stage, Sdf.Path("/air_droplets"))
-        for k, (p, r, i) in enumerate(frames, start=1):
-            pts.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.asarray(p, np.float32)), k)
-            pts.GetWidthsAttr().Set(Vt.FloatArray.FromNumpy(2 * np.asarray(r, np.float32)), k)
-            pts.GetIdsAttr().Set(Vt.Int64Array.FromNumpy(np.asarray(i, np.int64)), k)
-        stage.GetRootLayer().Save()
-        del stage
-        set_default_mode(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+        return write_usd(path, frames, fps, bodies, frame_dt)
+    except UsdMissing as exc:
+        raise RunError(str(exc)) from None
 
 
 def _air(scene):
@@ -426,7 +410,8 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
             for f in range(1, n_frames + 1):
                 with np.load(inside(out, f"air.{f:04d}.npz"), allow_pickle=False) as z:
                     data.append((z["points"], z["radii"], z["ids"]))
-            write_usd_points(out / "air.usdc", data, spec.fps)
+            bodies = [(b.name, b.atlas, b.matrix) for b in sc.bodies] if spec.write_maps else []
+            write_usd_points(out / "air.usdc", data, spec.fps, bodies, frame_dt)
             manifest["usd"] = "air.usdc"
             write_json(out / "manifest.json", manifest)
     except OSError as exc:

@@ -2,7 +2,8 @@
 
 A scene file maps one to one onto the parameter dataclasses::
 
-    [simulation]             dropsim.params.Simulation (dt, substeps, frames, seed, capacity)
+    [simulation]             dropsim.params.Simulation (fps, substeps, dt, frames, seed,
+                             capacity)
     [simulation.surface]     dropsim.params.SurfaceParams
     [environment]            dropsim.params.Environment (gravity, wind, gust, gust_period, ...)
     [water]                  dropsim.params.Water
@@ -30,6 +31,7 @@ import difflib
 import math
 import re
 import tomllib
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,12 +40,16 @@ from .safety import NAME_PATTERN, FileProblem, check_memory, read_text, safe_nam
 from ..params import (Environment, MapParams, Material, ParameterError, Simulation,
                       SurfaceParams, Water, from_dict, short, unknown_key)
 
-__all__ = ["SceneError", "SceneSpec", "load_scene", "parse_scene", "build_scene", "BUILTINS",
+__all__ = ["SceneError", "SceneWarning", "SceneSpec", "load_scene", "parse_scene", "build_scene", "BUILTINS",
            "builtin_scene", "build_bodies", "describe_builtins"]
 
 
 class SceneError(ValueError):
     """A scene file that cannot be run; the message names the key and the fix."""
+
+
+class SceneWarning(UserWarning):
+    """A scene that runs, but maybe not as its author meant (a frame rate, rain that misses)."""
 
 
 #: largest scene file read (bytes)
@@ -135,8 +141,9 @@ class BodySpec:
 @dataclass
 class SceneSpec:
     name: str = "scene"
-    dt: float = 1e-3
+    dt: float = 1.0 / 990.0
     substeps: int = 33
+    fps: float = 30.0
     frames: int = 30
     seed: int = 0
     capacity: int = 100_000
@@ -154,10 +161,6 @@ class SceneSpec:
     write_usd: bool = False
     raw: dict = field(default_factory=dict)
     base_dir: str = "."
-
-    @property
-    def fps(self) -> float:
-        return 1.0 / (self.dt * self.substeps)
 
 
 _TOP = {"simulation", "environment", "water", "bodies", "emitters", "outputs", "name",
@@ -197,7 +200,8 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
         raise SceneError("simulation: must be a table")
     _unknown(f"{where}: simulation", sim, _SIM)
     run = _params("simulation", Simulation, {k: v for k, v in sim.items() if k != "surface"})
-    spec.dt, spec.substeps, spec.frames = run.dt, run.substeps, run.frames
+    spec.dt, spec.substeps, spec.fps = _timing(run, sim)
+    spec.frames = run.frames
     spec.seed, spec.capacity = run.seed, run.capacity
     spec.surface = _params("simulation.surface", SurfaceParams, sim.get("surface", {}))
     spec.environment = _params("environment", Environment, data.get("environment", {}))
@@ -329,6 +333,30 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
     return spec
 
 
+def _timing(run: Simulation, given: dict):
+    """(dt, substeps, fps) of a [simulation] table. fps (default 30) with substeps, or with dt
+    (substeps derived); dt and substeps without fps keep the frame time dt x substeps, with a
+    warning when that is not a whole number of frames per second."""
+    if "dt" in given and "substeps" in given and given["substeps"] != 0:
+        frame = run.dt * run.substeps
+        if "fps" not in given:
+            fps = 1.0 / frame
+            if abs(fps - round(fps)) > 1e-6 * fps:
+                warnings.warn(f"simulation: dt = {run.dt:g} s x substeps = {run.substeps} gives "
+                              f"{fps:.6g} frames per second; give fps = {round(fps)} and "
+                              "substeps (dt is derived) for a whole frame rate", SceneWarning,
+                              stacklevel=4)
+            return run.dt, run.substeps, fps
+        if abs(frame * run.fps - 1.0) > 1e-9:
+            raise SceneError(f"simulation: fps = {run.fps:g}, substeps = {run.substeps} and dt = "
+                             f"{run.dt:g} s disagree (1 / (fps substeps) = "
+                             f"{1.0 / (run.fps * run.substeps):.6g} s); give two of them")
+    try:
+        return run.timing()
+    except ParameterError as exc:
+        raise SceneError(str(exc)) from None
+
+
 def _make_emitter(kind, kw):
     return EMITTERS[kind](**kw)
 
@@ -408,7 +436,7 @@ def _bunny_rain(intensity, wind=(0, 0, 0), frames=90, name="bunny"):
     return {"name": name,
             "description": f"the bunny (discontinuous UVs) under {intensity} mm/h rain, wind "
                            f"{list(wind)} m/s",
-            "simulation": {"dt": 1e-3, "substeps": 33, "frames": frames, "capacity": 20000,
+            "simulation": {"fps": 30, "substeps": 33, "frames": frames, "capacity": 20000,
                            "surface": {"trail_subdivision": 1, "coalesce_every": 2}},
             "environment": {"wind": list(wind), "kill_plane": -0.5},
             "bodies": [_bunny_body()],
@@ -421,7 +449,7 @@ BUILTINS = {
     "facet": {
         "description": "droplets on a tilted plane with continuous UVs: condensation plus a source "
                        "at the top (the paper's facet experiment)",
-        "simulation": {"dt": 1e-3, "substeps": 33, "frames": 60, "surface": {"trail_subdivision": 2}},
+        "simulation": {"fps": 30, "substeps": 33, "frames": 60, "surface": {"trail_subdivision": 2}},
         "bodies": [{"name": "facet", "mesh": "builtin:plane", "scale": 0.3, "rotate": [0, 0, 35],
                     "resolution": 512, "material": {"mu_kinetic": 0.02, "pinning": 0.5}}],
         "emitters": [{"type": "condensation", "body": "facet", "count": 300,
@@ -432,7 +460,7 @@ BUILTINS = {
     "two-surfaces": {
         "description": "one droplet falls on a tilted plate, runs off onto a second plate below and "
                        "off again: the four conversions of the paper's figure 12",
-        "simulation": {"dt": 1e-3, "substeps": 33, "frames": 60, "capacity": 64,
+        "simulation": {"fps": 30, "substeps": 33, "frames": 60, "capacity": 64,
                        "surface": {"coalescence": False}},
         "environment": {"kill_plane": -1.0},
         "bodies": [{"name": "upper", "mesh": "builtin:plane", "scale": 0.2, "translate": [0, 0.5, 0],
@@ -444,7 +472,7 @@ BUILTINS = {
         "emitters": [{"type": "drops", "positions": [[-0.04, 0.6, 0.0]], "mass": 3e-5}]},
     "sphere": {
         "description": "rain on a sphere: drops slide round it and fall from the underside",
-        "simulation": {"dt": 1e-3, "substeps": 33, "frames": 60, "capacity": 20000,
+        "simulation": {"fps": 30, "substeps": 33, "frames": 60, "capacity": 20000,
                        "surface": {"trail_subdivision": 1, "coalesce_every": 2}},
         "environment": {"kill_plane": -0.5},
         "bodies": [{"name": "sphere", "mesh": "builtin:sphere", "scale": 0.1, "resolution": 512,

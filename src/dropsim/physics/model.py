@@ -280,15 +280,16 @@ def step_params(surface: SurfaceParams, water, env: Environment, dt: float) -> S
     return sp
 
 
-def air_params(env: Environment, water, t: float, dt: float, n_bodies: int) -> AirParams:
-    """The air step's parameters at time t."""
+def air_params(env: Environment, water, t: float, dt: float, n_bodies: int,
+               kill_y: float) -> AirParams:
+    """The air step's parameters at time t (``kill_y``: the kill plane's height, m)."""
     ap = AirParams()
     ap.dt, ap.rho, ap.rho_air, ap.mu_air = dt, water.density, water.air_density, \
         water.air_viscosity
     ap.gravity = wp.vec3(*env.gravity)
     ap.wind = wp.vec3(*env.wind_at(t))
     ap.drag_law = choice_code(Environment, "drag_law", env.drag_law)
-    ap.kill_y = env.kill_plane
+    ap.kill_y = kill_y
     ap.lo, ap.hi = wp.vec3(-env.bounds, -env.bounds, -env.bounds), wp.vec3(*(env.bounds,) * 3)
     ap.n_bodies = n_bodies
     return ap
