@@ -233,3 +233,101 @@ def test_meshes_made_by_blender_now_keep_their_uvs(tmp_path):
             pos, puv, _, _, idx = glb_corners(tmp_path / fname)
             fp, fuv = pos[idx], puv[idx]
         np.testing.assert_allclose(canon(p, uv), canon(fp, fuv), atol=2e-5)
+
+
+LIT_SCENE = """
+name = "lit"
+[simulation]
+fps = 30
+substeps = 10
+frames = 3
+[[bodies]]
+name = "plate"
+mesh = "builtin:plane"
+scale = 0.1
+resolution = 256
+[bodies.material]
+contact_angle = 60.0
+[[emitters]]
+type = "drops"
+positions = [%s]
+mass = 4e-5
+[maps]
+bridge = false
+"""
+#: droplet centres (x, z) on the 0.1 m plate; u = x / 0.1 + 1/2, v = 1/2 - z / 0.1
+LIT_XZ = [(x, z) for x in (-0.025, 0.0, 0.025) for z in (-0.025, 0.0, 0.025)]
+
+
+@pytest.fixture(scope="module")
+def lit_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("blender")
+    pos = ", ".join(f"[{x}, 0.004, {z}]" for x, z in LIT_XZ)
+    (root / "lit.toml").write_text(LIT_SCENE % pos)
+    r = subprocess.run([sys.executable, "-m", "dropsim", "simulate", str(root / "lit.toml"),
+                        "-o", str(root / "run")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return root / "run"
+
+
+def _blender(args, timeout=300):
+    script = Path(__file__).parent.parent / "examples" / "blender" / "load_run.py"
+    return subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.skipif(not HAS_BPY, reason="bpy (Blender as a module) is not installed; it is in "
+                                        "the test extra for Python 3.11 on x86_64")
+def test_blender_renders_the_drops_lit_from_the_lights_side(lit_run, tmp_path):
+    from PIL import Image
+
+    S, r = 256, 6                       # image size; pixels from a centre, inside a droplet
+    man = json.loads((lit_run / "manifest.json").read_text())
+    assert man["meshes"]["plate"] == ["plate.obj", "plate.glb"]
+    shots = {}
+    for light in ("1,0.6,0", "-1,0.6,0", "0,0.6,-1", "0,0.6,1"):
+        out = tmp_path / f"lit{light}.png"
+        res = _blender([str(lit_run), "--view", "top", f"--size={S}x{S}", f"--light={light}",
+                        "--samples", "8", "--out", str(out), "--frame", "3"])
+        assert res.returncode == 0 and out.exists(), res.stdout[-2000:] + res.stderr[-2000:]
+        shots[light] = np.asarray(Image.open(out).convert("L"), dtype=float)
+    for (x, z) in LIT_XZ:
+        u, v = x / 0.1 + 0.5, 0.5 - z / 0.1
+        c, j = int(u * S), int((1 - v) * S)                  # top view: u right, v up
+        east, west = (shots[k][j, c + r] - shots[k][j, c - r] for k in ("1,0.6,0", "-1,0.6,0"))
+        assert east > 40 and west < -40, (x, z, east, west)     # lit on the light's side
+        north, south = (shots[k][j - r, c] - shots[k][j + r, c] for k in ("0,0.6,-1",
+                                                                          "0,0.6,1"))
+        assert north > 40 and south < -40, (x, z, north, south)
+    flat = shots["1,0.6,0"][[8, 8, S - 8, S - 8], [8, S - 8, 8, S - 8]]
+    assert np.ptp(flat) < 4                                   # the plate away from drops: flat
+
+
+@pytest.mark.skipif(not HAS_BPY, reason="bpy (Blender as a module) is not installed")
+def test_blender_material_is_built_as_documented(lit_run, tmp_path):
+    blend = tmp_path / "scene.blend"
+    res = _blender([str(lit_run), "--size=32x32", "--samples", "1", "--out",
+                    str(tmp_path / "x.png"), "--blend", str(blend), "--displace"])
+    assert res.returncode == 0, res.stderr[-2000:]
+    probe = f"""
+import bpy, json, os
+bpy.ops.wm.open_mainfile(filepath={str(blend)!r})
+m = bpy.data.materials["plate_water"]
+n = m.node_tree.nodes
+imgs = {{x.image.name: [x.image.source, x.image.colorspace_settings.name,
+                       x.image_user.frame_duration] for x in n if x.type == "TEX_IMAGE"}}
+d = [x for x in n if x.type == "DISPLACEMENT"][0]
+nm = [x for x in n if x.type == "NORMAL_MAP"][0]
+print(json.dumps({{"imgs": imgs, "mid": d.inputs["Midlevel"].default_value,
+                  "scale": d.inputs["Scale"].default_value, "space": nm.space,
+                  "method": m.displacement_method, "fps": bpy.context.scene.render.fps}}))
+os._exit(0)
+"""
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         timeout=120)
+    info = json.loads(out.stdout.strip().splitlines()[-1])
+    assert info["mid"] == 0.0 and info["scale"] == 1.0 and info["space"] == "TANGENT"
+    assert info["method"] == "DISPLACEMENT" and info["fps"] == 30
+    for kind in ("normal", "wetness", "height"):
+        src, cs, frames = next(v for k, v in info["imgs"].items() if kind in k)
+        assert (src, cs, frames) == ("SEQUENCE", "Non-Color", 3), (kind, src, cs, frames)

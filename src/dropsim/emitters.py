@@ -12,6 +12,7 @@ literal N0.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -44,9 +45,11 @@ class Rain:
 
     intensity: float = param(10.0, "mm/h", 0.0, 1000.0, "rain rate", lo_open=True)
     height: float = param(2.0, "m", -1e6, 1e6, "world height the drops start from")
-    center: tuple = vector((0.0, 0.0), 2, "(x, z) centre of the rectangle or disc (m)")
+    center: tuple = vector((0.0, 0.0), 2, "(x, z) centre of the rectangle or disc", unit="m",
+                           most=1e6)
     shape: str = param("rect", choices=("rect", "disc"), doc="'rect' (size) or 'disc' (radius)")
-    size: tuple = vector((1.0, 1.0), 2, "(x, z) extents of the rectangle (m)")
+    size: tuple = vector((1.0, 1.0), 2, "(x, z) extents of the rectangle", unit="m",
+                         most=1e6, positive=True)
     radius: float = param(0.5, "m", 0.0, 1e6, "radius of the disc", lo_open=True)
     d_min: float = param(0.1e-3, "m", 0.0, 0.02, "smallest drop diameter", lo_open=True)
     d_max: float = param(6.0e-3, "m", 0.0, 0.02, "largest drop diameter", lo_open=True)
@@ -66,13 +69,15 @@ class Rain:
         self._start_center = None
         if not self.d_max > self.d_min:
             raise ParameterError(f"Rain.d_max={short(self.d_max)}: must be larger than d_min")
-        if len(self.size) != 2 or not all(isinstance(x, (int, float)) and 0 < x <= 1e6 and
-                                          math.isfinite(x) for x in self.size):
+        most = {f.name: f.metadata.get("most") for f in dataclasses.fields(self)}
+        if len(self.size) != 2 or not all(isinstance(x, (int, float)) and 0 < x <= most["size"]
+                                          and math.isfinite(x) for x in self.size):
             raise ParameterError(f"Rain.size={short(self.size)}: must be two (x, z) extents in "
-                                 "(0, 1e6] m")
-        if not all(isinstance(x, (int, float)) and abs(x) <= 1e6 for x in self.center):
+                                 f"(0, {most['size']:g}] m")
+        if len(self.center) != 2 or not all(isinstance(x, (int, float)) and
+                                            abs(x) <= most["center"] for x in self.center):
             raise ParameterError(f"Rain.center={short(self.center)}: must be two numbers in "
-                                 "[-1e6, 1e6] m")
+                                 f"[-{most['center']:g}, {most['center']:g}] m")
 
     @property
     def area(self) -> float:
@@ -216,9 +221,9 @@ class SurfaceSource:
     ``droplet_mass`` kg at a uv point, or at the surface point nearest an object-space point."""
 
     body: object = field(default=0, metadata={"body": True, "doc": "body name or index"})
-    uv: tuple | None = vector(None, 2, "uv point of the source")
-    point: tuple | None = vector(None, 3, "object-space point; the source sits at the nearest "
-                                 "surface point")
+    uv: tuple | None = vector(None, 2, "uv point of the source (give uv or point)")
+    point: tuple | None = vector(None, 3, unit="m", doc="object-space point; the source sits at "
+                                 "the nearest surface point")
     mass_rate: float = param(1e-6, "kg/s", 0.0, 1.0, "water released per second", lo_open=True)
     droplet_mass: float = param(1e-6, "kg", 0.0, 1.0, "mass of each droplet", lo_open=True)
     start: float = param(0.0, "s", 0.0, None, "the source opens")
@@ -323,8 +328,10 @@ class Drops(_Once):
     """Air droplets released once, at ``time`` (s): world ``positions`` (m), one ``velocity``
     (m/s) and one ``mass`` (kg) for all."""
 
-    positions: tuple = vector(((0.0, 1.0, 0.0),), 3, "world positions (m)", many=True)
-    velocity: tuple = vector((0.0, 0.0, 0.0), 3, "world velocity of every drop (m/s)")
+    positions: tuple = vector(((0.0, 1.0, 0.0),), 3, "world positions", many=True, unit="m",
+                              most=1e6)
+    velocity: tuple = vector((0.0, 0.0, 0.0), 3, "world velocity of every drop (length at most "
+                             "1000)", unit="m/s")
     mass: float = param(1e-5, "kg", 0.0, 1.0, "mass of every drop", lo_open=True)
     time: float = param(0.0, "s", 0.0, None, "release time")
     emitted: int = field(default=0, init=False)
@@ -335,8 +342,10 @@ class Drops(_Once):
         p = np.asarray(self.positions, dtype=float)
         if p.ndim != 2 or p.shape[1] != 3 or not np.isfinite(p).all():
             raise ParameterError(f"Drops.positions={short(self.positions)}: must be a list of [x, y, z]")
-        if (np.abs(p) > 1e6).any():
-            raise ParameterError("Drops.positions: coordinates must be within [-1e6, 1e6] m")
+        most = next(f.metadata["most"] for f in dataclasses.fields(self) if f.name == "positions")
+        if (np.abs(p) > most).any():
+            raise ParameterError(f"Drops.positions: coordinates must be within [-{most:g}, "
+                                 f"{most:g}] m")
         v = np.asarray(self.velocity, dtype=float)
         if v.shape != (3,) or not np.isfinite(v).all():
             raise ParameterError(f"Drops.velocity={short(self.velocity)}: must be [x, y, z]")

@@ -40,10 +40,13 @@ def param(default, unit: str = "", lo=None, hi=None, doc: str = "", choices=None
                                             "hi_open": hi_open, "inf_ok": inf_ok, "auto": auto})
 
 
-def vector(default, n: int, doc: str = "", many: bool = False):
+def vector(default, n: int, doc: str = "", many: bool = False, unit: str = "", most=None,
+           positive: bool = False):
     """A dataclass field holding ``n`` numbers (or, with ``many``, a list of n-vectors); scene
-    files convert lists to tuples of floats and check them."""
-    return field(default=default, metadata={"vector": n, "many": many, "doc": doc})
+    files convert lists to tuples of floats and check them. ``most``: each number's largest
+    magnitude; ``positive``: each must be > 0."""
+    return field(default=default, metadata={"vector": n, "many": many, "doc": doc,
+                                            "vunit": unit, "most": most, "positive": positive})
 
 
 def choices(cls, name: str) -> tuple:
@@ -243,8 +246,9 @@ class SurfaceParams(_Validated):
     max_substeps: int = param(64, "", 1, 4096, "most substeps of one droplet in one step (a "
                               "resting droplet takes one)")
     sleep: bool = param(True, choices=(True, False), doc="a pinned droplet whose forces cannot "
-                        "have changed (same body frame and wind, no attraction, no merge, no "
-                        "evaporation) skips the step; the results are the same either way")
+                        "have changed (same body frame, wind and attraction, no neighbour "
+                        "coming, leaving or merging, no evaporation) skips the step and the "
+                        "neighbour search; the results are the same either way")
 
 
 def _vec3(obj, name, most=None, unit=""):
@@ -267,10 +271,11 @@ def _vec3(obj, name, most=None, unit=""):
 class Environment(_Validated):
     """What acts on every droplet: gravity and wind, in the world frame (+Y up)."""
 
-    gravity: tuple = param((0.0, -9.81, 0.0), "m/s^2", doc="gravitational acceleration")
-    wind: tuple = param((0.0, 0.0, 0.0), "m/s", doc="mean air velocity")
-    gust: tuple = param((0.0, 0.0, 0.0), "m/s", doc="gust amplitude: wind(t) = wind + gust "
-                        "sin(2 pi t / gust_period)")
+    gravity: tuple = param((0.0, -9.81, 0.0), "m/s^2", hi=1000.0,
+                           doc="gravitational acceleration (length at most 100 g)")
+    wind: tuple = param((0.0, 0.0, 0.0), "m/s", hi=300.0, doc="mean air velocity")
+    gust: tuple = param((0.0, 0.0, 0.0), "m/s", hi=300.0, doc="gust amplitude: wind(t) = wind + "
+                        "gust sin(2 pi t / gust_period)")
     gust_period: float = param(2.0, "s", 0.0, 1e6, "period of the gusts", lo_open=True)
     drag_coefficient: float = param(1.0, "", 0.0, 10.0, "drag coefficient of a sessile cap in "
                                     "the wind")
@@ -285,9 +290,9 @@ class Environment(_Validated):
                           "origin along any axis are lost", lo_open=True)
 
     def __post_init__(self):
-        _vec3(self, "gravity", 1000.0, "m/s^2 (100 g)")
-        _vec3(self, "wind", 300.0, "m/s")
-        _vec3(self, "gust", 300.0, "m/s")
+        for name in ("gravity", "wind", "gust"):
+            md = _field_md(Environment, name)
+            _vec3(self, name, md["hi"], md["unit"])
         super().__post_init__()
 
     def wind_at(self, t: float):

@@ -48,7 +48,8 @@ def main(
     mesh: str = typer.Argument(..., help="Mesh file (OBJ, PLY, STL, glTF, GLB) or builtin:NAME "
                                          "(plane, plane-two-islands, cube, sphere, icosphere, "
                                          "cylinder, bunny)."),
-    resolution: int = typer.Option(1024, "-r", "--resolution", help="Texture size in texels."),
+    resolution: int = typer.Option(512, "-r", "--resolution", help="Texture size in texels "
+                                                                   "(512, as a scene's bodies)."),
     out: Path = typer.Option(Path("out/bake"), "-o", "--out", help="Output folder."),
     band: int = typer.Option(None, "--band", help="Jump-band width in texels (default R/128, "
                                                   "at least 4)."),

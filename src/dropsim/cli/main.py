@@ -13,6 +13,7 @@ app.command("info")(info.main)
 app.command("demo")(demo.main)
 app.command("simulate")(simulate.main)
 app.command("scenes")(simulate.scenes)
+app.command("scene-reference")(simulate.scene_reference)
 app.command("render")(render.main)
 app.command("export-mesh")(export_mesh.main)
 

@@ -186,3 +186,20 @@ def scenes():
 
 __all__ = ["main", "scenes", "run_spec"]
 
+
+
+def scene_reference(out: Path = typer.Option(None, "-o", "--out", help="Write the Markdown "
+                                                                        "here (default: print "
+                                                                        "it).")):
+    """Print (or write) the reference of every scene-file key: type, unit, default, range."""
+    from ..io.files import atomic_path
+    from ..io.reference import scene_reference as make
+
+    text = make()
+    if out is None:
+        typer.echo(text, nl=False)
+        return
+    with user_errors():
+        with atomic_path(out) as tmp:
+            Path(tmp).write_text(text)
+    console.print(f"wrote {out}")

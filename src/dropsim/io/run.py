@@ -397,7 +397,9 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                 wrote(f, f"air.{f:04d}.ply")
             c, mb = sc.counts(), sc.mass_budget()
             records.append({"frame": f, "time": sc.time, "counts": c, "mass_budget": mb,
-                            "files": files})
+                            "files": files, "transforms": {   # world-from-object, row-major
+                                b.name: [float(x) for x in b.matrix(sc.time).reshape(-1)]
+                                for b in sc.bodies}})
             manifest.update({"frames": f, "per_frame": records,
                              "wall_s": time.perf_counter() - t0})
             write_json(out / "manifest.json", manifest)

@@ -38,7 +38,7 @@ from pathlib import Path
 from ..emitters import EMITTERS
 from .safety import NAME_PATTERN, FileProblem, check_memory, read_text, safe_name
 from ..params import (Environment, MapParams, Material, ParameterError, Simulation,
-                      SurfaceParams, Water, from_dict, short, unknown_key)
+                      SurfaceParams, Water, from_dict, param, short, unknown_key, vector)
 
 __all__ = ["SceneError", "SceneWarning", "SceneSpec", "load_scene", "parse_scene", "build_scene", "BUILTINS",
            "builtin_scene", "build_bodies", "describe_builtins"]
@@ -126,16 +126,44 @@ def _params(where, cls, data):
 
 @dataclass
 class BodySpec:
-    name: str
-    mesh: str
-    scale: float = 1.0
-    unwrap: bool = False
-    resolution: int = 512
-    translate: tuple = (0.0, 0.0, 0.0)
-    rotate: tuple = (0.0, 0.0, 0.0)
-    keyframes: list | None = None
-    angular_velocity: tuple | None = None
-    material: Material = field(default_factory=Material)
+    """A ``[[bodies]]`` table (the scene reference is generated from these fields)."""
+
+    name: str = field(default="", metadata={"doc": "the body's name (letters, digits, _ . -): "
+                                                   "file names, messages", "type": "string",
+                                            "shown": "bodyN (N: its index)"})
+    mesh: str = field(default="", metadata={"doc": "mesh file (OBJ, PLY, STL, glTF, GLB), "
+                                                   "relative to the scene file, or "
+                                                   "builtin:NAME", "type": "string",
+                                            "shown": "required"})
+    scale: float = param(1.0, "", 1e-9, 1e9, "multiplies the file's coordinates to get metres "
+                         "(one number, or [x, y, z]); applied when the mesh is loaded")
+    unwrap: bool = param(False, choices=(False, True), doc="make a new atlas with xatlas even "
+                         "if the mesh has UVs")
+    resolution: int = param(512, "texels", 8, 16384, "size of the body's atlas and maps")
+    translate: tuple = vector((0.0, 0.0, 0.0), 3, "position of the body's origin", unit="m")
+    rotate: tuple = vector((0.0, 0.0, 0.0), 3, "rotation about x, then y, then z", unit="deg")
+    keyframes: list | None = field(default=None, metadata={
+        "doc": "[{time, translate, rotate}, ...]: a moving body, interpolated between keys "
+               "(times increasing)", "type": "array of tables"})
+    angular_velocity: tuple | None = vector(None, 3, "about the body's origin, world axes: a "
+                                            "spinning body (length at most 1e4; not with "
+                                            "keyframes)", unit="rad/s")
+    material: Material = field(default_factory=Material, metadata={
+        "doc": "[bodies.material]: see Material", "type": "table"})
+
+
+@dataclass
+class OutputsSpec:
+    """The ``[outputs]`` table."""
+
+    dir: str | None = field(default=None, metadata={
+        "doc": "output folder, a relative path under the current folder (-o overrides)",
+        "type": "string", "shown": "out/NAME (the scene's name)"})
+    maps: bool = param(True, choices=(True, False), doc="write the per-frame maps and the "
+                       "mesh with their UVs")
+    ply: bool = param(False, choices=(False, True), doc="air droplets as PLY point clouds too")
+    usd: bool = param(False, choices=(False, True), doc="the run as a USD stage (air.usdc; "
+                      "needs usd-core)")
 
 
 @dataclass
@@ -167,6 +195,12 @@ _TOP = {"simulation", "environment", "water", "bodies", "emitters", "outputs", "
         "description", "maps"}
 _SIM = {f.name for f in dataclasses.fields(Simulation)} | {"surface"}
 _BODY = {f.name for f in dataclasses.fields(BodySpec)}
+_BODY_MD = {f.name: f.metadata for f in dataclasses.fields(BodySpec)}
+_OUTPUTS = {f.name for f in dataclasses.fields(OutputsSpec)}
+
+
+def md_default(name):
+    return next(f.default for f in dataclasses.fields(BodySpec) if f.name == name)
 
 
 def _emitter_keys(cls):
@@ -233,12 +267,13 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
             raise SceneError(str(exc)) from None
         bs = BodySpec(name=body_name, mesh=mesh)
         sc_ = b.get("scale", 1.0)
+        lo, hi = _BODY_MD["scale"]["lo"], _BODY_MD["scale"]["hi"]
         if isinstance(sc_, list):
             bs.scale = _vec(f"{w}.scale", sc_)
-            if not all(1e-9 <= x <= 1e9 for x in bs.scale):
-                raise SceneError(f"{w}.scale={short(sc_)}: each must be in [1e-09, 1e9]")
+            if not all(lo <= x <= hi for x in bs.scale):
+                raise SceneError(f"{w}.scale={short(sc_)}: each must be in [{lo:g}, {hi:g}]")
         else:
-            bs.scale = _num(f"{w}.scale", sc_, 1e-9, 1e9)
+            bs.scale = _num(f"{w}.scale", sc_, lo, hi)
         if "angular_velocity" in b:
             bs.angular_velocity = _vec(f"{w}.angular_velocity", b["angular_velocity"])
             if math.hypot(*bs.angular_velocity) > 1e4:
@@ -246,7 +281,9 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
         if not isinstance(b.get("unwrap", False), bool):
             raise SceneError(f"{w}.unwrap={short(b['unwrap'])}: must be true or false")
         bs.unwrap = b.get("unwrap", False)
-        bs.resolution = _num(f"{w}.resolution", b.get("resolution", 512), 8, 16384, integer=True)
+        md = _BODY_MD["resolution"]
+        bs.resolution = _num(f"{w}.resolution", b.get("resolution", md_default("resolution")),
+                             md["lo"], md["hi"], integer=True)
         bs.translate = _vec(f"{w}.translate", b.get("translate", [0, 0, 0]))
         bs.rotate = _vec(f"{w}.rotate", b.get("rotate", [0, 0, 0]))
         if "keyframes" in b:
@@ -314,7 +351,7 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
     outs = data.get("outputs", {})
     if not isinstance(outs, dict):
         raise SceneError("outputs: must be a table")
-    _unknown(f"{where}: outputs", outs, {"dir", "maps", "ply", "usd"})
+    _unknown(f"{where}: outputs", outs, _OUTPUTS)
     if "dir" in outs:
         d = outs["dir"]
         parts = Path(d).parts if isinstance(d, str) else ()
@@ -327,9 +364,10 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
     for k in ("maps", "ply", "usd"):
         if k in outs and not isinstance(outs[k], bool):
             raise SceneError(f"outputs.{k}={short(outs[k])}: must be true or false")
-    spec.write_maps = outs.get("maps", True)
-    spec.write_ply = outs.get("ply", False)
-    spec.write_usd = outs.get("usd", False)
+    dflt = OutputsSpec()
+    spec.write_maps = outs.get("maps", dflt.maps)
+    spec.write_ply = outs.get("ply", dflt.ply)
+    spec.write_usd = outs.get("usd", dflt.usd)
     return spec
 
 
