@@ -28,3 +28,43 @@ def device(request):
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+LIT_SCENE = """
+name = "lit"
+[simulation]
+fps = 30
+substeps = 10
+frames = 3
+[[bodies]]
+name = "plate"
+mesh = "builtin:plane"
+scale = 0.1
+resolution = 256
+[bodies.material]
+contact_angle = 60.0
+[[emitters]]
+type = "drops"
+positions = [%s]
+mass = 4e-5
+[maps]
+bridge = false
+"""
+#: droplet centres (x, z) on the 0.1 m plate; u = x / 0.1 + 1/2, v = 1/2 - z / 0.1
+LIT_XZ = [(x, z) for x in (-0.025, 0.0, 0.025) for z in (-0.025, 0.0, 0.025)]
+
+
+@pytest.fixture(scope="session")
+def lit_run(tmp_path_factory):
+    """A run folder: nine resting droplets on a 0.1 m plate, 3 frames (for the renderers of
+    other tools: each droplet must look lit from the light's side)."""
+    import subprocess
+    import sys
+
+    root = tmp_path_factory.mktemp("lit")
+    pos = ", ".join(f"[{x}, 0.004, {z}]" for x, z in LIT_XZ)
+    (root / "lit.toml").write_text(LIT_SCENE % pos)
+    r = subprocess.run([sys.executable, "-m", "dropsim", "simulate", str(root / "lit.toml"),
+                        "-o", str(root / "run")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return root / "run"

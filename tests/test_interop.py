@@ -21,7 +21,7 @@ from dropsim.geometry.mesh import MeshError
 from dropsim.io.export import export_bake
 from dropsim.io.files import glb_pack, glb_unpack, read_exr
 from dropsim.io.meshfile import corner_vertices, export_mesh
-from conftest import baked
+from conftest import LIT_XZ, baked
 
 DATA = Path(__file__).parent / "data" / "blender"
 HAS_BPY = importlib.util.find_spec("bpy") is not None
@@ -233,41 +233,6 @@ def test_meshes_made_by_blender_now_keep_their_uvs(tmp_path):
             pos, puv, _, _, idx = glb_corners(tmp_path / fname)
             fp, fuv = pos[idx], puv[idx]
         np.testing.assert_allclose(canon(p, uv), canon(fp, fuv), atol=2e-5)
-
-
-LIT_SCENE = """
-name = "lit"
-[simulation]
-fps = 30
-substeps = 10
-frames = 3
-[[bodies]]
-name = "plate"
-mesh = "builtin:plane"
-scale = 0.1
-resolution = 256
-[bodies.material]
-contact_angle = 60.0
-[[emitters]]
-type = "drops"
-positions = [%s]
-mass = 4e-5
-[maps]
-bridge = false
-"""
-#: droplet centres (x, z) on the 0.1 m plate; u = x / 0.1 + 1/2, v = 1/2 - z / 0.1
-LIT_XZ = [(x, z) for x in (-0.025, 0.0, 0.025) for z in (-0.025, 0.0, 0.025)]
-
-
-@pytest.fixture(scope="module")
-def lit_run(tmp_path_factory):
-    root = tmp_path_factory.mktemp("blender")
-    pos = ", ".join(f"[{x}, 0.004, {z}]" for x, z in LIT_XZ)
-    (root / "lit.toml").write_text(LIT_SCENE % pos)
-    r = subprocess.run([sys.executable, "-m", "dropsim", "simulate", str(root / "lit.toml"),
-                        "-o", str(root / "run")], capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    return root / "run"
 
 
 def _blender(args, timeout=300):

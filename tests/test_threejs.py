@@ -20,7 +20,7 @@ from dropsim.io.files import read_png
 from dropsim.maps.painter import Painter
 from dropsim.params import MapParams, Material
 from dropsim.scene import Scene
-from conftest import baked
+from conftest import LIT_XZ, baked
 
 PAGE = Path(__file__).parent.parent / "examples" / "threejs"
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -89,3 +89,45 @@ def test_threejs_shades_the_normal_map_the_right_way(served):
     # away from the droplets the plane is flat: the same shade everywhere
     flat = lit_x[[20, 20, 490, 490], [20, 490, 20, 490]]
     assert np.ptp(flat) < 3 and lit_x.std() > 5
+
+
+def test_player_plays_a_run_with_its_mesh_and_lights_the_drops_right(lit_run, tmp_path):
+    """player.html loads the run's glTF (with tangents) and its map sequences; seen from the
+    top, each droplet is lit on the side the light comes from (flipY, tangents, green)."""
+    root = tmp_path / "site"
+    root.mkdir()
+    (root / "player.html").symlink_to(PAGE / "player.html")
+    (root / "node_modules").symlink_to(PAGE / "node_modules")
+    (root / "run").symlink_to(lit_run)
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(root))
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    S, r = 256, 6
+    try:
+        shots = {}
+        for light in ("x", "-x", "z", "-z"):
+            out = root / f"shot{light}.png"
+            subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--use-gl=angle",
+                            "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                            "--disable-background-networking", "--disable-component-update",
+                            "--disable-sync", "--no-first-run",
+                            f"--user-data-dir={root / 'profile'}", "--hide-scrollbars",
+                            f"--window-size={S},{S}", "--virtual-time-budget=20000",
+                            f"--screenshot={out}",
+                            f"http://127.0.0.1:{server.server_address[1]}/player.html?run=run"
+                            f"&frame=3&view=top&light={light}&size={S}"],
+                           capture_output=True, timeout=120, check=True)
+            img, _ = read_png(out, flip=False)
+            shots[light] = img[..., :3].astype(float).mean(axis=-1)
+    finally:
+        server.shutdown()
+    for x, z in LIT_XZ:
+        u, v = x / 0.1 + 0.5, 0.5 - z / 0.1
+        c, j = int(u * S), int((1 - v) * S)
+        east = shots["x"][j, c + r] - shots["x"][j, c - r]
+        west = shots["-x"][j, c + r] - shots["-x"][j, c - r]
+        assert east > 25 and west < -25, (x, z, east, west)
+        # light from +z is light from -v: the lower flank on screen
+        south = shots["z"][j + r, c] - shots["z"][j - r, c]
+        north = shots["-z"][j + r, c] - shots["-z"][j - r, c]
+        assert south > 25 and north < -25, (x, z, south, north)

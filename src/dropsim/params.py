@@ -114,8 +114,8 @@ def check(obj):
 def unknown_key(where: str, key, allowed) -> str:
     """Message for an unknown key, with the nearest valid name when there is one."""
     near = difflib.get_close_matches(str(key), list(allowed), n=1)
-    hint = f"; did you mean {near[0]!r}?" if near else ""
-    return f"{where}: unknown key {key!r}{hint} Valid keys: {', '.join(sorted(allowed))}"
+    hint = f"; did you mean {near[0]!r}?" if near else "."
+    return f"{where}: unknown key {key!r}{hint} Valid keys: {', '.join(sorted(allowed))}."
 
 
 def from_dict(cls, data: dict):

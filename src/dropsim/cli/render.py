@@ -28,14 +28,21 @@ def run_render(run_dir, out=None, size=(640, 480), fps=None, azimuth=35.0, eleva
 
     cols = [TextColumn("render"), BarColumn(), TextColumn("{task.completed}/{task.total} frames"),
             TimeRemainingColumn()]
-    with Progress(*cols, console=console) as bar:
-        task = bar.add_task("render", total=None)
+    state = {}                  # the bar appears with the first frame, never before an error
 
-        def tick(f, n):
-            bar.update(task, completed=f, total=n)
+    def tick(f, n):
+        if "bar" not in state:
+            state["bar"] = Progress(*cols, console=console)
+            state["bar"].start()
+            state["task"] = state["bar"].add_task("render", total=n)
+        state["bar"].update(state["task"], completed=f, total=n)
 
+    try:
         return render_run(run_dir, out, size=size, fps=fps, azimuth=azimuth, elevation=elevation,
                           video=video, progress=tick)
+    finally:
+        if "bar" in state:
+            state["bar"].stop()
 
 
 def main(run_dir: Path = typer.Argument(..., help="A folder written by dropsim simulate."),

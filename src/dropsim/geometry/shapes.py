@@ -187,7 +187,7 @@ def builtin(name: str) -> Mesh:
         import difflib
 
         near = difflib.get_close_matches(name, _BUILTINS, n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
+        hint = f"; did you mean {near[0]!r}?" if near else "."
         raise ValueError(f"unknown built-in mesh {name!r}{hint} Choose from: "
-                         f"{', '.join(_BUILTINS)}") from None
+                         f"{', '.join(_BUILTINS)}.") from None
 

@@ -319,8 +319,9 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
         kind = e["type"]
         if not isinstance(kind, str) or kind not in _EMIT:
             near = difflib.get_close_matches(str(kind), _EMIT, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
-            raise SceneError(f"{w}.type={short(kind)}: unknown emitter{hint} Types: {', '.join(_EMIT)}")
+            hint = f"; did you mean {near[0]!r}?" if near else "."
+            raise SceneError(f"{w}.type={short(kind)}: unknown emitter{hint} Types: "
+                             f"{', '.join(_EMIT)}.")
         _unknown(w, e, _EMIT[kind])
         kw = {k: v for k, v in e.items() if k != "type"}
         fields = {f.name: f for f in dataclasses.fields(EMITTERS[kind])}
@@ -534,9 +535,9 @@ def builtin_scene(name: str) -> list[SceneSpec]:
     """The built-in scene ``name`` as a list of specs (one per variant)."""
     if name not in BUILTINS:
         near = difflib.get_close_matches(name, BUILTINS, n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
+        hint = f"; did you mean {near[0]!r}?" if near else "."
         raise SceneError(f"unknown built-in scene {name!r}{hint} Choose from: "
-                         f"{', '.join(BUILTINS)}")
+                         f"{', '.join(BUILTINS)}.")
     data = BUILTINS[name]
     variants = data if isinstance(data, list) else [data]
     out = []
