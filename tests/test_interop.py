@@ -47,6 +47,23 @@ def obj_corners(path):
     return np.array(v)[f[..., 0]], np.array(vt)[f[..., 1]]
 
 
+def ply_corners(path):
+    """(positions (F, 3, 3), uvs (F, 3, 2)) of an ASCII PLY with x y z s t vertices."""
+    lines = Path(path).read_text().splitlines()
+    end = lines.index("end_header")
+    props = [ln.split()[-1] for ln in lines[:end] if ln.startswith("property float")]
+    nv = int(next(ln.split()[-1] for ln in lines if ln.startswith("element vertex")))
+    rows = np.array([[float(x) for x in ln.split()] for ln in lines[end + 1:end + 1 + nv]])
+    col = {p: k for k, p in enumerate(props)}
+    xyz, st = rows[:, [col["x"], col["y"], col["z"]]], rows[:, [col["s"], col["t"]]]
+    faces = []
+    for ln in lines[end + 1 + nv:]:
+        c = [int(x) for x in ln.split()[1:]]
+        faces += [[c[0], c[k], c[k + 1]] for k in range(1, len(c) - 1)]
+    f = np.array(faces)
+    return xyz[f], st[f]
+
+
 _COMP = {5126: "<f4", 5125: "<u4", 5123: "<u2", 5121: "u1"}
 _NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
 
@@ -149,15 +166,20 @@ def test_bake_and_run_write_the_mesh_and_info_checks_it(tmp_path):
 
 
 # ---------------------------------------------------------------------- files from Blender
-@pytest.mark.parametrize("fname", ["sphere.obj", "sphere.glb"])
+def file_corners(path):
+    if path.suffix == ".obj":
+        return obj_corners(path)
+    if path.suffix == ".ply":
+        return ply_corners(path)
+    pos, puv, _, _, idx = glb_corners(path)
+    return pos[idx], puv[idx]
+
+
+@pytest.mark.parametrize("fname", ["sphere.obj", "sphere.glb", "sphere.ply"])
 def test_blender_exports_keep_their_uvs(fname):
     path = DATA / fname
     m, p, uv = loaded_corners(path)
-    if fname.endswith(".obj"):
-        fp, fuv = obj_corners(path)
-    else:
-        pos, puv, _, _, idx = glb_corners(path)
-        fp, fuv = pos[idx], puv[idx]
+    fp, fuv = file_corners(path)
     assert len(fp) == m.n_faces
     # the file's layout, not xatlas's (same triangles, same corners, same uvs)
     np.testing.assert_allclose(canon(p, uv), canon(fp, fuv), atol=2e-5)
@@ -225,13 +247,9 @@ def test_opencv_reads_every_exr_dropsim_writes(tmp_path):
 def test_meshes_made_by_blender_now_keep_their_uvs(tmp_path):
     subprocess.run([sys.executable, str(DATA / "make_meshes.py"), "--", str(tmp_path)],
                    check=True, capture_output=True, timeout=300)
-    for fname in ("sphere.obj", "sphere.glb"):
+    for fname in ("sphere.obj", "sphere.glb", "sphere.ply"):
         m, p, uv = loaded_corners(tmp_path / fname)
-        if fname.endswith(".obj"):
-            fp, fuv = obj_corners(tmp_path / fname)
-        else:
-            pos, puv, _, _, idx = glb_corners(tmp_path / fname)
-            fp, fuv = pos[idx], puv[idx]
+        fp, fuv = file_corners(tmp_path / fname)
         np.testing.assert_allclose(canon(p, uv), canon(fp, fuv), atol=2e-5)
 
 

@@ -240,8 +240,14 @@ class Scene:
                 faces[k], bad[k] = j, False
         if bad.any():
             k = np.flatnonzero(bad)[0]
+            a = b.atlas
+            c = a.uvs[a.face_uvs].mean(axis=1)                  # face centres in the atlas
+            near = c[np.argmin(((c - uv[k]) ** 2).sum(axis=1))]
             raise ValueError(f"{bad.sum()} uv points are not on the surface of body {b.name!r} "
-                             f"(first: {uv[k].tolist()}); pick uv inside an island")
+                             f"(first: {uv[k].tolist()}; the atlas has no island there, the "
+                             f"nearest surface point is near uv {np.round(near, 4).tolist()}); "
+                             "pick uv inside an island (body.atlas.mask shows them) or use "
+                             "add_droplets_at_points with 3D points")
         return faces
 
     def add_droplets(self, body, uv, mass, velocity=None) -> np.ndarray:

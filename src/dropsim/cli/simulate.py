@@ -110,6 +110,10 @@ def main(
                                                         "last whole frame."),
     preview: bool = typer.Option(False, "--preview", help="Render each frame while simulating "
                                                           "(OUT/preview/frame.####.png, video.mp4)."),
+    usd: bool = typer.Option(False, "--usd", help="Also write the run as a USD stage (air.usdc; "
+                                                  "as [outputs] usd = true)."),
+    ply: bool = typer.Option(False, "--ply", help="Also write air droplets as PLY (as [outputs] "
+                                                  "ply = true)."),
 ):
     """Run a scene: per-frame maps, air droplets, manifest.json; prints its summary (mass
     budget, droplet counts, steps/s)."""
@@ -125,6 +129,8 @@ def main(
     with user_errors():
         specs = builtin_scene(builtin) if builtin else [load_scene(scene)]
         for spec in specs:
+            spec.write_usd = spec.write_usd or usd
+            spec.write_ply = spec.write_ply or ply
             base = out if out is not None else Path(spec.out_dir or f"out/{spec.name}")
             target = base / spec.name if len(specs) > 1 else base
             sc, manifest = run_with_bar(spec, target, overwrite, resume, frames, device, preview)

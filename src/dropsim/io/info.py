@@ -243,6 +243,10 @@ def _manifest(p: Path):
             q = _listed(p.parent, name, "manifest", probs)
             if q is not None:
                 probs += _check(q, name)
+    if isinstance(meta.get("usd"), str):
+        q = _listed(p.parent, meta["usd"], "manifest", probs)
+        if q is not None:
+            probs += _check(q, meta["usd"])
     st = p.parent / "state.npz"
     if st.exists():
         probs += _check(st, "state.npz")

@@ -2,7 +2,8 @@
 `blender --background --python make_meshes.py -- OUT_DIR`).
 
 A UV sphere (16 segments, 8 rings, radius 0.1 m) unwrapped with Smart UV Project, exported
-with UVs and *no material*: as OBJ (wm.obj_export) and as glTF binary (export_scene.gltf).
+with UVs and *no material*: as OBJ (wm.obj_export), as glTF binary (export_scene.gltf) and as
+ASCII PLY with s, t texture coordinates (wm.ply_export).
 tests/test_interop.py checks that dropsim keeps these UVs, and, when bpy installs, makes the
 files again with it and checks those too.
 """
@@ -25,6 +26,7 @@ def main(out):
     bpy.ops.export_scene.gltf(filepath=f"{out}/sphere.glb", export_format="GLB",
                               export_materials="NONE")
     bpy.ops.wm.obj_export(filepath=f"{out}/sphere.obj", export_materials=False)
+    bpy.ops.wm.ply_export(filepath=f"{out}/sphere.ply", export_uv=True, ascii_format=True)
 
 
 if __name__ == "__main__":
