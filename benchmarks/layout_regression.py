@@ -64,6 +64,7 @@ def fingerprint(folder: Path) -> dict:
             out[f.name] = h.hexdigest()
     man = json.loads((folder / "manifest.json").read_text())
     for r in man["per_frame"]:
+        r = {k: v for k, v in r.items() if k != "transforms"}    # a record, not a result
         out[f"record.{r['frame']:04d}"] = hashlib.sha256(
             json.dumps(r, sort_keys=True).encode()).hexdigest()
     return out

@@ -20,7 +20,7 @@ from dropsim.geometry.atlas import bake
 from dropsim.geometry.mesh import MeshError
 from dropsim.io.export import export_bake
 from dropsim.io.files import glb_pack, glb_unpack, read_exr
-from dropsim.io.meshfile import corner_vertices, export_mesh
+from dropsim.io.meshfile import export_mesh
 from conftest import LIT_XZ, baked
 
 DATA = Path(__file__).parent / "data" / "blender"

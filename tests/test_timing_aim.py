@@ -176,3 +176,33 @@ def test_aim_is_a_checked_choice():
     data = dict(PANE, emitters=[{"type": "rain", "aim": 3}])
     with pytest.raises(SceneError, match="aim"):
         parse_scene(data)
+
+
+@pytest.mark.parametrize("wind", [[3.0, 0.0, 0.0], [-2.0, 0.0, 4.0]])
+def test_upwind_aim_lands_the_rain_where_it_would_land_without_wind(wind):
+    """On a flat plate, rain aimed upwind lands around its centre under any wind (each drop
+    starts upwind by its own drift); aimed at the centre, it lands a drift downwind."""
+    def landed(aim, w):
+        data = {"simulation": {"fps": 30, "substeps": 20, "capacity": 20000, "seed": 4},
+                "environment": {"wind": w},
+                "bodies": [{"name": "plate", "mesh": "builtin:plane", "scale": 2.0,
+                            "resolution": 64, "material": {"pinning": 5.0, "mu_kinetic": 10.0,
+                                                           "beta": 1000.0}}],
+                "emitters": [{"type": "rain", "intensity": 1000.0, "height": 0.6,
+                              "size": [0.1, 0.1], "center": [0.2, -0.1], "aim": aim,
+                              "d_min": 0.5e-3, "d_max": 2.5e-3, "stop": 0.4}]}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", AimWarning)
+            sc = build_scene(parse_scene(data))
+        for _ in sc.run_frames(21, 1 / 600, 20):
+            pass
+        d = sc.droplets()
+        on = d["phase"] == 1
+        assert on.sum() > 30 and sc.counts()["air"] == 0
+        return np.average(d["world"][on][:, [0, 2]], axis=0, weights=d["mass"][on])
+
+    calm = landed("center", [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(calm, [0.2, -0.1], atol=0.01)
+    np.testing.assert_allclose(landed("upwind", wind), calm, atol=0.012)
+    off = landed("center", wind) - calm
+    assert np.dot(off, np.array(wind)[[0, 2]]) > 0.05       # blown downwind without aim

@@ -58,15 +58,15 @@ class Rain:
     start: float = param(0.0, "s", 0.0, None, "rain starts")
     stop: float = param(math.inf, "s", 0.0, None, "rain stops", inf_ok=True)
     aim: str = param("center", choices=("center", "upwind"), doc="'center': the drops start "
-                     "above center; 'upwind': the start area is moved upwind by the mean wind "
-                     "drift of the water over its fall to the bodies' middle height, so that "
-                     "the rain lands around center")
+                     "above center; 'upwind': each drop starts upwind by its own drift in the "
+                     "mean wind over its fall to the bodies' middle height (small drops fall "
+                     "slowly and drift further), so that the rain lands around center")
     emitted: int = field(default=0, init=False)
     emitted_mass: float = field(default=0.0, init=False)
 
     def __post_init__(self):
         check(self)
-        self._start_center = None
+        self._fall = None
         if not self.d_max > self.d_min:
             raise ParameterError(f"Rain.d_max={short(self.d_max)}: must be larger than d_min")
         most = {f.name: f.metadata.get("most") for f in dataclasses.fields(self)}
@@ -131,13 +131,19 @@ class Rain:
         w = np.asarray(scene.environment.wind, dtype=float)
         return w[[0, 2]] * t, t
 
-    def start_center(self, scene) -> np.ndarray:
-        """(x, z) centre the drops start around: ``center``, moved upwind by :meth:`drift`
-        with ``aim = "upwind"``."""
-        if self._start_center is None:
-            c = np.asarray(self.center, dtype=float)
-            self._start_center = c - self.drift(scene)[0] if self.aim == "upwind" else c
-        return self._start_center
+    def start_offsets(self, scene, D) -> np.ndarray:
+        """(n, 2) (x, z) offsets of the start points of drops of diameters D from where they
+        are meant to land: 0 with ``aim = "center"``; with ``"upwind"``, minus each drop's
+        drift, mean wind x (height - the bodies' middle height) / its terminal velocity."""
+        D = np.asarray(D, dtype=float)
+        if self.aim != "upwind" or not scene.bodies:
+            return np.zeros((len(D), 2))
+        if self._fall is None:
+            lo, hi = scene.bodies_height_range()
+            self._fall = max(self.height - 0.5 * (lo + hi), 0.0)
+        w = np.asarray(scene.environment.wind, dtype=float)[[0, 2]]
+        vt = np.interp(D, self._vt_grid, self._vt)
+        return -w[None, :] * (self._fall / vt)[:, None]
 
     def hit_fraction(self, scene, wind=True, n: int = 2048) -> float:
         """Fraction of drops (a fixed sample, not the emitter's own) whose straight fall at the
@@ -148,8 +154,9 @@ class Rain:
             return 0.0
         rng = np.random.default_rng(12345)
         D = self.sample_diameters(n, rng)
-        xz = self._area_points(rng, n) + (self.start_center(scene) if wind else
-                                           np.asarray(self.center, dtype=float))
+        xz = self._area_points(rng, n) + np.asarray(self.center, dtype=float)
+        if wind:
+            xz = xz + self.start_offsets(scene, D)
         vt = np.interp(D, self._vt_grid, self._vt)
         vel = np.zeros((n, 3))
         if wind:
@@ -201,7 +208,8 @@ class Rain:
         if n == 0:
             return
         D = self.sample_diameters(n)
-        xz = self._area_points(self._rng, n) + self.start_center(scene)
+        xz = self._area_points(self._rng, n) + np.asarray(self.center) + \
+            self.start_offsets(scene, D)
         # spawned somewhere in the layer the drops cross in one step, so the flux is steady
         vt = np.interp(D, self._vt_grid, self._vt)
         y = self.height - self._rng.random(n) * vt * dt

@@ -4,6 +4,7 @@ their node transforms) and ``builtin:NAME``; every mesh then goes through
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 from pathlib import Path
@@ -53,7 +54,7 @@ def _gltf_prepared(path: Path):
     used = set(required) | set(gltf.get("extensionsUsed") or [])
     if "KHR_draco_mesh_compression" in used:
         try:
-            import DracoPy  # noqa: F401
+            importlib.import_module("DracoPy")     # trimesh decodes with it
         except ImportError:
             raise MeshError(f"{path}: the mesh is Draco-compressed (KHR_draco_mesh_compression) "
                             "and DracoPy is not installed; pip install DracoPy, or export the "

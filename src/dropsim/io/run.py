@@ -27,7 +27,6 @@ import contextlib
 import copy
 import hashlib
 import json
-import os
 import platform
 import re
 import time
@@ -39,7 +38,7 @@ import numpy as np
 from ..physics.pool import AIR
 from ..physics.shape import free_radius
 from ..version import __version__
-from .files import atomic_path, set_default_mode, write_exr, write_json, write_png
+from .files import atomic_path, write_exr, write_json, write_png
 from .safety import FileProblem, FolderLock, inside, read_json
 from .state import load_state, save_state
 

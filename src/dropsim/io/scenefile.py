@@ -480,8 +480,8 @@ def _bunny_rain(intensity, wind=(0, 0, 0), frames=90, name="bunny"):
             "environment": {"wind": list(wind), "kill_plane": -0.5},
             "bodies": [_bunny_body()],
             "emitters": [{"type": "rain", "intensity": intensity, "height": 0.35,
-                          "size": [0.3, 0.25], "center": [-0.015 - 0.03 * wind[0] / 10,
-                                                          0.0 - 0.03 * wind[2] / 10]}]}
+                          "size": [0.3, 0.25], "center": [-0.015, 0.0],
+                          **({"aim": "upwind"} if any(wind) else {})}]}
 
 
 BUILTINS = {
