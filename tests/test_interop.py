@@ -219,7 +219,7 @@ def test_gltf_requiring_an_unknown_extension_is_refused_by_name(tmp_path):
 
 
 # ---------------------------------------------------------------------- OpenCV reads the EXRs
-def test_opencv_reads_every_exr_dropsim_writes(tmp_path):
+def test_opencv_reads_every_exr_dropsim_writes(tmp_path, lit_run):
     cv2 = pytest.importorskip("cv2")
     if "OpenEXR:                     NO" in cv2.getBuildInformation() or \
             "OpenEXR: NO" in " ".join(cv2.getBuildInformation().split()):
@@ -239,6 +239,10 @@ def test_opencv_reads_every_exr_dropsim_writes(tmp_path):
             got = got[..., [2, 1, 0, 3][:len(names)]]
         assert got.shape == want.shape, name
         np.testing.assert_array_equal(got, want, err_msg=name)
+    # and a run's height maps (channel Y: one float channel, metres)
+    h = cv2.imread(str(lit_run / "plate_height.0003.exr"), cv2.IMREAD_UNCHANGED)
+    np.testing.assert_array_equal(h, read_exr(lit_run / "plate_height.0003.exr", flip=False)["Y"])
+    assert h.dtype == np.float32 and h.max() > 1e-4
 
 
 # ---------------------------------------------------------------------- Blender (bpy)

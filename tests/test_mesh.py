@@ -186,3 +186,35 @@ def test_corner_normals_respect_creases():
     # a sphere's vertex normals point along the position
     p = s.triangles / 2.0
     assert np.abs(np.sum(s.corner_normals * p, -1) - 1).max() < 2e-3
+
+
+def test_xatlas_that_hangs_is_retried_then_refused(tmp_path, monkeypatch):
+    """xatlas runs in a forked child with a time limit: a hang is killed and tried again, and
+    a second hang is a MeshError, never a hung caller."""
+    import time
+
+    from dropsim.geometry import mesh as M
+
+    real = M._xatlas
+    flag = tmp_path / "hung-once"
+
+    def first_hangs(v, f, padding, resolution):
+        if not flag.exists():
+            flag.write_text("x")
+            time.sleep(60)
+        return real(v, f, padding, resolution)
+
+    m = shapes.builtin("cube")
+    monkeypatch.setattr(M, "XATLAS_SECONDS", 1.0)
+    monkeypatch.setattr(M, "_xatlas", first_hangs)
+    t0 = time.perf_counter()
+    uvs, fuv, src = M.unwrap(m.vertices, m.faces)
+    assert flag.exists() and len(fuv) == len(m.faces) and time.perf_counter() - t0 < 20
+    monkeypatch.setattr(M, "_xatlas", lambda *a: time.sleep(60))
+    with pytest.raises(M.MeshError, match="did not finish"):
+        M.unwrap(m.vertices, m.faces)
+    # a tiny mesh (a micrometre across) unwraps like the same mesh at a metre
+    monkeypatch.setattr(M, "_xatlas", real)
+    small = M.unwrap(m.vertices * 1e-6, m.faces)
+    big = M.unwrap(m.vertices, m.faces)
+    np.testing.assert_allclose(small[0], big[0], atol=1e-4)

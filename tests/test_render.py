@@ -134,6 +134,17 @@ def test_render_command_and_short_demo(tmp_path):
     assert len(frames) == 8
     head = (out / "demo.mp4").read_bytes()[:64]
     assert b"ftyp" in head
+    # the video, the manifest and the time step agree on the frame rate exactly
+    import json
+
+    import imageio_ffmpeg
+
+    man = json.loads((out / "demo" / "manifest.json").read_text())
+    reader = imageio_ffmpeg.read_frames(str(out / "demo.mp4"))
+    meta = next(reader)
+    reader.close()
+    assert man["fps"] == 8 and meta["fps"] == 8
+    assert abs(man["dt"] * man["substeps"] * man["fps"] - 1) < 1e-12
     r = runner.invoke(app, ["render", str(out / "demo"), "-o", str(tmp_path / "again"),
                             "--size", "96x64", "--no-video"])
     assert r.exit_code == 0, r.output

@@ -17,6 +17,7 @@ once and cached on the instance, as trimesh does.
 from __future__ import annotations
 
 import hashlib
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -308,23 +309,85 @@ def _islands(mesh: Mesh) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- unwrapping
-def unwrap(vertices: np.ndarray, faces: np.ndarray, padding: int = 4, resolution: int = 1024):
-    """Make a discontinuous UV atlas with xatlas.
-
-    Returns ``(uvs, face_uvs, uv_source)``; ``uv_source`` maps each UV vertex back to its
-    original vertex. ``padding`` texels are kept between charts at ``resolution``.
-    """
+def _xatlas(v, faces, padding, resolution):
     import xatlas
 
     atlas = xatlas.Atlas()
-    atlas.add_mesh(np.ascontiguousarray(vertices, dtype=np.float32),
+    atlas.add_mesh(np.ascontiguousarray(v, dtype=np.float32),
                    np.ascontiguousarray(faces, dtype=np.uint32))
     po = xatlas.PackOptions()
     po.padding = int(padding)
     po.resolution = int(resolution)
     po.bilinear = True
     atlas.generate(pack_options=po)
-    vmapping, indices, uvs = atlas[0]
+    return atlas[0]
+
+
+def _xatlas_child(conn, v, faces, padding, resolution):
+    try:
+        conn.send(("ok", _xatlas(v, faces, padding, resolution)))
+    except BaseException as exc:  # report anything to the parent, which raises it
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+#: seconds xatlas may take for a mesh of F faces: XATLAS_SECONDS + F / XATLAS_FACES_PER_S
+XATLAS_SECONDS, XATLAS_FACES_PER_S = 60.0, 2000.0
+
+
+def _xatlas_guarded(v, faces, padding, resolution):
+    """xatlas in a forked child with a time limit, tried twice. Its worker threads very
+    rarely deadlock (seen once in thousands of fuzzed meshes); a hung child is killed and the
+    unwrap tried again, instead of hanging the caller."""
+    import multiprocessing as mp
+
+    try:
+        ctx = mp.get_context("fork")
+    except ValueError:                       # no fork (Windows, macOS spawn-only builds)
+        return _xatlas(v, faces, padding, resolution)
+    limit = XATLAS_SECONDS + len(faces) / XATLAS_FACES_PER_S
+    for _ in range(2):
+        parent, child = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_xatlas_child, args=(child, v, faces, padding, resolution),
+                           daemon=True)
+        with warnings.catch_warnings():       # fork in a process with threads: intended here
+            warnings.simplefilter("ignore", DeprecationWarning)
+            proc.start()
+        child.close()
+        try:
+            if parent.poll(limit):
+                kind, out = parent.recv()
+                proc.join(5)
+                if kind == "error":
+                    raise MeshError(f"xatlas could not unwrap the mesh ({out})")
+                return out
+        except EOFError:
+            pass                              # the child died without an answer: retry
+        finally:
+            parent.close()
+            if proc.is_alive():
+                proc.kill()
+            proc.join(5)
+    raise MeshError(f"xatlas did not finish unwrapping the mesh ({len(faces)} faces) in "
+                    f"{limit:.0f} s, twice; give the mesh UVs of its own (export it with a UV "
+                    "map) or simplify it")
+
+
+def unwrap(vertices: np.ndarray, faces: np.ndarray, padding: int = 4, resolution: int = 1024):
+    """Make a discontinuous UV atlas with xatlas.
+
+    Returns ``(uvs, face_uvs, uv_source)``; ``uv_source`` maps each UV vertex back to its
+    original vertex. ``padding`` texels are kept between charts at ``resolution``. xatlas runs
+    in a child process with a time limit (see :func:`_xatlas_guarded`).
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    ext = float(np.ptp(v, axis=0).max()) if len(v) else 1.0
+    if ext > 0 and not 1e-2 <= ext <= 1e2:
+        # tiny or huge meshes: unwrap a copy scaled by a power of two to about a metre (the
+        # UVs do not depend on the scale; xatlas's tolerances do)
+        v = (v - v.min(axis=0)) * 2.0 ** -round(math.log2(ext))
+    vmapping, indices, uvs = _xatlas_guarded(v, np.asarray(faces), padding, resolution)
     if not np.array_equal(vmapping[indices], faces):
         raise MeshError("xatlas changed the face order; cannot map the atlas back to the mesh")
     return uvs.astype(np.float64), indices.astype(np.int64), vmapping.astype(np.int64)
