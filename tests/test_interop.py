@@ -318,3 +318,14 @@ os._exit(0)
     for kind in ("normal", "wetness", "height"):
         src, cs, frames = next(v for k, v in info["imgs"].items() if kind in k)
         assert (src, cs, frames) == ("SEQUENCE", "Non-Color", 3), (kind, src, cs, frames)
+
+
+def test_text_gltf_with_an_external_buffer_keeps_its_uvs(tmp_path):
+    gltf, binary = glb_unpack((DATA / "sphere.glb").read_bytes())
+    assert all("material" not in p for m in gltf["meshes"] for p in m["primitives"])
+    (tmp_path / "sphere.bin").write_bytes(binary)
+    gltf["buffers"][0]["uri"] = "sphere.bin"
+    (tmp_path / "sphere.gltf").write_text(json.dumps(gltf))
+    m, p, uv = loaded_corners(tmp_path / "sphere.gltf")
+    fp, fuv = file_corners(DATA / "sphere.glb")
+    np.testing.assert_allclose(canon(p, uv), canon(fp, fuv), atol=2e-5)
