@@ -370,3 +370,89 @@ def test_usd_point_cache_and_ply(tmp_path):
                  "manifest.json", "plate_height.0004.exr", "plate_normal.0004.png"):
         s, problems = inspect(out / name)
         assert problems == [], (name, problems)
+
+
+@pytest.mark.parametrize("res", [256, 512])
+@pytest.mark.parametrize("theta, mass", [(40.0, 2e-6), (90.0, 2e-5), (120.0, 5e-6)])
+@pytest.mark.parametrize("backend", ["numpy", "warp"])
+def test_isolated_drop_has_no_brim(res, theta, mass, backend):
+    """A lone drop's height falls monotonically from its centre to zero at its contact line:
+    the liquid-bridge pass leaves it exactly as it is (no ring of blurred water round it)."""
+    from dropsim.physics.shape import contact_radius
+
+    _, atlas = baked("plane", res, size=0.05, n=8)
+    sc, b = _scene(atlas, Material(contact_angle=theta))
+    sc.add_droplets(b, [[0.5, 0.5]], mass)
+    bare = Painter.for_body(sc, b, MapParams(bridge=False, backend=backend)).paint()
+    fm = Painter.for_body(sc, b, MapParams(backend=backend)).paint()
+    np.testing.assert_allclose(fm.height, bare.height, atol=1e-9)
+    np.testing.assert_allclose(fm.coverage, bare.coverage, atol=1e-6)
+    a = float(contact_radius(mass / 1000, np.radians(theta)))
+    texel = 0.05 / res
+    c = res / 2 - 0.5                                       # the centre, in texel indices
+    for ang in np.linspace(0, 2 * np.pi, 16, endpoint=False):
+        r = np.arange(0, 2.5 * a / texel)
+        j = np.round(c + r * np.sin(ang)).astype(int)
+        i = np.round(c + r * np.cos(ang)).astype(int)
+        h = fm.height[j, i]
+        assert h[0] > 0 and np.all(np.diff(h) <= 1e-12), (ang, h)
+        assert np.all(h[r * texel > a + 1.5 * texel] == 0)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "warp"])
+def test_close_drops_are_joined_by_a_bridge_of_water(backend):
+    """Two drops 3 texels apart: water (height and coverage) all along the line between their
+    centres; 20 texels apart: dry between them."""
+    from dropsim.physics.shape import contact_radius
+
+    _, atlas = baked("plane", 512, size=0.1, n=8)
+    m = 5e-6
+    a = float(contact_radius(m / 1000))
+    texel = 0.1 / 512
+    for gap, joined in ((3.0, True), (20.0, False)):
+        sc, b = _scene(atlas)
+        d_uv = (2 * a + gap * texel) / 0.1
+        sc.add_droplets(b, [[0.5 - d_uv / 2, 0.5], [0.5 + d_uv / 2, 0.5]], m)
+        fm = Painter.for_body(sc, b, MapParams(backend=backend)).paint()
+        j = int(0.5 * 512)
+        i0, i1 = int((0.5 - d_uv / 2) * 512), int((0.5 + d_uv / 2) * 512)
+        line = fm.height[j, i0:i1 + 1]
+        mid = fm.height[j, (i0 + i1) // 2]
+        if joined:
+            assert (line > 0).all() and mid > 0.05 * line.max(), (mid, line.max())
+        else:
+            assert mid == 0
+
+
+@pytest.mark.parametrize("tilt, mass, sub", [(30, 4e-5, 0), (60, 4e-5, 2), (90, 2e-5, 0),
+                                             (75, 8e-5, 1)])
+@pytest.mark.parametrize("backend", ["numpy", "warp"])
+def test_a_sliding_drop_leaves_one_continuous_wet_streak(tilt, mass, sub, backend):
+    """Painted at 60 frames/s, a drop sliding several of its diameters per frame wets its
+    whole path: the wet region is one connected component, as long as the path."""
+    import cv2
+
+    from dropsim.geometry.transforms import rigid
+    from dropsim.params import SurfaceParams
+
+    _, atlas = baked("plane", 512, size=0.2, n=8)
+    sc = Scene(capacity=5000, params=SurfaceParams(trail_subdivision=sub))
+    b = sc.add_body(atlas, transform=rigid((0, 0, 0), (tilt, 0, 0)),
+                    material=Material(mu_kinetic=0.02, pinning=0.3))
+    sc.add_droplets(b, [[0.5, 0.6]], mass)
+    p = Painter.for_body(sc, b, MapParams(backend=backend))
+    start = None
+    for f in range(10):
+        for _ in range(17):
+            sc.step(1 / (60 * 17))
+        fm = p.paint(1 / 60)
+        d = sc.droplets()
+        if start is None:
+            start = d["uv"][0].copy()
+    end = d["uv"][0]
+    w = fm.wetness > 0.05
+    n, lab = cv2.connectedComponents(w.astype(np.uint8))
+    assert n - 1 == 1, n - 1
+    rows = np.nonzero(w)[0]
+    path = abs(end[1] - start[1]) * 512
+    assert path > 40 and np.ptp(rows) >= path          # the streak spans the whole path

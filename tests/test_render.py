@@ -164,3 +164,22 @@ def test_simulate_preview_renders_while_simulating(tmp_path):
 
     img, _ = read_png(frames[-1], flip=False)
     assert img.std() > 10
+
+
+def test_light_follows_the_camera_round_the_bunny(wet_bunny):
+    """Lit from the camera's side at every azimuth: the bunny's mean luminance varies by less
+    than 30 % over 8 azimuths (a fixed world light left it almost black from behind)."""
+    atlas, view, fm, _ = wet_bunny
+    means = []
+    for az in range(0, 360, 45):
+        cam = orbit_camera(atlas.vertices.mean(0), 0.32, azimuth=az, elevation=12)
+        view.base = (0.8, 0.78, 0.7)
+        a = _R.render(cam, [(view, np.eye(4))], wet=False)
+        view.base = (0.2, 0.9, 0.3)
+        b = _R.render(cam, [(view, np.eye(4))], wet=False)
+        body = np.abs(a.astype(int) - b.astype(int)).sum(-1) > 30
+        assert body.sum() > 2000
+        means.append(_luma(a)[body].mean())
+    view.base = (0.82, 0.78, 0.72)
+    means = np.array(means)
+    assert (means.max() - means.min()) / means.max() < 0.30, means

@@ -1,8 +1,14 @@
 """Liquid bridges (paper 3.7): where droplets nearly touch, water fills the gap.
 
 The coverage is blurred (Gaussian, sigma ``bridge_radius`` texels), put through levels (black,
-gamma, white on a 0-255 scale), and mixed back: coverage = max(C, L), height = max(H, L * local
-mean height). The blur sees across seams: the gutter is filled from the partner island first.
+gamma, white on a 0-255 scale), and mixed back: coverage = max(C, min(L, close(C))), height =
+max(H, min(L * local mean height, close(H))). ``close`` is a morphological closing (a dilation
+then an erosion) with a disc of radius ``closing_radius`` (half the blur's reach): it fills
+the gaps between droplets narrower than about its diameter and leaves a lone droplet exactly
+as it is (a closing does not change a profile that falls from its centre), so an isolated
+drop keeps a height that falls monotonically to zero at its contact line, with no brim of
+blurred water round it, while two drops close together are joined by a bridge. The blur and
+the closing see across seams: the gutter is filled from the partner island first.
 Two implementations: :func:`bridge_numpy` (OpenCV, fastest on a CPU) and :func:`bridge_warp`
 (Warp kernels, for CUDA); a test checks that they agree.
 """
@@ -18,7 +24,8 @@ from .gutter import fill_gutter
 
 wp = warp()
 
-__all__ = ["levels", "gauss_weights", "blur_pass", "bridge_mix", "bridge_numpy", "bridge_warp"]
+__all__ = ["levels", "gauss_weights", "closing_radius", "closing_element", "blur_pass",
+           "morph_pass", "bridge_mix", "bridge_numpy", "bridge_warp", "mix_levels"]
 
 
 def levels(x255, black=11.0, gamma=2.35, white=255.0):
@@ -34,6 +41,66 @@ def gauss_weights(sigma):
     x = np.arange(-r, r + 1, dtype=np.float64)
     w = np.exp(-0.5 * (x / sigma) ** 2)
     return (w / w.sum()).astype(np.float32), r
+
+
+def closing_radius(sigma) -> int:
+    """Radius (texels) of the bridge's closing disc: half the blur's reach (3 sigma), so that
+    the closing (reach twice its radius) needs no wider border than the blur."""
+    return gauss_weights(sigma)[1] // 2
+
+
+def closing_element(sigma):
+    """The closing's disc as OpenCV makes it (uint8, 2 rc + 1 square), and its offsets
+    (n, 2) int32 (dy, dx) for the Warp kernel."""
+    import cv2
+
+    rc = closing_radius(sigma)
+    se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rc + 1, 2 * rc + 1))
+    dy, dx = np.nonzero(se)
+    return se, np.stack([dy - rc, dx - rc], 1).astype(np.int32)
+
+
+def close(img, se):
+    """Morphological closing with OpenCV; outside the image counts as nothing (neither
+    raises a maximum nor lowers a minimum), as in :func:`morph_pass`."""
+    import cv2
+
+    if se.shape[0] <= 1:
+        return img
+    return cv2.morphologyEx(img, cv2.MORPH_CLOSE, se)    # the default border is neutral
+
+
+def mix_levels(h0, c0, cb, hb, hc, cc, params):
+    """The bridge's mix: levels L of the blurred coverage ``cb``; coverage max(c0, min(L,
+    cc)), height max(h0, min(L hb / cb, hc)) with ``cc``, ``hc`` the closings."""
+    p = params
+    L = np.zeros_like(cb)
+    lit = cb * 255.0 > p.levels_black
+    x = (cb[lit] * 255.0 - p.levels_black) / (p.levels_white - p.levels_black)
+    L[lit] = np.minimum(x, 1.0) ** (1.0 / p.levels_gamma)
+    return (np.maximum(c0, np.minimum(L, cc)),
+            np.maximum(h0, np.minimum(L * hb / np.maximum(cb, 1e-6), hc)))
+
+
+@wp.kernel
+def morph_pass(src: wp.array2d(dtype=float), offsets: wp.array(dtype=wp.vec2i), erode: int,
+               dst: wp.array2d(dtype=float)):
+    """Dilation (``erode`` = 0: the maximum) or erosion (1: the minimum) over the offsets;
+    texels outside the image are left out, as OpenCV's default morphology border."""
+    j, i = wp.tid()
+    n = src.shape[0]
+    acc = src[j, i]
+    for k in range(offsets.shape[0]):
+        o = offsets[k]
+        jj = j + o[0]
+        ii = i + o[1]
+        if jj >= 0 and jj < n and ii >= 0 and ii < n:
+            v = src[jj, ii]
+            if erode == 0:
+                acc = wp.max(acc, v)
+            else:
+                acc = wp.min(acc, v)
+    dst[j, i] = acc
 
 
 @wp.kernel
@@ -57,6 +124,7 @@ def blur_pass(src: wp.array2d(dtype=float), weights: wp.array(dtype=float), radi
 @wp.kernel
 def bridge_mix(cov: wp.array2d(dtype=float), cblur: wp.array2d(dtype=float),
                height: wp.array2d(dtype=float), hblur: wp.array2d(dtype=float),
+               cclose: wp.array2d(dtype=float), hclose: wp.array2d(dtype=float),
                black: float, inv_gamma: float, white: float, on: wp.array2d(dtype=wp.int32),
                # outputs
                cov_out: wp.array2d(dtype=float), h_out: wp.array2d(dtype=float)):
@@ -65,11 +133,13 @@ def bridge_mix(cov: wp.array2d(dtype=float), cblur: wp.array2d(dtype=float),
         cov_out[j, i] = 0.0
         h_out[j, i] = 0.0
         return
-    x = wp.clamp((cblur[j, i] * 255.0 - black) / (white - black), 0.0, 1.0)
-    L = wp.pow(x, inv_gamma)
+    L = float(0.0)
+    if cblur[j, i] * 255.0 > black:
+        x = wp.min((cblur[j, i] * 255.0 - black) / (white - black), 1.0)
+        L = wp.pow(x, inv_gamma)
     mean_h = hblur[j, i] / wp.max(cblur[j, i], 1.0e-6)
-    cov_out[j, i] = wp.max(cov[j, i], L)
-    h_out[j, i] = wp.max(height[j, i], L * mean_h)
+    cov_out[j, i] = wp.max(cov[j, i], wp.min(L, cclose[j, i]))
+    h_out[j, i] = wp.max(height[j, i], wp.min(L * mean_h, hclose[j, i]))
 
 
 def bridge_numpy(H, C, params, gutter_dst, gutter_src, mask):
@@ -85,13 +155,9 @@ def bridge_numpy(H, C, params, gutter_dst, gutter_src, mask):
         arr.reshape(-1)[gutter_dst] = src.reshape(-1)[gutter_src]
     cb = cv2.GaussianBlur(Cg, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
     hb = cv2.GaussianBlur(Hg, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
-    L = np.zeros_like(cb)
-    lit = cb * 255.0 > p.levels_black
-    x = (cb[lit] * 255.0 - p.levels_black) / (p.levels_white - p.levels_black)
-    L[lit] = np.minimum(x, 1.0) ** (1.0 / p.levels_gamma)
-    C = np.maximum(C, L) * mask
-    H = np.maximum(H, L * hb / np.maximum(cb, 1e-6)) * mask
-    return H, C
+    se, _ = closing_element(p.bridge_radius)
+    C2, H2 = mix_levels(H, C, cb, hb, close(Hg, se), close(Cg, se), p)
+    return H2 * mask, C2 * mask
 
 
 def bridge_warp(H, C, params, gutter_src, on, device):
@@ -113,9 +179,19 @@ def bridge_warp(H, C, params, gutter_src, on, device):
     wp.launch(fill_gutter, dim=(R, R), inputs=[C, gutter_src, R, Cg], device=d)
     wp.launch(fill_gutter, dim=(R, R), inputs=[H, gutter_src, R, Hg], device=d)
     cb, hb = blur(Cg), blur(Hg)
+    offs = wp.array(closing_element(p.bridge_radius)[1], dtype=wp.vec2i, device=d)
+
+    def closing(x):
+        a = wp.zeros((R, R), dtype=float, device=d)
+        out = wp.zeros((R, R), dtype=float, device=d)
+        wp.launch(morph_pass, dim=(R, R), inputs=[x, offs, 0, a], device=d)
+        wp.launch(morph_pass, dim=(R, R), inputs=[a, offs, 1, out], device=d)
+        return out
+
     C2 = wp.zeros((R, R), dtype=float, device=d)
     H2 = wp.zeros((R, R), dtype=float, device=d)
     wp.launch(bridge_mix, dim=(R, R),
-              inputs=[C, cb, H, hb, p.levels_black, 1.0 / p.levels_gamma, p.levels_white, on],
+              inputs=[C, cb, H, hb, closing(Cg), closing(Hg), p.levels_black,
+                      1.0 / p.levels_gamma, p.levels_white, on],
               outputs=[C2, H2], device=d)
     return H2, C2

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from .bridge import gauss_weights
+from .bridge import close, closing_element, gauss_weights, mix_levels
 from .gutter import rotate
 
 __all__ = ["TiledPasses", "tile_size"]
@@ -66,6 +66,7 @@ class TiledPasses:
         self.fix = {k: self._tile_of(st[k][0]) for k in ("u", "v")}
         self.bridge = bool(params.bridge and params.bridge_radius > 0)
         self.r = gauss_weights(params.bridge_radius)[1] if self.bridge else 0
+        self.se = closing_element(params.bridge_radius)[0] if self.bridge else None
         self.mask = mask
         self.G = st["G"]
         f32 = np.float32
@@ -296,7 +297,8 @@ class TiledPasses:
                                   borderType=cv2.BORDER_REPLICATE)
             hb = cv2.GaussianBlur(self.Hg, (k, k), p.bridge_radius,
                                   borderType=cv2.BORDER_REPLICATE)
-            c2, h2 = self._mix(H, C, cb, hb)
+            c2, h2 = mix_levels(H, C, cb, hb, close(self.Hg, self.se), close(self.Cg, self.se),
+                                p)
             self._put(self.C, B, c2)
             self._put(self.H, B, h2)
             return
@@ -309,24 +311,15 @@ class TiledPasses:
             rs, re, cs, ce = y0 * T, (y0 + h) * T, x0 * T, (x0 + w) * T
             pr0, pr1, pc0, pc1 = max(rs - r, 0), min(re + r, R), max(cs - r, 0), min(ce + r, R)
             inner = (slice(rs - pr0, re - pr0), slice(cs - pc0, ce - pc0))
-            cb, hb = (cv2.GaussianBlur(np.ascontiguousarray(img[pr0:pr1, pc0:pc1]), (k, k),
-                                       p.bridge_radius, borderType=cv2.BORDER_REPLICATE)[inner]
-                      for img in (self.Cg, self.Hg))
+            cut = [np.ascontiguousarray(img[pr0:pr1, pc0:pc1]) for img in (self.Cg, self.Hg)]
+            cb, hb = (cv2.GaussianBlur(x, (k, k), p.bridge_radius,
+                                       borderType=cv2.BORDER_REPLICATE)[inner] for x in cut)
+            cc, hc = (close(x, self.se)[inner] for x in cut)
             box = (slice(rs, re), slice(cs, ce))
-            c2, h2 = self._mix(H[box], C[box], cb, hb)
+            c2, h2 = mix_levels(H[box], C[box], cb, hb, hc, cc, p)
             put = self.mask[box] & np.repeat(np.repeat(Bt[y0:y0 + h, x0:x0 + w], T, 0), T, 1)
             np.copyto(self.C[box], c2, where=put)
             np.copyto(self.H[box], h2, where=put)
-
-    def _mix(self, h0, c0, cb, hb):
-        """Levels of the blurred coverage, mixed back (as :func:`~.bridge.bridge_numpy`,
-        before its mask)."""
-        p = self.p
-        L = np.zeros_like(cb)
-        lit = cb * 255.0 > p.levels_black
-        x = (cb[lit] * 255.0 - p.levels_black) / (p.levels_white - p.levels_black)
-        L[lit] = np.minimum(x, 1.0) ** (1.0 / p.levels_gamma)
-        return np.maximum(c0, L), np.maximum(h0, L * hb / np.maximum(cb, 1e-6))
 
     def _normals(self, Dn):
         """N on the surface texels of tiles Dn: central differences of H (one-sided at island

@@ -175,6 +175,13 @@ class Footprints:
     disc_c: wp.array2d(dtype=wp.vec2)
     disc_f: wp.array2d(dtype=wp.int32)
     box: wp.array2d(dtype=wp.vec4i)
+    id: wp.array(dtype=wp.int32)
+    # strokes: a droplet that moved on its island since the last paint, from its old to its
+    # new uv, with its contact radius in uv units (for the wetness it leaves on the way)
+    n_strokes: wp.array(dtype=wp.int32)
+    stroke: wp.array(dtype=wp.vec4)
+    stroke_r: wp.array(dtype=float)
+    stroke_isl: wp.array(dtype=wp.int32)
 
 
 @wp.func
@@ -237,7 +244,26 @@ def find_changes(pm: PaintModel, shape: DropShape, pool: Pool, full: int, tile: 
         for k in range(3):
             if fp.disc_f[i, k] >= 0:
                 mark_box(fp.box[i, k], tile, dirty)
+        # the same droplet, still on the same island: a stroke of wetness along its path
+        if on == 1 and fp.id[i] == pool.id[i] and fp.face[i] >= 0:
+            isl = pm.face_island[f]
+            moved = wp.length(pool.uv[i] - fp.uv[i]) > 0.0
+            if pm.face_island[fp.face[i]] == isl and moved:
+                J = pm.face_J[f]
+                ju = wp.vec3(J[0, 0], J[1, 0], J[2, 0])
+                jv = wp.vec3(J[0, 1], J[1, 1], J[2, 1])
+                scale = wp.sqrt(wp.max(wp.length(wp.cross(ju, jv)), 1.0e-30))   # m per uv
+                a0 = wp_contact_radius(pool.mass[i], shape.rho, shape.cap_factor,
+                                       shape.sin_theta, shape.radius_law, shape.paper_k)
+                k = wp.atomic_add(fp.n_strokes, 0, 1)
+                if k < fp.stroke.shape[0]:
+                    o = fp.uv[i]
+                    c0 = pool.uv[i]
+                    fp.stroke[k] = wp.vec4(o[0], o[1], c0[0], c0[1])
+                    fp.stroke_r[k] = a0 / scale
+                    fp.stroke_isl[k] = isl
     fp.on[i] = on
+    fp.id[i] = pool.id[i]
     for k in range(3):
         fp.disc_f[i, k] = -1
     if on == 0:
@@ -335,6 +361,11 @@ class Splatter:
         fp.disc_c = wp.zeros((capacity, 3), dtype=wp.vec2, device=d)
         fp.disc_f = wp.full((capacity, 3), -1, dtype=wp.int32, device=d)
         fp.box = wp.zeros((capacity, 3), dtype=wp.vec4i, device=d)
+        fp.id = wp.full(capacity, -1, dtype=wp.int32, device=d)
+        fp.n_strokes = wp.zeros(1, dtype=wp.int32, device=d)
+        fp.stroke = wp.zeros(capacity, dtype=wp.vec4, device=d)
+        fp.stroke_r = wp.zeros(capacity, dtype=float, device=d)
+        fp.stroke_isl = wp.zeros(capacity, dtype=wp.int32, device=d)
         self.fp = fp
         self.capacity = capacity
         self.n = 0                 # slots looked at by the last update
@@ -354,6 +385,7 @@ class Splatter:
             self.dirty.fill_(1)
         else:
             self.dirty.zero_()
+        self.fp.n_strokes.zero_()
         args = [self.pm, self.shape]
         if n > 0:
             wp.launch(find_changes, dim=n,
@@ -380,6 +412,16 @@ class Splatter:
                       inputs=[*args, self.profile, self.fp, self.tile, self.dirty],
                       outputs=[self.height, self.cover], device=d)
         return self.height, self.cover
+
+
+    def strokes(self):
+        """(old uv, new uv) (n, 4), radius in uv units (n,), island (n,) of the droplets that
+        moved on their island in the last :meth:`update` (numpy)."""
+        k = min(int(self.fp.n_strokes.numpy()[0]), self.capacity)
+        if k == 0:
+            return np.zeros((0, 4), np.float32), np.zeros(0, np.float32), np.zeros(0, np.int32)
+        return (self.fp.stroke.numpy()[:k], self.fp.stroke_r.numpy()[:k],
+                self.fp.stroke_isl.numpy()[:k])
 
 
 def splat(pm: PaintModel, shape: DropShape, profile: str, pool, n: int, device):

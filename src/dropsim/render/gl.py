@@ -174,8 +174,20 @@ class Renderer:
         self.n_sphere = len(v)
         self.vbo_inst = ctx.buffer(reserve=16 * 4)
         self.vao_drop = None
-        self.light = (0.4, 0.9, 0.5)
+        #: the key light's direction: in camera axes (x right, y up, z towards the viewer)
+        #: when ``light_space == "camera"`` (the default: the light moves with the camera,
+        #: from above and to the left of it), else in world axes
+        self.light = (-0.3, 0.8, 0.55)
+        self.light_space = "camera"
         self.refraction = 0.06
+
+    def light_dir(self, camera: Camera) -> tuple:
+        """The key light's world direction for ``camera``."""
+        L = np.asarray(self.light, float)
+        if self.light_space == "camera":
+            M = camera.view()[:3, :3]            # rows: right, up, back (towards the eye)
+            L = M.T @ L
+        return tuple(map(float, L / max(np.linalg.norm(L), 1e-30)))
 
     def body(self, atlas, base_color=(0.82, 0.78, 0.72)) -> BodyView:
         return BodyView(self.ctx, atlas, base_color)
@@ -186,7 +198,7 @@ class Renderer:
         p = self.p_body
         p["u_view_proj"].write(_mat(vp))
         p["u_eye"].value = tuple(map(float, camera.eye))
-        p["u_light"].value = tuple(map(float, self.light))
+        p["u_light"].value = self.light_dir(camera)
         p["u_size"].value = (float(w), float(h))
         p["u_wet"].value = int(wet)   # 0 dry, 1 with water, 2 wet surface under the water
         p["u_mode"].value = int(mode)
@@ -240,7 +252,7 @@ class Renderer:
             pd = self.p_drop
             pd["u_view_proj"].write(_mat(camera.view_proj(w / h)))
             pd["u_eye"].value = tuple(map(float, camera.eye))
-            pd["u_light"].value = tuple(map(float, self.light))
+            pd["u_light"].value = self.light_dir(camera)
             pd["u_size"].value = (float(w), float(h))
             pd["u_refraction"].value = float(self.refraction)
             pd["u_background"].value = 3
