@@ -131,3 +131,24 @@ def test_player_plays_a_run_with_its_mesh_and_lights_the_drops_right(lit_run, tm
         south = shots["z"][j + r, c] - shots["z"][j - r, c]
         north = shots["-z"][j + r, c] - shots["-z"][j - r, c]
         assert south > 25 and north < -25, (x, z, south, north)
+
+
+VALIDATOR = PAGE / "node_modules" / "gltf-validator"
+
+
+@pytest.mark.parametrize("name", ["bunny", "cube", "sphere", "plane-two-islands"])
+def test_written_glb_passes_the_khronos_gltf_validator(tmp_path, name):
+    """No errors and no warnings from the Khronos glTF validator (npm gltf-validator, installed
+    by `npm install` in examples/threejs)."""
+    import json
+
+    if shutil.which("node") is None or not VALIDATOR.exists():
+        pytest.skip("needs node and `npm install` in examples/threejs (gltf-validator)")
+    from dropsim.io.meshfile import export_mesh
+
+    _, atlas = baked(name, 64)
+    glb = export_mesh(atlas, tmp_path)[1]
+    r = subprocess.run(["node", str(PAGE / "validate_gltf.mjs"), str(glb)], capture_output=True,
+                       text=True, timeout=120)
+    rep = json.loads(r.stdout.strip().splitlines()[-1])
+    assert r.returncode == 0 and rep["errors"] == 0 and rep["warnings"] == 0, rep
