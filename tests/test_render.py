@@ -183,3 +183,64 @@ def test_light_follows_the_camera_round_the_bunny(wet_bunny):
     view.base = (0.82, 0.78, 0.72)
     means = np.array(means)
     assert (means.max() - means.min()) / means.max() < 0.30, means
+
+
+def _drop_on_pane(theta, pattern, period, S=400):
+    """One large drop on a glass pane facing the camera, a wall 0.5 m behind it."""
+    from dropsim.geometry.transforms import rigid
+    from dropsim.params import Material
+    from dropsim.render import Camera
+    from dropsim.render.gl import Stage
+
+    R = Renderer(S, S)
+    _, atlas = baked("plane", 512, size=0.1, n=8)
+    sc = Scene(capacity=10)
+    M = rigid((0, 0, 0), (90, 0, 0))                          # the plane turned to face +z
+    b = sc.add_body(atlas, transform=M, material=Material(contact_angle=theta))
+    sc.add_droplets(b, [[0.5, 0.5]], 3e-4)
+    fm = Painter.for_body(sc, b, MapParams(bridge=False)).paint()
+    view = R.body(atlas)
+    view.glass = True
+    view.set_maps(fm.normal, fm.coverage, fm.wetness, fm.height)
+    cam = Camera(eye=(0, 0, 0.25), target=(0, 0, 0), fov=20, near=0.01, far=10)
+    R.stage = Stage(kind="wall", wall_point=(0, 0, -0.5), wall_normal=(0, 0, 1),
+                    pattern=pattern, period=period)
+    img = R.render(cam, [(view, M)]).mean(-1)
+    mask = R.render(cam, [(view, M)], mode=1)[..., 0] > 127
+    return img, mask
+
+
+@pytest.mark.parametrize("theta", [30.0, 60.0, 90.0])
+def test_a_drop_on_glass_is_a_lens_that_inverts_what_is_behind(theta):
+    """Black on the left, white on the right behind the pane: through the drop, white on the
+    left of its centre and black on the right (the scene behind, upside down and mirrored,
+    as in photos of rain on a window)."""
+    img, mask = _drop_on_pane(theta, "split", 0.05)
+    S = img.shape[0]
+    c = S // 2
+    assert img[c, 20] < 30 and img[c, S - 20] > 150                # the wall itself
+    cols = np.nonzero(mask[c])[0]
+    r = (cols.max() - cols.min()) / 2
+    assert r > 15
+    left = img[c, int(c - 0.7 * r):c - 3].mean()
+    right = img[c, c + 3:int(c + 0.7 * r)].mean()
+    assert left > right + 60, (left, right)
+
+
+def test_a_drop_on_glass_shows_a_smaller_image_of_a_checker_behind():
+    """A checker behind the pane is seen through the drop with a smaller period (a real,
+    inverted, minified image) than around it: by at least a factor 2."""
+    img, mask = _drop_on_pane(90.0, "checker", 0.01)
+    c = img.shape[0] // 2
+    cols = np.nonzero(mask[c])[0]
+    r = (cols.max() - cols.min()) / 2
+
+    def period(row):
+        b = row > row.mean()
+        edges = np.count_nonzero(b[1:] != b[:-1])
+        return 2 * len(row) / max(edges, 1)
+
+    inside = np.mean([period(img[j, int(c - 0.6 * r):int(c + 0.6 * r)])
+                      for j in range(c - 3, c + 4)])
+    outside = np.mean([period(img[j, 10:int(c - 1.5 * r)]) for j in range(c - 3, c + 4)])
+    assert inside * 2 < outside, (inside, outside)

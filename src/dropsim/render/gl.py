@@ -1,11 +1,17 @@
-"""The renderer: backdrop, bodies with their frame maps, air droplets as instanced spheres.
+"""The renderer: a stage (sky and a floor in perspective, or a wall), bodies with their frame
+maps, air droplets as instanced, motion-blurred spheres.
 
-Two passes, as the paper's section 3.7 describes: the backdrop and the dry bodies are drawn into
-a texture first; then the final image is drawn with the water on the bodies looking that texture
-up with an offset from the droplet normals (refraction), mixed with a Fresnel reflection of a
-sky and a specular highlight; wetness darkens the base colour. Shaders are the files in
-``dropsim/render/shaders``. The normal map is applied in the tangent frame the maps were made in
-(T = dP/du, B towards dP/dv, N), taken per corner from the atlas.
+Two passes, as the paper's section 3.7 describes: the stage and the bodies without their water
+(glass bodies left out) are drawn into a texture first, with the world position of every pixel;
+then the final image is drawn with the water as a lens: the view ray refracts into each drop's
+surface (normal and height maps, index of refraction 1.33) and is followed to what is under
+it (an opaque body) or, through a glass body, out of the back face to what is behind, looked
+up in the first pass where it lands, so a thick drop on a pane shows the scene behind it
+inverted. Fresnel reflection of a procedural sky whose sun is the key light (it moves with the
+camera), a sharp highlight, a dark rim where light cannot leave; wetness is a darker, glossier
+film; a gentle filmic tone curve. Shaders are the files in ``dropsim/render/shaders``
+(``common.glsl`` is prepended to each fragment shader). The normal map is applied in the
+tangent frame the maps were made in (T = dP/du, B towards dP/dv, N), per corner from the atlas.
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ import numpy as np
 
 from ..io.safety import UserError
 
-__all__ = ["Renderer", "Camera", "RenderError", "orbit_camera", "BodyView"]
+__all__ = ["Renderer", "Camera", "RenderError", "orbit_camera", "BodyView", "Stage"]
 
 
 class RenderError(UserError, RuntimeError):
@@ -25,7 +31,29 @@ class RenderError(UserError, RuntimeError):
 
 
 def _shader(name: str) -> str:
-    return (resources.files("dropsim.render") / "shaders" / name).read_text()
+    text = (resources.files("dropsim.render") / "shaders" / name).read_text()
+    if name.endswith(".frag"):
+        common = (resources.files("dropsim.render") / "shaders" / "common.glsl").read_text()
+        body = "\n".join(ln for ln in text.splitlines() if not ln.startswith("#version"))
+        text = "#version 330\n" + common + "\n" + body
+    return text
+
+
+@dataclass
+class Stage:
+    """What is behind the bodies. ``kind``: "ground" (a checker floor at ``floor_y`` in
+    perspective under the sky, with soft contact ``shadows`` (x, z, radius, strength) under the
+    bodies), "wall" (a vertical wall through ``wall_point`` facing ``wall_normal``, with a
+    ``pattern``: "checker" or "split", black where its x < 0 and white elsewhere) or "screen"
+    (the old flat checker). ``period``: checker squares in metres."""
+
+    kind: str = "ground"
+    floor_y: float = 0.0
+    period: float = 0.05
+    shadows: tuple = ()
+    wall_point: tuple = (0.0, 0.0, -1.0)
+    wall_normal: tuple = (0.0, 0.0, 1.0)
+    pattern: str = "checker"
 
 
 @dataclass
@@ -78,6 +106,12 @@ def orbit_camera(target, distance, azimuth=30.0, elevation=15.0, fov=35.0) -> Ca
                   near=distance / 100, far=distance * 100)
 
 
+def _set(prog, name, value):
+    """Set a uniform the program uses (the GLSL compiler drops unused ones)."""
+    if name in prog:
+        prog[name].value = value
+
+
 def _mat(m):
     return np.ascontiguousarray(np.asarray(m, np.float32).T).tobytes()  # column-major
 
@@ -100,12 +134,15 @@ class BodyView:
         R = atlas.resolution
         self.res = R
         self.base = base_color
+        self.glass = False          # a transparent pane: the scene behind shows through
+        self.t_height = ctx.texture((R, R), 1, np.zeros((R, R), np.float32).tobytes(),
+                                    dtype="f4")
         flat = np.zeros((R, R, 3), np.uint8)
         flat[..., :2], flat[..., 2] = 128, 255
         self.t_normal = ctx.texture((R, R), 3, flat.tobytes())
         self.t_cov = ctx.texture((R, R), 1, np.zeros((R, R), np.uint8).tobytes())
         self.t_wet = ctx.texture((R, R), 1, np.zeros((R, R), np.uint8).tobytes())
-        for t in (self.t_normal, self.t_cov, self.t_wet):
+        for t in (self.t_normal, self.t_cov, self.t_wet, self.t_height):
             t.repeat_x = t.repeat_y = False
         self.vaos = {}
 
@@ -117,9 +154,12 @@ class BodyView:
                         "in_uv")])
         return self.vaos[key]
 
-    def set_maps(self, normal=None, coverage=None, wetness=None):
+    def set_maps(self, normal=None, coverage=None, wetness=None, height=None):
         """Upload maps: ``normal`` (R, R, 3) unit tangent-space normals or 0..255 RGB,
-        ``coverage`` and ``wetness`` (R, R) in [0, 1]; rows run along +v (as the arrays are)."""
+        ``coverage`` and ``wetness`` (R, R) in [0, 1], ``height`` (R, R) metres; rows run
+        along +v (as the arrays are)."""
+        if height is not None:
+            self.t_height.write(np.ascontiguousarray(height, dtype=np.float32).tobytes())
         if normal is not None:
             n = np.asarray(normal)
             if n.dtype != np.uint8:
@@ -160,7 +200,9 @@ class Renderer:
         self.vao_back = ctx.vertex_array(self.p_back, [])
         w, h = self.size
         self.t_bg = ctx.texture((w, h), 3)
-        self.fbo_bg = ctx.framebuffer([self.t_bg], ctx.depth_renderbuffer((w, h)))
+        self.t_pos = ctx.texture((w, h), 4, dtype="f4")
+        self.t_pos.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.fbo_bg = ctx.framebuffer([self.t_bg, self.t_pos], ctx.depth_renderbuffer((w, h)))
         s = self.samples if self.samples > 1 else 0
         self.fbo_ms = ctx.framebuffer([ctx.renderbuffer((w, h), 3, samples=s)],
                                       ctx.depth_renderbuffer((w, h), samples=s))
@@ -172,8 +214,11 @@ class Renderer:
         v = ico.vertices[ico.faces].reshape(-1, 3).astype(np.float32)
         self.vbo_sphere = ctx.buffer(v.tobytes())
         self.n_sphere = len(v)
-        self.vbo_inst = ctx.buffer(reserve=16 * 4)
+        self.vbo_inst = ctx.buffer(reserve=28 * 4)
         self.vao_drop = None
+        self.stage = Stage()
+        self.ior = 1.33
+        self.shutter = 1.0 / 60.0       # s: the streak a falling drop leaves in one image
         #: the key light's direction: in camera axes (x right, y up, z towards the viewer)
         #: when ``light_space == "camera"`` (the default: the light moves with the camera,
         #: from above and to the left of it), else in world axes
@@ -192,31 +237,58 @@ class Renderer:
     def body(self, atlas, base_color=(0.82, 0.78, 0.72)) -> BodyView:
         return BodyView(self.ctx, atlas, base_color)
 
-    def _draw_bodies(self, bodies, camera, wet, mode=0):
+    def _draw_bodies(self, bodies, camera, wet, mode=0, scale=1.0):
         w, h = self.size
         vp = camera.view_proj(w / h)
         p = self.p_body
         p["u_view_proj"].write(_mat(vp))
-        p["u_eye"].value = tuple(map(float, camera.eye))
-        p["u_light"].value = self.light_dir(camera)
-        p["u_size"].value = (float(w), float(h))
-        p["u_wet"].value = int(wet)   # 0 dry, 1 with water, 2 wet surface under the water
-        p["u_mode"].value = int(mode)
-        p["u_refraction"].value = float(self.refraction)
+        _set(p, "u_eye", tuple(map(float, camera.eye)))
+        _set(p, "u_light", self.light_dir(camera))
+        _set(p, "u_size", (float(w), float(h)))
+        _set(p, "u_wet", int(wet))   # 0 dry, 1 with water, 2 wet surface under the water
+        _set(p, "u_mode", int(mode))
+        _set(p, "u_ior", float(self.ior))
+        _set(p, "u_scene_scale", float(scale))
         for name, unit in (("u_normal_map", 0), ("u_coverage", 1), ("u_wetness", 2),
-                           ("u_background", 3)):
-            p[name].value = unit
+                           ("u_background", 3), ("u_height", 4), ("u_bgpos", 5)):
+            _set(p, name, unit)
         self.t_bg.use(3)
+        self.t_pos.use(5)
         for view, model in bodies:
             p["u_model"].write(_mat(model))
-            p["u_base"].value = tuple(map(float, view.base))
+            _set(p, "u_base", tuple(map(float, view.base)))
+            _set(p, "u_glass", int(view.glass))
             view.t_normal.use(0)
             view.t_cov.use(1)
             view.t_wet.use(2)
+            view.t_height.use(4)
             view.vao(p).render()
 
-    def _draw_backdrop(self):
-        self.p_back["u_size"].value = (float(self.size[0]), float(self.size[1]))
+    def _draw_backdrop(self, camera):
+        w, h = self.size
+        p, st = self.p_back, self.stage
+        kind = {"ground": 0, "wall": 1, "screen": 2}[st.kind]
+        _set(p, "u_size", (float(w), float(h)))
+        _set(p, "u_kind", kind)
+        _set(p, "u_light", self.light_dir(camera))
+        if kind != 2:
+            p["u_inv_view_proj"].write(_mat(np.linalg.inv(camera.view_proj(w / h))))
+            _set(p, "u_eye", tuple(map(float, camera.eye)))
+            _set(p, "u_floor_y", float(st.floor_y))
+            _set(p, "u_period", float(st.period))
+            n = np.asarray(st.wall_normal, float)
+            n = n / max(np.linalg.norm(n), 1e-30)
+            _set(p, "u_wall", (*map(float, n), float(n @ np.asarray(st.wall_point, float))))
+            x = np.cross((0.0, 1.0, 0.0), n)
+            x = x / max(np.linalg.norm(x), 1e-30)
+            _set(p, "u_wall_x", tuple(map(float, x)))
+            _set(p, "u_pattern", 1 if st.pattern == "split" else 0)
+            sh = list(st.shadows)[:8]
+            _set(p, "u_n_shadows", len(sh))
+            if sh:
+                arr = np.zeros((8, 4), np.float32)
+                arr[:len(sh)] = np.asarray(sh, np.float32)
+                p["u_shadows"].write(arr.tobytes())
         self.vao_back.render(vertices=3)
 
     def render(self, camera: Camera, bodies, air=None, wet=True, mode=0) -> np.ndarray:
@@ -227,19 +299,23 @@ class Renderer:
 
         ctx = self.ctx
         ctx.enable(moderngl.DEPTH_TEST)
-        # pass 1: what is behind the water
+        scale = float(camera.far) / 100.0
+        # pass 1: what is behind the water (glass bodies are see-through: left out)
         self.fbo_bg.use()
         ctx.clear(0.0, 0.0, 0.0, 1.0)
-        self._draw_backdrop()
-        self._draw_bodies(bodies, camera, wet=2 if wet else 0)
+        self._draw_backdrop(camera)
+        self._draw_bodies([b for b in bodies if not b[0].glass], camera, wet=2 if wet else 0,
+                          scale=scale)
         # pass 2: the final image
         self.fbo_ms.use()
         ctx.clear(0.0, 0.0, 0.0, 1.0)
         if mode == 0:
-            self._draw_backdrop()
-        self._draw_bodies(bodies, camera, wet=wet, mode=mode)
+            self._draw_backdrop(camera)
+        self._draw_bodies(bodies, camera, wet=wet, mode=mode, scale=scale)
         if air is not None and len(air[0]) and mode == 0:
-            inst = np.c_[np.asarray(air[0], np.float32), np.asarray(air[1], np.float32)]
+            vel = np.asarray(air[2], np.float32) if len(air) > 2 and air[2] is not None else \
+                np.zeros((len(air[0]), 3), np.float32)
+            inst = np.c_[np.asarray(air[0], np.float32), np.asarray(air[1], np.float32), vel]
             inst = inst.astype(np.float32)
             if self.vbo_inst.size < inst.nbytes:
                 self.vbo_inst = ctx.buffer(reserve=inst.nbytes * 2)
@@ -247,17 +323,22 @@ class Renderer:
             self.vbo_inst.write(inst.tobytes())
             if self.vao_drop is None:
                 self.vao_drop = ctx.vertex_array(self.p_drop, [
-                    (self.vbo_sphere, "3f", "in_pos"), (self.vbo_inst, "4f/i", "in_inst")])
+                    (self.vbo_sphere, "3f", "in_pos"),
+                    (self.vbo_inst, "4f 3f/i", "in_inst", "in_vel")])
             w, h = self.size
             pd = self.p_drop
             pd["u_view_proj"].write(_mat(camera.view_proj(w / h)))
-            pd["u_eye"].value = tuple(map(float, camera.eye))
-            pd["u_light"].value = self.light_dir(camera)
-            pd["u_size"].value = (float(w), float(h))
-            pd["u_refraction"].value = float(self.refraction)
-            pd["u_background"].value = 3
+            _set(pd, "u_eye", tuple(map(float, camera.eye)))
+            _set(pd, "u_light", self.light_dir(camera))
+            _set(pd, "u_size", (float(w), float(h)))
+            _set(pd, "u_refraction", float(self.refraction))
+            _set(pd, "u_shutter", float(self.shutter))
+            _set(pd, "u_background", 3)
             self.t_bg.use(3)
+            ctx.enable(moderngl.BLEND)
+            ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
             self.vao_drop.render(instances=len(inst), vertices=self.n_sphere)
+            ctx.disable(moderngl.BLEND)
         ctx.copy_framebuffer(self.fbo_out, self.fbo_ms)
         w, h = self.size
         img = np.frombuffer(self.fbo_out.read(components=3), np.uint8).reshape(h, w, 3)

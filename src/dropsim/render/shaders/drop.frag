@@ -1,10 +1,12 @@
-#version 330
-// air droplets: refracting spheres with Fresnel reflection and a highlight
+// air droplets: refracting spheres with Fresnel reflection of the sky and the sun's highlight;
+// a streak (motion blur) is fainter the longer it is, as the drop spends less of the shutter
+// time on each pixel
 in vec3 v_world;
 in vec3 v_normal;
-out vec4 color;
+in float v_stretch;
+layout(location = 0) out vec4 color;
+layout(location = 1) out vec4 wpos;
 uniform vec3 u_eye;
-uniform vec3 u_light;
 uniform vec2 u_size;
 uniform float u_refraction;
 uniform sampler2D u_background;
@@ -18,5 +20,7 @@ void main() {
     float fresnel = 0.02 + 0.98 * pow(1.0 - max(dot(N, V), 0.0), 5.0);
     vec3 H = normalize(normalize(u_light) + V);
     float spec = pow(max(dot(N, H), 0.0), 80.0) * 2.0;
-    color = vec4(mix(refr, vec3(0.9, 0.95, 1.0), fresnel) + vec3(spec), 1.0);
+    vec3 c = mix(refr, tone(sky(reflect(-V, N))), fresnel) + vec3(spec);
+    wpos = vec4(v_world, 1.0);
+    color = vec4(c, clamp(1.6 / (1.0 + v_stretch), 0.15, 1.0));
 }
