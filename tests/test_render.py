@@ -244,3 +244,39 @@ def test_a_drop_on_glass_shows_a_smaller_image_of_a_checker_behind():
                       for j in range(c - 3, c + 4)])
     outside = np.mean([period(img[j, 10:int(c - 1.5 * r)]) for j in range(c - 3, c + 4)])
     assert inside * 2 < outside, (inside, outside)
+
+
+def test_the_demo_pane_shot_shows_large_refracting_drops(tmp_path):
+    """The demo's pane shot at its default 960x540 camera: the landed drops' median footprint
+    is at least 8 px across (world radii through the camera), and the drops refract (pixels
+    inside them differ from the dry render)."""
+    from dropsim.cli.demo import median_drop_pixels, pane_camera, pane_scene
+    from dropsim.io.run import run_to_folder
+    from dropsim.render.video import run_bodies, stage_for, views_for
+    from dropsim.io.run import read_manifest
+    from dropsim.io.files import read_exr, read_png
+
+    W2, H2 = 960, 540
+    spec = pane_scene(1.5, 30, 256)
+    sc, man = run_to_folder(spec, tmp_path / "pane")
+    cam = pane_camera(W2, H2)
+    px = median_drop_pixels(sc, cam, W2, H2)
+    assert px is not None and px >= 8, px
+    R = Renderer(W2, H2)
+    bodies = run_bodies(read_manifest(tmp_path / "pane"))
+    R.stage = stage_for(bodies)
+    views = views_for(R, bodies)
+    f = len(man["per_frame"])
+    for b in bodies:
+        n, _ = read_png(tmp_path / "pane" / f"{b.name}_normal.{f:04d}.png")
+        c, _ = read_png(tmp_path / "pane" / f"{b.name}_coverage.{f:04d}.png")
+        w, _ = read_png(tmp_path / "pane" / f"{b.name}_wetness.{f:04d}.png")
+        hgt = read_exr(tmp_path / "pane" / f"{b.name}_height.{f:04d}.exr")["Y"]
+        views[b.name].set_maps(n[..., :3], c / 255.0, w / 255.0, hgt)
+    pose = [(views[b.name], b.matrix(sc.time)) for b in bodies]
+    wet = R.render(cam, pose).astype(int)
+    dry = R.render(cam, pose, wet=False).astype(int)
+    drops = R.render(cam, pose, mode=1)[..., 0] > 127
+    assert drops.sum() > 2000
+    changed = np.abs(wet - dry).sum(-1) > 12                  # > 4 grey levels
+    assert changed[drops].mean() > 0.5, changed[drops].mean()     # 0.60 measured

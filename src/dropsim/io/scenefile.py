@@ -150,6 +150,11 @@ class BodySpec:
                                             "keyframes)", unit="rad/s")
     material: Material = field(default_factory=Material, metadata={
         "doc": "[bodies.material]: see Material", "type": "table"})
+    look: str = param("opaque", choices=("opaque", "glass"), doc="how `dropsim render` draws "
+                      "it: 'opaque', or 'glass' (a clear pane: the scene behind shows through, "
+                      "its drops are lenses)")
+    color: tuple = vector((0.82, 0.78, 0.72), 3, "base colour in `dropsim render` (linear RGB, "
+                          "each 0-1)")
 
 
 @dataclass
@@ -305,6 +310,15 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
                 raise SceneError(f"{w}: give keyframes or angular_velocity, not both")
             bs.keyframes = kf
         bs.material = _params(f"{w}.material", Material, b.get("material", {}))
+        look = b.get("look", _BODY_MD["look"]["choices"][0])
+        if look not in _BODY_MD["look"]["choices"]:
+            raise SceneError(f"{w}.look={short(look)}: must be one of "
+                             f"{', '.join(repr(c) for c in _BODY_MD['look']['choices'])}")
+        bs.look = look
+        if "color" in b:
+            bs.color = _vec(f"{w}.color", b["color"])
+            if not all(0.0 <= x <= 1.0 for x in bs.color):
+                raise SceneError(f"{w}.color={short(b['color'])}: each must be in [0, 1]")
         if bs.name in names:
             raise SceneError(f"{w}.name={short(bs.name)}: two bodies have this name")
         names.append(bs.name)

@@ -190,6 +190,8 @@ class Painter:
                      (int(round(b[0] * 16)), int(round(b[1] * 16))), 1.0,
                      thickness=max(1, int(round(2 * rt))), lineType=cv2.LINE_8, shift=4)
             sub = (slice(lo[1], hi[1]), slice(lo[0], hi[0]))
+            # a film, not a drop: soft edges, a little less than where water stands
+            band = cv2.GaussianBlur(band, (0, 0), 1.0) * np.float32(0.85)
             band *= isl_img[sub] == isl
             np.maximum(self._wet[sub], band, out=self._wet[sub])
         dst, src = self._gutter[:2]               # the gutter follows, as for the maps

@@ -94,8 +94,15 @@ def _maps(run, name, f, convention, resolution):
     if n.ndim != 3 or cov.ndim != 2 or wet.ndim != 2:
         raise RenderError(f"{run}: frame {f} of {name}: the maps have the wrong channels; the run "
                           "folder is damaged, simulate it again")
+    from ..io.files import read_exr
+    from ..io.safety import inside
+
+    hp = inside(run, f"{name}_height.{f:04d}.exr", "map")
+    height = read_exr(hp).get("Y") if hp.exists() else None
+    if height is not None and height.shape != (resolution, resolution):
+        height = None
     return (n * 255).round().astype(np.uint8), cov.astype(np.float32) / 255, \
-        wet.astype(np.float32) / 255
+        wet.astype(np.float32) / 255, height
 
 
 @dataclass
@@ -105,6 +112,8 @@ class RenderBody:
     name: str
     atlas: object
     transform: object
+    look: str = "opaque"
+    color: tuple = (0.82, 0.78, 0.72)
 
     def matrix(self, t: float) -> np.ndarray:
         return np.asarray(self.transform(t) if callable(self.transform) else self.transform,
@@ -123,7 +132,59 @@ def run_bodies(manifest) -> list[RenderBody]:
     spec = parse_scene(data, base_dir=str(manifest.get("scene_dir", ".")),
                        name=name if isinstance(name, str) else "scene",
                        source=str(manifest.get("source", "")))
-    return [RenderBody(b.name, atlas, tf) for b, atlas, tf in build_bodies(spec)]
+    return [RenderBody(b.name, atlas, tf, b.look, tuple(b.color))
+            for b, atlas, tf in build_bodies(spec)]
+
+
+def stage_for(bodies, t: float = 0.0):
+    """The floor under the bodies (at their lowest point at time t), its checker scaled to
+    them, and a soft contact shadow under each opaque one."""
+    from .gl import Stage
+
+    pts, shadows = [], []
+    for b in bodies:
+        m = b.matrix(t)
+        w = b.atlas.vertices @ m[:3, :3].T + m[:3, 3]
+        pts.append(w)
+        if b.look != "glass":
+            c = w.mean(0)
+            r = 0.5 * float(np.hypot(*np.ptp(w[:, [0, 2]], axis=0)))
+            shadows.append((float(c[0]), float(c[2]), 0.8 * r, 0.55))
+    p = np.concatenate(pts)
+    size = float(np.ptp(p, axis=0).max())
+    return Stage(kind="ground", floor_y=float(p[:, 1].min()) - 1e-3 * size,
+                 period=size / 6.0, shadows=tuple(shadows))
+
+
+def views_for(renderer, bodies):
+    """The renderer's views of the bodies, with their looks."""
+    views = {}
+    for b in bodies:
+        v = renderer.body(b.atlas, base_color=b.color)
+        v.glass = b.look == "glass"
+        views[b.name] = v
+    return views
+
+
+class AirTracks:
+    """Air droplets frame by frame with velocities from the last frame (by id), for the
+    renderer's motion-blurred streaks."""
+
+    def __init__(self, frame_dt):
+        self.dt, self.prev = frame_dt, {}
+
+    def __call__(self, run, f):
+        got = _air_of(run, f, ids=True)
+        if got is None:
+            return None
+        pts, r, ids = got
+        vel = np.zeros_like(pts)
+        for k, i in enumerate(ids.tolist()):
+            q = self.prev.get(i)
+            if q is not None:
+                vel[k] = (pts[k] - q) / self.dt
+        self.prev = dict(zip(ids.tolist(), pts))
+        return pts, r, vel
 
 
 def _timing(man, run):
@@ -139,8 +200,8 @@ def _timing(man, run):
     return dt * sub, conv, fps
 
 
-def _air_of(run, f):
-    """(points, radii) of frame f's air droplets, or None."""
+def _air_of(run, f, ids=False):
+    """(points, radii[, ids]) of frame f's air droplets, or None."""
     from ..io.safety import inside, npz_members
 
     ap = inside(run, f"air.{f:04d}.npz", "air droplets")
@@ -152,14 +213,17 @@ def _air_of(run, f):
         raise RenderError(f"{ap}: not a frame of air droplets; the run folder is damaged")
     with np.load(ap, allow_pickle=False) as z:
         pts, r = z["points"], z["radii"]
+        i = z["ids"] if "ids" in z.files and z["ids"].shape == r.shape else np.arange(len(r))
     keep = np.isfinite(pts).all(axis=1) & np.isfinite(r)
-    return pts[keep], r[keep]
+    return (pts[keep], r[keep], i[keep]) if ids else (pts[keep], r[keep])
 
 
 def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, elevation=15.0,
-               samples=4, video=True, progress=None):
+               samples=4, video=True, progress=None, camera=None):
     """Render every frame of a run folder into ``out_dir`` (default RUN_DIR/render): PNG frames
-    and ``video.mp4``. Returns the list of frame paths and the video path (or None)."""
+    and ``video.mp4``. ``camera``: a :class:`Camera` (default: an orbit camera at ``azimuth``,
+    ``elevation`` framing the bodies). Returns the list of frame paths and the video path (or
+    None)."""
     from ..io.files import write_png
 
     from ..io.run import read_manifest
@@ -176,8 +240,10 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
     frame_dt, conv, run_fps = _timing(man, run)
     bodies = run_bodies(man)
     renderer = Renderer(*size, samples=samples)
-    views = {b.name: renderer.body(b.atlas) for b in bodies}
-    cam = frame_camera(bodies, azimuth, elevation)
+    renderer.stage = stage_for(bodies)
+    views = views_for(renderer, bodies)
+    cam = camera or frame_camera(bodies, azimuth, elevation)
+    air_of = AirTracks(frame_dt)
     out = Path(out_dir) if out_dir is not None else run / "render"
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -187,7 +253,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
         for f in range(1, n + 1):
             for b in bodies:
                 views[b.name].set_maps(*_maps(run, b.name, f, conv, b.atlas.resolution))
-            air = _air_of(run, f)
+            air = air_of(run, f)
             img = renderer.render(cam, [(views[b.name], b.matrix(f * frame_dt))
                                         for b in bodies], air=air)
             p = out / f"frame.{f:04d}.png"
@@ -222,9 +288,11 @@ class Previewer:
         man = read_manifest(self.run)
         self.bodies = run_bodies(man)
         self.renderer = Renderer(*self.size)
-        self.views = {b.name: self.renderer.body(b.atlas) for b in self.bodies}
+        self.renderer.stage = stage_for(self.bodies)
+        self.views = views_for(self.renderer, self.bodies)
         self.cam = frame_camera(self.bodies, self.az, self.el)
         self.frame_dt, self.conv, self.fps = _timing(man, self.run)
+        self.air_of = AirTracks(self.frame_dt)
         self.out = self.run / "preview"
         self.out.mkdir(parents=True, exist_ok=True)
         self._ready = True
@@ -239,7 +307,7 @@ class Previewer:
         for b in self.bodies:
             self.views[b.name].set_maps(*_maps(self.run, b.name, f, self.conv,
                                                b.atlas.resolution))
-        air = _air_of(self.run, f)
+        air = self.air_of(self.run, f)
         img = self.renderer.render(self.cam, [(self.views[b.name], b.matrix(f * self.frame_dt))
                                               for b in self.bodies], air=air)
         write_png(self.out / f"frame.{f:04d}.png", img, bits=8, flip=False)

@@ -60,7 +60,7 @@ void main() {
         surf = mix(texture(u_background, screen).rgb * 0.94, tone(sky(reflect(-V, N))), f0);
         surf = mix(surf, surf * 0.92 + 0.03, wet * 0.5);   // a faint film where water ran
     } else {
-        vec3 base = u_base * (1.0 - 0.4 * wet);             // wet film: darker ...
+        vec3 base = u_base * (1.0 - 0.28 * wet);            // wet film: darker ...
         float diff = 0.22 + 0.78 * max(dot(N, L), 0.0);
         vec3 H0 = normalize(L + V);
         float gloss = pow(max(dot(N, H0), 0.0), mix(8.0, 90.0, wet)) * mix(0.04, 0.55, wet);

@@ -1,0 +1,99 @@
+"""Stills of the paper's experiments from the built-in scenes, for docs/gallery/.
+
+    python examples/gallery.py [--out docs/gallery] [--frames 45] [--size 640x360]
+
+Each scene is simulated (with its maps) for ``--frames`` frames at 30 fps and its last frame
+rendered; ``README.md`` in the output folder captions each still with its scene and the
+figure of Lin et al. 2022 it corresponds to.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+#: (file stem, built-in scene, variant, figure, caption, azimuth, elevation, margin)
+SHOTS = [
+    ("facet", "facet", 0, "Fig. 11 (a-c)", "condensation and a source on a tilted facet with "
+     "continuous UVs: drops run down and leave trails", 20.0, 25.0, 0.75),
+    ("bunny", "bunny", 0, "Fig. 11 (d-f), Fig. 16", "rain on the bunny's discontinuous "
+     "xatlas atlas: tracks run on across the seams", 35.0, 14.0, 0.7),
+    ("two-surfaces", "two-surfaces", 0, "Fig. 12-13", "a drop lands on a tilted plate, runs "
+     "off onto a second plate and off again (air, surface, air, surface, air)", 30.0, 28.0, 0.7),
+    ("sphere", "sphere", 0, "Fig. 15", "rain on a sphere: drops slide round it and fall from "
+     "the underside", 30.0, 20.0, 0.8),
+    ("wind-x10", "wind", 1, "Fig. 18", "the bunny under 10 m/s of wind along +x: the rain "
+     "comes in slanted and the windward side gets the water", 35.0, 14.0, 0.7),
+    ("bridges", None, 0, "Fig. 6-7", "condensation on a plate: drops that nearly touch are "
+     "joined by liquid bridges, lone drops keep their round caps", 0.0, 55.0, 0.55),
+]
+
+
+def bridge_scene(frames):
+    from dropsim.io.scenefile import parse_scene
+
+    return parse_scene({
+        "name": "bridges",
+        "simulation": {"fps": 30, "substeps": 10, "frames": frames, "seed": 3},
+        "bodies": [{"name": "plate", "mesh": "builtin:plane", "scale": 0.08, "resolution": 512,
+                    "material": {"contact_angle": 70.0, "pinning": 3.0}}],
+        "emitters": [{"type": "condensation", "body": "plate", "count": 500,
+                      "median_diameter": 1.6e-3, "sigma": 1.5}],
+    }, name="bridges")
+
+
+def main(argv=None):
+    from dropsim.io.files import atomic_path
+    from dropsim.io.run import read_manifest, run_to_folder
+    from dropsim.io.scenefile import builtin_scene
+    from dropsim.render.video import frame_camera, render_run, run_bodies
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="docs/gallery")
+    ap.add_argument("--frames", type=int, default=45)
+    ap.add_argument("--size", default="640x360")
+    ap.add_argument("--only", nargs="*", default=None, help="file stems to make")
+    a = ap.parse_args(argv)
+    w, h = (int(x) for x in a.size.lower().split("x"))
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = ["# Gallery", "",
+             "Stills of the experiments of Lin et al. 2022, made by `python examples/gallery.py` "
+             f"from the built-in scenes ({a.frames} frames at 30 fps each, the last one "
+             "rendered by `dropsim.render`).", ""]
+    made = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for stem, name, variant, fig, caption, az, el, margin in SHOTS:
+            if a.only and stem not in a.only:
+                continue
+            spec = bridge_scene(a.frames) if name is None else builtin_scene(name)[variant]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                run_to_folder(spec, Path(tmp) / stem, frames=a.frames)
+            bodies = run_bodies(read_manifest(Path(tmp) / stem))
+            cam = frame_camera(bodies, az, el, margin=margin)
+            paths, _ = render_run(Path(tmp) / stem, Path(tmp) / f"{stem}-r", (w, h),
+                                  camera=cam, video=False)
+            from PIL import Image
+
+            img = Image.open(paths[-1]).convert("RGB")
+            target = out / f"{stem}.jpg"
+            with atomic_path(target) as t:
+                img.save(t, format="JPEG", quality=88)
+            made.append(target)
+            scene = f"`{spec.name}`" + ("" if name is None else f" (`dropsim simulate --builtin "
+                                                                 f"{name}`)")
+            lines += [f"## {stem}: {fig}", "", f"![{stem}]({target.name})", "",
+                      f"{scene}: {caption}.", ""]
+            print(f"wrote {target}", file=sys.stderr)
+    if not a.only:
+        with atomic_path(out / "README.md") as t:
+            Path(t).write_text("\n".join(lines).rstrip() + "\n")
+    return made
+
+
+if __name__ == "__main__":
+    main()
