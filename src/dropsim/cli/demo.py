@@ -35,17 +35,18 @@ def demo_scene(seconds: float, fps: float, resolution: int):
     frames = max(int(round(seconds * fps)), 1)
     return parse_scene({
         "name": "demo",
-        "description": "moderate rain and a breeze on the Stanford bunny",
+        "description": "a downpour with a breeze on the Stanford bunny",
         "simulation": {"fps": fps, "substeps": substeps, "frames": frames,
                        "seed": 7, "capacity": 40000,
                        "surface": {"trail_subdivision": 1, "coalesce_every": 2}},
         "environment": {"wind": [1.5, 0.0, 0.4], "gust": [1.0, 0.0, 0.0], "gust_period": 3.0,
                         "kill_plane": -0.3},
         "bodies": [{"name": "bunny", "mesh": "builtin:bunny", "resolution": resolution,
-                    "material": {"mu_kinetic": 0.02, "pinning": 0.3, "beta": 30.0,
+                    "material": {"mu_kinetic": 0.03, "pinning": 1.2, "beta": 40.0,
                                  "adhesion": 1.5}}],
-        "emitters": [{"type": "rain", "intensity": 40.0, "height": 0.35, "size": [0.28, 0.22],
-                      "center": [-0.03, 0.0], "d_min": 0.8e-3, "aim": "upwind"}],
+        "emitters": [{"type": "rain", "intensity": 120.0, "height": 0.35, "size": [0.28, 0.22],
+                      "center": [-0.03, 0.0], "d_min": 1.0e-3, "d_max": 5e-3,
+                      "aim": "upwind"}],
     }, name="demo", source="dropsim demo")
 
 
@@ -115,7 +116,7 @@ def median_drop_pixels(scene, camera, width, height, body=0):
 def bunny_camera(bodies):
     from ..render.video import frame_camera
 
-    return frame_camera(bodies, azimuth=35.0, elevation=14.0, margin=0.62)
+    return frame_camera(bodies, azimuth=35.0, elevation=28.0, margin=0.56)
 
 
 def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folder."),
