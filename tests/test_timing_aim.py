@@ -64,6 +64,8 @@ def test_inconsistent_or_impossible_timing_is_refused():
         parse_scene({"simulation": {"fps": 1, "substeps": 1}})
     with pytest.raises(ParameterError):
         Simulation(fps=float("nan"))
+    with pytest.raises(SceneError, match="steps a frame"):
+        parse_scene({"simulation": {"fps": 1e-300}})       # would take 1e303 steps a frame
 
 
 # ---------------------------------------------------------------------- kill plane

@@ -368,7 +368,13 @@ class Simulation(_Validated):
 
     def timing(self) -> tuple[float, int, float]:
         """(dt, substeps, fps): dt = 1 / (fps substeps) exactly."""
-        sub = self.substeps or max(1, math.ceil(1.0 / (self.fps * self.dt) - 1e-9))
+        most = _field_md(Simulation, "substeps")["hi"]
+        want = 1.0 / (self.fps * self.dt)
+        if not self.substeps and not want <= most:
+            raise ParameterError(f"Simulation: fps={short(self.fps)} with steps of at most "
+                                 f"dt={short(self.dt)} s needs {want:.3g} steps a frame, more "
+                                 f"than {most}; raise fps or dt")
+        sub = self.substeps or max(1, math.ceil(want - 1e-9))
         dt = 1.0 / (self.fps * sub)
         md = _field_md(Simulation, "dt")
         if not md["lo"] <= dt <= md["hi"]:

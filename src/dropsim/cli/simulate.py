@@ -205,6 +205,9 @@ def scene_reference(out: Path = typer.Option(None, "-o", "--out", help="Write th
     if out is None:
         typer.echo(text, nl=False)
         return
+    if out.is_dir():
+        raise typer.BadParameter(f"{out}: is a folder; give a file name such as "
+                                 "docs/scene-reference.md", param_hint="-o")
     with user_errors():
         with atomic_path(out) as tmp:
             Path(tmp).write_text(text)
