@@ -22,7 +22,7 @@ LAYERS = {
     "dropsim.geometry": 1,
     "dropsim.physics": 2,
     "dropsim.maps": 3,
-    "dropsim.scene": 4, "dropsim.emitters": 4,
+    "dropsim.scene": 4, "dropsim.emitters": 4, "dropsim.baselines": 4,
     "dropsim.io": 5,
     "dropsim.render": 6,
     "dropsim.cli": 7, "dropsim.__main__": 7,

@@ -1,0 +1,1 @@
+"""Baselines the benchmarks compare dropsim with (the paper's comparison methods)."""
