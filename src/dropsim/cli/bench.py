@@ -1,0 +1,244 @@
+"""`dropsim bench`: the paper's tables 2 and 3 (frames/s of a 60 Hz animation against the
+number of particles and of triangles), dropsim against its baselines, measured in one run.
+
+Rows:
+
+- **dropsim, physics**: one surface step of 1/60 s a frame (its implicit friction is exact
+  at that step);
+- **dropsim, physics + maps**: the same, plus the frame's height, normal, wetness and
+  coverage maps (512^2, bridges on);
+- **texture-space SPH** (:mod:`dropsim.baselines.texture_sph`, the paper's [23]): as many
+  steps of its CFL time step as make 1/60 s (about 50 us at 1 mm spacing), physics only;
+- **3D SPH, plain / improved** (SPlisHSPlasH through ``pysplishsplash``, the extra
+  ``pip install 'dropsim[bench]'``): not run by this version; the rows say so.
+
+Each row gives frames/s, the real-time factor (simulated / wall seconds) and its ratio to
+dropsim's physics row. Timing is the median frame after a few settling frames, on this
+machine, all rows in the same run (``--device`` for dropsim's rows).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from .common import console, user_errors
+
+FRAME = 1.0 / 60.0
+SPH_SKIP = ("skipped: the SPlisHSPlasH rows are not implemented in this version of dropsim "
+            "bench (see ../shared/bench/SPH-PEER.md for the settings they need)")
+
+
+def _surface_mesh(name: str):
+    from ..geometry import shapes
+    from ..geometry.mesh import subdivide
+
+    if name.startswith("icosphere-"):
+        return shapes.icosphere(radius=0.1, subdivisions=int(name.split("-")[1]))
+    if name == "bunny-x4":
+        return subdivide(shapes.bunny(), 1)
+    return shapes.bunny()
+
+
+def _median(ts):
+    return float(np.median(ts)) if ts else float("nan")
+
+
+def dropsim_row(atlas, n, frames, maps, device=None, settle=3):
+    from ..maps.painter import Painter
+    from ..params import Material, SurfaceParams
+    from ..scene import Scene
+
+    t = atlas.vertices[atlas.faces]
+    area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
+    a = math.sqrt(0.15 * area / (n * math.pi))
+    m = 1000 * 2 / 3 * math.pi * a ** 3
+    sc = Scene(capacity=2 * n + 1000, params=SurfaceParams(trail_subdivision=1), device=device,
+               seed=2)
+    b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.5))
+    sc.scatter(b, n, lambda rng, k: m * np.exp(rng.uniform(-1, 1, k)))
+    p = Painter.for_body(sc, b) if maps else None
+    ts = []
+    for k in range(settle + frames):
+        t0 = time.perf_counter()
+        sc.step(FRAME)
+        if p is not None:
+            p.paint(FRAME, copy=False)
+        if k >= settle:
+            ts.append(time.perf_counter() - t0)
+    return _median(ts), {"steps_per_frame": 1, "dt_s": FRAME}
+
+
+def tsph_row(atlas, n, frames, settle=1):
+    from ..baselines.texture_sph import TextureSPH
+
+    s = TextureSPH(atlas, gravity=(0.0, -9.81, 0.0), spacing=1e-3)
+    rng = np.random.default_rng(5)
+    F = len(atlas.faces)
+    tries = 0
+    while s.n < n and tries < 50 * n:
+        f = int(rng.integers(F))
+        uv = atlas.uvs[atlas.face_uvs[f]].mean(0)
+        try:
+            s.add_drop(uv, 3e-3)
+        except ValueError:
+            pass
+        tries += 1
+    if s.n > n:
+        s.uv, s.vel, s.island = s.uv[:n], s.vel[:n], s.island[:n]
+    dt = s.stable_dt()
+    per = max(1, math.ceil(FRAME / dt))
+    ts = []
+    for k in range(settle + frames):
+        t0 = time.perf_counter()
+        for _ in range(per):
+            s.step(FRAME / per)
+        if k >= settle:
+            ts.append(time.perf_counter() - t0)
+    return _median(ts), {"steps_per_frame": per, "dt_s": FRAME / per, "particles": s.n,
+                         "leaked": s.leaked}
+
+
+ROWS = ("dropsim, physics", "dropsim, physics + maps", "texture-space SPH",
+        "3D SPH plain (SPlisHSPlasH)", "3D SPH improved (SPlisHSPlasH)")
+
+
+def _measure(atlas, n, frames, device):
+    out = {}
+    for name in ROWS:
+        if name.startswith("3D SPH"):
+            why = SPH_SKIP if importlib.util.find_spec("pysplishsplash") else (
+                "skipped: pysplishsplash is not installed (pip install pysplishsplash==2.19.0); "
+                + SPH_SKIP.split(": ", 1)[1])
+            out[name] = {"skipped": why}
+            continue
+        if name.startswith("dropsim"):
+            s, info = dropsim_row(atlas, n, frames, "maps" in name, device)
+        else:
+            s, info = tsph_row(atlas, n, frames)
+        out[name] = {"frame_s": s, "fps": 1.0 / s, "realtime": FRAME / s, **info}
+    base = out[ROWS[0]]["fps"]
+    for r in out.values():
+        if "fps" in r:
+            r["ratio_to_dropsim"] = r["fps"] / base
+    return out
+
+
+def run_bench(quick=False, device=None, out=None, frames=None):
+    """Measure tables 2 and 3; returns the result dictionary (also written as JSON)."""
+    from ..geometry.atlas import bake_cached
+
+    frames = frames or (2 if quick else 8)
+    parts = [200, 500] if quick else [500, 1000, 5000, 10000]
+    meshes = ["icosphere-2", "icosphere-3"] if quick else ["icosphere-2", "icosphere-3",
+                                                            "bunny-x4", "icosphere-5"]
+    res = 256 if quick else 512
+    atlases = {}
+
+    def atlas(name):
+        if name not in atlases:
+            atlases[name] = bake_cached(_surface_mesh(name), res)[0]
+        return atlases[name]
+
+    big = "icosphere-3" if quick else "bunny-x4"
+    t2 = []
+    for n in parts:
+        console.print(f"table 2: {n} particles on {big}")
+        t2.append({"particles": n, "mesh": big, "triangles": len(atlas(big).faces),
+                   "rows": _measure(atlas(big), n, frames, device)})
+    t3 = []
+    n3 = 500 if quick else 5000
+    for name in meshes:
+        console.print(f"table 3: {n3} particles on {name}")
+        t3.append({"particles": n3, "mesh": name, "triangles": len(atlas(name).faces),
+                   "rows": _measure(atlas(name), n3, frames, device)})
+    result = {"format": "dropsim-bench", "version": 1, "quick": quick, "frames": frames,
+              "frame_s": FRAME, "device": device or "cpu", "map_resolution": res,
+              "machine": {"python": platform.python_version(), "processor": platform.machine(),
+                          "cpus": os.cpu_count()},
+              "includes": {ROWS[0]: "surface physics, one 1/60 s step a frame",
+                           ROWS[1]: f"surface physics and the {res}^2 maps (bridges on)",
+                           ROWS[2]: "physics only, its CFL step (about 50 us)",
+                           ROWS[3]: "not run", ROWS[4]: "not run"},
+              "table2": t2, "table3": t3}
+    if out is not None:
+        from ..io.files import write_json
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        _plot(result, out / "bench.png")
+        write_json(out / "bench.json", result)
+    return result
+
+
+def _plot(result, path):
+    """Frames/s against triangles (the paper's figure 21), when matplotlib is installed."""
+    if importlib.util.find_spec("matplotlib") is None:
+        result["plot"] = "skipped: matplotlib is not installed (pip install 'dropsim[bench]')"
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    tri = [r["triangles"] for r in result["table3"]]
+    for name in ROWS:
+        fps = [r["rows"][name].get("fps") for r in result["table3"]]
+        if all(f is not None for f in fps):
+            ax.plot(tri, fps, marker="o", label=name)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("triangles")
+    ax.set_ylabel("frames/s (60 Hz animation)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    from ..io.files import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
+    plt.close(fig)
+    result["plot"] = str(path)
+
+
+def _table(title, rows, key):
+    console.print(f"\n[bold]{title}[/]")
+    head = f"| {key} | triangles | " + " | ".join(ROWS) + " |"
+    console.print(head)
+    console.print("|" + "---|" * (len(ROWS) + 2))
+    for r in rows:
+        cells = []
+        for name in ROWS:
+            x = r["rows"][name]
+            cells.append("skipped" if "skipped" in x else
+                         f"{x['fps']:.3g} fps, x{x['ratio_to_dropsim']:.2g}")
+        console.print(f"| {r[key]} | {r['triangles']} | " + " | ".join(cells) + " |")
+
+
+def main(quick: bool = typer.Option(False, "--quick", help="Tiny sizes (a smoke run)."),
+         device: str = typer.Option(None, "--device", help="Warp device for dropsim's rows."),
+         out: Path = typer.Option(Path("benchmarks/results"), "-o", "--out",
+                                  help="Folder for bench.json (and bench.png)."),
+         frames: int = typer.Option(None, "--frames", help="Timed frames a row.")):
+    """Tables 2 and 3 of the paper: dropsim against texture-space SPH (and 3D SPH)."""
+    if frames is not None and not 1 <= frames <= 10000:
+        raise typer.BadParameter(f"{frames}: must be in [1, 10000]", param_hint="--frames")
+    with user_errors():
+        r = run_bench(quick, device, out, frames)
+    _table("Table 2: frames/s against particles", r["table2"], "particles")
+    _table("Table 3: frames/s against triangles", r["table3"], "particles")
+    for name, what in r["includes"].items():
+        console.print(f"  {name}: {what}")
+    from rich.markup import escape
+
+    console.print(escape(f"3D SPH rows: {r['table2'][0]['rows'][ROWS[3]]['skipped']}"))
+    plot = r.get("plot", "")
+    console.print(escape(f"wrote {out / 'bench.json'}" + (
+        f" ({plot})" if plot.startswith("skipped") else f" and {plot}")))
