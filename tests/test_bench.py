@@ -21,8 +21,10 @@ def test_bench_quick_writes_both_tables_with_every_row(tmp_path):
                 assert rows[name]["fps"] > 0 and rows[name]["frame_s"] > 0
             assert rows["texture-space SPH"]["steps_per_frame"] > 1     # its CFL step
             for name in ("3D SPH plain (SPlisHSPlasH)", "3D SPH improved (SPlisHSPlasH)"):
-                why = rows[name]["skipped"]
-                assert "SPlisHSPlasH" in why and "not implemented" in why
+                if "fps" in rows[name]:                    # pysplishsplash is installed
+                    assert rows[name]["fps"] > 0 and rows[name]["steps_per_frame"] == 33
+                else:
+                    assert rows[name]["skipped"].startswith(("skipped", "failed"))
     assert "Table 2" in r.output and "Table 3" in r.output
     import importlib.util
 
@@ -32,3 +34,17 @@ def test_bench_quick_writes_both_tables_with_every_row(tmp_path):
         assert res["plot"].startswith("skipped") and "dropsim[bench]" in r.output
     r = CliRunner().invoke(app, ["bench", "--frames", "0"])
     assert r.exit_code != 0 and "--frames" in r.output
+
+
+def test_sph_rows_are_skipped_with_the_reason_when_the_peer_is_missing(monkeypatch):
+    import importlib.util
+
+    from dropsim.baselines import splishsplash
+    from dropsim.cli.bench import sph_row
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(splishsplash.importlib.util, "find_spec",
+                        lambda name, *a: None if name == "pysplishsplash" else real(name, *a))
+    r = sph_row(512, "plain", True, {})
+    assert "fps" not in r and "pysplishsplash is not installed" in r["skipped"]
+    assert "pip install pysplishsplash" in r["skipped"]

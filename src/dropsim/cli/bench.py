@@ -9,8 +9,10 @@ Rows:
   coverage maps (512^2, bridges on);
 - **texture-space SPH** (:mod:`dropsim.baselines.texture_sph`, the paper's [23]): as many
   steps of its CFL time step as make 1/60 s (about 50 us at 1 mm spacing), physics only;
-- **3D SPH, plain / improved** (SPlisHSPlasH through ``pysplishsplash``, the extra
-  ``pip install 'dropsim[bench]'``): not run by this version; the rows say so.
+- **3D SPH, plain / improved** (SPlisHSPlasH through ``pysplishsplash``,
+  ``pip install pysplishsplash==2.19.0``; :mod:`dropsim.baselines.splishsplash`): cubes of
+  512 particles falling on a 20,480-triangle sphere at its 0.5 ms step, 2 threads; skipped
+  with the reason when it is not installed, reported as blown up when it ends with NaN.
 
 Each row gives frames/s, the real-time factor (simulated / wall seconds) and its ratio to
 dropsim's physics row. Timing is the median frame after a few settling frames, on this
@@ -32,8 +34,6 @@ import typer
 from .common import console, user_errors
 
 FRAME = 1.0 / 60.0
-SPH_SKIP = ("skipped: the SPlisHSPlasH rows are not implemented in this version of dropsim "
-            "bench (see ../shared/bench/SPH-PEER.md for the settings they need)")
 
 
 def _surface_mesh(name: str):
@@ -110,14 +110,34 @@ ROWS = ("dropsim, physics", "dropsim, physics + maps", "texture-space SPH",
         "3D SPH plain (SPlisHSPlasH)", "3D SPH improved (SPlisHSPlasH)")
 
 
-def _measure(atlas, n, frames, device):
+def sph_row(n, variant, quick, cache):
+    """The SPlisHSPlasH peer at about n particles (cubes of 512): frames/s of 1/60 s."""
+    from ..baselines.splishsplash import run_peer
+
+    cubes = max(1, round(n / 512))                 # the peer's fluid comes in cubes of 512
+    key = (cubes, variant)
+    if key not in cache:
+        cache[key] = run_peer(512 * cubes, variant, warm=5 if quick else 30,
+                              timed=10 if quick else 200)
+    r = dict(cache[key])
+    if "steps_per_s" in r:
+        r["frame_s"] = (FRAME / r["dt_s"]) / r["steps_per_s"]
+        r["fps"] = 1.0 / r["frame_s"]
+        r["realtime"] = FRAME / r["frame_s"]
+        r["steps_per_frame"] = round(FRAME / r["dt_s"])
+    elif "failed" in r:
+        r["skipped"] = f"failed: {r['failed']}"
+    else:
+        r["skipped"] = f"skipped: {r['skipped']}"
+    return r
+
+
+def _measure(atlas, n, frames, device, quick=False, sph_n=None, cache=None):
     out = {}
     for name in ROWS:
         if name.startswith("3D SPH"):
-            why = SPH_SKIP if importlib.util.find_spec("pysplishsplash") else (
-                "skipped: pysplishsplash is not installed (pip install pysplishsplash==2.19.0); "
-                + SPH_SKIP.split(": ", 1)[1])
-            out[name] = {"skipped": why}
+            out[name] = sph_row(sph_n or n, "plain" if "plain" in name else "improved", quick,
+                                cache if cache is not None else {})
             continue
         if name.startswith("dropsim"):
             s, info = dropsim_row(atlas, n, frames, "maps" in name, device)
@@ -148,17 +168,18 @@ def run_bench(quick=False, device=None, out=None, frames=None):
         return atlases[name]
 
     big = "icosphere-3" if quick else "bunny-x4"
+    cache = {}
     t2 = []
     for n in parts:
         console.print(f"table 2: {n} particles on {big}")
         t2.append({"particles": n, "mesh": big, "triangles": len(atlas(big).faces),
-                   "rows": _measure(atlas(big), n, frames, device)})
+                   "rows": _measure(atlas(big), n, frames, device, quick, cache=cache)})
     t3 = []
     n3 = 500 if quick else 5000
     for name in meshes:
         console.print(f"table 3: {n3} particles on {name}")
         t3.append({"particles": n3, "mesh": name, "triangles": len(atlas(name).faces),
-                   "rows": _measure(atlas(name), n3, frames, device)})
+                   "rows": _measure(atlas(name), n3, frames, device, quick, cache=cache)})
     result = {"format": "dropsim-bench", "version": 1, "quick": quick, "frames": frames,
               "frame_s": FRAME, "device": device or "cpu", "map_resolution": res,
               "machine": {"python": platform.python_version(), "processor": platform.machine(),
@@ -166,7 +187,12 @@ def run_bench(quick=False, device=None, out=None, frames=None):
               "includes": {ROWS[0]: "surface physics, one 1/60 s step a frame",
                            ROWS[1]: f"surface physics and the {res}^2 maps (bridges on)",
                            ROWS[2]: "physics only, its CFL step (about 50 us)",
-                           ROWS[3]: "not run", ROWS[4]: "not run"},
+                           ROWS[3]: "WCSPH, no viscosity or surface tension; cubes of 512 "
+                                    "particles (r 1 cm) on a 20,480-triangle sphere, its "
+                                    "volume-map boundary costs the same on any mesh (so table "
+                                    "3 repeats one run); 0.5 ms steps, 2 threads",
+                           ROWS[4]: "WCSPH + Akinci 2013 surface tension + standard "
+                                    "viscosity, as plain"},
               "table2": t2, "table3": t3}
     if out is not None:
         from ..io.files import write_json
@@ -217,8 +243,10 @@ def _table(title, rows, key):
         cells = []
         for name in ROWS:
             x = r["rows"][name]
-            cells.append("skipped" if "skipped" in x else
-                         f"{x['fps']:.3g} fps, x{x['ratio_to_dropsim']:.2g}")
+            cells.append(("failed" if x["skipped"].startswith("failed") else "skipped")
+                         if "skipped" in x else
+                         f"{x['fps']:.3g} fps, x{x['ratio_to_dropsim']:.2g}"
+                         + (" (blew up)" if "blew_up" in x else ""))
         console.print(f"| {r[key]} | {r['triangles']} | " + " | ".join(cells) + " |")
 
 
@@ -238,7 +266,9 @@ def main(quick: bool = typer.Option(False, "--quick", help="Tiny sizes (a smoke 
         console.print(f"  {name}: {what}")
     from rich.markup import escape
 
-    console.print(escape(f"3D SPH rows: {r['table2'][0]['rows'][ROWS[3]]['skipped']}"))
+    sph = r["table2"][0]["rows"][ROWS[3]]
+    if "skipped" in sph:
+        console.print(escape(f"3D SPH rows: {sph['skipped']}"))
     plot = r.get("plot", "")
     console.print(escape(f"wrote {out / 'bench.json'}" + (
         f" ({plot})" if plot.startswith("skipped") else f" and {plot}")))
