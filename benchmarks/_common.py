@@ -4,7 +4,6 @@ scattered-droplet scene of the frame benchmarks."""
 from __future__ import annotations
 
 import json
-import math
 import platform
 import resource
 import time
@@ -82,18 +81,8 @@ def write_json(path, payload):
 
 
 def frame_scene(atlas, n, device):
-    """(scene, body): ``n`` droplets scattered over the atlas's mesh, covering about 15 % of it
-    (masses spread by e around the size that does), trails n = 1, the frame benchmarks'
-    material (the settings of the paper's tables 2 and 3)."""
-    from dropsim.params import Material, SurfaceParams
-    from dropsim.scene import Scene
+    """(scene, body) of the frame benchmarks: the scene `dropsim bench` measures (the settings
+    of the paper's tables 2 and 3; :func:`dropsim.cli.bench.frame_scene`)."""
+    from dropsim.cli.bench import frame_scene as scene
 
-    t = atlas.vertices[atlas.faces]
-    area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
-    a = math.sqrt(0.15 * area / (n * math.pi))
-    m = 1000 * 2 / 3 * math.pi * a ** 3
-    sc = Scene(capacity=2 * n + 1000, params=SurfaceParams(trail_subdivision=1), device=device,
-               seed=2)
-    b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.5))
-    sc.scatter(b, n, lambda rng, k: m * np.exp(rng.uniform(-1, 1, k)))
-    return sc, b
+    return scene(atlas, n, device)

@@ -125,11 +125,14 @@ class Rain:
         the bodies' middle height, and that fall's water-weighted mean time (s)."""
         if not scene.bodies:
             return np.zeros(2), 0.0
-        lo, hi = scene.bodies_height_range()
-        fall = max(self.height - 0.5 * (lo + hi), 0.0)
-        t = fall * float(np.trapezoid(self._water_weight / self._vt, self._vt_grid))
+        t = self._fall_height(scene) * float(np.trapezoid(self._water_weight / self._vt, self._vt_grid))
         w = np.asarray(scene.environment.wind, dtype=float)
         return w[[0, 2]] * t, t
+
+    def _fall_height(self, scene) -> float:
+        """Metres from ``height`` down to the bodies' middle height (0 if below it)."""
+        lo, hi = scene.bodies_height_range()
+        return max(self.height - 0.5 * (lo + hi), 0.0)
 
     def start_offsets(self, scene, D) -> np.ndarray:
         """(n, 2) (x, z) offsets of the start points of drops of diameters D from where they
@@ -139,8 +142,7 @@ class Rain:
         if self.aim != "upwind" or not scene.bodies:
             return np.zeros((len(D), 2))
         if self._fall is None:
-            lo, hi = scene.bodies_height_range()
-            self._fall = max(self.height - 0.5 * (lo + hi), 0.0)
+            self._fall = self._fall_height(scene)
         w = np.asarray(scene.environment.wind, dtype=float)[[0, 2]]
         vt = np.interp(D, self._vt_grid, self._vt)
         return -w[None, :] * (self._fall / vt)[:, None]

@@ -51,8 +51,10 @@ def _median(ts):
     return float(np.median(ts)) if ts else float("nan")
 
 
-def dropsim_row(atlas, n, frames, maps, device=None, settle=3):
-    from ..maps.painter import Painter
+def frame_scene(atlas, n, device=None):
+    """(scene, body): ``n`` droplets scattered over the atlas's mesh, covering about 15 % of it
+    (masses spread by e around the size that does), trails n = 1, the frame benchmarks'
+    material (the settings of the paper's tables 2 and 3)."""
     from ..params import Material, SurfaceParams
     from ..scene import Scene
 
@@ -64,6 +66,13 @@ def dropsim_row(atlas, n, frames, maps, device=None, settle=3):
                seed=2)
     b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.5))
     sc.scatter(b, n, lambda rng, k: m * np.exp(rng.uniform(-1, 1, k)))
+    return sc, b
+
+
+def dropsim_row(atlas, n, frames, maps, device=None, settle=3):
+    from ..maps.painter import Painter
+
+    sc, b = frame_scene(atlas, n, device)
     p = Painter.for_body(sc, b) if maps else None
     ts = []
     for k in range(settle + frames):

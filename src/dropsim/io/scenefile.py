@@ -204,9 +204,6 @@ _BODY_MD = {f.name: f.metadata for f in dataclasses.fields(BodySpec)}
 _OUTPUTS = {f.name for f in dataclasses.fields(OutputsSpec)}
 
 
-def md_default(name):
-    return next(f.default for f in dataclasses.fields(BodySpec) if f.name == name)
-
 
 def _emitter_keys(cls):
     return {f.name for f in dataclasses.fields(cls) if f.init} | {"type"}
@@ -287,7 +284,7 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
             raise SceneError(f"{w}.unwrap={short(b['unwrap'])}: must be true or false")
         bs.unwrap = b.get("unwrap", False)
         md = _BODY_MD["resolution"]
-        bs.resolution = _num(f"{w}.resolution", b.get("resolution", md_default("resolution")),
+        bs.resolution = _num(f"{w}.resolution", b.get("resolution", BodySpec.resolution),
                              md["lo"], md["hi"], integer=True)
         bs.translate = _vec(f"{w}.translate", b.get("translate", [0, 0, 0]))
         bs.rotate = _vec(f"{w}.rotate", b.get("rotate", [0, 0, 0]))

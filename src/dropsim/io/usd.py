@@ -52,8 +52,7 @@ def _extent(p, r):
 
 def _mesh(stage, path, atlas, matrices, frames):
     """A UsdGeom.Mesh of the atlas's triangles with st (face-varying, v up) and normals."""
-    _, Sdf, _, UsdGeom, _, Vt = _pxr()
-    from pxr import Gf
+    Gf, Sdf, _, UsdGeom, _, Vt = _pxr()
 
     mesh = UsdGeom.Mesh.Define(stage, Sdf.Path(path))
     V = np.asarray(atlas.vertices, np.float32)
@@ -84,8 +83,7 @@ def _mesh(stage, path, atlas, matrices, frames):
 
 def _texture(stage, path, st_out, files, frames, fallback, raw_scale=None, raw_bias=None,
              color_space="raw"):
-    _, Sdf, _, _, UsdShade, _ = _pxr()
-    from pxr import Gf
+    Gf, Sdf, _, _, UsdShade, _ = _pxr()
 
     tex = UsdShade.Shader.Define(stage, Sdf.Path(path))
     tex.CreateIdAttr("UsdUVTexture")

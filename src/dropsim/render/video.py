@@ -174,7 +174,7 @@ class AirTracks:
         self.dt, self.prev = frame_dt, {}
 
     def __call__(self, run, f):
-        got = _air_of(run, f, ids=True)
+        got = _air_of(run, f)
         if got is None:
             return None
         pts, r, ids = got
@@ -200,8 +200,8 @@ def _timing(man, run):
     return dt * sub, conv, fps
 
 
-def _air_of(run, f, ids=False):
-    """(points, radii[, ids]) of frame f's air droplets, or None."""
+def _air_of(run, f):
+    """(points, radii, ids) of frame f's air droplets, or None."""
     from ..io.safety import inside, npz_members
 
     ap = inside(run, f"air.{f:04d}.npz", "air droplets")
@@ -215,7 +215,7 @@ def _air_of(run, f, ids=False):
         pts, r = z["points"], z["radii"]
         i = z["ids"] if "ids" in z.files and z["ids"].shape == r.shape else np.arange(len(r))
     keep = np.isfinite(pts).all(axis=1) & np.isfinite(r)
-    return (pts[keep], r[keep], i[keep]) if ids else (pts[keep], r[keep])
+    return pts[keep], r[keep], i[keep]
 
 
 def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, elevation=15.0,
