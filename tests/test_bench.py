@@ -26,12 +26,31 @@ def test_bench_quick_writes_both_tables_with_every_row(tmp_path):
                 else:
                     assert rows[name]["skipped"].startswith(("skipped", "failed"))
     assert "Table 2" in r.output and "Table 3" in r.output
+    # figures 15 and 16: every method measured (3D SPH when its extra is installed)
+    f15 = res["figure15"]
+    for name in ("texture-space SPH", "dropsim"):
+        m = f15["methods"][name]
+        assert m["kept"][0] == 1.0 and len(m["t"]) == len(m["kept"]) == len(m["angle_deg"])
+        assert m["angle_deg"][-1] > m["angle_deg"][0]           # the water slides downhill
+    assert f15["methods"]["dropsim"]["kept"][-1] == 1.0       # nothing leaves in 0.1 s
+    for name in ("3D SPH plain", "3D SPH improved"):
+        m = f15["methods"][name]
+        assert ("kept" in m and m["kept"][0] > 0.99) or "pysplishsplash" in m["skipped"]
+    f16 = res["figure16"]["methods"]
+    assert f16["texture-space SPH"]["removed_at_borders"] > 0        # no seam handling: leaks
+    d = f16["dropsim"]
+    assert d["lost_at_seams"] == 0.0 and abs(d["kept"][-1] + d["air"] + d["fell"] - 1) < 1e-6
+    assert "figure15" in r.output and "figure16" in r.output
     import importlib.util
 
     if importlib.util.find_spec("matplotlib") is not None:      # in the test extra
         assert (tmp_path / "bench.png").stat().st_size > 1000 and res["plot"].endswith("png")
+        for fig in ("figure15", "figure16"):
+            assert (tmp_path / f"{fig}.png").stat().st_size > 10000
+            assert res[fig]["figure"].endswith(f"{fig}.png")
     else:
         assert res["plot"].startswith("skipped") and "dropsim[bench]" in r.output
+        assert res["figure15"]["figure"].startswith("skipped")
     r = CliRunner().invoke(app, ["bench", "--frames", "0"])
     assert r.exit_code != 0 and "--frames" in r.output
 
@@ -48,3 +67,48 @@ def test_sph_rows_are_skipped_with_the_reason_when_the_peer_is_missing(monkeypat
     r = sph_row(512, "plain", True, {})
     assert "fps" not in r and "pysplishsplash is not installed" in r["skipped"]
     assert "pip install pysplishsplash" in r["skipped"]
+
+
+def test_the_frictionless_bead_leaves_the_sphere_where_energy_says():
+    """The figure-15 reference: from rest at 30 degrees, theta'' = (g/R) sin theta; energy
+    gives v^2 = 2 g R (cos theta0 - cos theta), and the bead leaves at cos = 2/3 cos theta0."""
+    import math
+
+    import numpy as np
+
+    from dropsim.cli.bench_figures import bead_angle
+
+    for R in (0.1, 0.5, 2.0):
+        t = np.linspace(0, 3 * math.sqrt(R / 9.81), 400)
+        th = bead_angle(t, R)
+        ok = np.isfinite(th)
+        assert 10 < ok.sum() < len(t)                     # it leaves within the window
+        last = th[ok][-1]
+        assert abs(math.cos(last) - 2 / 3 * math.cos(math.radians(30))) < 0.02
+        early = t < 0.05 * math.sqrt(R / 9.81)            # theta0 + (g/R) sin(theta0) t^2 / 2
+        small = math.radians(30) + 9.81 / R * 0.5 * t[early] ** 2 / 2
+        assert np.allclose(th[early], small, rtol=1e-4)
+        v2 = (np.gradient(th[ok], t[ok]) * R) ** 2
+        e = 2 * 9.81 * R * (math.cos(math.radians(30)) - np.cos(th[ok]))
+        assert np.allclose(v2[5:-5], e[5:-5], rtol=0.02, atol=1e-4 * 9.81 * R)
+
+
+def test_the_peer_runs_on_any_mesh_and_reports_positions(tmp_path):
+    """SPlisHSPlasH on the bunny (scaled to a 0.5 m bounding radius), cubes placed over it;
+    the positions it reports start above the mesh and fall under gravity."""
+    import pytest
+
+    from dropsim.baselines import splishsplash
+
+    if splishsplash.available():
+        pytest.skip(splishsplash.available())            # the optional bench extra
+    from dropsim.geometry import shapes
+
+    r = splishsplash.run_peer(1024, "plain", warm=0, timed=60, mesh=shapes.bunny(),
+                              mesh_name="bunny", positions=True, sample_every=20)
+    assert r["particles"] == 1024 and r["nan_particles"] == 0 and r["mesh"] == "bunny"
+    assert len(r["samples"]) == 3 and r["initial"].shape == (1024, 3)
+    drop = r["initial"][:, 1].mean() - r["final"][:, 1].mean()
+    assert abs(drop - 0.5 * 9.81 * 0.03 ** 2) < 0.3 * 0.5 * 9.81 * 0.03 ** 2   # free fall
+    with pytest.raises(ValueError, match="variant"):
+        splishsplash.scene(tmp_path, 512, "fancy")

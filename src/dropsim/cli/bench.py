@@ -1,5 +1,7 @@
 """`dropsim bench`: the paper's tables 2 and 3 (frames/s of a 60 Hz animation against the
-number of particles and of triangles), dropsim against its baselines, measured in one run.
+number of particles and of triangles), dropsim against its baselines, measured in one run, and
+its figures 15 and 16 (what each method does with the same water on a sphere and on the
+bunny's discontinuous atlas; :mod:`dropsim.cli.bench_figures`).
 
 Rows:
 
@@ -11,8 +13,9 @@ Rows:
   steps of its CFL time step as make 1/60 s (about 50 us at 1 mm spacing), physics only;
 - **3D SPH, plain / improved** (SPlisHSPlasH through ``pysplishsplash``,
   ``pip install pysplishsplash==2.19.0``; :mod:`dropsim.baselines.splishsplash`): cubes of
-  512 particles falling on a 20,480-triangle sphere at its 0.5 ms step, 2 threads; skipped
-  with the reason when it is not installed, reported as blown up when it ends with NaN.
+  512 particles falling on the row's mesh (scaled to a 0.5 m bounding radius) at its 0.5 ms
+  step, 2 threads, timed once they have landed; skipped with the reason when it is not
+  installed, reported as blown up when it ends with NaN.
 
 Each row gives frames/s, the real-time factor (simulated / wall seconds) and its ratio to
 dropsim's physics row. Timing is the median frame after a few settling frames, on this
@@ -25,6 +28,7 @@ import importlib.util
 import math
 import os
 import platform
+import tempfile
 import time
 from pathlib import Path
 
@@ -119,15 +123,19 @@ ROWS = ("dropsim, physics", "dropsim, physics + maps", "texture-space SPH",
         "3D SPH plain (SPlisHSPlasH)", "3D SPH improved (SPlisHSPlasH)")
 
 
-def sph_row(n, variant, quick, cache):
-    """The SPlisHSPlasH peer at about n particles (cubes of 512): frames/s of 1/60 s."""
+def sph_row(n, variant, quick, cache, mesh_name="icosphere-5", folder=None):
+    """The SPlisHSPlasH peer at about n particles (cubes of 512) falling on ``mesh_name``
+    (scaled to a bounding radius of 0.5 m): frames/s of 1/60 s. The timed steps start once
+    the cubes (5 cm above the surface) have landed."""
     from ..baselines.splishsplash import run_peer
 
     cubes = max(1, round(n / 512))                 # the peer's fluid comes in cubes of 512
-    key = (cubes, variant)
+    key = (cubes, variant, mesh_name)
     if key not in cache:
-        cache[key] = run_peer(512 * cubes, variant, warm=5 if quick else 30,
-                              timed=10 if quick else 200)
+        mesh = None if mesh_name == "icosphere-5" else _surface_mesh(mesh_name)
+        cache[key] = run_peer(512 * cubes, variant, warm=5 if quick else 200,
+                              timed=10 if quick else 400, mesh=mesh, mesh_name=mesh_name,
+                              folder=folder)
     r = dict(cache[key])
     if "steps_per_s" in r:
         r["frame_s"] = (FRAME / r["dt_s"]) / r["steps_per_s"]
@@ -141,12 +149,13 @@ def sph_row(n, variant, quick, cache):
     return r
 
 
-def _measure(atlas, n, frames, device, quick=False, sph_n=None, cache=None):
+def _measure(atlas, n, frames, device, quick=False, cache=None, mesh_name="icosphere-5",
+             folder=None):
     out = {}
     for name in ROWS:
         if name.startswith("3D SPH"):
-            out[name] = sph_row(sph_n or n, "plain" if "plain" in name else "improved", quick,
-                                cache if cache is not None else {})
+            out[name] = sph_row(n, "plain" if "plain" in name else "improved", quick,
+                                cache if cache is not None else {}, mesh_name, folder)
             continue
         if name.startswith("dropsim"):
             s, info = dropsim_row(atlas, n, frames, "maps" in name, device)
@@ -178,17 +187,28 @@ def run_bench(quick=False, device=None, out=None, frames=None):
 
     big = "icosphere-3" if quick else "bunny-x4"
     cache = {}
-    t2 = []
-    for n in parts:
-        console.print(f"table 2: {n} particles on {big}")
-        t2.append({"particles": n, "mesh": big, "triangles": len(atlas(big).faces),
-                   "rows": _measure(atlas(big), n, frames, device, quick, cache=cache)})
-    t3 = []
+    t2, t3 = [], []
     n3 = 500 if quick else 5000
-    for name in meshes:
-        console.print(f"table 3: {n3} particles on {name}")
-        t3.append({"particles": n3, "mesh": name, "triangles": len(atlas(name).faces),
-                   "rows": _measure(atlas(name), n3, frames, device, quick, cache=cache)})
+    with tempfile.TemporaryDirectory() as peer:     # the peer's scenes and volume maps
+        for n in parts:
+            console.print(f"table 2: {n} particles on {big}")
+            t2.append({"particles": n, "mesh": big, "triangles": len(atlas(big).faces),
+                       "rows": _measure(atlas(big), n, frames, device, quick, cache, big,
+                                        peer)})
+        for name in meshes:
+            console.print(f"table 3: {n3} particles on {name}")
+            t3.append({"particles": n3, "mesh": name, "triangles": len(atlas(name).faces),
+                       "rows": _measure(atlas(name), n3, frames, device, quick, cache, name,
+                                        peer)})
+        figures = {}
+        if out is not None:
+            from .bench_figures import figure15, figure16
+
+            Path(out).mkdir(parents=True, exist_ok=True)
+            console.print("figure 15: four methods on a sphere")
+            figures["figure15"] = figure15(Path(out) / "figure15.png", quick, Path(peer))
+            console.print("figure 16: texture-space SPH and dropsim on the bunny's atlas")
+            figures["figure16"] = figure16(Path(out) / "figure16.png", quick)
     result = {"format": "dropsim-bench", "version": 1, "quick": quick, "frames": frames,
               "frame_s": FRAME, "device": device or "cpu", "map_resolution": res,
               "machine": {"python": platform.python_version(), "processor": platform.machine(),
@@ -197,12 +217,14 @@ def run_bench(quick=False, device=None, out=None, frames=None):
                            ROWS[1]: f"surface physics and the {res}^2 maps (bridges on)",
                            ROWS[2]: "physics only, its CFL step (about 50 us)",
                            ROWS[3]: "WCSPH, no viscosity or surface tension; cubes of 512 "
-                                    "particles (r 1 cm) on a 20,480-triangle sphere, its "
-                                    "volume-map boundary costs the same on any mesh (so table "
-                                    "3 repeats one run); 0.5 ms steps, 2 threads",
+                                    "particles (r 1 cm) falling on the row's mesh scaled to "
+                                    "a bounding radius of 0.5 m, volume-map boundary (40^3), "
+                                    + ("timed from the start (quick)" if quick else
+                                       "timed from 0.1 s, once they land") +
+                                    "; 0.5 ms steps, 2 threads",
                            ROWS[4]: "WCSPH + Akinci 2013 surface tension + standard "
                                     "viscosity, as plain"},
-              "table2": t2, "table3": t3}
+              "table2": t2, "table3": t3, **figures}
     if out is not None:
         from ..io.files import write_json
 
@@ -262,9 +284,11 @@ def _table(title, rows, key):
 def main(quick: bool = typer.Option(False, "--quick", help="Tiny sizes (a smoke run)."),
          device: str = typer.Option(None, "--device", help="Warp device for dropsim's rows."),
          out: Path = typer.Option(Path("benchmarks/results"), "-o", "--out",
-                                  help="Folder for bench.json (and bench.png)."),
+                                  help="Folder for bench.json, bench.png, figure15.png and "
+                                       "figure16.png."),
          frames: int = typer.Option(None, "--frames", help="Timed frames a row.")):
-    """Tables 2 and 3 of the paper: dropsim against texture-space SPH (and 3D SPH)."""
+    """Tables 2 and 3 and figures 15-16 of the paper: dropsim against texture-space SPH and
+    3D SPH (SPlisHSPlasH, with the bench extra)."""
     if frames is not None and not 1 <= frames <= 10000:
         raise typer.BadParameter(f"{frames}: must be in [1, 10000]", param_hint="--frames")
     with user_errors():
@@ -278,6 +302,13 @@ def main(quick: bool = typer.Option(False, "--quick", help="Tiny sizes (a smoke 
     sph = r["table2"][0]["rows"][ROWS[3]]
     if "skipped" in sph:
         console.print(escape(f"3D SPH rows: {sph['skipped']}"))
+    for fig in ("figure15", "figure16"):
+        if fig in r:
+            f = r[fig]
+            kept = ", ".join(f"{name} {100 * m['kept'][-1]:.0f} %" if "kept" in m else
+                             f"{name} not run" for name, m in f["methods"].items())
+            console.print(escape(f"{fig}: water on the surface after {f['seconds']:g} s: "
+                                 f"{kept} ({f['figure']})"))
     plot = r.get("plot", "")
     console.print(escape(f"wrote {out / 'bench.json'}" + (
         f" ({plot})" if plot.startswith("skipped") else f" and {plot}")))
