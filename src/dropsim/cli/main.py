@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from . import bake, bench, demo, export_mesh, info, render, simulate
+from . import bake, bench, demo, export_mesh, info, render, simulate, view
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="dropsim: water droplets on 3D meshes, simulated in texture space.")
@@ -17,6 +17,7 @@ app.command("scene-reference")(simulate.scene_reference)
 app.command("render")(render.main)
 app.command("export-mesh")(export_mesh.main)
 app.command("bench")(bench.main)
+app.command("view")(view.main)
 
 
 @app.callback()
