@@ -240,9 +240,9 @@ class Viewer:
         app.router.add_get("/texture/{body}/{name}", self._texture)
         app.router.add_get("/download/{name}", self._download)
         app.router.add_get("/ws", self._ws)
-        self.runner = web.AppRunner(app, access_log=None)
+        self.runner = web.AppRunner(app, access_log=None, shutdown_timeout=0.25)
         await self.runner.setup()
-        site = web.TCPSite(self.runner, self.host, self.port, shutdown_timeout=0.25)
+        site = web.TCPSite(self.runner, self.host, self.port)
         try:
             await site.start()
         except OSError as exc:
