@@ -96,7 +96,7 @@ def test_the_page_shows_the_model_with_droplets_a_click_puts_one_there(browser, 
     assert abs(xy[0] - (centre[0] + 20)) < 3 and abs(xy[1] - (centre[1] + 10)) < 3
     # the following frames have it at that uv (a level plate: it stays)
     page.click("#step")
-    page.wait_for_function(f"() => window.dropsim.lastFrame.stats.frame >= 1", timeout=60000)
+    page.wait_for_function("() => window.dropsim.lastFrame.stats.frame >= 1", timeout=60000)
     d = call(served, served.viewer.sim.scene.droplets)
     assert np.linalg.norm(d["uv"] - np.array(pick["uv"]), axis=1).min() < 1e-3
     # the screenshot: the plate (lit, not the background) with the drops' coverage drawn

@@ -412,6 +412,12 @@ class Scene:
             self._kill_y = (len(self.bodies), float(lo - max(0.01, 0.05 * (hi - lo))))
         return self._kill_y[1]
 
+    def bodies_moved(self):
+        """Call after replacing a body's transform: the automatic kill plane (which a moving
+        body's reach sets) is worked out again at the next step."""
+        self._kill_y = None
+        self._ap_key = None
+
     def bodies_height_range(self) -> tuple[float, float]:
         """Lowest and highest world y (m) of the bodies at t = 0; a moving body (a callable
         transform) counts with its bounding sphere, since it may turn or move."""

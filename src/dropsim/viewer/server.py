@@ -249,7 +249,7 @@ class Viewer:
             await self.runner.cleanup()
             raise ViewerError(f"cannot listen on {self.host}:{self.port} ({exc.strerror or exc});"
                               " choose another --port, or leave it out for a free one") from None
-        self.port = site._server.sockets[0].getsockname()[1]
+        self.port = self.runner.addresses[0][1]
         for h in {self.host, "127.0.0.1", "localhost", "[::1]"}:
             self.hosts.add(f"{h}:{self.port}")
         self.thread = SimThread(self.sim, loop, self._publish_threadsafe, self._reply_threadsafe,

@@ -189,7 +189,6 @@ class LiveSim:
                     self.transforms.append(None)
                     continue
             b.transform = lt
-            b._fixed = None
             self.transforms.append(lt)
         self.scene = sc
         self.painters = [Painter.for_body(sc, b, spec.maps) for b in sc.bodies]
@@ -282,8 +281,7 @@ class LiveSim:
         if not any(t is not None for t in self.transforms):
             raise CommandError("no body here can be tilted or spun (keyframed bodies, and "
                                "bodies spinning about an axis other than y, keep their motion)")
-        sc = self.scene
-        sc._kill_y = None          # a turning body reaches further: the kill plane follows
+        self.scene.bodies_moved()  # a turning body reaches further: the kill plane follows
 
     def _set_rain(self, v: float):
         sc = self.scene
