@@ -173,3 +173,39 @@ def test_bad_requests_are_refused_and_two_pages_stream_at_once(browser, served):
     assert not errors and not errors2, errors + errors2
     page.close()
     other.close()
+
+
+def test_a_baked_texture_on_the_model_and_the_save_buttons_download(browser, tmp_path):
+    from PIL import Image
+
+    from dropsim.io.scenefile import load_scene
+
+    s = Served(LiveSim(plane_spec(), resolution=128, out_dir=tmp_path / "saves"), paused=True)
+    try:
+        ctx = browser.new_context(viewport=VIEW, accept_downloads=True)
+        page = ctx.new_page()
+        page.goto(s.url)
+        page.wait_for_function("() => window.dropsim.ready && window.dropsim.frames > 0",
+                               timeout=90000)
+        view = lambda: np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"))[
+            :, :VIEW["width"] - 300].astype(int)
+        before = view()
+        page.select_option("#tex-name", "position")          # the plate's x, z as colours
+        page.check("#tex-on-model")
+        page.wait_for_timeout(1500)
+        after = view()
+        changed = np.abs(after - before).sum(-1) > 60
+        assert changed.mean() > 0.05                          # the model now shows it
+        red = after[changed][:, 0]
+        assert red.max() - red.min() > 60                     # x varies across the plate
+        with page.expect_download(timeout=30000) as dl:
+            page.click("#save-scene")
+        got = tmp_path / dl.value.suggested_filename
+        dl.value.save_as(got)
+        assert load_scene(got).bodies[0].name == "plate"
+        with page.expect_download(timeout=30000) as dl:
+            page.click("#save-maps")
+        assert dl.value.suggested_filename.endswith("-maps.zip")
+        ctx.close()
+    finally:
+        s.close()
