@@ -24,7 +24,7 @@ LAYERS = {
     "dropsim.maps": 3,
     "dropsim.scene": 4, "dropsim.emitters": 4, "dropsim.baselines": 4,
     "dropsim.io": 5,
-    "dropsim.render": 6, "dropsim.viewer": 6,
+    "dropsim.render": 6, "dropsim.viewer": 6, "dropsim.sweep": 6,
     "dropsim.cli": 7, "dropsim.__main__": 7,
     "dropsim": 8,          # the package's own __init__ (the public namespace) is on top
 }

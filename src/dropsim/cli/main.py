@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from . import bake, bench, demo, export_mesh, info, render, simulate, view
+from . import bake, bench, demo, export_mesh, info, render, simulate, sweep, view
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="dropsim: water droplets on 3D meshes, simulated in texture space.")
@@ -18,6 +18,7 @@ app.command("render")(render.main)
 app.command("export-mesh")(export_mesh.main)
 app.command("bench")(bench.main)
 app.command("view")(view.main)
+app.command("sweep")(sweep.main)
 
 
 @app.callback()

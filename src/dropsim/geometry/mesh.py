@@ -346,6 +346,8 @@ def _xatlas_guarded(v, faces, padding, resolution):
         ctx = mp.get_context("fork")
     except ValueError:                       # no fork (Windows, macOS spawn-only builds)
         return _xatlas(v, faces, padding, resolution)
+    if mp.current_process().daemon:          # a daemonic worker (a process pool's, Dask's)
+        return _xatlas(v, faces, padding, resolution)    # may have no children: unguarded
     limit = XATLAS_SECONDS + len(faces) / XATLAS_FACES_PER_S
     for _ in range(2):
         parent, child = ctx.Pipe(duplex=False)

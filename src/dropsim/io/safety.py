@@ -136,6 +136,8 @@ def inside(root, rel, what: str = "path") -> Path:
 
 # ---------------------------------------------------------------------- lock
 def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs on this machine (a zombie, killed but not yet reaped by
+    its parent, as killed workers are in containers whose PID 1 reaps nothing, does not)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -144,7 +146,11 @@ def _alive(pid: int) -> bool:
         return True
     except OverflowError:
         return False
-    return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return stat[stat.rindex(")") + 2:][:1] not in ("Z", "X")
+    except (OSError, ValueError):
+        return True
 
 
 class FolderLock:

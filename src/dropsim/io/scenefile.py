@@ -431,6 +431,31 @@ def load_scene(path) -> SceneSpec:
         raise SceneError(f"{p}: tables or arrays nested too deep to be a scene file") from None
 
 
+def scene_toml(data: dict, base_dir=None, header: str = "") -> str:
+    """A scene table as scene-file text (tomli-w), loadable from any folder: relative mesh
+    paths made absolute against ``base_dir`` (where the scene came from); None values left
+    out (a key's absence is its automatic value) and so are infinities (the defaults that are
+    infinite)."""
+    import tomli_w
+
+    def clean(x):
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()
+                    if v is not None and not (isinstance(v, float) and math.isinf(v))}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        return x
+
+    data = clean(copy.deepcopy(data))
+    for b in data.get("bodies", []) if isinstance(data.get("bodies"), list) else []:
+        m = b.get("mesh") if isinstance(b, dict) else None
+        if isinstance(m, str) and m and not m.startswith("builtin:") and \
+                not Path(m).is_absolute():
+            b["mesh"] = str((Path(base_dir or ".") / m).resolve())
+    text = tomli_w.dumps(data)
+    return (f"# {header}\n" if header else "") + text
+
+
 def build_scene(spec: SceneSpec, device=None):
     """Make a :class:`dropsim.scene.Scene` from a spec (meshes loaded and baked, cached)."""
     from ..scene import Scene

@@ -272,6 +272,31 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
     return paths, vpath
 
 
+def render_frame(run_dir, frame: int | None = None, size=(320, 180), azimuth=35.0,
+                 elevation=15.0, samples=4):
+    """One frame of a run folder (the last when ``frame`` is None) as an (H, W, 3) uint8
+    image, at the orbit camera that frames its bodies."""
+    from ..io.run import read_manifest
+
+    run = Path(run_dir)
+    man = read_manifest(run)
+    if man is None or not man.get("per_frame"):
+        raise RenderError(f"{run}: no finished frame to render")
+    if not man.get("outputs", {}).get("maps", True):
+        raise RenderError(f"{run}: the run wrote no maps (outputs.maps = false)")
+    f = len(man["per_frame"]) if frame is None else int(frame)
+    frame_dt, conv, _ = _timing(man, run)
+    bodies = run_bodies(man)
+    renderer = Renderer(*size, samples=samples)
+    renderer.stage = stage_for(bodies)
+    views = views_for(renderer, bodies)
+    for b in bodies:
+        views[b.name].set_maps(*_maps(run, b.name, f, conv, b.atlas.resolution))
+    air = AirTracks(frame_dt)(run, f)
+    return renderer.render(frame_camera(bodies, azimuth, elevation),
+                           [(views[b.name], b.matrix(f * frame_dt)) for b in bodies], air=air)
+
+
 class Previewer:
     """Renders a run's frames while it is being simulated (``dropsim simulate --preview``):
     call it after each whole frame; ``close()`` finishes ``RUN_DIR/preview/video.mp4``."""

@@ -527,36 +527,21 @@ class LiveSim:
                     bd["angular_velocity"] = [0.0, float(t.omega), 0.0]
                 else:
                     bd.pop("angular_velocity", None)
-            base = self.spec0.base_dir
-            m = str(bd.get("mesh", ""))
-            if m and not m.startswith("builtin:") and not Path(m).is_absolute():
-                bd["mesh"] = str((Path(base) / m).resolve())   # the file goes elsewhere
         return data
 
     def save_scene(self) -> str:
         """The scene with the current controls as a TOML file in the output folder; returns
         its download name."""
-        import tomli_w
-
         from ..io.files import atomic_path
+        from ..io.scenefile import scene_toml
 
         dest = self._unique(f"{self.spec.name}-frame{self.frame:05d}", ".toml")
-        text = tomli_w.dumps(_tomlable(self.scene_data()))
+        text = scene_toml(self.scene_data(), self.spec0.base_dir,
+                          f"written by dropsim view at frame {self.frame}")
         with atomic_path(dest) as part:
-            Path(part).write_text(f"# written by dropsim view at frame {self.frame}\n" + text)
+            Path(part).write_text(text)
         self.saved[dest.name] = dest
         return dest.name
-
-
-def _tomlable(x):
-    """TOML has no null and no infinity: drop None values, write inf as a large number's
-    absence (the key is left out, its default is infinite)."""
-    if isinstance(x, dict):
-        return {k: _tomlable(v) for k, v in x.items()
-                if v is not None and not (isinstance(v, float) and math.isinf(v))}
-    if isinstance(x, (list, tuple)):
-        return [_tomlable(v) for v in x]
-    return x
 
 
 def zip_names(data: bytes) -> list[str]:

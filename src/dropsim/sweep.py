@@ -1,0 +1,490 @@
+"""Variations of a scene, run in parallel through Dask (``dask.distributed``): ``dropsim sweep``.
+
+A sweep is a base scene and a list of variants, each a set of changes ``{key: value}`` where a
+key is a scene-file path (``environment.wind``, ``emitters.0.intensity``,
+``bodies.0.material.mu_kinetic``, ``simulation.frames``) and a value is what the scene file
+would hold there. :func:`plan` makes the variants (Cartesian product of the values given per
+key, or paired with ``zip``) and validates every one with the scene-file parser before
+anything runs, so a bad key or value gets the scene file's message.
+
+Each variant is an ordinary run folder ``DIR/NNNN-LABEL/`` (:func:`dropsim.io.run.run_to_folder`)
+with its manifest; ``DIR/sweep.json`` records the variants, their status, times and summary
+figures, rewritten (atomically) as each one ends; ``DIR/sheet.png`` is a contact sheet of each
+variant's last frame, rendered, labelled with its values; ``DIR/scenes/NNNN-LABEL.toml`` is
+the scene file of each variant (``--print-commands`` prints ``dropsim simulate`` lines that
+run them).
+
+Running it again with the same arguments skips the variants whose run is complete (manifest
+with every frame and the same scene), resumes the interrupted ones from their last whole frame
+(``state.npz``) and starts the others; a variant that fails is recorded with its error and
+the others go on.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+import math
+import re
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .io.scenefile import SceneError, parse_scene, scene_toml
+
+__all__ = ["SweepError", "Variant", "parse_set", "plan", "plan_file", "run_variant", "label",
+           "run_sweep", "sweep_commands"]
+
+FORMAT = "dropsim-sweep"
+MAX_VARIANTS = 10000
+
+
+class SweepError(SceneError):
+    """A sweep that cannot run as given (the message says why and what to write)."""
+
+
+@dataclass
+class Variant:
+    index: int
+    changes: dict                     # key -> value
+    data: dict = field(repr=False)    # the scene table with the changes made
+    name: str = ""                    # NNNN-LABEL: its folder and scene file
+
+
+# ---------------------------------------------------------------------- parsing --set
+def _split_values(text: str) -> list[str]:
+    """Split at ';' outside brackets and quotes."""
+    out, cur, depth, quote = [], [], 0, None
+    for ch in text:
+        if quote:
+            cur.append(ch)
+            if ch == quote:
+                quote = None
+        elif ch in "\"'":
+            quote = ch
+            cur.append(ch)
+        elif ch in "[{":
+            depth += 1
+            cur.append(ch)
+        elif ch in "]}":
+            depth -= 1
+            cur.append(ch)
+        elif ch == ";" and depth == 0:
+            out.append("".join(cur))
+            cur = []
+        else:
+            cur.append(ch)
+    out.append("".join(cur))
+    return [v.strip() for v in out]
+
+
+def toml_value(text: str, where: str):
+    """A TOML literal (a bare word is taken as a string)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", text):
+            return text
+        raise SweepError(f"{where}: {text!r} is not a TOML value (numbers 5 or 2.5e-3, "
+                         f"vectors [5, 0, 0], strings \"disc\", true/false)") from None
+
+
+def parse_set(items: list[str]) -> dict:
+    """{key: [values]} from ``--set KEY=V1;V2;...`` options (a key given twice adds values)."""
+    out: dict[str, list] = {}
+    for item in items:
+        if "=" not in item:
+            raise SweepError(f"--set {item!r}: write KEY=VALUE[;VALUE...], e.g. "
+                             "--set 'environment.wind=[0,0,0];[5,0,0]'")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.([A-Za-z_][A-Za-z0-9_]*|\d+))*", key):
+            raise SweepError(f"--set {item!r}: {key!r} is not a scene-file key path such as "
+                             "environment.wind, emitters.0.intensity or "
+                             "bodies.0.material.mu_kinetic")
+        values = [toml_value(v, f"--set {key}") for v in _split_values(text) if v != ""]
+        if not values:
+            raise SweepError(f"--set {item!r}: no values after '='")
+        out.setdefault(key, []).extend(values)
+    return out
+
+
+# ---------------------------------------------------------------------- applying changes
+def apply_change(data: dict, key: str, value):
+    """Set ``key`` (a dotted path, list indices as numbers) in the scene table, in place."""
+    parts = key.split(".")
+    node = data
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        if isinstance(node, list):
+            if not part.isdigit():
+                raise SweepError(f"{key}: {'.'.join(parts[:depth]) or 'it'} is a list; "
+                                 f"index it with a number ({parts[depth - 1]}.0)")
+            i = int(part)
+            if i >= len(node):
+                raise SweepError(f"{key}: the scene has {len(node)} "
+                                 f"{parts[depth - 1]} (indices 0 to {len(node) - 1})")
+            if last:
+                node[i] = value
+            else:
+                node = node[i]
+            continue
+        if not isinstance(node, dict):
+            raise SweepError(f"{key}: {'.'.join(parts[:depth])} is a value, not a table")
+        if part.isdigit():
+            raise SweepError(f"{key}: {'.'.join(parts[:depth])} is a table, not a list")
+        if last:
+            node[part] = value
+        else:
+            if part not in node:
+                if parts[depth + 1].isdigit():
+                    raise SweepError(f"{key}: the scene has no {'.'.join(parts[:depth + 1])}")
+                node[part] = {}
+            node = node[part]
+
+
+def label(changes: dict, limit: int = 60) -> str:
+    """A file-safe label of a variant's values: leaf key names and values."""
+    bits = []
+    for k, v in changes.items():
+        leaf = k.split(".")[-1]
+        if isinstance(v, (list, tuple)):
+            s = ",".join(_short(x) for x in v)
+        else:
+            s = _short(v)
+        bits.append(f"{leaf}={s}")
+    text = re.sub(r"[^A-Za-z0-9_.,=+\-]", "_", "_".join(bits))
+    return text[:limit].strip("._") or "variant"
+
+
+def _short(x):
+    if isinstance(x, float):
+        return f"{x:g}"
+    return str(x)
+
+
+def plan(base: dict, base_dir, sets: dict | None = None, mode: str = "product",
+         variants: list[dict] | None = None, name: str = "scene",
+         source: str = "") -> list[Variant]:
+    """The variants of ``base`` (a scene table), each validated as a scene file would be.
+
+    ``sets``: {key: [values]}: every combination (``mode = "product"``) or the i-th value of
+    each key together (``"zip"``, equal lengths); ``variants``: explicit [{key: value}, ...]
+    (added after those of ``sets``)."""
+    if mode not in ("product", "zip"):
+        raise SweepError(f"mode {mode!r}: use 'product' (every combination) or 'zip' (pairs)")
+    combos: list[dict] = []
+    if sets:
+        keys = list(sets)
+        if mode == "zip":
+            n = {len(sets[k]) for k in keys}
+            if len(n) != 1:
+                raise SweepError("--zip pairs the values of each key, so every key needs as "
+                                 "many values: " + ", ".join(f"{k} has {len(sets[k])}"
+                                                             for k in keys))
+            combos += [dict(zip(keys, vals)) for vals in zip(*(sets[k] for k in keys))]
+        else:
+            total = math.prod(len(sets[k]) for k in keys)
+            if total > MAX_VARIANTS:
+                raise SweepError(f"{total} variants: at most {MAX_VARIANTS} in one sweep")
+            combos += [dict(zip(keys, vals))
+                       for vals in itertools.product(*(sets[k] for k in keys))]
+    for v in variants or []:
+        if not isinstance(v, dict) or not v:
+            raise SweepError(f"a variant is a table of key = value changes, not {v!r}")
+        combos.append(dict(v))
+    if not combos:
+        raise SweepError("nothing to sweep: give --set KEY=V1;V2 (or a sweep file with "
+                         "[set] or [[variants]])")
+    if len(combos) > MAX_VARIANTS:
+        raise SweepError(f"{len(combos)} variants: at most {MAX_VARIANTS} in one sweep")
+    out = []
+    for i, ch in enumerate(combos):
+        data = copy.deepcopy(base)
+        for k, v in ch.items():
+            apply_change(data, k, v)
+        if isinstance(data.get("outputs"), dict):
+            data["outputs"].pop("dir", None)        # the sweep says where each run goes
+        what = ", ".join(f"{k}={_short(v) if not isinstance(v, list) else v}"
+                         for k, v in ch.items())
+        try:
+            parse_scene(copy.deepcopy(data), base_dir, name=name, source=source)
+        except SceneError as exc:
+            raise SweepError(f"variant {i} ({what}): {exc}") from None
+        out.append(Variant(i, ch, data, f"{i:04d}-{label(ch)}"))
+    return out
+
+
+def plan_file(path) -> tuple[Path, dict, list[Variant]]:
+    """A sweep file: ``scene = "base.toml"`` (relative to the sweep file), optional
+    ``mode = "product" | "zip"``, a ``[set]`` table of ``"key" = [values]`` and/or
+    ``[[variants]]`` tables of ``"key" = value``. Returns (scene path, its table, variants)."""
+    p = Path(path)
+    data = tomllib.loads(p.read_text())
+    unknown = set(data) - {"scene", "mode", "set", "variants"}
+    if unknown:
+        raise SweepError(f"{p}: unknown key(s) {sorted(unknown)}; a sweep file has scene, "
+                         "mode, [set] and [[variants]]")
+    if not isinstance(data.get("scene"), str):
+        raise SweepError(f"{p}: scene = \"BASE.toml\" names the scene to vary")
+    sets = data.get("set", {})
+    if not isinstance(sets, dict) or not all(isinstance(v, list) for v in sets.values()):
+        raise SweepError(f"{p}: [set] holds \"key\" = [value, value, ...]")
+    scene = (p.parent / data["scene"]).resolve()
+    base = load_table(scene)
+    return scene, base, plan(base, scene.parent, sets, data.get("mode", "product"),
+                             data.get("variants", []), name=scene.stem, source=str(scene))
+
+
+def load_table(path) -> dict:
+    """The raw table of a scene file (validated once as a scene)."""
+    from .io.scenefile import load_scene
+
+    spec = load_scene(path)
+    return copy.deepcopy(spec.raw)
+
+
+def is_sweep_file(path) -> bool:
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        return False
+    return isinstance(data.get("scene"), str) and ("set" in data or "variants" in data)
+
+
+# ---------------------------------------------------------------------- one variant
+def variant_state(folder: Path, spec) -> str:
+    """'done' (every frame, same scene), 'resume' (a state to go on from), 'fresh'
+    (nothing there) or 'restart' (a folder of ours that never finished a frame)."""
+    from .io.run import read_manifest, scene_hash
+
+    if not folder.exists():
+        return "fresh"
+    try:
+        man = read_manifest(folder)
+    except Exception:               # a damaged manifest: that run starts over
+        man = None
+    if man is None or not man.get("per_frame"):
+        return "restart"
+    if man.get("scene_hash") != scene_hash(spec):
+        return "changed"
+    if int(man.get("frames", 0)) >= int(man.get("frames_planned", spec.frames)) and \
+            man.get("frames_planned") == spec.frames:
+        return "done"
+    return "resume" if (folder / "state.npz").exists() else "restart"
+
+
+def run_variant(data: dict, base_dir: str, name: str, source: str, folder: str,
+                device=None, thumb: str | None = None, thumb_size=(480, 270)) -> dict:
+    """Run (or resume) one variant into ``folder``; returns its summary. Runs in a Dask
+    worker (a plain function of plain arguments)."""
+    from .io.run import read_manifest, run_to_folder
+
+    t0 = time.perf_counter()
+    spec = parse_scene(copy.deepcopy(data), Path(base_dir), name=name, source=source)
+    out = Path(folder)
+    state = variant_state(out, spec)
+    if state == "changed":
+        raise SweepError(f"{out}: holds a run of a different scene (the base scene or the "
+                         "variant changed since); give another -o, or --overwrite")
+    if state != "done":
+        run_to_folder(spec, out, overwrite=state == "restart", resume=state == "resume",
+                      device=device)
+    man = read_manifest(out)
+    last = man["per_frame"][-1]
+    res = {"state_before": state, "frames": man["frames"], "wall_s": time.perf_counter() - t0,
+           "run_wall_s": man.get("wall_s"), "counts": last["counts"],
+           "mass_budget": last["mass_budget"],
+           "mass_landed": last["mass_budget"].get("attached_mass", 0.0),
+           "mass_lost": last["mass_budget"].get("lost", 0.0)}
+    if thumb is not None:
+        res["thumb"] = _thumbnail(out, Path(thumb), thumb_size)
+    return res
+
+
+def _thumbnail(run: Path, path: Path, size) -> str:
+    """Render the run's last frame (or say why not)."""
+    try:
+        from .io.files import write_png
+        from .render.video import render_frame
+
+        img = render_frame(run, size=size, elevation=35.0)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_png(path, img, bits=8, flip=False)
+        return str(path)
+    except Exception as exc:          # no EGL, no maps: the sheet says so, the run is fine
+        return f"skipped: {type(exc).__name__}: {exc}"
+
+
+# ---------------------------------------------------------------------- the sweep
+def sweep_commands(variants, out: Path, base_dir, frames=None) -> list[str]:
+    """Write each variant's scene file to OUT/scenes/ and return one ``dropsim simulate``
+    command line a variant."""
+    import shlex
+
+    from .io.files import atomic_path
+
+    d = Path(out) / "scenes"
+    d.mkdir(parents=True, exist_ok=True)
+    lines = []
+    for v in variants:
+        p = d / f"{v.name}.toml"
+        with atomic_path(p) as tmp:
+            Path(tmp).write_text(scene_toml(v.data, base_dir, f"dropsim sweep variant {v.index}:"
+                                            f" {json.dumps(v.changes)}"))
+        cmd = ["dropsim", "simulate", str(p), "-o", str(Path(out) / v.name)]
+        if frames:
+            cmd += ["--frames", str(frames)]
+        lines.append(" ".join(shlex.quote(c) for c in cmd))
+    return lines
+
+
+def write_sweep_json(path: Path, record: dict):
+    from .io.files import write_json
+
+    write_json(path, record)
+
+
+def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=None,
+              memory_limit="auto", device=None, frames=None, overwrite=False, progress=None,
+              on_client=None, thumbs=True) -> dict:
+    """Run every variant through dask.distributed (a LocalCluster of one single-threaded
+    worker process per core unless ``scheduler`` names a cluster); returns the sweep record
+    (also ``OUT/sweep.json``). ``progress(done, total, record)`` after each variant."""
+    import os
+
+    from distributed import Client, LocalCluster, as_completed
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    sweep_commands(variants, out, base_dir, frames)      # the variants' scene files
+    if frames:
+        for v in variants:
+            v.data.setdefault("simulation", {})["frames"] = int(frames)
+    if overwrite:
+        for v in variants:
+            if (out / v.name).exists():
+                _remove_run(out / v.name)
+    record = {"format": FORMAT, "version": 1, "scene": source, "out": str(out),
+              "variants": [{"index": v.index, "name": v.name, "folder": v.name,
+                            "changes": v.changes, "status": "pending"} for v in variants]}
+    t0 = time.perf_counter()
+    cluster = None
+    if scheduler is None:
+        import logging
+
+        import dask
+
+        n = int(workers or os.cpu_count() or 1)
+        # non-daemonic workers may start children (the bake runs xatlas in a guarded child)
+        with dask.config.set({"distributed.worker.daemon": False}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   memory_limit=memory_limit, dashboard_address=":0",
+                                   silence_logs=logging.ERROR)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler, timeout="20s")
+    try:
+        record["scheduler"] = scheduler or "LocalCluster"
+        record["workers"] = len(client.scheduler_info().get("workers", {}))
+        record["dashboard"] = client.dashboard_link
+        if on_client is not None:
+            on_client(client, record)
+        write_sweep_json(out / "sweep.json", record)
+        futures = {}
+        for v in variants:
+            thumb = str(out / "frames" / f"{v.name}.png") if thumbs else None
+            f = client.submit(run_variant, v.data, str(base_dir), name, source,
+                              str((out / v.name).resolve()), device, thumb,
+                              key=f"dropsim-variant-{v.index}-{time.time_ns()}", pure=False)
+            futures[f] = v
+        done = 0
+        for f in as_completed(futures):
+            v = futures[f]
+            rec = record["variants"][v.index]
+            try:
+                res = f.result()
+                rec.update(status="done", **res)
+            except Exception as exc:               # a failed variant: recorded, others go on
+                rec.update(status="failed", error=_error_text(exc))
+            done += 1
+            record["wall_s"] = time.perf_counter() - t0
+            write_sweep_json(out / "sweep.json", record)
+            if progress is not None:
+                progress(done, len(variants), rec)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    record["wall_s"] = time.perf_counter() - t0
+    record["failed"] = sum(r["status"] == "failed" for r in record["variants"])
+    if thumbs:
+        record["sheet"] = _sheet(record, out)
+    write_sweep_json(out / "sweep.json", record)
+    return record
+
+
+def _error_text(exc) -> str:
+    name = type(exc).__name__
+    if name == "KilledWorker":
+        return ("its worker process died (out of memory or a crash) every time it was tried; "
+                "lower the capacity or resolution, or give the workers more memory")
+    return f"{name}: {exc}"
+
+
+def _remove_run(folder: Path):
+    """Remove a run folder dropsim wrote (its marker file says so); refuse anything else."""
+    import shutil
+
+    from .io.run import MARKER
+
+    if not (folder / MARKER).exists():
+        raise SweepError(f"{folder}: not a run folder dropsim wrote (no {MARKER}); move it "
+                         "away or choose another -o")
+    shutil.rmtree(folder)
+
+
+def _sheet(record, out: Path) -> str:
+    """DIR/sheet.png: each variant's last frame, labelled with its values."""
+    import numpy as np
+    from PIL import Image, ImageDraw
+
+    from .io.files import atomic_path
+
+    tiles = []
+    for r in record["variants"]:
+        t = r.get("thumb", "")
+        img = None
+        if r["status"] == "done" and t and not t.startswith("skipped"):
+            try:
+                img = Image.open(t).convert("RGB")
+            except OSError:
+                img = None
+        if img is None:
+            img = Image.new("RGB", (480, 270), (40, 20, 20) if r["status"] == "failed"
+                            else (30, 30, 30))
+        d = ImageDraw.Draw(img)
+        text = f"{r['index']}: " + ", ".join(f"{k.split('.')[-1]}={v}" for k, v in
+                                             r["changes"].items())
+        if r["status"] == "failed":
+            text += "  FAILED"
+        d.rectangle([0, 0, img.width, 15], fill=(0, 0, 0))
+        d.text((4, 2), text[:80], fill=(255, 255, 255))
+        tiles.append(np.asarray(img))
+    if not tiles:
+        return "skipped: no variants"
+    cols = min(4, math.ceil(math.sqrt(len(tiles))))
+    h, w = tiles[0].shape[:2]
+    rows = (len(tiles) + cols - 1) // cols
+    sheet = np.full((rows * h, cols * w, 3), 20, np.uint8)
+    for k, im in enumerate(tiles):
+        rr, cc = divmod(k, cols)
+        sheet[rr * h:(rr + 1) * h, cc * w:(cc + 1) * w] = im[:h, :w]
+    path = out / "sheet.png"
+    with atomic_path(path) as tmp:
+        Image.fromarray(sheet).save(tmp, format="PNG")
+    skipped = [r.get("thumb") for r in record["variants"]
+               if str(r.get("thumb", "")).startswith("skipped")]
+    return str(path) + (f" (frames not rendered: {skipped[0]})" if skipped else "")
