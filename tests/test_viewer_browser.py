@@ -74,13 +74,17 @@ def call(served, fn, *args):
     return served.viewer.thread.call(fn, *args).result(30)
 
 
+def drops(page, uvs):
+    """Droplets through the page's own messages (what its click handler sends)."""
+    for uv in uvs:
+        page.evaluate(f"() => window.dropsim.send({{type: 'drop', body: 0, uv: {uv}}})")
+    page.wait_for_function(f"() => window.dropsim.lastFrame.stats.counts.surface === "
+                           f"{len(uvs)}", timeout=60000)
+
+
 def test_the_page_shows_the_model_with_droplets_a_click_puts_one_there(browser, served):
     page, errors = open_page(browser, served.url)
-    # droplets from the page's own messages (what its click handler sends)
-    for uv in ([0.3, 0.3], [0.7, 0.35], [0.5, 0.7]):
-        page.evaluate(f"() => window.dropsim.send({{type: 'drop', body: 0, uv: {uv}}})")
-    page.wait_for_function("() => window.dropsim.lastFrame.stats.counts.surface === 3",
-                           timeout=60000)
+    drops(page, ([0.3, 0.3], [0.7, 0.35], [0.5, 0.7]))
     # a click on the middle of the plate, seen from the page's camera
     centre = page.evaluate("() => window.dropsim.project([0, 0, 0])")
     page.mouse.click(centre[0] + 20, centre[1] + 10)
@@ -120,10 +124,7 @@ def test_the_page_shows_the_model_with_droplets_a_click_puts_one_there(browser, 
 
 def test_the_tilt_control_turns_the_way_droplets_run(browser, served):
     page, errors = open_page(browser, served.url)
-    for uv in ([0.4, 0.4], [0.6, 0.5], [0.5, 0.6]):
-        page.evaluate(f"() => window.dropsim.send({{type: 'drop', body: 0, uv: {uv}}})")
-    page.wait_for_function("() => window.dropsim.lastFrame.stats.counts.surface === 3",
-                           timeout=60000)
+    drops(page, ([0.4, 0.4], [0.6, 0.5], [0.5, 0.6]))
     directions = []
     for tilt in (25, -25):
         # the slider, as a user moves it: its value, then its change event
