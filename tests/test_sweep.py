@@ -249,3 +249,17 @@ def test_a_sweep_over_a_mesh_that_needs_unwrapping(tmp_path):
     assert r.exit_code == 0, r.output
     rec = json.loads((tmp_path / "o" / "sweep.json").read_text())
     assert [v["status"] for v in rec["variants"]] == ["done", "done"]
+
+
+def test_a_folder_with_another_sweep_is_refused_unless_overwrite(tmp_path):
+    p = scene_file(tmp_path, frames=1)
+    out = tmp_path / "sweep"
+    args = ["sweep", str(p), "--workers", "1", "--no-sheet", "-o", str(out)]
+    assert CliRunner().invoke(app, args + ["--set", "emitters.0.intensity=10;20"]).exit_code == 0
+    before = (out / "sweep.json").read_text()
+    r = CliRunner().invoke(app, args + ["--set", "emitters.0.intensity=30"])
+    assert r.exit_code == 2 and "holds another sweep" in r.output and "--overwrite" in r.output
+    assert (out / "sweep.json").read_text() == before            # the earlier record is kept
+    r = CliRunner().invoke(app, args + ["--set", "emitters.0.intensity=30", "--overwrite"])
+    assert r.exit_code == 0, r.output
+    assert sorted(f.name for f in out.iterdir() if f.name[:1].isdigit()) == ["0000-intensity=30"]

@@ -341,6 +341,33 @@ def sweep_commands(variants, out: Path, base_dir, frames=None) -> list[str]:
     return lines
 
 
+def check_folder(out, variants, overwrite: bool = False):
+    """Refuse a folder that holds another sweep (a different list of variants), unless
+    ``overwrite``: then the other sweep's run folders (dropsim's, by their marker) go."""
+    p = Path(out) / "sweep.json"
+    if not p.exists():
+        return
+    try:
+        old = json.loads(p.read_text())
+        same = old.get("format") == FORMAT and \
+            [(v["name"], v["changes"]) for v in old["variants"]] == \
+            [(v.name, json.loads(json.dumps(v.changes))) for v in variants]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise SweepError(f"{p}: not a sweep record dropsim can read; move it away or give "
+                         "another -o") from None
+    if same:
+        return
+    if not overwrite:
+        first = ", ".join(v["name"] for v in old["variants"][:3])
+        raise SweepError(f"{out} holds another sweep ({len(old['variants'])} variants: "
+                         f"{first}{', ...' if len(old['variants']) > 3 else ''}); give another "
+                         "-o, or --overwrite to replace it")
+    for v in old["variants"]:
+        f = Path(out) / str(v.get("name", ""))
+        if v.get("name") and f.is_dir() and f.parent == Path(out):
+            _remove_run(f)
+
+
 def write_sweep_json(path: Path, record: dict):
     from .io.files import write_json
 
@@ -358,6 +385,7 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
     from distributed import Client, LocalCluster, as_completed
 
     out = Path(out)
+    check_folder(out, variants, overwrite)
     out.mkdir(parents=True, exist_ok=True)
     sweep_commands(variants, out, base_dir, frames)      # the variants' scene files
     if frames:
