@@ -263,3 +263,12 @@ def test_a_folder_with_another_sweep_is_refused_unless_overwrite(tmp_path):
     r = CliRunner().invoke(app, args + ["--set", "emitters.0.intensity=30", "--overwrite"])
     assert r.exit_code == 0, r.output
     assert sorted(f.name for f in out.iterdir() if f.name[:1].isdigit()) == ["0000-intensity=30"]
+
+
+def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
+    p = scene_file(tmp_path, frames=1)
+    r = CliRunner().invoke(app, ["sweep", str(p), "--set", "emitters.0.intensity=5",
+                                 "--scheduler", "tcp://127.0.0.1:9", "-o", str(tmp_path / "o")])
+    assert r.exit_code == 2, r.output
+    assert "cannot reach a Dask scheduler" in r.output and "leave out --scheduler" in r.output
+    assert not (tmp_path / "o").exists()                      # nothing written

@@ -414,3 +414,33 @@ def test_another_host_is_warned_about(tmp_path, monkeypatch):
     assert r.exit_code == 0, r.output
     assert "warning" in r.output and "anyone who can reach" in r.output
     assert seen["host"] == "0.0.0.0"
+
+
+def test_cross_origin_requests_are_refused_and_a_wildcard_host_accepts_any_name(served):
+    import aiohttp
+    from aiohttp.test_utils import make_mocked_request
+
+    from dropsim.viewer.server import Viewer
+
+    async def ws_from(origin):
+        async with aiohttp.ClientSession() as s:
+            try:
+                async with s.ws_connect(served.url + "ws", headers={"Origin": origin}):
+                    return "open"
+            except aiohttp.WSServerHandshakeError as exc:
+                return exc.status
+    assert asyncio.run(ws_from("http://evil.example")) == 403        # another site's page
+    assert asyncio.run(ws_from(served.url.rstrip("/"))) == "open"     # the viewer's own page
+
+    async def ok(request):
+        from aiohttp import web
+        return web.Response(text="ok")
+
+    async def guard(v, host, origin=None):
+        headers = {"Host": host, **({"Origin": origin} if origin else {})}
+        return (await v._guard(make_mocked_request("GET", "/", headers=headers), ok)).status
+    wide = Viewer(served.viewer.sim, host="0.0.0.0", port=8000)        # not started
+    wide.hosts = {"0.0.0.0:8000", "127.0.0.1:8000"}
+    assert asyncio.run(guard(wide, "192.168.1.20:8000")) == 200        # --host 0.0.0.0: LAN
+    assert asyncio.run(guard(wide, "192.168.1.20:8000", "http://evil.example")) == 403
+    assert asyncio.run(guard(served.viewer, "192.168.1.20:8000")) == 403   # loopback only

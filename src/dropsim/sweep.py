@@ -386,15 +386,6 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
 
     out = Path(out)
     check_folder(out, variants, overwrite)
-    out.mkdir(parents=True, exist_ok=True)
-    sweep_commands(variants, out, base_dir, frames)      # the variants' scene files
-    if frames:
-        for v in variants:
-            v.data.setdefault("simulation", {})["frames"] = int(frames)
-    if overwrite:
-        for v in variants:
-            if (out / v.name).exists():
-                _remove_run(out / v.name)
     record = {"format": FORMAT, "version": 1, "scene": source, "out": str(out),
               "variants": [{"index": v.index, "name": v.name, "folder": v.name,
                             "changes": v.changes, "status": "pending"} for v in variants]}
@@ -413,8 +404,24 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
                                    silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
-        client = Client(scheduler, timeout="20s")
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, ValueError, TypeError) as exc:
+            raise SweepError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
+                             f"({type(exc).__name__}: {exc}); start one (`dask scheduler` and "
+                             "`dask worker ADDRESS`) or leave out --scheduler for a local "
+                             "cluster") from None
     try:
+        # the cluster is there: now write (a sweep that cannot start leaves nothing behind)
+        out.mkdir(parents=True, exist_ok=True)
+        sweep_commands(variants, out, base_dir, frames)      # the variants' scene files
+        if frames:
+            for v in variants:
+                v.data.setdefault("simulation", {})["frames"] = int(frames)
+        if overwrite:
+            for v in variants:
+                if (out / v.name).exists():
+                    _remove_run(out / v.name)
         record["scheduler"] = scheduler or "LocalCluster"
         record["workers"] = len(client.scheduler_info().get("workers", {}))
         record["dashboard"] = client.dashboard_link

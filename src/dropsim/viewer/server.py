@@ -297,12 +297,17 @@ class Viewer:
             c.wake.set()
 
     # ------------------------------------------------------------------ HTTP
+    @property
+    def wildcard(self) -> bool:
+        """Listening on every address (``--host 0.0.0.0``): any host name may reach it."""
+        return self.host in ("0.0.0.0", "::", "")
+
     @web.middleware
     async def _guard(self, request, handler):
-        if request.host not in self.hosts:
+        if not self.wildcard and request.host not in self.hosts:
             return web.Response(status=403, text="unknown host name\n")
         origin = request.headers.get("Origin")
-        if origin is not None and origin.split("://", 1)[-1] not in self.hosts:
+        if origin is not None and origin.split("://", 1)[-1] != request.host:
             return web.Response(status=403, text="cross-origin requests are refused\n")
         resp = await handler(request)
         resp.headers.setdefault("Content-Security-Policy", self.csp)
