@@ -89,7 +89,7 @@ function bodyMaterials(info, dataTex, normalTex) {
   const water = new THREE.MeshPhysicalMaterial({
     color: 0xffffff, roughness: 0.03, metalness: 0.0, transmission: 1.0, ior: 1.33,
     thickness: 0.002, transparent: true, alphaMap: dataTex, normalMap: normalTex,
-    specularIntensity: 1.0, clearcoat: 1.0, clearcoatRoughness: 0.02,
+    specularIntensity: 1.0, clearcoat: 1.0, clearcoatRoughness: 0.02, envMapIntensity: 3.0,
     polygonOffset: true, polygonOffsetFactor: -2, polygonOffsetUnits: -4, depthWrite: false });
   return { base, water };
 }
