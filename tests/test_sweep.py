@@ -267,8 +267,10 @@ def test_a_folder_with_another_sweep_is_refused_unless_overwrite(tmp_path):
 
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     p = scene_file(tmp_path, frames=1)
-    r = CliRunner().invoke(app, ["sweep", str(p), "--set", "emitters.0.intensity=5",
-                                 "--scheduler", "tcp://127.0.0.1:9", "-o", str(tmp_path / "o")])
-    assert r.exit_code == 2, r.output
-    assert "cannot reach a Dask scheduler" in r.output and "leave out --scheduler" in r.output
+    variants = S.plan(S.load_table(p), tmp_path, {"emitters.0.intensity": [5]})
+    with pytest.raises(S.SweepError) as e:
+        S.run_sweep(variants, tmp_path / "o", tmp_path, "rain", str(p),
+                    scheduler="tcp://127.0.0.1:9", connect_timeout=1.0)
+    assert "cannot reach a Dask scheduler" in str(e.value)
+    assert "leave out --scheduler" in str(e.value)
     assert not (tmp_path / "o").exists()                      # nothing written

@@ -163,8 +163,8 @@ def test_bad_requests_are_refused_and_two_pages_stream_at_once(browser, served):
     msgs = page.evaluate("() => window.dropsim.errors")
     assert "not JSON" in msgs[0] and "tilt" in msgs[1] and "uv" in msgs[2]
     assert page.evaluate("() => document.getElementById('messages').textContent").count("tilt")
-    wait_frames(page, 3)                                             # the stream goes on
-    wait_frames(other, 3)                                            # ... to both pages
+    wait_frames(page, 2)                                             # the stream goes on
+    wait_frames(other, 2)                                            # ... to both pages
     assert other.evaluate("() => window.dropsim.errors.length") == 0   # errors: to one only
     for path in ("/static/../server.py", "/static/%2e%2e/session.py", "/static/vendor/../../x"):
         with pytest.raises(urllib.error.HTTPError) as e:

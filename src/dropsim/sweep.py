@@ -376,7 +376,7 @@ def write_sweep_json(path: Path, record: dict):
 
 def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=None,
               memory_limit="auto", device=None, frames=None, overwrite=False, progress=None,
-              on_client=None, thumbs=True) -> dict:
+              on_client=None, thumbs=True, connect_timeout: float = 10.0) -> dict:
     """Run every variant through dask.distributed (a LocalCluster of one single-threaded
     worker process per core unless ``scheduler`` names a cluster); returns the sweep record
     (also ``OUT/sweep.json``). ``progress(done, total, record)`` after each variant."""
@@ -405,7 +405,7 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
         client = Client(cluster)
     else:
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout=f"{connect_timeout}s")
         except (OSError, ValueError, TypeError) as exc:
             raise SweepError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
                              f"({type(exc).__name__}: {exc}); start one (`dask scheduler` and "

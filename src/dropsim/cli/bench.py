@@ -169,7 +169,7 @@ def _measure(atlas, n, frames, device, quick=False, cache=None, mesh_name="icosp
     return out
 
 
-def run_bench(quick=False, device=None, out=None, frames=None):
+def run_bench(quick=False, device=None, out=None, frames=None, figures=True):
     """Measure tables 2 and 3; returns the result dictionary (also written as JSON)."""
     from ..geometry.atlas import bake_cached
 
@@ -200,15 +200,15 @@ def run_bench(quick=False, device=None, out=None, frames=None):
             t3.append({"particles": n3, "mesh": name, "triangles": len(atlas(name).faces),
                        "rows": _measure(atlas(name), n3, frames, device, quick, cache, name,
                                         peer)})
-        figures = {}
-        if out is not None:
+        figs = {}
+        if out is not None and figures:
             from .bench_figures import figure15, figure16
 
             Path(out).mkdir(parents=True, exist_ok=True)
             console.print("figure 15: four methods on a sphere")
-            figures["figure15"] = figure15(Path(out) / "figure15.png", quick, Path(peer))
+            figs["figure15"] = figure15(Path(out) / "figure15.png", quick, Path(peer))
             console.print("figure 16: texture-space SPH and dropsim on the bunny's atlas")
-            figures["figure16"] = figure16(Path(out) / "figure16.png", quick)
+            figs["figure16"] = figure16(Path(out) / "figure16.png", quick)
     result = {"format": "dropsim-bench", "version": 1, "quick": quick, "frames": frames,
               "frame_s": FRAME, "device": device or "cpu", "map_resolution": res,
               "machine": {"python": platform.python_version(), "processor": platform.machine(),
@@ -224,7 +224,7 @@ def run_bench(quick=False, device=None, out=None, frames=None):
                                     "; 0.5 ms steps, 2 threads",
                            ROWS[4]: "WCSPH + Akinci 2013 surface tension + standard "
                                     "viscosity, as plain"},
-              "table2": t2, "table3": t3, **figures}
+              "table2": t2, "table3": t3, **figs}
     if out is not None:
         from ..io.files import write_json
 
@@ -286,13 +286,15 @@ def main(quick: bool = typer.Option(False, "--quick", help="Tiny sizes (a smoke 
          out: Path = typer.Option(Path("benchmarks/results"), "-o", "--out",
                                   help="Folder for bench.json, bench.png, figure15.png and "
                                        "figure16.png."),
-         frames: int = typer.Option(None, "--frames", help="Timed frames a row.")):
+         frames: int = typer.Option(None, "--frames", help="Timed frames a row."),
+         no_figures: bool = typer.Option(False, "--no-figures", help="Tables and plot only "
+                                         "(figures 15 and 16 take about 1 min).")):
     """Tables 2 and 3 and figures 15-16 of the paper: dropsim against texture-space SPH and
     3D SPH (SPlisHSPlasH, with the bench extra)."""
     if frames is not None and not 1 <= frames <= 10000:
         raise typer.BadParameter(f"{frames}: must be in [1, 10000]", param_hint="--frames")
     with user_errors():
-        r = run_bench(quick, device, out, frames)
+        r = run_bench(quick, device, out, frames, figures=not no_figures)
     _table("Table 2: frames/s against particles", r["table2"], "particles")
     _table("Table 3: frames/s against triangles", r["table3"], "particles")
     for name, what in r["includes"].items():
