@@ -44,7 +44,12 @@ def main():
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--out", default="benchmarks/results/maps.json")
+    ap.add_argument("--frames", type=int, default=8, help="timed frames a case (a smoke "
+                    "run: 1); it settles for frames + 2 (at most 10) before")
     args = ap.parse_args()
+    if args.frames < 1:
+        ap.error("--frames must be at least 1")
+    settle, repeats = min(10, args.frames + 2), args.frames + 2
     from dropsim import shapes
     from dropsim.geometry.atlas import bake
     from dropsim.geometry.mesh import subdivide
@@ -64,11 +69,11 @@ def main():
             sc, b = frame_scene(atlas, n, args.device)
             changed = Painter.for_body(sc, b)
             every = Painter.for_body(sc, b, MapParams(repaint="all"))
-            for _ in range(10):
+            for _ in range(settle):
                 sc.step(1 / 60)
                 changed.paint(1 / 60, copy=False), every.paint(1 / 60, copy=False)
             tc, ta, share = [], [], []
-            for _ in range(8):
+            for _ in range(args.frames):
                 sc.step(1 / 60)
                 t = time.perf_counter()
                 changed.paint(1 / 60, copy=False)
@@ -94,7 +99,7 @@ def main():
             sc.step(1 / 60)
             p.paint(1 / 60, copy=False)
 
-        return 1.0 / _median_time(frame, 10)
+        return 1.0 / _median_time(frame, repeats)
 
     atlas512 = bake(bunny15, 512)
     for n in PAPER_T2:
