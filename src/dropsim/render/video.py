@@ -218,6 +218,31 @@ def _air_of(run, f):
     return pts[keep], r[keep], i[keep]
 
 
+class RunFrames:
+    """A run folder ready to render: its bodies and their views on one renderer (stage, looks),
+    the camera and the air droplets' tracks; :meth:`image` draws a frame (in order, for the
+    streaks' velocities)."""
+
+    def __init__(self, run, man, size=(640, 480), samples=4, azimuth=35.0, elevation=15.0,
+                 camera=None):
+        self.run = Path(run)
+        self.frame_dt, self.conv, self.fps = _timing(man, self.run)
+        self.bodies = run_bodies(man)
+        self.renderer = Renderer(*size, samples=samples)
+        self.renderer.stage = stage_for(self.bodies)
+        self.views = views_for(self.renderer, self.bodies)
+        self.cam = camera or frame_camera(self.bodies, azimuth, elevation)
+        self.air = AirTracks(self.frame_dt)
+
+    def image(self, f: int) -> np.ndarray:
+        """Frame ``f`` as an (H, W, 3) uint8 image."""
+        for b in self.bodies:
+            self.views[b.name].set_maps(*_maps(self.run, b.name, f, self.conv,
+                                               b.atlas.resolution))
+        return self.renderer.render(self.cam, [(self.views[b.name], b.matrix(f * self.frame_dt))
+                                               for b in self.bodies], air=self.air(self.run, f))
+
+
 def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, elevation=15.0,
                samples=4, video=True, progress=None, camera=None):
     """Render every frame of a run folder into ``out_dir`` (default RUN_DIR/render): PNG frames
@@ -237,13 +262,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
     outs = man.get("outputs", {})
     if not isinstance(outs, dict) or not outs.get("maps", True):
         raise RenderError(f"{run}: the run wrote no maps (outputs.maps = false)")
-    frame_dt, conv, run_fps = _timing(man, run)
-    bodies = run_bodies(man)
-    renderer = Renderer(*size, samples=samples)
-    renderer.stage = stage_for(bodies)
-    views = views_for(renderer, bodies)
-    cam = camera or frame_camera(bodies, azimuth, elevation)
-    air_of = AirTracks(frame_dt)
+    rf = RunFrames(run, man, size, samples, azimuth, elevation, camera)
     out = Path(out_dir) if out_dir is not None else run / "render"
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -251,11 +270,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
 
     def frames():
         for f in range(1, n + 1):
-            for b in bodies:
-                views[b.name].set_maps(*_maps(run, b.name, f, conv, b.atlas.resolution))
-            air = air_of(run, f)
-            img = renderer.render(cam, [(views[b.name], b.matrix(f * frame_dt))
-                                        for b in bodies], air=air)
+            img = rf.image(f)
             p = out / f"frame.{f:04d}.png"
             write_png(p, img, bits=8, flip=False)
             paths.append(p)
@@ -265,7 +280,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
 
     vpath = None
     if video and n:
-        vpath = write_video(out / "video.mp4", frames(), fps or run_fps)
+        vpath = write_video(out / "video.mp4", frames(), fps or rf.fps)
     else:
         for _ in frames():
             pass
@@ -285,16 +300,7 @@ def render_frame(run_dir, frame: int | None = None, size=(320, 180), azimuth=35.
     if not man.get("outputs", {}).get("maps", True):
         raise RenderError(f"{run}: the run wrote no maps (outputs.maps = false)")
     f = len(man["per_frame"]) if frame is None else int(frame)
-    frame_dt, conv, _ = _timing(man, run)
-    bodies = run_bodies(man)
-    renderer = Renderer(*size, samples=samples)
-    renderer.stage = stage_for(bodies)
-    views = views_for(renderer, bodies)
-    for b in bodies:
-        views[b.name].set_maps(*_maps(run, b.name, f, conv, b.atlas.resolution))
-    air = AirTracks(frame_dt)(run, f)
-    return renderer.render(frame_camera(bodies, azimuth, elevation),
-                           [(views[b.name], b.matrix(f * frame_dt)) for b in bodies], air=air)
+    return RunFrames(run, man, size, samples, azimuth, elevation).image(f)
 
 
 class Previewer:
@@ -304,42 +310,31 @@ class Previewer:
     def __init__(self, run_dir, size=(640, 480), azimuth=35.0, elevation=15.0):
         self.run = Path(run_dir)
         self.size, self.az, self.el = size, azimuth, elevation
-        self._ready = False
+        self.frames = None                    # a RunFrames once the first frame is there
         self._writer = None
 
     def _setup(self):
         from ..io.run import read_manifest
 
-        man = read_manifest(self.run)
-        self.bodies = run_bodies(man)
-        self.renderer = Renderer(*self.size)
-        self.renderer.stage = stage_for(self.bodies)
-        self.views = views_for(self.renderer, self.bodies)
-        self.cam = frame_camera(self.bodies, self.az, self.el)
-        self.frame_dt, self.conv, self.fps = _timing(man, self.run)
-        self.air_of = AirTracks(self.frame_dt)
+        self.frames = RunFrames(self.run, read_manifest(self.run), self.size, azimuth=self.az,
+                                elevation=self.el)
         self.out = self.run / "preview"
         self.out.mkdir(parents=True, exist_ok=True)
-        self._ready = True
 
     def __call__(self, f: int):
         import imageio_ffmpeg
 
         from ..io.files import write_png
 
-        if not self._ready:
+        if self.frames is None:
             self._setup()
-        for b in self.bodies:
-            self.views[b.name].set_maps(*_maps(self.run, b.name, f, self.conv,
-                                               b.atlas.resolution))
-        air = self.air_of(self.run, f)
-        img = self.renderer.render(self.cam, [(self.views[b.name], b.matrix(f * self.frame_dt))
-                                              for b in self.bodies], air=air)
+        img = self.frames.image(f)
         write_png(self.out / f"frame.{f:04d}.png", img, bits=8, flip=False)
         if self._writer is None:
             self._tmp = self.out / f".video.{os.getpid()}.tmp.mp4"
             h, w = img.shape[:2]
-            self._writer = imageio_ffmpeg.write_frames(str(self._tmp), (w, h), fps=self.fps,
+            self._writer = imageio_ffmpeg.write_frames(str(self._tmp), (w, h),
+                                                       fps=self.frames.fps,
                                                        codec="libx264", pix_fmt_out="yuv420p",
                                                        macro_block_size=2, quality=7)
             self._writer.send(None)
