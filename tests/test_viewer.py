@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from dropsim.io.scenefile import load_scene, parse_scene
-from dropsim.viewer.session import CommandError, LiveSim, LiveTransform, unpack, zip_names
+from dropsim.viewer.session import CommandError, LiveSim, LiveTransform, unpack
 
 
 def plane_spec(tmp_path=None, **material):
@@ -180,7 +180,10 @@ def test_saved_scene_loads_back_with_the_live_settings(tmp_path):
     name2 = sim.save_scene()
     assert name2 != name and (tmp_path / "saves" / name).exists()
     z = sim.save_maps()
-    names = zip_names((tmp_path / "saves" / z).read_bytes())
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "saves" / z) as zf:
+        names = zf.namelist()
     assert {"plate_height.0000.exr", "plate_normal.0000.png", "plate_wetness.0000.png",
             "plate_coverage.0000.png", "plate.obj", "plate.glb", "air.0000.npz",
             "frame.json"} <= set(names)

@@ -368,12 +368,6 @@ def check_folder(out, variants, overwrite: bool = False):
             _remove_run(f)
 
 
-def write_sweep_json(path: Path, record: dict):
-    from .io.files import write_json
-
-    write_json(path, record)
-
-
 def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=None,
               memory_limit="auto", device=None, frames=None, overwrite=False, progress=None,
               on_client=None, thumbs=True, connect_timeout: float = 10.0) -> dict:
@@ -383,6 +377,8 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
     import os
 
     from distributed import Client, LocalCluster, as_completed
+
+    from .io.files import write_json
 
     out = Path(out)
     check_folder(out, variants, overwrite)
@@ -427,7 +423,7 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
         record["dashboard"] = client.dashboard_link
         if on_client is not None:
             on_client(client, record)
-        write_sweep_json(out / "sweep.json", record)
+        write_json(out / "sweep.json", record)
         futures = {}
         for v in variants:
             thumb = str(out / "frames" / f"{v.name}.png") if thumbs else None
@@ -446,7 +442,7 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
                 rec.update(status="failed", error=_error_text(exc))
             done += 1
             record["wall_s"] = time.perf_counter() - t0
-            write_sweep_json(out / "sweep.json", record)
+            write_json(out / "sweep.json", record)
             if progress is not None:
                 progress(done, len(variants), rec)
     finally:
@@ -457,7 +453,7 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
     record["failed"] = sum(r["status"] == "failed" for r in record["variants"])
     if thumbs:
         record["sheet"] = _sheet(record, out)
-    write_sweep_json(out / "sweep.json", record)
+    write_json(out / "sweep.json", record)
     return record
 
 
@@ -487,6 +483,7 @@ def _sheet(record, out: Path) -> str:
     from PIL import Image, ImageDraw
 
     from .io.files import atomic_path
+    from .render.video import contact_sheet_of
 
     tiles = []
     for r in record["variants"]:
@@ -510,13 +507,9 @@ def _sheet(record, out: Path) -> str:
         tiles.append(np.asarray(img))
     if not tiles:
         return "skipped: no variants"
-    cols = min(4, math.ceil(math.sqrt(len(tiles))))
     h, w = tiles[0].shape[:2]
-    rows = (len(tiles) + cols - 1) // cols
-    sheet = np.full((rows * h, cols * w, 3), 20, np.uint8)
-    for k, im in enumerate(tiles):
-        rr, cc = divmod(k, cols)
-        sheet[rr * h:(rr + 1) * h, cc * w:(cc + 1) * w] = im[:h, :w]
+    sheet = contact_sheet_of([im[:h, :w] for im in tiles],
+                             cols=min(4, math.ceil(math.sqrt(len(tiles)))))
     path = out / "sheet.png"
     with atomic_path(path) as tmp:
         Image.fromarray(sheet).save(tmp, format="PNG")

@@ -84,18 +84,23 @@ def _summary(times, kept, angle):
             "angle_deg": _finite(np.degrees(np.asarray(angle, float)))}
 
 
-def _dropsim_run(atlas, points, drop_r, seconds, samples, transform_world=None):
+def _hemisphere_radius(mass):
+    """Radius (m) of a hemisphere of water of ``mass`` kg (the drops these figures place)."""
+    return (3.0 * np.asarray(mass, float) / (2.0 * math.pi * 1000.0)) ** (1.0 / 3.0)
+
+
+def _dropsim_run(atlas, points, drop_r, seconds, samples):
     """dropsim with drops at ``points`` (object space); returns (times, kept, angle, frames:
     (world positions, radii) of the surface droplets at each sample, end radii, end uv,
-    budget)."""
+    budget with ``crossed_seams``)."""
+    from ..physics.pool import SURFACE
     from ..scene import Scene
 
     sc = Scene(capacity=4000, seed=3)
     b = sc.add_body(atlas)
     m = 1000.0 * 2.0 / 3.0 * math.pi * drop_r ** 3
     slots = sc.add_droplets_at_points(b, points, np.full(len(points), m))
-    d0 = sc.droplets()
-    start = d0["world"]
+    start = sc.droplets()["world"]
     island0 = atlas.face_island[sc.pool.face.numpy()[slots]]
     per = max(1, round(seconds / samples / (1.0 / 60.0)))
     dt = seconds / samples / per
@@ -105,22 +110,18 @@ def _dropsim_run(atlas, points, drop_r, seconds, samples, transform_world=None):
         for _ in range(per):
             sc.step(dt)
         d = sc.droplets()
-        on = d["phase"] == 1
-        frames.append((d["world"][on], (3 * d["mass"][on] / (2 * math.pi * 1000.0)) ** (1 / 3)))
+        on = d["phase"] == SURFACE
+        frames.append((d["world"][on], _hemisphere_radius(d["mass"][on])))
         bud = sc.mass_budget()
         times.append((k + 1) * per * dt)
         kept.append((bud["surface"] + bud["trails"]) / bud["added"])
         w = d["mass"][on]
         angle.append(float((_polar(d["world"][on]) * w).sum() / w.sum()) if on.any()
                      else np.nan)
-    d = sc.droplets()
-    on = d["phase"] == 1
-    rad = (3 * d["mass"] / (2 * math.pi * 1000.0)) ** (1 / 3)
-    bud = sc.mass_budget()
-    still = sc.pool.phase.numpy()[slots] == 1
+    still = sc.pool.phase.numpy()[slots] == SURFACE          # d, on, bud: the last sample's
     bud["crossed_seams"] = int((atlas.face_island[sc.pool.face.numpy()[slots]][still]
                                 != island0[still]).sum())
-    return (times, kept, angle, frames, rad[on], d["uv"][on], bud)
+    return times, kept, angle, frames, frames[-1][1], d["uv"][on], bud
 
 
 def _tsph_run(atlas, points, drop_r, seconds, samples):
@@ -175,15 +176,15 @@ def _sph3d_run(variant, seconds, samples, folder, subdivisions):
     if "steps_per_s" not in r:
         return r
     times, kept, angle = [], [], []
-    frames = [(p, None) for p in [r["initial"]] + r["samples"]]
-    for k, p in enumerate([r["initial"]] + r["samples"]):
+    positions = [r["initial"]] + r["samples"]
+    for k, p in enumerate(positions):
         ok = np.isfinite(p).all(1)
         on = ok & (np.linalg.norm(p, axis=1) - R < band)
-        times.append(0.0 if k == 0 else k * every * dt)
+        times.append(k * every * dt)
         kept.append(on.sum() / len(p))
         angle.append(float(_polar(p[on]).mean()) if on.any() else np.nan)
-    return {"times": times, "kept": kept, "angle": angle, "frames": frames,
-            "blew_up": r.get("blew_up")}
+    return {"times": times, "kept": kept, "angle": angle,
+            "frames": [(p, None) for p in positions], "blew_up": r.get("blew_up")}
 
 
 def figure15(out_png, quick=False, folder=None):

@@ -17,7 +17,7 @@ def mesh_scene(path: Path):
     """A scene for a bare mesh file: the mesh as it is (metres, +Y up), the bunny's material,
     10 mm/h of rain over its footprint, no wind."""
     from ..geometry.load import load_mesh
-    from ..io.scenefile import parse_scene
+    from ..io.scenefile import RAIN_MATERIAL, parse_scene
 
     mesh = load_mesh(str(path))
     v = mesh.vertices
@@ -29,8 +29,7 @@ def mesh_scene(path: Path):
             "simulation": {"fps": 30, "substeps": 33, "capacity": 20000,
                            "surface": {"trail_subdivision": 1, "coalesce_every": 2}},
             "bodies": [{"name": "body", "mesh": str(path.resolve()), "resolution": 512,
-                        "material": {"mu_kinetic": 0.02, "pinning": 0.3, "beta": 30.0,
-                                     "adhesion": 1.5}}],
+                        "material": dict(RAIN_MATERIAL)}],
             "emitters": [{"type": "rain", "intensity": 10.0,
                           "height": float(hi[1] + max(0.3, ext[1])),
                           "size": [1.1 * size, 1.1 * size],

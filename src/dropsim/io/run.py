@@ -87,7 +87,9 @@ def write_usd_points(path, frames, fps, bodies=(), frame_dt=None):
         raise RunError(str(exc)) from None
 
 
-def _air(scene):
+def air_droplets(scene):
+    """(points (n, 3) world m, radii (n,) m of the free sphere, ids (n,)) of the scene's air
+    droplets, float32 / int32: what every frame's ``air.NNNN.npz`` holds."""
     d = scene.pool.numpy(live_only=True)
     air = d["phase"] == AIR
     p = d["position"][air].astype(np.float32)
@@ -387,7 +389,7 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                 wrote(f, f"{name}_wetness.{f:04d}.png")
                 write_png(out / f"{name}_coverage.{f:04d}.png", fm.coverage, bits=8)
                 wrote(f, f"{name}_coverage.{f:04d}.png")
-            p_, r_, i_ = _air(sc)
+            p_, r_, i_ = air_droplets(sc)
             with atomic_path(out / f"air.{f:04d}.npz") as tmp, open(tmp, "wb") as fh:
                 np.savez(fh, points=p_, radii=r_, ids=i_)
             wrote(f, f"air.{f:04d}.npz")

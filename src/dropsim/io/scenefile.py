@@ -501,10 +501,13 @@ def build_bodies(spec: SceneSpec):
 
 
 # --------------------------------------------------------------------------- built-in scenes
+#: the material of the built-in rain scenes (and of a bare mesh in ``dropsim view``)
+RAIN_MATERIAL = {"mu_kinetic": 0.02, "pinning": 0.3, "beta": 30.0, "adhesion": 1.5}
+
+
 def _bunny_body(**material):
     return {"name": "bunny", "mesh": "builtin:bunny", "resolution": 1024,
-            "material": {"mu_kinetic": 0.02, "pinning": 0.3, "beta": 30.0, "adhesion": 1.5,
-                         **material}}
+            "material": {**RAIN_MATERIAL, **material}}
 
 
 def _bunny_rain(intensity, wind=(0, 0, 0), frames=90, name="bunny"):

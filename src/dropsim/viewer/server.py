@@ -105,9 +105,9 @@ class Client:
 class SimThread(threading.Thread):
     """Steps the LiveSim; takes commands from a queue; publishes frames to the loop."""
 
-    def __init__(self, sim: LiveSim, loop, publish, reply, paused=False, realtime=True):
+    def __init__(self, sim: LiveSim, publish, reply, paused=False, realtime=True):
         super().__init__(name="dropsim-sim", daemon=True)
-        self.sim, self.loop = sim, loop
+        self.sim = sim
         self.publish, self.reply = publish, reply
         self.commands: queue.Queue = queue.Queue(MAX_QUEUED)
         self.paused = paused
@@ -232,7 +232,7 @@ class Viewer:
 
     # ------------------------------------------------------------------ life
     async def start(self) -> str:
-        loop = asyncio.get_running_loop()
+        self.loop = asyncio.get_running_loop()
         app = web.Application(middlewares=[self._guard], client_max_size=MAX_MESSAGE)
         app.router.add_get("/", self._index)
         app.router.add_get("/static/{path:.*}", self._static)
@@ -252,7 +252,8 @@ class Viewer:
         self.port = self.runner.addresses[0][1]
         for h in {self.host, "127.0.0.1", "localhost", "[::1]"}:
             self.hosts.add(f"{h}:{self.port}")
-        self.thread = SimThread(self.sim, loop, self._publish_threadsafe, self._reply_threadsafe,
+        # (no await from here on: a handler never runs before the thread exists)
+        self.thread = SimThread(self.sim, self._publish_threadsafe, self._reply_threadsafe,
                                 self._paused, self._realtime)
         self.thread.start()
         return self.url
@@ -277,7 +278,7 @@ class Viewer:
 
     # ------------------------------------------------------------------ from the thread
     def _publish_threadsafe(self, data: bytes):
-        self.thread.loop.call_soon_threadsafe(self._publish, data) if self.thread else None
+        self.loop.call_soon_threadsafe(self._publish, data)
 
     def _publish(self, data: bytes):
         self.latest = data
@@ -287,7 +288,7 @@ class Viewer:
 
     def _reply_threadsafe(self, client, msg: dict):
         text = json.dumps(msg, allow_nan=False)
-        self.thread.loop.call_soon_threadsafe(self._reply, client, text)
+        self.loop.call_soon_threadsafe(self._reply, client, text)
 
     def _reply(self, client, text: str):
         targets = self.clients.values() if client is None else \
@@ -373,7 +374,6 @@ class Viewer:
         c = Client(ws, cid)
         self.clients[cid] = c
         sender = asyncio.create_task(c.sender())
-        await self.thread_ready()
         hello = json.dumps(await self._on_thread(self.sim.hello))
         c.texts.append(hello)       # (after the await: the sender swaps the list meanwhile)
         c.frame = self.latest
@@ -391,10 +391,6 @@ class Viewer:
             c.wake.set()
             sender.cancel()
         return ws
-
-    async def thread_ready(self):
-        while self.thread is None:
-            await asyncio.sleep(0.01)
 
     def _error(self, c: Client, message: str):
         c.texts.append(json.dumps({"type": "error", "message": message}))

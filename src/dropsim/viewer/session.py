@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import io
 import json
 import math
 import struct
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry.transforms import rigid
+from ..io.run import air_droplets
 from ..params import Material, ParameterError
 
 __all__ = ["LiveSim", "LiveTransform", "CommandError", "pack", "unpack", "BAKED", "LIVE_MAPS"]
@@ -260,7 +260,7 @@ class LiveSim:
                 v = _number(value, key, lo, hi)
                 field = "mu_kinetic" if key == "friction" else key
                 new = [dataclasses.replace(b.material, **{field: v}) for b in sc.bodies]
-                for b, m, p in zip(sc.bodies, new, self.painters):
+                for b, m in zip(sc.bodies, new):
                     b.material = m
                 self._new_painters()
             elif key == "trail_subdivision":
@@ -371,10 +371,7 @@ class LiveSim:
             bodies.append({"matrix": [float(x) for x in b.matrix(sc.time).T.reshape(-1)],
                            "normal": add(_png(nrm)), "data": add(_png(data)),
                            "height_scale": hmax})
-        d = sc.droplets()
-        air = d["phase"] == 2
-        pos = d["world"][air]
-        rad = (3.0 * d["mass"][air] / (4.0 * math.pi * sc.water.density)) ** (1.0 / 3.0)
+        pos, rad, _ = air_droplets(sc)
         if len(pos) > MAX_AIR_SENT:
             keep = np.argsort(-rad)[:MAX_AIR_SENT]
             pos, rad = pos[keep], rad[keep]
@@ -487,11 +484,9 @@ class LiveSim:
                 write_png(t / f"{b.name}_wetness.{f:04d}.png", fm.wetness, bits=8)
                 write_png(t / f"{b.name}_coverage.{f:04d}.png", fm.coverage, bits=8)
                 export_mesh(b.atlas, t, b.name)
-            d = sc.droplets()
-            air = d["phase"] == 2
-            with open(t / f"air.{f:04d}.npz", "wb") as fh:
-                np.savez(fh, points=d["world"][air].astype(np.float32),
-                         radii=(3 * d["mass"][air] / (4 * math.pi * sc.water.density)) ** (1 / 3))
+            pts, radii, ids = air_droplets(sc)
+            with open(t / f"air.{f:04d}.npz", "wb") as fh:   # as a run's frames hold them
+                np.savez(fh, points=pts, radii=radii, ids=ids)
             (t / "frame.json").write_text(json.dumps({"frame": f, **self.stats(),
                                                       "controls": self.controls}, indent=1))
             with atomic_path(dest) as part, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
@@ -542,9 +537,3 @@ class LiveSim:
             Path(part).write_text(text)
         self.saved[dest.name] = dest
         return dest.name
-
-
-def zip_names(data: bytes) -> list[str]:
-    """Names inside a zip (for tests and the page's messages)."""
-    with zipfile.ZipFile(io.BytesIO(data)) as z:
-        return z.namelist()
