@@ -447,3 +447,19 @@ def test_cross_origin_requests_are_refused_and_a_wildcard_host_accepts_any_name(
     assert asyncio.run(guard(wide, "192.168.1.20:8000")) == 200        # --host 0.0.0.0: LAN
     assert asyncio.run(guard(wide, "192.168.1.20:8000", "http://evil.example")) == 403
     assert asyncio.run(guard(served.viewer, "192.168.1.20:8000")) == 403   # loopback only
+
+
+def test_a_bare_mesh_gets_rain_over_it():
+    from pathlib import Path
+
+    from dropsim.cli.view import load_target
+
+    mesh = Path(__file__).parent / "data" / "blender" / "sphere.glb"
+    spec, note = load_target(str(mesh), None)
+    assert "rain" in note and spec.emitters[0][0] == "rain"
+    sim = LiveSim(spec, resolution=32)
+    top = float((sim.scene.bodies[0].atlas.vertices[:, 1]).max())
+    assert spec.emitters[0][1]["height"] > top                   # it falls onto the mesh
+    for _ in range(3):
+        sim.step_frame()
+    assert sim.scene.counts()["air"] + sim.scene.counts()["surface"] > 0
