@@ -35,14 +35,16 @@ def air_case(atlas, n, steps, device):
     pos[:, 1] += 0.1
     vel = np.tile([0.5, -5.0, 0.2], (n, 1))
     sc.add_air_droplets(pos, vel, rng.uniform(1e-7, 3e-5, n))
-    sc.integrate_air(1e-3)                       # compile
+    m, s, c = sc.model, sc.state, sc.control
+    sc.body_frames.step(m, s, c, 1e-3)            # the bodies' frames, once (they are fixed)
+    sc.air.step(m, s, c, 1e-3)                    # compile
     air_steps = 0
     wp.synchronize_device(device)
     t = time.perf_counter()
     for _ in range(steps):
         air_steps += int((sc.pool.phase.numpy() == AIR).sum())
-        sc.integrate_air(1e-3)
-        sc.time += 1e-3
+        sc.air.step(m, s, c, 1e-3)
+        s.time += 1e-3
     wp.synchronize_device(device)
     dt = time.perf_counter() - t
     return {"air_droplets": n, "steps": steps, "seconds": dt,

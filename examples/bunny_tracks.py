@@ -119,7 +119,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out/examples"))
     args = ap.parse_args(argv)
-    from dropsim.io.files import write_png
+    from dropsim.base.files import write_png
 
     atlas, tracks, sc = simulate(args.steps, args.droplets, args.resolution, args.seed)
     img, crossings = draw(atlas, tracks)

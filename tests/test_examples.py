@@ -4,7 +4,7 @@ import importlib.util
 from pathlib import Path
 
 
-from dropsim.io.files import read_png
+from dropsim.base.files import read_png
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 

@@ -11,7 +11,7 @@ from dropsim.geometry.atlas import Atlas, AtlasError, bake_cached
 from dropsim.cli.main import app
 from dropsim.io.export import (decode_coords, decode_sign_alpha, encode_coords,
                                encode_sign_alpha, export_bake)
-from dropsim.io.files import atomic_path, read_exr, read_png, write_exr, write_png
+from dropsim.base.files import atomic_path, read_exr, read_png, write_exr, write_png
 from dropsim.physics.forces import force_field, wind_force
 from dropsim.io.info import inspect
 from conftest import baked

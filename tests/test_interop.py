@@ -19,7 +19,7 @@ import dropsim
 from dropsim.geometry.atlas import bake
 from dropsim.geometry.mesh import MeshError
 from dropsim.io.export import export_bake
-from dropsim.io.files import glb_pack, glb_unpack, read_exr
+from dropsim.base.files import glb_pack, glb_unpack, read_exr
 from dropsim.io.meshfile import export_mesh
 from conftest import LIT_XZ, baked
 

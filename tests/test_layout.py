@@ -17,12 +17,12 @@ ROOT = Path(dropsim.__file__).parent
 #: layer of each module (by dotted prefix, longest match wins); a module may import only from
 #: its own layer or below
 LAYERS = {
-    "dropsim.version": 0, "dropsim.backend": 0, "dropsim.params": 0, "dropsim.io.files": 0,
-    "dropsim.io.safety": 0,
+    "dropsim.version": 0, "dropsim.backend": 0, "dropsim.params": 0, "dropsim.base.files": 0,
+    "dropsim.base.safety": 0,
     "dropsim.geometry": 1,
     "dropsim.physics": 2,
     "dropsim.maps": 3,
-    "dropsim.scene": 4, "dropsim.emitters": 4, "dropsim.baselines": 4,
+    "dropsim.scene": 4, "dropsim.world": 4, "dropsim.stages": 4, "dropsim.emitters": 4, "dropsim.baselines": 4,
     "dropsim.io": 5,
     "dropsim.render": 6, "dropsim.viewer": 6, "dropsim.sweep": 6,
     "dropsim.cli": 7, "dropsim.__main__": 7,
@@ -92,6 +92,33 @@ def test_imports_point_down_and_use_no_private_names():
                 if n.startswith("_") and not n.startswith("__"):
                     bad.append(f"{name}:{line} imports private {target}.{n}")
     assert not bad, "\n".join(bad)
+
+
+def test_lower_layers_import_nothing_above_them():
+    """geometry, physics and maps import only their own layer, the ones below and the base
+    (the file primitives included: they live in dropsim.base)."""
+    bad = []
+    for name, path in modules().items():
+        if not name.startswith(("dropsim.geometry", "dropsim.physics", "dropsim.maps")):
+            continue
+        for target, _, line in imports_of(name, path):
+            if layer(target) > layer(name) or target.startswith(("dropsim.io", "dropsim.scene")):
+                bad.append(f"{name}:{line} imports {target}")
+    assert not bad, "\n".join(bad)
+
+
+def test_scene_keeps_no_identity_keyed_cache_and_its_step_is_short():
+    """No id() anywhere in the scene, its model, state, control or stages (caches are keyed on
+    values and version numbers), and Scene.step reads at a glance (at most 40 lines)."""
+    for mod in ("scene", "world", "stages"):
+        tree = ast.parse((ROOT / f"{mod}.py").read_text())
+        calls = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Call)
+                 and isinstance(n.func, ast.Name) and n.func.id == "id"]
+        assert not calls, f"dropsim/{mod}.py calls id() on lines {calls}"
+    tree = ast.parse((ROOT / "scene.py").read_text())
+    scene = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Scene")
+    step = next(n for n in scene.body if isinstance(n, ast.FunctionDef) and n.name == "step")
+    assert step.end_lineno - step.lineno + 1 <= 40
 
 
 def test_no_import_circles():

@@ -11,7 +11,7 @@ import pytest
 
 from dropsim import shapes
 from dropsim.geometry.atlas import bake
-from dropsim.io.files import read_exr, read_png
+from dropsim.base.files import read_exr, read_png
 from dropsim.geometry.mesh import from_arrays
 from dropsim.maps.painter import Painter, encode_normal
 from dropsim.params import MapParams, Material

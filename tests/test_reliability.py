@@ -24,7 +24,7 @@ from typer.testing import CliRunner
 from dropsim.cli.main import app
 from dropsim.io.info import inspect
 from dropsim.io.run import MARKER, RunError, run_to_folder
-from dropsim.io.safety import FileProblem, FolderLock
+from dropsim.base.safety import FileProblem, FolderLock
 from dropsim.io.scenefile import SceneError, load_scene, parse_scene
 
 PLATE = """
@@ -406,18 +406,18 @@ def test_emitter_values_that_would_make_nan_are_refused(tmp_path, emitter, key):
 
 
 def test_a_frame_that_blows_up_stops_with_the_droplet_named(tmp_path, monkeypatch):
-    from dropsim.scene import Scene
+    from dropsim.stages import AirStep
 
-    real = Scene.integrate_air
+    real = AirStep.step
 
-    def blow_up(self, dt, n=None):
-        real(self, dt, n)
-        if self.steps == 7:       # in frame 2 (5 steps a frame)
-            v = self.pool.velocity.numpy()
+    def blow_up(self, model, state, control, dt):
+        real(self, model, state, control, dt)
+        if state.steps == 7:       # in frame 2 (5 steps a frame)
+            v = state.pool.velocity.numpy()
             v[:] = np.nan
-            self.pool.velocity.assign(v)
+            state.pool.velocity.assign(v)
 
-    monkeypatch.setattr(Scene, "integrate_air", blow_up)
+    monkeypatch.setattr(AirStep, "step", blow_up)
     spec = load_scene(scene_file(tmp_path))
     out = tmp_path / "o"
     with pytest.raises(RunError, match=r"frame 2: droplet \d+ \((surface|air), slot \d+\) has a NaN or "
@@ -641,7 +641,7 @@ def test_render_errors_are_named(run, tmp_path):
 
 
 def test_render_wrong_size_map(run):
-    from dropsim.io.files import write_png
+    from dropsim.base.files import write_png
     from dropsim.render.gl import RenderError
     from dropsim.render.video import _map_png
 

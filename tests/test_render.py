@@ -160,7 +160,7 @@ def test_simulate_preview_renders_while_simulating(tmp_path):
     assert r.exit_code == 0, r.output
     frames = sorted((out / "preview").glob("frame.*.png"))
     assert len(frames) == 4 and (out / "preview" / "video.mp4").stat().st_size > 0
-    from dropsim.io.files import read_png
+    from dropsim.base.files import read_png
 
     img, _ = read_png(frames[-1], flip=False)
     assert img.std() > 10
@@ -254,7 +254,7 @@ def test_the_demo_pane_shot_shows_large_refracting_drops(tmp_path):
     from dropsim.io.run import run_to_folder
     from dropsim.render.video import run_bodies, stage_for, views_for
     from dropsim.io.run import read_manifest
-    from dropsim.io.files import read_exr, read_png
+    from dropsim.base.files import read_exr, read_png
 
     W2, H2 = 960, 540
     spec = pane_scene(1.5, 30, 256)

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from dropsim.io.export import encode_normal_png
-from dropsim.io.files import read_png
+from dropsim.base.files import read_png
 from dropsim.maps.painter import Painter
 from dropsim.params import MapParams, Material
 from dropsim.scene import Scene

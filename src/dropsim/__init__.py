@@ -1,9 +1,9 @@
 """dropsim: water droplets on arbitrary 3D meshes, simulated in texture space.
 
 The flat public namespace: ``load_mesh``, ``shapes``, ``bake``, ``Atlas``, ``Scene``. The
-layers, bottom to top: ``backend``, ``params``, ``io.files``; ``geometry``; ``physics``;
-``maps``; ``scene``, ``emitters``; ``io`` (exports, scene files, run folders, info);
-``render``; ``cli``. A module imports only from its own layer or below.
+layers, bottom to top: ``backend``, ``params``, ``base`` (file primitives); ``geometry``;
+``physics``; ``maps``; ``world``, ``stages``, ``scene``, ``emitters``; ``io`` (exports, scene
+files, run layout, writers, records, info); ``render``, ``viewer``, ``sweep``; ``cli``. A module imports only from its own layer or below.
 """
 
 from .version import __version__  # noqa: F401

@@ -220,9 +220,9 @@ class Rain:
         vel = np.tile(wind, (n, 1))
         vel[:, 1] -= vt
         m = scene.water.density * np.pi * D ** 3 / 6
-        scene.add_air_droplets(pos, vel, m)
         self.emitted += n
         self.emitted_mass += float(m.sum())
+        return [scene.air_spawn(pos, vel, m)]
 
 
 @dataclass
@@ -278,10 +278,10 @@ class SurfaceSource:
         n = int(self._acc // self.droplet_mass)
         if n:
             self._acc -= n * self.droplet_mass
-            scene.add_droplets_on_faces(self._b, np.repeat(self._face, n),
-                                        np.repeat(self._uv, n, 0), self.droplet_mass)
             self.emitted += n
             self.emitted_mass += n * self.droplet_mass
+            return [scene.surface_spawn(self._b, np.repeat(self._face, n),
+                                        np.repeat(self._uv, n, 0), self.droplet_mass)]
 
 
 class _Once:
@@ -328,9 +328,10 @@ class Condensation(_Once):
             D = self.median_diameter * np.exp(np.log(self.sigma) * rng.standard_normal(n))
             return rho * np.pi * D ** 3 / 6
 
-        slots = scene.scatter(self.body, self.count, masses)
-        self.emitted = len(slots)
-        self.emitted_mass = float(scene.pool.mass.numpy()[slots].sum())
+        spawn = scene.scatter_spawn(self.body, self.count, masses)
+        self.emitted = len(spawn)
+        self.emitted_mass = float(spawn.mass.sum())
+        return [spawn]
 
 
 @dataclass
@@ -372,9 +373,9 @@ class Drops(_Once):
             return
         self._done = True
         p = np.asarray(self.positions, dtype=float)
-        scene.add_air_droplets(p, np.asarray(self.velocity, float), self.mass)
         self.emitted = len(p)
         self.emitted_mass = self.mass * len(p)
+        return [scene.air_spawn(p, np.asarray(self.velocity, float), self.mass)]
 
 
 #: emitter classes by the ``type`` a scene file gives

@@ -307,7 +307,7 @@ def run_variant(data: dict, base_dir: str, name: str, source: str, folder: str,
 def _thumbnail(run: Path, path: Path, size) -> str:
     """Render the run's last frame (or say why not)."""
     try:
-        from .io.files import write_png
+        from .base.files import write_png
         from .render.video import render_frame
 
         img = render_frame(run, size=size, elevation=35.0)
@@ -324,7 +324,7 @@ def sweep_commands(variants, out: Path, base_dir, frames=None) -> list[str]:
     command line a variant."""
     import shlex
 
-    from .io.files import atomic_path
+    from .base.files import atomic_path
 
     d = Path(out) / "scenes"
     d.mkdir(parents=True, exist_ok=True)
@@ -378,7 +378,7 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
 
     from distributed import Client, LocalCluster, as_completed
 
-    from .io.files import write_json
+    from .base.files import write_json
 
     out = Path(out)
     check_folder(out, variants, overwrite)
@@ -482,7 +482,7 @@ def _sheet(record, out: Path) -> str:
     import numpy as np
     from PIL import Image, ImageDraw
 
-    from .io.files import atomic_path
+    from .base.files import atomic_path
     from .render.video import contact_sheet_of
 
     tiles = []

@@ -17,7 +17,7 @@ def run_bake(mesh_path: str, resolution: int, out: Path, *, band: int | None = N
     from ..geometry.atlas import bake_cached
     from ..geometry.load import load_mesh
     from ..io.export import export_bake
-    from ..io.safety import check_memory
+    from ..base.safety import check_memory
     from ..io.scenefile import BYTES_PER_TEXEL
 
     if mass <= 0 or not mass < 1.0:

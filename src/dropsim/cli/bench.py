@@ -226,7 +226,7 @@ def run_bench(quick=False, device=None, out=None, frames=None, figures=True):
                                     "viscosity, as plain"},
               "table2": t2, "table3": t3, **figs}
     if out is not None:
-        from ..io.files import write_json
+        from ..base.files import write_json
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -257,7 +257,7 @@ def _plot(result, path):
     ax.set_ylabel("frames/s (60 Hz animation)")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    from ..io.files import atomic_path
+    from ..base.files import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120, format="png")

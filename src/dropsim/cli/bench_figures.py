@@ -253,7 +253,7 @@ def _plt():
 
 
 def _save(fig, path):
-    from ..io.files import atomic_path
+    from ..base.files import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")

@@ -64,7 +64,7 @@ def _os_message(exc: OSError) -> str:
 @contextlib.contextmanager
 def user_errors():
     """Show warnings as 'warning:' lines and turn errors into one line and an exit code."""
-    from ..io.safety import UserError
+    from ..base.safety import UserError
 
     def show(message, category, filename, lineno, file=None, line=None):
         console.print(f"[yellow]warning:[/] {escape(str(message))}")

@@ -130,7 +130,7 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
     textures in out/."""
     import numpy as np
 
-    from ..io.files import read_png, write_png
+    from ..base.files import read_png, write_png
     from ..render.gl import RenderError
     from ..render.video import contact_sheet_of, render_run, run_bodies
     from ..io.run import read_manifest

@@ -15,7 +15,7 @@ def run_export_mesh(path, out=None) -> list[Path]:
     from ..geometry.atlas import Atlas
     from ..io.meshfile import export_mesh
     from ..io.run import read_manifest
-    from ..io.safety import FileProblem
+    from ..base.safety import FileProblem
     from ..io.scenefile import build_bodies, parse_scene
 
     p = Path(path)

@@ -17,7 +17,7 @@ def run_spec(spec, out: Path | None, device=None, progress: bool = True, frames:
 
     from ..version import __version__
     from ..io.scenefile import build_scene
-    from ..io.files import write_json
+    from ..base.files import write_json
 
     with console.status(f"building {spec.name} (loading and baking meshes)"):
         sc = build_scene(spec, device=device)
@@ -118,7 +118,7 @@ def main(
     """Run a scene: per-frame maps, air droplets, manifest.json; prints its summary (mass
     budget, droplet counts, steps/s)."""
     from ..io.scenefile import builtin_scene, load_scene
-    from ..io.files import write_json
+    from ..base.files import write_json
 
     if (scene is None) == (builtin is None):
         raise typer.BadParameter("give a scene file or --builtin NAME (not both)")
@@ -198,7 +198,7 @@ def scene_reference(out: Path = typer.Option(None, "-o", "--out", help="Write th
                                                                         "here (default: print "
                                                                         "it).")):
     """Print (or write) the reference of every scene-file key: type, unit, default, range."""
-    from ..io.files import atomic_path
+    from ..base.files import atomic_path
     from ..io.reference import scene_reference as make
 
     text = make()

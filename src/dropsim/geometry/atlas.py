@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.safety import FileProblem, check_memory, memory_limit, npz_members
+from ..base.safety import FileProblem, check_memory, memory_limit, npz_members
 from ..version import __version__
 from .mesh import Mesh, corner_average
 
@@ -304,7 +304,7 @@ class Atlas:
     # -------------------------------------------------------------- files
     def save(self, path) -> Path:
         """Write the atlas as an uncompressed ``.npz`` (temporary file, then rename)."""
-        from ..io.files import set_default_mode
+        from ..base.files import set_default_mode
 
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)

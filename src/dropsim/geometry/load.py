@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.safety import FileProblem, regular_file
+from ..base.safety import FileProblem, regular_file
 from .mesh import Mesh, MeshError, from_arrays, warn
 from .shapes import builtin, builtin_names
 
@@ -37,7 +37,7 @@ def _gltf_prepared(path: Path):
 
     import trimesh
 
-    from ..io.files import glb_pack, glb_unpack
+    from ..base.files import glb_pack, glb_unpack
 
     data = path.read_bytes()
     glb = path.suffix.lower() == ".glb"

@@ -1,3 +1,5 @@
-"""Files. ``io.files`` (atomic writes, PNG/EXR/JSON) is the bottom layer, used by everything;
-``export`` (the bake's textures), ``scenefile`` (TOML scenes, built-ins), ``run`` (run folders,
-resume) and ``info`` sit above the scene (layer 5). This package imports nothing eagerly."""
+"""Files above the scene (layer 5): ``export`` (the bake's textures), ``scenefile`` (TOML
+scenes), ``builtins`` (the built-in scenes), ``layout`` (every file name of a run folder),
+``writers`` (the output registry), ``records`` (per-frame records), ``run`` (run folders,
+checkpoints, resume), ``state`` (checkpoint files) and ``info``. The file primitives they use
+are in :mod:`dropsim.base`. This package imports nothing eagerly."""

@@ -1,6 +1,6 @@
 """The bake's files for engines and for the paper's formats: coordinate, jump and force
 textures (PNG and lossless EXR), the sidecar ``bake.json``, the contact sheet, and a frame's
-normal map in the user's convention. Written through :mod:`dropsim.io.files` (atomic)."""
+normal map in the user's convention. Written through :mod:`dropsim.base.files` (atomic)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import write_exr, write_json, write_png
+from ..base.files import write_exr, write_json, write_png
 
 __all__ = [
     "encode_sign_alpha", "decode_sign_alpha", "encode_coords", "decode_coords", "encode_jump",

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .safety import FileProblem, check_memory, inside, memory_limit, npz_members, png_header, read_json, \
+from ..base.safety import FileProblem, check_memory, inside, memory_limit, npz_members, png_header, read_json, \
     regular_file
 
 __all__ = ["inspect"]
@@ -312,7 +312,7 @@ def _decode_budget(p: Path, texels: int, channels: int):
 
 def _png(p: Path):
     from .export import decode_sign_alpha
-    from .files import read_png
+    from ..base.files import read_png
 
     w, h, _, ctype = png_header(p)
     _decode_budget(p, w * h, {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}.get(ctype, 4))
@@ -359,7 +359,7 @@ def _mesh(p: Path):
 def _exr(p: Path):
     import OpenEXR
 
-    from .files import read_exr
+    from ..base.files import read_exr
 
     with OpenEXR.File(str(p), header_only=True) as f:
         (x0, y0), (x1, y1) = f.header()["dataWindow"]

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..version import __version__
-from .files import atomic_path, glb_pack
+from ..base.files import atomic_path, glb_pack
 
 __all__ = ["corner_vertices", "write_obj", "write_glb", "export_mesh", "file_label"]
 

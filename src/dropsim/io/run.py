@@ -38,8 +38,8 @@ import numpy as np
 from ..physics.pool import AIR
 from ..physics.shape import free_radius
 from ..version import __version__
-from .files import atomic_path, write_exr, write_json, write_png
-from .safety import FileProblem, FolderLock, inside, read_json
+from ..base.files import atomic_path, write_exr, write_json, write_png
+from ..base.safety import FileProblem, FolderLock, inside, read_json
 from .state import load_state, save_state
 
 __all__ = ["run_to_folder", "RunError", "RunWarning", "write_ply", "write_usd_points",
@@ -289,7 +289,7 @@ def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, devi
     """Run ``spec`` writing every output to ``out``; returns (scene, manifest).
 
     The folder is dropsim's: it gets a marker file and, while the run lasts, a lock
-    (:class:`dropsim.io.safety.FolderLock`). ``overwrite`` removes only what dropsim wrote
+    (:class:`dropsim.base.safety.FolderLock`). ``overwrite`` removes only what dropsim wrote
     there; ``resume`` checks that the scene is the one the run was made with and validates
     ``state.npz`` before loading it. Resuming a run that already has the frames asked for
     changes nothing (the manifest returned has ``"unchanged": True``).

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..emitters import EMITTERS
-from .safety import NAME_PATTERN, FileProblem, check_memory, read_text, safe_name
+from ..base.safety import NAME_PATTERN, FileProblem, check_memory, read_text, safe_name
 from ..params import (Environment, MapParams, Material, ParameterError, Simulation,
                       SurfaceParams, Water, from_dict, param, short, unknown_key, vector)
 

@@ -8,7 +8,7 @@ frame and the per-frame records) and every array of :meth:`dropsim.scene.Scene.g
 headers and compared with those of the scene being resumed before anything is loaded (so a
 zip bomb or a file of another scene is refused unread); then values are checked (finite, in
 range, the free-slot stack consistent with the phases, ids unique) before anything reaches a
-kernel. Every problem is a :class:`dropsim.io.safety.FileProblem` naming the file, what is
+kernel. Every problem is a :class:`dropsim.base.safety.FileProblem` naming the file, what is
 wrong and the fix.
 """
 
@@ -20,8 +20,8 @@ import math
 import numpy as np
 
 from ..physics.pool import AIR, FREE, PINNED, SLEEP, SURFACE, TRAIL
-from .files import atomic_path
-from .safety import FileProblem, npz_members
+from ..base.files import atomic_path
+from ..base.safety import FileProblem, npz_members
 
 __all__ = ["save_state", "load_state", "template"]
 

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import set_default_mode
+from ..base.files import set_default_mode
 
 __all__ = ["write_usd", "validate", "UsdMissing"]
 

@@ -245,17 +245,17 @@ def pack_materials(materials, device) -> BodyState:
     return bs
 
 
-def write_frames(bs: BodyState, frames: np.ndarray):
-    """Write per-body frames (B, 5, 3, 3 packed as ``Scene.update_bodies`` makes them: rotation
-    | translation, velocity, effective gravity | relative wind, angular velocity and
-    acceleration (object frame) | angular velocity (world)) into a BodyState."""
-    bs.rot.assign(frames[:, 0].astype(np.float32))
-    bs.trans.assign(frames[:, 1, 0].astype(np.float32))
-    bs.lin_vel.assign(frames[:, 1, 1].astype(np.float32))
-    bs.gravity.assign(frames[:, 1, 2].astype(np.float32))
-    bs.wind.assign(frames[:, 2, 0].astype(np.float32))
-    bs.omega.assign(frames[:, 2, 1].astype(np.float32))
-    bs.alpha.assign(frames[:, 2, 2].astype(np.float32))
+def write_frames(bs: BodyState, frames):
+    """Write each body's frame (a :class:`dropsim.stages.FrameSet`: rotation, translation,
+    velocity, effective gravity, relative wind, angular velocity and acceleration in the object
+    frame) into a BodyState."""
+    bs.rot.assign(frames.rot.astype(np.float32))
+    bs.trans.assign(frames.trans.astype(np.float32))
+    bs.lin_vel.assign(frames.lin_vel.astype(np.float32))
+    bs.gravity.assign(frames.gravity.astype(np.float32))
+    bs.wind.assign(frames.wind.astype(np.float32))
+    bs.omega.assign(frames.omega.astype(np.float32))
+    bs.alpha.assign(frames.alpha.astype(np.float32))
 
 
 def step_params(surface: SurfaceParams, water, env: Environment, dt: float) -> StepParams:
@@ -310,9 +310,10 @@ def air_bodies(mesh_ids, face_offsets, device) -> AirBodies:
     return ab
 
 
-def write_air_frames(ab: AirBodies, frames: np.ndarray):
-    """Write the rotation, translation and velocity of each body's frame into AirBodies."""
-    ab.rot.assign(frames[:, 0].astype(np.float32))
-    ab.trans.assign(frames[:, 1, 0].astype(np.float32))
-    ab.lin_vel.assign(frames[:, 1, 1].astype(np.float32))
-    ab.ang_vel.assign(frames[:, 3, 0].astype(np.float32))
+def write_air_frames(ab: AirBodies, frames):
+    """Write the rotation, translation, velocity and (world) angular velocity of each body's
+    frame (a :class:`dropsim.stages.FrameSet`) into AirBodies."""
+    ab.rot.assign(frames.rot.astype(np.float32))
+    ab.trans.assign(frames.trans.astype(np.float32))
+    ab.lin_vel.assign(frames.lin_vel.astype(np.float32))
+    ab.ang_vel.assign(frames.omega_world.astype(np.float32))

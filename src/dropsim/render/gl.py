@@ -21,7 +21,7 @@ from importlib import resources
 
 import numpy as np
 
-from ..io.safety import UserError
+from ..base.safety import UserError
 
 __all__ = ["Renderer", "Camera", "RenderError", "orbit_camera", "BodyView", "Stage"]
 

@@ -70,8 +70,8 @@ def contact_sheet_of(images, cols=3, label=None):
 
 def _map_png(run, name, resolution):
     """A map PNG of a run folder: inside it, a regular file, of the body's size."""
-    from ..io.files import read_png
-    from ..io.safety import inside, png_header
+    from ..base.files import read_png
+    from ..base.safety import inside, png_header
 
     p = inside(run, name, "map")
     w, h = png_header(p)[:2]
@@ -94,8 +94,8 @@ def _maps(run, name, f, convention, resolution):
     if n.ndim != 3 or cov.ndim != 2 or wet.ndim != 2:
         raise RenderError(f"{run}: frame {f} of {name}: the maps have the wrong channels; the run "
                           "folder is damaged, simulate it again")
-    from ..io.files import read_exr
-    from ..io.safety import inside
+    from ..base.files import read_exr
+    from ..base.safety import inside
 
     hp = inside(run, f"{name}_height.{f:04d}.exr", "map")
     height = read_exr(hp).get("Y") if hp.exists() else None
@@ -202,7 +202,7 @@ def _timing(man, run):
 
 def _air_of(run, f):
     """(points, radii, ids) of frame f's air droplets, or None."""
-    from ..io.safety import inside, npz_members
+    from ..base.safety import inside, npz_members
 
     ap = inside(run, f"air.{f:04d}.npz", "air droplets")
     if not ap.exists():
@@ -249,7 +249,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
     and ``video.mp4``. ``camera``: a :class:`Camera` (default: an orbit camera at ``azimuth``,
     ``elevation`` framing the bodies). Returns the list of frame paths and the video path (or
     None)."""
-    from ..io.files import write_png
+    from ..base.files import write_png
 
     from ..io.run import read_manifest
 
@@ -324,7 +324,7 @@ class Previewer:
     def __call__(self, f: int):
         import imageio_ffmpeg
 
-        from ..io.files import write_png
+        from ..base.files import write_png
 
         if self.frames is None:
             self._setup()

@@ -281,7 +281,9 @@ class LiveSim:
         if not any(t is not None for t in self.transforms):
             raise CommandError("no body here can be tilted or spun (keyframed bodies, and "
                                "bodies spinning about an axis other than y, keep their motion)")
-        self.scene.bodies_moved()  # a turning body reaches further: the kill plane follows
+        for i, t in enumerate(self.transforms):
+            if t is not None:
+                self.scene.control.moved(i)   # a turning body reaches further: the kill plane
 
     def _set_rain(self, v: float):
         sc = self.scene
@@ -470,7 +472,7 @@ class LiveSim:
         import tempfile
 
         from ..io.export import encode_normal_png
-        from ..io.files import atomic_path, write_exr, write_png
+        from ..base.files import atomic_path, write_exr, write_png
         from ..io.meshfile import export_mesh
 
         sc = self.scene
@@ -527,7 +529,7 @@ class LiveSim:
     def save_scene(self) -> str:
         """The scene with the current controls as a TOML file in the output folder; returns
         its download name."""
-        from ..io.files import atomic_path
+        from ..base.files import atomic_path
         from ..io.scenefile import scene_toml
 
         dest = self._unique(f"{self.spec.name}-frame{self.frame:05d}", ".toml")
