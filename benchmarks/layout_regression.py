@@ -63,7 +63,12 @@ def fingerprint(folder: Path) -> dict:
                     h.update(np.ascontiguousarray(a).tobytes())
             out[f.name] = h.hexdigest()
     man = json.loads((folder / "manifest.json").read_text())
-    for r in man["per_frame"]:
+    if "per_frame" in man:                      # records in the manifest (manifest version 1)
+        records = man["per_frame"]
+    else:                                       # frames.jsonl, one record a line
+        records = [json.loads(line) for line in (folder / man["records"]).read_text().splitlines()
+                   if line.strip()][: man["frames"]]
+    for r in records:
         r = {k: v for k, v in r.items() if k != "transforms"}    # a record, not a result
         out[f"record.{r['frame']:04d}"] = hashlib.sha256(
             json.dumps(r, sort_keys=True).encode()).hexdigest()

@@ -68,3 +68,29 @@ def lit_run(tmp_path_factory):
                         "-o", str(root / "run")], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     return root / "run"
+
+
+def records(folder) -> list:
+    """Every frame record of a run folder (frames.jsonl, or a version-1 manifest's)."""
+    from dropsim.io.run import read_manifest, read_records
+
+    return list(read_records(folder, read_manifest(folder)))
+
+
+def rewrite_records(folder, recs):
+    """Replace a run folder's records (frames.jsonl and its index) with ``recs`` (tests that
+    damage a record)."""
+    import json
+    from pathlib import Path
+
+    from dropsim.io.records import RecordWriter
+
+    folder = Path(folder)
+    (folder / "frames.jsonl").unlink()
+    (folder / "frames.idx").unlink()
+    with RecordWriter(folder) as w:
+        for r in recs:
+            w.append(r)
+    man = json.loads((folder / "manifest.json").read_text())
+    man["frames"] = len(recs)
+    (folder / "manifest.json").write_text(json.dumps(man))

@@ -198,7 +198,7 @@ size = [0.3, 0.3]
     assert "steps/s" in r.output and "mass (kg)" in r.output
     import json
     s = json.loads((out / "summary.json").read_text())
-    assert s["steps"] == 50 and s["mass_error_rel"] < 1e-9 and len(s["per_frame"]) == 5
+    assert s["steps"] == 50 and s["mass_error_rel"] < 1e-9 and s["frames"] == 5
     r = runner.invoke(app, ["simulate", str(tmp_path / "missing.toml")])
     assert r.exit_code == 2 and "no such scene file" in r.output
 

@@ -28,6 +28,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+from conftest import records
 
 ROOT = Path(__file__).parent.parent
 DOCS = [ROOT / "README.md"] + sorted((ROOT / "docs").glob("*.md"))
@@ -122,7 +123,7 @@ def _run_toml(tmp, code, name, where):
         warnings.simplefilter("error", SceneWarning)
         spec = load_scene(path)
         sc, man = run_to_folder(spec, tmp / "out" / spec.name)
-    mb = man["per_frame"][-1]["mass_budget"]
+    mb = records(tmp / "out" / spec.name)[-1]["mass_budget"]
     assert abs(mb["total"] - mb["added"]) <= 1e-9 * max(mb["added"], 1e-30), where
     if any(kind == "rain" for kind, _ in spec.emitters) and spec.bodies:
         assert sc.counts()["attached_total"] > 0, f"{where}: no rain landed on the bodies"

@@ -16,7 +16,7 @@ from dropsim.geometry.mesh import from_arrays
 from dropsim.maps.painter import Painter, encode_normal
 from dropsim.params import MapParams, Material
 from dropsim.scene import Scene
-from conftest import baked
+from conftest import baked, records
 
 NO_BRIDGE = MapParams(bridge=False)
 
@@ -306,8 +306,7 @@ def test_outputs_interrupted_run_and_resume(tmp_path):
                 np.testing.assert_array_equal(read_exr(b)[k], v, err_msg=name)
         else:
             assert a.read_bytes() == b.read_bytes(), name
-    m1 = json.loads((full / "manifest.json").read_text())["per_frame"]
-    m2 = json.loads((cut / "manifest.json").read_text())["per_frame"]
+    m1, m2 = records(full), records(cut)
     assert [r["mass_budget"] for r in m1] == [r["mass_budget"] for r in m2]
     # dropsim info validates the run
     from dropsim.io.info import inspect

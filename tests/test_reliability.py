@@ -26,6 +26,7 @@ from dropsim.io.info import inspect
 from dropsim.io.run import MARKER, RunError, run_to_folder
 from dropsim.base.safety import FileProblem, FolderLock
 from dropsim.io.scenefile import SceneError, load_scene, parse_scene
+from conftest import records, rewrite_records
 
 PLATE = """
 name = "plate"
@@ -193,9 +194,9 @@ def test_scene_file_stem_becomes_a_safe_name(tmp_path):
 @pytest.mark.parametrize("entry", ["../../../../etc/passwd", "/etc/passwd", "sub/../../x"])
 def test_manifest_entries_outside_the_folder_are_not_read(run, tmp_path, entry):
     _, out = run
-    man = json.loads((out / "manifest.json").read_text())
-    man["per_frame"][0]["files"].append(entry)
-    (out / "manifest.json").write_text(json.dumps(man))
+    recs = records(out)
+    recs[0]["files"].append(entry)
+    rewrite_records(out, recs)
     summary, problems = inspect(out)
     assert any("outside the run folder" in p or "absolute path" in p for p in problems), problems
     code, text = cli("info", out)
@@ -731,8 +732,7 @@ def test_trails_that_do_not_fit_are_reported(tmp_path):
     s = scene_file(tmp_path, text)
     code, out = cli("simulate", s, "-o", tmp_path / "o")
     assert code == 0, out
-    man = json.loads((tmp_path / "o" / "manifest.json").read_text())
-    dropped = man["per_frame"][-1]["counts"]["trails_dropped_pool_full"]
+    dropped = records(tmp_path / "o")[-1]["counts"]["trails_dropped_pool_full"]
     assert dropped > 0
     assert f"{dropped} trail droplets were not made" in out
 

@@ -266,7 +266,7 @@ def test_the_demo_pane_shot_shows_large_refracting_drops(tmp_path):
     bodies = run_bodies(read_manifest(tmp_path / "pane"))
     R.stage = stage_for(bodies)
     views = views_for(R, bodies)
-    f = len(man["per_frame"])
+    f = man["frames"]
     for b in bodies:
         n, _ = read_png(tmp_path / "pane" / f"{b.name}_normal.{f:04d}.png")
         c, _ = read_png(tmp_path / "pane" / f"{b.name}_coverage.{f:04d}.png")

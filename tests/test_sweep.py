@@ -19,6 +19,7 @@ from dropsim import sweep as S
 from dropsim.cli.main import app
 from dropsim.io.run import read_manifest, run_to_folder
 from dropsim.io.scenefile import parse_scene
+from conftest import records
 
 SCENE = """name = "plate-rain"
 [simulation]
@@ -58,7 +59,7 @@ def files_of(run: Path):
         if f.suffix in (".png", ".exr", ".npz", ".obj", ".glb") and f.name != "state.npz":
             out[f.name] = f.read_bytes()
     man = read_manifest(run)
-    out["budgets"] = json.dumps([(r["counts"], r["mass_budget"]) for r in man["per_frame"]])
+    out["budgets"] = json.dumps([(r["counts"], r["mass_budget"]) for r in records(run)])
     return out
 
 

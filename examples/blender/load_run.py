@@ -20,7 +20,7 @@ writes it) and builds a material:
   heights are metres above the surface) -> Material Output, used with --displace.
 
 The bodies sit under an empty that turns the run's y-up world into Blender's z-up one, and
-take their per-frame transforms from the manifest. Only the standard library and bpy are
+take their per-frame transforms from the run's records (frames.jsonl). Only the standard library and bpy are
 used, so it runs inside Blender's own Python.
 """
 
@@ -119,6 +119,20 @@ def matrix(values):
     return Matrix([values[4 * r: 4 * r + 4] for r in range(4)])
 
 
+def records(run, man):
+    """The run's per-frame records: frames.jsonl, one JSON object a line (manifest version 2;
+    the manifest says how many frames are whole), or a version-1 manifest's per_frame."""
+    if "per_frame" in man:
+        return man["per_frame"]
+    out = []
+    with open(os.path.join(run, man["records"])) as fh:
+        for line in fh:
+            if len(out) == int(man.get("frames", 0)):
+                break
+            out.append(json.loads(line))
+    return out
+
+
 def main(argv):
     import bpy
     from mathutils import Vector
@@ -129,7 +143,7 @@ def main(argv):
         man = json.load(fh)
     if man.get("format") != "dropsim-run":
         raise SystemExit(f"{run}: not a dropsim run folder")
-    per = man["per_frame"]
+    per = records(run, man)
     n = len(per)
     if n == 0:
         raise SystemExit(f"{run}: the run has no frames yet")

@@ -258,29 +258,31 @@ def is_sweep_file(path) -> bool:
 def variant_state(folder: Path, spec) -> str:
     """'done' (every frame, same scene), 'resume' (a state to go on from), 'fresh'
     (nothing there) or 'restart' (a folder of ours that never finished a frame)."""
-    from .io.run import read_manifest, scene_hash
+    from .io import layout
+    from .io.run import frames_done, read_manifest, scene_hash
 
     if not folder.exists():
         return "fresh"
     try:
         man = read_manifest(folder)
+        n = frames_done(man) if man is not None else 0
     except Exception:               # a damaged manifest: that run starts over
-        man = None
-    if man is None or not man.get("per_frame"):
+        man, n = None, 0
+    if man is None or not n:
         return "restart"
     if man.get("scene_hash") != scene_hash(spec):
         return "changed"
     if int(man.get("frames", 0)) >= int(man.get("frames_planned", spec.frames)) and \
             man.get("frames_planned") == spec.frames:
         return "done"
-    return "resume" if (folder / "state.npz").exists() else "restart"
+    return "resume" if (folder / layout.STATE).exists() else "restart"
 
 
 def run_variant(data: dict, base_dir: str, name: str, source: str, folder: str,
                 device=None, thumb: str | None = None, thumb_size=(480, 270)) -> dict:
     """Run (or resume) one variant into ``folder``; returns its summary. Runs in a Dask
     worker (a plain function of plain arguments)."""
-    from .io.run import read_manifest, run_to_folder
+    from .io.run import read_manifest, read_records, run_to_folder
 
     t0 = time.perf_counter()
     spec = parse_scene(copy.deepcopy(data), Path(base_dir), name=name, source=source)
@@ -293,7 +295,7 @@ def run_variant(data: dict, base_dir: str, name: str, source: str, folder: str,
         run_to_folder(spec, out, overwrite=state == "restart", resume=state == "resume",
                       device=device)
     man = read_manifest(out)
-    last = man["per_frame"][-1]
+    last = read_records(out, man).last()
     res = {"state_before": state, "frames": man["frames"], "wall_s": time.perf_counter() - t0,
            "run_wall_s": man.get("wall_s"), "counts": last["counts"],
            "mass_budget": last["mass_budget"],

@@ -136,7 +136,8 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
     from ..io.run import read_manifest
     from .bake import run_bake
     from .render import parse_size
-    from .simulate import run_with_bar, print_summary, summary_of
+    from ..io.run import run_summary
+    from .simulate import run_with_bar, print_summary
 
     if not (0 < seconds <= 600) or not (1 <= fps <= 120):
         raise typer.BadParameter("--seconds must be in (0, 600] and --fps in [1, 120]")
@@ -151,7 +152,7 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
             spec = (pane_scene if shot == "pane" else demo_scene)(seconds, fps, resolution)
             folder = out / ("demo-pane" if shot == "pane" else "demo")
             sc, manifest = run_with_bar(spec, folder, True, False, None, None)
-            print_summary(summary_of(spec, sc, manifest))
+            print_summary(run_summary(spec, sc, manifest))
             cam = pane_camera(w, h) if shot == "pane" else \
                 bunny_camera(run_bodies(read_manifest(folder)))
             try:

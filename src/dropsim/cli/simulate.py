@@ -2,54 +2,12 @@
 
 from __future__ import annotations
 
-
-import time
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from .common import console, user_errors
-
-
-def run_spec(spec, out: Path | None, device=None, progress: bool = True, frames: int | None = None):
-    """Run one scene spec; returns (scene, summary dict). Writes ``summary.json`` to ``out``."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from ..version import __version__
-    from ..io.scenefile import build_scene
-    from ..base.files import write_json
-
-    with console.status(f"building {spec.name} (loading and baking meshes)"):
-        sc = build_scene(spec, device=device)
-    n_frames = frames or spec.frames
-    per_frame = []
-    t0 = time.perf_counter()
-    cols = [TextColumn(f"{spec.name}"), BarColumn(), TextColumn("{task.completed}/{task.total} "
-                                                                 "frames"),
-            TextColumn("{task.fields[info]}"), TimeRemainingColumn()]
-    with Progress(*cols, console=console, disable=not progress, transient=False) as bar:
-        task = bar.add_task("sim", total=n_frames, info="")
-        for f in sc.run_frames(n_frames, spec.dt, spec.substeps):
-            sc.check_finite(f)
-            c = sc.counts()
-            mb = sc.mass_budget()
-            per_frame.append({"frame": f, "time": sc.time, **{f"n_{k}": v for k, v in c.items()},
-                              **{f"kg_{k}": v for k, v in mb.items()}})
-            bar.update(task, advance=1, info=progress_info(c))
-    wall = time.perf_counter() - t0
-    mb, c = sc.mass_budget(), sc.counts()
-    summary = {
-        "scene": spec.name, "source": spec.source, "description": spec.description,
-        "seed": spec.seed, "dropsim": __version__, "frames": n_frames, "dt": spec.dt,
-        "substeps": spec.substeps, "fps": spec.fps, "simulated_s": sc.time,
-        "steps": sc.steps, "wall_s": wall, "steps_per_s": sc.steps / wall if wall > 0 else None,
-        "mass_budget": mb, "counts": c,
-        "mass_error_rel": abs(mb["total"] - mb["added"]) / mb["added"] if mb["added"] else 0.0,
-        "per_frame": per_frame,
-    }
-    if out is not None:
-        write_json(Path(out) / "summary.json", summary)
-    return sc, summary
 
 
 def progress_info(c) -> str:
@@ -58,24 +16,6 @@ def progress_info(c) -> str:
     if c.get("trails_dropped_pool_full"):
         text += f", [yellow]{c['trails_dropped_pool_full']} trails dropped (pool full)[/]"
     return text
-
-
-def summary_of(spec, sc, manifest):
-    mb, c = sc.mass_budget(), sc.counts()
-    wall = manifest.get("wall_s", 0.0)
-    steps = sc.steps
-    return {
-        "scene": spec.name, "source": spec.source, "description": spec.description,
-        "seed": spec.seed, "frames": manifest.get("frames", 0), "dt": spec.dt,
-        "substeps": spec.substeps, "fps": spec.fps, "simulated_s": sc.time, "steps": steps,
-        "wall_s": wall, "steps_per_s": steps / wall if wall > 0 else 0.0,
-        "mass_budget": mb, "counts": c,
-        "mass_error_rel": abs(mb["total"] - mb["added"]) / mb["added"] if mb["added"] else 0.0,
-        "per_frame": [{"frame": r["frame"], "time": r["time"],
-                       **{f"n_{k}": v for k, v in r["counts"].items()},
-                       **{f"kg_{k}": v for k, v in r["mass_budget"].items()}}
-                      for r in manifest.get("per_frame", [])],
-    }
 
 
 def print_summary(s):
@@ -117,8 +57,9 @@ def main(
 ):
     """Run a scene: per-frame maps, air droplets, manifest.json; prints its summary (mass
     budget, droplet counts, steps/s)."""
-    from ..io.scenefile import builtin_scene, load_scene
     from ..base.files import write_json
+    from ..io.run import RunInterrupted, run_summary
+    from ..io.scenefile import builtin_scene, load_scene
 
     if (scene is None) == (builtin is None):
         raise typer.BadParameter("give a scene file or --builtin NAME (not both)")
@@ -133,8 +74,13 @@ def main(
             spec.write_ply = spec.write_ply or ply
             base = out if out is not None else Path(spec.out_dir or f"out/{spec.name}")
             target = base / spec.name if len(specs) > 1 else base
-            sc, manifest = run_with_bar(spec, target, overwrite, resume, frames, device, preview)
-            s = summary_of(spec, sc, manifest)
+            try:
+                sc, manifest = run_with_bar(spec, target, overwrite, resume, frames, device,
+                                            preview)
+            except RunInterrupted as exc:
+                console.print(f"[yellow]interrupted:[/] {escape(str(exc))}")
+                raise typer.Exit(130) from None
+            s = run_summary(spec, sc, manifest)
             if manifest.get("unchanged"):
                 console.print(f"{target}: the run already has {manifest.get('frames', 0)} frames "
                               f"(asked for {frames or spec.frames}); nothing to resume, nothing "
@@ -143,8 +89,8 @@ def main(
                 continue
             write_json(target / "summary.json", s)
             print_summary(s)
-            console.print(f"  wrote {target}/ (manifest.json, summary.json, "
-                          f"{len(manifest.get('per_frame', []))} frames of maps)")
+            console.print(f"  wrote {target}/ (manifest.json, summary.json, frames.jsonl, "
+                          f"{manifest.get('frames', 0)} frames of maps)")
 
 
 def run_with_bar(spec, target, overwrite, resume, frames, device, preview=False):
@@ -190,7 +136,7 @@ def scenes():
         print(f"{name:>14}  {desc}")
 
 
-__all__ = ["main", "scenes", "run_spec"]
+__all__ = ["main", "scenes"]
 
 
 

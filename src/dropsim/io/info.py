@@ -17,14 +17,15 @@ __all__ = ["inspect"]
 MAX_TEXELS = 16384 * 16384
 
 
-def inspect(path) -> tuple[dict, list[str]]:
+def inspect(path, all_frames: bool = False) -> tuple[dict, list[str]]:
     """Return a summary dictionary and the list of problems found (empty when valid).
 
     Never raises for a bad file: every problem (unreadable, damaged, too large, not a regular
-    file, a path outside its run folder) is one line in the list."""
+    file, a path outside its run folder) is one line in the list. ``all_frames``: check every
+    frame record of a long run (not only the first and last ``RECORDS_CHECKED``)."""
     p = Path(path)
     try:
-        return _inspect(p)
+        return _inspect(p, all_frames)
     except Exception as exc:  # a broken file of any kind: report it, never crash
         if isinstance(exc, ValueError):
             msg = str(exc)
@@ -32,18 +33,20 @@ def inspect(path) -> tuple[dict, list[str]]:
         return {"path": str(p)}, [f"{p}: could not be read ({type(exc).__name__}: {exc})"]
 
 
-def _inspect(p: Path):
+def _inspect(p: Path, all_frames=False):
     if not p.exists():
         return {"path": str(p)}, [f"{p}: no such file"]
     if p.is_dir():
         if (p / "manifest.json").exists():
-            return _manifest(p / "manifest.json")
+            return _manifest(p / "manifest.json", all_frames)
         if (p / "bake.json").exists():
             return _bake_json(p / "bake.json")
         return {"path": str(p)}, [f"{p}: a folder without manifest.json or bake.json; give a "
                                   "file or folder dropsim wrote"]
     regular_file(p)
     kind = p.suffix.lower()
+    if p.name == "manifest.json":
+        return _manifest(p, all_frames)
     readers = {".npz": _npz, ".ply": _ply, ".usd": _usd, ".usdc": _usd, ".usda": _usd,
                ".json": _bake_json, ".png": _png, ".exr": _exr, ".obj": _mesh, ".glb": _mesh}
     if kind not in readers:
@@ -187,31 +190,60 @@ def _finite(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x)
 
 
-def _manifest(p: Path):
+#: a run's records that ``info`` checks one by one at most, at each end (``all_frames``: all)
+RECORDS_CHECKED = 1000
+
+
+def _records_of(p: Path, meta, probs, all_frames):
+    """(number of frames, frames checked, records to check) of a run manifest; the records of a
+    long run are checked at both ends only (RECORDS_CHECKED each) unless ``all_frames``."""
+    from .records import FrameRecords
+
+    if "records" not in meta:                           # dropsim 0.1.0: in the manifest
+        per = meta.get("per_frame", [])
+        if not isinstance(per, list) or not all(isinstance(r, dict) for r in per):
+            return None
+        if meta.get("frames", len(per)) != len(per):
+            probs.append(f"manifest says {meta.get('frames')!r} frames but has {len(per)} "
+                         "records")
+        return len(per), list(range(1, len(per) + 1)), per
+    recs = FrameRecords(p.parent, meta)
+    n = len(recs)
+    if all_frames or n <= 2 * RECORDS_CHECKED:
+        return n, list(range(1, n + 1)), recs
+    which = list(range(1, RECORDS_CHECKED + 1)) + list(range(n - RECORDS_CHECKED + 1, n + 1))
+    return n, which, [recs.frame(k) for k in which]
+
+
+def _manifest(p: Path, all_frames: bool = False):
     """A run folder: every listed file lies inside it, exists and reads; mass is conserved
-    frame by frame; the state file is finite."""
+    frame by frame; the state file is finite. A run of more than 2 x RECORDS_CHECKED frames
+    has its first and last RECORDS_CHECKED frames checked (``all_frames``: every frame)."""
     meta = read_json(p, "run manifest")
     if not isinstance(meta, dict) or meta.get("format") != "dropsim-run":
         return {"path": str(p)}, [f"{p}: not a dropsim run manifest"]
-    missing = [k for k in ("scene", "frames", "per_frame", "bodies", "dt", "substeps")
-               if k not in meta]
+    missing = [k for k in ("scene", "frames", "bodies", "dt", "substeps")
+               if k not in meta] + ([] if "records" in meta or "per_frame" in meta
+                                    else ["per_frame or records"])
     if missing:
         return {"path": str(p)}, [f"{p}: a run manifest without {', '.join(missing)}; the "
                                   "file is damaged"]
     probs = []
-    per = meta.get("per_frame", [])
-    if not isinstance(per, list) or not all(isinstance(r, dict) for r in per):
+    got = _records_of(p, meta, probs, all_frames)
+    if got is None:
         return {"path": str(p)}, [f"{p}: per_frame must be a list of frame records"]
+    n, which, per = got
     bodies = meta.get("bodies", [])
     if not isinstance(bodies, list) or not all(isinstance(b, dict) for b in bodies):
         probs.append("bodies must be a list of {name, resolution}")
         bodies = []
     res = {b.get("name"): b.get("resolution") for b in bodies}
-    if meta.get("frames", len(per)) != len(per):
-        probs.append(f"manifest says {meta.get('frames')!r} frames but has {len(per)} records")
-    if [r.get("frame") for r in per] != list(range(1, len(per) + 1)):
-        probs.append("frames in the manifest are not 1, 2, ... in order")
-    for k, r in enumerate(per, start=1):
+    last = {}
+    for k, r in zip(which, per):
+        last = r
+        if r.get("frame") != k:
+            probs.append("frames in the manifest are not 1, 2, ... in order")
+            break
         mb = r.get("mass_budget")
         if not isinstance(mb, dict) or not all(_finite(mb.get(x)) for x in ("added", "total")):
             probs.append(f"frame {k}: mass budget missing or not finite")
@@ -250,10 +282,16 @@ def _manifest(p: Path):
     st = p.parent / "state.npz"
     if st.exists():
         probs += _check(st, "state.npz")
-    last = per[-1] if per else {}
-    return {"path": str(p), "scene": meta.get("scene"), "frames": len(per),
-            "planned": meta.get("frames_planned"), "bodies": list(res),
-            "last_counts": last.get("counts"), "versions": meta.get("versions")}, probs
+    out = {"path": str(p), "scene": meta.get("scene"), "frames": n,
+           "planned": meta.get("frames_planned"), "bodies": list(res),
+           "last_counts": last.get("counts") if which and which[-1] == n else None,
+           "versions": meta.get("versions")}
+    if "records" in meta:
+        out["checkpoint"] = meta.get("checkpoint")
+    if len(which) < n:
+        out["frames_checked"] = (f"1-{RECORDS_CHECKED} and {n - RECORDS_CHECKED + 1}-{n} "
+                                 "(--all-frames checks every frame)")
+    return out, probs
 
 
 def _bake_json(p: Path):

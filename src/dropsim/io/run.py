@@ -1,24 +1,18 @@
-"""Running a scene spec into an output folder: per-frame maps, air droplets, manifest, resume.
+"""Running a scene spec into an output folder: per-frame outputs, records, checkpoints, resume.
 
-Per body and frame (``NAME.####.EXT``, frames counted from 1)::
+The folder's files are named in :mod:`dropsim.io.layout`; a frame's files are made by the
+writers of :mod:`dropsim.io.writers`. Per frame: the outputs, then one line appended to
+``frames.jsonl`` (and its offset to ``frames.idx``), then ``manifest.json`` (the run's header
+and the count of whole frames, a constant size) is replaced. So a frame costs the same at
+frame 10 and at frame 100,000.
 
-    BODY_height.####.exr     float height in metres (channel Y)
-    BODY_normal.####.png     tangent-space normal map (8-bit, or 16-bit), OpenGL +Y by default
-    BODY_wetness.####.png    8-bit wetness
-    BODY_coverage.####.png   8-bit coverage
-    BODY.obj, BODY.glb       the body's mesh with the UVs the maps use (object space, metres)
-    air.####.npz             air droplets (positions, radii, ids): always, small
-    air.####.ply             air droplets as a PLY point cloud (outputs.ply = true)
-    air.usdc                 the run as a USD stage: air droplets as a point cache, bodies as
-                             meshes with their map sequences in a UsdPreviewSurface material
-                             (outputs.usd = true; usd-core)
-    manifest.json            scene, seed, versions, frames, per-frame mass budget and counts
-    state.npz                the simulation state after the last whole frame (for --resume)
-
-Every file is written to a temporary name and renamed; the manifest and the state are written
-after all of a frame's files, so they only ever describe whole frames. ``resume=True`` continues
-from the last frame in the manifest (files of later, unfinished frames are replaced), giving the
-same result as an uninterrupted run.
+The state (``state.npz``) is checkpointed every ``outputs.checkpoint_frames`` frames or
+``outputs.checkpoint_seconds`` of wall time, whichever comes first, at the end of the run, and
+when the run is stopped with Ctrl-C (SIGINT) or SIGTERM (the frame under way is finished
+first; a second Ctrl-C stops at once). ``resume=True`` loads the last checkpoint, cuts the
+records back to it and computes the frames after it again: the result is byte for byte that of
+a run that was never stopped. Run folders of dropsim 0.1.0 (records in the manifest) are read
+and resumed too.
 """
 
 from __future__ import annotations
@@ -28,22 +22,26 @@ import copy
 import hashlib
 import json
 import platform
-import re
+import signal
+import threading
 import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from ..physics.pool import AIR
-from ..physics.shape import free_radius
-from ..version import __version__
-from ..base.files import atomic_path, write_exr, write_json, write_png
+from ..base.files import write_json
 from ..base.safety import FileProblem, FolderLock, inside, read_json
+from ..version import __version__
+from . import layout
+from .layout import MARKER
+from .records import FrameRecords, RecordWriter, convert_legacy
 from .state import load_state, save_state
+from .writers import FrameOutput, write_frame, write_meshes, write_ply, writers_for
 
-__all__ = ["run_to_folder", "RunError", "RunWarning", "write_ply", "write_usd_points",
-           "read_manifest", "listed_files", "scene_hash", "MARKER"]
+__all__ = ["run_to_folder", "RunError", "RunWarning", "RunInterrupted", "write_ply",
+           "write_usd_points", "read_manifest", "read_records", "frames_done", "listed_files", "scene_hash",
+           "run_summary", "air_droplets", "MARKER"]
 
 
 class RunError(ValueError):
@@ -61,21 +59,6 @@ def _versions():
             "python": platform.python_version()}
 
 
-def write_ply(path, points, radii, ids):
-    """Binary little-endian PLY point cloud with radius and id properties."""
-    n = len(points)
-    head = ("ply\nformat binary_little_endian 1.0\n"
-            f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
-            "property float radius\nproperty int id\nend_header\n").encode()
-    rec = np.zeros(n, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "<f4"),
-                             ("id", "<i4")])
-    if n:
-        rec["x"], rec["y"], rec["z"] = points[:, 0], points[:, 1], points[:, 2]
-        rec["r"], rec["id"] = radii, ids
-    with atomic_path(path) as tmp:
-        Path(tmp).write_bytes(head + rec.tobytes())
-
-
 def write_usd_points(path, frames, fps, bodies=(), frame_dt=None):
     """The run's USD stage: air droplets as a point cache (and bodies with their maps); see
     :mod:`dropsim.io.usd`."""
@@ -87,58 +70,81 @@ def write_usd_points(path, frames, fps, bodies=(), frame_dt=None):
         raise RunError(str(exc)) from None
 
 
-def air_droplets(scene):
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by Ctrl-C or SIGTERM after a whole frame, with its state checkpointed."""
+
+
+def air_droplets(scene, snapshot=None):
     """(points (n, 3) world m, radii (n,) m of the free sphere, ids (n,)) of the scene's air
     droplets, float32 / int32: what every frame's ``air.NNNN.npz`` holds."""
-    d = scene.pool.numpy(live_only=True)
-    air = d["phase"] == AIR
-    p = d["position"][air].astype(np.float32)
-    r = free_radius(d["mass"][air], scene.water.density).astype(np.float32)
-    return p, r, d["id"][air].astype(np.int32)
+    return (snapshot or scene.snapshot()).air_droplets(scene.water.density)
 
 
 # ---------------------------------------------------------------------- the run folder
-MARKER = ".dropsim-run"
-#: files of a run folder that are not per frame
-FIXED = ("manifest.json", "state.npz", "summary.json", "air.usdc", MARKER)
-_FRAME_FILE = re.compile(r"^(?P<body>[A-Za-z0-9_][A-Za-z0-9_.\-]*)_(height|normal|wetness|"
-                         r"coverage)\.\d{4,}\.(exr|png)$")
-_MESH_FILE = re.compile(r"^(?P<body>[A-Za-z0-9_][A-Za-z0-9_.\-]*)\.(obj|glb)$")
-_AIR_FILE = re.compile(r"^air\.\d{4,}\.(npz|ply)$")
-_RENDER_FILE = re.compile(r"^(frame\.\d{4,}\.png|video\.mp4)$")
+#: settings of a scene that a resumed run may change (they change no result)
+_NOT_SCENE = (("simulation", "frames"), ("outputs", "checkpoint_frames"),
+              ("outputs", "checkpoint_seconds"))
 
 
 def scene_hash(spec) -> str:
     """SHA-256 of the scene's data without ``simulation.frames`` (a run may be extended)."""
     raw = copy.deepcopy(spec.raw)
-    if isinstance(raw.get("simulation"), dict):
-        raw["simulation"].pop("frames", None)
+    for table, key in _NOT_SCENE:
+        if isinstance(raw.get(table), dict):
+            raw[table].pop(key, None)
     text = json.dumps(raw, sort_keys=True, default=repr)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def read_manifest(out: Path):
     """The manifest of a run folder, checked to be one; None when the folder has none."""
-    p = out / "manifest.json"
+    p = out / layout.MANIFEST
     if not p.exists():
         return None
     man = read_json(p, "run manifest")
     if not isinstance(man, dict) or man.get("format") != "dropsim-run":
         raise RunError(f"{p}: not a dropsim run manifest")
-    per = man.get("per_frame", [])
+    if "records" in man:
+        if man["records"] != layout.RECORDS or man.get("records_index") != layout.INDEX:
+            raise RunError(f"{p}: records must be in {layout.RECORDS} and {layout.INDEX}; the "
+                           "manifest is damaged")
+        return man
+    per = man.get("per_frame", [])                     # dropsim 0.1.0: records in the manifest
     if not isinstance(per, list) or not all(isinstance(r, dict) for r in per):
         raise RunError(f"{p}: per_frame must be a list of frame records; the manifest is "
                        "damaged")
     return man
 
 
+def frames_done(man) -> int:
+    """Whole frames of a run folder whose manifest is ``man`` (0.1.0's and this layout's)."""
+    if "records" not in man:
+        return len(man.get("per_frame", []))
+    n = man.get("frames", 0)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise RunError(f"manifest: frames={n!r} is not a count of frames; the manifest is damaged")
+    return n
+
+
+def read_records(out: Path, man) -> FrameRecords:
+    """The frame records of a run folder whose manifest is ``man`` (see
+    :class:`dropsim.io.records.FrameRecords`: frame n, the last one, or all of them in order)."""
+    return FrameRecords(out, man)
+
+
 def listed_files(out: Path, man) -> list[Path]:
     """Every file a manifest lists, each checked to lie inside the run folder."""
     out_files = []
-    for r in (man or {}).get("per_frame", []):
+    if not man:
+        return out_files
+    try:
+        records = read_records(out, man)
+    except FileProblem:
+        records = []             # the records are damaged: the file patterns still find ours
+    for r in records:
         files = r.get("files", [])
         if not isinstance(files, list):
-            raise RunError(f"{out / 'manifest.json'}: frame {r.get('frame')!r}: files must be "
+            raise RunError(f"{out / layout.MANIFEST}: frame {r.get('frame')!r}: files must be "
                            "a list; the manifest is damaged")
         out_files += [inside(out, f, "manifest entry") for f in files]
     return out_files
@@ -159,18 +165,18 @@ def _owned(out: Path, man, marker) -> set[Path]:
     """Files of ``out`` that dropsim wrote: the manifest's, the fixed names, per-frame files of
     the bodies the folder's marker names, temporary files, preview and render frames."""
     owned = {f for f in listed_files(out, man) if f.parent == out and (
-        _FRAME_FILE.match(f.name) or _AIR_FILE.match(f.name))}
+        layout.FRAME_FILE.match(f.name) or layout.AIR_FILE.match(f.name))}
     bodies = set((marker or {}).get("bodies", []) if isinstance(marker, dict) else [])
     bodies |= {b.get("name") for b in (man or {}).get("bodies", []) if isinstance(b, dict)}
     for f in out.iterdir():
-        m = _FRAME_FILE.match(f.name) or _MESH_FILE.match(f.name)
-        if f.name in FIXED or _AIR_FILE.match(f.name) or (m and m["body"] in bodies) or (
+        m = layout.FRAME_FILE.match(f.name) or layout.MESH_FILE.match(f.name)
+        if f.name in layout.FIXED or layout.AIR_FILE.match(f.name) or (m and m["body"] in bodies) or (
                 f.name.startswith(".") and f.name.endswith(".part")):
             owned.add(f)
-    for sub in ("preview", "render"):
+    for sub in layout.RENDER_DIRS:
         d = out / sub
         if d.is_dir() and not d.is_symlink():
-            owned |= {f for f in d.iterdir() if _RENDER_FILE.match(f.name) or (
+            owned |= {f for f in d.iterdir() if layout.RENDER_FILE.match(f.name) or (
                 f.name.startswith(".") and ".tmp" in f.name)}
     return {f for f in owned if f.is_symlink() or f.is_file()}
 
@@ -221,7 +227,7 @@ def _open_folder(out: Path, spec, overwrite: bool, resume: bool):
             if overwrite:
                 for f in owned:
                     f.unlink(missing_ok=True)
-                for sub in ("preview", "render"):
+                for sub in layout.RENDER_DIRS:
                     d = out / sub
                     if d.is_dir() and not d.is_symlink() and not any(d.iterdir()):
                         d.rmdir()
@@ -245,7 +251,7 @@ def _open_folder(out: Path, spec, overwrite: bool, resume: bool):
 def _check_resumable(out: Path, man, spec, sc):
     if man is None:
         raise RunError(f"{out}: nothing to resume (no manifest.json); run without --resume")
-    if not (out / "state.npz").exists():
+    if not (out / layout.STATE).exists():
         raise RunError(f"{out}: nothing to resume (no state.npz); run without --resume")
     diffs = []
     if man.get("scene_hash") not in (None, scene_hash(spec)):
@@ -270,7 +276,7 @@ def _differences(a, b, where="", out=None, limit=6):
     if isinstance(a, dict) and isinstance(b, dict):
         for k in sorted(set(a) | set(b), key=str):
             key = f"{where}.{k}" if where else str(k)
-            if key == "simulation.frames":
+            if tuple(key.split(".")) in _NOT_SCENE:
                 continue
             if k not in a or k not in b:
                 out.append(f"{key} {'added' if k in b else 'removed'}")
@@ -291,11 +297,14 @@ def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, devi
     The folder is dropsim's: it gets a marker file and, while the run lasts, a lock
     (:class:`dropsim.base.safety.FolderLock`). ``overwrite`` removes only what dropsim wrote
     there; ``resume`` checks that the scene is the one the run was made with and validates
-    ``state.npz`` before loading it. Resuming a run that already has the frames asked for
-    changes nothing (the manifest returned has ``"unchanged": True``).
+    ``state.npz`` before loading it, then goes on from that checkpoint. Resuming a run whose
+    checkpoint already has the frames asked for changes nothing (the manifest returned has
+    ``"unchanged": True``).
 
     ``progress(frame, frames, counts)`` is called after each whole frame; ``on_file(frame,
     path)`` after each file is written (a test uses it to kill a run in the middle of a frame).
+    Ctrl-C or SIGTERM (in the main thread) finish the frame under way, checkpoint and raise
+    :class:`RunInterrupted`.
     """
     from ..maps.painter import Painter
     from .scenefile import build_scene
@@ -316,21 +325,25 @@ def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, devi
             raise
         painters = ({b.name: Painter.for_body(sc, b, spec.maps) for b in sc.bodies}
                     if spec.write_maps else {})
-        records, start = [], 0
+        start, records = 0, None
         if resume:
             _check_resumable(out, man, spec, sc)
-            meta, arrays = load_state(out / "state.npz", sc, painters)
-            st = {k: v for k, v in arrays.items() if not k.startswith("wetness.")}
+            meta, arrays = load_state(out / layout.STATE, sc, painters)
+            st = {k: v for k, v in arrays.items() if not k.startswith(("wetness.", "strokes."))}
             st["meta"] = meta
             try:
                 sc.set_state(st)
             except (KeyError, TypeError, ValueError) as exc:
-                raise FileProblem(f"{out / 'state.npz'}: the random generators' or emitters' "
+                raise FileProblem(f"{out / layout.STATE}: the random generators' or emitters' "
                                   f"state is damaged ({type(exc).__name__}: {exc}); start over "
                                   "with --overwrite") from None
             for name, p in painters.items():
                 p.wetness = arrays[f"wetness.{name}"].copy()
-            records, start = meta["records"], meta["frame"]
+                if f"strokes.{name}.id" in arrays:
+                    p.set_stroke_state({k: arrays[f"strokes.{name}.{k}"]
+                                        for k in p.STROKE_FIELDS})
+            start = meta["frame"]
+            records = meta["records"] if "records" in meta else meta["records_bytes"]
             if start >= n_frames:
                 man = dict(man)
                 man["unchanged"] = True
@@ -343,12 +356,9 @@ def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, devi
         lock.release()
 
 
-def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
-    from .export import encode_normal_png
-
-    frame_dt = spec.dt * spec.substeps
-    manifest = {
-        "format": "dropsim-run", "version": 1, "scene": spec.name, "source": spec.source,
+def _header(spec, sc, n_frames) -> dict:
+    return {
+        "format": "dropsim-run", "version": 2, "scene": spec.name, "source": spec.source,
         "scene_data": spec.raw, "scene_dir": spec.base_dir, "scene_hash": scene_hash(spec),
         "seed": spec.seed, "capacity": spec.capacity,
         "versions": _versions(), "frames_planned": n_frames, "dt": spec.dt,
@@ -358,68 +368,138 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                  "normal_bits": spec.maps.normal_bits, "height_unit": "m",
                  "orientation": "row 0 is v = 1 (top)", "profile": spec.maps.profile},
         "outputs": {"maps": spec.write_maps, "ply": spec.write_ply, "usd": spec.write_usd},
+        "records": layout.RECORDS, "records_index": layout.INDEX,
     }
-    from .meshfile import export_mesh
 
+
+class _Stop:
+    """SIGINT / SIGTERM while a run lasts: the first asks the frame loop to stop after the
+    frame under way, a second Ctrl-C stops at once. Only in the main thread (elsewhere, as in
+    a sweep's workers, the signals are not ours to take)."""
+
+    def __init__(self):
+        self.signal = None
+        self._old = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.signal is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.signal = signum
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+class _Checkpoints:
+    """When to write the state: every ``frames`` frames or ``seconds`` of wall time."""
+
+    def __init__(self, frames: int, seconds: float, last: int):
+        self.frames, self.seconds = frames, seconds
+        self.last, self.t = last, time.monotonic()
+
+    def due(self, f: int) -> bool:
+        return (self.frames > 0 and f - self.last >= self.frames) or (
+            self.seconds > 0 and time.monotonic() - self.t >= self.seconds)
+
+    def done(self, f: int):
+        self.last, self.t = f, time.monotonic()
+
+
+def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
+    frame_dt = spec.dt * spec.substeps
+    manifest = _header(spec, sc, n_frames)
+    writers = writers_for({"maps": spec.write_maps, "ply": spec.write_ply})
     if spec.write_maps:                 # the mesh with the UVs the maps use, once per run
-        manifest["meshes"] = {b.name: [p.name for p in export_mesh(b.atlas, out, b.name)]
-                              for b in sc.bodies}
+        manifest["meshes"] = write_meshes(out, sc.bodies)
+    if isinstance(records, list):       # a 0.1.0 run: its records move out of the state
+        rec = convert_legacy(out, records)
+    else:
+        rec = RecordWriter(out, start, records or 0)
+    every = _Checkpoints(spec.checkpoint_frames, spec.checkpoint_seconds, start)
     t0 = time.perf_counter()
     done = start
 
-    def wrote(f, name):
-        files.append(name)
-        if on_file is not None:
-            on_file(f, out / name)
+    def checkpoint(f, snap=None):
+        rec.sync()
+        save_state(out / layout.STATE, sc, painters, f, rec.bytes, snap)
+        manifest["checkpoint"] = f
+        write_json(out / layout.MANIFEST, manifest)
+        every.done(f)
 
+    manifest.update({"frames": start, "checkpoint": start, "wall_s": 0.0})
     try:
-        for f in sc.run_frames(n_frames, spec.dt, spec.substeps, start):
-            try:
-                sc.check_finite(f)
-            except ValueError as exc:
-                raise RunError(f"{exc}. Frames 1-{done} in {out} are kept") from None
-            files = []
-            for name, p in painters.items():
-                fm = p.paint(frame_dt, copy=False)          # written out at once
-                write_exr(out / f"{name}_height.{f:04d}.exr", {"Y": fm.height})
-                wrote(f, f"{name}_height.{f:04d}.exr")
-                encode_normal_png(out / f"{name}_normal.{f:04d}.png", fm, spec.maps)
-                wrote(f, f"{name}_normal.{f:04d}.png")
-                write_png(out / f"{name}_wetness.{f:04d}.png", fm.wetness, bits=8)
-                wrote(f, f"{name}_wetness.{f:04d}.png")
-                write_png(out / f"{name}_coverage.{f:04d}.png", fm.coverage, bits=8)
-                wrote(f, f"{name}_coverage.{f:04d}.png")
-            p_, r_, i_ = air_droplets(sc)
-            with atomic_path(out / f"air.{f:04d}.npz") as tmp, open(tmp, "wb") as fh:
-                np.savez(fh, points=p_, radii=r_, ids=i_)
-            wrote(f, f"air.{f:04d}.npz")
-            if spec.write_ply:
-                write_ply(out / f"air.{f:04d}.ply", p_, r_, i_)
-                wrote(f, f"air.{f:04d}.ply")
-            c, mb = sc.counts(), sc.mass_budget()
-            records.append({"frame": f, "time": sc.time, "counts": c, "mass_budget": mb,
+        with rec, _Stop() as stop:
+            if start == 0:
+                checkpoint(0)            # a run stopped before its first checkpoint resumes
+            else:
+                write_json(out / layout.MANIFEST, manifest)
+            for f in sc.run_frames(n_frames, spec.dt, spec.substeps, start):
+                snap = sc.snapshot()
+                try:
+                    sc.check_finite(f, snap)
+                except ValueError as exc:
+                    raise RunError(f"{exc}. Frames 1-{done} in {out} are kept") from None
+                fo = FrameOutput(f, {name: p.paint(frame_dt, copy=False)   # written out at once
+                                     for name, p in painters.items()},
+                                 snap.air_droplets(sc.water.density), spec.maps)
+                files = write_frame(out, fo, writers, on_file=None if on_file is None else
+                                    (lambda name, f=f: on_file(f, out / name)))
+                c, mb = snap.counts(), snap.mass_budget(sc.added_mass)
+                rec.append({"frame": f, "time": sc.time, "counts": c, "mass_budget": mb,
                             "files": files, "transforms": {   # world-from-object, row-major
                                 b.name: [float(x) for x in b.matrix(sc.time).reshape(-1)]
                                 for b in sc.bodies}})
-            manifest.update({"frames": f, "per_frame": records,
-                             "wall_s": time.perf_counter() - t0})
-            write_json(out / "manifest.json", manifest)
-            save_state(out / "state.npz", sc, painters, f, records)
-            done = f
-            if progress is not None:
-                progress(f, n_frames, c)
+                manifest.update({"frames": f, "wall_s": time.perf_counter() - t0})
+                done = f
+                if every.due(f) or f == n_frames or stop.signal is not None:
+                    checkpoint(f, snap)
+                else:
+                    write_json(out / layout.MANIFEST, manifest)
+                if progress is not None:
+                    progress(f, n_frames, c)
+                if stop.signal is not None:
+                    name = "Ctrl-C" if stop.signal == signal.SIGINT else "SIGTERM"
+                    raise RunInterrupted(f"{out}: stopped by {name} after frame {f}; the state "
+                                         "is saved: continue with --resume")
+            if done > manifest["checkpoint"]:
+                checkpoint(done)
         if spec.write_usd:
             data = []
             for f in range(1, n_frames + 1):
-                with np.load(inside(out, f"air.{f:04d}.npz"), allow_pickle=False) as z:
+                with np.load(inside(out, layout.air_file(f)), allow_pickle=False) as z:
                     data.append((z["points"], z["radii"], z["ids"]))
             bodies = [(b.name, b.atlas, b.matrix) for b in sc.bodies] if spec.write_maps else []
-            write_usd_points(out / "air.usdc", data, spec.fps, bodies, frame_dt)
-            manifest["usd"] = "air.usdc"
-            write_json(out / "manifest.json", manifest)
+            write_usd_points(out / layout.USD, data, spec.fps, bodies, frame_dt)
+            manifest["usd"] = layout.USD
+            write_json(out / layout.MANIFEST, manifest)
     except OSError as exc:
         where = exc.filename or out
         raise RunError(f"{where}: cannot write ({exc.strerror or exc}); free disk space or fix "
                        f"the folder's permissions. Frames 1-{done} are complete; continue with "
                        "--resume") from None
     return manifest
+
+
+def run_summary(spec, sc, manifest) -> dict:
+    """The summary of a finished run (``summary.json``): totals and the last frame's mass
+    budget and counts; the per-frame rows are the run's records (``frames.jsonl``)."""
+    snap = sc.snapshot()
+    mb, c = snap.mass_budget(sc.added_mass), snap.counts()
+    wall = manifest.get("wall_s", 0.0)
+    steps = sc.steps
+    return {
+        "scene": spec.name, "source": spec.source, "description": spec.description,
+        "seed": spec.seed, "frames": manifest.get("frames", 0), "dt": spec.dt,
+        "substeps": spec.substeps, "fps": spec.fps, "simulated_s": sc.time, "steps": steps,
+        "wall_s": wall, "steps_per_s": steps / wall if wall > 0 else 0.0,
+        "mass_budget": mb, "counts": c,
+        "mass_error_rel": abs(mb["total"] - mb["added"]) / mb["added"] if mb["added"] else 0.0,
+        "records": layout.RECORDS,
+    }

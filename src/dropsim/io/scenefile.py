@@ -16,7 +16,8 @@ A scene file maps one to one onto the parameter dataclasses::
     [[emitters]]             type = "rain" | "source" | "condensation" | "drops" and the
                              fields of its dataclass (dropsim.emitters.EMITTERS)
     [maps]                   dropsim.params.MapParams (profile, bridge, normal convention, ...)
-    [outputs]                dir, maps (true), ply (false), usd (false)
+    [outputs]                dir, maps (true), ply (false), usd (false), checkpoint_frames
+                             (100), checkpoint_seconds (60)
 
 Every key is checked: a wrong value names the key, the value and the allowed range; an unknown
 key is refused with the nearest valid name. Keys and ranges come from the dataclasses' fields
@@ -38,7 +39,8 @@ from pathlib import Path
 from ..emitters import EMITTERS
 from ..base.safety import NAME_PATTERN, FileProblem, check_memory, read_text, safe_name
 from ..params import (Environment, MapParams, Material, ParameterError, Simulation,
-                      SurfaceParams, Water, from_dict, param, short, unknown_key, vector)
+                      SurfaceParams, Water, check, from_dict, param, short, unknown_key,
+                      vector)
 
 __all__ = ["SceneError", "SceneWarning", "SceneSpec", "load_scene", "parse_scene", "build_scene", "BUILTINS",
            "builtin_scene", "build_bodies", "describe_builtins"]
@@ -169,6 +171,11 @@ class OutputsSpec:
     ply: bool = param(False, choices=(False, True), doc="air droplets as PLY point clouds too")
     usd: bool = param(False, choices=(False, True), doc="the run as a USD stage (air.usdc; "
                       "needs usd-core)")
+    checkpoint_frames: int = param(100, "frames", 0, 10 ** 7, "write the state (state.npz, what "
+                                   "--resume starts from) every this many frames; 0: only "
+                                   "at the end, on Ctrl-C or after checkpoint_seconds")
+    checkpoint_seconds: float = param(60.0, "s", 0.0, 1e6, "... and after this many seconds of "
+                                      "wall time since the last checkpoint; 0: off")
 
 
 @dataclass
@@ -192,6 +199,8 @@ class SceneSpec:
     write_maps: bool = True
     write_ply: bool = False
     write_usd: bool = False
+    checkpoint_frames: int = 100
+    checkpoint_seconds: float = 60.0
     raw: dict = field(default_factory=dict)
     base_dir: str = "."
 
@@ -380,6 +389,17 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
     spec.write_maps = outs.get("maps", dflt.maps)
     spec.write_ply = outs.get("ply", dflt.ply)
     spec.write_usd = outs.get("usd", dflt.usd)
+    for k in ("checkpoint_frames", "checkpoint_seconds"):
+        if k in outs:
+            _num(f"outputs.{k}", outs[k], integer=k == "checkpoint_frames")
+    try:
+        o = OutputsSpec(checkpoint_frames=outs.get("checkpoint_frames", dflt.checkpoint_frames),
+                        checkpoint_seconds=outs.get("checkpoint_seconds",
+                                                    dflt.checkpoint_seconds))
+        check(o)
+    except ParameterError as exc:
+        raise SceneError(str(exc).replace("OutputsSpec.", "outputs.")) from None
+    spec.checkpoint_frames, spec.checkpoint_seconds = o.checkpoint_frames, o.checkpoint_seconds
     return spec
 
 

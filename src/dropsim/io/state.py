@@ -1,7 +1,8 @@
 """A run's ``state.npz``: written after each whole frame, validated before it is resumed.
 
 The file holds ``__meta__`` (JSON: time, steps, the random generators, the emitters' state, the
-frame and the per-frame records) and every array of :meth:`dropsim.scene.Scene.get_state`
+frame and the length of ``frames.jsonl`` at that frame; dropsim 0.1.0 kept every record there
+instead) and every array of :meth:`dropsim.scene.Scene.get_state`
 (``pool.*``, ``ext``, ``stats``, ``events``) plus ``wetness.BODY`` per painted body.
 
 :func:`load_state` trusts nothing: the arrays' names, dtypes and shapes are read from their
@@ -35,16 +36,22 @@ def template(scene, painters) -> dict:
     out = {k: (v.dtype, v.shape) for k, v in st.items()}
     for name, p in painters.items():
         out[f"wetness.{name}"] = (p.wetness.dtype, p.wetness.shape)
+        for k, v in p.stroke_state().items():
+            out[f"strokes.{name}.{k}"] = (v.dtype, v.shape)
     return out
 
 
-def save_state(path, scene, painters, frame, records):
-    st = scene.get_state()
+def save_state(path, scene, painters, frame, records_bytes, snapshot=None):
+    """The checkpoint at ``frame`` (``records_bytes``: the records file's length then;
+    ``snapshot``: the frame's pool snapshot, when the caller has one)."""
+    st = scene.get_state(snapshot)
     meta = st.pop("meta")
     arrays = dict(st)
     for name, p in painters.items():
         arrays[f"wetness.{name}"] = p.wetness
-    meta.update({"frame": frame, "records": records})
+        for k, v in p.stroke_state().items():
+            arrays[f"strokes.{name}.{k}"] = v
+    meta.update({"frame": frame, "records_bytes": int(records_bytes)})
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, __meta__=np.array(json.dumps(meta)), **arrays)
 
@@ -59,6 +66,8 @@ def load_state(path, scene, painters) -> tuple[dict, dict]:
     want = template(scene, painters)
     limit = sum(int(np.prod(s)) * d.itemsize for d, s in want.values()) + _META_BYTES
     have = npz_members(path, limit)
+    if not any(k.startswith("strokes.") for k in have):     # dropsim 0.1.0 kept none
+        want = {k: v for k, v in want.items() if not k.startswith("strokes.")}
     missing = sorted(set(want) - set(have))
     extra = sorted(set(have) - set(want) - {"__meta__"})
     if "__meta__" not in have:
@@ -106,9 +115,11 @@ def _check_meta(path, meta, scene):
               ("emitters", isinstance(meta.get("emitters"), list)
                and len(meta["emitters"]) == len(scene.emitters)
                and all(isinstance(e, dict) for e in meta["emitters"])),
-              ("records", isinstance(meta.get("records"), list)
-               and len(meta["records"]) == meta.get("frame")
-               and all(isinstance(r, dict) for r in meta["records"]))]
+              ("records" if "records" in meta else "records_bytes",
+               (isinstance(meta.get("records"), list)          # dropsim 0.1.0
+                and len(meta["records"]) == meta.get("frame")
+                and all(isinstance(r, dict) for r in meta["records"])) if "records" in meta
+               else _num(meta.get("records_bytes"), integer=True))]
     for k, ok in checks:
         if not ok:
             raise _bad(path, f"__meta__.{k} is missing or out of range ({meta.get(k)!r:.80})")
@@ -152,7 +163,13 @@ def _check_arrays(path, a, scene, painters):
         raise _bad(path, "droplet ids are negative, repeated or beyond next_id")
     if (a["events"] < 0).any() or int(a["pool.overflow"][0]) < 0:
         raise _bad(path, "event counters are negative")
-    for name in painters:
+    for name, p in painters.items():
+        if f"strokes.{name}.on" in a:
+            on, face = a[f"strokes.{name}.on"], a[f"strokes.{name}.face"]
+            nf = len(p.atlas.faces)
+            if not np.isin(on, (0, 1)).all() or (face < -1).any() or (face >= nf).any():
+                raise _bad(path, f"strokes.{name} has flags other than 0 and 1 or triangle "
+                                 f"indices outside [-1, {nf})")
         w = a[f"wetness.{name}"]
         if (w < 0).any() or (w > 1).any():
             raise _bad(path, f"wetness.{name} has values outside [0, 1]")

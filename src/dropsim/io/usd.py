@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..base.files import set_default_mode
+from . import layout
 
 __all__ = ["write_usd", "validate", "UsdMissing"]
 
@@ -117,18 +118,18 @@ def _material(stage, root, name, frames):
     reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
     st_out = reader.CreateOutput("result", Sdf.ValueTypeNames.Float2)
     normal = _texture(stage, f"{mpath}/normal", st_out,
-                      [f"{name}_normal.{f:04d}.png" for f in frames], frames,
+                      [layout.map_file(name, "normal", f) for f in frames], frames,
                       (0.5, 0.5, 1.0, 1.0), (2.0, 2.0, 2.0, 1.0), (-1.0, -1.0, -1.0, 0.0))
     surf.CreateInput("normal", Sdf.ValueTypeNames.Normal3f).ConnectToSource(
         normal.CreateOutput("rgb", Sdf.ValueTypeNames.Float3))
     # wet is glossy: roughness 0.6 dry, 0.1 fully wet
     wet = _texture(stage, f"{mpath}/wetness", st_out,
-                   [f"{name}_wetness.{f:04d}.png" for f in frames], frames,
+                   [layout.map_file(name, "wetness", f) for f in frames], frames,
                    (0.0, 0.0, 0.0, 1.0), (-0.5, -0.5, -0.5, 1.0), (0.6, 0.6, 0.6, 0.0))
     surf.CreateInput("roughness", Sdf.ValueTypeNames.Float).ConnectToSource(
         wet.CreateOutput("r", Sdf.ValueTypeNames.Float))
     height = _texture(stage, f"{mpath}/height", st_out,
-                      [f"{name}_height.{f:04d}.exr" for f in frames], frames,
+                      [layout.map_file(name, "height", f) for f in frames], frames,
                       (0.0, 0.0, 0.0, 1.0))
     surf.CreateInput("displacement", Sdf.ValueTypeNames.Float).ConnectToSource(
         height.CreateOutput("r", Sdf.ValueTypeNames.Float))

@@ -117,6 +117,20 @@ class Painter:
         w.reshape(-1)[dst] = w.reshape(-1)[src]
         self._wet = w
 
+    #: what the painter keeps of each slot between frames for the wetness strokes (the
+    #: droplet's id, uv and face when it was last drawn): part of a checkpoint
+    STROKE_FIELDS = ("on", "id", "uv", "face")
+
+    def stroke_state(self) -> dict:
+        """{field: array} of what each slot drew last (see ``STROKE_FIELDS``): a resumed run
+        that restores it sweeps the same wetness strokes as one that never stopped."""
+        return {k: getattr(self.splatter.fp, k).numpy().copy() for k in self.STROKE_FIELDS}
+
+    def set_stroke_state(self, st: dict):
+        """Restore :meth:`stroke_state` (the images are drawn afresh at the next paint)."""
+        for k in self.STROKE_FIELDS:
+            getattr(self.splatter.fp, k).assign(st[k])
+
     # ------------------------------------------------------------------ passes
     def splat(self):
         """(height, coverage) Warp arrays of the body's surface droplets, before bridging

@@ -154,37 +154,8 @@ def find_partners(
 ):
     """Neighbours in object space (hash grid): attraction within the sum of contact radii
     (written to pool.attract), and the nearest neighbour within the merge distance as merge
-    partner.
-
-    The grid may be older than this step (:class:`Coalescer`): its entries sit where the
-    droplets were when it was built, at most gs.watch[0] from where they are, so the query
-    reaches that much farther; droplets that joined since, or moved farther than gs.slack, are
-    found through the small grid of gs.recent instead; entries of droplets that left their
-    group, or moved too far, are skipped in the big one.
-
-    The attraction is held for ``interval`` (s, until the next search): beyond the most that
-    can hold the droplet in place (static friction under its weight and adhesion, and the
-    contact-line retention), it is capped at what carries the droplet, against its inertia
-    and viscous drag, over the gap in that time (2 gap m / interval^2 without drag), gap = the
-    distance the nearest attracting neighbour is from merging, so a droplet is drawn to that
-    neighbour, not flung past it (a 1e-9 kg trail droplet feels ~1e4 m/s^2 uncapped, which at 1 ms carries it
-    5 mm past a 0.1 mm gap).
-
-    A droplet whose attraction comes out different from the last search's is woken (flag
-    SLEEP cleared): a sleeper stays asleep only while every force on it is what it was.
-
-    With ``skip`` (searches every step): a sleeping droplet (flag SLEEP) has not moved since
-    the last search, so its attraction and partner can only have changed if a neighbour
-    within its reach changed: one that came within reach searches and finds it there; one
-    that moved away, grew, merged into another or left the surface looks where it was at the
-    last search (``gs.prev_*``). Either marks the sleeper in ``wake``; the first pass
-    (``second`` = 0) skips sleepers, the second searches for the marked ones only (a marked
-    sleeper whose attraction comes out the same sleeps on). The result is that of searching
-    for everyone.
-
-    Threads take the droplets in the grid's cell order (``hash_grid_point_id``), so
-    neighbouring threads read neighbouring droplets; each writes only its own slot's results
-    (and wake flags), so the order changes nothing."""
+    partner. How an older grid is queried, how the attraction is capped, and how sleepers
+    skip the search: ``docs/method.md`` ("Coalescence: finding partners")."""
     t = wp.tid()
     i = t
     if t < gs.n_built:

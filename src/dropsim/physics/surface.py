@@ -1,28 +1,10 @@
 """Surface droplets: forces, implicit friction in substeps, the triangle walk and seam jumps.
 
 A surface droplet is (face, uv) plus an object-space 3D velocity in the tangent plane of the
-interpolated normal. One step (kernel :func:`integrate_surface`, one thread per droplet):
-
-1. age, the wetness film (small old trail droplets leave), evaporation: once per step;
-2. a moving droplet splits the step into n substeps (:func:`substeps_for`: each moves at most
-   ``substep_length`` contact radii (but at least ``substep_floor`` metres) and
-   ``substep_curvature`` of the local radius of curvature; a pinned droplet takes one);
-3. each substep (:func:`substep`): forces at the current point, in the body's frame: F_e =
-   m (g_eff - w x (w x r) - dw/dt x r - 2 (w_t x v)) + wind drag on the air's velocity relative
-   to the surface point (the laws of :mod:`dropsim.physics.forces`); the normal balance
-   F_N = P + F_a - m k_n(v) |v|^2 (leave the surface if F_N < 0); at rest, static pinning
-   mu_s F_N + F_0 (Furmidge); moving, the implicit update v' = e max(|v*| - F_c h/m, 0) /
-   (1 + c h/m) with v* the velocity kicked by the tangential drive (and turned exactly by the
-   tangential Coriolis term, Strang-split), F_c = F_0 + mu_k F_N, c = beta w eta (Li et al.
-   2023); then the path (v + v') h / 2 is walked (:func:`dropsim.physics.walk.walk`: hinge
-   rotations at edges, twin points at seams; at an open border the droplet leaves), with the
-   velocity parallel-transported between the interpolated normal and the face plane
-   (:func:`transport`), and the centrifugal and Euler terms corrected to the trapezoidal rule.
-
-Trail requests (section 3.5) are written for :mod:`dropsim.physics.trails` (one per step);
-attraction from the previous coalescence pass (``pool.attract``) enters as an extra tangential
-force. :func:`integrate` is the stage's launch wrapper; :func:`substep_counts` tells on the host
-how many substeps each droplet takes.
+interpolated normal; kernel :func:`integrate_surface` takes one step of each (one thread per
+droplet), :func:`integrate` is the stage's launch wrapper and :func:`substep_counts` tells on
+the host how many substeps each droplet takes. The step's laws and substeps are described in
+``docs/method.md`` ("The surface step").
 """
 
 from __future__ import annotations

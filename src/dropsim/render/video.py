@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .gl import RenderError, Renderer, orbit_camera
+from ..io import layout
 
 __all__ = ["render_run", "frame_camera", "write_video", "contact_sheet_of"]
 
@@ -82,22 +83,23 @@ def _map_png(run, name, resolution):
 
 
 def _maps(run, name, f, convention, resolution):
-    n, bits = _map_png(run, f"{name}_normal.{f:04d}.png", resolution)
+    files = layout.map_files(name, f)
+    n, bits = _map_png(run, files["normal"], resolution)
     n = n[..., :3].astype(np.float32) / (2 ** bits - 1)
     if convention == "directx":
         n[..., 1] = 1.0 - n[..., 1]
     elif convention != "opengl":
         raise RenderError(f"the preview renderer reads OpenGL or DirectX normal maps, not "
                           f"{convention!r}")
-    cov, _ = _map_png(run, f"{name}_coverage.{f:04d}.png", resolution)
-    wet, _ = _map_png(run, f"{name}_wetness.{f:04d}.png", resolution)
+    cov, _ = _map_png(run, files["coverage"], resolution)
+    wet, _ = _map_png(run, files["wetness"], resolution)
     if n.ndim != 3 or cov.ndim != 2 or wet.ndim != 2:
         raise RenderError(f"{run}: frame {f} of {name}: the maps have the wrong channels; the run "
                           "folder is damaged, simulate it again")
     from ..base.files import read_exr
     from ..base.safety import inside
 
-    hp = inside(run, f"{name}_height.{f:04d}.exr", "map")
+    hp = inside(run, files["height"], "map")
     height = read_exr(hp).get("Y") if hp.exists() else None
     if height is not None and height.shape != (resolution, resolution):
         height = None
@@ -204,7 +206,7 @@ def _air_of(run, f):
     """(points, radii, ids) of frame f's air droplets, or None."""
     from ..base.safety import inside, npz_members
 
-    ap = inside(run, f"air.{f:04d}.npz", "air droplets")
+    ap = inside(run, layout.air_file(f), "air droplets")
     if not ap.exists():
         return None
     m = npz_members(ap, 1 << 30)
@@ -251,7 +253,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
     None)."""
     from ..base.files import write_png
 
-    from ..io.run import read_manifest
+    from ..io.run import frames_done, read_manifest
 
     run = Path(run_dir)
     if not run.is_dir():
@@ -266,12 +268,12 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
     out = Path(out_dir) if out_dir is not None else run / "render"
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    n = len(man["per_frame"])
+    n = frames_done(man)
 
     def frames():
         for f in range(1, n + 1):
             img = rf.image(f)
-            p = out / f"frame.{f:04d}.png"
+            p = out / layout.render_frame_file(f)
             write_png(p, img, bits=8, flip=False)
             paths.append(p)
             if progress is not None:
@@ -280,7 +282,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
 
     vpath = None
     if video and n:
-        vpath = write_video(out / "video.mp4", frames(), fps or rf.fps)
+        vpath = write_video(out / layout.VIDEO, frames(), fps or rf.fps)
     else:
         for _ in frames():
             pass
@@ -291,15 +293,18 @@ def render_frame(run_dir, frame: int | None = None, size=(320, 180), azimuth=35.
                  elevation=15.0, samples=4):
     """One frame of a run folder (the last when ``frame`` is None) as an (H, W, 3) uint8
     image, at the orbit camera that frames its bodies."""
-    from ..io.run import read_manifest
+    from ..io.run import frames_done, read_manifest
 
     run = Path(run_dir)
     man = read_manifest(run)
-    if man is None or not man.get("per_frame"):
+    if man is None or not frames_done(man):
         raise RenderError(f"{run}: no finished frame to render")
     if not man.get("outputs", {}).get("maps", True):
         raise RenderError(f"{run}: the run wrote no maps (outputs.maps = false)")
-    f = len(man["per_frame"]) if frame is None else int(frame)
+    n = frames_done(man)
+    f = n if frame is None else int(frame)
+    if not 1 <= f <= n:
+        raise RenderError(f"{run}: frame {f}: the run has frames 1-{n}")
     return RunFrames(run, man, size, samples, azimuth, elevation).image(f)
 
 
@@ -329,7 +334,7 @@ class Previewer:
         if self.frames is None:
             self._setup()
         img = self.frames.image(f)
-        write_png(self.out / f"frame.{f:04d}.png", img, bits=8, flip=False)
+        write_png(self.out / layout.render_frame_file(f), img, bits=8, flip=False)
         if self._writer is None:
             self._tmp = self.out / f".video.{os.getpid()}.tmp.mp4"
             h, w = img.shape[:2]
@@ -345,4 +350,4 @@ class Previewer:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
-            os.replace(self._tmp, self.out / "video.mp4")
+            os.replace(self._tmp, self.out / layout.VIDEO)

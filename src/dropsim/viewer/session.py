@@ -471,24 +471,18 @@ class LiveSim:
         one zip in the output folder; returns its download name."""
         import tempfile
 
-        from ..io.export import encode_normal_png
-        from ..base.files import atomic_path, write_exr, write_png
-        from ..io.meshfile import export_mesh
+        from ..base.files import atomic_path
+        from ..io.writers import FrameOutput, write_frame, write_meshes
 
         sc = self.scene
         dest = self._unique(f"{self.spec.name}-frame{self.frame:05d}-maps", ".zip")
         with tempfile.TemporaryDirectory() as tmp:
             t = Path(tmp)
             f = self.frame
-            for b, fm in zip(sc.bodies, self._last_maps):
-                write_exr(t / f"{b.name}_height.{f:04d}.exr", {"Y": fm.height})
-                encode_normal_png(t / f"{b.name}_normal.{f:04d}.png", fm, self.spec.maps)
-                write_png(t / f"{b.name}_wetness.{f:04d}.png", fm.wetness, bits=8)
-                write_png(t / f"{b.name}_coverage.{f:04d}.png", fm.coverage, bits=8)
-                export_mesh(b.atlas, t, b.name)
-            pts, radii, ids = air_droplets(sc)
-            with open(t / f"air.{f:04d}.npz", "wb") as fh:   # as a run's frames hold them
-                np.savez(fh, points=pts, radii=radii, ids=ids)
+            fo = FrameOutput(f, {b.name: fm for b, fm in zip(sc.bodies, self._last_maps)},
+                             air_droplets(sc), self.spec.maps)
+            write_frame(t, fo, ["maps", "air"])        # as a run's frames hold them
+            write_meshes(t, sc.bodies)
             (t / "frame.json").write_text(json.dumps({"frame": f, **self.stats(),
                                                       "controls": self.controls}, indent=1))
             with atomic_path(dest) as part, zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
