@@ -82,7 +82,7 @@ def write_json(path, payload):
 
 def frame_scene(atlas, n, device):
     """(scene, body) of the frame benchmarks: the scene `dropsim bench` measures (the settings
-    of the paper's tables 2 and 3; :func:`dropsim.cli.bench.frame_scene`)."""
-    from dropsim.cli.bench import frame_scene as scene
+    of the paper's tables 2 and 3; :func:`dropsim.bench.tables.frame_scene`)."""
+    from dropsim.bench.tables import frame_scene as scene
 
     return scene(atlas, n, device)

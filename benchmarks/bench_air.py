@@ -61,7 +61,7 @@ def main():
     from dropsim import shapes
     from dropsim.geometry.atlas import bake
     from dropsim.cli.simulate import run_spec
-    from dropsim.io.scenefile import builtin_scene
+    from dropsim.io.builtins import builtin_scene
     from dropsim.geometry.mesh import subdivide
 
     with warnings.catch_warnings():

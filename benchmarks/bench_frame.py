@@ -32,13 +32,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import frame_scene, print_table, rss_mb, write_json, yardstick  # noqa: E402
 
-STAGES = ("emit", "update_bodies", "integrate_air", "integrate_surface", "emit_trails",
-          "coalesce")
+STAGES = ("emit", "body_frames", "air", "surface", "trails", "coalesce")   # Scene.stages()
 MAP_STAGES = ("splat", "passes", "wetness+gutter")
 
 
-def _timed(obj, name, acc, sync):
-    fn = getattr(obj, name)
+def _timed(scene, name, acc, sync):
+    """Time the stage ``scene.NAME`` (its ``step``) into ``acc[name]``."""
+    obj = getattr(scene, name)
+    fn = obj.step
 
     def wrapper(*a, **k):
         t = time.perf_counter()
@@ -47,7 +48,7 @@ def _timed(obj, name, acc, sync):
         acc[name] = acc.get(name, 0.0) + time.perf_counter() - t
         return r
 
-    setattr(obj, name, wrapper)
+    obj.step = wrapper
 
 
 def frame_row(atlas, n, device, frames, settle=10):

@@ -34,7 +34,8 @@ def main():
 
     from dropsim import sweep as S
     from dropsim.io.run import run_to_folder
-    from dropsim.io.scenefile import builtin_scene, parse_scene
+    from dropsim.io.scenefile import parse_scene
+    from dropsim.io.builtins import builtin_scene
 
     base = copy.deepcopy(builtin_scene("bunny")[0].raw)
     base["simulation"]["frames"] = a.frames

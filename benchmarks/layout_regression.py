@@ -24,25 +24,31 @@ from pathlib import Path
 import numpy as np
 
 
-def _run_api():
-    """(builtin_scene, run_to_folder, demo_scene) wherever this version of dropsim keeps them."""
-    try:
-        from dropsim.io.scenefile import builtin_scene
-        from dropsim.io.run import run_to_folder
-    except ImportError:   # the flat layout of 0.1.0
-        from dropsim.config import builtin_scene
-        from dropsim.run import run_to_folder
-    from dropsim.cli.demo import demo_scene
+def _first(*candidates):
+    """The first (module, name) of ``candidates`` that imports: where this version keeps it."""
+    import importlib
 
-    return builtin_scene, run_to_folder, demo_scene
+    for mod, name in candidates:
+        try:
+            return getattr(importlib.import_module(mod), name)
+        except (ImportError, AttributeError):
+            continue
+    raise ImportError(f"none of {candidates}")
+
+
+def _run_api():
+    """(builtin_scene, run_to_folder, demo_scene) wherever this version of dropsim keeps them
+    (io.builtins since the Model/State split, io.scenefile before it, the flat 0.1.0 layout)."""
+    return (_first(("dropsim.io.builtins", "builtin_scene"), ("dropsim.io.scenefile", "builtin_scene"),
+                   ("dropsim.config", "builtin_scene")),
+            _first(("dropsim.io.run", "run_to_folder"), ("dropsim.run", "run_to_folder")),
+            _first(("dropsim.io.builtins", "demo_scene"), ("dropsim.cli.demo", "demo_scene")))
 
 
 def _specs():
     builtin_scene, _, demo_scene = _run_api()
-    try:
-        from dropsim.io.scenefile import BUILTINS
-    except ImportError:
-        from dropsim.config import BUILTINS
+    BUILTINS = _first(("dropsim.io.builtins", "BUILTINS"), ("dropsim.io.scenefile", "BUILTINS"),
+                      ("dropsim.config", "BUILTINS"))
     for name in BUILTINS:
         for spec in builtin_scene(name):
             yield f"{name}/{spec.name}", spec

@@ -27,7 +27,8 @@ def main(argv=None):
     ap.add_argument("--out", default="benchmarks/results/pool_occupancy.json")
     args = ap.parse_args(argv)
 
-    from dropsim.io.scenefile import build_scene, builtin_scene
+    from dropsim.io.scenefile import build_scene
+    from dropsim.io.builtins import builtin_scene
 
     spec = builtin_scene(args.scene)[0]
     sc = build_scene(spec, device=args.device)

@@ -48,7 +48,7 @@ def bridge_scene(frames):
 def main(argv=None):
     from dropsim.base.files import atomic_path
     from dropsim.io.run import read_manifest, run_to_folder
-    from dropsim.io.scenefile import builtin_scene
+    from dropsim.io.builtins import builtin_scene
     from dropsim.render.video import frame_camera, render_run, run_bodies
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

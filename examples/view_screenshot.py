@@ -11,7 +11,7 @@ import threading
 
 from playwright.sync_api import sync_playwright
 
-from dropsim.io.scenefile import builtin_scene
+from dropsim.io.builtins import builtin_scene
 from dropsim.viewer.server import Viewer
 from dropsim.viewer.session import LiveSim
 

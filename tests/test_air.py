@@ -8,7 +8,8 @@ from typer.testing import CliRunner
 
 from dropsim.physics.air import GUNN_KINZER, terminal_velocity
 from dropsim.cli.main import app
-from dropsim.io.scenefile import BUILTINS, SceneError, builtin_scene, build_scene, load_scene, parse_scene
+from dropsim.io.scenefile import SceneError, build_scene, load_scene, parse_scene
+from dropsim.io.builtins import BUILTINS, builtin_scene
 from dropsim.physics.pool import AIR, SURFACE
 from dropsim.emitters import Rain, marshall_palmer_lambda
 from dropsim.params import Environment, Material, SurfaceParams

@@ -59,7 +59,7 @@ def test_sph_rows_are_skipped_with_the_reason_when_the_peer_is_missing(monkeypat
     import importlib.util
 
     from dropsim.baselines import splishsplash
-    from dropsim.cli.bench import sph_row
+    from dropsim.bench.tables import sph_row
 
     real = importlib.util.find_spec
     monkeypatch.setattr(splishsplash.importlib.util, "find_spec",
@@ -76,7 +76,7 @@ def test_the_frictionless_bead_leaves_the_sphere_where_energy_says():
 
     import numpy as np
 
-    from dropsim.cli.bench_figures import bead_angle
+    from dropsim.bench.figures import bead_angle
 
     for R in (0.1, 0.5, 2.0):
         t = np.linspace(0, 3 * math.sqrt(R / 9.81), 400)

@@ -775,7 +775,8 @@ def test_sphere_scene_runs_past_the_frame_its_pool_used_to_fill():
     """The built-in `sphere` scene filled its 20,000 slots at frame 348 when trail droplets
     never left; with the film they leave after 2 s and the pool stays well below full (a 5-minute
     run is measured by benchmarks/pool_occupancy.py)."""
-    from dropsim.io.scenefile import build_scene, builtin_scene
+    from dropsim.io.scenefile import build_scene
+    from dropsim.io.builtins import builtin_scene
 
     spec = builtin_scene("sphere")[0]
     sc = build_scene(spec)

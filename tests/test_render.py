@@ -250,7 +250,8 @@ def test_the_demo_pane_shot_shows_large_refracting_drops(tmp_path):
     """The demo's pane shot at its default 960x540 camera: the landed drops' median footprint
     is at least 8 px across (world radii through the camera), and the drops refract (pixels
     inside them differ from the dry render)."""
-    from dropsim.cli.demo import median_drop_pixels, pane_camera, pane_scene
+    from dropsim.io.builtins import pane_scene
+    from dropsim.render.cameras import median_drop_pixels, pane_camera
     from dropsim.io.run import run_to_folder
     from dropsim.render.video import run_bodies, stage_for, views_for
     from dropsim.io.run import read_manifest

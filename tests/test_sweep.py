@@ -58,7 +58,6 @@ def files_of(run: Path):
     for f in sorted(run.iterdir()):
         if f.suffix in (".png", ".exr", ".npz", ".obj", ".glb") and f.name != "state.npz":
             out[f.name] = f.read_bytes()
-    man = read_manifest(run)
     out["budgets"] = json.dumps([(r["counts"], r["mass_budget"]) for r in records(run)])
     return out
 

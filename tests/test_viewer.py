@@ -79,7 +79,7 @@ def test_bad_control_values_are_refused_with_the_reason_and_change_nothing():
     before = json.dumps(sim.controls)
     bad = [("tilt", [0]), ("tilt", "up"), ("wind", [1, 2]), ("wind", [1, 2, float("nan")]),
            ("wind", [1e9, 0, 0]), ("rain", 5.0), ("rain", -1), ("spin", True),
-           ("friction", 11), ("contact_angle", 0), ("receding_angle", 150),
+           ("mu_kinetic", 11), ("contact_angle", 0), ("receding_angle", 150),
            ("trail_subdivision", 2.5), ("trail_subdivision", 7), ("bridge_radius", "x"),
            ("nonsense", 1), (None, 1)]
     for key, value in bad:
@@ -100,7 +100,7 @@ def test_bad_control_values_are_refused_with_the_reason_and_change_nothing():
 
 def test_controls_change_the_simulation():
     sim = LiveSim(plane_spec(), resolution=64)
-    sim.set("friction", 0.5)
+    sim.set("mu_kinetic", 0.5)
     sim.set("contact_angle", 60)
     assert sim.scene.bodies[0].material.mu_kinetic == 0.5
     assert sim.scene.bodies[0].material.contact_angle == 60
@@ -117,7 +117,7 @@ def test_controls_change_the_simulation():
 
 
 def test_rain_intensity_control_scales_the_rain():
-    from dropsim.io.scenefile import builtin_scene
+    from dropsim.io.builtins import builtin_scene
 
     sim = LiveSim(builtin_scene("bunny")[0], resolution=64)
     r0 = sim._rain[0].water_flux
@@ -164,7 +164,7 @@ def test_saved_scene_loads_back_with_the_live_settings(tmp_path):
     sim = LiveSim(plane_spec(tmp_path), resolution=64, out_dir=tmp_path / "saves")
     sim.set("tilt", [10, -20])
     sim.set("spin", 0.5)
-    sim.set("friction", 0.3)
+    sim.set("mu_kinetic", 0.3)
     sim.set("wind", [2, 0, 0])
     name = sim.save_scene()
     spec = load_scene(tmp_path / "saves" / name)

@@ -12,7 +12,6 @@ literal N0.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -69,15 +68,6 @@ class Rain:
         self._fall = None
         if not self.d_max > self.d_min:
             raise ParameterError(f"Rain.d_max={short(self.d_max)}: must be larger than d_min")
-        most = {f.name: f.metadata.get("most") for f in dataclasses.fields(self)}
-        if len(self.size) != 2 or not all(isinstance(x, (int, float)) and 0 < x <= most["size"]
-                                          and math.isfinite(x) for x in self.size):
-            raise ParameterError(f"Rain.size={short(self.size)}: must be two (x, z) extents in "
-                                 f"(0, {most['size']:g}] m")
-        if len(self.center) != 2 or not all(isinstance(x, (int, float)) and
-                                            abs(x) <= most["center"] for x in self.center):
-            raise ParameterError(f"Rain.center={short(self.center)}: must be two numbers in "
-                                 f"[-{most['center']:g}, {most['center']:g}] m")
 
     @property
     def area(self) -> float:
@@ -342,7 +332,7 @@ class Drops(_Once):
     positions: tuple = vector(((0.0, 1.0, 0.0),), 3, "world positions", many=True, unit="m",
                               most=1e6)
     velocity: tuple = vector((0.0, 0.0, 0.0), 3, "world velocity of every drop (length at most "
-                             "1000)", unit="m/s")
+                             "1000)", unit="m/s", length=1000.0)
     mass: float = param(1e-5, "kg", 0.0, 1.0, "mass of every drop", lo_open=True)
     time: float = param(0.0, "s", 0.0, None, "release time")
     emitted: int = field(default=0, init=False)
@@ -350,19 +340,6 @@ class Drops(_Once):
 
     def __post_init__(self):
         check(self)
-        p = np.asarray(self.positions, dtype=float)
-        if p.ndim != 2 or p.shape[1] != 3 or not np.isfinite(p).all():
-            raise ParameterError(f"Drops.positions={short(self.positions)}: must be a list of [x, y, z]")
-        most = next(f.metadata["most"] for f in dataclasses.fields(self) if f.name == "positions")
-        if (np.abs(p) > most).any():
-            raise ParameterError(f"Drops.positions: coordinates must be within [-{most:g}, "
-                                 f"{most:g}] m")
-        v = np.asarray(self.velocity, dtype=float)
-        if v.shape != (3,) or not np.isfinite(v).all():
-            raise ParameterError(f"Drops.velocity={short(self.velocity)}: must be [x, y, z]")
-        if np.linalg.norm(v) > 1000.0:
-            raise ParameterError(f"Drops.velocity={short(self.velocity)}: its length must be at most "
-                                 "1000 m/s")
 
     def per_step(self, dt: float) -> float:
         """Droplets made in the step it fires."""

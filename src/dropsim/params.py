@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass, field
 
 __all__ = ["ParameterError", "param", "Water", "Material", "SurfaceParams", "Simulation",
-           "check", "short", "from_dict", "choices", "vector", "choice_code", "check_dt"]
+           "check", "is_number", "short", "from_dict", "choices", "vector", "choice_code", "check_dt"]
 
 
 class ParameterError(ValueError):
@@ -41,12 +41,14 @@ def param(default, unit: str = "", lo=None, hi=None, doc: str = "", choices=None
 
 
 def vector(default, n: int, doc: str = "", many: bool = False, unit: str = "", most=None,
-           positive: bool = False):
-    """A dataclass field holding ``n`` numbers (or, with ``many``, a list of n-vectors); scene
-    files convert lists to tuples of floats and check them. ``most``: each number's largest
-    magnitude; ``positive``: each must be > 0."""
+           positive: bool = False, lo=None, hi=None, length=None):
+    """A dataclass field holding ``n`` numbers (or, with ``many``, a list of n-vectors);
+    :func:`check` turns lists into tuples of floats and checks them. ``most``: each number's
+    largest magnitude; ``positive``: each must be > 0; ``lo``, ``hi``: each number's range;
+    ``length``: the vector's largest length."""
     return field(default=default, metadata={"vector": n, "many": many, "doc": doc,
-                                            "vunit": unit, "most": most, "positive": positive})
+                                            "vunit": unit, "most": most, "positive": positive,
+                                            "lo": lo, "hi": hi, "length": length})
 
 
 def choices(cls, name: str) -> tuple:
@@ -80,23 +82,76 @@ def _range_text(md):
     return f"{lb}{lo}, {hi}{rb}{unit}"
 
 
+def is_number(v) -> bool:
+    """A real number that fits a float (a 400-digit integer does not)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        float(v)
+    except OverflowError:
+        return False
+    return True
+
+
+def _vector_value(cls, f, v):
+    """The tuple of floats of a vector field's value (``vector()``, or ``param()`` with a
+    tuple default: a 3-vector whose length is at most ``hi``), or ParameterError."""
+    md = f.metadata
+    n = md.get("vector", 3)
+    lo, hi = md.get("lo"), md.get("hi")
+    unit = md.get("vunit") or md.get("unit") or ""
+    u = f" {unit}" if unit else ""
+    where = f"{cls}.{f.name}={short(v)}"
+
+    def one(x, label):
+        if not isinstance(x, (list, tuple)) or len(x) != n or not all(
+                is_number(c) and math.isfinite(c) for c in x):
+            raise ParameterError(f"{where}: {label}must be {n} finite numbers"
+                                 + (" (x, y, z)" if n == 3 else ""))
+        t = tuple(float(c) for c in x)
+        most = md.get("most")
+        if most is not None and any(abs(c) > most for c in t):
+            raise ParameterError(f"{where}: each number must be within [-{most:g}, {most:g}]{u}")
+        if md.get("positive") and not all(c > 0 for c in t):
+            raise ParameterError(f"{where}: each number must be > 0")
+        if "vector" in md and ((lo is not None and any(c < lo for c in t)) or
+                               (hi is not None and any(c > hi for c in t))):
+            raise ParameterError(f"{where}: each number must be in [{lo:g}, {hi:g}]{u}")
+        length = md.get("length") if "vector" in md else hi
+        if length is not None and math.sqrt(sum(c * c for c in t)) > length:
+            raise ParameterError(f"{where}: its length must be at most {length:g}{u}")
+        return t
+
+    if md.get("many"):
+        if not isinstance(v, (list, tuple)) or not v:
+            raise ParameterError(f"{where}: must be a non-empty list of {n}-vectors")
+        return tuple(one(x, f"item {k} ") for k, x in enumerate(v))
+    return one(v, "")
+
+
 def check(obj):
-    """Validate every field of a parameter dataclass instance against its metadata."""
+    """Validate every field of a parameter dataclass instance against its metadata: named
+    choices, numbers (whole where the default is, finite unless ``inf_ok``, in range) and
+    vectors (``vector()`` fields and tuple-valued ``param()`` fields: length, finiteness,
+    per-number bounds, largest length); a vector is stored as a tuple of floats. Every message
+    reads ``Class.field=value: must be ...``."""
     cls = type(obj).__name__
     for f in dataclasses.fields(obj):
         md = f.metadata
-        if "unit" not in md:
-            continue
         v = getattr(obj, f.name)
-        if v is None and md.get("auto"):
+        is_vec = "vector" in md or ("unit" in md and isinstance(f.default, tuple))
+        if "unit" not in md and not is_vec:
+            continue
+        if v is None and (md.get("auto") or f.default is None):
+            continue
+        if is_vec:
+            object.__setattr__(obj, f.name, _vector_value(cls, f, v))
             continue
         if md["choices"]:
             if v not in md["choices"] or type(v) is not type(md["choices"][0]):
                 raise ParameterError(f"{cls}.{f.name}={short(v)}: must be {_range_text(md)}")
             continue
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            if isinstance(f.default, (tuple, list)):
-                continue
+        if not is_number(v):
             raise ParameterError(f"{cls}.{f.name}={short(v)}: must be a number in {_range_text(md)}")
         if isinstance(f.default, int) and not isinstance(f.default, bool) and not isinstance(v, int):
             raise ParameterError(f"{cls}.{f.name}={short(v)}: must be a whole number in "
@@ -251,21 +306,6 @@ class SurfaceParams(_Validated):
                         "neighbour search; the results are the same either way")
 
 
-def _vec3(obj, name, most=None, unit=""):
-    v = getattr(obj, name)
-    try:
-        t = tuple(float(x) for x in v if not isinstance(x, bool))
-    except (TypeError, ValueError):
-        t = ()
-    if len(t) != 3 or not all(math.isfinite(x) for x in t):
-        raise ParameterError(f"{type(obj).__name__}.{name}={short(v)}: must be three finite numbers "
-                             "(x, y, z)")
-    if most is not None and math.hypot(*t) > most:
-        raise ParameterError(f"{type(obj).__name__}.{name}={short(v)}: its length must be at most "
-                             f"{most:g} {unit}")
-    object.__setattr__(obj, name, t)
-
-
 @_doc
 @dataclass(frozen=True)
 class Environment(_Validated):
@@ -288,12 +328,6 @@ class Environment(_Validated):
                                           "extent, at least 1 cm); -10 m with no bodies")
     bounds: float = param(1000.0, "m", 0.0, 1e9, "air droplets farther than this from the "
                           "origin along any axis are lost", lo_open=True)
-
-    def __post_init__(self):
-        for name in ("gravity", "wind", "gust"):
-            md = _field_md(Environment, name)
-            _vec3(self, name, md["hi"], md["unit"])
-        super().__post_init__()
 
     def wind_at(self, t: float):
         """Air velocity at time t (m/s)."""

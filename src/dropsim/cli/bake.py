@@ -2,46 +2,11 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import typer
 
 from .common import console, parse_vec3, user_errors
-
-
-def run_bake(mesh_path: str, resolution: int, out: Path, *, band: int | None = None,
-             scale: float = 1.0, unwrap: bool = False, gravity=(0.0, -9.81, 0.0),
-             wind=(0.0, 0.0, 0.0), mass: float = 1e-5, bits: int = 16, device: str | None = None):
-    """Bake (or reuse the cached bake in ``out/atlas.npz``) and export; returns (atlas, meta)."""
-    from ..geometry.atlas import bake_cached
-    from ..geometry.load import load_mesh
-    from ..io.export import export_bake
-    from ..base.safety import check_memory
-    from ..io.scenefile import BYTES_PER_TEXEL
-
-    if mass <= 0 or not mass < 1.0:
-        raise ValueError(f"--mass={mass}: must be in (0, 1) kg")
-    if not 8 <= resolution <= 16384:
-        raise ValueError(f"--resolution={resolution}: must be between 8 and 16384 texels")
-    check_memory(f"baking and exporting {resolution}x{resolution} textures",
-                 resolution ** 2 * BYTES_PER_TEXEL, "lower the resolution (-r)")
-    t0 = time.perf_counter()
-    with console.status(f"loading {mesh_path}"):
-        mesh = load_mesh(mesh_path, scale=scale, unwrap=unwrap)
-    s = mesh.summary()
-    console.print(f"mesh [bold]{s['name']}[/]: {s['faces']:,} faces, {s['islands']} UV islands, "
-                  f"{s['seam_edges']} seam edges, {s['border_edges']} open border edges, "
-                  f"{s['extent_m']:.3g} m across")
-    with console.status(f"baking {resolution}x{resolution}"):
-        atlas, reused = bake_cached(mesh, resolution, band, path=out / "atlas.npz", device=device)
-    t1 = time.perf_counter()
-    console.print(("reused cached bake " if reused else "baked ") +
-                  f"{out / 'atlas.npz'} ({t1 - t0:.2f} s)")
-    with console.status("writing textures"):
-        meta = export_bake(atlas, out, gravity=gravity, wind=wind, mass=mass, bits=bits)
-    console.print(f"wrote {len(meta['files']) + 2} files to {out}/ ({time.perf_counter() - t1:.2f} s)")
-    return atlas, meta
 
 
 def main(
@@ -69,6 +34,8 @@ def main(
     w = parse_vec3(wind, "--wind")
     if bits not in (8, 16):
         raise typer.BadParameter(f"{bits}: must be 8 or 16", param_hint="--bits")
+    from ..io.export import bake_to_folder
+
     with user_errors():
-        run_bake(mesh, resolution, out, band=band, scale=scale, unwrap=unwrap, gravity=g, wind=w,
-                 mass=mass, bits=bits, device=device)
+        bake_to_folder(mesh, resolution, out, band=band, scale=scale, unwrap=unwrap, gravity=g,
+                       wind=w, mass=mass, bits=bits, device=device, say=console.print)

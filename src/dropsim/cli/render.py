@@ -6,18 +6,7 @@ from pathlib import Path
 
 import typer
 
-from .common import console, finite, user_errors
-
-
-def parse_size(text: str, option: str = "--size"):
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        w = h = 0
-    if not (16 <= w <= 8192 and 16 <= h <= 8192):
-        raise typer.BadParameter(f"{text!r}: expected WIDTHxHEIGHT, 16 to 8192 each",
-                                 param_hint=option)
-    return w, h
+from .common import console, finite, parse_size, user_errors
 
 
 def run_render(run_dir, out=None, size=(640, 480), fps=None, azimuth=35.0, elevation=15.0,

@@ -7,33 +7,7 @@ from pathlib import Path
 import typer
 from rich.markup import escape
 
-from .common import console, user_errors
-
-
-def progress_info(c) -> str:
-    """The progress line's counts, with the trails the pool had no room for."""
-    text = f"{c['surface']} on surface, {c['air']} in air"
-    if c.get("trails_dropped_pool_full"):
-        text += f", [yellow]{c['trails_dropped_pool_full']} trails dropped (pool full)[/]"
-    return text
-
-
-def print_summary(s):
-    mb, c = s["mass_budget"], s["counts"]
-    console.print(f"[bold]{s['scene']}[/]: {s['steps']} steps ({s['simulated_s']:.3g} s simulated) "
-                  f"in {s['wall_s']:.1f} s, {s['steps_per_s']:.0f} steps/s")
-    console.print(f"  droplets: {c['surface']} on surfaces ({c['trails']} trails), {c['air']} in "
-                  f"the air; {c['attached_total']} landed, {c['detached_total']} left a surface, "
-                  f"{c['merged_total']} merges, {c['lost_total']} lost to the ground")
-    console.print(f"  mass (kg): surface {mb['surface']:.4g}, trails {mb['trails']:.4g}, air "
-                  f"{mb['air']:.4g}, ground {mb['lost']:.4g}, evaporated {mb['evaporated']:.4g}, "
-                  f"film {mb.get('film', 0.0):.4g}; total {mb['total']:.6g} of "
-                  f"{mb['added']:.6g} added (error {s['mass_error_rel']:.1e})")
-    dropped = c.get("trails_dropped_pool_full", 0)
-    if dropped:
-        console.print(f"  [yellow]warning:[/] {dropped} trail droplets were not made: the pool "
-                      f"was full ({c['surface'] + c['air']} droplets alive); raise [simulation] "
-                      "capacity to keep every trail")
+from .common import console, print_summary, run_with_bar, user_errors
 
 
 def main(
@@ -59,7 +33,8 @@ def main(
     budget, droplet counts, steps/s)."""
     from ..base.files import write_json
     from ..io.run import RunInterrupted, run_summary
-    from ..io.scenefile import builtin_scene, load_scene
+    from ..io.scenefile import load_scene
+    from ..io.builtins import builtin_scene
 
     if (scene is None) == (builtin is None):
         raise typer.BadParameter("give a scene file or --builtin NAME (not both)")
@@ -93,44 +68,9 @@ def main(
                           f"{manifest.get('frames', 0)} frames of maps)")
 
 
-def run_with_bar(spec, target, overwrite, resume, frames, device, preview=False):
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from ..io.run import run_to_folder
-
-    previewer = None
-    if preview:
-        from ..render.gl import RenderError, Renderer
-        from ..render.video import Previewer
-
-        try:
-            Renderer(16, 16)          # fail early, with the install hint, before simulating
-        except RenderError as exc:
-            raise ValueError(str(exc)) from None
-        previewer = Previewer(target)
-
-    n = frames or spec.frames
-    cols = [TextColumn(spec.name), BarColumn(), TextColumn("{task.completed}/{task.total} frames"),
-            TextColumn("{task.fields[info]}"), TimeRemainingColumn()]
-    with Progress(*cols, console=console) as bar:
-        task = bar.add_task("sim", total=n, info="")
-
-        def tick(f, total, c):
-            if previewer is not None:
-                previewer(f)
-            bar.update(task, completed=f, info=progress_info(c))
-
-        try:
-            return run_to_folder(spec, target, overwrite=overwrite, resume=resume, frames=frames,
-                                 device=device, progress=tick)
-        finally:
-            if previewer is not None:
-                previewer.close()
-
-
 def scenes():
     """List the built-in scenes."""
-    from ..io.scenefile import describe_builtins
+    from ..io.builtins import describe_builtins
 
     for name, desc in describe_builtins():
         print(f"{name:>14}  {desc}")

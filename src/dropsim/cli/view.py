@@ -17,7 +17,8 @@ def mesh_scene(path: Path):
     """A scene for a bare mesh file: the mesh as it is (metres, +Y up), the bunny's material,
     10 mm/h of rain over its footprint, no wind."""
     from ..geometry.load import load_mesh
-    from ..io.scenefile import RAIN_MATERIAL, parse_scene
+    from ..io.scenefile import parse_scene
+    from ..io.builtins import RAIN_MATERIAL
 
     mesh = load_mesh(str(path))
     v = mesh.vertices
@@ -39,7 +40,8 @@ def mesh_scene(path: Path):
 
 def load_target(target: str | None, builtin: str | None):
     """(SceneSpec, note) for what the user named."""
-    from ..io.scenefile import SceneError, builtin_scene, load_scene
+    from ..io.scenefile import SceneError, load_scene
+    from ..io.builtins import builtin_scene
 
     if (target is None) == (builtin is None):
         raise typer.BadParameter("give a scene file, a mesh file or --builtin NAME (one of them)")

@@ -5,6 +5,7 @@ normal map in the user's convention. Written through :mod:`dropsim.base.files` (
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ from ..base.files import write_exr, write_json, write_png
 
 __all__ = [
     "encode_sign_alpha", "decode_sign_alpha", "encode_coords", "decode_coords", "encode_jump",
-    "export_bake", "contact_sheet", "island_colours", "encode_normal_png",
+    "export_bake", "contact_sheet", "island_colours", "encode_normal_png", "bake_to_folder",
 ]
 
 
@@ -275,3 +276,35 @@ def encode_normal_png(path, maps, params) -> Path:
 
     img = encode_normal(maps.normal, params.normal_convention, height=maps.height)
     return write_png(path, img, bits=params.normal_bits)
+
+
+def bake_to_folder(mesh_path: str, resolution: int, out: Path, *, band: int | None = None,
+             scale: float = 1.0, unwrap: bool = False, gravity=(0.0, -9.81, 0.0),
+             wind=(0.0, 0.0, 0.0), mass: float = 1e-5, bits: int = 16, device: str | None = None,
+             say=print):
+    """Bake (or reuse the cached bake in ``out/atlas.npz``) and export (``dropsim bake``);
+    returns (atlas, meta). ``say(text)`` reports each part."""
+    from ..geometry.atlas import bake_cached
+    from ..geometry.load import load_mesh
+    from ..base.safety import check_memory
+    from .scenefile import BYTES_PER_TEXEL
+
+    if mass <= 0 or not mass < 1.0:
+        raise ValueError(f"--mass={mass}: must be in (0, 1) kg")
+    if not 8 <= resolution <= 16384:
+        raise ValueError(f"--resolution={resolution}: must be between 8 and 16384 texels")
+    check_memory(f"baking and exporting {resolution}x{resolution} textures",
+                 resolution ** 2 * BYTES_PER_TEXEL, "lower the resolution (-r)")
+    t0 = time.perf_counter()
+    mesh = load_mesh(mesh_path, scale=scale, unwrap=unwrap)
+    s = mesh.summary()
+    say(f"mesh [bold]{s['name']}[/]: {s['faces']:,} faces, {s['islands']} UV islands, "
+                  f"{s['seam_edges']} seam edges, {s['border_edges']} open border edges, "
+                  f"{s['extent_m']:.3g} m across")
+    atlas, reused = bake_cached(mesh, resolution, band, path=out / "atlas.npz", device=device)
+    t1 = time.perf_counter()
+    say(("reused cached bake " if reused else "baked ") +
+                  f"{out / 'atlas.npz'} ({t1 - t0:.2f} s)")
+    meta = export_bake(atlas, out, gravity=gravity, wind=wind, mass=mass, bits=bits)
+    say(f"wrote {len(meta['files']) + 2} files to {out}/ ({time.perf_counter() - t1:.2f} s)")
+    return atlas, meta

@@ -216,7 +216,8 @@ def _open_folder(out: Path, spec, overwrite: bool, resume: bool):
             if not (overwrite or resume):
                 raise RunError(f"{out} is not empty; pass --overwrite to replace the run in it "
                                "or --resume to continue an interrupted run")
-            owned = _owned(out, man, marker) if (marker is not None or man is not None) else set()
+            owned = _owned(out, man, marker) if overwrite and (
+                marker is not None or man is not None) else set()
             if marker is None and man is None:
                 foreign = _foreign(out, owned)
                 raise RunError(f"{out}: not a dropsim run folder, and it holds files dropsim did "

@@ -39,11 +39,12 @@ from pathlib import Path
 from ..emitters import EMITTERS
 from ..base.safety import NAME_PATTERN, FileProblem, check_memory, read_text, safe_name
 from ..params import (Environment, MapParams, Material, ParameterError, Simulation,
-                      SurfaceParams, Water, check, from_dict, param, short, unknown_key,
+                      SurfaceParams, Water, check, from_dict, is_number, param, short,
+                      unknown_key,
                       vector)
 
-__all__ = ["SceneError", "SceneWarning", "SceneSpec", "load_scene", "parse_scene", "build_scene", "BUILTINS",
-           "builtin_scene", "build_bodies", "describe_builtins"]
+__all__ = ["SceneError", "SceneWarning", "SceneSpec", "load_scene", "parse_scene", "build_scene",
+           "build_bodies"]
 
 
 class SceneError(ValueError):
@@ -93,7 +94,7 @@ def _unknown(where, keys, allowed):
 
 def _num(where, v, lo=None, hi=None, integer=False):
     ok = isinstance(v, int) if integer else isinstance(v, (int, float))
-    if isinstance(v, bool) or not ok or not math.isfinite(v):
+    if not ok or not is_number(v) or not math.isfinite(v):
         kind = "a whole number" if integer else "a finite number"
         raise SceneError(f"{where}={short(v)}: must be {kind}")
     if (lo is not None and v < lo) or (hi is not None and v > hi):
@@ -103,8 +104,7 @@ def _num(where, v, lo=None, hi=None, integer=False):
 
 def _vec(where, v, n=3):
     if not (isinstance(v, (list, tuple)) and len(v) == n and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-            for x in v)):
+            is_number(x) and math.isfinite(x) for x in v)):
         raise SceneError(f"{where}={short(v)}: must be a list of {n} finite numbers")
     return tuple(float(x) for x in v)
 
@@ -113,11 +113,7 @@ def _params(where, cls, data):
     if not isinstance(data, dict):
         raise SceneError(f"{where}: must be a table")
     try:
-        fixed = {}
-        for f in dataclasses.fields(cls):
-            if f.name in data and isinstance(f.default, tuple):
-                fixed[f.name] = _vec(f"{where}.{f.name}", data[f.name])
-        return from_dict(cls, {**data, **fixed})
+        return from_dict(cls, data)          # validated by params.check (vectors included)
     except ParameterError as exc:
         msg = str(exc)
         raise SceneError(f"{where}: {msg.split(': ', 1)[-1] if 'unknown key' in msg else msg}") \
@@ -149,14 +145,14 @@ class BodySpec:
                "(times increasing)", "type": "array of tables"})
     angular_velocity: tuple | None = vector(None, 3, "about the body's origin, world axes: a "
                                             "spinning body (length at most 1e4; not with "
-                                            "keyframes)", unit="rad/s")
+                                            "keyframes)", unit="rad/s", length=1e4)
     material: Material = field(default_factory=Material, metadata={
         "doc": "[bodies.material]: see Material", "type": "table"})
     look: str = param("opaque", choices=("opaque", "glass"), doc="how `dropsim render` draws "
                       "it: 'opaque', or 'glass' (a clear pane: the scene behind shows through, "
                       "its drops are lenses)")
     color: tuple = vector((0.82, 0.78, 0.72), 3, "base colour in `dropsim render` (linear RGB, "
-                          "each 0-1)")
+                          "each 0-1)", lo=0.0, hi=1.0)
 
 
 @dataclass
@@ -276,27 +272,19 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
             body_name = safe_name(f"{w}.name", b.get("name", f"body{i}"))
         except FileProblem as exc:
             raise SceneError(str(exc)) from None
-        bs = BodySpec(name=body_name, mesh=mesh)
         sc_ = b.get("scale", 1.0)
-        lo, hi = _BODY_MD["scale"]["lo"], _BODY_MD["scale"]["hi"]
-        if isinstance(sc_, list):
+        bs = BodySpec(name=body_name, mesh=mesh, scale=1.0 if isinstance(sc_, list) else sc_,
+                      **{k: b[k] for k in ("unwrap", "resolution", "translate", "rotate",
+                                           "angular_velocity", "look", "color") if k in b})
+        try:
+            check(bs)                     # one validator: the fields' declared ranges
+        except ParameterError as exc:
+            raise SceneError(str(exc).replace("BodySpec.", f"{w}.")) from None
+        if isinstance(sc_, list):         # a per-axis scale: each number in the scale's range
+            lo, hi = _BODY_MD["scale"]["lo"], _BODY_MD["scale"]["hi"]
             bs.scale = _vec(f"{w}.scale", sc_)
             if not all(lo <= x <= hi for x in bs.scale):
                 raise SceneError(f"{w}.scale={short(sc_)}: each must be in [{lo:g}, {hi:g}]")
-        else:
-            bs.scale = _num(f"{w}.scale", sc_, lo, hi)
-        if "angular_velocity" in b:
-            bs.angular_velocity = _vec(f"{w}.angular_velocity", b["angular_velocity"])
-            if math.hypot(*bs.angular_velocity) > 1e4:
-                raise SceneError(f"{w}.angular_velocity: at most 1e4 rad/s")
-        if not isinstance(b.get("unwrap", False), bool):
-            raise SceneError(f"{w}.unwrap={short(b['unwrap'])}: must be true or false")
-        bs.unwrap = b.get("unwrap", False)
-        md = _BODY_MD["resolution"]
-        bs.resolution = _num(f"{w}.resolution", b.get("resolution", BodySpec.resolution),
-                             md["lo"], md["hi"], integer=True)
-        bs.translate = _vec(f"{w}.translate", b.get("translate", [0, 0, 0]))
-        bs.rotate = _vec(f"{w}.rotate", b.get("rotate", [0, 0, 0]))
         if "keyframes" in b:
             keys = b["keyframes"]
             if not isinstance(keys, list) or not keys:
@@ -316,15 +304,6 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
                 raise SceneError(f"{w}: give keyframes or angular_velocity, not both")
             bs.keyframes = kf
         bs.material = _params(f"{w}.material", Material, b.get("material", {}))
-        look = b.get("look", _BODY_MD["look"]["choices"][0])
-        if look not in _BODY_MD["look"]["choices"]:
-            raise SceneError(f"{w}.look={short(look)}: must be one of "
-                             f"{', '.join(repr(c) for c in _BODY_MD['look']['choices'])}")
-        bs.look = look
-        if "color" in b:
-            bs.color = _vec(f"{w}.color", b["color"])
-            if not all(0.0 <= x <= 1.0 for x in bs.color):
-                raise SceneError(f"{w}.color={short(b['color'])}: each must be in [0, 1]")
         if bs.name in names:
             raise SceneError(f"{w}.name={short(bs.name)}: two bodies have this name")
         names.append(bs.name)
@@ -522,95 +501,3 @@ def build_bodies(spec: SceneSpec):
 
 # --------------------------------------------------------------------------- built-in scenes
 #: the material of the built-in rain scenes (and of a bare mesh in ``dropsim view``)
-RAIN_MATERIAL = {"mu_kinetic": 0.02, "pinning": 0.3, "beta": 30.0, "adhesion": 1.5}
-
-
-def _bunny_body(**material):
-    return {"name": "bunny", "mesh": "builtin:bunny", "resolution": 1024,
-            "material": {**RAIN_MATERIAL, **material}}
-
-
-def _bunny_rain(intensity, wind=(0, 0, 0), frames=90, name="bunny"):
-    return {"name": name,
-            "description": f"the bunny (discontinuous UVs) under {intensity} mm/h rain, wind "
-                           f"{list(wind)} m/s",
-            "simulation": {"fps": 30, "substeps": 33, "frames": frames, "capacity": 20000,
-                           "surface": {"trail_subdivision": 1, "coalesce_every": 2}},
-            "environment": {"wind": list(wind), "kill_plane": -0.5},
-            "bodies": [_bunny_body()],
-            "emitters": [{"type": "rain", "intensity": intensity, "height": 0.35,
-                          "size": [0.3, 0.25], "center": [-0.015, 0.0],
-                          **({"aim": "upwind"} if any(wind) else {})}]}
-
-
-BUILTINS = {
-    "facet": {
-        "description": "droplets on a tilted plane with continuous UVs: condensation plus a source "
-                       "at the top (the paper's facet experiment)",
-        "simulation": {"fps": 30, "substeps": 33, "frames": 60, "surface": {"trail_subdivision": 2}},
-        "bodies": [{"name": "facet", "mesh": "builtin:plane", "scale": 0.3, "rotate": [0, 0, 35],
-                    "resolution": 512, "material": {"mu_kinetic": 0.02, "pinning": 0.5}}],
-        "emitters": [{"type": "condensation", "body": "facet", "count": 300,
-                      "median_diameter": 2.5e-3, "sigma": 1.4},
-                     {"type": "source", "body": "facet", "uv": [0.9, 0.5], "mass_rate": 2e-4,
-                      "droplet_mass": 2e-5}]},
-    "bunny": _bunny_rain(10.0),
-    "two-surfaces": {
-        "description": "one droplet falls on a tilted plate, runs off onto a second plate below and "
-                       "off again: the four conversions of the paper's figure 12",
-        "simulation": {"fps": 30, "substeps": 33, "frames": 60, "capacity": 64,
-                       "surface": {"coalescence": False}},
-        "environment": {"kill_plane": -1.0},
-        "bodies": [{"name": "upper", "mesh": "builtin:plane", "scale": 0.2, "translate": [0, 0.5, 0],
-                    "rotate": [0, 0, -25], "material": {"pinning": 0.0, "mu_kinetic": 0.05,
-                                                         "beta": 0.0}},
-                   {"name": "lower", "mesh": "builtin:plane", "scale": 0.2,
-                    "translate": [0.2, 0.2, 0], "rotate": [0, 0, 25],
-                    "material": {"pinning": 0.0, "mu_kinetic": 0.05, "beta": 0.0}}],
-        "emitters": [{"type": "drops", "positions": [[-0.04, 0.6, 0.0]], "mass": 3e-5}]},
-    "sphere": {
-        "description": "rain on a sphere: drops slide round it and fall from the underside",
-        "simulation": {"fps": 30, "substeps": 33, "frames": 60, "capacity": 20000,
-                       "surface": {"trail_subdivision": 1, "coalesce_every": 2}},
-        "environment": {"kill_plane": -0.5},
-        "bodies": [{"name": "sphere", "mesh": "builtin:sphere", "scale": 0.1, "resolution": 512,
-                    "material": {"mu_kinetic": 0.02, "pinning": 0.2, "adhesion": 1.0}}],
-        "emitters": [{"type": "rain", "intensity": 25.0, "height": 0.3, "shape": "disc",
-                      "radius": 0.12}]},
-    "wind": [
-        {**_bunny_rain(10.0, (0, 0, 0), 60, "wind-0")},
-        {**_bunny_rain(10.0, (10, 0, 0), 60, "wind-x10")},
-        {**_bunny_rain(10.0, (0, 0, 5), 60, "wind-z5")},
-    ],
-    "rain-levels": [
-        _bunny_rain(2.5, frames=60, name="rain-light"),
-        _bunny_rain(10.0, frames=60, name="rain-moderate"),
-        _bunny_rain(50.0, frames=60, name="rain-heavy"),
-    ],
-}
-
-
-def builtin_scene(name: str) -> list[SceneSpec]:
-    """The built-in scene ``name`` as a list of specs (one per variant)."""
-    if name not in BUILTINS:
-        near = difflib.get_close_matches(name, BUILTINS, n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else "."
-        raise SceneError(f"unknown built-in scene {name!r}{hint} Choose from: "
-                         f"{', '.join(BUILTINS)}.")
-    data = BUILTINS[name]
-    variants = data if isinstance(data, list) else [data]
-    out = []
-    for v in variants:
-        d = {k: val for k, val in copy.deepcopy(v).items()}
-        out.append(parse_scene(d, name=d.get("name", name), source=f"builtin:{name}"))
-    return out
-
-
-def describe_builtins() -> list[tuple[str, str]]:
-    rows = []
-    for k, v in BUILTINS.items():
-        if isinstance(v, list):
-            rows.append((k, "; ".join(x["description"] for x in v)))
-        else:
-            rows.append((k, v["description"]))
-    return rows

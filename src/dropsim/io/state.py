@@ -3,7 +3,7 @@
 The file holds ``__meta__`` (JSON: time, steps, the random generators, the emitters' state, the
 frame and the length of ``frames.jsonl`` at that frame; dropsim 0.1.0 kept every record there
 instead) and every array of :meth:`dropsim.scene.Scene.get_state`
-(``pool.*``, ``ext``, ``stats``, ``events``) plus ``wetness.BODY`` per painted body.
+(``pool.*``, ``stats``, ``events``) plus ``wetness.BODY`` per painted body.
 
 :func:`load_state` trusts nothing: the arrays' names, dtypes and shapes are read from their
 headers and compared with those of the scene being resumed before anything is loaded (so a
@@ -27,6 +27,8 @@ from ..base.safety import FileProblem, npz_members
 __all__ = ["save_state", "load_state", "template"]
 
 _META_BYTES = 256 << 20
+#: array names of dropsim 0.1.0's state files, and their names now
+LEGACY_NAMES = {"ext": "pool.attract"}
 
 
 def template(scene, painters) -> dict:
@@ -68,6 +70,9 @@ def load_state(path, scene, painters) -> tuple[dict, dict]:
     have = npz_members(path, limit)
     if not any(k.startswith("strokes.") for k in have):     # dropsim 0.1.0 kept none
         want = {k: v for k, v in want.items() if not k.startswith("strokes.")}
+    # names of dropsim 0.1.0: the attraction was kept as "ext"
+    old = {k: n for k, n in LEGACY_NAMES.items() if k in have and n not in have}
+    have = {old.get(k, k): v for k, v in have.items()}
     missing = sorted(set(want) - set(have))
     extra = sorted(set(have) - set(want) - {"__meta__"})
     if "__meta__" not in have:
@@ -86,7 +91,8 @@ def load_state(path, scene, painters) -> tuple[dict, dict]:
         raise _bad(path, "__meta__ is not a text record")
     try:
         with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in want}
+            back = {n: k for k, n in old.items()}
+            arrays = {k: z[back.get(k, k)] for k in want}
             meta = json.loads(str(z["__meta__"]))
     except (OSError, ValueError, EOFError) as exc:
         raise _bad(path, f"could not be read ({type(exc).__name__}: {exc})") from None

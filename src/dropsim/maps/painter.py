@@ -31,7 +31,7 @@ from .gutter import dilate, gutter_rotations, gutter_source
 from .normal import (encode_normal, gradient_frames, gradient_planes, normal_stencils,
                      normals_numpy, normals_warp)
 from .repaint import TiledPasses, tile_size
-from .splat import Splatter, drop_shape, paint_model, splat
+from .splat import Splatter, drop_shape, paint_model
 
 wp = warp()
 
@@ -132,12 +132,6 @@ class Painter:
             getattr(self.splatter.fp, k).assign(st[k])
 
     # ------------------------------------------------------------------ passes
-    def splat(self):
-        """(height, coverage) Warp arrays of the body's surface droplets, before bridging
-        (fresh arrays, everything drawn)."""
-        return splat(self.pm, self.shape, self.params.profile, self.pool,
-                     self.pool.high_water(), self.device)
-
     def _backend(self):
         b = self.params.backend
         if b == "auto":

@@ -216,41 +216,45 @@ class TiledPasses:
         A stage is recomputed on the tiles that an actual change of the stage before can
         reach (its output is compared before and after), so a redraw that changed nothing
         goes no further."""
-        D0 = np.asarray(dirty).reshape(-1) != 0
+        redrawn = np.asarray(dirty).reshape(-1) != 0
         st = self.stats
-        st["splat"] = int(D0.sum())
+        # tile masks ((n * n,) bool): redrawn by the splat; near_redraw, within the bridge's
+        # reach of it; bridged, where the bridge output may change; near_change, within a
+        # tile of a changed one; normals_due, where the normals must be made again
+        st["splat"] = int(redrawn.sum())
         st["bridge"] = st["normal"] = 0
-        if not D0.any():
+        if not redrawn.any():
             return self.H, self.C, self.N
-        if self._many(D0):                    # most of it: every stage on the whole image
+        if self._many(redrawn):                    # most of it: every stage on the whole image
             return self._run_whole(H, C)
         if self.bridge:
-            S1 = self._spread(D0)
-            before = self._snap([self.Hg, self.Cg], S1)
+            near_redraw = self._spread(redrawn)
+            before = self._snap([self.Hg, self.Cg], near_redraw)
             for dst, src in ((self.Hg, H), (self.Cg, C)):
-                self._copy(dst, src, D0)
-                self._gutter(dst, S1, src_img=src)
-            B = self._affected(before, [self.Hg, self.Cg], S1, self.r)
-            before = self._snap([self.H, self.C], B)
-            self._bridge(H, C, B)
+                self._copy(dst, src, redrawn)
+                self._gutter(dst, near_redraw, src_img=src)
+            bridged = self._affected(before, [self.Hg, self.Cg], near_redraw, self.r)
+            before = self._snap([self.H, self.C], bridged)
+            self._bridge(H, C, bridged)
         else:
-            B = D0
-            before = self._snap([self.H, self.C], B)
+            bridged = redrawn
+            before = self._snap([self.H, self.C], bridged)
             for dst, src in ((self.H, H), (self.C, C)):
-                self._put(dst, B, src if self._many(B) else self._tiles(src, B))
-        st["bridge"] = int(B.sum())
-        Dn = self._affected(before[:1], [self.H], B, 1)       # the normals the change reaches
-        B = self._changed(before, [self.H, self.C], B)       # surface texels that changed
-        S3 = self._spread(B)
-        before = self._snap([self.H], S3)
-        self._gutter(self.H, S3)
-        self._gutter(self.C, S3)
-        Dn |= self._affected(before, [self.H], S3, 1)
-        st["normal"] = int(Dn.sum())
-        before = self._snap([self.N], Dn)
-        self._normals(Dn)
-        Dn = self._changed(before, [self.N], Dn)
-        self._gutter(self.N, self._spread(Dn), rotated=True)
+                self._put(dst, bridged,
+                          src if self._many(bridged) else self._tiles(src, bridged))
+        st["bridge"] = int(bridged.sum())
+        normals_due = self._affected(before[:1], [self.H], bridged, 1)   # what the change reaches
+        changed = self._changed(before, [self.H, self.C], bridged)     # tiles that changed
+        near_change = self._spread(changed)
+        before = self._snap([self.H], near_change)
+        self._gutter(self.H, near_change)
+        self._gutter(self.C, near_change)
+        normals_due |= self._affected(before, [self.H], near_change, 1)
+        st["normal"] = int(normals_due.sum())
+        before = self._snap([self.N], normals_due)
+        self._normals(normals_due)
+        normals_changed = self._changed(before, [self.N], normals_due)
+        self._gutter(self.N, self._spread(normals_changed), rotated=True)
         return self.H, self.C, self.N
 
     def _run_whole(self, H, C):

@@ -28,7 +28,7 @@ PROFILE_CAP = choice_code(MapParams, "profile", "cap")
 PROFILE_PAPER = choice_code(MapParams, "profile", "paper")
 
 __all__ = ["PaintModel", "DropShape", "Footprints", "Splatter", "paint_model", "drop_shape",
-           "find_changes", "splat_droplets", "splat"]
+           "find_changes", "splat_droplets"]
 
 
 @wp.struct
@@ -422,9 +422,3 @@ class Splatter:
             return np.zeros((0, 4), np.float32), np.zeros(0, np.float32), np.zeros(0, np.int32)
         return (self.fp.stroke.numpy()[:k], self.fp.stroke_r.numpy()[:k],
                 self.fp.stroke_isl.numpy()[:k])
-
-
-def splat(pm: PaintModel, shape: DropShape, profile: str, pool, n: int, device):
-    """(height, coverage) Warp arrays of the body's surface droplets among slots < n, drawn
-    afresh."""
-    return Splatter(pm, shape, profile, max(int(n), 1), device).update(pool, full=True, slots=n)

@@ -150,16 +150,14 @@ def _warr(a, dtype, device):
                     dtype=dtype, device=device)
 
 
-#: SurfaceModel field, the key of its concatenated numpy array in build_model, Warp dtype
-_MODEL_FIELDS = [
-    ("corner_pos", "cpos", wp.vec3), ("corner_uv", "cuv", wp.vec2), ("corner_nrm", "cnrm", wp.vec3),
-    ("face_normal", "fn", wp.vec3), ("face_T", "T", wp.vec3), ("face_B", "B", wp.vec3),
-    ("face_shape", "II", wp.mat22), ("face_J", "J", mat32), ("face_pinv", "pinv", mat23),
-    ("face_body", "body", wp.int32), ("nbr", "nbr", wp.int32), ("nbr_corner", "nbrc", wp.int32),
-    ("border", "border", wp.int32), ("he_face", "hef", wp.int32), ("he_corner", "hec", wp.int32),
-    ("he_uv", "heuv", wp.vec2), ("he_twin", "het", wp.int32), ("he_twin_uv", "hetuv", wp.vec2),
-    ("he_rot", "her", wp.mat33),
-]
+#: each SurfaceModel field and its Warp dtype (build_model gathers a numpy array per field)
+SURFACE_MODEL_FIELDS = {
+    "corner_pos": wp.vec3, "corner_uv": wp.vec2, "corner_nrm": wp.vec3,
+    "face_normal": wp.vec3, "face_T": wp.vec3, "face_B": wp.vec3, "face_shape": wp.mat22,
+    "face_J": mat32, "face_pinv": mat23, "face_body": wp.int32, "nbr": wp.int32,
+    "nbr_corner": wp.int32, "border": wp.int32, "he_face": wp.int32, "he_corner": wp.int32,
+    "he_uv": wp.vec2, "he_twin": wp.int32, "he_twin_uv": wp.vec2, "he_rot": wp.mat33,
+}
 
 
 def build_model(atlases, device=None):
@@ -170,7 +168,7 @@ def build_model(atlases, device=None):
     from ..geometry.atlas import pinv_jacobian
     from ..geometry.mesh import Mesh
 
-    parts = {key: [] for _, key, _ in _MODEL_FIELDS}
+    parts = {name: [] for name in SURFACE_MODEL_FIELDS}
     foff, hoff = [0], [0]
     for b, a in enumerate(atlases):
         F, H = len(a.faces), len(a.he_face)
@@ -178,36 +176,36 @@ def build_model(atlases, device=None):
         m = Mesh(vertices=a.vertices, faces=a.faces, uvs=a.uvs, face_uvs=a.face_uvs,
                  uv_source=np.zeros(len(a.uvs), np.int64), name=a.name)
         e = m.edges
-        parts["cpos"].append(a.vertices[a.faces].reshape(-1, 3))
-        parts["cuv"].append(a.uvs[a.face_uvs].reshape(-1, 2))
-        parts["cnrm"].append(a.corner_normals.reshape(-1, 3))
-        parts["fn"].append(a.face_normals)
-        parts["T"].append(a.frame[:, 0])
-        parts["B"].append(a.frame[:, 1])
-        parts["II"].append(a.shape)
-        parts["J"].append(a.jacobian)
-        parts["pinv"].append(pinv_jacobian(a.jacobian))
-        parts["body"].append(np.full(F, b))
+        parts["corner_pos"].append(a.vertices[a.faces].reshape(-1, 3))
+        parts["corner_uv"].append(a.uvs[a.face_uvs].reshape(-1, 2))
+        parts["corner_nrm"].append(a.corner_normals.reshape(-1, 3))
+        parts["face_normal"].append(a.face_normals)
+        parts["face_T"].append(a.frame[:, 0])
+        parts["face_B"].append(a.frame[:, 1])
+        parts["face_shape"].append(a.shape)
+        parts["face_J"].append(a.jacobian)
+        parts["face_pinv"].append(pinv_jacobian(a.jacobian))
+        parts["face_body"].append(np.full(F, b))
         cont = e.uv_continuous
         nbr = np.where(cont, e.twin // 3 + fo, -1)
         nbrc = np.where(cont, e.twin % 3, -1)
         parts["nbr"].append(nbr)
-        parts["nbrc"].append(nbrc)
+        parts["nbr_corner"].append(nbrc)
         border = np.full(3 * F, -1)
         border[a.he_face * 3 + a.he_corner] = np.arange(H) + ho
         parts["border"].append(border)
-        parts["hef"].append(a.he_face + fo)
-        parts["hec"].append(a.he_corner)
-        parts["heuv"].append(a.he_uv.reshape(-1, 2))
-        parts["het"].append(np.where(a.he_twin >= 0, a.he_twin + ho, -1))
-        parts["hetuv"].append(a.he_twin_uv.reshape(-1, 2))
-        parts["her"].append(a.he_rot)
+        parts["he_face"].append(a.he_face + fo)
+        parts["he_corner"].append(a.he_corner)
+        parts["he_uv"].append(a.he_uv.reshape(-1, 2))
+        parts["he_twin"].append(np.where(a.he_twin >= 0, a.he_twin + ho, -1))
+        parts["he_twin_uv"].append(a.he_twin_uv.reshape(-1, 2))
+        parts["he_rot"].append(a.he_rot)
         foff.append(fo + F)
         hoff.append(ho + H)
     cat = {k: np.concatenate(v) for k, v in parts.items()}
     md = SurfaceModel()
-    for name, key, dtype in _MODEL_FIELDS:
-        setattr(md, name, _warr(cat[key], dtype, device))
+    for name, dtype in SURFACE_MODEL_FIELDS.items():
+        setattr(md, name, _warr(cat[name], dtype, device))
     return md, np.array(foff), np.array(hoff)
 
 

@@ -2,7 +2,8 @@
 
 Each slot has a ``phase``: FREE, SURFACE (on a body, in its texture space) or AIR (in world
 space). Attaching or detaching flips the phase and rewrites a few fields in place; nothing in a
-step allocates, so a CUDA graph can capture a step. Free slots are kept on a stack
+step allocates (a step still reads a few counters back on the CPU: the high-water mark, the
+coalescence grid's size; on CUDA it visits the whole capacity instead). Free slots are kept on a stack
 (``free_stack[:free_top]``) that kernels pop (trails) and push (merges, evaporation) with
 atomics. Kernels take the whole pool as one :class:`Pool` struct (``DropletPool.struct``).
 
@@ -158,7 +159,8 @@ class DropletPool:
     def state(self) -> dict:
         """Every array of the pool (copies), keyed as in a state file."""
         st = {f"pool.{k}": getattr(self, k).numpy().copy() for k in (*FIELDS, *BOOKKEEPING)}
-        st.update({"ext": self.attract.numpy().copy(), "stats": self.stats.numpy().copy(),
+        st.update({"pool.attract": self.attract.numpy().copy(),
+                   "stats": self.stats.numpy().copy(),
                    "events": self.events.numpy().copy()})
         return st
 
@@ -166,7 +168,7 @@ class DropletPool:
         """Load arrays saved by :meth:`state` (same capacity)."""
         for k in (*FIELDS, *BOOKKEEPING):
             getattr(self, k).assign(st[f"pool.{k}"])
-        self.attract.assign(st["ext"])
+        self.attract.assign(st["pool.attract"])
         self.stats.assign(st["stats"])
         self.events.assign(st["events"])
         self.min_top = int(min_top)

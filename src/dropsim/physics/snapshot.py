@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .pool import (AIR, BOOKKEEPING, EV_ATTACHED, EV_DETACHED, EV_LOST, EV_MERGED, FIELDS, FREE,
+from .pool import (AIR, EV_ATTACHED, EV_DETACHED, EV_LOST, EV_MERGED, FIELDS, FREE,
                    ST_ABSORBED, ST_ATTACHED, ST_FILM, ST_LOST, SURFACE, TRAIL)
 from .shape import free_radius
 
@@ -23,8 +23,8 @@ FINITE_FIELDS = ("mass", "position", "velocity", "uv", "accel")
 class PoolSnapshot:
     """Host copies of every array of a :class:`~dropsim.physics.pool.DropletPool`, read once.
 
-    ``arrays`` is keyed as a state file keys them (``pool.phase``, ..., ``ext``, ``stats``,
-    ``events``); :meth:`field` gives one pool field by its name."""
+    ``arrays`` is keyed as a state file keys them (``pool.phase``, ..., ``pool.attract``,
+    ``stats``, ``events``); :meth:`field` gives one pool field by its name."""
 
     def __init__(self, pool):
         self.capacity = pool.capacity
@@ -98,5 +98,3 @@ class PoolSnapshot:
         """The pool's part of a checkpoint (:meth:`DropletPool.restore` reads it back)."""
         return dict(self.arrays)
 
-
-assert set(BOOKKEEPING) <= {"free_stack", "free_top", "next_id", "overflow"}

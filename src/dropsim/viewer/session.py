@@ -26,9 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
+from dataclasses import dataclass
+
+from ..emitters import Rain
 from ..geometry.transforms import rigid
 from ..io.run import air_droplets
-from ..params import Material, ParameterError
+from ..params import (Environment, MapParams, Material, ParameterError, SurfaceParams, check,
+                      is_number, param, short, vector)
 
 __all__ = ["LiveSim", "LiveTransform", "CommandError", "pack", "unpack", "BAKED", "LIVE_MAPS"]
 
@@ -122,32 +126,83 @@ class LiveTransform:
 
 
 def _number(v, what, lo, hi):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise CommandError(f"{what}={v!r}: must be a finite number")
+    """A number for a command that is not a scene field (a clicked droplet's uv and radius)."""
+    if not is_number(v) or not math.isfinite(v):
+        raise CommandError(f"{what}={short(v)}: must be a finite number")
     if not lo <= v <= hi:
-        raise CommandError(f"{what}={v!r}: must be in [{lo:g}, {hi:g}]")
+        raise CommandError(f"{what}={short(v)}: must be in [{lo:g}, {hi:g}]")
     return float(v)
 
 
 def _vector(v, what, n, most):
     if not isinstance(v, (list, tuple)) or len(v) != n:
-        raise CommandError(f"{what}={v!r}: must be a list of {n} numbers")
+        raise CommandError(f"{what}={short(v)}: must be a list of {n} numbers")
     return tuple(_number(x, f"{what}[{i}]", -most, most) for i, x in enumerate(v))
 
 
-# control name -> (what it is, unit, lo, hi) (vectors: their length and bound)
+@dataclass(frozen=True)
+class ViewControls:
+    """The viewer's own controls, which no scene-file key holds (validated like them)."""
+
+    tilt: tuple = vector((0.0, 0.0), 2, "body tilt about the world x and z axes", unit="deg",
+                         lo=-180.0, hi=180.0)
+    spin: float = param(0.0, "rad/s", -50.0, 50.0, "body spin about the world y axis")
+
+
+#: control name -> the dataclass field it sets (and is validated by: one declaration, one
+#: validator, the scene file's messages); rain 0 turns the rain off
 CONTROLS = {
-    "rain": ("rain intensity (0: off)", "mm/h", 0.0, 1000.0),
-    "wind": ("wind (x, y, z)", "m/s", 3, 300.0),
-    "tilt": ("body tilt about the world x and z axes", "deg", 2, 180.0),
-    "spin": ("body spin about the world y axis", "rad/s", -50.0, 50.0),
-    "friction": ("kinetic friction coefficient (every body)", "", 0.0, 10.0),
-    "contact_angle": ("static contact angle (every body)", "deg", 1.0, 179.0),
-    "advancing_angle": ("advancing contact angle (every body)", "deg", 1.0, 179.0),
-    "receding_angle": ("receding contact angle (every body)", "deg", 1.0, 179.0),
-    "trail_subdivision": ("trail subdivision n", "", 0, 6),
-    "bridge_radius": ("liquid-bridge blur radius", "px", 0.0, 64.0),
+    "rain": (Rain, "intensity"),
+    "wind": (Environment, "wind"),
+    "tilt": (ViewControls, "tilt"),
+    "spin": (ViewControls, "spin"),
+    "mu_kinetic": (Material, "mu_kinetic"),
+    "contact_angle": (Material, "contact_angle"),
+    "advancing_angle": (Material, "advancing_angle"),
+    "receding_angle": (Material, "receding_angle"),
+    "trail_subdivision": (SurfaceParams, "trail_subdivision"),
+    "bridge_radius": (MapParams, "bridge_radius"),
 }
+
+
+def _field(key):
+    cls, name = CONTROLS[key]
+    return next(f for f in dataclasses.fields(cls) if f.name == name)
+
+
+def control_limits(key) -> dict:
+    """What a page needs to draw a control: its text, unit and range (a vector's per number)."""
+    f = _field(key)
+    md = f.metadata
+    lo, hi = md.get("lo"), md.get("hi")
+    if "vector" in md and lo is None:
+        b = md.get("most") or md.get("length")
+        lo, hi = (-b, b) if b is not None else (None, None)
+    elif "vector" not in md and isinstance(f.default, tuple):      # a length-bounded 3-vector
+        lo, hi = -hi, hi
+    if key == "rain":
+        lo = 0.0
+    return {"doc": md.get("doc", ""), "unit": md.get("unit") or md.get("vunit") or "",
+            "lo": lo, "hi": hi, "n": md.get("vector", 3) if isinstance(f.default, tuple) else 1}
+
+
+def _validated(key, value):
+    """``value`` checked by the field of ``key`` alone (CommandError with the field's message);
+    rules between fields (receding <= advancing) are checked when the change is made."""
+    cls, name = CONTROLS[key]
+    if key == "rain" and is_number(value) and value == 0:
+        return 0.0
+    probe = copy.copy(_DEFAULTS[cls])
+    object.__setattr__(probe, name, value)
+    try:
+        check(probe)
+    except ParameterError as exc:
+        raise CommandError(str(exc)) from None
+    v = getattr(probe, name)
+    return list(v) if isinstance(v, tuple) else v
+
+
+_DEFAULTS = {cls: cls() for cls, _ in CONTROLS.values()}
 
 
 class LiveSim:
@@ -214,7 +269,7 @@ class LiveSim:
         lt = next((t for t in self.transforms if t is not None), None)
         return {"rain": rain, "wind": list(sc.environment.wind),
                 "tilt": list(lt.tilt) if lt else [0.0, 0.0],
-                "spin": lt.omega if lt else 0.0, "friction": m.mu_kinetic,
+                "spin": lt.omega if lt else 0.0, "mu_kinetic": m.mu_kinetic,
                 "contact_angle": m.contact_angle, "advancing_angle": m.advancing_angle,
                 "receding_angle": m.receding_angle,
                 "trail_subdivision": sc.params.trail_subdivision,
@@ -226,15 +281,15 @@ class LiveSim:
 
     # ------------------------------------------------------------------ controls
     def set(self, key: str, value):
-        """Change one control (validated; nothing changes when it raises CommandError)."""
-        if key not in CONTROLS:
-            raise CommandError(f"unknown control {key!r}; the controls are: "
+        """Change one control (validated by its field; nothing changes when it raises
+        CommandError)."""
+        if not isinstance(key, str) or key not in CONTROLS:
+            raise CommandError(f"unknown control {short(key)}; the controls are: "
                                f"{', '.join(CONTROLS)}")
-        what, unit, lo, hi = CONTROLS[key]
+        v = _validated(key, value)
         sc = self.scene
         try:
             if key == "rain":
-                v = _number(value, key, lo, hi)
                 if not self._rain:
                     if v > 0:
                         raise CommandError("this scene has no rain emitter; add a "
@@ -242,34 +297,25 @@ class LiveSim:
                 else:
                     self._set_rain(v)
             elif key == "wind":
-                v = list(_vector(value, key, lo, hi))
-                sc.environment = dataclasses.replace(sc.environment, wind=tuple(v))
+                sc.control.set_wind(v)
             elif key == "tilt":
-                v = list(_vector(value, key, lo, hi))
                 self._movable()
                 for t in self.transforms:
                     if t is not None:
                         t.set_tilt(*v)
             elif key == "spin":
-                v = _number(value, key, lo, hi)
                 self._movable()
                 for t in self.transforms:
                     if t is not None:
                         t.set_spin(v, sc.time)
-            elif key in ("friction", "contact_angle", "advancing_angle", "receding_angle"):
-                v = _number(value, key, lo, hi)
-                field = "mu_kinetic" if key == "friction" else key
-                new = [dataclasses.replace(b.material, **{field: v}) for b in sc.bodies]
+            elif key in ("mu_kinetic", "contact_angle", "advancing_angle", "receding_angle"):
+                new = [dataclasses.replace(b.material, **{key: v}) for b in sc.bodies]
                 for b, m in zip(sc.bodies, new):
-                    b.material = m
+                    sc.set_material(b, m)
                 self._new_painters()
             elif key == "trail_subdivision":
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise CommandError(f"{key}={value!r}: must be a whole number")
-                v = int(_number(value, key, lo, hi))
                 sc.params = dataclasses.replace(sc.params, trail_subdivision=v)
             elif key == "bridge_radius":
-                v = _number(value, key, lo, hi)
                 self.spec.maps = dataclasses.replace(self.spec.maps, bridge_radius=v)
                 self._new_painters()
         except ParameterError as exc:
@@ -392,7 +438,7 @@ class LiveSim:
                             "movable": t is not None}
                            for b, bs, t in zip(sc.bodies, self.spec.bodies, self.transforms)],
                 "controls": self.controls,
-                "limits": {k: list(v[2:]) for k, v in CONTROLS.items()},
+                "limits": {k: control_limits(k) for k in CONTROLS},
                 "textures": {"baked": list(BAKED), "live": list(LIVE_MAPS)}}
 
     def mesh_message(self, body: int) -> bytes:

@@ -280,7 +280,7 @@ const SLIDERS = [
   ["wind", "wind z m/s", 2, -20, 20, 0.5],
   ["tilt", "tilt x°", 0, -90, 90, 1], ["tilt", "tilt z°", 1, -90, 90, 1],
   ["spin", "spin rad/s", null, -10, 10, 0.1],
-  ["friction", "friction μk", null, 0, 1, 0.01],
+  ["mu_kinetic", "friction μk", null, 0, 1, 0.01],
   ["contact_angle", "contact θ°", null, 1, 179, 1],
   ["advancing_angle", "advancing°", null, 1, 179, 1],
   ["receding_angle", "receding°", null, 1, 179, 1],

@@ -1,0 +1,47 @@
+"""Cameras of the demo's shots, and how large a drop looks through a camera."""
+
+from __future__ import annotations
+
+from ..io.builtins import PANE_CENTRE
+
+__all__ = ["pane_camera", "bunny_camera", "median_drop_pixels"]
+
+
+def pane_camera(width: int, height: int):
+    """Close in front of the glass, looking through it at the bunny."""
+    from .gl import Camera
+
+    cx, cy, cz = PANE_CENTRE
+    return Camera(eye=(cx + 0.01, cy + 0.01, cz + 0.15), target=(cx, cy - 0.02, cz - 0.3),
+                  fov=36.0, near=0.005, far=5.0)
+
+
+def median_drop_pixels(scene, camera, width, height, body=0):
+    """Median width in pixels of the landed drops (trail beads left out) on a body, from
+    their world positions and contact radii through the camera; None without drops."""
+    import numpy as np
+
+    from ..physics.pool import SURFACE, TRAIL
+    from ..physics.shape import droplet_contact_radius
+
+    d = scene.droplets()
+    on = (d["phase"] == SURFACE) & (d["body"] == body) & ((d["flags"] & TRAIL) == 0)
+    if not on.any():
+        return None
+    b = scene.bodies[body]
+    m = b.material
+    a = droplet_contact_radius(d["mass"][on], scene.water.density,
+                               np.radians(m.contact_angle), scene.params.radius_law,
+                               scene.params.paper_radius_per_mass)
+    right = np.asarray(camera.view()[0, :3])
+    p = d["world"][on]
+    px = camera.project(np.concatenate([p - right * a[:, None], p + right * a[:, None]]),
+                        width, height)
+    n = len(p)
+    return float(np.median(np.linalg.norm(px[n:] - px[:n], axis=1)))
+
+
+def bunny_camera(bodies):
+    from .video import frame_camera
+
+    return frame_camera(bodies, azimuth=35.0, elevation=28.0, margin=0.56)
