@@ -83,6 +83,7 @@ def test_two_surfaces_four_conversions_in_order():
     assert c["attached_total"] == 2 and c["detached_total"] == 2
 
 
+@pytest.mark.slow
 def test_plate_under_rain_gathers_rate_times_area(device):
     """A horizontal 0.5 m x 0.5 m plate under 20 mm/h gathers rho I A per second within 5 %."""
     _, atlas = baked("plane", 256, size=0.5, n=8)
@@ -154,7 +155,7 @@ def _write(tmp_path, text):
     ("[simulation]\ndt = 'fast'\n", "Simulation.dt='fast': must be a number in [1e-06, 0.1] s"),
     ("[simulation]\nfrmes = 3\n", "unknown key 'frmes'; did you mean 'frames'"),
     ("[enviroment]\n", "unknown key 'enviroment'; did you mean 'environment'"),
-    ("[environment]\ngravity = [0, 'x', 0]\n", "environment.gravity"),
+    ("[environment]\ngravity = [0, 'x', 0]\n", "environment: Environment.gravity=[0, 'x', 0]: must be 3 finite numbers"),
     ("[[bodies]]\nmesh = 'nope.obj'\n", "bodies[0].mesh='nope.obj': no such file"),
     ("[[bodies]]\nname = 'a'\n", "bodies[0].mesh: missing"),
     ("[[bodies]]\nmesh = 'builtin:plane'\n[bodies.material]\nmu_kinetic = -1\n",
@@ -204,6 +205,7 @@ size = [0.3, 0.3]
     assert r.exit_code == 2 and "no such scene file" in r.output
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(BUILTINS))
 def test_every_builtin_scene_runs_from_the_command_line(tmp_path, name):
     r = runner.invoke(app, ["simulate", "--builtin", name, "--frames", "2", "-o",

@@ -8,6 +8,7 @@ from typer.testing import CliRunner
 from dropsim.cli.main import app
 
 
+@pytest.mark.slow
 def test_bench_quick_writes_both_tables_with_every_row(tmp_path):
     r = CliRunner().invoke(app, ["bench", "--quick", "--frames", "1", "-o", str(tmp_path)])
     assert r.exit_code == 0, r.output
@@ -93,6 +94,7 @@ def test_the_frictionless_bead_leaves_the_sphere_where_energy_says():
         assert np.allclose(v2[5:-5], e[5:-5], rtol=0.02, atol=1e-4 * 9.81 * R)
 
 
+@pytest.mark.slow
 def test_the_peer_runs_on_any_mesh_and_reports_positions(tmp_path):
     """SPlisHSPlasH on the bunny (scaled to a 0.5 m bounding radius), cubes placed over it;
     the positions it reports start above the mesh and fall under gravity."""

@@ -129,6 +129,7 @@ def _run_toml(tmp, code, name, where):
         assert sc.counts()["attached_total"] > 0, f"{where}: no rain landed on the bodies"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("doc", DOCS, ids=[p.name for p in DOCS])
 def test_every_code_block_runs_as_written(doc, tmp_path, monkeypatch):
     env = _scratch(tmp_path)

@@ -26,6 +26,7 @@ import tempfile
 from pathlib import Path
 from unittest import mock
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
@@ -222,6 +223,7 @@ def _example_dir():
     return d, root
 
 
+@pytest.mark.slow
 @FUZZ
 @given(case=attacked_scene(), use_o=st.booleans())
 def test_fuzz_scene_files(case, use_o):
@@ -300,6 +302,7 @@ def mesh_file(draw):
     return f"junk.{kind}", draw(st.binary(max_size=400))
 
 
+@pytest.mark.slow
 @FUZZ
 @given(mesh=mesh_file(), scale=st.sampled_from(["1"] * 5 + ["0.01", "-1", "0", "nan", "1e300"]),
        unwrap=st.booleans())

@@ -263,6 +263,7 @@ def _blender(args, timeout=300):
                           timeout=timeout)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not HAS_BPY, reason="bpy (Blender as a module) is not installed; it is in "
                                         "the test extra for Python 3.11 on x86_64")
 def test_blender_renders_the_drops_lit_from_the_lights_side(lit_run, tmp_path):

@@ -24,7 +24,7 @@ LAYERS = {
     "dropsim.maps": 3,
     "dropsim.scene": 4, "dropsim.world": 4, "dropsim.stages": 4, "dropsim.emitters": 4, "dropsim.baselines": 4,
     "dropsim.io": 5,
-    "dropsim.render": 6, "dropsim.viewer": 6, "dropsim.sweep": 6,
+    "dropsim.render": 6, "dropsim.viewer": 6, "dropsim.sweep": 6, "dropsim.bench": 6,
     "dropsim.cli": 7, "dropsim.__main__": 7,
     "dropsim": 8,          # the package's own __init__ (the public namespace) is on top
 }
@@ -187,6 +187,7 @@ def test_kernel_modules_are_found():
         assert expected in names
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", kernel_modules())
 def test_kernel_module_compiles_for_cuda(name, tmp_path):
     """Every kernel of the module, compiled to PTX for sm_90 with NVRTC (catches CUDA-only

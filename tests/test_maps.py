@@ -144,6 +144,7 @@ def test_numpy_and_warp_paths_give_the_same_maps():
     np.testing.assert_allclose(w.wetness, a.wetness, atol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["numpy", "warp"])
 def test_repainting_only_changed_tiles_gives_the_same_maps(backend):
     """MapParams.repaint = 'changed' (tiles that droplets touched, followed through the gutter,
@@ -266,6 +267,7 @@ run_to_folder(load_scene(sys.argv[1]), Path(sys.argv[2]), on_file=on_file)
 """
 
 
+@pytest.mark.slow
 def test_outputs_interrupted_run_and_resume(tmp_path):
     scene = tmp_path / "drip.toml"
     scene.write_text(SCENE)
@@ -423,6 +425,7 @@ def test_close_drops_are_joined_by_a_bridge_of_water(backend):
             assert mid == 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tilt, mass, sub", [(30, 4e-5, 0), (60, 4e-5, 2), (90, 2e-5, 0),
                                              (75, 8e-5, 1)])
 @pytest.mark.parametrize("backend", ["numpy", "warp"])

@@ -126,6 +126,7 @@ def keyframed_spin(omega):
     return Keyframes(ts, [[0, 0, 0]] * len(ts), [[0, math.degrees(omega * t), 0] for t in ts])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["spin", "keyframes"])
 @pytest.mark.parametrize("omega", [2.0, 6.0])
 def test_free_droplet_on_a_spinning_plate_moves_straight(device, omega, kind):
@@ -179,6 +180,7 @@ class SpinUp:
         return np.array([0, self.alpha * t, 0.0]), np.array([0, self.alpha, 0.0])
 
 
+@pytest.mark.slow
 def test_pinned_droplet_lets_go_when_centrifugal_beats_retention(device):
     """A droplet at radius r on a horizontal plate spun up slowly is held while
     m r sqrt(w^4 + alpha^2) <= F_0 = gamma w_c dcos (Furmidge) and lets go at that w (5 %)."""
@@ -285,6 +287,7 @@ def test_furmidge_threshold_at_any_step(device, dt):
     assert list(moved) == [False, False, True, True]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dt", [1e-4, 5e-4, 1 / 60])
 def test_sphere_detach_at_cos_two_thirds_at_any_step(device, dt):
     """A droplet released near the top of a frictionless sphere with a tiny push leaves it at

@@ -663,12 +663,12 @@ def test_huge_mesh_coordinates(tmp_path):
 
 
 def test_internal_errors_are_one_line_unless_debug(tmp_path, monkeypatch):
-    from dropsim.cli import bake
+    from dropsim.io import export
 
     def boom(*a, **k):
         raise KeyError("surprise")
 
-    monkeypatch.setattr(bake, "run_bake", boom)
+    monkeypatch.setattr(export, "bake_to_folder", boom)
     code, text = cli("bake", "builtin:plane", "-o", tmp_path)
     assert code == 1 and "internal error" in text and "--debug" in text
     r = CliRunner().invoke(app, ["--debug", "bake", "builtin:plane", "-o", str(tmp_path)])
@@ -771,6 +771,7 @@ def test_trail_droplets_join_the_film_with_mass_kept(device):
     assert sc.mass_budget()["film"] == pytest.approx(3e-8, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_sphere_scene_runs_past_the_frame_its_pool_used_to_fill():
     """The built-in `sphere` scene filled its 20,000 slots at frame 348 when trail droplets
     never left; with the film they leave after 2 s and the pool stays well below full (a 5-minute

@@ -122,6 +122,7 @@ def test_no_visible_seam(wet_bunny):
     assert s_med <= 1.25 * n_med + 2.0, (s_med, n_med)
 
 
+@pytest.mark.slow
 def test_render_command_and_short_demo(tmp_path):
     out = tmp_path / "o"
     r = runner.invoke(app, ["demo", "-o", str(out), "--seconds", "1", "--fps", "8", "--size",
@@ -246,6 +247,7 @@ def test_a_drop_on_glass_shows_a_smaller_image_of_a_checker_behind():
     assert inside * 2 < outside, (inside, outside)
 
 
+@pytest.mark.slow
 def test_the_demo_pane_shot_shows_large_refracting_drops(tmp_path):
     """The demo's pane shot at its default 960x540 camera: the landed drops' median footprint
     is at least 8 px across (world radii through the camera), and the drops refract (pixels

@@ -292,6 +292,7 @@ def synthetic_long_run(full, tmp_path, n=100_000):
     return run
 
 
+@pytest.mark.slow
 def test_100000_frames_open_without_reading_every_record(full, tmp_path, monkeypatch):
     from dropsim.io import info
     from dropsim.io.info import inspect
@@ -329,6 +330,7 @@ def test_100000_frames_open_without_reading_every_record(full, tmp_path, monkeyp
     assert read_records(run, read_manifest(run)).frame(n + 1)["frame"] == n + 1
 
 
+@pytest.mark.slow
 def test_render_reads_only_the_header_of_a_long_run(full, tmp_path, monkeypatch):
     pytest.importorskip("moderngl")
     from dropsim.render.gl import RenderError

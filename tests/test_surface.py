@@ -127,7 +127,7 @@ def test_seam_does_not_bend_the_path(record_property):
     assert err <= texel, (err, texel)
     paper, _ = _slide_path("plane_two_islands", seam_mode="paper")
     dev = np.linalg.norm(ref - paper, axis=1).max()
-    record_property("paper_eq24_departure_m", dev)
+    record_property("paper_eq24_departure_m", float(dev))   # plain float: xdist sends it
     assert dev > 10 * texel, dev
 
 
@@ -201,6 +201,7 @@ def test_open_cylinder_border_detaches(device):
     np.testing.assert_allclose(-v[:, 1], np.sqrt(2 * G * uv[:, 1]), rtol=0.01)
 
 
+@pytest.mark.slow
 def test_mass_budget_constant_with_trails_merging_and_evaporation(device):
     """surface + trails + air + evaporated is constant to 1e-6 relative over 10,000 steps."""
     _, atlas = baked("bunny", 256)

@@ -62,6 +62,7 @@ def files_of(run: Path):
     return out
 
 
+@pytest.mark.slow
 def test_four_variants_on_two_workers_are_the_runs_each_variant_makes_alone(tmp_path):
     p = scene_file(tmp_path)
     out = tmp_path / "sweep"
@@ -98,6 +99,7 @@ def test_four_variants_on_two_workers_are_the_runs_each_variant_makes_alone(tmp_
     assert (out / "sheet.png").stat().st_size > 5000 and rec["sheet"].startswith(str(out))
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_finishes_only_what_was_missing(tmp_path):
     p = scene_file(tmp_path, frames=40)
     out = tmp_path / "sweep"
@@ -251,6 +253,7 @@ def test_a_sweep_over_a_mesh_that_needs_unwrapping(tmp_path):
     assert [v["status"] for v in rec["variants"]] == ["done", "done"]
 
 
+@pytest.mark.slow
 def test_a_folder_with_another_sweep_is_refused_unless_overwrite(tmp_path):
     p = scene_file(tmp_path, frames=1)
     out = tmp_path / "sweep"

@@ -80,6 +80,12 @@ def _range(f) -> str:
         return f"each in {lo}, {_num(md['most'])}]"
     if isinstance(f.default, tuple) and "vector" not in md and md.get("hi") is not None:
         return f"length <= {_num(md['hi'])}"
+    if "vector" in md and md.get("length") is not None:
+        return f"length <= {_num(md['length'])}"
+    if "vector" in md and (md.get("lo") is not None or md.get("hi") is not None):
+        lo = "-inf" if md["lo"] is None else _num(md["lo"])
+        hi = "inf" if md["hi"] is None else _num(md["hi"])
+        return f"each in [{lo}, {hi}]"
     if md.get("choices"):
         c = md["choices"]
         return "" if isinstance(c[0], bool) else " ".join(f'`"{x}"`' for x in c)

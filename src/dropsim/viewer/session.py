@@ -246,6 +246,7 @@ class LiveSim:
             b.transform = lt
             self.transforms.append(lt)
         self.scene = sc
+        self._snap = None
         self.painters = [Painter.for_body(sc, b, spec.maps) for b in sc.bodies]
         self._rain = [e for e in sc.emitters if type(e).__name__ == "Rain"]
         self._rain_off = False
@@ -371,21 +372,29 @@ class LiveSim:
         m = 1000.0 * 2.0 / 3.0 * math.pi * r ** 3
         try:
             slot = sc.add_droplets(body, np.array([uv]), np.array([m]))
+            self._snap = None
         except ValueError as exc:
             raise CommandError(f"uv={list(uv)} on body {body}: {exc}") from None
         return int(np.asarray(slot).reshape(-1)[0])
 
     def step_frame(self):
-        """One frame of the scene (its substeps) and its maps."""
+        """One frame of the scene (its substeps, through the scene's one frame loop) and its
+        maps; the pool is read once for the frame (finite check, stats, air droplets)."""
         t0 = time.perf_counter()
         sc = self.scene
-        for _ in range(self.spec.substeps):
-            sc.step(self.spec.dt)
-        self.frame += 1
-        sc.check_finite(self.frame)
+        self.frame = next(sc.run_frames(self.frame + 1, self.spec.dt, self.spec.substeps,
+                                        start=self.frame))
+        self._snap = sc.snapshot()
+        sc.check_finite(self.frame, self._snap)
         self.paint(self.frame_dt)
         dt = time.perf_counter() - t0
         self.wall_per_frame = dt if self.wall_per_frame == 0 else 0.8 * self.wall_per_frame + 0.2 * dt
+
+    def snapshot(self):
+        """The pool as of now, read once until something changes it."""
+        if self._snap is None:
+            self._snap = self.scene.snapshot()
+        return self._snap
 
     def paint(self, dt_frame: float):
         self._last_maps = [p.paint(dt_frame) for p in self.painters]
@@ -393,8 +402,8 @@ class LiveSim:
     # ------------------------------------------------------------------ wire
     def stats(self) -> dict:
         sc = self.scene
-        c = sc.counts()
-        mb = sc.mass_budget()
+        snap = self.snapshot()
+        c, mb = snap.counts(), snap.mass_budget(sc.added_mass)
         return {"frame": self.frame, "time": sc.time, "counts": c,
                 "mass_g": {k: v * 1e3 for k, v in mb.items()
                            if k in ("surface", "trails", "air", "lost", "evaporated", "film",
@@ -419,7 +428,7 @@ class LiveSim:
             bodies.append({"matrix": [float(x) for x in b.matrix(sc.time).T.reshape(-1)],
                            "normal": add(_png(nrm)), "data": add(_png(data)),
                            "height_scale": hmax})
-        pos, rad, _ = air_droplets(sc)
+        pos, rad, _ = air_droplets(sc, self.snapshot())
         if len(pos) > MAX_AIR_SENT:
             keep = np.argsort(-rad)[:MAX_AIR_SENT]
             pos, rad = pos[keep], rad[keep]
@@ -526,7 +535,7 @@ class LiveSim:
             t = Path(tmp)
             f = self.frame
             fo = FrameOutput(f, {b.name: fm for b, fm in zip(sc.bodies, self._last_maps)},
-                             air_droplets(sc), self.spec.maps)
+                             air_droplets(sc, self.snapshot()), self.spec.maps)
             write_frame(t, fo, ["maps", "air"])        # as a run's frames hold them
             write_meshes(t, sc.bodies)
             (t / "frame.json").write_text(json.dumps({"frame": f, **self.stats(),
