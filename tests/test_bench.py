@@ -3,6 +3,8 @@ rows are skipped with a reason that says what to install and what is missing."""
 
 import json
 
+import pytest
+
 from typer.testing import CliRunner
 
 from dropsim.cli.main import app

@@ -466,6 +466,8 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                 if progress is not None:
                     progress(f, n_frames, c)
                 if stop.signal is not None:
+                    if manifest["checkpoint"] != f:      # the signal came during progress()
+                        checkpoint(f, snap)
                     name = "Ctrl-C" if stop.signal == signal.SIGINT else "SIGTERM"
                     raise RunInterrupted(f"{out}: stopped by {name} after frame {f}; the state "
                                          "is saved: continue with --resume")
