@@ -158,6 +158,41 @@ def test_resume_from_the_last_checkpoint_is_byte_for_byte_the_full_run(full, tmp
         assert a[name] == b[name], name
 
 
+KILL_AFTER_STATE = """
+import os, sys
+from pathlib import Path
+from dropsim.io import run
+from dropsim.io.scenefile import load_scene
+
+real = run.save_state
+
+def save_then_die(path, scene, painters, frame, *a, **k):
+    real(path, scene, painters, frame, *a, **k)
+    if frame == int(sys.argv[3]):
+        os._exit(3)              # the state is written, the manifest does not name it yet
+
+run.save_state = save_then_die
+run.run_to_folder(load_scene(Path(sys.argv[1])), Path(sys.argv[2]))
+"""
+
+
+@pytest.mark.parametrize("frame", [6, 9])
+def test_a_kill_between_the_checkpoint_and_the_manifest_resumes_right(full, tmp_path, frame):
+    """The state may be a checkpoint ahead of what the manifest says (killed in between): a
+    resume goes on from the state (at the last frame: nothing to run, the manifest is put
+    right), with the full run's result."""
+    s = scene(tmp_path, every=3)
+    cut = tmp_path / "cut"
+    r = subprocess.run([sys.executable, "-c", KILL_AFTER_STATE, str(s), str(cut), str(frame)],
+                       capture_output=True, text=True)
+    assert r.returncode == 3, r.stderr
+    assert read_manifest(cut)["frames"] == frame        # counted before the checkpoint
+    _, man = run_to_folder(load_scene(s), cut, resume=True)
+    assert man["frames"] == 9 and man["checkpoint"] == 9
+    assert read_manifest(cut)["frames"] == 9
+    assert outputs(full) == outputs(cut)
+
+
 def test_resume_of_a_finished_run_changes_nothing_and_a_longer_one_goes_on(full, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(full, run)

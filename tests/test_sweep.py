@@ -126,7 +126,7 @@ def test_an_interrupted_sweep_finishes_only_what_was_missing(tmp_path):
                                  "--workers", "2", "--no-sheet", "-o", str(out)])
     assert r.exit_code == 0, r.output
     rec = json.loads((out / "sweep.json").read_text())
-    assert all(v["status"] == "done" and v["frames"] == 40 for v in rec["variants"])
+    assert all(v["status"] == "done" and v["frames"] == 40 for v in rec["variants"]), rec["variants"]
     for v in rec["variants"]:
         if v["name"] in done:                         # finished before: left alone
             assert v["state_before"] == "done"

@@ -347,6 +347,11 @@ def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, devi
             records = meta["records"] if "records" in meta else meta["records_bytes"]
             if start >= n_frames:
                 man = dict(man)
+                if "records" in man and (man.get("frames") != start or
+                                         man.get("checkpoint") != start):
+                    # stopped between the checkpoint and the manifest naming it: say so now
+                    man.update(frames=start, checkpoint=start)
+                    write_json(out / layout.MANIFEST, man)
                 man["unchanged"] = True
                 return sc, man
             for f in out.iterdir():   # leftovers of the interrupted frame
@@ -459,10 +464,11 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                                 for b in sc.bodies}})
                 manifest.update({"frames": f, "wall_s": time.perf_counter() - t0})
                 done = f
+                # the manifest counts the frame before a checkpoint can name it: a state file
+                # is never ahead of the manifest
+                write_json(out / layout.MANIFEST, manifest)
                 if every.due(f) or f == n_frames or stop.signal is not None:
                     checkpoint(f, snap)
-                else:
-                    write_json(out / layout.MANIFEST, manifest)
                 if progress is not None:
                     progress(f, n_frames, c)
                 if stop.signal is not None:
