@@ -142,7 +142,7 @@ def check(obj):
         is_vec = "vector" in md or ("unit" in md and isinstance(f.default, tuple))
         if "unit" not in md and not is_vec:
             continue
-        if v is None and (md.get("auto") or f.default is None):
+        if v is None and (md.get("auto") or (is_vec and f.default is None)):
             continue
         if is_vec:
             object.__setattr__(obj, f.name, _vector_value(cls, f, v))

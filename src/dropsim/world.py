@@ -134,14 +134,14 @@ class Body:
 
 @dataclass(frozen=True, eq=False)
 class SceneModel:
-    """The frozen part of a scene (see the module docstring); ``version`` counts rebuilds.
+    """The frozen part of a scene (see the module docstring); the version numbers tell the
+    stages which of its device tables were made again.
 
     ``body_structs`` carries the materials on the device, and the per-body frame slots that the
     body-frame stage writes each step (rotation, translation, velocity, gravity and wind in the
     body frame, angular velocity and acceleration)."""
 
     device: object
-    version: int
     geometry_version: int     # bumped when a body is added (faces, seams, BVHs)
     structs_version: int      # bumped when body_structs is made again (a material changed)
     bodies: tuple
@@ -206,7 +206,6 @@ class ModelBuilder:
         self.bodies: list[Body] = []
         self.materials: list[Material] = []
         self._model = None
-        self._version = 0
         self._geometry = self._structs = None
         self._geometry_version = self._structs_version = 0
         self._stale_geometry = self._stale_materials = True
@@ -277,9 +276,7 @@ class ModelBuilder:
                              if self.bodies else None)
             self._stale_materials = False
             self._structs_version += 1
-        self._version += 1
-        self._model = SceneModel(device=self.device, version=self._version,
-                                 geometry_version=self._geometry_version,
+        self._model = SceneModel(device=self.device, geometry_version=self._geometry_version,
                                  structs_version=self._structs_version,
                                  bodies=tuple(self.bodies), materials=tuple(self.materials),
                                  params=self.params, water=self.water, surface=self._geometry,

@@ -32,6 +32,7 @@ def main(
     """Run a scene: per-frame maps, air droplets, manifest.json; prints its summary (mass
     budget, droplet counts, steps/s)."""
     from ..base.files import write_json
+    from ..io import layout
     from ..io.run import RunInterrupted, run_summary
     from ..io.scenefile import load_scene
     from ..io.builtins import builtin_scene
@@ -62,7 +63,7 @@ def main(
                               "changed")
                 print_summary(s)
                 continue
-            write_json(target / "summary.json", s)
+            write_json(target / layout.SUMMARY, s)
             print_summary(s)
             console.print(f"  wrote {target}/ (manifest.json, summary.json, frames.jsonl, "
                           f"{manifest.get('frames', 0)} frames of maps)")

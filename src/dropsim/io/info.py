@@ -9,6 +9,7 @@ import numpy as np
 
 from ..base.safety import FileProblem, check_memory, inside, memory_limit, npz_members, png_header, read_json, \
     regular_file
+from . import layout
 
 __all__ = ["inspect"]
 
@@ -37,15 +38,15 @@ def _inspect(p: Path, all_frames=False):
     if not p.exists():
         return {"path": str(p)}, [f"{p}: no such file"]
     if p.is_dir():
-        if (p / "manifest.json").exists():
-            return _manifest(p / "manifest.json", all_frames)
+        if (p / layout.MANIFEST).exists():
+            return _manifest(p / layout.MANIFEST, all_frames)
         if (p / "bake.json").exists():
             return _bake_json(p / "bake.json")
         return {"path": str(p)}, [f"{p}: a folder without manifest.json or bake.json; give a "
                                   "file or folder dropsim wrote"]
     regular_file(p)
     kind = p.suffix.lower()
-    if p.name == "manifest.json":
+    if p.name == layout.MANIFEST:
         return _manifest(p, all_frames)
     readers = {".npz": _npz, ".ply": _ply, ".usd": _usd, ".usdc": _usd, ".usda": _usd,
                ".json": _bake_json, ".png": _png, ".exr": _exr, ".obj": _mesh, ".glb": _mesh}
@@ -279,9 +280,9 @@ def _manifest(p: Path, all_frames: bool = False):
         q = _listed(p.parent, meta["usd"], "manifest", probs)
         if q is not None:
             probs += _check(q, meta["usd"])
-    st = p.parent / "state.npz"
+    st = p.parent / layout.STATE
     if st.exists():
-        probs += _check(st, "state.npz")
+        probs += _check(st, layout.STATE)
     out = {"path": str(p), "scene": meta.get("scene"), "frames": n,
            "planned": meta.get("frames_planned"), "bodies": list(res),
            "last_counts": last.get("counts") if which and which[-1] == n else None,

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..version import __version__
 from ..base.files import atomic_path, glb_pack
+from . import layout
 
 __all__ = ["corner_vertices", "write_obj", "write_glb", "export_mesh", "file_label"]
 
@@ -156,5 +157,5 @@ def export_mesh(atlas, out_dir, name: str | None = None) -> list[Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     label = file_label(name or atlas.name)
-    return [write_obj(atlas, out / f"{label}.obj", label),
-            write_glb(atlas, out / f"{label}.glb", label)]
+    return [write_obj(atlas, out / layout.mesh_file(label, "obj"), label),
+            write_glb(atlas, out / layout.mesh_file(label, "glb"), label)]

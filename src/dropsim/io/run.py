@@ -467,18 +467,16 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                 # the manifest counts the frame before a checkpoint can name it: a state file
                 # is never ahead of the manifest
                 write_json(out / layout.MANIFEST, manifest)
-                if every.due(f) or f == n_frames or stop.signal is not None:
+                if every.due(f) or f == n_frames:
                     checkpoint(f, snap)
                 if progress is not None:
                     progress(f, n_frames, c)
-                if stop.signal is not None:
-                    if manifest["checkpoint"] != f:      # the signal came during progress()
+                if stop.signal is not None:       # came in this frame (or during progress())
+                    if manifest["checkpoint"] != f:
                         checkpoint(f, snap)
                     name = "Ctrl-C" if stop.signal == signal.SIGINT else "SIGTERM"
                     raise RunInterrupted(f"{out}: stopped by {name} after frame {f}; the state "
                                          "is saved: continue with --resume")
-            if done > manifest["checkpoint"]:
-                checkpoint(done)
         if spec.write_usd:
             data = []
             for f in range(1, n_frames + 1):
