@@ -55,7 +55,7 @@ def open_page(browser, url):
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(url)
     page.wait_for_function("() => window.dropsim && window.dropsim.ready && "
-                           "window.dropsim.frames > 0 && window.dropsim.rendered > 2",
+                           "window.dropsim.frames > 0 && window.dropsim.drawn === window.dropsim.frames",
                            timeout=90000)
     return page, errors
 
@@ -66,7 +66,8 @@ def frames(page):
 
 def wait_frames(page, n, timeout=90000):
     start = frames(page)
-    page.wait_for_function(f"() => window.dropsim.frames >= {start + n}", timeout=timeout)
+    page.wait_for_function(f"() => window.dropsim.frames >= {start + n} && "
+                           f"window.dropsim.drawn >= {start + n}", timeout=timeout)
 
 
 def call(served, fn, *args):

@@ -1,5 +1,5 @@
 """`python -m dropsim ...` runs the command line."""
 
-from .cli.main import app
+from .cli.main import run
 
-app()
+run()

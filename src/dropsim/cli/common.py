@@ -22,6 +22,11 @@ console = Console(stderr=True, highlight=False, soft_wrap=True)
 #: set by ``dropsim --debug``: let tracebacks through
 DEBUG = {"on": False}
 
+#: set by a command whose work is all on disk when it returns (``view`` after Ctrl-C): the
+#: process then leaves without the interpreter's teardown of the native libraries (Warp's
+#: takes about 0.3 s, more on a loaded machine), so that Ctrl-C stops at once
+LEAVE_AT_ONCE = False
+
 
 def parse_vec3(text: str, option: str) -> tuple[float, float, float]:
     """'x,y,z' -> three finite floats, or a usage error that names the option."""

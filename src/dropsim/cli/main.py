@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import sys
+
 import typer
 
-from . import bake, bench, demo, export_mesh, info, render, simulate, sweep, view
+from . import bake, bench, common, demo, export_mesh, info, render, simulate, sweep, view
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="dropsim: water droplets on 3D meshes, simulated in texture space.")
@@ -30,5 +33,19 @@ def _root(debug: bool = typer.Option(False, "--debug", help="Show tracebacks ins
     DEBUG["on"] = debug
 
 
+def run() -> None:
+    """The `dropsim` program: the command, then the exit (at once where the command asked for
+    it, :data:`common.LEAVE_AT_ONCE`; output flushed first)."""
+    try:
+        app()
+    except SystemExit as exc:
+        if not common.LEAVE_AT_ONCE:
+            raise
+        code = exc.code
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code if isinstance(code, int) else (0 if code is None else 1))
+
+
 if __name__ == "__main__":  # pragma: no cover
-    app()
+    run()

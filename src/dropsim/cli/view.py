@@ -8,6 +8,7 @@ from pathlib import Path
 
 import typer
 
+from . import common
 from .common import console, user_errors
 
 MESH_SUFFIXES = {".obj", ".ply", ".stl", ".gltf", ".glb", ".off"}
@@ -96,6 +97,9 @@ def main(target: str = typer.Argument(None, help="A scene file (.toml) or a mesh
         console.print(f"baking and starting {spec.name!r}...")
         sim = LiveSim(spec, resolution=resolution, device=device, out_dir=out)
         asyncio.run(_serve(sim, host, port, paused, open_browser))
+    # stopped: what the page saved is on disk (written whole, then renamed) and the server is
+    # closed; the command line may leave without the interpreter's teardown (common.leave_now)
+    common.LEAVE_AT_ONCE = True
 
 
 async def _serve(sim, host, port, paused, open_browser):

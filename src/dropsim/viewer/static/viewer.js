@@ -7,7 +7,7 @@ import { RoomEnvironment } from "three/addons/environments/RoomEnvironment.js";
 
 const $ = (id) => document.getElementById(id);
 const state = {
-  frames: 0, rendered: 0, lastFrame: null, hello: null, lastPick: null, errors: [],
+  frames: 0, rendered: 0, drawn: 0, lastFrame: null, hello: null, lastPick: null, errors: [],
   messages: [], connected: false, connections: 0, bodies: [], paused: false,
 };
 window.dropsim = state;
@@ -29,6 +29,12 @@ const camera = new THREE.PerspectiveCamera(40, 1, 0.005, 100);
 camera.position.set(0.35, 0.3, 0.45);
 const orbit = new OrbitControls(camera, renderer.domElement);
 orbit.enableDamping = true;
+// the page draws when something changed (a frame, the camera, a texture, the window), not on
+// every animation frame: an idle page leaves the CPU (and a software GPU) to the simulation
+let dirty = true;
+function invalidate() { dirty = true; }
+state.invalidate = invalidate;
+orbit.addEventListener("change", invalidate);
 scene.add(new THREE.HemisphereLight(0xdfe8ff, 0x3a3028, 0.25));
 const sun = new THREE.DirectionalLight(0xfff4e6, 1.6);
 sun.position.set(1, 2, 1.2);
@@ -53,6 +59,7 @@ function resize() {
   renderer.setSize(w, h, false);
   camera.aspect = w / h;
   camera.updateProjectionMatrix();
+  invalidate();
 }
 window.addEventListener("resize", resize);
 resize();
@@ -159,8 +166,8 @@ function setTexture(tex, bmp) {
 }
 
 let frameBusy = false, pendingFrame = null;
-async function onFrame(buf) {
-  if (frameBusy) { pendingFrame = buf; return; }      // keep only the newest
+async function onFrame(buf, again = false) {
+  if (frameBusy) { if (!again) pendingFrame = buf; return; }      // keep only the newest
   frameBusy = true;
   try {
     const p = parsePacked(buf);
@@ -183,11 +190,13 @@ async function onFrame(buf) {
     }
     airMesh.count = n;
     airMesh.instanceMatrix.needsUpdate = true;
+    if (!state.bodies.length) state.earlyFrame = buf;    // the bodies are still loading
     state.lastFrame = h;
     state.paused = h.paused;
-    state.frames += 1;
+    if (!again) state.frames += 1;
     showStats(h);
     updateFlat(false);
+    invalidate();
   } finally {
     frameBusy = false;
     if (pendingFrame) { const b = pendingFrame; pendingFrame = null; onFrame(b); }
@@ -199,7 +208,7 @@ function showStats(h) {
   const rows = [
     ["frame", s.frame], ["time", s.time.toFixed(2) + " s"],
     ["simulation", s.sim_fps ? s.sim_fps.toFixed(1) + " frames/s" : "-"],
-    ["page", pageFps.toFixed(1) + " frames/s"],
+    ["page draws", pageFps.toFixed(1) + " /s"],
     ["on surfaces", c.surface - c.trails], ["trails", c.trails], ["in the air", c.air],
     ["water on surfaces", (m.surface + m.trails).toFixed(4) + " g"],
     ["in the air", m.air.toFixed(4) + " g"], ["fell", m.lost.toFixed(4) + " g"],
@@ -270,6 +279,8 @@ async function onHello(h) {
     state.bodies[i].group.matrix.fromArray(state.lastFrame.bodies[i].matrix);
   fitCamera();
   state.ready = true;
+  invalidate();
+  if (state.earlyFrame) { const b = state.earlyFrame; state.earlyFrame = null; onFrame(b, true); }
 }
 
 // ------------------------------------------------------------------ controls
@@ -399,6 +410,7 @@ async function updateFlat(force) {
     bb.mesh.material = use ? showMat : bb.mats.base;
     bb.water.visible = !use;
   }
+  invalidate();
 }
 $("tex-name").onchange = () => updateFlat(true);
 $("tex-body").onchange = () => updateFlat(true);
@@ -408,11 +420,14 @@ $("tex-on-model").onchange = () => updateFlat(false);
 let pageFps = 0, lastT = performance.now();
 function loop(t) {
   requestAnimationFrame(loop);
-  const dt = (t - lastT) / 1000; lastT = t;
+  orbit.update();                      // (dispatches "change" while the camera moves)
+  if (!dirty) return;
+  dirty = false;
+  const dt = (t - lastT) / 1000; lastT = t;      // draws a second (the page draws on change)
   if (dt > 0) pageFps = pageFps ? 0.9 * pageFps + 0.1 / dt : 1 / dt;
-  orbit.update();
   renderer.render(scene, camera);
   state.rendered += 1;
+  state.drawn = state.frames;          // the newest frame that is on the screen
 }
 requestAnimationFrame(loop);
 connect();
