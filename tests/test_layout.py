@@ -148,13 +148,17 @@ def test_no_import_circles():
 
 
 def test_no_module_reaches_into_another_objects_private_attributes():
-    """``obj._name`` only on self/cls (a class's own state), never on another object."""
+    """``obj._name`` only on self/cls (a class's own state), never on another object (the
+    standard library's documented ``os._exit`` aside)."""
+    public = {("os", "_exit")}
     bad = []
     for name, path in modules().items():
         for node in ast.walk(ast.parse(path.read_text())):
             if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
                     and not node.attr.startswith("__")
-                    and not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"))):
+                    and not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"))
+                    and not (isinstance(node.value, ast.Name)
+                             and (node.value.id, node.attr) in public)):
                 bad.append(f"{name}:{node.lineno} .{node.attr}")
     assert not bad, "\n".join(bad)
 

@@ -636,7 +636,10 @@ def test_render_errors_are_named(run, tmp_path):
     from dropsim.render.video import _map_png
 
     (out / "plate_coverage.0002.png").unlink()
-    with pytest.raises(FileProblem, match="no such PNG image"):
+    from dropsim.render.gl import RenderError
+
+    with pytest.raises(RenderError, match="plate_coverage.0002.png: missing; the run folder is "
+                                          "incomplete"):
         _map_png(out, "plate_coverage.0002.png", 32)
     assert "no manifest.json" in error_of("render", tmp_path)
 

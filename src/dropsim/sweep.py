@@ -22,16 +22,19 @@ the others go on.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import itertools
 import json
 import math
+import os
 import re
 import time
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .base.safety import read_json, writable_target
 from .io.scenefile import SceneError, parse_scene, scene_toml
 
 __all__ = ["SweepError", "Variant", "parse_set", "plan", "plan_file", "run_variant", "label",
@@ -91,6 +94,10 @@ def toml_value(text: str, where: str):
                          f"vectors [5, 0, 0], strings \"disc\", true/false)") from None
 
 
+#: a scene-file key path: table names and list indices, dotted
+KEY_PATH = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.([A-Za-z_][A-Za-z0-9_]*|\d+))*")
+
+
 def parse_set(items: list[str]) -> dict:
     """{key: [values]} from ``--set KEY=V1;V2;...`` options (a key given twice adds values)."""
     out: dict[str, list] = {}
@@ -100,7 +107,7 @@ def parse_set(items: list[str]) -> dict:
                              "--set 'environment.wind=[0,0,0];[5,0,0]'")
         key, text = item.split("=", 1)
         key = key.strip()
-        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.([A-Za-z_][A-Za-z0-9_]*|\d+))*", key):
+        if not KEY_PATH.fullmatch(key):
             raise SweepError(f"--set {item!r}: {key!r} is not a scene-file key path such as "
                              "environment.wind, emitters.0.intensity or "
                              "bodies.0.material.mu_kinetic")
@@ -222,7 +229,7 @@ def plan_file(path) -> tuple[Path, dict, list[Variant]]:
     ``mode = "product" | "zip"``, a ``[set]`` table of ``"key" = [values]`` and/or
     ``[[variants]]`` tables of ``"key" = value``. Returns (scene path, its table, variants)."""
     p = Path(path)
-    data = tomllib.loads(p.read_text())
+    data = _toml(p)
     unknown = set(data) - {"scene", "mode", "set", "variants"}
     if unknown:
         raise SweepError(f"{p}: unknown key(s) {sorted(unknown)}; a sweep file has scene, "
@@ -230,12 +237,42 @@ def plan_file(path) -> tuple[Path, dict, list[Variant]]:
     if not isinstance(data.get("scene"), str):
         raise SweepError(f"{p}: scene = \"BASE.toml\" names the scene to vary")
     sets = data.get("set", {})
-    if not isinstance(sets, dict) or not all(isinstance(v, list) for v in sets.values()):
-        raise SweepError(f"{p}: [set] holds \"key\" = [value, value, ...]")
+    if not isinstance(sets, dict) or not all(isinstance(v, list) and v for v in sets.values()):
+        raise SweepError(f"{p}: [set] holds \"key\" = [value, value, ...] (at least one "
+                         "value a key)")
+    for k in sets:
+        _check_key(k, f"{p}: [set] {k!r}")
+    variants = data.get("variants", [])
+    if not isinstance(variants, list) or not all(isinstance(v, dict) and v for v in variants):
+        raise SweepError(f"{p}: variants = {str(variants)[:60]}: write [[variants]] tables of "
+                         "\"key\" = value (one table a variant)")
+    for v in variants:
+        for k in v:
+            _check_key(k, f"{p}: [[variants]] {k!r}")
+    mode = data.get("mode", "product")
+    if mode not in ("product", "zip"):
+        raise SweepError(f"{p}: mode = {str(mode)[:40]!r}: use \"product\" (every combination) "
+                         "or \"zip\" (the i-th values together)")
     scene = (p.parent / data["scene"]).resolve()
     base = load_table(scene)
-    return scene, base, plan(base, scene.parent, sets, data.get("mode", "product"),
-                             data.get("variants", []), name=scene.stem, source=str(scene))
+    return scene, base, plan(base, scene.parent, sets, mode, variants, name=scene.stem,
+                             source=str(scene))
+
+
+def _toml(p: Path) -> dict:
+    """The table of a TOML file, or a SweepError naming the file and the TOML error."""
+    from .base.safety import read_text
+
+    try:
+        return tomllib.loads(read_text(p, "sweep or scene file"))
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError(f"{p}: not valid TOML ({exc})") from None
+
+
+def _check_key(key, where):
+    if not isinstance(key, str) or not KEY_PATH.fullmatch(key):
+        raise SweepError(f"{where}: not a scene-file key path such as environment.wind, "
+                         "emitters.0.intensity or bodies.0.material.mu_kinetic")
 
 
 def load_table(path) -> dict:
@@ -247,10 +284,9 @@ def load_table(path) -> dict:
 
 
 def is_sweep_file(path) -> bool:
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
-        return False
+    """Whether ``path`` is a sweep file (TOML with scene = and [set] or [[variants]]); a file
+    that is not valid TOML is a SweepError naming the error (a scene file would be too)."""
+    data = _toml(Path(path))
     return isinstance(data.get("scene"), str) and ("set" in data or "variants" in data)
 
 
@@ -284,23 +320,30 @@ def run_variant(data: dict, base_dir: str, name: str, source: str, folder: str,
     worker (a plain function of plain arguments)."""
     from .io.run import read_manifest, read_records, run_to_folder
 
+    import warnings
+
     t0 = time.perf_counter()
-    spec = parse_scene(copy.deepcopy(data), Path(base_dir), name=name, source=source)
-    out = Path(folder)
-    state = variant_state(out, spec)
-    if state == "changed":
-        raise SweepError(f"{out}: holds a run of a different scene (the base scene or the "
-                         "variant changed since); give another -o, or --overwrite")
-    if state != "done":
-        run_to_folder(spec, out, overwrite=state == "restart", resume=state == "resume",
-                      device=device)
+    with warnings.catch_warnings(record=True) as caught:
+        # the worker's warnings go back with its result (the command line prints them as
+        # `warning:` lines), not to the worker's stderr
+        warnings.simplefilter("default")
+        spec = parse_scene(copy.deepcopy(data), Path(base_dir), name=name, source=source)
+        out = Path(folder)
+        state = variant_state(out, spec)
+        if state == "changed":
+            raise SweepError(f"{out}: holds a run of a different scene (the base scene or the "
+                             "variant changed since); give another -o, or --overwrite")
+        if state != "done":
+            run_to_folder(spec, out, overwrite=state == "restart", resume=state == "resume",
+                          device=device)
     man = read_manifest(out)
     last = read_records(out, man).last()
     res = {"state_before": state, "frames": man["frames"], "wall_s": time.perf_counter() - t0,
            "run_wall_s": man.get("wall_s"), "counts": last["counts"],
            "mass_budget": last["mass_budget"],
            "mass_landed": last["mass_budget"].get("attached_mass", 0.0),
-           "mass_lost": last["mass_budget"].get("lost", 0.0)}
+           "mass_lost": last["mass_budget"].get("lost", 0.0),
+           "warnings": list(dict.fromkeys(str(w.message) for w in caught))}
     if thumb is not None:
         res["thumb"] = _thumbnail(out, Path(thumb), thumb_size)
     return res
@@ -329,6 +372,12 @@ def sweep_commands(variants, out: Path, base_dir, frames=None) -> list[str]:
     from .base.files import atomic_path
 
     d = Path(out) / "scenes"
+    theirs = [f"scenes/{v.name}.toml" for v in variants
+              if os.path.lexists(d / f"{v.name}.toml") and not _ours(d / f"{v.name}.toml")]
+    if theirs:
+        raise SweepError(f"{out}: holds {', '.join(theirs[:3])}{', ...' if len(theirs) > 3 else ''}"
+                         ", which dropsim sweep did not write; refusing to replace them: move "
+                         "them away or give another -o")
     d.mkdir(parents=True, exist_ok=True)
     lines = []
     for v in variants:
@@ -343,20 +392,68 @@ def sweep_commands(variants, out: Path, base_dir, frames=None) -> list[str]:
     return lines
 
 
+#: a variant's name (and so its folder's, scene file's and thumbnail's): its index, then its
+#: label (:func:`label`); names read back from a sweep.json must look like this too
+VARIANT_NAME = re.compile(r"^\d{4,}-[A-Za-z0-9_.,=+\-]{1,80}$")
+
+
+def variant_folder(out: Path, name, where) -> Path:
+    """``out / name`` for a variant name read from a record, after checking that it is a
+    variant name (one path part, :data:`VARIANT_NAME`) and that the folder is inside ``out``."""
+    if not isinstance(name, str) or not VARIANT_NAME.match(name) or ".." in name:
+        raise SweepError(f"{where}: variant name {str(name)[:80]!r} is not one dropsim makes "
+                         "(NNNN-label); the record was changed by hand or damaged: move it "
+                         "away or give another -o")
+    f = Path(out) / name
+    if f.resolve().parent != Path(out).resolve():
+        raise SweepError(f"{where}: variant folder {name!r} points outside {out}; refusing to "
+                         "touch it")
+    return f
+
+
+def _sweep_files(variants) -> list[str]:
+    """The files a sweep writes beside its run folders (relative to its folder)."""
+    return ["sweep.json", "sheet.png"] + [f"frames/{v.name}.png" for v in variants] + \
+        [f"scenes/{v.name}.toml" for v in variants]
+
+
+def _ours(scene: Path) -> bool:
+    """Whether a variant's scene file is one :func:`sweep_commands` wrote (its first line)."""
+    try:
+        with open(writable_target(scene), "rb") as fh:
+            return fh.readline(200).startswith(b"# dropsim sweep variant ")
+    except (OSError, ValueError):
+        return False
+
+
 def check_folder(out, variants, overwrite: bool = False):
     """Refuse a folder that holds another sweep (a different list of variants), unless
-    ``overwrite``: then the other sweep's run folders (dropsim's, by their marker) go."""
-    p = Path(out) / "sweep.json"
-    if not p.exists():
+    ``overwrite``: then the other sweep's run folders (dropsim's, by their marker) go. A folder
+    with no sweep.json is not a sweep's: files of the user's where the sweep would write (its
+    sheet, thumbnails, scene files or run folders) are refused, with or without
+    ``overwrite``."""
+    out = Path(out)
+    p = out / "sweep.json"
+    if not os.path.lexists(p):
+        if out.is_dir():
+            taken = [n for n in _sweep_files(variants) if os.path.lexists(out / n)] + \
+                [f"{v.name}/" for v in variants if os.path.lexists(out / v.name)]
+            if taken:
+                raise SweepError(f"{out}: holds files this sweep would write ({', '.join(taken[:4])}"
+                                 f"{', ...' if len(taken) > 4 else ''}) and no sweep.json, so "
+                                 "they are not a sweep's; refusing to replace them: move them "
+                                 "away or give another -o")
         return
     try:
-        old = json.loads(p.read_text())
+        old = read_json(p, "sweep record")
         same = old.get("format") == FORMAT and \
             [(v["name"], v["changes"]) for v in old["variants"]] == \
             [(v.name, json.loads(json.dumps(v.changes))) for v in variants]
-    except (OSError, ValueError, KeyError, TypeError):
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         raise SweepError(f"{p}: not a sweep record dropsim can read; move it away or give "
                          "another -o") from None
+    olds = [variant_folder(out, v.get("name") if isinstance(v, dict) else v, p)
+            for v in old["variants"]]
     if same:
         return
     if not overwrite:
@@ -364,9 +461,8 @@ def check_folder(out, variants, overwrite: bool = False):
         raise SweepError(f"{out} holds another sweep ({len(old['variants'])} variants: "
                          f"{first}{', ...' if len(old['variants']) > 3 else ''}); give another "
                          "-o, or --overwrite to replace it")
-    for v in old["variants"]:
-        f = Path(out) / str(v.get("name", ""))
-        if v.get("name") and f.is_dir() and f.parent == Path(out):
+    for f in olds:
+        if f.is_dir() and not f.is_symlink():
             _remove_run(f)
 
 
@@ -376,27 +472,29 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
     """Run every variant through dask.distributed (a LocalCluster of one single-threaded
     worker process per core unless ``scheduler`` names a cluster); returns the sweep record
     (also ``OUT/sweep.json``). ``progress(done, total, record)`` after each variant."""
-    import os
 
     from distributed import Client, LocalCluster, as_completed
 
     from .base.files import write_json
 
     out = Path(out)
+    memory_limit = check_memory_limit(memory_limit)
     check_folder(out, variants, overwrite)
     record = {"format": FORMAT, "version": 1, "scene": source, "out": str(out),
               "variants": [{"index": v.index, "name": v.name, "folder": v.name,
                             "changes": v.changes, "status": "pending"} for v in variants]}
     t0 = time.perf_counter()
-    cluster = None
+    cluster, interrupted = None, False
     if scheduler is None:
         import logging
 
         import dask
 
         n = int(workers or os.cpu_count() or 1)
-        # non-daemonic workers may start children (the bake runs xatlas in a guarded child)
-        with dask.config.set({"distributed.worker.daemon": False}):
+        # non-daemonic workers may start children (the bake runs xatlas in a guarded child);
+        # the worker processes start with Ctrl-C ignored (Python keeps an ignored SIGINT), so
+        # that a Ctrl-C in the terminal stops this process alone, which then closes them
+        with dask.config.set({"distributed.worker.daemon": False}), _sigint_ignored():
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    memory_limit=memory_limit, dashboard_address=":0",
                                    silence_logs=logging.ERROR)
@@ -447,16 +545,73 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
             write_json(out / "sweep.json", record)
             if progress is not None:
                 progress(done, len(variants), rec)
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        with _sigint_ignored():         # a second Ctrl-C does not break the clean-up
+            with contextlib.suppress(Exception):
+                client.close()
+            if cluster is not None:
+                with contextlib.suppress(Exception):
+                    cluster.close()
     record["wall_s"] = time.perf_counter() - t0
+    if interrupted:
+        if out.is_dir():
+            write_json(out / "sweep.json", record)
+        n_done = sum(r["status"] == "done" for r in record["variants"])
+        raise SweepInterrupted(f"interrupted: {n_done} of {len(variants)} variants done and "
+                               f"kept in {out}; rerun the same command to finish the others")
     record["failed"] = sum(r["status"] == "failed" for r in record["variants"])
     if thumbs:
         record["sheet"] = _sheet(record, out)
     write_json(out / "sweep.json", record)
     return record
+
+
+class SweepInterrupted(SweepError):
+    """Ctrl-C (or SIGTERM) stopped a sweep; the finished variants are kept and recorded."""
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored in the block (in the main thread; elsewhere nothing changes), so that
+    child processes started in it inherit the ignore."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+#: the least memory a local worker may be given (it imports Warp and bakes meshes)
+MIN_WORKER_MEMORY = 256 << 20
+
+
+def check_memory_limit(text) -> str | int:
+    """``--memory-limit``: "auto" (an equal share of this machine's memory) or a size (4GB,
+    512MiB, bytes) of at least :data:`MIN_WORKER_MEMORY`; else a SweepError saying so."""
+    if text is None or (isinstance(text, str) and text.strip().lower() == "auto"):
+        return "auto"
+    from dask.utils import parse_bytes
+
+    t = str(text).strip()
+    try:
+        n = parse_bytes(t) if t else None
+    except (ValueError, TypeError, OverflowError):
+        n = None
+    if n is None or not re.search(r"\d", t):
+        raise SweepError(f"--memory-limit {str(text)[:40]!r}: give a size such as 4GB or 512MiB "
+                         "(a worker's memory), or auto")
+    if n < MIN_WORKER_MEMORY:
+        raise SweepError(f"--memory-limit {t}: {n:,} bytes; a worker needs at least "
+                         f"{MIN_WORKER_MEMORY >> 20} MiB (give e.g. 2GB, or auto)")
+    return int(n)
 
 
 def _error_text(exc) -> str:
@@ -473,7 +628,7 @@ def _remove_run(folder: Path):
 
     from .io.run import MARKER
 
-    if not (folder / MARKER).exists():
+    if folder.is_symlink() or not (folder / MARKER).is_file():
         raise SweepError(f"{folder}: not a run folder dropsim wrote (no {MARKER}); move it "
                          "away or choose another -o")
     shutil.rmtree(folder)

@@ -18,14 +18,19 @@ from pathlib import Path
 
 import numpy as np
 
+from .safety import writable_target
+
 __all__ = ["atomic_path", "set_default_mode", "write_png", "read_png", "write_exr", "read_exr",
            "write_json", "glb_unpack", "glb_pack"]
 
 
 @contextlib.contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside ``path``; rename it onto ``path`` if the block succeeds."""
-    path = Path(path)
+    """Yield a temporary path beside ``path``; rename it onto ``path`` if the block succeeds.
+    ``path`` must be missing or a regular file (:func:`~dropsim.base.safety.writable_target`:
+    never a device, pipe, socket, folder or link), checked before and again just before the
+    rename."""
+    path = writable_target(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix + ".part",
                                dir=path.parent)
@@ -33,6 +38,7 @@ def atomic_path(path):
     try:
         yield Path(tmp)
         set_default_mode(tmp)
+        writable_target(path)        # (made meanwhile: a FIFO or link put there during the write)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["NAME_PATTERN", "UserError", "FileProblem", "ResourceProblem", "safe_name", "regular_file", "read_text",
+__all__ = ["NAME_PATTERN", "UserError", "FileProblem", "ResourceProblem", "safe_name", "regular_file",
+           "writable_target", "read_text",
            "inside", "FolderLock", "check_memory", "memory_limit", "png_header",
            "npz_members", "MAX_TEXT_BYTES"]
 
@@ -90,6 +91,36 @@ def regular_file(path, what: str = "file", max_bytes: int | None = None) -> Path
         raise FileProblem(f"{p}: {st.st_size:,} bytes, more than the {max_bytes:,} a {what} may "
                           "have; is this the right file?")
     return p
+
+
+def writable_target(path) -> Path:
+    """``path`` if dropsim may write a file there: a missing path or a regular file (which is
+    replaced whole). A device, named pipe, socket, folder or symbolic link (dangling or not) is
+    refused with one message for every writer: renaming a new file over it would destroy it (a
+    device node replaced by a file), or write where the user did not ask (a link's target)."""
+    p = Path(path)
+    try:
+        st = os.lstat(p)
+    except FileNotFoundError:
+        return p
+    except NotADirectoryError:
+        raise FileProblem(f"{p}: cannot be written (a part of the path is a file, not a "
+                          "folder); choose another output path") from None
+    except OSError as exc:
+        raise FileProblem(f"{p}: cannot be written ({exc.strerror or exc})") from None
+    if stat.S_ISREG(st.st_mode):
+        return p
+    if stat.S_ISLNK(st.st_mode):
+        kind = "a symbolic link" + ("" if os.path.exists(p) else " to nothing")
+    elif stat.S_ISDIR(st.st_mode):
+        kind = "a folder"
+    else:
+        kind = ("a named pipe (FIFO)" if stat.S_ISFIFO(st.st_mode) else
+                "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else
+                "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+    raise FileProblem(f"{p}: is {kind}; dropsim writes only regular files (a new file renamed "
+                      "into place) and will not replace it: remove it or choose another "
+                      "output path")
 
 
 def read_text(path, what: str = "file", max_bytes: int = MAX_TEXT_BYTES) -> str:

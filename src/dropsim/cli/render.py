@@ -10,7 +10,7 @@ from .common import console, finite, parse_size, user_errors
 
 
 def run_render(run_dir, out=None, size=(640, 480), fps=None, azimuth=35.0, elevation=15.0,
-               video=True):
+               video=True, overwrite=False):
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     from ..render.video import render_run
@@ -28,7 +28,7 @@ def run_render(run_dir, out=None, size=(640, 480), fps=None, azimuth=35.0, eleva
 
     try:
         return render_run(run_dir, out, size=size, fps=fps, azimuth=azimuth, elevation=elevation,
-                          video=video, progress=tick)
+                          video=video, progress=tick, overwrite=overwrite)
     finally:
         if "bar" in state:
             state["bar"].stop()
@@ -41,7 +41,10 @@ def main(run_dir: Path = typer.Argument(..., help="A folder written by dropsim s
          fps: float = typer.Option(None, "--fps", help="Video frame rate (default: the run's)."),
          azimuth: float = typer.Option(35.0, "--azimuth", help="Camera azimuth, degrees."),
          elevation: float = typer.Option(15.0, "--elevation", help="Camera elevation, degrees."),
-         no_video: bool = typer.Option(False, "--no-video", help="PNG frames only.")):
+         no_video: bool = typer.Option(False, "--no-video", help="PNG frames only."),
+         overwrite: bool = typer.Option(False, "--overwrite", help="Replace an earlier render "
+                                        "in a -o folder (files dropsim did not write are "
+                                        "kept; RUN_DIR/render is always re-rendered).")):
     """Render a finished run: PNG frames and an MP4 (needs EGL: libegl1, libgl1-mesa-dri)."""
     from ..render.gl import RenderError
 
@@ -52,7 +55,7 @@ def main(run_dir: Path = typer.Argument(..., help="A folder written by dropsim s
     with user_errors():
         try:
             paths, video = run_render(run_dir, out, (w, h), fps, azimuth, elevation,
-                                      not no_video)
+                                      not no_video, overwrite)
         except RenderError as exc:
             raise ValueError(str(exc)) from None
     console.print(f"wrote {len(paths)} frames to {paths[0].parent if paths else out}"

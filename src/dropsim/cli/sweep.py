@@ -2,12 +2,29 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import signal
 from pathlib import Path
 
 import typer
 
+from rich.markup import escape
+
 from .common import console, user_errors
+
+
+@contextlib.contextmanager
+def _sigterm_as_ctrl_c():
+    """SIGTERM stops a sweep as Ctrl-C does (the finished variants are recorded)."""
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def main(scene: Path = typer.Argument(..., help="A scene file (TOML), or a sweep file "
@@ -87,15 +104,24 @@ def main(scene: Path = typer.Argument(..., help="A scene file (TOML), or a sweep
                 msg = (f"{rec['name']}: {rec['status']}" +
                        (f" ({rec['error'][:80]})" if rec["status"] == "failed" else ""))
                 bar.update(task, completed=done, info=msg)
+                for w in rec.get("warnings", []):
+                    bar.console.print(f"[yellow]warning:[/] {escape(rec['name'])}: {escape(w)}",
+                                      highlight=False)
                 if rec["status"] == "failed":
                     bar.console.print(f"[red]failed:[/] {rec['name']}: {rec['error']}",
                                       highlight=False)
 
-            record = S.run_sweep(variants, out, base_path.parent, name, str(base_path),
-                                 scheduler=scheduler, workers=workers,
-                                 memory_limit=memory_limit, device=device, frames=frames,
-                                 overwrite=overwrite, progress=tick, on_client=on_client,
-                                 thumbs=not no_sheet)
+            try:
+                with _sigterm_as_ctrl_c():
+                    record = S.run_sweep(variants, out, base_path.parent, name, str(base_path),
+                                         scheduler=scheduler, workers=workers,
+                                         memory_limit=memory_limit, device=device,
+                                         frames=frames, overwrite=overwrite, progress=tick,
+                                         on_client=on_client, thumbs=not no_sheet)
+            except S.SweepInterrupted as exc:
+                bar.stop()
+                console.print(f"[yellow]{escape(str(exc))}[/]", highlight=False)
+                raise typer.Exit(130) from None
         ok = [r for r in record["variants"] if r["status"] == "done"]
         skipped = sum(r.get("state_before") == "done" for r in ok)
         console.print(f"{len(ok)} of {len(variants)} variants done ({skipped} were already), "

@@ -305,8 +305,9 @@ class Atlas:
     def save(self, path) -> Path:
         """Write the atlas as an uncompressed ``.npz`` (temporary file, then rename)."""
         from ..base.files import set_default_mode
+        from ..base.safety import writable_target
 
-        path = Path(path)
+        path = writable_target(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {"format": FORMAT, "version": FORMAT_VERSION, "dropsim": __version__,
                 "resolution": self.resolution, "band": self.band, "name": self.name,
@@ -317,7 +318,7 @@ class Atlas:
             with os.fdopen(fd, "wb") as fh:
                 np.savez(fh, __meta__=np.array(json.dumps(meta)), **arrays)
             set_default_mode(tmp)
-            os.replace(tmp, path)
+            os.replace(tmp, writable_target(path))
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise

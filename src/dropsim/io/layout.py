@@ -31,7 +31,7 @@ import re
 __all__ = ["MANIFEST", "RECORDS", "INDEX", "STATE", "SUMMARY", "USD", "MARKER", "VIDEO",
            "MAP_KINDS", "FIXED", "map_file", "map_files", "air_file", "mesh_file",
            "render_frame_file", "FRAME_FILE", "MESH_FILE", "AIR_FILE", "RENDER_FILE",
-           "RENDER_DIRS"]
+           "RENDER_DIRS", "RENDER_MARKER"]
 
 MANIFEST = "manifest.json"
 RECORDS = "frames.jsonl"
@@ -42,6 +42,8 @@ USD = "air.usdc"
 MARKER = ".dropsim-run"
 VIDEO = "video.mp4"
 RENDER_DIRS = ("preview", "render")
+#: the file that marks a folder of `dropsim render` output as dropsim's own
+RENDER_MARKER = ".dropsim-render"
 
 #: the per-frame maps of a body, with their file extension
 MAP_KINDS = {"height": "exr", "normal": "png", "wetness": "png", "coverage": "png"}

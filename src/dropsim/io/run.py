@@ -176,7 +176,8 @@ def _owned(out: Path, man, marker) -> set[Path]:
     for sub in layout.RENDER_DIRS:
         d = out / sub
         if d.is_dir() and not d.is_symlink():
-            owned |= {f for f in d.iterdir() if layout.RENDER_FILE.match(f.name) or (
+            owned |= {f for f in d.iterdir() if layout.RENDER_FILE.match(f.name) or
+                      f.name == layout.RENDER_MARKER or (
                 f.name.startswith(".") and ".tmp" in f.name)}
     return {f for f in owned if f.is_symlink() or f.is_file()}
 

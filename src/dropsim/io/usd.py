@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..base.files import set_default_mode
+from ..base.safety import writable_target
 from . import layout
 
 __all__ = ["write_usd", "validate", "UsdMissing"]
@@ -148,7 +149,7 @@ def write_usd(path, air_frames, fps: float, bodies=(), frame_dt: float | None = 
     ``dropsim simulate`` writes them, beside the stage); ``frame_dt`` the seconds per frame.
     """
     Gf, Sdf, Usd, UsdGeom, UsdShade, Vt = _pxr()
-    path = Path(path)
+    path = writable_target(path)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")  # USD needs the suffix
     n = max(len(air_frames), 1)
     frames = list(range(1, n + 1))
@@ -179,7 +180,7 @@ def write_usd(path, air_frames, fps: float, bodies=(), frame_dt: float | None = 
         stage.GetRootLayer().Save()
         del stage
         set_default_mode(tmp)
-        os.replace(tmp, path)
+        os.replace(tmp, writable_target(path))
     finally:
         tmp.unlink(missing_ok=True)
     return path

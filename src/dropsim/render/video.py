@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .gl import RenderError, Renderer, orbit_camera
+from ..base.safety import writable_target
 from ..io import layout
 
 __all__ = ["render_run", "frame_camera", "write_video", "contact_sheet_of"]
@@ -33,7 +34,7 @@ def write_video(path, frames, fps):
     temporary name and renamed."""
     import imageio_ffmpeg
 
-    path = Path(path)
+    path = writable_target(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
     writer = None
@@ -49,7 +50,7 @@ def write_video(path, frames, fps):
         if writer is not None:
             writer.close()
             writer = None
-            os.replace(tmp, path)
+            os.replace(tmp, writable_target(path))
     finally:
         if writer is not None:
             writer.close()
@@ -75,6 +76,9 @@ def _map_png(run, name, resolution):
     from ..base.safety import inside, png_header
 
     p = inside(run, name, "map")
+    if not os.path.lexists(p):
+        raise RenderError(f"{p}: missing; the run folder is incomplete: simulate it again, or "
+                          "--resume it")
     w, h = png_header(p)[:2]
     if (w, h) != (resolution, resolution):
         raise RenderError(f"{p}: {w}x{h}, but the body's maps are {resolution}x{resolution}; "
@@ -97,12 +101,17 @@ def _maps(run, name, f, convention, resolution):
         raise RenderError(f"{run}: frame {f} of {name}: the maps have the wrong channels; the run "
                           "folder is damaged, simulate it again")
     from ..base.files import read_exr
-    from ..base.safety import inside
+    from ..base.safety import inside, regular_file
 
     hp = inside(run, files["height"], "map")
-    height = read_exr(hp).get("Y") if hp.exists() else None
-    if height is not None and height.shape != (resolution, resolution):
-        height = None
+    if not os.path.lexists(hp):
+        raise RenderError(f"{hp}: missing (frame {f} of {name}); the run folder is incomplete: "
+                          "simulate it again, or --resume it")
+    height = read_exr(regular_file(hp, "height map", 1 << 30)).get("Y")
+    if height is None or height.shape != (resolution, resolution) or \
+            not np.isfinite(height).all():
+        raise RenderError(f"{hp}: not a {resolution}x{resolution} height map of finite values "
+                          "(channel Y); the run folder is damaged, simulate it again")
     return (n * 255).round().astype(np.uint8), cov.astype(np.float32) / 255, \
         wet.astype(np.float32) / 255, height
 
@@ -245,12 +254,50 @@ class RunFrames:
                                                for b in self.bodies], air=self.air(self.run, f))
 
 
+def claim_render_folder(out: Path, run: Path, overwrite: bool):
+    """Make ``out`` a folder of render output, as ``simulate`` makes its run folder: an empty
+    (or new) folder gets the marker (:data:`layout.RENDER_MARKER`); a folder holding an earlier
+    render is refused unless ``overwrite``, which removes only the rendered frames and video;
+    files dropsim did not write are never touched, and refused where the render would write
+    over them. RUN/render (the default) is the run's own: an earlier render there is replaced
+    without ``overwrite`` (it is the run's, made from it)."""
+    own_default = out.resolve() == (run / "render").resolve() and (run / layout.MARKER).is_file()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        entries = [f for f in out.iterdir() if f.name != layout.RENDER_MARKER]
+    except OSError as exc:
+        raise RenderError(f"{out}: cannot be used as the output folder ({exc.strerror or exc}); "
+                          "choose another -o") from None
+    ours = (out / layout.RENDER_MARKER).is_file() or own_default
+    mine = [f for f in entries if ours and layout.RENDER_FILE.match(f.name) and f.is_file()
+            and not f.is_symlink()]
+    foreign = sorted(f.name for f in entries if f not in mine)
+    clash = [n for n in foreign if layout.RENDER_FILE.match(n)]
+    if clash:
+        raise RenderError(f"{out}: holds {', '.join(clash[:3])}{', ...' if len(clash) > 3 else ''}"
+                          ", which dropsim did not write (no render marker); refusing to replace "
+                          "them: move them away or choose another -o")
+    if (foreign or (mine and not own_default)) and not overwrite:
+        what = (f"an earlier render ({len(mine)} files)" if mine else
+                f"files dropsim did not write ({', '.join(foreign[:3])}"
+                f"{', ...' if len(foreign) > 3 else ''})")
+        raise RenderError(f"{out}: holds {what}; pass --overwrite to replace the render (files "
+                          "dropsim did not write are kept), or choose another -o")
+    for f in mine:
+        f.unlink(missing_ok=True)
+    from ..base.files import write_json
+
+    write_json(out / layout.RENDER_MARKER, {"format": "dropsim-render-folder",
+                                            "run": str(run.resolve())})
+
+
 def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, elevation=15.0,
-               samples=4, video=True, progress=None, camera=None):
+               samples=4, video=True, progress=None, camera=None, overwrite=False):
     """Render every frame of a run folder into ``out_dir`` (default RUN_DIR/render): PNG frames
     and ``video.mp4``. ``camera``: a :class:`Camera` (default: an orbit camera at ``azimuth``,
-    ``elevation`` framing the bodies). Returns the list of frame paths and the video path (or
-    None)."""
+    ``elevation`` framing the bodies). The folder is claimed as :func:`claim_render_folder`
+    says (``overwrite`` replaces an earlier render). Returns the list of frame paths and the
+    video path (or None)."""
     from ..base.files import write_png
 
     from ..io.run import frames_done, read_manifest
@@ -264,11 +311,14 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
     outs = man.get("outputs", {})
     if not isinstance(outs, dict) or not outs.get("maps", True):
         raise RenderError(f"{run}: the run wrote no maps (outputs.maps = false)")
+    n = frames_done(man)
+    if not n:
+        raise RenderError(f"{run}: the run has no finished frame to render (its manifest "
+                          "counts none); run dropsim simulate (or --resume it) first")
     rf = RunFrames(run, man, size, samples, azimuth, elevation, camera)
     out = Path(out_dir) if out_dir is not None else run / "render"
-    out.mkdir(parents=True, exist_ok=True)
+    claim_render_folder(out, run, overwrite)
     paths = []
-    n = frames_done(man)
 
     def frames():
         for f in range(1, n + 1):
@@ -350,4 +400,4 @@ class Previewer:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
-            os.replace(self._tmp, self.out / layout.VIDEO)
+            os.replace(self._tmp, writable_target(self.out / layout.VIDEO))

@@ -196,13 +196,15 @@ class SimThread(threading.Thread):
                 self.reply(client, {"type": "dropped", "slot": slot, "body": msg.get("body"),
                                     "uv": msg.get("uv")})
                 self._send_frame()
-            elif t == "save_maps":
-                name = sim.save_maps()
-                self.reply(client, {"type": "saved", "what": "maps", "name": name,
-                                    "url": f"/download/{name}"})
-            elif t == "save_scene":
-                name = sim.save_scene()
-                self.reply(client, {"type": "saved", "what": "scene", "name": name,
+            elif t in ("save_maps", "save_scene"):
+                try:
+                    name = sim.save_maps() if t == "save_maps" else sim.save_scene()
+                except CommandError:
+                    raise
+                except (OSError, ValueError) as exc:    # a full disk, a bad target: say so
+                    raise CommandError(f"cannot save: {getattr(exc, 'strerror', None) or exc}") \
+                        from None
+                self.reply(client, {"type": "saved", "what": t[5:], "name": name,
                                     "url": f"/download/{name}"})
             elif t == "ping":
                 self.reply(client, {"type": "pong"})

@@ -19,6 +19,7 @@ import copy
 import dataclasses
 import json
 import math
+import os
 import struct
 import time
 import zipfile
@@ -37,6 +38,8 @@ from ..params import (Environment, MapParams, Material, ParameterError, SurfaceP
 __all__ = ["LiveSim", "LiveTransform", "CommandError", "pack", "unpack", "BAKED", "LIVE_MAPS"]
 
 MAX_AIR_SENT = 20000          # air droplets streamed per frame at most (the largest)
+MAX_SAVES = 200               # saves (maps zips, scene files) a viewer session may write
+MAX_SAVE_BYTES = 2 << 30      # and their bytes in all
 BAKED = ("jump", "position", "islands", "force")        # textures a page may ask for
 LIVE_MAPS = ("height", "normal", "wetness", "coverage")  # streamed every frame
 DROP_RADIUS = 2.5e-3          # m: a clicked droplet's default radius (a hemisphere's)
@@ -508,14 +511,27 @@ class LiveSim:
     def _out(self) -> Path:
         if self.out_dir is None:
             raise CommandError("this viewer was started without an output folder")
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        if len(self.saved) >= MAX_SAVES:
+            raise CommandError(f"this viewer has saved {len(self.saved)} files, the most one "
+                               "session may; restart dropsim view to save more")
+        used = sum(p.stat().st_size for p in self.saved.values() if p.is_file())
+        if used >= MAX_SAVE_BYTES:
+            raise CommandError(f"this viewer's saves hold {used / 2**30:.1f} GiB, the most one "
+                               "session may; restart dropsim view to save more")
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise CommandError(f"cannot save: the output folder {self.out_dir} cannot be made "
+                               f"({exc.strerror or exc}; is it a file?)") from None
+        if not self.out_dir.is_dir():
+            raise CommandError(f"cannot save: {self.out_dir} is not a folder")
         return self.out_dir
 
     def _unique(self, stem: str, suffix: str) -> Path:
         out = self._out()
         p = out / f"{stem}{suffix}"
         k = 1
-        while p.exists():
+        while os.path.lexists(p):      # (a dangling link is taken too: never written through)
             p = out / f"{stem}-{k}{suffix}"
             k += 1
         return p

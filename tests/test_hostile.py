@@ -1,0 +1,335 @@
+"""Hostile and careless input against every writer and the commands that own folders (the
+data-loss half of the reliability issue): no device, pipe, socket or link is ever replaced by a
+file; names read back from dropsim's own records are checked before they become paths;
+`render` and `sweep` own their output folders as `simulate` does; the viewer never writes
+through a dangling link and says why a save cannot happen. Commands run in-process through
+Typer's CliRunner (one `error:` line, exit code 2) unless a signal is part of the case."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from dropsim.base.files import atomic_path, write_json
+from dropsim.base.safety import FileProblem, writable_target
+from test_reliability import cli, error_of, flat, scene_file
+
+TARGET_MESSAGE = "dropsim writes only regular files"
+
+
+def _kinds(tmp_path):
+    """Paths of every kind of thing that is not a regular file or missing."""
+    out = {}
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    out["a named pipe (FIFO)"] = fifo
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to(tmp_path / "nothing-here")
+    out["a symbolic link to nothing"] = dangling
+    target = tmp_path / "target.txt"
+    target.write_text("the user's")
+    link = tmp_path / "link"
+    link.symlink_to(target)
+    out["a symbolic link"] = link
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    out["a folder"] = folder
+    sock = tmp_path / "sock"
+    s = socket.socket(socket.AF_UNIX)
+    s.bind(str(sock))
+    s.close()
+    out["a socket"] = sock
+    if os.geteuid() == 0:     # a character device like /dev/full, made here (never the real one)
+        dev = tmp_path / "full"
+        os.mknod(dev, stat.S_IFCHR | 0o600, os.makedev(1, 7))
+        out["a device"] = dev
+    return out
+
+
+def _fingerprint(p: Path):
+    st = os.lstat(p)
+    return stat.S_IFMT(st.st_mode), st.st_ino, os.readlink(p) if p.is_symlink() else None
+
+
+def test_every_writer_refuses_what_is_not_a_regular_file_with_one_message(tmp_path):
+    for kind, p in _kinds(tmp_path).items():
+        before = _fingerprint(p)
+        with pytest.raises(FileProblem) as e:
+            with atomic_path(p) as tmp:
+                Path(tmp).write_text("x")
+        assert f"{p}: is {kind};" in str(e.value) and TARGET_MESSAGE in str(e.value)
+        with pytest.raises(FileProblem, match=TARGET_MESSAGE):
+            write_json(p, {"a": 1})
+        assert _fingerprint(p) == before, kind               # untouched
+    assert (tmp_path / "target.txt").read_text() == "the user's"
+    assert not list(tmp_path.glob(".*.part"))                 # no temporary file left
+    assert writable_target(tmp_path / "new.json") == tmp_path / "new.json"
+    (tmp_path / "plain.json").write_text("{}")
+    write_json(tmp_path / "plain.json", {"b": 2})             # a regular file is replaced
+    assert json.loads((tmp_path / "plain.json").read_text()) == {"b": 2}
+
+
+def test_a_target_that_becomes_a_link_during_the_write_is_refused(tmp_path):
+    p = tmp_path / "out.json"
+    with pytest.raises(FileProblem, match="symbolic link"):
+        with atomic_path(p) as tmp:
+            Path(tmp).write_text("new")
+            p.symlink_to(tmp_path / "elsewhere")              # made while the file is written
+    assert p.is_symlink() and not (tmp_path / "elsewhere").exists()
+
+
+@pytest.mark.parametrize("command", [["scene-reference", "-o"], ["export-mesh", "RUN", "-o"]])
+def test_commands_refuse_a_device_or_pipe_as_output(tmp_path, command):
+    kinds = _kinds(tmp_path)
+    for kind in ("a device", "a named pipe (FIFO)", "a symbolic link to nothing"):
+        if kind not in kinds:
+            continue
+        p = kinds[kind]
+        before = _fingerprint(p)
+        args = [a if a != "RUN" else "builtin:plane" for a in command]
+        if command[0] == "export-mesh":
+            code, out = cli("bake", "builtin:plane", "-r", "32", "-o", tmp_path / "b")
+            assert code == 0, out
+            args = ["export-mesh", tmp_path / "b", "-o"]
+            target = tmp_path / "o"
+            target.mkdir(exist_ok=True)
+            if (target / "plane.obj").exists() or (target / "plane.obj").is_symlink():
+                (target / "plane.obj").unlink()
+            os.symlink(p, target / "plane.obj") if kind != "a symbolic link to nothing" else \
+                (target / "plane.obj").symlink_to(tmp_path / "gone")
+            line = error_of(*args, target)
+            assert TARGET_MESSAGE in flat(line)
+            assert (target / "plane.obj").is_symlink()
+        else:
+            line = error_of(*args, p)
+            assert f"is {kind}" in flat(line) and TARGET_MESSAGE in flat(line), line
+            assert "wrote" not in line
+        assert _fingerprint(p) == before
+
+
+# ---------------------------------------------------------------------- sweeps
+SWEEP_SCENE = """name = "s"
+[simulation]
+fps = 30
+substeps = 5
+frames = 1
+capacity = 500
+[[bodies]]
+name = "plate"
+mesh = "builtin:plane"
+scale = 0.1
+resolution = 32
+[[emitters]]
+type = "rain"
+intensity = 5.0
+height = 0.2
+size = [0.1, 0.1]
+"""
+
+
+@pytest.mark.parametrize("name", ["..", ".", "../x", "/etc", "a/b", "0000-ok/../..", "", 5,
+                                  None, "0000-" + "x" * 300])
+def test_a_forged_variant_name_in_sweep_json_touches_nothing(tmp_path, name):
+    myrun = tmp_path / "myrun"
+    myrun.mkdir()
+    (myrun / ".dropsim-run").write_text("{}")                 # the parent is a run folder
+    (myrun / "precious.txt").write_text("keep me")
+    sweeps = myrun / "sweeps"
+    sweeps.mkdir()
+    forged = {"format": "dropsim-sweep", "version": 1,
+              "variants": [{"index": 0, "name": name, "changes": {}}]}
+    (sweeps / "sweep.json").write_text(json.dumps(forged))
+    s = scene_file(tmp_path, SWEEP_SCENE, "s.toml")
+    line = error_of("sweep", s, "--set", "emitters.0.intensity=5;10", "--overwrite", "-o", sweeps)
+    assert "variant name" in line and "is not one dropsim makes" in line, line
+    assert (myrun / "precious.txt").read_text() == "keep me"
+    assert (sweeps / "sweep.json").read_text() == json.dumps(forged)
+
+
+def test_a_sweep_never_writes_over_a_users_files_in_its_folder(tmp_path):
+    s = scene_file(tmp_path, SWEEP_SCENE, "s.toml")
+    out = tmp_path / "out"
+    for rel in ("sheet.png", "frames/0000-intensity=5.png", "scenes/0001-intensity=10.toml"):
+        (out / rel).parent.mkdir(parents=True, exist_ok=True)
+        (out / rel).write_text(f"the user's {rel}")
+        for extra in ([], ["--overwrite"]):
+            line = error_of("sweep", s, "--set", "emitters.0.intensity=5;10", "-o", out, *extra)
+            assert "holds files this sweep would write" in line and rel in line, line
+        assert (out / rel).read_text() == f"the user's {rel}"
+        (out / rel).unlink()
+    # --print-commands writes the scene files too: the same refusal
+    (out / "scenes" / "0000-intensity=5.toml").write_text("mine")
+    line = error_of("sweep", s, "--set", "emitters.0.intensity=5;10", "--print-commands", "-o",
+                    out)
+    assert "scenes/0000-intensity=5.toml" in line
+    assert (out / "scenes" / "0000-intensity=5.toml").read_text() == "mine"
+
+
+@pytest.mark.parametrize("text,why", [
+    ("variants = 5", "write [[variants]] tables"),
+    ("variants = [1, 2]", "write [[variants]] tables"),
+    ("mode = 3\n[set]\n\"emitters.0.intensity\" = [1, 2]", "mode = "),
+    ("mode = \"diagonal\"\n[set]\n\"emitters.0.intensity\" = [1, 2]", "use \"product\""),
+    ("[set]\n\"emitters.0.intensity\" = []", "at least one value"),
+    ("[set]\n\"../../x\" = [1]", "not a scene-file key path"),
+    ("[[variants]]\n\"a b\" = 1", "not a scene-file key path"),
+    ("[set\n", "not valid TOML"),
+])
+def test_sweep_files_are_validated(tmp_path, text, why):
+    scene_file(tmp_path, SWEEP_SCENE, "s.toml")
+    p = tmp_path / "sweep.toml"
+    p.write_text(f'scene = "s.toml"\n{text}\n')
+    line = error_of("sweep", p, "-o", tmp_path / "out")
+    assert why in line and "sweep.toml" in line, line
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_invalid_toml_scene_is_named_not_nothing_to_sweep(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('name = "x"\n[simulation\n')
+    line = error_of("sweep", p, "--set", "emitters.0.intensity=5", "-o", tmp_path / "o")
+    assert "not valid TOML" in line and "bad.toml" in line
+
+
+@pytest.mark.parametrize("value,why", [("-5GB", "at least 256 MiB"), ("1B", "at least 256 MiB"),
+                                       ("", "give a size"), ("lots", "give a size"),
+                                       ("0.5", "at least 256 MiB"), ("1e400GB", "give a size")])
+def test_memory_limits_are_validated_before_a_cluster_starts(tmp_path, value, why):
+    s = scene_file(tmp_path, SWEEP_SCENE, "s.toml")
+    t = time.perf_counter()
+    line = error_of("sweep", s, "--set", "emitters.0.intensity=5", "--memory-limit", value,
+                    "-o", tmp_path / "o")
+    assert "--memory-limit" in line and why in line, line
+    assert time.perf_counter() - t < 30                       # refused, not a hang
+    assert not (tmp_path / "o").exists()
+
+
+def test_memory_limit_values_that_are_accepted():
+    from dropsim.sweep import check_memory_limit
+
+    assert check_memory_limit("auto") == "auto" and check_memory_limit(" AUTO ") == "auto"
+    assert check_memory_limit("2GB") == 2_000_000_000
+    assert check_memory_limit("512MiB") == 512 << 20
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_sweep_with_one_line_and_a_rerun_finishes_it(tmp_path):
+    s = scene_file(tmp_path, SWEEP_SCENE.replace("frames = 1", "frames = 400"), "s.toml")
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "dropsim", "sweep", str(s), "--set",
+           "emitters.0.intensity=5;10;15;20", "--workers", "2", "--no-sheet", "-o", str(out)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         env=dict(os.environ, PYTHONUNBUFFERED="1", COLUMNS="200"),
+                         start_new_session=True)
+    t0 = time.time()
+    while time.time() - t0 < 120 and not any(out.glob("*/frames.jsonl")):
+        time.sleep(0.2)
+    os.killpg(p.pid, signal.SIGINT)          # as a terminal does: the whole process group
+    text, _ = p.communicate(timeout=120)
+    assert p.returncode == 130, text
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+    assert "interrupted:" in text and "rerun the same command" in text, text
+    rec = json.loads((out / "sweep.json").read_text())
+    assert {v["status"] for v in rec["variants"]} <= {"pending", "done"}
+
+
+# ---------------------------------------------------------------------- render
+@pytest.fixture
+def lit(lit_run, tmp_path):
+    """A private copy of the 3-frame run folder (tests change it)."""
+    run = tmp_path / "run"
+    shutil.copytree(lit_run, run)
+    return run
+
+
+@pytest.mark.parametrize("name", ["video.mp4", "frame.0001.png"])
+def test_render_never_replaces_a_users_files_in_its_folder(lit, tmp_path, name):
+    h = tmp_path / "h"
+    h.mkdir()
+    (h / name).write_text("the user's")
+    for extra in ([], ["--overwrite"]):
+        line = error_of("render", lit, "-o", h, "--size", "64x48", *extra)
+        assert name in line and "dropsim did not write" in line, line
+    assert (h / name).read_text() == "the user's"
+
+
+def test_render_owns_its_folder_as_simulate_does(lit, tmp_path):
+    h = tmp_path / "h"
+    code, out = cli("render", lit, "-o", h, "--size", "64x48", "--no-video")
+    assert code == 0, out
+    assert sorted(p.name for p in h.iterdir()) == [".dropsim-render", "frame.0001.png",
+                                                   "frame.0002.png", "frame.0003.png"]
+    line = error_of("render", lit, "-o", h, "--size", "64x48", "--no-video")
+    assert "an earlier render" in line and "--overwrite" in line
+    (h / "notes.txt").write_text("mine")
+    (h / "frame.0009.png").write_bytes((h / "frame.0001.png").read_bytes())   # a stale frame
+    code, out = cli("render", lit, "-o", h, "--size", "64x48", "--no-video", "--overwrite")
+    assert code == 0, out
+    assert (h / "notes.txt").read_text() == "mine"             # kept
+    assert not (h / "frame.0009.png").exists()                 # its own stale frame went
+    # the run's own render folder is re-rendered in place
+    for _ in range(2):
+        code, out = cli("render", lit, "--size", "64x48", "--no-video")
+        assert code == 0, out
+
+
+def test_render_refuses_an_empty_run(lit):
+    man = json.loads((lit / "manifest.json").read_text())
+    man["frames"] = 0
+    man["checkpoint"] = 0
+    (lit / "manifest.json").write_text(json.dumps(man))
+    line = error_of("render", lit, "--size", "64x48")
+    assert "no finished frame" in line
+    assert not (lit / "render").exists()
+
+
+def test_render_refuses_a_fifo_or_a_missing_height_map_by_name(lit):
+    h = next(lit.glob("*_height.0002.exr"))
+    h.unlink()
+    line = error_of("render", lit, "--size", "64x48", "--no-video")
+    assert f"{h.name}: missing" in line
+    os.mkfifo(h)
+    t = time.perf_counter()
+    line = error_of("render", lit, "--size", "64x48", "--no-video")
+    assert h.name in line and "named pipe" in line
+    assert time.perf_counter() - t < 60
+
+
+def test_render_refuses_nan_in_the_scene_it_ran(lit):
+    man = json.loads((lit / "manifest.json").read_text())
+    man["scene_data"]["bodies"][0]["scale"] = float("nan")
+    (lit / "manifest.json").write_text(json.dumps(man))
+    line = error_of("render", lit, "--size", "64x48")
+    assert "scale" in line and "finite" in line, line
+
+
+# ---------------------------------------------------------------------- the viewer's saves
+def test_the_viewer_never_saves_through_a_dangling_link_and_says_why_it_cannot_save(tmp_path):
+    from dropsim.viewer.session import CommandError, LiveSim
+    from test_viewer import plane_spec
+
+    out = tmp_path / "saves"
+    out.mkdir()
+    sim = LiveSim(plane_spec(), resolution=32, out_dir=out)
+    stem = f"{sim.spec.name}-frame{sim.frame:05d}"
+    (out / f"{stem}.toml").symlink_to(tmp_path / "elsewhere.toml")
+    name = sim.save_scene()
+    assert name == f"{stem}-1.toml" and (out / name).is_file()
+    assert not (tmp_path / "elsewhere.toml").exists()
+    assert (out / f"{stem}.toml").is_symlink()
+    shutil.rmtree(out)
+    out.write_text("a file where the folder was")
+    for save in (sim.save_scene, sim.save_maps):
+        with pytest.raises(CommandError, match="cannot save"):
+            save()
+    assert out.read_text() == "a file where the folder was"
