@@ -193,12 +193,14 @@ def test_kernel_modules_are_found():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", kernel_modules())
-def test_kernel_module_compiles_for_cuda(name, tmp_path):
+def test_kernel_module_compiles_for_cuda(name):
     """Every kernel of the module, compiled to PTX for sm_90 with NVRTC (catches CUDA-only
-    compile errors on a machine without a GPU)."""
+    compile errors on a machine without a GPU). Into Warp's kernel cache, keyed by the hash of
+    the module's kernels and options: a module compiled before, unchanged, is not compiled
+    again (its PTX is there only because that compile succeeded)."""
     from dropsim.backend import warp
 
     wp = warp()
     m = importlib.import_module(name)
-    paths = wp.compile_aot_module(m, arch=90, use_ptx=True, module_dir=tmp_path)
+    paths = wp.compile_aot_module(m, arch=90, use_ptx=True)
     assert paths and all(Path(p).stat().st_size > 0 for p in paths)

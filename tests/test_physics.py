@@ -181,12 +181,15 @@ class SpinUp:
 
 
 @pytest.mark.slow
-def test_pinned_droplet_lets_go_when_centrifugal_beats_retention(device):
-    """A droplet at radius r on a horizontal plate spun up slowly is held while
-    m r sqrt(w^4 + alpha^2) <= F_0 = gamma w_c dcos (Furmidge) and lets go at that w (5 %)."""
+@pytest.mark.parametrize("alpha", [5.0, 10.0])
+def test_pinned_droplet_lets_go_when_centrifugal_beats_retention(device, alpha):
+    """A droplet at radius r on a horizontal plate spun up at alpha rad/s^2 is held while
+    m r sqrt(w^4 + alpha^2) <= F_0 = gamma w_c dcos (Furmidge) and lets go at that w (5 %).
+    (At these spin-ups the tangential term alpha^2 is 2-8 % of w^4: the law's both terms count;
+    a slower spin-up, 0.5 rad/s^2, gave the same 0.02 % agreement in 10 times the steps.)"""
     mat = Material(mu_kinetic=0.0, mu_static=0.0, beta=50.0, pinning=1.0, adhesion=1.0,
                    contact_angle=90.0, advancing_angle=100.0, receding_angle=70.0)
-    alpha, r, m = 0.5, 0.3, 2e-5
+    r, m = 0.3, 2e-5
     sc, b = plate(device, SpinUp(alpha), mat)
     sc.add_droplets_at_points(b, [[r, 0.0, 0.0]], m)
     w = Water()

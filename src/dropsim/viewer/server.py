@@ -23,6 +23,7 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import json
+import logging
 import queue
 import threading
 import time
@@ -31,6 +32,7 @@ import warnings
 from pathlib import Path
 
 from aiohttp import WSMsgType, web
+from aiohttp.http_exceptions import HttpProcessingError
 
 from .session import CommandError, LiveSim
 
@@ -102,6 +104,30 @@ class Client:
                 return
 
 
+class _BadRequestLine(logging.Filter):
+    """aiohttp answers a malformed HTTP request (a path over 8,190 bytes, raw non-ASCII, a
+    duplicate Host, garbage) with 400 and logs it with a traceback; this keeps the log to one
+    line a request (any web page can send those at the port)."""
+
+    def filter(self, record):
+        exc = record.exc_info[1] if record.exc_info else None
+        if isinstance(exc, HttpProcessingError):
+            text = str(getattr(exc, "message", "") or type(exc).__name__)
+            first = (text.strip().splitlines() or [""])[0][:120]
+            record.msg = "dropsim view: refused a malformed HTTP request (400: %s)"
+            record.args = (first,)
+            record.exc_info = record.exc_text = None
+            record.stack_info = None
+        return True
+
+
+def quiet_bad_requests():
+    """Install :class:`_BadRequestLine` on aiohttp's server logger (once)."""
+    log = logging.getLogger("aiohttp.server")
+    if not any(isinstance(f, _BadRequestLine) for f in log.filters):
+        log.addFilter(_BadRequestLine())
+
+
 class SimThread(threading.Thread):
     """Steps the LiveSim; takes commands from a queue; publishes frames to the loop."""
 
@@ -115,6 +141,29 @@ class SimThread(threading.Thread):
         self.stop_flag = threading.Event()
         self.error: str | None = None
         self.frames = 0
+        # the newest value of each control waiting to be set: a burst of `set`s of one key
+        # (a dragged slider, a flood) takes one queue place and runs once
+        self._sets: dict[str, tuple] = {}
+        self._sets_lock = threading.Lock()
+
+    def put(self, kind, msg, client):
+        """Queue a client's command (queue.Full when too many wait); a `set` of a key that
+        already waits replaces that one's value."""
+        key = msg.get("key") if kind == "set" else None
+        if isinstance(key, str):
+            with self._sets_lock:
+                if key in self._sets:
+                    self._sets[key] = (msg, client)
+                    return
+                self._sets[key] = (msg, client)
+            try:
+                self.commands.put_nowait(("set-key", key, None))
+            except queue.Full:
+                with self._sets_lock:
+                    self._sets.pop(key, None)
+                raise
+            return
+        self.commands.put_nowait((kind, msg, client))
 
     def call(self, fn, *args):
         """Run ``fn(*args)`` on this thread; a concurrent Future of its result."""
@@ -134,7 +183,11 @@ class SimThread(threading.Thread):
                 item = None
             if item is not None:
                 self._handle(*item)
-                continue
+                # commands never hold frames back by more than a frame's time: once the
+                # next frame is due (and a frame's time past it), the frame goes first
+                if self.paused or self.error or \
+                        time.perf_counter() < next_t + self.sim.frame_dt:
+                    continue
             if self.paused or self.error:
                 continue
             self._advance()
@@ -157,6 +210,12 @@ class SimThread(threading.Thread):
 
     def _handle(self, kind, msg, client):
         sim = self.sim
+        if kind == "set-key":
+            with self._sets_lock:
+                got = self._sets.pop(msg, None)
+            if got is None:
+                return
+            kind, (msg, client) = "set", got
         if kind == "call":
             fn, args, fut = msg
             try:
@@ -242,6 +301,7 @@ class Viewer:
         app.router.add_get("/texture/{body}/{name}", self._texture)
         app.router.add_get("/download/{name}", self._download)
         app.router.add_get("/ws", self._ws)
+        quiet_bad_requests()
         self.runner = web.AppRunner(app, access_log=None, shutdown_timeout=0.25)
         await self.runner.setup()
         site = web.TCPSite(self.runner, self.host, self.port)
@@ -374,13 +434,19 @@ class Viewer:
         cid = self._next_id
         self._next_id += 1
         c = Client(ws, cid)
-        self.clients[cid] = c
+        self.clients[cid] = c            # registered and removed in one try/finally
         sender = asyncio.create_task(c.sender())
-        hello = json.dumps(await self._on_thread(self.sim.hello))
-        c.texts.append(hello)       # (after the await: the sender swaps the list meanwhile)
-        c.frame = self.latest
-        c.wake.set()
         try:
+            try:
+                hello = json.dumps(await asyncio.wrap_future(self.thread.call(self.sim.hello)))
+            except queue.Full:           # the simulation is swamped: say so in the stream, close
+                await ws.send_str(json.dumps({"type": "error", "message": "the viewer is busy "
+                                              "(too many requests waiting); reload the page"}))
+                await ws.close()
+                return ws
+            c.texts.append(hello)   # (after the await: the sender swaps the list meanwhile)
+            c.frame = self.latest
+            c.wake.set()
             async for m in ws:
                 if m.type == WSMsgType.TEXT:
                     self._command(c, m.data)
@@ -412,7 +478,7 @@ class Viewer:
             return self._error(c, f"unknown message type {msg['type'][:40]!r}; the types are: "
                                   f"{', '.join(sorted(TYPES))}")
         try:
-            self.thread.commands.put_nowait((msg["type"], msg, c.id))
+            self.thread.put(msg["type"], msg, c.id)
         except queue.Full:
             self._error(c, "too many requests waiting; slow down")
 
