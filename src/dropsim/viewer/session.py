@@ -22,6 +22,7 @@ import math
 import os
 import struct
 import time
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -38,6 +39,9 @@ from ..params import (Environment, MapParams, Material, ParameterError, SurfaceP
 __all__ = ["LiveSim", "LiveTransform", "CommandError", "pack", "unpack", "BAKED", "LIVE_MAPS"]
 
 MAX_AIR_SENT = 20000          # air droplets streamed per frame at most (the largest)
+GUARD_HIGH = 0.7              # pool fraction in use above which rain and trails scale back
+GUARD_LOW = 0.35              # and below which they come back
+GUARD_STOP = 0.85             # above which both stop until the pool empties
 MAX_SAVES = 200               # saves (maps zips, scene files) a viewer session may write
 MAX_SAVE_BYTES = 2 << 30      # and their bytes in all
 BAKED = ("jump", "position", "islands", "force")        # textures a page may ask for
@@ -253,6 +257,9 @@ class LiveSim:
         self.painters = [Painter.for_body(sc, b, spec.maps) for b in sc.bodies]
         self._rain = [e for e in sc.emitters if type(e).__name__ == "Rain"]
         self._rain_off = False
+        self.guard, self.guard_note = 1.0, None     # the pool guard (see _guard_pool)
+        self._used = 0.0
+        self._params0 = sc.params
         self.frame = 0
         self.wall_per_frame = 0.0
         self._last_maps = [None] * len(sc.bodies)
@@ -299,7 +306,7 @@ class LiveSim:
                         raise CommandError("this scene has no rain emitter; add a "
                                            "[[emitters]] of type 'rain' to its scene file")
                 else:
-                    self._set_rain(v)
+                    self._rain_at(v)
             elif key == "wind":
                 sc.control.set_wind(v)
             elif key == "tilt":
@@ -325,6 +332,8 @@ class LiveSim:
         except ParameterError as exc:
             raise CommandError(str(exc)) from None
         self.controls[key] = v
+        if self.guard < 1.0 and key in ("rain", "trail_subdivision"):
+            self._apply_guard(self.guard, self._used)       # the guard's scale still holds
         return v
 
     def _movable(self):
@@ -334,6 +343,14 @@ class LiveSim:
         for i, t in enumerate(self.transforms):
             if t is not None:
                 self.scene.control.moved(i)   # a turning body reaches further: the kill plane
+
+    def _rain_at(self, v: float):
+        """The user's rain ``v`` (mm/h; 0: off) through the pool guard's scale."""
+        if v <= 0 or self.guard > 0:
+            self._set_rain(v * self.guard if v > 0 else v)
+        else:
+            self._set_rain(0.0)                     # stopped by the guard, not by the user
+            self._rain_off = False
 
     def _set_rain(self, v: float):
         sc = self.scene
@@ -367,7 +384,8 @@ class LiveSim:
         """A droplet at ``uv`` on ``body`` (index), at rest; returns its slot."""
         sc = self.scene
         if isinstance(body, bool) or not isinstance(body, int) or not 0 <= body < len(sc.bodies):
-            raise CommandError(f"body={body!r}: must be a body index in [0, {len(sc.bodies) - 1}]")
+            raise CommandError(f"body={short(body)}: must be a body index in "
+                               f"[0, {len(sc.bodies) - 1}]")
         uv = _vector(uv, "uv", 2, 1.0)
         if not all(0.0 <= x <= 1.0 for x in uv):
             raise CommandError(f"uv={list(uv)}: must be in [0, 1]")
@@ -389,9 +407,49 @@ class LiveSim:
                                         start=self.frame))
         self._snap = sc.snapshot()
         sc.check_finite(self.frame, self._snap)
+        self._guard_pool()
         self.paint(self.frame_dt)
         dt = time.perf_counter() - t0
         self.wall_per_frame = dt if self.wall_per_frame == 0 else 0.8 * self.wall_per_frame + 0.2 * dt
+
+    def _guard_pool(self):
+        """Keep the simulation running whatever the controls say: when the droplets fill more
+        than :data:`GUARD_HIGH` of the pool (or would in two frames at this rate), the rain and
+        the trail shedding are halved, a frame at a time, down to 1/64 (fewer trail droplets a
+        shedding too); above :data:`GUARD_STOP` (now or in two frames) both stop. They come back, doubling a frame,
+        once the pool empties below :data:`GUARD_LOW`. ``guard_note`` says so on the page; the
+        controls keep the values the user chose."""
+        free = self._snap.counts()["free"]
+        used = 1.0 - free / max(self.spec.capacity, 1)
+        grew, self._used = used - self._used, used
+        g = self.guard
+        ahead = used + 2 * max(grew, 0.0)          # where two more frames like this one lead
+        if ahead > GUARD_STOP:
+            g = 0.0
+        elif ahead > GUARD_HIGH:
+            g = g / 2 if g > 1 / 64 else g
+        elif used < GUARD_LOW and g < 1.0:
+            g = 1 / 64 if g == 0 else min(1.0, g * 2)
+        if g != self.guard:
+            self._apply_guard(g, used)
+
+    def _apply_guard(self, g: float, used: float):
+        sc = self.scene
+        self.guard = g
+        if self._rain:
+            with warnings.catch_warnings():        # (the aim warning was given when set)
+                warnings.simplefilter("ignore")
+                self._rain_at(float(self.controls["rain"]))
+        halvings = 0 if g >= 1 else (7 if g == 0 else round(math.log2(1 / g)))
+        p = self._params0
+        sc.params = dataclasses.replace(
+            sc.params, trail_spacing=min(p.trail_spacing * 2 ** halvings, 100.0),
+            trail_subdivision=max(0, int(self.controls["trail_subdivision"]) - halvings),
+            trail_speed=p.trail_speed if g > 0 else 1e3)
+        self.guard_note = None if g == 1.0 else (
+            f"the droplet pool is {used:.0%} full: rain and trail shedding "
+            + ("stopped" if g == 0 else f"run at {g:.3g} of the controls' rate")
+            + " until it empties (raise capacity in the scene file for more)")
 
     def snapshot(self):
         """The pool as of now, read once until something changes it."""
@@ -411,7 +469,8 @@ class LiveSim:
                 "mass_g": {k: v * 1e3 for k, v in mb.items()
                            if k in ("surface", "trails", "air", "lost", "evaporated", "film",
                                     "added")},
-                "sim_fps": (1.0 / self.wall_per_frame) if self.wall_per_frame > 0 else None}
+                "sim_fps": (1.0 / self.wall_per_frame) if self.wall_per_frame > 0 else None,
+                "guard": {"scale": self.guard, "note": self.guard_note}}
 
     def frame_message(self, paused: bool = False) -> bytes:
         sc = self.scene
@@ -474,7 +533,8 @@ class LiveSim:
         PNG (row 0 at v = 1)."""
         sc = self.scene
         if isinstance(body, bool) or not isinstance(body, int) or not 0 <= body < len(sc.bodies):
-            raise CommandError(f"body={body!r}: must be a body index in [0, {len(sc.bodies) - 1}]")
+            raise CommandError(f"body={short(body)}: must be a body index in "
+                               f"[0, {len(sc.bodies) - 1}]")
         if name not in BAKED + LIVE_MAPS:
             raise CommandError(f"texture {name!r}: choose from {', '.join(BAKED + LIVE_MAPS)}")
         b = sc.bodies[body]

@@ -203,6 +203,7 @@ async function onFrame(buf, again = false) {
   }
 }
 
+let lastGuardNote = null;
 function showStats(h) {
   const s = h.stats, c = s.counts, m = s.mass_g;
   const rows = [
@@ -214,6 +215,9 @@ function showStats(h) {
     ["in the air", m.air.toFixed(4) + " g"], ["fell", m.lost.toFixed(4) + " g"],
     ["added", m.added.toFixed(4) + " g"],
   ];
+  const g = s.guard || { scale: 1, note: null };
+  if (g.scale < 1) rows.push(["pool guard", `rain and trails × ${g.scale}`]);
+  if (g.note !== lastGuardNote) { if (g.note) note(g.note, "warning"); lastGuardNote = g.note; }
   $("stats").innerHTML = rows.map(([k, v]) => `<tr><td>${k}</td><td>${v}</td></tr>`).join("");
   $("pause").textContent = h.paused ? "resume" : "pause";
 }
