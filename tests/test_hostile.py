@@ -333,3 +333,79 @@ def test_the_viewer_never_saves_through_a_dangling_link_and_says_why_it_cannot_s
         with pytest.raises(CommandError, match="cannot save"):
             save()
     assert out.read_text() == "a file where the folder was"
+
+
+# ---------------------------------------------------------------------- ranges that hold
+def test_the_contact_angle_range_ends_where_the_law_holds():
+    from dropsim.io.scenefile import SceneError, parse_scene
+    from dropsim.viewer.session import CommandError, LiveSim
+    from test_viewer import plane_spec
+
+    def body(**mat):
+        return {"bodies": [{"name": "p", "mesh": "builtin:plane", "resolution": 16,
+                            "material": mat}]}
+    for key in ("contact_angle", "advancing_angle", "receding_angle"):
+        with pytest.raises(SceneError, match=r"\[1, 170\]"):
+            parse_scene(body(**{key: 171.0}))
+    parse_scene(body(contact_angle=170.0, advancing_angle=170.0, receding_angle=160.0))
+    sim = LiveSim(plane_spec(), resolution=32)
+    with pytest.raises(CommandError, match="170"):
+        sim.set("contact_angle", 179)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tilt", [10.0, 35.0])
+def test_droplets_at_the_top_of_the_contact_angle_range_stay_finite_and_run_downhill(tilt):
+    """At 170 degrees (the range's end) on a tilted plate under rain, 150 frames at 30 fps stay
+    finite and the droplets that move go down the slope."""
+    import numpy as np
+
+    from dropsim.io.scenefile import build_scene, parse_scene
+
+    data = {"name": "beads", "simulation": {"fps": 30, "substeps": 4, "frames": 150,
+                                            "capacity": 4000, "seed": 3},
+            "environment": {"kill_plane": -1.0},
+            "bodies": [{"name": "plate", "mesh": "builtin:plane", "scale": 0.2,
+                        "rotate": [0, 0, tilt], "resolution": 64,
+                        "material": {"contact_angle": 170.0, "advancing_angle": 170.0,
+                                     "receding_angle": 160.0, "mu_kinetic": 0.02}}],
+            "emitters": [{"type": "rain", "intensity": 60.0, "height": 0.15,
+                          "size": [0.15, 0.15]}]}
+    spec = parse_scene(data, None, name="beads")
+    sc = build_scene(spec)
+    for f in sc.run_frames(150, spec.dt, spec.substeps):
+        sc.check_finite(f)
+    d = sc.droplets()
+    on = (d["phase"] == 1) & (d["mass"] > 1e-7)
+    assert on.sum() > 20
+    v = d["world_velocity"][on]
+    moving = np.linalg.norm(v, axis=1) > 1e-3
+    if moving.any():
+        assert (v[moving][:, 1] <= 1e-6).mean() > 0.9        # downhill: y falls
+
+
+def test_keyframes_that_turn_180_degrees_or_more_are_refused_and_less_is_taken_as_written():
+    import math
+
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from dropsim.geometry.transforms import Keyframes
+    from dropsim.io.scenefile import SceneError, parse_scene
+
+    for turn in (180.0, 181.0, 360.0, -200.0):
+        with pytest.raises(ValueError, match="must be under 180 degrees"):
+            Keyframes([0, 1], [[0, 0, 0]] * 2, [[0, 0, 0], [0, turn, 0]])
+        with pytest.raises(SceneError, match=r"keyframes\[0\] to \[1\]: rotate\[1\]"):
+            parse_scene({"bodies": [{"name": "p", "mesh": "builtin:plane", "resolution": 16,
+                                     "keyframes": [{"time": 0, "rotate": [0, 0, 0]},
+                                                   {"time": 1, "rotate": [0, turn, 0]}]}]})
+    for turn in (179.0, -179.0, 90.0):
+        k = Keyframes([0, 1], [[0, 0, 0]] * 2, [[0, 0, 0], [0, turn, 0]])
+        yaw = Rotation.from_matrix(k(0.5)[:3, :3]).as_euler("xyz", degrees=True)[1]
+        assert math.isclose(yaw, turn / 2, abs_tol=1e-6), (turn, yaw)
+    # a full turn written as keys under 180 degrees apart turns all the way
+    k = Keyframes([0, 1, 2, 3, 4], [[0, 0, 0]] * 5, [[0, a, 0] for a in (0, 90, 180, 270, 360)])
+    R = [k(t)[:3, :3] for t in (0.5, 1.5, 2.5, 3.5)]
+    yaws = [math.degrees(math.atan2(r[0, 2], r[0, 0])) % 360 for r in R]
+    np.testing.assert_allclose(yaws, [45, 135, 225, 315], atol=1e-6)

@@ -232,10 +232,12 @@ class Material(_Validated):
     mu_kinetic: float = param(0.0, "", 0.0, 10.0, "Coulomb friction coefficient while sliding "
                               "(eq. 17); the paper's only friction")
     mu_static: float = param(0.0, "", 0.0, 10.0, "Coulomb friction coefficient at rest")
-    contact_angle: float = param(90.0, "deg", 1.0, 179.0, "static contact angle theta: the cap "
-                                 "shape, and so the contact radius, of a droplet")
-    advancing_angle: float = param(100.0, "deg", 1.0, 179.0, "advancing contact angle")
-    receding_angle: float = param(70.0, "deg", 1.0, 179.0, "receding contact angle (<= advancing)")
+    contact_angle: float = param(90.0, "deg", 1.0, 170.0, "static contact angle theta: the cap "
+                                 "shape, and so the contact radius, of a droplet (at most 170: "
+                                 "superhydrophobic coatings reach 160-170; near 180 the contact "
+                                 "disc vanishes and a frame-rate step is no longer stable)")
+    advancing_angle: float = param(100.0, "deg", 1.0, 170.0, "advancing contact angle")
+    receding_angle: float = param(70.0, "deg", 1.0, 170.0, "receding contact angle (<= advancing)")
     pinning: float = param(1.0, "", 0.0, 100.0, "scale of the Furmidge pinning force (0: off)")
     beta: float = param(50.0, "", 0.0, 1000.0, "contact-line friction coefficient (20-200 for "
                         "water, Li et al. 2023; 0: off)")

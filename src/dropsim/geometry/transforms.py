@@ -33,9 +33,26 @@ def invert(T: np.ndarray) -> np.ndarray:
     return out
 
 
+def check_turns(rotations, where: str = "keyframes"):
+    """Refuse two consecutive keys whose rotations (Euler degrees) differ by 180 degrees or more
+    in any angle: between two keys a body turns the short way (slerp), so such a key would turn
+    the other way than written (181 degrees yaws -179) or not at all (360)."""
+    r = np.asarray(rotations, float).reshape(-1, 3)
+    for k in range(len(r) - 1):
+        d = r[k + 1] - r[k]
+        i = int(np.argmax(np.abs(d)))
+        if abs(d[i]) >= 180.0:
+            raise ValueError(
+                f"{where}[{k}] to [{k + 1}]: rotate[{i}] turns {d[i]:+g} degrees; a turn between "
+                "two keys must be under 180 degrees (keys are interpolated the short way): add "
+                "keys in between (every 90 degrees, say), or give angular_velocity for a steady "
+                "spin")
+
+
 class Keyframes:
     """A transform animated through keyframes: linear in translation, slerp in rotation, held
-    constant before the first and after the last key. Callable: ``Keyframes(...)(t) -> 4x4``."""
+    constant before the first and after the last key (consecutive keys less than 180 degrees
+    apart in each angle: :func:`check_turns`). Callable: ``Keyframes(...)(t) -> 4x4``."""
 
     def __init__(self, times, translations, rotations):
         from scipy.spatial.transform import Rotation, Slerp
@@ -44,6 +61,7 @@ class Keyframes:
         if self.times.ndim != 1 or len(self.times) < 1 or np.any(np.diff(self.times) <= 0):
             raise ValueError("keyframe times must be increasing")
         self.translations = np.asarray(translations, float).reshape(len(self.times), 3)
+        check_turns(rotations)
         rots = Rotation.from_euler("xyz", np.asarray(rotations, float).reshape(-1, 3),
                                    degrees=True)
         self._single = len(self.times) == 1

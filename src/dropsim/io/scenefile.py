@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..emitters import EMITTERS
+from ..geometry.transforms import check_turns
 from ..base.safety import NAME_PATTERN, FileProblem, check_memory, read_text, safe_name
 from ..params import (Environment, MapParams, Material, ParameterError, Simulation,
                       SurfaceParams, Water, check, from_dict, is_number, param, short,
@@ -142,7 +143,9 @@ class BodySpec:
     rotate: tuple = vector((0.0, 0.0, 0.0), 3, "rotation about x, then y, then z", unit="deg")
     keyframes: list | None = field(default=None, metadata={
         "doc": "[{time, translate, rotate}, ...]: a moving body, interpolated between keys "
-               "(times increasing)", "type": "array of tables"})
+               "(times increasing; linear in translate, the short way in rotate, so consecutive "
+               "keys must differ by less than 180 degrees in each angle: more is refused, add "
+               "keys in between)", "type": "array of tables"})
     angular_velocity: tuple | None = vector(None, 3, "about the body's origin, world axes: a "
                                             "spinning body (length at most 1e4; not with "
                                             "keyframes)", unit="rad/s", length=1e4)
@@ -300,6 +303,10 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
                            _vec(f"{wk}.rotate", key.get("rotate", [0, 0, 0]))))
             if any(b2[0] <= a2[0] for a2, b2 in zip(kf, kf[1:])):
                 raise SceneError(f"{w}.keyframes: times must increase")
+            try:
+                check_turns([key[2] for key in kf], f"{w}.keyframes")
+            except ValueError as exc:
+                raise SceneError(str(exc)) from None
             if bs.angular_velocity is not None:
                 raise SceneError(f"{w}: give keyframes or angular_velocity, not both")
             bs.keyframes = kf

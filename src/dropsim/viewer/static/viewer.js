@@ -296,9 +296,9 @@ const SLIDERS = [
   ["tilt", "tilt x°", 0, -90, 90, 1], ["tilt", "tilt z°", 1, -90, 90, 1],
   ["spin", "spin rad/s", null, -10, 10, 0.1],
   ["mu_kinetic", "friction μk", null, 0, 1, 0.01],
-  ["contact_angle", "contact θ°", null, 1, 179, 1],
-  ["advancing_angle", "advancing°", null, 1, 179, 1],
-  ["receding_angle", "receding°", null, 1, 179, 1],
+  ["contact_angle", "contact θ°", null, 1, 170, 1],
+  ["advancing_angle", "advancing°", null, 1, 170, 1],
+  ["receding_angle", "receding°", null, 1, 170, 1],
   ["trail_subdivision", "trail n", null, 0, 6, 1],
   ["bridge_radius", "bridge px", null, 0, 32, 0.5],
 ];
