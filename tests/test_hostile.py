@@ -409,3 +409,46 @@ def test_keyframes_that_turn_180_degrees_or_more_are_refused_and_less_is_taken_a
     R = [k(t)[:3, :3] for t in (0.5, 1.5, 2.5, 3.5)]
     yaws = [math.degrees(math.atan2(r[0, 2], r[0, 0])) % 360 for r in R]
     np.testing.assert_allclose(yaws, [45, 135, 225, 315], atol=1e-6)
+
+
+def test_any_sweep_file_plans_or_is_refused_with_a_message(tmp_path):
+    """Hypothesis over sweep files: any table of scene/mode/set/variants (hostile values
+    included) gives variants or a SweepError/SceneError, never another exception."""
+    import tomli_w
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from dropsim import sweep as S
+    from dropsim.io.scenefile import SceneError
+
+    scene_file(tmp_path, SWEEP_SCENE, "s.toml")
+    scalars = (st.booleans() | st.integers(-10 ** 30, 10 ** 30) | st.floats(allow_nan=False)
+               | st.text(max_size=12))
+    values = st.recursive(scalars, lambda v: st.lists(v, max_size=3)
+                          | st.dictionaries(st.text(max_size=6), v, max_size=3), max_leaves=6)
+    keys = st.sampled_from(["emitters.0.intensity", "environment.wind", "simulation.frames",
+                            "bodies.0.material.mu_kinetic", "bodies.0.name", "emitters.9.x",
+                            "../x", "a..b", "", "bodies.0"]) | st.text(max_size=12)
+    table = st.fixed_dictionaries({}, optional={
+        "scene": st.sampled_from(["s.toml", "missing.toml", "../s.toml", ""]) | values,
+        "mode": st.sampled_from(["product", "zip"]) | values,
+        "set": st.dictionaries(keys, st.lists(values, max_size=3) | values, max_size=3),
+        "variants": st.lists(st.dictionaries(keys, values, max_size=2), max_size=3) | values,
+        "extra": values})
+
+    @settings(max_examples=150, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    @given(t=table)
+    def check(t):
+        p = tmp_path / "sweep.toml"
+        try:
+            p.write_text(tomli_w.dumps(t))
+        except (TypeError, ValueError):
+            return
+        try:
+            _, _, variants = S.plan_file(p)
+        except (S.SweepError, SceneError) as exc:
+            assert str(exc) and "Traceback" not in str(exc)
+            return
+        assert variants and all(S.VARIANT_NAME.match(v.name) for v in variants)
+    check()
