@@ -458,3 +458,39 @@ def test_a_sliding_drop_leaves_one_continuous_wet_streak(tilt, mass, sub, backen
     rows = np.nonzero(w)[0]
     path = abs(end[1] - start[1]) * 512
     assert path > 40 and np.ptp(rows) >= path          # the streak spans the whole path
+
+
+@pytest.mark.parametrize("sigma", [12.0, 40.0])
+def test_a_wide_bridge_closes_in_passes_that_agree_across_engines_and_with_the_disc(sigma):
+    """A bridge_radius whose closing disc is wider than MAX_PASS_RADIUS closes in passes of
+    smaller discs (cost linear in the radius, not its area): the numpy and Warp engines give
+    the same maps; a lone drop is still left as it is; and the closing covers what the exact
+    disc's closing covers to within 6 % of the texels it covers (a polygon close to the disc)."""
+    import cv2
+
+    from dropsim.maps.bridge import (MAX_PASS_RADIUS, close, closing_element, closing_parts,
+                                     closing_radius)
+
+    rc = closing_radius(sigma)
+    parts = closing_parts(rc)
+    assert rc > MAX_PASS_RADIUS and sum(parts) == rc and max(parts) <= MAX_PASS_RADIUS
+    _, atlas = baked("plane", 256, size=0.1, n=8)
+    sc, b = _scene(atlas)
+    rng = np.random.default_rng(5)
+    sc.add_droplets(b, rng.uniform(0.2, 0.8, (40, 2)), np.full(40, 3e-6))
+    maps = {be: Painter.for_body(sc, b, MapParams(backend=be, bridge_radius=sigma)).paint()
+            for be in ("numpy", "warp")}
+    np.testing.assert_allclose(maps["numpy"].coverage, maps["warp"].coverage, atol=1e-4)  # f32 sums
+    np.testing.assert_allclose(maps["numpy"].height, maps["warp"].height, atol=1e-6)
+    img = np.zeros((256, 256), np.float32)
+    for _ in range(40):
+        y, x = rng.integers(0, 256, 2)
+        cv2.circle(img, (int(x), int(y)), int(rng.integers(2, 6)), 1.0, -1)
+    exact = cv2.morphologyEx(img, cv2.MORPH_CLOSE,
+                             cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rc + 1,) * 2))
+    ours = close(img, closing_element(sigma)[0])
+    assert np.all(ours >= img)                              # a closing only adds
+    assert abs((ours > 0).sum() - (exact > 0).sum()) <= 0.06 * (exact > 0).sum()
+    lone = np.zeros((256, 256), np.float32)
+    cv2.circle(lone, (128, 128), 6, 1.0, -1)
+    np.testing.assert_array_equal(close(lone, closing_element(sigma)[0]), lone)

@@ -49,25 +49,49 @@ def closing_radius(sigma) -> int:
     return gauss_weights(sigma)[1] // 2
 
 
+#: the widest disc the closing takes in one pass: a wider one is a sequence of discs whose
+#: radii add up to its radius (dilating by one disc and then another dilates by the disc of
+#: their summed radius, to a texel), so the closing's cost grows with its radius, not with its
+#: area (a 64-texel bridge_radius took 3.3 s a frame at 512^2 with one 193x193 disc)
+MAX_PASS_RADIUS = 8
+
+
+def closing_parts(rc: int) -> list[int]:
+    """Radii of the discs, each at most :data:`MAX_PASS_RADIUS`, that add up to ``rc``."""
+    if rc <= 0:
+        return []
+    n = -(-rc // MAX_PASS_RADIUS)
+    return [rc // n + (1 if k < rc % n else 0) for k in range(n)]
+
+
 def closing_element(sigma):
-    """The closing's disc as OpenCV makes it (uint8, 2 rc + 1 square), and its offsets
-    (n, 2) int32 (dy, dx) for the Warp kernel."""
+    """The closing's discs as OpenCV makes them (uint8, 2 r + 1 squares), one a pass
+    (:func:`closing_parts`), and their offsets ((n, 2) int32 (dy, dx)) for the Warp kernel."""
     import cv2
 
-    rc = closing_radius(sigma)
-    se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rc + 1, 2 * rc + 1))
-    dy, dx = np.nonzero(se)
-    return se, np.stack([dy - rc, dx - rc], 1).astype(np.int32)
+    ses, offs = [], []
+    for r in closing_parts(closing_radius(sigma)):
+        se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        dy, dx = np.nonzero(se)
+        ses.append(se)
+        offs.append(np.stack([dy - r, dx - r], 1).astype(np.int32))
+    return ses, offs
 
 
-def close(img, se):
-    """Morphological closing with OpenCV; outside the image counts as nothing (neither
-    raises a maximum nor lowers a minimum), as in :func:`morph_pass`."""
+def close(img, ses):
+    """Morphological closing with OpenCV: dilation by each disc of ``ses`` in turn, then
+    erosion by each; outside the image counts as nothing (neither raises a maximum nor lowers
+    a minimum), as in :func:`morph_pass`."""
     import cv2
 
-    if se.shape[0] <= 1:
+    if not ses:
         return img
-    return cv2.morphologyEx(img, cv2.MORPH_CLOSE, se)    # the default border is neutral
+    out = img
+    for se in ses:
+        out = cv2.dilate(out, se)                        # the default border is neutral
+    for se in ses:
+        out = cv2.erode(out, se)
+    return out
 
 
 def mix_levels(h0, c0, cb, hb, hc, cc, params):
@@ -179,14 +203,15 @@ def bridge_warp(H, C, params, gutter_src, on, device):
     wp.launch(fill_gutter, dim=(R, R), inputs=[C, gutter_src, R, Cg], device=d)
     wp.launch(fill_gutter, dim=(R, R), inputs=[H, gutter_src, R, Hg], device=d)
     cb, hb = blur(Cg), blur(Hg)
-    offs = wp.array(closing_element(p.bridge_radius)[1], dtype=wp.vec2i, device=d)
+    parts = [wp.array(o, dtype=wp.vec2i, device=d) for o in closing_element(p.bridge_radius)[1]]
 
     def closing(x):
-        a = wp.zeros((R, R), dtype=float, device=d)
-        out = wp.zeros((R, R), dtype=float, device=d)
-        wp.launch(morph_pass, dim=(R, R), inputs=[x, offs, 0, a], device=d)
-        wp.launch(morph_pass, dim=(R, R), inputs=[a, offs, 1, out], device=d)
-        return out
+        for erode in (0, 1):                 # dilation by each disc, then erosion by each
+            for offs in parts:
+                out = wp.zeros((R, R), dtype=float, device=d)
+                wp.launch(morph_pass, dim=(R, R), inputs=[x, offs, erode, out], device=d)
+                x = out
+        return x
 
     C2 = wp.zeros((R, R), dtype=float, device=d)
     H2 = wp.zeros((R, R), dtype=float, device=d)
