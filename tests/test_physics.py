@@ -109,6 +109,32 @@ def test_clairaut_on_a_torus(device):
     assert abs(np.linalg.norm(v) - 1.0) < 0.01         # speed kept
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("n_major, n_minor", [(48, 24), (32, 16)])
+def test_clairaut_on_coarse_tori(n_major, n_minor):
+    """On tori of 2,304 and 1,024 triangles (coarser than the test above's 9,216) a free
+    droplet's path follows the faces it crosses (the walk unfolds each edge with a hinge
+    rotation; the interpolated normal enters only the forces), so L_z stays within 7 % over
+    ~4 m of path, where the straightest polyhedral geodesic keeps it within about 6 % (the
+    reliability issue's yardstick; measured at 512 texels over 6 m: 5.9 % and 6.0 %)."""
+    mesh = torus(n_major=n_major, n_minor=n_minor)
+    sc = Scene(capacity=4, params=NOMERGE, environment=FREE, device="cpu")
+    b = sc.add_body(mesh, resolution=256, material=slick())
+    start = np.array([0.4, 0.0, 0.0])
+    v0 = np.array([0.0, 0.8, 0.6])
+    sc.add_droplets_at_points(b, [start], 1e-6, velocity=[v0])
+    L0 = start[0] * v0[1]
+    Ls = []
+    for _ in range(400):
+        sc.run(10, 1e-3)
+        d = sc.droplets()
+        assert d["phase"][0] == SURFACE
+        x, v = d["position"][0].astype(float), d["velocity"][0].astype(float)
+        Ls.append(x[0] * v[1] - x[1] * v[0])
+    assert np.abs(np.array(Ls) / L0 - 1).max() < 0.07
+    assert abs(np.linalg.norm(v) - 1.0) < 0.01
+
+
 # ---------------------------------------------------------------------- rotating bodies
 def plate(device, transform, material, env=NO_DRAG, size=1.0, capacity=8):
     _, atlas = baked("plane", 256, size=size, n=8)
