@@ -452,3 +452,9 @@ def test_any_sweep_file_plans_or_is_refused_with_a_message(tmp_path):
             return
         assert variants and all(S.VARIANT_NAME.match(v.name) for v in variants)
     check()
+
+
+def test_a_host_that_is_not_an_address_here_is_one_line(tmp_path):
+    line = error_of("view", "--builtin", "facet", "--resolution", "32", "--host", "not a host!!",
+                    "-o", tmp_path / "v")
+    assert "cannot listen on not a host!!" in line and "internal error" not in line

@@ -34,6 +34,7 @@ from pathlib import Path
 from aiohttp import WSMsgType, web
 from aiohttp.http_exceptions import HttpProcessingError
 
+from ..base.safety import UserError
 from .session import CommandError, LiveSim
 
 STATIC = Path(__file__).resolve().parent / "static"
@@ -44,8 +45,9 @@ MIME = {".html": "text/html", ".js": "text/javascript", ".css": "text/css",
         ".json": "application/json", ".png": "image/png", ".txt": "text/plain"}
 
 
-class ViewerError(RuntimeError):
-    """The viewer cannot start (its files are missing, the port is taken...)."""
+class ViewerError(UserError, RuntimeError):
+    """The viewer cannot start (its files are missing, the port is taken, the host is not an
+    address here...); the command line shows its message."""
 
 
 def static_files(root: Path = STATIC) -> dict[str, Path]:
