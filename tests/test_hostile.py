@@ -458,3 +458,14 @@ def test_a_host_that_is_not_an_address_here_is_one_line(tmp_path):
     line = error_of("view", "--builtin", "facet", "--resolution", "32", "--host", "not a host!!",
                     "-o", tmp_path / "v")
     assert "cannot listen on not a host!!" in line and "internal error" not in line
+
+
+def test_render_says_when_a_runs_mesh_copy_is_damaged(lit):
+    obj = lit / "plate.obj"
+    assert obj.exists()
+    code, out = cli("render", lit, "--size", "64x48", "--no-video")
+    assert code == 0 and "warning" not in out, out
+    obj.write_text("v 0 0 0\nf 1 2 3\ngarbage\n")
+    code, out = cli("render", lit, "--size", "64x48", "--no-video")
+    assert code == 0, out
+    assert "warning:" in out and "plate.obj" in flat(out) and "scene's mesh" in flat(out), out

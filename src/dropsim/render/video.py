@@ -254,6 +254,33 @@ class RunFrames:
                                                for b in self.bodies], air=self.air(self.run, f))
 
 
+class RenderWarning(UserWarning):
+    """Something about a run folder the render does not need but the user should know."""
+
+
+def check_mesh_copies(run: Path, bodies):
+    """Warn (:class:`RenderWarning`) for each body's mesh copy in the run folder (BODY.obj,
+    BODY.glb, for other tools) that is damaged or does not match the body: the render draws
+    the body from the scene's own mesh, so it would look right while the copy is not."""
+    import warnings
+
+    from ..io.info import inspect
+
+    for b in bodies:
+        for ext in ("obj", "glb"):
+            p = run / layout.mesh_file(b.name, ext)
+            if not os.path.lexists(p):
+                continue
+            summary, problems = inspect(p)
+            n = len(b.atlas.faces)
+            if not problems and summary.get("faces") not in (None, n):
+                problems = [f"{p}: {summary['faces']} faces, but the body has {n}"]
+            for msg in problems[:1]:
+                warnings.warn(f"{msg}; the render draws {b.name} from the scene's mesh, not "
+                              f"from this copy (export it again: dropsim export-mesh {run})",
+                              RenderWarning, stacklevel=3)
+
+
 def claim_render_folder(out: Path, run: Path, overwrite: bool):
     """Make ``out`` a folder of render output, as ``simulate`` makes its run folder: an empty
     (or new) folder gets the marker (:data:`layout.RENDER_MARKER`); a folder holding an earlier
@@ -316,6 +343,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
         raise RenderError(f"{run}: the run has no finished frame to render (its manifest "
                           "counts none); run dropsim simulate (or --resume it) first")
     rf = RunFrames(run, man, size, samples, azimuth, elevation, camera)
+    check_mesh_copies(run, rf.bodies)
     out = Path(out_dir) if out_dir is not None else run / "render"
     claim_render_folder(out, run, overwrite)
     paths = []
