@@ -469,3 +469,35 @@ def test_render_says_when_a_runs_mesh_copy_is_damaged(lit):
     code, out = cli("render", lit, "--size", "64x48", "--no-video")
     assert code == 0, out
     assert "warning:" in out and "plate.obj" in flat(out) and "scene's mesh" in flat(out), out
+
+
+def test_the_viewers_saves_are_capped(tmp_path, monkeypatch):
+    from dropsim.viewer import session
+    from dropsim.viewer.session import CommandError, LiveSim
+    from test_viewer import plane_spec
+
+    monkeypatch.setattr(session, "MAX_SAVES", 3)
+    sim = LiveSim(plane_spec(), resolution=32, out_dir=tmp_path / "saves")
+    names = [sim.save_scene() for _ in range(3)]
+    assert len(set(names)) == 3
+    with pytest.raises(CommandError, match="saved 3 files, the most one session may"):
+        sim.save_maps()
+    monkeypatch.setattr(session, "MAX_SAVES", 100)
+    monkeypatch.setattr(session, "MAX_SAVE_BYTES", 10)
+    with pytest.raises(CommandError, match="the most one session may"):
+        sim.save_scene()
+    assert len(list((tmp_path / "saves").iterdir())) == 3
+
+
+@pytest.mark.slow
+def test_warnings_in_workers_print_as_warning_lines(tmp_path):
+    windy = SWEEP_SCENE + "[environment]\nwind = [6.0, 0.0, 0.0]\n"
+    s = scene_file(tmp_path, windy.replace("height = 0.2", "height = 0.6"), "s.toml")
+    code, out = cli("sweep", s, "--set", "emitters.0.intensity=5", "--workers", "1",
+                    "--no-sheet", "-o", tmp_path / "o")
+    assert code == 0, out
+    text = flat(out)
+    assert "warning: 0000-intensity=5:" in text and "aim" in text, out
+    assert "AimWarning" not in out and ".py:" not in out        # not a raw Python warning
+    rec = json.loads((tmp_path / "o" / "sweep.json").read_text())
+    assert rec["variants"][0]["warnings"]
