@@ -305,12 +305,18 @@ def test_render_refuses_a_fifo_or_a_missing_height_map_by_name(lit):
     assert time.perf_counter() - t < 60
 
 
-def test_render_refuses_nan_in_the_scene_it_ran(lit):
+@pytest.mark.parametrize("key,value", [
+    ("scale", float("nan")), ("translate", [0.0, float("nan"), 0.0]),
+    ("rotate", [float("inf"), 0.0, 0.0]),
+    ("keyframes", [{"time": 0.0, "translate": [0.0, 0.0, 0.0]},
+                   {"time": 1.0, "translate": [float("nan"), 0.0, 0.0]}])])
+def test_render_refuses_nan_in_the_scene_it_ran(lit, key, value):
     man = json.loads((lit / "manifest.json").read_text())
-    man["scene_data"]["bodies"][0]["scale"] = float("nan")
+    man["scene_data"]["bodies"][0][key] = value
     (lit / "manifest.json").write_text(json.dumps(man))
     line = error_of("render", lit, "--size", "64x48")
-    assert "scale" in line and "finite" in line, line
+    assert key in line and "finite" in line, line
+    assert not (lit / "render").exists()
 
 
 # ---------------------------------------------------------------------- the viewer's saves
