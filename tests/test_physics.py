@@ -63,6 +63,60 @@ def test_cube_path_is_the_unfolded_straight_line(device):
     assert abs(np.linalg.norm(d["velocity"][0]) - speed) < 1e-4 * speed
 
 
+def torus_arrays(R=0.3, r=0.1, n_major=96, n_minor=48):
+    """Vertices and triangles of a torus about z (shared vertices: no seams)."""
+    u = np.linspace(0, 2 * np.pi, n_major, endpoint=False)
+    v = np.linspace(0, 2 * np.pi, n_minor, endpoint=False)
+    U, V = np.meshgrid(u, v, indexing="ij")
+    P = np.stack([(R + r * np.cos(V)) * np.cos(U), (R + r * np.cos(V)) * np.sin(U),
+                  r * np.sin(V)], -1).reshape(-1, 3)
+    idx = np.arange(n_major * n_minor).reshape(n_major, n_minor)
+    a, b_ = idx, np.roll(idx, -1, 0)
+    c, d = np.roll(idx, -1, 1), np.roll(np.roll(idx, -1, 0), -1, 1)
+    F = np.concatenate([np.stack([a, b_, d], -1).reshape(-1, 3),
+                        np.stack([a, d, c], -1).reshape(-1, 3)])
+    return P, F
+
+
+def polyhedral_geodesic(P, F, f, p, d, length, every):
+    """Points every ``every`` metres along the straightest geodesic of the triangle mesh (P, F)
+    from point p of face f in direction d (in f's plane): straight across each face, and at
+    each edge the direction turned about the edge onto the next face (the face unfolded). An
+    independent reference (numpy, no dropsim code)."""
+    edges = {}
+    for fi, tri in enumerate(F):
+        for k in range(3):
+            edges.setdefault(frozenset((tri[k], tri[(k + 1) % 3])), []).append(fi)
+    N = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
+    N /= np.linalg.norm(N, axis=1)[:, None]
+    d = d / np.linalg.norm(d)
+    travelled, nxt, out, entry = 0.0, every, [], None
+    while travelled < length:
+        best, kb = np.inf, -1
+        for k in range(3):
+            if k == entry:
+                continue
+            a, e = P[F[f, k]], P[F[f, (k + 1) % 3]] - P[F[f, k]]
+            (t, s_), *_ = np.linalg.lstsq(np.array([d, -e]).T, a - p, rcond=None)
+            if 1e-12 < t < best and -1e-9 <= s_ <= 1 + 1e-9:
+                best, kb = t, k
+        while nxt <= travelled + best and nxt <= length + 1e-12:
+            out.append(p + d * (nxt - travelled))
+            nxt += every
+        travelled, p = travelled + best, p + d * best
+        ia, ib = F[f, kb], F[f, (kb + 1) % 3]
+        g = next(x for x in edges[frozenset((ia, ib))] if x != f)
+        e = (P[ib] - P[ia]) / np.linalg.norm(P[ib] - P[ia])
+        ang = math.atan2(np.dot(np.cross(N[f], N[g]), e), np.dot(N[f], N[g]))
+        d = d * math.cos(ang) + np.cross(e, d) * math.sin(ang) + e * np.dot(e, d) * (1 - math.cos(ang))
+        d -= np.dot(d, N[g]) * N[g]
+        d /= np.linalg.norm(d)
+        tri = list(F[g])
+        ja, jb = tri.index(ia), tri.index(ib)
+        entry, f = (ja if (ja + 1) % 3 == jb else jb), g
+    return np.array(out)
+
+
 def torus(R=0.3, r=0.1, n_major=96, n_minor=48):
     u = np.linspace(0, 2 * np.pi, n_major, endpoint=False)
     v = np.linspace(0, 2 * np.pi, n_minor, endpoint=False)
@@ -133,6 +187,39 @@ def test_clairaut_on_coarse_tori(n_major, n_minor):
         Ls.append(x[0] * v[1] - x[1] * v[0])
     assert np.abs(np.array(Ls) / L0 - 1).max() < 0.07
     assert abs(np.linalg.norm(v) - 1.0) < 0.01
+
+
+@pytest.mark.parametrize("n_major, n_minor, direction", [(48, 24, (0.0, 0.5, 0.87)),
+                                                       (32, 32, (0.0, 0.3, 0.95)),
+                                                       (24, 12, (0.0, 0.8, 0.6))])
+def test_a_free_droplet_follows_the_straightest_polyhedral_geodesic(n_major, n_minor,
+                                                                     direction):
+    """On coarse tori (2,304, 2,048 and 576 triangles) a free droplet's path is the straightest
+    geodesic of the mesh (straight on each face, unfolded across each edge; the interpolated
+    normal enters only the forces): within 0.5 mm of an independent tracer over 1 m. (On such
+    meshes L_z itself drifts 13-19 % for steep poloidal directions, the polyhedral geodesic's
+    own drift: measured with the tracer.)"""
+    P, F = torus_arrays(n_major=n_major, n_minor=n_minor)
+    mesh = torus(n_major=n_major, n_minor=n_minor)
+    f0 = 5
+    c = P[F[f0]].mean(0)
+    n = np.cross(P[F[f0, 1]] - P[F[f0, 0]], P[F[f0, 2]] - P[F[f0, 0]])
+    n /= np.linalg.norm(n)
+    v0 = np.array(direction) - np.dot(direction, n) * n
+    v0 /= np.linalg.norm(v0)
+    sc = Scene(capacity=4, params=NOMERGE, environment=FREE, device="cpu")
+    b = sc.add_body(mesh, resolution=512, material=slick())
+    sc.add_droplets_at_points(b, [c], 1e-6, velocity=[v0])
+    got = []
+    for _ in range(100):
+        sc.run(10, 1e-3)                                  # 1 cm of path at 1 m/s
+        got.append(sc.droplets()["position"][0].astype(float))
+    # the droplet's velocity lives in the interpolated normal's tangent plane: its direction
+    # on the face is that of its first centimetre (still on the start face), where the
+    # reference's starts
+    want = polyhedral_geodesic(P, F, f0, c, got[0] - c, 1.0, 0.01)
+    err = np.linalg.norm(np.array(got) - want[:len(got)], axis=1)
+    assert err.max() < 5e-4, err.max()
 
 
 # ---------------------------------------------------------------------- rotating bodies
