@@ -223,8 +223,10 @@ def test_memory_limit_values_that_are_accepted():
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_a_sweep_with_one_line_and_a_rerun_finishes_it(tmp_path):
-    s = scene_file(tmp_path, SWEEP_SCENE.replace("frames = 1", "frames = 400"), "s.toml")
+def test_ctrl_c_stops_a_sweep_with_one_line_and_keeps_what_was_done(tmp_path):
+    long = SWEEP_SCENE.replace("frames = 1", "frames = 3000").replace("capacity = 500",
+                                                                     "capacity = 20000")
+    s = scene_file(tmp_path, long, "s.toml")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "dropsim", "sweep", str(s), "--set",
            "emitters.0.intensity=5;10;15;20", "--workers", "2", "--no-sheet", "-o", str(out)]
@@ -232,8 +234,9 @@ def test_ctrl_c_stops_a_sweep_with_one_line_and_a_rerun_finishes_it(tmp_path):
                          env=dict(os.environ, PYTHONUNBUFFERED="1", COLUMNS="200"),
                          start_new_session=True)
     t0 = time.time()
-    while time.time() - t0 < 120 and not any(out.glob("*/frames.jsonl")):
+    while time.time() - t0 < 180 and not any(out.glob("*/.dropsim-run")):   # runs started
         time.sleep(0.2)
+    time.sleep(2.0)
     os.killpg(p.pid, signal.SIGINT)          # as a terminal does: the whole process group
     text, _ = p.communicate(timeout=120)
     assert p.returncode == 130, text
@@ -241,6 +244,7 @@ def test_ctrl_c_stops_a_sweep_with_one_line_and_a_rerun_finishes_it(tmp_path):
     assert "interrupted:" in text and "rerun the same command" in text, text
     rec = json.loads((out / "sweep.json").read_text())
     assert {v["status"] for v in rec["variants"]} <= {"pending", "done"}
+    assert any(v["status"] == "pending" for v in rec["variants"])
 
 
 # ---------------------------------------------------------------------- render

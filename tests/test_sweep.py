@@ -149,6 +149,7 @@ def test_a_failing_variant_is_reported_and_the_others_complete(tmp_path):
     assert ok["status"] == "done" and bad["status"] == "failed"
     assert "capacity" in bad["error"] and rec["failed"] == 1
     assert "failed:" in r.output and "capacity" in r.output
+    assert "[simulation] capacity" in " ".join(r.output.split())     # not eaten as markup
 
 
 @pytest.mark.parametrize("args, says", [

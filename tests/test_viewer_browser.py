@@ -53,7 +53,7 @@ def open_page(browser, url):
     page = browser.new_page(viewport=VIEW)
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(url)
+    page.goto(url, timeout=120000)        # (SwiftShader compiles the shaders on a busy CPU)
     page.wait_for_function("() => window.dropsim && window.dropsim.ready && "
                            "window.dropsim.frames > 0 && window.dropsim.drawn === window.dropsim.frames",
                            timeout=90000)
@@ -186,7 +186,7 @@ def test_a_baked_texture_on_the_model_and_the_save_buttons_download(browser, tmp
     try:
         ctx = browser.new_context(viewport=VIEW, accept_downloads=True)
         page = ctx.new_page()
-        page.goto(s.url)
+        page.goto(s.url, timeout=120000)
         page.wait_for_function("() => window.dropsim.ready && window.dropsim.frames > 0",
                                timeout=90000)
         view = lambda: np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"))[

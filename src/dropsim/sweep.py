@@ -497,7 +497,7 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
         with dask.config.set({"distributed.worker.daemon": False}), _sigint_ignored():
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    memory_limit=memory_limit, dashboard_address=":0",
-                                   silence_logs=logging.ERROR)
+                                   silence_logs=logging.CRITICAL)   # a failure is ours to report
         client = Client(cluster)
     else:
         try:

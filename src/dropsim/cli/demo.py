@@ -21,6 +21,7 @@ from pathlib import Path
 import typer
 
 from .common import console, user_errors
+from rich.markup import escape
 
 def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folder."),
          seconds: float = typer.Option(5.0, "--seconds", help="Length of each shot (s)."),
@@ -63,7 +64,7 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
                 paths, _ = render_run(folder, folder / "render", (w, h), fps, camera=cam,
                                       video=False)
             except RenderError as exc:
-                console.print(f"[yellow]no video:[/] {exc}")
+                console.print(f"[yellow]no video:[/] {escape(str(exc))}")
                 console.print(f"the maps are in {folder}/")
                 return
             frames[shot] = paths

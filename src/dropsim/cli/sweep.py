@@ -103,13 +103,13 @@ def main(scene: Path = typer.Argument(..., help="A scene file (TOML), or a sweep
             def tick(done, total, rec):
                 msg = (f"{rec['name']}: {rec['status']}" +
                        (f" ({rec['error'][:80]})" if rec["status"] == "failed" else ""))
-                bar.update(task, completed=done, info=msg)
+                bar.update(task, completed=done, info=escape(msg))
                 for w in rec.get("warnings", []):
                     bar.console.print(f"[yellow]warning:[/] {escape(rec['name'])}: {escape(w)}",
                                       highlight=False)
                 if rec["status"] == "failed":
-                    bar.console.print(f"[red]failed:[/] {rec['name']}: {rec['error']}",
-                                      highlight=False)
+                    bar.console.print(f"[red]failed:[/] {escape(rec['name'])}: "
+                                      f"{escape(rec['error'])}", highlight=False)
 
             try:
                 with _sigterm_as_ctrl_c():
