@@ -19,9 +19,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from .common import console, user_errors
-from rich.markup import escape
 
 def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folder."),
          seconds: float = typer.Option(5.0, "--seconds", help="Length of each shot (s)."),
