@@ -283,3 +283,23 @@ def test_the_demo_pane_shot_shows_large_refracting_drops(tmp_path):
     assert drops.sum() > 2000
     changed = np.abs(wet - dry).sum(-1) > 12                  # > 4 grey levels
     assert changed[drops].mean() > 0.5, changed[drops].mean()     # 0.60 measured
+
+
+def test_a_renderer_keeps_working_after_another_is_made_and_freed():
+    """Each renderer makes its own GL context current before it draws or uploads: one made
+    and garbage-collected in the same process (an in-process `dropsim render`, a sweep worker's
+    thumbnails) left a released context current, and the first renderer drew nothing."""
+    import gc
+
+    _, atlas = baked("sphere", 64)
+    cam = orbit_camera(atlas.vertices.mean(0), 3.0, azimuth=30, elevation=20)
+    other = Renderer(64, 48, samples=1)
+    other.render(cam, [(other.body(atlas), np.eye(4))], wet=False)
+    del other
+    gc.collect()
+    view = _R.body(atlas)                              # made after the other one went
+    view.base = (0.8, 0.78, 0.7)
+    a = _R.render(cam, [(view, np.eye(4))], wet=False)
+    view.base = (0.2, 0.9, 0.3)
+    b = _R.render(cam, [(view, np.eye(4))], wet=False)
+    assert (np.abs(a.astype(int) - b.astype(int)).sum(-1) > 30).mean() > 0.05

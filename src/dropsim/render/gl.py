@@ -158,6 +158,7 @@ class BodyView:
         """Upload maps: ``normal`` (R, R, 3) unit tangent-space normals or 0..255 RGB,
         ``coverage`` and ``wetness`` (R, R) in [0, 1], ``height`` (R, R) metres; rows run
         along +v (as the arrays are)."""
+        current(self.ctx)
         if height is not None:
             self.t_height.write(np.ascontiguousarray(height, dtype=np.float32).tobytes())
         if normal is not None:
@@ -171,6 +172,14 @@ class BodyView:
                 if a.dtype != np.uint8:
                     a = np.clip(np.round(a * 255), 0, 255).astype(np.uint8)
                 tex.write(np.ascontiguousarray(a).tobytes())
+
+
+def current(ctx):
+    """``ctx`` made the current GL context (and returned). Every entry point that touches GL
+    calls it first: another renderer made in this process, or one garbage-collected since
+    (its context released while current), would otherwise get this one's calls."""
+    ctx.__enter__()
+    return ctx
 
 
 class Renderer:
@@ -235,7 +244,7 @@ class Renderer:
         return tuple(map(float, L / max(np.linalg.norm(L), 1e-30)))
 
     def body(self, atlas, base_color=(0.82, 0.78, 0.72)) -> BodyView:
-        return BodyView(self.ctx, atlas, base_color)
+        return BodyView(current(self.ctx), atlas, base_color)
 
     def _draw_bodies(self, bodies, camera, wet, mode=0, scale=1.0):
         w, h = self.size
@@ -297,7 +306,7 @@ class Renderer:
         mask only (white where the maps hold water)."""
         import moderngl
 
-        ctx = self.ctx
+        ctx = current(self.ctx)
         ctx.enable(moderngl.DEPTH_TEST)
         scale = float(camera.far) / 100.0
         # pass 1: what is behind the water (glass bodies are see-through: left out)
