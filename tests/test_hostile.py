@@ -224,7 +224,7 @@ def test_memory_limit_values_that_are_accepted():
 
 @pytest.mark.slow
 def test_ctrl_c_stops_a_sweep_with_one_line_and_keeps_what_was_done(tmp_path):
-    long = SWEEP_SCENE.replace("frames = 1", "frames = 3000").replace("capacity = 500",
+    long = SWEEP_SCENE.replace("frames = 1", "frames = 20000").replace("capacity = 500",
                                                                      "capacity = 20000")
     s = scene_file(tmp_path, long, "s.toml")
     out = tmp_path / "out"
@@ -236,10 +236,12 @@ def test_ctrl_c_stops_a_sweep_with_one_line_and_keeps_what_was_done(tmp_path):
     t0 = time.time()
     while time.time() - t0 < 180 and not any(out.glob("*/.dropsim-run")):   # runs started
         time.sleep(0.2)
-    time.sleep(2.0)
+    time.sleep(2.0)                          # the variants are under way (20,000 frames each)
+    t = time.time()
     os.killpg(p.pid, signal.SIGINT)          # as a terminal does: the whole process group
     text, _ = p.communicate(timeout=120)
     assert p.returncode == 130, text
+    assert time.time() - t < 30, time.time() - t     # (a worker's close waited for its run)
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
     assert "interrupted:" in text and "rerun the same command" in text, text
     rec = json.loads((out / "sweep.json").read_text())

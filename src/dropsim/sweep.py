@@ -484,7 +484,7 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
               "variants": [{"index": v.index, "name": v.name, "folder": v.name,
                             "changes": v.changes, "status": "pending"} for v in variants]}
     t0 = time.perf_counter()
-    cluster, interrupted = None, False
+    cluster, interrupted, futures = None, False, {}
     if scheduler is None:
         import logging
 
@@ -549,11 +549,16 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
         interrupted = True
     finally:
         with _sigint_ignored():         # a second Ctrl-C does not break the clean-up
+            if interrupted:
+                with contextlib.suppress(Exception):
+                    client.cancel(list(futures))
+                if cluster is not None:  # a worker closing waits for its variant: stop ours
+                    _stop_children()
             with contextlib.suppress(Exception):
-                client.close()
+                client.close(timeout=5)
             if cluster is not None:
                 with contextlib.suppress(Exception):
-                    cluster.close()
+                    cluster.close(timeout=10)
     record["wall_s"] = time.perf_counter() - t0
     if interrupted:
         if out.is_dir():
@@ -566,6 +571,17 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
         record["sheet"] = _sheet(record, out)
     write_json(out / "sweep.json", record)
     return record
+
+
+def _stop_children():
+    """Kill this process's child processes (the local cluster's workers, whose close would
+    wait for the variant under way; a killed run resumes from its last checkpoint)."""
+    import psutil
+
+    for ch in psutil.Process().children(recursive=True):
+        with contextlib.suppress(psutil.Error):
+            if "resource_tracker" not in " ".join(ch.cmdline()):   # (multiprocessing's own)
+                ch.kill()
 
 
 class SweepInterrupted(SweepError):
