@@ -118,16 +118,7 @@ def polyhedral_geodesic(P, F, f, p, d, length, every):
 
 
 def torus(R=0.3, r=0.1, n_major=96, n_minor=48):
-    u = np.linspace(0, 2 * np.pi, n_major, endpoint=False)
-    v = np.linspace(0, 2 * np.pi, n_minor, endpoint=False)
-    U, V = np.meshgrid(u, v, indexing="ij")
-    P = np.stack([(R + r * np.cos(V)) * np.cos(U), (R + r * np.cos(V)) * np.sin(U),
-                  r * np.sin(V)], -1).reshape(-1, 3)
-    idx = np.arange(n_major * n_minor).reshape(n_major, n_minor)
-    a, b_ = idx, np.roll(idx, -1, 0)
-    c, d = np.roll(idx, -1, 1), np.roll(np.roll(idx, -1, 0), -1, 1)
-    F = np.concatenate([np.stack([a, b_, d], -1).reshape(-1, 3),
-                        np.stack([a, d, c], -1).reshape(-1, 3)])
+    P, F = torus_arrays(R, r, n_major, n_minor)
     import warnings
 
     with warnings.catch_warnings():
