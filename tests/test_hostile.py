@@ -7,6 +7,7 @@ Typer's CliRunner (one `error:` line, exit code 2) unless a signal is part of th
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -222,8 +223,8 @@ def test_memory_limit_values_that_are_accepted():
     assert check_memory_limit("512MiB") == 512 << 20
 
 
-@pytest.mark.slow
-def test_ctrl_c_stops_a_sweep_with_one_line_and_keeps_what_was_done(tmp_path):
+def _long_sweep(tmp_path):
+    """A sweep of four 20,000-frame variants, started in its own process group."""
     long = SWEEP_SCENE.replace("frames = 1", "frames = 20000").replace("capacity = 500",
                                                                      "capacity = 20000")
     s = scene_file(tmp_path, long, "s.toml")
@@ -233,20 +234,61 @@ def test_ctrl_c_stops_a_sweep_with_one_line_and_keeps_what_was_done(tmp_path):
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=dict(os.environ, PYTHONUNBUFFERED="1", COLUMNS="200"),
                          start_new_session=True)
+    return p, out
+
+
+def _ctrl_c(p):
+    """Ctrl-C as a terminal sends it (to the whole process group); the output, and the time
+    the sweep took to stop. Every process it had started is gone after it."""
+    import psutil
+
+    kids = psutil.Process(p.pid).children(recursive=True)
+    t = time.time()
+    os.killpg(p.pid, signal.SIGINT)
+    try:
+        text, _ = p.communicate(timeout=120)
+        took = time.time() - t
+        _, alive = psutil.wait_procs(kids, timeout=10)
+        assert not alive, [k.cmdline() for k in alive]
+    finally:                                 # (whatever is left, for the next tests)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(p.pid, signal.SIGKILL)
+    return text, took
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_sweep_with_one_line_and_keeps_what_was_done(tmp_path):
+    p, out = _long_sweep(tmp_path)
     t0 = time.time()
     while time.time() - t0 < 180 and not any(out.glob("*/.dropsim-run")):   # runs started
         time.sleep(0.2)
     time.sleep(2.0)                          # the variants are under way (20,000 frames each)
-    t = time.time()
-    os.killpg(p.pid, signal.SIGINT)          # as a terminal does: the whole process group
-    text, _ = p.communicate(timeout=120)
+    text, took = _ctrl_c(p)
     assert p.returncode == 130, text
-    assert time.time() - t < 30, time.time() - t     # (a worker's close waited for its run)
+    assert took < 30, took                   # (a worker's close waited for its run)
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
     assert "interrupted:" in text and "rerun the same command" in text, text
     rec = json.loads((out / "sweep.json").read_text())
     assert {v["status"] for v in rec["variants"]} <= {"pending", "done"}
     assert any(v["status"] == "pending" for v in rec["variants"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("wait", [0.0, 1.5])
+def test_ctrl_c_while_the_workers_start_stops_the_sweep(tmp_path, wait):
+    """A Ctrl-C pressed while the local cluster starts is not lost (the workers start with
+    SIGINT ignored, which once made this process ignore it too): the sweep stops as soon
+    as the cluster is up, having written nothing."""
+    p, out = _long_sweep(tmp_path)
+    assert "variants of s.toml" in p.stdout.readline()        # run_sweep is next
+    time.sleep(wait)
+    text, took = _ctrl_c(p)
+    assert p.returncode == 130, text
+    assert took < 60, took
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+    assert "Task exception" not in text, text
+    assert "interrupted before any variant started: nothing was run or written" in text, text
+    assert not out.exists()
 
 
 # ---------------------------------------------------------------------- render

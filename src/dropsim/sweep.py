@@ -468,46 +468,45 @@ def check_folder(out, variants, overwrite: bool = False):
 
 def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=None,
               memory_limit="auto", device=None, frames=None, overwrite=False, progress=None,
-              on_client=None, thumbs=True, connect_timeout: float = 10.0) -> dict:
+              on_client=None, on_start=None, thumbs=True,
+              connect_timeout: float = 10.0) -> dict:
     """Run every variant through dask.distributed (a LocalCluster of one single-threaded
     worker process per core unless ``scheduler`` names a cluster); returns the sweep record
-    (also ``OUT/sweep.json``). ``progress(done, total, record)`` after each variant."""
+    (also ``OUT/sweep.json``). ``on_start()`` first, ``on_client(client, record)`` once
+    connected, ``progress(done, total, record)`` after each variant."""
 
-    from distributed import Client, LocalCluster, as_completed
+    # till the cluster is up, a Ctrl-C is noted, then acted on (a cluster half started
+    # cannot be closed cleanly, and one that is up closes at once)
+    with _sigint_noted() as asked:
+        if on_start is not None:
+            on_start()
+        from distributed import Client, as_completed
 
-    from .base.files import write_json
+        from .base.files import write_json
 
-    out = Path(out)
-    memory_limit = check_memory_limit(memory_limit)
-    check_folder(out, variants, overwrite)
-    record = {"format": FORMAT, "version": 1, "scene": source, "out": str(out),
-              "variants": [{"index": v.index, "name": v.name, "folder": v.name,
-                            "changes": v.changes, "status": "pending"} for v in variants]}
-    t0 = time.perf_counter()
-    cluster, interrupted, futures = None, False, {}
-    if scheduler is None:
-        import logging
-
-        import dask
-
-        n = int(workers or os.cpu_count() or 1)
-        # non-daemonic workers may start children (the bake runs xatlas in a guarded child);
-        # the worker processes start with Ctrl-C ignored (Python keeps an ignored SIGINT), so
-        # that a Ctrl-C in the terminal stops this process alone, which then closes them
-        with dask.config.set({"distributed.worker.daemon": False}), _sigint_ignored():
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   memory_limit=memory_limit, dashboard_address=":0",
-                                   silence_logs=logging.CRITICAL)   # a failure is ours to report
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(scheduler, timeout=f"{connect_timeout}s")
-        except (OSError, ValueError, TypeError) as exc:
-            raise SweepError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
-                             f"({type(exc).__name__}: {exc}); start one (`dask scheduler` and "
-                             "`dask worker ADDRESS`) or leave out --scheduler for a local "
-                             "cluster") from None
+        out = Path(out)
+        memory_limit = check_memory_limit(memory_limit)
+        check_folder(out, variants, overwrite)
+        record = {"format": FORMAT, "version": 1, "scene": source, "out": str(out),
+                  "variants": [{"index": v.index, "name": v.name, "folder": v.name,
+                                "changes": v.changes, "status": "pending"} for v in variants]}
+        t0 = time.perf_counter()
+        cluster, futures = None, {}
+        if scheduler is None:
+            cluster = _local_cluster(int(workers or os.cpu_count() or 1), memory_limit)
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(scheduler, timeout=f"{connect_timeout}s")
+            except (OSError, ValueError, TypeError) as exc:
+                raise SweepError(f"--scheduler {scheduler}: cannot reach a Dask scheduler "
+                                 f"there ({type(exc).__name__}: {exc}); start one (`dask "
+                                 "scheduler` and `dask worker ADDRESS`) or leave out "
+                                 "--scheduler for a local cluster") from None
+    interrupted = bool(asked)
     try:
+        if interrupted:
+            raise KeyboardInterrupt
         # the cluster is there: now write (a sweep that cannot start leaves nothing behind)
         out.mkdir(parents=True, exist_ok=True)
         sweep_commands(variants, out, base_dir, frames)      # the variants' scene files
@@ -553,16 +552,24 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
                 with contextlib.suppress(Exception):
                     client.cancel(list(futures))
                 if cluster is not None:  # a worker closing waits for its variant: stop ours
+                    for nanny in list(cluster.workers.values()):
+                        with contextlib.suppress(Exception):
+                            nanny.close_gracefully()   # (a nanny restarts a killed worker)
                     _stop_children()
             with contextlib.suppress(Exception):
                 client.close(timeout=5)
             if cluster is not None:
                 with contextlib.suppress(Exception):
                     cluster.close(timeout=10)
+                if interrupted:         # whatever started meanwhile (this process's exit
+                    _stop_children()    # would wait for a non-daemonic worker)
     record["wall_s"] = time.perf_counter() - t0
     if interrupted:
-        if out.is_dir():
-            write_json(out / "sweep.json", record)
+        if not futures:         # (before this run wrote anything: an earlier record stays)
+            kept = f" ({out} is as it was)" if out.is_dir() else ""
+            raise SweepInterrupted("interrupted before any variant started: nothing was run "
+                                   f"or written{kept}")
+        write_json(out / "sweep.json", record)
         n_done = sum(r["status"] == "done" for r in record["variants"])
         raise SweepInterrupted(f"interrupted: {n_done} of {len(variants)} variants done and "
                                f"kept in {out}; rerun the same command to finish the others")
@@ -573,15 +580,64 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
     return record
 
 
+def _local_cluster(n: int, memory_limit):
+    """A LocalCluster of ``n`` single-threaded worker processes that ignore Ctrl-C. A Ctrl-C
+    in a terminal reaches the whole process group; this process alone handles it, and stops
+    the workers. They are forked from multiprocessing's fork server, started with SIGINT
+    ignored, which every worker forked from it inherits; this process keeps its own handler
+    meanwhile (see :func:`run_sweep`)."""
+    import logging
+    import multiprocessing.forkserver
+
+    import dask
+    from distributed import LocalCluster
+    from distributed.utils import get_mp_context
+
+    # non-daemonic workers may start children (the bake runs xatlas in a guarded child)
+    with dask.config.set({"distributed.worker.daemon": False,
+                          "distributed.worker.multiprocessing-method": "forkserver"}):
+        get_mp_context()                    # (sets the fork server's preloaded modules)
+        with _sigint_ignored():
+            multiprocessing.forkserver.ensure_running()
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                            memory_limit=memory_limit, dashboard_address=":0",
+                            silence_logs=logging.CRITICAL)   # a failure is ours to report
+
+
+@contextlib.contextmanager
+def _sigint_noted():
+    """In the block, Ctrl-C is noted in the yielded list instead of raised, and so is SIGTERM
+    where the caller gave it a handler (``dropsim sweep`` makes it a Ctrl-C); main thread
+    only, elsewhere nothing changes."""
+    import signal
+    import threading
+
+    asked: list = []
+    if threading.current_thread() is not threading.main_thread():
+        yield asked
+        return
+    sigs = [signal.SIGINT] + [signal.SIGTERM] * callable(signal.getsignal(signal.SIGTERM))
+    old = {sig: signal.signal(sig, lambda signum, frame: asked.append(signum)) for sig in sigs}
+    try:
+        yield asked
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
 def _stop_children():
     """Kill this process's child processes (the local cluster's workers, whose close would
-    wait for the variant under way; a killed run resumes from its last checkpoint)."""
+    wait for the variant under way; a killed run resumes from its last checkpoint) and wait
+    for them to go."""
     import psutil
 
+    gone = []
     for ch in psutil.Process().children(recursive=True):
         with contextlib.suppress(psutil.Error):
             if "resource_tracker" not in " ".join(ch.cmdline()):   # (multiprocessing's own)
                 ch.kill()
+                gone.append(ch)
+    psutil.wait_procs(gone, timeout=5)
 
 
 class SweepInterrupted(SweepError):

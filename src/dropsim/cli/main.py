@@ -38,6 +38,9 @@ def run() -> None:
     it, :data:`common.LEAVE_AT_ONCE`; output flushed first)."""
     try:
         app()
+    except KeyboardInterrupt:           # (a command that handles Ctrl-C says more, and exits)
+        print("interrupted", file=sys.stderr)
+        raise SystemExit(130) from None
     except SystemExit as exc:
         if not common.LEAVE_AT_ONCE:
             raise

@@ -87,7 +87,6 @@ def main(scene: Path = typer.Argument(..., help="A scene file (TOML), or a sweep
         if importlib.util.find_spec("distributed") is None:
             raise S.SweepError("dropsim sweep runs through Dask: pip install 'dropsim[sweep]' "
                                "(dask.distributed)")
-        console.print(f"{len(variants)} variants of {base_path.name} into {out}/")
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
         cols = [TextColumn("sweep"), BarColumn(), TextColumn("{task.completed}/{task.total} "
@@ -95,6 +94,10 @@ def main(scene: Path = typer.Argument(..., help="A scene file (TOML), or a sweep
                 TextColumn("{task.fields[info]}"), TimeElapsedColumn()]
         with Progress(*cols, console=console) as bar:
             task = bar.add_task("sweep", total=len(variants), info="")
+
+            def on_start():          # (from here, a Ctrl-C stops the sweep cleanly)
+                bar.console.print(f"{len(variants)} variants of {base_path.name} into {out}/",
+                                  highlight=False)
 
             def on_client(client, record):
                 bar.console.print(f"Dask: {record['scheduler']}, {record['workers']} workers, "
@@ -117,7 +120,8 @@ def main(scene: Path = typer.Argument(..., help="A scene file (TOML), or a sweep
                                          scheduler=scheduler, workers=workers,
                                          memory_limit=memory_limit, device=device,
                                          frames=frames, overwrite=overwrite, progress=tick,
-                                         on_client=on_client, thumbs=not no_sheet)
+                                         on_client=on_client, on_start=on_start,
+                                         thumbs=not no_sheet)
             except S.SweepInterrupted as exc:
                 bar.stop()
                 console.print(f"[yellow]{escape(str(exc))}[/]", highlight=False)
