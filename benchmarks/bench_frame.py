@@ -6,6 +6,11 @@ A. droplets 500 / 1k / 5k / 10k (/ 100k without --quick) on the bunny subdivided
 B. 5,000 droplets on models of about 300, 1,300, 15,000 (and 20,000) triangles;
 C. 10,000 droplets on the subdivided bunny with maps of 512^2, 1024^2, 2048^2 (and 4096^2 with
    --big), with the painter's set-up time and its memory per texel.
+D. While it rains, at 512^2, 1024^2 and 2048^2 (``--rain``; ``--rain-only`` for D alone):
+   "rain" is the demo's bunny shot (a downpour with a breeze) measured after 2 s of rain;
+   "sliding" is 10,000 droplets scattered on the subdivided bunny with no pinning, measured in
+   the frames just after they are put down, while they slide, merge and shed trails. Each row
+   gives the memory floor (one R^2 float32 image copied) and the maps over it.
 
 The droplets are scattered at rest and settle; the frames measured are frames 11 to 10 +
 --frames. A row also says how many droplets moved in its median frame and how many of the
@@ -15,7 +20,8 @@ Each row: ms per stage (emit, bodies, air, surface, trails, coalescence; splat, 
 wetness and gutter), steps/s of the physics alone, frames/s, and the frame time over the
 yardstick (the numpy sort of ``_common.yardstick``) measured in the same run. JSON to --out.
 
-    python benchmarks/bench_frame.py [--quick] [--big] [--device cpu|cuda] [--frames 12]
+    python benchmarks/bench_frame.py [--quick] [--big] [--rain | --rain-only]
+                                     [--device cpu|cuda] [--frames 12]
                                      [--out benchmarks/results/frame.json]
 """
 
@@ -53,6 +59,25 @@ def _timed(scene, name, acc, sync):
 
 def frame_row(atlas, n, device, frames, settle=10):
     """Per-stage ms of a frame (median frame of ``frames``), steps/s and frames/s."""
+    sc, b = frame_scene(atlas, n, device)
+    return measure(sc, b, device, frames, settle, n=n)
+
+
+def memory_floor(R: int, repeat: int = 20) -> float:
+    """Seconds to copy one R^2 float32 image (the least a full-image pass can cost)."""
+    a = np.random.default_rng(0).random((R, R), dtype=np.float32)
+    b = np.empty_like(a)
+    ts = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        np.copyto(b, a)
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, warm=None):
+    """Time ``frames`` frames of ``sc`` (``substeps`` steps of ``dt`` each, then body ``b``'s
+    maps) after ``settle`` untimed ones (``warm(k)`` before each of those, if given)."""
     import warp as wp
 
     from dropsim.maps.painter import Painter
@@ -60,16 +85,23 @@ def frame_row(atlas, n, device, frames, settle=10):
     def sync():
         wp.synchronize_device(device)
 
-    sc, b = frame_scene(atlas, n, device)
+    def step():
+        for _ in range(substeps):
+            sc.step(dt)
+
+    atlas = sc.body(b).atlas
+    frame_dt = dt * substeps
     rss0 = rss_mb()
     t = time.perf_counter()
     p = Painter.for_body(sc, b)
-    p.paint(1 / 60, copy=False)           # compile, stencils, first full paint
+    p.paint(frame_dt, copy=False)         # compile, stencils, first full paint
     setup = time.perf_counter() - t
     painter_mb = rss_mb() - rss0
-    for _ in range(settle):
-        sc.step(1 / 60)
-        p.paint(1 / 60, copy=False)
+    for k in range(settle):
+        if warm is not None:
+            warm(k)
+        step()
+        p.paint(frame_dt, copy=False)
     acc: dict = {}
     for name in STAGES:
         _timed(sc, name, acc, sync)
@@ -79,11 +111,11 @@ def frame_row(atlas, n, device, frames, settle=10):
         before = sc.pool.uv.numpy().copy()
         acc.clear()
         t0 = time.perf_counter()
-        sc.step(1 / 60)
+        step()
         sync()
         t1 = time.perf_counter()
         maps: dict = {}
-        p.paint(1 / 60, timings=maps, copy=False)
+        p.paint(frame_dt, timings=maps, copy=False)
         t4 = time.perf_counter()
         totals.append(t4 - t0)
         steps_s.append(t1 - t0)
@@ -96,12 +128,56 @@ def frame_row(atlas, n, device, frames, settle=10):
     k = int(np.argsort(totals)[len(totals) // 2])            # the median frame
     c = sc.counts()
     R = atlas.resolution
-    return {"droplets": n, "triangles": int(len(atlas.faces)), "R": R, "alive": c["surface"],
+    floor = memory_floor(R)
+    maps_s = sum(per_stage[s_][k] for s_ in MAP_STAGES)
+    return {"droplets": n if n is not None else c["surface"], "triangles": int(len(atlas.faces)),
+            "R": R, "alive": c["surface"], "memory_floor_s": floor, "maps_s": maps_s,
+            "maps_over_floor": maps_s / floor,
             "moved": moved[k], "tiles": tiles[k],
             "frame_s": totals[k], "physics_s": steps_s[k], "fps": 1.0 / totals[k],
             "steps_per_s": 1.0 / steps_s[k], "painter_setup_s": setup,
             "painter_bytes_per_texel": painter_mb * 2 ** 20 / R ** 2,
             "stages_ms": {s: 1e3 * per_stage[s][k] for s in STAGES + MAP_STAGES}}
+
+
+#: seconds of rain before the raining case is measured
+RAIN_SECONDS = 2.0
+
+
+def rain_row(R, device, frames, rain_seconds=RAIN_SECONDS):
+    """Case D "rain": the demo's bunny shot at 60 frames/s with R^2 maps, measured after
+    ``rain_seconds`` of rain (the frames before are simulated and painted, untimed)."""
+    import warnings as _w
+
+    from dropsim.io.builtins import demo_scene
+    from dropsim.io.scenefile import build_scene
+
+    spec = demo_scene(rain_seconds, 60.0, R)
+    with _w.catch_warnings():
+        _w.simplefilter("ignore")
+        sc = build_scene(spec, device=device)
+    row = measure(sc, 0, device, frames, settle=int(round(rain_seconds * 60)),
+                  dt=spec.dt, substeps=spec.substeps)
+    return {"case": "rain", **row}
+
+
+def sliding_row(atlas, n, device, frames, settle=1):
+    """Case D "sliding": ``n`` droplets scattered on the atlas's mesh as for table A but with
+    no pinning, measured from the frame after they are put down (sliding, merging, trails)."""
+    import math
+
+    from dropsim.params import Material, SurfaceParams
+    from dropsim.scene import Scene
+
+    t = atlas.vertices[atlas.faces]
+    area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
+    a = math.sqrt(0.15 * area / (n * math.pi))
+    m = 1000 * 2 / 3 * math.pi * a ** 3
+    sc = Scene(capacity=2 * n + 1000, params=SurfaceParams(trail_subdivision=1), device=device,
+               seed=2)
+    b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.0))
+    sc.scatter(b, n, lambda rng, k: m * np.exp(rng.uniform(-1, 1, k)))
+    return {"case": "sliding", **measure(sc, b, device, frames, settle, n=n)}
 
 
 def main(argv=None):
@@ -111,6 +187,9 @@ def main(argv=None):
     ap.add_argument("--device", default="cpu", help="cpu or cuda (the same kernels)")
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--out", default="benchmarks/results/frame.json")
+    ap.add_argument("--rain", action="store_true", help="add table D (while it rains)")
+    ap.add_argument("--rain-only", action="store_true", help="table D alone")
+    ap.add_argument("--sizes", default="512,1024,2048", help="table D's map sizes")
     args = ap.parse_args(argv)
 
     from dropsim import shapes
@@ -124,6 +203,20 @@ def main(argv=None):
         if not args.quick:
             models.append(shapes.icosphere(0.1, 5))
     ref = yardstick()
+    rows_d = []
+    if args.rain or args.rain_only:
+        for R in (int(x) for x in args.sizes.split(",")):
+            for case in ("rain", "sliding"):
+                r = (rain_row(R, args.device, args.frames) if case == "rain" else
+                     sliding_row(bake_cached(bunny, R)[0], 10000, args.device, args.frames))
+                rows_d.append(r)
+                print(f"  {case} {R}^2: {r['fps']:.0f} frames/s", flush=True)
+    if args.rain_only:
+        print(f"\nyardstick (numpy sort of 2^22 float32): {ref * 1e3:.1f} ms; stages in ms")
+        _table_d(rows_d, ref)
+        write_json(args.out, {"benchmark": "frame", "device": args.device, "yardstick_s": ref,
+                              "while_raining": rows_d})
+        return
     atlas = bake_cached(bunny, 512)[0]
     counts = [500, 1000, 5000, 10000] + ([] if args.quick else [100000])
     rows_a = []
@@ -165,8 +258,27 @@ def main(argv=None):
     table(rows_b, "triangles")
     print("C. 10,000 droplets, bunny subdivided, maps of R^2 texels")
     table(rows_c, "R")
+    if rows_d:
+        _table_d(rows_d, ref)
     write_json(args.out, {"benchmark": "frame", "device": args.device, "yardstick_s": ref,
-                          "by_droplets": rows_a, "by_triangles": rows_b, "by_resolution": rows_c})
+                          "by_droplets": rows_a, "by_triangles": rows_b, "by_resolution": rows_c,
+                          **({"while_raining": rows_d} if rows_d else {})})
+
+
+def _table_d(rows, ref):
+    print("D. while it rains: the demo's bunny shot after 2 s of rain, and 10,000 droplets "
+          "sliding on the subdivided bunny; 60 Hz frames")
+    out = []
+    for r in rows:
+        row = {"case": r["case"], "R": r["R"], "on surface": r["alive"], "moved": r["moved"],
+               "frames/s": f"{r['fps']:.0f}", "frame/yardstick": f"{r['frame_s'] / ref:.2f}",
+               "physics ms": f"{1e3 * r['physics_s']:.2f}", "maps ms": f"{1e3 * r['maps_s']:.2f}",
+               "floor ms": f"{1e3 * r['memory_floor_s']:.3f}",
+               "maps/floor": f"{r['maps_over_floor']:.0f}",
+               "maps/yardstick": f"{r['maps_s'] / ref:.3f}"}
+        row.update({k: f"{r['stages_ms'][k]:.2f}" for k in MAP_STAGES})
+        out.append(row)
+    print_table(out, list(out[0]))
 
 
 if __name__ == "__main__":

@@ -233,8 +233,15 @@ def _long_sweep(tmp_path):
            "emitters.0.intensity=5;10;15;20", "--workers", "2", "--no-sheet", "-o", str(out)]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=dict(os.environ, PYTHONUNBUFFERED="1", COLUMNS="200"),
-                         start_new_session=True)
+                         start_new_session=True, preexec_fn=_as_in_a_terminal)
     return p, out
+
+
+def _as_in_a_terminal():
+    """Ctrl-C as a terminal's foreground job has it: a test run started in the background of
+    a non-interactive shell (`cmd &`) has SIGINT ignored, which its children inherit (and
+    then rightly ignore Ctrl-C)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _ctrl_c(p):

@@ -494,3 +494,74 @@ def test_a_wide_bridge_closes_in_passes_that_agree_across_engines_and_with_the_d
     lone = np.zeros((256, 256), np.float32)
     cv2.circle(lone, (128, 128), 6, 1.0, -1)
     np.testing.assert_array_equal(close(lone, closing_element(sigma)[0]), lone)
+
+
+def _stroke_reference(strokes, radius, island, isl_img, wet):
+    """The stroke law written out in numpy, texel by texel of each stroke's window: the
+    larger of the wetness there and 0.85 * (a band of half-width max(r, 0.5) texels blurred
+    by a Gaussian of sigma 1, at the texel's distance to the segment), on the stroke's
+    island; a stroke longer than a quarter of the atlas (a jump) draws nothing."""
+    from math import erf
+
+    R = wet.shape[0]
+    out = wet.copy()
+    for (u0, v0, u1, v1), r, isl in zip(strokes, radius, island):
+        p0, p1 = np.array([u0, v0]) * R - 0.5, np.array([u1, v1]) * R - 0.5
+        rt = r * R
+        if np.hypot(*(p1 - p0)) > 0.25 * R:
+            continue
+        rr = max(rt, 0.5)
+        reach = rr + 3.0
+        lo = np.maximum(np.floor(np.minimum(p0, p1) - reach).astype(int), 0)
+        hi = np.minimum(np.ceil(np.maximum(p0, p1) + reach).astype(int) + 1, R)
+        seg = p1 - p0
+        for j in range(lo[1], hi[1]):
+            for i in range(lo[0], hi[0]):
+                if isl_img[j, i] != isl:
+                    continue
+                q = np.array([i, j], float) - p0
+                t = np.clip(q @ seg / (seg @ seg), 0, 1) if seg @ seg > 0 else 0.0
+                d = np.hypot(*(q - seg * t))
+                if d < reach:
+                    v = 0.85 * 0.5 * (erf((rr - d) / np.sqrt(2)) + erf((rr + d) / np.sqrt(2)))
+                    out[j, i] = max(out[j, i], v)
+    return out
+
+
+@pytest.mark.parametrize("res", [64, 256])
+def test_the_strokes_kernel_wets_what_the_stroke_law_says(res):
+    """One launch over every stroke gives, to 1e-5, the texel-by-texel law: thin and wide
+    strokes, still and long ones, strokes crossing each other and the islands' borders,
+    over wetness already there; a jump is not drawn."""
+    import warp as wp
+
+    _, atlas = baked("bunny", res)
+    sc, b = _scene(atlas)
+    p = Painter.for_body(sc, b)
+    fp = p.splatter.fp
+    rng = np.random.default_rng(res)
+    # strokes from a texel of some island to a point near it, radii 0.1 to 6 texels
+    jj, ii = np.nonzero(atlas.island >= 0)
+    pick = rng.integers(len(jj), size=60)
+    start = (np.stack([ii[pick], jj[pick]], 1) + 0.5) / res
+    step = rng.normal(0, 4, (60, 2)) / res * rng.choice([0, 1, 3], (60, 1))
+    step[0] = [0.4, 0.0]                                   # a jump
+    strokes = np.concatenate([start, start + step], 1).astype(np.float32)
+    radius = (rng.uniform(0.1, 6.0, 60) / res).astype(np.float32)
+    island = atlas.island[jj[pick], ii[pick]].astype(np.int32)
+    fp.n_strokes.assign(np.array([60], np.int32))
+    fp.stroke.numpy()[:60] = strokes
+    fp.stroke_r.numpy()[:60] = radius
+    fp.stroke_isl.numpy()[:60] = island
+    wet0 = (rng.random((res, res)) * 0.5).astype(np.float32)
+    wet = wet0.copy()
+    p.splatter.sweep(wp.array(wet, dtype=float, device="cpu", copy=False))
+    want = _stroke_reference(strokes[1:], radius[1:], island[1:], atlas.island, wet0)
+    np.testing.assert_allclose(wet, want, atol=1e-5)
+    assert (wet >= wet0).all() and (wet > wet0 + 0.1).sum() > 100
+    assert np.array_equal(wet[atlas.island < 0], wet0[atlas.island < 0])   # islands only
+    # a wide stroke's path is as wet as the film gets
+    k = int(np.argmax(radius[1:] * res > 3)) + 1
+    c = np.floor(strokes[k, :2] * res).astype(int)
+    if atlas.island[c[1], c[0]] == island[k]:
+        assert abs(wet[c[1], c[0]] - 0.85) < 1e-3

@@ -133,13 +133,18 @@ def test_frames_keep_coming_while_commands_flood_in():
     for _ in range(200):
         t.commands.put_nowait(("reset", {"type": "reset"}, None))
     t.start()
-    try:
-        time.sleep(3.0)
+    left = None
+    try:                                        # (a busy machine takes longer: 60 s at most)
+        t0 = time.perf_counter()
+        while len(sent) <= 21 and time.perf_counter() - t0 < 60:
+            time.sleep(0.01)
+        left = t.commands.qsize()
     finally:
         t.stop_flag.set()
         t.join(10)
-    gaps = np.diff(sent)
-    assert len(sent) > 20, len(sent)            # frames went on (a reset sends one too)
+    assert len(sent) > 21, len(sent)            # frames went on (a reset sends one too)
+    assert left > 100, left                     # ... while most of the flood still waited
+    gaps = np.diff(sent[1:22])                  # (after the first, which compiles kernels)
     assert gaps.max() < 6 * sim.frame_dt + 0.5, gaps.max()
 
 

@@ -607,8 +607,8 @@ def _local_cluster(n: int, memory_limit):
 @contextlib.contextmanager
 def _sigint_noted():
     """In the block, Ctrl-C is noted in the yielded list instead of raised, and so is SIGTERM
-    where the caller gave it a handler (``dropsim sweep`` makes it a Ctrl-C); main thread
-    only, elsewhere nothing changes."""
+    where the caller gave it a handler (``dropsim sweep`` makes it a Ctrl-C); a signal that
+    is ignored stays ignored; main thread only, elsewhere nothing changes."""
     import signal
     import threading
 
@@ -616,7 +616,8 @@ def _sigint_noted():
     if threading.current_thread() is not threading.main_thread():
         yield asked
         return
-    sigs = [signal.SIGINT] + [signal.SIGTERM] * callable(signal.getsignal(signal.SIGTERM))
+    # (a SIGINT ignored by whoever started this process, as `nohup` or `&` do, stays so)
+    sigs = [sig for sig in (signal.SIGINT, signal.SIGTERM) if callable(signal.getsignal(sig))]
     old = {sig: signal.signal(sig, lambda signum, frame: asked.append(signum)) for sig in sigs}
     try:
         yield asked

@@ -161,7 +161,7 @@ class Painter:
             t2 = time.perf_counter()
             dilate(H, C, N, *self._gutter)
         age_wetness(self._wet, C, dt_frame, self.params.wetness_half_life)
-        self._sweep(*self.splatter.strokes())
+        self._sweep()
         if copy:
             H, C, N = H.copy(), C.copy(), N.copy()
         fm = FrameMaps(height=H, coverage=C, normal=N,
@@ -172,36 +172,18 @@ class Painter:
                 timings[k] = timings.get(k, 0.0) + v
         return fm
 
-    def _sweep(self, strokes, radius, island):
+    def _sweep(self):
         """Wet the path each moving droplet took since the last paint: a band as wide as its
         contact disc from its old to its new centre, on its island, so a fast droplet leaves
-        one continuous streak rather than a bead per frame."""
-        if len(strokes) == 0:
-            return
-        import cv2
-
-        R = self.atlas.resolution
-        isl_img = self.atlas.island
-        for (u0, v0, u1, v1), r, isl in zip(strokes, radius, island):
-            p0, p1 = np.array([u0, v0]) * R - 0.5, np.array([u1, v1]) * R - 0.5
-            rt = float(r) * R
-            if not np.isfinite(rt) or rt <= 0 or np.hypot(*(p1 - p0)) > 0.25 * R:
-                continue
-            pad = int(np.ceil(rt)) + 2
-            lo = np.maximum(np.floor(np.minimum(p0, p1)).astype(int) - pad, 0)
-            hi = np.minimum(np.ceil(np.maximum(p0, p1)).astype(int) + pad + 1, R)
-            if (hi <= lo).any():
-                continue
-            band = np.zeros((hi[1] - lo[1], hi[0] - lo[0]), np.float32)
-            a, b = p0 - lo, p1 - lo
-            cv2.line(band, (int(round(a[0] * 16)), int(round(a[1] * 16))),
-                     (int(round(b[0] * 16)), int(round(b[1] * 16))), 1.0,
-                     thickness=max(1, int(round(2 * rt))), lineType=cv2.LINE_8, shift=4)
-            sub = (slice(lo[1], hi[1]), slice(lo[0], hi[0]))
-            # a film, not a drop: soft edges, a little less than where water stands
-            band = cv2.GaussianBlur(band, (0, 0), 1.0) * np.float32(0.85)
-            band *= isl_img[sub] == isl
-            np.maximum(self._wet[sub], band, out=self._wet[sub])
+        one continuous streak rather than a bead per frame (one kernel launch over the
+        strokes; :func:`.splat.sweep_strokes`)."""
+        d = self.device
+        if d.is_cpu:                               # the kernel writes the painter's array
+            self.splatter.sweep(wp.array(self._wet, dtype=float, device=d, copy=False))
+        else:
+            w = wp.array(self._wet, dtype=float, device=d)
+            self.splatter.sweep(w)
+            self._wet[...] = w.numpy()
         dst, src = self._gutter[:2]               # the gutter follows, as for the maps
         w = self._wet.reshape(-1)
         w[dst] = np.maximum(w[dst], w[src])

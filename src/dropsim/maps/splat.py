@@ -339,6 +339,65 @@ def splat_droplets(pm: PaintModel, shape: DropShape, profile: int, fp: Footprint
                    box, dirty, tile, height, cover)
 
 
+#: the wet film a moving droplet leaves: its peak (a film, a little less than where water
+#: stands) and the blur of its edges (texels)
+STROKE_PEAK, STROKE_SOFT = 0.85, 1.0
+
+
+@wp.func
+def stroke_wetness(d: float, r: float) -> float:
+    """The wetness of a stroke of half-width r at distance d (texels) from its path: a band
+    of width 2 r blurred by a Gaussian of sigma STROKE_SOFT, across its length (at least a
+    texel wide)."""
+    rr = wp.max(r, 0.5)
+    s = 1.0 / (1.4142135623730951 * STROKE_SOFT)
+    a = (rr - d) * s
+    b = (rr + d) * s
+    if a > 4.0:                              # (erf(4) = 1 - 1.5e-8: inside the band)
+        return STROKE_PEAK
+    eb = float(1.0)
+    if b < 4.0:
+        eb = wp.erf(b)
+    return STROKE_PEAK * 0.5 * (wp.erf(a) + eb)
+
+
+@wp.kernel
+def sweep_strokes(fp: Footprints, res: int, island: wp.array2d(dtype=wp.int32),
+                  wet: wp.array2d(dtype=float)):
+    """Wet the path of each stroke (:class:`Footprints`): every texel of the stroke's island
+    within reach of the segment from its old to its new centre takes the larger of its
+    wetness and :func:`stroke_wetness` (a max: the order of the strokes does not matter)."""
+    k = wp.tid()
+    if k >= wp.min(fp.n_strokes[0], fp.stroke.shape[0]):
+        return
+    st = fp.stroke[k]
+    R = float(res)
+    p0 = wp.vec2(st[0] * R - 0.5, st[1] * R - 0.5)
+    p1 = wp.vec2(st[2] * R - 0.5, st[3] * R - 0.5)
+    r = fp.stroke_r[k] * R
+    seg = p1 - p0
+    L2 = wp.dot(seg, seg)
+    if not (wp.isfinite(r) and wp.isfinite(L2)) or r <= 0.0 or L2 > (0.25 * R) * (0.25 * R):
+        return                               # (a jump, not a slide)
+    isl = fp.stroke_isl[k]
+    reach = wp.max(r, 0.5) + 3.0 * STROKE_SOFT
+    i0 = wp.max(int(wp.floor(wp.min(p0[0], p1[0]) - reach)), 0)
+    i1 = wp.min(int(wp.ceil(wp.max(p0[0], p1[0]) + reach)) + 1, res)
+    j0 = wp.max(int(wp.floor(wp.min(p0[1], p1[1]) - reach)), 0)
+    j1 = wp.min(int(wp.ceil(wp.max(p0[1], p1[1]) + reach)) + 1, res)
+    for j in range(j0, j1):
+        for i in range(i0, i1):
+            if island[j, i] != isl:
+                continue
+            q = wp.vec2(float(i), float(j)) - p0
+            t = float(0.0)
+            if L2 > 0.0:
+                t = wp.clamp(wp.dot(q, seg) / L2, 0.0, 1.0)
+            d = wp.length(q - seg * t)
+            if d < reach:
+                wp.atomic_max(wet, j, i, stroke_wetness(d, r))
+
+
 class Splatter:
     """The splat stage of one painter: the raw (height, coverage) images, kept between frames,
     and what each slot drew. :meth:`update` redraws only the tiles (``tile`` texels square)
@@ -413,6 +472,15 @@ class Splatter:
                       outputs=[self.height, self.cover], device=d)
         return self.height, self.cover
 
+
+    def sweep(self, wet):
+        """Wet the strokes of the last :meth:`update` into ``wet`` (an (R, R) float Warp array
+        on the device) in one launch."""
+        if int(self.fp.n_strokes.numpy()[0]) == 0:
+            return
+        wp.launch(sweep_strokes, dim=self.capacity, inputs=[self.fp, self.pm.res,
+                                                            self.pm.island],
+                  outputs=[wet], device=self.device)
 
     def strokes(self):
         """(old uv, new uv) (n, 4), radius in uv units (n,), island (n,) of the droplets that
