@@ -17,8 +17,7 @@ ROOT = Path(dropsim.__file__).parent
 #: layer of each module (by dotted prefix, longest match wins); a module may import only from
 #: its own layer or below
 LAYERS = {
-    "dropsim.version": 0, "dropsim.backend": 0, "dropsim.params": 0, "dropsim.base.files": 0,
-    "dropsim.base.safety": 0,
+    "dropsim.version": 0, "dropsim.backend": 0, "dropsim.params": 0, "dropsim.base": 0,
     "dropsim.geometry": 1,
     "dropsim.physics": 2,
     "dropsim.maps": 3,

@@ -5,6 +5,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -565,3 +566,68 @@ def test_the_strokes_kernel_wets_what_the_stroke_law_says(res):
     c = np.floor(strokes[k, :2] * res).astype(int)
     if atlas.island[c[1], c[0]] == island[k]:
         assert abs(wet[c[1], c[0]] - 0.85) < 1e-3
+
+
+@pytest.mark.parametrize("n, R", [(3000, 128), (40, 256)])
+def test_maps_with_threads_are_the_maps_in_turn(n, R):
+    """Painted with two threads (the passes beside the wet strokes, the height's blur and
+    closing beside the coverage's) every map of every frame is the one painted with one
+    thread, bit for bit: many sliding droplets (the whole-image passes) and a few (tiles)."""
+    from dropsim.base.threads import set_threads, threads
+    from dropsim.params import SurfaceParams
+
+    _, atlas = baked("bunny", R)
+    sc = Scene(capacity=2 * n + 100, params=SurfaceParams(trail_subdivision=1), seed=3)
+    b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.0))
+    sc.scatter(b, n, lambda rng, k: 2e-6 * np.exp(rng.uniform(-1, 1, k)))
+    one, two = Painter.for_body(sc, b), Painter.for_body(sc, b)
+    before = threads()
+    try:
+        for f in range(5):
+            maps = []
+            for p, k in ((one, 1), (two, 2)):
+                set_threads(k)
+                maps.append(p.paint(1 / 60))
+            for key in ("height", "coverage", "normal", "wetness"):
+                assert np.array_equal(getattr(maps[0], key), getattr(maps[1], key)), (f, key)
+            sc.step(1 / 60)
+        assert maps[0].wetness.max() > 0.5
+        assert one.changed_tiles()["splat"] > 0
+    finally:
+        set_threads(before)
+
+
+def test_threads_refuses_what_is_not_a_count_of_threads(monkeypatch):
+    from dropsim.base import threads as T
+
+    before = T.threads()
+    try:
+        for bad in (0, -1, 257, 2.5, True, "2", None.__class__):
+            with pytest.raises(ValueError, match=r"whole number of threads in \[1, 256\]"):
+                T.set_threads(bad)
+        assert T.threads() == before
+        T._state["n"] = None
+        for env in ("abc", "0", "1e9", "2.0"):
+            monkeypatch.setenv("DROPSIM_THREADS", env)
+            with pytest.raises(ValueError, match="DROPSIM_THREADS"):
+                T.threads()
+        monkeypatch.setenv("DROPSIM_THREADS", " 3 ")
+        assert T.threads() == 3
+        monkeypatch.delenv("DROPSIM_THREADS")
+        assert T.set_threads(None) >= 1
+        calls = []
+
+        def boom(k):
+            calls.append(k)
+            if k == 1:
+                raise RuntimeError("first")
+            time.sleep(0.05)
+            return k
+
+        T.set_threads(2)
+        assert T.side_by_side(lambda k: k * 10, (1,), (2,), (3,)) == [10, 20, 30]
+        with pytest.raises(RuntimeError, match="first"):
+            T.side_by_side(boom, (1,), (2,))
+        assert sorted(calls) == [1, 2]           # the other call ran to its end
+    finally:
+        T.set_threads(before)

@@ -26,11 +26,22 @@ app.command("sweep")(sweep.main)
 
 @app.callback()
 def _root(debug: bool = typer.Option(False, "--debug", help="Show tracebacks instead of "
-                                                            "one-line errors.")):
+                                                            "one-line errors."),
+          threads: int = typer.Option(None, "--threads", help="Threads for dropsim's own work "
+                                      "(the maps' passes side by side; default: the cores, "
+                                      "or DROPSIM_THREADS; 1: in turn). Same results.")):
     """dropsim: water droplets on 3D meshes, simulated in texture space."""
-    from .common import DEBUG
+    from ..base import threads as T
+    from .common import DEBUG, user_errors
 
     DEBUG["on"] = debug
+    if threads is not None:
+        if not 1 <= threads <= T.MAX_THREADS:
+            raise typer.BadParameter(f"{threads}: must be in [1, {T.MAX_THREADS}]",
+                                     param_hint="--threads")
+        T.set_threads(threads)
+    with user_errors():              # a bad DROPSIM_THREADS, before any command starts
+        T.threads()
 
 
 def run() -> None:

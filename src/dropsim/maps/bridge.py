@@ -98,10 +98,12 @@ def mix_levels(h0, c0, cb, hb, hc, cc, params):
     """The bridge's mix: levels L of the blurred coverage ``cb``; coverage max(c0, min(L,
     cc)), height max(h0, min(L hb / cb, hc)) with ``cc``, ``hc`` the closings."""
     p = params
-    L = np.zeros_like(cb)
-    lit = cb * 255.0 > p.levels_black
-    x = (cb[lit] * 255.0 - p.levels_black) / (p.levels_white - p.levels_black)
-    L[lit] = np.minimum(x, 1.0) ** (1.0 / p.levels_gamma)
+    # (unlit texels, cb * 255 <= black, have x <= 0: clipped to 0, they give L = 0)
+    L = cb * 255.0
+    L -= p.levels_black
+    L /= p.levels_white - p.levels_black
+    np.clip(L, 0.0, 1.0, out=L)
+    np.power(L, 1.0 / p.levels_gamma, out=L)
     return (np.maximum(c0, np.minimum(L, cc)),
             np.maximum(h0, np.minimum(L * hb / np.maximum(cb, 1e-6), hc)))
 

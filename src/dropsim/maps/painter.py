@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..backend import warp
+from ..base.threads import at_once
 from ..params import MapParams, Material, SurfaceParams, Water
 from .bridge import bridge_numpy, bridge_warp
 from .gutter import dilate, gutter_rotations, gutter_source
@@ -49,10 +50,12 @@ class FrameMaps:
 
 
 def age_wetness(wetness, coverage, dt_frame, half_life):
-    """Wetness (in place): decays by half every ``half_life`` seconds, at least the coverage."""
+    """Wetness (in place): decays by half every ``half_life`` seconds, at least the coverage
+    (None: the decay alone)."""
     if dt_frame > 0:
         wetness *= np.float32(0.5 ** (dt_frame / half_life))
-    np.maximum(wetness, coverage, out=wetness)
+    if coverage is not None:
+        np.maximum(wetness, coverage, out=wetness)
     return wetness
 
 
@@ -150,25 +153,47 @@ class Painter:
         if timings is not None:
             wp.synchronize_device(self.device)
         t1 = time.perf_counter()
-        if self._tiled is not None:
-            H, C, N = self._tiled.run(hw.numpy(), cw.numpy(), self.splatter.dirty.numpy())
-            t2 = time.perf_counter()
-        else:
-            if self._backend() == "numpy":
-                H, C, N = self._passes_numpy(hw.numpy(), cw.numpy())
+        took = {}
+
+        def passes():
+            t = time.perf_counter()
+            if self._tiled is not None:
+                out = self._tiled.run(hw.numpy(), cw.numpy(), self.splatter.dirty.numpy())
+            elif self._backend() == "numpy":
+                out = self._passes_numpy(hw.numpy(), cw.numpy())
+                dilate(*out, *self._gutter)
             else:
-                H, C, N = self._passes_warp(hw, cw)
-            t2 = time.perf_counter()
-            dilate(H, C, N, *self._gutter)
-        age_wetness(self._wet, C, dt_frame, self.params.wetness_half_life)
-        self._sweep()
+                out = self._passes_warp(hw, cw)
+                dilate(*out, *self._gutter)
+            took["passes"] = time.perf_counter() - t
+            return out
+
+        def strokes():          # the wetness aged, and this frame's strokes on it
+            t = time.perf_counter()
+            age_wetness(self._wet, None, dt_frame, self.params.wetness_half_life)
+            self._sweep()
+            took["wetness+gutter"] = time.perf_counter() - t
+
+        # side by side on a CPU (the coverage's max is taken after: a max is exact in any
+        # order); a GPU's launches stay in one thread, in turn
+        if self.device.is_cpu:
+            (H, C, N), _ = at_once(passes, strokes)
+        else:
+            H, C, N = passes()
+            strokes()
+        t2 = time.perf_counter()
+        np.maximum(self._wet, C, out=self._wet)
+        dst, src = self._gutter[:2]               # the gutter follows, as for the maps
+        w = self._wet.reshape(-1)
+        w[dst] = np.maximum(w[dst], w[src])
+        took["wetness+gutter"] += time.perf_counter() - t2
         if copy:
             H, C, N = H.copy(), C.copy(), N.copy()
         fm = FrameMaps(height=H, coverage=C, normal=N,
                        wetness=self._wet.copy() if copy else self._wet)
-        if timings is not None:
-            for k, v in (("splat", t1 - t0), ("passes", t2 - t1),
-                         ("wetness+gutter", time.perf_counter() - t2)):
+        if timings is not None:           # (with threads, passes and wetness overlap)
+            for k, v in (("splat", t1 - t0), ("passes", took["passes"]),
+                         ("wetness+gutter", took["wetness+gutter"])):
                 timings[k] = timings.get(k, 0.0) + v
         return fm
 
@@ -176,7 +201,7 @@ class Painter:
         """Wet the path each moving droplet took since the last paint: a band as wide as its
         contact disc from its old to its new centre, on its island, so a fast droplet leaves
         one continuous streak rather than a bead per frame (one kernel launch over the
-        strokes; :func:`.splat.sweep_strokes`)."""
+        strokes; :func:`.splat.sweep_strokes`). The gutter is filled after, in :meth:`paint`."""
         d = self.device
         if d.is_cpu:                               # the kernel writes the painter's array
             self.splatter.sweep(wp.array(self._wet, dtype=float, device=d, copy=False))
@@ -184,9 +209,6 @@ class Painter:
             w = wp.array(self._wet, dtype=float, device=d)
             self.splatter.sweep(w)
             self._wet[...] = w.numpy()
-        dst, src = self._gutter[:2]               # the gutter follows, as for the maps
-        w = self._wet.reshape(-1)
-        w[dst] = np.maximum(w[dst], w[src])
 
     def changed_tiles(self) -> dict:
         """How much the last :meth:`paint` redrew: tiles in all, and tiles splatted, bridged

@@ -24,8 +24,8 @@ import math
 
 import numpy as np
 
+from ..base.threads import side_by_side
 from .bridge import close, closing_element, gauss_weights, mix_levels
-from .gutter import rotate
 
 __all__ = ["TiledPasses", "tile_size"]
 
@@ -60,6 +60,11 @@ class TiledPasses:
         dst_tile = self._tile_of(g_dst)
         order = np.argsort(dst_tile, kind="stable")
         self.g_dst, self.g_src, self.g_which = g_dst[order], g_src[order], g_which[order]
+        # (as numpy's own index type, and each gutter texel's rotation as three contiguous
+        # columns: a gather of neither at every frame)
+        self._dst, self._src = self.g_dst.astype(np.intp), self.g_src.astype(np.intp)
+        rot = self.g_table[self.g_which]
+        self._rot = np.ascontiguousarray(rot.transpose(1, 2, 0))     # (3, 3, pairs)
         self.g_start = np.searchsorted(dst_tile[order], np.arange(n * n + 1)).astype(np.int64)
         dep = np.unique(self._tile_of(g_src) * (n * n) + dst_tile)
         self.dep_src, self.dep_dst = dep // (n * n), dep % (n * n)
@@ -68,6 +73,7 @@ class TiledPasses:
         self.r = gauss_weights(params.bridge_radius)[1] if self.bridge else 0
         self.se = closing_element(params.bridge_radius)[0] if self.bridge else None
         self.mask = mask
+        self.mask3 = np.repeat(mask[..., None], 3, axis=2)     # (for the normals' copyto)
         self.G = st["G"]
         f32 = np.float32
         z = lambda *s: np.zeros((R, R) + s, f32)     # noqa: E731
@@ -177,29 +183,36 @@ class TiledPasses:
         return out
 
     def _gutter_pairs(self, D):
-        """(dst, src, which) of the gutter texels in tiles D (all of them when D is most)."""
+        """(dst, src, sel) of the gutter texels in tiles D: flat texel indices, and which of
+        the gutter's pairs they are (None: all, when D is most of the tiles)."""
         if self._many(D):
-            return self.g_dst, self.g_src, self.g_which
+            return self._dst, self._src, None
         t = np.flatnonzero(D)
         lo, hi = self.g_start[t], self.g_start[t + 1]
         ln = hi - lo
         sel = np.repeat(lo - np.cumsum(ln) + ln, ln) + np.arange(ln.sum())
-        return self.g_dst[sel], self.g_src[sel], self.g_which[sel]
+        return self._dst[sel], self._src[sel], sel
 
     def _gutter(self, img, D, rotated=False, src_img=None):
         """Gutter texels of ``img`` in tiles D take their partner texel's value, in ``img``
-        itself or in ``src_img`` (normals: rotated into the gutter's frame)."""
-        dst, src, which = self._gutter_pairs(D)
+        itself or in ``src_img`` (normals: rotated into the gutter's frame, as
+        :func:`.gutter.rotate` does)."""
+        dst, src, sel = self._gutter_pairs(D)
         src_img = img if src_img is None else src_img
-        if rotated:
-            img.reshape(-1, 3)[dst] = rotate(self.g_table, which, src_img.reshape(-1, 3)[src])
+        if rotated:           # a channel at a time: numpy gathers (k, 3) rows slowly
+            r = self._rot if sel is None else self._rot[:, :, sel]
+            s3, d3 = src * 3, dst * 3
+            flat, out = src_img.reshape(-1), img.reshape(-1)
+            n0, n1, n2 = flat[s3], flat[s3 + 1], flat[s3 + 2]
+            for c in range(3):
+                out[d3 + c] = r[c, 0] * n0 + r[c, 1] * n1 + r[c, 2] * n2
         else:
             img.reshape(-1)[dst] = src_img.reshape(-1)[src]
 
     def _put(self, img, D, values):
         """Surface texels of tiles D (or of the whole image) take ``values``."""
         if values.shape[:2] == img.shape[:2]:
-            np.copyto(img, values, where=self.mask if img.ndim == 2 else self.mask[..., None])
+            np.copyto(img, values, where=self.mask if img.ndim == 2 else self.mask3)
             return
         t = np.flatnonzero(D)
         ty, tx = t // self.n, t % self.n
@@ -296,13 +309,13 @@ class TiledPasses:
         k = 2 * r + 1
         if not B.any():
             return
-        if self._many(B):                                   # the whole image
-            cb = cv2.GaussianBlur(self.Cg, (k, k), p.bridge_radius,
-                                  borderType=cv2.BORDER_REPLICATE)
-            hb = cv2.GaussianBlur(self.Hg, (k, k), p.bridge_radius,
-                                  borderType=cv2.BORDER_REPLICATE)
-            c2, h2 = mix_levels(H, C, cb, hb, close(self.Hg, self.se), close(self.Cg, self.se),
-                                p)
+        def blur_close(img):
+            return (cv2.GaussianBlur(img, (k, k), p.bridge_radius,
+                                     borderType=cv2.BORDER_REPLICATE), close(img, self.se))
+
+        if self._many(B):                 # the whole image; coverage and height side by side
+            (cb, cc), (hb, hc) = side_by_side(blur_close, (self.Cg,), (self.Hg,))
+            c2, h2 = mix_levels(H, C, cb, hb, hc, cc, p)
             self._put(self.C, B, c2)
             self._put(self.H, B, h2)
             return
@@ -316,9 +329,8 @@ class TiledPasses:
             pr0, pr1, pc0, pc1 = max(rs - r, 0), min(re + r, R), max(cs - r, 0), min(ce + r, R)
             inner = (slice(rs - pr0, re - pr0), slice(cs - pc0, ce - pc0))
             cut = [np.ascontiguousarray(img[pr0:pr1, pc0:pc1]) for img in (self.Cg, self.Hg)]
-            cb, hb = (cv2.GaussianBlur(x, (k, k), p.bridge_radius,
-                                       borderType=cv2.BORDER_REPLICATE)[inner] for x in cut)
-            cc, hc = (close(x, self.se)[inner] for x in cut)
+            (cb, cc), (hb, hc) = ((b[inner], c[inner]) for b, c in
+                                  side_by_side(blur_close, (cut[0],), (cut[1],)))
             box = (slice(rs, re), slice(cs, ce))
             c2, h2 = mix_levels(H[box], C[box], cb, hb, hc, cc, p)
             put = self.mask[box] & np.repeat(np.repeat(Bt[y0:y0 + h, x0:x0 + w], T, 0), T, 1)
