@@ -75,12 +75,18 @@ def memory_floor(R: int, repeat: int = 20) -> float:
     return float(np.median(ts))
 
 
-def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, warm=None):
+def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, warm=None,
+            one_thread=False):
     """Time ``frames`` frames of ``sc`` (``substeps`` steps of ``dt`` each, then body ``b``'s
-    maps) after ``settle`` untimed ones (``warm(k)`` before each of those, if given)."""
+    maps) after ``settle`` untimed ones (``warm(k)`` before each of those, if given).
+    ``one_thread``: a second painter paints the same frames with one thread, in turn with
+    the first (which uses them all), and its maps are checked to be the same."""
     import warp as wp
 
+    from dropsim.base.threads import set_threads, threads
     from dropsim.maps.painter import Painter
+
+    n_threads = threads()
 
     def sync():
         wp.synchronize_device(device)
@@ -97,27 +103,53 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, warm=N
     p.paint(frame_dt, copy=False)         # compile, stencils, first full paint
     setup = time.perf_counter() - t
     painter_mb = rss_mb() - rss0
+    p1 = Painter.for_body(sc, b) if one_thread else None
+
+    def paint_one():                      # the same frame with one thread; seconds
+        set_threads(1)
+        try:
+            t = time.perf_counter()
+            m = p1.paint(frame_dt, copy=False)
+            return time.perf_counter() - t, m
+        finally:
+            set_threads(n_threads)
+
+    if p1 is not None:
+        paint_one()
     for k in range(settle):
         if warm is not None:
             warm(k)
         step()
         p.paint(frame_dt, copy=False)
+        if p1 is not None:
+            paint_one()
     acc: dict = {}
     for name in STAGES:
         _timed(sc, name, acc, sync)
-    totals, steps_s, moved, tiles = [], [], [], []
+    totals, steps_s, moved, tiles, ones = [], [], [], [], []
     per_stage = {k: [] for k in STAGES + MAP_STAGES}
-    for _ in range(frames):
+    for f in range(frames):
         before = sc.pool.uv.numpy().copy()
         acc.clear()
         t0 = time.perf_counter()
         step()
         sync()
         t1 = time.perf_counter()
+        if p1 is not None and f % 2:          # (which painter goes first alternates)
+            ones.append(paint_one())
         maps: dict = {}
-        p.paint(frame_dt, timings=maps, copy=False)
+        t3 = time.perf_counter()
+        fm = p.paint(frame_dt, timings=maps, copy=False)
         t4 = time.perf_counter()
-        totals.append(t4 - t0)
+        if p1 is not None:
+            if f % 2 == 0:
+                ones.append(paint_one())
+            for key in ("height", "coverage", "normal", "wetness"):
+                if not np.array_equal(getattr(fm, key), getattr(ones[-1][1], key)):
+                    raise AssertionError(f"frame {f}: the {key} of {n_threads} threads is not "
+                                         "the one of 1 thread")
+            ones[-1] = ones[-1][0]
+        totals.append(t1 - t0 + t4 - t3)
         steps_s.append(t1 - t0)
         moved.append(int((sc.pool.uv.numpy() != before).any(axis=1).sum()))
         tiles.append(p.changed_tiles())
@@ -129,7 +161,13 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, warm=N
     c = sc.counts()
     R = atlas.resolution
     floor = memory_floor(R)
-    maps_s = sum(per_stage[s_][k] for s_ in MAP_STAGES)
+    maps_s = totals[k] - steps_s[k]
+    extra = {}
+    if p1 is not None:
+        extra = {"threads": n_threads, "maps_1thread_s": float(np.median(ones)),
+                 "frame_1thread_s": steps_s[k] + float(np.median(ones)),
+                 "maps_all_threads_s": float(np.median(np.subtract(totals, steps_s))),
+                 "frame_all_threads_s": float(np.median(totals))}
     return {"droplets": n if n is not None else c["surface"], "triangles": int(len(atlas.faces)),
             "R": R, "alive": c["surface"], "memory_floor_s": floor, "maps_s": maps_s,
             "maps_over_floor": maps_s / floor,
@@ -137,7 +175,7 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, warm=N
             "frame_s": totals[k], "physics_s": steps_s[k], "fps": 1.0 / totals[k],
             "steps_per_s": 1.0 / steps_s[k], "painter_setup_s": setup,
             "painter_bytes_per_texel": painter_mb * 2 ** 20 / R ** 2,
-            "stages_ms": {s: 1e3 * per_stage[s][k] for s in STAGES + MAP_STAGES}}
+            "stages_ms": {s: 1e3 * per_stage[s][k] for s in STAGES + MAP_STAGES}, **extra}
 
 
 #: seconds of rain before the raining case is measured
@@ -145,8 +183,9 @@ RAIN_SECONDS = 2.0
 
 
 def rain_row(R, device, frames, rain_seconds=RAIN_SECONDS):
-    """Case D "rain": the demo's bunny shot at 60 frames/s with R^2 maps, measured after
-    ``rain_seconds`` of rain (the frames before are simulated and painted, untimed)."""
+    """Case D "rain": the demo's bunny shot (its rain, wind and material) in 1/60 s frames with
+    R^2 maps, measured after ``rain_seconds`` of rain (the frames before are simulated and
+    painted, untimed)."""
     import warnings as _w
 
     from dropsim.io.builtins import demo_scene
@@ -156,8 +195,10 @@ def rain_row(R, device, frames, rain_seconds=RAIN_SECONDS):
     with _w.catch_warnings():
         _w.simplefilter("ignore")
         sc = build_scene(spec, device=device)
+    # the demo's own timing, as `dropsim demo --fps 60` runs it (17 steps a frame: its rain
+    # lands, slides and sheds trails as the demo shows them)
     row = measure(sc, 0, device, frames, settle=int(round(rain_seconds * 60)),
-                  dt=spec.dt, substeps=spec.substeps)
+                  dt=spec.dt, substeps=spec.substeps, one_thread=True)
     return {"case": "rain", **row}
 
 
@@ -177,7 +218,7 @@ def sliding_row(atlas, n, device, frames, settle=1):
                seed=2)
     b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.0))
     sc.scatter(b, n, lambda rng, k: m * np.exp(rng.uniform(-1, 1, k)))
-    return {"case": "sliding", **measure(sc, b, device, frames, settle, n=n)}
+    return {"case": "sliding", **measure(sc, b, device, frames, settle, n=n, one_thread=True)}
 
 
 def main(argv=None):
@@ -271,11 +312,16 @@ def _table_d(rows, ref):
     out = []
     for r in rows:
         row = {"case": r["case"], "R": r["R"], "on surface": r["alive"], "moved": r["moved"],
-               "frames/s": f"{r['fps']:.0f}", "frame/yardstick": f"{r['frame_s'] / ref:.2f}",
-               "physics ms": f"{1e3 * r['physics_s']:.2f}", "maps ms": f"{1e3 * r['maps_s']:.2f}",
+               "frames/s": f"{1 / r['frame_all_threads_s']:.0f}",
+               "frame/yardstick": f"{r['frame_all_threads_s'] / ref:.2f}",
+               "1-thread frame/yardstick": f"{r['frame_1thread_s'] / ref:.2f}",
+               f"{r['threads']} threads vs 1": f"{r['frame_1thread_s'] / r['frame_all_threads_s']:.2f}x",
+               "physics ms": f"{1e3 * r['physics_s']:.2f}",
+               "maps ms": f"{1e3 * r['maps_all_threads_s']:.2f}",
+               "maps ms 1 thread": f"{1e3 * r['maps_1thread_s']:.2f}",
                "floor ms": f"{1e3 * r['memory_floor_s']:.3f}",
-               "maps/floor": f"{r['maps_over_floor']:.0f}",
-               "maps/yardstick": f"{r['maps_s'] / ref:.3f}"}
+               "maps/floor": f"{r['maps_all_threads_s'] / r['memory_floor_s']:.0f}",
+               "maps/yardstick": f"{r['maps_all_threads_s'] / ref:.3f}"}
         row.update({k: f"{r['stages_ms'][k]:.2f}" for k in MAP_STAGES})
         out.append(row)
     print_table(out, list(out[0]))

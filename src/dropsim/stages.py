@@ -156,7 +156,7 @@ class BodyFrames:
             if len(self._serial) != len(now):
                 self._serial = np.zeros(len(now), np.int32)
             self._serial = (self._serial + changed).astype(np.int32)
-            model.body_structs.serial.assign(self._serial)
+            M.put(model.body_structs.serial, self._serial, np.int32)
             self._written = now
         air_now = now[:, np.r_[0:15, 27:30]]           # rotation, origin, velocity, omega
         if self._geometry_version != model.geometry_version:

@@ -243,17 +243,22 @@ def pack_materials(materials, device) -> BodyState:
     return bs
 
 
+def put(arr, values, dtype=np.float32):
+    """``arr`` (a Warp array) takes ``values`` (numpy, cast to ``dtype``, its scalar type):
+    written in place on the host (``assign`` stages a copy, ~0.1 ms a call, and a moving
+    body's frames are written at every step), assigned on a GPU."""
+    if arr.device.is_cpu:
+        arr.numpy()[...] = np.asarray(values).astype(dtype, copy=False)
+    else:
+        arr.assign(np.asarray(values).astype(dtype))
+
+
 def write_frames(bs: BodyState, frames):
     """Write each body's frame (a :class:`dropsim.stages.FrameSet`: rotation, translation,
     velocity, effective gravity, relative wind, angular velocity and acceleration in the object
     frame) into a BodyState."""
-    bs.rot.assign(frames.rot.astype(np.float32))
-    bs.trans.assign(frames.trans.astype(np.float32))
-    bs.lin_vel.assign(frames.lin_vel.astype(np.float32))
-    bs.gravity.assign(frames.gravity.astype(np.float32))
-    bs.wind.assign(frames.wind.astype(np.float32))
-    bs.omega.assign(frames.omega.astype(np.float32))
-    bs.alpha.assign(frames.alpha.astype(np.float32))
+    for name in ("rot", "trans", "lin_vel", "gravity", "wind", "omega", "alpha"):
+        put(getattr(bs, name), getattr(frames, name))
 
 
 def step_params(surface: SurfaceParams, water, env: Environment, dt: float) -> StepParams:
@@ -311,7 +316,7 @@ def air_bodies(mesh_ids, face_offsets, device) -> AirBodies:
 def write_air_frames(ab: AirBodies, frames):
     """Write the rotation, translation, velocity and (world) angular velocity of each body's
     frame (a :class:`dropsim.stages.FrameSet`) into AirBodies."""
-    ab.rot.assign(frames.rot.astype(np.float32))
-    ab.trans.assign(frames.trans.astype(np.float32))
-    ab.lin_vel.assign(frames.lin_vel.astype(np.float32))
-    ab.ang_vel.assign(frames.omega_world.astype(np.float32))
+    put(ab.rot, frames.rot)
+    put(ab.trans, frames.trans)
+    put(ab.lin_vel, frames.lin_vel)
+    put(ab.ang_vel, frames.omega_world)

@@ -186,18 +186,24 @@ class DropletPool:
                            f"Scene(capacity=...))")
         stack = self.free_stack.numpy()
         slots = stack[top - n:top][::-1].copy()
-        self.free_top.assign(np.array([top - n], dtype=np.int32))
+        self._set(self.free_top, slice(0, 1), top - n)
         nid = int(self.next_id.numpy()[0])
-        ids = self.id.numpy().copy()
-        ids[slots] = np.arange(nid, nid + n, dtype=np.int32)
-        self.id.assign(ids)
-        self.next_id.assign(np.array([nid + n], dtype=np.int32))
+        self._set(self.id, slots, np.arange(nid, nid + n, dtype=np.int32))
+        self._set(self.next_id, slice(0, 1), nid + n)
         return slots
 
     def write(self, slots: np.ndarray, **fields):
         """Set fields of the given slots from numpy values (host side, between steps)."""
         for k, v in fields.items():
-            arr = getattr(self, k)
-            a = arr.numpy().copy()
-            a[slots] = v
-            arr.assign(a)
+            self._set(getattr(self, k), slots, v)
+
+    @staticmethod
+    def _set(arr, where, values):
+        """arr[where] = values: in place on the host (a launch reads the host arrays only
+        while it runs), through a copy of the whole array on a GPU."""
+        if arr.device.is_cpu:
+            arr.numpy()[where] = values
+            return
+        a = arr.numpy().copy()
+        a[where] = values
+        arr.assign(a)
