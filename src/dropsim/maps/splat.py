@@ -344,8 +344,35 @@ def splat_droplets(pm: PaintModel, shape: DropShape, profile: int, fp: Footprint
 STROKE_PEAK, STROKE_SOFT = 0.85, 1.0
 
 
+#: the stroke profile's erf, tabulated on [0, ERF_TOP] in ERF_STEPS steps and interpolated
+#: linearly (error < 5e-7; two erf calls a texel were two thirds of the strokes' time)
+ERF_TOP, ERF_STEPS = 4.0, 2048
+
+
+def erf_table(device):
+    """erf on [0, ERF_TOP] at ERF_STEPS + 2 points (the last repeated), on ``device``."""
+    x = np.linspace(0.0, ERF_TOP, ERF_STEPS + 1)
+    v = np.array([math.erf(t) for t in x] + [math.erf(ERF_TOP)], np.float32)
+    return wp.array(v, dtype=float, device=device)
+
+
 @wp.func
-def stroke_wetness(d: float, r: float) -> float:
+def erf_lookup(table: wp.array(dtype=float), x: float) -> float:
+    """erf(x) from :func:`erf_table` (1 beyond the table: erf(4) = 1 - 1.5e-8)."""
+    a = wp.abs(x)
+    if a >= ERF_TOP:
+        return wp.sign(x)
+    u = a * (float(ERF_STEPS) / ERF_TOP)
+    k = int(u)
+    f = u - float(k)
+    e = table[k] + f * (table[k + 1] - table[k])
+    if x < 0.0:
+        return -e
+    return e
+
+
+@wp.func
+def stroke_wetness(d: float, r: float, table: wp.array(dtype=float)) -> float:
     """The wetness of a stroke of half-width r at distance d (texels) from its path: a band
     of width 2 r blurred by a Gaussian of sigma STROKE_SOFT, across its length (at least a
     texel wide)."""
@@ -353,17 +380,14 @@ def stroke_wetness(d: float, r: float) -> float:
     s = 1.0 / (1.4142135623730951 * STROKE_SOFT)
     a = (rr - d) * s
     b = (rr + d) * s
-    if a > 4.0:                              # (erf(4) = 1 - 1.5e-8: inside the band)
+    if a > ERF_TOP:                          # (inside the band)
         return STROKE_PEAK
-    eb = float(1.0)
-    if b < 4.0:
-        eb = wp.erf(b)
-    return STROKE_PEAK * 0.5 * (wp.erf(a) + eb)
+    return STROKE_PEAK * 0.5 * (erf_lookup(table, a) + erf_lookup(table, b))
 
 
 @wp.kernel
 def sweep_strokes(fp: Footprints, res: int, island: wp.array2d(dtype=wp.int32),
-                  wet: wp.array2d(dtype=float)):
+                  table: wp.array(dtype=float), wet: wp.array2d(dtype=float)):
     """Wet the path of each stroke (:class:`Footprints`): every texel of the stroke's island
     within reach of the segment from its old to its new centre takes the larger of its
     wetness and :func:`stroke_wetness` (a max: the order of the strokes does not matter)."""
@@ -395,7 +419,7 @@ def sweep_strokes(fp: Footprints, res: int, island: wp.array2d(dtype=wp.int32),
                 t = wp.clamp(wp.dot(q, seg) / L2, 0.0, 1.0)
             d = wp.length(q - seg * t)
             if d < reach:
-                wp.atomic_max(wet, j, i, stroke_wetness(d, r))
+                wp.atomic_max(wet, j, i, stroke_wetness(d, r, table))
 
 
 class Splatter:
@@ -429,6 +453,7 @@ class Splatter:
         self.capacity = capacity
         self.n = 0                 # slots looked at by the last update
         self.fresh = True          # nothing drawn yet: the first update is full
+        self._erf = None           # the strokes' erf table (made at the first stroke)
 
     def update(self, pool, full: bool = False, slots: int | None = None):
         """Bring the raw images up to date with the pool's first ``slots`` slots (default: the
@@ -478,8 +503,10 @@ class Splatter:
         on the device) in one launch."""
         if int(self.fp.n_strokes.numpy()[0]) == 0:
             return
+        if self._erf is None:
+            self._erf = erf_table(self.device)
         wp.launch(sweep_strokes, dim=self.capacity, inputs=[self.fp, self.pm.res,
-                                                            self.pm.island],
+                                                            self.pm.island, self._erf],
                   outputs=[wet], device=self.device)
 
     def strokes(self):
