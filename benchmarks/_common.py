@@ -80,9 +80,10 @@ def write_json(path, payload):
     print(f"wrote {path}")
 
 
-def frame_scene(atlas, n, device):
+def frame_scene(atlas, n, device, pinning=0.5):
     """(scene, body) of the frame benchmarks: the scene `dropsim bench` measures (the settings
     of the paper's tables 2 and 3; :func:`dropsim.bench.tables.frame_scene`)."""
     from dropsim.bench.tables import frame_scene as scene
 
-    return scene(atlas, n, device)
+    return scene(atlas, n, device) if pinning == 0.5 else scene(atlas, n, device,
+                                                                 pinning=pinning)

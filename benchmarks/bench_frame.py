@@ -83,10 +83,14 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, warm=N
     the first (which uses them all), and its maps are checked to be the same."""
     import warp as wp
 
-    from dropsim.base.threads import set_threads, threads
     from dropsim.maps.painter import Painter
 
-    n_threads = threads()
+    try:
+        from dropsim.base.threads import set_threads, threads
+    except ImportError:                   # (a release without threads, measured as a baseline)
+        one_thread, n_threads = False, 1
+    else:
+        n_threads = threads()
 
     def sync():
         wp.synchronize_device(device)
@@ -162,7 +166,8 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, warm=N
     R = atlas.resolution
     floor = memory_floor(R)
     maps_s = totals[k] - steps_s[k]
-    extra = {}
+    extra = {"threads": 1, "maps_1thread_s": maps_s, "frame_1thread_s": totals[k],
+             "maps_all_threads_s": maps_s, "frame_all_threads_s": totals[k]}
     if p1 is not None:
         extra = {"threads": n_threads, "maps_1thread_s": float(np.median(ones)),
                  "frame_1thread_s": steps_s[k] + float(np.median(ones)),
@@ -205,19 +210,17 @@ def rain_row(R, device, frames, rain_seconds=RAIN_SECONDS):
 def sliding_row(atlas, n, device, frames, settle=1):
     """Case D "sliding": ``n`` droplets scattered on the atlas's mesh as for table A but with
     no pinning, measured from the frame after they are put down (sliding, merging, trails)."""
-    import math
+    try:
+        sc, b = frame_scene(atlas, n, device, pinning=0.0)
+    except TypeError:                     # (a release before pinning=, as a baseline)
+        import dropsim.params as P
 
-    from dropsim.params import Material, SurfaceParams
-    from dropsim.scene import Scene
-
-    t = atlas.vertices[atlas.faces]
-    area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
-    a = math.sqrt(0.15 * area / (n * math.pi))
-    m = 1000 * 2 / 3 * math.pi * a ** 3
-    sc = Scene(capacity=2 * n + 1000, params=SurfaceParams(trail_subdivision=1), device=device,
-               seed=2)
-    b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.0))
-    sc.scatter(b, n, lambda rng, k: m * np.exp(rng.uniform(-1, 1, k)))
+        real = P.Material
+        P.Material = lambda **kw: real(**{**kw, "pinning": 0.0})
+        try:
+            sc, b = frame_scene(atlas, n, device)
+        finally:
+            P.Material = real
     return {"case": "sliding", **measure(sc, b, device, frames, settle, n=n, one_thread=True)}
 
 

@@ -116,3 +116,28 @@ def test_the_peer_runs_on_any_mesh_and_reports_positions(tmp_path):
     assert abs(drop - 0.5 * 9.81 * 0.03 ** 2) < 0.3 * 0.5 * 9.81 * 0.03 ** 2   # free fall
     with pytest.raises(ValueError, match="variant"):
         splishsplash.scene(tmp_path, 512, "fancy")
+
+
+@pytest.mark.slow
+def test_bench_frame_while_it_rains_prints_table_d_with_one_thread_against_all(tmp_path):
+    """`bench_frame.py --rain-only` measures the raining and the sliding case with the memory
+    floor and one thread against all (the benchmark itself checks that both paint the same
+    maps on every frame, and fails if not); no timing is asserted."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).parent.parent
+    out = tmp_path / "frame.json"
+    r = subprocess.run([sys.executable, str(root / "benchmarks" / "bench_frame.py"),
+                        "--rain-only", "--sizes", "64", "--frames", "2", "--out", str(out)],
+                       capture_output=True, text=True, timeout=600,
+                       env={**__import__("os").environ, "DROPSIM_THREADS": "2"})
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "D. while it rains" in r.stdout and "2 threads vs 1" in r.stdout
+    rows = json.loads(out.read_text())["while_raining"]
+    assert [(x["case"], x["R"]) for x in rows] == [("rain", 64), ("sliding", 64)]
+    for x in rows:
+        assert x["threads"] == 2 and x["alive"] > 0 and x["memory_floor_s"] > 0
+        assert x["frame_1thread_s"] > x["physics_s"] > 0 and x["maps_1thread_s"] > 0
+    assert rows[1]["moved"] > 1000                     # sliding: most droplets move

@@ -54,10 +54,10 @@ def _median(ts):
     return float(np.median(ts)) if ts else float("nan")
 
 
-def frame_scene(atlas, n, device=None):
+def frame_scene(atlas, n, device=None, pinning=0.5):
     """(scene, body): ``n`` droplets scattered over the atlas's mesh, covering about 15 % of it
     (masses spread by e around the size that does), trails n = 1, the frame benchmarks'
-    material (the settings of the paper's tables 2 and 3)."""
+    material (the settings of the paper's tables 2 and 3; ``pinning`` 0: they all slide)."""
     from ..params import Material, SurfaceParams
     from ..scene import Scene
 
@@ -67,15 +67,21 @@ def frame_scene(atlas, n, device=None):
     m = 1000 * 2 / 3 * math.pi * a ** 3
     sc = Scene(capacity=2 * n + 1000, params=SurfaceParams(trail_subdivision=1), device=device,
                seed=2)
-    b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=0.5))
+    b = sc.add_body(atlas, material=Material(mu_kinetic=0.05, pinning=pinning))
     sc.scatter(b, n, lambda rng, k: m * np.exp(rng.uniform(-1, 1, k)))
     return sc, b
 
 
 def dropsim_row(atlas, n, frames, maps, device=None, settle=3):
+    """Frames/s of the physics (droplets settling, as the paper measures) or, with ``maps``,
+    of the physics and the maps while it rains: the same droplets with no pinning, measured
+    from the frame after they are put down, while they slide, merge and shed trails (every
+    frame's maps change: the settled case repaints almost nothing)."""
     from ..maps.painter import Painter
 
-    sc, b = frame_scene(atlas, n, device)
+    sc, b = frame_scene(atlas, n, device, pinning=0.0 if maps else 0.5)
+    if maps:
+        settle = 1
     p = Painter.for_body(sc, b) if maps else None
     ts, t0 = [], time.perf_counter()
     for k, _ in enumerate(sc.run_frames(settle + frames, FRAME, 1)):   # the one frame loop
@@ -213,7 +219,9 @@ def run_bench(quick=False, device=None, out=None, frames=None, figures=True, say
               "machine": {"python": platform.python_version(), "processor": platform.machine(),
                           "cpus": os.cpu_count()},
               "includes": {ROWS[0]: "surface physics, one 1/60 s step a frame",
-                           ROWS[1]: f"surface physics and the {res}^2 maps (bridges on)",
+                           ROWS[1]: f"surface physics and the {res}^2 maps (bridges on) "
+                                    "while it rains: the droplets unpinned, sliding, merging "
+                                    "and shedding trails, measured from their second frame",
                            ROWS[2]: "physics only, its CFL step (about 50 us)",
                            ROWS[3]: "WCSPH, no viscosity or surface tension; cubes of 512 "
                                     "particles (r 1 cm) falling on the row's mesh scaled to "
