@@ -508,12 +508,3 @@ class Splatter:
         wp.launch(sweep_strokes, dim=self.capacity, inputs=[self.fp, self.pm.res,
                                                             self.pm.island, self._erf],
                   outputs=[wet], device=self.device)
-
-    def strokes(self):
-        """(old uv, new uv) (n, 4), radius in uv units (n,), island (n,) of the droplets that
-        moved on their island in the last :meth:`update` (numpy)."""
-        k = min(int(self.fp.n_strokes.numpy()[0]), self.capacity)
-        if k == 0:
-            return np.zeros((0, 4), np.float32), np.zeros(0, np.float32), np.zeros(0, np.int32)
-        return (self.fp.stroke.numpy()[:k], self.fp.stroke_r.numpy()[:k],
-                self.fp.stroke_isl.numpy()[:k])
