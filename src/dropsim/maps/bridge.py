@@ -104,8 +104,15 @@ def mix_levels(h0, c0, cb, hb, hc, cc, params):
     L /= p.levels_white - p.levels_black
     np.clip(L, 0.0, 1.0, out=L)
     np.power(L, 1.0 / p.levels_gamma, out=L)
-    return (np.maximum(c0, np.minimum(L, cc)),
-            np.maximum(h0, np.minimum(L * hb / np.maximum(cb, 1e-6), hc)))
+    # (the same operations in the same order, into three buffers: at 2048^2 each temporary
+    # is 16 MB of memory traffic)
+    c2 = np.minimum(L, cc)
+    np.maximum(c0, c2, out=c2)
+    mean = np.maximum(cb, 1e-6)
+    np.multiply(L, hb, out=L)
+    np.divide(L, mean, out=L)
+    np.minimum(L, hc, out=L)
+    return c2, np.maximum(h0, L, out=L)
 
 
 @wp.kernel
