@@ -20,7 +20,7 @@ Each row: ms per stage (emit, bodies, air, surface, trails, coalescence; splat, 
 wetness and gutter), steps/s of the physics alone, frames/s, and the frame time over the
 yardstick (the numpy sort of ``_common.yardstick``) measured in the same run. JSON to --out.
 
-    python benchmarks/bench_frame.py [--quick] [--big] [--rain | --rain-only]
+    python benchmarks/bench_frame.py [--quick] [--smoke] [--big] [--rain | --rain-only]
                                      [--device cpu|cuda] [--frames 12]
                                      [--out benchmarks/results/frame.json]
 """
@@ -228,6 +228,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="no 100k row, no 20k-triangle model")
     ap.add_argument("--big", action="store_true", help="add 4096^2 maps to table C")
+    ap.add_argument("--smoke", action="store_true", help="one row a table, 2 settling frames "
+                    "(that it runs: the test suite's)")
     ap.add_argument("--device", default="cpu", help="cpu or cuda (the same kernels)")
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--out", default="benchmarks/results/frame.json")
@@ -263,20 +265,23 @@ def main(argv=None):
         return
     atlas = bake_cached(bunny, 512)[0]
     counts = [500, 1000, 5000, 10000] + ([] if args.quick else [100000])
+    settle = 2 if args.smoke else 10
+    if args.smoke:
+        counts, models = counts[:1], models[:1]
     rows_a = []
     for n in counts:
-        r = frame_row(atlas, n, args.device, args.frames)
+        r = frame_row(atlas, n, args.device, args.frames, settle)
         rows_a.append(r)
         print(f"  {n} droplets: {r['fps']:.0f} frames/s", flush=True)
     rows_b = []
     for mesh in models:
-        r = frame_row(bake_cached(mesh, 512)[0], 5000, args.device, args.frames)
+        r = frame_row(bake_cached(mesh, 512)[0], 5000, args.device, args.frames, settle)
         rows_b.append(r)
         print(f"  {r['triangles']} triangles: {r['fps']:.0f} frames/s", flush=True)
 
     rows_c = []
-    for R in [512, 1024, 2048] + ([4096] if args.big else []):
-        r = frame_row(bake_cached(bunny, R)[0], 10000, args.device, args.frames)
+    for R in [512] if args.smoke else [512, 1024, 2048] + ([4096] if args.big else []):
+        r = frame_row(bake_cached(bunny, R)[0], 10000, args.device, args.frames, settle)
         rows_c.append(r)
         print(f"  {R}^2 maps: {r['fps']:.0f} frames/s", flush=True)
 

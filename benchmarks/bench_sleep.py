@@ -3,7 +3,9 @@ same run: the bunny subdivided to 14,696 triangles, 10,000 and 100,000 droplets 
 of it, trails and merging every step, 1 ms steps; two alternating repetitions each, the median
 ratio reported. Results are bit-identical either way (tests/test_physics.py).
 
-    python benchmarks/bench_sleep.py [--device cpu] [--out benchmarks/results/sleep.json]
+    python benchmarks/bench_sleep.py [--quick] [--device cpu] [--out benchmarks/results/sleep.json]
+
+``--quick``: 10,000 droplets only, one repetition.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ def case(atlas, n, sleep, device):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="10,000 droplets, one repetition")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--out", default="benchmarks/results/sleep.json")
     args = ap.parse_args(argv)
@@ -56,10 +59,10 @@ def main(argv=None):
         atlas = bake_cached(subdivide(shapes.bunny(), 1), 512)[0]
     ref = yardstick()
     rows = []
-    for n in (10000, 100000):
+    for n in (10000,) if args.quick else (10000, 100000):
         t = {False: [], True: []}
         asleep = 0.0
-        for _ in range(2):
+        for _ in range(1 if args.quick else 2):
             for sleep in (False, True):
                 dt, frac = case(atlas, n, sleep, args.device)
                 t[sleep].append(dt)

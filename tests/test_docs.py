@@ -23,6 +23,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 import tomllib
 import warnings
 from pathlib import Path
@@ -138,8 +139,10 @@ def test_every_code_block_runs_as_written(doc, tmp_path, monkeypatch):
         monkeypatch.setenv(k, v)
     namespace = {"__name__": "__doc_example__"}
     found = blocks(doc)
+    times = []
     for line, lang, code, directives in found:
         where = f"{doc.name}:{line}"
+        times.append((where, time.perf_counter()))
         assert lang in LANGS, (f"{where}: a code block needs a language ({', '.join(sorted(LANGS))}"
                                "); text blocks are not run")
         kinds = {d.split()[0] for d in directives}
@@ -176,6 +179,10 @@ def test_every_code_block_runs_as_written(doc, tmp_path, monkeypatch):
             json.loads(run)
     if doc.name == "README.md":
         assert len(found) >= 12
+    if os.environ.get("DROPSIM_DOC_TIMES"):         # (where the doc test's time goes)
+        times.append(("end", time.perf_counter()))
+        for (w, t), (_, t2) in zip(times, times[1:]):
+            print(f"{t2 - t:7.1f} s  {w}")
 
 
 def test_directives_parse_and_blocks_have_languages():
