@@ -568,11 +568,13 @@ def test_the_strokes_kernel_wets_what_the_stroke_law_says(res):
         assert abs(wet[c[1], c[0]] - 0.85) < 1e-3
 
 
-@pytest.mark.parametrize("n, R", [(3000, 128), (40, 256)])
-def test_maps_with_threads_are_the_maps_in_turn(n, R):
+@pytest.mark.parametrize("n, R, path", [(3000, 128, "whole"), (40, 256, "tiles"),
+                                         (6, 256, "tiled bridge")])
+def test_maps_with_threads_are_the_maps_in_turn(n, R, path):
     """Painted with two threads (the passes beside the wet strokes, the height's blur and
     closing beside the coverage's) every map of every frame is the one painted with one
-    thread, bit for bit: many sliding droplets (the whole-image passes) and a few (tiles)."""
+    thread, bit for bit: many sliding droplets (the whole-image passes), some (tiles, the
+    bridge on the whole image) and a few (the bridge on groups of tiles too)."""
     from dropsim.base.threads import set_threads, threads
     from dropsim.params import SurfaceParams
 
@@ -590,6 +592,12 @@ def test_maps_with_threads_are_the_maps_in_turn(n, R):
                 maps.append(p.paint(1 / 60))
             for key in ("height", "coverage", "normal", "wetness"):
                 assert np.array_equal(getattr(maps[0], key), getattr(maps[1], key)), (f, key)
+            st = two.changed_tiles()
+            if f > 0:                        # (the first paint redraws everything)
+                share = {k: st[k] / st["tiles"] for k in ("splat", "bridge")}
+                assert {"whole": share["splat"] > 0.35,
+                        "tiles": share["splat"] < 0.35 < share["bridge"],
+                        "tiled bridge": share["bridge"] < 0.35}[path], st
             sc.step(1 / 60)
         assert maps[0].wetness.max() > 0.5
         assert one.changed_tiles()["splat"] > 0
