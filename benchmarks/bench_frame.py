@@ -75,10 +75,9 @@ def memory_floor(R: int, repeat: int = 20) -> float:
     return float(np.median(ts))
 
 
-def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, warm=None,
-            one_thread=False):
+def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, one_thread=False):
     """Time ``frames`` frames of ``sc`` (``substeps`` steps of ``dt`` each, then body ``b``'s
-    maps) after ``settle`` untimed ones (``warm(k)`` before each of those, if given).
+    maps) after ``settle`` untimed ones.
     ``one_thread``: a second painter paints the same frames with one thread, in turn with
     the first (which uses them all), and its maps are checked to be the same."""
     import warp as wp
@@ -120,9 +119,7 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, warm=N
 
     if p1 is not None:
         paint_one()
-    for k in range(settle):
-        if warm is not None:
-            warm(k)
+    for _ in range(settle):
         step()
         p.paint(frame_dt, copy=False)
         if p1 is not None:
@@ -174,8 +171,7 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, warm=N
                  "maps_all_threads_s": float(np.median(np.subtract(totals, steps_s))),
                  "frame_all_threads_s": float(np.median(totals))}
     return {"droplets": n if n is not None else c["surface"], "triangles": int(len(atlas.faces)),
-            "R": R, "alive": c["surface"], "memory_floor_s": floor, "maps_s": maps_s,
-            "maps_over_floor": maps_s / floor,
+            "R": R, "alive": c["surface"], "memory_floor_s": floor,
             "moved": moved[k], "tiles": tiles[k],
             "frame_s": totals[k], "physics_s": steps_s[k], "fps": 1.0 / totals[k],
             "steps_per_s": 1.0 / steps_s[k], "painter_setup_s": setup,

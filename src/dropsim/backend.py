@@ -41,3 +41,20 @@ def device(name: str | None = None):
 
 def cuda_available() -> bool:
     return warp().get_cuda_device_count() > 0
+
+
+def host_write(arr, values, where=Ellipsis):
+    """``arr[where] = values`` for a Warp array, between launches (``values`` cast to its
+    dtype): in place on the host, where a launch reads the arrays only while it runs (an
+    ``assign`` stages a copy, about 0.1 ms a call, and some arrays are written every step);
+    on a GPU an upload, through a host copy of the whole array for a part of it."""
+    import numpy as np
+
+    if arr.device.is_cpu:
+        arr.numpy()[where] = values
+    elif where is Ellipsis:
+        arr.assign(np.asarray(values))
+    else:
+        a = arr.numpy().copy()
+        a[where] = values
+        arr.assign(a)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .backend import host_write
 from .physics import air, model as M, surface
 from .physics.coalesce import Coalescer
 from .physics.pool import AIR, SURFACE, PoolFull
@@ -156,7 +157,7 @@ class BodyFrames:
             if len(self._serial) != len(now):
                 self._serial = np.zeros(len(now), np.int32)
             self._serial = (self._serial + changed).astype(np.int32)
-            M.put(model.body_structs.serial, self._serial, np.int32)
+            host_write(model.body_structs.serial, self._serial)
             self._written = now
         air_now = now[:, np.r_[0:15, 27:30]]           # rotation, origin, velocity, omega
         if self._geometry_version != model.geometry_version:

@@ -608,22 +608,13 @@ def _local_cluster(n: int, memory_limit):
 def _sigint_noted():
     """In the block, Ctrl-C is noted in the yielded list instead of raised, and so is SIGTERM
     where the caller gave it a handler (``dropsim sweep`` makes it a Ctrl-C); a signal that
-    is ignored stays ignored; main thread only, elsewhere nothing changes."""
+    is ignored stays ignored (as `nohup` or `&` leave SIGINT)."""
     import signal
-    import threading
 
     asked: list = []
-    if threading.current_thread() is not threading.main_thread():
-        yield asked
-        return
-    # (a SIGINT ignored by whoever started this process, as `nohup` or `&` do, stays so)
     sigs = [sig for sig in (signal.SIGINT, signal.SIGTERM) if callable(signal.getsignal(sig))]
-    old = {sig: signal.signal(sig, lambda signum, frame: asked.append(signum)) for sig in sigs}
-    try:
+    with _handled(sigs, lambda signum, frame: asked.append(signum)):
         yield asked
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
 
 
 def _stop_children():
@@ -645,21 +636,30 @@ class SweepInterrupted(SweepError):
     """Ctrl-C (or SIGTERM) stopped a sweep; the finished variants are kept and recorded."""
 
 
-@contextlib.contextmanager
 def _sigint_ignored():
-    """SIGINT ignored in the block (in the main thread; elsewhere nothing changes), so that
-    child processes started in it inherit the ignore."""
+    """SIGINT ignored in the block, so that child processes started in it inherit the
+    ignore."""
+    import signal
+
+    return _handled([signal.SIGINT], signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _handled(sigs, handler):
+    """``handler`` for each of the signals ``sigs`` in the block, the old ones after (in the
+    main thread; elsewhere nothing changes)."""
     import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    old = {sig: signal.signal(sig, handler) for sig in sigs}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 
 #: the least memory a local worker may be given (it imports Warp and bakes meshes)

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from ..backend import warp
+from ..backend import host_write, warp
 from ..params import Environment, SurfaceParams, choice_code
 from .forces import furmidge_delta_cos
 from .shape import cap_factor, wp_contact_radius
@@ -243,22 +243,12 @@ def pack_materials(materials, device) -> BodyState:
     return bs
 
 
-def put(arr, values, dtype=np.float32):
-    """``arr`` (a Warp array) takes ``values`` (numpy, cast to ``dtype``, its scalar type):
-    written in place on the host (``assign`` stages a copy, ~0.1 ms a call, and a moving
-    body's frames are written at every step), assigned on a GPU."""
-    if arr.device.is_cpu:
-        arr.numpy()[...] = np.asarray(values).astype(dtype, copy=False)
-    else:
-        arr.assign(np.asarray(values).astype(dtype))
-
-
 def write_frames(bs: BodyState, frames):
     """Write each body's frame (a :class:`dropsim.stages.FrameSet`: rotation, translation,
     velocity, effective gravity, relative wind, angular velocity and acceleration in the object
     frame) into a BodyState."""
     for name in ("rot", "trans", "lin_vel", "gravity", "wind", "omega", "alpha"):
-        put(getattr(bs, name), getattr(frames, name))
+        host_write(getattr(bs, name), getattr(frames, name))
 
 
 def step_params(surface: SurfaceParams, water, env: Environment, dt: float) -> StepParams:
@@ -316,7 +306,7 @@ def air_bodies(mesh_ids, face_offsets, device) -> AirBodies:
 def write_air_frames(ab: AirBodies, frames):
     """Write the rotation, translation, velocity and (world) angular velocity of each body's
     frame (a :class:`dropsim.stages.FrameSet`) into AirBodies."""
-    put(ab.rot, frames.rot)
-    put(ab.trans, frames.trans)
-    put(ab.lin_vel, frames.lin_vel)
-    put(ab.ang_vel, frames.omega_world)
+    host_write(ab.rot, frames.rot)
+    host_write(ab.trans, frames.trans)
+    host_write(ab.lin_vel, frames.lin_vel)
+    host_write(ab.ang_vel, frames.omega_world)

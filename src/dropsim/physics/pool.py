@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..backend import warp
+from ..backend import host_write, warp
 
 wp = warp()
 
@@ -186,24 +186,14 @@ class DropletPool:
                            f"Scene(capacity=...))")
         stack = self.free_stack.numpy()
         slots = stack[top - n:top][::-1].copy()
-        self._set(self.free_top, slice(0, 1), top - n)
+        host_write(self.free_top, [top - n])
         nid = int(self.next_id.numpy()[0])
-        self._set(self.id, slots, np.arange(nid, nid + n, dtype=np.int32))
-        self._set(self.next_id, slice(0, 1), nid + n)
+        host_write(self.id, np.arange(nid, nid + n, dtype=np.int32), slots)
+        host_write(self.next_id, [nid + n])
         return slots
 
     def write(self, slots: np.ndarray, **fields):
         """Set fields of the given slots from numpy values (host side, between steps)."""
         for k, v in fields.items():
-            self._set(getattr(self, k), slots, v)
+            host_write(getattr(self, k), v, slots)
 
-    @staticmethod
-    def _set(arr, where, values):
-        """arr[where] = values: in place on the host (a launch reads the host arrays only
-        while it runs), through a copy of the whole array on a GPU."""
-        if arr.device.is_cpu:
-            arr.numpy()[where] = values
-            return
-        a = arr.numpy().copy()
-        a[where] = values
-        arr.assign(a)
