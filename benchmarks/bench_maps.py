@@ -10,7 +10,10 @@ B. The paper's table 2: frames/s for 500 to 10,000 droplets on a >10k-triangle m
 C. The paper's table 3: frames/s with 5,000 droplets on models of about 300, 1,300, 15,000 and
    20,000 triangles (icospheres and the bunny), same frame.
 
-    python benchmarks/bench_maps.py [--quick] [--device cpu]
+    python benchmarks/bench_maps.py [--quick] [--smoke] [--device cpu]
+
+--smoke: one row a table (512^2 with 1,000 droplets; 500 droplets; the coarsest model), to
+check that the benchmark runs, not to quote.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ def _median_time(fn, reps):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--smoke", action="store_true", help="one row a table: does it run?")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--out", default="benchmarks/results/maps.json")
     ap.add_argument("--frames", type=int, default=8, help="timed frames a case (a smoke "
@@ -60,12 +64,13 @@ def main():
         bunny15 = subdivide(shapes.bunny(), 1)
     ref = yardstick()
     res = {"yardstick_s": ref, "textures": [], "table2": [], "table3": []}
-    sizes = [512, 1024] if args.quick else [512, 1024, 2048]
+    sizes = [512] if args.smoke else [512, 1024] if args.quick else [512, 1024, 2048]
+    counts = (1000,) if args.smoke else (1000, 5000, 10000)
     from dropsim.params import MapParams
 
     for R in sizes:
         atlas = bake(bunny15, R)
-        for n in (1000, 5000, 10000):
+        for n in counts:
             sc, b = frame_scene(atlas, n, args.device)
             changed = Painter.for_body(sc, b)
             every = Painter.for_body(sc, b, MapParams(repaint="all"))
@@ -102,7 +107,7 @@ def main():
         return 1.0 / _median_time(frame, repeats)
 
     atlas512 = bake(bunny15, 512)
-    for n in PAPER_T2:
+    for n in list(PAPER_T2)[:1 if args.smoke else None]:
         fps = frames_per_s(atlas512, n)
         res["table2"].append({"droplets": n, "fps": fps, "paper_fps": PAPER_T2[n]})
         print(f"  table 2: {n} droplets {fps:.0f} fps (paper {PAPER_T2[n]})", flush=True)
@@ -112,7 +117,7 @@ def main():
                   ("bunny-sub1", bunny15)]
         if not args.quick:
             models.append(("icosphere-5", shapes.icosphere(0.1, 5)))
-    for (name, mesh), paper_n in zip(models, PAPER_T3):
+    for (name, mesh), paper_n in list(zip(models, PAPER_T3))[:1 if args.smoke else None]:
         fps = frames_per_s(bake(mesh, 512), 5000)
         res["table3"].append({"model": name, "triangles": mesh.n_faces, "fps": fps,
                               "paper_triangles": paper_n, "paper_fps": PAPER_T3[paper_n]})

@@ -152,18 +152,18 @@ def _write(tmp_path, text):
 
 
 @pytest.mark.parametrize("text, message", [
-    ("[simulation]\ndt = 'fast'\n", "Simulation.dt='fast': must be a number in [1e-06, 0.1] s"),
+    ("[simulation]\ndt = 'fast'\n", "simulation.dt='fast': must be a number in [1e-06, 0.1] s"),
     ("[simulation]\nfrmes = 3\n", "unknown key 'frmes'; did you mean 'frames'"),
     ("[enviroment]\n", "unknown key 'enviroment'; did you mean 'environment'"),
-    ("[environment]\ngravity = [0, 'x', 0]\n", "environment: Environment.gravity=[0, 'x', 0]: must be 3 finite numbers"),
+    ("[environment]\ngravity = [0, 'x', 0]\n", "environment.gravity=[0, 'x', 0]: must be 3 finite numbers"),
     ("[[bodies]]\nmesh = 'nope.obj'\n", "bodies[0].mesh='nope.obj': no such file"),
     ("[[bodies]]\nname = 'a'\n", "bodies[0].mesh: missing"),
     ("[[bodies]]\nmesh = 'builtin:plane'\n[bodies.material]\nmu_kinetic = -1\n",
-     "bodies[0].material: Material.mu_kinetic=-1: must be in [0, 10]"),
+     "bodies[0].material.mu_kinetic=-1: must be in [0, 10]"),
     ("[[bodies]]\nmesh = 'builtin:plane'\n[bodies.material]\nfriction = 1\n",
      "unknown key 'friction'"),
     ("[[emitters]]\ntype = 'drops'\npositions = [[0, 1, 0]]\nmass = -1e-5\n",
-     "Drops.mass=-1e-05: must be in (0, 1] kg"),
+     "emitters[0].mass=-1e-05: must be in (0, 1] kg"),
     ("[[emitters]]\ntype = 'rian'\n", "unknown emitter; did you mean 'rain'"),
     ("[[emitters]]\ntype = 'rain'\nintensty = 3\n", "unknown key 'intensty'; did you mean 'intensity'"),
     ("[[emitters]]\ntype = 'source'\nbody = 'x'\nuv = [0.5, 0.5]\n", "no such body"),
@@ -173,6 +173,46 @@ def test_bad_scene_files_give_named_errors(tmp_path, text, message):
     with pytest.raises(SceneError) as e:
         load_scene(_write(tmp_path, text))
     assert message in str(e.value)
+
+
+def test_every_key_of_every_table_is_refused_by_its_path_in_the_file():
+    """One walk, one validator: a wrong value at any key of any table (bodies, materials,
+    keyframes, emitters, outputs included) is named by the key's path as the file spells it."""
+    import dataclasses
+
+    from dropsim.emitters import EMITTERS
+    from dropsim.io.scenefile import BodySpec, Keyframe, OutputsSpec, parse_scene
+    from dropsim.params import Environment, MapParams, Material, Simulation, SurfaceParams, Water
+
+    body = {"mesh": "builtin:plane", "name": "p"}
+    tables = [("simulation", Simulation, lambda v: {"simulation": v}),
+              ("simulation.surface", SurfaceParams, lambda v: {"simulation": {"surface": v}}),
+              ("environment", Environment, lambda v: {"environment": v}),
+              ("water", Water, lambda v: {"water": v}), ("maps", MapParams, lambda v: {"maps": v}),
+              ("bodies[0]", BodySpec, lambda v: {"bodies": [{**body, **v}]}),
+              ("bodies[0].material", Material, lambda v: {"bodies": [{**body, "material": v}]}),
+              ("bodies[0].keyframes[0]", Keyframe, lambda v: {"bodies": [{**body, "keyframes": [v]}]}),
+              ("outputs", OutputsSpec, lambda v: {"outputs": v})]
+    tables += [("emitters[0]", cls, lambda v, k=kind: {"bodies": [body],
+                                                          "emitters": [{"type": k, **v}]})
+               for kind, cls in EMITTERS.items()]
+    tried = 0
+    for path, cls, scene in tables:
+        for f in dataclasses.fields(cls):
+            md = f.metadata
+            if not f.init or f.name in ("mesh", "name", "body") or not (
+                    "unit" in md or "vector" in md or md.get("type") == "string"):
+                continue
+            for bad in (["x"], "x", float("nan")) if md.get("type") != "string" else ([1],):
+                if bad == "x" and md.get("choices") and isinstance(md["choices"][0], str):
+                    bad = "not-a-choice"
+                with pytest.raises(SceneError) as e:
+                    parse_scene(scene({f.name: bad}))
+                msg = str(e.value)
+                assert msg.startswith(f"{path}.{f.name}="), (path, f.name, bad, msg)
+                assert "must" in msg and "\n" not in msg
+                tried += 1
+    assert tried > 150
 
 
 def test_scene_file_runs_from_the_command_line(tmp_path):

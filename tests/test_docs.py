@@ -9,6 +9,11 @@ and tests/data/. A comment just before a block adjusts it::
     <!-- test: needs MODULE -->                    skip the block when MODULE is missing
     <!-- test: source pkg.mod.Class.method -->     the block is that function's code, verbatim
     <!-- test: skip REASON -->                     not run, with the reason stated
+    <!-- test: part NAME -->                       this block and the ones after it (to the
+                                                   next mark) run on their own, in a fresh
+                                                   scratch folder and namespace (a part
+                                                   marked again goes on): the parts of one
+                                                   document run in parallel
 
 A block without a language fails the test (so nothing escapes it); ``text`` blocks are not
 code. The scene reference is checked to be what the code generates."""
@@ -61,6 +66,23 @@ def blocks(path):
         out.append((start + 1, lang, "\n".join(body) + "\n", directives))
         k += 1
     return out
+
+
+KINDS = {"sub", "file", "run", "needs", "source", "skip", "part"}
+
+
+def parts(path):
+    """The document's blocks in parts: (name, blocks). A block marked ``part NAME`` and the
+    blocks after it, up to the next mark, are part NAME (those before the first mark: part
+    "start"); a part marked again goes on where it stopped, in document order."""
+    out, name = {"start": []}, "start"
+    for b in blocks(path):
+        name = next((d.split(None, 1)[1] for d in b[3] if d.startswith("part ")), name)
+        out.setdefault(name, []).append(b)
+    return [(n, bs) for n, bs in out.items() if bs]
+
+
+PARTS = [(doc, name) for doc in DOCS for name, _ in parts(doc)]
 
 
 def _apply(code, directives, where):
@@ -131,14 +153,14 @@ def _run_toml(tmp, code, name, where):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("doc", DOCS, ids=[p.name for p in DOCS])
-def test_every_code_block_runs_as_written(doc, tmp_path, monkeypatch):
+@pytest.mark.parametrize("doc, part", PARTS, ids=[f"{d.name}:{n}" for d, n in PARTS])
+def test_every_code_block_runs_as_written(doc, part, tmp_path, monkeypatch):
     env = _scratch(tmp_path)
     monkeypatch.chdir(tmp_path)
     for k, v in env.items():
         monkeypatch.setenv(k, v)
     namespace = {"__name__": "__doc_example__"}
-    found = blocks(doc)
+    found = dict(parts(doc))[part]
     times = []
     for line, lang, code, directives in found:
         where = f"{doc.name}:{line}"
@@ -146,7 +168,7 @@ def test_every_code_block_runs_as_written(doc, tmp_path, monkeypatch):
         assert lang in LANGS, (f"{where}: a code block needs a language ({', '.join(sorted(LANGS))}"
                                "); text blocks are not run")
         kinds = {d.split()[0] for d in directives}
-        assert kinds <= {"sub", "file", "run", "needs", "source", "skip"}, (where, directives)
+        assert kinds <= KINDS, (where, directives)
         if "skip" in kinds:
             reason = next(d for d in directives if d.startswith("skip"))[4:].strip()
             assert len(reason) > 10, f"{where}: a skipped block must say why"
@@ -177,8 +199,6 @@ def test_every_code_block_runs_as_written(doc, tmp_path, monkeypatch):
                 _run_toml(tmp_path, run, name, where)
         elif lang == "json":
             json.loads(run)
-    if doc.name == "README.md":
-        assert len(found) >= 12
     if os.environ.get("DROPSIM_DOC_TIMES"):         # (where the doc test's time goes)
         times.append(("end", time.perf_counter()))
         for (w, t), (_, t2) in zip(times, times[1:]):
@@ -186,11 +206,14 @@ def test_every_code_block_runs_as_written(doc, tmp_path, monkeypatch):
 
 
 def test_directives_parse_and_blocks_have_languages():
+    assert len(blocks(ROOT / "README.md")) >= 12
+    assert len(parts(ROOT / "README.md")) >= 4          # (its parts run in parallel)
     for doc in DOCS:
+        assert sum(len(bs) for _, bs in parts(doc)) == len(blocks(doc))   # none is lost
         for line, lang, code, directives in blocks(doc):
             assert lang in LANGS, f"{doc.name}:{line}: no language"
             for d in directives:
-                assert d.split()[0] in {"sub", "file", "run", "needs", "source", "skip"}, d
+                assert d.split()[0] in KINDS, d
                 if d.startswith("sub "):
                     assert _SUB.match(d), f"{doc.name}:{line}: {d!r}"
 

@@ -40,9 +40,7 @@ from ..emitters import EMITTERS
 from ..geometry.transforms import check_turns
 from ..base.safety import NAME_PATTERN, FileProblem, check_memory, read_text, safe_name
 from ..params import (Environment, MapParams, Material, ParameterError, Simulation,
-                      SurfaceParams, Water, check, from_dict, is_number, param, short,
-                      unknown_key,
-                      vector)
+                      SurfaceParams, Water, check, is_number, param, short, unknown_key, vector)
 
 __all__ = ["SceneError", "SceneWarning", "SceneSpec", "load_scene", "parse_scene", "build_scene",
            "build_bodies"]
@@ -93,34 +91,66 @@ def _unknown(where, keys, allowed):
             raise SceneError(unknown_key(where, k, allowed))
 
 
-def _num(where, v, lo=None, hi=None, integer=False):
-    ok = isinstance(v, int) if integer else isinstance(v, (int, float))
-    if not ok or not is_number(v) or not math.isfinite(v):
-        kind = "a whole number" if integer else "a finite number"
-        raise SceneError(f"{where}={short(v)}: must be {kind}")
-    if (lo is not None and v < lo) or (hi is not None and v > hi):
-        raise SceneError(f"{where}={short(v)}: must be in [{lo}, {hi}]")
-    return v
+def _named(where, cls, exc) -> str:
+    """A validator's message with the key path as the scene file spells it:
+    ``Material.mu_kinetic=-1: ...`` read from [bodies.material] becomes
+    ``bodies[0].material.mu_kinetic=-1: ...``; a message about the table as a whole
+    (two fields that disagree) is prefixed with the table's path."""
+    msg = str(exc)
+    head = f"{cls.__name__}."
+    return f"{where}.{msg[len(head):]}" if msg.startswith(head) else f"{where}: {msg}"
 
 
-def _vec(where, v, n=3):
-    if not (isinstance(v, (list, tuple)) and len(v) == n and all(
-            is_number(x) and math.isfinite(x) for x in v)):
-        raise SceneError(f"{where}={short(v)}: must be a list of {n} finite numbers")
-    return tuple(float(x) for x in v)
-
-
-def _params(where, cls, data):
+def _walk(where, cls, data, hooks=None, skip=()) -> dict:
+    """The keyword arguments of ``cls`` in a TOML table: each key one of the dataclass's
+    fields (else refused with the nearest name); a key with a hook read by it (a path, a body,
+    a name: what the field's declaration cannot say); a string field checked to be one; a
+    nested parameter table (``[bodies.material]``) walked the same way; every other value left
+    for :func:`dropsim.params.check`, which the caller runs on the built object."""
     if not isinstance(data, dict):
         raise SceneError(f"{where}: must be a table")
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")}
+    _unknown(where, data, set(fields) | set(skip))
+    hooks = hooks or {}
+    kw = {}
+    for name, v in data.items():
+        if name in skip:
+            continue
+        f, w = fields[name], f"{where}.{name}"
+        if name in hooks:
+            kw[name] = hooks[name](w, v)
+        elif f.metadata.get("type") == "string":
+            if not isinstance(v, str):
+                raise SceneError(f"{w}={short(v)}: must be a string")
+            kw[name] = v
+        elif f.metadata.get("type") == "table":
+            kw[name] = _table(w, f.default_factory, v)
+        else:
+            kw[name] = v
+    return kw
+
+
+def _table(where, cls, data, hooks=None, skip=()):
+    """``cls`` built from a TOML table by :func:`_walk` and validated by
+    :func:`dropsim.params.check` (one validator: the fields' declared ranges)."""
+    kw = _walk(where, cls, data, hooks, skip)
     try:
-        return from_dict(cls, data)          # validated by params.check (vectors included)
+        obj = cls(**kw)
+        check(obj)
     except ParameterError as exc:
-        msg = str(exc)
-        raise SceneError(f"{where}: {msg.split(': ', 1)[-1] if 'unknown key' in msg else msg}") \
-            from None
+        raise SceneError(_named(where, cls, exc)) from None
     except TypeError as exc:
         raise SceneError(f"{where}: {exc}") from None
+    return obj
+
+
+@dataclass
+class Keyframe:
+    """One of a body's ``keyframes``: ``{time, translate, rotate}``."""
+
+    time: float = param(0.0, "s", 0.0, 1e9, "the key's time")
+    translate: tuple = vector((0.0, 0.0, 0.0), 3, "position of the body's origin", unit="m")
+    rotate: tuple = vector((0.0, 0.0, 0.0), 3, "rotation about x, then y, then z", unit="deg")
 
 
 @dataclass
@@ -208,9 +238,7 @@ _TOP = {"simulation", "environment", "water", "bodies", "emitters", "outputs", "
         "description", "maps"}
 _SIM = {f.name for f in dataclasses.fields(Simulation)} | {"surface"}
 _BODY = {f.name for f in dataclasses.fields(BodySpec)}
-_BODY_MD = {f.name: f.metadata for f in dataclasses.fields(BodySpec)}
 _OUTPUTS = {f.name for f in dataclasses.fields(OutputsSpec)}
-
 
 
 def _emitter_keys(cls):
@@ -220,9 +248,17 @@ def _emitter_keys(cls):
 _EMIT = {kind: _emitter_keys(cls) for kind, cls in EMITTERS.items()}
 
 
+def _list(where, v, what):
+    if not isinstance(v, list):
+        raise SceneError(f"{where}: must be an array of tables ({what})")
+    return v
+
+
 def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
                 source: str = "") -> SceneSpec:
-    """Validate a scene mapping (as read from TOML) into a :class:`SceneSpec`."""
+    """Validate a scene mapping (as read from TOML) into a :class:`SceneSpec`: each table is
+    walked over its dataclass's fields (:func:`_table`), so every key is checked against the
+    one declaration of its range."""
     base = Path(base_dir) if base_dir is not None else Path(".")
     where = source or name
     if not isinstance(data, dict):
@@ -231,162 +267,128 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
     for k in ("name", "description"):
         if k in data and not isinstance(data[k], str):
             raise SceneError(f"{k}={short(data[k])}: must be a string")
-    try:
-        scene_name = safe_name("name", data.get("name", name))
-    except FileProblem as exc:
-        raise SceneError(f"{where}: {exc}") from None
-    spec = SceneSpec(name=scene_name, source=source,
+    spec = SceneSpec(name=_safe("name", data.get("name", name), where), source=source,
                      description=data.get("description", ""), raw=copy.deepcopy(data),
                      base_dir=str(base))
-    spec.maps = _params("maps", MapParams, data.get("maps", {}))
+    spec.maps = _table("maps", MapParams, data.get("maps", {}))
     sim = data.get("simulation", {})
-    if not isinstance(sim, dict):
-        raise SceneError("simulation: must be a table")
-    _unknown(f"{where}: simulation", sim, _SIM)
-    run = _params("simulation", Simulation, {k: v for k, v in sim.items() if k != "surface"})
+    run = _table("simulation", Simulation, sim, skip={"surface"})
     spec.dt, spec.substeps, spec.fps = _timing(run, sim)
-    spec.frames = run.frames
-    spec.seed, spec.capacity = run.seed, run.capacity
-    spec.surface = _params("simulation.surface", SurfaceParams, sim.get("surface", {}))
-    spec.environment = _params("environment", Environment, data.get("environment", {}))
-    spec.water = _params("water", Water, data.get("water", {}))
-    bodies = data.get("bodies", [])
-    if not isinstance(bodies, list):
-        raise SceneError("bodies: must be an array of tables ([[bodies]])")
-    names = []
-    for i, b in enumerate(bodies):
-        w = f"bodies[{i}]"
-        if not isinstance(b, dict):
-            raise SceneError(f"{w}: must be a table")
-        _unknown(w, b, _BODY)
-        if "mesh" not in b:
-            raise SceneError(f"{w}.mesh: missing; give a mesh file or builtin:NAME")
-        mesh = b["mesh"]
-        if not isinstance(mesh, str) or not mesh or "\x00" in mesh:
-            raise SceneError(f"{w}.mesh={short(mesh)}: must be a file path or builtin:NAME")
-        if not mesh.startswith("builtin:"):
-            p = Path(mesh)
-            p = p if p.is_absolute() else base / p
-            if not p.exists():
-                raise SceneError(f"{w}.mesh={short(mesh)}: no such file ({p}); paths are relative to "
-                                 "the scene file")
-            mesh = str(p)
-        try:
-            body_name = safe_name(f"{w}.name", b.get("name", f"body{i}"))
-        except FileProblem as exc:
-            raise SceneError(str(exc)) from None
-        sc_ = b.get("scale", 1.0)
-        bs = BodySpec(name=body_name, mesh=mesh, scale=1.0 if isinstance(sc_, list) else sc_,
-                      **{k: b[k] for k in ("unwrap", "resolution", "translate", "rotate",
-                                           "angular_velocity", "look", "color") if k in b})
-        try:
-            check(bs)                     # one validator: the fields' declared ranges
-        except ParameterError as exc:
-            raise SceneError(str(exc).replace("BodySpec.", f"{w}.")) from None
-        if isinstance(sc_, list):         # a per-axis scale: each number in the scale's range
-            lo, hi = _BODY_MD["scale"]["lo"], _BODY_MD["scale"]["hi"]
-            bs.scale = _vec(f"{w}.scale", sc_)
-            if not all(lo <= x <= hi for x in bs.scale):
-                raise SceneError(f"{w}.scale={short(sc_)}: each must be in [{lo:g}, {hi:g}]")
-        if "keyframes" in b:
-            keys = b["keyframes"]
-            if not isinstance(keys, list) or not keys:
-                raise SceneError(f"{w}.keyframes: must be a non-empty array of tables")
-            kf = []
-            for k, key in enumerate(keys):
-                wk = f"{w}.keyframes[{k}]"
-                if not isinstance(key, dict):
-                    raise SceneError(f"{wk}: must be a table")
-                _unknown(wk, key, {"time", "translate", "rotate"})
-                kf.append((_num(f"{wk}.time", key.get("time", 0.0), 0.0, 1e9),
-                           _vec(f"{wk}.translate", key.get("translate", [0, 0, 0])),
-                           _vec(f"{wk}.rotate", key.get("rotate", [0, 0, 0]))))
-            if any(b2[0] <= a2[0] for a2, b2 in zip(kf, kf[1:])):
-                raise SceneError(f"{w}.keyframes: times must increase")
-            try:
-                check_turns([key[2] for key in kf], f"{w}.keyframes")
-            except ValueError as exc:
-                raise SceneError(str(exc)) from None
-            if bs.angular_velocity is not None:
-                raise SceneError(f"{w}: give keyframes or angular_velocity, not both")
-            bs.keyframes = kf
-        bs.material = _params(f"{w}.material", Material, b.get("material", {}))
-        if bs.name in names:
-            raise SceneError(f"{w}.name={short(bs.name)}: two bodies have this name")
-        names.append(bs.name)
-        spec.bodies.append(bs)
-    emitters = data.get("emitters", [])
-    if not isinstance(emitters, list):
-        raise SceneError("emitters: must be an array of tables ([[emitters]])")
-    for i, e in enumerate(emitters):
-        w = f"emitters[{i}]"
-        if not isinstance(e, dict) or "type" not in e:
-            raise SceneError(f"{w}: must be a table with a type ({', '.join(_EMIT)})")
-        kind = e["type"]
-        if not isinstance(kind, str) or kind not in _EMIT:
-            near = difflib.get_close_matches(str(kind), _EMIT, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else "."
-            raise SceneError(f"{w}.type={short(kind)}: unknown emitter{hint} Types: "
-                             f"{', '.join(_EMIT)}.")
-        _unknown(w, e, _EMIT[kind])
-        kw = {k: v for k, v in e.items() if k != "type"}
-        fields = {f.name: f for f in dataclasses.fields(EMITTERS[kind])}
-        for k, v in list(kw.items()):
-            md = fields[k].metadata
-            if "vector" in md and md.get("many"):
-                if not isinstance(v, list) or not v:
-                    raise SceneError(f"{w}.{k}: must be a non-empty list of "
-                                     f"{md['vector']}-vectors")
-                kw[k] = tuple(_vec(f"{w}.{k}[{j}]", x, md["vector"]) for j, x in enumerate(v))
-            elif "vector" in md:
-                kw[k] = _vec(f"{w}.{k}", v, md["vector"])
-            elif md.get("body"):
-                if v not in names and not (isinstance(v, int) and not isinstance(v, bool)
-                                           and 0 <= v < len(names)):
-                    raise SceneError(f"{w}.{k}={short(v)}: no such body (bodies: {names})")
-            elif md.get("choices"):
-                if v not in md["choices"] or type(v) is not type(md["choices"][0]):
-                    raise SceneError(f"{w}.{k}={short(v)}: must be one of "
-                                     f"{', '.join(repr(c) for c in md['choices'])}")
-            else:
-                _num(f"{w}.{k}", v, integer=isinstance(fields[k].default, int))
-        try:
-            _make_emitter(kind, kw)   # validate now
-        except (ParameterError, TypeError) as exc:
-            raise SceneError(f"{w}: {exc}") from None
-        spec.emitters.append((kind, kw))
-    outs = data.get("outputs", {})
-    if not isinstance(outs, dict):
-        raise SceneError("outputs: must be a table")
-    _unknown(f"{where}: outputs", outs, _OUTPUTS)
-    if "dir" in outs:
-        d = outs["dir"]
-        parts = Path(d).parts if isinstance(d, str) else ()
-        if not isinstance(d, str) or not parts or Path(d).is_absolute() or "\\" in d or not all(
-                NAME_PATTERN.match(x) for x in parts):
-            raise SceneError(f"outputs.dir={short(d)}: must be a relative folder path of safe names "
-                             "(letters, digits, '_', '.', '-'; no '..', not absolute), resolved "
-                             "from the current folder; pass -o to write anywhere else")
-    spec.out_dir = outs.get("dir")
-    for k in ("maps", "ply", "usd"):
-        if k in outs and not isinstance(outs[k], bool):
-            raise SceneError(f"outputs.{k}={short(outs[k])}: must be true or false")
-    dflt = OutputsSpec()
-    spec.write_maps = outs.get("maps", dflt.maps)
-    spec.write_ply = outs.get("ply", dflt.ply)
-    spec.write_usd = outs.get("usd", dflt.usd)
-    for k in ("checkpoint_frames", "checkpoint_seconds"):
-        if k in outs:
-            _num(f"outputs.{k}", outs[k], integer=k == "checkpoint_frames")
-    try:
-        o = OutputsSpec(checkpoint_frames=outs.get("checkpoint_frames", dflt.checkpoint_frames),
-                        checkpoint_seconds=outs.get("checkpoint_seconds",
-                                                    dflt.checkpoint_seconds))
-        check(o)
-    except ParameterError as exc:
-        raise SceneError(str(exc).replace("OutputsSpec.", "outputs.")) from None
+    spec.frames, spec.seed, spec.capacity = run.frames, run.seed, run.capacity
+    spec.surface = _table("simulation.surface", SurfaceParams, sim.get("surface", {}))
+    spec.environment = _table("environment", Environment, data.get("environment", {}))
+    spec.water = _table("water", Water, data.get("water", {}))
+    for i, b in enumerate(_list("bodies", data.get("bodies", []), "[[bodies]]")):
+        spec.bodies.append(_body(f"bodies[{i}]", i, b, base, [x.name for x in spec.bodies]))
+    names = [b.name for b in spec.bodies]
+    for i, e in enumerate(_list("emitters", data.get("emitters", []), "[[emitters]]")):
+        spec.emitters.append(_emitter(f"emitters[{i}]", e, names))
+    o = _table("outputs", OutputsSpec, data.get("outputs", {}), hooks={"dir": _out_dir})
+    spec.out_dir = o.dir
+    spec.write_maps, spec.write_ply, spec.write_usd = o.maps, o.ply, o.usd
     spec.checkpoint_frames, spec.checkpoint_seconds = o.checkpoint_frames, o.checkpoint_seconds
     return spec
+
+
+def _safe(where, v, prefix=""):
+    try:
+        return safe_name(where, v)
+    except FileProblem as exc:
+        raise SceneError(f"{prefix}: {exc}" if prefix else str(exc)) from None
+
+
+def _body(w, i, b, base, taken) -> BodySpec:
+    """A ``[[bodies]]`` table: its mesh found, its name free, its scale one number or three,
+    its keyframes walked as :class:`Keyframe` tables."""
+
+    def mesh(where, m):
+        if not isinstance(m, str) or not m or "\x00" in m:
+            raise SceneError(f"{where}={short(m)}: must be a file path or builtin:NAME")
+        if m.startswith("builtin:"):
+            return m
+        p = Path(m) if Path(m).is_absolute() else base / m
+        if not p.exists():
+            raise SceneError(f"{where}={short(m)}: no such file ({p}); paths are relative to "
+                             "the scene file")
+        return str(p)
+
+    def scale(where, v):
+        if not isinstance(v, list):
+            return v                                  # one number: checked as the field
+        lo, hi = _BODY_SCALE["lo"], _BODY_SCALE["hi"]
+        if not (len(v) == 3 and all(is_number(x) and math.isfinite(x) for x in v)):
+            raise SceneError(f"{where}={short(v)}: must be a number or a list of 3 finite "
+                             "numbers")
+        if not all(lo <= x <= hi for x in v):
+            raise SceneError(f"{where}={short(v)}: each must be in [{lo:g}, {hi:g}]")
+        return tuple(float(x) for x in v)
+
+    def keyframes(where, keys):
+        if not isinstance(keys, list) or not keys:
+            raise SceneError(f"{where}: must be a non-empty array of tables")
+        kf = [_table(f"{where}[{k}]", Keyframe, key) for k, key in enumerate(keys)]
+        if any(b2.time <= a2.time for a2, b2 in zip(kf, kf[1:])):
+            raise SceneError(f"{where}: times must increase")
+        try:
+            check_turns([key.rotate for key in kf], where)
+        except ValueError as exc:
+            raise SceneError(str(exc)) from None
+        return [(key.time, key.translate, key.rotate) for key in kf]
+
+    if not isinstance(b, dict):
+        raise SceneError(f"{w}: must be a table")
+    _unknown(w, b, _BODY)
+    if "mesh" not in b:
+        raise SceneError(f"{w}.mesh: missing; give a mesh file or builtin:NAME")
+    given = {**b, "name": _safe(f"{w}.name", b.get("name", f"body{i}"))}
+    per_axis = isinstance(b.get("scale"), list)
+    bs = _table(w, BodySpec, {**given, "scale": 1.0} if per_axis else given,
+                hooks={"mesh": mesh, "keyframes": keyframes, "name": lambda _w, v: v})
+    if per_axis:
+        bs.scale = scale(f"{w}.scale", b["scale"])
+    if bs.keyframes is not None and bs.angular_velocity is not None:
+        raise SceneError(f"{w}: give keyframes or angular_velocity, not both")
+    if bs.name in taken:
+        raise SceneError(f"{w}.name={short(bs.name)}: two bodies have this name")
+    return bs
+
+
+_BODY_SCALE = next(f.metadata for f in dataclasses.fields(BodySpec) if f.name == "scale")
+
+
+def _emitter(w, e, names):
+    """An ``[[emitters]]`` table: its type, then the fields of that emitter's dataclass; a body
+    given by name or index must be one of the scene's. Returns (type, validated keywords)."""
+    if not isinstance(e, dict) or "type" not in e:
+        raise SceneError(f"{w}: must be a table with a type ({', '.join(_EMIT)})")
+    kind = e["type"]
+    if not isinstance(kind, str) or kind not in _EMIT:
+        near = difflib.get_close_matches(str(kind), _EMIT, n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else "."
+        raise SceneError(f"{w}.type={short(kind)}: unknown emitter{hint} Types: "
+                         f"{', '.join(_EMIT)}.")
+
+    def body(where, v):
+        if v not in names and not (isinstance(v, int) and not isinstance(v, bool)
+                                   and 0 <= v < len(names)):
+            raise SceneError(f"{where}={short(v)}: no such body (bodies: {names})")
+        return v
+
+    cls = EMITTERS[kind]
+    hooks = {f.name: body for f in dataclasses.fields(cls) if f.metadata.get("body")}
+    em = _table(w, cls, {k: v for k, v in e.items() if k != "type"}, hooks=hooks)
+    given = [k for k in e if k != "type"]
+    return kind, {k: getattr(em, k) for k in given}
+
+
+def _out_dir(where, d):
+    parts = Path(d).parts if isinstance(d, str) else ()
+    if not isinstance(d, str) or not parts or Path(d).is_absolute() or "\\" in d or not all(
+            NAME_PATTERN.match(x) for x in parts):
+        raise SceneError(f"{where}={short(d)}: must be a relative folder path of safe names "
+                         "(letters, digits, '_', '.', '-'; no '..', not absolute), resolved "
+                         "from the current folder; pass -o to write anywhere else")
+    return d
 
 
 def _timing(run: Simulation, given: dict):
@@ -505,6 +507,3 @@ def build_bodies(spec: SceneSpec):
         out.append((b, atlas, tf))
     return out
 
-
-# --------------------------------------------------------------------------- built-in scenes
-#: the material of the built-in rain scenes (and of a bare mesh in ``dropsim view``)
