@@ -426,13 +426,18 @@ def test_close_drops_are_joined_by_a_bridge_of_water(backend):
             assert mid == 0
 
 
+_STREAKS = [(30, 4e-5, 0), (60, 4e-5, 2), (90, 2e-5, 0), (75, 8e-5, 1)]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("tilt, mass, sub", [(30, 4e-5, 0), (60, 4e-5, 2), (90, 2e-5, 0),
-                                             (75, 8e-5, 1)])
-@pytest.mark.parametrize("backend", ["numpy", "warp"])
+@pytest.mark.parametrize("tilt, mass, sub, backend",
+                         [c + ("numpy",) for c in _STREAKS] + [c + ("warp",) for c in
+                                                               _STREAKS[1::2]])
 def test_a_sliding_drop_leaves_one_continuous_wet_streak(tilt, mass, sub, backend):
     """Painted at 60 frames/s, a drop sliding several of its diameters per frame wets its
-    whole path: the wet region is one connected component, as long as the path."""
+    whole path: the wet region is one connected component, as long as the path. (Warp's
+    whole-image passes, which are all that differs between the engines here, and cost 1.5 s a
+    frame on the CPU, run two of the cases; tests/test_maps.py compares the engines' maps.)"""
     import cv2
 
     from dropsim.geometry.transforms import rigid

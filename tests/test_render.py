@@ -126,7 +126,7 @@ def test_no_visible_seam(wet_bunny):
 def test_render_command_and_short_demo(tmp_path):
     out = tmp_path / "o"
     r = runner.invoke(app, ["demo", "-o", str(out), "--seconds", "1", "--fps", "8", "--size",
-                            "160x120", "-r", "256"])
+                            "160x120", "-r", "128"])
     assert r.exit_code == 0, r.output
     for name in ("demo.mp4", "demo_sheet.png", "demo_still.png", "bake/contact_sheet.png",
                  "demo/manifest.json"):
