@@ -320,6 +320,7 @@ def test_outputs_interrupted_run_and_resume(tmp_path):
     assert h.max() > 0
 
 
+@pytest.mark.slow
 def test_usd_point_cache_and_ply(tmp_path):
     scene = tmp_path / "drip.toml"
     scene.write_text(SCENE.replace("ply = true", "ply = true\nusd = true").replace(

@@ -206,6 +206,7 @@ def test_resume_of_a_finished_run_changes_nothing_and_a_longer_one_goes_on(full,
     assert man["frames"] == 13
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_and_sigterm_stop_after_a_whole_frame_with_a_checkpoint(full, tmp_path, sig):
     s = scene(tmp_path, frames=9, every=1000)

@@ -26,10 +26,10 @@ PAGE = Path(__file__).parent.parent / "examples" / "threejs"
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 THREE = PAGE / "node_modules" / "three" / "build" / "three.module.js"
 
-pytestmark = pytest.mark.skipif(
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(
     CHROMIUM is None or not THREE.exists(),
     reason="needs Debian's chromium (apt-get install chromium) and `npm install` in "
-           "examples/threejs; .ci/run installs both")
+           "examples/threejs; .ci/run installs both")]
 
 UV = [(x, y) for x in (0.25, 0.5, 0.75) for y in (0.25, 0.5, 0.75)]
 SIZE = 512

@@ -23,10 +23,10 @@ try:
 except ImportError:                                 # pragma: no cover
     sync_playwright = None
 
-pytestmark = pytest.mark.skipif(
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(
     CHROMIUM is None or sync_playwright is None,
     reason="needs Debian's chromium (apt-get install chromium; .ci/run installs it) and "
-           "playwright (in the test extra)")
+           "playwright (in the test extra)")]
 
 ARGS = ["--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
         "--no-sandbox", "--disable-background-networking", "--disable-component-update",

@@ -202,6 +202,7 @@ def test_a_client_of_a_swamped_server_is_told_and_removed():
         s.close()
 
 
+@pytest.mark.slow
 def test_the_controls_alone_cannot_fill_the_pool():
     data = {"name": "storm", "simulation": {"fps": 30, "substeps": 5, "capacity": 3000},
             "environment": {"kill_plane": -1.0},
