@@ -11,13 +11,6 @@ from dropsim.backend import cuda_available
 DEVICES = ["cpu"] + (["cuda:0"] if cuda_available() else [])
 
 
-def pytest_collection_modifyitems(config, items):
-    """The slow tests first (in their order, then the rest in theirs): with ``-n``, the long
-    ones start at once and the short ones fill the gaps, instead of a long one running alone
-    at the end while the other workers wait."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
-
-
 @functools.lru_cache(maxsize=None)
 def baked(name: str, resolution: int = 256, **kw):
     """Bake a built-in mesh once per test session (atlases are read-only in the tests)."""

@@ -36,6 +36,7 @@ def test_terminal_velocity_matches_gunn_kinzer(device):
     np.testing.assert_allclose(v, terminal_velocity(D), rtol=1e-3)
 
 
+@pytest.mark.slow
 def test_round_trip_air_surface_air_keeps_mass_and_tangential_velocity(device):
     """A droplet lands on a plane, slides off its open border, and flies on: mass to 1e-6,
     tangential velocity to 1e-5, position within the radius lift."""
@@ -68,6 +69,7 @@ def test_round_trip_air_surface_air_keeps_mass_and_tangential_velocity(device):
     assert mb["absorbed_momentum"] == pytest.approx(m * 1.0, rel=1e-5)   # the normal momentum
 
 
+@pytest.mark.slow
 def test_two_surfaces_four_conversions_in_order():
     (spec,) = builtin_scene("two-surfaces")
     sc = build_scene(spec)
@@ -107,6 +109,7 @@ def test_plate_under_rain_gathers_rate_times_area(device):
     assert 0.8 < n0 / 8e6 < 1.0                       # the literal N0 carries ~10-18 % more
 
 
+@pytest.mark.slow
 def test_mass_budget_over_a_1000_frame_rain_scene():
     spec = parse_scene({
         "simulation": {"dt": 2e-3, "substeps": 1, "frames": 1000, "capacity": 20000,

@@ -14,6 +14,7 @@ def _plane():
     return baked("plane", 256, size=0.2, n=8)[1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("radius", [3e-3, 5e-3])
 def test_mass_is_conserved_and_a_resting_drop_settles(radius):
     s = TextureSPH(_plane(), gravity=(0.0, -9.81, 0.0), spacing=1e-3)   # gravity along -N
@@ -30,6 +31,7 @@ def test_mass_is_conserved_and_a_resting_drop_settles(radius):
     assert ext[0] < 3 * 2 * radius and ext[2] < 3 * 2 * radius       # stays a drop
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tilt", [20.0, 45.0])
 def test_a_drop_slides_down_a_tilted_plane_at_g_sin_theta(tilt):
     th = math.radians(tilt)

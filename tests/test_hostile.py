@@ -318,6 +318,7 @@ def test_render_never_replaces_a_users_files_in_its_folder(lit, tmp_path, name):
     assert (h / name).read_text() == "the user's"
 
 
+@pytest.mark.slow
 def test_render_owns_its_folder_as_simulate_does(lit, tmp_path):
     h = tmp_path / "h"
     code, out = cli("render", lit, "-o", h, "--size", "64x48", "--no-video")

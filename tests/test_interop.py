@@ -291,6 +291,7 @@ def test_blender_renders_the_drops_lit_from_the_lights_side(lit_run, tmp_path):
     assert np.ptp(flat) < 4                                   # the plate away from drops: flat
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not HAS_BPY, reason="bpy (Blender as a module) is not installed")
 def test_blender_material_is_built_as_documented(lit_run, tmp_path):
     blend = tmp_path / "scene.blend"

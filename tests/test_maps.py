@@ -48,6 +48,7 @@ def test_flat_height_gives_normal_up():
     np.testing.assert_allclose(paper, np.broadcast_to([0.5, 0.5, 1.0, 1.0], paper.shape))
 
 
+@pytest.mark.slow
 def test_splat_integrates_to_the_volume():
     _, atlas = baked("plane", 1024, size=0.1, n=8)
     sc, b = _scene(atlas)
@@ -375,6 +376,7 @@ def test_usd_point_cache_and_ply(tmp_path):
         assert problems == [], (name, problems)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("res", [256, 512])
 @pytest.mark.parametrize("theta, mass", [(40.0, 2e-6), (90.0, 2e-5), (120.0, 5e-6)])
 @pytest.mark.parametrize("backend", ["numpy", "warp"])
@@ -402,6 +404,7 @@ def test_isolated_drop_has_no_brim(res, theta, mass, backend):
         assert np.all(h[r * texel > a + 1.5 * texel] == 0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["numpy", "warp"])
 def test_close_drops_are_joined_by_a_bridge_of_water(backend):
     """Two drops 3 texels apart: water (height and coverage) all along the line between their
@@ -467,6 +470,7 @@ def test_a_sliding_drop_leaves_one_continuous_wet_streak(tilt, mass, sub, backen
     assert path > 40 and np.ptp(rows) >= path          # the streak spans the whole path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sigma", [12.0, 40.0])
 def test_a_wide_bridge_closes_in_passes_that_agree_across_engines_and_with_the_disc(sigma):
     """A bridge_radius whose closing disc is wider than MAX_PASS_RADIUS closes in passes of
@@ -535,6 +539,7 @@ def _stroke_reference(strokes, radius, island, isl_img, wet):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("res", [64, 256])
 def test_the_strokes_kernel_wets_what_the_stroke_law_says(res):
     """One launch over every stroke gives, to 1e-5, the texel-by-texel law: thin and wide

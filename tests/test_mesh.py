@@ -188,6 +188,7 @@ def test_corner_normals_respect_creases():
     assert np.abs(np.sum(s.corner_normals * p, -1) - 1).max() < 2e-3
 
 
+@pytest.mark.slow
 def test_xatlas_that_hangs_is_retried_then_refused(tmp_path, monkeypatch):
     """xatlas runs in a forked child with a time limit: a hang is killed and tried again, and
     a second hang is a MeshError, never a hung caller."""

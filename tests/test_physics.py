@@ -126,6 +126,7 @@ def torus(R=0.3, r=0.1, n_major=96, n_minor=48):
         return from_arrays(P, F, name="torus", unwrap=True)
 
 
+@pytest.mark.slow
 def test_clairaut_on_a_torus(device):
     """No forces: on a torus about z the axial angular momentum L_z = x v_y - y v_x of a free
     droplet stays within 10 % of its start over several revolutions (~6 m of path, hundreds of
@@ -252,6 +253,7 @@ def test_free_droplet_on_a_spinning_plate_moves_straight(device, omega, kind):
     assert np.linalg.norm(d["world"][0] - want) < 0.02 * dist, (d["world"][0], want)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("omega", [4.0, 10.0])
 def test_droplet_leaves_a_spinning_rim_with_the_rims_velocity(device, omega):
     """A droplet creeping outward on a spinning plate (strong contact-line friction) leaves the
@@ -354,6 +356,7 @@ def test_li_steady_sliding_speed(device, dt, m, angle, beta):
     assert abs(v - U) <= 0.02 * U, (v, U)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dt", [1e-4, 1 / 60])
 @pytest.mark.parametrize("mu", [0.0, 0.3])
 def test_incline_acceleration_at_any_step(device, dt, mu):
@@ -372,6 +375,7 @@ def test_incline_acceleration_at_any_step(device, dt, mu):
     assert abs(2 * s / (n * dt) ** 2 - a_true) <= 0.02 * a_true
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dt", [1e-4, 1 / 60])
 def test_furmidge_threshold_at_any_step(device, dt):
     """On a vertical wall, the largest droplet that stays has m g = F_0 (within 5 %)."""
@@ -495,6 +499,7 @@ def test_landing_on_a_spinning_plate_keeps_the_world_velocity(device):
     assert np.hypot(vw[0], vw[2]) <= 0.01 * omega * r, (vw, omega * r)
 
 
+@pytest.mark.slow
 def test_helix_on_a_cylinder(device):
     """No forces: on the built-in cylinder (axis y) a free droplet follows a helix: its axial
     velocity and its angular momentum about the axis stay within 1 % (Clairaut, r constant)."""
@@ -514,6 +519,7 @@ def test_helix_on_a_cylinder(device):
 
 
 # ---------------------------------------------------------------------- sleeping droplets
+@pytest.mark.slow
 @pytest.mark.parametrize("every", [1, 3])
 @pytest.mark.parametrize("moving_body", [False, True])
 def test_sleeping_droplets_change_nothing(device, moving_body, every):
@@ -554,6 +560,7 @@ def test_sleeping_droplets_change_nothing(device, moving_body, every):
     assert sleepers[0] > 20 and sleepers[1] == 0    # some slept; without sleeping none do
 
 
+@pytest.mark.slow
 def test_reused_grid_and_sleepers_find_every_neighbour(device):
     """The neighbour search that reuses its hash grid (droplets that joined or moved far are
     found through a small second grid) and lets sleepers skip (woken by any neighbour that

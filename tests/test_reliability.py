@@ -247,6 +247,7 @@ run_to_folder(load_scene(sys.argv[1]), Path(sys.argv[2]), on_file=on_file)
 """
 
 
+@pytest.mark.slow
 def test_two_real_runs_into_one_folder_and_a_kill_9(tmp_path):
     """A run holds the lock while it writes; a second run is refused naming its PID; after
     the first is killed (-9) its lock is stale and the folder resumes."""
@@ -519,6 +520,7 @@ def test_huge_png_headers_are_refused_before_decoding(run, tmp_path):
 
 
 # ---------------------------------------------------------------------- 8. named errors
+@pytest.mark.slow
 def test_file_size_limit_gives_one_line_and_resume_continues(tmp_path):
     s = scene_file(tmp_path)
     out = tmp_path / "o"

@@ -154,6 +154,7 @@ def test_render_command_and_short_demo(tmp_path):
     assert r.exit_code == 2 and "no manifest.json" in r.output
 
 
+@pytest.mark.slow
 def test_simulate_preview_renders_while_simulating(tmp_path):
     out = tmp_path / "p"
     r = runner.invoke(app, ["simulate", "--builtin", "two-surfaces", "--frames", "4", "-o",
@@ -167,6 +168,7 @@ def test_simulate_preview_renders_while_simulating(tmp_path):
     assert img.std() > 10
 
 
+@pytest.mark.slow
 def test_light_follows_the_camera_round_the_bunny(wet_bunny):
     """Lit from the camera's side at every azimuth: the bunny's mean luminance varies by less
     than 30 % over 8 azimuths (a fixed world light left it almost black from behind)."""

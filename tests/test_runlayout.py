@@ -136,6 +136,7 @@ run_to_folder(load_scene(Path(sys.argv[1])), Path(sys.argv[2]), on_file=on_file)
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kill_at, every", [(8, 3), (2, 3), (5, 1), (9, 100)])
 def test_resume_from_the_last_checkpoint_is_byte_for_byte_the_full_run(full, tmp_path, kill_at,
                                                                        every):
@@ -176,6 +177,7 @@ run.run_to_folder(load_scene(Path(sys.argv[1])), Path(sys.argv[2]))
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("frame", [6, 9])
 def test_a_kill_between_the_checkpoint_and_the_manifest_resumes_right(full, tmp_path, frame):
     """The state may be a checkpoint ahead of what the manifest says (killed in between): a

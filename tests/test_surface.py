@@ -114,6 +114,7 @@ def _slide_path(name, seam_mode="carry", steps=1500):
     return np.array(path), atlas
 
 
+@pytest.mark.slow
 def test_seam_does_not_bend_the_path(record_property):
     """One island vs two islands (one rotated, one mirrored): the same 3D path within one texel
     over 2 m of travel; the paper's eq. (24) departs from it."""
@@ -131,6 +132,7 @@ def test_seam_does_not_bend_the_path(record_property):
     assert dev > 10 * texel, dev
 
 
+@pytest.mark.slow
 def test_cube_round_the_edges_without_jumps(device):
     """No gravity, no friction: a droplet sent along +x on the top face goes over four edges
     round the cube and comes back to its start with the same speed."""

@@ -137,6 +137,7 @@ def test_an_interrupted_sweep_finishes_only_what_was_missing(tmp_path):
     assert f"({len(done)} were already)" in r.output or "were already" in r.output
 
 
+@pytest.mark.slow
 def test_a_failing_variant_is_reported_and_the_others_complete(tmp_path):
     p = scene_file(tmp_path)
     out = tmp_path / "sweep"
@@ -175,6 +176,7 @@ def test_bad_keys_and_values_get_the_scene_file_messages_before_anything_runs(tm
     assert not out.exists()                               # nothing ran, nothing written
 
 
+@pytest.mark.slow
 def test_print_commands_writes_scene_files_whose_commands_run(tmp_path):
     p = scene_file(tmp_path, frames=2)
     out = tmp_path / "sweep"
@@ -242,6 +244,7 @@ def test_meshes_unwrap_in_a_daemonic_worker_process():
     assert kind == "ok" and n > 0, n
 
 
+@pytest.mark.slow
 def test_a_sweep_over_a_mesh_that_needs_unwrapping(tmp_path):
     p = tmp_path / "ico.toml"
     p.write_text('name = "ico"\n[simulation]\nfps = 30\nsubsteps = 5\nframes = 1\n'

@@ -137,6 +137,7 @@ def test_drift_is_the_wind_times_the_fall_time(d, wind):
     np.testing.assert_allclose(dxz, np.array(wind)[[0, 2]] * t, rtol=2e-3)
 
 
+@pytest.mark.slow
 def test_rain_the_wind_carries_off_warns_and_upwind_aim_lands_it():
     sc, warned = _pane()
     assert warned and 'aim = "upwind"' in str(warned[0].message)
@@ -180,6 +181,7 @@ def test_aim_is_a_checked_choice():
         parse_scene(data)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("wind", [[3.0, 0.0, 0.0], [-2.0, 0.0, 4.0]])
 def test_upwind_aim_lands_the_rain_where_it_would_land_without_wind(wind):
     """On a flat plate, rain aimed upwind lands around its centre under any wind (each drop

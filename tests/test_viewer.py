@@ -350,6 +350,7 @@ def test_pause_step_drop_and_save_over_the_socket(served, tmp_path):
     assert load_scene(tmp_path / s["name"]).bodies[0].name == "plate"
 
 
+@pytest.mark.slow
 def test_dropsim_view_prints_its_url_and_stops_on_ctrl_c_within_a_second(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen([sys.executable, "-m", "dropsim", "view", "--builtin", "facet",

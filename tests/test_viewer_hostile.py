@@ -39,6 +39,7 @@ def sim():
     return LiveSim(plane_spec(), resolution=32)
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None, database=None, derandomize=True,
           suppress_health_check=list(HealthCheck))
 @given(key=keys, value=values)
@@ -54,6 +55,7 @@ def test_any_set_message_is_applied_or_refused_with_a_message(sim, key, value):
     assert np.isfinite(np.asarray(v, dtype=float)).all()
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, database=None, derandomize=True,
           suppress_health_check=list(HealthCheck))
 @given(body=values, uv=values, radius=values)
@@ -68,6 +70,7 @@ def test_any_drop_message_is_placed_or_refused_with_a_message(sim, body, uv, rad
     assert sim.scene.counts()["surface"] == n + 1
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, database=None, derandomize=True,
           suppress_health_check=list(HealthCheck))
 @given(msg=st.dictionaries(st.sampled_from(["type", "key", "value", "body", "uv", "radius"]),
@@ -118,6 +121,7 @@ def test_a_flood_of_sets_takes_one_place_a_key_and_runs_the_newest():
     assert k < 300
 
 
+@pytest.mark.slow
 def test_frames_keep_coming_while_commands_flood_in():
     sim = LiveSim(plane_spec(), resolution=32)
     sent = []
@@ -170,6 +174,7 @@ def test_malformed_http_gets_400_and_one_log_line(caplog):
     assert all("\n" not in r.getMessage() for r in recs)
 
 
+@pytest.mark.slow
 def test_a_client_of_a_swamped_server_is_told_and_removed():
     import aiohttp
 
