@@ -6,7 +6,8 @@ counts value for value.
     python benchmarks/layout_regression.py --check  benchmarks/layout_baseline.json
 
 Each scene variant runs ``--frames`` frames (default 6) into a temporary run folder through
-``run_to_folder``. Map files (PNG, EXR) are hashed as bytes; ``air.####.npz`` by the bytes of each
+``run_to_folder``. PNG maps are hashed by their pixels (depth, shape, values: the encoder's
+compression level is not an output); EXR maps and PLY files as bytes; ``air.####.npz`` by the bytes of each
 array (an npz's zip headers carry a timestamp); ``manifest.json``'s per-frame records (time,
 counts, mass budget, file list) are hashed as canonical JSON. ``--check`` exits 1 and names every
 file or record that differs.
@@ -58,7 +59,15 @@ def _specs():
 def fingerprint(folder: Path) -> dict:
     out = {}
     for f in sorted(folder.iterdir()):
-        if f.suffix in (".png", ".exr", ".ply"):
+        if f.suffix == ".png":
+            import png
+
+            w, h, rows, info = png.Reader(filename=str(f)).read()
+            hp = hashlib.sha256(f"{w}x{h}x{info['planes']}@{info['bitdepth']}".encode())
+            for row in rows:
+                hp.update(np.asarray(row, dtype=np.uint16).tobytes())
+            out[f.name] = hp.hexdigest()
+        elif f.suffix in (".exr", ".ply"):
             out[f.name] = hashlib.sha256(f.read_bytes()).hexdigest()
         elif f.suffix == ".npz" and f.name.startswith("air."):
             h = hashlib.sha256()

@@ -399,3 +399,61 @@ def test_records_writer_refuses_what_is_not_a_regular_file(tmp_path):
             w.append({"frame": 1, "x": float("nan")})
     with pytest.raises(FileProblem, match="shorter than the checkpoint"):
         RecordWriter(tmp_path / "b", frames=5, records_bytes=100)
+
+
+def test_frames_written_in_their_own_thread_are_the_frames_written_in_turn(full, tmp_path):
+    """The writer thread (the default) and writing each frame at once (as with an ``on_file``
+    callback) give the same bytes: maps, air droplets, PLY, records and the mesh files."""
+    seen = []
+    run_to_folder(load_scene(scene(tmp_path)), tmp_path / "in-turn",
+                  on_file=lambda f, path: seen.append((f, path.name)))
+    assert outputs(tmp_path / "in-turn") == outputs(full)
+    assert [f for f, _ in seen] == sorted(f for f, _ in seen) and seen[-1][0] == 9
+
+
+@pytest.mark.parametrize("fail_at", [1, 4, 9])
+def test_a_write_that_fails_in_the_writer_thread_stops_the_run_and_resume_completes_it(
+        full, tmp_path, monkeypatch, fail_at):
+    """A disk error while the writer thread writes frame k: the run stops with one message
+    naming frames 1..k-1 as complete, the manifest counts exactly those, and --resume gives
+    the run that never failed, byte for byte."""
+    import errno
+
+    from dropsim.io import run as run_mod
+    from dropsim.io.run import RunError
+
+    real = run_mod.write_frame
+
+    def failing(out, fo, writers, on_file=None):
+        if fo.frame == fail_at:
+            raise OSError(errno.ENOSPC, "No space left on device", str(out / "x.png"))
+        return real(out, fo, writers, on_file)
+
+    monkeypatch.setattr(run_mod, "write_frame", failing)
+    out = tmp_path / "run"
+    with pytest.raises(RunError) as e:
+        run_to_folder(load_scene(scene(tmp_path)), out)
+    assert f"Frames 1-{fail_at - 1} are complete" in str(e.value)
+    assert "No space left" in str(e.value) and "--resume" in str(e.value)
+    man = read_manifest(out)
+    assert man["frames"] == fail_at - 1
+    assert [r["frame"] for r in read_records(out, man)] == list(range(1, fail_at))
+    monkeypatch.setattr(run_mod, "write_frame", real)
+    run_to_folder(load_scene(scene(tmp_path)), out, resume=True)
+    assert outputs(out) == outputs(full)
+
+
+def test_progress_comes_after_each_frame_is_written_in_order(tmp_path):
+    """``progress(f)`` (what ``--preview`` renders from) is called once a frame, in order,
+    only once frame f's files and record are written, all before the run returns."""
+    out = tmp_path / "run"
+    calls = []
+
+    def progress(f, total, counts):
+        names = layout.map_files("plate", f)
+        assert all((out / n).exists() for n in names.values()), f
+        assert read_manifest(out)["frames"] >= f
+        calls.append((f, total, counts["surface"] >= 0))
+
+    run_to_folder(load_scene(scene(tmp_path)), out, progress=progress)
+    assert calls == [(f, 9, True) for f in range(1, 10)]

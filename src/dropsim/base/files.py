@@ -53,10 +53,12 @@ def set_default_mode(path):
 
 
 # ---------------------------------------------------------------------- PNG
-def write_png(path, img, bits: int = 8, flip: bool = True) -> Path:
+def write_png(path, img, bits: int = 8, flip: bool = True, level: int | None = None) -> Path:
     """Write a (H, W), (H, W, 3) or (H, W, 4) image of floats in [0, 1] (or uint8/uint16 as is).
 
-    ``bits`` 8 or 16. 16-bit colour is written with pypng (Pillow cannot).
+    ``bits`` 8 or 16. 16-bit colour is written with pypng (Pillow cannot). ``level``: zlib's
+    compression level, 1 (fastest) to 9; None: zlib's default (6). The pixels are the same at
+    every level.
     """
     import png
 
@@ -74,7 +76,8 @@ def write_png(path, img, bits: int = 8, flip: bool = True) -> Path:
     planes = 1 if a.ndim == 2 else a.shape[2]
     if planes not in (1, 2, 3, 4):
         raise ValueError(f"{path}: {planes} channels; PNG holds 1 to 4")
-    writer = png.Writer(w, h, greyscale=planes <= 2, alpha=planes in (2, 4), bitdepth=bits)
+    writer = png.Writer(w, h, greyscale=planes <= 2, alpha=planes in (2, 4), bitdepth=bits,
+                        compression=level)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         writer.write(fh, a.reshape(h, w * planes))
     return Path(path)

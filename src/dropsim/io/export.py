@@ -270,12 +270,13 @@ def export_bake(atlas, out_dir, *, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.
     return meta
 
 
-def encode_normal_png(path, maps, params) -> Path:
-    """Write a frame's normal map as PNG in the convention and depth of ``params`` (MapParams)."""
+def encode_normal_png(path, maps, params, level: int | None = None) -> Path:
+    """Write a frame's normal map as PNG in the convention and depth of ``params`` (MapParams);
+    ``level``: zlib's, as in :func:`dropsim.base.files.write_png`."""
     from ..maps.normal import encode_normal
 
     img = encode_normal(maps.normal, params.normal_convention, height=maps.height)
-    return write_png(path, img, bits=params.normal_bits)
+    return write_png(path, img, bits=params.normal_bits, level=level)
 
 
 def bake_to_folder(mesh_path: str, resolution: int, out: Path, *, band: int | None = None,

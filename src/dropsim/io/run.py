@@ -1,7 +1,8 @@
 """Running a scene spec into an output folder: per-frame outputs, records, checkpoints, resume.
 
 The folder's files are named in :mod:`dropsim.io.layout`; a frame's files are made by the
-writers of :mod:`dropsim.io.writers`. Per frame: the outputs, then one line appended to
+writers of :mod:`dropsim.io.writers`, in a thread of their own while the next frame is
+simulated (:class:`_Writer`). Per frame: the outputs, then one line appended to
 ``frames.jsonl`` (and its offset to ``frames.idx``), then ``manifest.json`` (the run's header
 and the count of whole frames, a constant size) is replaced. So a frame costs the same at
 frame 10 and at frame 100,000.
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import functools
 import hashlib
 import json
 import platform
@@ -303,8 +305,12 @@ def run_to_folder(spec, out, *, overwrite=False, resume=False, frames=None, devi
     checkpoint already has the frames asked for changes nothing (the manifest returned has
     ``"unchanged": True``).
 
-    ``progress(frame, frames, counts)`` is called after each whole frame; ``on_file(frame,
-    path)`` after each file is written (a test uses it to kill a run in the middle of a frame).
+    ``progress(frame, frames, counts)`` is called, in the calling thread, after each whole
+    frame is written (the files are written in a thread of their own while the next frame is
+    simulated, so the calls come up to two frames late, in order, all of them before this
+    returns); ``on_file(frame, path)`` after each file is written (a
+    test uses it to kill a run in the middle of a frame; with it, each frame is written at
+    once, in the calling thread).
     Ctrl-C or SIGTERM (in the main thread) finish the frame under way, checkpoint and raise
     :class:`RunInterrupted`.
     """
@@ -419,6 +425,74 @@ class _Checkpoints:
         self.last, self.t = f, time.monotonic()
 
 
+class _Writer:
+    """A frame's outputs, its record and the manifest, written in a thread of their own while
+    the next frame is simulated (one frame waiting at most, so at most two frames of maps are
+    held), in frame order and in the order of a frame written in turn: the files, then the
+    record, then the manifest. PNG's and EXR's compression and the file writes let the GIL go,
+    so the writing overlaps the physics. ``threaded=False`` writes at once (for an ``on_file``
+    callback, which may need the main thread). An error in the thread comes back from the next
+    :meth:`put` or :meth:`wait`; leaving the block waits for the job under way and drops the
+    ones not started when it is left by an exception (a frame not written is not counted: the
+    manifest is its last step)."""
+
+    def __init__(self, threaded: bool):
+        import queue
+
+        self.threaded = threaded
+        self._q = queue.Queue(maxsize=1)
+        self._error = None
+        self._drop = False
+        self._thread = None
+        if threaded:
+            self._thread = threading.Thread(target=self._loop, name="dropsim-writer",
+                                            daemon=True)
+            self._thread.start()
+
+    def _loop(self):
+        while True:
+            job = self._q.get()
+            try:
+                if job is None:
+                    return
+                if self._error is None and not self._drop:
+                    job()
+            except BaseException as exc:          # (given to the main thread)
+                self._error = exc
+            finally:
+                self._q.task_done()
+
+    def _raise(self):
+        if self._error is not None:
+            exc, self._error = self._error, None
+            raise exc
+
+    def put(self, job):
+        self._raise()
+        if self._thread is None:
+            job()
+        else:
+            self._q.put(job)
+
+    def wait(self):
+        """Until every frame handed over is written (or its error raised here)."""
+        if self._thread is not None:
+            self._q.join()
+        self._raise()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if self._thread is not None:
+            self._drop = kind is not None
+            self._q.put(None)
+            self._thread.join()
+            self._thread = None
+        if kind is None:
+            self._raise()
+
+
 def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
     frame_dt = spec.dt * spec.substeps
     manifest = _header(spec, sc, n_frames)
@@ -431,7 +505,7 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
         rec = RecordWriter(out, start, records or 0)
     every = _Checkpoints(spec.checkpoint_frames, spec.checkpoint_seconds, start)
     t0 = time.perf_counter()
-    done = start
+    done = [start]                      # the last frame whose manifest is written
 
     def checkpoint(f, snap=None):
         rec.sync()
@@ -440,9 +514,29 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
         write_json(out / layout.MANIFEST, manifest)
         every.done(f)
 
+    def write(f, fo, record):
+        files = write_frame(out, fo, writers, on_file=None if on_file is None else
+                            (lambda name: on_file(f, out / name)))
+        rec.append({"frame": f, "time": record["time"], "counts": record["counts"],
+                    "mass_budget": record["mass_budget"], "files": files,   # (in this order)
+                    "transforms": record["transforms"]})
+        manifest.update({"frames": f, "wall_s": time.perf_counter() - t0})
+        # the manifest counts the frame before a checkpoint can name it: a state file is
+        # never ahead of the manifest
+        write_json(out / layout.MANIFEST, manifest)
+        done[0] = f
+
+    waiting = {}                        # frame: its counts, until it is written
+
+    def report():
+        for g in sorted(g for g in waiting if g <= done[0]):
+            c = waiting.pop(g)
+            if progress is not None:
+                progress(g, n_frames, c)
+
     manifest.update({"frames": start, "checkpoint": start, "wall_s": 0.0})
     try:
-        with rec, _Stop() as stop:
+        with rec, _Stop() as stop, _Writer(threaded=on_file is None) as writer:
             if start == 0:
                 checkpoint(0)            # a run stopped before its first checkpoint resumes
             else:
@@ -452,32 +546,33 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                 try:
                     sc.check_finite(f, snap)
                 except ValueError as exc:
-                    raise RunError(f"{exc}. Frames 1-{done} in {out} are kept") from None
-                fo = FrameOutput(f, {name: p.paint(frame_dt, copy=False)   # written out at once
+                    writer.wait()
+                    raise RunError(f"{exc}. Frames 1-{done[0]} in {out} are kept") from None
+                # (the painters' own arrays when written at once; copies for the thread)
+                fo = FrameOutput(f, {name: p.paint(frame_dt, copy=writer.threaded)
                                      for name, p in painters.items()},
                                  snap.air_droplets(sc.water.density), spec.maps)
-                files = write_frame(out, fo, writers, on_file=None if on_file is None else
-                                    (lambda name, f=f: on_file(f, out / name)))
                 c, mb = snap.counts(), snap.mass_budget(sc.added_mass)
-                rec.append({"frame": f, "time": sc.time, "counts": c, "mass_budget": mb,
-                            "files": files, "transforms": {   # world-from-object, row-major
-                                b.name: [float(x) for x in b.matrix(sc.time).reshape(-1)]
-                                for b in sc.bodies}})
-                manifest.update({"frames": f, "wall_s": time.perf_counter() - t0})
-                done = f
-                # the manifest counts the frame before a checkpoint can name it: a state file
-                # is never ahead of the manifest
-                write_json(out / layout.MANIFEST, manifest)
+                writer.put(functools.partial(write, f, fo, {
+                    "time": sc.time, "counts": c, "mass_budget": mb,
+                    "transforms": {                   # world-from-object, row-major
+                        b.name: [float(x) for x in b.matrix(sc.time).reshape(-1)]
+                        for b in sc.bodies}}))
+                waiting[f] = c
                 if every.due(f) or f == n_frames:
+                    writer.wait()
                     checkpoint(f, snap)
-                if progress is not None:
-                    progress(f, n_frames, c)
+                report()
                 if stop.signal is not None:       # came in this frame (or during progress())
+                    writer.wait()
+                    report()
                     if manifest["checkpoint"] != f:
                         checkpoint(f, snap)
                     name = "Ctrl-C" if stop.signal == signal.SIGINT else "SIGTERM"
                     raise RunInterrupted(f"{out}: stopped by {name} after frame {f}; the state "
                                          "is saved: continue with --resume")
+            writer.wait()
+            report()
         if spec.write_usd:
             data = []
             for f in range(1, n_frames + 1):
@@ -490,8 +585,8 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
     except OSError as exc:
         where = exc.filename or out
         raise RunError(f"{where}: cannot write ({exc.strerror or exc}); free disk space or fix "
-                       f"the folder's permissions. Frames 1-{done} are complete; continue with "
-                       "--resume") from None
+                       f"the folder's permissions. Frames 1-{done[0]} are complete; continue "
+                       "with --resume") from None
     return manifest
 
 

@@ -60,6 +60,11 @@ def write_air_npz(path, points, radii, ids):
         np.savez(fh, points=points, radii=radii, ids=ids)
 
 
+#: zlib level of the per-frame PNG maps: the fastest (half the time of the default, 6, for
+#: files of about 5-20 KB instead of 2-8 KB at 1024^2; the same pixels)
+MAP_PNG_LEVEL = 1
+
+
 def _maps(folder: Path, fo: FrameOutput, done):
     from .export import encode_normal_png
 
@@ -67,11 +72,11 @@ def _maps(folder: Path, fo: FrameOutput, done):
         files = layout.map_files(name, fo.frame)
         write_exr(folder / files["height"], {"Y": fm.height})
         done(files["height"])
-        encode_normal_png(folder / files["normal"], fm, fo.map_params)
+        encode_normal_png(folder / files["normal"], fm, fo.map_params, level=MAP_PNG_LEVEL)
         done(files["normal"])
-        write_png(folder / files["wetness"], fm.wetness, bits=8)
+        write_png(folder / files["wetness"], fm.wetness, bits=8, level=MAP_PNG_LEVEL)
         done(files["wetness"])
-        write_png(folder / files["coverage"], fm.coverage, bits=8)
+        write_png(folder / files["coverage"], fm.coverage, bits=8, level=MAP_PNG_LEVEL)
         done(files["coverage"])
 
 
