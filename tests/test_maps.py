@@ -499,12 +499,12 @@ def test_a_wide_bridge_closes_in_passes_that_agree_across_engines_and_with_the_d
         cv2.circle(img, (int(x), int(y)), int(rng.integers(2, 6)), 1.0, -1)
     exact = cv2.morphologyEx(img, cv2.MORPH_CLOSE,
                              cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rc + 1,) * 2))
-    ours = close(img, closing_element(sigma)[0])
+    ours = close(img, closing_element(sigma))
     assert np.all(ours >= img)                              # a closing only adds
     assert abs((ours > 0).sum() - (exact > 0).sum()) <= 0.06 * (exact > 0).sum()
     lone = np.zeros((256, 256), np.float32)
     cv2.circle(lone, (128, 128), 6, 1.0, -1)
-    np.testing.assert_array_equal(close(lone, closing_element(sigma)[0]), lone)
+    np.testing.assert_array_equal(close(lone, closing_element(sigma)), lone)
 
 
 def _stroke_reference(strokes, radius, island, isl_img, wet):
@@ -650,3 +650,28 @@ def test_threads_refuses_what_is_not_a_count_of_threads(monkeypatch):
         assert sorted(calls) == [1, 2]           # the other call ran to its end
     finally:
         T.set_threads(before)
+
+
+@pytest.mark.parametrize("r", range(1, 9))
+def test_the_warp_closing_by_rows_is_opencvs_dilation_and_erosion(r):
+    """The Warp engine's dilation and erosion (row runs widened step by step, then the disc's
+    rows) give OpenCV's values exactly, borders included, for every disc a pass uses, on an
+    image that is not square and has ties, zeros and isolated texels."""
+    import cv2
+
+    from dropsim.backend import warp
+    from dropsim.maps.bridge import disc_plan, morph_warp
+
+    wp = warp()
+    se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    rng = np.random.default_rng(r)
+    img = np.where(rng.random((37, 53)) < 0.7, 0.0, rng.integers(0, 5, (37, 53)) / 4.0)
+    img[0, 0], img[-1, -1], img[18, 26] = 2.0, 3.0, -1.0
+    img = img.astype(np.float32)
+    plan = disc_plan(se)
+    assert sum(len(rows) for _, rows in plan) == int((se.sum(axis=1) > 0).sum())
+    assert sum(d for d, _ in plan) == r and all(d <= 2 * r for d, _ in plan)
+    x = wp.array(img, dtype=float, device="cpu")
+    for erode, ref in ((0, cv2.dilate(img, se)), (1, cv2.erode(img, se))):
+        got = morph_warp(x, se, erode, "cpu").numpy()
+        np.testing.assert_array_equal(got, ref)

@@ -25,7 +25,8 @@ from .gutter import fill_gutter
 wp = warp()
 
 __all__ = ["levels", "gauss_weights", "closing_radius", "closing_element", "blur_pass",
-           "morph_pass", "bridge_mix", "bridge_numpy", "bridge_warp", "mix_levels"]
+           "morph_warp", "disc_plan", "device_plan", "bridge_mix", "bridge_numpy", "bridge_warp",
+           "mix_levels"]
 
 
 def levels(x255, black=11.0, gamma=2.35, white=255.0):
@@ -66,22 +67,17 @@ def closing_parts(rc: int) -> list[int]:
 
 def closing_element(sigma):
     """The closing's discs as OpenCV makes them (uint8, 2 r + 1 squares), one a pass
-    (:func:`closing_parts`), and their offsets ((n, 2) int32 (dy, dx)) for the Warp kernel."""
+    (:func:`closing_parts`)."""
     import cv2
 
-    ses, offs = [], []
-    for r in closing_parts(closing_radius(sigma)):
-        se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        dy, dx = np.nonzero(se)
-        ses.append(se)
-        offs.append(np.stack([dy - r, dx - r], 1).astype(np.int32))
-    return ses, offs
+    return [cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+            for r in closing_parts(closing_radius(sigma))]
 
 
 def close(img, ses):
     """Morphological closing with OpenCV: dilation by each disc of ``ses`` in turn, then
     erosion by each; outside the image counts as nothing (neither raises a maximum nor lowers
-    a minimum), as in :func:`morph_pass`."""
+    a minimum), as in :func:`morph_warp`."""
     import cv2
 
     if not ses:
@@ -115,25 +111,94 @@ def mix_levels(h0, c0, cb, hb, hc, cc, params):
     return c2, np.maximum(h0, L, out=L)
 
 
+@wp.func
+def _extreme(a: float, b: float, erode: int):
+    if erode == 0:
+        return wp.max(a, b)
+    return wp.min(a, b)
+
+
 @wp.kernel
-def morph_pass(src: wp.array2d(dtype=float), offsets: wp.array(dtype=wp.vec2i), erode: int,
-               dst: wp.array2d(dtype=float)):
-    """Dilation (``erode`` = 0: the maximum) or erosion (1: the minimum) over the offsets;
-    texels outside the image are left out, as OpenCV's default morphology border."""
+def widen_rows(src: wp.array2d(dtype=float), d: int, erode: int, dst: wp.array2d(dtype=float)):
+    """``dst[j, i]`` = the extreme of ``src[j, i - d]``, ``src[j, i]``, ``src[j, i + d]``: a row
+    extreme over half-width w' made one over w' + d (exact while d <= 2 w' + 1). An index past
+    the border is clamped to it, which is exact: the clamped texel's run lies inside the wider
+    one and inside the image."""
     j, i = wp.tid()
-    n = src.shape[0]
-    acc = src[j, i]
-    for k in range(offsets.shape[0]):
-        o = offsets[k]
-        jj = j + o[0]
-        ii = i + o[1]
-        if jj >= 0 and jj < n and ii >= 0 and ii < n:
-            v = src[jj, ii]
-            if erode == 0:
-                acc = wp.max(acc, v)
-            else:
-                acc = wp.min(acc, v)
-    dst[j, i] = acc
+    n = src.shape[1]
+    a = src[j, wp.max(i - d, 0)]
+    b = src[j, wp.min(i + d, n - 1)]
+    dst[j, i] = _extreme(_extreme(a, src[j, i], erode), b, erode)
+
+
+@wp.kernel
+def extreme_rows(runs: wp.array2d(dtype=float), dys: wp.array(dtype=int), erode: int,
+                 first: int, out: wp.array2d(dtype=float)):
+    """``out[j, i]`` = the extreme of itself (none when ``first``) and of ``runs[j + dy, i]``
+    for the disc's rows ``dy`` whose run has the half-width ``runs`` was made with; rows outside
+    the image are left out, as OpenCV's default morphology border."""
+    j, i = wp.tid()
+    n = runs.shape[0]
+    acc = out[j, i]
+    if first == 1:
+        acc = 3.0e38
+        if erode == 0:
+            acc = -3.0e38
+    for k in range(dys.shape[0]):
+        jj = j + dys[k]
+        if jj >= 0 and jj < n:
+            acc = _extreme(acc, runs[jj, i], erode)
+    out[j, i] = acc
+
+
+def disc_plan(se) -> list[tuple[int, list[int]]]:
+    """How :func:`morph_warp` takes the extreme over a disc (an OpenCV element whose every row
+    is one run of texels centred on the middle column): [(d, rows)], widening the row runs by
+    d (:func:`widen_rows`) and then taking the rows ``rows`` (offsets dy) whose run has the
+    half-width reached (empty for a step on the way). About 3 reads a step and one a row,
+    instead of one per texel of the disc (about 200 at radius 8); the same values."""
+    r = se.shape[0] // 2
+    by_width = {}
+    for y in range(se.shape[0]):
+        xs = np.nonzero(se[y])[0]
+        if len(xs):
+            assert xs.min() + xs.max() == 2 * r and len(xs) == xs.max() - xs.min() + 1, se
+            by_width.setdefault(int(xs.max()) - r, []).append(y - r)
+    plan, w = [], 0
+    for target in sorted(by_width):
+        while w < target:
+            d = min(target - w, 2 * w + 1)
+            w += d
+            plan.append((d, by_width[w] if w == target else []))
+        if target == 0:
+            plan.append((0, by_width[0]))
+    return plan
+
+
+def morph_warp(x, se, erode: int, device):
+    """Dilation (``erode`` 0: the maximum) or erosion (1: the minimum) of the Warp array ``x`` by
+    the disc ``se`` (or its plan made by :func:`device_plan`, to reuse), as
+    ``cv2.dilate``/``cv2.erode`` with their default border."""
+    plan = device_plan(se, device) if isinstance(se, np.ndarray) else se
+    R0, R1 = x.shape
+    out = wp.empty((R0, R1), dtype=float, device=device)
+    runs, first = x, 1
+    for d, rows in plan:
+        if d:
+            wider = wp.empty((R0, R1), dtype=float, device=device)
+            wp.launch(widen_rows, dim=(R0, R1), inputs=[runs, d, erode, wider], device=device)
+            runs = wider
+        if rows is not None:
+            wp.launch(extreme_rows, dim=(R0, R1), inputs=[runs, rows, erode, first, out],
+                      device=device)
+            first = 0
+    return out
+
+
+def device_plan(se, device):
+    """:func:`disc_plan` with each step's rows as a Warp array on ``device`` (None: none)."""
+    return [(d, wp.array(np.asarray(rows, np.int32), dtype=int, device=device) if rows else None)
+            for d, rows in disc_plan(se)]
 
 
 @wp.kernel
@@ -188,7 +253,7 @@ def bridge_numpy(H, C, params, gutter_dst, gutter_src, mask):
         arr.reshape(-1)[gutter_dst] = src.reshape(-1)[gutter_src]
     cb = cv2.GaussianBlur(Cg, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
     hb = cv2.GaussianBlur(Hg, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
-    se, _ = closing_element(p.bridge_radius)
+    se = closing_element(p.bridge_radius)
     C2, H2 = mix_levels(H, C, cb, hb, close(Hg, se), close(Cg, se), p)
     return H2 * mask, C2 * mask
 
@@ -212,14 +277,12 @@ def bridge_warp(H, C, params, gutter_src, on, device):
     wp.launch(fill_gutter, dim=(R, R), inputs=[C, gutter_src, R, Cg], device=d)
     wp.launch(fill_gutter, dim=(R, R), inputs=[H, gutter_src, R, Hg], device=d)
     cb, hb = blur(Cg), blur(Hg)
-    parts = [wp.array(o, dtype=wp.vec2i, device=d) for o in closing_element(p.bridge_radius)[1]]
+    ses = [device_plan(se, d) for se in closing_element(p.bridge_radius)]
 
     def closing(x):
         for erode in (0, 1):                 # dilation by each disc, then erosion by each
-            for offs in parts:
-                out = wp.zeros((R, R), dtype=float, device=d)
-                wp.launch(morph_pass, dim=(R, R), inputs=[x, offs, erode, out], device=d)
-                x = out
+            for se in ses:
+                x = morph_warp(x, se, erode, d)
         return x
 
     C2 = wp.zeros((R, R), dtype=float, device=d)

@@ -71,7 +71,7 @@ class TiledPasses:
         self.fix = {k: self._tile_of(st[k][0]) for k in ("u", "v")}
         self.bridge = bool(params.bridge and params.bridge_radius > 0)
         self.r = gauss_weights(params.bridge_radius)[1] if self.bridge else 0
-        self.se = closing_element(params.bridge_radius)[0] if self.bridge else None
+        self.se = closing_element(params.bridge_radius) if self.bridge else None
         self.mask = mask
         self.mask3 = np.repeat(mask[..., None], 3, axis=2)     # (for the normals' copyto)
         self.G = st["G"]
