@@ -660,7 +660,7 @@ def test_the_warp_closing_by_rows_is_opencvs_dilation_and_erosion(r):
     import cv2
 
     from dropsim.backend import warp
-    from dropsim.maps.bridge import disc_plan, morph_warp
+    from dropsim.maps.bridge import device_plan, disc_plan, morph_warp
 
     wp = warp()
     se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
@@ -673,5 +673,5 @@ def test_the_warp_closing_by_rows_is_opencvs_dilation_and_erosion(r):
     assert sum(d for d, _ in plan) == r and all(d <= 2 * r for d, _ in plan)
     x = wp.array(img, dtype=float, device="cpu")
     for erode, ref in ((0, cv2.dilate(img, se)), (1, cv2.erode(img, se))):
-        got = morph_warp(x, se, erode, "cpu").numpy()
+        got = morph_warp(x, device_plan(se, "cpu"), erode, "cpu").numpy()
         np.testing.assert_array_equal(got, ref)

@@ -514,12 +514,10 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
         write_json(out / layout.MANIFEST, manifest)
         every.done(f)
 
-    def write(f, fo, record):
+    def write(f, fo, head, transforms):
         files = write_frame(out, fo, writers, on_file=None if on_file is None else
                             (lambda name: on_file(f, out / name)))
-        rec.append({"frame": f, "time": record["time"], "counts": record["counts"],
-                    "mass_budget": record["mass_budget"], "files": files,   # (in this order)
-                    "transforms": record["transforms"]})
+        rec.append({"frame": f, **head, "files": files, "transforms": transforms})
         manifest.update({"frames": f, "wall_s": time.perf_counter() - t0})
         # the manifest counts the frame before a checkpoint can name it: a state file is
         # never ahead of the manifest
@@ -553,11 +551,10 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                                      for name, p in painters.items()},
                                  snap.air_droplets(sc.water.density), spec.maps)
                 c, mb = snap.counts(), snap.mass_budget(sc.added_mass)
-                writer.put(functools.partial(write, f, fo, {
-                    "time": sc.time, "counts": c, "mass_budget": mb,
-                    "transforms": {                   # world-from-object, row-major
-                        b.name: [float(x) for x in b.matrix(sc.time).reshape(-1)]
-                        for b in sc.bodies}}))
+                writer.put(functools.partial(
+                    write, f, fo, {"time": sc.time, "counts": c, "mass_budget": mb},
+                    {b.name: [float(x) for x in b.matrix(sc.time).reshape(-1)]  # world from
+                     for b in sc.bodies}))                                      # object, by rows
                 waiting[f] = c
                 if every.due(f) or f == n_frames:
                     writer.wait()

@@ -343,7 +343,7 @@ def _body(w, i, b, base, taken) -> BodySpec:
     given = {**b, "name": _safe(f"{w}.name", b.get("name", f"body{i}"))}
     per_axis = isinstance(b.get("scale"), list)
     bs = _table(w, BodySpec, {**given, "scale": 1.0} if per_axis else given,
-                hooks={"mesh": mesh, "keyframes": keyframes, "name": lambda _w, v: v})
+                hooks={"mesh": mesh, "keyframes": keyframes})
     if per_axis:
         bs.scale = scale(f"{w}.scale", b["scale"])
     if bs.keyframes is not None and bs.angular_velocity is not None:

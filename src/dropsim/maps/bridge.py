@@ -175,17 +175,17 @@ def disc_plan(se) -> list[tuple[int, list[int]]]:
     return plan
 
 
-def morph_warp(x, se, erode: int, device):
+def morph_warp(x, plan, erode: int, device):
     """Dilation (``erode`` 0: the maximum) or erosion (1: the minimum) of the Warp array ``x`` by
-    the disc ``se`` (or its plan made by :func:`device_plan`, to reuse), as
-    ``cv2.dilate``/``cv2.erode`` with their default border."""
-    plan = device_plan(se, device) if isinstance(se, np.ndarray) else se
+    a disc, given by its :func:`device_plan`, as ``cv2.dilate``/``cv2.erode`` with their default
+    border."""
     R0, R1 = x.shape
     out = wp.empty((R0, R1), dtype=float, device=device)
+    spare = [wp.empty((R0, R1), dtype=float, device=device) for _ in range(2)]
     runs, first = x, 1
     for d, rows in plan:
-        if d:
-            wider = wp.empty((R0, R1), dtype=float, device=device)
+        if d:                                 # (the runs into whichever spare they are not)
+            wider = spare[0] if runs is not spare[0] else spare[1]
             wp.launch(widen_rows, dim=(R0, R1), inputs=[runs, d, erode, wider], device=device)
             runs = wider
         if rows is not None:
@@ -277,12 +277,12 @@ def bridge_warp(H, C, params, gutter_src, on, device):
     wp.launch(fill_gutter, dim=(R, R), inputs=[C, gutter_src, R, Cg], device=d)
     wp.launch(fill_gutter, dim=(R, R), inputs=[H, gutter_src, R, Hg], device=d)
     cb, hb = blur(Cg), blur(Hg)
-    ses = [device_plan(se, d) for se in closing_element(p.bridge_radius)]
+    plans = [device_plan(se, d) for se in closing_element(p.bridge_radius)]
 
     def closing(x):
         for erode in (0, 1):                 # dilation by each disc, then erosion by each
-            for se in ses:
-                x = morph_warp(x, se, erode, d)
+            for plan in plans:
+                x = morph_warp(x, plan, erode, d)
         return x
 
     C2 = wp.zeros((R, R), dtype=float, device=d)
