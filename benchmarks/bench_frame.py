@@ -10,7 +10,10 @@ D. While it rains, at 512^2, 1024^2 and 2048^2 (``--rain``; ``--rain-only`` for 
    "rain" is the demo's bunny shot (a downpour with a breeze) measured after 2 s of rain;
    "sliding" is 10,000 droplets scattered on the subdivided bunny with no pinning, measured in
    the frames just after they are put down, while they slide, merge and shed trails. Each row
-   gives the memory floor (one R^2 float32 image copied) and the maps over it.
+   gives the memory floor (one R^2 float32 image copied) and the maps over it, and the whole
+   frame three ways: with one thread (stepped, then painted), in turn with every thread, and
+   as ``dropsim simulate`` runs it (its maps painted from its snapshot while the next frame is
+   simulated; "frames/s" and "frame/yardstick"), each checked to give the same maps.
 
 The droplets are scattered at rest and settle; the frames measured are frames 11 to 10 +
 --frames. A row also says how many droplets moved in its median frame and how many of the
@@ -164,12 +167,14 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, one_th
     floor = memory_floor(R)
     maps_s = totals[k] - steps_s[k]
     extra = {"threads": 1, "maps_1thread_s": maps_s, "frame_1thread_s": totals[k],
-             "maps_all_threads_s": maps_s, "frame_all_threads_s": totals[k]}
+             "maps_all_threads_s": maps_s, "frame_all_threads_s": totals[k],
+             "frame_in_turn_s": totals[k]}
     if p1 is not None:
+        w = _whole_frames(sc, p, p1, step, sync, frames, frame_dt, n_threads)
         extra = {"threads": n_threads, "maps_1thread_s": float(np.median(ones)),
-                 "frame_1thread_s": steps_s[k] + float(np.median(ones)),
                  "maps_all_threads_s": float(np.median(np.subtract(totals, steps_s))),
-                 "frame_all_threads_s": float(np.median(totals))}
+                 "frame_1thread_s": w["1 thread"], "frame_in_turn_s": w["in turn"],
+                 "frame_all_threads_s": w["ahead"]}
     return {"droplets": n if n is not None else c["surface"], "triangles": int(len(atlas.faces)),
             "R": R, "alive": c["surface"], "memory_floor_s": floor,
             "moved": moved[k], "tiles": tiles[k],
@@ -177,6 +182,51 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, one_th
             "steps_per_s": 1.0 / steps_s[k], "painter_setup_s": setup,
             "painter_bytes_per_texel": painter_mb * 2 ** 20 / R ** 2,
             "stages_ms": {s: 1e3 * per_stage[s][k] for s in STAGES + MAP_STAGES}, **extra}
+
+
+def _whole_frames(sc, p, p1, step, sync, frames, frame_dt, n_threads):
+    """Median seconds of a whole frame (one frame stepped, one painted) three ways, in turn
+    frame by frame so that each sees the same machine: "ahead", as ``dropsim simulate`` runs
+    it with every thread (a frame's maps painted from its snapshot by
+    :class:`~dropsim.maps.painter.PaintAhead` while the next frame is simulated); "in turn"
+    with every thread (painted, then the next stepped); and "1 thread" in turn. Painter
+    ``p1`` paints every snapshot again with one thread, untimed, and its maps are checked to
+    be those painted."""
+    from dropsim.base.threads import set_threads
+    from dropsim.maps.painter import PaintAhead
+
+    ahead = PaintAhead({"b": p}, threaded=n_threads > 1)
+    ahead._warm = True                    # (p painted before: its kernels are loaded)
+    walls = {"ahead": [], "in turn": [], "1 thread": []}
+    snap = sc.snapshot()
+    for f in range(3 * frames):
+        kind = list(walls)[f % 3]
+        set_threads(1 if kind == "1 thread" else n_threads)
+        try:
+            t = time.perf_counter()
+            if kind == "ahead":
+                ahead.start(snap, frame_dt, copy=False)
+                step()
+                sync()
+                nxt = sc.snapshot()
+                fm = ahead.result()["b"]
+            else:
+                fm = p.paint(frame_dt, copy=False, source=snap.as_pool())
+                step()
+                sync()
+                nxt = sc.snapshot()
+            walls[kind].append(time.perf_counter() - t)
+            set_threads(1)
+            one = p1.paint(frame_dt, copy=False, source=snap.as_pool())
+        finally:
+            set_threads(n_threads)
+        for key in ("height", "coverage", "normal", "wetness"):
+            if not np.array_equal(getattr(fm, key), getattr(one, key)):
+                raise AssertionError(f"frame {f} ({kind}): its {key} is not the one painted "
+                                     "in turn with one thread")
+        snap = nxt
+    ahead.close()
+    return {k: float(np.median(v)) for k, v in walls.items()}
 
 
 #: seconds of rain before the raining case is measured
@@ -252,7 +302,8 @@ def main(argv=None):
                 r = (rain_row(R, args.device, args.frames) if case == "rain" else
                      sliding_row(bake_cached(bunny, R)[0], 10000, args.device, args.frames))
                 rows_d.append(r)
-                print(f"  {case} {R}^2: {r['fps']:.0f} frames/s", flush=True)
+                print(f"  {case} {R}^2: {1 / r['frame_all_threads_s']:.0f} frames/s",
+                      flush=True)
     if args.rain_only:
         print(f"\nyardstick (numpy sort of 2^22 float32): {ref * 1e3:.1f} ms; stages in ms")
         _table_d(rows_d, ref)
@@ -319,6 +370,7 @@ def _table_d(rows, ref):
                "frames/s": f"{1 / r['frame_all_threads_s']:.0f}",
                "frame/yardstick": f"{r['frame_all_threads_s'] / ref:.2f}",
                "1-thread frame/yardstick": f"{r['frame_1thread_s'] / ref:.2f}",
+               "in turn/yardstick": f"{r.get('frame_in_turn_s', r['frame_s']) / ref:.2f}",
                f"{r['threads']} threads vs 1": f"{r['frame_1thread_s'] / r['frame_all_threads_s']:.2f}x",
                "physics ms": f"{1e3 * r['physics_s']:.2f}",
                "maps ms": f"{1e3 * r['maps_all_threads_s']:.2f}",

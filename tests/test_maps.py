@@ -675,3 +675,88 @@ def test_the_warp_closing_by_rows_is_opencvs_dilation_and_erosion(r):
     for erode, ref in ((0, cv2.dilate(img, se)), (1, cv2.erode(img, se))):
         got = morph_warp(x, device_plan(se, "cpu"), erode, "cpu").numpy()
         np.testing.assert_array_equal(got, ref)
+
+
+@pytest.mark.parametrize("sigma", [0.5, 2.0, 4.0, 9.0])
+def test_the_coverage_closed_as_bytes_is_the_closing_of_floats(sigma):
+    """The raw coverage holds only 0 and 1, so the bridge closes it as bytes: the same values
+    as closing the float image, for discs of one pass and of several (sigma 9: radius 13, two
+    passes), at the borders too."""
+    from dropsim.maps.bridge import close, closing_element
+
+    rng = np.random.default_rng(int(sigma * 10))
+    img = (rng.random((61, 47)) < 0.3).astype(np.float32)
+    img[0, :], img[:, -1] = 1.0, 0.0
+    ses = closing_element(sigma)
+    got = close(img, ses, binary=True)
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got, close(img, ses))
+
+
+def test_the_painters_raw_coverage_is_zero_or_one_across_seams():
+    """What the byte closing relies on: the splat draws coverage 1 inside a contact disc and 0
+    elsewhere, on both sides of a seam (the gutter copies values, so the bridge's input is
+    binary too)."""
+    sc = Scene()
+    body = sc.add_body(shapes.icosphere(0.05, 2), resolution=128)
+    sc.put(sc.scatter_spawn(body, 400, lambda rng, n: rng.uniform(2e-6, 4e-5, n)))
+    p = Painter.for_body(sc, body)
+    p.paint()
+    cov = p.splatter.cover.numpy()
+    assert set(np.unique(cov)) == {0.0, 1.0}
+    crossed = p.splatter.fp.disc_f.numpy()[:, 1:] >= 0
+    assert crossed.any()                  # (some footprints are drawn across a seam)
+    assert p._tiled is not None and set(np.unique(p._tiled.Cg)) == {0.0, 1.0}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_wet_strokes_are_the_stroke_profile_over_the_wetness_before(seed):
+    """The strokes' kernel against the formula: each texel of a stroke's island within reach
+    of its segment takes max(wetness, STROKE_PEAK (erf(a) + erf(b)) / 2); texels already at
+    STROKE_PEAK or above are skipped, which must leave them as they were. Random strokes
+    (short, long, thin, wide, still), random wetness below and above the peak."""
+    from dropsim.backend import warp
+    from dropsim.maps.splat import (STROKE_PEAK, STROKE_SOFT, Footprints, erf_table,
+                                    sweep_strokes)
+
+    wp = warp()
+    R, n = 64, 12
+    rng = np.random.default_rng(seed)
+    island = (np.arange(R)[None, :] // 20 + np.zeros((R, 1), int)).astype(np.int32)
+    wet0 = np.where(rng.random((R, R)) < 0.3, rng.uniform(0.86, 1.0, (R, R)),
+                    rng.uniform(0.0, 0.6, (R, R))).astype(np.float32)
+    st = np.concatenate([rng.uniform(0.1, 0.9, (n, 2)), np.zeros((n, 2))], 1)
+    st[:, 2:] = st[:, :2] + rng.normal(0, 0.05, (n, 2)) * rng.integers(0, 2, (n, 1))
+    r_uv = rng.uniform(0.2, 4.0, n) / R
+    isl = island[(st[:, 1] * R).astype(int), (st[:, 0] * R).astype(int)]
+    isl[:2] = (isl[:2] + 1) % 4           # (two strokes whose island is beside them)
+    fp = Footprints()
+    fp.n_strokes = wp.array([n], dtype=wp.int32, device="cpu")
+    fp.stroke = wp.array(st.astype(np.float32), dtype=wp.vec4, device="cpu")
+    fp.stroke_r = wp.array(r_uv.astype(np.float32), dtype=float, device="cpu")
+    fp.stroke_isl = wp.array(isl.astype(np.int32), dtype=wp.int32, device="cpu")
+    wet = wp.array(wet0, dtype=float, device="cpu")
+    wp.launch(sweep_strokes, dim=n, inputs=[fp, R, wp.array(island, dtype=wp.int32,
+                                                               device="cpu"),
+                                            erf_table("cpu")], outputs=[wet], device="cpu")
+    want = wet0.astype(np.float64).copy()
+    jj, ii = np.mgrid[0:R, 0:R]
+    for k in range(n):
+        p0 = st[k, :2] * R - 0.5
+        p1 = st[k, 2:] * R - 0.5
+        r = r_uv[k] * R
+        seg = p1 - p0
+        L2 = seg @ seg
+        q = np.stack([ii - p0[0], jj - p0[1]], -1)
+        t = np.clip(q @ seg / L2, 0, 1) if L2 > 0 else np.zeros((R, R))
+        d = np.linalg.norm(q - t[..., None] * seg, axis=-1)
+        reach = max(r, 0.5) + 3 * STROKE_SOFT
+        rr, s = max(r, 0.5), 1 / (math.sqrt(2) * STROKE_SOFT)
+        erf = np.vectorize(math.erf)
+        prof = STROKE_PEAK * 0.5 * (erf((rr - d) * s) + erf((rr + d) * s))
+        on = (island == isl[k]) & (d < reach - 1e-4)
+        want[on] = np.maximum(want[on], prof[on])
+    got = wet.numpy()
+    np.testing.assert_allclose(got, want, atol=2e-5)
+    assert (got[wet0 >= STROKE_PEAK] == wet0[wet0 >= STROKE_PEAK]).all()
+    assert (got > wet0).sum() > 50

@@ -457,3 +457,45 @@ def test_progress_comes_after_each_frame_is_written_in_order(tmp_path):
 
     run_to_folder(load_scene(scene(tmp_path)), out, progress=progress)
     assert calls == [(f, 9, True) for f in range(1, 10)]
+
+
+@pytest.mark.slow
+def test_maps_painted_while_the_next_frame_is_simulated_are_the_maps_painted_in_turn(
+        full, tmp_path, monkeypatch):
+    """With two threads a frame's maps are painted from its snapshot in a thread of their own
+    while the scene steps the next frame; with one, every frame is stepped and painted in
+    turn. Both give the same bytes (maps, air droplets, PLY, records, mesh files) and the same
+    checkpoint, and with two threads the frames between checkpoints were painted in the
+    background."""
+    import threading
+
+    from dropsim.base.threads import set_threads, threads
+    from dropsim.maps.painter import Painter
+
+    where = []
+    real = Painter.paint
+
+    def spy(self, *a, **k):
+        where.append(threading.current_thread().name.startswith("dropsim-maps"))
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(Painter, "paint", spy)
+    before = threads()
+    runs = {}
+    try:
+        for n in (1, 2):
+            set_threads(n)
+            where.clear()
+            runs[n] = tmp_path / f"threads-{n}"
+            run_to_folder(load_scene(scene(tmp_path)), runs[n])
+            # checkpoints every 3 frames: 1 (the first), 3, 6, 9 are painted at once
+            assert where == ([False] * 9 if n == 1 else
+                             [False, True, False, True, True, False, True, True, False]), n
+    finally:
+        set_threads(before)
+    assert outputs(runs[1]) == outputs(runs[2]) == outputs(full)
+    with np.load(runs[1] / layout.STATE) as a, np.load(runs[2] / layout.STATE) as b:
+        assert sorted(a.files) == sorted(b.files)
+        for k in a.files:
+            if k != "__meta__":
+                assert np.array_equal(a[k], b[k]), k

@@ -13,7 +13,8 @@ import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
-__all__ = ["threads", "set_threads", "side_by_side", "at_once", "MAX_THREADS"]
+__all__ = ["threads", "set_threads", "side_by_side", "at_once", "background", "MAX_THREADS",
+           "BACKGROUND_NICE"]
 
 #: the most threads dropsim takes
 MAX_THREADS = 256
@@ -61,11 +62,33 @@ def set_threads(n: int | None) -> int:
     return threads()
 
 
+#: how much lower than the caller's a helper thread's priority is (Linux nice steps): the
+#: thread that steps the physics goes first, the maps painted ahead, a pass's second half and
+#: the file writer take the time it leaves (the next frame's physics is on the critical path
+#: when the maps are quicker; when they are slower the physics ends early and leaves them
+#: the cores)
+BACKGROUND_NICE = 5
+
+
+def background():
+    """Lower the calling thread's priority by :data:`BACKGROUND_NICE` (Linux; elsewhere a
+    no-op): for threads that work beside the one stepping the scene. Only the thread is
+    affected (Linux priorities are per thread); it is never raised again (that would need
+    privileges), so call it in threads of dropsim's own only."""
+    try:
+        tid = threading.get_native_id()
+        now = os.getpriority(os.PRIO_PROCESS, tid)
+        os.setpriority(os.PRIO_PROCESS, tid, min(now + BACKGROUND_NICE, 19))
+    except (AttributeError, OSError):
+        pass
+
+
 def _pool() -> ThreadPoolExecutor:
     with _lock:
         if _state["pool"] is None:
             _state["pool"] = ThreadPoolExecutor(max_workers=threads(),   # (calls nest)
-                                                thread_name_prefix="dropsim")
+                                                thread_name_prefix="dropsim",
+                                                initializer=background)
         return _state["pool"]
 
 

@@ -450,6 +450,9 @@ class _Writer:
             self._thread.start()
 
     def _loop(self):
+        from ..base.threads import background
+
+        background()                    # (the thread stepping the scene goes first)
         while True:
             job = self._q.get()
             try:
@@ -494,6 +497,8 @@ class _Writer:
 
 
 def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
+    from ..maps.painter import PaintAhead
+
     frame_dt = spec.dt * spec.substeps
     manifest = _header(spec, sc, n_frames)
     writers = writers_for({"maps": spec.write_maps, "ply": spec.write_ply})
@@ -533,34 +538,54 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                 progress(g, n_frames, c)
 
     manifest.update({"frames": start, "checkpoint": start, "wall_s": 0.0})
+    pending = []                        # the frame whose maps are being painted
+
+    def emit(item, maps):
+        f, snap, head, transforms = item
+        fo = FrameOutput(f, maps, snap.air_droplets(sc.water.density), spec.maps)
+        writer.put(functools.partial(write, f, fo, head, transforms))
+        waiting[f] = head["counts"]
+
+    def flush():
+        if pending:
+            emit(pending.pop(), ahead.result())
+
     try:
-        with rec, _Stop() as stop, _Writer(threaded=on_file is None) as writer:
+        with rec, _Stop() as stop, _Writer(threaded=on_file is None) as writer, \
+                PaintAhead(painters) as ahead:
             if start == 0:
                 checkpoint(0)            # a run stopped before its first checkpoint resumes
             else:
                 write_json(out / layout.MANIFEST, manifest)
+            # frame f's maps are painted (from its snapshot) while frame f + 1 is simulated,
+            # and written while f + 2 is: the physics, the maps and the files side by side
             for f in sc.run_frames(n_frames, spec.dt, spec.substeps, start):
                 snap = sc.snapshot()
                 try:
                     sc.check_finite(f, snap)
                 except ValueError as exc:
+                    flush()
                     writer.wait()
                     raise RunError(f"{exc}. Frames 1-{done[0]} in {out} are kept") from None
-                # (the painters' own arrays when written at once; copies for the thread)
-                fo = FrameOutput(f, {name: p.paint(frame_dt, copy=writer.threaded)
-                                     for name, p in painters.items()},
-                                 snap.air_droplets(sc.water.density), spec.maps)
                 c, mb = snap.counts(), snap.mass_budget(sc.added_mass)
-                writer.put(functools.partial(
-                    write, f, fo, {"time": sc.time, "counts": c, "mass_budget": mb},
-                    {b.name: [float(x) for x in b.matrix(sc.time).reshape(-1)]  # world from
-                     for b in sc.bodies}))                                      # object, by rows
-                waiting[f] = c
-                if every.due(f) or f == n_frames:
+                item = (f, snap, {"time": sc.time, "counts": c, "mass_budget": mb},
+                        {b.name: [float(x) for x in b.matrix(sc.time).reshape(-1)]  # world
+                         for b in sc.bodies})                           # from object, by rows
+                flush()
+                # (the painters' own arrays when written at once; copies for the thread)
+                saving = every.due(f) or f == n_frames
+                if saving or stop.signal is not None:
+                    # a frame the run may end on is painted now: its state is saved before
+                    # the scene steps on
+                    emit(item, ahead.paint(snap, frame_dt, copy=writer.threaded))
+                else:
+                    ahead.start(snap, frame_dt, copy=writer.threaded)
+                    pending.append(item)
+                if saving:
                     writer.wait()
                     checkpoint(f, snap)
                 report()
-                if stop.signal is not None:       # came in this frame (or during progress())
+                if stop.signal is not None and not pending:     # came in by this frame
                     writer.wait()
                     report()
                     if manifest["checkpoint"] != f:
@@ -568,6 +593,7 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
                     name = "Ctrl-C" if stop.signal == signal.SIGINT else "SIGTERM"
                     raise RunInterrupted(f"{out}: stopped by {name} after frame {f}; the state "
                                          "is saved: continue with --resume")
+            flush()
             writer.wait()
             report()
         if spec.write_usd:

@@ -74,20 +74,22 @@ def closing_element(sigma):
             for r in closing_parts(closing_radius(sigma))]
 
 
-def close(img, ses):
+def close(img, ses, binary: bool = False):
     """Morphological closing with OpenCV: dilation by each disc of ``ses`` in turn, then
     erosion by each; outside the image counts as nothing (neither raises a maximum nor lowers
-    a minimum), as in :func:`morph_warp`."""
+    a minimum), as in :func:`morph_warp`. ``binary``: ``img`` holds only 0 and 1 (the raw
+    coverage), and the closing runs on bytes (the same values, about 4x fewer bytes moved;
+    an image with another value gives a wrong result: the caller vouches for it)."""
     import cv2
 
     if not ses:
         return img
-    out = img
+    out = (img != 0).view(np.uint8) if binary else img
     for se in ses:
         out = cv2.dilate(out, se)                        # the default border is neutral
     for se in ses:
         out = cv2.erode(out, se)
-    return out
+    return out.astype(np.float32) if binary else out
 
 
 def mix_levels(h0, c0, cb, hb, hc, cc, params):
@@ -254,7 +256,7 @@ def bridge_numpy(H, C, params, gutter_dst, gutter_src, mask):
     cb = cv2.GaussianBlur(Cg, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
     hb = cv2.GaussianBlur(Hg, (k, k), p.bridge_radius, borderType=cv2.BORDER_REPLICATE)
     se = closing_element(p.bridge_radius)
-    C2, H2 = mix_levels(H, C, cb, hb, close(Hg, se), close(Cg, se), p)
+    C2, H2 = mix_levels(H, C, cb, hb, close(Hg, se), close(Cg, se, binary=True), p)
     return H2 * mask, C2 * mask
 
 

@@ -20,12 +20,13 @@ from __future__ import annotations
 
 import time
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..backend import warp
-from ..base.threads import at_once
+from ..base.threads import at_once, background, threads
 from ..params import MapParams, Material, SurfaceParams, Water
 from .bridge import bridge_numpy, bridge_warp
 from .gutter import dilate, gutter_rotations, gutter_source
@@ -36,7 +37,7 @@ from .splat import Splatter, drop_shape, paint_model
 
 wp = warp()
 
-__all__ = ["Painter", "FrameMaps", "encode_normal", "age_wetness"]
+__all__ = ["Painter", "PaintAhead", "FrameMaps", "encode_normal", "age_wetness"]
 
 
 @dataclass
@@ -142,14 +143,17 @@ class Painter:
         return b
 
     def paint(self, dt_frame: float = 0.0, timings: dict | None = None,
-              copy: bool = True) -> FrameMaps:
+              copy: bool = True, source=None) -> FrameMaps:
         """Maps of the current state; ``dt_frame`` (s) since the last call ages the wetness.
         ``timings``, when given, gets the seconds of each pass added ("splat", "passes": bridge
         and normals, "wetness+gutter"). ``copy=False`` returns the painter's own arrays, valid
-        until the next call (no copy: for a caller that writes them out at once)."""
+        until the next call (no copy: for a caller that writes them out at once).
+        ``source``: the droplets to paint, when not the pool's droplets now: a
+        :class:`~dropsim.physics.snapshot.SnapshotPool` (a frame painted while the scene steps
+        the next one, :class:`PaintAhead`)."""
         t0 = time.perf_counter()
         full = self.params.repaint == "all"
-        hw, cw = self.splatter.update(self.pool, full=full)
+        hw, cw = self.splatter.update(self.pool if source is None else source, full=full)
         if timings is not None:
             wp.synchronize_device(self.device)
         t1 = time.perf_counter()
@@ -251,3 +255,79 @@ class Painter:
         N = normals_warp(H, c["src"], c["valid"], self.pm.island, c["gradT"], p.normal_strength,
                          d)
         return np.array(H.numpy()), np.array(C.numpy()), np.array(N.numpy())
+
+
+class PaintAhead:
+    """A frame's maps painted in a thread of their own while the caller simulates the next
+    frame (the physics and the maps on two cores).
+
+    ``painters``: {name: :class:`Painter`}. :meth:`start` paints the frame of a
+    :class:`~dropsim.physics.snapshot.PoolSnapshot` in the background, :meth:`result` waits
+    for its maps; :meth:`paint` paints at once. The maps are those of painting each frame in
+    turn, bit for bit: a painter sees the same frames in the same order, read from the
+    snapshot instead of the pool. Threaded when every painter is on the CPU and
+    :func:`~dropsim.base.threads.threads` > 1 (otherwise :meth:`start` paints at once, from the
+    pool itself); the first frame is always painted at once (it compiles the kernels).
+    Use as a context manager: leaving it waits for a frame still being painted.
+    """
+
+    def __init__(self, painters: dict, threaded: bool | None = None):
+        self.painters = dict(painters)
+        cpu = all(p.device.is_cpu for p in self.painters.values())
+        cpu = cpu and bool(self.painters)
+        self.threaded = (cpu and threads() > 1) if threaded is None else bool(threaded and cpu)
+        self._ex = None
+        self._job = None
+        self._ready = None
+        self._warm = False
+
+    def paint(self, snap, dt_frame: float, copy: bool = True) -> dict:
+        """{name: FrameMaps} of the frame ``snap`` holds (which must be the pool's state now
+        unless threaded), painted now."""
+        src = snap.as_pool() if self.threaded else None
+        out = {name: p.paint(dt_frame, copy=copy, source=src)
+               for name, p in self.painters.items()}
+        self._warm = True
+        return out
+
+    def start(self, snap, dt_frame: float, copy: bool = True):
+        """Start painting the frame of ``snap``; :meth:`result` gives its maps. The scene may
+        step on at once (the maps read the snapshot, not the pool)."""
+        if self._job is not None or self._ready is not None:
+            raise RuntimeError("PaintAhead.start: the frame before is not collected")
+        if not (self.threaded and self._warm):
+            self._ready = self.paint(snap, dt_frame, copy)
+            return
+        if self._ex is None:
+            self._ex = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dropsim-maps",
+                                          initializer=background)
+        self._job = self._ex.submit(self.paint, snap, dt_frame, copy)
+
+    def result(self) -> dict:
+        """The maps of the frame :meth:`start` began (waits for them; an error in painting is
+        raised here)."""
+        if self._ready is not None:
+            out, self._ready = self._ready, None
+            return out
+        if self._job is None:
+            raise RuntimeError("PaintAhead.result: no frame was started")
+        job, self._job = self._job, None
+        return job.result()
+
+    def close(self):
+        """Wait for a frame still being painted (its maps are dropped); end the thread."""
+        job, self._job, self._ready = self._job, None, None
+        if job is not None:
+            try:
+                job.result()
+            except BaseException:       # noqa: BLE001 (the caller is leaving on its own error)
+                pass
+        if self._ex is not None:
+            self._ex.shutdown(wait=True)
+            self._ex = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -65,6 +65,7 @@ class TiledPasses:
         self._dst, self._src = self.g_dst.astype(np.intp), self.g_src.astype(np.intp)
         rot = self.g_table[self.g_which]
         self._rot = np.ascontiguousarray(rot.transpose(1, 2, 0))     # (3, 3, pairs)
+        self._ch = None
         self.g_start = np.searchsorted(dst_tile[order], np.arange(n * n + 1)).astype(np.int64)
         dep = np.unique(self._tile_of(g_src) * (n * n) + dst_tile)
         self.dep_src, self.dep_dst = dep // (n * n), dep % (n * n)
@@ -200,12 +201,18 @@ class TiledPasses:
         dst, src, sel = self._gutter_pairs(D)
         src_img = img if src_img is None else src_img
         if rotated:           # a channel at a time: numpy gathers (k, 3) rows slowly
-            r = self._rot if sel is None else self._rot[:, :, sel]
-            s3, d3 = src * 3, dst * 3
+            if sel is None:   # (the whole gutter's channel indices, made once: half the time)
+                if self._ch is None:
+                    self._ch = ([self._src * 3 + c for c in range(3)],
+                                [self._dst * 3 + c for c in range(3)])
+                r, (sc, dc) = self._rot, self._ch
+            else:
+                r = self._rot[:, :, sel]
+                sc, dc = [src * 3 + c for c in range(3)], [dst * 3 + c for c in range(3)]
             flat, out = src_img.reshape(-1), img.reshape(-1)
-            n0, n1, n2 = flat[s3], flat[s3 + 1], flat[s3 + 2]
+            n0, n1, n2 = flat[sc[0]], flat[sc[1]], flat[sc[2]]
             for c in range(3):
-                out[d3 + c] = r[c, 0] * n0 + r[c, 1] * n1 + r[c, 2] * n2
+                out[dc[c]] = r[c, 0] * n0 + r[c, 1] * n1 + r[c, 2] * n2
         else:
             img.reshape(-1)[dst] = src_img.reshape(-1)[src]
 
@@ -309,12 +316,13 @@ class TiledPasses:
         k = 2 * r + 1
         if not B.any():
             return
-        def blur_close(img):
+        def blur_close(img, binary):      # (the raw coverage is 0 or 1: closed as bytes)
             return (cv2.GaussianBlur(img, (k, k), p.bridge_radius,
-                                     borderType=cv2.BORDER_REPLICATE), close(img, self.se))
+                                     borderType=cv2.BORDER_REPLICATE),
+                    close(img, self.se, binary))
 
         if self._many(B):                 # the whole image; coverage and height side by side
-            (cb, cc), (hb, hc) = side_by_side(blur_close, (self.Cg,), (self.Hg,))
+            (cb, cc), (hb, hc) = side_by_side(blur_close, (self.Cg, True), (self.Hg, False))
             c2, h2 = mix_levels(H, C, cb, hb, hc, cc, p)
             self._put(self.C, B, c2)
             self._put(self.H, B, h2)
@@ -330,7 +338,7 @@ class TiledPasses:
             inner = (slice(rs - pr0, re - pr0), slice(cs - pc0, ce - pc0))
             cut = [np.ascontiguousarray(img[pr0:pr1, pc0:pc1]) for img in (self.Cg, self.Hg)]
             (cb, cc), (hb, hc) = ((b[inner], c[inner]) for b, c in
-                                  side_by_side(blur_close, (cut[0],), (cut[1],)))
+                                  side_by_side(blur_close, (cut[0], True), (cut[1], False)))
             box = (slice(rs, re), slice(cs, ce))
             c2, h2 = mix_levels(H[box], C[box], cb, hb, hc, cc, p)
             put = self.mask[box] & np.repeat(np.repeat(Bt[y0:y0 + h, x0:x0 + w], T, 0), T, 1)

@@ -411,7 +411,9 @@ def sweep_strokes(fp: Footprints, res: int, island: wp.array2d(dtype=wp.int32),
     j1 = wp.min(int(wp.ceil(wp.max(p0[1], p1[1]) + reach)) + 1, res)
     for j in range(j0, j1):
         for i in range(i0, i1):
-            if island[j, i] != isl:
+            # (a stroke is never wetter than STROKE_PEAK: where the wetness is already that,
+            # the max leaves it as it is)
+            if island[j, i] != isl or wet[j, i] >= STROKE_PEAK:
                 continue
             q = wp.vec2(float(i), float(j)) - p0
             t = float(0.0)

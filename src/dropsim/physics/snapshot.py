@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .pool import (AIR, EV_ATTACHED, EV_DETACHED, EV_LOST, EV_MERGED, FIELDS, FREE,
-                   ST_ABSORBED, ST_ATTACHED, ST_FILM, ST_LOST, SURFACE, TRAIL)
+from ..backend import warp
+from .pool import (AIR, BOOKKEEPING, EV_ATTACHED, EV_DETACHED, EV_LOST, EV_MERGED, FIELDS, FREE,
+                   ST_ABSORBED, ST_ATTACHED, ST_FILM, ST_LOST, SURFACE, TRAIL, Pool)
 from .shape import free_radius
 
-__all__ = ["PoolSnapshot"]
+wp = warp()
+
+__all__ = ["PoolSnapshot", "SnapshotPool"]
 
 #: the fields checked for NaN and infinity, in the order a problem is reported
 FINITE_FIELDS = ("mass", "position", "velocity", "uv", "accel")
@@ -38,6 +41,16 @@ class PoolSnapshot:
 
     def field(self, name: str) -> np.ndarray:
         return self.arrays[f"pool.{name}"]
+
+    def high_water(self) -> int:
+        """The pool's ``high_water()`` when the snapshot was taken."""
+        top = int(self.arrays["pool.free_top"][0])
+        return max(self.capacity - min(self.min_top, top), 1)
+
+    def as_pool(self) -> "SnapshotPool":
+        """The snapshot as a pool that kernels read (host arrays, no copy): what the maps
+        are painted from while the scene steps on."""
+        return SnapshotPool(self)
 
     # ------------------------------------------------------------------ queries
     def counts(self) -> dict:
@@ -98,3 +111,22 @@ class PoolSnapshot:
         """The pool's part of a checkpoint (:meth:`DropletPool.restore` reads it back)."""
         return dict(self.arrays)
 
+
+
+class SnapshotPool:
+    """A :class:`PoolSnapshot` seen as a CPU droplet pool, read-only by contract: ``struct``
+    (the kernels' :class:`~dropsim.physics.pool.Pool` argument, its arrays the snapshot's own
+    host arrays), ``high_water()``, ``capacity`` and ``device``. A painter reads a frame from
+    it in one thread while the scene steps the next frame in another."""
+
+    def __init__(self, snap: PoolSnapshot):
+        self.capacity = snap.capacity
+        self.device = wp.get_device("cpu")
+        self._hw = snap.high_water()
+        self.struct = Pool()
+        for name, dtype in {**FIELDS, **{k: wp.int32 for k in BOOKKEEPING}}.items():
+            setattr(self.struct, name, wp.array(snap.field(name), dtype=dtype,
+                                                device=self.device, copy=False))
+
+    def high_water(self) -> int:
+        return self._hw
