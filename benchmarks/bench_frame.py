@@ -11,9 +11,10 @@ D. While it rains, at 512^2, 1024^2 and 2048^2 (``--rain``; ``--rain-only`` for 
    "sliding" is 10,000 droplets scattered on the subdivided bunny with no pinning, measured in
    the frames just after they are put down, while they slide, merge and shed trails. Each row
    gives the memory floor (one R^2 float32 image copied) and the maps over it, and the whole
-   frame three ways: with one thread (stepped, then painted), in turn with every thread, and
-   as ``dropsim simulate`` runs it (its maps painted from its snapshot while the next frame is
-   simulated; "frames/s" and "frame/yardstick"), each checked to give the same maps.
+   frame three ways, frame by frame in turn: with one thread (stepped, then painted), in turn
+   with every thread, and ahead (its maps painted from its snapshot while the next frame is
+   simulated), each checked to give the same maps; ``dropsim simulate`` tries both ways with
+   every thread and keeps the quicker, so "frames/s" and "frame/yardstick" are the quicker.
 
 The droplets are scattered at rest and settle; the frames measured are frames 11 to 10 +
 --frames. A row also says how many droplets moved in its median frame and how many of the
@@ -174,7 +175,9 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, one_th
         extra = {"threads": n_threads, "maps_1thread_s": float(np.median(ones)),
                  "maps_all_threads_s": float(np.median(np.subtract(totals, steps_s))),
                  "frame_1thread_s": w["1 thread"], "frame_in_turn_s": w["in turn"],
-                 "frame_all_threads_s": w["ahead"]}
+                 "frame_ahead_s": w["ahead"],
+                 # (simulate tries both ways and keeps the quicker: PaintAhead.TRIAL)
+                 "frame_all_threads_s": min(w["ahead"], w["in turn"])}
     return {"droplets": n if n is not None else c["surface"], "triangles": int(len(atlas.faces)),
             "R": R, "alive": c["surface"], "memory_floor_s": floor,
             "moved": moved[k], "tiles": tiles[k],
@@ -195,7 +198,7 @@ def _whole_frames(sc, p, p1, step, sync, frames, frame_dt, n_threads):
     from dropsim.base.threads import set_threads
     from dropsim.maps.painter import PaintAhead
 
-    ahead = PaintAhead({"b": p}, threaded=n_threads > 1)
+    ahead = PaintAhead({"b": p}, threaded=n_threads > 1, tune=False)
     ahead._warm = True                    # (p painted before: its kernels are loaded)
     walls = {"ahead": [], "in turn": [], "1 thread": []}
     snap = sc.snapshot()
@@ -370,6 +373,7 @@ def _table_d(rows, ref):
                "frames/s": f"{1 / r['frame_all_threads_s']:.0f}",
                "frame/yardstick": f"{r['frame_all_threads_s'] / ref:.2f}",
                "1-thread frame/yardstick": f"{r['frame_1thread_s'] / ref:.2f}",
+               "ahead/yardstick": f"{r.get('frame_ahead_s', r['frame_s']) / ref:.2f}",
                "in turn/yardstick": f"{r.get('frame_in_turn_s', r['frame_s']) / ref:.2f}",
                f"{r['threads']} threads vs 1": f"{r['frame_1thread_s'] / r['frame_all_threads_s']:.2f}x",
                "physics ms": f"{1e3 * r['physics_s']:.2f}",

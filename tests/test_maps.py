@@ -760,3 +760,48 @@ def test_the_wet_strokes_are_the_stroke_profile_over_the_wetness_before(seed):
     np.testing.assert_allclose(got, want, atol=2e-5)
     assert (got[wet0 >= STROKE_PEAK] == wet0[wet0 >= STROKE_PEAK]).all()
     assert (got > wet0).sum() > 50
+
+
+@pytest.mark.parametrize("ahead_s, in_turn_s, chosen", [(0.03, 0.05, "ahead"),
+                                                        (0.05, 0.03, "in turn")])
+def test_paint_ahead_tries_both_ways_and_keeps_the_quicker(monkeypatch, ahead_s, in_turn_s,
+                                                           chosen):
+    """PaintAhead times the frames of each way (4 ahead, 4 in turn, twice), keeps the way
+    whose frames were shorter until the next trial, and hands back every frame's maps in
+    order either way. A fake clock makes one way quicker."""
+    import dropsim.maps.painter as P
+
+    class Dev:
+        is_cpu = True
+
+    class Fake:
+        device = Dev()
+
+        def __init__(self):
+            self.n = 0
+
+        def paint(self, dt, copy=True, source=None):
+            self.n += 1
+            return self.n
+
+    class Snap:
+        def as_pool(self):
+            return None
+
+    clock = [0.0]
+    monkeypatch.setattr(P.time, "perf_counter", lambda: clock[0])
+    monkeypatch.setattr(P, "threads", lambda: 2)
+    fake = Fake()
+    with P.PaintAhead({"b": fake}) as ahead:
+        assert ahead.threaded and ahead.tune
+        ahead.paint(Snap(), 0.1)                    # the first frame: at once
+        got = []
+        for f in range(40):
+            ahead.start(Snap(), 0.1)
+            way = ahead.ways[-1]
+            clock[0] += ahead_s if way == "ahead" else in_turn_s
+            got.append(ahead.result()["b"])
+    assert got == list(range(2, 42))                 # every frame, in order
+    trial = 4 * P.PaintAhead.TRIAL
+    assert ahead.ways[:trial] == (["ahead"] * 4 + ["in turn"] * 4) * 2
+    assert ahead.way == chosen and set(ahead.ways[trial:]) == {chosen}

@@ -470,7 +470,7 @@ def test_maps_painted_while_the_next_frame_is_simulated_are_the_maps_painted_in_
     import threading
 
     from dropsim.base.threads import set_threads, threads
-    from dropsim.maps.painter import Painter
+    from dropsim.maps.painter import PaintAhead, Painter
 
     where = []
     real = Painter.paint
@@ -480,6 +480,7 @@ def test_maps_painted_while_the_next_frame_is_simulated_are_the_maps_painted_in_
         return real(self, *a, **k)
 
     monkeypatch.setattr(Painter, "paint", spy)
+    monkeypatch.setattr(PaintAhead, "TRIAL", 0)    # (no trial of the two ways: always ahead)
     before = threads()
     runs = {}
     try:

@@ -367,9 +367,10 @@ class MapParams(_Validated):
     repaint: str = param("changed", choices=("changed", "all"), doc="'changed': a frame redraws "
                          "only the tiles that droplets which moved, grew, appeared or left touch "
                          "(the same maps, faster); 'all': every texel every frame")
-    backend: str = param("auto", choices=("auto", "numpy", "warp"), doc="image passes: "
-                         "'numpy' (OpenCV/numpy, fastest on CPU), 'warp' (Warp kernels, for "
-                         "CUDA), 'auto' picks by device")
+    backend: str = param("auto", choices=("auto", "numpy", "warp", "wgpu"), doc="image "
+                         "passes: 'numpy' (OpenCV/numpy, fastest on CPU), 'warp' (Warp kernels, "
+                         "for CUDA), 'wgpu' (WGSL on the WebGPU engine: any GPU wgpu finds, or "
+                         "Mesa's lavapipe on a CPU), 'auto' picks by device (numpy or warp)")
 
     def __post_init__(self):
         super().__post_init__()

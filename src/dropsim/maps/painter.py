@@ -90,6 +90,7 @@ class Painter:
         self._wet = np.zeros((R, R), np.float32)
         self._st = None
         self._wp_cache = None
+        self._wgpu = None
         self.tile = tile_size(R)
         self.splatter = Splatter(self.pm, self.shape, self.params.profile, pool.capacity,
                                  self.device, self.tile or 32)
@@ -166,6 +167,9 @@ class Painter:
             elif self._backend() == "numpy":
                 out = self._passes_numpy(hw.numpy(), cw.numpy())
                 dilate(*out, *self._gutter)
+            elif self._backend() == "wgpu":
+                out = self._passes_wgpu(hw.numpy(), cw.numpy())
+                dilate(*out, *self._gutter)
             else:
                 out = self._passes_warp(hw, cw)
                 dilate(*out, *self._gutter)
@@ -236,6 +240,14 @@ class Painter:
         N = normals_numpy(H, st, p.normal_strength)
         return H.astype(np.float32), C.astype(np.float32), N
 
+    def _passes_wgpu(self, H, C):
+        """The bridge and the normals as WGSL programs on the WebGPU engine."""
+        if self._wgpu is None:
+            from ..webgpu.maps import MapPasses
+
+            self._wgpu = MapPasses(self.atlas, self.gutter_src, self._G, self.params)
+        return self._wgpu.run(H, C)
+
     def _passes_warp(self, hw, cw):
         p, a, d = self.params, self.atlas, self.device
         if self._wp_cache is None:
@@ -268,22 +280,63 @@ class PaintAhead:
     snapshot instead of the pool. Threaded when every painter is on the CPU and
     :func:`~dropsim.base.threads.threads` > 1 (otherwise :meth:`start` paints at once, from the
     pool itself); the first frame is always painted at once (it compiles the kernels).
-    Use as a context manager: leaving it waits for a frame still being painted.
+    ``tune``: try both ways now and then and keep the quicker (:data:`TRIAL`); otherwise
+    every frame is painted ahead. Use as a context manager: leaving it waits for a frame
+    still being painted.
     """
 
-    def __init__(self, painters: dict, threaded: bool | None = None):
+    #: frames each way is tried for, twice in turn, and the frames between two trials: a
+    #: frame is painted ahead only where that made the frames shorter (where both the physics
+    #: and the maps are mostly Python, the two threads wait on each other for the interpreter
+    #: and painting ahead is slower); the maps are the same either way
+    TRIAL, EVERY = 4, 240
+
+    def __init__(self, painters: dict, threaded: bool | None = None, tune: bool = True):
         self.painters = dict(painters)
         cpu = all(p.device.is_cpu for p in self.painters.values())
         cpu = cpu and bool(self.painters)
         self.threaded = (cpu and threads() > 1) if threaded is None else bool(threaded and cpu)
+        self.tune = bool(tune and self.threaded)
         self._ex = None
         self._job = None
         self._ready = None
         self._warm = False
+        self._frames = 0                 # frames started
+        self._last = None                # (when, way) of the last start
+        self._periods = {"ahead": [], "in turn": []}
+        self.way = "ahead"               # the way chosen by the last trial
+        self.ways = []                   # the way each frame was started (for tests, tools)
+
+    def _way(self) -> str:
+        """The way this frame goes, and the time since the last start given to the last
+        frame's way (that interval is its frame: its paint, beside or after the next step)."""
+        now = time.perf_counter()
+        if self._last is not None:
+            self._periods[self._last[1]].append(now - self._last[0])
+        k = self._frames % self.EVERY
+        self._frames += 1
+        trial = 4 * self.TRIAL
+        if self.tune and k < trial:
+            way = ("ahead", "in turn")[(k // self.TRIAL) % 2]
+        else:
+            if self.tune and k == trial:
+                med = {w: float(np.median(v[1:])) for w, v in self._periods.items() if len(v) > 1}
+                if len(med) == 2:
+                    self.way = min(med, key=med.get)
+                for v in self._periods.values():
+                    v.clear()
+            way = self.way
+        self._last = (now, way)
+        self.ways.append(way)
+        return way
 
     def paint(self, snap, dt_frame: float, copy: bool = True) -> dict:
         """{name: FrameMaps} of the frame ``snap`` holds (which must be the pool's state now
-        unless threaded), painted now."""
+        unless threaded), painted now (a frame outside the timing of the two ways)."""
+        self._last = None
+        return self._paint(snap, dt_frame, copy)
+
+    def _paint(self, snap, dt_frame, copy):
         src = snap.as_pool() if self.threaded else None
         out = {name: p.paint(dt_frame, copy=copy, source=src)
                for name, p in self.painters.items()}
@@ -295,13 +348,14 @@ class PaintAhead:
         step on at once (the maps read the snapshot, not the pool)."""
         if self._job is not None or self._ready is not None:
             raise RuntimeError("PaintAhead.start: the frame before is not collected")
-        if not (self.threaded and self._warm):
-            self._ready = self.paint(snap, dt_frame, copy)
+        way = self._way() if self.threaded and self._warm else "in turn"
+        if way == "in turn":
+            self._ready = self._paint(snap, dt_frame, copy)
             return
         if self._ex is None:
             self._ex = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dropsim-maps",
                                           initializer=background)
-        self._job = self._ex.submit(self.paint, snap, dt_frame, copy)
+        self._job = self._ex.submit(self._paint, snap, dt_frame, copy)
 
     def result(self) -> dict:
         """The maps of the frame :meth:`start` began (waits for them; an error in painting is

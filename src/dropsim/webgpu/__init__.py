@@ -1,0 +1,9 @@
+"""dropsim's WebGPU engine: the method's stages as WGSL compute shaders (``wgsl/``, loaded
+unchanged by the browser package), run from Python through ``wgpu`` on any adapter it offers
+(a discrete GPU first, then an integrated or virtual one, then a CPU one such as Mesa's
+lavapipe). :func:`engine` gives the process's engine; :mod:`.maps` runs the maps' image
+passes on it."""
+
+from .engine import WGSL_DIR, Engine, EngineError, engine
+
+__all__ = ["Engine", "EngineError", "engine", "WGSL_DIR"]

@@ -1,0 +1,141 @@
+"""The WebGPU engine (``dropsim.webgpu``): its adapter choice, its errors, and the maps' image
+passes in WGSL against the numpy engine (the reference) on the same raw images: the closing
+to the bit, the blur, levels and normals to float32 round-off.
+
+They run on whatever adapter wgpu offers: on a machine without a GPU, Mesa's lavapipe
+(Debian's mesa-vulkan-drivers, which CI installs); where there is none at all they are
+skipped with the reason."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dropsim.params import MapParams
+from dropsim.maps.painter import Painter
+from dropsim.scene import Scene
+from dropsim.webgpu.engine import ADAPTER_ORDER, Engine, EngineError, _rank
+
+from conftest import baked
+
+
+@pytest.fixture(scope="module")
+def eng():
+    from dropsim.webgpu import engine
+
+    try:
+        return engine()
+    except EngineError as exc:
+        pytest.skip(f"no WebGPU adapter here: {exc}")
+
+
+def test_adapters_are_ranked_discrete_integrated_virtual_cpu_and_native_apis_first():
+    infos = [{"adapter_type": "CPU", "backend_type": "Vulkan"},
+             {"adapter_type": "IntegratedGPU", "backend_type": "OpenGL"},
+             {"adapter_type": "IntegratedGPU", "backend_type": "Metal"},
+             {"adapter_type": "DiscreteGPU", "backend_type": "D3D12"},
+             {"adapter_type": "Unknown", "backend_type": "Vulkan"},
+             {"adapter_type": "VirtualGPU", "backend_type": "Vulkan"}]
+    order = sorted(range(len(infos)), key=lambda k: _rank(infos[k]))
+    assert [infos[k]["adapter_type"] for k in order] == [
+        "DiscreteGPU", "IntegratedGPU", "IntegratedGPU", "VirtualGPU", "CPU", "Unknown"]
+    assert infos[order[1]]["backend_type"] == "Metal"        # Metal before OpenGL
+    assert ADAPTER_ORDER[0] == "DiscreteGPU"
+
+
+def test_the_engine_says_which_adapter_it_got_and_refuses_a_name_that_matches_none(eng):
+    assert eng.name and "(" in eng.name and eng.info.get("adapter_type") in (
+        *ADAPTER_ORDER, "Unknown")
+    with pytest.raises(EngineError, match=r"DROPSIM_WGPU_ADAPTER='no such gpu' matches no "
+                                          r"adapter \(there are: .+\)"):
+        Engine("no such gpu")
+    with pytest.raises(EngineError, match="no WGSL program 'nothing'"):
+        eng.program("nothing")
+
+
+def test_a_program_runs_and_reads_back_what_it_wrote(eng):
+    """gutter_fill on a hand-made image: a gutter texel takes its partner's value, the others
+    keep theirs, plane by plane."""
+    R = 8
+    img = np.arange(2 * R * R, dtype=np.float32)
+    src = np.full(R * R, -1, np.int32)
+    src[3], src[17] = 60, 5
+    e = eng
+    a, s, out = e.buffer(img), e.buffer(src), e.buffer(size=img.nbytes)
+    e.run("gutter_fill", (1, 1, 2), e.uniform(R, 0, 0, 0), a, s, out)
+    got = e.read(out, np.float32, (2, R * R))
+    want = img.reshape(2, -1).copy()
+    want[:, 3], want[:, 17] = want[:, 60], want[:, 5]
+    np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("r", range(1, 9))
+def test_the_wgsl_closing_is_opencvs_dilation_and_erosion_to_the_bit(eng, r):
+    """morph.wgsl with OpenCV's disc of radius r (every radius one pass uses) against
+    cv2.dilate and cv2.erode on an image with ties, zeros, negative and isolated texels, the
+    borders included."""
+    import cv2
+
+    from dropsim.webgpu.maps import disc_rows
+
+    R = 37
+    se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    rng = np.random.default_rng(r)
+    img = np.where(rng.random((R, R)) < 0.7, 0.0, rng.integers(0, 5, (R, R)) / 4.0)
+    img[0, 0], img[-1, -1], img[18, 26] = 2.0, 3.0, -1.0
+    img = img.astype(np.float32)
+    e = eng
+    x, y, rows = e.buffer(img), e.buffer(size=img.nbytes), e.buffer(disc_rows(se))
+    groups = ((R + 7) // 8, (R + 7) // 8, 1)
+    for erode, ref in ((0, cv2.dilate(img, se)), (1, cv2.erode(img, se))):
+        e.run("morph", groups, e.uniform(R, r, erode, 0), x, rows, y)
+        np.testing.assert_array_equal(e.read(y, np.float32, (R, R)), ref)
+
+
+def _maps(atlas, n, seed, mass, **kw):
+    sc = Scene(capacity=2000, seed=seed)
+    b = sc.add_body(atlas)
+    sc.scatter(b, n, lambda rng, k: rng.uniform(mass / 30, mass, k))
+    return {be: Painter.for_body(sc, b, MapParams(backend=be, **kw)).paint(0.1)
+            for be in ("numpy", "wgpu")}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mesh, R, mass, kw", [
+    ("bunny", 256, 3e-6, {}),                                # seams everywhere
+    ("icosphere", 100, 4e-5, {"bridge_radius": 2.5}),        # a size no tile divides
+    ("bunny", 128, 3e-5, {"bridge_radius": 12.0}),           # a closing in two discs
+    ("icosphere", 128, 4e-5, {"bridge": False, "normal_strength": 3.0}),
+])
+def test_wgsl_maps_are_the_numpy_engines_maps(eng, mesh, R, mass, kw):
+    """The painter with backend="wgpu" against backend="numpy" on the same droplets: the
+    height within 1e-5 of its peak, coverage and wetness within 1e-5, normals within 1e-4
+    (float32 sums and powers rounded in another order), every texel, the gutter included."""
+    _, atlas = (baked(mesh, R, radius=0.05, subdivisions=3) if mesh == "icosphere" else
+                baked(mesh, R))
+    m = _maps(atlas, 300, 4, mass, **kw)
+    a, w = m["numpy"], m["wgpu"]
+    hmax = float(a.height.max())
+    assert hmax > 0 and (a.coverage > 0).sum() > 200
+    np.testing.assert_allclose(w.height, a.height, atol=1e-5 * hmax, rtol=0)
+    np.testing.assert_allclose(w.coverage, a.coverage, atol=1e-5, rtol=0)
+    np.testing.assert_allclose(w.normal, a.normal, atol=1e-4, rtol=0)
+    np.testing.assert_allclose(w.wetness, a.wetness, atol=1e-5, rtol=0)
+    assert np.abs(a.normal[..., :2]).max() > 0.05          # (the normals do tilt)
+
+
+def test_every_wgsl_program_builds_with_one_main_and_its_bindings_in_group_0(eng):
+    """Every file in webgpu/wgsl/ compiles on the adapter (naga, then the driver), has one
+    ``@compute fn main`` and at most 8 storage buffers (a browser's default limit)."""
+    import re
+
+    from dropsim.webgpu import WGSL_DIR
+
+    files = sorted(WGSL_DIR.glob("*.wgsl"))
+    assert len(files) >= 5
+    for f in files:
+        text = f.read_text()
+        assert len(re.findall(r"@compute", text)) == 1 and "fn main(" in text, f.name
+        assert len(re.findall(r"var<storage", text)) <= 8, f.name
+        assert all(g == "0" for g in re.findall(r"@group\((\d+)\)", text)), f.name
+        eng.program(f.stem)
