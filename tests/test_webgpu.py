@@ -139,3 +139,100 @@ def test_every_wgsl_program_builds_with_one_main_and_its_bindings_in_group_0(eng
         assert len(re.findall(r"var<storage", text)) <= 8, f.name
         assert all(g == "0" for g in re.findall(r"@group\((\d+)\)", text)), f.name
         eng.program(f.stem)
+
+
+def _close_enough(a, w, what, frame, flips=5e-4):
+    """The WGSL maps against the numpy ones: float32 round-off everywhere (height within
+    1e-4 of its peak, normals within 3e-4, coverage and wetness within 1e-4), except at most a
+    fraction ``flips`` of the texels, on contact lines, where the two engines round ``d < a``
+    (a texel's distance against the contact radius) differently."""
+    hmax = max(float(a.height.max()), 1e-30)
+    for key, tol in (("height", 1e-4 * hmax), ("coverage", 1e-4), ("normal", 3e-4),
+                     ("wetness", 1e-4)):
+        x, y = getattr(a, key), getattr(w, key)
+        bad = np.abs(x - y) > tol
+        if bad.ndim == 3:
+            bad = bad.any(axis=-1)
+        assert bad.mean() <= flips, f"{what}, frame {frame}: {key} differs at {bad.sum()} texels"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mesh, R, profile", [("bunny", 128, "cap"), ("icosphere", 96, "paper")])
+def test_the_wgsl_painter_follows_the_numpy_painter_while_droplets_slide(eng, mesh, R, profile):
+    """Splat, strokes, bridge, normals, gutter and wetness all in WGSL, frame after frame
+    while unpinned droplets slide, merge and cross seams, against the numpy engine painting
+    the same frames (which redraws only what changed)."""
+    from dropsim.params import Material
+
+    _, atlas = (baked(mesh, R, radius=0.05, subdivisions=3) if mesh == "icosphere" else
+                baked(mesh, R))
+    sc = Scene(capacity=3000, seed=2)
+    b = sc.add_body(atlas, material=Material(pinning=0.0))
+    sc.scatter(b, 400, lambda rng, n: rng.uniform(1e-7, 2e-5, n))
+    pa = Painter.for_body(sc, b, MapParams(backend="numpy", profile=profile))
+    pw = Painter.for_body(sc, b, MapParams(backend="wgpu", profile=profile))
+    moved = 0
+    for f in range(5):
+        before = sc.pool.uv.numpy().copy()
+        for _ in range(3):
+            sc.step(1 / 180)
+        moved += int((sc.pool.uv.numpy() != before).any(axis=1).sum())
+        a, w = pa.paint(1 / 60), pw.paint(1 / 60)
+        _close_enough(a, w, mesh, f)
+    assert moved > 200 and (a.wetness > a.coverage + 0.05).sum() > 100    # (strokes drawn)
+    assert pw.changed_tiles()["splat"] == pw.changed_tiles()["tiles"]
+
+
+@pytest.mark.slow
+def test_a_wgpu_run_resumed_from_its_checkpoint_is_the_run_that_never_stopped(eng, tmp_path):
+    """`[maps] backend = "wgpu"` in a scene file: `simulate` paints every frame in WGSL; a
+    run stopped at its checkpoint and resumed (the strokes' memory restored from state.npz)
+    writes the bytes of the run that went straight through."""
+    import shutil
+
+    from dropsim.io.run import run_to_folder
+    from dropsim.io.scenefile import load_scene
+
+    text = """
+name = "gpu"
+[simulation]
+fps = 30
+substeps = 3
+frames = {frames}
+seed = 4
+capacity = 2000
+[[bodies]]
+mesh = "builtin:plane"
+name = "plate"
+resolution = 64
+rotate = [60, 0, 0]
+[bodies.material]
+pinning = 0.0
+[[emitters]]
+type = "condensation"
+body = "plate"
+count = 80
+median_diameter = 0.004
+[maps]
+backend = "wgpu"
+[outputs]
+checkpoint_frames = 3
+"""
+
+    def scene(frames):
+        p = tmp_path / f"gpu{frames}.toml"
+        p.write_text(text.format(frames=frames))
+        return load_scene(p)
+
+    def outputs(run):
+        skip = ("manifest.json", "state.npz", "summary.json", ".dropsim-run")
+        return {f.name: f.read_bytes() for f in sorted(run.iterdir())
+                if f.is_file() and f.name not in skip}
+
+    run_to_folder(scene(6), tmp_path / "straight")
+    run_to_folder(scene(3), tmp_path / "cut")
+    run_to_folder(scene(6), tmp_path / "cut", resume=True)
+    a, b = outputs(tmp_path / "straight"), outputs(tmp_path / "cut")
+    assert sorted(a) == sorted(b) and len([k for k in a if k.startswith("plate_")]) == 24
+    assert a == b
+    shutil.rmtree(tmp_path / "cut")

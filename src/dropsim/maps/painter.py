@@ -129,10 +129,15 @@ class Painter:
     def stroke_state(self) -> dict:
         """{field: array} of what each slot drew last (see ``STROKE_FIELDS``): a resumed run
         that restores it sweeps the same wetness strokes as one that never stopped."""
+        if self._backend() == "wgpu":
+            return self._gpu()[0].stroke_state()
         return {k: getattr(self.splatter.fp, k).numpy().copy() for k in self.STROKE_FIELDS}
 
     def set_stroke_state(self, st: dict):
         """Restore :meth:`stroke_state` (the images are drawn afresh at the next paint)."""
+        if self._backend() == "wgpu":
+            self._gpu()[0].set_stroke_state(st)
+            return
         for k in self.STROKE_FIELDS:
             getattr(self.splatter.fp, k).assign(st[k])
 
@@ -152,6 +157,8 @@ class Painter:
         ``source``: the droplets to paint, when not the pool's droplets now: a
         :class:`~dropsim.physics.snapshot.SnapshotPool` (a frame painted while the scene steps
         the next one, :class:`PaintAhead`)."""
+        if self._backend() == "wgpu":
+            return self._paint_wgpu(dt_frame, timings, copy, source)
         t0 = time.perf_counter()
         full = self.params.repaint == "all"
         hw, cw = self.splatter.update(self.pool if source is None else source, full=full)
@@ -166,9 +173,6 @@ class Painter:
                 out = self._tiled.run(hw.numpy(), cw.numpy(), self.splatter.dirty.numpy())
             elif self._backend() == "numpy":
                 out = self._passes_numpy(hw.numpy(), cw.numpy())
-                dilate(*out, *self._gutter)
-            elif self._backend() == "wgpu":
-                out = self._passes_wgpu(hw.numpy(), cw.numpy())
                 dilate(*out, *self._gutter)
             else:
                 out = self._passes_warp(hw, cw)
@@ -205,6 +209,41 @@ class Painter:
                 timings[k] = timings.get(k, 0.0) + v
         return fm
 
+    def _gpu(self):
+        """The WebGPU engine's splat and passes (made at the first paint)."""
+        if self._wgpu is None:
+            from ..webgpu.maps import MapPasses
+            from ..webgpu.splat import GpuSplat
+
+            self._wgpu = (GpuSplat(self.atlas, self.pm.face_offset, self.shape,
+                                   self.splatter.profile, self.pool.capacity),
+                          MapPasses(self.atlas, self.gutter_src, self._G, self.params))
+        return self._wgpu
+
+    def _paint_wgpu(self, dt_frame, timings, copy, source):
+        """:meth:`paint` with every stage a WGSL program: the splat (drawn afresh), the
+        bridge and the normals, the strokes; the gutter and the wetness's max as the other
+        engines do them."""
+        splat, passes = self._gpu()
+        t0 = time.perf_counter()
+        raw = splat.splat(self.pool if source is None else source)
+        t1 = time.perf_counter()
+        H, C, N = passes.run_raw(raw)
+        dilate(H, C, N, *self._gutter)
+        t2 = time.perf_counter()
+        age_wetness(self._wet, None, dt_frame, self.params.wetness_half_life)
+        splat.strokes(self._wet)
+        np.maximum(self._wet, C, out=self._wet)
+        dst, src = self._gutter[:2]
+        w = self._wet.reshape(-1)
+        w[dst] = np.maximum(w[dst], w[src])
+        t3 = time.perf_counter()
+        if timings is not None:
+            for k, v in (("splat", t1 - t0), ("passes", t2 - t1), ("wetness+gutter", t3 - t2)):
+                timings[k] = timings.get(k, 0.0) + v
+        return FrameMaps(height=H, coverage=C, normal=N,
+                         wetness=self._wet.copy() if copy else self._wet)
+
     def _sweep(self):
         """Wet the path each moving droplet took since the last paint: a band as wide as its
         contact disc from its old to its new centre, on its island, so a fast droplet leaves
@@ -223,6 +262,9 @@ class Painter:
         and differentiated again (numpy backend; the splat count on every backend)."""
         if self._tiled is not None:
             return dict(self._tiled.stats)
+        if self._backend() == "wgpu":            # (drawn afresh every frame)
+            n = self.splatter.dirty.size
+            return {"tiles": n, "splat": n}
         d = self.splatter.dirty.numpy()
         return {"tiles": int(d.size), "splat": int((d != 0).sum())}
 
@@ -239,14 +281,6 @@ class Painter:
             H, C = bridge_numpy(H, C, p, st["gutter_dst"], st["gutter_src"], st["mask"])
         N = normals_numpy(H, st, p.normal_strength)
         return H.astype(np.float32), C.astype(np.float32), N
-
-    def _passes_wgpu(self, H, C):
-        """The bridge and the normals as WGSL programs on the WebGPU engine."""
-        if self._wgpu is None:
-            from ..webgpu.maps import MapPasses
-
-            self._wgpu = MapPasses(self.atlas, self.gutter_src, self._G, self.params)
-        return self._wgpu.run(H, C)
 
     def _passes_warp(self, hw, cw):
         p, a, d = self.params, self.atlas, self.device

@@ -78,12 +78,17 @@ class MapPasses:
     def run(self, H, C):
         """(height, coverage, normal) numpy arrays of the frame from the raw images ``H``,
         ``C`` ((R, R) float32), gutter not yet filled (as the Warp engine's passes give)."""
+        self.engine.write(self.raw, np.concatenate([np.asarray(C, np.float32).reshape(-1),
+                                                    np.asarray(H, np.float32).reshape(-1)]))
+        return self.run_raw(self.raw)
+
+    def run_raw(self, raw):
+        """:meth:`run` from a GPU buffer holding the raw coverage and height as two planes
+        (what :class:`~dropsim.webgpu.splat.GpuSplat` draws), without a trip to the host."""
         e, R, gr = self.engine, self.R, self.groups
-        e.write(self.raw, np.concatenate([np.asarray(C, np.float32).reshape(-1),
-                                          np.asarray(H, np.float32).reshape(-1)]))
         two = (*gr, 2)
         if self.bridge:
-            e.run("gutter_fill", two, self.u_res, self.raw, self.src, self.g)
+            e.run("gutter_fill", two, self.u_res, raw, self.src, self.g)
             e.run("blur", two, self.u_blur[0], self.g, self.w, self.tmp)
             e.run("blur", two, self.u_blur[1], self.tmp, self.w, self.blurred)
             x, k = self.g, 0
@@ -92,10 +97,10 @@ class MapPasses:
                     y = self.spare[k % 2]
                     e.run("morph", two, u[erode], x, rows, y)
                     x, k = y, k + 1
-            e.run("bridge_mix", gr, self.u_mix, self.raw, self.blurred, x, self.on, self.out)
+            e.run("bridge_mix", gr, self.u_mix, raw, self.blurred, x, self.on, self.out)
             result = self.out
         else:
-            result = self.raw
+            result = raw
         e.run("gutter_fill", two, self.u_res, result, self.src, self.og)
         e.run("normals", gr, self.u_normal, self.og, self.valid, self.island, self.G, self.N)
         CH = e.read(result, np.float32, (2, R, R))
