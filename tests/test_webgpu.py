@@ -108,19 +108,16 @@ def _maps(atlas, n, seed, mass, **kw):
     ("icosphere", 128, 4e-5, {"bridge": False, "normal_strength": 3.0}),
 ])
 def test_wgsl_maps_are_the_numpy_engines_maps(eng, mesh, R, mass, kw):
-    """The painter with backend="wgpu" against backend="numpy" on the same droplets: the
-    height within 1e-5 of its peak, coverage and wetness within 1e-5, normals within 1e-4
-    (float32 sums and powers rounded in another order), every texel, the gutter included."""
+    """The painter with backend="wgpu" (splat, bridge, normals in WGSL) against
+    backend="numpy" on the same droplets, every texel, the gutter included: within float32
+    round-off (the splat's cube root and square roots are the GPU's) but for contact-line
+    texels (see _close_enough)."""
     _, atlas = (baked(mesh, R, radius=0.05, subdivisions=3) if mesh == "icosphere" else
                 baked(mesh, R))
     m = _maps(atlas, 300, 4, mass, **kw)
     a, w = m["numpy"], m["wgpu"]
-    hmax = float(a.height.max())
-    assert hmax > 0 and (a.coverage > 0).sum() > 200
-    np.testing.assert_allclose(w.height, a.height, atol=1e-5 * hmax, rtol=0)
-    np.testing.assert_allclose(w.coverage, a.coverage, atol=1e-5, rtol=0)
-    np.testing.assert_allclose(w.normal, a.normal, atol=1e-4, rtol=0)
-    np.testing.assert_allclose(w.wetness, a.wetness, atol=1e-5, rtol=0)
+    assert float(a.height.max()) > 0 and (a.coverage > 0).sum() > 200
+    _close_enough(a, w, mesh, 1)
     assert np.abs(a.normal[..., :2]).max() > 0.05          # (the normals do tilt)
 
 
