@@ -233,3 +233,56 @@ checkpoint_frames = 3
     assert sorted(a) == sorted(b) and len([k for k in a if k.startswith("plate_")]) == 24
     assert a == b
     shutil.rmtree(tmp_path / "cut")
+
+
+@pytest.mark.parametrize("n", [1, 255, 512, 513, 4097, 300_001])
+def test_the_wgsl_prefix_sum_is_numpys_exclusive_cumsum(eng, n):
+    """scan_block + scan_add (one, two and three levels of 512-element blocks) against
+    numpy on random counts, sizes on and off the block edges."""
+    from dropsim.webgpu.grid import scan
+
+    x = np.random.default_rng(n).integers(0, 9, n).astype(np.uint32)
+    buf = eng.buffer(x)
+    scan(buf, n, eng)
+    want = np.concatenate([[0], np.cumsum(x)[:-1]]).astype(np.uint32)
+    np.testing.assert_array_equal(eng.read(buf, np.uint32, (n,)), want)
+
+
+@pytest.mark.parametrize("case", ["scattered", "clustered", "one cell", "wrapped", "groups"])
+def test_the_wgsl_grid_holds_each_cells_points_in_index_order(eng, case):
+    """The counting sort against numpy's grouping: every cell's start, count and points (in
+    index order, so the same on every run), points of negative group left out; points kept a
+    twentieth of a cell away from cell borders (the GPU's division may round 2.5 ulp)."""
+    from dropsim.webgpu.grid import Grid
+
+    rng = np.random.default_rng(len(case))
+    dim, cell, n = 8, 0.01, 3000
+    if case == "one cell":
+        idx = np.zeros((n, 3), int) + 3
+    elif case == "clustered":
+        idx = np.clip(rng.normal(4, 0.8, (n, 3)).astype(int), 0, 7)
+    elif case == "wrapped":                   # cells beyond the grid and below zero wrap
+        idx = rng.integers(-20, 20, (n, 3))
+    else:
+        idx = rng.integers(0, dim, (n, 3))
+    pts = ((idx + rng.uniform(0.05, 0.95, (n, 3))) * cell).astype(np.float32)
+    groups = np.zeros(n, np.int32)
+    if case == "groups":
+        groups[rng.random(n) < 0.3] = -1
+    g = Grid(dim, n + 10, eng)
+    for _ in range(2):                        # (built twice: the same grid)
+        g.build(pts, groups, n, cell)
+        got = g.read()
+        w = np.mod(idx, dim)
+        key = w[:, 0] + dim * (w[:, 1] + dim * w[:, 2])
+        key[groups < 0] = -1
+        np.testing.assert_array_equal(got["cell_of"], key)
+        counts = np.bincount(key[key >= 0], minlength=dim ** 3)
+        np.testing.assert_array_equal(got["counts"], counts)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        np.testing.assert_array_equal(got["starts"], starts)
+        keep = np.flatnonzero(key >= 0)
+        want = keep[np.argsort(key[keep], kind="stable")]
+        np.testing.assert_array_equal(got["sorted"][:len(want)], want)
+    with pytest.raises(ValueError, match="cell=0.0"):
+        g.build(pts, groups, n, 0.0)

@@ -177,6 +177,7 @@ class Engine:
                               f"program: {exc}") from None
         if self._encoder is None:
             self._encoder = self.device.create_command_encoder()
+        if self._pass is None:
             self._pass = self._encoder.begin_compute_pass()
         g = tuple(int(x) for x in groups) + (1, 1)
         self._pass.set_pipeline(p)
@@ -184,10 +185,29 @@ class Engine:
         self._pass.dispatch_workgroups(max(g[0], 1), max(g[1], 1), max(g[2], 1))
         self.dispatches += 1
 
+    def _outside_pass(self):
+        if self._encoder is None:
+            self._encoder = self.device.create_command_encoder()
+        if self._pass is not None:
+            self._pass.end()
+            self._pass = None
+        return self._encoder
+
+    def copy(self, src, dst, nbytes: int | None = None):
+        """Record a copy of ``nbytes`` (all of ``src``) from ``src`` to ``dst``, in order with
+        the dispatches."""
+        n = src.size if nbytes is None else int(nbytes)
+        self._outside_pass().copy_buffer_to_buffer(src, 0, dst, 0, n)
+
+    def clear(self, buf):
+        """Record zeroing ``buf``, in order with the dispatches."""
+        self._outside_pass().clear_buffer(buf, 0, buf.size)
+
     def flush(self):
         """Submit the dispatches recorded so far."""
         if self._encoder is not None:
-            self._pass.end()
+            if self._pass is not None:
+                self._pass.end()
             self.device.queue.submit([self._encoder.finish()])
             self._encoder = self._pass = None
 
