@@ -286,3 +286,124 @@ def test_the_wgsl_grid_holds_each_cells_points_in_index_order(eng, case):
         np.testing.assert_array_equal(got["sorted"][:len(want)], want)
     with pytest.raises(ValueError, match="cell=0.0"):
         g.build(pts, groups, n, 0.0)
+
+
+def _air_case(seed, drag_law, wind, spin):
+    """A scene of a tilted plate and the bunny (spinning or not) with air droplets of 0.05 to
+    40 mg scattered above and around them, some falling fast, some rising, some leaving the
+    scene's bounds; its pool arrays before one air step."""
+    from dropsim import shapes
+    from dropsim.geometry.transforms import Spin, rigid
+    from dropsim.params import Environment
+
+    rng = np.random.default_rng(seed)
+    sc = Scene(capacity=4000, seed=seed,
+               environment=Environment(drag_law=drag_law, wind=wind, bounds=1.0))
+    plate = rigid((0.0, 0.1, 0.0), (35.0, 0.0, 10.0))
+    plate[:3, :3] *= 0.4
+    sc.add_body(shapes.builtin("plane"), resolution=64, transform=plate)
+    sc.add_body(shapes.builtin("bunny"), resolution=64,
+                transform=(Spin((0.0, 3.0, 0.5), translate=(0.25, 0.2, 0.1)) if spin else
+                           rigid((0.25, 0.2, 0.1))))
+    n = 3000
+    x = np.column_stack([rng.uniform(-0.3, 0.45, n), rng.uniform(0.1, 0.6, n),
+                         rng.uniform(-0.25, 0.35, n)])
+    x[:50, 0] = rng.uniform(0.995, 0.9999, 50)                # about to leave the bounds
+    for b, k in ((0, slice(100, 900)), (1, slice(900, 1700))):   # just above the surfaces
+        M = sc.bodies[b].matrix(0.0)
+        vs = sc.bodies[b].atlas.vertices[rng.integers(0, len(sc.bodies[b].atlas.vertices),
+                                                      k.stop - k.start)]
+        x[k] = vs @ M[:3, :3].T + M[:3, 3] + np.column_stack(
+            [rng.normal(0, 0.003, k.stop - k.start), rng.uniform(0.001, 0.03, k.stop - k.start),
+             rng.normal(0, 0.003, k.stop - k.start)])
+    v = np.column_stack([rng.normal(0, 1.5, n), rng.uniform(-40, 3, n), rng.normal(0, 1.5, n)])
+    v[:50, 0] = rng.uniform(8.0, 20.0, 50)
+    m = 10 ** rng.uniform(-7.3, -4.4, n)
+    sc.add_air_droplets(x, v, m)
+    return sc
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, drag_law, wind, spin", [
+    (1, "raindrop", (0.0, 0.0, 0.0), False),
+    (2, "sphere", (3.0, 0.0, -1.0), True),
+    (3, "none", (0.0, 0.0, 0.0), False),
+])
+def test_the_wgsl_air_step_is_the_warp_air_step(eng, seed, drag_law, wind, spin):
+    """One air step in WGSL against the Warp engine's on 3,000 droplets (every drag law, wind,
+    a spinning body, 1 ms and 20 ms steps): the same droplets land on the same bodies and
+    faces at the same points (within 1e-5 m, barycentrics within 1e-4) with the same hit
+    velocity, the same are lost, and the rest fly on to the same state (relative 1e-5)."""
+    from dropsim.physics.pool import AIR, FREE, SURFACE
+    from dropsim.webgpu.air import FLYING, LANDED, LOST, AirStep
+
+    for dt in (1e-3, 2e-2):
+        sc = _air_case(seed, drag_law, wind, spin)
+        m_, s_, c_ = sc.model, sc.state, sc.control
+        sc.emit.step(m_, s_, c_, dt)
+        sc.body_frames.step(m_, s_, c_, dt)
+        pool = sc.pool
+        before = {k: getattr(pool, k).numpy().copy()
+                  for k in ("position", "velocity", "mass", "phase", "accel", "age")}
+        ab = m_.air_bodies
+        frames = (ab.rot.numpy(), ab.trans.numpy(), ab.lin_vel.numpy(), ab.ang_vel.numpy())
+        sc.air.step(m_, s_, c_, dt)
+        ap = sc.air._params
+        meshes = [(b.atlas.vertices, b.atlas.faces) for b in sc.bodies]
+        gpu = AirStep(meshes, [b.face_offset for b in sc.bodies], pool.capacity, eng)
+        got = gpu.step(ap, frames, before["position"], before["velocity"],
+                       before["mass"].astype(np.float32), before["phase"], before["accel"],
+                       before["age"])
+        was_air = before["phase"] == AIR
+        ph = pool.phase.numpy()
+        landed, lost, flying = (was_air & (ph == SURFACE), was_air & (ph == FREE),
+                                was_air & (ph == AIR))
+        assert landed.sum() > 100 and flying.sum() > 100 and lost.sum() >= 50, dt
+        np.testing.assert_array_equal(got["status"][landed], LANDED)
+        np.testing.assert_array_equal(got["status"][lost], LOST)
+        np.testing.assert_array_equal(got["status"][flying], FLYING)
+        np.testing.assert_array_equal(got["face"][landed], pool.face.numpy()[landed])
+        np.testing.assert_array_equal(got["body"][landed], pool.body.numpy()[landed])
+        # the hit point, in each body's object space as the Warp engine keeps it
+        pos = pool.position.numpy()
+        for b in range(len(sc.bodies)):
+            sel = landed & (got["body"] == b)
+            obj = (got["x"][sel] - frames[1][b]) @ frames[0][b]
+            np.testing.assert_allclose(obj, pos[sel], atol=1e-5)
+        cuv = m_.corner_tables()[0].numpy().reshape(-1, 3, 2)
+        f = got["face"][landed]
+        uv = np.einsum("nk,nkj->nj", got["bary"][landed], cuv[f])
+        np.testing.assert_allclose(uv, pool.uv.numpy()[landed], atol=1e-4)
+        for k, key in (("x", "position"), ("v", "velocity"), ("accel", "accel")):
+            want = getattr(pool, key).numpy()[flying]
+            scale = np.abs(want).max()
+            np.testing.assert_allclose(got[k][flying], want, atol=1e-5 * scale, rtol=1e-5)
+        np.testing.assert_allclose(got["age"][was_air], before["age"][was_air] + dt, rtol=1e-6)
+
+
+def test_drops_falling_in_wgsl_reach_gunn_and_kinzers_terminal_velocities(eng):
+    """The raindrop drag law in WGSL, integrated for 4 s in still air from rest (5 ms
+    steps): every diameter of Gunn and Kinzer's table (0.5-5 mm) falls at its measured
+    terminal speed within 5 %."""
+    from types import SimpleNamespace
+
+    from dropsim.physics.air import DRAG_RAINDROP, GUNN_KINZER
+    from dropsim.webgpu.air import FLYING, AirStep
+
+    D = np.array(sorted(GUNN_KINZER))
+    m = 1000.0 * np.pi * D ** 3 / 6
+    n = len(D)
+    ap = SimpleNamespace(dt=0.005, rho=1000.0, rho_air=1.2, mu_air=1.81e-5,
+                         gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.0),
+                         drag_law=DRAG_RAINDROP, kill_y=-1e9, lo=(-1e9,) * 3, hi=(1e9,) * 3)
+    gpu = AirStep([], [], n, eng)
+    x, v, a = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+    age = np.zeros(n)
+    for _ in range(800):
+        r = gpu.step(ap, ((), (), (), ()), x, v, m.astype(np.float32), np.full(n, 2), a, age)
+        assert (r["status"] == FLYING).all()
+        x, v, a, age = r["x"], r["v"], r["accel"], r["age"]
+    speed = -v[:, 1]
+    want = np.array([GUNN_KINZER[d] for d in D])
+    np.testing.assert_allclose(speed, want, rtol=0.05)
+    assert np.abs(v[:, [0, 2]]).max() == 0.0 and np.allclose(age, 4.0, rtol=1e-4)
