@@ -25,7 +25,8 @@ wetness and gutter), steps/s of the physics alone, frames/s, and the frame time 
 yardstick (the numpy sort of ``_common.yardstick``) measured in the same run. JSON to --out.
 
     python benchmarks/bench_frame.py [--quick] [--smoke] [--big] [--rain | --rain-only]
-                                     [--device cpu|cuda] [--frames 12]
+                                     [--device cpu|cuda] [--maps numpy|warp|wgpu]
+                                     [--frames 12]
                                      [--out benchmarks/results/frame.json]
 """
 
@@ -41,6 +42,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import frame_scene, print_table, rss_mb, write_json, yardstick  # noqa: E402
+
+#: the maps' parameters the painters use (None: the defaults; --maps sets the backend)
+MAPS = [None]
 
 STAGES = ("emit", "body_frames", "air", "surface", "trails", "coalesce")   # Scene.stages()
 MAP_STAGES = ("splat", "passes", "wetness+gutter")
@@ -106,11 +110,11 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, one_th
     frame_dt = dt * substeps
     rss0 = rss_mb()
     t = time.perf_counter()
-    p = Painter.for_body(sc, b)
+    p = Painter.for_body(sc, b, MAPS[0])
     p.paint(frame_dt, copy=False)         # compile, stencils, first full paint
     setup = time.perf_counter() - t
     painter_mb = rss_mb() - rss0
-    p1 = Painter.for_body(sc, b) if one_thread else None
+    p1 = Painter.for_body(sc, b, MAPS[0]) if one_thread else None
 
     def paint_one():                      # the same frame with one thread; seconds
         set_threads(1)
@@ -285,7 +289,14 @@ def main(argv=None):
     ap.add_argument("--rain", action="store_true", help="add table D (while it rains)")
     ap.add_argument("--rain-only", action="store_true", help="table D alone")
     ap.add_argument("--sizes", default="512,1024,2048", help="table D's map sizes")
+    ap.add_argument("--maps", default="auto", choices=("auto", "numpy", "warp", "wgpu"),
+                    help="the maps' engine (MapParams.backend; wgpu: WGSL on the WebGPU "
+                    "adapter wgpu picks)")
     args = ap.parse_args(argv)
+    if args.maps != "auto":
+        from dropsim.params import MapParams
+
+        MAPS[0] = MapParams(backend=args.maps)
 
     from dropsim import shapes
     from dropsim.geometry.atlas import bake_cached
@@ -310,7 +321,8 @@ def main(argv=None):
     if args.rain_only:
         print(f"\nyardstick (numpy sort of 2^22 float32): {ref * 1e3:.1f} ms; stages in ms")
         _table_d(rows_d, ref)
-        write_json(args.out, {"benchmark": "frame", "device": args.device, "yardstick_s": ref,
+        write_json(args.out, {"benchmark": "frame", "device": args.device, "maps": args.maps,
+                              **_adapter(args.maps), "yardstick_s": ref,
                               "while_raining": rows_d})
         return
     atlas = bake_cached(bunny, 512)[0]
@@ -359,9 +371,21 @@ def main(argv=None):
     table(rows_c, "R")
     if rows_d:
         _table_d(rows_d, ref)
-    write_json(args.out, {"benchmark": "frame", "device": args.device, "yardstick_s": ref,
+    write_json(args.out, {"benchmark": "frame", "device": args.device, "maps": args.maps,
+                          **_adapter(args.maps), "yardstick_s": ref,
                           "by_droplets": rows_a, "by_triangles": rows_b, "by_resolution": rows_c,
                           **({"while_raining": rows_d} if rows_d else {})})
+
+
+def _adapter(maps) -> dict:
+    """The WebGPU adapter the maps ran on (with --maps wgpu), as the JSON names it."""
+    if maps != "wgpu":
+        return {}
+    from dropsim.webgpu import engine
+
+    name = engine().name
+    print(f"maps on WebGPU: {name}")
+    return {"wgpu_adapter": name}
 
 
 def _table_d(rows, ref):
