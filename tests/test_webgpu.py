@@ -407,3 +407,101 @@ def test_drops_falling_in_wgsl_reach_gunn_and_kinzers_terminal_velocities(eng):
     want = np.array([GUNN_KINZER[d] for d in D])
     np.testing.assert_allclose(speed, want, rtol=0.05)
     assert np.abs(v[:, [0, 2]]).max() == 0.0 and np.allclose(age, 4.0, rtol=1e-4)
+
+
+_SURFACE_FIELDS = ("phase", "face", "flags", "sleep_serial", "uv", "velocity", "accel",
+                   "position", "mass", "age", "trail_acc", "attract", "id")
+
+
+def _surface_case(case):
+    """Scenes whose surface droplets slide, cross seams, pin, detach, evaporate and shed
+    trails; each stepped twice (so they move) before the step compared."""
+    from dropsim import shapes
+    from dropsim.geometry.transforms import Spin, rigid
+    from dropsim.params import Environment, Material, SurfaceParams
+
+    if case == "bunny sliding":
+        sc = Scene(capacity=6000, seed=3, params=SurfaceParams(trail_subdivision=1))
+        b = sc.add_body(shapes.builtin("bunny"), resolution=64,
+                        material=Material(pinning=0.0))
+        sc.scatter(b, 2500, lambda rng, k: rng.uniform(2e-7, 4e-5, k))
+    elif case == "spinning sphere":
+        sc = Scene(capacity=6000, seed=4)
+        b = sc.add_body(shapes.icosphere(0.05, 3), resolution=64,
+                        transform=Spin((0.0, 14.0, 3.0), translate=(0.0, 0.2, 0.0)))
+        sc.scatter(b, 2000, lambda rng, k: rng.uniform(1e-6, 6e-5, k))
+    else:                       # a plate in wind, the paper's seams, evaporation, trails
+        sc = Scene(capacity=6000, seed=5,
+                   params=SurfaceParams(seam_mode="paper", evaporation=2e-5,
+                                        trail_subdivision=2, min_mass=1e-7),
+                   environment=Environment(wind=(4.0, 0.0, -2.0)))
+        plate = rigid((0.0, 0.0, 0.0), (70.0, 0.0, 20.0))
+        plate[:3, :3] *= 0.2
+        b = sc.add_body(shapes.builtin("plane"), resolution=64, transform=plate,
+                        material=Material(pinning=0.3, contact_angle=75.0))
+        sc.scatter(b, 2000, lambda rng, k: rng.uniform(2e-7, 5e-5, k))
+    for _ in range(2):
+        sc.step(1 / 60)
+    return sc
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["bunny sliding", "spinning sphere", "plate in wind"])
+def test_the_wgsl_surface_step_is_the_warp_surface_step(eng, case):
+    """One surface step (1/60 s, adaptive substeps) in WGSL against the Warp engine's on the
+    same droplets: the same droplets detach, evaporate away and ask for trails, the same come
+    to rest; the others end on the same face at the same point (within 1e-6 m on the model)
+    with the same velocity (within 1e-5 m/s and 1e-4 of itself); flags, ages and trail
+    distances agree."""
+    from dropsim.physics.pool import AIR, FREE, SURFACE
+    from dropsim.webgpu.surface import DETACHED, EVAPORATED, SurfaceStep
+
+    sc = _surface_case(case)
+    m_, s_, c_ = sc.model, sc.state, sc.control
+    dt = 1 / 60
+    sc.emit.step(m_, s_, c_, dt)
+    sc.body_frames.step(m_, s_, c_, dt)
+    pool = sc.pool
+    st = {k: getattr(pool, k).numpy().copy() for k in _SURFACE_FIELDS}
+    st["mass"] = st["mass"].astype(np.float32)
+    sp = sc.surface.params.get(m_, c_, dt)
+    gpu = SurfaceStep(m_.surface, pool.capacity, eng)
+    got = gpu.step(sp, m_.body_structs, st)
+    sc.surface.step(m_, s_, c_, dt)
+    ph = pool.phase.numpy()
+    was = st["phase"] == SURFACE
+    stayed = was & (ph == SURFACE)
+    assert stayed.sum() > 500
+    np.testing.assert_array_equal(got["event"][was & (ph == AIR)], DETACHED)
+    np.testing.assert_array_equal(got["event"][was & (ph == FREE)], EVAPORATED)
+    np.testing.assert_array_equal(got["phase"][stayed], SURFACE)
+    req = sc.surface.trails.requests.count.numpy()
+    np.testing.assert_array_equal(got["trail_count"][was], req[was])
+    if case != "spinning sphere":
+        asked = was & (req > 0)
+        assert asked.sum() > 5                   # (trails asked for, by the same droplets)
+        np.testing.assert_array_equal(got["trail_face"][asked],
+                                      sc.surface.trails.requests.face.numpy()[asked])
+        np.testing.assert_allclose(got["trail_back"][asked],
+                                   sc.surface.trails.requests.back.numpy()[asked], atol=1e-4)
+    moved = (pool.uv.numpy() != st["uv"]).any(axis=1) & stayed
+    assert moved.sum() > 100
+    np.testing.assert_array_equal(got["face"][stayed], pool.face.numpy()[stayed])
+    np.testing.assert_array_equal(got["flags"][stayed], pool.flags.numpy()[stayed])
+    np.testing.assert_allclose(got["position"][stayed], pool.position.numpy()[stayed],
+                               atol=1e-6, rtol=0)
+    v = pool.velocity.numpy()[stayed]
+    np.testing.assert_allclose(got["velocity"][stayed], v, atol=1e-5, rtol=1e-4)
+    np.testing.assert_allclose(got["age"][was], pool.age.numpy()[was], rtol=1e-6)
+    np.testing.assert_allclose(got["trail_acc"][stayed], pool.trail_acc.numpy()[stayed],
+                               atol=1e-6)
+    det = was & (ph == AIR)
+    if det.any():                               # the detached: world position and velocity
+        np.testing.assert_allclose(got["position"][det], pool.position.numpy()[det], atol=1e-5)
+        np.testing.assert_allclose(got["velocity"][det], pool.velocity.numpy()[det],
+                                   atol=1e-4, rtol=1e-4)
+    if case == "spinning sphere":
+        assert det.sum() > 20                    # (thrown off by the spin)
+    if case == "plate in wind":
+        np.testing.assert_allclose(got["mass"][stayed], pool.mass.numpy()[stayed], rtol=1e-5)
+        assert (got["evaporated"][stayed] > 0).all()
