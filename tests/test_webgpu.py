@@ -122,16 +122,19 @@ def test_wgsl_maps_are_the_numpy_engines_maps(eng, mesh, R, mass, kw):
 
 
 def test_every_wgsl_program_builds_with_one_main_and_its_bindings_in_group_0(eng):
-    """Every file in webgpu/wgsl/ compiles on the adapter (naga, then the driver), has one
-    ``@compute fn main`` and at most 8 storage buffers (a browser's default limit)."""
+    """Every program in webgpu/wgsl/ (the lib_*.wgsl files are included by others) compiles
+    on the adapter (naga, then the driver) with its includes, has one ``@compute fn main``
+    and at most 8 storage buffers (a browser's default limit)."""
     import re
 
     from dropsim.webgpu import WGSL_DIR
 
-    files = sorted(WGSL_DIR.glob("*.wgsl"))
+    from dropsim.webgpu.engine import wgsl_source
+
+    files = [f for f in sorted(WGSL_DIR.glob("*.wgsl")) if not f.name.startswith("lib_")]
     assert len(files) >= 5
     for f in files:
-        text = f.read_text()
+        text = wgsl_source(f.stem)
         assert len(re.findall(r"@compute", text)) == 1 and "fn main(" in text, f.name
         assert len(re.findall(r"var<storage", text)) <= 8, f.name
         assert all(g == "0" for g in re.findall(r"@group\((\d+)\)", text)), f.name
@@ -505,3 +508,70 @@ def test_the_wgsl_surface_step_is_the_warp_surface_step(eng, case):
     if case == "plate in wind":
         np.testing.assert_allclose(got["mass"][stayed], pool.mass.numpy()[stayed], rtol=1e-5)
         assert (got["evaporated"][stayed] > 0).all()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["bunny sliding", "plate in wind", "two bodies at rest"])
+def test_wgsl_coalescence_is_the_warp_engines(eng, case):
+    """One search and merge in WGSL (its grid rebuilt, every droplet searching) against the
+    Warp engine's coalescence stage (its grid reused, sleepers skipping) on the same droplets:
+    the same pairs merge (the lower slot keeping the droplet, at the same face and point with
+    the summed mass and momentum), every droplet's attraction is the same (within 1e-4 of the
+    largest: float sums in another order), and the same sleepers wake."""
+    from dropsim import shapes
+    from dropsim.geometry.transforms import rigid
+    from dropsim.params import Material
+    from dropsim.physics.pool import FREE, SURFACE
+    from dropsim.webgpu.coalesce import Coalesce
+    from dropsim.webgpu.surface import SurfaceStep
+
+    if case == "two bodies at rest":
+        sc = Scene(capacity=8000, seed=7)
+        plate = rigid((0.0, 0.0, 0.0), (10.0, 0.0, 0.0))
+        plate[:3, :3] *= 0.15
+        for b in (sc.add_body(shapes.builtin("plane"), resolution=64, transform=plate),
+                  sc.add_body(shapes.builtin("bunny"), resolution=64,
+                              transform=rigid((0.0, 0.0, 0.0)), material=Material())):
+            sc.scatter(b, 3000, lambda rng, k: rng.uniform(2e-7, 3e-5, k))
+        for _ in range(3):
+            sc.step(1 / 60)
+    else:
+        sc = _surface_case(case)
+    m_, s_, c_ = sc.model, sc.state, sc.control
+    dt = 1 / 60
+    sp = sc.surface.params.get(m_, c_, dt)
+    pool = sc.pool
+    st = {k: getattr(pool, k).numpy().copy() for k in _SURFACE_FIELDS}
+    mass0 = st["mass"].copy()
+    st["mass"] = st["mass"].astype(np.float32)
+    gpu = SurfaceStep(m_.surface, pool.capacity, eng)
+    gpu.write_slots(st)
+    got = Coalesce(gpu).run(sp, m_.body_structs, m_.params)
+    sc.coalesce.step(m_, s_, c_, dt)
+    ph = pool.phase.numpy()
+    was = st["phase"] == SURFACE
+    gone = was & (ph == FREE)
+    assert gone.sum() > 5, case
+    np.testing.assert_array_equal(got["merged"][was], gone[was].astype(np.int32))
+    keep = was & (ph == SURFACE)
+    grew = keep & (pool.mass.numpy() != mass0)
+    assert grew.sum() == gone.sum()
+    np.testing.assert_array_equal(got["face"][keep], pool.face.numpy()[keep])
+    np.testing.assert_allclose(got["uv"][keep], pool.uv.numpy()[keep], atol=2e-6)
+    np.testing.assert_allclose(got["mass"][keep], pool.mass.numpy()[keep], rtol=1e-6)
+    np.testing.assert_allclose(got["velocity"][keep], pool.velocity.numpy()[keep],
+                               atol=1e-6, rtol=1e-5)
+    att = pool.attract.numpy()[keep]
+    assert np.abs(att).max() > 0
+    np.testing.assert_allclose(got["attract"][keep], att, atol=1e-4 * np.abs(att).max(),
+                               rtol=1e-4)
+    # flags: the same, but a sleeper may wake here whose force, summed in another order than
+    # the Warp engine's (whose sum it was), differs from it by round-off only (an engine's own
+    # sum of an unchanged neighbourhood is the same to the bit, so that does not happen
+    # within one engine)
+    ours, theirs = got["flags"][keep], pool.flags.numpy()[keep]
+    differ = ours != theirs
+    assert ((ours ^ theirs)[differ] == 4).all() and differ.mean() < 0.01
+    old = st["attract"][keep][differ]
+    new = got["attract"][keep][differ]
+    assert (np.linalg.norm(new - old, axis=1) <= 1e-5 * np.linalg.norm(old, axis=1)).all()

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Engine", "EngineError", "engine", "WGSL_DIR", "ADAPTER_ORDER"]
+__all__ = ["Engine", "EngineError", "engine", "wgsl_source", "WGSL_DIR", "ADAPTER_ORDER",
+           "INCLUDE"]
 
 #: the WGSL files (the browser package loads the same files)
 WGSL_DIR = Path(__file__).with_name("wgsl")
@@ -31,6 +32,30 @@ _BACKEND_ORDER = ("Vulkan", "Metal", "D3D12")
 
 class EngineError(RuntimeError):
     """No WebGPU here, or a program that does not build."""
+
+
+#: a line that includes another file of ``wgsl/`` (WGSL has no imports; the browser package
+#: resolves the same line the same way)
+INCLUDE = "//! include "
+
+
+def wgsl_source(name: str, _seen=None) -> str:
+    """The text of ``wgsl/NAME.wgsl`` with each ``//! include FILE.wgsl`` line replaced by
+    that file's text (once a program; includes may include)."""
+    seen = set() if _seen is None else _seen
+    path = WGSL_DIR / (name if name.endswith(".wgsl") else f"{name}.wgsl")
+    if not path.is_file():
+        raise EngineError(f"no WGSL program {name!r} (looked for {path})")
+    out = []
+    for line in path.read_text().splitlines():
+        if line.startswith(INCLUDE):
+            inc = line[len(INCLUDE):].strip()
+            if inc not in seen:
+                seen.add(inc)
+                out.append(wgsl_source(inc, seen))
+            continue
+        out.append(line)
+    return "\n".join(out) + "\n"
 
 
 def _wgpu():
@@ -95,11 +120,8 @@ class Engine:
 
     # ------------------------------------------------------------------ programs
     def source(self, name: str) -> str:
-        """The WGSL text of program ``name`` (``wgsl/NAME.wgsl``)."""
-        path = WGSL_DIR / f"{name}.wgsl"
-        if not path.is_file():
-            raise EngineError(f"no WGSL program {name!r} (looked for {path})")
-        return path.read_text()
+        """The WGSL text of program ``name`` (``wgsl/NAME.wgsl``), its includes resolved."""
+        return wgsl_source(name)
 
     def program(self, name: str):
         """The compute pipeline of ``wgsl/NAME.wgsl`` (built once)."""

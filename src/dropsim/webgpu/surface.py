@@ -62,6 +62,7 @@ class SurfaceStep:
             hes[:H, 11:20] = _np(sm.he_rot).reshape(H, 9)
         self.corners, self.faces, self.hes = e.buffer(corners), e.buffer(faces), e.buffer(hes)
         self.slots = e.buffer(size=self.capacity * 24 * 4)
+        self.n = 0
         self.outs = e.buffer(size=self.capacity * 8 * 4)
 
     @staticmethod
@@ -80,14 +81,12 @@ class SurfaceStep:
         out[:, 31:34], out[:, 34:37] = _np(bs.trans), _np(bs.lin_vel)
         return out
 
-    def step(self, sp, bs, st: dict) -> dict:
-        """One step of ``sp`` (StepParams) with bodies ``bs`` (BodyState) for slots given as
-        arrays ``st`` (the pool's fields: phase, face, flags, sleep_serial, uv, velocity,
-        accel, position, mass, age, trail_acc, attract, id). Returns the same fields after the
-        step and "event", "evaporated" (kg this step), "trail_count", "trail_face",
-        "trail_uv", "trail_back"."""
-        e = self.engine
+    def write_slots(self, st: dict) -> int:
+        """Upload slots given as the pool's field arrays (phase, face, flags, sleep_serial, uv,
+        velocity, accel, position, mass, age, trail_acc, attract, id); returns their count."""
         n = len(st["phase"])
+        if n > self.capacity:
+            raise ValueError(f"{n} slots: the surface step was made for {self.capacity}")
         s = np.zeros((max(n, 1), 24), np.float32)
         si = s.view(np.int32)
         si[:n, 0], si[:n, 1], si[:n, 2], si[:n, 3] = (st["phase"], st["face"], st["flags"],
@@ -96,18 +95,36 @@ class SurfaceStep:
         s[:n, 12:15], s[:n, 15], s[:n, 16] = st["position"], st["mass"], st["age"]
         s[:n, 17], s[:n, 18:21] = st["trail_acc"], st["attract"]
         si[:n, 22] = st["id"]
-        e.write(self.slots, s)
+        self.engine.write(self.slots, s)
+        self.n = n
+        return n
+
+    def read_slots(self, n: int | None = None) -> dict:
+        """The slots on the GPU as the pool's field arrays (and "evaporated", this step's)."""
+        n = self.n if n is None else n
+        r = self.engine.read(self.slots, np.float32, (self.capacity, 24))[:n]
+        ri = r.view(np.int32)
+        return {"phase": ri[:, 0], "face": ri[:, 1], "flags": ri[:, 2], "sleep_serial": ri[:, 3],
+                "uv": r[:, 4:6], "velocity": r[:, 6:9], "accel": r[:, 9:12],
+                "position": r[:, 12:15], "mass": r[:, 15], "age": r[:, 16],
+                "trail_acc": r[:, 17], "attract": r[:, 18:21], "evaporated": r[:, 21],
+                "id": ri[:, 22]}
+
+    def step(self, sp, bs, st: dict | None = None) -> dict:
+        """One step of ``sp`` (StepParams) with bodies ``bs`` (BodyState) for the slots ``st``
+        (uploaded first; None: those on the GPU). Returns the slots after the step
+        (:meth:`read_slots`) and "event", "trail_count", "trail_face", "trail_uv",
+        "trail_back"."""
+        e = self.engine
+        n = self.write_slots(st) if st is not None else self.n
         vals = [int(getattr(sp, k)) if k in _INTS else float(getattr(sp, k)) for k in _STEP]
         u = e.uniform(*vals, int(n), 0, 0, 0)
         g = (max(n, 1) + 63) // 64
         e.run("surface", (min(g, 65535), (g + 65534) // 65535, 1), u, self.corners, self.faces,
               self.hes, e.buffer(self.bodies(bs)), self.slots, self.outs)
-        r = e.read(self.slots, np.float32, (self.capacity, 24))[:n]
+        out = self.read_slots(n)
         o = e.read(self.outs, np.float32, (self.capacity, 8))[:n]
-        ri, oi = r.view(np.int32), o.view(np.int32)
-        return {"phase": ri[:, 0], "face": ri[:, 1], "flags": ri[:, 2], "sleep_serial": ri[:, 3],
-                "uv": r[:, 4:6], "velocity": r[:, 6:9], "accel": r[:, 9:12],
-                "position": r[:, 12:15], "mass": r[:, 15], "age": r[:, 16],
-                "trail_acc": r[:, 17], "evaporated": r[:, 21],
-                "event": o[:, 0].astype(np.int32), "trail_count": o[:, 1].astype(np.int32),
-                "trail_face": oi[:, 2], "trail_uv": o[:, 3:5], "trail_back": o[:, 5:8]}
+        oi = o.view(np.int32)
+        out.update({"event": o[:, 0].astype(np.int32), "trail_count": o[:, 1].astype(np.int32),
+                    "trail_face": oi[:, 2], "trail_uv": o[:, 3:5], "trail_back": o[:, 5:8]})
+        return out

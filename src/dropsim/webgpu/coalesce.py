@@ -1,0 +1,71 @@
+"""Coalescence on the WebGPU engine (``wgsl/coalesce_*.wgsl``): every surface droplet's
+point, radius and group; the neighbour grid (:mod:`.grid`, rebuilt every search with cells
+twice the largest contact radius); attraction with its cap, and merge partners; mutual
+partners merged. It works on the slots of a :class:`~dropsim.webgpu.surface.SurfaceStep`
+(the same buffer, the same model tables).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..params import SurfaceParams, choice_code
+from .grid import Grid
+
+__all__ = ["Coalesce"]
+
+_PAPER = choice_code(SurfaceParams, "radius_law", "paper")
+
+
+class Coalesce:
+    """Coalescence over ``surface``'s slots (a SurfaceStep), a grid of ``dim``^3 cells."""
+
+    def __init__(self, surface, dim: int = 64):
+        if dim < 4:
+            raise ValueError(f"dim={dim}: at least 4 cells a side (a query spans 3)")
+        self.s = surface
+        e = self.engine = surface.engine
+        cap = surface.capacity
+        self.grid = Grid(dim, cap, e)
+        self.points = e.buffer(size=cap * 16)
+        self.groups = e.buffer(size=cap * 4)
+        self.partner = e.buffer(size=cap * 4)
+        self.merged = e.buffer(size=cap * 4)
+        self.a_max = e.buffer(size=4)
+
+    def run(self, sp, bs, params) -> dict:
+        """One search and merge over the slots uploaded to ``surface`` (its ``n``), with the
+        step's ``sp``, the bodies' ``bs`` and the SurfaceParams ``params`` (attraction,
+        merge_distance, coalesce_every). Returns the slots after (``read_slots``) with
+        "partner" and "merged" (1: the slot was merged away)."""
+        e, s = self.engine, self.s
+        n = s.n
+        bodies = e.buffer(s.bodies(bs))
+        g = (max(n, 1) + 63) // 64
+        groups = (min(g, 65535), (g + 65534) // 65535, 1)
+        e.clear(self.a_max)
+        e.clear(self.merged)
+        e.run("coalesce_points", groups, e.uniform(int(n), int(sp.radius_law), float(sp.paper_k),
+                                                   float(sp.rho)),
+              s.slots, s.faces, bodies, self.points, self.groups, self.a_max)
+        amax = float(e.read(self.a_max, np.float32, (1,))[0])
+        if amax <= 0.0:                        # no surface droplet
+            out = s.read_slots(n)
+            out["attract"][:] = 0.0
+            out.update(partner=np.full(n, -1, np.int32), merged=np.zeros(n, np.int32))
+            return out
+        cell = 2.0 * max(amax, 1e-7)
+        self.grid.build(self.points, self.groups, n, cell)
+        interval = float(sp.dt) * int(params.coalesce_every)
+        u = e.uniform(int(n), self.grid.dim, cell, float(params.attraction),
+                      float(params.merge_distance), interval, float(sp.gamma), float(sp.eta),
+                      amax, 0.0, 0.0, 0.0)
+        gr = self.grid
+        e.run("coalesce_partners", groups, u, s.slots, self.points, self.groups, bodies,
+              gr.starts, gr.counts, gr.sorted, self.partner)
+        e.run("coalesce_merge", groups, e.uniform(int(n), int(sp.seam_mode), int(sp.max_walk), 0),
+              s.corners, s.faces, s.hes, s.slots, self.points, self.partner, self.merged)
+        out = s.read_slots(n)
+        out["partner"] = e.read(self.partner, np.int32, (s.capacity,))[:n]
+        out["merged"] = e.read(self.merged, np.int32, (s.capacity,))[:n]
+        return out
