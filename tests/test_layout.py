@@ -25,6 +25,12 @@ LAYERS = {
     "dropsim.io": 5,
     "dropsim.render": 6, "dropsim.viewer": 6, "dropsim.sweep": 6, "dropsim.bench": 6,
     "dropsim.cli": 7, "dropsim.__main__": 7,
+    # the WebGPU engine: its device and the grid beside the Warp set-up, each stage's program
+    # on the layer of the stage it mirrors
+    "dropsim.webgpu": 0, "dropsim.webgpu.engine": 0, "dropsim.webgpu.grid": 0,
+    "dropsim.webgpu.bvh": 1,
+    "dropsim.webgpu.air": 2, "dropsim.webgpu.surface": 2, "dropsim.webgpu.coalesce": 2,
+    "dropsim.webgpu.maps": 3, "dropsim.webgpu.splat": 3,
     "dropsim": 8,          # the package's own __init__ (the public namespace) is on top
 }
 
