@@ -575,3 +575,119 @@ def test_wgsl_coalescence_is_the_warp_engines(eng, case):
     old = st["attract"][keep][differ]
     new = got["attract"][keep][differ]
     assert (np.linalg.norm(new - old, axis=1) <= 1e-5 * np.linalg.norm(old, axis=1)).all()
+
+
+def _run_both(make, steps, dt):
+    out = {}
+    for dev in ("cpu", "wgpu"):
+        sc = make(dev)
+        for _ in range(steps):
+            sc.step(dt)
+        out[dev] = sc
+    return out
+
+
+def _by_id(sc):
+    d = sc.droplets()
+    order = np.argsort(d["id"])
+    return {k: v[order] for k, v in d.items() if isinstance(v, np.ndarray) and len(v) == len(order)}
+
+
+@pytest.mark.slow
+def test_a_scene_on_the_webgpu_engine_is_the_scene_on_the_warp_engine(eng):
+    """Scene(device="wgpu") (air, surface and coalescence in WGSL, the maps too) against the
+    Warp engine on the same scenes: rain on the demo's bunny (landings, detachments, losses,
+    trails) and droplets sliding and merging on the bunny. The same counts of every event,
+    the mass budget exact on both (to 1e-12), the same droplets (by id) with the same masses,
+    and 99 % of them at the same place within 1e-4 m (float32 rounded in another order)."""
+    import warnings
+
+    from dropsim import shapes
+    from dropsim.io.builtins import demo_scene
+    from dropsim.io.scenefile import build_scene
+    from dropsim.params import Material
+
+    spec = demo_scene(1.0, 60.0, 64)
+
+    def rain(dev):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return build_scene(spec, device=dev)
+
+    def sliding(dev):
+        sc = Scene(capacity=6000, seed=9, device=dev)
+        b = sc.add_body(shapes.builtin("bunny"), resolution=64, material=Material(pinning=0.0))
+        sc.scatter(b, 2500, lambda rng, k: rng.uniform(1e-6, 4e-5, k))
+        return sc
+
+    for make, steps, dt in ((rain, 60, spec.dt), (sliding, 8, 1 / 60)):
+        both = _run_both(make, steps, dt)
+        a, w = both["cpu"], both["wgpu"]
+        assert w.engine == "wgpu" and a.engine == "warp"
+        assert w.counts() == a.counts()
+        for sc in (a, w):
+            mb = sc.mass_budget()
+            assert abs(mb["total"] - mb["added"]) <= 1e-12 * mb["added"]
+        da, dw = _by_id(a), _by_id(w)
+        np.testing.assert_array_equal(da["id"], dw["id"])
+        np.testing.assert_array_equal(da["phase"], dw["phase"])
+        # (a droplet at a threshold, pinned or not, may round the other way and go its own
+        # way: at most 1 % of them)
+        near = np.linalg.norm(dw["world"] - da["world"], axis=1) <= 1e-4
+        assert near.mean() >= 0.99, near.mean()
+        np.testing.assert_allclose(dw["mass"], da["mass"], rtol=1e-9)
+    assert both["cpu"].counts()["merged_total"] > 20
+
+
+@pytest.mark.slow
+def test_simulate_on_the_webgpu_engine_writes_a_run_that_resumes_byte_for_byte(eng, tmp_path):
+    """`dropsim simulate --device wgpu`: a run folder whose maps are painted in WGSL; `dropsim
+    info` finds it whole with its mass conserved; stopped at a checkpoint and resumed, it is
+    the run that went straight through."""
+    import subprocess
+    import sys
+
+    text = """
+name = "gpu"
+[simulation]
+fps = 30
+substeps = 4
+frames = {frames}
+seed = 2
+capacity = 3000
+[[bodies]]
+mesh = "builtin:plane"
+name = "plate"
+resolution = 64
+rotate = [50, 0, 0]
+[[emitters]]
+type = "rain"
+intensity = 60
+size = [0.6, 0.6]
+height = 0.3
+[outputs]
+checkpoint_frames = 3
+"""
+    for frames in (6, 3):
+        (tmp_path / f"s{frames}.toml").write_text(text.format(frames=frames))
+
+    def cli(*args):
+        r = subprocess.run([sys.executable, "-m", "dropsim", *args], capture_output=True,
+                           text=True, timeout=600)
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+        return r.stdout
+
+    cli("simulate", str(tmp_path / "s6.toml"), "--device", "wgpu", "-o", str(tmp_path / "a"))
+    cli("simulate", str(tmp_path / "s3.toml"), "--device", "wgpu", "-o", str(tmp_path / "b"))
+    cli("simulate", str(tmp_path / "s6.toml"), "--device", "wgpu", "-o", str(tmp_path / "b"),
+        "--resume")
+    out = cli("info", str(tmp_path / "a"))
+    assert "6" in out
+
+    def files(run):
+        skip = ("manifest.json", "state.npz", "summary.json", ".dropsim-run")
+        return {f.name: f.read_bytes() for f in sorted(run.iterdir())
+                if f.is_file() and f.name not in skip}
+
+    a, b = files(tmp_path / "a"), files(tmp_path / "b")
+    assert len([k for k in a if k.startswith("plate_")]) == 24 and a == b

@@ -52,7 +52,9 @@ class Scene:
     capacity : int
         Most droplets alive at once (the pool is allocated once).
     params, environment, water : parameter dataclasses (validated).
-    device : Warp device name ("cpu", "cuda:0"); None is Warp's default device.
+    device : Warp device name ("cpu", "cuda:0"; None is Warp's default device), or "wgpu":
+        the air step, the surface step, coalescence and the maps as WGSL programs on the
+        WebGPU adapter wgpu picks (:mod:`dropsim.webgpu.stages`).
     seed : int
         Seed of every random choice the scene makes (``scatter``, emitters).
     """
@@ -60,7 +62,10 @@ class Scene:
     def __init__(self, capacity: int = 100_000, params: SurfaceParams | None = None,
                  environment: Environment | None = None, water: Water | None = None,
                  device: str | None = None, seed: int = 0):
-        self.device = wp.get_device(device)
+        #: which engine runs the step: "warp" (Warp's kernels on ``device``) or "wgpu" (WGSL
+        #: on the WebGPU adapter wgpu picks, the pool in host memory: device="wgpu")
+        self.engine = "wgpu" if device == "wgpu" else "warp"
+        self.device = wp.get_device("cpu" if self.engine == "wgpu" else device)
         self.builder = ModelBuilder(self.device, params or SurfaceParams(), water or Water())
         self.state = DropletState(capacity, self.device, seed)
         self.control = Control(environment or Environment())
@@ -70,10 +75,17 @@ class Scene:
         self.coalescer = Coalescer(self.pool.capacity, self.device)
         self.emit = Emit(self, self.emitters)
         self.body_frames = BodyFrames()
-        self.air = AirStep()
-        self.surface = SurfaceStep(shared, trails)
+        if self.engine == "wgpu":
+            from .webgpu.stages import WgpuAirStep, WgpuCoalesceStep, WgpuSurfaceStep
+
+            self.air = WgpuAirStep()
+            self.surface = WgpuSurfaceStep(shared, trails)
+            self.coalesce = WgpuCoalesceStep(shared, self.coalescer, self.surface)
+        else:
+            self.air = AirStep()
+            self.surface = SurfaceStep(shared, trails)
+            self.coalesce = CoalesceStep(shared, self.coalescer)
         self.trails = TrailStep(shared, trails)
-        self.coalesce = CoalesceStep(shared, self.coalescer)
 
     # ------------------------------------------------------------------ the three parts
     @property

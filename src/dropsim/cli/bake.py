@@ -27,7 +27,7 @@ def main(
                                                      "force-field texture."),
     mass: float = typer.Option(1e-5, "--mass", help="Droplet mass in kg for the force field."),
     bits: int = typer.Option(16, "--bits", help="Bit depth of the jump and force PNGs (8 or 16)."),
-    device: str = typer.Option(None, "--device", help="Warp device (cpu, cuda:0)."),
+    device: str = typer.Option(None, "--device", help="Engine: a Warp device (cpu, cuda:0) or wgpu (WGSL on the WebGPU adapter wgpu picks)."),
 ):
     """Bake a mesh's atlas and write the textures of the paper and their lossless versions."""
     g = parse_vec3(gravity, "--gravity")

@@ -17,7 +17,7 @@ def main(
     out: Path = typer.Option(None, "-o", "--out", help="Output folder (default: the scene's "
                                                        "outputs.dir, else out/NAME)."),
     frames: int = typer.Option(None, "--frames", help="Override the number of frames."),
-    device: str = typer.Option(None, "--device", help="Warp device (cpu, cuda:0)."),
+    device: str = typer.Option(None, "--device", help="Engine: a Warp device (cpu, cuda:0) or wgpu (WGSL on the WebGPU adapter wgpu picks)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace the files in a "
                                                               "non-empty output folder."),
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run from its "

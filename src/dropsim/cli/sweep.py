@@ -45,7 +45,7 @@ def main(scene: Path = typer.Argument(..., help="A scene file (TOML), or a sweep
          memory_limit: str = typer.Option("auto", "--memory-limit", help="Memory a local "
                                           "worker may use (e.g. 4GB; auto: an equal share)."),
          frames: int = typer.Option(None, "--frames", help="Override every variant's frames."),
-         device: str = typer.Option(None, "--device", help="Warp device (cpu, cuda:0)."),
+         device: str = typer.Option(None, "--device", help="Engine: a Warp device (cpu, cuda:0) or wgpu (WGSL on the WebGPU adapter wgpu picks)."),
          overwrite: bool = typer.Option(False, "--overwrite", help="Run every variant again "
                                         "from the start (removes their run folders)."),
          print_commands: bool = typer.Option(False, "--print-commands", help="Write each "

@@ -75,7 +75,7 @@ def main(target: str = typer.Argument(None, help="A scene file (.toml) or a mesh
          resolution: int = typer.Option(512, "--resolution", help="Most texels a side of the "
                                         "live maps (the scene's own resolution if lower)."),
          paused: bool = typer.Option(False, "--paused", help="Start paused."),
-         device: str = typer.Option(None, "--device", help="Warp device (cpu, cuda:0)."),
+         device: str = typer.Option(None, "--device", help="Engine: a Warp device (cpu, cuda:0) or wgpu (WGSL on the WebGPU adapter wgpu picks)."),
          out: Path = typer.Option(Path("out/view"), "-o", "--out", help="Folder for what the "
                                   "page's save buttons write.")):
     """Run a scene live and watch and steer it in the browser (three.js, WebSocket)."""

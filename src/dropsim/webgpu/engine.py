@@ -14,7 +14,9 @@ sequence of passes costs one submission.
 
 from __future__ import annotations
 
+import functools
 import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -81,8 +83,20 @@ def _label(info: dict) -> str:
             f"({info.get('backend_type', '?')}, {info.get('adapter_type', '?')})")
 
 
+def _locked(method):
+    """Run an Engine method under the engine's lock: the maps painted in one thread and the
+    physics stepped in another record into the one encoder in turn, each thread's commands
+    in its own order."""
+    @functools.wraps(method)
+    def wrapper(self, *a, **k):
+        with self._lock:
+            return method(self, *a, **k)
+    return wrapper
+
+
 class Engine:
-    """One WebGPU device: programs, buffers and dispatches (see the module docstring)."""
+    """One WebGPU device: programs, buffers and dispatches (see the module docstring). Its
+    methods may be called from several threads (they take the engine's lock)."""
 
     def __init__(self, want: str | None = None):
         wgpu = self.wgpu = _wgpu()
@@ -114,6 +128,7 @@ class Engine:
             "max-buffer-size": lim["max-buffer-size"]})
         self.max_storage = int(lim["max-storage-buffers-per-shader-stage"])
         self._programs = {}
+        self._lock = threading.RLock()
         self._encoder = None
         self._pass = None
         self.dispatches = 0
@@ -123,6 +138,7 @@ class Engine:
         """The WGSL text of program ``name`` (``wgsl/NAME.wgsl``), its includes resolved."""
         return wgsl_source(name)
 
+    @_locked
     def program(self, name: str):
         """The compute pipeline of ``wgsl/NAME.wgsl`` (built once)."""
         p = self._programs.get(name)
@@ -140,6 +156,7 @@ class Engine:
         return p
 
     # ------------------------------------------------------------------ buffers
+    @_locked
     def buffer(self, data=None, *, size: int | None = None):
         """A storage buffer (readable, writable, copyable) holding ``data`` (a numpy array,
         its bytes as they are) or ``size`` zero bytes."""
@@ -153,6 +170,7 @@ class Engine:
                                                        usage=usage)
         return self.device.create_buffer(size=max(int(size), 4), usage=usage)
 
+    @_locked
     def uniform(self, *values) -> object:
         """A uniform buffer of 32-bit values (ints as i32, floats as f32, in order), padded
         to 16 bytes."""
@@ -169,12 +187,14 @@ class Engine:
             data=memoryview(np.array(words, np.uint32)).cast("B"),
             usage=u.UNIFORM | u.COPY_DST)
 
+    @_locked
     def write(self, buf, data):
         """Copy a numpy array into ``buf`` (after the dispatches recorded so far)."""
         self.flush()
         a = np.ascontiguousarray(data)
         self.device.queue.write_buffer(buf, 0, memoryview(a).cast("B"))
 
+    @_locked
     def read(self, buf, dtype, shape) -> np.ndarray:
         """``buf``'s bytes as a numpy array of ``dtype`` and ``shape`` (submits what is
         recorded, waits for it)."""
@@ -184,6 +204,7 @@ class Engine:
         return np.frombuffer(raw, dtype=dtype).reshape(shape).copy()
 
     # ------------------------------------------------------------------ dispatch
+    @_locked
     def run(self, name: str, groups, *bindings):
         """Record one dispatch of program ``name`` over ``groups`` workgroups ((x, y, z),
         missing ones 1), binding ``bindings`` to group 0's bindings 0, 1, ... in order (a
@@ -215,16 +236,19 @@ class Engine:
             self._pass = None
         return self._encoder
 
+    @_locked
     def copy(self, src, dst, nbytes: int | None = None):
         """Record a copy of ``nbytes`` (all of ``src``) from ``src`` to ``dst``, in order with
         the dispatches."""
         n = src.size if nbytes is None else int(nbytes)
         self._outside_pass().copy_buffer_to_buffer(src, 0, dst, 0, n)
 
+    @_locked
     def clear(self, buf):
         """Record zeroing ``buf``, in order with the dispatches."""
         self._outside_pass().clear_buffer(buf, 0, buf.size)
 
+    @_locked
     def flush(self):
         """Submit the dispatches recorded so far."""
         if self._encoder is not None:
