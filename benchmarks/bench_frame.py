@@ -100,7 +100,8 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, one_th
         n_threads = threads()
 
     def sync():
-        wp.synchronize_device(device)
+        if device != "wgpu":              # (the WebGPU engine reads its results back)
+            wp.synchronize_device(device)
 
     def step():
         for _ in range(substeps):
@@ -283,7 +284,8 @@ def main(argv=None):
     ap.add_argument("--big", action="store_true", help="add 4096^2 maps to table C")
     ap.add_argument("--smoke", action="store_true", help="one row a table, 2 settling frames "
                     "(that it runs: the test suite's)")
-    ap.add_argument("--device", default="cpu", help="cpu or cuda (the same kernels)")
+    ap.add_argument("--device", default="cpu", help="cpu or cuda (the same kernels), or wgpu "
+                    "(the WebGPU engine)")
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--out", default="benchmarks/results/frame.json")
     ap.add_argument("--rain", action="store_true", help="add table D (while it rains)")
@@ -322,7 +324,7 @@ def main(argv=None):
         print(f"\nyardstick (numpy sort of 2^22 float32): {ref * 1e3:.1f} ms; stages in ms")
         _table_d(rows_d, ref)
         write_json(args.out, {"benchmark": "frame", "device": args.device, "maps": args.maps,
-                              **_adapter(args.maps), "yardstick_s": ref,
+                              **_adapter("wgpu" if args.device == "wgpu" else args.maps), "yardstick_s": ref,
                               "while_raining": rows_d})
         return
     atlas = bake_cached(bunny, 512)[0]
@@ -372,7 +374,7 @@ def main(argv=None):
     if rows_d:
         _table_d(rows_d, ref)
     write_json(args.out, {"benchmark": "frame", "device": args.device, "maps": args.maps,
-                          **_adapter(args.maps), "yardstick_s": ref,
+                          **_adapter("wgpu" if args.device == "wgpu" else args.maps), "yardstick_s": ref,
                           "by_droplets": rows_a, "by_triangles": rows_b, "by_resolution": rows_c,
                           **({"while_raining": rows_d} if rows_d else {})})
 
