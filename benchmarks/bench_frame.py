@@ -13,8 +13,8 @@ D. While it rains, at 512^2, 1024^2 and 2048^2 (``--rain``; ``--rain-only`` for 
    gives the memory floor (one R^2 float32 image copied) and the maps over it, and the whole
    frame three ways, frame by frame in turn: with one thread (stepped, then painted), in turn
    with every thread, and ahead (its maps painted from its snapshot while the next frame is
-   simulated), each checked to give the same maps; ``dropsim simulate`` tries both ways with
-   every thread and keeps the quicker, so "frames/s" and "frame/yardstick" are the quicker.
+   simulated), each checked to give the same maps; ``dropsim simulate`` tries the three ways
+   and keeps the quickest, so "frames/s" and "frame/yardstick" are the quickest.
 
 The droplets are scattered at rest and settle; the frames measured are frames 11 to 10 +
 --frames. A row also says how many droplets moved in its median frame and how many of the
@@ -181,8 +181,8 @@ def measure(sc, b, device, frames, settle, n=None, dt=1 / 60, substeps=1, one_th
                  "maps_all_threads_s": float(np.median(np.subtract(totals, steps_s))),
                  "frame_1thread_s": w["1 thread"], "frame_in_turn_s": w["in turn"],
                  "frame_ahead_s": w["ahead"],
-                 # (simulate tries both ways and keeps the quicker: PaintAhead.TRIAL)
-                 "frame_all_threads_s": min(w["ahead"], w["in turn"])}
+                 # (simulate tries the three ways and keeps the quickest: PaintAhead.TRIAL)
+                 "frame_all_threads_s": min(w.values())}
     return {"droplets": n if n is not None else c["surface"], "triangles": int(len(atlas.faces)),
             "R": R, "alive": c["surface"], "memory_floor_s": floor,
             "moved": moved[k], "tiles": tiles[k],

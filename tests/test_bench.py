@@ -141,7 +141,7 @@ def test_bench_frame_while_it_rains_prints_table_d_with_one_thread_against_all(t
         assert x["threads"] == 2 and x["alive"] > 0 and x["memory_floor_s"] > 0
         assert x["physics_s"] > 0 and x["maps_1thread_s"] > 0
         # the three whole frames (one thread; in turn and ahead with two); simulate's is the
-        # quicker of the last two
-        assert min(x["frame_1thread_s"], x["frame_in_turn_s"], x["frame_ahead_s"]) > 0
-        assert x["frame_all_threads_s"] == min(x["frame_in_turn_s"], x["frame_ahead_s"])
+        # quickest of them
+        three = (x["frame_1thread_s"], x["frame_in_turn_s"], x["frame_ahead_s"])
+        assert min(three) > 0 and x["frame_all_threads_s"] == min(three)
     assert rows[1]["moved"] > 1000                     # sliding: most droplets move

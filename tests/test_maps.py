@@ -762,13 +762,18 @@ def test_the_wet_strokes_are_the_stroke_profile_over_the_wetness_before(seed):
     assert (got > wet0).sum() > 50
 
 
-@pytest.mark.parametrize("ahead_s, in_turn_s, chosen", [(0.03, 0.05, "ahead"),
-                                                        (0.05, 0.03, "in turn")])
-def test_paint_ahead_tries_both_ways_and_keeps_the_quicker(monkeypatch, ahead_s, in_turn_s,
-                                                           chosen):
-    """PaintAhead times the frames of each way (4 ahead, 4 in turn, twice), keeps the way
-    whose frames were shorter until the next trial, and hands back every frame's maps in
-    order either way. A fake clock makes one way quicker."""
+@pytest.mark.parametrize("seconds, chosen", [({"ahead": 0.03, "in turn": 0.05, "alone": 0.04},
+                                               "ahead"),
+                                              ({"ahead": 0.05, "in turn": 0.03, "alone": 0.04},
+                                               "in turn"),
+                                              ({"ahead": 0.05, "in turn": 0.04, "alone": 0.03},
+                                               "alone")])
+def test_paint_ahead_tries_every_way_and_keeps_the_quickest(monkeypatch, seconds, chosen):
+    """PaintAhead times the frames of each way (4 ahead, 4 in turn, 4 in turn with one thread,
+    twice), keeps the way whose frames were shortest until the next trial, and hands back
+    every frame's maps in order every way. A fake clock makes one way quickest; the frames
+    painted alone see one thread."""
+    import dropsim.base.threads as T
     import dropsim.maps.painter as P
 
     class Dev:
@@ -782,6 +787,7 @@ def test_paint_ahead_tries_both_ways_and_keeps_the_quicker(monkeypatch, ahead_s,
 
         def paint(self, dt, copy=True, source=None):
             self.n += 1
+            seen.append(T.threads())
             return self.n
 
     class Snap:
@@ -789,8 +795,11 @@ def test_paint_ahead_tries_both_ways_and_keeps_the_quicker(monkeypatch, ahead_s,
             return None
 
     clock = [0.0]
+    seen = []
     monkeypatch.setattr(P.time, "perf_counter", lambda: clock[0])
     monkeypatch.setattr(P, "threads", lambda: 2)
+    monkeypatch.setattr(T, "_cores", lambda: 2)
+    T.set_threads(None)
     fake = Fake()
     with P.PaintAhead({"b": fake}) as ahead:
         assert ahead.threaded and ahead.tune
@@ -799,9 +808,13 @@ def test_paint_ahead_tries_both_ways_and_keeps_the_quicker(monkeypatch, ahead_s,
         for f in range(40):
             ahead.start(Snap(), 0.1)
             way = ahead.ways[-1]
-            clock[0] += ahead_s if way == "ahead" else in_turn_s
+            clock[0] += seconds[way]
             got.append(ahead.result()["b"])
     assert got == list(range(2, 42))                 # every frame, in order
-    trial = 4 * P.PaintAhead.TRIAL
-    assert ahead.ways[:trial] == (["ahead"] * 4 + ["in turn"] * 4) * 2
+    trial = 6 * P.PaintAhead.TRIAL
+    assert ahead.ways[:trial] == (["ahead"] * 4 + ["in turn"] * 4 + ["alone"] * 4) * 2
     assert ahead.way == chosen and set(ahead.ways[trial:]) == {chosen}
+    alone = [s for s, w in zip(seen[1:], ahead.ways) if w == "alone"]
+    others = [s for s, w in zip(seen[1:], ahead.ways) if w != "alone"]
+    T.set_threads(None)
+    assert alone and set(alone) == {1} and set(others) == {2}

@@ -384,6 +384,7 @@ def test_the_wgsl_air_step_is_the_warp_air_step(eng, seed, drag_law, wind, spin)
         np.testing.assert_allclose(got["age"][was_air], before["age"][was_air] + dt, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_drops_falling_in_wgsl_reach_gunn_and_kinzers_terminal_velocities(eng):
     """The raindrop drag law in WGSL, integrated for 4 s in still air from rest (5 ms
     steps): every diameter of Gunn and Kinzer's table (0.5-5 mm) falls at its measured
@@ -642,8 +643,8 @@ def test_a_scene_on_the_webgpu_engine_is_the_scene_on_the_warp_engine(eng):
 @pytest.mark.slow
 def test_simulate_on_the_webgpu_engine_writes_a_run_that_resumes_byte_for_byte(eng, tmp_path):
     """`dropsim simulate --device wgpu`: a run folder whose maps are painted in WGSL; `dropsim
-    info` finds it whole with its mass conserved; stopped at a checkpoint and resumed, it is
-    the run that went straight through."""
+    info`'s check finds it whole with its mass conserved; a run of the same scene stopped at
+    a checkpoint and resumed is the run that went straight through, byte for byte."""
     import subprocess
     import sys
 
@@ -677,12 +678,17 @@ checkpoint_frames = 3
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
         return r.stdout
 
+    from dropsim.io.run import run_to_folder
+    from dropsim.io.scenefile import load_scene
+
     cli("simulate", str(tmp_path / "s6.toml"), "--device", "wgpu", "-o", str(tmp_path / "a"))
-    cli("simulate", str(tmp_path / "s3.toml"), "--device", "wgpu", "-o", str(tmp_path / "b"))
-    cli("simulate", str(tmp_path / "s6.toml"), "--device", "wgpu", "-o", str(tmp_path / "b"),
-        "--resume")
-    out = cli("info", str(tmp_path / "a"))
-    assert "6" in out
+    # (the cut run and its resume in this process: the same engine, without two start-ups)
+    run_to_folder(load_scene(tmp_path / "s3.toml"), tmp_path / "b", device="wgpu")
+    run_to_folder(load_scene(tmp_path / "s6.toml"), tmp_path / "b", device="wgpu", resume=True)
+    from dropsim.io.info import inspect
+
+    summary, problems = inspect(tmp_path / "a", all_frames=True)
+    assert problems == [], problems
 
     def files(run):
         skip = ("manifest.json", "state.npz", "summary.json", ".dropsim-run")

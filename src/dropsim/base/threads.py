@@ -9,18 +9,20 @@ result is the same bit for bit. The default is the number of cores this process 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
-__all__ = ["threads", "set_threads", "side_by_side", "at_once", "background", "MAX_THREADS",
-           "BACKGROUND_NICE"]
+__all__ = ["threads", "set_threads", "side_by_side", "at_once", "alone", "background",
+           "MAX_THREADS", "BACKGROUND_NICE"]
 
 #: the most threads dropsim takes
 MAX_THREADS = 256
 
 _lock = threading.Lock()
 _state: dict = {"n": None, "pool": None}
+_local = threading.local()              # (alone(): this thread's own count)
 
 
 def _cores() -> int:
@@ -38,7 +40,11 @@ def _check(n, where) -> int:
 
 
 def threads() -> int:
-    """The threads dropsim's own work may use (set, else ``DROPSIM_THREADS``, else the cores)."""
+    """The threads dropsim's own work may use (set, else ``DROPSIM_THREADS``, else the cores;
+    1 inside :func:`alone`)."""
+    mine = getattr(_local, "n", None)
+    if mine is not None:
+        return mine
     if _state["n"] is None:
         env = os.environ.get("DROPSIM_THREADS", "").strip()
         if env:
@@ -90,6 +96,18 @@ def _pool() -> ThreadPoolExecutor:
                                                 thread_name_prefix="dropsim",
                                                 initializer=background)
         return _state["pool"]
+
+
+@contextlib.contextmanager
+def alone():
+    """Inside the block, the calling thread's dropsim work runs in turn (one thread), as with
+    ``set_threads(1)``; other threads keep theirs."""
+    before = getattr(_local, "n", None)
+    _local.n = 1
+    try:
+        yield
+    finally:
+        _local.n = before
 
 
 def side_by_side(fn, *args_list):

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..backend import warp
-from ..base.threads import at_once, background, threads
+from ..base.threads import alone, at_once, background, threads
 from ..params import MapParams, Material, SurfaceParams, Water
 from .bridge import bridge_numpy, bridge_warp
 from .gutter import dilate, gutter_rotations, gutter_source
@@ -319,16 +319,18 @@ class PaintAhead:
     snapshot instead of the pool. Threaded when every painter is on the CPU and
     :func:`~dropsim.base.threads.threads` > 1 (otherwise :meth:`start` paints at once, from the
     pool itself); the first frame is always painted at once (it compiles the kernels).
-    ``tune``: try both ways now and then and keep the quicker (:data:`TRIAL`); otherwise
+    ``tune``: try the ways now and then and keep the quickest (:data:`TRIAL`); otherwise
     every frame is painted ahead. Use as a context manager: leaving it waits for a frame
     still being painted.
     """
 
-    #: frames each way is tried for, twice in turn, and the frames between two trials: a
-    #: frame is painted ahead only where that made the frames shorter (where both the physics
-    #: and the maps are mostly Python, the two threads wait on each other for the interpreter
-    #: and painting ahead is slower); the maps are the same either way
+    #: frames each way is tried for, each in turn twice, and the frames between two trials:
+    #: a frame is painted ahead, in turn, or in turn with one thread ("alone"), whichever
+    #: made the frames shortest (where both the physics and the maps are mostly Python, the
+    #: threads wait on each other for the interpreter and one thread is quickest); the maps
+    #: are the same every way
     TRIAL, EVERY = 4, 240
+    WAYS = ("ahead", "in turn", "alone")
 
     def __init__(self, painters: dict, threaded: bool | None = None, tune: bool = True):
         self.painters = dict(painters)
@@ -342,7 +344,7 @@ class PaintAhead:
         self._warm = False
         self._frames = 0                 # frames started
         self._last = None                # (when, way) of the last start
-        self._periods = {"ahead": [], "in turn": []}
+        self._periods = {w: [] for w in self.WAYS}
         self.way = "ahead"               # the way chosen by the last trial
         self.ways = []                   # the way each frame was started (for tests, tools)
 
@@ -354,13 +356,13 @@ class PaintAhead:
             self._periods[self._last[1]].append(now - self._last[0])
         k = self._frames % self.EVERY
         self._frames += 1
-        trial = 4 * self.TRIAL
+        trial = 2 * len(self.WAYS) * self.TRIAL
         if self.tune and k < trial:
-            way = ("ahead", "in turn")[(k // self.TRIAL) % 2]
+            way = self.WAYS[(k // self.TRIAL) % len(self.WAYS)]
         else:
             if self.tune and k == trial:
                 med = {w: float(np.median(v[1:])) for w, v in self._periods.items() if len(v) > 1}
-                if len(med) == 2:
+                if len(med) == len(self.WAYS):
                     self.way = min(med, key=med.get)
                 for v in self._periods.values():
                     v.clear()
@@ -390,6 +392,10 @@ class PaintAhead:
         way = self._way() if self.threaded and self._warm else "in turn"
         if way == "in turn":
             self._ready = self._paint(snap, dt_frame, copy)
+            return
+        if way == "alone":
+            with alone():
+                self._ready = self._paint(snap, dt_frame, copy)
             return
         if self._ex is None:
             self._ex = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dropsim-maps",
