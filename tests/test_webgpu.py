@@ -697,3 +697,23 @@ checkpoint_frames = 3
 
     a, b = files(tmp_path / "a"), files(tmp_path / "b")
     assert len([k for k in a if k.startswith("plate_")]) == 24 and a == b
+
+
+@pytest.mark.slow
+def test_an_adapter_that_is_not_there_is_one_error_line_before_anything_is_written(tmp_path):
+    """`simulate --device wgpu` with DROPSIM_WGPU_ADAPTER naming no adapter: exit code 2, one
+    `error:` line naming the variable and the adapters there are, no run folder."""
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "s.toml").write_text('name = "x"\n[simulation]\nframes = 2\n[[bodies]]\n'
+                                     'mesh = "builtin:plane"\nresolution = 32\n')
+    r = subprocess.run([sys.executable, "-m", "dropsim", "simulate", str(tmp_path / "s.toml"),
+                        "--device", "wgpu", "-o", str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "DROPSIM_WGPU_ADAPTER": "no such gpu"})
+    assert r.returncode == 2, r.stdout + r.stderr
+    said = r.stdout + r.stderr
+    assert "error: DROPSIM_WGPU_ADAPTER='no such gpu' matches no adapter (there are: " in said
+    assert "internal error" not in said and not (tmp_path / "out").exists()

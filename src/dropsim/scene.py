@@ -76,7 +76,10 @@ class Scene:
         self.emit = Emit(self, self.emitters)
         self.body_frames = BodyFrames()
         if self.engine == "wgpu":
+            from .webgpu import engine
             from .webgpu.stages import WgpuAirStep, WgpuCoalesceStep, WgpuSurfaceStep
+
+            engine()                       # (no WebGPU here: say so now, not at the first step)
 
             self.air = WgpuAirStep()
             self.surface = WgpuSurfaceStep(shared, trails)

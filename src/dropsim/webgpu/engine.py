@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..base.safety import UserError
+
 __all__ = ["Engine", "EngineError", "engine", "wgsl_source", "WGSL_DIR", "ADAPTER_ORDER",
            "INCLUDE"]
 
@@ -32,8 +34,10 @@ ADAPTER_ORDER = ("DiscreteGPU", "IntegratedGPU", "VirtualGPU", "CPU")
 _BACKEND_ORDER = ("Vulkan", "Metal", "D3D12")
 
 
-class EngineError(RuntimeError):
-    """No WebGPU here, or a program that does not build."""
+class EngineError(UserError, RuntimeError):
+    """No WebGPU here (no wgpu, no adapter, an adapter name that matches none), or a program
+    that does not build: one line that says which and what to do (the command line prints it
+    as an error, exit code 2)."""
 
 
 #: a line that includes another file of ``wgsl/`` (WGSL has no imports; the browser package
