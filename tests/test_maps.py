@@ -818,3 +818,17 @@ def test_paint_ahead_tries_every_way_and_keeps_the_quickest(monkeypatch, seconds
     others = [s for s, w in zip(seen[1:], ahead.ways) if w != "alone"]
     T.set_threads(None)
     assert alone and set(alone) == {1} and set(others) == {2}
+
+
+@pytest.mark.parametrize("name, R", [("bunny", 256), ("sphere", 128), ("plane", 64),
+                                     ("cylinder", 96), ("plane-two-islands", 64)])
+def test_the_gradient_frames_kernel_is_its_numpy_twin_to_the_bit(name, R):
+    """The per-texel gradient frames (the painter's set-up: what turns height differences
+    into normals) from one float64 Warp kernel equal the numpy computation bit for bit, on
+    meshes with seams, mirrored islands and stretched UVs; zero off the surface."""
+    from dropsim.maps.normal import gradient_frames, gradient_frames_numpy
+
+    _, atlas = baked(name, R)
+    g = gradient_frames(atlas)
+    np.testing.assert_array_equal(g, gradient_frames_numpy(atlas))
+    assert (g[~atlas.mask] == 0).all() and np.abs(g[atlas.mask]).max() > 0

@@ -17,7 +17,8 @@ from .gutter import fill_gutter
 
 wp = warp()
 
-__all__ = ["encode_normal", "normal_from_height", "gradient_frames", "gradient_planes",
+__all__ = ["encode_normal", "normal_from_height", "gradient_frames", "gradient_frames_numpy",
+           "gradient_frame_texels", "gradient_planes",
            "normal_stencils",
            "normals_numpy", "normals_warp"]
 
@@ -98,12 +99,70 @@ def encode_normal(n, convention="opengl", height=None):
     return rgb
 
 
-def gradient_frames(atlas, chunk: int = 1 << 20) -> np.ndarray:
+@wp.kernel
+def gradient_frame_texels(on: wp.array(dtype=wp.int32), tri: wp.array(dtype=wp.int32),
+                          normal: wp.array(dtype=wp.vec3), J: wp.array(dtype=wp.mat33d),
+                          P: wp.array(dtype=wp.mat33d), out: wp.array(dtype=wp.vec4)):
+    """:func:`gradient_frames` for surface texels ``on``: float64 as the numpy twin computes
+    them, in its order of operations (J's columns ju, jv and pinv(J)'s rows in the first two
+    columns / rows of 3x3 matrices), stored float32 as (G00, G01, G10, G11)."""
+    k = wp.tid()
+    t = on[k]
+    f = tri[t]
+    n32 = normal[t]
+    n = wp.vec3d(wp.float64(n32[0]), wp.float64(n32[1]), wp.float64(n32[2]))   # (exact)
+    Jf = J[f]
+    ju = wp.vec3d(Jf[0, 0], Jf[1, 0], Jf[2, 0])
+    jv = wp.vec3d(Jf[0, 1], Jf[1, 1], Jf[2, 1])
+    T = ju - (ju[0] * n[0] + ju[1] * n[1] + ju[2] * n[2]) * n
+    lt = wp.sqrt(T[0] * T[0] + T[1] * T[1] + T[2] * T[2])
+    T = T / wp.max(lt, wp.float64(1.0e-300))
+    B = jv - (jv[0] * n[0] + jv[1] * n[1] + jv[2] * n[2]) * n - \
+        (jv[0] * T[0] + jv[1] * T[1] + jv[2] * T[2]) * T
+    lb = wp.sqrt(B[0] * B[0] + B[1] * B[1] + B[2] * B[2])
+    B = B / wp.max(lb, wp.float64(1.0e-300))
+    Pf = P[f]
+    g00 = T[0] * Pf[0, 0] + T[1] * Pf[0, 1] + T[2] * Pf[0, 2]
+    g01 = T[0] * Pf[1, 0] + T[1] * Pf[1, 1] + T[2] * Pf[1, 2]
+    g10 = B[0] * Pf[0, 0] + B[1] * Pf[0, 1] + B[2] * Pf[0, 2]
+    g11 = B[0] * Pf[1, 0] + B[1] * Pf[1, 1] + B[2] * Pf[1, 2]
+    out[k] = wp.vec4(wp.float32(g00), wp.float32(g01), wp.float32(g10), wp.float32(g11))
+
+
+def gradient_frames(atlas, chunk: int = 1 << 20, device="cpu") -> np.ndarray:
     """(R, R, 2, 2) per texel: the (T, B) components of the 3D height gradient from
     (dh/du, dh/dv), i.e. rows T, B of the frame applied to pinv(J)^T (zero off the surface).
 
-    pinv(J) is per triangle; the frame follows the texel's interpolated normal. Computed over
-    the surface texels only, ``chunk`` at a time (float64, stored float32)."""
+    pinv(J) is per triangle; the frame follows the texel's interpolated normal. One Warp
+    kernel over the surface texels, in float64 (:func:`gradient_frames_numpy` is its numpy
+    twin, ``chunk`` texels at a time), stored float32."""
+    a = atlas
+    R = a.resolution
+    on = np.flatnonzero(a.mask.reshape(-1)).astype(np.int32)
+    G = np.zeros((R * R, 2, 2), np.float32)
+    if len(on) == 0:
+        return G.reshape(R, R, 2, 2)
+    F = len(a.jacobian)
+    J3 = np.zeros((F, 3, 3))
+    J3[:, :, :2] = a.jacobian
+    P3 = np.zeros((F, 3, 3))
+    P3[:, :2, :] = pinv_jacobian(a.jacobian)
+    d = device
+    out = wp.zeros(len(on), dtype=wp.vec4, device=d)
+    wp.launch(gradient_frame_texels, dim=len(on), inputs=[
+        wp.array(on, dtype=wp.int32, device=d),
+        wp.array(a.tri.reshape(-1).astype(np.int32), dtype=wp.int32, device=d),
+        wp.array(np.ascontiguousarray(a.normal.reshape(-1, 3), np.float32), dtype=wp.vec3,
+                 device=d),
+        wp.array(J3, dtype=wp.mat33d, device=d), wp.array(P3, dtype=wp.mat33d, device=d)],
+        outputs=[out], device=d)
+    G[on] = out.numpy().reshape(-1, 2, 2)
+    return G.reshape(R, R, 2, 2)
+
+
+def gradient_frames_numpy(atlas, chunk: int = 1 << 20) -> np.ndarray:
+    """:func:`gradient_frames` with numpy, ``chunk`` texels at a time (float64, stored
+    float32): the reference the kernel is tested against."""
     a = atlas
     R = a.resolution
     G = np.zeros((R * R, 2, 2), np.float32)
