@@ -35,9 +35,12 @@ def gutter_source(atlas) -> np.ndarray:
     """(R, R) int32: per off-island band texel, the flat index of its partner texel (-1: none)."""
     a = atlas
     R = a.resolution
-    has = (a.jump_side < 0) & (a.jump_edge >= 0) & (a.jump_uv[..., 0] >= 0)
-    pr, pc = a.uv_to_texel(a.jump_uv)
-    return np.where(has & a.mask[pr, pc], pr * R + pc, -1).astype(np.int32)
+    has = np.flatnonzero((a.jump_side < 0) & (a.jump_edge >= 0) & (a.jump_uv[..., 0] >= 0))
+    out = np.full(R * R, -1, np.int32)
+    pr, pc = a.uv_to_texel(a.jump_uv.reshape(-1, 2)[has])     # (the band texels only)
+    ok = a.mask[pr, pc]
+    out[has[ok]] = (pr * R + pc)[ok]
+    return out.reshape(R, R)
 
 
 def gutter_rotations(atlas, src: np.ndarray):

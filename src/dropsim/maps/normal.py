@@ -192,22 +192,25 @@ def normal_stencils(atlas, gutter_src, G, gutter=None) -> dict:
     R = a.resolution
     isl = a.island
     on = np.flatnonzero(a.mask.reshape(-1))
-    jj, ii = on // R, on % R
     valid_off = (isl < 0) & (gutter_src >= 0)
 
-    def usable(j2, i2):
-        inside = (j2 >= 0) & (j2 < R) & (i2 >= 0) & (i2 < R)
-        j2c, i2c = np.clip(j2, 0, R - 1), np.clip(i2, 0, R - 1)
-        return inside & ((isl[j2c, i2c] == isl[jj, ii]) | valid_off[j2c, i2c]), j2c * R + i2c
+    def usable(dj, di):
+        """(R, R) bool: the neighbour (j + dj, i + di) is inside the image and on the same
+        island or a filled gutter texel (whole-image shifts, no gathers)."""
+        ok = np.zeros((R, R), bool)
+        dst = (slice(max(-dj, 0), R - max(dj, 0)), slice(max(-di, 0), R - max(di, 0)))
+        src = (slice(max(dj, 0), R - max(-dj, 0)), slice(max(di, 0), R - max(-di, 0)))
+        ok[dst] = (isl[src] == isl[dst]) | valid_off[src]
+        return ok.reshape(-1)
 
     out = {}
     step = 1.0 / R
     for name, (dj, di) in (("u", (0, 1)), ("v", (1, 0))):
-        okm, im = usable(jj - dj, ii - di)
-        okp, ip = usable(jj + dj, ii + di)
+        okm, okp = usable(-dj, -di)[on], usable(dj, di)[on]
         fix = ~(okm & okp)     # where the full-image central difference is not right
-        lo = np.where(okm, im, on)[fix]
-        hi = np.where(okp, ip, on)[fix]
+        d = dj * R + di        # (flat step to the neighbour: inside the image where usable)
+        lo = np.where(okm, on - d, on)[fix]
+        hi = np.where(okp, on + d, on)[fix]
         k = np.where(okm | okp, 1 / step, 0.0)[fix]
         out[name] = (on[fix].astype(np.int32), lo.astype(np.int32), hi.astype(np.int32),
                      k.astype(np.float32))
