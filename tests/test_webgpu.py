@@ -596,7 +596,7 @@ def _by_id(sc):
 
 @pytest.mark.slow
 def test_a_scene_on_the_webgpu_engine_is_the_scene_on_the_warp_engine(eng):
-    """Scene(device="wgpu") (air, surface and coalescence in WGSL, the maps too) against the
+    """Scene(device="wgpu") (air, surface, trails and coalescence in WGSL, the maps too) against the
     Warp engine on the same scenes: rain on the demo's bunny (landings, detachments, losses,
     trails) and droplets sliding and merging on the bunny. The same counts of every event,
     the mass budget exact on both (to 1e-12), the same droplets (by id) with the same masses,
@@ -616,7 +616,9 @@ def test_a_scene_on_the_webgpu_engine_is_the_scene_on_the_warp_engine(eng):
             return build_scene(spec, device=dev)
 
     def sliding(dev):
-        sc = Scene(capacity=6000, seed=9, device=dev)
+        from dropsim.params import SurfaceParams
+
+        sc = Scene(capacity=6000, seed=9, device=dev, params=SurfaceParams(trail_subdivision=2))
         b = sc.add_body(shapes.builtin("bunny"), resolution=64, material=Material(pinning=0.0))
         sc.scatter(b, 2500, lambda rng, k: rng.uniform(1e-6, 4e-5, k))
         return sc
@@ -626,6 +628,11 @@ def test_a_scene_on_the_webgpu_engine_is_the_scene_on_the_warp_engine(eng):
         a, w = both["cpu"], both["wgpu"]
         assert w.engine == "wgpu" and a.engine == "warp"
         assert w.counts() == a.counts()
+        c = a.counts()
+        if make is rain:
+            assert c["attached_total"] > 0 and c["air"] > 10
+        else:                                    # (trails laid in WGSL, slots on the host)
+            assert c["trails"] > 10 and c["merged_total"] > 20
         for sc in (a, w):
             mb = sc.mass_budget()
             assert abs(mb["total"] - mb["added"]) <= 1e-12 * mb["added"]
@@ -637,7 +644,6 @@ def test_a_scene_on_the_webgpu_engine_is_the_scene_on_the_warp_engine(eng):
         near = np.linalg.norm(dw["world"] - da["world"], axis=1) <= 1e-4
         assert near.mean() >= 0.99, near.mean()
         np.testing.assert_allclose(dw["mass"], da["mass"], rtol=1e-9)
-    assert both["cpu"].counts()["merged_total"] > 20
 
 
 @pytest.mark.slow

@@ -77,18 +77,20 @@ class Scene:
         self.body_frames = BodyFrames()
         if self.engine == "wgpu":
             from .webgpu import engine
-            from .webgpu.stages import WgpuAirStep, WgpuCoalesceStep, WgpuSurfaceStep
+            from .webgpu.stages import (WgpuAirStep, WgpuCoalesceStep, WgpuSurfaceStep,
+                                        WgpuTrailStep)
 
             engine()                       # (no WebGPU here: say so now, not at the first step)
 
             self.air = WgpuAirStep()
             self.surface = WgpuSurfaceStep(shared, trails)
+            self.trails = WgpuTrailStep(shared, trails, self.surface)
             self.coalesce = WgpuCoalesceStep(shared, self.coalescer, self.surface)
         else:
             self.air = AirStep()
             self.surface = SurfaceStep(shared, trails)
+            self.trails = TrailStep(shared, trails)
             self.coalesce = CoalesceStep(shared, self.coalescer)
-        self.trails = TrailStep(shared, trails)
 
     # ------------------------------------------------------------------ the three parts
     @property

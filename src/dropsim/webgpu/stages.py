@@ -18,12 +18,13 @@ import numpy as np
 
 from ..physics.pool import (AIR, EV_ATTACHED, EV_DETACHED, EV_LOST, EV_MERGED, FREE,
                             ST_ABSORBED, ST_ATTACHED, ST_FILM, ST_LOST, SURFACE)
-from ..stages import AirStep, CoalesceStep, SurfaceStep
+from ..stages import AirStep, CoalesceStep, SurfaceStep, TrailStep
 from .air import LANDED, LOST, AirStep as GpuAir
 from .coalesce import Coalesce
 from .surface import DETACHED, EVAPORATED, FILM, SurfaceStep as GpuSurface
+from .trails import GpuTrails, lay
 
-__all__ = ["WgpuAirStep", "WgpuSurfaceStep", "WgpuCoalesceStep", "free_slots"]
+__all__ = ["WgpuAirStep", "WgpuSurfaceStep", "WgpuTrailStep", "WgpuCoalesceStep", "free_slots"]
 
 _FIELDS = ("phase", "face", "flags", "sleep_serial", "uv", "velocity", "accel", "position",
            "mass", "age", "trail_acc", "attract", "id")
@@ -231,3 +232,30 @@ class WgpuCoalesceStep(CoalesceStep):
         pool.velocity.numpy()[gone] = 0.0
         free_slots(pool, gone)
         pool.events.numpy()[EV_MERGED] += len(gone)
+
+
+class WgpuTrailStep(TrailStep):
+    """Laying trails on the WebGPU engine: the places walked in WGSL, the slots taken on the
+    host in the Warp kernel's order (see the module docstring)."""
+
+    def __init__(self, params, trails, surface: WgpuSurfaceStep):
+        super().__init__(params, trails)
+        self.surface = surface
+        self._gpu = _Cache(lambda m, cap: GpuTrails(surface.gpu.get(m, cap)))
+
+    def step(self, model, state, control, dt):
+        sp = self.params.get(model, control, dt)
+        if sp.trail_count <= 0:
+            return
+        pool = state.pool
+        n = pool.high_water()
+        req = self.trails.requests
+        cnt = req.count.numpy()[:n]
+        asked = np.flatnonzero(cnt > 0)               # (slot order: the Warp kernel's)
+        if len(asked) == 0:
+            return
+        places = self._gpu.get(model, pool.capacity).places(
+            sp, model.body_structs, asked, cnt[asked], req.face.numpy()[asked],
+            req.uv.numpy()[asked], req.back.numpy()[asked],
+            pool.mass.numpy()[asked].astype(np.float32))
+        lay(pool, asked, cnt[asked], places, sp.trail_fraction)
