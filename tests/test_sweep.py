@@ -281,3 +281,44 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     assert "cannot reach a Dask scheduler" in str(e.value)
     assert "leave out --scheduler" in str(e.value)
     assert not (tmp_path / "o").exists()                      # nothing written
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("there", [False, True])
+def test_a_ctrl_c_between_the_cluster_and_the_first_variant_leaves_no_folder_behind(
+        tmp_path, there):
+    """A Ctrl-C that lands after the cluster is up, while the sweep writes its scene files
+    (no variant sent yet): the folder this sweep made is removed, so "nothing was run or
+    written" is true; into a folder that was there, the message says what it now holds.
+    (Each in a process of its own, as a sweep that is interrupted ends its process.)"""
+    import subprocess
+    import sys
+
+    p = scene_file(tmp_path, frames=1)
+    out = tmp_path / "o"
+    if there:
+        out.mkdir()
+    code = f"""
+import dropsim.sweep as S
+from pathlib import Path
+real = S.sweep_commands
+def interrupted(*a, **k):
+    real(*a, **k)
+    raise KeyboardInterrupt
+S.sweep_commands = interrupted
+tmp = Path({str(tmp_path)!r})
+v = S.plan(S.load_table(tmp / {p.name!r}), tmp, {{"emitters.0.intensity": [5, 10]}})
+try:
+    S.run_sweep(v, tmp / "o", tmp, "rain", {str(p)!r}, workers=1, thumbs=False)
+except S.SweepInterrupted as exc:
+    print("MESSAGE", exc)
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=300)
+    msg = [line for line in r.stdout.splitlines() if line.startswith("MESSAGE")]
+    assert msg, r.stdout[-2000:] + r.stderr[-2000:]
+    if there:
+        assert "nothing was run; " in msg[0] and "holds this sweep's" in msg[0]
+        assert out.is_dir()
+    else:
+        assert msg[0].endswith("nothing was run or written") and not out.exists()

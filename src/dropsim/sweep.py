@@ -29,6 +29,7 @@ import json
 import math
 import os
 import re
+import shutil
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -504,10 +505,12 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
                                  "scheduler` and `dask worker ADDRESS`) or leave out "
                                  "--scheduler for a local cluster") from None
     interrupted = bool(asked)
+    made_out = wrote = False
     try:
         if interrupted:
             raise KeyboardInterrupt
         # the cluster is there: now write (a sweep that cannot start leaves nothing behind)
+        made_out, wrote = not out.exists(), True
         out.mkdir(parents=True, exist_ok=True)
         sweep_commands(variants, out, base_dir, frames)      # the variants' scene files
         if frames:
@@ -565,7 +568,13 @@ def run_sweep(variants, out, base_dir, name, source, *, scheduler=None, workers=
                     _stop_children()    # would wait for a non-daemonic worker)
     record["wall_s"] = time.perf_counter() - t0
     if interrupted:
-        if not futures:         # (before this run wrote anything: an earlier record stays)
+        if not futures:         # (no variant was sent: an earlier record stays)
+            if wrote and made_out:      # the folder this run made a moment ago, and only it
+                shutil.rmtree(out, ignore_errors=True)
+            elif wrote:
+                raise SweepInterrupted(
+                    f"interrupted before any variant started: nothing was run; {out} holds "
+                    "this sweep's scene files and record (rerun the same command to run it)")
             kept = f" ({out} is as it was)" if out.is_dir() else ""
             raise SweepInterrupted("interrupted before any variant started: nothing was run "
                                    f"or written{kept}")
@@ -697,8 +706,6 @@ def _error_text(exc) -> str:
 
 def _remove_run(folder: Path):
     """Remove a run folder dropsim wrote (its marker file says so); refuse anything else."""
-    import shutil
-
     from .io.run import MARKER
 
     if folder.is_symlink() or not (folder / MARKER).is_file():
