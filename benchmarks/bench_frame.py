@@ -291,6 +291,8 @@ def main(argv=None):
     ap.add_argument("--rain", action="store_true", help="add table D (while it rains)")
     ap.add_argument("--rain-only", action="store_true", help="table D alone")
     ap.add_argument("--sizes", default="512,1024,2048", help="table D's map sizes")
+    ap.add_argument("--rain-seconds", type=float, default=RAIN_SECONDS,
+                    help="seconds of rain before the raining case is measured")
     ap.add_argument("--maps", default="auto", choices=("auto", "numpy", "warp", "wgpu"),
                     help="the maps' engine (MapParams.backend; wgpu: WGSL on the WebGPU "
                     "adapter wgpu picks)")
@@ -315,8 +317,10 @@ def main(argv=None):
     if args.rain or args.rain_only:
         for R in (int(x) for x in args.sizes.split(",")):
             for case in ("rain", "sliding"):
-                r = (rain_row(R, args.device, args.frames) if case == "rain" else
-                     sliding_row(bake_cached(bunny, R)[0], 10000, args.device, args.frames))
+                if case == "rain":
+                    r = rain_row(R, args.device, args.frames, args.rain_seconds)
+                else:
+                    r = sliding_row(bake_cached(bunny, R)[0], 10000, args.device, args.frames)
                 rows_d.append(r)
                 print(f"  {case} {R}^2: {1 / r['frame_all_threads_s']:.0f} frames/s",
                       flush=True)

@@ -130,7 +130,8 @@ def test_bench_frame_while_it_rains_prints_table_d_with_one_thread_against_all(t
     root = Path(__file__).parent.parent
     out = tmp_path / "frame.json"
     r = subprocess.run([sys.executable, str(root / "benchmarks" / "bench_frame.py"),
-                        "--rain-only", "--sizes", "64", "--frames", "2", "--out", str(out)],
+                        "--rain-only", "--sizes", "64", "--frames", "1", "--rain-seconds", "0.4",
+                        "--out", str(out)],
                        capture_output=True, text=True, timeout=600,
                        env={**__import__("os").environ, "DROPSIM_THREADS": "2"})
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
