@@ -682,12 +682,19 @@ checkpoint_frames = 3
         r = subprocess.run([sys.executable, "-m", "dropsim", *args], capture_output=True,
                            text=True, timeout=600)
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-        return r.stdout
+        return r.stdout + r.stderr
 
     from dropsim.io.run import run_to_folder
     from dropsim.io.scenefile import load_scene
 
-    cli("simulate", str(tmp_path / "s6.toml"), "--device", "wgpu", "-o", str(tmp_path / "a"))
+    said = cli("simulate", str(tmp_path / "s6.toml"), "--device", "wgpu", "-o",
+               str(tmp_path / "a"))
+    from dropsim.io.run import read_manifest
+    from dropsim.webgpu import engine
+
+    assert f"WebGPU adapter: {engine().name}" in said           # (it says which it got)
+    man = read_manifest(tmp_path / "a")
+    assert man["engine"] == "wgpu" and man["adapter"] == engine().name
     # (the cut run and its resume in this process: the same engine, without two start-ups)
     run_to_folder(load_scene(tmp_path / "s3.toml"), tmp_path / "b", device="wgpu")
     run_to_folder(load_scene(tmp_path / "s6.toml"), tmp_path / "b", device="wgpu", resume=True)

@@ -57,6 +57,8 @@ def main(
                 console.print(f"[yellow]interrupted:[/] {escape(str(exc))}")
                 raise typer.Exit(130) from None
             s = run_summary(spec, sc, manifest)
+            if manifest.get("adapter"):
+                console.print(f"WebGPU adapter: {escape(manifest['adapter'])}")
             if manifest.get("unchanged"):
                 console.print(f"{target}: the run already has {manifest.get('frames', 0)} frames "
                               f"(asked for {frames or spec.frames}); nothing to resume, nothing "

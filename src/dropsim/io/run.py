@@ -382,7 +382,18 @@ def _header(spec, sc, n_frames) -> dict:
                  "orientation": "row 0 is v = 1 (top)", "profile": spec.maps.profile},
         "outputs": {"maps": spec.write_maps, "ply": spec.write_ply, "usd": spec.write_usd},
         "records": layout.RECORDS, "records_index": layout.INDEX,
+        **_engine_of(sc),
     }
+
+
+def _engine_of(sc) -> dict:
+    """The engine that ran the scene, and for the WebGPU engine the adapter it got."""
+    engine = getattr(sc, "engine", "warp")
+    if engine != "wgpu":
+        return {"engine": engine, "device": str(sc.device)}
+    from ..webgpu import engine as wgpu_engine
+
+    return {"engine": engine, "adapter": wgpu_engine().name}
 
 
 class _Stop:
