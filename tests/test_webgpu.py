@@ -351,7 +351,7 @@ def test_the_wgsl_air_step_is_the_warp_air_step(eng, seed, drag_law, wind, spin)
         ab = m_.air_bodies
         frames = (ab.rot.numpy(), ab.trans.numpy(), ab.lin_vel.numpy(), ab.ang_vel.numpy())
         sc.air.step(m_, s_, c_, dt)
-        ap = sc.air._params
+        ap = sc.air.params(m_, s_, c_, dt)
         meshes = [(b.atlas.vertices, b.atlas.faces) for b in sc.bodies]
         gpu = AirStep(meshes, [b.face_offset for b in sc.bodies], pool.capacity, eng)
         got = gpu.step(ap, frames, before["position"], before["velocity"],

@@ -213,7 +213,9 @@ class AirStep:
             self._kill, self._kill_key = kill_height(model, control), key
         return self._kill
 
-    def step(self, model, state, control, dt):
+    def params(self, model, state, control, dt) -> M.AirParams:
+        """The step's AirParams (made again when what they are made of changes; the WebGPU
+        engine's air step reads the same)."""
         env = control.environment
         key = (dt, env, model.water, tuple(env.wind_at(state.time)), len(model.bodies),
                self.kill_height(model, control))
@@ -221,8 +223,12 @@ class AirStep:
             self._params = M.air_params(env, model.water, state.time, dt, len(model.bodies),
                                         key[-1])
             self._params_key = key
+        return self._params
+
+    def step(self, model, state, control, dt):
+        ap = self.params(model, state, control, dt)
         cuv, cn = model.corner_tables()
-        air.integrate(self._params, model.air_bodies, cuv, cn, state.pool.struct,
+        air.integrate(ap, model.air_bodies, cuv, cn, state.pool.struct,
                       state.pool.high_water(), model.device)
 
 

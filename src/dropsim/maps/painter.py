@@ -199,10 +199,7 @@ class Painter:
             H, C, N = passes()
             strokes()
         t2 = time.perf_counter()
-        np.maximum(self._wet, C, out=self._wet)
-        dst, src = self._gutter[:2]               # the gutter follows, as for the maps
-        w = self._wet.reshape(-1)
-        w[dst] = np.maximum(w[dst], w[src])
+        self._wet_over(C)
         took["wetness+gutter"] += time.perf_counter() - t2
         if copy:
             H, C, N = H.copy(), C.copy(), N.copy()
@@ -213,6 +210,13 @@ class Painter:
                          ("wetness+gutter", took["wetness+gutter"])):
                 timings[k] = timings.get(k, 0.0) + v
         return fm
+
+    def _wet_over(self, C):
+        """Wetness (in place) at least the coverage, then its gutter, as for the maps."""
+        np.maximum(self._wet, C, out=self._wet)
+        dst, src = self._gutter[:2]
+        w = self._wet.reshape(-1)
+        w[dst] = np.maximum(w[dst], w[src])
 
     def _gpu(self):
         """The WebGPU engine's splat and passes (made at the first paint)."""
@@ -238,10 +242,7 @@ class Painter:
         t2 = time.perf_counter()
         age_wetness(self._wet, None, dt_frame, self.params.wetness_half_life)
         splat.strokes(self._wet)
-        np.maximum(self._wet, C, out=self._wet)
-        dst, src = self._gutter[:2]
-        w = self._wet.reshape(-1)
-        w[dst] = np.maximum(w[dst], w[src])
+        self._wet_over(C)
         t3 = time.perf_counter()
         if timings is not None:
             for k, v in (("splat", t1 - t0), ("passes", t2 - t1), ("wetness+gutter", t3 - t2)):

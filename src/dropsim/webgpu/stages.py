@@ -74,15 +74,7 @@ class WgpuAirStep(AirStep):
                                                  [b.face_offset for b in m.bodies], cap))
 
     def step(self, model, state, control, dt):
-        env = control.environment
-        key = (dt, env, model.water, tuple(env.wind_at(state.time)), len(model.bodies),
-               self.kill_height(model, control))
-        if self._params_key != key:
-            from ..physics import model as M
-
-            self._params = M.air_params(env, model.water, state.time, dt, len(model.bodies),
-                                        key[-1])
-            self._params_key = key
+        ap = self.params(model, state, control, dt)
         pool = state.pool
         n = pool.high_water()
         ph = pool.phase.numpy()[:n]
@@ -93,7 +85,7 @@ class WgpuAirStep(AirStep):
         x, v, a = pool.position.numpy(), pool.velocity.numpy(), pool.accel.numpy()
         mass, age = pool.mass.numpy(), pool.age.numpy()
         r = self._gpu.get(model, pool.capacity).step(
-            self._params, frames, x[:n], v[:n], mass[:n].astype(np.float32), ph, a[:n], age[:n])
+            ap, frames, x[:n], v[:n], mass[:n].astype(np.float32), ph, a[:n], age[:n])
         air = np.flatnonzero(ph == AIR)
         age[air] = r["age"][air]
         st = r["status"]
