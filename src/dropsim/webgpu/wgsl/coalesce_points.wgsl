@@ -14,7 +14,7 @@ struct P { n: u32, radius_law: i32, paper_k: f32, rho: f32 }
 @group(0) @binding(6) var<storage, read_write> a_max: array<atomic<u32>>;
 
 const SURFACE: i32 = 1;
-const RADIUS_PAPER: i32 = 1;
+//! include lib_shape.wgsl
 
 @compute @workgroup_size(64, 1, 1)
 fn main(@builtin(global_invocation_id) g: vec3<u32>) {
@@ -30,10 +30,8 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     let f = bitcast<i32>(slots[s + 1u]);
     let b = bitcast<i32>(faces[36 * f + 25]);
     let m = slots[s + 15u];
-    var a = p.paper_k * m;
-    if (p.radius_law != RADIUS_PAPER) {
-        a = pow(m / p.rho / bodies[40 * b + 15], 1.0 / 3.0) * bodies[40 * b + 16];
-    }
+    let a = shape_contact_radius(m, p.rho, bodies[40 * b + 15], bodies[40 * b + 16],
+                                 p.radius_law, p.paper_k);
     points[i] = vec4<f32>(x, a);
     groups[i] = b;
     atomicMax(&a_max[0], bitcast<u32>(max(a, 0.0)));

@@ -30,13 +30,11 @@ struct P {
 @group(0) @binding(4) var<storage, read> drops: array<f32>;
 @group(0) @binding(5) var<storage, read_write> out: array<atomic<u32>>;
 
-const RADIUS_PAPER: i32 = 1;
+//! include lib_shape.wgsl
 const PROFILE_PAPER: i32 = 1;
 
 fn contact_radius(m: f32) -> f32 {
-    if (p.radius_law == RADIUS_PAPER) { return p.paper_k * m; }
-    let vol = m / p.rho;
-    return pow(vol / p.cap_factor, 1.0 / 3.0) * p.sin_theta;
+    return shape_contact_radius(m, p.rho, p.cap_factor, p.sin_theta, p.radius_law, p.paper_k);
 }
 
 fn ju_of(f: i32) -> vec3<f32> {

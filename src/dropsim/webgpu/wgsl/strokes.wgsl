@@ -20,16 +20,14 @@ struct P {
 @group(0) @binding(5) var<storage, read> erf_table: array<f32>;
 @group(0) @binding(6) var<storage, read_write> wet: array<atomic<u32>>;
 
-const RADIUS_PAPER: i32 = 1;
+//! include lib_shape.wgsl
 const STROKE_PEAK: f32 = 0.85;
 const STROKE_SOFT: f32 = 1.0;
 const ERF_TOP: f32 = 4.0;
 const ERF_STEPS: f32 = 2048.0;
 
 fn contact_radius(m: f32) -> f32 {
-    if (p.radius_law == RADIUS_PAPER) { return p.paper_k * m; }
-    let vol = m / p.rho;
-    return pow(vol / p.cap_factor, 1.0 / 3.0) * p.sin_theta;
+    return shape_contact_radius(m, p.rho, p.cap_factor, p.sin_theta, p.radius_law, p.paper_k);
 }
 
 fn finite(x: f32) -> bool { return abs(x) <= 3.4028234e38; }

@@ -52,7 +52,7 @@ const MOVING: i32 = 0;
 const STOPPED: i32 = 1;
 const PINNED_AT_REST: i32 = 2;
 const LEFT: i32 = 3;
-const RADIUS_PAPER: i32 = 1;
+//! include lib_shape.wgsl
 const PI: f32 = 3.141592653589793;
 
 //! include lib_surface.wgsl
@@ -73,9 +73,7 @@ fn rot_mul(b: i32, v: vec3<f32>) -> vec3<f32> {
 
 // ---------------------------------------------------------------- the laws
 fn contact_radius(m: f32, b: i32) -> f32 {
-    if (p.radius_law == RADIUS_PAPER) { return p.paper_k * m; }
-    let vol = m / p.rho;
-    return pow(vol / bf(b, 15), 1.0 / 3.0) * bf(b, 16);
+    return shape_contact_radius(m, p.rho, bf(b, 15), bf(b, 16), p.radius_law, p.paper_k);
 }
 fn wind_drag(a: f32, b: i32, n: vec3<f32>, rel: vec3<f32>) -> vec3<f32> {
     let wind = bv3(b, 3);

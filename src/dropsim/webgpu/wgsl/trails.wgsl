@@ -21,7 +21,7 @@ struct P {
 @group(0) @binding(5) var<storage, read> reqs: array<f32>;
 @group(0) @binding(6) var<storage, read_write> outs: array<f32>;
 
-const RADIUS_PAPER: i32 = 1;
+//! include lib_shape.wgsl
 
 //! include lib_surface.wgsl
 
@@ -36,10 +36,8 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     let back = vec3<f32>(reqs[q + 5u], reqs[q + 6u], reqs[q + 7u]);
     let b = face_body(f0);
     let m = reqs[q + 8u];
-    var a = p.paper_k * m;
-    if (p.radius_law != RADIUS_PAPER) {
-        a = pow(m / p.rho / bodies[40 * b + 15], 1.0 / 3.0) * bodies[40 * b + 16];
-    }
+    let a = shape_contact_radius(m, p.rho, bodies[40 * b + 15], bodies[40 * b + 16],
+                                 p.radius_law, p.paper_k);
     let span = p.trail_spacing * a;
     for (var j = 0; j < k; j++) {
         let o = 8u * (64u * r + u32(j));
