@@ -106,10 +106,11 @@ class Painter:
         """The painter of one body of a scene (a Body, its index or its name). On a scene of
         the WebGPU engine (``Scene(device="wgpu")``) the maps' "auto" backend is "wgpu"."""
         b = scene.body(body)
-        if getattr(scene, "engine", "warp") == "wgpu" and (params or MapParams()).backend == "auto":
+        params = params or MapParams()
+        if getattr(scene, "engine", "warp") == "wgpu" and params.backend == "auto":
             import dataclasses
 
-            params = dataclasses.replace(params or MapParams(), backend="wgpu")
+            params = dataclasses.replace(params, backend="wgpu")
         return cls(b.atlas, scene.pool, face_offset=b.face_offset, material=b.material,
                    water=scene.water, surface=scene.params, params=params, device=scene.device)
 

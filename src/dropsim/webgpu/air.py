@@ -10,7 +10,7 @@ import numpy as np
 
 from ..physics.pool import AIR
 from .bvh import flat_bvh, join_bvhs
-from .engine import engine as default_engine
+from .engine import engine as default_engine, line_groups
 
 __all__ = ["AirStep", "FLYING", "LANDED", "LOST"]
 
@@ -66,8 +66,7 @@ class AirStep:
                       *_vec(ap.gravity), *_vec(ap.wind),
                       int(ap.drag_law), float(ap.kill_y), *_vec(ap.lo), *_vec(ap.hi),
                       int(self.n_bodies), int(n))
-        g = (max(n, 1) + 63) // 64
-        e.run("air", (min(g, 65535), (g + 65534) // 65535, 1), u, self.drops, e.buffer(bod),
+        e.run("air", line_groups(n), u, self.drops, e.buffer(bod),
               self.nodes, self.tris, self.hits)
         out = e.read(self.drops, np.float32, (self.capacity, 12))[:n]
         h = e.read(self.hits, np.float32, (self.capacity, 8))[:n]

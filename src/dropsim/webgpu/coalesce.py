@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..params import SurfaceParams, choice_code
+from .engine import line_groups
 from .grid import Grid
 
 __all__ = ["Coalesce"]
@@ -41,8 +42,7 @@ class Coalesce:
         e, s = self.engine, self.s
         n = s.n
         bodies = e.buffer(s.bodies(bs))
-        g = (max(n, 1) + 63) // 64
-        groups = (min(g, 65535), (g + 65534) // 65535, 1)
+        groups = line_groups(n)
         e.clear(self.a_max)
         e.clear(self.merged)
         e.run("coalesce_points", groups, e.uniform(int(n), int(sp.radius_law), float(sp.paper_k),

@@ -23,8 +23,8 @@ import numpy as np
 
 from ..base.safety import UserError
 
-__all__ = ["Engine", "EngineError", "engine", "wgsl_source", "WGSL_DIR", "ADAPTER_ORDER",
-           "INCLUDE"]
+__all__ = ["Engine", "EngineError", "engine", "wgsl_source", "line_groups", "WGSL_DIR",
+           "ADAPTER_ORDER", "INCLUDE", "MAX_GROUPS"]
 
 #: the WGSL files (the browser package loads the same files)
 WGSL_DIR = Path(__file__).with_name("wgsl")
@@ -260,6 +260,17 @@ class Engine:
                 self._pass.end()
             self.device.queue.submit([self._encoder.finish()])
             self._encoder = self._pass = None
+
+
+#: the most workgroups a dispatch takes along one axis (WebGPU's default limit)
+MAX_GROUPS = 65535
+
+
+def line_groups(n: int, per: int = 64) -> tuple:
+    """Workgroups for ``n`` invocations of a program whose workgroups are ``per`` wide and
+    that numbers them ``g.y * 65535 * per + g.x`` (x up to :data:`MAX_GROUPS`, then y)."""
+    g = (max(int(n), 1) + per - 1) // per
+    return (min(g, MAX_GROUPS), (g + MAX_GROUPS - 1) // MAX_GROUPS, 1)
 
 
 _ENGINE: dict = {}

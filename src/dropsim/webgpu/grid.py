@@ -12,17 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .engine import engine as default_engine
+from .engine import MAX_GROUPS, engine as default_engine, line_groups
 
 __all__ = ["scan", "Grid", "SCAN_BLOCK"]
 
 #: elements a workgroup of scan_block.wgsl scans
 SCAN_BLOCK = 512
-
-
-def _groups(n, per=64):
-    g = (max(int(n), 1) + per - 1) // per
-    return (min(g, 65535), (g + 65534) // 65535, 1)
 
 
 def scan(buf, n: int, eng=None, _tmp=None):
@@ -33,8 +28,8 @@ def scan(buf, n: int, eng=None, _tmp=None):
     blocks = (int(n) + SCAN_BLOCK - 1) // SCAN_BLOCK
     if n <= 0:
         return
-    if blocks > 65535:
-        raise ValueError(f"scan of {n} elements: at most {65535 * SCAN_BLOCK}")
+    if blocks > MAX_GROUPS:
+        raise ValueError(f"scan of {n} elements: at most {MAX_GROUPS * SCAN_BLOCK}")
     sums = e.buffer(size=blocks * 4)
     u = e.uniform(int(n), 0, 0, 0)
     e.run("scan_block", (blocks, 1, 1), u, buf, sums)
@@ -76,14 +71,14 @@ class Grid:
         self.n = int(n)
         e.clear(self.counts)
         e.clear(self.fill)
-        e.run("grid_count", _groups(n), e.uniform(int(n), self.dim, float(cell), 0), points,
-              groups, self.counts, self.cell_of)
+        e.run("grid_count", line_groups(n), e.uniform(int(n), self.dim, float(cell), 0),
+              points, groups, self.counts, self.cell_of)
         e.copy(self.counts, self.starts)
         scan(self.starts, self.cells, e)
         un = e.uniform(int(n), 0, 0, 0)
-        e.run("grid_scatter", _groups(n), un, self.cell_of, self.starts, self.fill,
+        e.run("grid_scatter", line_groups(n), un, self.cell_of, self.starts, self.fill,
               self.scattered)
-        e.run("grid_rank", _groups(n), un, self.cell_of, self.starts, self.counts,
+        e.run("grid_rank", line_groups(n), un, self.cell_of, self.starts, self.counts,
               self.scattered, self.sorted)
 
     def read(self) -> dict:

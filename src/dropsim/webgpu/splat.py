@@ -15,7 +15,7 @@ import numpy as np
 
 from ..maps.splat import erf_table
 from ..physics.pool import FREE, SURFACE
-from .engine import engine as default_engine
+from .engine import engine as default_engine, line_groups
 
 __all__ = ["GpuSplat", "pack_drops", "DROP_WORDS"]
 
@@ -83,11 +83,6 @@ class GpuSplat:
         return self.engine.uniform(self.R, self.n_faces, self.face_offset, n, rho, capf, sin_t,
                                    cos_t, law, pk, *tail)
 
-    @staticmethod
-    def _groups(n):
-        g = (max(n, 1) + 63) // 64
-        return (min(g, 65535), (g + 65534) // 65535, 1)
-
     def splat(self, pool) -> object:
         """Draw the pool's surface droplets (its high-water slots) into ``raw``; returns it.
         The slots drawn become the strokes' "now" (:meth:`strokes`)."""
@@ -100,8 +95,8 @@ class GpuSplat:
         before[:k] = self.last[:k]
         e.write(self.drops, self.now)
         e.write(self.prev, before)
-        e.run("clear", self._groups(2 * self.R * self.R), self.u_clear, self.raw)
-        e.run("splat", self._groups(n), self._uniform(n, (self.profile, SURFACE)), self.texel,
+        e.run("clear", line_groups(2 * self.R * self.R), self.u_clear, self.raw)
+        e.run("splat", line_groups(n), self._uniform(n, (self.profile, SURFACE)), self.texel,
               self.face, self.he, self.drops, self.raw)
         return self.raw
 
@@ -111,7 +106,7 @@ class GpuSplat:
         e = self.engine
         n = len(self.now)
         e.write(self.wet, np.ascontiguousarray(wet, np.float32))
-        e.run("strokes", self._groups(n), self._uniform(n, (SURFACE, 0)), self.texel,
+        e.run("strokes", line_groups(n), self._uniform(n, (SURFACE, 0)), self.texel,
               self.face, self.drops, self.prev, self.erf, self.wet)
         wet[...] = e.read(self.wet, np.float32, wet.shape)
         self.last = self.now

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .engine import engine as default_engine
+from .engine import engine as default_engine, line_groups
 
 __all__ = ["SurfaceStep", "NONE", "DETACHED", "EVAPORATED", "FILM"]
 
@@ -119,8 +119,7 @@ class SurfaceStep:
         n = self.write_slots(st) if st is not None else self.n
         vals = [int(getattr(sp, k)) if k in _INTS else float(getattr(sp, k)) for k in _STEP]
         u = e.uniform(*vals, int(n), 0, 0, 0)
-        g = (max(n, 1) + 63) // 64
-        e.run("surface", (min(g, 65535), (g + 65534) // 65535, 1), u, self.corners, self.faces,
+        e.run("surface", line_groups(n), u, self.corners, self.faces,
               self.hes, e.buffer(self.bodies(bs)), self.slots, self.outs)
         out = self.read_slots(n)
         o = e.read(self.outs, np.float32, (self.capacity, 8))[:n]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..physics.pool import SURFACE, TRAIL
+from .engine import line_groups
 
 __all__ = ["GpuTrails", "lay", "MAX_TRAILS"]
 
@@ -35,8 +36,7 @@ class GpuTrails:
         outs = e.buffer(size=max(n, 1) * MAX_TRAILS * 8 * 4)
         u = e.uniform(int(n), int(sp.seam_mode), int(sp.max_walk), int(sp.radius_law),
                       float(sp.paper_k), float(sp.rho), float(sp.trail_spacing), 0.0)
-        g = (max(n, 1) + 63) // 64
-        e.run("trails", (min(g, 65535), (g + 65534) // 65535, 1), u, s.corners, s.faces, s.hes,
+        e.run("trails", line_groups(n), u, s.corners, s.faces, s.hes,
               e.buffer(s.bodies(bs)), e.buffer(q), outs)
         o = e.read(outs, np.float32, (max(n, 1), MAX_TRAILS, 8))[:n]
         return {"arrived": o[..., 0] == 1.0, "face": o.view(np.int32)[..., 1],
