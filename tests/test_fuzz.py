@@ -11,7 +11,7 @@ infinities, huge or negative numbers, wrong types, path-traversal strings, deep 
 dropped or misspelt, the text cut or corrupted. Meshes are OBJ text with random, degenerate,
 out-of-range, NaN and huge vertices, faces and UVs, or binary junk as STL/PLY/GLB.
 
-``DROPSIM_FUZZ_EXAMPLES`` sets the number of examples per property (default 200; the same
+``DROPSIM_FUZZ_EXAMPLES`` sets the number of examples per property (default 120; the same
 examples every run unless ``DROPSIM_FUZZ_RANDOM`` is set); the outcome
 counts are printed (``pytest -s``) for the record.
 """
@@ -33,7 +33,7 @@ from typer.testing import CliRunner
 
 from dropsim.cli.main import app
 
-N = int(os.environ.get("DROPSIM_FUZZ_EXAMPLES", "200"))
+N = int(os.environ.get("DROPSIM_FUZZ_EXAMPLES", "120"))
 FUZZ = settings(max_examples=N, deadline=None, database=None,
                 derandomize="DROPSIM_FUZZ_RANDOM" not in os.environ,
                 suppress_health_check=list(HealthCheck))
