@@ -28,6 +28,8 @@ def main(
     mass: float = typer.Option(1e-5, "--mass", help="Droplet mass in kg for the force field."),
     bits: int = typer.Option(16, "--bits", help="Bit depth of the jump and force PNGs (8 or 16)."),
     device: str = typer.Option(None, "--device", help="Engine: a Warp device (cpu, cuda:0) or wgpu (WGSL on the WebGPU adapter wgpu picks)."),
+    web: bool = typer.Option(False, "--web", help="Also write NAME.web.glb, the body for the "
+                                                  "browser package (web/)."),
 ):
     """Bake a mesh's atlas and write the textures of the paper and their lossless versions."""
     g = parse_vec3(gravity, "--gravity")
@@ -39,3 +41,8 @@ def main(
     with user_errors():
         bake_to_folder(mesh, resolution, out, band=band, scale=scale, unwrap=unwrap, gravity=g,
                        wind=w, mass=mass, bits=bits, device=device, say=console.print)
+        if web:
+            from .export_mesh import run_export_web
+
+            for q in run_export_web(out):
+                console.print(f"wrote {q}")

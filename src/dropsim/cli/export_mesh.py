@@ -9,11 +9,10 @@ import typer
 from .common import console, user_errors
 
 
-def run_export_mesh(path, out=None) -> list[Path]:
-    """Write ``NAME.obj`` and ``NAME.glb`` for a bake folder (or its ``atlas.npz``) or for each
-    body of a run folder; into ``out`` (default: the folder itself). Returns the paths."""
+def atlases(path):
+    """(atlas, name or None) of a bake folder (or its ``atlas.npz``), or of each body of a run
+    folder; and the folder."""
     from ..geometry.atlas import Atlas
-    from ..io.meshfile import export_mesh
     from ..io.run import read_manifest
     from ..base.safety import FileProblem
     from ..io.scenefile import build_bodies, parse_scene
@@ -23,10 +22,8 @@ def run_export_mesh(path, out=None) -> list[Path]:
         raise FileProblem(f"{p}: no such file or folder; give a bake folder (with atlas.npz), "
                           "an atlas.npz or a run folder (with manifest.json)")
     folder = p if p.is_dir() else p.parent
-    dest = Path(out) if out is not None else folder
     if p.is_file() or (p / "atlas.npz").exists():
-        atlas = Atlas.load(p if p.is_file() else p / "atlas.npz")
-        return export_mesh(atlas, dest)
+        return [(Atlas.load(p if p.is_file() else p / "atlas.npz"), None)], folder
     man = read_manifest(p)
     if man is None:
         raise FileProblem(f"{p}: neither a bake folder (atlas.npz) nor a run folder "
@@ -36,10 +33,30 @@ def run_export_mesh(path, out=None) -> list[Path]:
         raise FileProblem(f"{p / 'manifest.json'}: no scene_data; the run folder is damaged")
     name = man.get("scene") if isinstance(man.get("scene"), str) else "scene"
     spec = parse_scene(data, base_dir=str(man.get("scene_dir", ".")), name=name)
+    return [(atlas, b.name) for b, atlas, _ in build_bodies(spec)], folder
+
+
+def run_export_mesh(path, out=None) -> list[Path]:
+    """Write ``NAME.obj`` and ``NAME.glb`` for a bake folder (or its ``atlas.npz``) or for each
+    body of a run folder; into ``out`` (default: the folder itself). Returns the paths."""
+    from ..io.meshfile import export_mesh
+
+    found, folder = atlases(path)
+    dest = Path(out) if out is not None else folder
     paths = []
-    for b, atlas, _ in build_bodies(spec):
-        paths += export_mesh(atlas, dest, b.name)
+    for atlas, name in found:
+        paths += export_mesh(atlas, dest, name)
     return paths
+
+
+def run_export_web(path, out=None) -> list[Path]:
+    """Write ``NAME.web.glb`` (:mod:`dropsim.io.web`) for a bake folder or for each body of a
+    run folder; into ``out`` (default: the folder itself). Returns the paths."""
+    from ..io.web import write_web_body
+
+    found, folder = atlases(path)
+    dest = Path(out) if out is not None else folder
+    return [write_web_body(atlas, dest, name) for atlas, name in found]
 
 
 def main(path: Path = typer.Argument(..., help="A bake folder (or its atlas.npz) or a run "
@@ -49,5 +66,17 @@ def main(path: Path = typer.Argument(..., help="A bake folder (or its atlas.npz)
     """Write the mesh with the UVs the maps use (NAME.obj, NAME.glb with tangents)."""
     with user_errors():
         paths = run_export_mesh(path, out)
+    for q in paths:
+        console.print(f"wrote {q}")
+
+
+def main_web(path: Path = typer.Argument(..., help="A bake folder (or its atlas.npz) or a run "
+                                                   "folder."),
+             out: Path = typer.Option(None, "-o", "--out", help="Output folder (default: "
+                                                                "PATH's folder).")):
+    """Write NAME.web.glb: the mesh with the maps' UVs and the tables the browser package's
+    engine reads (web/)."""
+    with user_errors():
+        paths = run_export_web(path, out)
     for q in paths:
         console.print(f"wrote {q}")

@@ -94,8 +94,11 @@ def _pad4(b: bytes, fill: bytes = b"\x00") -> bytes:
     return b + fill * (-len(b) % 4)
 
 
-def write_glb(atlas, path, name: str | None = None) -> Path:
-    """Binary glTF 2.0 with POSITION, NORMAL, TANGENT, TEXCOORD_0 (glTF's v down) and indices."""
+def write_glb(atlas, path, name: str | None = None, tables: dict | None = None,
+              engine: dict | None = None) -> Path:
+    """Binary glTF 2.0 with POSITION, NORMAL, TANGENT, TEXCOORD_0 (glTF's v down) and indices.
+    ``tables`` ({name: 2-D 32-bit array}) go in as more buffer views, named with ``engine``
+    in ``extras.dropsim.engine`` (:mod:`dropsim.io.web`)."""
     path = Path(path)
     cv = corner_vertices(atlas)
     n = len(cv["position"])
@@ -123,6 +126,15 @@ def write_glb(atlas, path, name: str | None = None) -> Path:
     accessors.append({"bufferView": len(views) - 1, "componentType": 5125 if big else 5123,
                       "count": int(idx.size), "type": "SCALAR"})
     blob += _pad4(idx.tobytes())
+    named = {}
+    for key, a in (tables or {}).items():
+        a = np.ascontiguousarray(a)
+        if a.dtype.itemsize != 4 or a.ndim != 2:
+            raise ValueError(f"table {key!r}: need a 2-D array of 32-bit words")
+        named[key] = {"bufferView": len(views), "rows": int(a.shape[0]),
+                      "words": int(a.shape[1])}
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": a.nbytes})
+        blob += _pad4(a.astype(a.dtype.newbyteorder("<")).tobytes())
     label = name or atlas.name
     gltf = {
         "asset": {"version": "2.0", "generator": f"dropsim {__version__}"},
@@ -140,6 +152,8 @@ def write_glb(atlas, path, name: str | None = None) -> Path:
         "extras": {"dropsim": {"uv_convention": "the maps' row 0 is glTF v = 0",
                                "space": "object, metres"}},
     }
+    if engine is not None or named:
+        gltf["extras"]["dropsim"]["engine"] = {**(engine or {}), "tables": named}
     with atomic_path(path) as tmp:
         Path(tmp).write_bytes(glb_pack(gltf, blob))
     return path

@@ -13,7 +13,7 @@ import numpy as np
 
 from .engine import engine as default_engine, line_groups
 
-__all__ = ["SurfaceStep", "NONE", "DETACHED", "EVAPORATED", "FILM"]
+__all__ = ["SurfaceStep", "tables", "NONE", "DETACHED", "EVAPORATED", "FILM"]
 
 NONE, DETACHED, EVAPORATED, FILM = 0, 1, 2, 3
 
@@ -29,6 +29,38 @@ def _np(a):
     return np.asarray(a.numpy())
 
 
+def tables(sm) -> dict:
+    """The model's tables as surface.wgsl reads them (float32 words, ints as their bits):
+    "corners" (3F, 8), "faces" (F, 36) and "hes" (max(H, 1), 20) of the Warp engine's
+    ``SurfaceModel`` ``sm`` (the layouts are in the program's header). The browser package
+    reads the same tables from ``dropsim export-web``'s file."""
+    pos, uv, nrm = _np(sm.corner_pos), _np(sm.corner_uv), _np(sm.corner_nrm)
+    corners = np.zeros((len(pos), 8), np.float32)
+    corners[:, 0:3], corners[:, 3:5], corners[:, 5:8] = pos, uv, nrm
+    F = len(_np(sm.face_normal))
+    faces = np.zeros((F, 36), np.float32)
+    faces[:, 0:3], faces[:, 3:6], faces[:, 6:9] = (_np(sm.face_normal), _np(sm.face_T),
+                                                   _np(sm.face_B))
+    faces[:, 9:13] = _np(sm.face_shape).reshape(F, 4)
+    faces[:, 13:19] = _np(sm.face_J).reshape(F, 6)
+    faces[:, 19:25] = _np(sm.face_pinv).reshape(F, 6)
+    fi = faces.view(np.int32)
+    fi[:, 25] = _np(sm.face_body)
+    for c in range(3):
+        fi[:, 26 + 3 * c] = _np(sm.nbr).reshape(F, 3)[:, c]
+        fi[:, 27 + 3 * c] = _np(sm.nbr_corner).reshape(F, 3)[:, c]
+        fi[:, 28 + 3 * c] = _np(sm.border).reshape(F, 3)[:, c]
+    H = len(_np(sm.he_face))
+    hes = np.zeros((max(H, 1), 20), np.float32)
+    hi = hes.view(np.int32)
+    if H:
+        hi[:H, 0], hi[:H, 1], hi[:H, 2] = _np(sm.he_face), _np(sm.he_corner), _np(sm.he_twin)
+        hes[:H, 3:7] = _np(sm.he_uv).reshape(H, 4)
+        hes[:H, 7:11] = _np(sm.he_twin_uv).reshape(H, 4)
+        hes[:H, 11:20] = _np(sm.he_rot).reshape(H, 9)
+    return {"corners": corners, "faces": faces, "hes": hes}
+
+
 class SurfaceStep:
     """The surface step of a scene model's ``SurfaceModel`` ``sm`` for pools of up to
     ``capacity`` slots."""
@@ -36,31 +68,9 @@ class SurfaceStep:
     def __init__(self, sm, capacity: int, eng=None):
         e = self.engine = eng or default_engine()
         self.capacity = int(capacity)
-        pos, uv, nrm = _np(sm.corner_pos), _np(sm.corner_uv), _np(sm.corner_nrm)
-        corners = np.zeros((len(pos), 8), np.float32)
-        corners[:, 0:3], corners[:, 3:5], corners[:, 5:8] = pos, uv, nrm
-        F = len(_np(sm.face_normal))
-        faces = np.zeros((F, 36), np.float32)
-        faces[:, 0:3], faces[:, 3:6], faces[:, 6:9] = (_np(sm.face_normal), _np(sm.face_T),
-                                                       _np(sm.face_B))
-        faces[:, 9:13] = _np(sm.face_shape).reshape(F, 4)
-        faces[:, 13:19] = _np(sm.face_J).reshape(F, 6)
-        faces[:, 19:25] = _np(sm.face_pinv).reshape(F, 6)
-        fi = faces.view(np.int32)
-        fi[:, 25] = _np(sm.face_body)
-        for c in range(3):
-            fi[:, 26 + 3 * c] = _np(sm.nbr).reshape(F, 3)[:, c]
-            fi[:, 27 + 3 * c] = _np(sm.nbr_corner).reshape(F, 3)[:, c]
-            fi[:, 28 + 3 * c] = _np(sm.border).reshape(F, 3)[:, c]
-        H = len(_np(sm.he_face))
-        hes = np.zeros((max(H, 1), 20), np.float32)
-        hi = hes.view(np.int32)
-        if H:
-            hi[:H, 0], hi[:H, 1], hi[:H, 2] = _np(sm.he_face), _np(sm.he_corner), _np(sm.he_twin)
-            hes[:H, 3:7] = _np(sm.he_uv).reshape(H, 4)
-            hes[:H, 7:11] = _np(sm.he_twin_uv).reshape(H, 4)
-            hes[:H, 11:20] = _np(sm.he_rot).reshape(H, 9)
-        self.corners, self.faces, self.hes = e.buffer(corners), e.buffer(faces), e.buffer(hes)
+        t = tables(sm)
+        self.corners, self.faces, self.hes = (e.buffer(t["corners"]), e.buffer(t["faces"]),
+                                              e.buffer(t["hes"]))
         self.slots = e.buffer(size=self.capacity * 24 * 4)
         self.n = 0
         self.outs = e.buffer(size=self.capacity * 8 * 4)

@@ -1,0 +1,120 @@
+"""A body for the browser package (``web/``): ``dropsim export-web`` and ``dropsim bake --web``.
+
+One binary glTF file, ``NAME.web.glb``, that any glTF loader reads as the mesh with the maps'
+UVs (the file :func:`dropsim.io.meshfile.write_glb` writes: POSITION, NORMAL, TANGENT,
+TEXCOORD_0, indices), and that the package's engine reads for the tables its WGSL programs
+need. The tables are extra buffer views of the same binary chunk, named in
+``extras.dropsim.engine``::
+
+    "engine": {"format": "dropsim-web-body", "version": 1,
+               "resolution": R, "triangles": F, "islands": I, "area": m^2,
+               "tables": {"corners": {"bufferView": k, "rows": 3F, "words": 8}, ...}}
+
+Each table is little-endian 32-bit words, ``rows`` x ``words``, floats with the integers stored
+as their bits; the layouts are the ones ``webgpu/wgsl/surface.wgsl`` states in its header
+(:func:`dropsim.webgpu.surface.tables` makes them):
+
+- ``corners`` (3 a face): object-space position (3), atlas uv (2, v up), corner normal (3);
+- ``faces``: normal, T, B, shape operator, Jacobian, its pseudo-inverse, body, then per edge
+  the neighbour face, its corner and the border half-edge (-1: none);
+- ``hes`` (border half-edges, at least one row): face, corner, twin, the uvs of both ends and
+  of the twin's, the hinge rotation.
+
+:func:`params_schema` is the parameters the page accepts, as the scene file names them, with
+the same defaults, units and ranges (``web/src/params.js`` is generated from it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..params import Environment, Material, SurfaceParams, Water
+from .meshfile import file_label, write_glb
+
+__all__ = ["write_web_body", "params_schema", "params_module", "WEB_FORMAT", "WEB_VERSION"]
+
+WEB_FORMAT, WEB_VERSION = "dropsim-web-body", 1
+#: the parameter tables the page accepts, by their scene file names
+SCHEMA_CLASSES = {"water": Water, "material": Material, "surface": SurfaceParams,
+                  "environment": Environment}
+
+
+def write_web_body(atlas, out_dir, name: str | None = None) -> Path:
+    """Write ``NAME.web.glb`` for ``atlas`` into ``out_dir``; returns its path."""
+    from ..physics.model import build_model
+    from ..webgpu.surface import tables
+
+    sm = build_model([atlas], device="cpu")[0]
+    t = tables(sm)
+    a = np.asarray(atlas.vertices, np.float64)[np.asarray(atlas.faces)]
+    area = float(0.5 * np.linalg.norm(np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]),
+                                      axis=1).sum())
+    info = {"format": WEB_FORMAT, "version": WEB_VERSION,
+            "resolution": int(atlas.resolution), "triangles": int(len(atlas.faces)),
+            "islands": int(atlas.n_islands), "area": area}
+    label = file_label(name or atlas.name)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return write_glb(atlas, out / f"{label}.web.glb", label, tables=t, engine=info)
+
+
+def _field(f):
+    md = f.metadata
+    d = {"name": f.name, "doc": md.get("doc", "")}
+    if "vector" in md or ("unit" in md and isinstance(f.default, tuple)):
+        d.update(kind="vector", n=md.get("vector", 3), default=list(f.default or ()),
+                 unit=md.get("vunit") or md.get("unit") or "", most=md.get("most"),
+                 positive=bool(md.get("positive")),
+                 lo=md.get("lo") if "vector" in md else None,
+                 hi=md.get("hi") if "vector" in md else None,
+                 length=md.get("length") if "vector" in md else md.get("hi"))
+        return d
+    if md.get("choices"):
+        kind = "bool" if isinstance(md["choices"][0], bool) else "choice"
+        d.update(kind=kind, choices=list(md["choices"]), default=f.default)
+        return d
+    whole = isinstance(f.default, int) and not isinstance(f.default, bool)
+    d.update(kind="int" if whole else "number", default=f.default, unit=md["unit"],
+             lo=md["lo"], hi=md["hi"], lo_open=bool(md["lo_open"]), hi_open=bool(md["hi_open"]),
+             inf_ok=bool(md["inf_ok"]), auto=md.get("auto") or "")
+    return d
+
+
+def params_schema() -> dict:
+    """{table: {"class": name, "fields": [...]}} of the parameters the browser package takes
+    (every field the scene file's table has, with its default, unit and range)."""
+    out = {}
+    for table, cls in SCHEMA_CLASSES.items():
+        fields = [_field(f) for f in dataclasses.fields(cls)
+                  if not f.name.startswith("_") and ("unit" in f.metadata
+                                                     or "vector" in f.metadata)]
+        out[table] = {"class": cls.__name__, "fields": fields}
+    return out
+
+
+def params_module() -> str:
+    """The text of ``web/src/params.js`` (an ES module of :func:`params_schema`)."""
+    def clean(x):
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [clean(v) for v in x]
+        return x
+
+    body = json.dumps(clean(params_schema()), indent=1, sort_keys=True)
+    return ("// Generated by `python -m dropsim.io.web` from dropsim.params: the parameters the\n"
+            "// page takes, with the scene file's names, defaults, units and ranges. Do not edit.\n"
+            f"export default {body};\n")
+
+
+if __name__ == "__main__":                       # python -m dropsim.io.web > web/src/params.js
+    import sys
+
+    sys.stdout.write(params_module())

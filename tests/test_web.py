@@ -1,0 +1,499 @@
+"""The browser package (web/): `dropsim export-web`'s body file, the parameters the page takes,
+and the page's engine in headless chromium on SwiftShader's WebGPU against the Python engines.
+
+The page runs the same WGSL files as `--device wgpu` (surface.wgsl, then surface_events.wgsl
+for the pool's events on the GPU). Its droplets are compared with the Python WebGPU engine's
+(lavapipe) on the same scene: the two are different drivers compiling the same program (their
+sqrt, sin, cos and fused multiply-adds round differently in the last bits), so the droplets
+that stay on the surface are compared within 1e-5 m after 30 frame steps, and 98 % of them on
+the same face. .ci/run installs chromium; elsewhere the browser tests are skipped with the
+reason.
+"""
+
+from __future__ import annotations
+
+import functools
+import http.server
+import json
+import shutil
+import subprocess
+import tarfile
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dropsim.base.files import glb_unpack
+
+ROOT = Path(__file__).parent.parent
+WGSL = ROOT / "src" / "dropsim" / "webgpu" / "wgsl"
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+try:
+    from playwright.sync_api import sync_playwright
+except ImportError:                                 # pragma: no cover
+    sync_playwright = None
+#: WebGPU in headless chromium on the CPU (../shared/NOTES.md)
+ARGS = ["--enable-unsafe-webgpu", "--enable-features=Vulkan", "--use-vulkan=swiftshader",
+        "--use-webgpu-adapter=swiftshader", "--no-sandbox", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+browser_only = pytest.mark.skipif(
+    CHROMIUM is None or sync_playwright is None,
+    reason="needs Debian's chromium (apt-get install chromium; .ci/run installs it) and "
+           "playwright (in the test extra)")
+
+
+def _body(name="plane", resolution=64):
+    from dropsim.geometry import shapes
+    from dropsim.geometry.atlas import bake_cached
+
+    return bake_cached(shapes.builtin(name), resolution)[0]
+
+
+# ------------------------------------------------------------------ the file, the parameters
+
+def test_the_web_body_is_a_gltf_mesh_with_the_tables_the_wgsl_surface_step_reads(tmp_path):
+    import trimesh
+
+    from dropsim.io.web import write_web_body
+    from dropsim.physics.model import build_model
+    from dropsim.webgpu.surface import tables
+
+    atlas = _body("bunny", 64)
+    path = write_web_body(atlas, tmp_path)
+    assert path.name == "bunny.web.glb"
+    gltf, blob = glb_unpack(path.read_bytes())
+    eng = gltf["extras"]["dropsim"]["engine"]
+    assert eng["format"] == "dropsim-web-body" and eng["version"] == 1
+    assert eng["triangles"] == len(atlas.faces) and eng["islands"] == atlas.n_islands > 1
+    want = tables(build_model([atlas], device="cpu")[0])
+    for key, t in eng["tables"].items():
+        v = gltf["bufferViews"][t["bufferView"]]
+        got = np.frombuffer(blob[v["byteOffset"]:v["byteOffset"] + v["byteLength"]], "<f4")
+        np.testing.assert_array_equal(got.view("<i4"), want[key].reshape(-1).view(np.int32))
+        assert (t["rows"], t["words"]) == want[key].shape
+    assert set(eng["tables"]) == {"corners", "faces", "hes"}
+    mesh = trimesh.load(path, force="mesh")               # any glTF loader reads the mesh
+    assert len(mesh.faces) == len(atlas.faces)
+    np.testing.assert_allclose(mesh.area, eng["area"], rtol=1e-5)
+
+
+def test_export_web_and_bake_web_write_the_body_and_refuse_what_is_not_a_bake(tmp_path):
+    from typer.testing import CliRunner
+
+    from dropsim.cli.main import app
+
+    r = CliRunner().invoke(app, ["bake", "builtin:cube", "-r", "32", "-o", str(tmp_path / "b"),
+                                 "--web"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "b" / "cube.web.glb").stat().st_size > 1000
+    r = CliRunner().invoke(app, ["export-web", str(tmp_path / "b"), "-o", str(tmp_path / "w")])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "w" / "cube.web.glb").read_bytes() == \
+        (tmp_path / "b" / "cube.web.glb").read_bytes()
+    (tmp_path / "empty").mkdir()
+    for bad in (tmp_path / "nothing", tmp_path / "empty"):
+        r = CliRunner().invoke(app, ["export-web", str(bad)])
+        assert r.exit_code == 2 and "error:" in r.output and "Traceback" not in r.output
+        assert "bake folder" in r.output
+
+
+def test_the_packages_parameters_are_the_scene_files():
+    """web/src/params.js is generated from dropsim.params (python -m dropsim.io.web): every
+    key of the scene file's water, material, surface and environment tables, with its default
+    and range."""
+    from dropsim.io.web import params_module, params_schema
+    from dropsim.params import Environment, Material, SurfaceParams, Water
+
+    assert (ROOT / "web" / "src" / "params.js").read_text() == params_module(), \
+        "web/src/params.js is stale: python -m dropsim.io.web > web/src/params.js"
+    s = params_schema()
+    for table, cls in (("water", Water), ("material", Material), ("surface", SurfaceParams),
+                       ("environment", Environment)):
+        names = {f["name"] for f in s[table]["fields"]}
+        assert names == {k for k in cls.__dataclass_fields__ if not k.startswith("_")}
+    ca = next(f for f in s["material"]["fields"] if f["name"] == "contact_angle")
+    assert (ca["default"], ca["lo"], ca["hi"], ca["unit"]) == (90.0, 1.0, 170.0, "deg")
+
+
+def test_the_surface_events_program_applies_events_as_the_python_host_does():
+    """surface_events.wgsl (the page's pool on the GPU) against the host's bookkeeping of
+    webgpu/stages.py: detached to the air with this step's evaporation counted, evaporated
+    away and film freed with their mass in the ledger, the others' evaporation added."""
+    from dropsim.webgpu.engine import engine, line_groups
+
+    e = engine()
+    rng = np.random.default_rng(7)
+    n = 1000
+    slots = np.zeros((n, 24), np.float32)
+    si = slots.view(np.int32)
+    si[:, 0] = rng.choice([0, 1, 2], n, p=[0.1, 0.8, 0.1])
+    slots[:, 15] = rng.uniform(1e-7, 1e-5, n)
+    slots[:, 21] = np.where(si[:, 0] == 1, rng.uniform(0, 1e-9, n), 0)
+    si[:, 22] = np.arange(n)
+    outs = np.zeros((n, 8), np.float32)
+    outs[:, 0] = np.where(si[:, 0] == 1, rng.choice([0, 1, 2, 3], n), 0)
+    ledger = rng.uniform(0, 1e-6, (n, 4)).astype(np.float32)
+    ledger[:, 3] = 0
+    bs, bo, bl = e.buffer(slots), e.buffer(outs), e.buffer(ledger)
+    e.run("surface_events", line_groups(n), e.uniform(n, 0, 0, 0), bs, bo, bl)
+    got_s = e.read(bs, np.float32, (n, 24))
+    got_l = e.read(bl, np.float32, (n, 4))
+    ev = outs[:, 0]
+    want_l = ledger.copy()
+    want_l[ev == 0, 0] += slots[ev == 0, 21]
+    want_l[ev == 1, 0] += slots[ev == 1, 21]
+    want_l[ev == 1, 2] += 1
+    want_l[ev == 2, 0] += slots[ev == 2, 15]
+    want_l[ev == 3, 1] += slots[ev == 3, 15]
+    np.testing.assert_array_equal(got_l, want_l)
+    gi = got_s.view(np.int32)
+    np.testing.assert_array_equal(gi[ev == 1, 0], 2)
+    gone = (ev == 2) | (ev == 3)
+    assert gone.sum() > 50
+    np.testing.assert_array_equal(gi[gone, 0], 0)
+    np.testing.assert_array_equal(gi[gone, 22], -1)
+    np.testing.assert_array_equal(got_s[gone, 15], 0)
+    keep = ev == 0
+    np.testing.assert_array_equal(got_s[keep], slots[keep])
+
+
+def test_the_package_packs_with_the_wgsl_programs_as_they_are(tmp_path):
+    npm = shutil.which("npm")
+    if npm is None:
+        pytest.skip("needs npm (.ci/run has it)")
+    r = subprocess.run([npm, "pack", "--pack-destination", str(tmp_path), "--loglevel=error"],
+                       cwd=ROOT / "web", capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    (tgz,) = tmp_path.glob("dropsim-web-*.tgz")
+    with tarfile.open(tgz) as t:
+        names = set(t.getnames())
+        for f in WGSL.glob("*.wgsl"):
+            m = t.extractfile(f"package/wgsl/{f.name}")
+            assert m is not None and m.read() == f.read_bytes(), f.name
+        assert {"package/src/dropsim.js", "package/src/dropsim.d.ts", "package/src/params.js",
+                "package/package.json"} <= names
+        pkg = json.loads(t.extractfile("package/package.json").read())
+    assert pkg["types"] == "./src/dropsim.d.ts" and pkg["type"] == "module"
+
+
+# ------------------------------------------------------------------ the page
+
+class _Handler(http.server.SimpleHTTPRequestHandler):
+    extensions_map = {**http.server.SimpleHTTPRequestHandler.extensions_map,
+                      ".js": "text/javascript", ".wgsl": "text/plain",
+                      ".glb": "model/gltf-binary"}
+
+    def __init__(self, *a, mounts=None, **kw):
+        self.mounts = mounts
+        super().__init__(*a, **kw)
+
+    def translate_path(self, path):
+        path = path.split("?")[0].split("#")[0]
+        for prefix, folder in self.mounts.items():
+            if path.startswith(prefix):
+                p = (folder / path[len(prefix):]).resolve()
+                if folder.resolve() in p.parents:
+                    return str(p)
+        return str(ROOT / "nonexistent")
+
+    def log_message(self, *a):
+        pass
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    """The package, the WGSL programs, the test page and the bodies on a local server."""
+    bodies = tmp_path_factory.mktemp("bodies")
+    mounts = {"/web/": ROOT / "web", "/wgsl/": WGSL, "/test/": ROOT / "tests" / "web",
+              "/body/": bodies}
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
+                                          functools.partial(_Handler, mounts=mounts))
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    yield f"http://127.0.0.1:{srv.server_address[1]}", bodies
+    srv.shutdown()
+
+
+@pytest.fixture(scope="module")
+def page(site):
+    if CHROMIUM is None or sync_playwright is None:
+        pytest.skip("needs Debian's chromium and playwright")
+    url, _ = site
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        pg = b.new_page()
+        errors = []
+        pg.on("pageerror", lambda e: errors.append(str(e)))
+        pg.goto(f"{url}/test/engine.html", timeout=120000)
+        pg.wait_for_function("() => window.ready", timeout=60000)
+        pg.errors = errors
+        yield pg
+        b.close()
+
+
+def _scene(atlas, rotate, material, surface=None, device="wgpu"):
+    from dropsim.geometry.transforms import rigid
+    from dropsim.params import Material, SurfaceParams
+    from dropsim.scene import Scene
+
+    sp = SurfaceParams(coalescence=False, **(surface or {}))
+    sc = Scene(capacity=4096, seed=1, params=sp, device=device)
+    b = sc.add_body(atlas, transform=rigid((0.0, 0.0, 0.0), rotate),
+                    material=Material(**material))
+    return sc, b
+
+
+def _droplets(atlas, n, seed, lo=2e-7, hi=4e-5):
+    rng = np.random.default_rng(seed)
+    F = len(atlas.faces)
+    faces = rng.integers(0, F, n)
+    w = rng.dirichlet([2.0, 2.0, 2.0], n)
+    uv = np.einsum("nk,nkd->nd", w, atlas.uvs[atlas.face_uvs[faces]])
+    return faces, uv, rng.uniform(lo, hi, n)
+
+
+def _run_page(page, body_url, opts, faces, uv, mass, steps, with_faces=True):
+    drops = [{"uv": [float(a), float(b)], "mass": float(m),
+              **({"face": int(f)} if with_faces else {})}
+             for f, (a, b), m in zip(faces, uv, mass)]
+    return page.evaluate("""async ([url, opts, drops, steps]) => {
+        const body = await D.loadBody(url);
+        const sim = await D.createSimulation(body, {wgsl: '/wgsl/', ...opts});
+        sim.addDroplets(drops);
+        const start = await sim.readDroplets();
+        for (let k = 0; k < steps; k++) sim.step();
+        return {start, end: await sim.readDroplets(), budget: await sim.massBudget()};
+    }""", [body_url, opts, drops, steps])
+
+
+@browser_only
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["tilted plate", "bunny, one step", "bunny, five steps"])
+def test_the_pages_engine_is_the_python_webgpu_engine(page, site, case):
+    """The same droplets stepped in the page and by Scene(device="wgpu"): after one step every
+    droplet within 1e-6 m of the other engine's (float32 round-off of one program on two
+    drivers); after 30 frames on a tilted plate and 5 on the bunny (pinning off: fast drops
+    crossing many edges a step, where a last-bit difference can send a drop across an edge
+    one step earlier), 98 % of the droplets within 1e-5 m and on the same face; the same ones
+    leave the surface, and both mass budgets are exact (float32). Over longer runs on a
+    curved body the two are compared as statistics (the seam test below)."""
+    from dropsim.io.web import write_web_body
+    from dropsim.physics.pool import SURFACE
+
+    url, bodies = site
+    if case == "tilted plate":
+        atlas, rotate, steps = _body("plane", 64), (30.0, 0.0, 12.0), 30
+        material = {"pinning": 0.3, "mu_kinetic": 0.05, "contact_angle": 75.0}
+        surface = {}
+    else:
+        atlas, rotate = _body("bunny", 64), (0.0, 0.0, 0.0)
+        steps = 1 if case == "bunny, one step" else 5
+        material = {"pinning": 0.0}
+        surface = {"evaporation": 2e-6}
+    name = write_web_body(atlas, bodies, case.replace(" ", "-").replace(",", "")).name
+    faces, uv, mass = _droplets(atlas, 400, 3)
+    sc, b = _scene(atlas, rotate, material, surface)
+    sc.add_droplets_on_faces(b, faces, uv, mass)
+    opts = {"rotate": list(rotate), "material": material, "surface": surface,
+            "capacity": 1024}
+    r = _run_page(page, f"/body/{name}", opts, faces, uv, mass, steps)
+    start = np.array(r["start"]["position"])
+    np.testing.assert_allclose(start, sc.pool.position.numpy()[:400], atol=1e-6)
+    for _ in range(steps):
+        sc.step(1 / 60)
+    pool = sc.pool
+    ph_py = pool.phase.numpy()[:400]
+    end = r["end"]
+    ph_web = np.array(end["phase"])
+    on_py, on_web = ph_py == SURFACE, ph_web == SURFACE
+    assert (on_py == on_web).mean() >= 0.98, ((on_py != on_web).sum())
+    both = on_py & on_web
+    assert both.sum() > 100
+    moved = np.linalg.norm(np.array(end["position"]) - start, axis=1)
+    assert (moved[both] > 1e-4).sum() > 50                  # they slid
+    same_face = np.array(end["face"])[both] == pool.face.numpy()[:400][both]
+    d = np.linalg.norm(np.array(end["position"])[both] - pool.position.numpy()[:400][both],
+                       axis=1)
+    if steps == 1:
+        assert same_face.all() and d.max() <= 1e-6, np.sort(d)[-5:]
+    else:
+        assert same_face.mean() >= 0.98
+        assert np.quantile(d, 0.98) <= 1e-5, np.sort(d)[-10:]
+    bud = r["budget"]
+    assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"], bud
+    assert abs(bud["added"] - mass.sum()) <= 1e-12 * mass.sum()
+    mb = sc.mass_budget()
+    assert abs(mb["total"] - mb["added"]) <= 1e-9 * mb["added"]
+    if surface.get("evaporation"):
+        assert bud["evaporated"] > 0
+        np.testing.assert_allclose(bud["evaporated"], mb["evaporated"], rtol=1e-3)
+    assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+def test_drops_cross_the_bunnys_seams_in_the_page_without_a_jump(page, site):
+    """60 frames of unpinned drops on the bunny's 16-island atlas in the page, read every
+    frame: many drops change island (cross a seam), and no drop moves farther in 3D in one
+    frame than its speed allows (a drop that crossed a seam badly would jump across the
+    atlas's gap in object space). The Python WebGPU engine on the same drops makes about as
+    many crossings (within 25 %: trajectories part after a few steps, the statistics do not)."""
+    from dropsim.io.web import write_web_body
+    from dropsim.physics.pool import SURFACE
+
+    url, bodies = site
+    atlas = _body("bunny", 64)
+    name = write_web_body(atlas, bodies, "bunny-seams").name
+    faces, uv, mass = _droplets(atlas, 300, 5, 1e-6, 4e-5)
+    drops = [{"uv": [float(a), float(b)], "mass": float(m), "face": int(f)}
+             for f, (a, b), m in zip(faces, uv, mass)]
+    r = page.evaluate("""async ([url, drops]) => {
+        const sim = await D.createSimulation(await D.loadBody(url),
+            {wgsl: '/wgsl/', material: {pinning: 0}});
+        sim.addDroplets(drops);
+        const frames = [];
+        for (let k = 0; k <= 60; k++) {
+            const d = await sim.readDroplets();
+            frames.push({face: d.face, phase: d.phase, position: d.position,
+                         speed: d.velocity.map((v) => Math.hypot(...v))});
+            sim.step();
+        }
+        return {frames, budget: await sim.massBudget()};
+    }""", [f"/body/{name}", drops])
+    isl = atlas.face_island
+    crossings, worst = 0, 0.0
+    for a, b in zip(r["frames"], r["frames"][1:]):
+        on = (np.array(a["phase"]) == SURFACE) & (np.array(b["phase"]) == SURFACE)
+        fa, fb = np.array(a["face"])[on], np.array(b["face"])[on]
+        crossed = isl[fa] != isl[fb]
+        crossings += int(crossed.sum())
+        step = np.linalg.norm(np.array(b["position"])[on] - np.array(a["position"])[on], axis=1)
+        vmax = np.maximum(np.array(a["speed"])[on], np.array(b["speed"])[on])
+        # at most the faster of the two speeds over the frame, plus 1 mm for the curve
+        worst = max(worst, float((step - vmax / 60 - 1e-3).max(initial=-1.0)))
+    assert crossings > 30, crossings
+    assert worst <= 0.0, worst
+    bud = r["budget"]
+    assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"]
+    sc, b = _scene(atlas, (0.0, 0.0, 0.0), {"pinning": 0.0})
+    sc.add_droplets_on_faces(b, faces, uv, mass)
+    py, prev = 0, sc.pool.face.numpy()[:300].copy()
+    for _ in range(60):
+        sc.step(1 / 60)
+        ph = sc.pool.phase.numpy()[:300]
+        now = sc.pool.face.numpy()[:300].copy()
+        on = (ph == SURFACE) & (prev >= 0) & (now >= 0)
+        py += int((isl[prev[on]] != isl[now[on]]).sum())
+        prev = np.where(ph == SURFACE, now, -1)
+    assert abs(crossings - py) <= 0.25 * py, (crossings, py)
+
+
+@browser_only
+@pytest.mark.slow
+def test_the_page_finds_the_face_of_a_uv_as_the_scene_does(page, site):
+    from dropsim.io.web import write_web_body
+    from dropsim.scene import Scene
+
+    url, bodies = site
+    atlas = _body("bunny", 64)
+    name = write_web_body(atlas, bodies, "bunny-locate").name
+    faces, uv, mass = _droplets(atlas, 200, 11)
+    r = _run_page(page, f"/body/{name}", {"capacity": 256}, faces, uv, mass, 0,
+                  with_faces=False)
+    sc = Scene(capacity=256, device="cpu")
+    b = sc.add_body(atlas)
+    want = sc.locate_uv(b, uv)
+    got = np.array(r["start"]["face"])
+    assert (got == want).mean() >= 0.99                  # (a point on a shared edge: either)
+    bad = page.evaluate("""async (url) => {
+        const sim = await D.createSimulation(await D.loadBody(url), {wgsl: '/wgsl/'});
+        try { sim.addDroplets([{uv: [5, 5], mass: 1e-6}]); } catch (e) { return e.message; }
+        return 'no error';
+    }""", f"/body/{name}")
+    assert "is not on the surface of body" in bad and "[5, 5]" in bad
+
+
+@browser_only
+@pytest.mark.slow
+@pytest.mark.parametrize("tilt", [(20.0, 0.0), (45.0, 0.0), (0.0, -35.0), (30.0, 25.0)])
+def test_tilting_the_plate_in_the_page_runs_the_drops_downhill_at_g_sin_theta(page, site, tilt):
+    """A frictionless, unpinned drop (beta, mu, pinning 0) on a plate tilted by the page's tilt
+    control slides straight down the fall line with a = g sin(theta) (x = a t^2 / 2) within
+    2 %; a step with no tilt leaves it where it is."""
+    from dropsim.io.web import write_web_body
+    from scipy.spatial.transform import Rotation
+
+    url, bodies = site
+    atlas = _body("plane", 64)
+    name = write_web_body(atlas, bodies, "plate").name
+    r = page.evaluate("""async ([url, tilt]) => {
+        const sim = await D.createSimulation(await D.loadBody(url), {wgsl: '/wgsl/',
+            material: {pinning: 0, beta: 0, mu_kinetic: 0, mu_static: 0}});
+        sim.addDroplets([{uv: [0.5, 0.5], mass: 1e-5}]);
+        for (let k = 0; k < 5; k++) sim.step();
+        const rest = await sim.readDroplets();
+        sim.set('tilt', tilt);
+        for (let k = 0; k < 12; k++) sim.step();
+        const end = await sim.readDroplets();
+        return {rest: rest.position[0], end: end.position[0], R: sim.rotation(), t: 12 * sim.dt};
+    }""", [f"/body/{name}", list(tilt)])
+    assert np.allclose(r["rest"], [0.0, 0.0, 0.0], atol=1e-7)
+    R = Rotation.from_euler("xz", tilt, degrees=True).as_matrix()
+    np.testing.assert_allclose(np.array(r["R"]).reshape(3, 3), R, atol=1e-12)
+    move = R @ (np.array(r["end"]) - np.array(r["rest"]))          # in the world
+    n = R @ [0.0, 1.0, 0.0]
+    g = np.array([0.0, -9.81, 0.0])
+    along = g - (g @ n) * n                                          # down the fall line
+    a = np.linalg.norm(along)
+    want = 0.5 * a * r["t"] ** 2
+    np.testing.assert_allclose(np.linalg.norm(move), want, rtol=0.02)
+    np.testing.assert_allclose(move / np.linalg.norm(move), along / a, atol=1e-3)
+
+
+@browser_only
+@pytest.mark.slow
+def test_a_bad_value_from_the_pages_api_is_the_python_message_and_the_run_goes_on(page, site):
+    from dropsim.io.web import write_web_body
+    from dropsim.params import Environment, Material, ParameterError, SurfaceParams, from_dict
+
+    url, bodies = site
+    name = write_web_body(_body("plane", 64), bodies, "plate-bad").name
+    cases = [("material.contact_angle", 500, lambda: Material(contact_angle=500)),
+             ("material.receding_angle", 120, lambda: Material(receding_angle=120)),
+             ("surface.max_walk", 2.5, lambda: SurfaceParams(max_walk=2.5)),
+             ("surface.seam_mode", "glue", lambda: SurfaceParams(seam_mode="glue")),
+             ("environment.wind", [1, "x", 0], lambda: Environment(wind=[1, "x", 0])),
+             ("environment.gravity", [0, -2000, 0], lambda: Environment(gravity=[0, -2000, 0])),
+             ("material.mu_kinetc", 0.1, lambda: from_dict(Material, {"mu_kinetc": 0.1}))]
+    want = []
+    for _, _, make in cases:
+        with pytest.raises(ParameterError) as e:
+            make()
+        want.append(str(e.value))
+    got = page.evaluate("""async ([url, cases]) => {
+        const sim = await D.createSimulation(await D.loadBody(url),
+            {wgsl: '/wgsl/', tilt: [40, 0], material: {pinning: 0}});
+        sim.addDroplets([{uv: [0.5, 0.5], mass: 2e-5}]);
+        const out = [];
+        for (const [key, value] of cases) {
+            try { sim.set(key, value); out.push('no error'); }
+            catch (e) { out.push(e.name + ': ' + e.message); }
+            sim.step();
+        }
+        const bad = [];
+        for (const thing of [() => sim.set('tilt', [NaN, 0]), () => sim.set('dt', -1),
+                             () => sim.set('spin', 3), () => sim.advance(NaN),
+                             () => sim.addDroplets([{uv: [0.5, 0.5], mass: -1}])]) {
+            try { thing(); bad.push('no error'); } catch (e) { bad.push(e.message); }
+        }
+        const d = await sim.readDroplets();
+        return {out, bad, pos: d.position[0], contact: sim.material.contact_angle,
+                steps: sim.steps};
+    }""", [f"/body/{name}", [[k, v] for k, v, _ in cases]])
+    for msg, py in zip(got["out"], want):
+        assert msg == f"DropsimError: {py}", (msg, py)
+    assert all(m != "no error" for m in got["bad"]), got["bad"]
+    assert "tilt" in got["bad"][0] and "dt" in got["bad"][1] and "spin" in got["bad"][2]
+    assert "mass" in got["bad"][4]
+    assert got["contact"] == 90.0 and got["steps"] == len(cases)     # unchanged, and it ran
+    assert np.linalg.norm(got["pos"]) > 1e-3                         # the drop slid on

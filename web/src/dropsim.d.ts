@@ -1,0 +1,72 @@
+// Types of dropsim-web (./dropsim.js).
+
+export declare const FORMAT: "dropsim-web-body";
+export declare const PHASE: { readonly FREE: 0; readonly SURFACE: 1; readonly AIR: 2 };
+
+export declare class DropsimError extends Error {}
+
+/** A scene file table: "water", "material", "surface" or "environment". */
+export type Table = "water" | "material" | "surface" | "environment";
+export type Params = Record<string, number | boolean | string | number[] | null>;
+
+export declare function makeParams(table: Table, given?: Params): Params;
+export declare function repr(value: unknown): string;
+
+export interface Body {
+  name: string;
+  faces: number;
+  info: { format: string; version: number; resolution: number; triangles: number;
+          islands: number; area: number; tables: Record<string, { bufferView: number; rows: number; words: number }> };
+  tables: { corners: Float32Array; faces: Float32Array; hes: Float32Array };
+  mesh: { position: Float32Array; normal: Float32Array; uv: Float32Array; index: Uint16Array | Uint32Array };
+}
+
+export declare function parseGLB(buffer: ArrayBuffer): { json: any; bin: ArrayBuffer };
+export declare function readBody(buffer: ArrayBuffer, name?: string): Body;
+export declare function loadBody(url: string | URL): Promise<Body>;
+export declare function wgslSource(base: URL, name: string): Promise<string>;
+
+export interface Droplet { uv: [number, number]; mass: number; face?: number }
+
+export interface Droplets {
+  n: number;
+  phase: number[]; face: number[]; flags: number[]; id: number[];
+  uv: [number, number][]; velocity: [number, number, number][];
+  position: [number, number, number][]; mass: number[]; age: number[];
+}
+
+export interface MassBudget {
+  surface: number; air: number; evaporated: number; film: number;
+  detached: number; added: number; total: number;
+}
+
+export interface SimulationOptions {
+  device?: GPUDevice;
+  capacity?: number;
+  dt?: number;
+  maxStepsPerFrame?: number;
+  water?: Params; material?: Params; surface?: Params; environment?: Params;
+  rotate?: [number, number, number];
+  translate?: [number, number, number];
+  angular_velocity?: [number, number, number];
+  tilt?: [number, number];
+  wgsl?: string | URL;
+}
+
+export declare class Simulation {
+  readonly device: GPUDevice;
+  readonly body: Body;
+  readonly capacity: number;
+  n: number; time: number; steps: number; dt: number;
+  water: Params; material: Params; surface: Params; environment: Params;
+  set(key: string, value: unknown): void;
+  rotation(t?: number): number[];
+  locate(uv: [number, number]): number;
+  addDroplets(drops: Droplet[]): number[];
+  step(dt?: number): void;
+  advance(seconds: number): number;
+  readDroplets(): Promise<Droplets>;
+  massBudget(): Promise<MassBudget>;
+}
+
+export declare function createSimulation(body: Body, options?: SimulationOptions): Promise<Simulation>;

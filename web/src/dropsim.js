@@ -1,0 +1,673 @@
+// dropsim in the page: droplets on a body baked by dropsim (`dropsim export-web`), stepped on
+// WebGPU by the same WGSL programs as the Python engine (`--device wgpu`), with the scene
+// file's parameters (same names, defaults, ranges and messages).
+//
+// What runs here today: the surface step (forces, pinning, friction, adaptive substeps, the
+// walk across edges and seams, detachment, evaporation, the film, sleeping) and the pool's
+// events and mass budget, all on the GPU (surface.wgsl, surface_events.wgsl); the pool stays on
+// the GPU between steps and is read back only when asked (readDroplets, massBudget).
+// Not yet in the page: the air step and landing, emission (rain, sources), coalescence,
+// trails and the maps; the Python engines have them.
+
+import PARAMS from "./params.js";
+
+export const FORMAT = "dropsim-web-body";
+export const PHASE = Object.freeze({ FREE: 0, SURFACE: 1, AIR: 2 });
+const SLOT_WORDS = 24;
+const OUT_WORDS = 8;
+const BODY_WORDS = 40;
+const GROUP = 64;
+const MAX_GROUPS = 65535;
+// StepParams in the order of surface.wgsl's uniform; the ints are i32
+const STEP = ["dt", "rho", "gamma", "eta", "rho_air", "cd", "radius_law", "paper_k", "seam_mode",
+  "rest_speed", "trail_speed", "trail_count", "trail_min_mass", "trail_spacing", "evaporation",
+  "min_mass", "max_walk", "film_mass", "film_age", "sleep", "substep_length", "substep_floor",
+  "substep_curvature", "max_substeps"];
+const INTS = new Set(["radius_law", "seam_mode", "trail_count", "max_walk", "sleep",
+  "max_substeps"]);
+
+/** A bad value, a bad file or a missing feature: the message says which and how to fix it. */
+export class DropsimError extends Error {
+  constructor(message) {
+    super(message);
+    this.name = "DropsimError";
+  }
+}
+
+// ------------------------------------------------------------------ parameters (as Python's)
+
+function floatRepr(x) {
+  if (Number.isNaN(x)) return "nan";
+  if (x === Infinity) return "inf";
+  if (x === -Infinity) return "-inf";
+  if (Number.isInteger(x) && Math.abs(x) < 1e16) return String(x);
+  const [m, e] = x.toExponential().split("e");
+  const exp = parseInt(e, 10);
+  if (exp >= -5 && exp < 16) {
+    const digits = m.replace("-", "").replace(".", "");
+    const sign = x < 0 ? "-" : "";
+    if (exp < 0) return `${sign}0.${"0".repeat(-exp - 1)}${digits}`;
+    const whole = digits.slice(0, exp + 1).padEnd(exp + 1, "0");
+    const frac = digits.slice(exp + 1);
+    return `${sign}${whole}${frac ? "." + frac : ".0"}`;
+  }
+  return `${m}e${exp < 0 ? "-" : "+"}${String(Math.abs(exp)).padStart(2, "0")}`;
+}
+
+/** Python's repr of a value (the messages quote values as the Python engine does). */
+export function repr(v) {
+  if (typeof v === "string") return `'${v.replace(/\\/g, "\\\\").replace(/'/g, "\\'")}'`;
+  if (typeof v === "boolean") return v ? "True" : "False";
+  if (v === null || v === undefined) return "None";
+  if (typeof v === "number") return floatRepr(v);
+  if (Array.isArray(v)) return `[${v.map(repr).join(", ")}]`;
+  try {
+    return JSON.stringify(v);
+  } catch {
+    return String(v);
+  }
+}
+
+function short(v, n = 60) {
+  const r = repr(v);
+  return r.length <= n ? r : `${r.slice(0, n - 4)} ...`;
+}
+
+/** Python's format(x, "g"). */
+function fmtG(x) {
+  if (x === 0) return "0";
+  if (!Number.isFinite(x)) return x > 0 ? "inf" : "-inf";
+  const [m, e] = x.toExponential(5).split("e");
+  const exp = parseInt(e, 10);
+  if (exp < -4 || exp >= 6) {
+    return `${m.replace(/\.?0+$/, "")}e${exp < 0 ? "-" : "+"}${String(Math.abs(exp)).padStart(2, "0")}`;
+  }
+  const f = x.toFixed(Math.max(0, 5 - exp));
+  return f.includes(".") ? f.replace(/\.?0+$/, "") : f;
+}
+
+function rangeText(f) {
+  if (f.choices) return "one of " + f.choices.map(repr).join(", ");
+  const lo = f.lo === null || f.lo === undefined ? "-inf" : fmtG(f.lo);
+  const hi = f.hi === null || f.hi === undefined ? "inf" : fmtG(f.hi);
+  const lb = f.lo_open || f.lo === null || f.lo === undefined ? "(" : "[";
+  const rb = f.hi_open || f.hi === null || f.hi === undefined ? ")" : "]";
+  return `${lb}${lo}, ${hi}${rb}${f.unit ? " " + f.unit : ""}`;
+}
+
+const isNumber = (v) => typeof v === "number";
+
+function checkVector(cls, f, v) {
+  const where = `${cls}.${f.name}=${short(v)}`;
+  const u = f.unit ? ` ${f.unit}` : "";
+  if (!Array.isArray(v) || v.length !== f.n || !v.every((c) => isNumber(c) && Number.isFinite(c))) {
+    throw new DropsimError(`${where}: must be ${f.n} finite numbers${f.n === 3 ? " (x, y, z)" : ""}`);
+  }
+  if (f.most !== null && f.most !== undefined && v.some((c) => Math.abs(c) > f.most)) {
+    throw new DropsimError(`${where}: each number must be within [-${fmtG(f.most)}, ${fmtG(f.most)}]${u}`);
+  }
+  if (f.positive && !v.every((c) => c > 0)) throw new DropsimError(`${where}: each number must be > 0`);
+  if ((f.lo !== null && f.lo !== undefined && v.some((c) => c < f.lo)) ||
+      (f.hi !== null && f.hi !== undefined && v.some((c) => c > f.hi))) {
+    throw new DropsimError(`${where}: each number must be in [${fmtG(f.lo)}, ${fmtG(f.hi)}]${u}`);
+  }
+  if (f.length !== null && f.length !== undefined && Math.hypot(...v) > f.length) {
+    throw new DropsimError(`${where}: its length must be at most ${fmtG(f.length)}${u}`);
+  }
+  return v.map(Number);
+}
+
+function checkField(cls, f, v) {
+  if (f.kind === "vector") return checkVector(cls, f, v);
+  const where = `${cls}.${f.name}=${short(v)}`;
+  if (f.kind === "bool" || f.kind === "choice") {
+    if (!f.choices.some((c) => c === v)) throw new DropsimError(`${where}: must be ${rangeText(f)}`);
+    return v;
+  }
+  if (v === null && f.auto) return null;
+  if (!isNumber(v)) throw new DropsimError(`${where}: must be a number in ${rangeText(f)}`);
+  if (f.kind === "int" && !Number.isInteger(v)) {
+    throw new DropsimError(`${where}: must be a whole number in ${rangeText(f)}`);
+  }
+  if (!Number.isFinite(v) && !(f.inf_ok && v === Infinity)) {
+    throw new DropsimError(`${where}: must be a finite number in ${rangeText(f)}`);
+  }
+  const has = (x) => x !== null && x !== undefined;
+  const bad = (has(f.lo) && (v < f.lo || (f.lo_open && v === f.lo))) ||
+    (has(f.hi) && (v > f.hi || (f.hi_open && v === f.hi)));
+  if (bad) throw new DropsimError(`${where}: must be in ${rangeText(f)}`);
+  return v;
+}
+
+function similarity(a, b) {          // difflib's ratio, by the longest common subsequence
+  const m = a.length, n = b.length;
+  if (!m && !n) return 1;
+  const d = Array.from({ length: m + 1 }, () => new Array(n + 1).fill(0));
+  for (let i = 1; i <= m; i++) {
+    for (let j = 1; j <= n; j++) {
+      d[i][j] = a[i - 1] === b[j - 1] ? d[i - 1][j - 1] + 1 : Math.max(d[i - 1][j], d[i][j - 1]);
+    }
+  }
+  return (2 * d[m][n]) / (m + n);
+}
+
+function unknownKey(where, key, allowed) {
+  let best = null, score = 0.6;
+  for (const a of allowed) {
+    const s = similarity(String(key), a);
+    if (s >= score) [best, score] = [a, s];
+  }
+  const hint = best ? `; did you mean ${repr(best)}?` : ".";
+  return `${where}: unknown key ${repr(String(key))}${hint} Valid keys: ${[...allowed].sort().join(", ")}.`;
+}
+
+/** The validated table ``table`` ("water", "material", "surface", "environment") of the scene
+ * file: ``given`` over the defaults; a wrong value throws the Python engine's message. */
+export function makeParams(table, given = {}) {
+  const spec = PARAMS[table];
+  if (!spec) throw new DropsimError(`no parameter table ${repr(table)}: one of ${Object.keys(PARAMS).join(", ")}`);
+  if (given === null || typeof given !== "object" || Array.isArray(given)) {
+    throw new DropsimError(`${spec.class}: must be a table of values, not ${short(given)}`);
+  }
+  const names = spec.fields.map((f) => f.name);
+  for (const k of Object.keys(given)) {
+    if (!names.includes(k)) throw new DropsimError(unknownKey(spec.class, k, names));
+  }
+  const out = {};
+  for (const f of spec.fields) out[f.name] = checkField(spec.class, f, k(given, f.name) ? given[f.name] : f.default);
+  // a default of a float field is a float in Python (100.0), a value given is as given
+  const quote = (name) => (!k(given, name) && Number.isInteger(out[name]) ? `${out[name]}.0` : short(out[name]));
+  if (table === "material" && out.receding_angle > out.advancing_angle) {
+    throw new DropsimError(`Material.receding_angle=${quote("receding_angle")}: must be <= ` +
+      `advancing_angle=${quote("advancing_angle")}`);
+  }
+  return out;
+}
+
+function k(obj, name) {
+  return Object.prototype.hasOwnProperty.call(obj, name);
+}
+
+function choiceCode(table, name, value) {
+  return PARAMS[table].fields.find((f) => f.name === name).choices.indexOf(value);
+}
+
+// ------------------------------------------------------------------ the body file
+
+/** {json, bin} of a binary glTF file. */
+export function parseGLB(buffer) {
+  const dv = new DataView(buffer);
+  if (buffer.byteLength < 20 || dv.getUint32(0, true) !== 0x46546c67) {
+    throw new DropsimError("not a binary glTF file (no 'glTF' magic): give the NAME.web.glb " +
+      "that `dropsim export-web` or `dropsim bake --web` writes");
+  }
+  let off = 12, json = null, bin = null;
+  while (off + 8 <= buffer.byteLength) {
+    const len = dv.getUint32(off, true), type = dv.getUint32(off + 4, true);
+    if (off + 8 + len > buffer.byteLength) throw new DropsimError("the glTF file is cut short");
+    const chunk = buffer.slice(off + 8, off + 8 + len);
+    if (type === 0x4e4f534a) json = JSON.parse(new TextDecoder().decode(chunk));
+    else if (type === 0x004e4942) bin = chunk;
+    off += 8 + len;
+  }
+  if (!json || !bin) throw new DropsimError("the glTF file has no JSON or no binary chunk");
+  return { json, bin };
+}
+
+function view(json, bin, index, Type) {
+  const v = json.bufferViews[index];
+  return new Type(bin.slice(v.byteOffset || 0, (v.byteOffset || 0) + v.byteLength));
+}
+
+/** A body baked by dropsim, from the bytes of its ``NAME.web.glb``. */
+export function readBody(buffer, name = "body") {
+  const { json, bin } = parseGLB(buffer);
+  const eng = json.extras && json.extras.dropsim && json.extras.dropsim.engine;
+  if (!eng || eng.format !== FORMAT) {
+    throw new DropsimError(`${name}: not a dropsim body for the page (no extras.dropsim.engine ` +
+      `of format ${FORMAT}); write one with \`dropsim export-web BAKE_FOLDER\``);
+  }
+  if (eng.version !== 1) {
+    throw new DropsimError(`${name}: body format version ${eng.version}; this package reads version 1`);
+  }
+  const tables = {};
+  for (const [key, t] of Object.entries(eng.tables)) {
+    tables[key] = view(json, bin, t.bufferView, Float32Array);
+    if (tables[key].length !== t.rows * t.words) throw new DropsimError(`${name}: table ${key} has the wrong size`);
+  }
+  const prim = json.meshes[0].primitives[0];
+  const acc = (i) => {
+    const a = json.accessors[i];
+    const T = a.componentType === 5126 ? Float32Array : a.componentType === 5125 ? Uint32Array : Uint16Array;
+    return view(json, bin, a.bufferView, T);
+  };
+  return {
+    name: json.nodes && json.nodes[0] ? json.nodes[0].name : name,
+    info: eng, tables, faces: eng.triangles,
+    mesh: { position: acc(prim.attributes.POSITION), normal: acc(prim.attributes.NORMAL),
+      uv: acc(prim.attributes.TEXCOORD_0), index: acc(prim.indices) },
+  };
+}
+
+/** Fetch and read a ``NAME.web.glb``. */
+export async function loadBody(url) {
+  const r = await fetch(url);
+  if (!r.ok) throw new DropsimError(`${url}: HTTP ${r.status}; is the body file there?`);
+  return readBody(await r.arrayBuffer(), String(url));
+}
+
+// ------------------------------------------------------------------ WGSL
+
+const INCLUDE = "//! include ";
+
+/** The text of ``NAME.wgsl`` under ``base`` with its ``//! include`` lines pasted in (once a
+ * program), as the Python engine reads them. */
+export async function wgslSource(base, name, seen = new Set()) {
+  const url = new URL(name.endsWith(".wgsl") ? name : `${name}.wgsl`, base);
+  const r = await fetch(url);
+  if (!r.ok) throw new DropsimError(`no WGSL program ${name} at ${url} (HTTP ${r.status})`);
+  const out = [];
+  for (const line of (await r.text()).split("\n")) {
+    if (line.startsWith(INCLUDE)) {
+      const inc = line.slice(INCLUDE.length).trim();
+      if (!seen.has(inc)) {
+        seen.add(inc);
+        out.push(await wgslSource(base, inc, seen));
+      }
+      continue;
+    }
+    out.push(line);
+  }
+  return out.join("\n").replace(/\n+$/, "") + "\n";
+}
+
+function lineGroups(n) {
+  const g = Math.ceil(Math.max(n, 1) / GROUP);
+  return [Math.min(g, MAX_GROUPS), Math.ceil(g / MAX_GROUPS)];
+}
+
+// ------------------------------------------------------------------ frames and rows
+
+function eulerXYZ(deg) {          // extrinsic x, then y, then z (scipy's "xyz"): Rz Ry Rx
+  const [a, b, c] = deg.map((d) => (d * Math.PI) / 180);
+  const [ca, sa, cb, sb, cc, sc] = [Math.cos(a), Math.sin(a), Math.cos(b), Math.sin(b), Math.cos(c), Math.sin(c)];
+  const Rx = [1, 0, 0, 0, ca, -sa, 0, sa, ca];
+  const Ry = [cb, 0, sb, 0, 1, 0, -sb, 0, cb];
+  const Rz = [cc, -sc, 0, sc, cc, 0, 0, 0, 1];
+  return mul(Rz, mul(Ry, Rx));
+}
+
+function rotvec(w, t) {          // exp of the rotation vector w t
+  const th = Math.hypot(...w) * t;
+  if (th === 0) return [1, 0, 0, 0, 1, 0, 0, 0, 1];
+  const n = w.map((x) => (x * t) / th);
+  const [x, y, z] = n, c = Math.cos(th), s = Math.sin(th), C = 1 - c;
+  return [c + x * x * C, x * y * C - z * s, x * z * C + y * s,
+    y * x * C + z * s, c + y * y * C, y * z * C - x * s,
+    z * x * C - y * s, z * y * C + x * s, c + z * z * C];
+}
+
+function mul(A, B) {
+  const o = new Array(9).fill(0);
+  for (let i = 0; i < 3; i++) for (let j = 0; j < 3; j++) for (let q = 0; q < 3; q++) o[3 * i + j] += A[3 * i + q] * B[3 * q + j];
+  return o;
+}
+
+const mulTv = (R, v) => [0, 1, 2].map((j) => R[j] * v[0] + R[3 + j] * v[1] + R[6 + j] * v[2]);
+
+function bodyRow(mat, R, trans, gravity, wind, omegaWorld, serial) {
+  const row = new Float32Array(BODY_WORDS);
+  const ints = new Int32Array(row.buffer);
+  const th = (mat.contact_angle * Math.PI) / 180;
+  const c = Math.cos(th);
+  row.set(mulTv(R, gravity), 0);
+  row.set(mulTv(R, wind), 3);
+  row.set(mulTv(R, omegaWorld), 6);
+  row.set([0, 0, 0], 9);
+  ints[12] = serial;
+  const rad = (d) => (d * Math.PI) / 180;
+  row.set([mat.mu_kinetic, mat.mu_static, (Math.PI * (2 - 3 * c + c ** 3)) / 3, Math.sin(th), c, th,
+    mat.pinning * (Math.cos(rad(mat.receding_angle)) - Math.cos(rad(mat.advancing_angle))),
+    mat.beta, mat.adhesion], 13);
+  row.set(R, 22);
+  row.set(trans, 31);
+  row.set([0, 0, 0], 34);
+  return row;
+}
+
+function stepParams(surface, water, env, dt) {
+  const p = surface;
+  return {
+    dt, rho: water.density, gamma: water.surface_tension, eta: water.viscosity,
+    rho_air: water.air_density, cd: env.drag_coefficient,
+    radius_law: choiceCode("surface", "radius_law", p.radius_law), paper_k: p.paper_radius_per_mass,
+    seam_mode: choiceCode("surface", "seam_mode", p.seam_mode), rest_speed: p.rest_speed,
+    trail_speed: p.trail_speed, trail_count: (1 << p.trail_subdivision) - 1,
+    trail_min_mass: p.trail_min_mass, trail_spacing: p.trail_spacing, evaporation: p.evaporation,
+    min_mass: p.min_mass, max_walk: p.max_walk, film_mass: p.film_mass, film_age: p.film_age,
+    sleep: p.sleep && p.evaporation === 0 ? 1 : 0, substep_length: p.substep_length,
+    substep_floor: p.substep_floor, substep_curvature: p.substep_curvature,
+    max_substeps: p.max_substeps,
+  };
+}
+
+function checkVec(name, v, n, most) {
+  if (!Array.isArray(v) || v.length !== n || !v.every((x) => isNumber(x) && Number.isFinite(x))) {
+    throw new DropsimError(`${name}=${short(v)}: must be ${n} finite numbers`);
+  }
+  if (most !== undefined && v.some((x) => Math.abs(x) > most)) {
+    throw new DropsimError(`${name}=${short(v)}: each number must be within [-${fmtG(most)}, ${fmtG(most)}]`);
+  }
+  return v.map(Number);
+}
+
+// ------------------------------------------------------------------ the simulation
+
+/** Droplets on one body, stepped on a WebGPU device. Make one with :func:`createSimulation`. */
+export class Simulation {
+  constructor(device, body, programs, opts) {
+    this.device = device;
+    this.body = body;
+    this.programs = programs;
+    this.capacity = opts.capacity;
+    this.dt = opts.dt;
+    this.maxSteps = opts.maxStepsPerFrame;
+    this.n = 0;
+    this.time = 0;
+    this.steps = 0;
+    this.serial = 1;
+    this.added = 0;              // kg, float64 here
+    this.accumulator = 0;
+    this._given = { water: { ...opts.water }, material: { ...opts.material },
+      surface: { ...opts.surface }, environment: { ...opts.environment } };
+    this.water = makeParams("water", opts.water);
+    this.material = makeParams("material", opts.material);
+    this.surface = makeParams("surface", opts.surface);
+    this.environment = makeParams("environment", opts.environment);
+    this.rotate = checkVec("rotate", opts.rotate, 3, 1e6);
+    this.tilt = checkVec("tilt", opts.tilt, 2, 90);
+    this.translate = checkVec("translate", opts.translate, 3, 1e6);
+    this.spin = checkVec("angular_velocity", opts.angular_velocity, 3, 1e4);
+    this._unsupported();
+    const U = GPUBufferUsage;
+    const buf = (data, usage) => {
+      const b = device.createBuffer({ size: Math.max(16, data.byteLength), usage: usage | U.COPY_DST });
+      device.queue.writeBuffer(b, 0, data);
+      return b;
+    };
+    const t = body.tables;
+    this.buffers = {
+      corners: buf(t.corners, U.STORAGE), faces: buf(t.faces, U.STORAGE), hes: buf(t.hes, U.STORAGE),
+      bodies: device.createBuffer({ size: BODY_WORDS * 4, usage: U.STORAGE | U.COPY_DST }),
+      slots: device.createBuffer({ size: this.capacity * SLOT_WORDS * 4, usage: U.STORAGE | U.COPY_DST | U.COPY_SRC }),
+      outs: device.createBuffer({ size: this.capacity * OUT_WORDS * 4, usage: U.STORAGE | U.COPY_SRC }),
+      ledger: device.createBuffer({ size: this.capacity * 16, usage: U.STORAGE | U.COPY_DST | U.COPY_SRC }),
+      step: device.createBuffer({ size: 112, usage: U.UNIFORM | U.COPY_DST }),
+      events: device.createBuffer({ size: 16, usage: U.UNIFORM | U.COPY_DST }),
+    };
+    this._corners = t.corners;
+    this._stepKey = null;
+  }
+
+  _unsupported() {
+    const s = this.surface;
+    if (s.trail_subdivision > 0) {
+      throw new DropsimError(`SurfaceParams.trail_subdivision=${short(s.trail_subdivision)}: trails ` +
+        "are not in the page's engine yet; use 0 here (the Python engines lay them)");
+    }
+  }
+
+  /** Set one control or parameter: "tilt" [x, z] deg, "rotate" [x, y, z] deg,
+   * "angular_velocity" [x, y, z] rad/s, "dt" s, or "TABLE.KEY" of the scene file ("material.
+   * contact_angle", "environment.wind", "surface.evaporation", "water.viscosity"). A wrong
+   * value throws with the reason and changes nothing. */
+  set(key, value) {
+    if (key === "tilt") this.tilt = checkVec("tilt", value, 2, 90);
+    else if (key === "rotate") this.rotate = checkVec("rotate", value, 3, 1e6);
+    else if (key === "translate") this.translate = checkVec("translate", value, 3, 1e6);
+    else if (key === "angular_velocity") this.spin = checkVec("angular_velocity", value, 3, 1e4);
+    else if (key === "dt") {
+      if (!isNumber(value) || !(value > 0) || !(value <= 1)) throw new DropsimError(`dt=${short(value)}: must be in (0, 1] s`);
+      this.dt = value;
+    } else {
+      const dot = typeof key === "string" ? key.indexOf(".") : -1;
+      const table = dot > 0 ? key.slice(0, dot) : null;
+      if (!table || !PARAMS[table]) {
+        throw new DropsimError(`unknown control ${repr(key)}: one of tilt, rotate, translate, ` +
+          `angular_velocity, dt or TABLE.KEY with TABLE one of ${Object.keys(PARAMS).join(", ")}`);
+      }
+      const given = { ...this._given[table], [key.slice(dot + 1)]: value };
+      const next = makeParams(table, given);
+      const keep = this[table];
+      this[table] = next;
+      try {
+        this._unsupported();
+      } catch (e) {
+        this[table] = keep;
+        throw e;
+      }
+      this._given[table] = given;
+    }
+    this.serial += 1;            // wakes the sleeping droplets: their forces may have changed
+  }
+
+  /** The body's rotation (world from object, row-major) at time ``t``: the spin, the tilt
+   * (about world x, then z), the scene's rotation. */
+  rotation(t = this.time) {
+    const tilt = mul(eulerXYZ([0, 0, this.tilt[1]]), eulerXYZ([this.tilt[0], 0, 0]));
+    return mul(rotvec(this.spin, t), mul(tilt, eulerXYZ(this.rotate)));
+  }
+
+  /** The face (of the body) whose atlas triangle holds ``uv``, or -1. */
+  locate(uv) {
+    const c = this._corners;
+    let best = -1, score = -Infinity;
+    for (let f = 0; f < this.body.faces; f++) {
+      const o = 24 * f;
+      const [ax, ay, bx, by, cx, cy] = [c[o + 3], c[o + 4], c[o + 11], c[o + 12], c[o + 19], c[o + 20]];
+      const det = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy);
+      if (det === 0) continue;
+      const l0 = ((by - cy) * (uv[0] - cx) + (cx - bx) * (uv[1] - cy)) / det;
+      const l1 = ((cy - ay) * (uv[0] - cx) + (ax - cx) * (uv[1] - cy)) / det;
+      const m = Math.min(l0, l1, 1 - l0 - l1);
+      if (m > score) [best, score] = [f, m];
+    }
+    return score >= -1e-6 ? best : -1;
+  }
+
+  /** Put droplets on the body: ``drops`` a list of {uv: [u, v], mass (kg), face (optional: it
+   * is found from uv)}; returns their slots. */
+  addDroplets(drops) {
+    if (!Array.isArray(drops)) throw new DropsimError("addDroplets: give a list of {uv, mass}");
+    if (this.n + drops.length > this.capacity) {
+      throw new DropsimError(`${drops.length} droplets do not fit: ${this.capacity - this.n} of ` +
+        `the pool's ${this.capacity} slots are left (make the simulation with a larger capacity)`);
+    }
+    const s = new Float32Array(drops.length * SLOT_WORDS);
+    const si = new Int32Array(s.buffer);
+    const c = this._corners;
+    let added = 0;
+    drops.forEach((d, k) => {
+      const uv = checkVec(`droplet ${k} uv`, d && d.uv, 2);
+      const m = d.mass;
+      if (!isNumber(m) || !Number.isFinite(m) || !(m > 0)) {
+        throw new DropsimError(`droplet ${k}: mass=${short(m)}: droplet mass must be positive and finite (kg)`);
+      }
+      const f = d.face === undefined ? this.locate(uv) : d.face;
+      if (!Number.isInteger(f) || f < 0 || f >= this.body.faces) {
+        throw new DropsimError(`droplet ${k}: uv ${repr(uv)} is not on the surface of body ` +
+          `${repr(this.body.name)} (uv points must fall inside the atlas's triangles)`);
+      }
+      const o = 24 * f;
+      const [ax, ay, bx, by, cx, cy] = [c[o + 3], c[o + 4], c[o + 11], c[o + 12], c[o + 19], c[o + 20]];
+      const det = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy);
+      const l0 = ((by - cy) * (uv[0] - cx) + (cx - bx) * (uv[1] - cy)) / det;
+      const l1 = ((cy - ay) * (uv[0] - cx) + (ax - cx) * (uv[1] - cy)) / det;
+      const l2 = 1 - l0 - l1;
+      const w = k * SLOT_WORDS;
+      si[w] = PHASE.SURFACE;
+      si[w + 1] = f;
+      s[w + 4] = uv[0];
+      s[w + 5] = uv[1];
+      for (let j = 0; j < 3; j++) s[w + 12 + j] = l0 * c[o + j] + l1 * c[o + 8 + j] + l2 * c[o + 16 + j];
+      s[w + 15] = m;
+      si[w + 22] = this.n + k;
+      added += m;
+    });
+    this.device.queue.writeBuffer(this.buffers.slots, this.n * SLOT_WORDS * 4, s);
+    this.device.queue.writeBuffer(this.buffers.ledger, this.n * 16, new Float32Array(drops.length * 4));
+    const first = this.n;
+    this.n += drops.length;
+    this.added += added;
+    return Array.from({ length: drops.length }, (_, k) => first + k);
+  }
+
+  _writeStep() {
+    const sp = stepParams(this.surface, this.water, this.environment, this.dt);
+    const words = new ArrayBuffer(112);
+    const f = new Float32Array(words), i = new Int32Array(words), u = new Uint32Array(words);
+    STEP.forEach((name, k) => { if (INTS.has(name)) i[k] = sp[name]; else f[k] = sp[name]; });
+    u[24] = this.n;
+    this.device.queue.writeBuffer(this.buffers.step, 0, words);
+    this.device.queue.writeBuffer(this.buffers.events, 0, new Uint32Array([this.n, 0, 0, 0]));
+    const env = this.environment;
+    const gust = Math.sin((2 * Math.PI * this.time) / env.gust_period);
+    const wind = env.wind.map((w, k) => w + env.gust[k] * gust);
+    this.device.queue.writeBuffer(this.buffers.bodies, 0,
+      bodyRow(this.material, this.rotation(), this.translate, env.gravity, wind, this.spin, this.serial));
+  }
+
+  _bind(name, buffers) {
+    const p = this.programs[name];
+    return this.device.createBindGroup({
+      layout: p.getBindGroupLayout(0),
+      entries: buffers.map((b, k) => ({ binding: k, resource: { buffer: b } })),
+    });
+  }
+
+  /** One step of ``dt`` seconds (the simulation's fixed step unless given). */
+  step(dt = this.dt) {
+    const keep = this.dt;
+    this.dt = dt;
+    this._writeStep();
+    this.dt = keep;
+    const B = this.buffers;
+    const enc = this.device.createCommandEncoder();
+    const pass = enc.beginComputePass();
+    const [gx, gy] = lineGroups(this.n);
+    pass.setPipeline(this.programs.surface);
+    pass.setBindGroup(0, this._bind("surface", [B.step, B.corners, B.faces, B.hes, B.bodies, B.slots, B.outs]));
+    pass.dispatchWorkgroups(gx, gy);
+    pass.setPipeline(this.programs.surface_events);
+    pass.setBindGroup(0, this._bind("surface_events", [B.events, B.slots, B.outs, B.ledger]));
+    pass.dispatchWorkgroups(gx, gy);
+    pass.end();
+    this.device.queue.submit([enc.finish()]);
+    this.time += dt;
+    this.steps += 1;
+  }
+
+  /** Advance by ``seconds`` of wall time in fixed steps (the display rate does not change
+   * the physics): runs the whole steps due, at most ``maxStepsPerFrame``; returns their count. */
+  advance(seconds) {
+    if (!isNumber(seconds) || !Number.isFinite(seconds) || seconds < 0) {
+      throw new DropsimError(`advance(${short(seconds)}): give the seconds since the last frame (>= 0)`);
+    }
+    this.accumulator = Math.min(this.accumulator + seconds, this.maxSteps * this.dt);
+    let k = 0;
+    while (this.accumulator >= this.dt && k < this.maxSteps) {
+      this.step();
+      this.accumulator -= this.dt;
+      k += 1;
+    }
+    return k;
+  }
+
+  async _read(buffer, bytes) {
+    const d = this.device;
+    const st = d.createBuffer({ size: Math.max(bytes, 16), usage: GPUBufferUsage.COPY_DST | GPUBufferUsage.MAP_READ });
+    const enc = d.createCommandEncoder();
+    enc.copyBufferToBuffer(buffer, 0, st, 0, Math.max(bytes, 16));
+    d.queue.submit([enc.finish()]);
+    await st.mapAsync(GPUMapMode.READ);
+    const out = st.getMappedRange().slice(0, bytes);
+    st.unmap();
+    st.destroy();
+    return out;
+  }
+
+  /** The pool's slots as arrays: phase, face, flags, uv, velocity, position (surface
+   * droplets: object space; air: world), mass, age, id. */
+  async readDroplets() {
+    const raw = await this._read(this.buffers.slots, this.n * SLOT_WORDS * 4);
+    const f = new Float32Array(raw), i = new Int32Array(raw);
+    const n = this.n;
+    const pick = (w, k) => Array.from({ length: n }, (_, s) => (k === 1 ? f[s * SLOT_WORDS + w] :
+      Array.from({ length: k }, (_, j) => f[s * SLOT_WORDS + w + j])));
+    const ints = (w) => Array.from({ length: n }, (_, s) => i[s * SLOT_WORDS + w]);
+    return { n, phase: ints(0), face: ints(1), flags: ints(2), uv: pick(4, 2), velocity: pick(6, 3),
+      position: pick(12, 3), mass: pick(15, 1), age: pick(16, 1), id: ints(22) };
+  }
+
+  /** The mass budget (kg): on the surface, detached (in the air), evaporated, film; "total" is
+   * their sum and "added" what was put in (equal to float32 round-off). */
+  async massBudget() {
+    const d = await this.readDroplets();
+    const ledger = new Float32Array(await this._read(this.buffers.ledger, this.n * 16));
+    const out = { surface: 0, air: 0, evaporated: 0, film: 0, detached: 0, added: this.added };
+    for (let s = 0; s < d.n; s++) {
+      if (d.phase[s] === PHASE.SURFACE) out.surface += d.mass[s];
+      else if (d.phase[s] === PHASE.AIR) out.air += d.mass[s];
+      out.evaporated += ledger[4 * s];
+      out.film += ledger[4 * s + 1];
+      out.detached += ledger[4 * s + 2];
+    }
+    out.total = out.surface + out.air + out.evaporated + out.film;
+    return out;
+  }
+}
+
+/** Make a simulation of ``body`` (from :func:`loadBody`) on a WebGPU ``device`` (asked for
+ * when not given). Options: capacity (slots), dt (s, the fixed step), maxStepsPerFrame, the
+ * scene file's tables water, material, surface, environment, and the body's rotate (deg),
+ * translate (m), angular_velocity (rad/s), tilt ([x, z] deg); wgsl: the URL of the WGSL
+ * folder (default: ../wgsl/ beside this file). */
+export async function createSimulation(body, opts = {}) {
+  const known = ["device", "capacity", "dt", "maxStepsPerFrame", "water", "material", "surface",
+    "environment", "rotate", "translate", "angular_velocity", "tilt", "wgsl"];
+  for (const key of Object.keys(opts)) {
+    if (!known.includes(key)) throw new DropsimError(unknownKey("createSimulation", key, known));
+  }
+  const o = { capacity: 65536, dt: 1 / 60, maxStepsPerFrame: 8, water: {}, material: {},
+    surface: {}, environment: {}, rotate: [0, 0, 0], translate: [0, 0, 0],
+    angular_velocity: [0, 0, 0], tilt: [0, 0], ...opts };
+  if (!Number.isInteger(o.capacity) || o.capacity < 1 || o.capacity > (1 << 24)) {
+    throw new DropsimError(`capacity=${short(o.capacity)}: must be a whole number in [1, 16777216]`);
+  }
+  if (!isNumber(o.dt) || !(o.dt > 0) || !(o.dt <= 1)) throw new DropsimError(`dt=${short(o.dt)}: must be in (0, 1] s`);
+  if (!Number.isInteger(o.maxStepsPerFrame) || o.maxStepsPerFrame < 1) {
+    throw new DropsimError(`maxStepsPerFrame=${short(o.maxStepsPerFrame)}: must be a whole number >= 1`);
+  }
+  let device = o.device;
+  if (!device) {
+    if (typeof navigator === "undefined" || !navigator.gpu) {
+      throw new DropsimError("this browser has no WebGPU (navigator.gpu): use a current Chrome, " +
+        "Edge or Safari, or `dropsim view` (the server mode) on this machine");
+    }
+    const adapter = await navigator.gpu.requestAdapter({ powerPreference: "high-performance" });
+    if (!adapter) throw new DropsimError("WebGPU gave no adapter on this machine");
+    device = await adapter.requestDevice();
+  }
+  const base = o.wgsl ? new URL(o.wgsl, typeof location !== "undefined" ? location.href : undefined)
+    : new URL("../wgsl/", import.meta.url);
+  const programs = {};
+  for (const name of ["surface", "surface_events"]) {
+    const code = await wgslSource(base, name);
+    const module = device.createShaderModule({ code, label: name });
+    const info = await module.getCompilationInfo();
+    const errs = info.messages.filter((m) => m.type === "error");
+    if (errs.length) throw new DropsimError(`${name}.wgsl: ${errs.map((m) => `${m.lineNum}: ${m.message}`).join("; ")}`);
+    programs[name] = await device.createComputePipelineAsync({ layout: "auto", compute: { module, entryPoint: "main" }, label: name });
+  }
+  return new Simulation(device, body, programs, o);
+}
