@@ -28,6 +28,7 @@ from dropsim.base.files import glb_unpack
 
 ROOT = Path(__file__).parent.parent
 WGSL = ROOT / "src" / "dropsim" / "webgpu" / "wgsl"
+JS = ROOT / "src" / "dropsim" / "webgpu" / "js"
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 try:
     from playwright.sync_api import sync_playwright
@@ -99,14 +100,14 @@ def test_export_web_and_bake_web_write_the_body_and_refuse_what_is_not_a_bake(tm
 
 
 def test_the_packages_parameters_are_the_scene_files():
-    """web/src/params.js is generated from dropsim.params (python -m dropsim.io.web): every
+    """webgpu/js/params.js is generated from dropsim.params (python -m dropsim.io.web): every
     key of the scene file's water, material, surface and environment tables, with its default
     and range."""
     from dropsim.io.web import params_module, params_schema
     from dropsim.params import Environment, Material, SurfaceParams, Water
 
-    assert (ROOT / "web" / "src" / "params.js").read_text() == params_module(), \
-        "web/src/params.js is stale: python -m dropsim.io.web > web/src/params.js"
+    assert (JS / "params.js").read_text() == params_module(), \
+        "params.js is stale: python -m dropsim.io.web > src/dropsim/webgpu/js/params.js"
     s = params_schema()
     for table, cls in (("water", Water), ("material", Material), ("surface", SurfaceParams),
                        ("environment", Environment)):
@@ -168,9 +169,10 @@ def test_the_package_packs_with_the_wgsl_programs_as_they_are(tmp_path):
     (tgz,) = tmp_path.glob("dropsim-web-*.tgz")
     with tarfile.open(tgz) as t:
         names = set(t.getnames())
-        for f in WGSL.glob("*.wgsl"):
-            m = t.extractfile(f"package/wgsl/{f.name}")
-            assert m is not None and m.read() == f.read_bytes(), f.name
+        for folder, sub in ((WGSL, "wgsl"), (JS, "src")):
+            for f in folder.iterdir():
+                m = t.extractfile(f"package/{sub}/{f.name}")
+                assert m is not None and m.read() == f.read_bytes(), f.name
         assert {"package/src/dropsim.js", "package/src/dropsim.d.ts", "package/src/params.js",
                 "package/package.json"} <= names
         pkg = json.loads(t.extractfile("package/package.json").read())
@@ -205,8 +207,7 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
 def site(tmp_path_factory):
     """The package, the WGSL programs, the test page and the bodies on a local server."""
     bodies = tmp_path_factory.mktemp("bodies")
-    mounts = {"/web/": ROOT / "web", "/wgsl/": WGSL, "/test/": ROOT / "tests" / "web",
-              "/body/": bodies}
+    mounts = {"/js/": JS, "/wgsl/": WGSL, "/test/": ROOT / "tests" / "web", "/body/": bodies}
     srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
                                           functools.partial(_Handler, mounts=mounts))
     threading.Thread(target=srv.serve_forever, daemon=True).start()
@@ -258,7 +259,7 @@ def _run_page(page, body_url, opts, faces, uv, mass, steps, with_faces=True):
              for f, (a, b), m in zip(faces, uv, mass)]
     return page.evaluate("""async ([url, opts, drops, steps]) => {
         const body = await D.loadBody(url);
-        const sim = await D.createSimulation(body, {wgsl: '/wgsl/', ...opts});
+        const sim = await D.createSimulation(body, {...opts});
         sim.addDroplets(drops);
         const start = await sim.readDroplets();
         for (let k = 0; k < steps; k++) sim.step();
@@ -349,7 +350,7 @@ def test_drops_cross_the_bunnys_seams_in_the_page_without_a_jump(page, site):
              for f, (a, b), m in zip(faces, uv, mass)]
     r = page.evaluate("""async ([url, drops]) => {
         const sim = await D.createSimulation(await D.loadBody(url),
-            {wgsl: '/wgsl/', material: {pinning: 0}});
+            {material: {pinning: 0}});
         sim.addDroplets(drops);
         const frames = [];
         for (let k = 0; k <= 60; k++) {
@@ -406,7 +407,7 @@ def test_the_page_finds_the_face_of_a_uv_as_the_scene_does(page, site):
     got = np.array(r["start"]["face"])
     assert (got == want).mean() >= 0.99                  # (a point on a shared edge: either)
     bad = page.evaluate("""async (url) => {
-        const sim = await D.createSimulation(await D.loadBody(url), {wgsl: '/wgsl/'});
+        const sim = await D.createSimulation(await D.loadBody(url), {});
         try { sim.addDroplets([{uv: [5, 5], mass: 1e-6}]); } catch (e) { return e.message; }
         return 'no error';
     }""", f"/body/{name}")
@@ -427,7 +428,7 @@ def test_tilting_the_plate_in_the_page_runs_the_drops_downhill_at_g_sin_theta(pa
     atlas = _body("plane", 64)
     name = write_web_body(atlas, bodies, "plate").name
     r = page.evaluate("""async ([url, tilt]) => {
-        const sim = await D.createSimulation(await D.loadBody(url), {wgsl: '/wgsl/',
+        const sim = await D.createSimulation(await D.loadBody(url), {
             material: {pinning: 0, beta: 0, mu_kinetic: 0, mu_static: 0}});
         sim.addDroplets([{uv: [0.5, 0.5], mass: 1e-5}]);
         for (let k = 0; k < 5; k++) sim.step();
@@ -472,7 +473,7 @@ def test_a_bad_value_from_the_pages_api_is_the_python_message_and_the_run_goes_o
         want.append(str(e.value))
     got = page.evaluate("""async ([url, cases]) => {
         const sim = await D.createSimulation(await D.loadBody(url),
-            {wgsl: '/wgsl/', tilt: [40, 0], material: {pinning: 0}});
+            {tilt: [40, 0], material: {pinning: 0}});
         sim.addDroplets([{uv: [0.5, 0.5], mass: 2e-5}]);
         const out = [];
         for (const [key, value] of cases) {

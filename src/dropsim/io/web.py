@@ -21,7 +21,8 @@ as their bits; the layouts are the ones ``webgpu/wgsl/surface.wgsl`` states in i
   of the twin's, the hinge rotation.
 
 :func:`params_schema` is the parameters the page accepts, as the scene file names them, with
-the same defaults, units and ranges (``web/src/params.js`` is generated from it).
+the same defaults, units and ranges (``webgpu/js/params.js`` is generated from it:
+``python -m dropsim.io.web > src/dropsim/webgpu/js/params.js``).
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ def params_schema() -> dict:
 
 
 def params_module() -> str:
-    """The text of ``web/src/params.js`` (an ES module of :func:`params_schema`)."""
+    """The text of ``webgpu/js/params.js`` (an ES module of :func:`params_schema`)."""
     def clean(x):
         if isinstance(x, float) and not math.isfinite(x):
             return None
@@ -114,7 +115,7 @@ def params_module() -> str:
             f"export default {body};\n")
 
 
-if __name__ == "__main__":                       # python -m dropsim.io.web > web/src/params.js
+if __name__ == "__main__":                       # python -m dropsim.io.web > src/dropsim/webgpu/js/params.js
     import sys
 
     sys.stdout.write(params_module())
