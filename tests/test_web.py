@@ -58,6 +58,7 @@ def test_the_web_body_is_a_gltf_mesh_with_the_tables_the_wgsl_surface_step_reads
 
     from dropsim.io.web import write_web_body
     from dropsim.physics.model import build_model
+    from dropsim.webgpu.bvh import flat_bvh
     from dropsim.webgpu.surface import tables
 
     atlas = _body("bunny", 64)
@@ -68,12 +69,13 @@ def test_the_web_body_is_a_gltf_mesh_with_the_tables_the_wgsl_surface_step_reads
     assert eng["format"] == "dropsim-web-body" and eng["version"] == 1
     assert eng["triangles"] == len(atlas.faces) and eng["islands"] == atlas.n_islands > 1
     want = tables(build_model([atlas], device="cpu")[0])
+    want["bvh_nodes"], want["bvh_tris"] = flat_bvh(atlas.vertices, atlas.faces)
     for key, t in eng["tables"].items():
         v = gltf["bufferViews"][t["bufferView"]]
         got = np.frombuffer(blob[v["byteOffset"]:v["byteOffset"] + v["byteLength"]], "<f4")
         np.testing.assert_array_equal(got.view("<i4"), want[key].reshape(-1).view(np.int32))
         assert (t["rows"], t["words"]) == want[key].shape
-    assert set(eng["tables"]) == {"corners", "faces", "hes"}
+    assert set(eng["tables"]) == {"corners", "faces", "hes", "bvh_nodes", "bvh_tris"}
     mesh = trimesh.load(path, force="mesh")               # any glTF loader reads the mesh
     assert len(mesh.faces) == len(atlas.faces)
     np.testing.assert_allclose(mesh.area, eng["area"], rtol=1e-5)
@@ -101,8 +103,11 @@ def test_export_web_and_bake_web_write_the_body_and_refuse_what_is_not_a_bake(tm
 
 def test_the_packages_parameters_are_the_scene_files():
     """webgpu/js/params.js is generated from dropsim.params (python -m dropsim.io.web): every
-    key of the scene file's water, material, surface and environment tables, with its default
-    and range."""
+    key of the scene file's water, material, surface, environment and rain tables, with its
+    default and range."""
+    import dataclasses
+
+    from dropsim.emitters import Rain
     from dropsim.io.web import params_module, params_schema
     from dropsim.params import Environment, Material, SurfaceParams, Water
 
@@ -110,9 +115,9 @@ def test_the_packages_parameters_are_the_scene_files():
         "params.js is stale: python -m dropsim.io.web > src/dropsim/webgpu/js/params.js"
     s = params_schema()
     for table, cls in (("water", Water), ("material", Material), ("surface", SurfaceParams),
-                       ("environment", Environment)):
+                       ("environment", Environment), ("rain", Rain)):
         names = {f["name"] for f in s[table]["fields"]}
-        assert names == {k for k in cls.__dataclass_fields__ if not k.startswith("_")}
+        assert names == {f.name for f in dataclasses.fields(cls) if f.init}
     ca = next(f for f in s["material"]["fields"] if f["name"] == "contact_angle")
     assert (ca["default"], ca["lo"], ca["hi"], ca["unit"]) == (90.0, 1.0, 170.0, "deg")
 
@@ -120,7 +125,8 @@ def test_the_packages_parameters_are_the_scene_files():
 def test_the_surface_events_program_applies_events_as_the_python_host_does():
     """surface_events.wgsl (the page's pool on the GPU) against the host's bookkeeping of
     webgpu/stages.py: detached to the air with this step's evaporation counted, evaporated
-    away and film freed with their mass in the ledger, the others' evaporation added."""
+    away and film freed with their mass in the ledger and their slots on the free stack, the
+    others' evaporation added."""
     from dropsim.webgpu.engine import engine, line_groups
 
     e = engine()
@@ -134,12 +140,17 @@ def test_the_surface_events_program_applies_events_as_the_python_host_does():
     si[:, 22] = np.arange(n)
     outs = np.zeros((n, 8), np.float32)
     outs[:, 0] = np.where(si[:, 0] == 1, rng.choice([0, 1, 2, 3], n), 0)
-    ledger = rng.uniform(0, 1e-6, (n, 4)).astype(np.float32)
-    ledger[:, 3] = 0
+    ledger = rng.uniform(0, 1e-6, (n, 8)).astype(np.float32)
+    free = np.zeros(n, np.uint32)
+    counters = np.zeros(8, np.uint32)
+    counters[0] = 3                                       # three slots already on the stack
+    free[:3] = [n + 1, n + 2, n + 3]
     bs, bo, bl = e.buffer(slots), e.buffer(outs), e.buffer(ledger)
-    e.run("surface_events", line_groups(n), e.uniform(n, 0, 0, 0), bs, bo, bl)
+    bf, bc = e.buffer(free), e.buffer(counters)
+    e.run("surface_events", line_groups(n), e.uniform(n, 0, 0, 0), bs, bo, bl, bf, bc)
     got_s = e.read(bs, np.float32, (n, 24))
-    got_l = e.read(bl, np.float32, (n, 4))
+    got_l = e.read(bl, np.float32, (n, 8))
+    got_f, got_c = e.read(bf, np.uint32, (n,)), e.read(bc, np.uint32, (8,))
     ev = outs[:, 0]
     want_l = ledger.copy()
     want_l[ev == 0, 0] += slots[ev == 0, 21]
@@ -155,6 +166,9 @@ def test_the_surface_events_program_applies_events_as_the_python_host_does():
     np.testing.assert_array_equal(gi[gone, 0], 0)
     np.testing.assert_array_equal(gi[gone, 22], -1)
     np.testing.assert_array_equal(got_s[gone, 15], 0)
+    assert got_c[0] == 3 + gone.sum() and (got_c[1:] == 0).all()
+    np.testing.assert_array_equal(got_f[:3], [n + 1, n + 2, n + 3])
+    np.testing.assert_array_equal(np.sort(got_f[3:got_c[0]]), np.flatnonzero(gone))
     keep = ev == 0
     np.testing.assert_array_equal(got_s[keep], slots[keep])
 
@@ -261,6 +275,7 @@ def _run_page(page, body_url, opts, faces, uv, mass, steps, with_faces=True):
         const body = await D.loadBody(url);
         const sim = await D.createSimulation(body, {...opts});
         sim.addDroplets(drops);
+        sim.flush();
         const start = await sim.readDroplets();
         for (let k = 0; k < steps; k++) sim.step();
         return {start, end: await sim.readDroplets(), budget: await sim.massBudget()};
@@ -352,6 +367,7 @@ def test_drops_cross_the_bunnys_seams_in_the_page_without_a_jump(page, site):
         const sim = await D.createSimulation(await D.loadBody(url),
             {material: {pinning: 0}});
         sim.addDroplets(drops);
+        sim.flush();
         const frames = [];
         for (let k = 0; k <= 60; k++) {
             const d = await sim.readDroplets();
@@ -498,3 +514,121 @@ def test_a_bad_value_from_the_pages_api_is_the_python_message_and_the_run_goes_o
     assert "mass" in got["bad"][4]
     assert got["contact"] == 90.0 and got["steps"] == len(cases)     # unchanged, and it ran
     assert np.linalg.norm(got["pos"]) > 1e-3                         # the drop slid on
+
+
+def _plate(size):
+    from dropsim.geometry import shapes
+    from dropsim.geometry.atlas import bake_cached
+
+    return bake_cached(shapes.plane(size=size, n=8), 64)[0]
+
+
+@browser_only
+@pytest.mark.slow
+def test_rain_in_the_page_falls_at_its_intensity_and_a_plate_gathers_rate_times_area(page, site):
+    """Rain of 20 mm/h (the scene file's [[rain]] keys) over a horizontal 0.5 m plate in the
+    page: it spawns the Marshall-Palmer number of drops a second for the intensity (the Python
+    Rain's), and the plate gathers rho I A a second, both within 5 % over 2.5 s (the
+    statistics of the biggest drops dominate the spread)."""
+    from dropsim.emitters import Rain
+    from dropsim.io.web import write_web_body
+    from dropsim.scene import Scene
+
+    url, bodies = site
+    name = write_web_body(_plate(0.5), bodies, "plate-rain").name
+    r = page.evaluate("""async (url) => {
+        const sim = await D.createSimulation(await D.loadBody(url), {capacity: 40000, dt: 2e-3,
+            seed: 5, rain: [{intensity: 20.0, height: 0.6, size: [0.5, 0.5]}]});
+        const rain = sim.rains[0];
+        for (let k = 0; k < 200; k++) sim.step();            // the first drops have landed
+        const b1 = await sim.massBudget(), e1 = rain.emitted;
+        for (let k = 0; k < 1250; k++) sim.step();
+        const b2 = await sim.massBudget(), e2 = rain.emitted;
+        return {b1, b2, e1, e2, flux: rain.numberFlux, water: rain.waterFlux};
+    }""", f"/body/{name}")
+    sc = Scene(capacity=16, device="cpu")
+    sc.add_body(_plate(0.5))
+    py = sc.add_emitter(Rain(intensity=20.0, height=0.6, size=(0.5, 0.5)))
+    np.testing.assert_allclose(r["flux"], py.number_flux, rtol=1e-6)
+    np.testing.assert_allclose(r["water"], py.water_flux, rtol=1e-6)
+    want = 1000 * 20.0 / 1000 / 3600 * 0.25                   # kg/s
+    got = (r["b2"]["surface"] - r["b1"]["surface"]) / 2.5
+    assert abs(got - want) <= 0.05 * want, (got, want)
+    rate = (r["e2"] - r["e1"]) / 2.5
+    assert abs(rate - py.number_flux * 0.25) <= 0.05 * py.number_flux * 0.25
+    for b in (r["b1"], r["b2"]):
+        assert abs(b["total"] - b["added"]) <= 1e-6 * b["added"], b
+    assert r["b2"]["landed"] > 1000
+
+
+@browser_only
+@pytest.mark.slow
+def test_drops_thrown_at_the_bunny_land_where_the_python_engine_lands_them(page, site):
+    """The same air drops in the page and in Scene(device="wgpu"), 24 steps of 1/240 s: the same drops land (98 %), on the same faces, at points within 1e-5 m
+    (98 %: the landed slide on at up to 3 m/s, across edges), and the same fall past; the
+    page's budget counts them as the Python one does."""
+    from dropsim.io.web import write_web_body
+    from dropsim.physics.pool import AIR, FREE, SURFACE
+
+    url, bodies = site
+    atlas = _body("bunny", 64)
+    name = write_web_body(atlas, bodies, "bunny-land").name
+    rng = np.random.default_rng(9)
+    n = 600
+    lo, hi = atlas.vertices.min(0), atlas.vertices.max(0)
+    x = np.stack([rng.uniform(lo[0], hi[0], n), np.full(n, hi[1] + 0.01),
+                  rng.uniform(lo[2], hi[2], n)], 1)
+    v = np.stack([rng.normal(0, 0.3, n), rng.uniform(-4, -2, n), rng.normal(0, 0.3, n)], 1)
+    m = rng.uniform(1e-7, 3e-5, n)
+    drops = [{"position": list(map(float, a)), "velocity": list(map(float, b)), "mass": float(c)}
+             for a, b, c in zip(x, v, m)]
+    r = page.evaluate("""async ([url, drops]) => {
+        const sim = await D.createSimulation(await D.loadBody(url),
+            {capacity: 1024, dt: 1 / 240, material: {pinning: 0.5, beta: 1000}});
+        sim.addAirDroplets(drops);
+        for (let k = 0; k < 24; k++) sim.step();
+        return {d: await sim.readDroplets(), b: await sim.massBudget()};
+    }""", [f"/body/{name}", drops])
+    sc, b = _scene(atlas, (0.0, 0.0, 0.0), {"pinning": 0.5, "beta": 1000})
+    sc.add_air_droplets(x, v, m)
+    for _ in range(24):
+        sc.step(1 / 240)
+    ph = sc.pool.phase.numpy()[:n]
+    web = np.array(r["d"]["phase"])[:n]
+    assert (ph == web).mean() >= 0.98
+    on = (ph == SURFACE) & (web == SURFACE)
+    assert on.sum() > 60 and (ph == FREE).sum() > 20            # landed, and fell past
+    assert (np.array(r["d"]["face"])[on] == sc.pool.face.numpy()[:n][on]).mean() >= 0.98
+    d = np.linalg.norm(np.array(r["d"]["position"])[:n][on] - sc.pool.position.numpy()[:n][on],
+                       axis=1)
+    assert np.quantile(d, 0.98) <= 1e-5, (np.quantile(d, [0.5, 0.9, 0.98]), np.sort(d)[-5:])
+    air = (ph == AIR) & (web == AIR)
+    da = np.linalg.norm(np.array(r["d"]["position"])[:n][air] - sc.pool.position.numpy()[:n][air],
+                        axis=1)
+    # (in the air in both: most never landed; a few landed, slid and left again)
+    assert air.sum() > 20 and np.quantile(da, 0.9) <= 1e-5 and da.max() <= 1e-3, np.sort(da)[-5:]
+    bud, mb = r["b"], sc.mass_budget()
+    assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"]
+    np.testing.assert_allclose(bud["lost"], mb["lost"], rtol=0.05)
+    assert abs(bud["landed"] - sc.counts()["attached_total"]) <= 0.02 * n
+
+
+@browser_only
+@pytest.mark.slow
+def test_a_full_pool_refuses_drops_and_the_budget_still_balances(page, site):
+    """Heavy rain into a pool of 300 slots: the drops that find it full are counted (their
+    mass in picograms, 0.5 pg a drop at most off) and the budget balances to 1e-6; freed slots
+    (drops that fell past the plate) are used again."""
+    from dropsim.io.web import write_web_body
+
+    url, bodies = site
+    name = write_web_body(_plate(0.3), bodies, "plate-full").name
+    b = page.evaluate("""async (url) => {
+        const sim = await D.createSimulation(await D.loadBody(url), {capacity: 300, dt: 2e-3,
+            rain: [{intensity: 200.0, height: 0.3, size: [0.6, 0.6]}]});
+        for (let k = 0; k < 400; k++) sim.step();
+        return await sim.massBudget();
+    }""", f"/body/{name}")
+    assert b["refused_count"] > 50 and b["refused"] > 0 and b["lost"] > 0
+    assert b["high_water"] == 300
+    assert abs(b["total"] - b["added"]) <= 1e-6 * b["added"] + 0.5e-12 * b["refused_count"], b

@@ -2,12 +2,16 @@
 // WebGPU by the same WGSL programs as the Python engine (`--device wgpu`), with the scene
 // file's parameters (same names, defaults, ranges and messages).
 //
-// What runs here today: the surface step (forces, pinning, friction, adaptive substeps, the
-// walk across edges and seams, detachment, evaporation, the film, sleeping) and the pool's
-// events and mass budget, all on the GPU (surface.wgsl, surface_events.wgsl); the pool stays on
-// the GPU between steps and is read back only when asked (readDroplets, massBudget).
-// Not yet in the page: the air step and landing, emission (rain, sources), coalescence,
-// trails and the maps; the Python engines have them.
+// What runs here today, all on the GPU with the pool kept there between steps (read back only
+// when asked: readDroplets, massBudget): new droplets and rain into the pool's free slots
+// (emit.wgsl, emit_commit.wgsl), the air step with the raindrop drag law and the landing ray
+// cast against the body's BVH (air_gather.wgsl, air.wgsl, air_events.wgsl), the surface step
+// (forces, pinning, friction, adaptive substeps, the walk across edges and seams, detachment,
+// evaporation, the film, sleeping: surface.wgsl) and its events (surface_events.wgsl), with
+// a mass budget kept per slot. The rain's drop sizes, times and places are drawn here on the
+// host (the Marshall-Palmer spectrum of the Python engine's Rain, with a seeded generator of
+// this file's own). Not yet in the page: coalescence, trails and the maps (the Python engines
+// have them).
 
 import PARAMS from "./params.js";
 
@@ -16,6 +20,9 @@ export const PHASE = Object.freeze({ FREE: 0, SURFACE: 1, AIR: 2 });
 const SLOT_WORDS = 24;
 const OUT_WORDS = 8;
 const BODY_WORDS = 40;
+const LEDGER_WORDS = 8;
+const AIR_BODY_WORDS = 24;
+const INCOMING = 16384;          // most new drops placed in one step (more wait for the next)
 const GROUP = 64;
 const MAX_GROUPS = 65535;
 // StepParams in the order of surface.wgsl's uniform; the ints are i32
@@ -361,6 +368,146 @@ function checkVec(name, v, n, most) {
   return v.map(Number);
 }
 
+// ------------------------------------------------------------------ rain (as the Python Rain)
+
+function mulberry32(seed) {       // a small seeded generator: uniform numbers in [0, 1)
+  let a = seed >>> 0;
+  return () => {
+    a = (a + 0x6d2b79f5) >>> 0;
+    let t = a;
+    t = Math.imul(t ^ (t >>> 15), t | 1);
+    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
+    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
+  };
+}
+
+function poisson(lam, rnd) {
+  if (lam <= 0) return 0;
+  if (lam < 30) {                 // Knuth
+    const L = Math.exp(-lam);
+    let k = 0, p = 1;
+    do { k += 1; p *= rnd(); } while (p > L);
+    return k - 1;
+  }
+  // a normal deviate (Box-Muller) with the continuity correction, for large rates
+  const z = Math.sqrt(-2 * Math.log(1 - rnd())) * Math.cos(2 * Math.PI * rnd());
+  return Math.max(0, Math.round(lam + Math.sqrt(lam) * z));
+}
+
+function dragForce(speed, D, law, rhoAir, muAir) {   // physics/air.py's drag_numpy
+  if (law === "none") return 0;
+  const Re = Math.max((rhoAir * speed * D) / muAir, 1e-12);
+  let cd = (24 / Re) * (1 + 0.15 * Re ** 0.687) + 0.42 / (1 + 42500 * Re ** -1.16);
+  let area = 0.25 * Math.PI * D * D;
+  if (law === "raindrop") {
+    const d = D * 100;
+    const ar = Math.min(Math.max(1.0048 + 0.0057 * d - 2.628 * d ** 2 + 3.682 * d ** 3 - 1.677 * d ** 4, 0.3), 1);
+    area *= ar ** (-2 / 3);
+    cd *= 0.94 * (1 + 1.25 * (1 - ar));
+  }
+  return 0.5 * rhoAir * cd * area * speed * speed;
+}
+
+function terminalVelocity(D, law, water, g) {        // physics/air.py's bisection
+  const w = (water.density * Math.PI * D ** 3) / 6 * g * (1 - water.air_density / water.density);
+  let lo = 0, hi = 60;
+  for (let k = 0; k < 80; k++) {
+    const mid = 0.5 * (lo + hi);
+    if (dragForce(mid, D, law, water.air_density, water.air_viscosity) < w) lo = mid; else hi = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+function trapz(y, x) {
+  let s = 0;
+  for (let k = 1; k < x.length; k++) s += 0.5 * (y[k] + y[k - 1]) * (x[k] - x[k - 1]);
+  return s;
+}
+
+/** Rain with the scene file's [[rain]] keys (intensity mm/h, height, center, shape, size,
+ * radius, d_min, d_max, normalise, start, stop, aim): the Marshall-Palmer spectrum of drop
+ * sizes at their terminal speeds, normalised to the intensity, as the Python engine's Rain. */
+class Rain {
+  constructor(given, sim) {
+    this.p = makeParams("rain", given);
+    if (!(this.p.d_max > this.p.d_min)) {
+      throw new DropsimError(`Rain.d_max=${short(this.p.d_max)}: must be larger than d_min`);
+    }
+    if (sim.environment.drag_law === "none") {
+      throw new DropsimError("rain needs a drag law for its terminal speeds: set " +
+        "environment.drag_law to 'raindrop' or 'sphere'");
+    }
+    const p = this.p;
+    const g = Math.hypot(...sim.environment.gravity) || 9.81;
+    const N = 4001;
+    this.D = Float64Array.from({ length: N }, (_, k) => p.d_min + ((p.d_max - p.d_min) * k) / (N - 1));
+    this.vt = this.D.map((D) => terminalVelocity(D, sim.environment.drag_law, sim.water, g));
+    const lam = 4.1 * p.intensity ** -0.21 * 1e3;
+    let flux = this.D.map((D, k) => 8000e3 * Math.exp(-lam * D) * this.vt[k]);
+    const vol = trapz(flux.map((f, k) => (f * Math.PI * this.D[k] ** 3) / 6), this.D);
+    if (p.normalise) flux = flux.map((f) => (f * (p.intensity / 1000 / 3600)) / vol);
+    this.numberFlux = trapz(flux, this.D);
+    this.waterFlux = trapz(flux.map((f, k) => (f * Math.PI * this.D[k] ** 3) / 6), this.D);
+    const cdf = new Float64Array(N);
+    for (let k = 1; k < N; k++) cdf[k] = cdf[k - 1] + 0.5 * (flux[k] + flux[k - 1]) * (this.D[k] - this.D[k - 1]);
+    this.cdf = cdf.map((c) => c / cdf[N - 1]);
+    this.area = p.shape === "rect" ? p.size[0] * p.size[1] : Math.PI * p.radius ** 2;
+    this.rnd = mulberry32(sim.seed * 7919 + sim.rains.length + 1);
+    this.emitted = 0;
+    this.emittedMass = 0;
+    const [lo, hi] = sim.heightRange();
+    this.fall = Math.max(p.height - 0.5 * (lo + hi), 0);
+  }
+
+  _interp(x, xs, ys) {            // numpy's interp on a rising table
+    if (x <= xs[0]) return ys[0];
+    const n = xs.length;
+    if (x >= xs[n - 1]) return ys[n - 1];
+    let a = 0, b = n - 1;
+    while (b - a > 1) {
+      const m = (a + b) >> 1;
+      if (xs[m] <= x) a = m; else b = m;
+    }
+    const t = (x - xs[a]) / (xs[b] - xs[a] || 1);
+    return ys[a] + t * (ys[b] - ys[a]);
+  }
+
+  /** The step's new drops: {x, v, m} lists. */
+  emit(t, dt, env, rho) {
+    const p = this.p;
+    if (!(p.start <= t && t < p.stop)) return [];
+    const n = poisson(this.numberFlux * this.area * dt, this.rnd);
+    const out = [];
+    const gust = Math.sin((2 * Math.PI * t) / env.gust_period);
+    const wind = env.wind.map((w, k) => w + env.gust[k] * gust);
+    for (let k = 0; k < n; k++) {
+      const D = this._interp(this.rnd(), this.cdf, this.D);
+      const vt = this._interp(D, this.D, this.vt);
+      let x, z;
+      if (p.shape === "rect") {
+        x = (this.rnd() - 0.5) * p.size[0];
+        z = (this.rnd() - 0.5) * p.size[1];
+      } else {
+        const r = p.radius * Math.sqrt(this.rnd()), a = this.rnd() * 2 * Math.PI;
+        x = r * Math.cos(a);
+        z = r * Math.sin(a);
+      }
+      x += p.center[0];
+      z += p.center[1];
+      if (p.aim === "upwind") {
+        x -= (env.wind[0] * this.fall) / vt;
+        z -= (env.wind[2] * this.fall) / vt;
+      }
+      const y = p.height - this.rnd() * vt * dt;
+      const m = (rho * Math.PI * D ** 3) / 6;
+      out.push({ x: [x, y, z], v: [wind[0], wind[1] - vt, wind[2]], m });
+      this.emitted += 1;
+      this.emittedMass += m;
+    }
+    return out;
+  }
+}
+
 // ------------------------------------------------------------------ the simulation
 
 /** Droplets on one body, stepped on a WebGPU device. Make one with :func:`createSimulation`. */
@@ -372,12 +519,15 @@ export class Simulation {
     this.capacity = opts.capacity;
     this.dt = opts.dt;
     this.maxSteps = opts.maxStepsPerFrame;
-    this.n = 0;
+    this.seed = opts.seed;
+    this.bound = 0;              // no slot at or above this has ever been used
+    this.nextId = 0;
     this.time = 0;
     this.steps = 0;
     this.serial = 1;
-    this.added = 0;              // kg, float64 here
+    this.added = 0;              // kg put in, float64 here
     this.accumulator = 0;
+    this.pending = [];           // new drops (24-word slots) not yet in the pool
     this._given = { water: { ...opts.water }, material: { ...opts.material },
       surface: { ...opts.surface }, environment: { ...opts.environment } };
     this.water = makeParams("water", opts.water);
@@ -389,24 +539,32 @@ export class Simulation {
     this.translate = checkVec("translate", opts.translate, 3, 1e6);
     this.spin = checkVec("angular_velocity", opts.angular_velocity, 3, 1e4);
     this._unsupported();
+    this.rains = [];
     const U = GPUBufferUsage;
     const buf = (data, usage) => {
       const b = device.createBuffer({ size: Math.max(16, data.byteLength), usage: usage | U.COPY_DST });
       device.queue.writeBuffer(b, 0, data);
       return b;
     };
+    const storage = (bytes, extra = 0) => device.createBuffer({ size: Math.max(16, bytes),
+      usage: U.STORAGE | U.COPY_DST | U.COPY_SRC | extra });
     const t = body.tables;
+    const C = this.capacity;
     this.buffers = {
       corners: buf(t.corners, U.STORAGE), faces: buf(t.faces, U.STORAGE), hes: buf(t.hes, U.STORAGE),
-      bodies: device.createBuffer({ size: BODY_WORDS * 4, usage: U.STORAGE | U.COPY_DST }),
-      slots: device.createBuffer({ size: this.capacity * SLOT_WORDS * 4, usage: U.STORAGE | U.COPY_DST | U.COPY_SRC }),
-      outs: device.createBuffer({ size: this.capacity * OUT_WORDS * 4, usage: U.STORAGE | U.COPY_SRC }),
-      ledger: device.createBuffer({ size: this.capacity * 16, usage: U.STORAGE | U.COPY_DST | U.COPY_SRC }),
+      nodes: buf(t.bvh_nodes, U.STORAGE), tris: buf(t.bvh_tris, U.STORAGE),
+      bodies: storage(BODY_WORDS * 4), airBodies: storage(AIR_BODY_WORDS * 4),
+      slots: storage(C * SLOT_WORDS * 4), outs: storage(C * OUT_WORDS * 4),
+      ledger: storage(C * LEDGER_WORDS * 4), free: storage(C * 4), counters: storage(32),
+      drops: storage(C * 12 * 4), hits: storage(C * 8 * 4),
+      incoming: storage(INCOMING * SLOT_WORDS * 4),
       step: device.createBuffer({ size: 112, usage: U.UNIFORM | U.COPY_DST }),
-      events: device.createBuffer({ size: 16, usage: U.UNIFORM | U.COPY_DST }),
+      air: device.createBuffer({ size: 80, usage: U.UNIFORM | U.COPY_DST }),
+      n: device.createBuffer({ size: 16, usage: U.UNIFORM | U.COPY_DST }),
+      emit: device.createBuffer({ size: 16, usage: U.UNIFORM | U.COPY_DST }),
     };
     this._corners = t.corners;
-    this._stepKey = null;
+    for (const r of opts.rain) this.addRain(r);
   }
 
   _unsupported() {
@@ -415,6 +573,19 @@ export class Simulation {
       throw new DropsimError(`SurfaceParams.trail_subdivision=${short(s.trail_subdivision)}: trails ` +
         "are not in the page's engine yet; use 0 here (the Python engines lay them)");
     }
+  }
+
+  /** Add rain (the scene file's [[rain]] keys); returns it (its numberFlux, waterFlux,
+   * emitted, emittedMass). */
+  addRain(given = {}) {
+    const r = new Rain(given, this);
+    this.rains.push(r);
+    return r;
+  }
+
+  /** Stop every rain. */
+  clearRain() {
+    this.rains = [];
   }
 
   /** Set one control or parameter: "tilt" [x, z] deg, "rotate" [x, y, z] deg,
@@ -432,9 +603,9 @@ export class Simulation {
     } else {
       const dot = typeof key === "string" ? key.indexOf(".") : -1;
       const table = dot > 0 ? key.slice(0, dot) : null;
-      if (!table || !PARAMS[table]) {
+      if (!table || !["water", "material", "surface", "environment"].includes(table)) {
         throw new DropsimError(`unknown control ${repr(key)}: one of tilt, rotate, translate, ` +
-          `angular_velocity, dt or TABLE.KEY with TABLE one of ${Object.keys(PARAMS).join(", ")}`);
+          "angular_velocity, dt or TABLE.KEY with TABLE one of water, material, surface, environment");
       }
       const given = { ...this._given[table], [key.slice(dot + 1)]: value };
       const next = makeParams(table, given);
@@ -458,6 +629,36 @@ export class Simulation {
     return mul(rotvec(this.spin, t), mul(tilt, eulerXYZ(this.rotate)));
   }
 
+  /** Lowest and highest world y of the body now (a spinning one: its bounding sphere's). */
+  heightRange() {
+    const R = this.rotation(), P = this.body.mesh.position, tr = this.translate;
+    let lo = Infinity, hi = -Infinity;
+    const n = P.length / 3;
+    const w = [];
+    for (let k = 0; k < n; k++) {
+      const p = [P[3 * k], P[3 * k + 1], P[3 * k + 2]];
+      const x = [0, 1, 2].map((i) => R[3 * i] * p[0] + R[3 * i + 1] * p[1] + R[3 * i + 2] * p[2] + tr[i]);
+      w.push(x);
+      lo = Math.min(lo, x[1]);
+      hi = Math.max(hi, x[1]);
+    }
+    if (this.spin.some((x) => x !== 0)) {
+      const c = [0, 1, 2].map((i) => w.reduce((s, x) => s + x[i], 0) / n);
+      const r = Math.max(...w.map((x) => Math.hypot(x[0] - c[0], x[1] - c[1], x[2] - c[2])));
+      lo = Math.min(lo, c[1] - r);
+      hi = Math.max(hi, c[1] + r);
+    }
+    return [lo, hi];
+  }
+
+  /** World height below which air drops are lost (environment.kill_plane, or just below the
+   * body, as the Python engine chooses it). */
+  killHeight() {
+    if (this.environment.kill_plane !== null) return this.environment.kill_plane;
+    const [lo, hi] = this.heightRange();
+    return lo - Math.max(0.01, 0.05 * (hi - lo));
+  }
+
   /** The face (of the body) whose atlas triangle holds ``uv``, or -1. */
   locate(uv) {
     const c = this._corners;
@@ -475,19 +676,21 @@ export class Simulation {
     return score >= -1e-6 ? best : -1;
   }
 
+  _queue(slot, mass) {
+    this.pending.push(slot);
+    this.added += mass;
+    const id = this.nextId;
+    new Int32Array(slot.buffer)[22] = id;
+    this.nextId += 1;
+    return id;
+  }
+
   /** Put droplets on the body: ``drops`` a list of {uv: [u, v], mass (kg), face (optional: it
-   * is found from uv)}; returns their slots. */
+   * is found from uv)}; they join the pool at the next step. Returns their ids. */
   addDroplets(drops) {
     if (!Array.isArray(drops)) throw new DropsimError("addDroplets: give a list of {uv, mass}");
-    if (this.n + drops.length > this.capacity) {
-      throw new DropsimError(`${drops.length} droplets do not fit: ${this.capacity - this.n} of ` +
-        `the pool's ${this.capacity} slots are left (make the simulation with a larger capacity)`);
-    }
-    const s = new Float32Array(drops.length * SLOT_WORDS);
-    const si = new Int32Array(s.buffer);
     const c = this._corners;
-    let added = 0;
-    drops.forEach((d, k) => {
+    const made = drops.map((d, k) => {
       const uv = checkVec(`droplet ${k} uv`, d && d.uv, 2);
       const m = d.mass;
       if (!isNumber(m) || !Number.isFinite(m) || !(m > 0)) {
@@ -504,37 +707,66 @@ export class Simulation {
       const l0 = ((by - cy) * (uv[0] - cx) + (cx - bx) * (uv[1] - cy)) / det;
       const l1 = ((cy - ay) * (uv[0] - cx) + (ax - cx) * (uv[1] - cy)) / det;
       const l2 = 1 - l0 - l1;
-      const w = k * SLOT_WORDS;
-      si[w] = PHASE.SURFACE;
-      si[w + 1] = f;
-      s[w + 4] = uv[0];
-      s[w + 5] = uv[1];
-      for (let j = 0; j < 3; j++) s[w + 12 + j] = l0 * c[o + j] + l1 * c[o + 8 + j] + l2 * c[o + 16 + j];
-      s[w + 15] = m;
-      si[w + 22] = this.n + k;
-      added += m;
+      const s = new Float32Array(SLOT_WORDS);
+      const si = new Int32Array(s.buffer);
+      si[0] = PHASE.SURFACE;
+      si[1] = f;
+      s[4] = uv[0];
+      s[5] = uv[1];
+      for (let j = 0; j < 3; j++) s[12 + j] = l0 * c[o + j] + l1 * c[o + 8 + j] + l2 * c[o + 16 + j];
+      s[15] = m;
+      return [s, m];
     });
-    this.device.queue.writeBuffer(this.buffers.slots, this.n * SLOT_WORDS * 4, s);
-    this.device.queue.writeBuffer(this.buffers.ledger, this.n * 16, new Float32Array(drops.length * 4));
-    const first = this.n;
-    this.n += drops.length;
-    this.added += added;
-    return Array.from({ length: drops.length }, (_, k) => first + k);
+    return made.map(([s, m]) => this._queue(s, m));     // (all checked before any is queued)
   }
 
-  _writeStep() {
+  /** Put droplets in the air: {position: world [x, y, z] m, velocity: world m/s, mass kg}
+   * each; they join the pool at the next step. Returns their ids. */
+  addAirDroplets(drops) {
+    if (!Array.isArray(drops)) throw new DropsimError("addAirDroplets: give a list of {position, velocity, mass}");
+    const made = drops.map((d, k) => {
+      const x = checkVec(`air droplet ${k} position`, d && d.position, 3);
+      const v = checkVec(`air droplet ${k} velocity`, d.velocity === undefined ? [0, 0, 0] : d.velocity, 3);
+      if (!isNumber(d.mass) || !Number.isFinite(d.mass) || !(d.mass > 0)) {
+        throw new DropsimError(`air droplet ${k}: mass=${short(d.mass)}: droplet mass must be positive and finite (kg)`);
+      }
+      return [airSlot(x, v, d.mass), d.mass];
+    });
+    return made.map(([s, m]) => this._queue(s, m));
+  }
+
+  _writeStep(n) {
     const sp = stepParams(this.surface, this.water, this.environment, this.dt);
     const words = new ArrayBuffer(112);
     const f = new Float32Array(words), i = new Int32Array(words), u = new Uint32Array(words);
     STEP.forEach((name, k) => { if (INTS.has(name)) i[k] = sp[name]; else f[k] = sp[name]; });
-    u[24] = this.n;
-    this.device.queue.writeBuffer(this.buffers.step, 0, words);
-    this.device.queue.writeBuffer(this.buffers.events, 0, new Uint32Array([this.n, 0, 0, 0]));
+    u[24] = n;
+    const q = this.device.queue;
+    q.writeBuffer(this.buffers.step, 0, words);
+    q.writeBuffer(this.buffers.n, 0, new Uint32Array([n, 0, 0, 0]));
     const env = this.environment;
     const gust = Math.sin((2 * Math.PI * this.time) / env.gust_period);
     const wind = env.wind.map((w, k) => w + env.gust[k] * gust);
-    this.device.queue.writeBuffer(this.buffers.bodies, 0,
-      bodyRow(this.material, this.rotation(), this.translate, env.gravity, wind, this.spin, this.serial));
+    const R = this.rotation();
+    q.writeBuffer(this.buffers.bodies, 0,
+      bodyRow(this.material, R, this.translate, env.gravity, wind, this.spin, this.serial));
+    const ab = new Float32Array(AIR_BODY_WORDS);
+    ab.set(R, 0);
+    ab.set(this.translate, 9);
+    ab.set([0, 0, 0], 12);
+    ab.set(this.spin, 15);                     // (face, node and triangle offsets: 0)
+    q.writeBuffer(this.buffers.airBodies, 0, ab);
+    const a = new ArrayBuffer(80);
+    const af = new Float32Array(a), ai = new Int32Array(a), au = new Uint32Array(a);
+    const B = env.bounds;
+    af.set([this.dt, this.water.density, this.water.air_density, this.water.air_viscosity,
+      ...env.gravity, ...wind], 0);
+    ai[10] = choiceCode("environment", "drag_law", env.drag_law);
+    af[11] = this.killHeight();
+    af.set([-B, -B, -B, B, B, B], 12);
+    ai[18] = 1;
+    au[19] = n;
+    q.writeBuffer(this.buffers.air, 0, a);
   }
 
   _bind(name, buffers) {
@@ -545,24 +777,62 @@ export class Simulation {
     });
   }
 
-  /** One step of ``dt`` seconds (the simulation's fixed step unless given). */
+  /** Put the drops added since the last step into the pool now (a step does it first). */
+  flush() {
+    const B = this.buffers;
+    const q = this.device.queue;
+    while (this.pending.length) {
+      const k = Math.min(this.pending.length, INCOMING);
+      const data = new Float32Array(k * SLOT_WORDS);
+      this.pending.slice(0, k).forEach((s, j) => data.set(s, j * SLOT_WORDS));
+      this.pending = this.pending.slice(k);
+      q.writeBuffer(B.incoming, 0, data);
+      q.writeBuffer(B.emit, 0, new Uint32Array([k, this.capacity, 0, 0]));
+      const enc = this.device.createCommandEncoder();
+      const pass = enc.beginComputePass();
+      pass.setPipeline(this.programs.emit);
+      pass.setBindGroup(0, this._bind("emit", [B.emit, B.incoming, B.slots, B.free, B.counters]));
+      pass.dispatchWorkgroups(...lineGroups(k));
+      pass.setPipeline(this.programs.emit_commit);
+      pass.setBindGroup(0, this._bind("emit_commit", [B.emit, B.counters]));
+      pass.dispatchWorkgroups(1);
+      pass.end();
+      q.submit([enc.finish()]);
+      this.bound = Math.min(this.capacity, this.bound + k);
+    }
+  }
+
+  /** One step of ``dt`` seconds (the simulation's fixed step unless given): new drops and
+   * rain into the pool, the air step and landings, the surface step. */
   step(dt = this.dt) {
+    if (!isNumber(dt) || !(dt > 0) || !(dt <= 1)) throw new DropsimError(`dt=${short(dt)}: must be in (0, 1] s`);
     const keep = this.dt;
     this.dt = dt;
-    this._writeStep();
-    this.dt = keep;
+    for (const r of this.rains) {
+      for (const d of r.emit(this.time, dt, this.environment, this.water.density)) {
+        this._queue(airSlot(d.x, d.v, d.m), d.m);
+      }
+    }
+    this.flush();
     const B = this.buffers;
+    const q = this.device.queue;
+    this._writeStep(this.bound);
+    this.dt = keep;
     const enc = this.device.createCommandEncoder();
     const pass = enc.beginComputePass();
-    const [gx, gy] = lineGroups(this.n);
-    pass.setPipeline(this.programs.surface);
-    pass.setBindGroup(0, this._bind("surface", [B.step, B.corners, B.faces, B.hes, B.bodies, B.slots, B.outs]));
-    pass.dispatchWorkgroups(gx, gy);
-    pass.setPipeline(this.programs.surface_events);
-    pass.setBindGroup(0, this._bind("surface_events", [B.events, B.slots, B.outs, B.ledger]));
-    pass.dispatchWorkgroups(gx, gy);
+    const run = (name, groups, buffers) => {
+      pass.setPipeline(this.programs[name]);
+      pass.setBindGroup(0, this._bind(name, buffers));
+      pass.dispatchWorkgroups(...groups);
+    };
+    const g = lineGroups(this.bound);
+    run("air_gather", g, [B.n, B.slots, B.drops]);
+    run("air", g, [B.air, B.drops, B.airBodies, B.nodes, B.tris, B.hits]);
+    run("air_events", g, [B.n, B.slots, B.drops, B.hits, B.airBodies, B.corners, B.ledger, B.free, B.counters]);
+    run("surface", g, [B.step, B.corners, B.faces, B.hes, B.bodies, B.slots, B.outs]);
+    run("surface_events", g, [B.n, B.slots, B.outs, B.ledger, B.free, B.counters]);
     pass.end();
-    this.device.queue.submit([enc.finish()]);
+    q.submit([enc.finish()]);
     this.time += dt;
     this.steps += 1;
   }
@@ -585,9 +855,10 @@ export class Simulation {
 
   async _read(buffer, bytes) {
     const d = this.device;
-    const st = d.createBuffer({ size: Math.max(bytes, 16), usage: GPUBufferUsage.COPY_DST | GPUBufferUsage.MAP_READ });
+    const size = Math.max(16, Math.ceil(bytes / 4) * 4);
+    const st = d.createBuffer({ size, usage: GPUBufferUsage.COPY_DST | GPUBufferUsage.MAP_READ });
     const enc = d.createCommandEncoder();
-    enc.copyBufferToBuffer(buffer, 0, st, 0, Math.max(bytes, 16));
+    enc.copyBufferToBuffer(buffer, 0, st, 0, size);
     d.queue.submit([enc.finish()]);
     await st.mapAsync(GPUMapMode.READ);
     const out = st.getMappedRange().slice(0, bytes);
@@ -596,12 +867,13 @@ export class Simulation {
     return out;
   }
 
-  /** The pool's slots as arrays: phase, face, flags, uv, velocity, position (surface
-   * droplets: object space; air: world), mass, age, id. */
+  /** The pool's slots up to the highest used, as arrays: phase (0 free, 1 surface, 2 air),
+   * face, flags, uv, velocity, position (surface droplets: object space; air: world), mass,
+   * age, id (-1: free). Drops added since the last step are not in it yet. */
   async readDroplets() {
-    const raw = await this._read(this.buffers.slots, this.n * SLOT_WORDS * 4);
+    const n = this.bound;
+    const raw = await this._read(this.buffers.slots, n * SLOT_WORDS * 4);
     const f = new Float32Array(raw), i = new Int32Array(raw);
-    const n = this.n;
     const pick = (w, k) => Array.from({ length: n }, (_, s) => (k === 1 ? f[s * SLOT_WORDS + w] :
       Array.from({ length: k }, (_, j) => f[s * SLOT_WORDS + w + j])));
     const ints = (w) => Array.from({ length: n }, (_, s) => i[s * SLOT_WORDS + w]);
@@ -609,44 +881,71 @@ export class Simulation {
       position: pick(12, 3), mass: pick(15, 1), age: pick(16, 1), id: ints(22) };
   }
 
-  /** The mass budget (kg): on the surface, detached (in the air), evaporated, film; "total" is
-   * their sum and "added" what was put in (equal to float32 round-off). */
+  /** The mass budget (kg): on the surface, in the air, evaporated, film, lost (below the kill
+   * plane or out of bounds), refused (the pool was full), pending (not yet in the pool);
+   * "total" is their sum and "added" what was put in (equal to float32 round-off); and the
+   * counts of landings, detachments, losses and refusals. */
   async massBudget() {
     const d = await this.readDroplets();
-    const ledger = new Float32Array(await this._read(this.buffers.ledger, this.n * 16));
-    const out = { surface: 0, air: 0, evaporated: 0, film: 0, detached: 0, added: this.added };
-    for (let s = 0; s < d.n; s++) {
+    const n = this.bound;
+    const ledger = new Float32Array(await this._read(this.buffers.ledger, n * LEDGER_WORDS * 4));
+    const cnt = new Uint32Array(await this._read(this.buffers.counters, 32));
+    const out = { surface: 0, air: 0, evaporated: 0, film: 0, lost: 0, refused: 0, pending: 0,
+      added: this.added, landed: 0, detached: 0, refused_count: cnt[2], free_slots: cnt[0],
+      high_water: cnt[1] };
+    for (let s = 0; s < n; s++) {
       if (d.phase[s] === PHASE.SURFACE) out.surface += d.mass[s];
       else if (d.phase[s] === PHASE.AIR) out.air += d.mass[s];
-      out.evaporated += ledger[4 * s];
-      out.film += ledger[4 * s + 1];
-      out.detached += ledger[4 * s + 2];
+      const l = LEDGER_WORDS * s;
+      out.evaporated += ledger[l];
+      out.film += ledger[l + 1];
+      out.detached += ledger[l + 2];
+      out.lost += ledger[l + 3];
+      out.landed += ledger[l + 4];
     }
-    out.total = out.surface + out.air + out.evaporated + out.film;
+    out.refused = (cnt[3] + cnt[4] * 4294967296) * 1e-12;
+    for (const s of this.pending) out.pending += s[15];
+    out.total = out.surface + out.air + out.evaporated + out.film + out.lost + out.refused + out.pending;
     return out;
   }
 }
 
+function airSlot(x, v, m) {
+  const s = new Float32Array(SLOT_WORDS);
+  new Int32Array(s.buffer)[0] = PHASE.AIR;
+  new Int32Array(s.buffer)[1] = -1;
+  s.set(v, 6);
+  s.set(x, 12);
+  s[15] = m;
+  return s;
+}
+
 /** Make a simulation of ``body`` (from :func:`loadBody`) on a WebGPU ``device`` (asked for
- * when not given). Options: capacity (slots), dt (s, the fixed step), maxStepsPerFrame, the
- * scene file's tables water, material, surface, environment, and the body's rotate (deg),
- * translate (m), angular_velocity (rad/s), tilt ([x, z] deg); wgsl: the URL of the WGSL
- * folder (default: ../wgsl/ beside this file). */
+ * when not given). Options: capacity (slots), dt (s, the fixed step), maxStepsPerFrame, seed,
+ * the scene file's tables water, material, surface, environment and a list of rain tables,
+ * and the body's rotate (deg), translate (m), angular_velocity (rad/s), tilt ([x, z] deg);
+ * wgsl: the URL of the WGSL folder (default: ../wgsl/ beside this file). */
 export async function createSimulation(body, opts = {}) {
-  const known = ["device", "capacity", "dt", "maxStepsPerFrame", "water", "material", "surface",
-    "environment", "rotate", "translate", "angular_velocity", "tilt", "wgsl"];
+  const known = ["device", "capacity", "dt", "maxStepsPerFrame", "seed", "water", "material",
+    "surface", "environment", "rain", "rotate", "translate", "angular_velocity", "tilt", "wgsl"];
   for (const key of Object.keys(opts)) {
     if (!known.includes(key)) throw new DropsimError(unknownKey("createSimulation", key, known));
   }
-  const o = { capacity: 65536, dt: 1 / 60, maxStepsPerFrame: 8, water: {}, material: {},
-    surface: {}, environment: {}, rotate: [0, 0, 0], translate: [0, 0, 0],
+  const o = { capacity: 65536, dt: 1 / 60, maxStepsPerFrame: 8, seed: 0, water: {}, material: {},
+    surface: {}, environment: {}, rain: [], rotate: [0, 0, 0], translate: [0, 0, 0],
     angular_velocity: [0, 0, 0], tilt: [0, 0], ...opts };
-  if (!Number.isInteger(o.capacity) || o.capacity < 1 || o.capacity > (1 << 24)) {
-    throw new DropsimError(`capacity=${short(o.capacity)}: must be a whole number in [1, 16777216]`);
+  if (!Number.isInteger(o.capacity) || o.capacity < 1 || o.capacity > (1 << 22)) {
+    throw new DropsimError(`capacity=${short(o.capacity)}: must be a whole number in [1, 4194304]`);
   }
   if (!isNumber(o.dt) || !(o.dt > 0) || !(o.dt <= 1)) throw new DropsimError(`dt=${short(o.dt)}: must be in (0, 1] s`);
   if (!Number.isInteger(o.maxStepsPerFrame) || o.maxStepsPerFrame < 1) {
     throw new DropsimError(`maxStepsPerFrame=${short(o.maxStepsPerFrame)}: must be a whole number >= 1`);
+  }
+  if (!Number.isInteger(o.seed) || o.seed < 0) throw new DropsimError(`seed=${short(o.seed)}: must be a whole number >= 0`);
+  if (!Array.isArray(o.rain)) o.rain = [o.rain];
+  if (!body || !body.tables || !body.tables.bvh_nodes) {
+    throw new DropsimError("createSimulation: give a body from loadBody(URL of NAME.web.glb); " +
+      "a file without its BVH tables is from an older dropsim: write it again with `dropsim export-web`");
   }
   let device = o.device;
   if (!device) {
@@ -656,12 +955,13 @@ export async function createSimulation(body, opts = {}) {
     }
     const adapter = await navigator.gpu.requestAdapter({ powerPreference: "high-performance" });
     if (!adapter) throw new DropsimError("WebGPU gave no adapter on this machine");
-    device = await adapter.requestDevice();
+    device = await adapter.requestDevice({ requiredLimits: {
+      maxStorageBuffersPerShaderStage: Math.min(adapter.limits.maxStorageBuffersPerShaderStage, 10) } });
   }
   const base = o.wgsl ? new URL(o.wgsl, typeof location !== "undefined" ? location.href : undefined)
     : new URL("../wgsl/", import.meta.url);
   const programs = {};
-  for (const name of ["surface", "surface_events"]) {
+  for (const name of PROGRAMS) {
     const code = await wgslSource(base, name);
     const module = device.createShaderModule({ code, label: name });
     const info = await module.getCompilationInfo();
@@ -671,3 +971,7 @@ export async function createSimulation(body, opts = {}) {
   }
   return new Simulation(device, body, programs, o);
 }
+
+/** The WGSL programs the page runs (files of ../wgsl/). */
+export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air", "air_events",
+  "surface", "surface_events"]);

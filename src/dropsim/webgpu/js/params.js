@@ -229,6 +229,164 @@ export default {
    }
   ]
  },
+ "rain": {
+  "class": "Rain",
+  "fields": [
+   {
+    "auto": "",
+    "default": 10.0,
+    "doc": "rain rate",
+    "hi": 1000.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "intensity",
+    "unit": "mm/h"
+   },
+   {
+    "auto": "",
+    "default": 2.0,
+    "doc": "world height the drops start from",
+    "hi": 1000000.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": -1000000.0,
+    "lo_open": false,
+    "name": "height",
+    "unit": "m"
+   },
+   {
+    "default": [
+     0.0,
+     0.0
+    ],
+    "doc": "(x, z) centre of the rectangle or disc",
+    "hi": null,
+    "kind": "vector",
+    "length": null,
+    "lo": null,
+    "most": 1000000.0,
+    "n": 2,
+    "name": "center",
+    "positive": false,
+    "unit": "m"
+   },
+   {
+    "choices": [
+     "rect",
+     "disc"
+    ],
+    "default": "rect",
+    "doc": "'rect' (size) or 'disc' (radius)",
+    "kind": "choice",
+    "name": "shape"
+   },
+   {
+    "default": [
+     1.0,
+     1.0
+    ],
+    "doc": "(x, z) extents of the rectangle",
+    "hi": null,
+    "kind": "vector",
+    "length": null,
+    "lo": null,
+    "most": 1000000.0,
+    "n": 2,
+    "name": "size",
+    "positive": true,
+    "unit": "m"
+   },
+   {
+    "auto": "",
+    "default": 0.5,
+    "doc": "radius of the disc",
+    "hi": 1000000.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "radius",
+    "unit": "m"
+   },
+   {
+    "auto": "",
+    "default": 0.0001,
+    "doc": "smallest drop diameter",
+    "hi": 0.02,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "d_min",
+    "unit": "m"
+   },
+   {
+    "auto": "",
+    "default": 0.006,
+    "doc": "largest drop diameter",
+    "hi": 0.02,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "d_max",
+    "unit": "m"
+   },
+   {
+    "choices": [
+     true,
+     false
+    ],
+    "default": true,
+    "doc": "scale N0 so that the water flux is exactly the intensity",
+    "kind": "bool",
+    "name": "normalise"
+   },
+   {
+    "auto": "",
+    "default": 0.0,
+    "doc": "rain starts",
+    "hi": null,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "start",
+    "unit": "s"
+   },
+   {
+    "auto": "",
+    "default": Infinity,
+    "doc": "rain stops",
+    "hi": null,
+    "hi_open": false,
+    "inf_ok": true,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "stop",
+    "unit": "s"
+   },
+   {
+    "choices": [
+     "center",
+     "upwind"
+    ],
+    "default": "center",
+    "doc": "'center': the drops start above center; 'upwind': each drop starts upwind by its own drift in the mean wind over its fall to the bodies' middle height (small drops fall slowly and drift further), so that the rain lands around center",
+    "kind": "choice",
+    "name": "aim"
+   }
+  ]
+ },
  "surface": {
   "class": "SurfaceParams",
   "fields": [
