@@ -632,3 +632,136 @@ def test_a_full_pool_refuses_drops_and_the_budget_still_balances(page, site):
     assert b["refused_count"] > 50 and b["refused"] > 0 and b["lost"] > 0
     assert b["high_water"] == 300
     assert abs(b["total"] - b["added"]) <= 1e-6 * b["added"] + 0.5e-12 * b["refused_count"], b
+
+
+# ------------------------------------------------------------------ dropsim view --client
+
+class _Client:
+    """ClientServer on a free port, in a thread with its own event loop."""
+
+    def __init__(self, spec, **kw):
+        import asyncio
+
+        from dropsim.viewer.client import ClientServer
+
+        self.server = ClientServer(spec, resolution=64, **kw)
+        self.loop = asyncio.new_event_loop()
+        ready = threading.Event()
+
+        def run():
+            asyncio.set_event_loop(self.loop)
+            self.url = self.loop.run_until_complete(self.server.start())
+            ready.set()
+            self.loop.run_forever()
+
+        self.thread = threading.Thread(target=run, daemon=True)
+        self.thread.start()
+        assert ready.wait(60)
+
+    def close(self):
+        import asyncio
+
+        asyncio.run_coroutine_threadsafe(self.server.stop(), self.loop).result(10)
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(5)
+
+
+def _get(url):
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(url, timeout=30) as r:
+            return r.status, r.read()
+    except urllib.error.HTTPError as e:
+        return e.code, b""
+
+
+def test_the_client_mode_serves_the_scene_for_the_page_and_only_its_files():
+    from dropsim.io.builtins import builtin_scene
+
+    c = _Client(builtin_scene("bunny")[0])
+    try:
+        assert "trails are not in the page's engine yet: left out" in c.server.notes
+        st, body = _get(c.url + "scene.json")
+        scene = json.loads(body)
+        assert st == 200 and scene["surface"]["trail_subdivision"] == 0
+        assert scene["rain"] and scene["rain"][0]["intensity"] == 10.0
+        assert "stop" not in scene["rain"][0]                  # (endless: the default)
+        st, glb = _get(c.url + "body.web.glb")
+        gltf, _ = glb_unpack(glb)
+        assert gltf["extras"]["dropsim"]["engine"]["triangles"] == 3674
+        for path in ("engine/js/dropsim.js", "engine/js/params.js", "engine/wgsl/air.wgsl",
+                     "static/client.js", "static/vendor/three/build/three.module.js", ""):
+            assert _get(c.url + path)[0] == 200, path
+        for path in ("engine/js/../client.py", "engine/wgsl/%2e%2e%2fengine.py",
+                     "static/../client.py", "engine/js/nothing.js", "mesh/0"):
+            assert _get(c.url + path)[0] == 404, path
+    finally:
+        c.close()
+
+
+@browser_only
+@pytest.mark.slow
+def test_view_client_simulates_rain_in_the_page_and_says_so(page, site):
+    """`dropsim view --client`'s page in chromium (WebGPU on SwiftShader): it says it simulates
+    in the page, steps at its fixed step while it draws, rain lands on the model (droplets
+    appear on it in the picture), and a control (the tilt) reaches the simulation."""
+    from PIL import Image
+    import io
+
+    from dropsim.io.builtins import builtin_scene
+
+    spec = builtin_scene("bunny")[0]
+    c = _Client(spec)
+    try:
+        ctx = page.context.browser.new_context(viewport={"width": 900, "height": 600})
+        pg = ctx.new_page()
+        pg.goto(c.url, timeout=120000)
+        pg.wait_for_function("() => window.dropsimClient && window.dropsimClient.ready && "
+                             "window.dropsimClient.frames > 3", timeout=90000)
+        assert "simulated in this page" in pg.text_content("#mode")
+        pg.wait_for_function("() => window.dropsimClient.drops > 30", timeout=90000)
+        st = pg.evaluate("() => ({steps: dropsimClient.steps, t: dropsimClient.sim.time, "
+                         "dt: dropsimClient.sim.dt, errors: dropsimClient.errors})")
+        assert st["errors"] == [] and st["steps"] > 10
+        assert abs(st["t"] - st["steps"] * st["dt"]) < 1e-6       # fixed steps
+        shot = np.asarray(Image.open(io.BytesIO(pg.screenshot())).convert("RGB"))[:, :600]
+        bg = np.array([0x1b, 0x1f, 0x24])
+        assert (np.abs(shot.astype(int) - bg).sum(-1) > 40).mean() > 0.1   # the model is there
+        bluish = (shot[..., 2].astype(int) - shot[..., 0] > 25) & (shot[..., 2] > 120)
+        assert bluish.sum() > 20                                  # drops drawn on and around it
+        pg.eval_on_selector("input[data-control='tilt x (deg)']",
+                            "(e) => { e.value = 30; e.dispatchEvent(new Event('input')); }")
+        assert pg.evaluate("() => dropsimClient.sim.tilt") == [30, 0]
+        ctx.close()
+    finally:
+        c.close()
+
+
+def test_view_client_from_the_command_line_prints_its_notes_and_url(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, "-m", "dropsim", "view", "--client", "--builtin",
+                          "bunny", "--resolution", "64"], stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True, env=env, cwd=tmp_path)
+    url, lines = None, []
+    t0 = time.time()
+    while time.time() - t0 < 120:
+        line = p.stdout.readline()
+        lines.append(line)
+        if "http://127.0.0.1:" in line:
+            url = line.split()[2]
+            break
+    assert url, "".join(lines)
+    assert "the page simulates" in lines[-1]
+    assert any("trails are not in the page" in x for x in lines)
+    assert _get(url + "scene.json")[0] == 200
+    p.send_signal(signal.SIGINT)
+    p.wait(10)
+    assert p.returncode == 0

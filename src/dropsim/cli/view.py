@@ -77,7 +77,10 @@ def main(target: str = typer.Argument(None, help="A scene file (.toml) or a mesh
          paused: bool = typer.Option(False, "--paused", help="Start paused."),
          device: str = typer.Option(None, "--device", help="Engine: a Warp device (cpu, cuda:0) or wgpu (WGSL on the WebGPU adapter wgpu picks)."),
          out: Path = typer.Option(Path("out/view"), "-o", "--out", help="Folder for what the "
-                                  "page's save buttons write.")):
+                                  "page's save buttons write."),
+         client: bool = typer.Option(False, "--client", help="Simulate in the page on WebGPU "
+                                     "(dropsim's WGSL programs in the browser); this server "
+                                     "only hands out the files.")):
     """Run a scene live and watch and steer it in the browser (three.js, WebSocket)."""
     if not 0 <= port <= 65535:
         raise typer.BadParameter(f"{port}: must be in [0, 65535]", param_hint="--port")
@@ -95,8 +98,16 @@ def main(target: str = typer.Argument(None, help="A scene file (.toml) or a mesh
             console.print(f"[yellow]warning:[/] listening on {host}: anyone who can reach this "
                           "address can drive the simulation and download what it saved")
         console.print(f"baking and starting {spec.name!r}...")
-        sim = LiveSim(spec, resolution=resolution, device=device, out_dir=out)
-        asyncio.run(_serve(sim, host, port, paused, open_browser))
+        if client:
+            from ..viewer.client import ClientServer
+
+            server = ClientServer(spec, host, port, resolution)
+            for n in server.notes:
+                console.print(f"note: {n}")
+            asyncio.run(_serve_files(server, open_browser))
+        else:
+            sim = LiveSim(spec, resolution=resolution, device=device, out_dir=out)
+            asyncio.run(_serve(sim, host, port, paused, open_browser))
     # stopped: what the page saved is on disk (written whole, then renamed) and the server is
     # closed; the command line may leave without the interpreter's teardown (common.leave_now)
     common.LEAVE_AT_ONCE = True
@@ -105,13 +116,20 @@ def main(target: str = typer.Argument(None, help="A scene file (.toml) or a mesh
 async def _serve(sim, host, port, paused, open_browser):
     from ..viewer.server import Viewer
 
+    await _until_stopped(Viewer(sim, host, port, paused), open_browser)
+
+
+async def _serve_files(server, open_browser):
+    await _until_stopped(server, open_browser, " (the page simulates; Ctrl-C to stop)")
+
+
+async def _until_stopped(v, open_browser, what="  (Ctrl-C to stop)"):
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for s in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(s, stop.set)
-    v = Viewer(sim, host, port, paused)
     url = await v.start()
-    console.print(f"dropsim view: {url}  (Ctrl-C to stop)", highlight=False)
+    console.print(f"dropsim view: {url}{what}", highlight=False)
     if open_browser:
         import webbrowser
 

@@ -42,7 +42,8 @@ MAX_MESSAGE = 16 * 1024          # bytes of one client message
 MAX_QUEUED = 256                 # commands waiting for the simulation thread
 TYPES = {"set", "pause", "resume", "step", "reset", "drop", "save_maps", "save_scene", "ping"}
 MIME = {".html": "text/html", ".js": "text/javascript", ".css": "text/css",
-        ".json": "application/json", ".png": "image/png", ".txt": "text/plain"}
+        ".json": "application/json", ".png": "image/png", ".txt": "text/plain",
+        ".wgsl": "text/plain", ".ts": "text/plain", ".glb": "model/gltf-binary"}
 
 
 class ViewerError(UserError, RuntimeError):
@@ -277,6 +278,21 @@ class SimThread(threading.Thread):
                                 "message": f"{type(exc).__name__}: {exc}"})
 
 
+async def guarded(server, request, handler):
+    """Answer ``request`` only for the server's own host names (``server.hosts``, any with
+    ``server.wildcard``) and its own origin, with ``server.csp`` and no caching."""
+    if not server.wildcard and request.host not in server.hosts:
+        return web.Response(status=403, text="unknown host name\n")
+    origin = request.headers.get("Origin")
+    if origin is not None and origin.split("://", 1)[-1] != request.host:
+        return web.Response(status=403, text="cross-origin requests are refused\n")
+    resp = await handler(request)
+    resp.headers.setdefault("Content-Security-Policy", server.csp)
+    resp.headers.setdefault("X-Content-Type-Options", "nosniff")
+    resp.headers.setdefault("Cache-Control", "no-store")
+    return resp
+
+
 class Viewer:
     """The server: ``await start()``, ``url``, ``await stop()``."""
 
@@ -369,16 +385,7 @@ class Viewer:
 
     @web.middleware
     async def _guard(self, request, handler):
-        if not self.wildcard and request.host not in self.hosts:
-            return web.Response(status=403, text="unknown host name\n")
-        origin = request.headers.get("Origin")
-        if origin is not None and origin.split("://", 1)[-1] != request.host:
-            return web.Response(status=403, text="cross-origin requests are refused\n")
-        resp = await handler(request)
-        resp.headers.setdefault("Content-Security-Policy", self.csp)
-        resp.headers.setdefault("X-Content-Type-Options", "nosniff")
-        resp.headers.setdefault("Cache-Control", "no-store")
-        return resp
+        return await guarded(self, request, handler)
 
     async def _index(self, request):
         return self._file("index.html")

@@ -1,0 +1,177 @@
+"""``dropsim view --client``: the page runs the simulation itself, on WebGPU.
+
+The server only hands out files: the page (``static/client.html``, ``client.js``), three.js,
+the browser package's engine and its WGSL programs (``dropsim/webgpu/js``, ``webgpu/wgsl``),
+the scene's first body as ``NAME.web.glb`` (:mod:`dropsim.io.web`) and the scene's parameters
+(``/scene.json``, the scene file's own tables). Nothing is simulated here and there is no
+WebSocket: the page steps the droplets at its own fixed time step. Without WebGPU the page
+says so and names the server mode (``dropsim view`` without ``--client``).
+
+What the page's engine does not have yet (coalescence, trails, the maps, more than one body,
+keyframed motion, sources) is left out of its scene, and :func:`client_scene` says what was
+left out.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tempfile
+from pathlib import Path
+
+from aiohttp import web
+
+from .server import MIME, ViewerError, csp, guarded, static_files
+
+__all__ = ["client_scene", "ClientServer"]
+
+JS = Path(__file__).resolve().parent.parent / "webgpu" / "js"
+WGSL = Path(__file__).resolve().parent.parent / "webgpu" / "wgsl"
+
+
+def _table(obj) -> dict:
+    import dataclasses
+
+    out = {}
+    for f in dataclasses.fields(obj):
+        if f.name.startswith("_") or not f.init:
+            continue
+        v = getattr(obj, f.name)
+        out[f.name] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def client_scene(spec) -> tuple[dict, list[str]]:
+    """(the page's options for ``createSimulation``, notes on what was left out) of a scene."""
+    notes = []
+    if not spec.bodies:
+        raise ViewerError(f"scene {spec.name!r} has no body: the page simulates droplets on one")
+    b = spec.bodies[0]
+    if len(spec.bodies) > 1:
+        notes.append(f"the page simulates the first body ({b.name!r}) only")
+    surface = _table(spec.surface)
+    if surface["trail_subdivision"]:
+        notes.append("trails are not in the page's engine yet: left out")
+        surface["trail_subdivision"] = 0
+    if surface["coalescence"]:
+        notes.append("coalescence is not in the page's engine yet: drops do not merge there")
+    if b.keyframes:
+        notes.append(f"{b.name!r}: keyframed motion is not in the page yet: it stands still")
+    rain = []
+    for kind, kw in spec.emitters:
+        if kind == "rain":        # (an endless rain's stop = inf is the default: left out)
+            rain.append({k: (list(v) if isinstance(v, tuple) else v) for k, v in kw.items()
+                         if not (isinstance(v, float) and math.isinf(v))})
+        else:
+            notes.append(f"a {kind} emitter is not in the page yet: left out")
+    env = _table(spec.environment)
+    # a frame-rate step (the surface step's adaptive substeps keep it accurate there; the
+    # scene's own small dt is for the Python engines' maps and trails)
+    opts = {"name": spec.name, "description": spec.description,
+            "dt": min(1.0 / 60.0, 1.0 / spec.fps), "maxStepsPerFrame": 4,
+            "capacity": int(min(spec.capacity, 1 << 20)), "seed": int(spec.seed),
+            "water": _table(spec.water), "material": _table(b.material), "surface": surface,
+            "environment": env, "rain": rain, "rotate": list(b.rotate),
+            "translate": list(b.translate),
+            "angular_velocity": list(b.angular_velocity or (0.0, 0.0, 0.0)),
+            "fps": spec.fps}
+    return opts, notes
+
+
+class ClientServer:
+    """The files of the in-page simulation of a scene: ``await start()`` (returns the URL),
+    ``await stop()``."""
+
+    def __init__(self, spec, host: str = "127.0.0.1", port: int = 0, resolution: int = 512):
+        import dataclasses
+
+        from ..io.scenefile import build_bodies
+        from ..io.web import write_web_body
+
+        # (the page needs the atlas's triangles and seams, not its texels: a small bake)
+        spec = dataclasses.replace(spec, bodies=[
+            dataclasses.replace(b, resolution=min(b.resolution, resolution))
+            for b in spec.bodies[:1]] + list(spec.bodies[1:]))
+        self.host, self.port = host, port
+        self.options, self.notes = client_scene(spec)
+        self.files = static_files()
+        if "client.html" not in self.files:
+            raise ViewerError("the in-page viewer's files are missing (client.html): reinstall "
+                              "dropsim")
+        self.engine = {p.name: p for p in JS.iterdir() if p.suffix in (".js", ".ts")}
+        self.wgsl = {p.name: p for p in WGSL.glob("*.wgsl")}
+        b, atlas, _ = build_bodies(dataclasses.replace(spec, bodies=spec.bodies[:1]))[0]
+        with tempfile.TemporaryDirectory() as tmp:
+            self.body = write_web_body(atlas, tmp, b.name).read_bytes()
+        self.csp = csp(self.files["client.html"].read_text())
+        self.hosts: set[str] = set()
+        self.runner = None
+
+    @property
+    def wildcard(self) -> bool:
+        return self.host in ("0.0.0.0", "::", "")
+
+    @property
+    def url(self) -> str:
+        h = "127.0.0.1" if self.wildcard else self.host
+        return f"http://{h}:{self.port}/"
+
+    async def start(self) -> str:
+        @web.middleware
+        async def guard(request, handler):
+            return await guarded(self, request, handler)
+
+        async def index(request):
+            return await self._pick(self.files, "client.html")
+
+        async def static(request):
+            return await self._pick(self.files, request.match_info["path"])
+
+        async def engine(request):
+            return await self._pick(self.engine, request.match_info["path"])
+
+        async def wgsl(request):
+            return await self._pick(self.wgsl, request.match_info["path"])
+
+        app = web.Application(middlewares=[guard])
+        app.router.add_get("/", index)
+        app.router.add_get("/static/{path:.*}", static)
+        app.router.add_get("/engine/js/{path}", engine)
+        app.router.add_get("/engine/wgsl/{path}", wgsl)
+        app.router.add_get("/body.web.glb", self._body)
+        app.router.add_get("/scene.json", self._scene)
+        self.runner = web.AppRunner(app, access_log=None, shutdown_timeout=0.25)
+        await self.runner.setup()
+        site = web.TCPSite(self.runner, self.host, self.port)
+        try:
+            await site.start()
+        except OSError as exc:
+            await self.runner.cleanup()
+            raise ViewerError(f"cannot listen on {self.host}:{self.port} ({exc.strerror or exc});"
+                              " choose another --port, or leave it out for a free one") from None
+        self.port = self.runner.addresses[0][1]
+        for h in {self.host, "127.0.0.1", "localhost", "[::1]"}:
+            self.hosts.add(f"{h}:{self.port}")
+        return self.url
+
+    async def stop(self):
+        if self.runner is not None:
+            await self.runner.cleanup()
+
+    @staticmethod
+    def _send(p: Path):
+        return web.Response(body=p.read_bytes(),
+                            content_type=MIME.get(p.suffix, "application/octet-stream"))
+
+    async def _pick(self, table, name):
+        p = table.get(name)
+        if p is None:
+            raise web.HTTPNotFound(text="no such file\n")
+        return self._send(p)
+
+    async def _body(self, request):
+        return web.Response(body=self.body, content_type="model/gltf-binary")
+
+    async def _scene(self, request):
+        return web.Response(text=json.dumps({**self.options, "notes": self.notes},
+                                            allow_nan=False), content_type="application/json")
