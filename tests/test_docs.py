@@ -9,6 +9,8 @@ and tests/data/. A comment just before a block adjusts it::
     <!-- test: needs MODULE -->                    skip the block when MODULE is missing
     <!-- test: source pkg.mod.Class.method -->     the block is that function's code, verbatim
     <!-- test: skip REASON -->                     not run, with the reason stated
+    <!-- test: browser NAME -->                    (js) run in chromium by tests/test_web.py,
+                                                   which finds the block by NAME
     <!-- test: part NAME -->                       this block and the ones after it (to the
                                                    next mark) run on their own, in a fresh
                                                    scratch folder and namespace (a part
@@ -38,7 +40,7 @@ from conftest import records
 
 ROOT = Path(__file__).parent.parent
 DOCS = [ROOT / "README.md"] + sorted((ROOT / "docs").glob("*.md"))
-LANGS = {"bash", "python", "toml", "json", "text"}
+LANGS = {"bash", "python", "toml", "json", "text", "js"}
 _DIRECTIVE = re.compile(r"^\s*<!--\s*test:\s*(.*?)\s*-->\s*$")
 _SUB = re.compile(r'^sub\s+("(?:[^"\\]|\\.)*")\s*=>\s*("(?:[^"\\]|\\.)*")$')
 
@@ -68,7 +70,7 @@ def blocks(path):
     return out
 
 
-KINDS = {"sub", "file", "run", "needs", "source", "skip", "part"}
+KINDS = {"sub", "file", "run", "needs", "source", "skip", "part", "browser"}
 
 
 def parts(path):
@@ -199,6 +201,12 @@ def test_every_code_block_runs_as_written(doc, part, tmp_path, monkeypatch):
                 _run_toml(tmp_path, run, name, where)
         elif lang == "json":
             json.loads(run)
+        elif lang == "js":
+            name = next((d.split(None, 1)[1] for d in directives if d.startswith("browser ")),
+                        None)
+            assert name, f"{where}: a js block needs <!-- test: browser NAME --> (or skip)"
+            assert f'"{name}"' in (ROOT / "tests" / "test_web.py").read_text(), \
+                f"{where}: tests/test_web.py does not run the block {name!r}"
     if os.environ.get("DROPSIM_DOC_TIMES"):         # (where the doc test's time goes)
         times.append(("end", time.perf_counter()))
         for (w, t), (_, t2) in zip(times, times[1:]):

@@ -221,7 +221,8 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
 def site(tmp_path_factory):
     """The package, the WGSL programs, the test page and the bodies on a local server."""
     bodies = tmp_path_factory.mktemp("bodies")
-    mounts = {"/js/": JS, "/wgsl/": WGSL, "/test/": ROOT / "tests" / "web", "/body/": bodies}
+    mounts = {"/js/": JS, "/wgsl/": WGSL, "/test/": ROOT / "tests" / "web", "/body/": bodies,
+              "/three/": ROOT / "src" / "dropsim" / "viewer" / "static" / "vendor" / "three"}
     srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
                                           functools.partial(_Handler, mounts=mounts))
     threading.Thread(target=srv.serve_forever, daemon=True).start()
@@ -765,3 +766,45 @@ def test_view_client_from_the_command_line_prints_its_notes_and_url(tmp_path):
     p.send_signal(signal.SIGINT)
     p.wait(10)
     assert p.returncode == 0
+
+
+@browser_only
+@pytest.mark.slow
+def test_the_readme_snippet_puts_droplets_on_a_users_mesh(page, site):
+    """The README's three.js snippet (the block marked ``browser readme-snippet``), as written,
+    in a page of a three.js user (their scene, camera, renderer and mesh): rain lands on the
+    mesh and the snippet's instanced mesh shows the droplets."""
+    from test_docs import blocks
+
+    from dropsim.io.web import write_web_body
+
+    url, bodies = site
+    code = next(c for _, lang, c, d in blocks(ROOT / "README.md")
+                if lang == "js" and "browser readme-snippet" in d)
+    write_web_body(_plate(0.4), bodies, "your")
+    user = """
+const renderer = new THREE.WebGLRenderer();
+renderer.setSize(320, 240);
+document.body.appendChild(renderer.domElement);
+const scene = new THREE.Scene();
+const camera = new THREE.PerspectiveCamera(40, 4 / 3, 0.01, 10);
+camera.position.set(0.3, 0.4, 0.5);
+camera.lookAt(0, 0, 0);
+const mesh = new THREE.Object3D();
+scene.add(mesh);
+window.user = { mesh };
+"""
+    html = ('<!doctype html><html><head><meta charset="utf-8"><script type="importmap">'
+            '{"imports": {"three": "/three/build/three.module.js", "dropsim-web": '
+            '"/js/dropsim.js"}}</script></head><body><script type="module">\n'
+            + user + code.replace('"your.web.glb"', '"/body/your.web.glb"') +
+            "\nwindow.user.started = true;\n</script></body></html>")
+    (bodies / "snippet.html").write_text(html)
+    pg = page.context.browser.new_page()
+    errors = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto(f"{url}/body/snippet.html", timeout=120000)
+    pg.wait_for_function("() => window.user && window.user.started", timeout=90000)
+    pg.wait_for_function("() => window.user.mesh.children[0].count > 20", timeout=90000)
+    assert not errors, errors
+    pg.close()

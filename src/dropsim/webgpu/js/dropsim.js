@@ -838,12 +838,14 @@ export class Simulation {
   }
 
   /** Advance by ``seconds`` of wall time in fixed steps (the display rate does not change
-   * the physics): runs the whole steps due, at most ``maxStepsPerFrame``; returns their count. */
+   * the physics): runs the whole steps due, at most ``maxStepsPerFrame``; returns their count.
+   * A negative time counts as 0 (an animation frame's timestamp can precede a clock read
+   * just before it). */
   advance(seconds) {
-    if (!isNumber(seconds) || !Number.isFinite(seconds) || seconds < 0) {
-      throw new DropsimError(`advance(${short(seconds)}): give the seconds since the last frame (>= 0)`);
+    if (!isNumber(seconds) || !Number.isFinite(seconds)) {
+      throw new DropsimError(`advance(${short(seconds)}): give the seconds since the last frame`);
     }
-    this.accumulator = Math.min(this.accumulator + seconds, this.maxSteps * this.dt);
+    this.accumulator = Math.min(this.accumulator + Math.max(seconds, 0), this.maxSteps * this.dt);
     let k = 0;
     while (this.accumulator >= this.dt && k < this.maxSteps) {
       this.step();
