@@ -1,0 +1,209 @@
+"""The browser package's engine in headless chromium (WebGPU on SwiftShader here, or the GPU
+chromium finds), beside the Python WebGPU engine (wgpu: lavapipe here) and the Warp engine
+(CPU) in the same run: surface steps a second for 10k, 100k and 1M droplets resting and
+sliding on the bunny (1/60 s steps, the whole step of the page: emission, the air stage,
+the surface step and its events), and frames a second of the page's frame (one step and a
+readback of every droplet, as `dropsim view --client` draws them).
+
+    python benchmarks/bench_browser.py [--sizes 10000,100000,1000000] [--out FILE]
+
+The maps (512^2 to 2048^2) are not in the page's engine yet, so no row has them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import http.server
+import shutil
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import print_table, write_json, yardstick  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+ARGS = ["--enable-unsafe-webgpu", "--enable-features=Vulkan", "--use-vulkan=swiftshader",
+        "--use-webgpu-adapter=swiftshader", "--no-sandbox"]
+PAGE = """<!doctype html><html><head><meta charset="utf-8"></head><body><script type="module">
+import * as D from "/js/dropsim.js";
+window.D = D;
+window.ready = true;
+</script></body></html>"""
+RUN = """async ([n, steps, frames]) => {
+    const body = await D.loadBody('/data/bunny.web.glb');
+    const sim = await D.createSimulation(body, {capacity: n, material: {pinning: 0.2}});
+    const c = body.tables.corners, F = body.faces;
+    let seed = 12345;
+    const rnd = () => ((seed = (seed * 1664525 + 1013904223) >>> 0) / 4294967296);
+    const drops = new Array(n);
+    for (let i = 0; i < n; i++) {
+        const f = Math.floor(rnd() * F);
+        let a = rnd(), b = rnd();
+        if (a + b > 1) { a = 1 - a; b = 1 - b; }
+        const o = 24 * f;
+        drops[i] = {face: f, mass: 2e-7 + 3e-5 * rnd(),
+                    uv: [a * c[o + 3] + b * c[o + 11] + (1 - a - b) * c[o + 19],
+                         a * c[o + 4] + b * c[o + 12] + (1 - a - b) * c[o + 20]]};
+    }
+    sim.addDroplets(drops);
+    sim.flush();
+    sim.step(); sim.step();
+    await sim.device.queue.onSubmittedWorkDone();
+    let t = performance.now();
+    for (let k = 0; k < steps; k++) sim.step();
+    await sim.device.queue.onSubmittedWorkDone();
+    const step_s = (performance.now() - t) / 1000 / steps;
+    t = performance.now();
+    for (let k = 0; k < frames; k++) { sim.step(); await sim.readDroplets(); }
+    const frame_s = frames ? (performance.now() - t) / 1000 / frames : null;
+    const info = sim.device.adapterInfo || {};
+    const budget = await sim.massBudget();
+    sim.device.destroy();
+    return {step_s, frame_s, on_surface: budget.surface > 0, adapter: info.description || info.vendor || ''};
+}"""
+
+
+class _Files(http.server.SimpleHTTPRequestHandler):
+    extensions_map = {**http.server.SimpleHTTPRequestHandler.extensions_map,
+                      ".js": "text/javascript", ".wgsl": "text/plain"}
+
+    def __init__(self, *a, mounts=None, **kw):
+        self.mounts = mounts
+        super().__init__(*a, **kw)
+
+    def translate_path(self, path):
+        path = path.split("?")[0]
+        for prefix, folder in self.mounts.items():
+            if path.startswith(prefix):
+                return str(folder / path[len(prefix):])
+        return str(ROOT / "nonexistent")
+
+    def log_message(self, *a):
+        pass
+
+
+def _scene_drops(atlas, n, seed=1):
+    rng = np.random.default_rng(seed)
+    F = len(atlas.faces)
+    faces = rng.integers(0, F, n)
+    w = rng.dirichlet([1.0, 1.0, 1.0], n)
+    uv = np.einsum("nk,nkd->nd", w, atlas.uvs[atlas.face_uvs[faces]])
+    return faces, uv, rng.uniform(2e-7, 3e-5, n)
+
+
+def python_rows(atlas, n, steps):
+    """(Warp CPU s a step, wgpu s a step) of the surface step on n droplets."""
+    from dropsim.params import Material, SurfaceParams
+    from dropsim.scene import Scene
+    from dropsim.webgpu.engine import engine, line_groups
+    from dropsim.webgpu.surface import SurfaceStep, _INTS, _STEP
+
+    out = {}
+    faces, uv, mass = _scene_drops(atlas, n)
+    sc = Scene(capacity=n, params=SurfaceParams(coalescence=False), device="cpu", seed=1)
+    b = sc.add_body(atlas, material=Material(pinning=0.2))
+    sc.add_droplets_on_faces(b, faces, uv, mass)
+    sc.step(1 / 60)
+    sc.step(1 / 60)
+    t = time.perf_counter()
+    for _ in range(steps):
+        sc.step(1 / 60)
+    out["warp_cpu"] = (time.perf_counter() - t) / steps
+    m_, c_ = sc.model, sc.control
+    pool = sc.pool
+    st = {k: getattr(pool, k).numpy()[:n].copy() for k in
+          ("phase", "face", "flags", "sleep_serial", "uv", "velocity", "accel", "position",
+           "mass", "age", "trail_acc", "attract", "id")}
+    st["mass"] = st["mass"].astype(np.float32)
+    e = engine()
+    gpu = SurfaceStep(m_.surface, n, e)
+    sp = sc.surface.params.get(m_, c_, 1 / 60)
+    gpu.step(sp, m_.body_structs, st)                       # (compile, upload)
+    vals = [int(getattr(sp, k)) if k in _INTS else float(getattr(sp, k)) for k in _STEP]
+    u = e.uniform(*vals, int(n), 0, 0, 0)
+    bodies = e.buffer(SurfaceStep.bodies(m_.body_structs))
+    e.read(gpu.outs, np.float32, (1, 8))
+    t = time.perf_counter()
+    for _ in range(steps):
+        e.run("surface", line_groups(n), u, gpu.corners, gpu.faces, gpu.hes, bodies, gpu.slots,
+              gpu.outs)
+        e.flush()
+    e.read(gpu.outs, np.float32, (1, 8))                     # (waits for the GPU)
+    out["wgpu"] = (time.perf_counter() - t) / steps
+    out["wgpu_adapter"] = e.name
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sizes", default="10000,100000,1000000")
+    ap.add_argument("--steps", type=int, default=None, help="timed steps (default: by size)")
+    ap.add_argument("--chromium", default=shutil.which("chromium") or "chromium")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "browser.json"))
+    a = ap.parse_args()
+    from playwright.sync_api import sync_playwright
+
+    from dropsim.geometry import shapes
+    from dropsim.geometry.atlas import bake_cached
+    from dropsim.io.web import write_web_body
+
+    sizes = [int(x) for x in a.sizes.split(",")]
+    atlas = bake_cached(shapes.builtin("bunny"), 64)[0]
+    yard = yardstick()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        write_web_body(atlas, tmp, "bunny")
+        (tmp / "index.html").write_text(PAGE)
+        mounts = {"/js/": ROOT / "src" / "dropsim" / "webgpu" / "js",
+                  "/wgsl/": ROOT / "src" / "dropsim" / "webgpu" / "wgsl", "/data/": tmp,
+                  "/": tmp}
+        srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
+                                              functools.partial(_Files, mounts=mounts))
+        threading.Thread(target=srv.serve_forever, daemon=True).start()
+        url = f"http://127.0.0.1:{srv.server_address[1]}/index.html"
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=a.chromium, args=ARGS)
+            page = browser.new_page()
+            page.goto(url, timeout=120000)
+            page.wait_for_function("() => window.ready", timeout=60000)
+            for n in sizes:
+                steps = a.steps or max(2, min(50, 2_000_000 // n))
+                frames = 0 if n > 200_000 else max(2, steps // 2)
+                r = page.evaluate(RUN, [n, steps, frames])
+                py = python_rows(atlas, n, steps)
+                base = py["warp_cpu"]
+                rows.append({"droplets": n, "steps": steps,
+                             "page_step_ms": 1e3 * r["step_s"],
+                             "page_steps_per_s": 1 / r["step_s"],
+                             "page_frames_per_s": (1 / r["frame_s"]) if r["frame_s"] else None,
+                             "wgpu_step_ms": 1e3 * py["wgpu"],
+                             "warp_cpu_step_ms": 1e3 * base,
+                             "page_vs_warp_cpu": base / r["step_s"],
+                             "wgpu_vs_warp_cpu": base / py["wgpu"],
+                             "page_adapter": r["adapter"], "wgpu_adapter": py["wgpu_adapter"]})
+                print(f"{n} droplets: page {1e3 * r['step_s']:.2f} ms/step", flush=True)
+            browser.close()
+        srv.shutdown()
+    shown = [{k: (float(f"{v:.3g}") if isinstance(v, float) else v) for k, v in r.items()}
+             for r in rows]
+    print_table(shown, ["droplets", "page_step_ms", "page_steps_per_s", "page_frames_per_s",
+                       "wgpu_step_ms", "warp_cpu_step_ms", "page_vs_warp_cpu",
+                       "wgpu_vs_warp_cpu"])
+    print(f"page adapter: {rows[0]['page_adapter'] or 'unnamed'}; wgpu adapter: "
+          f"{rows[0]['wgpu_adapter']}; yardstick {yard * 1e3:.1f} ms")
+    write_json(a.out, {"benchmark": "browser", "yardstick_s": yard, "rows": rows,
+                       "maps": "not in the page's engine yet",
+                       "what": "page: a whole step of dropsim-web (emit, air, surface and "
+                               "their events); wgpu: surface.wgsl alone via the Python engine; "
+                               "warp_cpu: Scene.step on the CPU (surface, no coalescence)"})
+
+
+if __name__ == "__main__":
+    main()
