@@ -808,3 +808,148 @@ window.user = { mesh };
     pg.wait_for_function("() => window.user.mesh.children[0].count > 20", timeout=90000)
     assert not errors, errors
     pg.close()
+
+
+@browser_only
+@pytest.mark.slow
+@pytest.mark.parametrize("contact_angle, profile", [(90.0, "cap"), (60.0, "paper")])
+def test_the_pages_maps_are_the_python_webgpu_engines(page, site, contact_angle, profile):
+    """Height, coverage and normals of the same droplets on the bunny's atlas (seams
+    included, a resolution no tile divides) drawn by the page (pack_drops, splat, gutter_fill,
+    normals on the pool it keeps on the GPU) and by the Python WebGPU engine's GpuSplat and
+    MapPasses (bridge off, as in the page; gutters filled, as the page hands its maps out):
+    the same program on two drivers (their sqrt and pow round differently in the last bits),
+    so all but 0.1 % of the texels within 1e-5 of the height's peak (every one within 1e-4)
+    and 1e-4 in the normals, the coverage equal but where a contact line's texel rounds the
+    other way."""
+    from dropsim.io.web import write_web_body
+    from dropsim.maps.gutter import gutter_source
+    from dropsim.maps.normal import gradient_frames, gradient_planes
+    from dropsim.maps.splat import drop_shape
+    from dropsim.params import MapParams, Material, SurfaceParams, Water, choice_code
+    from dropsim.scene import Scene
+    from dropsim.webgpu.maps import MapPasses
+    from dropsim.webgpu.splat import GpuSplat
+
+    from dropsim.geometry import shapes
+    from dropsim.geometry.atlas import bake_cached
+
+    url, bodies = site
+    atlas = bake_cached(shapes.builtin("bunny"), 100)[0]
+    name = write_web_body(atlas, bodies, f"bunny-maps-{profile}").name
+    faces, uv, mass = _droplets(atlas, 300, 21, 1e-7, 4e-5)
+    material = {"contact_angle": contact_angle}
+    drops = [{"uv": [float(a), float(b)], "mass": float(m), "face": int(f)}
+             for f, (a, b), m in zip(faces, uv, mass)]
+    r = page.evaluate("""async ([url, drops, material, profile]) => {
+        const sim = await D.createSimulation(await D.loadBody(url),
+            {capacity: 512, material, maps: {profile}});
+        sim.addDroplets(drops);
+        sim.flush();
+        const m = await sim.readMaps();
+        return {R: m.resolution, C: Array.from(m.coverage), H: Array.from(m.height),
+                N: Array.from(m.normal)};
+    }""", [f"/body/{name}", drops, material, profile])
+    R = atlas.resolution
+    assert r["R"] == R
+    sc = Scene(capacity=512, device="cpu")
+    mat = Material(**material)
+    b = sc.add_body(atlas, material=mat)
+    sc.add_droplets_on_faces(b, faces, uv, mass)
+    gs = GpuSplat(atlas, 0, drop_shape(mat, Water(), SurfaceParams()),
+                  choice_code(MapParams, "profile", profile), 512)
+    passes = MapPasses(atlas, gutter_source(atlas), gradient_planes(gradient_frames(atlas)),
+                       MapParams(bridge=False, profile=profile))
+    H, C, N = passes.run_raw(gs.splat(sc.pool))
+    src = gutter_source(atlas).reshape(-1)                # (the page's maps: gutters filled)
+    g = np.flatnonzero(src >= 0)
+    for img in (H, C):
+        img.reshape(-1)[g] = img.reshape(-1)[src[g]]
+    Hw = np.array(r["H"], np.float32).reshape(R, R)
+    Cw = np.array(r["C"], np.float32).reshape(R, R)
+    Nw = np.array(r["N"], np.float32).reshape(R, R, 3)
+    assert H.max() > 1e-4 and (C > 0).mean() > 0.02              # drops were drawn
+    dh = np.abs(Hw - H) / H.max()
+    assert np.quantile(dh, 0.999) <= 1e-5 and dh.max() <= 1e-4, np.sort(dh.reshape(-1))[-5:]
+    assert (Cw != C).mean() <= 1e-3
+    dn = np.abs(Nw - N).max(axis=-1)
+    assert np.quantile(dn, 0.999) <= 1e-4, np.sort(dn.reshape(-1))[-5:]
+
+
+@browser_only
+@pytest.mark.slow
+@pytest.mark.parametrize("where", [(0.5, 0.5), (0.3, 0.7)])
+def test_the_pages_normal_map_lights_each_drop_on_the_lights_side(page, site, where):
+    """A drop drawn by the page's maps (readMaps) on a plate seen from the top, its normal map
+    on the plate in three.js (a DataTexture, as `view --client` uses it) and a light from +x,
+    then -x, then +z, then -z: the half of the drop towards the light is the brighter one
+    each time (the normals' axes and the maps' orientation as a renderer reads them)."""
+    from PIL import Image
+    import io
+
+    from dropsim.io.web import write_web_body
+    from dropsim.geometry import shapes
+    from dropsim.geometry.atlas import bake_cached
+
+    url, bodies = site
+    size = 0.2
+    write_web_body(bake_cached(shapes.plane(size=size, n=8), 256)[0], bodies, "lit")
+    x, z = (where[0] - 0.5) * size, (0.5 - where[1]) * size      # plane(): u, v from x, z
+    html = """<!doctype html><html><head><meta charset="utf-8"><script type="importmap">
+{"imports": {"three": "/three/build/three.module.js", "dropsim-web": "/js/dropsim.js"}}
+</script></head><body style="margin:0"><script type="module">
+import * as THREE from "three";
+import * as D from "dropsim-web";
+const body = await D.loadBody("/body/lit.web.glb");
+const sim = await D.createSimulation(body, {capacity: 16});
+sim.addDroplets([{uv: [__U__, __V__], mass: 4e-5}]);
+sim.flush();
+const m = await sim.readMaps(), R = m.resolution;
+const data = new Uint8Array(R * R * 4);
+for (let t = 0; t < R * R; t++) {
+  for (let c = 0; c < 3; c++) data[4 * t + c] = Math.round(127.5 + 127.5 * m.normal[3 * t + c]);
+  data[4 * t + 3] = 255;
+}
+const tex = new THREE.DataTexture(data, R, R, THREE.RGBAFormat);
+tex.magFilter = tex.minFilter = THREE.LinearFilter;
+tex.needsUpdate = true;
+const g = new THREE.BufferGeometry();
+g.setAttribute("position", new THREE.BufferAttribute(body.mesh.position, 3));
+g.setAttribute("normal", new THREE.BufferAttribute(body.mesh.normal, 3));
+g.setAttribute("uv", new THREE.BufferAttribute(body.mesh.uv, 2));
+g.setIndex(new THREE.BufferAttribute(body.mesh.index, 1));
+const scene = new THREE.Scene();
+scene.add(new THREE.Mesh(g, new THREE.MeshStandardMaterial({color: 0x808080, roughness: 0.6,
+  normalMap: tex})));
+const light = new THREE.DirectionalLight(0xffffff, 3.0);
+scene.add(light);
+const cam = new THREE.OrthographicCamera(-0.008, 0.008, 0.008, -0.008, 0.01, 10);
+cam.position.set(__X__, 1, __Z__);
+cam.up.set(0, 0, -1);
+cam.lookAt(__X__, 0, __Z__);
+const r = new THREE.WebGLRenderer({preserveDrawingBuffer: true});
+r.setSize(256, 256);
+document.body.appendChild(r.domElement);
+window.show = (lx, lz) => { light.position.set(__X__ + lx, 0.7, __Z__ + lz); r.render(scene, cam); };
+window.done = true;
+</script></body></html>"""
+    for key, value in (("__U__", where[0]), ("__V__", where[1]), ("__X__", x), ("__Z__", z)):
+        html = html.replace(key, repr(float(value)))
+    (bodies / "lit.html").write_text(html)
+    pg = page.context.browser.new_page(viewport={"width": 256, "height": 256})
+    errors = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto(f"{url}/body/lit.html", timeout=120000)
+    pg.wait_for_function("() => window.done", timeout=90000)
+    yy, xx = np.mgrid[0:256, 0:256] - 127.5
+    disc = np.hypot(xx, yy) < 60                     # (the drop's footprint: ~80 px across)
+    for lx, lz in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        pg.evaluate(f"() => window.show({lx}, {lz})")
+        img = np.asarray(Image.open(io.BytesIO(pg.screenshot())).convert("L"), float)
+        # image right = +x, image down = +z (the camera's up is -z)
+        toward = ((xx * lx + yy * lz) > 5) & disc
+        away = ((xx * lx + yy * lz) < -5) & disc
+        assert img[toward].mean() > img[away].mean() + 10, (lx, lz, img[toward].mean(),
+                                                            img[away].mean())
+    assert not errors, errors
+    pg.close()

@@ -20,7 +20,8 @@ as their bits; the layouts are the ones ``webgpu/wgsl/surface.wgsl`` states in i
 - ``hes`` (border half-edges, at least one row): face, corner, twin, the uvs of both ends and
   of the twin's, the hinge rotation;
 - ``bvh_nodes`` and ``bvh_tris``: the bounding volume hierarchy ``air.wgsl`` casts the
-  landing rays against (:mod:`dropsim.webgpu.bvh`'s layout).
+  landing rays against (:mod:`dropsim.webgpu.bvh`'s layout);
+- ``map_*``: what the maps' programs read (:func:`map_tables`), at the atlas's resolution.
 
 :func:`params_schema` is the parameters the page accepts, as the scene file names them, with
 the same defaults, units and ranges (``webgpu/js/params.js`` is generated from it:
@@ -36,15 +37,15 @@ from pathlib import Path
 import numpy as np
 
 from ..emitters import Rain
-from ..params import Environment, Material, SurfaceParams, Water
+from ..params import Environment, MapParams, Material, SurfaceParams, Water
 from .meshfile import file_label, write_glb
 
-__all__ = ["write_web_body", "params_schema", "params_module", "WEB_FORMAT", "WEB_VERSION"]
+__all__ = ["write_web_body", "map_tables", "params_schema", "params_module", "WEB_FORMAT", "WEB_VERSION"]
 
 WEB_FORMAT, WEB_VERSION = "dropsim-web-body", 1
 #: the parameter tables the page accepts, by their scene file names
 SCHEMA_CLASSES = {"water": Water, "material": Material, "surface": SurfaceParams,
-                  "environment": Environment, "rain": Rain}
+                  "environment": Environment, "rain": Rain, "maps": MapParams}
 
 
 def write_web_body(atlas, out_dir, name: str | None = None) -> Path:
@@ -56,6 +57,7 @@ def write_web_body(atlas, out_dir, name: str | None = None) -> Path:
     sm = build_model([atlas], device="cpu")[0]
     t = tables(sm)
     t["bvh_nodes"], t["bvh_tris"] = flat_bvh(atlas.vertices, atlas.faces)
+    t.update(map_tables(atlas))
     a = np.asarray(atlas.vertices, np.float64)[np.asarray(atlas.faces)]
     area = float(0.5 * np.linalg.norm(np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]),
                                       axis=1).sum())
@@ -66,6 +68,35 @@ def write_web_body(atlas, out_dir, name: str | None = None) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return write_glb(atlas, out / f"{label}.web.glb", label, tables=t, engine=info)
+
+
+def map_tables(atlas) -> dict:
+    """The tables of the page's maps (splat.wgsl, gutter_fill.wgsl, normals.wgsl), as
+    :class:`dropsim.webgpu.splat.GpuSplat` and :class:`dropsim.webgpu.maps.MapPasses` upload
+    them: "map_texel" (2R, R) int32 (island, then jump edge), "map_face" (F, 8), "map_he"
+    (max(H, 1), 16), "map_gutter" (R, R) int32 (each gutter texel's partner, -1: none) and
+    "map_G" (4R, R) float32 (the four gradient-frame planes)."""
+    from ..maps.gutter import gutter_source
+    from ..maps.normal import gradient_frames, gradient_planes
+
+    a = atlas
+    R = a.resolution
+    F, H = len(a.faces), len(a.he_face)
+    face = np.zeros((F, 8), np.float32)
+    face[:, :6] = a.jacobian.astype(np.float32).reshape(F, 6)
+    face.view(np.int32)[:, 6] = a.face_island
+    he = np.zeros((max(H, 1), 16), np.float32)
+    hi = he.view(np.int32)
+    hi[:H, 0], hi[:H, 1], hi[:H, 2] = a.he_face, a.he_island, a.he_twin
+    he[:H, 3:7] = a.he_uv.reshape(H, 4)
+    he[:H, 7:11] = a.he_twin_uv.reshape(H, 4)
+    he[:H, 11:15] = a.he_map.reshape(H, 4)
+    G = gradient_planes(gradient_frames(a))
+    return {"map_texel": np.concatenate([a.island.astype(np.int32),
+                                         a.jump_edge.astype(np.int32)]),
+            "map_face": face, "map_he": he,
+            "map_gutter": np.asarray(gutter_source(a), np.int32),
+            "map_G": np.concatenate([np.asarray(g, np.float32) for g in G])}
 
 
 def _field(f):

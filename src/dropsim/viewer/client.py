@@ -7,9 +7,10 @@ the scene's first body as ``NAME.web.glb`` (:mod:`dropsim.io.web`) and the scene
 WebSocket: the page steps the droplets at its own fixed time step. Without WebGPU the page
 says so and names the server mode (``dropsim view`` without ``--client``).
 
-What the page's engine does not have yet (coalescence, trails, the maps, more than one body,
-keyframed motion, sources) is left out of its scene, and :func:`client_scene` says what was
-left out.
+What the page's engine does not have yet (coalescence, trails, the maps' bridges and
+wetness, more than one body, keyframed motion, sources) is left out of its scene, and
+:func:`client_scene` says what was left out. The page draws the droplets and the maps it
+reads back (height to a normal map, coverage to a darker colour) with three.js.
 """
 
 from __future__ import annotations

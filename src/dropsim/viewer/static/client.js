@@ -66,8 +66,24 @@ async function main() {
   g.setAttribute("uv", new THREE.BufferAttribute(body.mesh.uv, 2));
   g.setIndex(new THREE.BufferAttribute(body.mesh.index, 1));
   g.computeBoundingSphere();
-  const model = new THREE.Mesh(g, new THREE.MeshStandardMaterial({ color: 0xb8a99a, roughness: 0.7 }));
+  // the maps the page draws (height -> normals, coverage): the model's normal map and a
+  // darker, glossier colour where water covers it
+  const R = body.info.resolution;
+  const normalData = new Uint8Array(R * R * 4).fill(255);
+  const wetData = new Uint8Array(R * R * 4).fill(255);
+  for (let k = 0; k < R * R; k++) normalData.set([128, 128, 255, 255], 4 * k);
+  const normalTex = new THREE.DataTexture(normalData, R, R, THREE.RGBAFormat);
+  const wetTex = new THREE.DataTexture(wetData, R, R, THREE.RGBAFormat);
+  for (const t of [normalTex, wetTex]) {
+    t.magFilter = THREE.LinearFilter;
+    t.minFilter = THREE.LinearFilter;
+    t.needsUpdate = true;
+  }
+  wetTex.colorSpace = THREE.SRGBColorSpace;
+  const model = new THREE.Mesh(g, new THREE.MeshStandardMaterial({ color: 0xb8a99a, roughness: 0.7,
+    map: wetTex, normalMap: normalTex }));
   world.add(model);
+  state.maps = 0;
   const water = new THREE.MeshStandardMaterial({ color: 0x9fc6ff, roughness: 0.05, metalness: 0.0,
     transparent: true, opacity: 0.85 });
   const drops = new THREE.InstancedMesh(new THREE.SphereGeometry(1, 12, 8), water, scene.capacity);
@@ -144,6 +160,20 @@ async function main() {
       drops.count = k;
       drops.instanceMatrix.needsUpdate = true;
       state.drops = k;
+      const maps = await sim.readMaps();
+      const N = maps.normal, C = maps.coverage;
+      for (let t = 0; t < R * R; t++) {
+        normalData[4 * t] = Math.round(127.5 + 127.5 * N[3 * t]);
+        normalData[4 * t + 1] = Math.round(127.5 + 127.5 * N[3 * t + 1]);
+        normalData[4 * t + 2] = Math.round(127.5 + 127.5 * N[3 * t + 2]);
+        const w = Math.round(255 - 150 * Math.min(C[t], 1));
+        wetData[4 * t] = w;
+        wetData[4 * t + 1] = w;
+        wetData[4 * t + 2] = Math.min(255, w + 40 * Math.min(C[t], 1));
+      }
+      normalTex.needsUpdate = true;
+      wetTex.needsUpdate = true;
+      state.maps += 1;
     } catch (e) {
       fail(String(e.message || e));
     }

@@ -6,7 +6,7 @@ export declare const PHASE: { readonly FREE: 0; readonly SURFACE: 1; readonly AI
 export declare class DropsimError extends Error {}
 
 /** A scene file table: "water", "material", "surface" or "environment". */
-export type Table = "water" | "material" | "surface" | "environment";
+export type Table = "water" | "material" | "surface" | "environment" | "rain" | "maps";
 export type Params = Record<string, number | boolean | string | number[] | null>;
 
 export declare function makeParams(table: Table, given?: Params): Params;
@@ -18,6 +18,7 @@ export interface Body {
   info: { format: string; version: number; resolution: number; triangles: number;
           islands: number; area: number; tables: Record<string, { bufferView: number; rows: number; words: number }> };
   tables: { corners: Float32Array; faces: Float32Array; hes: Float32Array };
+  /** uv: the atlas's (v up: row 0 of a map is v = 0; a normal map needs normalScale (1, 1)) */
   mesh: { position: Float32Array; normal: Float32Array; uv: Float32Array; index: Uint16Array | Uint32Array };
 }
 
@@ -45,7 +46,9 @@ export interface SimulationOptions {
   capacity?: number;
   dt?: number;
   maxStepsPerFrame?: number;
-  water?: Params; material?: Params; surface?: Params; environment?: Params;
+  seed?: number;
+  water?: Params; material?: Params; surface?: Params; environment?: Params; maps?: Params;
+  rain?: Params[];
   rotate?: [number, number, number];
   translate?: [number, number, number];
   angular_velocity?: [number, number, number];
@@ -62,11 +65,22 @@ export declare class Simulation {
   set(key: string, value: unknown): void;
   rotation(t?: number): number[];
   locate(uv: [number, number]): number;
-  addDroplets(drops: Droplet[]): number[];
+  addDroplets(drops: Droplet[]): number[];   // ids; in the pool after flush() or a step
   step(dt?: number): void;
   advance(seconds: number): number;
   readDroplets(): Promise<Droplets>;
+  paint(): void;
+  readonly mapBuffers: { maps: GPUBuffer; normal: GPUBuffer; resolution: number };
+  readMaps(): Promise<{ resolution: number; coverage: Float32Array; height: Float32Array; normal: Float32Array }>;
+  flush(): void;
+  addAirDroplets(drops: { position: [number, number, number]; velocity?: [number, number, number]; mass: number }[]): number[];
+  addRain(rain?: Params): { numberFlux: number; waterFlux: number; emitted: number; emittedMass: number };
+  clearRain(): void;
+  heightRange(): [number, number];
+  killHeight(): number;
   massBudget(): Promise<MassBudget>;
 }
+
+export declare const PROGRAMS: readonly string[];
 
 export declare function createSimulation(body: Body, options?: SimulationOptions): Promise<Simulation>;

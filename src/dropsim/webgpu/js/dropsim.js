@@ -10,8 +10,9 @@
 // evaporation, the film, sleeping: surface.wgsl) and its events (surface_events.wgsl), with
 // a mass budget kept per slot. The rain's drop sizes, times and places are drawn here on the
 // host (the Marshall-Palmer spectrum of the Python engine's Rain, with a seeded generator of
-// this file's own). Not yet in the page: coalescence, trails and the maps (the Python engines
-// have them).
+// this file's own); the maps of height, coverage and normals (pack_drops.wgsl, splat.wgsl,
+// gutter_fill.wgsl, normals.wgsl). Not yet in the page: coalescence, trails, the maps'
+// liquid bridges and the wetness (the Python engines have them).
 
 import PARAMS from "./params.js";
 
@@ -248,11 +249,16 @@ export function readBody(buffer, name = "body") {
     const T = a.componentType === 5126 ? Float32Array : a.componentType === 5125 ? Uint32Array : Uint16Array;
     return view(json, bin, a.bufferView, T);
   };
+  // the file's TEXCOORD_0 has glTF's v (down from the top of an image); the mesh here has the
+  // atlas's v (up), so that row 0 of a map (readMaps) is v = 0, as a DataTexture puts it, and
+  // the normal map's green is along dP/dv (three.js: normalScale (1, 1))
+  const uv = acc(prim.attributes.TEXCOORD_0).slice();
+  for (let k = 1; k < uv.length; k += 2) uv[k] = 1 - uv[k];
   return {
     name: json.nodes && json.nodes[0] ? json.nodes[0].name : name,
     info: eng, tables, faces: eng.triangles,
     mesh: { position: acc(prim.attributes.POSITION), normal: acc(prim.attributes.NORMAL),
-      uv: acc(prim.attributes.TEXCOORD_0), index: acc(prim.indices) },
+      uv, index: acc(prim.indices) },
   };
 }
 
@@ -534,6 +540,7 @@ export class Simulation {
     this.material = makeParams("material", opts.material);
     this.surface = makeParams("surface", opts.surface);
     this.environment = makeParams("environment", opts.environment);
+    this.maps = makeParams("maps", opts.maps);
     this.rotate = checkVec("rotate", opts.rotate, 3, 1e6);
     this.tilt = checkVec("tilt", opts.tilt, 2, 90);
     this.translate = checkVec("translate", opts.translate, 3, 1e6);
@@ -869,6 +876,90 @@ export class Simulation {
     return out;
   }
 
+  _mapsSetup() {
+    if (this._maps) return this._maps;
+    const t = this.body.tables;
+    if (!t.map_texel) {
+      throw new DropsimError(`${this.body.name}: the body file has no map tables; write it again ` +
+        "with `dropsim export-web` (this dropsim writes them)");
+    }
+    const R = this.body.info.resolution, d = this.device, U = GPUBufferUsage;
+    const buf = (data) => {
+      const b = d.createBuffer({ size: Math.max(16, data.byteLength), usage: U.STORAGE | U.COPY_DST });
+      d.queue.writeBuffer(b, 0, data);
+      return b;
+    };
+    const gutter = new Int32Array(t.map_gutter.buffer, t.map_gutter.byteOffset, R * R);
+    const texel = new Int32Array(t.map_texel.buffer, t.map_texel.byteOffset, 2 * R * R);
+    const uni = (words) => d.createBuffer({ size: words * 4, usage: U.UNIFORM | U.COPY_DST });
+    const storage = (bytes) => d.createBuffer({ size: Math.max(16, bytes), usage: U.STORAGE | U.COPY_DST | U.COPY_SRC });
+    this._maps = {
+      R, texel: buf(texel), face: buf(t.map_face), he: buf(t.map_he), gutter: buf(gutter),
+      valid: buf(Int32Array.from(gutter, (x) => (x >= 0 ? 1 : 0))),
+      island: buf(texel.slice(0, R * R)), G: buf(t.map_G),
+      drops: storage(this.capacity * 8 * 4), raw: storage(2 * R * R * 4),
+      filled: storage(2 * R * R * 4), normal: storage(3 * R * R * 4),
+      uSplat: uni(12), uClear: uni(4), uRes: uni(4), uNormal: uni(4), uN: uni(4),
+    };
+    return this._maps;
+  }
+
+  /** Draw the maps of the droplets on the surface now, on the GPU (splat.wgsl with the
+   * scene file's [maps] profile, the gutter filled from the partner islands, normals.wgsl):
+   * the buffers of :attr:`mapBuffers` hold them after it (the liquid bridges, the wetness
+   * and the trails' strokes are not in the page yet). */
+  paint() {
+    const M = this._mapsSetup(), R = M.R, q = this.device.queue;
+    const th = (this.material.contact_angle * Math.PI) / 180, c = Math.cos(th);
+    const u = new ArrayBuffer(48), f = new Float32Array(u), i = new Int32Array(u);
+    i.set([R, this.body.faces, 0, this.bound], 0);
+    f.set([this.water.density, (Math.PI * (2 - 3 * c + c ** 3)) / 3, Math.sin(th), c], 4);
+    i[8] = choiceCode("surface", "radius_law", this.surface.radius_law);
+    f[9] = this.surface.paper_radius_per_mass;
+    i[10] = choiceCode("maps", "profile", this.maps.profile);
+    i[11] = PHASE.SURFACE;
+    q.writeBuffer(M.uSplat, 0, u);
+    q.writeBuffer(M.uClear, 0, new Uint32Array([2 * R * R, 0, 0, 0]));
+    q.writeBuffer(M.uN, 0, new Uint32Array([this.bound, 0, 0, 0]));
+    q.writeBuffer(M.uRes, 0, new Int32Array([R, 0, 0, 0]));
+    const un = new ArrayBuffer(16);
+    new Int32Array(un).set([R, 1], 0);
+    new Float32Array(un)[2] = this.maps.normal_strength;
+    q.writeBuffer(M.uNormal, 0, un);
+    const B = this.buffers, enc = this.device.createCommandEncoder(), pass = enc.beginComputePass();
+    const run = (name, groups, buffers) => {
+      pass.setPipeline(this.programs[name]);
+      pass.setBindGroup(0, this._bind(name, buffers));
+      pass.dispatchWorkgroups(...groups);
+    };
+    const t = Math.ceil(R / 8);
+    run("pack_drops", lineGroups(this.bound), [M.uN, B.slots, M.drops]);
+    run("clear", lineGroups(2 * R * R), [M.uClear, M.raw]);
+    run("splat", lineGroups(this.bound), [M.uSplat, M.texel, M.face, M.he, M.drops, M.raw]);
+    run("gutter_fill", [t, t, 2], [M.uRes, M.raw, M.gutter, M.filled]);
+    run("normals", [t, t, 1], [M.uNormal, M.filled, M.valid, M.island, M.G, M.normal]);
+    pass.end();
+    q.submit([enc.finish()]);
+  }
+
+  /** The GPU buffers of the maps :meth:`paint` draws, for a renderer on the same device:
+   * "maps" (coverage, then height in metres, R x R float32 each, gutters filled), "normal"
+   * (R x R x 3 float32 tangent-space normals), and "resolution" R. */
+  get mapBuffers() {
+    const M = this._mapsSetup();
+    return { maps: M.filled, normal: M.normal, resolution: M.R };
+  }
+
+  /** :meth:`paint`, then the maps read back: {resolution, coverage, height (m), normal}
+   * (Float32Arrays, row 0 first, as the Python engines' arrays). */
+  async readMaps() {
+    this.paint();
+    const M = this._maps, n = M.R * M.R;
+    const ch = new Float32Array(await this._read(M.filled, 2 * n * 4));
+    const N = new Float32Array(await this._read(M.normal, 3 * n * 4));
+    return { resolution: M.R, coverage: ch.slice(0, n), height: ch.slice(n), normal: N };
+  }
+
   /** The pool's slots up to the highest used, as arrays: phase (0 free, 1 surface, 2 air),
    * face, flags, uv, velocity, position (surface droplets: object space; air: world), mass,
    * age, id (-1: free). Drops added since the last step are not in it yet. */
@@ -929,12 +1020,13 @@ function airSlot(x, v, m) {
  * wgsl: the URL of the WGSL folder (default: ../wgsl/ beside this file). */
 export async function createSimulation(body, opts = {}) {
   const known = ["device", "capacity", "dt", "maxStepsPerFrame", "seed", "water", "material",
-    "surface", "environment", "rain", "rotate", "translate", "angular_velocity", "tilt", "wgsl"];
+    "surface", "environment", "rain", "maps", "rotate", "translate", "angular_velocity", "tilt",
+    "wgsl"];
   for (const key of Object.keys(opts)) {
     if (!known.includes(key)) throw new DropsimError(unknownKey("createSimulation", key, known));
   }
   const o = { capacity: 65536, dt: 1 / 60, maxStepsPerFrame: 8, seed: 0, water: {}, material: {},
-    surface: {}, environment: {}, rain: [], rotate: [0, 0, 0], translate: [0, 0, 0],
+    surface: {}, environment: {}, rain: [], maps: {}, rotate: [0, 0, 0], translate: [0, 0, 0],
     angular_velocity: [0, 0, 0], tilt: [0, 0], ...opts };
   if (!Number.isInteger(o.capacity) || o.capacity < 1 || o.capacity > (1 << 22)) {
     throw new DropsimError(`capacity=${short(o.capacity)}: must be a whole number in [1, 4194304]`);
@@ -976,4 +1068,4 @@ export async function createSimulation(body, opts = {}) {
 
 /** The WGSL programs the page runs (files of ../wgsl/). */
 export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air", "air_events",
-  "surface", "surface_events"]);
+  "surface", "surface_events", "pack_drops", "clear", "splat", "gutter_fill", "normals"]);

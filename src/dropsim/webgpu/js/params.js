@@ -120,6 +120,155 @@ export default {
    }
   ]
  },
+ "maps": {
+  "class": "MapParams",
+  "fields": [
+   {
+    "choices": [
+     "cap",
+     "paper"
+    ],
+    "default": "cap",
+    "doc": "height profile: 'cap' = the droplet's spherical cap; 'paper' = eqs. 26-29, a cone of the same contact radius and height",
+    "kind": "choice",
+    "name": "profile"
+   },
+   {
+    "choices": [
+     true,
+     false
+    ],
+    "default": true,
+    "doc": "liquid bridges: blur + levels of the coverage, mixed back into the height",
+    "kind": "bool",
+    "name": "bridge"
+   },
+   {
+    "auto": "",
+    "default": 4.0,
+    "doc": "Gaussian blur radius (sigma) of the bridge pass",
+    "hi": 64.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "bridge_radius",
+    "unit": "px"
+   },
+   {
+    "auto": "",
+    "default": 11.0,
+    "doc": "levels black point (0-255 scale)",
+    "hi": 254.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "levels_black",
+    "unit": ""
+   },
+   {
+    "auto": "",
+    "default": 2.35,
+    "doc": "levels gamma",
+    "hi": 10.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.01,
+    "lo_open": false,
+    "name": "levels_gamma",
+    "unit": ""
+   },
+   {
+    "auto": "",
+    "default": 255.0,
+    "doc": "levels white point (0-255 scale)",
+    "hi": 255.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 1.0,
+    "lo_open": false,
+    "name": "levels_white",
+    "unit": ""
+   },
+   {
+    "auto": "",
+    "default": 1.0,
+    "doc": "multiplies the height slopes",
+    "hi": 100.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "normal_strength",
+    "unit": ""
+   },
+   {
+    "choices": [
+     "opengl",
+     "directx",
+     "paper"
+    ],
+    "default": "opengl",
+    "doc": "'opengl' (+Y green: Blender, Unity, Godot, three.js, glTF), 'directx' (-Y green: Unreal), 'paper' (eqs. 30-31)",
+    "kind": "choice",
+    "name": "normal_convention"
+   },
+   {
+    "auto": "",
+    "default": 8,
+    "doc": "normal map PNG depth (8 or 16)",
+    "hi": 16,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "int",
+    "lo": 8,
+    "lo_open": false,
+    "name": "normal_bits",
+    "unit": ""
+   },
+   {
+    "auto": "",
+    "default": 2.0,
+    "doc": "wetness left where water passed halves in this time",
+    "hi": 1000000.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "wetness_half_life",
+    "unit": "s"
+   },
+   {
+    "choices": [
+     "changed",
+     "all"
+    ],
+    "default": "changed",
+    "doc": "'changed': a frame redraws only the tiles that droplets which moved, grew, appeared or left touch (the same maps, faster); 'all': every texel every frame",
+    "kind": "choice",
+    "name": "repaint"
+   },
+   {
+    "choices": [
+     "auto",
+     "numpy",
+     "warp",
+     "wgpu"
+    ],
+    "default": "auto",
+    "doc": "image passes: 'numpy' (OpenCV/numpy, fastest on CPU), 'warp' (Warp kernels, for CUDA), 'wgpu' (WGSL on the WebGPU engine: any GPU wgpu finds, or Mesa's lavapipe on a CPU), 'auto' picks by device (numpy or warp)",
+    "kind": "choice",
+    "name": "backend"
+   }
+  ]
+ },
  "material": {
   "class": "Material",
   "fields": [
