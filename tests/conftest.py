@@ -94,3 +94,33 @@ def rewrite_records(folder, recs):
     man = json.loads((folder / "manifest.json").read_text())
     man["frames"] = len(recs)
     (folder / "manifest.json").write_text(json.dumps(man))
+
+
+class InThread:
+    """A server with ``async start()`` (returning its URL) and ``async stop()``, run on a
+    free port in a thread with its own event loop: ``.url``, ``.close()``."""
+
+    def __init__(self, server):
+        import asyncio
+        import threading
+
+        self.server = server
+        self.loop = asyncio.new_event_loop()
+        ready = threading.Event()
+
+        def run():
+            asyncio.set_event_loop(self.loop)
+            self.url = self.loop.run_until_complete(self.server.start())
+            ready.set()
+            self.loop.run_forever()
+
+        self.thread = threading.Thread(target=run, daemon=True)
+        self.thread.start()
+        assert ready.wait(60)
+
+    def close(self):
+        import asyncio
+
+        asyncio.run_coroutine_threadsafe(self.server.stop(), self.loop).result(10)
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(5)

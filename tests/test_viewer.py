@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import InThread
 
 from dropsim.io.scenefile import load_scene, parse_scene
 from dropsim.viewer.session import CommandError, LiveSim, LiveTransform, unpack
@@ -190,30 +191,14 @@ def test_saved_scene_loads_back_with_the_live_settings(tmp_path):
 
 
 # ---------------------------------------------------------------------- the server
-class Served:
+class Served(InThread):
     """The viewer on a free port, in a thread with its own event loop."""
 
     def __init__(self, sim, **kw):
         from dropsim.viewer.server import Viewer
 
-        self.loop = asyncio.new_event_loop()
         self.viewer = Viewer(sim, **kw)
-        ready = threading.Event()
-
-        def run():
-            asyncio.set_event_loop(self.loop)
-            self.url = self.loop.run_until_complete(self.viewer.start())
-            ready.set()
-            self.loop.run_forever()
-
-        self.thread = threading.Thread(target=run, daemon=True)
-        self.thread.start()
-        assert ready.wait(30)
-
-    def close(self):
-        asyncio.run_coroutine_threadsafe(self.viewer.stop(), self.loop).result(10)
-        self.loop.call_soon_threadsafe(self.loop.stop)
-        self.thread.join(5)
+        super().__init__(self.viewer)
 
 
 @pytest.fixture

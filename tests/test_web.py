@@ -24,6 +24,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import InThread
+
 from dropsim.base.files import glb_unpack
 
 ROOT = Path(__file__).parent.parent
@@ -56,7 +58,7 @@ def _body(name="plane", resolution=64):
 def test_the_web_body_is_a_gltf_mesh_with_the_tables_the_wgsl_surface_step_reads(tmp_path):
     import trimesh
 
-    from dropsim.io.web import write_web_body
+    from dropsim.io.web import map_tables, write_web_body
     from dropsim.physics.model import build_model
     from dropsim.webgpu.bvh import flat_bvh
     from dropsim.webgpu.surface import tables
@@ -70,12 +72,14 @@ def test_the_web_body_is_a_gltf_mesh_with_the_tables_the_wgsl_surface_step_reads
     assert eng["triangles"] == len(atlas.faces) and eng["islands"] == atlas.n_islands > 1
     want = tables(build_model([atlas], device="cpu")[0])
     want["bvh_nodes"], want["bvh_tris"] = flat_bvh(atlas.vertices, atlas.faces)
+    want.update(map_tables(atlas))
     for key, t in eng["tables"].items():
         v = gltf["bufferViews"][t["bufferView"]]
         got = np.frombuffer(blob[v["byteOffset"]:v["byteOffset"] + v["byteLength"]], "<f4")
         np.testing.assert_array_equal(got.view("<i4"), want[key].reshape(-1).view(np.int32))
         assert (t["rows"], t["words"]) == want[key].shape
-    assert set(eng["tables"]) == {"corners", "faces", "hes", "bvh_nodes", "bvh_tris"}
+    assert set(eng["tables"]) == {"corners", "faces", "hes", "bvh_nodes", "bvh_tris",
+                                  "map_texel", "map_face", "map_he", "map_gutter", "map_G"}
     mesh = trimesh.load(path, force="mesh")               # any glTF loader reads the mesh
     assert len(mesh.faces) == len(atlas.faces)
     np.testing.assert_allclose(mesh.area, eng["area"], rtol=1e-5)
@@ -527,36 +531,43 @@ def _plate(size):
 @browser_only
 @pytest.mark.slow
 def test_rain_in_the_page_falls_at_its_intensity_and_a_plate_gathers_rate_times_area(page, site):
-    """Rain of 20 mm/h (the scene file's [[rain]] keys) over a horizontal 0.5 m plate in the
-    page: it spawns the Marshall-Palmer number of drops a second for the intensity (the Python
-    Rain's), and the plate gathers rho I A a second, both within 5 % over 2.5 s (the
-    statistics of the biggest drops dominate the spread)."""
+    """Rain of 20 mm/h (the scene file's [[rain]] keys) over a horizontal 0.7 m plate in the
+    page, 5 ms steps: it spawns the Marshall-Palmer number of drops a second for the intensity
+    (the Python Rain's; within 3 sigma of the Poisson count), and the plate gathers rho I A a
+    second over 2.5 s within 3 sigma of the rain's own spread plus 1 % (sigma from the
+    spectrum: a few big drops carry much of the water, so it is a few per cent here)."""
     from dropsim.emitters import Rain
     from dropsim.io.web import write_web_body
     from dropsim.scene import Scene
 
     url, bodies = site
-    name = write_web_body(_plate(0.5), bodies, "plate-rain").name
-    r = page.evaluate("""async (url) => {
-        const sim = await D.createSimulation(await D.loadBody(url), {capacity: 40000, dt: 2e-3,
-            seed: 5, rain: [{intensity: 20.0, height: 0.6, size: [0.5, 0.5]}]});
+    name = write_web_body(_plate(0.7), bodies, "plate-rain").name
+    T = 2.5
+    r = page.evaluate("""async ([url, T]) => {
+        const sim = await D.createSimulation(await D.loadBody(url), {capacity: 40000, dt: 5e-3,
+            seed: 5, rain: [{intensity: 20.0, height: 0.6, size: [0.7, 0.7]}]});
         const rain = sim.rains[0];
-        for (let k = 0; k < 200; k++) sim.step();            // the first drops have landed
+        for (let k = 0; k < 80; k++) sim.step();             // the first drops have landed
         const b1 = await sim.massBudget(), e1 = rain.emitted;
-        for (let k = 0; k < 1250; k++) sim.step();
+        for (let k = 0; k < Math.round(T / 5e-3); k++) sim.step();
         const b2 = await sim.massBudget(), e2 = rain.emitted;
         return {b1, b2, e1, e2, flux: rain.numberFlux, water: rain.waterFlux};
-    }""", f"/body/{name}")
+    }""", [f"/body/{name}", T])
     sc = Scene(capacity=16, device="cpu")
-    sc.add_body(_plate(0.5))
-    py = sc.add_emitter(Rain(intensity=20.0, height=0.6, size=(0.5, 0.5)))
+    sc.add_body(_plate(0.7))
+    py = sc.add_emitter(Rain(intensity=20.0, height=0.6, size=(0.7, 0.7)))
     np.testing.assert_allclose(r["flux"], py.number_flux, rtol=1e-6)
     np.testing.assert_allclose(r["water"], py.water_flux, rtol=1e-6)
-    want = 1000 * 20.0 / 1000 / 3600 * 0.25                   # kg/s
-    got = (r["b2"]["surface"] - r["b1"]["surface"]) / 2.5
-    assert abs(got - want) <= 0.05 * want, (got, want)
-    rate = (r["e2"] - r["e1"]) / 2.5
-    assert abs(rate - py.number_flux * 0.25) <= 0.05 * py.number_flux * 0.25
+    D = py.sample_diameters(200000, np.random.default_rng(0))
+    m = 1000 * np.pi * D ** 3 / 6
+    count = py.number_flux * 0.49 * T                           # drops expected in the window
+    sigma = np.sqrt(count * np.mean(m ** 2)) / (count * np.mean(m))   # compound Poisson
+    want = 1000 * 20.0 / 1000 / 3600 * 0.49                    # kg/s
+    got = (r["b2"]["surface"] - r["b1"]["surface"]) / T
+    assert 0.005 < sigma < 0.05
+    assert abs(got - want) <= (3 * sigma + 0.01) * want, (got, want, sigma)
+    n = r["e2"] - r["e1"]
+    assert abs(n - count) <= 3 * np.sqrt(count), (n, count)
     for b in (r["b1"], r["b2"]):
         assert abs(b["total"] - b["added"]) <= 1e-6 * b["added"], b
     assert r["b2"]["landed"] > 1000
@@ -637,34 +648,13 @@ def test_a_full_pool_refuses_drops_and_the_budget_still_balances(page, site):
 
 # ------------------------------------------------------------------ dropsim view --client
 
-class _Client:
+class _Client(InThread):
     """ClientServer on a free port, in a thread with its own event loop."""
 
     def __init__(self, spec, **kw):
-        import asyncio
-
         from dropsim.viewer.client import ClientServer
 
-        self.server = ClientServer(spec, resolution=64, **kw)
-        self.loop = asyncio.new_event_loop()
-        ready = threading.Event()
-
-        def run():
-            asyncio.set_event_loop(self.loop)
-            self.url = self.loop.run_until_complete(self.server.start())
-            ready.set()
-            self.loop.run_forever()
-
-        self.thread = threading.Thread(target=run, daemon=True)
-        self.thread.start()
-        assert ready.wait(60)
-
-    def close(self):
-        import asyncio
-
-        asyncio.run_coroutine_threadsafe(self.server.stop(), self.loop).result(10)
-        self.loop.call_soon_threadsafe(self.loop.stop)
-        self.thread.join(5)
+        super().__init__(ClientServer(spec, resolution=64, **kw))
 
 
 def _get(url):
@@ -779,9 +769,10 @@ def test_the_readme_snippet_puts_droplets_on_a_users_mesh(page, site):
     from dropsim.io.web import write_web_body
 
     url, bodies = site
+    name = "readme-snippet"                  # (the block's <!-- test: browser NAME -->)
     code = next(c for _, lang, c, d in blocks(ROOT / "README.md")
-                if lang == "js" and "browser readme-snippet" in d)
-    write_web_body(_plate(0.4), bodies, "your")
+                if lang == "js" and f"browser {name}" in d)
+    write_web_body(_plate(0.4), bodies, "your")          # (the user's mesh, baked --web)
     user = """
 const renderer = new THREE.WebGLRenderer();
 renderer.setSize(320, 240);

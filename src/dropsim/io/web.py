@@ -78,24 +78,12 @@ def map_tables(atlas) -> dict:
     "map_G" (4R, R) float32 (the four gradient-frame planes)."""
     from ..maps.gutter import gutter_source
     from ..maps.normal import gradient_frames, gradient_planes
+    from ..webgpu.splat import splat_tables
 
-    a = atlas
-    R = a.resolution
-    F, H = len(a.faces), len(a.he_face)
-    face = np.zeros((F, 8), np.float32)
-    face[:, :6] = a.jacobian.astype(np.float32).reshape(F, 6)
-    face.view(np.int32)[:, 6] = a.face_island
-    he = np.zeros((max(H, 1), 16), np.float32)
-    hi = he.view(np.int32)
-    hi[:H, 0], hi[:H, 1], hi[:H, 2] = a.he_face, a.he_island, a.he_twin
-    he[:H, 3:7] = a.he_uv.reshape(H, 4)
-    he[:H, 7:11] = a.he_twin_uv.reshape(H, 4)
-    he[:H, 11:15] = a.he_map.reshape(H, 4)
-    G = gradient_planes(gradient_frames(a))
-    return {"map_texel": np.concatenate([a.island.astype(np.int32),
-                                         a.jump_edge.astype(np.int32)]),
-            "map_face": face, "map_he": he,
-            "map_gutter": np.asarray(gutter_source(a), np.int32),
+    t = splat_tables(atlas)
+    G = gradient_planes(gradient_frames(atlas))
+    return {"map_texel": t["texel"], "map_face": t["face"], "map_he": t["he"],
+            "map_gutter": np.asarray(gutter_source(atlas), np.int32),
             "map_G": np.concatenate([np.asarray(g, np.float32) for g in G])}
 
 

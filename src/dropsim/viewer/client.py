@@ -22,7 +22,7 @@ from pathlib import Path
 
 from aiohttp import web
 
-from .server import MIME, ViewerError, csp, guarded, static_files
+from .server import MIME, ViewerError, csp, guarded, listen, static_files
 
 __all__ = ["client_scene", "ClientServer"]
 
@@ -141,18 +141,7 @@ class ClientServer:
         app.router.add_get("/engine/wgsl/{path}", wgsl)
         app.router.add_get("/body.web.glb", self._body)
         app.router.add_get("/scene.json", self._scene)
-        self.runner = web.AppRunner(app, access_log=None, shutdown_timeout=0.25)
-        await self.runner.setup()
-        site = web.TCPSite(self.runner, self.host, self.port)
-        try:
-            await site.start()
-        except OSError as exc:
-            await self.runner.cleanup()
-            raise ViewerError(f"cannot listen on {self.host}:{self.port} ({exc.strerror or exc});"
-                              " choose another --port, or leave it out for a free one") from None
-        self.port = self.runner.addresses[0][1]
-        for h in {self.host, "127.0.0.1", "localhost", "[::1]"}:
-            self.hosts.add(f"{h}:{self.port}")
+        await listen(self, app)
         return self.url
 
     async def stop(self):

@@ -278,6 +278,24 @@ class SimThread(threading.Thread):
                                 "message": f"{type(exc).__name__}: {exc}"})
 
 
+async def listen(server, app):
+    """Serve ``app`` on ``server.host``:``server.port`` (a free port for 0): sets
+    ``server.runner``, the port taken and ``server.hosts`` (its own host names); ViewerError
+    when the address cannot be had."""
+    server.runner = web.AppRunner(app, access_log=None, shutdown_timeout=0.25)
+    await server.runner.setup()
+    site = web.TCPSite(server.runner, server.host, server.port)
+    try:
+        await site.start()
+    except OSError as exc:
+        await server.runner.cleanup()
+        raise ViewerError(f"cannot listen on {server.host}:{server.port} ({exc.strerror or exc});"
+                          " choose another --port, or leave it out for a free one") from None
+    server.port = server.runner.addresses[0][1]
+    for h in {server.host, "127.0.0.1", "localhost", "[::1]"}:
+        server.hosts.add(f"{h}:{server.port}")
+
+
 async def guarded(server, request, handler):
     """Answer ``request`` only for the server's own host names (``server.hosts``, any with
     ``server.wildcard``) and its own origin, with ``server.csp`` and no caching."""
@@ -320,18 +338,7 @@ class Viewer:
         app.router.add_get("/download/{name}", self._download)
         app.router.add_get("/ws", self._ws)
         quiet_bad_requests()
-        self.runner = web.AppRunner(app, access_log=None, shutdown_timeout=0.25)
-        await self.runner.setup()
-        site = web.TCPSite(self.runner, self.host, self.port)
-        try:
-            await site.start()
-        except OSError as exc:
-            await self.runner.cleanup()
-            raise ViewerError(f"cannot listen on {self.host}:{self.port} ({exc.strerror or exc});"
-                              " choose another --port, or leave it out for a free one") from None
-        self.port = self.runner.addresses[0][1]
-        for h in {self.host, "127.0.0.1", "localhost", "[::1]"}:
-            self.hosts.add(f"{h}:{self.port}")
+        await listen(self, app)
         # (no await from here on: a handler never runs before the thread exists)
         self.thread = SimThread(self.sim, self._publish_threadsafe, self._reply_threadsafe,
                                 self._paused, self._realtime)

@@ -17,7 +17,7 @@ from ..maps.splat import erf_table
 from ..physics.pool import FREE, SURFACE
 from .engine import engine as default_engine, line_groups
 
-__all__ = ["GpuSplat", "pack_drops", "DROP_WORDS"]
+__all__ = ["GpuSplat", "pack_drops", "splat_tables", "DROP_WORDS"]
 
 #: 32-bit words a slot takes in the drops buffer
 DROP_WORDS = 8
@@ -37,8 +37,22 @@ def pack_drops(pool, n: int) -> np.ndarray:
     return out
 
 
-def _words(*values) -> list:
-    return list(values)
+def splat_tables(atlas) -> dict:
+    """The atlas's tables as splat.wgsl reads them: "texel" (2R, R) int32 (island, then jump
+    edge), "face" (F, 8) and "he" (max(H, 1), 16) (layouts in the program's header)."""
+    a = atlas
+    F, H = len(a.faces), len(a.he_face)
+    face = np.zeros((F, 8), np.float32)
+    face[:, :6] = a.jacobian.astype(np.float32).reshape(F, 6)
+    face.view(np.int32)[:, 6] = a.face_island
+    he = np.zeros((max(H, 1), 16), np.float32)
+    hi = he.view(np.int32)
+    hi[:H, 0], hi[:H, 1], hi[:H, 2] = a.he_face, a.he_island, a.he_twin
+    he[:H, 3:7] = a.he_uv.reshape(H, 4)
+    he[:H, 7:11] = a.he_twin_uv.reshape(H, 4)
+    he[:H, 11:15] = a.he_map.reshape(H, 4)
+    return {"texel": np.concatenate([a.island.astype(np.int32), a.jump_edge.astype(np.int32)]),
+            "face": face, "he": he}
 
 
 class GpuSplat:
@@ -51,21 +65,9 @@ class GpuSplat:
         a = atlas
         R = self.R = a.resolution
         self.face_offset, self.n_faces, self.capacity = int(face_offset), len(a.faces), capacity
-        self.texel = e.buffer(np.concatenate([a.island.astype(np.int32).reshape(-1),
-                                              a.jump_edge.astype(np.int32).reshape(-1)]))
-        F = len(a.faces)
-        face = np.zeros((F, 8), np.float32)
-        face[:, :6] = a.jacobian.astype(np.float32).reshape(F, 6)
-        face.view(np.int32)[:, 6] = a.face_island
-        self.face = e.buffer(face)
-        H = len(a.he_face)
-        he = np.zeros((max(H, 1), 16), np.float32)
-        hi = he.view(np.int32)
-        hi[:H, 0], hi[:H, 1], hi[:H, 2] = a.he_face, a.he_island, a.he_twin
-        he[:H, 3:7] = a.he_uv.reshape(H, 4)
-        he[:H, 7:11] = a.he_twin_uv.reshape(H, 4)
-        he[:H, 11:15] = a.he_map.reshape(H, 4)
-        self.he = e.buffer(he)
+        t = splat_tables(a)
+        self.texel, self.face, self.he = (e.buffer(t["texel"].reshape(-1)), e.buffer(t["face"]),
+                                          e.buffer(t["he"]))
         self.erf = e.buffer(erf_table("cpu").numpy())
         self.raw = e.buffer(size=2 * R * R * 4)
         self.wet = e.buffer(size=R * R * 4)
