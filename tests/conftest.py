@@ -11,6 +11,13 @@ from dropsim.backend import cuda_available
 DEVICES = ["cpu"] + (["cuda:0"] if cuda_available() else [])
 
 
+def pytest_collection_modifyitems(config, items):
+    """The slow tests first (in their order), then the others: with pytest-xdist the long
+    ones start while the short ones fill the gaps, instead of one long test running alone at
+    the end (the longest-first rule of scheduling)."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
 @functools.lru_cache(maxsize=None)
 def baked(name: str, resolution: int = 256, **kw):
     """Bake a built-in mesh once per test session (atlases are read-only in the tests)."""

@@ -194,7 +194,7 @@ def figure15(out_png, quick=False, folder=None):
 
     R = 0.5
     sub = 3 if quick else 5
-    seconds = 0.1 if quick else 1.0
+    seconds = 0.05 if quick else 1.0
     samples = 4 if quick else 30
     atlas = bake_cached(shapes.icosphere(radius=R, subdivisions=sub), 256 if quick else 1024)[0]
     pts = _patch(R, 2 if quick else 4)

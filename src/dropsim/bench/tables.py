@@ -134,6 +134,8 @@ def sph_row(n, variant, quick, cache, mesh_name="icosphere-5", folder=None):
     from ..baselines.splishsplash import run_peer
 
     cubes = max(1, round(n / 512))                 # the peer's fluid comes in cubes of 512
+    if quick:                                      # (a smoke run: one mesh for every row)
+        mesh_name = "icosphere-2"
     key = (cubes, variant, mesh_name)
     if key not in cache:
         mesh = None if mesh_name == "icosphere-5" else _surface_mesh(mesh_name)
@@ -164,7 +166,7 @@ def _measure(atlas, n, frames, device, quick=False, cache=None, mesh_name="icosp
         if name.startswith("dropsim"):
             s, info = dropsim_row(atlas, n, frames, "maps" in name, device)
         else:
-            s, info = tsph_row(atlas, n, frames)
+            s, info = tsph_row(atlas, n, frames, settle=0 if quick else 1)
         out[name] = {"frame_s": s, "fps": 1.0 / s, "realtime": FRAME / s, **info}
     base = out[ROWS[0]]["fps"]
     for r in out.values():
@@ -226,7 +228,8 @@ def run_bench(quick=False, device=None, out=None, frames=None, figures=True, say
                            ROWS[3]: "WCSPH, no viscosity or surface tension; cubes of 512 "
                                     "particles (r 1 cm) falling on the row's mesh scaled to "
                                     "a bounding radius of 0.5 m, volume-map boundary (40^3), "
-                                    + ("timed from the start (quick)" if quick else
+                                    + ("timed from the start, on icosphere-2 in every row "
+                                       "(quick)" if quick else
                                        "timed from 0.1 s, once they land") +
                                     "; 0.5 ms steps, 2 threads",
                            ROWS[4]: "WCSPH + Akinci 2013 surface tension + standard "
