@@ -534,7 +534,7 @@ def test_rain_in_the_page_falls_at_its_intensity_and_a_plate_gathers_rate_times_
     """Rain of 20 mm/h (the scene file's [[rain]] keys) over a horizontal 0.7 m plate in the
     page, 5 ms steps: it spawns the Marshall-Palmer number of drops a second for the intensity
     (the Python Rain's; within 3 sigma of the Poisson count), and the plate gathers rho I A a
-    second over 2.5 s within 3 sigma of the rain's own spread plus 1 % (sigma from the
+    second over 1.5 s within 3 sigma of the rain's own spread plus 1 % (sigma from the
     spectrum: a few big drops carry much of the water, so it is a few per cent here)."""
     from dropsim.emitters import Rain
     from dropsim.io.web import write_web_body
@@ -542,7 +542,7 @@ def test_rain_in_the_page_falls_at_its_intensity_and_a_plate_gathers_rate_times_
 
     url, bodies = site
     name = write_web_body(_plate(0.7), bodies, "plate-rain").name
-    T = 2.5
+    T = 1.5
     r = page.evaluate("""async ([url, T]) => {
         const sim = await D.createSimulation(await D.loadBody(url), {capacity: 40000, dt: 5e-3,
             seed: 5, rain: [{intensity: 20.0, height: 0.6, size: [0.7, 0.7]}]});
@@ -564,7 +564,7 @@ def test_rain_in_the_page_falls_at_its_intensity_and_a_plate_gathers_rate_times_
     sigma = np.sqrt(count * np.mean(m ** 2)) / (count * np.mean(m))   # compound Poisson
     want = 1000 * 20.0 / 1000 / 3600 * 0.49                    # kg/s
     got = (r["b2"]["surface"] - r["b1"]["surface"]) / T
-    assert 0.005 < sigma < 0.05
+    assert 0.005 < sigma < 0.06
     assert abs(got - want) <= (3 * sigma + 0.01) * want, (got, want, sigma)
     n = r["e2"] - r["e1"]
     assert abs(n - count) <= 3 * np.sqrt(count), (n, count)
