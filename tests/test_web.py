@@ -27,6 +27,7 @@ import pytest
 from conftest import InThread
 
 from dropsim.base.files import glb_unpack
+from dropsim.viewer.server import STATIC
 
 ROOT = Path(__file__).parent.parent
 WGSL = ROOT / "src" / "dropsim" / "webgpu" / "wgsl"
@@ -226,7 +227,7 @@ def site(tmp_path_factory):
     """The package, the WGSL programs, the test page and the bodies on a local server."""
     bodies = tmp_path_factory.mktemp("bodies")
     mounts = {"/js/": JS, "/wgsl/": WGSL, "/test/": ROOT / "tests" / "web", "/body/": bodies,
-              "/three/": ROOT / "src" / "dropsim" / "viewer" / "static" / "vendor" / "three"}
+              "/three/": STATIC / "vendor" / "three"}            # (the installed package's)
     srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
                                           functools.partial(_Handler, mounts=mounts))
     threading.Thread(target=srv.serve_forever, daemon=True).start()
