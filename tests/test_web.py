@@ -227,7 +227,10 @@ def site(tmp_path_factory):
     """The package, the WGSL programs, the test page and the bodies on a local server."""
     bodies = tmp_path_factory.mktemp("bodies")
     mounts = {"/js/": JS, "/wgsl/": WGSL, "/test/": ROOT / "tests" / "web", "/body/": bodies,
-              "/three/": STATIC / "vendor" / "three"}            # (the installed package's)
+              "/three/": STATIC / "vendor" / "three",            # (the installed package's)
+              # examples/web/ as `python -m http.server` at the root serves it
+              "/src/dropsim/viewer/static/vendor/": STATIC / "vendor", "/src/": ROOT / "src",
+              "/examples/": ROOT / "examples"}
     srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
                                           functools.partial(_Handler, mounts=mounts))
     threading.Thread(target=srv.serve_forever, daemon=True).start()
@@ -943,5 +946,28 @@ window.done = true;
         away = ((xx * lx + yy * lz) < -5) & disc
         assert img[toward].mean() > img[away].mean() + 10, (lx, lz, img[toward].mean(),
                                                             img[away].mean())
+    assert not errors, errors
+    pg.close()
+
+
+@browser_only
+@pytest.mark.slow
+def test_the_web_example_rains_on_the_bunny_in_the_page(page, site):
+    """examples/web/index.html as the README serves it (from the repository's root): the page
+    simulates rain on the bunny itself and draws the drops on it."""
+    from dropsim.io.web import write_web_body
+
+    url, bodies = site
+    write_web_body(_body("bunny", 64), bodies, "example-bunny")
+    pg = page.context.browser.new_page(viewport={"width": 640, "height": 480})
+    errors = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto(f"{url}/examples/web/index.html?body=/body/example-bunny.web.glb&rain=80",
+            timeout=120000)
+    pg.wait_for_function("() => window.example && (window.example.drops > 10 || "
+                         "window.example.error)", timeout=90000)
+    assert pg.evaluate("() => window.example.error") is None
+    assert pg.evaluate("() => window.example.steps") > 0
+    assert "drops on it" in pg.text_content("#info")
     assert not errors, errors
     pg.close()
