@@ -130,6 +130,22 @@ async function main() {
   const m4 = new THREE.Matrix4(), q = new THREE.Quaternion(), pos = new THREE.Vector3(), scl = new THREE.Vector3();
   const Rw = new THREE.Matrix4();
   let reading = false, last = performance.now();
+  async function drawMaps() {
+    const maps = await sim.readMaps();
+    const N = maps.normal, C = maps.coverage;
+    for (let t = 0; t < R * R; t++) {
+      normalData[4 * t] = Math.round(127.5 + 127.5 * N[3 * t]);
+      normalData[4 * t + 1] = Math.round(127.5 + 127.5 * N[3 * t + 1]);
+      normalData[4 * t + 2] = Math.round(127.5 + 127.5 * N[3 * t + 2]);
+      const w = Math.round(255 - 150 * Math.min(C[t], 1));
+      wetData[4 * t] = w;
+      wetData[4 * t + 1] = w;
+      wetData[4 * t + 2] = Math.min(255, w + 40 * Math.min(C[t], 1));
+    }
+    normalTex.needsUpdate = true;
+    wetTex.needsUpdate = true;
+    state.maps += 1;
+  }
   async function readBack() {
     reading = true;
     try {
@@ -160,20 +176,8 @@ async function main() {
       drops.count = k;
       drops.instanceMatrix.needsUpdate = true;
       state.drops = k;
-      const maps = await sim.readMaps();
-      const N = maps.normal, C = maps.coverage;
-      for (let t = 0; t < R * R; t++) {
-        normalData[4 * t] = Math.round(127.5 + 127.5 * N[3 * t]);
-        normalData[4 * t + 1] = Math.round(127.5 + 127.5 * N[3 * t + 1]);
-        normalData[4 * t + 2] = Math.round(127.5 + 127.5 * N[3 * t + 2]);
-        const w = Math.round(255 - 150 * Math.min(C[t], 1));
-        wetData[4 * t] = w;
-        wetData[4 * t + 1] = w;
-        wetData[4 * t + 2] = Math.min(255, w + 40 * Math.min(C[t], 1));
-      }
-      normalTex.needsUpdate = true;
-      wetTex.needsUpdate = true;
-      state.maps += 1;
+      state.reads = (state.reads || 0) + 1;
+      if (state.reads % 5 === 1) await drawMaps();      // (the maps: every fifth readback)
     } catch (e) {
       fail(String(e.message || e));
     }
