@@ -131,3 +131,18 @@ class InThread:
         asyncio.run_coroutine_threadsafe(self.server.stop(), self.loop).result(10)
         self.loop.call_soon_threadsafe(self.loop.stop)
         self.thread.join(5)
+
+
+def wait_for_url(proc, timeout: float = 120.0):
+    """(the first http://127.0.0.1 URL a command prints, every line it printed until then);
+    the URL is None when none came within ``timeout`` seconds."""
+    import time
+
+    lines = []
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        line = proc.stdout.readline()
+        lines.append(line)
+        if "http://127.0.0.1:" in line:
+            return line.split()[2], lines
+    return None, lines

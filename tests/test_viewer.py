@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import InThread
+from conftest import InThread, wait_for_url
 
 from dropsim.io.scenefile import load_scene, parse_scene
 from dropsim.viewer.session import CommandError, LiveSim, LiveTransform, unpack
@@ -341,14 +341,7 @@ def test_dropsim_view_prints_its_url_and_stops_on_ctrl_c_within_a_second(tmp_pat
     p = subprocess.Popen([sys.executable, "-m", "dropsim", "view", "--builtin", "facet",
                           "--resolution", "64", "-o", str(tmp_path)], stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, text=True, env=env)
-    url, lines = None, []
-    t0 = time.time()
-    while time.time() - t0 < 120:
-        line = p.stdout.readline()
-        lines.append(line)
-        if "http://127.0.0.1:" in line:
-            url = line.split()[2]
-            break
+    url, lines = wait_for_url(p)
     assert url, "".join(lines)
     assert _get(url, "/")[0] == 200
     t = time.time()

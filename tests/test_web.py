@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import InThread
+from conftest import InThread, wait_for_url
 
 from dropsim.base.files import glb_unpack
 from dropsim.viewer.server import STATIC
@@ -739,20 +739,12 @@ def test_view_client_from_the_command_line_prints_its_notes_and_url(tmp_path):
     import signal
     import subprocess
     import sys
-    import time
 
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen([sys.executable, "-m", "dropsim", "view", "--client", "--builtin",
                           "bunny", "--resolution", "64"], stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, text=True, env=env, cwd=tmp_path)
-    url, lines = None, []
-    t0 = time.time()
-    while time.time() - t0 < 120:
-        line = p.stdout.readline()
-        lines.append(line)
-        if "http://127.0.0.1:" in line:
-            url = line.split()[2]
-            break
+    url, lines = wait_for_url(p)
     assert url, "".join(lines)
     assert "the page simulates" in lines[-1]
     assert any("trails are not in the page" in x for x in lines)

@@ -374,6 +374,23 @@ function checkVec(name, v, n, most) {
   return v.map(Number);
 }
 
+/** Barycentric weights of ``uv`` in face ``f``'s atlas triangle (``c``: the corners table),
+ * or null for a degenerate triangle. */
+function faceBary(c, f, uv) {
+  const o = 24 * f;
+  const [ax, ay, bx, by, cx, cy] = [c[o + 3], c[o + 4], c[o + 11], c[o + 12], c[o + 19], c[o + 20]];
+  const det = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy);
+  if (det === 0) return null;
+  const l0 = ((by - cy) * (uv[0] - cx) + (cx - bx) * (uv[1] - cy)) / det;
+  const l1 = ((cy - ay) * (uv[0] - cx) + (ax - cx) * (uv[1] - cy)) / det;
+  return [l0, l1, 1 - l0 - l1];
+}
+
+function checkDt(dt) {
+  if (!isNumber(dt) || !(dt > 0) || !(dt <= 1)) throw new DropsimError(`dt=${short(dt)}: must be in (0, 1] s`);
+  return dt;
+}
+
 // ------------------------------------------------------------------ rain (as the Python Rain)
 
 function mulberry32(seed) {       // a small seeded generator: uniform numbers in [0, 1)
@@ -604,10 +621,8 @@ export class Simulation {
     else if (key === "rotate") this.rotate = checkVec("rotate", value, 3, 1e6);
     else if (key === "translate") this.translate = checkVec("translate", value, 3, 1e6);
     else if (key === "angular_velocity") this.spin = checkVec("angular_velocity", value, 3, 1e4);
-    else if (key === "dt") {
-      if (!isNumber(value) || !(value > 0) || !(value <= 1)) throw new DropsimError(`dt=${short(value)}: must be in (0, 1] s`);
-      this.dt = value;
-    } else {
+    else if (key === "dt") this.dt = checkDt(value);
+    else {
       const dot = typeof key === "string" ? key.indexOf(".") : -1;
       const table = dot > 0 ? key.slice(0, dot) : null;
       if (!table || !["water", "material", "surface", "environment"].includes(table)) {
@@ -662,8 +677,15 @@ export class Simulation {
    * body, as the Python engine chooses it). */
   killHeight() {
     if (this.environment.kill_plane !== null) return this.environment.kill_plane;
-    const [lo, hi] = this.heightRange();
-    return lo - Math.max(0.01, 0.05 * (hi - lo));
+    // (made again only when the body's placement or motion changes, as the Python engine
+    // keys it: not every step's walk over every vertex)
+    const key = JSON.stringify([this.rotate, this.tilt, this.translate, this.spin]);
+    if (this._killKey !== key) {
+      const [lo, hi] = this.heightRange();
+      this._kill = lo - Math.max(0.01, 0.05 * (hi - lo));
+      this._killKey = key;
+    }
+    return this._kill;
   }
 
   /** The face (of the body) whose atlas triangle holds ``uv``, or -1. */
@@ -671,13 +693,9 @@ export class Simulation {
     const c = this._corners;
     let best = -1, score = -Infinity;
     for (let f = 0; f < this.body.faces; f++) {
-      const o = 24 * f;
-      const [ax, ay, bx, by, cx, cy] = [c[o + 3], c[o + 4], c[o + 11], c[o + 12], c[o + 19], c[o + 20]];
-      const det = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy);
-      if (det === 0) continue;
-      const l0 = ((by - cy) * (uv[0] - cx) + (cx - bx) * (uv[1] - cy)) / det;
-      const l1 = ((cy - ay) * (uv[0] - cx) + (ax - cx) * (uv[1] - cy)) / det;
-      const m = Math.min(l0, l1, 1 - l0 - l1);
+      const l = faceBary(c, f, uv);
+      if (!l) continue;
+      const m = Math.min(...l);
       if (m > score) [best, score] = [f, m];
     }
     return score >= -1e-6 ? best : -1;
@@ -709,11 +727,7 @@ export class Simulation {
           `${repr(this.body.name)} (uv points must fall inside the atlas's triangles)`);
       }
       const o = 24 * f;
-      const [ax, ay, bx, by, cx, cy] = [c[o + 3], c[o + 4], c[o + 11], c[o + 12], c[o + 19], c[o + 20]];
-      const det = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy);
-      const l0 = ((by - cy) * (uv[0] - cx) + (cx - bx) * (uv[1] - cy)) / det;
-      const l1 = ((cy - ay) * (uv[0] - cx) + (ax - cx) * (uv[1] - cy)) / det;
-      const l2 = 1 - l0 - l1;
+      const [l0, l1, l2] = faceBary(c, f, uv) || [NaN, NaN, NaN];
       const s = new Float32Array(SLOT_WORDS);
       const si = new Int32Array(s.buffer);
       si[0] = PHASE.SURFACE;
@@ -812,7 +826,7 @@ export class Simulation {
   /** One step of ``dt`` seconds (the simulation's fixed step unless given): new drops and
    * rain into the pool, the air step and landings, the surface step. */
   step(dt = this.dt) {
-    if (!isNumber(dt) || !(dt > 0) || !(dt <= 1)) throw new DropsimError(`dt=${short(dt)}: must be in (0, 1] s`);
+    checkDt(dt);
     const keep = this.dt;
     this.dt = dt;
     for (const r of this.rains) {
@@ -1031,7 +1045,7 @@ export async function createSimulation(body, opts = {}) {
   if (!Number.isInteger(o.capacity) || o.capacity < 1 || o.capacity > (1 << 22)) {
     throw new DropsimError(`capacity=${short(o.capacity)}: must be a whole number in [1, 4194304]`);
   }
-  if (!isNumber(o.dt) || !(o.dt > 0) || !(o.dt <= 1)) throw new DropsimError(`dt=${short(o.dt)}: must be in (0, 1] s`);
+  checkDt(o.dt);
   if (!Number.isInteger(o.maxStepsPerFrame) || o.maxStepsPerFrame < 1) {
     throw new DropsimError(`maxStepsPerFrame=${short(o.maxStepsPerFrame)}: must be a whole number >= 1`);
   }
