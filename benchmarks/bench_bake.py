@@ -1,7 +1,7 @@
 """Bake time and peak memory on the bunny (3.7k triangles) and on it subdivided (15k, 59k),
 at R = 256, 512, 1024, 2048. Each case runs in a fresh process so its peak memory is its own.
 
-    python benchmarks/bench_bake.py [--quick] [--device cpu] [--out benchmarks/results/bake.json]
+    python benchmarks/bench_bake.py [--quick | --smoke] [--repeats N] [--device cpu] [--out benchmarks/results/bake.json]
 """
 
 from __future__ import annotations
@@ -49,20 +49,30 @@ def main():
     ap.add_argument("--quick", action="store_true", help="only R = 256, 512 on 3.7k and 15k")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--out", default="benchmarks/results/bake.json")
-    ap.add_argument("--case", nargs=2, type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--smoke", action="store_true",
+                    help="one case (3.7k faces at 256^2, one bake): that it runs, not a timing")
+    ap.add_argument("--repeats", type=int, default=None,
+                    help="bakes per case, best kept (default 3, 1 at 2048^2)")
+    ap.add_argument("--case", nargs=3, type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.case:
-        lv, R = args.case
-        print(json.dumps(one_case(lv, R, args.device, 3 if R <= 1024 else 1)))
+        lv, R, repeats = args.case
+        print(json.dumps(one_case(lv, R, args.device, repeats)))
         return
-    levels = [0, 1] if args.quick else [0, 1, 2]
-    sizes = [256, 512] if args.quick else [256, 512, 1024, 2048]
+    if args.repeats is not None and args.repeats < 1:
+        ap.error(f"--repeats {args.repeats}: give 1 or more")
+    levels = [0] if args.smoke else [0, 1] if args.quick else [0, 1, 2]
+    sizes = [256] if args.smoke else [256, 512] if args.quick else [256, 512, 1024, 2048]
+    if args.smoke:
+        args.repeats = 1
     ref = yardstick()
     rows = []
     for lv in levels:
         for R in sizes:
-            r = subprocess.run([sys.executable, __file__, "--case", str(lv), str(R), "--device",
-                                args.device], capture_output=True, text=True, check=True)
+            repeats = args.repeats or (3 if R <= 1024 else 1)
+            r = subprocess.run([sys.executable, __file__, "--case", str(lv), str(R), str(repeats),
+                                "--device", args.device], capture_output=True, text=True,
+                               check=True)
             res = json.loads(r.stdout.strip().splitlines()[-1])
             res["x_yardstick"] = res["seconds"] / ref
             rows.append(res)

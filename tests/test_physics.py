@@ -401,16 +401,20 @@ def test_furmidge_threshold_at_any_step(device, dt):
 @pytest.mark.slow
 @pytest.mark.parametrize("dt", [1e-4, 5e-4, 1 / 60])
 def test_sphere_detach_at_cos_two_thirds_at_any_step(device, dt):
-    """A droplet released near the top of a frictionless sphere with a tiny push leaves it at
-    cos(theta) = 2/3 +- 0.02 (the curvature term of the normal balance; the issue asks 0.03)
-    at every step size."""
+    """A droplet sliding over the top of a frictionless sphere leaves it at cos(theta) = 2/3
+    +- 0.02 (the curvature term of the normal balance; the issue asks 0.03) at every step size.
+    It starts at theta0 = 0.35 rad, off the seam, with the speed it would have had from the top
+    (v^2 = 2 g R (1 - cos theta0)), so the law is the released bead's and the run is short."""
     sph = shapes.uv_sphere(radius=1.0, n_lat=64, n_lon=128)
     sc = Scene(capacity=4, params=NOMERGE, environment=NO_DRAG, device=device)
     b = sc.add_body(sph, resolution=256, material=Material(mu_kinetic=0.0, mu_static=0.0,
                                                            pinning=0.0, beta=0.0, adhesion=0.0))
-    th = 0.02
-    sc.add_droplets_at_points(b, [[math.sin(th), math.cos(th), 0.3 * th]], 1e-5,
-                              velocity=[[1e-3 * math.cos(th), -1e-3 * math.sin(th), 0]])
+    th, phi, g = 0.35, 0.3, 9.81
+    v = math.sqrt(2 * g * (1 - math.cos(th)))
+    sc.add_droplets_at_points(b, [[math.sin(th) * math.cos(phi), math.cos(th),
+                                   math.sin(th) * math.sin(phi)]], 1e-5,
+                              velocity=[[v * math.cos(th) * math.cos(phi), -v * math.sin(th),
+                                         v * math.cos(th) * math.sin(phi)]])
     last = None
     for _ in range(int(10 / dt)):
         sc.step(dt)

@@ -779,22 +779,33 @@ def test_trail_droplets_join_the_film_with_mass_kept(device):
 @pytest.mark.slow
 def test_sphere_scene_runs_past_the_frame_its_pool_used_to_fill():
     """The built-in `sphere` scene filled its 20,000 slots at frame 348 when trail droplets
-    never left; with the film they leave after 2 s and the pool stays well below full (a 5-minute
-    run is measured by benchmarks/pool_occupancy.py)."""
-    from dropsim.io.scenefile import build_scene
+    never left. The law that keeps it from filling: a trail droplet lighter than film_mass
+    leaves for the wetness film at film_age, so none in the pool is older, and the trail count
+    stops growing once the first ones leave (a 5-minute run is measured by
+    benchmarks/pool_occupancy.py). Run at the scene's own step for 100 frames (3.3 s, past
+    film_age = 2 s)."""
     from dropsim.io.builtins import builtin_scene
+    from dropsim.io.scenefile import build_scene
+    from dropsim.physics.pool import TRAIL
 
     spec = builtin_scene("sphere")[0]
+    p, step = spec.surface, spec.dt
+    assert p.film_mass > 0 and p.film_age == 2.0
     sc = build_scene(spec)
-    live = {}
-    for f in sc.run_frames(400, spec.dt, spec.substeps):
-        if f in (200, 400):
-            c = sc.counts()
-            live[f] = c["surface"] + c["air"]
+    trails, oldest = {}, 0.0
+    for f in sc.run_frames(100, spec.dt, spec.substeps):
+        if f % 10 == 0:
+            d = sc.droplets()
+            tr = (d["flags"] & TRAIL) != 0
+            small = tr & (d["mass"] < p.film_mass)
+            trails[f] = int(tr.sum())
+            if small.any():
+                oldest = max(oldest, float(d["age"][small].max()))
+    assert p.film_age - 0.1 < oldest <= p.film_age + 1.01 * step, oldest   # none stays on
+    assert trails[100] < 1.2 * trails[70], trails      # levelled off (~15 a frame before)
     c, mb = sc.counts(), sc.mass_budget()
     assert c["trails_dropped_pool_full"] == 0
-    assert c["free"] > 0.5 * spec.capacity, c
-    assert live[400] < 1.5 * live[200], live          # levelling off, not filling up
+    assert c["free"] > 0.9 * spec.capacity, c
     assert mb["film"] > 0
     assert abs(mb["total"] - mb["added"]) <= 1e-9 * mb["added"]
 

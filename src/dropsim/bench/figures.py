@@ -205,12 +205,14 @@ def figure15(out_png, quick=False, folder=None):
     res["snapshot_s"] = snap * seconds / samples
     res["snapshot_index"] = snap
     for variant, name in (("plain", "3D SPH plain"), ("improved", "3D SPH improved")):
-        r = _sph3d_run(variant, seconds, samples, folder, sub)
+        # (quick: the peer on the tables' icosphere-2, whose volume map it has built already)
+        r = _sph3d_run(variant, seconds, samples, folder, 2 if quick else sub)
         if "times" not in r:
             res["methods"][name] = {"skipped": r.get("skipped") or r.get("failed")}
             continue
         res["methods"][name] = {**_summary(r["times"], r["kept"], r["angle"]),
                                 "what": "2 cubes of 512 particles (r 1 cm), 0.5 ms steps",
+                                "mesh": f"icosphere-{2 if quick else sub}",
                                 "blew_up": r["blew_up"]}
         panels[name] = (r["frames"][0][0], *r["frames"][min(snap, len(r["frames"]) - 1)])
     t, k, a, frames, _, _, n0, leaked = _tsph_run(atlas, pts, 3e-3, seconds, samples)
@@ -326,7 +328,7 @@ def figure16(out_png, quick=False):
 
     atlas = bake_cached(shapes.bunny(), 256 if quick else 512)[0]
     n = 20 if quick else 150
-    seconds = 0.1 if quick else 1.0
+    seconds = 0.05 if quick else 1.0
     samples = 4 if quick else 20
     rng = np.random.default_rng(16)
     F = len(atlas.faces)

@@ -2,8 +2,8 @@
 // the format); the controls send JSON messages back. window.dropsim exposes the state the
 // browser tests read (frame counter, last frame, last pick, errors).
 import * as THREE from "three";
-import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import { RoomEnvironment } from "three/addons/environments/RoomEnvironment.js";
+import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 
 const $ = (id) => document.getElementById(id);
 const state = {
@@ -22,7 +22,17 @@ view.appendChild(renderer.domElement);
 const scene = new THREE.Scene();
 scene.background = new THREE.Color(0x2a3038);
 const pmrem = new THREE.PMREMGenerator(renderer);
-scene.environment = pmrem.fromScene(new RoomEnvironment(), 0.04).texture;
+{
+  // The room's light, rendered once into a 64-texel cube and prefiltered for roughness
+  // (pmrem.fromScene renders it at 256 texels a face: in a software GL, SwiftShader, the page
+  // then loaded in 10-12 s, this way in 8-9 s).
+  const room = new RoomEnvironment();
+  const cube = new THREE.WebGLCubeRenderTarget(64, { type: THREE.HalfFloatType });
+  new THREE.CubeCamera(0.1, 100, cube).update(renderer, room);
+  scene.environment = pmrem.fromCubemap(cube.texture).texture;
+  cube.dispose();
+  room.dispose();
+}
 scene.environmentIntensity = 0.35;
 renderer.toneMappingExposure = 0.9;
 const camera = new THREE.PerspectiveCamera(40, 1, 0.005, 100);
