@@ -148,6 +148,46 @@ def test_keyframes_and_rigid_helpers():
     np.testing.assert_allclose(k(5.0), k(1.0))
 
 
+def test_the_rotation_helpers_are_scipys_rotations():
+    """dropsim's own Euler angles, rotation vectors and key interpolation (numpy: scipy.spatial
+    took a second of every command's start) against scipy's Rotation and Slerp, at random and at
+    the edge cases: 0, tiny, pi and gimbal-locked angles."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    from dropsim.geometry.transforms import (Spin, euler_angles, euler_matrix, rotation_vector,
+                                             rotvec_matrix)
+
+    rng = np.random.default_rng(7)
+    eulers = list(rng.uniform(-180, 180, (200, 3))) + [
+        np.zeros(3), [1e-9, 0, 0], [0, 90, 0], [30, -90, 10], [180, 0, 0], [0, 0, -180]]
+    for e in eulers:
+        R = euler_matrix(e)
+        want = Rotation.from_euler("xyz", e, degrees=True)
+        np.testing.assert_allclose(R, want.as_matrix(), atol=1e-13)
+        np.testing.assert_allclose(euler_matrix(euler_angles(R)), R, atol=1e-12)
+        rv = rotation_vector(R)
+        assert np.linalg.norm(rv) <= np.pi + 1e-12
+        np.testing.assert_allclose(rotvec_matrix(rv), R, atol=1e-12)   # (pi: either sign)
+        if np.linalg.norm(want.as_rotvec()) < np.pi - 1e-6:
+            np.testing.assert_allclose(rv, want.as_rotvec(), atol=1e-12)
+    np.testing.assert_allclose(euler_angles(euler_matrix([10, 20, 30])), [10, 20, 30])
+    for e in ([10, 20], [-35, 80]):
+        np.testing.assert_allclose(euler_matrix(e, "xz"), Rotation.from_euler(
+            "xz", e, degrees=True).as_matrix(), atol=1e-13)
+    for r in list(rng.normal(size=(50, 3))) + [np.zeros(3), [1e-9, 0, 0], [0, np.pi, 0]]:
+        np.testing.assert_allclose(rotvec_matrix(r), Rotation.from_rotvec(r).as_matrix(),
+                                   atol=1e-13)
+    times = [0.0, 0.4, 1.0, 1.5]
+    rots = [[0, 0, 0], [30, 60, -20], [100, 10, 40], [120, -50, 0]]
+    k = Keyframes(times, [[0, 0, 0]] * 4, rots)
+    slerp = Slerp(times, Rotation.from_euler("xyz", rots, degrees=True))
+    for t in np.linspace(0, 1.5, 31):
+        np.testing.assert_allclose(k(t)[:3, :3], slerp([t]).as_matrix()[0], atol=1e-12)
+    w = np.array([0.3, -1.2, 2.0])
+    np.testing.assert_allclose(Spin(w)(0.7)[:3, :3], Rotation.from_rotvec(0.7 * w).as_matrix(),
+                               atol=1e-13)
+
+
 def _write(tmp_path, text):
     p = tmp_path / "scene.toml"
     p.write_text(text)

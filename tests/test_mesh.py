@@ -219,3 +219,42 @@ def test_xatlas_that_hangs_is_retried_then_refused(tmp_path, monkeypatch):
     small = M.unwrap(m.vertices * 1e-6, m.faces)
     big = M.unwrap(m.vertices, m.faces)
     np.testing.assert_allclose(small[0], big[0], atol=1e-4)
+
+
+def test_the_bunny_is_unwrapped_once_and_read_back_from_the_cache(tmp_path, monkeypatch):
+    """The built-in bunny is kept, unwrapped, in the bake cache: the second call reads it back
+    (the same arrays, so the same bake key), and a cache file that is truncated, foreign or
+    inconsistent is made again, never trusted; a cache folder that cannot be written is no
+    error."""
+    from dropsim.geometry.atlas import bake_key
+
+    monkeypatch.setenv("DROPSIM_CACHE", str(tmp_path / "cache"))
+    a = shapes.bunny()
+    (cached,) = (tmp_path / "cache").glob("bunny-mesh-*.npz")
+    b = shapes.bunny()
+    for k in ("vertices", "faces", "uvs", "face_uvs", "uv_source"):
+        x, y = getattr(a, k), getattr(b, k)
+        assert x.dtype == y.dtype and np.array_equal(x, y), k
+    assert (a.name, a.source, a.crease_angle) == (b.name, b.source, b.crease_angle)
+    assert bake_key(a, 256, 4, 0.5) == bake_key(b, 256, 4, 0.5)
+    from dropsim.geometry.shapes import _bunny_cache
+
+    data = b"the file's bytes"
+    keys = {_bunny_cache(data, 1.0, 4, "bunny"), _bunny_cache(data, 2.0, 4, "bunny"),
+            _bunny_cache(data, 1.0, 2, "bunny"), _bunny_cache(data + b" ", 1.0, 4, "bunny")}
+    assert len(keys) == 4                                   # keyed by bytes and settings
+    good = cached.read_bytes()
+    bad_faces = dict(np.load(cached))
+    bad_faces["faces"] = bad_faces["faces"] + len(a.vertices)          # out of range
+    for broken in (good[:len(good) // 2], None):
+        if broken is None:
+            np.savez(cached, **bad_faces)
+        else:
+            cached.write_bytes(broken)
+        c = shapes.bunny()
+        assert np.array_equal(c.faces, a.faces) and np.array_equal(c.uvs, a.uvs)
+        with np.load(cached) as z:                                    # made again
+            assert np.array_equal(z["faces"], a.faces)
+    monkeypatch.setenv("DROPSIM_CACHE", str(tmp_path / "file"))
+    (tmp_path / "file").write_text("a file where the cache folder should be")
+    assert np.array_equal(shapes.bunny().faces, a.faces)

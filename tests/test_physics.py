@@ -548,7 +548,7 @@ def test_sleeping_droplets_change_nothing(device, moving_body, every):
         sc.add_emitter(Rain(intensity=200.0, height=0.2, size=(0.25, 0.25)))
         p = Painter.for_body(sc, b)
         maps = []
-        for _ in range(12):
+        for _ in range(8):                            # 0.264 s: past the tilt
             sc.run(33, 1e-3)
             maps.append(p.paint(0.033).height.copy())
         d = sc.droplets()

@@ -9,6 +9,7 @@ icosphere unwrapped by xatlas; a cylinder open at both ends (true borders). All 
 from __future__ import annotations
 
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 
@@ -160,13 +161,84 @@ def cylinder(radius: float = 0.5, height: float = 1.0, n_around: int = 48, n_up:
 
 
 def bunny(scale: float = BUNNY_SCALE, unwrap_padding: int = 4, name: str = "bunny") -> Mesh:
-    """The Stanford bunny (3,674 triangles), in metres, with an xatlas atlas (no UVs in the file)."""
+    """The Stanford bunny (3,674 triangles), in metres, with an xatlas atlas (no UVs in the file).
+
+    The unwrapped mesh is kept in the bake cache (:func:`~dropsim.geometry.atlas.cache_dir`),
+    keyed by the file's bytes, the settings and xatlas's version: later calls read it back
+    instead of loading the file with trimesh and unwrapping it again (1.5 to 2 s of every
+    command that used the bunny)."""
+    data = (resources.files("dropsim") / "data" / "bunny.obj").read_bytes()
+    path = _bunny_cache(data, scale, unwrap_padding, name)
+    m = _read_mesh_cache(path, name, "builtin:bunny") if path is not None else None
+    if m is not None:
+        return m
     import trimesh
 
     with resources.as_file(resources.files("dropsim") / "data" / "bunny.obj") as p:
         tm = trimesh.load(str(p), process=False, force="mesh")
-    return from_arrays(tm.vertices, tm.faces, name=name, scale=scale, unwrap=True,
-                       padding=unwrap_padding, source="builtin:bunny")
+    m = from_arrays(tm.vertices, tm.faces, name=name, scale=scale, unwrap=True,
+                    padding=unwrap_padding, source="builtin:bunny")
+    if path is not None:
+        _write_mesh_cache(path, m)
+    return m
+
+
+def _bunny_cache(data: bytes, scale, padding, name):
+    import hashlib
+    from importlib import metadata
+
+    from .atlas import cache_dir
+
+    try:
+        xa = metadata.version("xatlas")
+    except metadata.PackageNotFoundError:           # pragma: no cover
+        return None
+    key = hashlib.sha256(data + repr((float(scale), int(padding), name, xa, 1)).encode())
+    return cache_dir() / f"{name}-mesh-{key.hexdigest()[:16]}.npz"
+
+
+def _read_mesh_cache(path, name, source):
+    """The cached mesh at ``path``, or None when it is missing or not a whole, consistent one."""
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            v, f = z["vertices"].astype(np.float64), z["faces"].astype(np.int64)
+            uv, fu = z["uvs"].astype(np.float64), z["face_uvs"].astype(np.int64)
+            src, crease = z["uv_source"].astype(np.int64), float(z["crease_angle"])
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        return None
+    ok = (v.ndim == 2 and v.shape[1:] == (3,) and f.ndim == 2 and f.shape[1:] == (3,)
+          and uv.ndim == 2 and uv.shape[1:] == (2,) and fu.shape == f.shape
+          and src.shape == (len(uv),) and len(f) > 0 and np.isfinite(v).all()
+          and np.isfinite(uv).all() and 0 <= f.min() and f.max() < len(v)
+          and 0 <= fu.min() and fu.max() < len(uv) and (len(src) == 0 or (
+              0 <= src.min() and src.max() < len(v))))
+    if not ok:
+        return None
+    return Mesh(v, f, uv, fu, src, name=name, crease_angle=crease, source=source)
+
+
+def _write_mesh_cache(path, m: Mesh):
+    """Keep ``m`` at ``path`` (temporary file, then rename); a cache that cannot be written is
+    left alone (the mesh is made again next time)."""
+    import os
+    import tempfile
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, vertices=m.vertices, faces=m.faces, uvs=m.uvs,
+                         face_uvs=m.face_uvs, uv_source=m.uv_source,
+                         crease_angle=np.float64(m.crease_angle))
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError:
+        pass
 
 
 _BUILTINS = {

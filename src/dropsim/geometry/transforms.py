@@ -3,7 +3,11 @@
 The paper composes its model matrix from eqs. (3)-(8); its rotation matrices put 0 in the
 homogeneous corner and its eq. (8) applies the model matrix where the inverse is needed. These
 helpers build the matrix from a translation and Euler angles (extrinsic x, then y, then z, in
-degrees) with scipy's rotations, and invert it as a rigid transform.
+degrees), and invert it as a rigid transform.
+
+The rotation helpers (Euler angles, rotation vectors, interpolation between keys) are here, in
+numpy, rather than scipy's ``Rotation``: importing ``scipy.spatial`` took a second of every
+command's start. tests/test_air.py checks them against scipy.
 """
 
 from __future__ import annotations
@@ -11,15 +15,83 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["rigid", "invert", "Keyframes", "Spin", "rotation_vector", "angular_motion",
-           "angular_differences"]
+           "angular_differences", "euler_matrix", "euler_angles", "rotvec_matrix"]
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def _axis_matrix(axis: int, angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    i, j = (axis + 1) % 3, (axis + 2) % 3
+    R = np.eye(3)
+    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+    return R
+
+
+def euler_matrix(degrees, axes: str = "xyz") -> np.ndarray:
+    """Rotation matrix of extrinsic Euler angles (deg): about world ``axes[0]`` first, then
+    ``axes[1]``, ... (``"xyz"``: R = Rz Ry Rx)."""
+    a = np.radians(np.asarray(degrees, float).reshape(len(axes)))
+    R = np.eye(3)
+    for ax, angle in zip(axes, a):
+        R = _axis_matrix(_AXES[ax], angle) @ R
+    return R
+
+
+def euler_angles(R: np.ndarray) -> np.ndarray:
+    """Extrinsic x-y-z Euler angles (deg) of a rotation matrix (the inverse of
+    :func:`euler_matrix`); y in [-90, 90], and at y = +-90 (gimbal lock) z = 0."""
+    R = np.asarray(R, float)
+    b = np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))
+    if np.hypot(R[0, 0], R[1, 0]) > 1e-9:
+        a = np.arctan2(R[2, 1], R[2, 2])
+        c = np.arctan2(R[1, 0], R[0, 0])
+    else:                                       # cos(y) = 0: only x - z (or x + z) is defined
+        a, c = np.arctan2(-R[1, 2], R[1, 1]), 0.0
+    return np.degrees([a, b, c])
+
+
+def _quat_matrix(w, v) -> np.ndarray:
+    x, y, z = v
+    return np.array([[w * w + x * x - y * y - z * z, 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), w * w - x * x + y * y - z * z, 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), w * w - x * x - y * y + z * z]])
+
+
+def rotvec_matrix(rotvec) -> np.ndarray:
+    """Rotation matrix of a rotation vector (axis times angle, rad), through its quaternion."""
+    r = np.asarray(rotvec, float).reshape(3)
+    theta = float(np.linalg.norm(r))
+    half = np.sin(theta / 2) / theta if theta > 1e-6 else 0.5 - theta * theta / 48
+    return _quat_matrix(np.cos(theta / 2), half * r)
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Axis times angle (rad, at most pi) of a rotation matrix."""
+    R = np.asarray(R, float)
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    k = int(np.argmax([R[0, 0], R[1, 1], R[2, 2], tr]))
+    if k == 3:                                  # (Shepperd: from the largest of w, x, y, z)
+        w = 0.5 * np.sqrt(max(1.0 + tr, 0.0))
+        v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (4 * w)
+    else:
+        i, j, l = k, (k + 1) % 3, (k + 2) % 3
+        v = np.empty(3)
+        v[i] = 0.5 * np.sqrt(max(1.0 + R[i, i] - R[j, j] - R[l, l], 0.0))
+        v[j] = (R[j, i] + R[i, j]) / (4 * v[i])
+        v[l] = (R[l, i] + R[i, l]) / (4 * v[i])
+        w = (R[l, j] - R[j, l]) / (4 * v[i])
+    if w < 0:                                   # the short way
+        w, v = -w, -v
+    s = float(np.linalg.norm(v))
+    theta = 2 * np.arctan2(s, w)
+    return v * (theta / s if s > 1e-9 else 2 / w * (1 + s * s / (3 * w * w)))
 
 
 def rigid(translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0)) -> np.ndarray:
     """World-from-object matrix: rotate by Euler angles (deg, extrinsic x-y-z), then translate."""
-    from scipy.spatial.transform import Rotation
-
     T = np.eye(4)
-    T[:3, :3] = Rotation.from_euler("xyz", np.asarray(rotate, float), degrees=True).as_matrix()
+    T[:3, :3] = euler_matrix(rotate)
     T[:3, 3] = np.asarray(translate, float)
     return T
 
@@ -55,36 +127,28 @@ class Keyframes:
     apart in each angle: :func:`check_turns`). Callable: ``Keyframes(...)(t) -> 4x4``."""
 
     def __init__(self, times, translations, rotations):
-        from scipy.spatial.transform import Rotation, Slerp
-
         self.times = np.asarray(times, float)
         if self.times.ndim != 1 or len(self.times) < 1 or np.any(np.diff(self.times) <= 0):
             raise ValueError("keyframe times must be increasing")
         self.translations = np.asarray(translations, float).reshape(len(self.times), 3)
         check_turns(rotations)
-        rots = Rotation.from_euler("xyz", np.asarray(rotations, float).reshape(-1, 3),
-                                   degrees=True)
-        self._single = len(self.times) == 1
-        self._rots = rots
-        self._slerp = None if self._single else Slerp(self.times, rots)
+        self._rots = [euler_matrix(r) for r in np.asarray(rotations, float).reshape(-1, 3)]
+        if len(self._rots) != len(self.times):
+            raise ValueError("keyframes need one rotation per time")
+        # slerp: between keys k and k + 1, R_k turned by a share of the turn R_k^T R_k+1
+        self._turns = [rotation_vector(a.T @ b) for a, b in zip(self._rots, self._rots[1:])]
 
     def __call__(self, t: float) -> np.ndarray:
         tc = float(np.clip(t, self.times[0], self.times[-1]))
         T = np.eye(4)
-        if self._single:
-            T[:3, :3] = self._rots[0].as_matrix()
-            T[:3, 3] = self.translations[0]
-            return T
-        T[:3, :3] = self._slerp([tc]).as_matrix()[0]
+        k = min(int(np.searchsorted(self.times, tc, side="right")) - 1, len(self.times) - 2)
+        if k < 0:                               # one key
+            T[:3, :3] = self._rots[0]
+        else:
+            share = (tc - self.times[k]) / (self.times[k + 1] - self.times[k])
+            T[:3, :3] = self._rots[k] @ rotvec_matrix(share * self._turns[k])
         T[:3, 3] = [np.interp(tc, self.times, self.translations[:, k]) for k in range(3)]
         return T
-
-
-def rotation_vector(R: np.ndarray) -> np.ndarray:
-    """Axis times angle (rad) of a rotation matrix."""
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(np.asarray(R, float)).as_rotvec()
 
 
 class Spin:
@@ -100,10 +164,8 @@ class Spin:
         self.base = rigid(translate, rotate)
 
     def __call__(self, t: float) -> np.ndarray:
-        from scipy.spatial.transform import Rotation
-
         T = self.base.copy()
-        T[:3, :3] = Rotation.from_rotvec(self.omega * float(t)).as_matrix() @ self.base[:3, :3]
+        T[:3, :3] = rotvec_matrix(self.omega * float(t)) @ self.base[:3, :3]
         return T
 
     def angular(self, t: float):

@@ -98,10 +98,10 @@ class LiveTransform:
         self._tilt_R = np.eye(3)
 
     def set_tilt(self, x_deg: float, z_deg: float):
-        from scipy.spatial.transform import Rotation
+        from ..geometry.transforms import euler_matrix
 
         self.tilt = (float(x_deg), float(z_deg))
-        self._tilt_R = Rotation.from_euler("xz", self.tilt, degrees=True).as_matrix()
+        self._tilt_R = euler_matrix(self.tilt, "xz")
 
     def set_spin(self, omega: float, t: float):
         self._phase = self.angle(t)
@@ -126,10 +126,10 @@ class LiveTransform:
     def scene_rotate(self) -> list:
         """Euler degrees (extrinsic x-y-z, as scene files take them) of the tilted rotation at
         spin angle 0: what a scene file needs to start where this starts."""
-        from scipy.spatial.transform import Rotation
+        from ..geometry.transforms import euler_angles
 
         R = self._tilt_R @ self.base[:3, :3]
-        return [float(x) for x in Rotation.from_matrix(R).as_euler("xyz", degrees=True)]
+        return [float(x) for x in euler_angles(R)]
 
 
 def _number(v, what, lo, hi):
