@@ -525,6 +525,37 @@ def test_a_bad_value_from_the_pages_api_is_the_python_message_and_the_run_goes_o
     assert np.linalg.norm(got["pos"]) > 1e-3                         # the drop slid on
 
 
+@browser_only
+def test_advance_takes_fixed_steps_and_waits_for_the_gpu_instead_of_queueing(page, site):
+    """advance(seconds) runs the whole 1/60 s steps due (at most maxStepsPerFrame, the rest of
+    the time kept), whatever the display rate; while the GPU has not finished the last call's
+    steps it runs none and keeps the time, so a GPU slower than the display makes the run go
+    behind real time instead of queueing work without end."""
+    from dropsim.io.web import write_web_body
+
+    url, bodies = site
+    name = write_web_body(_body("plane"), bodies, "advance-plane").name
+    got = page.evaluate("""async (url) => {
+        const sim = await D.createSimulation(await D.loadBody(url), {maxStepsPerFrame: 4});
+        const dt = sim.dt, out = {};
+        out.first = sim.advance(2.5 * dt);                  // two steps, half a step kept
+        out.busy = sim.advance(10 * dt);                    // the GPU is on them: none
+        out.kept = sim.accumulator / dt;                    // (capped at 4 steps)
+        await sim.device.queue.onSubmittedWorkDone();
+        await new Promise((r) => setTimeout(r, 0));
+        out.after = sim.advance(0);                         // the kept time, 4 at most
+        await sim.device.queue.onSubmittedWorkDone();
+        await new Promise((r) => setTimeout(r, 0));
+        out.small = sim.advance(0.3 * dt);                  // less than a step: none yet
+        out.steps = sim.steps;
+        out.time = sim.time / dt;
+        return out;
+    }""", f"/body/{name}")
+    assert got["first"] == 2 and got["busy"] == 0 and got["kept"] == 4
+    assert got["after"] == 4 and got["small"] == 0
+    assert got["steps"] == 6 and abs(got["time"] - 6) < 1e-6
+
+
 def _plate(size):
     from dropsim.geometry import shapes
     from dropsim.geometry.atlas import bake_cached
@@ -961,5 +992,75 @@ def test_the_web_example_rains_on_the_bunny_in_the_page(page, site):
     assert pg.evaluate("() => window.example.error") is None
     assert pg.evaluate("() => window.example.steps") > 0
     assert "drops on it" in pg.text_content("#info")
+    assert not errors, errors
+    pg.close()
+
+
+@browser_only
+@pytest.mark.slow
+def test_the_pane_example_rains_onto_the_glass_draws_lenses_and_its_controls_reach_the_physics(
+        page, site):
+    """examples/web/pane.html as the README serves it: rain blown onto a tilted pane lands on
+    it; the drops are drawn as clear, refracting water (they change the street seen through
+    them, and not into one flat colour); each slider, moved as a user moves it, sets the
+    simulation's control (rain, wind, tilt, spin, contact angle); a bad value is refused with
+    the page's message and the run goes on."""
+    import io
+
+    from PIL import Image
+
+    from dropsim.io.web import write_web_body
+
+    url, bodies = site
+    write_web_body(_plate(0.6), bodies, "example-pane")
+    pg = page.context.browser.new_page(viewport={"width": 480, "height": 360})
+    errors = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto(f"{url}/examples/web/pane.html?body=/body/example-pane.web.glb&rain=40&wind=5",
+            timeout=120000)
+    pg.wait_for_function("() => window.example && (window.example.drops > 15 || "
+                         "window.example.error)", timeout=90000)
+    assert pg.evaluate("() => window.example.error") is None
+    state = pg.evaluate("() => ({tilt: window.example.sim.tilt, wind: "
+                        "window.example.sim.environment.wind, rains: window.example.sim.rains.length})")
+    assert state == {"tilt": [80, 0], "wind": [0, 0, -5], "rains": 1}
+
+    def move(key, value):                   # a slider, as a user moves it: value, then change
+        pg.evaluate(f"() => {{ const s = document.getElementById('{key}'); s.value = {value}; "
+                    "s.dispatchEvent(new Event('change')); }")
+
+    move("rain", 0)                         # (the drops there are enough for the pictures)
+    assert pg.evaluate("() => window.example.sim.rains.length") == 0
+    # the lenses: the frame with the drops against the same frame without them
+
+    def shot(change):
+        n = pg.evaluate(f"() => {{ {change}; return window.example.frames; }}")
+        pg.wait_for_function(f"() => window.example.frames > {n + 1}", timeout=30000)
+        return np.asarray(Image.open(io.BytesIO(pg.screenshot())).convert("RGB")).astype(int)
+
+    with_drops = shot("window.example.layers.air.visible = false")
+    without = shot("window.example.layers.drops.visible = false")
+    pg.evaluate("() => { window.example.layers.drops.visible = true; "
+                "window.example.layers.air.visible = true; }")
+    changed = np.abs(with_drops - without).sum(-1) > 30
+    assert changed.sum() > 40, changed.sum()                     # the drops are drawn
+    assert with_drops[changed].std(0).max() > 12                  # ... not as one flat colour
+    assert pg.evaluate("() => window.example.dropMaterial.transmission") == 1.0
+    for key, value in (("tilt", 60), ("angle", 40), ("wind", 2), ("spin", 0.5), ("rain", 25)):
+        move(key, value)
+    state = pg.evaluate("() => { const s = window.example.sim; return {tilt: s.tilt, angle: "
+                        "s.material.contact_angle, wind: s.environment.wind, spin: s.spin, "
+                        "rain: s.rains.map((r) => r.p.intensity)}; }")
+    assert state == {"tilt": [60, 0], "angle": 40, "wind": [0, 0, -2], "spin": [0, 0.5, 0],
+                     "rain": [25]}
+    move("rain", 0)
+    # a value the physics refuses: the page says why and goes on stepping
+    pg.evaluate("() => { const s = document.getElementById('angle'); s.min = 0; s.value = 0; "
+                "s.dispatchEvent(new Event('change')); }")
+    msg = pg.evaluate("() => window.example.error")
+    assert msg and "contact_angle" in msg, msg
+    assert pg.evaluate("() => window.example.sim.material.contact_angle") == 40
+    steps = pg.evaluate("() => window.example.steps")
+    pg.wait_for_function(f"() => window.example.steps > {steps}", timeout=30000)
     assert not errors, errors
     pg.close()

@@ -67,6 +67,8 @@ export declare class Simulation {
   locate(uv: [number, number]): number;
   addDroplets(drops: Droplet[]): number[];   // ids; in the pool after flush() or a step
   step(dt?: number): void;
+  /** Fixed steps for `seconds` of wall time (at most maxStepsPerFrame); 0 while the GPU is
+   * still on the last call's steps. Returns the steps run. */
   advance(seconds: number): number;
   readDroplets(): Promise<Droplets>;
   paint(): void;

@@ -861,17 +861,26 @@ export class Simulation {
   /** Advance by ``seconds`` of wall time in fixed steps (the display rate does not change
    * the physics): runs the whole steps due, at most ``maxStepsPerFrame``; returns their count.
    * A negative time counts as 0 (an animation frame's timestamp can precede a clock read
-   * just before it). */
+   * just before it). While the GPU has not finished the steps of the last call it runs none
+   * (returns 0; the time is kept, up to ``maxStepsPerFrame`` steps): on a GPU slower than
+   * the display the simulation runs behind real time instead of queueing work without end
+   * (which stalls the page's drawing behind it). */
   advance(seconds) {
     if (!isNumber(seconds) || !Number.isFinite(seconds)) {
       throw new DropsimError(`advance(${short(seconds)}): give the seconds since the last frame`);
     }
     this.accumulator = Math.min(this.accumulator + Math.max(seconds, 0), this.maxSteps * this.dt);
+    if (this._stepping) return 0;
     let k = 0;
     while (this.accumulator >= this.dt && k < this.maxSteps) {
       this.step();
       this.accumulator -= this.dt;
       k += 1;
+    }
+    if (k > 0) {
+      this._stepping = true;
+      const done = () => { this._stepping = false; };
+      this.device.queue.onSubmittedWorkDone().then(done, done);
     }
     return k;
   }
