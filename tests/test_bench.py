@@ -109,7 +109,8 @@ def test_the_peer_runs_on_any_mesh_and_reports_positions(tmp_path):
     from dropsim.geometry import shapes
 
     r = splishsplash.run_peer(1024, "plain", warm=0, timed=60, mesh=shapes.bunny(),
-                              mesh_name="bunny", positions=True, sample_every=20)
+                              mesh_name="bunny", positions=True, sample_every=20,
+                              map_resolution=16)       # (a coarse volume map builds fast)
     assert r["particles"] == 1024 and r["nan_particles"] == 0 and r["mesh"] == "bunny"
     assert len(r["samples"]) == 3 and r["initial"].shape == (1024, 3)
     drop = r["initial"][:, 1].mean() - r["final"][:, 1].mean()

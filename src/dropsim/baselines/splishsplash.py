@@ -54,7 +54,7 @@ def _peer_mesh(mesh):
 
 
 def scene(folder: Path, particles: int, variant: str, dt: float = 5e-4, mesh=None,
-          directions=None, mesh_name: str = "sphere") -> Path:
+          directions=None, mesh_name: str = "sphere", map_resolution: int = 40) -> Path:
     """Write the scene (JSON and the mesh's OBJ) into ``folder``; returns the JSON path.
 
     Cubes of 512 particles start 5 cm above the surface: at the unit ``directions`` from the
@@ -106,7 +106,8 @@ def scene(folder: Path, particles: int, variant: str, dt: float = 5e-4, mesh=Non
         "RigidBodies": [{"geometryFile": obj.name, "translation": [0, 0, 0],
                          "rotationAxis": [1, 0, 0], "rotationAngle": 0, "scale": [1, 1, 1],
                          "isDynamic": False, "isWall": False, "mapInvert": False,
-                         "mapThickness": 0.0, "mapResolution": [40, 40, 40]}],
+                         "mapThickness": 0.0,
+                         "mapResolution": [int(map_resolution)] * 3}],
         "FluidBlocks": blocks,
     }
     p = folder / f"scene-{mesh_name}-{variant}-{len(blocks)}.json"
@@ -160,14 +161,15 @@ print(json.dumps({"steps": len(t) - 1, "seconds": t[-1] - t[0] if len(t) > 1 els
 def run_peer(particles: int, variant: str, warm: int = 20, timed: int = 100, dt: float = 5e-4,
              threads: int = 2, timeout: float = 900.0, mesh=None, mesh_name: str = "sphere",
              directions=None, folder=None, positions: bool = False,
-             sample_every: int = 0) -> dict:
+             sample_every: int = 0, map_resolution: int = 40) -> dict:
     """Run the peer in a child process; returns steps_per_s, particles, nan_particles (or
     ``skipped`` / ``failed`` with the reason); with ``positions`` also ``initial`` and
     ``final`` (n, 3) particle positions (m, the mesh scaled to a bounding radius of 0.5 m),
     and with ``sample_every`` K, ``samples``: the positions after every K steps.
 
     ``folder``: where the scene and the peer's volume-map cache go (reused across calls with
-    the same mesh; a temporary folder when None)."""
+    the same mesh; a temporary folder when None). ``map_resolution``: the volume map's cells
+    a side (40, as the settings were measured; fewer build faster, for smoke runs)."""
     import numpy as np
 
     why = available()
@@ -176,7 +178,7 @@ def run_peer(particles: int, variant: str, warm: int = 20, timed: int = 100, dt:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(folder) if folder is not None else Path(tmp)
         path = scene(work, particles, variant, dt, mesh=mesh, directions=directions,
-                     mesh_name=mesh_name).resolve()
+                     mesh_name=mesh_name, map_resolution=map_resolution).resolve()
         env = dict(os.environ, OMP_NUM_THREADS=str(threads), OMP_WAIT_POLICY="passive")
         if os.path.exists(GLDISPATCH):
             env["LD_PRELOAD"] = GLDISPATCH

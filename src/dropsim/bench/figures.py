@@ -31,6 +31,8 @@ import math
 
 import numpy as np
 
+from .tables import PEER_MAP_QUICK
+
 THETA0 = math.radians(30.0)
 G = 9.81
 BAND = 0.3         # m: 3D SPH water within this of the sphere is on it (a cube and its drop)
@@ -158,7 +160,7 @@ def _tsph_run(atlas, points, drop_r, seconds, samples):
     return times, kept, angle, frames, start_uv, s.uv.copy(), n0, s.leaked
 
 
-def _sph3d_run(variant, seconds, samples, folder, subdivisions):
+def _sph3d_run(variant, seconds, samples, folder, subdivisions, map_resolution=40):
     """The SPlisHSPlasH peer: a cube each side at 30 degrees; (times, kept, angle, start, end)
     or the peer's reason for not running."""
     import trimesh
@@ -172,7 +174,7 @@ def _sph3d_run(variant, seconds, samples, folder, subdivisions):
     sphere = trimesh.creation.icosphere(subdivisions=subdivisions, radius=R)
     r = run_peer(0, variant, warm=0, timed=steps, dt=dt, mesh=sphere,
                  mesh_name=f"icosphere-{subdivisions}", directions=dirs, folder=folder,
-                 positions=True, sample_every=every)
+                 positions=True, sample_every=every, map_resolution=map_resolution)
     if "steps_per_s" not in r:
         return r
     times, kept, angle = [], [], []
@@ -206,7 +208,8 @@ def figure15(out_png, quick=False, folder=None):
     res["snapshot_index"] = snap
     for variant, name in (("plain", "3D SPH plain"), ("improved", "3D SPH improved")):
         # (quick: the peer on the tables' icosphere-2, whose volume map it has built already)
-        r = _sph3d_run(variant, seconds, samples, folder, 2 if quick else sub)
+        r = _sph3d_run(variant, seconds, samples, folder, 2 if quick else sub,
+                       PEER_MAP_QUICK if quick else 40)     # (the tables' quick volume map)
         if "times" not in r:
             res["methods"][name] = {"skipped": r.get("skipped") or r.get("failed")}
             continue

@@ -123,6 +123,8 @@ def tsph_row(atlas, n, frames, settle=1):
                          "leaked": s.leaked}
 
 
+PEER_MAP_QUICK = 20          # the peer's volume map, cells a side, in a quick run (40 else)
+
 ROWS = ("dropsim, physics", "dropsim, physics + maps", "texture-space SPH",
         "3D SPH plain (SPlisHSPlasH)", "3D SPH improved (SPlisHSPlasH)")
 
@@ -141,7 +143,7 @@ def sph_row(n, variant, quick, cache, mesh_name="icosphere-5", folder=None):
         mesh = None if mesh_name == "icosphere-5" else _surface_mesh(mesh_name)
         cache[key] = run_peer(512 * cubes, variant, warm=5 if quick else 200,
                               timed=10 if quick else 400, mesh=mesh, mesh_name=mesh_name,
-                              folder=folder)
+                              folder=folder, map_resolution=PEER_MAP_QUICK if quick else 40)
     r = dict(cache[key])
     if "steps_per_s" in r:
         r["frame_s"] = (FRAME / r["dt_s"]) / r["steps_per_s"]
@@ -227,7 +229,8 @@ def run_bench(quick=False, device=None, out=None, frames=None, figures=True, say
                            ROWS[2]: "physics only, its CFL step (about 50 us)",
                            ROWS[3]: "WCSPH, no viscosity or surface tension; cubes of 512 "
                                     "particles (r 1 cm) falling on the row's mesh scaled to "
-                                    "a bounding radius of 0.5 m, volume-map boundary (40^3), "
+                                    "a bounding radius of 0.5 m, volume-map boundary "
+                                    f"({PEER_MAP_QUICK if quick else 40}^3), "
                                     + ("timed from the start, on icosphere-2 in every row "
                                        "(quick)" if quick else
                                        "timed from 0.1 s, once they land") +
