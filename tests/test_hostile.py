@@ -281,14 +281,22 @@ def test_ctrl_c_stops_a_sweep_with_one_line_and_keeps_what_was_done(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("wait", [0.0, 1.5])
-def test_ctrl_c_while_the_workers_start_stops_the_sweep(tmp_path, wait):
+@pytest.mark.parametrize("when", ["before", "spawning"])
+def test_ctrl_c_while_the_workers_start_stops_the_sweep(tmp_path, when):
     """A Ctrl-C pressed while the local cluster starts is not lost (the workers start with
     SIGINT ignored, which once made this process ignore it too): the sweep stops as soon
-    as the cluster is up, having written nothing."""
+    as the cluster is up, having written nothing. ``before``: pressed before any worker
+    process exists; ``spawning``: as soon as the first worker process appears (a fixed wait
+    was before the workers on a slow machine and after them on a fast one)."""
+    import psutil
+
     p, out = _long_sweep(tmp_path)
     assert "variants of s.toml" in p.stdout.readline()        # run_sweep is next
-    time.sleep(wait)
+    if when == "spawning":
+        me, t0 = psutil.Process(p.pid), time.time()
+        while not me.children(recursive=True) and time.time() - t0 < 60:
+            time.sleep(0.01)
+        assert me.children(recursive=True), "no worker process started within 60 s"
     text, took = _ctrl_c(p)
     assert p.returncode == 130, text
     assert took < 60, took

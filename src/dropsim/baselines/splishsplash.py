@@ -27,6 +27,8 @@ from pathlib import Path
 __all__ = ["available", "run_peer", "scene"]
 
 GLDISPATCH = "/lib/x86_64-linux-gnu/libGLdispatch.so.0"
+#: the volume map's cells a side in quick benchmark runs (40, as the settings were measured, else)
+PEER_MAP_QUICK = 20
 
 
 def available() -> str | None:

@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from .tables import PEER_MAP_QUICK
+from ..baselines.splishsplash import PEER_MAP_QUICK
 
 THETA0 = math.radians(30.0)
 G = 9.81

@@ -123,7 +123,12 @@ def tsph_row(atlas, n, frames, settle=1):
                          "leaked": s.leaked}
 
 
-PEER_MAP_QUICK = 20          # the peer's volume map, cells a side, in a quick run (40 else)
+
+def _peer_map(quick):
+    from ..baselines.splishsplash import PEER_MAP_QUICK
+
+    return PEER_MAP_QUICK if quick else 40
+
 
 ROWS = ("dropsim, physics", "dropsim, physics + maps", "texture-space SPH",
         "3D SPH plain (SPlisHSPlasH)", "3D SPH improved (SPlisHSPlasH)")
@@ -133,7 +138,7 @@ def sph_row(n, variant, quick, cache, mesh_name="icosphere-5", folder=None):
     """The SPlisHSPlasH peer at about n particles (cubes of 512) falling on ``mesh_name``
     (scaled to a bounding radius of 0.5 m): frames/s of 1/60 s. The timed steps start once
     the cubes (5 cm above the surface) have landed."""
-    from ..baselines.splishsplash import run_peer
+    from ..baselines.splishsplash import PEER_MAP_QUICK, run_peer
 
     cubes = max(1, round(n / 512))                 # the peer's fluid comes in cubes of 512
     if quick:                                      # (a smoke run: one mesh for every row)
@@ -230,7 +235,7 @@ def run_bench(quick=False, device=None, out=None, frames=None, figures=True, say
                            ROWS[3]: "WCSPH, no viscosity or surface tension; cubes of 512 "
                                     "particles (r 1 cm) falling on the row's mesh scaled to "
                                     "a bounding radius of 0.5 m, volume-map boundary "
-                                    f"({PEER_MAP_QUICK if quick else 40}^3), "
+                                    f"({_peer_map(quick)}^3), "
                                     + ("timed from the start, on icosphere-2 in every row "
                                        "(quick)" if quick else
                                        "timed from 0.1 s, once they land") +
