@@ -36,13 +36,14 @@ def k_forces(a: wp.array(dtype=float), th: wp.array(dtype=float), n: wp.array(dt
              wind: wp.array(dtype=wp.vec3), rel: wp.array(dtype=wp.vec3),
              fe: wp.array(dtype=wp.vec3), m: wp.array(dtype=wp.float64),
              speed: wp.array(dtype=float), kn: wp.array(dtype=float), rho_air: float, cd: float,
-             adhesion: float, gamma: float, mu: float, visc: float, dcos: float,
+             adhesion: float, gamma: float, mu: float, visc: float, dcos: float, delta: float,
              drag: wp.array(dtype=wp.vec3), fN: wp.array(dtype=float),
              fric: wp.array(dtype=float), hold: wp.array(dtype=float)):
     i = wp.tid()
     s = wp.sin(th[i])
     c = wp.cos(th[i])
-    drag[i] = forces.wp_wind_drag(a[i], th[i], s, c, n[i], wind[i], rel[i], rho_air, cd)
+    drag[i] = forces.wp_wind_drag(a[i], th[i], s, c, n[i], wind[i], rel[i], rho_air, cd,
+                                  delta)
     f = forces.wp_normal_force(fe[i], n[i], m[i], a[i], speed[i], kn[i], adhesion, gamma)
     fN[i] = f
     fric[i] = forces.wp_friction(mu, f, visc)   # visc: a retention force F_0 here
@@ -93,7 +94,10 @@ def test_shape_law_twins(device, rng, radius_law):
                                    rtol=1e-12)
 
 
-def test_force_law_twins(device, rng):
+@pytest.mark.parametrize("delta", [0.0, 2e-3])
+def test_force_law_twins(device, rng, delta):
+    """The Warp forces are the numpy laws (drag without and with a boundary layer of 2 mm,
+    about the caps' heights here, so both branches of its profile are taken)."""
     d = device
     a = 10 ** rng.uniform(-4, -2.3, N)
     th = np.radians(rng.uniform(10, 170, N))
@@ -112,9 +116,9 @@ def test_force_law_twins(device, rng):
                                                     for _ in range(3)]
     wp.launch(k_forces, dim=N, inputs=[f1(a), f1(th), v3(n), v3(wind), v3(rel), v3(fe),
                                        f1(m, wp.float64), f1(speed), f1(kn), rho_air, cd, adh,
-                                       gamma, mu, visc, dcos], outputs=outs, device=d)
+                                       gamma, mu, visc, dcos, delta], outputs=outs, device=d)
     drag, fN, fric, hold = (o.numpy() for o in outs)
-    ref = forces.wind_drag(a, th, n, wind, rel, rho_air, cd)
+    ref = forces.wind_drag(a, th, n, wind, rel, rho_air, cd, delta)
     scale = np.linalg.norm(ref, axis=1) + 1e-12
     assert np.all(np.linalg.norm(drag - ref, axis=1) <= 1e-4 * scale + 1e-12)
     assert (np.linalg.norm(ref, axis=1)[np.sum(wind * n, axis=1) > 0] == 0).all()   # lee side
@@ -125,6 +129,28 @@ def test_force_law_twins(device, rng):
                                atol=1e-9)
     np.testing.assert_allclose(hold, forces.pinning_hold(mu, fN_ref, gamma, 2 * a, dcos),
                                rtol=1e-4, atol=1e-9)
+
+
+def test_the_boundary_layer_factor_is_the_mean_square_of_the_seventh_power_profile():
+    """boundary_factor(h, delta)^2 is the mean of (u/U)^2 = min(y/delta, 1)^(2/7) over
+    0 <= y <= h (integrated numerically, 1e-4 relative), continuous at h = delta, rising with
+    h towards 1; 1 with no boundary layer. The lift is its ratio times the tangential drag."""
+    delta = 0.02
+    h = np.array([1e-5, 3e-4, 1e-3, 5e-3, 0.0199, 0.02, 0.0201, 0.05, 1.0])
+    for hi, f in zip(h, forces.boundary_factor(h, delta)):
+        y = np.linspace(0.0, hi, 200001)
+        ms = np.trapezoid(np.minimum(y / delta, 1.0) ** (2 / 7), y) / hi
+        assert abs(f * f - ms) <= 1e-4 * ms, (hi, f * f, ms)
+    f = forces.boundary_factor(h, delta)
+    assert np.all(np.diff(f) > 0) and f[-1] < 1.0 and abs(f[5] - np.sqrt(7 / 9)) < 1e-12
+    assert np.all(forces.boundary_factor(h, 0.0) == 1.0)
+    n = np.array([0.0, 1.0, 0.0])
+    assert forces.lift([3.0, -2.0, 4.0], n, 0.5) == pytest.approx(2.5)     # 0.5 |(3, 0, 4)|
+    # the drag's tangential part scales with the factor at the cap's height (90 degrees: h = a)
+    a = 1e-3
+    free = forces.wind_drag(a, np.pi / 2, n, [-10.0, 0, 0], [-10.0, 0, 0], 1.2, 1.0)
+    bl = forces.wind_drag(a, np.pi / 2, n, [-10.0, 0, 0], [-10.0, 0, 0], 1.2, 1.0, delta)
+    assert bl[0] / free[0] == pytest.approx(forces.boundary_factor(a, delta) ** 2, rel=1e-12)
 
 
 @pytest.mark.parametrize("law", ["raindrop", "sphere", "none"])

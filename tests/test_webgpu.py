@@ -434,6 +434,15 @@ def _surface_case(case):
         b = sc.add_body(shapes.icosphere(0.05, 3), resolution=64,
                         transform=Spin((0.0, 14.0, 3.0), translate=(0.0, 0.2, 0.0)))
         sc.scatter(b, 2000, lambda rng, k: rng.uniform(1e-6, 6e-5, k))
+    elif case == "pane at speed":    # air at 30 m/s in a boundary layer: runs up, blown off
+        sc = Scene(capacity=6000, seed=6, params=SurfaceParams(trail_subdivision=1),
+                   environment=Environment(wind=(30.0, 0.0, 3.0), boundary_layer=0.02,
+                                           lift_ratio=1.0))
+        pane = rigid((0.0, 0.0, 0.0), (0.0, 0.0, 60.0))
+        pane[:3, :3] *= 0.3
+        b = sc.add_body(shapes.builtin("plane"), resolution=64, transform=pane,
+                        material=Material(contact_angle=80.0, mu_static=0.3))
+        sc.scatter(b, 2000, lambda rng, k: rng.uniform(2e-7, 6e-5, k))
     else:                       # a plate in wind, the paper's seams, evaporation, trails
         sc = Scene(capacity=6000, seed=5,
                    params=SurfaceParams(seam_mode="paper", evaporation=2e-5,
@@ -450,7 +459,8 @@ def _surface_case(case):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["bunny sliding", "spinning sphere", "plate in wind"])
+@pytest.mark.parametrize("case", ["bunny sliding", "spinning sphere", "plate in wind",
+                                  "pane at speed"])
 def test_the_wgsl_surface_step_is_the_warp_surface_step(eng, case):
     """One surface step (1/60 s, adaptive substeps) in WGSL against the Warp engine's on the
     same droplets: the same droplets detach, evaporate away and ask for trails, the same come
@@ -504,8 +514,8 @@ def test_the_wgsl_surface_step_is_the_warp_surface_step(eng, case):
         np.testing.assert_allclose(got["position"][det], pool.position.numpy()[det], atol=1e-5)
         np.testing.assert_allclose(got["velocity"][det], pool.velocity.numpy()[det],
                                    atol=1e-4, rtol=1e-4)
-    if case == "spinning sphere":
-        assert det.sum() > 20                    # (thrown off by the spin)
+    if case in ("spinning sphere", "pane at speed"):
+        assert det.sum() > 20                    # (thrown off by the spin, blown off)
     if case == "plate in wind":
         np.testing.assert_allclose(got["mass"][stayed], pool.mass.numpy()[stayed], rtol=1e-5)
         assert (got["evaporated"][stayed] > 0).all()

@@ -321,6 +321,20 @@ class Environment(_Validated):
     gust_period: float = param(2.0, "s", 0.0, 1e6, "period of the gusts", lo_open=True)
     drag_coefficient: float = param(1.0, "", 0.0, 10.0, "drag coefficient of a sessile cap in "
                                     "the wind")
+    boundary_layer: float = param(0.0, "m", 0.0, 10.0, "thickness delta of the air's boundary "
+                                  "layer over the bodies: a surface droplet of cap height h "
+                                  "feels the tangential air scaled by sqrt(7/9) (h/delta)^(1/7) "
+                                  "(the 1/7-power turbulent profile, u^2 averaged over the "
+                                  "drop's height; sqrt(1 - 2 delta / (9 h)) above it), and "
+                                  "the air's normal part is a pressure that does not press it "
+                                  "on; about 0.37 x (U x / nu)^(-1/5) at x metres behind the "
+                                  "leading edge (2-3 cm on a windshield at 25 m/s); 0: the "
+                                  "free stream reaches the drops")
+    lift_ratio: float = param(1.0, "", 0.0, 100.0, "aerodynamic lift on a surface droplet, "
+                              "as a multiple of the tangential drag on it, pulling it off the "
+                              "surface: a drop is blown off when lift_ratio |F_drag,t| beats "
+                              "what holds it on (pressure + adhesion; 1: when the drag beats "
+                              "adhesion); 0: no lift")
     drag_law: str = param("raindrop", choices=("raindrop", "sphere", "none"), doc="drag on air "
                           "droplets: 'raindrop' (sphere drag on the flattened drop, matches "
                           "Gunn & Kinzer), 'sphere' (rigid sphere), 'none'")

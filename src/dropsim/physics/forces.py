@@ -1,6 +1,9 @@
 """Forces on a surface droplet, each law once as a numpy function and its ``wp.func`` twin:
 
-* wind drag on the sessile cap, zero on the lee side (``wind_drag`` / ``wp_wind_drag``);
+* wind drag on the sessile cap, zero on the lee side, its tangential part scaled in the air's
+  boundary layer over the body (``wind_drag`` / ``wp_wind_drag``, ``boundary_factor``);
+* aerodynamic lift, a multiple of the tangential drag, taken from the normal force: drops
+  are blown off when it beats pressure and adhesion (``lift``);
 * the normal balance F_N = P + F_a - m k_n(v) |v|^2 with P = -(F_e . N) and adhesion
   F_a = adhesion gamma w (``normal_force`` / ``wp_normal_force``);
 * friction while sliding (Li et al. 2023): the velocity-independent resistance F_c = F_0 +
@@ -27,18 +30,38 @@ from .shape import cap_areas, contact_radius, wp_cap_areas
 
 wp = warp()
 
-__all__ = ["wind_drag", "wind_force", "normal_force", "friction", "steady_speed", "pinning_hold",
+__all__ = ["wind_drag", "wind_force", "boundary_factor", "lift", "normal_force", "friction", "steady_speed", "pinning_hold",
            "furmidge_delta_cos", "force_field", "wp_wind_drag", "wp_normal_force",
-           "wp_friction", "wp_pinning_hold"]
+           "wp_friction", "wp_pinning_hold", "wp_boundary_factor"]
 
 
 # --------------------------------------------------------------------------- numpy
-def wind_drag(a, theta, normal, wind, rel, rho_air, cd):
+def boundary_factor(h, delta):
+    """Fraction of the free stream's tangential speed a surface droplet of cap height ``h``
+    (m) feels in a turbulent boundary layer of thickness ``delta`` (m): the 1/7-power profile
+    u(y) = U (y / delta)^(1/7) (Prandtl; Schlichting, *Boundary-Layer Theory*, ch. 21), with
+    u^2 averaged over the drop's height (drag goes as u^2 on a silhouette of about even
+    width): sqrt(7/9) (h / delta)^(1/7) for h <= delta, sqrt(1 - 2 delta / (9 h)) above it.
+    1 where ``delta`` is 0 (no boundary layer)."""
+    h = np.asarray(h, dtype=float)
+    d = float(delta)
+    if d <= 0.0:
+        return np.ones_like(h)
+    hh = np.maximum(h, 1e-300)
+    return np.where(hh <= d, math.sqrt(7.0 / 9.0) * (hh / d) ** (1.0 / 7.0),
+                    np.sqrt(np.maximum(1.0 - 2.0 * d / (9.0 * hh), 0.0)))
+
+
+def wind_drag(a, theta, normal, wind, rel, rho_air, cd, delta=0.0):
     """Drag (N) of the air on a sessile cap of contact radius ``a`` (m) at contact angle
     ``theta`` (rad): F = 1/2 rho_air c_d |u| (A_side u_t + A_top u_n n), u = ``rel`` the air's
     velocity relative to the droplet, u_t and u_n its tangential and normal parts, A_side and
-    A_top the cap's silhouettes along and across the surface. Zero where the surface faces away
-    from the ``wind`` (w . n > 0: the lee side, sheltered). Vectors broadcast over (..., 3)."""
+    A_top the cap's silhouettes along and across the surface. In a boundary layer of thickness
+    ``delta`` > 0 the air near the surface flows along it: u_t is scaled by
+    :func:`boundary_factor` of the cap's height and the normal part drops out (where the free
+    stream meets the surface it turns into a pressure on drop and glass alike, which does not
+    press the drop on). Zero where the surface faces away from the
+    ``wind`` (w . n > 0: the lee side, sheltered). Vectors broadcast over (..., 3)."""
     n = np.asarray(normal, dtype=float)
     w = np.broadcast_to(np.asarray(wind, dtype=float), n.shape)
     u = np.broadcast_to(np.asarray(rel, dtype=float), n.shape)
@@ -47,19 +70,34 @@ def wind_drag(a, theta, normal, wind, rel, rho_air, cd):
     a_top = np.asarray(a_top)[..., None]
     un = np.sum(u * n, axis=-1, keepdims=True)
     ut = u - un * n
+    if delta > 0.0:
+        h = np.asarray(a, dtype=float) * (1.0 - np.cos(theta)) / np.sin(theta)   # cap height
+        ut = ut * boundary_factor(h, delta)[..., None]
+        un = np.zeros_like(un)        # in the layer the air flows along the surface
+        u = ut
     speed = np.linalg.norm(u, axis=-1, keepdims=True)
     f = 0.5 * rho_air * cd * speed * (a_side * ut + a_top * un * n)
     return np.where(np.sum(w * n, axis=-1, keepdims=True) <= 0.0, f, 0.0)
 
 
-def wind_force(mass, wind, normal, theta=np.pi / 2, cd=None, rho=None, rho_air=None):
+def wind_force(mass, wind, normal, theta=np.pi / 2, cd=None, rho=None, rho_air=None, delta=0.0):
     """:func:`wind_drag` on a droplet of ``mass`` (kg) at rest (defaults: water at 20 C and
     ``Environment.drag_coefficient``)."""
     rho = Water().density if rho is None else rho
     rho_air = Water().air_density if rho_air is None else rho_air
     cd = Environment().drag_coefficient if cd is None else cd
     a = contact_radius(np.asarray(mass, dtype=float) / rho, theta)
-    return wind_drag(a, theta, normal, wind, wind, rho_air, cd)
+    return wind_drag(a, theta, normal, wind, wind, rho_air, cd, delta)
+
+
+def lift(drag, normal, ratio):
+    """Aerodynamic lift (N, away from the surface) on a surface droplet: ``ratio`` times the
+    tangential part of its drag (``Environment.lift_ratio``). It is taken from F_N: a drop is
+    blown off (the detachment law, F_N < 0) when it beats pressure and adhesion."""
+    d = np.asarray(drag, dtype=float)
+    n = np.asarray(normal, dtype=float)
+    dt = d - np.sum(d * n, axis=-1, keepdims=True) * n
+    return ratio * np.linalg.norm(dt, axis=-1)
 
 
 def normal_force(fe, n, m, a, speed, kn, adhesion, gamma):
@@ -113,15 +151,32 @@ def force_field(atlas, gravity=(0.0, -9.81, 0.0), wind=(0.0, 0.0, 0.0), mass=1e-
 
 # --------------------------------------------------------------------------- Warp twins
 @wp.func
+def wp_boundary_factor(h: float, delta: float) -> float:
+    """:func:`boundary_factor`: the tangential air a cap of height h feels."""
+    if delta <= 0.0:
+        return 1.0
+    hh = wp.max(h, 1.0e-30)
+    if hh <= delta:
+        return 0.8819171036881969 * wp.pow(hh / delta, 1.0 / 7.0)      # sqrt(7/9)
+    return wp.sqrt(1.0 - 2.0 * delta / (9.0 * hh))
+
+
+@wp.func
 def wp_wind_drag(a: float, theta: float, sin_theta: float, cos_theta: float, n: wp.vec3,
-                 wind: wp.vec3, rel: wp.vec3, rho_air: float, cd: float) -> wp.vec3:
-    """Drag of the relative air velocity on the cap; zero where the surface faces away."""
+                 wind: wp.vec3, rel: wp.vec3, rho_air: float, cd: float,
+                 delta: float) -> wp.vec3:
+    """Drag of the relative air velocity on the cap (its tangential part in the boundary
+    layer); zero where the surface faces away."""
     if wp.dot(wind, n) > 0.0:
         return wp.vec3(0.0)
     areas = wp_cap_areas(a, theta, sin_theta, cos_theta)
     rn = wp.dot(rel, n)
     rt = rel - rn * n
-    return 0.5 * rho_air * cd * wp.length(rel) * (areas[0] * rt + areas[1] * rn * n)
+    if delta > 0.0:             # in the layer the air flows along the surface
+        rt = rt * wp_boundary_factor(a * (1.0 - cos_theta) / sin_theta, delta)
+        rn = 0.0
+    u = rt + rn * n
+    return 0.5 * rho_air * cd * wp.length(u) * (areas[0] * rt + areas[1] * rn * n)
 
 
 @wp.func

@@ -109,6 +109,8 @@ class StepParams:
     substep_floor: float      # ... but at least this many metres
     substep_curvature: float  # ... and this fraction of the local radius of curvature
     max_substeps: int
+    boundary_layer: float     # m: the air's boundary layer over the bodies (0: none)
+    lift_ratio: float         # lift on a surface droplet / its tangential drag
 
 
 @wp.struct
@@ -270,6 +272,7 @@ def step_params(surface: SurfaceParams, water, env: Environment, dt: float) -> S
     sp.substep_length, sp.substep_curvature = p.substep_length, p.substep_curvature
     sp.substep_floor = p.substep_floor
     sp.max_substeps = p.max_substeps
+    sp.boundary_layer, sp.lift_ratio = env.boundary_layer, env.lift_ratio
     return sp
 
 

@@ -63,14 +63,13 @@ def frame_accel(x: wp.vec3, v: wp.vec3, n: wp.vec3, body: int, bs: BodyState) ->
 
 
 @wp.func
-def external_force(mf: float, x: wp.vec3, v: wp.vec3, a: float, body: int, n: wp.vec3,
-                   bs: BodyState, sp: StepParams) -> wp.vec3:
-    """F_e = m (g_eff + frame terms) + wind drag on the air's velocity relative to the droplet
-    (the surface point moves with the body: wind - w x x)."""
+def air_drag(x: wp.vec3, v: wp.vec3, a: float, body: int, n: wp.vec3, bs: BodyState,
+             sp: StepParams) -> wp.vec3:
+    """Wind drag on the air's velocity relative to the droplet (the surface point moves with
+    the body: wind - w x x), its tangential part in the boundary layer."""
     rel = bs.wind[body] - wp.cross(bs.omega[body], x) - v
-    return mf * (bs.gravity[body] + frame_accel(x, v, n, body, bs)) + wp_wind_drag(
-        a, bs.theta[body], bs.sin_theta[body], bs.cos_theta[body], n, bs.wind[body], rel,
-        sp.rho_air, sp.cd)
+    return wp_wind_drag(a, bs.theta[body], bs.sin_theta[body], bs.cos_theta[body], n,
+                        bs.wind[body], rel, sp.rho_air, sp.cd, sp.boundary_layer)
 
 
 @wp.func
@@ -102,10 +101,14 @@ def substep(i: int, model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Po
     l = face_bary(model, f, p)
     n = interp_normal(model, f, l)
     x = point_on_face(model, f, l)
-    fe = external_force(mf, x, v, a, body, n, bs, sp)
+    drag = air_drag(x, v, a, body, n, bs, sp)
+    fe = mf * (bs.gravity[body] + frame_accel(x, v, n, body, bs)) + drag
     speed = wp.length(v)
+    # lift: a multiple of the tangential drag, off the surface (a drop is blown off when it
+    # beats pressure and adhesion)
     fN = wp_normal_force(fe, n, m, a, speed, curvature_along(model, f, v, speed),
-                         bs.adhesion[body], sp.gamma)
+                         bs.adhesion[body], sp.gamma) - sp.lift_ratio * wp.length(
+                             drag - wp.dot(drag, n) * n)
     if fN < 0.0:
         detach(i, model, f, p, v, -fN, m, body, bs, sp, pool, h)
         return f, p, v, wp.vec3(0.0), LEFT

@@ -128,7 +128,7 @@ class SurfaceStep:
         e = self.engine
         n = self.write_slots(st) if st is not None else self.n
         vals = [int(getattr(sp, k)) if k in _INTS else float(getattr(sp, k)) for k in _STEP]
-        u = e.uniform(*vals, int(n), 0, 0, 0)
+        u = e.uniform(*vals, int(n), float(sp.boundary_layer), float(sp.lift_ratio), 0)
         e.run("surface", line_groups(n), u, self.corners, self.faces,
               self.hes, e.buffer(self.bodies(bs)), self.slots, self.outs)
         out = self.read_slots(n)

@@ -360,7 +360,7 @@ function stepParams(surface, water, env, dt) {
     min_mass: p.min_mass, max_walk: p.max_walk, film_mass: p.film_mass, film_age: p.film_age,
     sleep: p.sleep && p.evaporation === 0 ? 1 : 0, substep_length: p.substep_length,
     substep_floor: p.substep_floor, substep_curvature: p.substep_curvature,
-    max_substeps: p.max_substeps,
+    max_substeps: p.max_substeps, boundary_layer: env.boundary_layer, lift_ratio: env.lift_ratio,
   };
 }
 
@@ -762,6 +762,8 @@ export class Simulation {
     const f = new Float32Array(words), i = new Int32Array(words), u = new Uint32Array(words);
     STEP.forEach((name, k) => { if (INTS.has(name)) i[k] = sp[name]; else f[k] = sp[name]; });
     u[24] = n;
+    f[25] = sp.boundary_layer;
+    f[26] = sp.lift_ratio;
     const q = this.device.queue;
     q.writeBuffer(this.buffers.step, 0, words);
     q.writeBuffer(this.buffers.n, 0, new Uint32Array([n, 0, 0, 0]));

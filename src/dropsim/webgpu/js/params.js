@@ -82,6 +82,32 @@ export default {
     "unit": ""
    },
    {
+    "auto": "",
+    "default": 0.0,
+    "doc": "thickness delta of the air's boundary layer over the bodies: a surface droplet of cap height h feels the tangential air scaled by sqrt(7/9) (h/delta)^(1/7) (the 1/7-power turbulent profile, u^2 averaged over the drop's height; sqrt(1 - 2 delta / (9 h)) above it), and the air's normal part is a pressure that does not press it on; about 0.37 x (U x / nu)^(-1/5) at x metres behind the leading edge (2-3 cm on a windshield at 25 m/s); 0: the free stream reaches the drops",
+    "hi": 10.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "boundary_layer",
+    "unit": "m"
+   },
+   {
+    "auto": "",
+    "default": 1.0,
+    "doc": "aerodynamic lift on a surface droplet, as a multiple of the tangential drag on it, pulling it off the surface: a drop is blown off when lift_ratio |F_drag,t| beats what holds it on (pressure + adhesion; 1: when the drag beats adhesion); 0: no lift",
+    "hi": 100.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "lift_ratio",
+    "unit": ""
+   },
+   {
     "choices": [
      "raindrop",
      "sphere",

@@ -1,7 +1,7 @@
 // The surface step (physics/surface.py, walk.py, forces.py, evaporate.py; docs/method.md,
 // "The surface step"): one invocation a slot. Forces from gravity (with the body's own
 // acceleration), the rotating frame's terms and the wind's drag on the cap; the normal force
-// and detachment; pinning (static friction and Furmidge retention); the implicit update of
+// and detachment (with the air's lift: blow-off); pinning (static friction and Furmidge retention); the implicit update of
 // kinetic friction and viscosity with Coriolis as an exact rotation about the normal (Strang
 // halves); adaptive substeps; the walk across edges (hinge rotation) and seams (the twin
 // point, the half-edge's rotation or the paper's eq. 24) with the velocity carried by parallel
@@ -31,7 +31,7 @@ struct P {
     trail_min_mass: f32, trail_spacing: f32, evaporation: f32, min_mass: f32,
     max_walk: i32, film_mass: f32, film_age: f32, sleep: i32,
     substep_length: f32, substep_floor: f32, substep_curvature: f32, max_substeps: i32,
-    n: u32, _a: u32, _b: u32, _c: u32,
+    n: u32, boundary_layer: f32, lift_ratio: f32, _c: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: P;
@@ -84,9 +84,22 @@ fn wind_drag(a: f32, b: i32, n: vec3<f32>, rel: vec3<f32>) -> vec3<f32> {
     let Rr = a / st;
     let side = Rr * Rr * (th - st * ct);
     let top = PI * a * a;
-    let rn = dot(rel, n);
-    let rt = rel - rn * n;
-    return 0.5 * p.rho_air * p.cd * length(rel) * (side * rt + top * rn * n);
+    var rn = dot(rel, n);
+    var rt = rel - rn * n;
+    if (p.boundary_layer > 0.0) {       // in the layer the air flows along the surface
+        rt = rt * boundary_factor(a * (1.0 - ct) / st, p.boundary_layer);
+        rn = 0.0;
+    }
+    let u = rt + rn * n;
+    return 0.5 * p.rho_air * p.cd * length(u) * (side * rt + top * rn * n);
+}
+// the tangential air a cap of height h feels in a boundary layer of thickness delta (the
+// 1/7-power profile, u^2 averaged over the height: physics/forces.py, boundary_factor)
+fn boundary_factor(h: f32, delta: f32) -> f32 {
+    if (delta <= 0.0) { return 1.0; }
+    let hh = max(h, 1.0e-30);
+    if (hh <= delta) { return 0.8819171036881969 * pow(hh / delta, 1.0 / 7.0); }
+    return sqrt(1.0 - 2.0 * delta / (9.0 * hh));
 }
 fn spin_accel(w: vec3<f32>, al: vec3<f32>, x: vec3<f32>) -> vec3<f32> {
     return -cross(w, cross(w, x)) - cross(al, x);
@@ -96,9 +109,9 @@ fn frame_accel(x: vec3<f32>, v: vec3<f32>, n: vec3<f32>, b: i32) -> vec3<f32> {
     let wt = w - dot(w, n) * n;
     return spin_accel(w, bv3(b, 9), x) - 2.0 * cross(wt, v);
 }
-fn external_force(mf: f32, x: vec3<f32>, v: vec3<f32>, a: f32, b: i32, n: vec3<f32>) -> vec3<f32> {
+fn air_drag(x: vec3<f32>, v: vec3<f32>, a: f32, b: i32, n: vec3<f32>) -> vec3<f32> {
     let rel = bv3(b, 3) - cross(bv3(b, 6), x) - v;
-    return mf * (bv3(b, 0) + frame_accel(x, v, n, b)) + wind_drag(a, b, n, rel);
+    return wind_drag(a, b, n, rel);
 }
 
 // ---------------------------------------------------------------- slots
@@ -136,11 +149,14 @@ fn substep(i: u32, f: i32, q: vec2<f32>, v: vec3<f32>, h: f32, m: f32, a: f32) -
     let l = face_bary(f, q);
     let n = interp_normal(f, l);
     let x = point_on_face(f, l);
-    let fe = external_force(m, x, v, a, b, n);
+    let drag = air_drag(x, v, a, b, n);
+    let fe = m * (bv3(b, 0) + frame_accel(x, v, n, b)) + drag;
     let speed = length(v);
     var kn = 0.0;
     if (speed > 0.0) { kn = normal_curvature(f, v / speed); }
-    let fN = -dot(fe, n) + bf(b, 21) * p.gamma * 2.0 * a - kn * m * speed * speed;
+    // lift, a multiple of the tangential drag, off the surface (blow-off)
+    let fN = -dot(fe, n) + bf(b, 21) * p.gamma * 2.0 * a - kn * m * speed * speed
+        - p.lift_ratio * length(drag - dot(drag, n) * n);
     if (fN < 0.0) {
         detach(i, f, q, v, -fN, m, b, h);
         return Sub(f, q, v, vec3<f32>(0.0), LEFT);

@@ -1,0 +1,140 @@
+"""Air flowing over the glass: drops start to run when the drag beats pinning, run the way the
+air's tangential part points, and are blown off when the lift beats pressure and adhesion.
+
+Each threshold is the force balance of the laws in ``dropsim.physics.forces`` (drag on the
+cap in the boundary layer, the normal force with lift, Furmidge pinning), solved for the air
+speed by bisection; the simulation must hold the drop at 0.97 of it and move it (or blow it
+off) at 1.03, for two contact angles and two drop sizes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from dropsim.params import Environment, Material, SurfaceParams, Water
+from dropsim.physics import forces, shape
+from dropsim.physics.pool import AIR, SURFACE
+from dropsim.scene import Scene
+from conftest import baked
+
+G = np.array([0.0, -9.81, 0.0])
+DELTA = 0.01                        # m: the boundary layer
+MAT = dict(mu_kinetic=0.2, mu_static=0.3, pinning=1.0, advancing_angle=120.0,
+           receding_angle=50.0, adhesion=1.0, beta=50.0)
+
+
+def tilt(deg):
+    """The plane (normal +y) turned about z by deg: its uphill direction and its normal."""
+    a = math.radians(deg)
+    T = np.eye(4)
+    T[:2, :2] = [[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]
+    return T
+
+
+def balance(U, direction, m, theta_deg, normal, mat, env, water=Water()):
+    """(tangential force, pinning hold, F_N) on a drop at rest of mass m in air at U along
+    ``direction`` (the laws the step uses, in numpy)."""
+    th = math.radians(theta_deg)
+    a = float(shape.droplet_contact_radius(m, water.density, th, "cap", 250.0))
+    wind = U * np.asarray(direction, float)
+    n = np.asarray(normal, float)
+    drag = forces.wind_drag(a, th, n, wind, wind, water.air_density, env.drag_coefficient,
+                            env.boundary_layer)
+    fe = m * G + drag
+    fN = float(forces.normal_force(fe, n, m, a, 0.0, 0.0, mat.adhesion, water.surface_tension)
+               - forces.lift(drag, n, env.lift_ratio))
+    ft = fe - np.dot(fe, n) * n
+    dcos = forces.furmidge_delta_cos(mat.pinning, mat.receding_angle, mat.advancing_angle)
+    hold = float(forces.pinning_hold(mat.mu_static, fN, water.surface_tension, 2 * a, dcos))
+    return ft, hold, fN
+
+
+def threshold(fn, lo=0.0, hi=299.0):
+    """The smallest air speed at which fn(U) turns true (bisection; fn false at lo)."""
+    assert not fn(lo) and fn(hi)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if fn(mid) else (mid, hi)
+    return hi
+
+
+def run(U, direction, m, theta_deg, deg, env_kw, steps=60, mat=MAT):
+    """The drop after ``steps`` of 1 ms at air speed U: (phase, displacement, velocity)."""
+    _, atlas = baked("plane", 256, size=2.0, n=8)
+    env = Environment(wind=tuple(U * np.asarray(direction, float)), **env_kw)
+    sc = Scene(capacity=4, params=SurfaceParams(coalescence=False, trail_subdivision=0),
+               environment=env, device="cpu")
+    b = sc.add_body(atlas, transform=tilt(deg), material=Material(contact_angle=theta_deg, **mat))
+    sc.add_droplets(b, [[0.5, 0.5]], m)
+    x0 = sc.droplets()["world"][0].astype(float)
+    sc.run(steps, 1e-3)
+    d = sc.pool.numpy(live_only=True)
+    return int(d["phase"][0]), d["position"][0].astype(float) - x0, d["velocity"][0]
+
+
+CASES = [(theta, m) for theta in (60.0, 100.0) for m in (5e-6, 4e-5)]
+
+
+@pytest.mark.parametrize("theta,m", CASES)
+def test_a_drop_starts_to_run_where_the_drag_beats_pinning(theta, m):
+    """On a level plate in a 1 cm boundary layer, air along +x: at rest at 0.97 of the onset
+    speed, running downwind at 1.03 (along the air, not across it)."""
+    env_kw = dict(boundary_layer=DELTA)
+    env, mat = Environment(**env_kw), Material(contact_angle=theta, **MAT)
+    n, x = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
+
+    def moves(U):
+        ft, hold, fN = balance(U, x, m, theta, n, mat, env)
+        return np.linalg.norm(ft) > hold or fN < 0
+    U = threshold(moves)
+    assert 2.0 < U < 60.0, U             # (the laws give a few to tens of m/s here)
+    ph, dx, _ = run(0.97 * U, x, m, theta, 0.0, env_kw)
+    assert ph == SURFACE and np.abs(dx).max() < 1e-7, (U, dx)
+    ph, dx, _ = run(1.03 * U, x, m, theta, 0.0, env_kw)
+    assert ph == SURFACE and dx[0] > 1e-5 and abs(dx[2]) < 1e-3 * dx[0], (U, dx)
+
+
+@pytest.mark.parametrize("theta,m", CASES)
+def test_a_drop_is_blown_off_where_the_lift_beats_pressure_and_adhesion(theta, m):
+    """The same plate, pinning too strong to slide first: on the surface at 0.97 of the
+    blow-off speed, in the air at 1.03 and carried downwind by it."""
+    env_kw = dict(boundary_layer=DELTA, lift_ratio=1.0)
+    env = Environment(**env_kw)
+    strong = dict(MAT, mu_static=5.0, pinning=20.0)
+    mat = Material(contact_angle=theta, **strong)
+    n, x = np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    U = threshold(lambda U: balance(U, x, m, theta, n, mat, env)[2] < 0)
+    ft, hold, _ = balance(0.97 * U, x, m, theta, n, mat, env)
+    assert np.linalg.norm(ft) < hold                      # it cannot slide first
+    ph, dx, _ = run(0.97 * U, x, m, theta, 0.0, env_kw, steps=20, mat=strong)
+    assert ph == SURFACE and np.abs(dx).max() < 1e-7, (U, dx)
+    ph, dx, v = run(1.03 * U, x, m, theta, 0.0, env_kw, steps=20, mat=strong)
+    assert ph == AIR and dx[1] > 0 and v[0] > 0.2, (U, dx, v)    # off, and going with the air
+    # without lift the same air never blows it off
+    ph, _, _ = run(1.03 * U, x, m, theta, 0.0, dict(boundary_layer=DELTA, lift_ratio=0.0),
+                   steps=20, mat=strong)
+    assert ph == SURFACE
+
+
+@pytest.mark.parametrize("theta,m", [(60.0, 4e-5), (100.0, 5e-6)])
+def test_air_up_a_raked_pane_runs_the_drop_up_against_gravity(theta, m):
+    """A pane raked 60 degrees from level, facing the air coming at it level along -x (a
+    windshield): the air's tangential part points up the glass. Below the speed where it
+    beats gravity's pull and pinning the drop stays (or slides down, as without air); above
+    it the drop runs up the slope."""
+    env_kw = dict(boundary_layer=DELTA, lift_ratio=0.0)
+    env, mat = Environment(**env_kw), Material(contact_angle=theta, **MAT)
+    deg = 60.0                              # the plane's normal turned from +y towards -x
+    a = math.radians(deg)
+    n = np.array([-math.sin(a), math.cos(a), 0.0])
+    up = np.array([math.cos(a), math.sin(a), 0.0])  # up the slope
+    air = np.array([1.0, 0.0, 0.0])              # meets the face (air . n < 0)
+
+    def runs_up(U):
+        ft, hold, _ = balance(U, air, m, theta, n, mat, env)
+        return np.linalg.norm(ft) > hold and np.dot(ft, up) > 0
+    U = threshold(runs_up, lo=0.0)
+    _, dx, _ = run(0.97 * U, air, m, theta, deg, env_kw)
+    assert np.dot(dx, up) <= 1e-9, (U, dx)
+    _, dx, _ = run(1.03 * U, air, m, theta, deg, env_kw)
+    assert np.dot(dx, up) > 1e-5 and abs(dx[2]) < 1e-3 * np.dot(dx, up), (U, dx)
