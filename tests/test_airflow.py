@@ -13,7 +13,7 @@ import pytest
 
 from dropsim.params import Environment, Material, SurfaceParams, Water
 from dropsim.physics import forces, shape
-from dropsim.physics.pool import AIR, SURFACE
+from dropsim.physics.pool import AIR, EV_ATTACHED, SURFACE
 from dropsim.scene import Scene
 from conftest import baked
 
@@ -138,3 +138,98 @@ def test_air_up_a_raked_pane_runs_the_drop_up_against_gravity(theta, m):
     assert np.dot(dx, up) <= 1e-9, (U, dx)
     _, dx, _ = run(1.03 * U, air, m, theta, deg, env_kw)
     assert np.dot(dx, up) > 1e-5 and abs(dx[2]) < 1e-3 * np.dot(dx, up), (U, dx)
+
+
+# --------------------------------------------------------------------------- fast bodies
+def _cloud(rng, n, lo, hi):
+    return np.column_stack([rng.uniform(lo[k], hi[k], n) for k in range(3)])
+
+
+@pytest.mark.parametrize("dt", [1e-3, 1 / 240])
+def test_a_pane_driven_at_30_m_s_through_still_drops_catches_every_one(dt):
+    """A 0.6 m pane moving at 30 m/s (Spin with a velocity: 3-12 cm a step, tens of drop
+    diameters) through 400 drops hanging still in its path (no gravity, no drag): every drop
+    lands on it, on the face it meets, with the pane's velocity taken off (relative velocity
+    -30 m/s along its normal absorbed), none left behind it in the air."""
+    from dropsim.geometry.transforms import Spin
+
+    _, atlas = baked("plane", 128, size=0.6, n=4)
+    sc = Scene(capacity=512, environment=Environment(gravity=(0, 0, 0), drag_law="none"),
+               params=SurfaceParams(coalescence=False, trail_subdivision=0), device="cpu")
+    # the plane's normal +y turned to +x: the pane faces the way it drives
+    b = sc.add_body(atlas, transform=Spin((0, 0, 0), translate=(0, 0, 0), rotate=(0, 0, -90),
+                                          velocity=(30.0, 0, 0)))
+    rng = np.random.default_rng(3)
+    x = _cloud(rng, 400, (0.05, -0.25, -0.25), (0.9, 0.25, 0.25))
+    sc.add_air_droplets(x, np.zeros_like(x), 1e-6)
+    steps = int(math.ceil(1.0 / 30 / dt)) + 2           # the pane has passed x = 1 m
+    sc.run(steps, dt)
+    d = sc.pool.numpy(live_only=True)
+    assert len(d["phase"]) == 400 and (d["phase"] == SURFACE).all()
+    assert (d["body"] == b.index).all()
+    # on the pane's front (object +y side: every hit point on its plane, within the pane)
+    assert np.abs(d["position"][:, 1]).max() < 1e-4
+    assert np.abs(d["position"][:, [0, 2]]).max() <= 0.3 + 1e-6
+
+
+def test_a_rotor_with_30_m_s_tips_catches_the_drops_in_its_disc():
+    """A 0.6 m slab 2 cm thick spinning at 100 rad/s about an axis through its middle along
+    its length (a two-bladed rotor: tips at 30 m/s, 3 cm a step) through drops hanging still
+    in the cylinder it sweeps: all land; drops beyond its tips do not."""
+    import dataclasses
+
+    from dropsim.geometry import shapes
+    from dropsim.geometry.atlas import bake
+    from dropsim.geometry.transforms import Spin
+
+    cube = shapes.cube(1.0, n=4)
+    slab = dataclasses.replace(cube, vertices=cube.vertices * [0.6, 0.02, 0.6])
+    sc = Scene(capacity=512, environment=Environment(gravity=(0, 0, 0), drag_law="none"),
+               params=SurfaceParams(coalescence=False, trail_subdivision=0), device="cpu")
+    # (pinned hard, so that what lands is not flung off again at 1000 g)
+    b = sc.add_body(bake(slab, 128), transform=Spin((100.0, 0, 0)),
+                    material=Material(pinning=100.0, mu_static=10.0))
+    rng = np.random.default_rng(4)
+    r = np.sqrt(rng.uniform(0.02 ** 2, 0.28 ** 2, 600))
+    a = rng.uniform(0, 2 * np.pi, 600)
+    x = np.column_stack([rng.uniform(-0.28, 0.28, 600), r * np.cos(a), r * np.sin(a)])
+    x = x[np.abs(x[:, 1]) > 0.015][:300]          # (none inside the slab at t = 0)
+    x = np.vstack([x, [[0.0, 0.4, 0.0], [0.1, 0.0, -0.45]]])     # beyond the tips
+    sc.add_air_droplets(x, np.zeros_like(x), 1e-6)
+    sc.run(40, 1e-3)                                     # 4 rad: every angle swept
+    d = sc.pool.numpy(live_only=True)
+    # every drop in the cylinder landed once (a few of those are flung off again at 1000 g
+    # near the slab's edges: in the air, but not where they started); the two beyond stay
+    assert sc.pool.events.numpy()[EV_ATTACHED] == 300
+    assert (d["phase"] == SURFACE).sum() >= 290 and (d["body"][d["phase"] == SURFACE] == 0).all()
+    k = np.argsort(d["id"])                              # (ids in the order put in)
+    air_, pos = d["phase"][k] == AIR, d["position"][k]
+    still = air_ & (np.linalg.norm(pos - x, axis=1) < 1e-6)     # (float32)
+    assert still.sum() == 2 and still[-2:].all()
+
+
+def test_a_moving_body_in_a_scene_file(tmp_path):
+    """[[bodies]] velocity moves the body at that velocity (with angular_velocity too, both);
+    with keyframes it is refused, and a bad value is named."""
+    import tomllib
+
+    from dropsim.io.scenefile import SceneError, build_bodies, parse_scene as _parse
+
+    def parse_scene(text, where):
+        return _parse(tomllib.loads(text), where)
+
+    base = 'name = "v"\n[[bodies]]\nmesh = "builtin:plane"\nresolution = 16\n'
+    spec = parse_scene(base + "velocity = [25.0, 0.0, -1.0]\ntranslate = [1.0, 0.0, 0.0]\n",
+                       tmp_path)
+    (_, _, tf), = build_bodies(spec)
+    np.testing.assert_allclose(tf(2.0)[:3, 3], [51.0, 0.0, -2.0])
+    spec = parse_scene(base + "velocity = [0.0, 1.0, 0.0]\nangular_velocity = [0, 2, 0]\n",
+                       tmp_path)
+    (_, _, tf), = build_bodies(spec)
+    np.testing.assert_allclose(tf(0.5)[:3, 3], [0.0, 0.5, 0.0])
+    assert abs(tf(0.5)[0, 0] - math.cos(1.0)) < 1e-12
+    with pytest.raises(SceneError, match="keyframes or velocity, not both"):
+        parse_scene(base + "velocity = [1.0, 0.0, 0.0]\nkeyframes = [{time = 0.0}, "
+                    "{time = 1.0, translate = [1.0, 0.0, 0.0]}]\n", tmp_path)
+    with pytest.raises(SceneError, match="velocity"):
+        parse_scene(base + "velocity = [1.0, 0.0]\n", tmp_path)

@@ -306,8 +306,9 @@ def _air_case(seed, drag_law, wind, spin):
     plate[:3, :3] *= 0.4
     sc.add_body(shapes.builtin("plane"), resolution=64, transform=plate)
     sc.add_body(shapes.builtin("bunny"), resolution=64,
-                transform=(Spin((0.0, 3.0, 0.5), translate=(0.25, 0.2, 0.1)) if spin else
-                           rigid((0.25, 0.2, 0.1))))
+                transform=(Spin((0.0, 3.0, 0.5), translate=(0.25, 0.2, 0.1),
+                                velocity=(5.0, 25.0, 0.0) if spin == "moving" else (0, 0, 0))
+                           if spin else rigid((0.25, 0.2, 0.1))))
     n = 3000
     x = np.column_stack([rng.uniform(-0.3, 0.45, n), rng.uniform(0.1, 0.6, n),
                          rng.uniform(-0.25, 0.35, n)])
@@ -331,10 +332,11 @@ def _air_case(seed, drag_law, wind, spin):
     (1, "raindrop", (0.0, 0.0, 0.0), False),
     (2, "sphere", (3.0, 0.0, -1.0), True),
     (3, "none", (0.0, 0.0, 0.0), False),
+    (4, "raindrop", (0.0, 0.0, 0.0), "moving"),       # the bunny rising at 25 m/s, turning
 ])
 def test_the_wgsl_air_step_is_the_warp_air_step(eng, seed, drag_law, wind, spin):
     """One air step in WGSL against the Warp engine's on 3,000 droplets (every drag law, wind,
-    a spinning body, 1 ms and 20 ms steps): the same droplets land on the same bodies and
+    a spinning body, one rising at 25 m/s, 1 ms and 20 ms steps): the same droplets land on the same bodies and
     faces at the same points (within 1e-5 m, barycentrics within 1e-4) with the same hit
     velocity, the same are lost, and the rest fly on to the same state (relative 1e-5)."""
     from dropsim.physics.pool import AIR, FREE, SURFACE

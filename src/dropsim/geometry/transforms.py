@@ -153,19 +153,25 @@ class Keyframes:
 
 class Spin:
     """A body turning at a constant angular velocity ``omega`` (rad/s, world axes) about its
-    origin, which sits at ``translate``; at t = 0 it is rotated by ``rotate`` (Euler degrees,
-    extrinsic x-y-z). Callable like every transform; :func:`angular_motion` reads its exact
-    angular velocity instead of differencing."""
+    origin, which sits at ``translate`` at t = 0 and moves at the constant ``velocity`` (m/s:
+    a vehicle); at t = 0 it is rotated by ``rotate`` (Euler degrees, extrinsic x-y-z).
+    Callable like every transform; :func:`angular_motion` reads its exact angular velocity
+    instead of differencing."""
 
-    def __init__(self, omega, translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0)):
+    def __init__(self, omega, translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0),
+                 velocity=(0.0, 0.0, 0.0)):
         self.omega = np.asarray(omega, float).reshape(3)
+        self.velocity = np.asarray(velocity, float).reshape(3)
         if not np.isfinite(self.omega).all():
             raise ValueError("Spin: omega must be three finite numbers (rad/s)")
+        if not np.isfinite(self.velocity).all():
+            raise ValueError("Spin: velocity must be three finite numbers (m/s)")
         self.base = rigid(translate, rotate)
 
     def __call__(self, t: float) -> np.ndarray:
         T = self.base.copy()
         T[:3, :3] = rotvec_matrix(self.omega * float(t)) @ self.base[:3, :3]
+        T[:3, 3] = self.base[:3, 3] + self.velocity * float(t)
         return T
 
     def angular(self, t: float):

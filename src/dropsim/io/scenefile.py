@@ -179,6 +179,12 @@ class BodySpec:
     angular_velocity: tuple | None = vector(None, 3, "about the body's origin, world axes: a "
                                             "spinning body (length at most 1e4; not with "
                                             "keyframes)", unit="rad/s", length=1e4)
+    velocity: tuple | None = vector(None, 3, "a body moving at this constant velocity (its "
+                                    "origin at translate + velocity t; with angular_velocity "
+                                    "too, both): the air its drops meet is the wind minus its "
+                                    "motion (not with keyframes; to ride with a vehicle, keep "
+                                    "it still and set the wind to minus its velocity)",
+                                    unit="m/s", length=1e4)
     material: Material = field(default_factory=Material, metadata={
         "doc": "[bodies.material]: see Material", "type": "table"})
     look: str = param("opaque", choices=("opaque", "glass"), doc="how `dropsim render` draws "
@@ -348,6 +354,9 @@ def _body(w, i, b, base, taken) -> BodySpec:
         bs.scale = scale(f"{w}.scale", b["scale"])
     if bs.keyframes is not None and bs.angular_velocity is not None:
         raise SceneError(f"{w}: give keyframes or angular_velocity, not both")
+    if bs.keyframes is not None and bs.velocity is not None:
+        raise SceneError(f"{w}: give keyframes or velocity, not both (keyframes move the body "
+                         "already)")
     if bs.name in taken:
         raise SceneError(f"{w}.name={short(bs.name)}: two bodies have this name")
     return bs
@@ -500,8 +509,9 @@ def build_bodies(spec: SceneSpec):
         if b.keyframes:
             tf = Keyframes([k[0] for k in b.keyframes], [k[1] for k in b.keyframes],
                            [k[2] for k in b.keyframes])
-        elif b.angular_velocity is not None:
-            tf = Spin(b.angular_velocity, b.translate, b.rotate)
+        elif b.angular_velocity is not None or b.velocity is not None:
+            tf = Spin(b.angular_velocity or (0.0, 0.0, 0.0), b.translate, b.rotate,
+                      b.velocity or (0.0, 0.0, 0.0))
         else:
             tf = rigid(b.translate, b.rotate)
         out.append((b, atlas, tf))

@@ -13,7 +13,9 @@ sphere alone (20-30 % too fast above 3 mm).
 
 One step (kernel :func:`integrate_air`, one thread per air droplet): a(v) = g (1 - rho_a/rho)
 + F_d(v - wind) / m; x' = x + v dt + a dt^2 / 2; v' = v + (a(v) + a(v + a dt)) dt / 2. The
-segment x -> x' is ray-cast against every body's BVH in its object space; the first hit turns
+path x -> x' relative to each body (x at its pose now, x' at its pose after the step, moved
+by its velocity and turned by its spin) is ray-cast against its BVH in its object space, so
+that a fast or spinning body cannot pass through a drop in one step; the first hit turns
 the droplet into a surface droplet at the hit (uv from the triangle's barycentrics) with the
 tangential part of its velocity relative to the body (eqs. 13-14); the normal part of its
 momentum is absorbed and counted. Below the kill plane or outside the scene bounds it is
@@ -148,21 +150,26 @@ def integrate_air(ap: AirParams, bodies: AirBodies, corner_uv: wp.array(dtype=wp
     x1 = x + v * dt + 0.5 * a0 * (dt * dt)
     a1 = air_accel(v + a0 * dt, m, ap)
     v1 = v + 0.5 * (a0 + a1) * dt
-    # first hit of the segment x -> x1 on any body (in the body's object space)
-    seg = x1 - x
-    L = wp.length(seg)
+    # first hit on any body of the step's path relative to it: in the body's object space,
+    # from x at the body's pose now to x1 at its pose after dt (moved by its velocity, turned
+    # by its spin: first order in dt), so that a fast body cannot pass through a drop
     best = float(2.0)
     hb = int(-1)
     hf = int(-1)
     hu = float(0.0)
     hv = float(0.0)
-    if L > 0.0:
-        for b in range(ap.n_bodies):
-            R = bodies.rot[b]
-            Rt = wp.transpose(R)
-            o = Rt * (x - bodies.trans[b])
-            dvec = Rt * seg / L
-            q = wp.mesh_query_ray(bodies.mesh[b], o, dvec, L)
+    ho = wp.vec3(0.0)
+    for b in range(ap.n_bodies):
+        R = bodies.rot[b]
+        Rt = wp.transpose(R)
+        T = bodies.trans[b]
+        o = Rt * (x - T)
+        r1 = x1 - T
+        o1 = Rt * (r1 - (bodies.lin_vel[b] + wp.cross(bodies.ang_vel[b], r1)) * dt)
+        sego = o1 - o
+        L = wp.length(sego)
+        if L > 0.0:
+            q = wp.mesh_query_ray(bodies.mesh[b], o, sego / L, L)
             if q.result:
                 frac = q.t / L
                 if frac < best:
@@ -171,12 +178,14 @@ def integrate_air(ap: AirParams, bodies: AirBodies, corner_uv: wp.array(dtype=wp
                     hf = q.face
                     hu = q.u
                     hv = q.v
+                    ho = o + sego * frac
     if hb >= 0:
         gf = bodies.face_offset[hb] + hf
         v_hit = v + (a0 + (a1 - a0) * (0.5 * best)) * (best * dt)
-        attach(i, pool, hb, gf, wp.vec3(hu, hv, 1.0 - hu - hv), x + seg * best, v_hit,
-               bodies.rot[hb], bodies.trans[hb], bodies.lin_vel[hb], bodies.ang_vel[hb],
-               corner_uv, corner_nrm)
+        # (the hit point given in the world at the body's pose now: attach takes it back)
+        attach(i, pool, hb, gf, wp.vec3(hu, hv, 1.0 - hu - hv),
+               bodies.rot[hb] * ho + bodies.trans[hb], v_hit, bodies.rot[hb],
+               bodies.trans[hb], bodies.lin_vel[hb], bodies.ang_vel[hb], corner_uv, corner_nrm)
         return
     out = x1[1] < ap.kill_y
     for k in range(3):

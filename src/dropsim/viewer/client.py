@@ -58,6 +58,9 @@ def client_scene(spec) -> tuple[dict, list[str]]:
         notes.append("coalescence is not in the page's engine yet: drops do not merge there")
     if b.keyframes:
         notes.append(f"{b.name!r}: keyframed motion is not in the page yet: it stands still")
+    if b.velocity is not None and any(b.velocity):
+        notes.append(f"{b.name!r}: a moving body (velocity) is not in the page yet: it stands "
+                     "still")
     rain = []
     for kind, kw in spec.emitters:
         if kind == "rain":        # (an endless rain's stop = inf is the default: left out)

@@ -238,8 +238,8 @@ class LiveSim:
         sc = build_scene(spec, device=self.device)
         self.transforms = []
         for b, bs in zip(sc.bodies, spec.bodies):
-            if bs.keyframes:
-                self.transforms.append(None)          # keyframed: the page cannot tilt it
+            if bs.keyframes or (bs.velocity is not None and any(bs.velocity)):
+                self.transforms.append(None)          # keyframed or moving: not tilted here
                 continue
             base = rigid(bs.translate, bs.rotate)
             lt = LiveTransform(base)

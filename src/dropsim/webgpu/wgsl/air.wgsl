@@ -1,7 +1,7 @@
 // The air step (physics/air.py): gravity with buoyancy and the drag law (Clift and Gauvin's
 // sphere, or the raindrop law: the oblate drop of Beard and Chuang, C_d fitted to Gunn and
-// Kinzer), Velocity-Verlet, and the landing ray cast of the step's segment against every
-// body's BVH in the body's object space (bvh.py's flattened trees, two-sided triangles, the
+// Kinzer), Velocity-Verlet, and the landing ray cast of the step's path relative to each
+// body (x at its pose now, x1 at its pose after dt) against its BVH in its object space (bvh.py's flattened trees, two-sided triangles, the
 // nearest hit). One invocation a slot.
 //
 // drops: 12 words a slot, read and written: x (3), mass (kg), v (3), phase (i32 bits),
@@ -69,6 +69,14 @@ fn to_object(b: u32, w: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(bodies[r] * w.x + bodies[r + 3u] * w.y + bodies[r + 6u] * w.z,
                      bodies[r + 1u] * w.x + bodies[r + 4u] * w.y + bodies[r + 7u] * w.z,
                      bodies[r + 2u] * w.x + bodies[r + 5u] * w.y + bodies[r + 8u] * w.z);
+}
+
+// R w for body b's rotation
+fn from_object(b: u32, w: vec3<f32>) -> vec3<f32> {
+    let r = 24u * b;
+    return vec3<f32>(bodies[r] * w.x + bodies[r + 1u] * w.y + bodies[r + 2u] * w.z,
+                     bodies[r + 3u] * w.x + bodies[r + 4u] * w.y + bodies[r + 5u] * w.z,
+                     bodies[r + 6u] * w.x + bodies[r + 7u] * w.y + bodies[r + 8u] * w.z);
 }
 
 struct Hit { t: f32, face: i32, u: f32, v: f32 }
@@ -151,31 +159,38 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     let x1 = x + v * dt + 0.5 * a0 * (dt * dt);
     let a1 = accel(v + a0 * dt, m);
     let v1 = v + 0.5 * (a0 + a1) * dt;
-    let seg = x1 - x;
-    let L = length(seg);
+    // the step's path relative to each body: x at its pose now to x1 at its pose after dt
+    // (moved by its velocity, turned by its spin; first order in dt), in its object space
     var best = 2.0;
     var hb = -1;
     var hit = Hit(0.0, -1, 0.0, 0.0);
-    if (L > 0.0) {
-        for (var b = 0; b < p.n_bodies; b++) {
-            let r = 24u * u32(b);
-            let o = to_object(u32(b), x - v3(r + 9u));
-            let dvec = to_object(u32(b), seg / L);
+    var ho = vec3<f32>(0.0);
+    for (var b = 0; b < p.n_bodies; b++) {
+        let r = 24u * u32(b);
+        let T = v3(r + 9u);
+        let o = to_object(u32(b), x - T);
+        let r1 = x1 - T;
+        let o1 = to_object(u32(b), r1 - (v3(r + 12u) + cross(v3(r + 15u), r1)) * dt);
+        let sego = o1 - o;
+        let L = length(sego);
+        if (L > 0.0) {
             let q = ray_cast(bitcast<i32>(bodies[r + 19u]), bitcast<i32>(bodies[r + 20u]), o,
-                         dvec, L);
+                             sego / L, L);
             if (q.face >= 0) {
                 let frac = q.t / L;
                 if (frac < best) {
                     best = frac;
                     hb = b;
                     hit = q;
+                    ho = o + sego * frac;
                 }
             }
         }
     }
     if (hb >= 0) {
         let r = 24u * u32(hb);
-        let xh = x + seg * best;
+        // the hit point in the world at the body's pose now (what the pool's attach takes)
+        let xh = from_object(u32(hb), ho) + v3(r + 9u);
         let vh = v + (a0 + (a1 - a0) * (0.5 * best)) * (best * dt);
         drops[s] = xh.x; drops[s + 1u] = xh.y; drops[s + 2u] = xh.z;
         drops[s + 4u] = vh.x; drops[s + 5u] = vh.y; drops[s + 6u] = vh.z;
