@@ -128,6 +128,11 @@ def main(argv=None):
     n = sum(map(len, ref["scenes"].values()))
     print(f"| scenes | fingerprints | identical |\n|---|---|---|\n"
           f"| {len(ref['scenes'])} | {n} | {n - len(bad)} |")
+    per = {}
+    for b in bad:
+        per[b.split(": ")[0]] = per.get(b.split(": ")[0], 0) + 1
+    for scene, k in per.items():
+        print(f"  {scene}: {k} of {len(ref['scenes'][scene])} differ")
     for b in bad[:50]:
         print("  " + b)
     return 1 if bad else 0

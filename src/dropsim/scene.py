@@ -31,6 +31,7 @@ from .physics.coalesce import Coalescer
 from .physics.pool import SURFACE, PoolFull
 from .physics.snapshot import PoolSnapshot
 from .physics.trails import Trails
+from .wipers import WipeStage
 from .stages import (AirStep, BodyFrames, CoalesceStep, Emit, StepParamsCache, SurfaceStep,
                      TrailStep, bodies_height_range, scatter)
 from .world import Body, Control, DropletState, ModelBuilder, SceneModel, Spawn
@@ -75,6 +76,8 @@ class Scene:
         self.coalescer = Coalescer(self.pool.capacity, self.device)
         self.emit = Emit(self, self.emitters)
         self.body_frames = BodyFrames()
+        self.wipers = []                   # BoundWiper, in the order added
+        self.wipe = WipeStage(shared, self.wipers)
         if self.engine == "wgpu":
             from .webgpu import engine
             from .webgpu.stages import (WgpuAirStep, WgpuCoalesceStep, WgpuSurfaceStep,
@@ -314,6 +317,32 @@ class Scene:
         self.emitters.append(emitter)
         return emitter
 
+    def add_wiper(self, wiper):
+        """Add a :class:`dropsim.wipers.Wiper` (its ``body`` a name or index of this scene's
+        bodies); it pushes droplets from the next step on, and the painters made after it
+        wipe the wetness it passes."""
+        from .wipers import BoundWiper, Wiper
+
+        if not isinstance(wiper, Wiper):
+            raise TypeError(f"add_wiper takes a dropsim.wipers.Wiper, not {type(wiper).__name__}")
+        body = self.body(wiper.body)
+        a = body.atlas
+        v = np.asarray(a.position[a.mask], float) - np.asarray(wiper.pivot, float)  # texels
+        bw = BoundWiper.bind(wiper, body)
+        along = v @ bw.axis
+        rho = np.linalg.norm(v - np.outer(along, bw.axis), axis=1)
+        lo, hi = wiper.radii
+        reach = np.linalg.norm(v, axis=1).min()
+        # (the blade follows the surface, curved or not; it must reach it within an arm)
+        if not ((rho >= lo) & (rho <= hi) & (np.abs(along) <= wiper.arm)).any():
+            raise ValueError(f"Wiper: its blade (radii {lo:.4g} to {hi:.4g} m from the pivot "
+                             f"{tuple(float(x) for x in wiper.pivot)}) never meets the body "
+                             f"{body.name!r} (its surface is {reach:.4g} m from the pivot at "
+                             "the nearest); pivot, arm and blade are in the body's object "
+                             "space, in metres")
+        self.wipers.append(bw)
+        return bw
+
     def scatter(self, body, n: int, mass) -> np.ndarray:
         """``n`` droplets at uniformly random points of the surface (area-weighted), seeded."""
         return self.put(self.scatter_spawn(body, n, mass))
@@ -329,13 +358,15 @@ class Scene:
         if m.bodies:
             self.surface.step(m, s, c, dt)
             self.trails.step(m, s, c, dt)
+            self.wipe.step(m, s, c, dt)
             self.coalesce.step(m, s, c, dt)
         s.time += dt
         s.steps += 1
 
     def stages(self) -> tuple:
         """The stages in the order a step runs them."""
-        return (self.emit, self.body_frames, self.air, self.surface, self.trails, self.coalesce)
+        return (self.emit, self.body_frames, self.air, self.surface, self.trails, self.wipe,
+                self.coalesce)
 
     def kill_height(self) -> float:
         """Height (m, world y) below which air droplets are lost: ``Environment.kill_plane``,

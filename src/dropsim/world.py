@@ -315,8 +315,11 @@ class DropletState:
         self.added_mass = 0.0          # every kilogram ever put into the scene
 
     def snapshot(self) -> PoolSnapshot:
-        """The pool read once (see :class:`dropsim.physics.snapshot.PoolSnapshot`)."""
-        return PoolSnapshot(self.pool)
+        """The pool read once (see :class:`dropsim.physics.snapshot.PoolSnapshot`), with the
+        time it was read at (``time``, s)."""
+        snap = PoolSnapshot(self.pool)
+        snap.time = self.time
+        return snap
 
     def save(self, emitters, snapshot: PoolSnapshot | None = None) -> dict:
         st = (snapshot or self.snapshot()).state()

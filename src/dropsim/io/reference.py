@@ -10,6 +10,7 @@ import math
 
 from ..emitters import EMITTERS
 from ..params import Environment, MapParams, Material, Simulation, SurfaceParams, Water
+from ..wipers import Wiper
 from .scenefile import BodySpec, OutputsSpec
 
 __all__ = ["scene_reference", "TABLES"]
@@ -26,6 +27,8 @@ TABLES = [
     ("[bodies.material]", Material, "the surface's wetting and friction"),
     *[(f'[[emitters]] type = "{kind}"', cls, (cls.__doc__ or "").strip().split("\n\n")[0])
       for kind, cls in EMITTERS.items()],
+    ("[[wipers]]", Wiper, "a blade on an arm turning about a pivot on a body: it pushes the "
+                          "drops it meets and clears the wetness it passes"),
     ("[maps]", MapParams, "how droplets become the per-frame textures"),
     ("[outputs]", OutputsSpec, "which files a run writes"),
 ]

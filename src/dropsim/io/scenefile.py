@@ -15,6 +15,8 @@ A scene file maps one to one onto the parameter dataclasses::
     [bodies.material]        dropsim.params.Material
     [[emitters]]             type = "rain" | "source" | "condensation" | "drops" and the
                              fields of its dataclass (dropsim.emitters.EMITTERS)
+    [[wipers]]               body, pivot, axis, rest, arm, blade, sweep, period, pause, ...
+                             (dropsim.wipers.Wiper)
     [maps]                   dropsim.params.MapParams (profile, bridge, normal convention, ...)
     [outputs]                dir, maps (true), ply (false), usd (false), checkpoint_frames
                              (100), checkpoint_seconds (60)
@@ -227,6 +229,7 @@ class SceneSpec:
     water: Water = field(default_factory=Water)
     bodies: list = field(default_factory=list)
     emitters: list = field(default_factory=list)     # (type, kwargs)
+    wipers: list = field(default_factory=list)       # kwargs of dropsim.wipers.Wiper
     out_dir: str | None = None
     source: str = ""
     description: str = ""
@@ -240,7 +243,7 @@ class SceneSpec:
     base_dir: str = "."
 
 
-_TOP = {"simulation", "environment", "water", "bodies", "emitters", "outputs", "name",
+_TOP = {"simulation", "environment", "water", "bodies", "emitters", "wipers", "outputs", "name",
         "description", "maps"}
 _SIM = {f.name for f in dataclasses.fields(Simulation)} | {"surface"}
 _BODY = {f.name for f in dataclasses.fields(BodySpec)}
@@ -289,6 +292,8 @@ def parse_scene(data: dict, base_dir: Path | None = None, name: str = "scene",
     names = [b.name for b in spec.bodies]
     for i, e in enumerate(_list("emitters", data.get("emitters", []), "[[emitters]]")):
         spec.emitters.append(_emitter(f"emitters[{i}]", e, names))
+    for i, e in enumerate(_list("wipers", data.get("wipers", []), "[[wipers]]")):
+        spec.wipers.append(_wiper(f"wipers[{i}]", e, names))
     o = _table("outputs", OutputsSpec, data.get("outputs", {}), hooks={"dir": _out_dir})
     spec.out_dir = o.dir
     spec.write_maps, spec.write_ply, spec.write_usd = o.maps, o.ply, o.usd
@@ -377,17 +382,31 @@ def _emitter(w, e, names):
         raise SceneError(f"{w}.type={short(kind)}: unknown emitter{hint} Types: "
                          f"{', '.join(_EMIT)}.")
 
-    def body(where, v):
-        if v not in names and not (isinstance(v, int) and not isinstance(v, bool)
-                                   and 0 <= v < len(names)):
-            raise SceneError(f"{where}={short(v)}: no such body (bodies: {names})")
-        return v
-
+    body = _body_ref(names)
     cls = EMITTERS[kind]
     hooks = {f.name: body for f in dataclasses.fields(cls) if f.metadata.get("body")}
     em = _table(w, cls, {k: v for k, v in e.items() if k != "type"}, hooks=hooks)
     given = [k for k in e if k != "type"]
     return kind, {k: getattr(em, k) for k in given}
+
+
+def _body_ref(names):
+    def body(where, v):
+        if v not in names and not (isinstance(v, int) and not isinstance(v, bool)
+                                   and 0 <= v < len(names)):
+            raise SceneError(f"{where}={short(v)}: no such body (bodies: {names})")
+        return v
+    return body
+
+
+def _wiper(w, e, names) -> dict:
+    """A ``[[wipers]]`` table: the validated keywords of a :class:`dropsim.wipers.Wiper`."""
+    from ..wipers import Wiper
+
+    if not isinstance(e, dict):
+        raise SceneError(f"{w}: must be a table (body, pivot, arm, blade, sweep, period, ...)")
+    wi = _table(w, Wiper, e, hooks={"body": _body_ref(names)})
+    return {k: getattr(wi, k) for k in e}
 
 
 def _out_dir(where, d):
@@ -484,6 +503,13 @@ def build_scene(spec: SceneSpec, device=None):
         sc.add_body(atlas, transform=tf, material=b.material, name=b.name)
     for kind, kw in spec.emitters:
         sc.add_emitter(_make_emitter(kind, copy.deepcopy(kw)))
+    from ..wipers import Wiper
+
+    for i, kw in enumerate(spec.wipers):
+        try:
+            sc.add_wiper(Wiper(**kw))
+        except ValueError as exc:
+            raise SceneError(f"wipers[{i}]: {exc}") from None
     try:
         sc.check_emitters(spec.dt)
     except ValueError as exc:

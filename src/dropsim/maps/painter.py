@@ -88,6 +88,8 @@ class Painter:
         self._gutter = gutter_rotations(a, self.gutter_src)
         self._G = gradient_planes(gradient_frames(a))
         self._wet = np.zeros((R, R), np.float32)
+        self.wipes = []            # .wipe.TexelWipe: blades that clear the wetness
+        self._frame_time = None
         self._st = None
         self._wp_cache = None
         self._wgpu = None
@@ -111,8 +113,11 @@ class Painter:
             import dataclasses
 
             params = dataclasses.replace(params, backend="wgpu")
-        return cls(b.atlas, scene.pool, face_offset=b.face_offset, material=b.material,
-                   water=scene.water, surface=scene.params, params=params, device=scene.device)
+        p = cls(b.atlas, scene.pool, face_offset=b.face_offset, material=b.material,
+                water=scene.water, surface=scene.params, params=params, device=scene.device)
+        p.wipes = [w.texel_wipe(b.atlas) for w in getattr(scene, "wipers", ())
+                   if w.body == b.index]
+        return p
 
     @property
     def wetness(self) -> np.ndarray:
@@ -155,14 +160,16 @@ class Painter:
         return b
 
     def paint(self, dt_frame: float = 0.0, timings: dict | None = None,
-              copy: bool = True, source=None) -> FrameMaps:
+              copy: bool = True, source=None, frame_time: float | None = None) -> FrameMaps:
         """Maps of the current state; ``dt_frame`` (s) since the last call ages the wetness.
         ``timings``, when given, gets the seconds of each pass added ("splat", "passes": bridge
         and normals, "wetness+gutter"). ``copy=False`` returns the painter's own arrays, valid
         until the next call (no copy: for a caller that writes them out at once).
         ``source``: the droplets to paint, when not the pool's droplets now: a
         :class:`~dropsim.physics.snapshot.SnapshotPool` (a frame painted while the scene steps
-        the next one, :class:`PaintAhead`)."""
+        the next one, :class:`PaintAhead`). ``frame_time``: the frame's time (s), for the wipers'
+        pass over the wetness over the ``dt_frame`` before it (no wiping without it)."""
+        self._frame_time = frame_time
         if self._backend() == "wgpu":
             return self._paint_wgpu(dt_frame, timings, copy, source)
         t0 = time.perf_counter()
@@ -200,6 +207,7 @@ class Painter:
             H, C, N = passes()
             strokes()
         t2 = time.perf_counter()
+        self._wipe(dt_frame)
         self._wet_over(C)
         took["wetness+gutter"] += time.perf_counter() - t2
         if copy:
@@ -211,6 +219,14 @@ class Painter:
                          ("wetness+gutter", took["wetness+gutter"])):
                 timings[k] = timings.get(k, 0.0) + v
         return fm
+
+    def _wipe(self, dt_frame):
+        """The wipers' blades over the wetness, over the frame that ends at its time."""
+        t = self._frame_time
+        if t is None or not self.wipes:
+            return
+        for w in self.wipes:
+            w.apply(self._wet, t - dt_frame, t)
 
     def _wet_over(self, C):
         """Wetness (in place) at least the coverage, then its gutter, as for the maps."""
@@ -243,6 +259,7 @@ class Painter:
         t2 = time.perf_counter()
         age_wetness(self._wet, None, dt_frame, self.params.wetness_half_life)
         splat.strokes(self._wet)
+        self._wipe(dt_frame)
         self._wet_over(C)
         t3 = time.perf_counter()
         if timings is not None:
@@ -381,7 +398,8 @@ class PaintAhead:
 
     def _paint(self, snap, dt_frame, copy):
         src = snap.as_pool() if self.threaded else None
-        out = {name: p.paint(dt_frame, copy=copy, source=src)
+        out = {name: p.paint(dt_frame, copy=copy, source=src,
+                          frame_time=getattr(snap, "time", None))
                for name, p in self.painters.items()}
         self._warm = True
         return out

@@ -158,18 +158,19 @@ def integrate_air(ap: AirParams, bodies: AirBodies, corner_uv: wp.array(dtype=wp
     hf = int(-1)
     hu = float(0.0)
     hv = float(0.0)
-    ho = wp.vec3(0.0)
+    hseg = wp.vec3(0.0)
+    seg = x1 - x
     for b in range(ap.n_bodies):
         R = bodies.rot[b]
         Rt = wp.transpose(R)
         T = bodies.trans[b]
         o = Rt * (x - T)
-        r1 = x1 - T
-        o1 = Rt * (r1 - (bodies.lin_vel[b] + wp.cross(bodies.ang_vel[b], r1)) * dt)
-        sego = o1 - o
-        L = wp.length(sego)
+        # the path relative to the body, in the world axes of its pose now (x1 less the
+        # body's motion over the step); a still body's is the segment itself
+        segw = seg - (bodies.lin_vel[b] + wp.cross(bodies.ang_vel[b], x1 - T)) * dt
+        L = wp.length(segw)
         if L > 0.0:
-            q = wp.mesh_query_ray(bodies.mesh[b], o, sego / L, L)
+            q = wp.mesh_query_ray(bodies.mesh[b], o, Rt * segw / L, L)
             if q.result:
                 frac = q.t / L
                 if frac < best:
@@ -178,14 +179,14 @@ def integrate_air(ap: AirParams, bodies: AirBodies, corner_uv: wp.array(dtype=wp
                     hf = q.face
                     hu = q.u
                     hv = q.v
-                    ho = o + sego * frac
+                    hseg = segw
     if hb >= 0:
         gf = bodies.face_offset[hb] + hf
         v_hit = v + (a0 + (a1 - a0) * (0.5 * best)) * (best * dt)
-        # (the hit point given in the world at the body's pose now: attach takes it back)
-        attach(i, pool, hb, gf, wp.vec3(hu, hv, 1.0 - hu - hv),
-               bodies.rot[hb] * ho + bodies.trans[hb], v_hit, bodies.rot[hb],
-               bodies.trans[hb], bodies.lin_vel[hb], bodies.ang_vel[hb], corner_uv, corner_nrm)
+        # (the hit point in the world at the body's pose now: attach takes it back)
+        attach(i, pool, hb, gf, wp.vec3(hu, hv, 1.0 - hu - hv), x + hseg * best, v_hit,
+               bodies.rot[hb], bodies.trans[hb], bodies.lin_vel[hb], bodies.ang_vel[hb],
+               corner_uv, corner_nrm)
         return
     out = x1[1] < ap.kill_y
     for k in range(3):

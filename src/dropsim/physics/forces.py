@@ -172,11 +172,12 @@ def wp_wind_drag(a: float, theta: float, sin_theta: float, cos_theta: float, n: 
     areas = wp_cap_areas(a, theta, sin_theta, cos_theta)
     rn = wp.dot(rel, n)
     rt = rel - rn * n
+    speed = wp.length(rel)
     if delta > 0.0:             # in the layer the air flows along the surface
         rt = rt * wp_boundary_factor(a * (1.0 - cos_theta) / sin_theta, delta)
         rn = 0.0
-    u = rt + rn * n
-    return 0.5 * rho_air * cd * wp.length(u) * (areas[0] * rt + areas[1] * rn * n)
+        speed = wp.length(rt)
+    return 0.5 * rho_air * cd * speed * (areas[0] * rt + areas[1] * rn * n)
 
 
 @wp.func

@@ -61,6 +61,8 @@ def client_scene(spec) -> tuple[dict, list[str]]:
     if b.velocity is not None and any(b.velocity):
         notes.append(f"{b.name!r}: a moving body (velocity) is not in the page yet: it stands "
                      "still")
+    if spec.wipers:
+        notes.append("wipers are not in the page's engine yet: left out")
     rain = []
     for kind, kw in spec.emitters:
         if kind == "rain":        # (an endless rain's stop = inf is the default: left out)

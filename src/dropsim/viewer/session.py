@@ -458,7 +458,7 @@ class LiveSim:
         return self._snap
 
     def paint(self, dt_frame: float):
-        self._last_maps = [p.paint(dt_frame) for p in self.painters]
+        self._last_maps = [p.paint(dt_frame, frame_time=self.scene.time) for p in self.painters]
 
     # ------------------------------------------------------------------ wire
     def stats(self) -> dict:

@@ -71,14 +71,6 @@ fn to_object(b: u32, w: vec3<f32>) -> vec3<f32> {
                      bodies[r + 2u] * w.x + bodies[r + 5u] * w.y + bodies[r + 8u] * w.z);
 }
 
-// R w for body b's rotation
-fn from_object(b: u32, w: vec3<f32>) -> vec3<f32> {
-    let r = 24u * b;
-    return vec3<f32>(bodies[r] * w.x + bodies[r + 1u] * w.y + bodies[r + 2u] * w.z,
-                     bodies[r + 3u] * w.x + bodies[r + 4u] * w.y + bodies[r + 5u] * w.z,
-                     bodies[r + 6u] * w.x + bodies[r + 7u] * w.y + bodies[r + 8u] * w.z);
-}
-
 struct Hit { t: f32, face: i32, u: f32, v: f32 }
 
 fn box_hit(k: i32, o: vec3<f32>, inv: vec3<f32>, tmax: f32) -> bool {
@@ -164,25 +156,25 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     var best = 2.0;
     var hb = -1;
     var hit = Hit(0.0, -1, 0.0, 0.0);
-    var ho = vec3<f32>(0.0);
+    var hseg = vec3<f32>(0.0);
+    let seg = x1 - x;
     for (var b = 0; b < p.n_bodies; b++) {
         let r = 24u * u32(b);
         let T = v3(r + 9u);
         let o = to_object(u32(b), x - T);
-        let r1 = x1 - T;
-        let o1 = to_object(u32(b), r1 - (v3(r + 12u) + cross(v3(r + 15u), r1)) * dt);
-        let sego = o1 - o;
-        let L = length(sego);
+        // the path relative to the body, in the world axes of its pose now
+        let segw = seg - (v3(r + 12u) + cross(v3(r + 15u), x1 - T)) * dt;
+        let L = length(segw);
         if (L > 0.0) {
             let q = ray_cast(bitcast<i32>(bodies[r + 19u]), bitcast<i32>(bodies[r + 20u]), o,
-                             sego / L, L);
+                             to_object(u32(b), segw / L), L);
             if (q.face >= 0) {
                 let frac = q.t / L;
                 if (frac < best) {
                     best = frac;
                     hb = b;
                     hit = q;
-                    ho = o + sego * frac;
+                    hseg = segw;
                 }
             }
         }
@@ -190,7 +182,7 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     if (hb >= 0) {
         let r = 24u * u32(hb);
         // the hit point in the world at the body's pose now (what the pool's attach takes)
-        let xh = from_object(u32(hb), ho) + v3(r + 9u);
+        let xh = x + hseg * best;
         let vh = v + (a0 + (a1 - a0) * (0.5 * best)) * (best * dt);
         drops[s] = xh.x; drops[s + 1u] = xh.y; drops[s + 2u] = xh.z;
         drops[s + 4u] = vh.x; drops[s + 5u] = vh.y; drops[s + 6u] = vh.z;

@@ -86,12 +86,13 @@ fn wind_drag(a: f32, b: i32, n: vec3<f32>, rel: vec3<f32>) -> vec3<f32> {
     let top = PI * a * a;
     var rn = dot(rel, n);
     var rt = rel - rn * n;
+    var speed = length(rel);
     if (p.boundary_layer > 0.0) {       // in the layer the air flows along the surface
         rt = rt * boundary_factor(a * (1.0 - ct) / st, p.boundary_layer);
         rn = 0.0;
+        speed = length(rt);
     }
-    let u = rt + rn * n;
-    return 0.5 * p.rho_air * p.cd * length(u) * (side * rt + top * rn * n);
+    return 0.5 * p.rho_air * p.cd * speed * (side * rt + top * rn * n);
 }
 // the tangential air a cap of height h feels in a boundary layer of thickness delta (the
 // 1/7-power profile, u^2 averaged over the height: physics/forces.py, boundary_factor)
