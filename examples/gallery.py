@@ -1,6 +1,6 @@
 """Stills of the paper's experiments from the built-in scenes, for docs/gallery/.
 
-    python examples/gallery.py [--out docs/gallery] [--frames 45] [--size 640x360]
+    python examples/gallery.py [--out docs/gallery] [--frames 45] [--size 640x360] [--only STEM ...]
 
 Each scene is simulated (with its maps) for ``--frames`` frames at 30 fps and its last frame
 rendered; ``README.md`` in the output folder captions each still with its scene and the
@@ -29,6 +29,10 @@ SHOTS = [
      "comes in slanted and the windward side gets the water", 35.0, 14.0, 0.7),
     ("bridges", None, 0, "Fig. 6-7", "condensation on a plate: drops that nearly touch are "
      "joined by liquid bridges, lone drops keep their round caps", 0.0, 55.0, 0.55),
+    ("windshield", "windshield", 0, "beyond the paper", "driving at 25 m/s through heavy "
+     "rain, from the driver's seat: drops land on the raked glass, run up it in the air's "
+     "boundary layer and are blown off its top; two wipers gather them into the lines of "
+     "beads at their blades; the road moves under the car", None, None, None),
 ]
 
 
@@ -61,9 +65,9 @@ def main(argv=None):
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     lines = ["# Gallery", "",
-             "Stills of the experiments of Lin et al. 2022, made by `python examples/gallery.py` "
-             f"from the built-in scenes ({a.frames} frames at 30 fps each, the last one "
-             "rendered by `dropsim.render`).", ""]
+             "Stills of the experiments of Lin et al. 2022 and of scenes beyond them, made by "
+             "`python examples/gallery.py` from the built-in scenes ({} frames at 30 fps each, "
+             "the last one rendered by `dropsim.render`).".format(a.frames), ""]
     made = []
     with tempfile.TemporaryDirectory() as tmp:
         for stem, name, variant, fig, caption, az, el, margin in SHOTS:
@@ -74,9 +78,15 @@ def main(argv=None):
                 warnings.simplefilter("ignore")
                 run_to_folder(spec, Path(tmp) / stem, frames=a.frames)
             bodies = run_bodies(read_manifest(Path(tmp) / stem))
-            cam = frame_camera(bodies, az, el, margin=margin)
+            stage = None
+            if name == "windshield":             # from the driver's seat, the road moving
+                from dropsim.render.cameras import road_stage, windshield_camera
+
+                cam, stage = windshield_camera(w, h), road_stage()
+            else:
+                cam = frame_camera(bodies, az, el, margin=margin)
             paths, _ = render_run(Path(tmp) / stem, Path(tmp) / f"{stem}-r", (w, h),
-                                  camera=cam, video=False)
+                                  camera=cam, video=False, stage=stage)
             from PIL import Image
 
             img = Image.open(paths[-1]).convert("RGB")

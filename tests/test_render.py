@@ -129,10 +129,18 @@ def test_render_command_and_short_demo(tmp_path):
                             "160x120", "-r", "128"])
     assert r.exit_code == 0, r.output
     for name in ("demo.mp4", "demo_sheet.png", "demo_still.png", "bake/contact_sheet.png",
-                 "demo/manifest.json"):
+                 "demo/manifest.json", "demo_windshield.png", "demo-windshield/manifest.json"):
         assert (out / name).exists() and (out / name).stat().st_size > 0, name
     frames = sorted((out / "demo" / "render").glob("frame.*.png"))
     assert len(frames) == 8
+    # the windshield shot: the wipers' blades drawn dark over the frames (the way out of the
+    # first stroke: frames 2-4 of 8 at 8 fps)
+    from dropsim.base.files import read_png
+
+    ws = [read_png(p, flip=False)[0] for p in
+          sorted((out / "demo-windshield" / "render").glob("frame.*.png"))]
+    assert len(ws) == 8
+    assert max((im.max(axis=2) < 30).mean() for im in ws[1:4]) > 0.002
     head = (out / "demo.mp4").read_bytes()[:64]
     assert b"ftyp" in head
     # the video, the manifest and the time step agree on the frame rate exactly

@@ -179,3 +179,35 @@ def test_a_wiper_from_a_scene_file_and_the_values_it_refuses(tmp_path):
         with pytest.raises((SceneError, ParameterError), match=match):
             text = base + "[[wipers]]\n" + ("" if "body" in bad else "body = 0\n") + bad + "\n"
             build_scene(parse(text))
+
+
+@pytest.mark.slow
+def test_the_wipers_on_the_webgpu_engine_are_the_warp_engines():
+    """The same pane and wiper on both engines (the WebGPU engine's pool in host memory, the
+    blade the same kernel there): the sector is cleared on both, and they agree on the
+    count of drops and the film the blade left (1e-6 of it: the engines' surface steps
+    round float32 differently)."""
+    from dropsim.webgpu import engine
+    from dropsim.webgpu.engine import EngineError
+
+    try:
+        engine()
+    except EngineError as exc:
+        pytest.skip(f"no WebGPU adapter here: {exc}")
+    _, atlas = baked("plane", 128, size=1.0, n=8)
+    w = Wiper(sweep=150.0, **WIPER)
+    lo, hi = w.radii
+    got = {}
+    for dev in ("cpu", "wgpu"):
+        sc = Scene(capacity=5000, seed=1, device=dev, params=SurfaceParams(trail_subdivision=0))
+        b = sc.add_body(atlas, material=Material(pinning=1.0, mu_static=0.3))
+        sc.scatter(b, 1000, lambda rng, k: rng.uniform(1e-7, 4e-6, k))
+        sc.add_wiper(w)
+        sc.run(100, 5e-3)                     # the way out
+        d = sc.pool.numpy(live_only=True)
+        r, a = polar(w, d["position"])
+        sel = (d["phase"] == SURFACE) & (r > lo + 0.01) & (r < hi - 0.01) & (a > 10) & (a < 140)
+        got[dev] = (d["mass"][sel].sum(), sc.mass_budget()["film"], sc.counts()["surface"])
+    assert got["cpu"][0] == 0.0 and got["wgpu"][0] == 0.0
+    assert got["cpu"][2] == got["wgpu"][2]
+    assert got["cpu"][1] > 0 and abs(got["cpu"][1] - got["wgpu"][1]) <= 1e-6 * got["cpu"][1]

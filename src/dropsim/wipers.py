@@ -42,7 +42,7 @@ from .physics.walk import LEFT_BORDER, face_bary, interp_normal, point_on_face, 
 
 wp = warp()
 
-__all__ = ["Wiper", "WipeStage", "BoundWiper", "wiper_angle"]
+__all__ = ["Wiper", "WipeStage", "BoundWiper", "wiper_angle", "wiper_frame", "blade_points"]
 
 
 @dataclass
@@ -114,6 +114,36 @@ def _frame(w: Wiper, axis):
                              f"{short(tuple(a))}; give a direction across it")
     e1 = e1 / np.linalg.norm(e1)
     return a, e1, np.cross(a, e1)
+
+
+def wiper_frame(w: Wiper, atlas, mesh):
+    """(unit axis, e1, e2) of a wiper on a body of ``atlas`` whose BVH is ``mesh`` (the axis
+    the wiper's own, or the surface's normal nearest the pivot; e1 its rest direction across
+    the axis, e2 = axis x e1)."""
+    axis = w.axis
+    if axis is None:
+        from .geometry.bvh import closest_points
+
+        f, _ = closest_points(mesh, np.asarray([w.pivot], float), mesh.device)
+        axis = atlas.face_normals[f[0]]
+    return _frame(w, axis)
+
+
+def blade_points(w: Wiper, frame, mesh, atlas, t: float, n: int = 24):
+    """(n, 3) object-space points along the blade at time t, on the surface (each the surface
+    point nearest to where the blade would be on a flat plate), lifted 1 mm off it; and the
+    arm's (2, 3) from the pivot to the blade's inner end."""
+    from .geometry.bvh import closest_points
+
+    axis, e1, e2 = frame
+    phi = wiper_angle(w, t)
+    d = math.cos(phi) * e1 + math.sin(phi) * e2
+    lo, hi = w.radii
+    p = np.asarray(w.pivot, float) + np.outer(np.linspace(lo, hi, n), d)
+    f, bary = closest_points(mesh, p, mesh.device)
+    tri = atlas.vertices[atlas.faces[f]]
+    on = np.einsum("nk,nkj->nj", bary, tri) + 1e-3 * atlas.face_normals[f]
+    return on, np.stack([np.asarray(w.pivot, float), on[0]])
 
 
 @wp.struct
@@ -290,15 +320,7 @@ class BoundWiper:
     @classmethod
     def bind(cls, w: Wiper, body, scene=None) -> "BoundWiper":
         """``body``: the scene's Body the blade wipes."""
-        atlas = body.atlas
-        axis = w.axis
-        if axis is None:                 # the surface's normal nearest the pivot
-            from .geometry.bvh import closest_points
-
-            f, _ = closest_points(body.wp_mesh, np.asarray([w.pivot], float),
-                                  body.wp_mesh.device)
-            axis = atlas.face_normals[f[0]]
-        a, e1, e2 = _frame(w, axis)
+        a, e1, e2 = wiper_frame(w, body.atlas, body.wp_mesh)
         p = WipeParams()
         p.body = body.index
         p.pivot, p.axis = wp.vec3(*w.pivot), wp.vec3(*a)

@@ -2,7 +2,8 @@
 
 Each has a known answer somewhere in the tests: a plane with one island; the same plane cut in
 two islands placed rotated and mirrored in the atlas; a cube with six islands; a UV sphere; an
-icosphere unwrapped by xatlas; a cylinder open at both ends (true borders). All in metres,
+icosphere unwrapped by xatlas; a cylinder open at both ends (true borders); a car's curved
+windshield. All in metres,
 +Y up, outward normals.
 """
 
@@ -16,6 +17,7 @@ import numpy as np
 from .mesh import Mesh, from_arrays
 
 __all__ = ["plane", "plane_two_islands", "cube", "uv_sphere", "icosphere", "cylinder", "bunny",
+           "windshield",
            "builtin", "builtin_names", "BUNNY_SCALE"]
 
 #: the bundled bunny is about 10 units across; this makes it about 20 cm
@@ -160,6 +162,29 @@ def cylinder(radius: float = 0.5, height: float = 1.0, n_around: int = 48, n_up:
     return _patches([(pos, uv, _grid(n_around, n_up))], name)
 
 
+def windshield(width: float = 1.6, top_width: float = 1.35, height: float = 0.85,
+               radius_across: float = 2.2, radius_up: float = 7.0, n: int = 24,
+               name: str = "windshield") -> Mesh:
+    """A car's windshield: a trapezoid of glass ``width`` m wide at the bottom (z = -height/2)
+    and ``top_width`` at the top (z = +height/2), ``height`` m along its slope, curved back
+    towards its edges (radii of curvature ``radius_across`` and ``radius_up``, m), outward
+    normal +Y at its middle; one island, u across (0 left, 1 right) and v up the glass.
+    Placed raked in a scene (``rotate = [-30, 0, 0]`` leans it 60 degrees from upright, its
+    top towards +z)."""
+    k = np.arange(n + 1) / n
+    uu, vv = np.meshgrid(k, k)
+    z = (vv - 0.5) * height
+    half = 0.5 * (width + (top_width - width) * vv)
+    x = (uu - 0.5) * 2.0 * half
+    y = -x * x / (2.0 * radius_across) - z * z / (2.0 * radius_up)
+    pos = np.stack([x, y, z], -1).reshape(-1, 3)
+    uv = np.stack([uu, vv], -1).reshape(-1, 2)
+    # (v up the glass is +z; _grid's faces turn counter-clockwise in (u, v), so flip them to
+    # keep the normal outward, +Y)
+    f = _grid(n, n)[:, ::-1]
+    return _patches([(pos, uv, f)], name)
+
+
 def bunny(scale: float = BUNNY_SCALE, unwrap_padding: int = 4, name: str = "bunny") -> Mesh:
     """The Stanford bunny (3,674 triangles), in metres, with an xatlas atlas (no UVs in the file).
 
@@ -243,7 +268,7 @@ def _write_mesh_cache(path, m: Mesh):
 
 _BUILTINS = {
     "plane": plane, "plane-two-islands": plane_two_islands, "cube": cube, "sphere": uv_sphere,
-    "icosphere": icosphere, "cylinder": cylinder, "bunny": bunny,
+    "icosphere": icosphere, "cylinder": cylinder, "bunny": bunny, "windshield": windshield,
 }
 
 

@@ -10,7 +10,8 @@ import math
 from .scenefile import SceneError, SceneSpec, parse_scene
 
 __all__ = ["BUILTINS", "builtin_scene", "describe_builtins", "demo_scene", "pane_scene",
-           "RAIN_MATERIAL", "PANE_TILT", "PANE_SIZE", "PANE_CENTRE"]
+           "windshield_scene", "RAIN_MATERIAL", "PANE_TILT", "PANE_SIZE", "PANE_CENTRE",
+           "WINDSHIELD_RAKE", "WINDSHIELD_CENTRE", "DRIVE"]
 
 
 RAIN_MATERIAL = {"mu_kinetic": 0.02, "pinning": 0.3, "beta": 30.0, "adhesion": 1.5}
@@ -109,6 +110,65 @@ def describe_builtins() -> list[tuple[str, str]]:
 
 #: the pane: 0.3 m of glass standing upright, tilted 12 degrees back, its centre 0.17 m up
 PANE_TILT, PANE_SIZE, PANE_CENTRE = 78.0, 0.3, (0.0, 0.17, 0.0)
+
+
+#: the windshield: raked 60 degrees from upright (its top towards +z, the driver), its middle
+#: 1.1 m up; the car drives towards -z at DRIVE m/s, so the scene (simulated in the car's
+#: frame) has the air, and the rain in it, coming at the glass at that speed
+WINDSHIELD_RAKE, WINDSHIELD_CENTRE, DRIVE = -30.0, (0.0, 1.1, 0.0), 25.0
+
+
+def _windshield(seconds: float = 3.0, fps: float = 30.0, resolution: int = 512) -> dict:
+    """Driving at 25 m/s (90 km/h) through rain with two wipers going: a car's windshield,
+    in the car's frame (the air and the rain come at it at the car's speed; the drops feel
+    the boundary layer over the glass, run up it and are blown off its top), and the hood
+    in front of it."""
+    frames = max(int(round(seconds * fps)), 1)
+    cx, cy, cz = WINDSHIELD_CENTRE
+    a = math.radians(WINDSHIELD_RAKE)
+    # the glass's bottom edge (object z = -0.425) in the world: the hood starts there
+    by, bz = cy + 0.425 * math.sin(a), cz - 0.425 * math.cos(a)
+    # (parked along the bottom edge pointing right, they sweep up and over to the left: a
+    # left-hand-drive car's tandem wipers, seen from the driver's seat)
+    wiper = {"body": "windshield", "arm": 0.47, "blade": 0.56, "sweep": -105.0,
+             "period": 1.1, "pause": 0.25, "rest": [1.0, 0.0, 0.0]}
+    return {
+        "name": "windshield",
+        "description": "driving at 25 m/s through rain, two wipers going, seen from the "
+                       "driver's seat",
+        "simulation": {"fps": fps, "substeps": 17, "frames": frames, "seed": 5,
+                       "capacity": 60000,
+                       "surface": {"trail_subdivision": 1, "coalesce_every": 2,
+                                   "trail_spacing": 15.0, "film_age": 0.5}},
+        "environment": {"wind": [0.0, 0.0, DRIVE], "boundary_layer": 0.02, "lift_ratio": 1.0,
+                        "kill_plane": 0.3},
+        "bodies": [
+            {"name": "windshield", "mesh": "builtin:windshield", "resolution": resolution,
+             "rotate": [WINDSHIELD_RAKE, 0, 0], "translate": list(WINDSHIELD_CENTRE),
+             "look": "glass",
+             "material": {"contact_angle": 60.0, "advancing_angle": 75.0,
+                          "receding_angle": 40.0, "mu_kinetic": 0.05, "mu_static": 0.3,
+                          "pinning": 1.0, "beta": 40.0}},
+            # (the hood in front, and on under the glass as the dashboard, where no rain gets)
+            {"name": "hood", "mesh": "builtin:plane", "scale": [1.8, 1.0, 2.4],
+             "resolution": max(resolution // 4, 64), "rotate": [-4.0, 0, 0],
+             "translate": [0.0, by - 0.05, bz - 0.7], "color": [0.30, 0.05, 0.06],
+             "material": {"contact_angle": 85.0, "pinning": 0.5}}],
+        "wipers": [{**wiper, "pivot": [0.0, -0.02, -0.40]},
+                   {**wiper, "pivot": [-0.62, -0.02, -0.40]}],
+        "emitters": [{"type": "rain", "intensity": 60.0, "height": cy + 0.7,
+                      "size": [1.8, 0.6], "center": [0.0, cz], "d_min": 1.0e-3,
+                      "d_max": 4.5e-3, "aim": "upwind"}],
+    }
+
+
+BUILTINS["windshield"] = _windshield()
+
+
+def windshield_scene(seconds: float, fps: float, resolution: int):
+    """The windshield shot (see :func:`_windshield`)."""
+    return parse_scene(_windshield(seconds, fps, resolution), name="windshield",
+                       source="dropsim demo")
 
 
 def demo_scene(seconds: float, fps: float, resolution: int):

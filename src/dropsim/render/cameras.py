@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from ..io.builtins import PANE_CENTRE
+from ..io.builtins import DRIVE, PANE_CENTRE, WINDSHIELD_CENTRE
 
-__all__ = ["pane_camera", "bunny_camera", "median_drop_pixels"]
+__all__ = ["pane_camera", "bunny_camera", "windshield_camera", "road_stage",
+           "median_drop_pixels"]
 
 
 def pane_camera(width: int, height: int):
@@ -14,6 +15,26 @@ def pane_camera(width: int, height: int):
     cx, cy, cz = PANE_CENTRE
     return Camera(eye=(cx + 0.01, cy + 0.01, cz + 0.15), target=(cx, cy - 0.02, cz - 0.3),
                   fov=36.0, near=0.005, far=5.0)
+
+
+def windshield_camera(width: int, height: int):
+    """The driver's eyes (left-hand drive), leaning in 0.4 m behind the middle of the glass,
+    looking down the road through it and the wipers' sweep (a 36-degree view: the drops a few
+    pixels across at 960 x 540)."""
+    from .gl import Camera
+
+    cx, cy, cz = WINDSHIELD_CENTRE
+    return Camera(eye=(cx - 0.3, cy + 0.06, cz + 0.42), target=(cx - 0.2, cy - 0.3, cz - 4.0),
+                  fov=36.0, near=0.02, far=400.0)
+
+
+def road_stage(speed: float = DRIVE):
+    """A wet road under grey skies that moves under the car at ``speed`` m/s: a function of the
+    frame's time, for :func:`dropsim.render.video.render_run`."""
+    from .gl import Stage
+
+    return lambda t: Stage(kind="road", floor_y=0.0, period=-1.75, scroll=speed * t,
+                           overcast=0.85)
 
 
 def median_drop_pixels(scene, camera, width, height, body=0):

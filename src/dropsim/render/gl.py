@@ -44,8 +44,11 @@ class Stage:
     """What is behind the bodies. ``kind``: "ground" (a checker floor at ``floor_y`` in
     perspective under the sky, with soft contact ``shadows`` (x, z, radius, strength) under the
     bodies), "wall" (a vertical wall through ``wall_point`` facing ``wall_normal``, with a
-    ``pattern``: "checker" or "split", black where its x < 0 and white elsewhere) or "screen"
-    (the old flat checker). ``period``: checker squares in metres."""
+    ``pattern``: "checker" or "split", black where its x < 0 and white elsewhere), "road" (a
+    wet two-lane road along z at ``floor_y``, its centre line at x = ``period``, moved by
+    ``scroll`` m towards +z: under a car driving towards -z) or "screen" (the old flat checker).
+    ``period``: checker squares in metres. ``overcast``: 0 a clear sky with the sun, 1 grey
+    rain clouds (the sky the water reflects too)."""
 
     kind: str = "ground"
     floor_y: float = 0.0
@@ -54,6 +57,8 @@ class Stage:
     wall_point: tuple = (0.0, 0.0, -1.0)
     wall_normal: tuple = (0.0, 0.0, 1.0)
     pattern: str = "checker"
+    scroll: float = 0.0
+    overcast: float = 0.0
 
 
 @dataclass
@@ -253,6 +258,7 @@ class Renderer:
         p["u_view_proj"].write(_mat(vp))
         _set(p, "u_eye", tuple(map(float, camera.eye)))
         _set(p, "u_light", self.light_dir(camera))
+        _set(p, "u_overcast", float(self.stage.overcast))
         _set(p, "u_size", (float(w), float(h)))
         _set(p, "u_wet", int(wet))   # 0 dry, 1 with water, 2 wet surface under the water
         _set(p, "u_mode", int(mode))
@@ -276,15 +282,17 @@ class Renderer:
     def _draw_backdrop(self, camera):
         w, h = self.size
         p, st = self.p_back, self.stage
-        kind = {"ground": 0, "wall": 1, "screen": 2}[st.kind]
+        kind = {"ground": 0, "wall": 1, "screen": 2, "road": 3}[st.kind]
         _set(p, "u_size", (float(w), float(h)))
         _set(p, "u_kind", kind)
         _set(p, "u_light", self.light_dir(camera))
+        _set(p, "u_overcast", float(self.stage.overcast))
         if kind != 2:
             p["u_inv_view_proj"].write(_mat(np.linalg.inv(camera.view_proj(w / h))))
             _set(p, "u_eye", tuple(map(float, camera.eye)))
             _set(p, "u_floor_y", float(st.floor_y))
             _set(p, "u_period", float(st.period))
+            _set(p, "u_scroll", float(st.scroll))
             n = np.asarray(st.wall_normal, float)
             n = n / max(np.linalg.norm(n), 1e-30)
             _set(p, "u_wall", (*map(float, n), float(n @ np.asarray(st.wall_point, float))))
@@ -339,6 +347,7 @@ class Renderer:
             pd["u_view_proj"].write(_mat(camera.view_proj(w / h)))
             _set(pd, "u_eye", tuple(map(float, camera.eye)))
             _set(pd, "u_light", self.light_dir(camera))
+            _set(pd, "u_overcast", float(self.stage.overcast))
             _set(pd, "u_size", (float(w), float(h)))
             _set(pd, "u_refraction", float(self.refraction))
             _set(pd, "u_shutter", float(self.shutter))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -235,23 +236,80 @@ class RunFrames:
     streaks' velocities)."""
 
     def __init__(self, run, man, size=(640, 480), samples=4, azimuth=35.0, elevation=15.0,
-                 camera=None):
+                 camera=None, stage=None):
         self.run = Path(run)
         self.frame_dt, self.conv, self.fps = _timing(man, self.run)
         self.bodies = run_bodies(man)
         self.renderer = Renderer(*size, samples=samples)
-        self.renderer.stage = stage_for(self.bodies)
+        self.stage = stage
+        self.renderer.stage = stage_for(self.bodies) if stage is None else \
+            (stage(0.0) if callable(stage) else stage)
         self.views = views_for(self.renderer, self.bodies)
         self.cam = camera or frame_camera(self.bodies, azimuth, elevation)
         self.air = AirTracks(self.frame_dt)
+        self.size = size
+        self.blades = Blades(man, self.bodies)
 
     def image(self, f: int) -> np.ndarray:
         """Frame ``f`` as an (H, W, 3) uint8 image."""
+        if callable(self.stage):                   # a stage that moves (a road under a car)
+            self.renderer.stage = self.stage(f * self.frame_dt)
         for b in self.bodies:
             self.views[b.name].set_maps(*_maps(self.run, b.name, f, self.conv,
                                                b.atlas.resolution))
-        return self.renderer.render(self.cam, [(self.views[b.name], b.matrix(f * self.frame_dt))
-                                               for b in self.bodies], air=self.air(self.run, f))
+        t = f * self.frame_dt
+        img = self.renderer.render(self.cam, [(self.views[b.name], b.matrix(t))
+                                              for b in self.bodies], air=self.air(self.run, f))
+        return self.blades.draw(img, self.cam, t)
+
+
+class Blades:
+    """The scene's wipers (from the run's scene), drawn over a frame as dark rubber blades on
+    their arms, in perspective (on the glass, nearest the camera: nothing hides them)."""
+
+    def __init__(self, man, bodies):
+        from ..geometry.bvh import mesh_bvh
+        from ..wipers import Wiper, wiper_frame
+
+        self.items = []
+        data = man.get("scene_data") if isinstance(man.get("scene_data"), dict) else {}
+        wipers = data.get("wipers") or []
+        names = [b.name for b in bodies]
+        for k, kw in enumerate(wipers if isinstance(wipers, list) else []):
+            try:
+                w = Wiper(**kw)
+                b = bodies[w.body] if isinstance(w.body, int) else bodies[names.index(w.body)]
+            except (TypeError, ValueError, IndexError) as exc:
+                warnings.warn(f"wipers[{k}] of the run's scene: {exc}; not drawn", RenderWarning,
+                              stacklevel=2)
+                continue
+            mesh = mesh_bvh(b.atlas, "cpu")
+            self.items.append((w, b, mesh, wiper_frame(w, b.atlas, mesh)))
+
+    def draw(self, img, cam, t):
+        if not self.items:
+            return img
+        import cv2
+
+        from ..wipers import blade_points
+
+        h, w_ = img.shape[:2]
+        img = np.ascontiguousarray(img)
+        focal = 0.5 * h / np.tan(np.radians(cam.fov) / 2)
+        eye = np.asarray(cam.eye, float)
+        for w, b, mesh, frame in self.items:
+            blade, arm = blade_points(w, frame, mesh, b.atlas, t)
+            m = b.matrix(t)
+            for pts, width in ((arm, 0.008), (blade, 0.012)):
+                world = pts @ m[:3, :3].T + m[:3, 3]
+                px = cam.project(world, w_, h)
+                dist = np.linalg.norm(world - eye, axis=1).mean()
+                thick = int(max(1, round(width * focal / max(dist, 1e-6))))
+                if not np.isfinite(px).all():
+                    continue
+                cv2.polylines(img, [np.round(px * 16).astype(np.int32)], False, (18, 18, 20),
+                              thick, cv2.LINE_AA, shift=4)
+        return img
 
 
 class RenderWarning(UserWarning):
@@ -319,10 +377,11 @@ def claim_render_folder(out: Path, run: Path, overwrite: bool):
 
 
 def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, elevation=15.0,
-               samples=4, video=True, progress=None, camera=None, overwrite=False):
+               samples=4, video=True, progress=None, camera=None, overwrite=False, stage=None):
     """Render every frame of a run folder into ``out_dir`` (default RUN_DIR/render): PNG frames
     and ``video.mp4``. ``camera``: a :class:`Camera` (default: an orbit camera at ``azimuth``,
-    ``elevation`` framing the bodies). The folder is claimed as :func:`claim_render_folder`
+    ``elevation`` framing the bodies). ``stage``: a :class:`~dropsim.render.gl.Stage`, or a
+    function of the frame's time giving one (default: a floor under the bodies). The folder is claimed as :func:`claim_render_folder`
     says (``overwrite`` replaces an earlier render). Returns the list of frame paths and the
     video path (or None)."""
     from ..base.files import write_png
@@ -342,7 +401,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
     if not n:
         raise RenderError(f"{run}: the run has no finished frame to render (its manifest "
                           "counts none); run dropsim simulate (or --resume it) first")
-    rf = RunFrames(run, man, size, samples, azimuth, elevation, camera)
+    rf = RunFrames(run, man, size, samples, azimuth, elevation, camera, stage)
     check_mesh_copies(run, rf.bodies)
     out = Path(out_dir) if out_dir is not None else run / "render"
     claim_render_folder(out, run, overwrite)
