@@ -785,7 +785,7 @@ def test_paint_ahead_tries_every_way_and_keeps_the_quickest(monkeypatch, seconds
         def __init__(self):
             self.n = 0
 
-        def paint(self, dt, copy=True, source=None):
+        def paint(self, dt, copy=True, source=None, frame_time=None):
             self.n += 1
             seen.append(T.threads())
             return self.n

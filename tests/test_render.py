@@ -313,3 +313,36 @@ def test_a_renderer_keeps_working_after_another_is_made_and_freed():
     view.base = (0.2, 0.9, 0.3)
     b = _R.render(cam, [(view, np.eye(4))], wet=False)
     assert (np.abs(a.astype(int) - b.astype(int)).sum(-1) > 30).mean() > 0.05
+
+
+def test_the_drops_layer_is_the_water_alone_with_alpha_from_its_coverage(wet_bunny):
+    """Renderer.render_drops: transparent where there is no water (the stage, dry skin);
+    opaque where the maps are covered, and there its colour is the full render's; laid over
+    the render without water (straight alpha) it gives the full render back where it is
+    opaque or transparent."""
+    atlas, view, fm, cam = wet_bunny
+    view.set_maps(fm.normal, fm.coverage, fm.wetness, fm.height)
+    full = _R.render(cam, [(view, np.eye(4))])
+    layer = _R.render_drops(cam, [(view, np.eye(4))])
+    assert layer.shape == full.shape[:2] + (4,)
+    a = layer[:, :, 3]
+    assert a[:8, :8].max() == 0 and a[-8:, -8:].max() == 0       # the stage's corners
+    assert (a == 255).mean() > 0.005 and ((a > 0) & (a < 255)).any()
+    opaque = a == 255
+    np.testing.assert_array_equal(layer[:, :, :3][opaque], full[opaque])
+    mask = _R.render(cam, [(view, np.eye(4))], mode=1)[:, :, 0]
+    np.testing.assert_array_equal(a, mask)
+
+
+def test_render_layer_drops_writes_rgba_frames_and_no_video(lit_run, tmp_path):
+    r = runner.invoke(app, ["render", str(lit_run), "-o", str(tmp_path / "d"), "--size",
+                            "96x72", "--layer", "drops"])
+    assert r.exit_code == 0, r.output
+    from dropsim.base.files import read_png
+
+    frames = sorted((tmp_path / "d").glob("frame.*.png"))
+    assert len(frames) == 3 and not list((tmp_path / "d").glob("*.mp4"))
+    img = read_png(frames[-1], flip=False)[0]
+    assert img.shape == (72, 96, 4) and img[:, :, 3].max() > 200 and img[0, 0, 3] == 0
+    r = runner.invoke(app, ["render", str(lit_run), "--layer", "water"])
+    assert r.exit_code == 2 and "give full or drops" in r.output

@@ -308,6 +308,16 @@ class Renderer:
                 p["u_shadows"].write(arr.tobytes())
         self.vao_back.render(vertices=3)
 
+    def render_drops(self, camera: Camera, bodies) -> np.ndarray:
+        """(H, W, 4) uint8: the surface water alone, for compositing over a render of one's
+        own: its colour (refraction of what is behind it, reflection of the sky, highlight,
+        rim) as :meth:`render` draws it, straight (not premultiplied) alpha from the maps'
+        coverage, 0 where there is no water (the dry bodies and the stage are transparent;
+        what the drops refract is this renderer's stage and bodies)."""
+        rgb = self.render(camera, bodies)
+        mask = self.render(camera, bodies, mode=1)[:, :, 0]
+        return np.dstack([rgb, mask])
+
     def render(self, camera: Camera, bodies, air=None, wet=True, mode=0) -> np.ndarray:
         """(H, W, 3) uint8 image. ``bodies``: [(BodyView, 4x4 model matrix)]; ``air``:
         (positions (n, 3), radii (n,)) in world space. ``mode=1`` draws the water coverage

@@ -250,14 +250,18 @@ class RunFrames:
         self.size = size
         self.blades = Blades(man, self.bodies)
 
-    def image(self, f: int) -> np.ndarray:
-        """Frame ``f`` as an (H, W, 3) uint8 image."""
+    def image(self, f: int, layer: str = "full") -> np.ndarray:
+        """Frame ``f`` as an (H, W, 3) uint8 image; ``layer="drops"``: the surface water
+        alone, (H, W, 4) with alpha (:meth:`~dropsim.render.gl.Renderer.render_drops`)."""
         if callable(self.stage):                   # a stage that moves (a road under a car)
             self.renderer.stage = self.stage(f * self.frame_dt)
         for b in self.bodies:
             self.views[b.name].set_maps(*_maps(self.run, b.name, f, self.conv,
                                                b.atlas.resolution))
         t = f * self.frame_dt
+        if layer == "drops":
+            return self.renderer.render_drops(self.cam, [(self.views[b.name], b.matrix(t))
+                                                         for b in self.bodies])
         img = self.renderer.render(self.cam, [(self.views[b.name], b.matrix(t))
                                               for b in self.bodies], air=self.air(self.run, f))
         return self.blades.draw(img, self.cam, t)
@@ -377,11 +381,14 @@ def claim_render_folder(out: Path, run: Path, overwrite: bool):
 
 
 def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, elevation=15.0,
-               samples=4, video=True, progress=None, camera=None, overwrite=False, stage=None):
+               samples=4, video=True, progress=None, camera=None, overwrite=False, stage=None,
+               layer="full"):
     """Render every frame of a run folder into ``out_dir`` (default RUN_DIR/render): PNG frames
     and ``video.mp4``. ``camera``: a :class:`Camera` (default: an orbit camera at ``azimuth``,
     ``elevation`` framing the bodies). ``stage``: a :class:`~dropsim.render.gl.Stage`, or a
-    function of the frame's time giving one (default: a floor under the bodies). The folder is claimed as :func:`claim_render_folder`
+    function of the frame's time giving one (default: a floor under the bodies).
+    ``layer``: "full" (the picture), or "drops": RGBA frames of the surface water alone, alpha
+    from its coverage, to composite over a render of one's own (no video: MP4 has no alpha). The folder is claimed as :func:`claim_render_folder`
     says (``overwrite`` replaces an earlier render). Returns the list of frame paths and the
     video path (or None)."""
     from ..base.files import write_png
@@ -401,6 +408,11 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
     if not n:
         raise RenderError(f"{run}: the run has no finished frame to render (its manifest "
                           "counts none); run dropsim simulate (or --resume it) first")
+    if layer not in ("full", "drops"):
+        raise RenderError(f"layer={layer!r}: give 'full' (the picture) or 'drops' (the water "
+                          "alone, RGBA)")
+    if layer == "drops":
+        video = False
     rf = RunFrames(run, man, size, samples, azimuth, elevation, camera, stage)
     check_mesh_copies(run, rf.bodies)
     out = Path(out_dir) if out_dir is not None else run / "render"
@@ -409,7 +421,7 @@ def render_run(run_dir, out_dir=None, size=(640, 480), fps=None, azimuth=35.0, e
 
     def frames():
         for f in range(1, n + 1):
-            img = rf.image(f)
+            img = rf.image(f, layer)
             p = out / layout.render_frame_file(f)
             write_png(p, img, bits=8, flip=False)
             paths.append(p)
