@@ -125,6 +125,8 @@ def main(argv=None):
                            f"{scene}: {name} missing")
         for name in set(got) - set(fps):
             bad.append(f"{scene}: {name} is new")
+    for scene in set(res) - set(ref["scenes"]):
+        bad.append(f"{scene}: a scene the fingerprints do not have (record them again)")
     n = sum(map(len, ref["scenes"].values()))
     print(f"| scenes | fingerprints | identical |\n|---|---|---|\n"
           f"| {len(ref['scenes'])} | {n} | {n - len(bad)} |")
@@ -132,7 +134,8 @@ def main(argv=None):
     for b in bad:
         per[b.split(": ")[0]] = per.get(b.split(": ")[0], 0) + 1
     for scene, k in per.items():
-        print(f"  {scene}: {k} of {len(ref['scenes'][scene])} differ")
+        if scene in ref["scenes"]:
+            print(f"  {scene}: {k} of {len(ref['scenes'][scene])} differ")
     for b in bad[:50]:
         print("  " + b)
     return 1 if bad else 0
