@@ -211,3 +211,76 @@ def test_the_wipers_on_the_webgpu_engine_are_the_warp_engines():
     assert got["cpu"][0] == 0.0 and got["wgpu"][0] == 0.0
     assert got["cpu"][2] == got["wgpu"][2]
     assert got["cpu"][1] > 0 and abs(got["cpu"][1] - got["wgpu"][1]) <= 1e-6 * got["cpu"][1]
+
+
+WIPER_SCENE = """
+name = "wiped"
+[simulation]
+fps = 30
+substeps = 10
+frames = 8
+seed = 4
+[environment]
+wind = [0.0, 0.0, 20.0]
+boundary_layer = 0.02
+[[bodies]]
+name = "glass"
+mesh = "builtin:windshield"
+rotate = [-30, 0, 0]
+translate = [0.0, 1.1, 0.0]
+resolution = 64
+[[wipers]]
+body = "glass"
+pivot = [0.0, -0.02, -0.4]
+rest = [1.0, 0.0, 0.0]
+arm = 0.47
+blade = 0.56
+sweep = -105
+period = 0.4
+pause = 0.05
+[[emitters]]
+type = "rain"
+intensity = 60.0
+height = 1.8
+size = [1.8, 0.6]
+aim = "upwind"
+[outputs]
+checkpoint_frames = 1
+"""
+
+
+@pytest.mark.slow
+def test_a_run_with_wipers_resumed_is_byte_for_byte_the_run_that_never_stopped(tmp_path):
+    """The wipers keep nothing between steps but the time: a run stopped after frame 3 and
+    resumed from its checkpoint writes the same maps (the wetness the blades cleared too), air
+    droplets and state as the run that went straight through its 8 frames."""
+    import dataclasses
+    import tomllib
+
+    from dropsim.io.run import run_to_folder
+    from dropsim.io.scenefile import parse_scene
+
+    spec = parse_scene(tomllib.loads(WIPER_SCENE), tmp_path)
+    run_to_folder(spec, tmp_path / "full")
+    run_to_folder(dataclasses.replace(spec, frames=3), tmp_path / "cut")
+    _, man = run_to_folder(spec, tmp_path / "cut", resume=True)
+    assert man["frames"] == 8
+    from conftest import records
+
+    assert records(tmp_path / "full")[-1]["mass_budget"]["film"] > 0   # the blades pushed
+    names = sorted(p.name for p in (tmp_path / "full").iterdir()
+                   if p.suffix in (".exr", ".png", ".npz") and p.name != "state.npz")
+    assert any(n.startswith("glass_wetness") for n in names) and len(names) > 30
+    for n in names:
+        if n.startswith("air."):
+            with np.load(tmp_path / "full" / n) as a, np.load(tmp_path / "cut" / n) as b:
+                assert sorted(a.files) == sorted(b.files)
+                for k in a.files:
+                    np.testing.assert_array_equal(a[k], b[k], err_msg=f"{n}:{k}")
+        else:
+            assert (tmp_path / "full" / n).read_bytes() == (tmp_path / "cut" / n).read_bytes(), n
+    with np.load(tmp_path / "full" / "state.npz") as a, \
+            np.load(tmp_path / "cut" / "state.npz") as b:
+        for k in a.files:
+            if k.startswith("pool."):
+                np.testing.assert_array_equal(a[k], b[k], err_msg=k)
