@@ -376,6 +376,14 @@ class MapParams(_Validated):
                                    doc="'opengl' (+Y green: Blender, Unity, Godot, three.js, "
                                    "glTF), 'directx' (-Y green: Unreal), 'paper' (eqs. 30-31)")
     normal_bits: int = param(8, "", 8, 16, "normal map PNG depth (8 or 16)")
+    elongation: float = param(1.0, "", 1.0, 4.0, "length over width of a sliding drop's "
+                              "footprint at the corner threshold Ca* = theta_r^3 / (9 ln "
+                              "(L/l)) (Cox-Voinov, ln(L/l) = 10; theta_r the receding angle): "
+                              "the aspect grows linearly with the capillary number eta U / "
+                              "gamma up to it, at the cap's height and area (so its volume), "
+                              "the tail longer than the front; round at rest (Le Grand, Daerr "
+                              "& Limat 2005: sliding drops grow longer and thinner at constant "
+                              "height); 1: always round")
     wetness_half_life: float = param(2.0, "s", 0.0, 1e6, "wetness left where water passed "
                                      "halves in this time", lo_open=True)
     repaint: str = param("changed", choices=("changed", "all"), doc="'changed': a frame redraws "

@@ -142,6 +142,7 @@ def _windshield(seconds: float = 3.0, fps: float = 30.0, resolution: int = 512) 
                                    "trail_spacing": 15.0, "film_age": 0.5}},
         "environment": {"wind": [0.0, 0.0, DRIVE], "boundary_layer": 0.02, "lift_ratio": 1.0,
                         "kill_plane": 0.3},
+        "maps": {"elongation": 1.6},          # drops running up the glass drawn long
         "bodies": [
             {"name": "windshield", "mesh": "builtin:windshield", "resolution": resolution,
              "rotate": [WINDSHIELD_RAKE, 0, 0], "translate": list(WINDSHIELD_CENTRE),

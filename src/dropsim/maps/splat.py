@@ -1,6 +1,10 @@
 """Splat (paper 3.6): every surface droplet of a body drawn into its atlas as its profile over
 its contact disc.
 
+A sliding drop's footprint is stretched along its velocity (``MapParams.elongation``,
+:func:`footprint_axes`): longer and thinner at the same height as the capillary number grows
+(Le Grand, Daerr & Limat 2005), its area and volume kept, round again when it stops.
+
 The profile is the droplet's spherical cap, or the paper's cone (eqs. 26-29), with the
 footprint measured in metres through J, so droplets on stretched islands come out round on the
 model. The part of a footprint that falls off its island is drawn on the partner island
@@ -28,7 +32,7 @@ PROFILE_CAP = choice_code(MapParams, "profile", "cap")
 PROFILE_PAPER = choice_code(MapParams, "profile", "paper")
 
 __all__ = ["PaintModel", "DropShape", "Footprints", "Splatter", "paint_model", "drop_shape",
-           "find_changes", "splat_droplets"]
+           "find_changes", "splat_droplets", "footprint_axes", "corner_speed"]
 
 
 @wp.struct
@@ -58,9 +62,24 @@ class DropShape:
     cos_theta: float
     radius_law: int
     paper_k: float
+    stretch: float           # MapParams.elongation - 1 (0: round at every speed)
+    ca_speed: float          # m/s: the speed of the corner threshold, gamma Ca* / eta
 
 
-def drop_shape(material, water, surface) -> DropShape:
+#: ln(L / l) of the Cox-Voinov law (the drop's size over the contact line's microscopic cut-off)
+COX_VOINOV_LOG = 10.0
+
+
+def corner_speed(material, water) -> float:
+    """Speed (m/s) at which a sliding drop's rear would form a corner: the capillary number
+    Ca* = theta_r^3 / (9 ln(L/l)) at which the receding dynamic angle of the Cox-Voinov law,
+    theta_d^3 = theta_r^3 - 9 Ca ln(L/l), vanishes (Le Grand, Daerr & Limat 2005 see the
+    corner there), times gamma / eta."""
+    th_r = math.radians(material.receding_angle)
+    return th_r ** 3 / (9.0 * COX_VOINOV_LOG) * water.surface_tension / water.viscosity
+
+
+def drop_shape(material, water, surface, params: MapParams | None = None) -> DropShape:
     """The :class:`DropShape` of droplets on a body of ``material``."""
     th = math.radians(material.contact_angle)
     sh = DropShape()
@@ -69,7 +88,44 @@ def drop_shape(material, water, surface) -> DropShape:
     sh.sin_theta, sh.cos_theta = math.sin(th), math.cos(th)
     sh.radius_law = choice_code(SurfaceParams, "radius_law", surface.radius_law)
     sh.paper_k = surface.paper_radius_per_mass
+    sh.stretch = (params.elongation - 1.0) if params is not None else 0.0
+    sh.ca_speed = corner_speed(material, water)
     return sh
+
+
+def footprint_axes(speed, shape_or_stretch, ca_speed=None):
+    """(front, rear, across) scale factors of a sliding drop's footprint (host twin of
+    :func:`wp_footprint_axes`; ``shape_or_stretch`` a DropShape, or its ``stretch`` with
+    ``ca_speed`` given). Its aspect, length over width, is A = 1 + stretch min(speed /
+    ca_speed, 1): 1 at rest, growing linearly with the capillary number up to the corner
+    threshold (corners and pearls past it are not drawn). The footprint is two half-ellipses
+    on the drop's direction, with semi-axes a front and a rear along it and a / across
+    across it (a the round footprint's contact radius): across = sqrt(A), front + rear =
+    2 sqrt(A), the rear longer by TAIL of the stretch (a rounded front, a tapering tail).
+    Its area is the round footprint's, so at the cap's height its volume is the drop's."""
+    if ca_speed is None:
+        stretch, ca_speed = shape_or_stretch.stretch, shape_or_stretch.ca_speed
+    else:
+        stretch = shape_or_stretch
+    A = 1.0 + stretch * min(float(speed) / ca_speed, 1.0) if ca_speed > 0 else 1.0
+    sc = math.sqrt(A)
+    k = TAIL * (sc - 1.0) / sc
+    return sc * (1.0 - k), sc * (1.0 + k), sc
+
+
+#: how much longer a sliding drop's tail is than its front, at the aspect's growth
+TAIL = 0.5
+
+
+@wp.func
+def wp_footprint_axes(speed: float, shape: DropShape) -> wp.vec3:
+    """(front, rear, across) of :func:`footprint_axes`."""
+    A = float(1.0)
+    if shape.ca_speed > 0.0:
+        A = 1.0 + shape.stretch * wp.min(speed / shape.ca_speed, 1.0)
+    sc = wp.sqrt(A)
+    k = TAIL * (sc - 1.0) / sc
+    return wp.vec3(sc * (1.0 - k), sc * (1.0 + k), sc)
 
 
 def paint_model(atlas, face_offset: int, device) -> PaintModel:
@@ -124,19 +180,33 @@ def disc_box(pm: PaintModel, c: wp.vec2, J: mat32, a: float) -> wp.vec4i:
 @wp.func
 def splat_disc(pm: PaintModel, c: wp.vec2, J: mat32, isl: int, a: float, Rs: float, h0: float,
                profile: int, box: wp.vec4i, dirty: wp.array2d(dtype=wp.int32), tile: int,
+               t: wp.vec3, axes: wp.vec3,
                height: wp.array2d(dtype=float), cover: wp.array2d(dtype=float)):
     """Draw one contact disc of metric radius a centred at uv c, on the texels of island isl
-    inside ``box`` that lie in dirty tiles."""
+    inside ``box`` that lie in dirty tiles; a sliding drop's (``axes`` (front, rear, across)
+    not 1) is stretched along its direction ``t`` (object space): the distance from the
+    centre measured in the half-ellipse's axes."""
     ju = wp.vec3(J[0, 0], J[1, 0], J[2, 0])
     jv = wp.vec3(J[0, 1], J[1, 1], J[2, 1])
     res = pm.res
+    round_ = axes[2] == 1.0
     for j in range(box[2], box[3] + 1):
         for i in range(box[0], box[1] + 1):
             if pm.island[j, i] != isl or dirty[j // tile, i // tile] == 0:
                 continue
             du = (float(i) + 0.5) / float(res) - c[0]
             dv = (float(j) + 0.5) / float(res) - c[1]
-            d = wp.length(ju * du + jv * dv)
+            o = ju * du + jv * dv
+            d = float(0.0)
+            if round_:
+                d = wp.length(o)
+            else:
+                x = wp.dot(o, t)
+                y2 = wp.max(wp.dot(o, o) - x * x, 0.0)
+                sx = axes[0]
+                if x < 0.0:
+                    sx = axes[1]
+                d = wp.sqrt((x / sx) * (x / sx) + y2 * axes[2] * axes[2])
             if d < a:
                 wp.atomic_max(height, j, i, cap_profile(d, a, Rs, h0, profile))
                 wp.atomic_max(cover, j, i, 1.0)
@@ -176,6 +246,9 @@ class Footprints:
     disc_f: wp.array2d(dtype=wp.int32)
     box: wp.array2d(dtype=wp.vec4i)
     id: wp.array(dtype=wp.int32)
+    # a sliding drop's footprint: its direction (object space) and (front, rear, across)
+    dir: wp.array(dtype=wp.vec3)
+    axes: wp.array(dtype=wp.vec3)
     # strokes: a droplet that moved on its island since the last paint, from its old to its
     # new uv, with its contact radius in uv units (for the wetness it leaves on the way)
     n_strokes: wp.array(dtype=wp.int32)
@@ -235,10 +308,19 @@ def find_changes(pm: PaintModel, shape: DropShape, pool: Pool, full: int, tile: 
         f = pool.face[i] - pm.face_offset
         if f >= 0 and f < pm.n_faces:
             on = 1
+    axes = wp.vec3(1.0)
+    tdir = wp.vec3(0.0)
+    if on == 1 and shape.stretch > 0.0:
+        v = pool.velocity[i]
+        sp = wp.length(v)
+        if sp > 0.0:
+            axes = wp_footprint_axes(sp, shape)
+            tdir = v / sp
     if full == 0 and on == fp.on[i]:
         if on == 0:
             return
-        if pool.uv[i] == fp.uv[i] and pool.mass[i] == fp.mass[i] and f == fp.face[i]:
+        if pool.uv[i] == fp.uv[i] and pool.mass[i] == fp.mass[i] and f == fp.face[i] and \
+                axes == fp.axes[i] and tdir == fp.dir[i]:
             return
     if fp.on[i] == 1:
         for k in range(3):
@@ -272,8 +354,11 @@ def find_changes(pm: PaintModel, shape: DropShape, pool: Pool, full: int, tile: 
     fp.uv[i] = c
     fp.mass[i] = pool.mass[i]
     fp.face[i] = f
+    fp.axes[i] = axes
+    fp.dir[i] = tdir
+    # (the windows and the seams' search reach the footprint's longest semi-axis)
     a = wp_contact_radius(pool.mass[i], shape.rho, shape.cap_factor, shape.sin_theta,
-                          shape.radius_law, shape.paper_k)
+                          shape.radius_law, shape.paper_k) * wp.max(axes[1], 1.0)
     J = pm.face_J[f]
     fp.disc_c[i, 0] = c
     fp.disc_f[i, 0] = f
@@ -336,7 +421,7 @@ def splat_droplets(pm: PaintModel, shape: DropShape, profile: int, fp: Footprint
             Rs = a / shape.sin_theta
             h0 = Rs * (1.0 - shape.cos_theta)
         splat_disc(pm, fp.disc_c[i, k], pm.face_J[f], pm.face_island[f], a, Rs, h0, profile,
-                   box, dirty, tile, height, cover)
+                   box, dirty, tile, fp.dir[i], fp.axes[i], height, cover)
 
 
 #: the wet film a moving droplet leaves: its peak (a film, a little less than where water
@@ -447,6 +532,8 @@ class Splatter:
         fp.disc_f = wp.full((capacity, 3), -1, dtype=wp.int32, device=d)
         fp.box = wp.zeros((capacity, 3), dtype=wp.vec4i, device=d)
         fp.id = wp.full(capacity, -1, dtype=wp.int32, device=d)
+        fp.dir = wp.zeros(capacity, dtype=wp.vec3, device=d)
+        fp.axes = wp.full(capacity, wp.vec3(1.0), dtype=wp.vec3, device=d)
         fp.n_strokes = wp.zeros(1, dtype=wp.int32, device=d)
         fp.stroke = wp.zeros(capacity, dtype=wp.vec4, device=d)
         fp.stroke_r = wp.zeros(capacity, dtype=float, device=d)
