@@ -317,6 +317,17 @@ class Scene:
         self.emitters.append(emitter)
         return emitter
 
+    def set_heat(self, body, image, rate: float):
+        """A heated zone (a heated windshield's grid, a warm hand): ``image`` (R, R) of values
+        in [0, 1] over the body's atlas, rows by v (row 0 at v = 0: flip a picture, whose top
+        row is v = 1), adds ``rate`` x image kg/(m s) to the evaporation of the body's drops
+        there (dm/dt = -k a, the law of ``SurfaceParams.evaporation``); None removes it. With
+        a heated zone no droplet sleeps. The WebGPU engine has no heated zones yet."""
+        if self.engine == "wgpu" and image is not None:
+            raise ParameterError("heated zones are not in the WebGPU engine yet: run this "
+                                 "scene on the Warp engine (--device cpu or cuda)")
+        self.builder.set_heat(self.body(body).index, image, rate)
+
     def add_wiper(self, wiper):
         """Add a :class:`dropsim.wipers.Wiper` (its ``body`` a name or index of this scene's
         bodies); it pushes droplets from the next step on, and the painters made after it

@@ -243,9 +243,11 @@ class StepParamsCache:
         self._key = self._sp = None
 
     def get(self, model, control, dt) -> M.StepParams:
-        key = (dt, model.params, model.water, control.environment)
+        key = (dt, model.params, model.water, control.environment, model.heated)
         if self._key != key:
             self._sp = M.step_params(model.params, model.water, control.environment, dt)
+            if model.heated:          # (a sleeping droplet would not evaporate in the heat)
+                self._sp.sleep = 0
             self._key = key
         return self._sp
 

@@ -153,6 +153,7 @@ class SceneModel:
     air_bodies: M.AirBodies
     no_uv: object = field(repr=False)      # corner tables while there is no body
     no_nrm: object = field(repr=False)
+    heated: bool = False                   # a body has a heated zone (no droplet sleeps)
 
     def corner_tables(self):
         """(corner uv, corner normal) of every face, as the air step ray-casts them."""
@@ -205,6 +206,7 @@ class ModelBuilder:
         self.params, self.water = params, water
         self.bodies: list[Body] = []
         self.materials: list[Material] = []
+        self.heats: list = []              # per body None or (image, rate): heated zones
         self._model = None
         self._geometry = self._structs = None
         self._geometry_version = self._structs_version = 0
@@ -231,6 +233,7 @@ class ModelBuilder:
                     wp_mesh=mesh_bvh(atlas, self.device), _motion=motion, _builder=self)
         self.bodies.append(body)
         self.materials.append(material)
+        self.heats.append(None)
         control.motions.append(motion)
         self._stale_geometry = self._stale_materials = True
         self._model = None
@@ -244,6 +247,30 @@ class ModelBuilder:
             self.materials[index] = material
             self._stale_materials = True
             self._model = None
+
+    def set_heat(self, index: int, image, rate: float):
+        """A heated zone on body ``index``: ``image`` (R, R) in [0, 1], rows by v (row 0 at
+        v = 0; a file's top row is v = 1), adding ``rate`` x image kg/(m s) to the
+        evaporation there; None removes it."""
+        if image is None:
+            heat = None
+        else:
+            img = np.asarray(image, dtype=np.float32)
+            if img.ndim != 2 or img.shape[0] != img.shape[1] or img.shape[0] < 1:
+                raise ParameterError(f"heat image of shape {img.shape}: give a square (R, R) "
+                                     "image of values in [0, 1]")
+            if not np.isfinite(img).all() or img.min() < 0.0 or img.max() > 1.0:
+                raise ParameterError("heat image: its values must be finite and in [0, 1] "
+                                     f"(they are in [{float(np.nanmin(img)):.4g}, "
+                                     f"{float(np.nanmax(img)):.4g}])")
+            if isinstance(rate, bool) or not isinstance(rate, (int, float)) or \
+                    not np.isfinite(rate) or not 0.0 <= rate <= 1.0:
+                raise ParameterError(f"heat rate={rate!r}: must be a number in [0, 1] "
+                                     "kg/(m s) (the evaporation added where the image is 1)")
+            heat = (img, float(rate))
+        self.heats[index] = heat
+        self._stale_materials = True
+        self._model = None
 
     def set_params(self, params: SurfaceParams):
         if not isinstance(params, SurfaceParams):
@@ -272,7 +299,7 @@ class ModelBuilder:
             self._stale_geometry = False
             self._geometry_version += 1
         if self._stale_materials:
-            self._structs = (M.pack_materials(self.materials, self.device)
+            self._structs = (M.pack_materials(self.materials, self.device, self.heats)
                              if self.bodies else None)
             self._stale_materials = False
             self._structs_version += 1
@@ -281,7 +308,8 @@ class ModelBuilder:
                                  bodies=tuple(self.bodies), materials=tuple(self.materials),
                                  params=self.params, water=self.water, surface=self._geometry,
                                  body_structs=self._structs, air_bodies=self._air,
-                                 no_uv=self._no_uv, no_nrm=self._no_nrm)
+                                 no_uv=self._no_uv, no_nrm=self._no_nrm,
+                                 heated=any(h is not None for h in self.heats))
         return self._model
 
 

@@ -189,6 +189,13 @@ class BodySpec:
                                     unit="m/s", length=1e4)
     material: Material = field(default_factory=Material, metadata={
         "doc": "[bodies.material]: see Material", "type": "table"})
+    heat: str | None = field(default=None, metadata={
+        "doc": "a heated zone: a square greyscale PNG over the body's atlas (top row v = 1, "
+               "as its maps), relative to the scene file; white adds heat_rate to the "
+               "evaporation there (not on the WebGPU engine)", "type": "string",
+        "shown": "none"})
+    heat_rate: float = param(2e-6, "kg/(m s)", 0.0, 1.0, "evaporation added where the heat "
+                             "image is white: dm/dt = -(evaporation + heat_rate x image) a")
     look: str = param("opaque", choices=("opaque", "glass"), doc="how `dropsim render` draws "
                       "it: 'opaque', or 'glass' (a clear pane: the scene behind shows through, "
                       "its drops are lenses)")
@@ -323,6 +330,15 @@ def _body(w, i, b, base, taken) -> BodySpec:
                              "the scene file")
         return str(p)
 
+    def heat(where, h):
+        if not isinstance(h, str) or not h or "\x00" in h:
+            raise SceneError(f"{where}={short(h)}: must be a PNG file's path")
+        p = Path(h) if Path(h).is_absolute() else base / h
+        if not p.is_file():
+            raise SceneError(f"{where}={short(h)}: no such file ({p}); paths are relative to "
+                             "the scene file")
+        return str(p)
+
     def scale(where, v):
         if not isinstance(v, list):
             return v                                  # one number: checked as the field
@@ -354,7 +370,7 @@ def _body(w, i, b, base, taken) -> BodySpec:
     given = {**b, "name": _safe(f"{w}.name", b.get("name", f"body{i}"))}
     per_axis = isinstance(b.get("scale"), list)
     bs = _table(w, BodySpec, {**given, "scale": 1.0} if per_axis else given,
-                hooks={"mesh": mesh, "keyframes": keyframes})
+                hooks={"mesh": mesh, "keyframes": keyframes, "heat": heat})
     if per_axis:
         bs.scale = scale(f"{w}.scale", b["scale"])
     if bs.keyframes is not None and bs.angular_velocity is not None:
@@ -500,7 +516,12 @@ def build_scene(spec: SceneSpec, device=None):
     sc = Scene(capacity=spec.capacity, params=spec.surface, environment=spec.environment,
                water=spec.water, device=device, seed=spec.seed)
     for b, atlas, tf in build_bodies(spec):
-        sc.add_body(atlas, transform=tf, material=b.material, name=b.name)
+        body = sc.add_body(atlas, transform=tf, material=b.material, name=b.name)
+        if b.heat is not None:
+            try:
+                sc.set_heat(body, heat_image(b.heat), b.heat_rate)
+            except ValueError as exc:
+                raise SceneError(f"{b.name}.heat: {exc}") from None
     for kind, kw in spec.emitters:
         sc.add_emitter(_make_emitter(kind, copy.deepcopy(kw)))
     from ..wipers import Wiper
@@ -515,6 +536,23 @@ def build_scene(spec: SceneSpec, device=None):
     except ValueError as exc:
         raise SceneError(str(exc)) from None
     return sc
+
+
+def heat_image(path) -> "np.ndarray":
+    """A heat image file as (R, R) float32 in [0, 1], rows by v (a PNG's top row is v = 1):
+    greyscale, or the mean of its colour channels (alpha ignored)."""
+    import numpy as np
+
+    from ..base.files import read_png
+
+    a, bits = read_png(path, flip=True)
+    a = a.astype(np.float32) / float(2 ** bits - 1)
+    if a.ndim == 3:
+        a = a[..., :3].mean(axis=2) if a.shape[2] >= 3 else a[..., 0]
+    if a.shape[0] != a.shape[1]:
+        raise ValueError(f"{path}: {a.shape[1]} x {a.shape[0]} pixels; a heat image must be "
+                         "square (it covers the body's square atlas)")
+    return a
 
 
 def build_bodies(spec: SceneSpec):

@@ -31,10 +31,11 @@ def evaporated_mass(k, a, dt):
 
 
 @wp.func
-def evaporate(i: int, a: float, sp: StepParams, pool: Pool) -> int:
-    """One step of evaporation of droplet i of contact radius a; 0 if it is gone."""
+def evaporate(i: int, a: float, k: float, sp: StepParams, pool: Pool) -> int:
+    """One step of evaporation at rate k (kg/(m s)) of droplet i of contact radius a; 0 if it
+    is gone."""
     m = pool.mass[i]
-    dm = wp.float64(sp.evaporation * a * sp.dt)
+    dm = wp.float64(k * a * sp.dt)
     if m - dm < wp.float64(sp.min_mass):
         pool.evaporated[i] = pool.evaporated[i] + m
         free_slot(pool, i)

@@ -80,6 +80,12 @@ class BodyState:
     delta_cos: wp.array(dtype=float)        # pinning * (cos theta_r - cos theta_a)
     beta: wp.array(dtype=float)
     adhesion: wp.array(dtype=float)
+    # heated zones: each body's texture of extra evaporation (kg/(m s) at 1), flattened into
+    # heat_tex at heat_off (-1: none), heat_res texels a side, scaled by heat_rate
+    heat_off: wp.array(dtype=wp.int32)
+    heat_res: wp.array(dtype=wp.int32)
+    heat_rate: wp.array(dtype=float)
+    heat_tex: wp.array(dtype=float)
 
 
 @wp.struct
@@ -216,9 +222,10 @@ def _f32(a, dtype, device):
     return wp.array(np.asarray(a, np.float32), dtype=dtype, device=device)
 
 
-def pack_materials(materials, device) -> BodyState:
+def pack_materials(materials, device, heats=None) -> BodyState:
     """A :class:`BodyState` for bodies with these materials (frames zero until
-    :func:`write_frames`)."""
+    :func:`write_frames`); ``heats``: per body None or (image (R, R) float32 in [0, 1], rows
+    by v, rate kg/(m s))."""
     B = len(materials)
     cols = {k: np.zeros(B) for k in ("mu_k", "mu_s", "cap", "sin", "cos", "th", "dc", "beta",
                                      "adh")}
@@ -242,7 +249,32 @@ def pack_materials(materials, device) -> BodyState:
     bs.cos_theta, bs.theta = _f32(cols["cos"], float, device), _f32(cols["th"], float, device)
     bs.delta_cos, bs.beta = _f32(cols["dc"], float, device), _f32(cols["beta"], float, device)
     bs.adhesion = _f32(cols["adh"], float, device)
+    off, res, rate, tex, n = np.full(B, -1), np.zeros(B), np.zeros(B), [], 0
+    for i, h in enumerate(heats or [None] * B):
+        if h is None:
+            continue
+        img, r = h
+        off[i], res[i], rate[i] = n, img.shape[0], r
+        tex.append(np.asarray(img, np.float32).reshape(-1))
+        n += img.size
+    bs.heat_off = wp.array(off.astype(np.int32), dtype=wp.int32, device=device)
+    bs.heat_res = wp.array(res.astype(np.int32), dtype=wp.int32, device=device)
+    bs.heat_rate = _f32(rate, float, device)
+    bs.heat_tex = _f32(np.concatenate(tex) if tex else np.zeros(1), float, device)
     return bs
+
+
+@wp.func
+def heat_at(bs: BodyState, body: int, uv: wp.vec2) -> float:
+    """The extra evaporation rate (kg/(m s)) of a heated zone at uv on a body (0: none): its
+    texture's nearest texel, times its rate."""
+    o = bs.heat_off[body]
+    if o < 0:
+        return 0.0
+    R = bs.heat_res[body]
+    i = wp.clamp(int(uv[0] * float(R)), 0, R - 1)
+    j = wp.clamp(int(uv[1] * float(R)), 0, R - 1)
+    return bs.heat_rate[body] * bs.heat_tex[o + j * R + i]
 
 
 def write_frames(bs: BodyState, frames):

@@ -13,7 +13,7 @@ from ..backend import warp
 from .convert import detach
 from .evaporate import evaporate, join_film
 from .forces import wp_friction, wp_normal_force, wp_pinning_hold, wp_wind_drag
-from .model import BodyState, StepParams, SurfaceModel, body_contact_radius
+from .model import BodyState, StepParams, SurfaceModel, body_contact_radius, heat_at
 from .pool import PINNED, SLEEP, SURFACE, Pool
 from .trails import TrailRequests
 from .walk import (LEFT_BORDER, face_bary, interp_normal, keep_speed_tangent, normal_curvature,
@@ -198,8 +198,9 @@ def integrate_surface(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: 
         pool.flags[i] = pool.flags[i] & ~SLEEP
     # evaporation (diffusion-limited: dm/dt = -k a); the slot is freed when it is used up
     a = body_contact_radius(pool.mass[i], body, bs, sp)
-    if sp.evaporation > 0.0:
-        if evaporate(i, a, sp, pool) == 0:
+    k_ev = sp.evaporation + heat_at(bs, body, p)           # (a heated zone adds to it)
+    if k_ev > 0.0:
+        if evaporate(i, a, k_ev, sp, pool) == 0:
             return
         a = body_contact_radius(pool.mass[i], body, bs, sp)
     m = pool.mass[i]

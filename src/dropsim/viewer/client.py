@@ -63,6 +63,8 @@ def client_scene(spec) -> tuple[dict, list[str]]:
                      "still")
     if spec.wipers:
         notes.append("wipers are not in the page's engine yet: left out")
+    if any(b2.heat for b2 in spec.bodies):
+        notes.append("heated zones are not in the page's engine yet: left out")
     rain = []
     for kind, kw in spec.emitters:
         if kind == "rain":        # (an endless rain's stop = inf is the default: left out)
