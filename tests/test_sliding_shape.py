@@ -91,3 +91,18 @@ def test_without_elongation_the_footprint_is_round_at_any_speed_and_wgpu_says_it
     with pytest.raises(ParameterError, match="elongation=1.8: sliding drops' stretched "
                                              "footprints are not in the wgpu maps"):
         footprint(U, backend="wgpu")
+
+
+def test_on_the_webgpu_engine_stretched_footprints_are_painted_by_the_cpu_maps():
+    """A scene of the WebGPU engine paints with the wgpu maps, unless its footprints stretch:
+    then its painter takes the CPU's maps (the wgpu maps lack them) instead of refusing."""
+    from dropsim.webgpu.engine import EngineError
+
+    try:
+        sc = Scene(capacity=4, device="wgpu")
+    except EngineError as exc:
+        pytest.skip(f"no WebGPU adapter here: {exc}")
+    b = sc.add_body(baked("plane", 64, size=0.05, n=4)[1], material=MAT)
+    assert Painter.for_body(sc, b)._backend() == "wgpu"
+    p = Painter.for_body(sc, b, MapParams(elongation=1.5))
+    assert p._backend() == "numpy"

@@ -111,10 +111,12 @@ class Painter:
     @classmethod
     def for_body(cls, scene, body, params: MapParams | None = None) -> "Painter":
         """The painter of one body of a scene (a Body, its index or its name). On a scene of
-        the WebGPU engine (``Scene(device="wgpu")``) the maps' "auto" backend is "wgpu"."""
+        the WebGPU engine (``Scene(device="wgpu")``) the maps' "auto" backend is "wgpu" (with
+        ``elongation`` other than 1, which the wgpu maps lack, the CPU's)."""
         b = scene.body(body)
         params = params or MapParams()
-        if getattr(scene, "engine", "warp") == "wgpu" and params.backend == "auto":
+        if getattr(scene, "engine", "warp") == "wgpu" and params.backend == "auto" and \
+                params.elongation == 1.0:       # (stretched footprints: the CPU's maps)
             import dataclasses
 
             params = dataclasses.replace(params, backend="wgpu")
