@@ -558,6 +558,10 @@ export class Simulation {
     this.surface = makeParams("surface", opts.surface);
     this.environment = makeParams("environment", opts.environment);
     this.maps = makeParams("maps", opts.maps);
+    if (this.maps.elongation !== 1) {
+      throw new DropsimError(`MapParams.elongation=${short(this.maps.elongation)}: sliding drops' ` +
+        "stretched footprints are not in the page yet; give 1 (round)");
+    }
     this.rotate = checkVec("rotate", opts.rotate, 3, 1e6);
     this.tilt = checkVec("tilt", opts.tilt, 2, 90);
     this.translate = checkVec("translate", opts.translate, 3, 1e6);

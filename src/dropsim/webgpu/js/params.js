@@ -260,6 +260,19 @@ export default {
    },
    {
     "auto": "",
+    "default": 1.0,
+    "doc": "length over width of a sliding drop's footprint at the corner threshold Ca* = theta_r^3 / (9 ln (L/l)) (Cox-Voinov, ln(L/l) = 10; theta_r the receding angle): the aspect grows linearly with the capillary number eta U / gamma up to it, at the cap's height and area (so its volume), the tail longer than the front; round at rest (Le Grand, Daerr & Limat 2005: sliding drops grow longer and thinner at constant height); 1: always round",
+    "hi": 4.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 1.0,
+    "lo_open": false,
+    "name": "elongation",
+    "unit": ""
+   },
+   {
+    "auto": "",
     "default": 2.0,
     "doc": "wetness left where water passed halves in this time",
     "hi": 1000000.0,
