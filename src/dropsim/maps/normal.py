@@ -126,7 +126,7 @@ def gradient_frame_texels(on: wp.array(dtype=wp.int32), tri: wp.array(dtype=wp.i
     g01 = T[0] * Pf[1, 0] + T[1] * Pf[1, 1] + T[2] * Pf[1, 2]
     g10 = B[0] * Pf[0, 0] + B[1] * Pf[0, 1] + B[2] * Pf[0, 2]
     g11 = B[0] * Pf[1, 0] + B[1] * Pf[1, 1] + B[2] * Pf[1, 2]
-    out[k] = wp.vec4(wp.float32(g00), wp.float32(g01), wp.float32(g10), wp.float32(g11))
+    out[t] = wp.vec4(wp.float32(g00), wp.float32(g01), wp.float32(g10), wp.float32(g11))
 
 
 def gradient_frames(atlas, chunk: int = 1 << 20, device="cpu") -> np.ndarray:
@@ -147,16 +147,24 @@ def gradient_frames(atlas, chunk: int = 1 << 20, device="cpu") -> np.ndarray:
     J3[:, :, :2] = a.jacobian
     P3 = np.zeros((F, 3, 3))
     P3[:, :2, :] = pinv_jacobian(a.jacobian)
-    d = device
-    out = wp.zeros(len(on), dtype=wp.vec4, device=d)
+    d = wp.get_device(device)
+    # on the host the kernel reads the atlas's arrays and writes G where they are (no copies
+    # of 4096^2 images); on a GPU they go up and G comes back
+    host = d.is_cpu
+    tri = np.ascontiguousarray(a.tri.reshape(-1), np.int32)
+    nrm = np.ascontiguousarray(a.normal.reshape(-1, 3), np.float32)
+    out = (wp.array(G.reshape(-1, 4), dtype=wp.vec4, device=d, copy=False) if host else
+           wp.zeros(R * R, dtype=wp.vec4, device=d))
     wp.launch(gradient_frame_texels, dim=len(on), inputs=[
         wp.array(on, dtype=wp.int32, device=d),
-        wp.array(a.tri.reshape(-1).astype(np.int32), dtype=wp.int32, device=d),
-        wp.array(np.ascontiguousarray(a.normal.reshape(-1, 3), np.float32), dtype=wp.vec3,
-                 device=d),
+        wp.array(tri, dtype=wp.int32, device=d, copy=not host),
+        wp.array(nrm, dtype=wp.vec3, device=d, copy=not host),
         wp.array(J3, dtype=wp.mat33d, device=d), wp.array(P3, dtype=wp.mat33d, device=d)],
         outputs=[out], device=d)
-    G[on] = out.numpy().reshape(-1, 2, 2)
+    if not host:
+        G[:] = out.numpy().reshape(-1, 2, 2)
+    else:
+        wp.synchronize_device(d)
     return G.reshape(R, R, 2, 2)
 
 
