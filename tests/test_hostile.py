@@ -286,17 +286,21 @@ def test_ctrl_c_while_the_workers_start_stops_the_sweep(tmp_path, when):
     """A Ctrl-C pressed while the local cluster starts is not lost (the workers start with
     SIGINT ignored, which once made this process ignore it too): the sweep stops as soon
     as the cluster is up, having written nothing. ``before``: pressed before any worker
-    process exists; ``spawning``: as soon as the first worker process appears (a fixed wait
-    was before the workers on a slow machine and after them on a fast one)."""
+    process exists; ``spawning``: as soon as the first worker process is forked (a third
+    process in the tree, after multiprocessing's resource tracker and fork server: a fixed
+    wait was before the workers on a slow machine and after them on a fast one). Not
+    covered: a Ctrl-C in the few milliseconds while the fork server itself starts, when this
+    process ignores SIGINT so that the server and the workers it forks inherit the ignore;
+    that one is lost (press it again)."""
     import psutil
 
     p, out = _long_sweep(tmp_path)
     assert "variants of s.toml" in p.stdout.readline()        # run_sweep is next
     if when == "spawning":
         me, t0 = psutil.Process(p.pid), time.time()
-        while not me.children(recursive=True) and time.time() - t0 < 60:
+        while len(me.children(recursive=True)) < 3 and time.time() - t0 < 60:
             time.sleep(0.01)
-        assert me.children(recursive=True), "no worker process started within 60 s"
+        assert len(me.children(recursive=True)) >= 3, "no worker forked within 60 s"
     text, took = _ctrl_c(p)
     assert p.returncode == 130, text
     assert took < 60, took

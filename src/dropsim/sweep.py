@@ -593,8 +593,9 @@ def _local_cluster(n: int, memory_limit):
     """A LocalCluster of ``n`` single-threaded worker processes that ignore Ctrl-C. A Ctrl-C
     in a terminal reaches the whole process group; this process alone handles it, and stops
     the workers. They are forked from multiprocessing's fork server, started with SIGINT
-    ignored, which every worker forked from it inherits; this process keeps its own handler
-    meanwhile (see :func:`run_sweep`)."""
+    ignored, which every worker forked from it inherits; this process ignores SIGINT only
+    while the fork server starts (a Ctrl-C in those milliseconds is lost) and has its own
+    handler again before the workers are forked (see :func:`run_sweep`)."""
     import logging
     import multiprocessing.forkserver
 
