@@ -336,21 +336,7 @@ class Scene:
 
         if not isinstance(wiper, Wiper):
             raise TypeError(f"add_wiper takes a dropsim.wipers.Wiper, not {type(wiper).__name__}")
-        body = self.body(wiper.body)
-        a = body.atlas
-        v = np.asarray(a.position[a.mask], float) - np.asarray(wiper.pivot, float)  # texels
-        bw = BoundWiper.bind(wiper, body)
-        along = v @ bw.axis
-        rho = np.linalg.norm(v - np.outer(along, bw.axis), axis=1)
-        lo, hi = wiper.radii
-        reach = np.linalg.norm(v, axis=1).min()
-        # (the blade follows the surface, curved or not; it must reach it within an arm)
-        if not ((rho >= lo) & (rho <= hi) & (np.abs(along) <= wiper.arm)).any():
-            raise ValueError(f"Wiper: its blade (radii {lo:.4g} to {hi:.4g} m from the pivot "
-                             f"{tuple(float(x) for x in wiper.pivot)}) never meets the body "
-                             f"{body.name!r} (its surface is {reach:.4g} m from the pivot at "
-                             "the nearest); pivot, arm and blade are in the body's object "
-                             "space, in metres")
+        bw = BoundWiper.bind(wiper, self.body(wiper.body))
         self.wipers.append(bw)
         return bw
 

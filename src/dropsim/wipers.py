@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .backend import host_write, warp
-from .maps.wipe import TexelWipe
+from .maps.wipe import TexelWipe, about_pivot
 from .params import ParameterError, check, param, short, vector
 from .physics.convert import detach
 from .physics.model import BodyState, StepParams, SurfaceModel, body_contact_radius
@@ -88,19 +88,16 @@ class Wiper:
 
 
 def wiper_angle(w: Wiper, t):
-    """The blade's angle from rest (rad) at time(s) t: a stroke out and back each cycle (a
-    float for a float)."""
-    if isinstance(t, (int, float)):
-        if t < w.start:
-            return 0.0
-        tau = math.fmod(t - w.start, w.period + w.pause)
-        phase = min(tau / w.period, 1.0)
-        return math.radians(w.sweep) * 0.5 * (1.0 - math.cos(2.0 * math.pi * phase))
-    t = np.asarray(t, float)
-    tau = np.mod(t - w.start, w.period + w.pause)
-    phase = np.clip(tau / w.period, 0.0, 1.0)
-    phi = math.radians(w.sweep) * 0.5 * (1.0 - np.cos(2.0 * np.pi * phase))
-    return np.where(t < w.start, 0.0, phi)
+    """The blade's angle from rest (rad) at time t (a float; an array of them for an array of
+    times): a stroke out and back each cycle. (Plain floats: the wipe stage asks twice a step
+    for each blade.)"""
+    if not isinstance(t, (int, float)):
+        return np.array([wiper_angle(w, float(x)) for x in np.ravel(t)]).reshape(np.shape(t))
+    if t < w.start:
+        return 0.0
+    tau = math.fmod(t - w.start, w.period + w.pause)
+    phase = min(tau / w.period, 1.0)
+    return math.radians(w.sweep) * 0.5 * (1.0 - math.cos(2.0 * math.pi * phase))
 
 
 def _frame(w: Wiper, axis):
@@ -319,8 +316,21 @@ class BoundWiper:
 
     @classmethod
     def bind(cls, w: Wiper, body, scene=None) -> "BoundWiper":
-        """``body``: the scene's Body the blade wipes."""
+        """``body``: the scene's Body the blade wipes; a ValueError if the blade never meets
+        its surface."""
         a, e1, e2 = wiper_frame(w, body.atlas, body.wp_mesh)
+        atlas = body.atlas
+        texels = atlas.position[atlas.mask]
+        along, _, rho = about_pivot(texels, w.pivot, a)
+        lo, hi = w.radii
+        # (the blade follows the surface, curved or not; it must reach it within an arm)
+        if not ((rho >= lo) & (rho <= hi) & (np.abs(along) <= w.arm)).any():
+            reach = np.linalg.norm(texels - np.asarray(w.pivot, float), axis=1).min()
+            raise ValueError(f"Wiper: its blade (radii {lo:.4g} to {hi:.4g} m from the pivot "
+                             f"{tuple(float(x) for x in w.pivot)}) never meets the body "
+                             f"{body.name!r} (its surface is {reach:.4g} m from the pivot at "
+                             "the nearest); pivot, arm and blade are in the body's object "
+                             "space, in metres")
         p = WipeParams()
         p.body = body.index
         p.pivot, p.axis = wp.vec3(*w.pivot), wp.vec3(*a)

@@ -319,25 +319,23 @@ def _body(w, i, b, base, taken) -> BodySpec:
     """A ``[[bodies]]`` table: its mesh found, its name free, its scale one number or three,
     its keyframes walked as :class:`Keyframe` tables."""
 
+    def located(where, v, there):
+        """The file ``v`` names, relative to the scene file, if ``there(path)``."""
+        p = Path(v) if Path(v).is_absolute() else base / v
+        if not there(p):
+            raise SceneError(f"{where}={short(v)}: no such file ({p}); paths are relative to "
+                             "the scene file")
+        return str(p)
+
     def mesh(where, m):
         if not isinstance(m, str) or not m or "\x00" in m:
             raise SceneError(f"{where}={short(m)}: must be a file path or builtin:NAME")
-        if m.startswith("builtin:"):
-            return m
-        p = Path(m) if Path(m).is_absolute() else base / m
-        if not p.exists():
-            raise SceneError(f"{where}={short(m)}: no such file ({p}); paths are relative to "
-                             "the scene file")
-        return str(p)
+        return m if m.startswith("builtin:") else located(where, m, Path.exists)
 
     def heat(where, h):
         if not isinstance(h, str) or not h or "\x00" in h:
             raise SceneError(f"{where}={short(h)}: must be a PNG file's path")
-        p = Path(h) if Path(h).is_absolute() else base / h
-        if not p.is_file():
-            raise SceneError(f"{where}={short(h)}: no such file ({p}); paths are relative to "
-                             "the scene file")
-        return str(p)
+        return located(where, h, Path.is_file)
 
     def scale(where, v):
         if not isinstance(v, list):

@@ -94,7 +94,6 @@ class Painter:
         self._G = gradient_planes(gradient_frames(a))
         self._wet = np.zeros((R, R), np.float32)
         self.wipes = []            # .wipe.TexelWipe: blades that clear the wetness
-        self._frame_time = None
         self._st = None
         self._wp_cache = None
         self._wgpu = None
@@ -176,9 +175,8 @@ class Painter:
         :class:`~dropsim.physics.snapshot.SnapshotPool` (a frame painted while the scene steps
         the next one, :class:`PaintAhead`). ``frame_time``: the frame's time (s), for the wipers'
         pass over the wetness over the ``dt_frame`` before it (no wiping without it)."""
-        self._frame_time = frame_time
         if self._backend() == "wgpu":
-            return self._paint_wgpu(dt_frame, timings, copy, source)
+            return self._paint_wgpu(dt_frame, timings, copy, source, frame_time)
         t0 = time.perf_counter()
         full = self.params.repaint == "all"
         hw, cw = self.splatter.update(self.pool if source is None else source, full=full)
@@ -214,7 +212,7 @@ class Painter:
             H, C, N = passes()
             strokes()
         t2 = time.perf_counter()
-        self._wipe(dt_frame)
+        self._wipe(dt_frame, frame_time)
         self._wet_over(C)
         took["wetness+gutter"] += time.perf_counter() - t2
         if copy:
@@ -227,10 +225,10 @@ class Painter:
                 timings[k] = timings.get(k, 0.0) + v
         return fm
 
-    def _wipe(self, dt_frame):
-        """The wipers' blades over the wetness, over the frame that ends at its time."""
-        t = self._frame_time
-        if t is None or not self.wipes:
+    def _wipe(self, dt_frame, t):
+        """The wipers' blades over the wetness, over the frame of ``dt_frame`` that ends at
+        time t (None: not known, no wiping)."""
+        if t is None:
             return
         for w in self.wipes:
             w.apply(self._wet, t - dt_frame, t)
@@ -253,7 +251,7 @@ class Painter:
                           MapPasses(self.atlas, self.gutter_src, self._G, self.params))
         return self._wgpu
 
-    def _paint_wgpu(self, dt_frame, timings, copy, source):
+    def _paint_wgpu(self, dt_frame, timings, copy, source, frame_time):
         """:meth:`paint` with every stage a WGSL program: the splat (drawn afresh), the
         bridge and the normals, the strokes; the gutter and the wetness's max as the other
         engines do them."""
@@ -266,7 +264,7 @@ class Painter:
         t2 = time.perf_counter()
         age_wetness(self._wet, None, dt_frame, self.params.wetness_half_life)
         splat.strokes(self._wet)
-        self._wipe(dt_frame)
+        self._wipe(dt_frame, frame_time)
         self._wet_over(C)
         t3 = time.perf_counter()
         if timings is not None:

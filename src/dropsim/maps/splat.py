@@ -93,20 +93,16 @@ def drop_shape(material, water, surface, params: MapParams | None = None) -> Dro
     return sh
 
 
-def footprint_axes(speed, shape_or_stretch, ca_speed=None):
+def footprint_axes(speed, stretch, ca_speed):
     """(front, rear, across) scale factors of a sliding drop's footprint (host twin of
-    :func:`wp_footprint_axes`; ``shape_or_stretch`` a DropShape, or its ``stretch`` with
-    ``ca_speed`` given). Its aspect, length over width, is A = 1 + stretch min(speed /
+    :func:`wp_footprint_axes`; ``stretch`` and ``ca_speed`` as in :class:`DropShape`). Its
+    aspect, length over width, is A = 1 + stretch min(speed /
     ca_speed, 1): 1 at rest, growing linearly with the capillary number up to the corner
     threshold (corners and pearls past it are not drawn). The footprint is two half-ellipses
     on the drop's direction, with semi-axes a front and a rear along it and a / across
     across it (a the round footprint's contact radius): across = sqrt(A), front + rear =
     2 sqrt(A), the rear longer by TAIL of the stretch (a rounded front, a tapering tail).
     Its area is the round footprint's, so at the cap's height its volume is the drop's."""
-    if ca_speed is None:
-        stretch, ca_speed = shape_or_stretch.stretch, shape_or_stretch.ca_speed
-    else:
-        stretch = shape_or_stretch
     A = 1.0 + stretch * min(float(speed) / ca_speed, 1.0) if ca_speed > 0 else 1.0
     sc = math.sqrt(A)
     k = TAIL * (sc - 1.0) / sc

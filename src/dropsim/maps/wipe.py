@@ -6,7 +6,16 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["TexelWipe"]
+__all__ = ["TexelWipe", "about_pivot"]
+
+
+def about_pivot(points, pivot, axis):
+    """Object-space points about a wiper's pivot: (along, across, rho), each point's offset
+    along the unit ``axis``, its part across it (n, 3) and that part's length."""
+    rel = np.asarray(points, float) - np.asarray(pivot, float)
+    along = rel @ axis
+    ra = rel - np.outer(along, axis)
+    return along, ra, np.linalg.norm(ra, axis=1)
 
 
 class TexelWipe:
@@ -18,10 +27,7 @@ class TexelWipe:
     def __init__(self, angle, pivot, axis, e1, e2, radii, streaks, atlas):
         self.angle = angle
         on = np.flatnonzero(atlas.mask.reshape(-1))
-        P = atlas.position.reshape(-1, 3)[on].astype(float)
-        rel = P - np.asarray(pivot, float)
-        ra = rel - np.outer(rel @ axis, axis)
-        rho = np.linalg.norm(ra, axis=1)
+        _, ra, rho = about_pivot(atlas.position.reshape(-1, 3)[on], pivot, axis)
         lo, hi = radii
         keep = (rho >= lo) & (rho <= hi)
         self.index = on[keep]

@@ -247,7 +247,6 @@ class RunFrames:
         self.views = views_for(self.renderer, self.bodies)
         self.cam = camera or frame_camera(self.bodies, azimuth, elevation)
         self.air = AirTracks(self.frame_dt)
-        self.size = size
         self.blades = Blades(man, self.bodies)
 
     def image(self, f: int, layer: str = "full") -> np.ndarray:
@@ -259,11 +258,10 @@ class RunFrames:
             self.views[b.name].set_maps(*_maps(self.run, b.name, f, self.conv,
                                                b.atlas.resolution))
         t = f * self.frame_dt
+        posed = [(self.views[b.name], b.matrix(t)) for b in self.bodies]
         if layer == "drops":
-            return self.renderer.render_drops(self.cam, [(self.views[b.name], b.matrix(t))
-                                                         for b in self.bodies])
-        img = self.renderer.render(self.cam, [(self.views[b.name], b.matrix(t))
-                                              for b in self.bodies], air=self.air(self.run, f))
+            return self.renderer.render_drops(self.cam, posed)
+        img = self.renderer.render(self.cam, posed, air=self.air(self.run, f))
         return self.blades.draw(img, self.cam, t)
 
 
