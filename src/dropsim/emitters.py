@@ -19,9 +19,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .params import ParameterError, check, param, short, vector
+from .geometry.mesh import triangle_areas
 from .physics.air import terminal_velocity
 
-__all__ = ["AimWarning", "Rain", "SurfaceSource", "Condensation", "Drops", "marshall_palmer_lambda",
+__all__ = ["AimWarning", "Rain", "SurfaceSource", "Condensation", "Drops", "Sweat",
+           "marshall_palmer_lambda",
            "EMITTERS"]
 
 
@@ -274,6 +276,95 @@ class SurfaceSource:
                                         np.repeat(self._uv, n, 0), self.droplet_mass)]
 
 
+@dataclass
+class Sweat:
+    """Sweat: ``pores`` sources scattered (area-weighted, seeded) over the surface within
+    ``radius`` m of an object-space ``point``, releasing ``mass_rate`` kg/s between them as
+    droplets of ``droplet_mass`` kg. The droplets of a pore merge (with coalescence on) into a
+    bead that grows until its weight beats pinning and it runs (the paper's figure 19)."""
+
+    body: object = field(default=0, metadata={"body": True, "doc": "body name or index"})
+    point: tuple = vector((0.0, 0.0, 0.0), 3, unit="m", doc="object-space centre of the "
+                          "sweating patch (the pores lie on the surface within radius of it)")
+    radius: float = param(0.02, "m", 0.0, 1e3, "radius of the patch", lo_open=True)
+    pores: int = param(40, "pores", 1, 10 ** 6, "sources in the patch")
+    mass_rate: float = param(2e-6, "kg/s", 0.0, 1.0, "water released per second by all the "
+                             "pores together", lo_open=True)
+    droplet_mass: float = param(1e-7, "kg", 0.0, 1.0, "mass of each droplet", lo_open=True)
+    start: float = param(0.0, "s", 0.0, None, "sweating starts")
+    stop: float = param(math.inf, "s", 0.0, None, "sweating stops", inf_ok=True)
+    emitted: int = field(default=0, init=False)
+    emitted_mass: float = field(default=0.0, init=False)
+
+    def __post_init__(self):
+        check(self)
+
+    def bind(self, scene):
+        b = scene.body(self.body)
+        a = b.atlas
+        tri = a.vertices[a.faces]
+        c = np.asarray(self.point, float)
+        near = np.linalg.norm(tri - c, axis=2).min(axis=1) <= self.radius
+        if not near.any():
+            d = float(np.linalg.norm(tri - c, axis=2).min())
+            raise ParameterError(f"Sweat: no surface of body {b.name!r} within radius="
+                                 f"{self.radius:g} m of point={list(self.point)} (the nearest "
+                                 f"is {d:.4g} m away); move the point onto the body (object "
+                                 "space, m) or widen the radius")
+        # area-weighted points of the faces near the centre, kept where within the radius
+        # (drawn from a generator of the scene's seed, so a pore layout is repeatable)
+        rng = np.random.default_rng([scene.seed, 0x5EA7])
+        idx = np.flatnonzero(near)
+        area = triangle_areas(tri[idx])
+        faces, uvs = [], []
+        for _ in range(64):
+            n = 4 * self.pores
+            f = idx[rng.choice(len(idx), size=n, p=area / area.sum())]
+            r1, r2 = rng.random(n), rng.random(n)
+            s = np.sqrt(r1)
+            bary = np.stack([1 - s, s * (1 - r2), s * r2], 1)
+            x = np.einsum("nk,nkd->nd", bary, tri[f])
+            ok = np.linalg.norm(x - c, axis=1) <= self.radius
+            faces.append(f[ok])
+            uvs.append(np.einsum("nk,nkd->nd", bary[ok], a.uvs[a.face_uvs[f[ok]]]))
+            if sum(len(q) for q in faces) >= self.pores:
+                break
+        self._face = np.concatenate(faces)[:self.pores]
+        self._uv = np.concatenate(uvs)[:self.pores]
+        if len(self._face) < self.pores:
+            raise ParameterError(f"Sweat: could not place {self.pores} pores within radius="
+                                 f"{self.radius:g} m of point={list(self.point)} on body "
+                                 f"{b.name!r}; widen the radius")
+        self._b = b
+        self._acc = 0.0
+        self._next = 0
+
+    def per_step(self, dt: float) -> float:
+        return self.mass_rate * dt / self.droplet_mass
+
+    def get_state(self):
+        return {"acc": self._acc, "next": self._next, "emitted": self.emitted,
+                "emitted_mass": self.emitted_mass}
+
+    def set_state(self, st):
+        self._acc, self._next = st["acc"], st["next"]
+        self.emitted, self.emitted_mass = st["emitted"], st["emitted_mass"]
+
+    def emit(self, scene, t, dt):
+        if not (self.start <= t < self.stop):
+            return
+        self._acc += self.mass_rate * dt
+        n = int(self._acc // self.droplet_mass)
+        if not n:
+            return
+        self._acc -= n * self.droplet_mass
+        k = (self._next + np.arange(n)) % self.pores       # the pores in turn
+        self._next = int((self._next + n) % self.pores)
+        self.emitted += n
+        self.emitted_mass += n * self.droplet_mass
+        return [scene.surface_spawn(self._b, self._face[k], self._uv[k], self.droplet_mass)]
+
+
 class _Once:
     """State of an emitter that fires once (condensation, explicit drops)."""
 
@@ -356,4 +447,5 @@ class Drops(_Once):
 
 
 #: emitter classes by the ``type`` a scene file gives
-EMITTERS = {"rain": Rain, "source": SurfaceSource, "condensation": Condensation, "drops": Drops}
+EMITTERS = {"rain": Rain, "source": SurfaceSource, "condensation": Condensation, "drops": Drops,
+            "sweat": Sweat}

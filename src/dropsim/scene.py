@@ -6,6 +6,7 @@ droplet pool, put together from a frozen model, a droplet state and a control
 dt)``)::
 
     emit          new droplets: rain in the air, sources on surfaces (one scatter a step)
+    deform        a deforming body's surface as it is now (faces, frames, BVH refit)
     body_frames   each body's frame: gravity, wind, its acceleration, in its object frame
     air           air droplets: drag, Velocity-Verlet, ray casts -> attach
     surface       forces, Velocity-Verlet in uv, seam jumps, detachment
@@ -31,6 +32,7 @@ from .physics.coalesce import Coalescer
 from .physics.pool import SURFACE, PoolFull
 from .physics.snapshot import PoolSnapshot
 from .physics.trails import Trails
+from .deform import DeformStage
 from .wipers import WipeStage
 from .stages import (AirStep, BodyFrames, CoalesceStep, Emit, StepParamsCache, SurfaceStep,
                      TrailStep, bodies_height_range, scatter)
@@ -75,6 +77,7 @@ class Scene:
         trails = Trails(self.pool.capacity, self.device)
         self.coalescer = Coalescer(self.pool.capacity, self.device)
         self.emit = Emit(self, self.emitters)
+        self.deform = DeformStage()
         self.body_frames = BodyFrames()
         self.wipers = []                   # BoundWiper, in the order added
         self.wipe = WipeStage(shared, self.wipers)
@@ -328,6 +331,42 @@ class Scene:
                                  "scene on the Warp engine (--device cpu or cuda)")
         self.builder.set_heat(self.body(body).index, image, rate)
 
+    def set_deformation(self, body, deformation, *, fit_rigid: bool = True):
+        """Make a body deform: ``deformation`` a :class:`dropsim.deform.Deformation`
+        (:class:`~dropsim.deform.MeshSequence`, :class:`~dropsim.deform.GltfAnimation`) whose
+        rest shape is the body's mesh, or a callable of time returning the atlas's vertices
+        (V, 3, object space); None makes it rigid again. Each step then uses the surface as it
+        is at that time (see :mod:`dropsim.deform`); ``fit_rigid``: the least-squares rigid
+        motion of the points goes through the body's frame (False: all of it is deformation).
+        The WebGPU engine has no deforming bodies yet."""
+        from .deform import DeformedBody, Deformation, PointsFunction
+
+        b = self.body(body)
+        mo = self.control.motions[b.index]
+        if deformation is None:
+            if mo.deform is not None:           # back to the rest shape, nothing moving
+                mo.deform = None
+                from .backend import host_write
+
+                host_write(b.wp_mesh.points, b.atlas.vertices.astype(np.float32))
+                b.wp_mesh.refit()
+                self.builder.geometry_changed()
+        else:
+            if self.engine == "wgpu":
+                raise ParameterError("deforming bodies are not in the WebGPU engine yet: run "
+                                     "this scene on the Warp engine (--device cpu or cuda)")
+            if not isinstance(deformation, Deformation):
+                from .geometry.mesh import Mesh
+
+                a = b.atlas
+                deformation = PointsFunction(deformation, Mesh(
+                    vertices=a.vertices, faces=a.faces, uvs=a.uvs, face_uvs=a.face_uvs,
+                    uv_source=np.zeros(len(a.uvs), np.int64), name=a.name))
+            mo.deform = DeformedBody(deformation, b.atlas, fit_rigid=fit_rigid)
+            mo.deform.pose(self.time)               # (validated now)
+        mo.version += 1
+        return mo.deform
+
     def add_wiper(self, wiper):
         """Add a :class:`dropsim.wipers.Wiper` (its ``body`` a name or index of this scene's
         bodies); it pushes droplets from the next step on, and the painters made after it
@@ -350,6 +389,8 @@ class Scene:
         dt = check_dt(dt)
         m, s, c = self.model, self.state, self.control
         self.emit.step(m, s, c, dt)
+        if any(mo.deform is not None for mo in c.motions):
+            self.deform.step(m, s, c, dt)
         self.body_frames.step(m, s, c, dt)
         self.air.step(m, s, c, dt)
         if m.bodies:
@@ -362,7 +403,7 @@ class Scene:
 
     def stages(self) -> tuple:
         """The stages in the order a step runs them."""
-        return (self.emit, self.body_frames, self.air, self.surface, self.trails, self.wipe,
+        return (self.emit, self.deform, self.body_frames, self.air, self.surface, self.trails, self.wipe,
                 self.coalesce)
 
     def kill_height(self) -> float:
@@ -411,6 +452,9 @@ class Scene:
             if not sel.any():
                 continue
             R, t, v0, _, w, _ = b.motion(self.time, 1e-4)
+            if b.deformation is not None:       # (on the surface as it is now)
+                world[sel] = b.atlas.point_at(out["face"][sel] - b.face_offset,
+                                              out["uv"][sel], b.points(self.time))
             x = world[sel]
             world[sel] = x @ R.T + t
             wvel[sel] = wvel[sel] @ R.T + v0 + np.cross(w, x @ R.T)

@@ -148,12 +148,15 @@ class BodyFrames:
         now = fs.stacked()
         if self._structs_version != model.structs_version:
             self._structs_version, self._written = model.structs_version, None
-        if self._written is None or not np.array_equal(now, self._written):
+        deforming = any(mo.deform is not None for mo in control.motions)
+        if self._written is None or deforming or not np.array_equal(now, self._written):
             M.write_frames(model.body_structs, fs)
             if self._written is None or len(self._serial) != len(now):
                 changed = np.ones(len(now), bool)
             else:
                 changed = ~np.all(now == self._written, axis=1)
+            # (a deforming body changes every step: its droplets never sleep)
+            changed |= np.array([mo.deform is not None for mo in control.motions], bool)
             if len(self._serial) != len(now):
                 self._serial = np.zeros(len(now), np.int32)
             self._serial = (self._serial + changed).astype(np.int32)
@@ -176,6 +179,13 @@ def bodies_height_range(model) -> tuple[float, float]:
         m = b.matrix(0.0)
         w = v @ m[:3, :3].T + m[:3, 3]
         lo, hi = w[:, 1].min(), w[:, 1].max()
+        if b.deformation is not None:
+            # a deforming body: its reach over its motion, sampled (a function's over 10 s)
+            dur = b.deformation.deformation.duration
+            for t in np.linspace(0.0, dur if np.isfinite(dur) else 10.0, 33)[1:]:
+                m = b.matrix(t)
+                y = (b.points(t) @ m[:3, :3].T + m[:3, 3])[:, 1]
+                lo, hi = min(lo, y.min()), max(hi, y.max())
         if callable(b.transform):
             c = w.mean(0)
             r = np.linalg.norm(w - c, axis=1).max()
@@ -227,8 +237,8 @@ class AirStep:
 
     def step(self, model, state, control, dt):
         ap = self.params(model, state, control, dt)
-        cuv, cn = model.corner_tables()
-        air.integrate(ap, model.air_bodies, cuv, cn, state.pool.struct,
+        cuv, cn, cv = model.corner_tables()
+        air.integrate(ap, model.air_bodies, cuv, cn, cv, state.pool.struct,
                       state.pool.high_water(), model.device)
 
 

@@ -48,6 +48,9 @@ class BodyMotion:
     def __init__(self, name: str, transform=None):
         self.name = name
         self.version = 0          # bumped whenever the transform is replaced
+        #: a deforming body's :class:`dropsim.deform.DeformedBody` (its rigid fit composes
+        #: with the transform), or None
+        self.deform = None
         self.set(np.eye(4) if transform is None else transform)
 
     def set(self, transform):
@@ -60,7 +63,7 @@ class BodyMotion:
 
     @property
     def moving(self) -> bool:
-        return self._fixed is None
+        return self._fixed is None or self.deform is not None
 
     def _check(self, m, t):
         m = np.asarray(m, dtype=float)
@@ -74,6 +77,9 @@ class BodyMotion:
         return m
 
     def matrix(self, t: float) -> np.ndarray:
+        if self.deform is not None:
+            base = self._fixed if self._fixed is not None else self._check(self.transform(t), t)
+            return base @ self.deform.pose(t)
         if self._fixed is not None:
             return self._fixed
         return self._check(self.transform(t), t)
@@ -81,15 +87,17 @@ class BodyMotion:
     def motion(self, t: float, dt: float):
         """(R, origin, velocity, acceleration, angular velocity, angular acceleration) of the
         body's frame at t, world axes: central differences over dt for a callable transform
-        (angular ones exact where the transform gives them), zero motion for a fixed one."""
+        or a deforming body's rigid fit (angular ones exact where the transform gives them),
+        zero motion for a fixed one."""
         R0, t0 = _rigid(self.matrix(t))
-        if self._fixed is not None:
+        if not self.moving:
             z = np.zeros(3)
             return R0, t0, z, z, z, z
         Rm, tm = _rigid(self.matrix(t - dt))
         Rp, tp = _rigid(self.matrix(t + dt))
         vel, acc = (tp - tm) / (2 * dt), (tp - 2 * t0 + tm) / (dt * dt)
-        w, al = angular_motion(self.transform, t, dt, rotations=(Rm, R0, Rp))
+        tf = self.transform if self.deform is None else self.matrix
+        w, al = angular_motion(tf, t, dt, rotations=(Rm, R0, Rp))
         return R0, t0, vel, acc, w, al
 
 
@@ -131,6 +139,16 @@ class Body:
     def motion(self, t: float, dt: float):
         return self._motion.motion(t, dt)
 
+    @property
+    def deformation(self):
+        """The body's :class:`dropsim.deform.DeformedBody` (None: a rigid body)."""
+        return self._motion.deform
+
+    def points(self, t: float) -> np.ndarray:
+        """(V, 3) the atlas's vertices at t in the object frame (a rigid body's are fixed)."""
+        d = self._motion.deform
+        return self.atlas.vertices if d is None else d.object_points(t)
+
 
 @dataclass(frozen=True, eq=False)
 class SceneModel:
@@ -156,10 +174,11 @@ class SceneModel:
     heated: bool = False                   # a body has a heated zone (no droplet sleeps)
 
     def corner_tables(self):
-        """(corner uv, corner normal) of every face, as the air step ray-casts them."""
+        """(corner uv, corner normal, corner velocity of a deforming surface) of every face,
+        as the air step ray-casts them."""
         if self.surface is None:
-            return self.no_uv, self.no_nrm
-        return self.surface.corner_uv, self.surface.corner_nrm
+            return self.no_uv, self.no_nrm, self.no_nrm
+        return self.surface.corner_uv, self.surface.corner_nrm, self.surface.corner_vel
 
 
 def load_body_source(source, transform, name):
@@ -238,6 +257,12 @@ class ModelBuilder:
         self._stale_geometry = self._stale_materials = True
         self._model = None
         return body
+
+    def geometry_changed(self):
+        """The surface model and the air step's tables are made again from the atlases (a
+        deforming body made rigid again)."""
+        self._stale_geometry = True
+        self._model = None
 
     def set_material(self, index: int, material: Material):
         if not isinstance(material, Material):

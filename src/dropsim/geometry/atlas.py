@@ -280,11 +280,13 @@ class Atlas:
         ij = np.clip(np.floor(np.asarray(uv) * R).astype(np.int64), 0, R - 1)
         return ij[..., 1], ij[..., 0]
 
-    def point_at(self, face: np.ndarray, uv: np.ndarray) -> np.ndarray:
-        """Object-space points of uv on given faces (barycentric interpolation, extrapolated)."""
+    def point_at(self, face: np.ndarray, uv: np.ndarray, vertices=None) -> np.ndarray:
+        """Object-space points of uv on given faces (barycentric interpolation, extrapolated);
+        ``vertices``: the atlas's vertices moved (a deforming body's, in its vertex order)."""
         face = np.asarray(face)
         lam = uv_barycentric(self.uvs[self.face_uvs[face]], uv)
-        return np.einsum("...k,...kd->...d", lam, self.vertices[self.faces[face]])
+        V = self.vertices if vertices is None else vertices
+        return np.einsum("...k,...kd->...d", lam, V[self.faces[face]])
 
     def summary(self) -> dict:
         m = self.mask

@@ -1,4 +1,5 @@
-"""Built-in test meshes, made procedurally (and the bundled Stanford bunny).
+"""Built-in test meshes, made procedurally (and the bundled Stanford bunny and MediaPipe's
+canonical face).
 
 Each has a known answer somewhere in the tests: a plane with one island; the same plane cut in
 two islands placed rotated and mirrored in the atlas; a cube with six islands; a UV sphere; an
@@ -17,7 +18,7 @@ import numpy as np
 from .mesh import Mesh, from_arrays
 
 __all__ = ["plane", "plane_two_islands", "cube", "uv_sphere", "icosphere", "cylinder", "bunny",
-           "windshield",
+           "windshield", "face", "face_landmark", "FACE_LANDMARKS",
            "builtin", "builtin_names", "BUNNY_SCALE"]
 
 #: the bundled bunny is about 10 units across; this makes it about 20 cm
@@ -266,9 +267,50 @@ def _write_mesh_cache(path, m: Mesh):
         pass
 
 
+#: the canonical face is in centimetres
+FACE_SCALE = 0.01
+
+
+def face(scale: float = FACE_SCALE, name: str = "face") -> Mesh:
+    """MediaPipe's canonical face model (468 vertices, 898 triangles, its own UVs; an open
+    surface with holes at the eyes and the mouth), in metres: about 15.5 cm across, +y up, +z
+    out of the face, the tip of the nose at z = 7.6 cm. From Google MediaPipe
+    (``mediapipe/modules/face_geometry/data/``), Apache License 2.0 (``data/LICENSE-mediapipe-
+    apache-2.0.txt``)."""
+    text = (resources.files("dropsim") / "data" / "canonical_face_model.obj").read_text()
+    v, vt, f, ft = [], [], [], []
+    for line in text.splitlines():
+        s = line.split()
+        if not s:
+            continue
+        if s[0] == "v":
+            v.append([float(x) for x in s[1:4]])
+        elif s[0] == "vt":
+            vt.append([float(x) for x in s[1:3]])
+        elif s[0] == "f":
+            f.append([int(c.split("/")[0]) - 1 for c in s[1:]])
+            ft.append([int(c.split("/")[1]) - 1 for c in s[1:]])
+    return from_arrays(np.array(v), np.array(f), np.array(vt), np.array(ft), name=name,
+                       scale=scale, source="builtin:face")
+
+
+#: MediaPipe face-mesh landmarks (vertex indices of the canonical face): the inner corners of
+#: the eyes (the subject's right, then left) and the middle of the forehead
+FACE_LANDMARKS = {"right_eye_inner": 133, "left_eye_inner": 362, "forehead": 151,
+                  "forehead_top": 10, "nose_tip": 4, "chin": 152}
+
+
+def face_landmark(name: str, scale: float = FACE_SCALE) -> np.ndarray:
+    """Object-space point (m) of a landmark of :func:`face` (see :data:`FACE_LANDMARKS`)."""
+    text = (resources.files("dropsim") / "data" / "canonical_face_model.obj").read_text()
+    rows = [line.split()[1:4] for line in text.splitlines() if line.startswith("v ")]
+    return np.array(rows[FACE_LANDMARKS[name]], float) * scale
+
+
 _BUILTINS = {
     "plane": plane, "plane-two-islands": plane_two_islands, "cube": cube, "sphere": uv_sphere,
     "icosphere": icosphere, "cylinder": cylinder, "bunny": bunny, "windshield": windshield,
+    "face": face,
 }
 
 

@@ -10,7 +10,7 @@ import math
 from .scenefile import SceneError, SceneSpec, parse_scene
 
 __all__ = ["BUILTINS", "builtin_scene", "describe_builtins", "demo_scene", "pane_scene",
-           "windshield_scene", "RAIN_MATERIAL", "PANE_TILT", "PANE_SIZE", "PANE_CENTRE",
+           "windshield_scene", "face_scenes", "RAIN_MATERIAL", "SKIN_MATERIAL", "PANE_TILT", "PANE_SIZE", "PANE_CENTRE",
            "WINDSHIELD_RAKE", "WINDSHIELD_CENTRE", "DRIVE"]
 
 
@@ -164,6 +164,74 @@ def _windshield(seconds: float = 3.0, fps: float = 30.0, resolution: int = 512) 
 
 
 BUILTINS["windshield"] = _windshield()
+
+
+#: skin: a contact angle near 90 degrees (sebum), drops held back by the skin's texture
+SKIN_MATERIAL = {"contact_angle": 85.0, "advancing_angle": 95.0, "receding_angle": 65.0,
+                 "mu_kinetic": 0.05, "mu_static": 0.15, "pinning": 0.5, "beta": 40.0,
+                 "adhesion": 1.5}
+
+
+def _face_body(resolution=512):
+    return {"name": "face", "mesh": "builtin:face", "resolution": resolution,
+            "color": [0.80, 0.60, 0.50], "material": dict(SKIN_MATERIAL)}
+
+
+def _below(landmark, dy):
+    from ..geometry.shapes import face_landmark
+
+    p = face_landmark(landmark)
+    return [float(p[0]), float(p[1] - dy), float(p[2])]
+
+
+def _tears(wind=(0.0, 0.0, 0.0), name="tears", seconds=4.0, fps=30.0, resolution=512):
+    """Tears welling at the inner corners of both eyes and running down the cheeks (the
+    paper's figures 17 and 18: no wind, and 10 m/s across the face)."""
+    tear = {"type": "source", "body": "face", "mass_rate": 1e-5, "droplet_mass": 1.5e-6}
+    return {"name": name,
+            "description": f"tears from the inner corners of the eyes running down the cheeks, "
+                           f"wind {list(wind)} m/s",
+            "simulation": {"fps": fps, "substeps": 17, "frames": max(int(round(seconds * fps)),
+                                                                      1),
+                           "seed": 3, "capacity": 20000,
+                           "surface": {"trail_subdivision": 1, "coalesce_every": 1}},
+            "environment": {"wind": list(wind), "kill_plane": -0.3},
+            "bodies": [_face_body(resolution)],
+            "emitters": [{**tear, "point": _below("right_eye_inner", 0.006)},
+                         {**tear, "point": _below("left_eye_inner", 0.006), "start": 0.4}]}
+
+
+def _sweat(wind=(0.0, 0.0, 5.0), name="sweat", seconds=4.0, fps=30.0, resolution=512):
+    """Sweat beading on the forehead and running (the paper's figure 19: 5 m/s of air at the
+    face)."""
+    from ..geometry.shapes import face_landmark
+
+    fh = face_landmark("forehead")
+    return {"name": name,
+            "description": f"sweat beading on the forehead and running, wind {list(wind)} m/s",
+            "simulation": {"fps": fps, "substeps": 17, "frames": max(int(round(seconds * fps)),
+                                                                      1),
+                           "seed": 4, "capacity": 40000,
+                           "surface": {"trail_subdivision": 1, "coalesce_every": 1}},
+            "environment": {"wind": list(wind), "kill_plane": -0.3},
+            "bodies": [_face_body(resolution)],
+            "emitters": [{"type": "sweat", "body": "face", "point": [float(x) for x in fh],
+                          "radius": 0.035, "pores": 40, "mass_rate": 2.5e-5,
+                          "droplet_mass": 2e-7},
+                         {"type": "condensation", "body": "face", "count": 400,
+                          "median_diameter": 0.4e-3, "sigma": 1.3}]}
+
+
+BUILTINS["tears"] = [_tears(), _tears((10.0, 0.0, 0.0), "tears-wind-x10")]
+BUILTINS["sweat"] = _sweat()
+
+
+def face_scenes(seconds: float, fps: float, resolution: int):
+    """The face shots of ``dropsim demo --scene face``: tears (figure 17) and sweat (19)."""
+    return [parse_scene(_tears(seconds=seconds, fps=fps, resolution=resolution), name="tears",
+                        source="dropsim demo"),
+            parse_scene(_sweat(seconds=seconds, fps=fps, resolution=resolution), name="sweat",
+                        source="dropsim demo")]
 
 
 def windshield_scene(seconds: float, fps: float, resolution: int):

@@ -13,7 +13,7 @@ A scene file maps one to one onto the parameter dataclasses::
                              angular_velocity = [wx, wy, wz] (rad/s, world axes, about the
                              body's origin) or keyframes = [{time, translate, rotate}, ...]
     [bodies.material]        dropsim.params.Material
-    [[emitters]]             type = "rain" | "source" | "condensation" | "drops" and the
+    [[emitters]]             type = "rain" | "source" | "condensation" | "drops" | "sweat", and the
                              fields of its dataclass (dropsim.emitters.EMITTERS)
     [[wipers]]               body, pivot, axis, rest, arm, blade, sweep, period, pause, ...
                              (dropsim.wipers.Wiper)

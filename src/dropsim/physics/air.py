@@ -137,7 +137,8 @@ def air_accel(v: wp.vec3, m: float, ap: AirParams) -> wp.vec3:
 # --------------------------------------------------------------------------- the step
 @wp.kernel
 def integrate_air(ap: AirParams, bodies: AirBodies, corner_uv: wp.array(dtype=wp.vec2),
-                  corner_nrm: wp.array(dtype=wp.vec3), pool: Pool):
+                  corner_nrm: wp.array(dtype=wp.vec3), corner_vel: wp.array(dtype=wp.vec3),
+                  pool: Pool):
     i = wp.tid()
     if pool.phase[i] != AIR:
         return
@@ -168,6 +169,16 @@ def integrate_air(ap: AirParams, bodies: AirBodies, corner_uv: wp.array(dtype=wp
         # the path relative to the body, in the world axes of its pose now (x1 less the
         # body's motion over the step); a still body's is the segment itself
         segw = seg - (bodies.lin_vel[b] + wp.cross(bodies.ang_vel[b], x1 - T)) * dt
+        if bodies.deform_speed[b] > 0.0:
+            # a deforming body: less its surface's own motion, taken at the surface point
+            # nearest the drop (exact where the surface moves as one, first order elsewhere)
+            reach = wp.length(segw) + bodies.deform_speed[b] * dt
+            qp = wp.mesh_query_point_no_sign(bodies.mesh[b], o, reach)
+            if qp.result:
+                g = 3 * (bodies.face_offset[b] + qp.face)
+                vs = qp.u * corner_vel[g] + qp.v * corner_vel[g + 1] + (
+                    1.0 - qp.u - qp.v) * corner_vel[g + 2]
+                segw = segw - (R * vs) * dt
         L = wp.length(segw)
         if L > 0.0:
             q = wp.mesh_query_ray(bodies.mesh[b], o, Rt * segw / L, L)
@@ -186,7 +197,7 @@ def integrate_air(ap: AirParams, bodies: AirBodies, corner_uv: wp.array(dtype=wp
         # (the hit point in the world at the body's pose now: attach takes it back)
         attach(i, pool, hb, gf, wp.vec3(hu, hv, 1.0 - hu - hv), x + hseg * best, v_hit,
                bodies.rot[hb], bodies.trans[hb], bodies.lin_vel[hb], bodies.ang_vel[hb],
-               corner_uv, corner_nrm)
+               corner_uv, corner_nrm, corner_vel)
         return
     out = x1[1] < ap.kill_y
     for k in range(3):
@@ -203,8 +214,8 @@ def integrate_air(ap: AirParams, bodies: AirBodies, corner_uv: wp.array(dtype=wp
     pool.accel[i] = a1
 
 
-def integrate(ap: AirParams, bodies: AirBodies, corner_uv, corner_nrm, pool: Pool, n: int,
-              device):
+def integrate(ap: AirParams, bodies: AirBodies, corner_uv, corner_nrm, corner_vel, pool: Pool,
+              n: int, device):
     """The air stage: every air droplet among slots < n, one step of ``ap.dt``."""
-    wp.launch(integrate_air, dim=n, inputs=[ap, bodies, corner_uv, corner_nrm, pool],
+    wp.launch(integrate_air, dim=n, inputs=[ap, bodies, corner_uv, corner_nrm, corner_vel, pool],
               device=device)

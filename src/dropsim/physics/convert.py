@@ -16,7 +16,7 @@ from .model import BodyState, StepParams, SurfaceModel
 from .pool import (AIR, EV_ATTACHED, EV_DETACHED, PINNED, ST_ABSORBED, ST_ATTACHED, SURFACE,
                    Pool)
 from .shape import wp_free_radius
-from .walk import face_bary, interp_normal, point_on_face
+from .walk import face_bary, interp_normal, point_on_face, surface_velocity
 
 wp = warp()
 
@@ -36,8 +36,10 @@ def detach(i: int, model: SurfaceModel, f: int, p: wp.vec2, v: wp.vec3, pull: fl
     R = bs.rot[body]
     pool.phase[i] = AIR
     pool.position[i] = R * (x + r_sphere * n) + bs.trans[body]
-    # the rigid body's velocity at the point: v_origin + w x r (object frame, then world)
-    pool.velocity[i] = R * (v + vn * n + wp.cross(bs.omega[body], x)) + bs.lin_vel[body]
+    # the surface's velocity at the point: v_origin + w x r, and a deforming surface's own
+    # (object frame, then world)
+    pool.velocity[i] = R * (v + vn * n + wp.cross(bs.omega[body], x)
+                            + surface_velocity(model, f, l)) + bs.lin_vel[body]
     pool.flags[i] = pool.flags[i] & ~PINNED
     wp.atomic_add(pool.events, EV_DETACHED, 1)
 
@@ -45,7 +47,8 @@ def detach(i: int, model: SurfaceModel, f: int, p: wp.vec2, v: wp.vec3, pull: fl
 @wp.func
 def attach(i: int, pool: Pool, body: int, gf: int, l: wp.vec3, x_hit: wp.vec3, v_hit: wp.vec3,
            rot: wp.mat33, trans: wp.vec3, lin_vel: wp.vec3, ang_vel: wp.vec3,
-           corner_uv: wp.array(dtype=wp.vec2), corner_nrm: wp.array(dtype=wp.vec3)):
+           corner_uv: wp.array(dtype=wp.vec2), corner_nrm: wp.array(dtype=wp.vec3),
+           corner_vel: wp.array(dtype=wp.vec3)):
     """Air droplet i lands on global face gf of ``body`` at barycentrics l, world point x_hit,
     world velocity v_hit; the body's frame is (rot, trans) moving at lin_vel and turning at
     ang_vel (world), so the surface point moves at lin_vel + ang_vel x (x_hit - trans)."""
@@ -53,7 +56,9 @@ def attach(i: int, pool: Pool, body: int, gf: int, l: wp.vec3, x_hit: wp.vec3, v
     p = l[0] * corner_uv[3 * gf] + l[1] * corner_uv[3 * gf + 1] + l[2] * corner_uv[3 * gf + 2]
     n = wp.normalize(l[0] * corner_nrm[3 * gf] + l[1] * corner_nrm[3 * gf + 1] +
                      l[2] * corner_nrm[3 * gf + 2])
-    vo = Rt * (v_hit - lin_vel - wp.cross(ang_vel, x_hit - trans))
+    # (relative to the surface point: the frame's motion, and a deforming surface's own)
+    vs = l[0] * corner_vel[3 * gf] + l[1] * corner_vel[3 * gf + 1] + l[2] * corner_vel[3 * gf + 2]
+    vo = Rt * (v_hit - lin_vel - wp.cross(ang_vel, x_hit - trans)) - vs
     vn = wp.dot(vo, n)
     m = float(pool.mass[i])
     pool.phase[i] = SURFACE

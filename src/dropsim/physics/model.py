@@ -57,6 +57,10 @@ class SurfaceModel:
     he_twin: wp.array(dtype=wp.int32)       # (H) -1: open border
     he_twin_uv: wp.array(dtype=wp.vec2)     # (2H) twin's uv of a, b
     he_rot: wp.array(dtype=wp.mat33)        # (H) hinge rotation
+    # a deforming body's surface motion in its object frame (zero on rigid bodies): each
+    # corner's velocity and acceleration (dropsim.deform)
+    corner_vel: wp.array(dtype=wp.vec3)     # (3F)
+    corner_acc: wp.array(dtype=wp.vec3)     # (3F)
 
 
 @wp.struct
@@ -137,6 +141,8 @@ class AirParams:
 @wp.struct
 class AirBodies:
     mesh: wp.array(dtype=wp.uint64)
+    deform_speed: wp.array(dtype=float)   # a deforming body's fastest corner (m/s, object
+                                          # frame); 0 for a rigid body
     rot: wp.array(dtype=wp.mat33)        # world-from-object
     trans: wp.array(dtype=wp.vec3)
     lin_vel: wp.array(dtype=wp.vec3)
@@ -165,6 +171,7 @@ SURFACE_MODEL_FIELDS = {
     "face_J": mat32, "face_pinv": mat23, "face_body": wp.int32, "nbr": wp.int32,
     "nbr_corner": wp.int32, "border": wp.int32, "he_face": wp.int32, "he_corner": wp.int32,
     "he_uv": wp.vec2, "he_twin": wp.int32, "he_twin_uv": wp.vec2, "he_rot": wp.mat33,
+    "corner_vel": wp.vec3, "corner_acc": wp.vec3,
 }
 
 
@@ -208,6 +215,8 @@ def build_model(atlases, device=None):
         parts["he_twin"].append(np.where(a.he_twin >= 0, a.he_twin + ho, -1))
         parts["he_twin_uv"].append(a.he_twin_uv.reshape(-1, 2))
         parts["he_rot"].append(a.he_rot)
+        parts["corner_vel"].append(np.zeros((3 * F, 3)))
+        parts["corner_acc"].append(np.zeros((3 * F, 3)))
         foff.append(fo + F)
         hoff.append(ho + H)
     cat = {k: np.concatenate(v) for k, v in parts.items()}
@@ -329,6 +338,7 @@ def air_bodies(mesh_ids, face_offsets, device) -> AirBodies:
     ab = AirBodies()
     ab.mesh = wp.array(np.array(list(mesh_ids) or [0], np.uint64), dtype=wp.uint64,
                        device=device)
+    ab.deform_speed = wp.zeros(B, dtype=float, device=device)
     ab.face_offset = wp.array(np.array(list(face_offsets) or [0], np.int32), dtype=wp.int32,
                               device=device)
     ab.rot = wp.zeros(B, dtype=wp.mat33, device=device)

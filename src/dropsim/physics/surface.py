@@ -17,7 +17,7 @@ from .model import BodyState, StepParams, SurfaceModel, body_contact_radius, hea
 from .pool import PINNED, SLEEP, SURFACE, Pool
 from .trails import TrailRequests
 from .walk import (LEFT_BORDER, face_bary, interp_normal, keep_speed_tangent, normal_curvature,
-                   point_on_face, tangent, walk)
+                   point_on_face, surface_accel, surface_velocity, tangent, walk)
 
 wp = warp()
 
@@ -64,12 +64,14 @@ def frame_accel(x: wp.vec3, v: wp.vec3, n: wp.vec3, body: int, bs: BodyState) ->
 
 @wp.func
 def air_drag(x: wp.vec3, v: wp.vec3, a: float, body: int, n: wp.vec3, bs: BodyState,
-             sp: StepParams) -> wp.vec3:
+             sp: StepParams, vs: wp.vec3) -> wp.vec3:
     """Wind drag on the air's velocity relative to the droplet (the surface point moves with
-    the body: wind - w x x), its tangential part in the boundary layer."""
-    rel = bs.wind[body] - wp.cross(bs.omega[body], x) - v
+    the body, w x x, and with its own deformation, vs), its tangential part in the boundary
+    layer."""
+    free = bs.wind[body] - vs
+    rel = free - wp.cross(bs.omega[body], x) - v
     return wp_wind_drag(a, bs.theta[body], bs.sin_theta[body], bs.cos_theta[body], n,
-                        bs.wind[body], rel, sp.rho_air, sp.cd, sp.boundary_layer)
+                        free, rel, sp.rho_air, sp.cd, sp.boundary_layer)
 
 
 @wp.func
@@ -101,8 +103,10 @@ def substep(i: int, model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Po
     l = face_bary(model, f, p)
     n = interp_normal(model, f, l)
     x = point_on_face(model, f, l)
-    drag = air_drag(x, v, a, body, n, bs, sp)
-    fe = mf * (bs.gravity[body] + frame_accel(x, v, n, body, bs)) + drag
+    drag = air_drag(x, v, a, body, n, bs, sp, surface_velocity(model, f, l))
+    # (a deforming surface's own acceleration is an inertial force, as the frame's is)
+    fe = mf * (bs.gravity[body] - surface_accel(model, f, l)
+               + frame_accel(x, v, n, body, bs)) + drag
     speed = wp.length(v)
     # lift: a multiple of the tangential drag, off the surface (a drop is blown off when it
     # beats pressure and adhesion)

@@ -42,6 +42,19 @@ def point_on_face(model: SurfaceModel, f: int, l: wp.vec3) -> wp.vec3:
 
 
 @wp.func
+def surface_velocity(model: SurfaceModel, f: int, l: wp.vec3) -> wp.vec3:
+    """A deforming surface's own velocity at barycentrics l of face f (object frame; zero on
+    a rigid body)."""
+    return l[0] * model.corner_vel[3 * f] + l[1] * model.corner_vel[3 * f + 1] + l[2] * model.corner_vel[3 * f + 2]
+
+
+@wp.func
+def surface_accel(model: SurfaceModel, f: int, l: wp.vec3) -> wp.vec3:
+    """A deforming surface's own acceleration at barycentrics l of face f (object frame)."""
+    return l[0] * model.corner_acc[3 * f] + l[1] * model.corner_acc[3 * f + 1] + l[2] * model.corner_acc[3 * f + 2]
+
+
+@wp.func
 def face_bary(model: SurfaceModel, f: int, p: wp.vec2) -> wp.vec3:
     return barycentric(p, model.corner_uv[3 * f], model.corner_uv[3 * f + 1], model.corner_uv[3 * f + 2])
 

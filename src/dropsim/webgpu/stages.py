@@ -107,7 +107,7 @@ class WgpuAirStep(AirStep):
         """convert.attach for the landed slots: a surface droplet at the hit with the
         tangential part of its velocity relative to the surface point."""
         rot, trans, lin_vel, omega = frames
-        cuv, cn = (t.numpy() for t in model.corner_tables())
+        cuv, cn = (t.numpy() for t in model.corner_tables()[:2])
         gf = r["face"][land].astype(np.int64)
         b = r["body"][land].astype(np.int64)
         l = r["bary"][land].astype(np.float32)

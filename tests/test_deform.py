@@ -1,0 +1,363 @@
+"""Deforming bodies (dropsim.deform): the surface as it is at each step, droplets that ride
+with the material, the surface's motion as inertia and as relative air, landing on a surface
+that moved, sequences and glTF skins, and refusals of a topology that changes.
+
+Bounds: a rigid motion given as a deformation with the rigid fit (the default) goes through
+the same frame machinery as a rigid body, so the droplets agree to float32 round-off (1e-6 m
+here); without the fit (all of it residual deformation) a pure translation agrees to 2e-5 m
+(the inertial force is the same law, interpolated at the corners). A pinned droplet on a
+stretched plate stays at its uv to 1e-6 and at its material point to 1e-6 m. The pinning
+threshold of a sideways-accelerated plate is the force balance's, mu_s F_N + gamma w dcos =
+m a, held at 0.97 a* and broken at 1.03 a* in all three forms (rigid, deforming with and
+without the fit).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dropsim.deform import DeformError, GltfAnimation, MeshSequence, read_raw_mesh, rigid_fit
+from dropsim.geometry.mesh import from_arrays, subdivide
+from dropsim.geometry.shapes import plane
+from dropsim.geometry.transforms import euler_matrix
+from dropsim.params import Material, ParameterError, SurfaceParams
+from dropsim.physics import forces
+from dropsim.physics.pool import AIR, SURFACE
+from dropsim.physics.shape import droplet_contact_radius
+from dropsim.scene import Scene
+
+NO_MERGE = SurfaceParams(coalescence=False, trail_subdivision=0)
+
+
+def _tilted(deg=30.0, size=0.3):
+    p = plane(size)
+    R = euler_matrix([0, 0, deg])
+    return from_arrays(p.vertices @ R.T, p.faces, p.uvs, p.face_uvs, name="tilted")
+
+
+def _motion(rotate: bool):
+    def T(t):
+        M = np.eye(4)
+        if rotate:
+            M[:3, :3] = euler_matrix([0, 20 * math.sin(2 * t), 5 * t])
+        M[:3, 3] = [0.05 * math.sin(3 * t), 0.4 * t * t, -0.1 * t]
+        return M
+    return T
+
+
+UV = np.array([[0.3, 0.3], [0.5, 0.6], [0.7, 0.4], [0.45, 0.8]])
+MASS = np.array([3e-5, 5e-5, 2e-5, 8e-5])
+
+
+def _run(mesh, mode, T, steps=60, dt=1 / 300):
+    sc = Scene(capacity=100, params=NO_MERGE)
+    if mode == "rigid":
+        b = sc.add_body(mesh, resolution=128, material=Material(pinning=0.1), transform=T)
+    else:
+        b = sc.add_body(mesh, resolution=128, material=Material(pinning=0.1))
+        rest = b.atlas.vertices.copy()
+        sc.set_deformation(b, lambda t: rest @ T(t)[:3, :3].T + T(t)[:3, 3],
+                           fit_rigid=(mode == "fit"))
+    sc.add_droplets(b, UV, MASS)
+    for _ in range(steps):
+        sc.step(dt)
+    d = sc.droplets()
+    o = np.argsort(d["id"])
+    return d["world"][o], d["phase"][o], sc
+
+
+@pytest.mark.parametrize("rotate", [False, True])
+def test_a_rigid_motion_given_as_a_deformation_gives_the_rigid_bodys_droplets(rotate):
+    mesh = _tilted()
+    T = _motion(rotate)
+    ref, ph, _ = _run(mesh, "rigid", T)
+    assert (ph == SURFACE).all()
+    assert np.linalg.norm(ref - ref[0], axis=1).max() > 0.01       # they moved apart
+    fit, ph2, _ = _run(mesh, "fit", T)
+    assert (ph2 == SURFACE).all()
+    assert np.abs(fit - ref).max() < 1e-6
+    if not rotate:
+        # (all of it as residual deformation: the inertial force at the corners)
+        raw, ph3, _ = _run(mesh, "nofit", T)
+        assert (ph3 == SURFACE).all()
+        assert np.abs(raw - ref).max() < 2e-5
+
+
+@pytest.mark.parametrize("rate", [0.5, 2.0])
+@pytest.mark.parametrize("uv", [(0.7, 0.5), (0.25, 0.8)])
+def test_a_stretched_plate_carries_a_pinned_droplet_with_its_material_point(rate, uv):
+    sc = Scene(capacity=10, params=NO_MERGE)
+    b = sc.add_body(plane(0.2), resolution=128, material=Material(pinning=1.0))
+    rest = b.atlas.vertices.copy()
+
+    def pts(t):
+        X = rest.copy()
+        X[:, 0] *= 1.0 + rate * t
+        return X
+
+    sc.set_deformation(b, pts, fit_rigid=False)
+    sc.add_droplets(b, [uv], 5e-6)
+    for _ in range(60):
+        sc.step(1 / 300)
+    d = sc.droplets()
+    assert d["phase"][0] == SURFACE
+    assert np.abs(d["uv"][0] - uv).max() < 1e-6
+    # the material point: plane(0.2) maps u in [0, 1] to x in [-0.1, 0.1]
+    want = np.array([(uv[0] - 0.5) * 0.2 * (1 + rate * sc.time), 0.0, (0.5 - uv[1]) * 0.2])
+    got = d["world"][0]
+    assert abs(got[0] - want[0]) < 1e-6 and abs(got[1]) < 1e-6
+    assert abs(abs(got[2]) - abs(want[2])) < 1e-6
+    # the surface model and the BVH are the stretched ones
+    x = np.asarray(b.wp_mesh.points.numpy(), float)
+    assert np.ptp(x[:, 0]) == pytest.approx(0.2 * (1 + rate * (sc.time - 1 / 300)), rel=1e-5)
+
+
+def _threshold(m, mat: Material, sc: Scene) -> float:
+    """a* of the force balance on a level plate: m a* = mu_s F_N + gamma w dcos."""
+    w = sc.water
+    a = float(droplet_contact_radius(np.array([m]), w.density,
+                                     np.array([math.radians(mat.contact_angle)]),
+                                     sc.params.radius_law, sc.params.paper_radius_per_mass)[0])
+    fe = np.array([0.0, -9.81 * m, 0.0])
+    fN = float(forces.normal_force(fe, np.array([0.0, 1.0, 0.0]), m, a, 0.0, 0.0, mat.adhesion,
+                                   w.surface_tension))
+    dc = forces.furmidge_delta_cos(mat.pinning, mat.receding_angle, mat.advancing_angle)
+    return forces.pinning_hold(mat.mu_static, fN, w.surface_tension, 2 * a, dc) / m
+
+
+@pytest.mark.parametrize("m", [5e-6, 4e-5])
+def test_a_plate_accelerated_sideways_sheds_a_drop_at_the_rigid_bodys_acceleration(m):
+    mat = Material(pinning=0.6, mu_static=0.2)
+    probe = Scene(capacity=1)
+    a_star = _threshold(m, mat, probe)
+    assert 0.5 < a_star < 500
+
+    def moved(mode, acc):
+        sc = Scene(capacity=4, params=NO_MERGE)
+        T = (lambda t: np.array([[1, 0, 0, 0.5 * acc * t * t], [0, 1, 0, 0], [0, 0, 1, 0],
+                                 [0, 0, 0, 1.0]]))
+        if mode == "rigid":
+            b = sc.add_body(plane(0.2), resolution=64, material=mat, transform=T)
+        else:
+            b = sc.add_body(plane(0.2), resolution=64, material=mat)
+            rest = b.atlas.vertices.copy()
+            sc.set_deformation(b, lambda t: rest + T(t)[:3, 3], fit_rigid=mode == "fit")
+        sc.add_droplets(b, [[0.5, 0.5]], m)
+        for _ in range(20):
+            sc.step(1 / 400)
+        return float(np.abs(sc.droplets()["uv"][0] - 0.5).max())
+
+    for mode in ("rigid", "fit", "nofit"):
+        assert moved(mode, 0.97 * a_star) < 1e-7, mode
+        assert moved(mode, 1.03 * a_star) > 1e-6, mode
+
+
+def test_the_mass_budget_is_exact_on_a_deforming_body_in_rain():
+    from dropsim.emitters import Rain
+
+    sc = Scene(capacity=5000, seed=2)
+    b = sc.add_body(subdivide(plane(0.3), 3), resolution=128, material=Material(pinning=0.2))
+    rest = b.atlas.vertices.copy()
+
+    def wave(t):
+        X = rest.copy()
+        X[:, 1] += 0.02 * np.sin(20 * X[:, 0] + 6 * t)
+        return X
+
+    sc.set_deformation(b, wave)
+    sc.add_emitter(Rain(intensity=200.0, height=0.2, size=(0.3, 0.3), d_min=1e-3, d_max=3e-3))
+    for _ in range(150):
+        sc.step(1 / 300)
+    mb = sc.mass_budget()
+    c = sc.counts()
+    assert c["attached_total"] > 20 and c["surface"] > 10
+    assert mb["total"] == pytest.approx(mb["added"], rel=1e-12, abs=0)
+
+
+@pytest.mark.parametrize("fit", [True, False])
+def test_drops_land_on_a_surface_that_rose_to_meet_them(fit):
+    """A plate rising at 2 m/s through slowly falling drops (released 5-45 mm above it):
+    every drop lands, on the plate where it is when the drop meets it."""
+    sc = Scene(capacity=100, params=NO_MERGE)
+    b = sc.add_body(plane(0.3), resolution=64, material=Material(pinning=2.0))
+    rest = b.atlas.vertices.copy()
+    sc.set_deformation(b, lambda t: rest + [0.0, 2.0 * t, 0.0], fit_rigid=fit)
+    x = np.linspace(-0.1, 0.1, 9)
+    pos = np.stack([x, 0.005 + 0.005 * np.arange(9), np.zeros(9)], 1)
+    sc.add_air_droplets(pos, np.zeros((9, 3)), 1e-6)
+    dt = 1 / 600
+    for _ in range(40):
+        sc.step(dt)
+    c = sc.counts()
+    d = sc.droplets()
+    assert c["attached_total"] == 9 and (d["phase"] == SURFACE).all()
+    assert np.abs(d["world"][:, 1] - 2.0 * sc.time).max() < 1e-5
+
+
+def test_air_drops_leave_a_flapping_plate_with_its_velocity():
+    """A plate that flaps up and stops throws its drops: they leave with the surface's
+    velocity, upwards."""
+    sc = Scene(capacity=100, params=NO_MERGE)
+    b = sc.add_body(plane(0.2), resolution=64, material=Material(pinning=0.0, adhesion=0.0,
+                                                                  mu_static=0.0))
+    rest = b.atlas.vertices.copy()
+
+    def flap(t):                       # up at up to ~3 m/s for 0.05 s, then it stops sharply
+        s = min(t, 0.05)
+        return rest + [0.0, 3.0 * s - 30.0 * s * s * (t > 0.04), 0.0]
+
+    sc.set_deformation(b, flap, fit_rigid=False)
+    sc.add_droplets(b, [[0.5, 0.5]], 1e-5)
+    for _ in range(60):
+        sc.step(1 / 600)
+    d = sc.droplets()
+    assert d["phase"][0] == AIR
+    assert d["world"][0, 1] > 0.1                    # thrown above where the plate stopped
+
+
+# ---------------------------------------------------------------------------- files
+def _write_obj(path, V, F, UV=None):
+    lines = [f"v {x:.9f} {y:.9f} {z:.9f}" for x, y, z in V]
+    if UV is not None:
+        lines += [f"vt {u:.9f} {v:.9f}" for u, v in UV]
+        lines += [f"f {a + 1}/{a + 1} {b + 1}/{b + 1} {c + 1}/{c + 1}" for a, b, c in F]
+    else:
+        lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in F]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _grid(n=6, size=0.2):
+    u = np.linspace(0, 1, n)
+    U, W = np.meshgrid(u, u)
+    V = np.stack([(U - 0.5) * size, np.zeros_like(U), (0.5 - W) * size], -1).reshape(-1, 3)
+    F = []
+    for j in range(n - 1):
+        for i in range(n - 1):
+            a = j * n + i
+            F += [(a, a + 1, a + n + 1), (a, a + n + 1, a + n)]
+    F = np.array(F)
+    # (wound so that the normal is +y)
+    t = V[F]
+    if np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])[0, 1] < 0:
+        F = F[:, ::-1]
+    return V, F, np.stack([U, W], -1).reshape(-1, 2)
+
+
+def test_a_mesh_sequence_is_read_interpolated_and_its_frames_checked(tmp_path):
+    V, F, UV = _grid()
+    for k in range(4):
+        X = V.copy()
+        X[:, 1] += 0.01 * k * (X[:, 0] + 0.1)            # bends up, more each frame
+        _write_obj(tmp_path / f"bend.{k + 1:04d}.obj", X, F, UV)
+    seq = MeshSequence(tmp_path / "bend.####.obj", fps=10.0)
+    assert seq.times.tolist() == pytest.approx([0.0, 0.1, 0.2, 0.3])
+    assert np.allclose(seq.points(0.1), seq.samples[1])
+    mid = seq.points(0.15)
+    assert np.allclose(mid[:, 1], 0.5 * (seq.samples[1][:, 1] + seq.samples[2][:, 1]), atol=1e-9)
+    assert np.allclose(seq.points(5.0), seq.samples[-1])                   # held after
+    # a frame with other triangles is refused, naming the file and the reason
+    _write_obj(tmp_path / "bend.0005.obj", V, F[:-2], UV)
+    with pytest.raises(DeformError, match=r"bend\.0005\.obj.*topology changes"):
+        MeshSequence(tmp_path / "bend.####.obj", fps=10.0)
+    _write_obj(tmp_path / "bend.0005.obj", V, np.roll(F, 1, axis=0), UV)
+    with pytest.raises(DeformError, match="other vertex indices"):
+        MeshSequence(tmp_path / "bend.####.obj", fps=10.0)
+    with pytest.raises(DeformError, match="at least two"):
+        MeshSequence(tmp_path / "none.####.obj", fps=10.0)
+    with pytest.raises(ParameterError, match="fps"):
+        MeshSequence(tmp_path / "bend.####.obj", fps=float("nan"))
+
+
+def test_a_scene_file_body_from_a_mesh_sequence_runs_and_writes_its_points(tmp_path):
+    from dropsim.io.run import run_to_folder
+    from dropsim.io.scenefile import load_scene
+
+    V, F, UV = _grid()
+    for k in range(6):
+        X = V.copy()
+        X[:, 1] += 0.004 * k * np.sin(10 * X[:, 0])
+        _write_obj(tmp_path / f"leaf.{k:03d}.obj", X, F, UV)
+    (tmp_path / "scene.toml").write_text(
+        '[simulation]\nfps = 30\nsubsteps = 4\nframes = 6\ncapacity = 500\n'
+        '[[bodies]]\nname = "leaf"\nmesh = "leaf.###.obj"\nsequence_fps = 30\n'
+        'resolution = 64\n[bodies.material]\npinning = 1.0\n'
+        '[[emitters]]\ntype = "condensation"\nbody = "leaf"\ncount = 30\n'
+        'median_diameter = 2e-3\n')
+    spec = load_scene(tmp_path / "scene.toml")
+    out = tmp_path / "out"
+    run_to_folder(spec, out)
+    pts = np.load(out / "leaf_points.0003.npy")
+    seq = MeshSequence(tmp_path / "leaf.###.obj", fps=30.0)
+    X = seq.points(3 / 30)
+    # (in the atlas's vertex order: compare as sets of heights)
+    assert np.allclose(np.sort(pts[:, 1]), np.sort(X[:, 1]), atol=1e-6)
+    bad = tmp_path / "bad.toml"
+    bad.write_text((tmp_path / "scene.toml").read_text().replace("leaf.###.obj", "leaf.####.obj"))
+    from dropsim.io.scenefile import SceneError
+
+    with pytest.raises(SceneError, match="leaf.####.obj"):
+        load_scene(bad)
+
+
+def test_read_raw_mesh_keeps_the_files_vertex_order(tmp_path):
+    V, F, UV = _grid(4)
+    _write_obj(tmp_path / "g.obj", V[::-1].copy(), (len(V) - 1 - F)[:, ::-1], UV[::-1].copy())
+    V2, F2, UV2, FT2 = read_raw_mesh(tmp_path / "g.obj")
+    assert np.allclose(V2, V[::-1]) and (F2 == (len(V) - 1 - F)[:, ::-1]).all()
+    assert np.allclose(UV2, UV[::-1]) and (FT2 == F2).all()
+
+
+def test_rigid_fit_recovers_a_rotation_and_translation():
+    rng = np.random.default_rng(0)
+    P = rng.normal(size=(50, 3))
+    R = euler_matrix([30, -20, 75])
+    T = np.array([0.3, -1.0, 2.0])
+    R2, T2 = rigid_fit(P, P @ R.T + T)
+    assert np.allclose(R2, R, atol=1e-12) and np.allclose(T2, T, atol=1e-12)
+
+
+def test_the_webgpu_engine_refuses_a_deforming_body():
+    pytest.importorskip("wgpu")
+    from dropsim.webgpu.engine import EngineError
+
+    try:
+        sc = Scene(capacity=10, device="wgpu")
+    except EngineError:
+        pytest.skip("no WebGPU adapter here")
+    b = sc.add_body(plane(0.2), resolution=32)
+    with pytest.raises(ParameterError, match="not in the WebGPU engine"):
+        sc.set_deformation(b, lambda t: b.atlas.vertices)
+
+
+def test_bad_deformations_are_refused_with_the_reason():
+    sc = Scene(capacity=10)
+    b = sc.add_body(plane(0.2), resolution=32)
+    with pytest.raises(DeformError, match=r"shape \(3, 3\)"):
+        sc.set_deformation(b, lambda t: np.zeros((3, 3)))
+    with pytest.raises(DeformError, match="not finite"):
+        sc.set_deformation(b, lambda t: b.atlas.vertices * np.nan)
+    with pytest.raises(ParameterError, match="callable"):
+        from dropsim.deform import PointsFunction
+
+        PointsFunction(3, plane(0.2))
+    with pytest.raises(DeformError, match="no such file"):
+        GltfAnimation("/nonexistent.glb")
+
+
+def test_a_body_made_rigid_again_is_its_rest_shape_with_nothing_moving():
+    sc = Scene(capacity=10, params=NO_MERGE)
+    b = sc.add_body(plane(0.2), resolution=32, material=Material(pinning=0.0, mu_static=0.0))
+    rest = b.atlas.vertices.copy()
+    sc.set_deformation(b, lambda t: rest + [0.0, 0.0, 3.0 * t * t])
+    for _ in range(5):
+        sc.step(1 / 300)
+    sc.set_deformation(b, None)
+    sl = sc.add_droplets(b, [[0.5, 0.5]], 1e-5)
+    for _ in range(5):
+        sc.step(1 / 300)
+    assert np.abs(sc.model.surface.corner_vel.numpy()).max() == 0.0
+    assert np.allclose(b.wp_mesh.points.numpy(), rest)
+    assert np.abs(sc.droplets()["uv"][0] - 0.5).max() < 1e-7 and len(sl) == 1
