@@ -33,7 +33,20 @@ SHOTS = [
      "rain, from the driver's seat: drops land on the raked glass, run up it in the air's "
      "boundary layer and are blown off its top; two wipers gather them into the lines of "
      "beads at their blades; the road moves under the car", None, None, None),
+    ("tears", "tears", 0, "Fig. 17", "tears well at the inner corners of both eyes of "
+     "MediaPipe's canonical face, run down the cheeks leaving wet tracks, gather at the lips "
+     "and drip off the chin; no wind", "face", None, None),
+    ("tears-wind-x10", "tears", 1, "Fig. 18", "the same tears in 10 m/s of wind across the "
+     "face (+x): they are pushed sideways along the nose and over the cheek", "face", None,
+     None),
+    ("sweat", "sweat", 0, "Fig. 19", "sweat beading on the forehead from 40 pores in 5 m/s of "
+     "air at the face: the beads grow by merging, and the heaviest run down towards the "
+     "brows", "face-sweat", None, None),
 ]
+
+#: shots that need longer to show what they show (frames at 30 fps, when --frames is not
+#: a quick test's few)
+MIN_FRAMES = {"tears": 120, "tears-wind-x10": 120, "sweat": 150}
 
 
 def bridge_scene(frames):
@@ -74,15 +87,20 @@ def main(argv=None):
             if a.only and stem not in a.only:
                 continue
             spec = bridge_scene(a.frames) if name is None else builtin_scene(name)[variant]
+            n = a.frames if a.frames < 20 else max(a.frames, MIN_FRAMES.get(stem, 0))
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                run_to_folder(spec, Path(tmp) / stem, frames=a.frames)
+                run_to_folder(spec, Path(tmp) / stem, frames=n)
             bodies = run_bodies(read_manifest(Path(tmp) / stem))
             stage = None
             if name == "windshield":             # from the driver's seat, the road moving
                 from dropsim.render.cameras import road_stage, windshield_camera
 
                 cam, stage = windshield_camera(w, h), road_stage()
+            elif az in ("face", "face-sweat"):  # the face, from in front
+                from dropsim.render.cameras import face_camera
+
+                cam = face_camera("sweat" if az == "face-sweat" else "tears")
             else:
                 cam = frame_camera(bodies, az, el, margin=margin)
             paths, _ = render_run(Path(tmp) / stem, Path(tmp) / f"{stem}-r", (w, h),

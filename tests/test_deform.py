@@ -292,8 +292,16 @@ def test_a_scene_file_body_from_a_mesh_sequence_runs_and_writes_its_points(tmp_p
     pts = np.load(out / "leaf_points.0003.npy")
     seq = MeshSequence(tmp_path / "leaf.###.obj", fps=30.0)
     X = seq.points(3 / 30)
-    # (in the atlas's vertex order: compare as sets of heights)
-    assert np.allclose(np.sort(pts[:, 1]), np.sort(X[:, 1]), atol=1e-6)
+    import json
+
+    rec = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()][2]
+    assert rec["frame"] == 3 and "leaf_points.0003.npy" in rec["files"]
+    M = np.array(rec["transforms"]["leaf"]).reshape(4, 4)
+    world = pts @ M[:3, :3].T + M[:3, 3]
+    # (in the atlas's vertex order, which welds and sorts the file's: compare as point sets)
+    key = lambda P: P[np.lexsort(np.round(P, 5).T[::-1])]
+    assert np.abs(key(world) - key(X)).max() < 1e-6
+    assert abs(M[1, 0]) > 1e-4                                # the fit turned the frame
     bad = tmp_path / "bad.toml"
     bad.write_text((tmp_path / "scene.toml").read_text().replace("leaf.###.obj", "leaf.####.obj"))
     from dropsim.io.scenefile import SceneError
@@ -361,3 +369,145 @@ def test_a_body_made_rigid_again_is_its_rest_shape_with_nothing_moving():
     assert np.abs(sc.model.surface.corner_vel.numpy()).max() == 0.0
     assert np.allclose(b.wp_mesh.points.numpy(), rest)
     assert np.abs(sc.droplets()["uv"][0] - 0.5).max() < 1e-7 and len(sl) == 1
+
+
+# ---------------------------------------------------------------------------- glTF
+def _morph_glb(path, V, F, UV, delta, times, weights):
+    """A glTF of one mesh with one morph target and a weights animation (written here)."""
+    import json as _json
+
+    from dropsim.base.files import glb_pack
+
+    blobs, views, accs = [], [], []
+
+    def add(arr, comp, kind, target=None):
+        b = np.ascontiguousarray(arr).tobytes()
+        off = sum(len(x) for x in blobs)
+        blobs.append(b + b"\0" * (-len(b) % 4))
+        views.append({"buffer": 0, "byteOffset": off, "byteLength": len(b),
+                      **({"target": target} if target else {})})
+        acc = {"bufferView": len(views) - 1, "componentType": comp,
+               "count": len(arr), "type": kind}
+        if kind == "VEC3" and comp == 5126:
+            acc["min"] = np.asarray(arr).min(0).tolist()
+            acc["max"] = np.asarray(arr).max(0).tolist()
+        accs.append(acc)
+        return len(accs) - 1
+
+    p = add(V.astype(np.float32), 5126, "VEC3", 34962)
+    t = add(UV.astype(np.float32), 5126, "VEC2", 34962)
+    d = add(delta.astype(np.float32), 5126, "VEC3", 34962)
+    i = add(F.reshape(-1).astype(np.uint32), 5125, "SCALAR", 34963)
+    ti = add(np.asarray(times, np.float32), 5126, "SCALAR")
+    wo = add(np.asarray(weights, np.float32), 5126, "SCALAR")
+    accs[ti]["min"], accs[ti]["max"] = [float(min(times))], [float(max(times))]
+    js = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+          "nodes": [{"mesh": 0, "translation": [0.0, 0.1, 0.0]}],
+          "meshes": [{"primitives": [{"attributes": {"POSITION": p, "TEXCOORD_0": t},
+                                      "indices": i, "targets": [{"POSITION": d}]}],
+                      "weights": [0.0]}],
+          "animations": [{"name": "bump", "channels": [{"sampler": 0, "target": {
+              "node": 0, "path": "weights"}}], "samplers": [{"input": ti, "output": wo,
+                                                               "interpolation": "LINEAR"}]}],
+          "buffers": [{"byteLength": sum(len(x) for x in blobs)}],
+          "bufferViews": views, "accessors": accs}
+    path.write_bytes(glb_pack(js, b"".join(blobs)))
+    _json.dumps(js)
+
+
+def test_gltf_morph_targets_play_their_weights_clip(tmp_path):
+    V, F, UV = _grid(5)
+    delta = np.zeros_like(V)
+    delta[:, 1] = 0.03 * np.exp(-((V[:, 0] ** 2 + V[:, 2] ** 2) / 0.003))
+    _morph_glb(tmp_path / "bump.glb", V, F, UV, delta, [0.0, 1.0, 2.0], [0.0, 1.0, 0.0])
+    g = GltfAnimation(tmp_path / "bump.glb", "bump", loop=False)
+    assert g.duration == pytest.approx(2.0)
+    for t, w in ((0.0, 0.0), (0.5, 0.5), (1.0, 1.0), (1.5, 0.5), (9.0, 0.0)):
+        assert np.allclose(g.points(t), V + [0, 0.1, 0] + w * delta, atol=1e-6), t
+    assert np.allclose(g.uvs[:, 1], 1.0 - UV[:, 1], atol=1e-6)        # glTF's v runs down
+    with pytest.raises(DeformError, match="no animation clip 'walk'.*'bump'"):
+        GltfAnimation(tmp_path / "bump.glb", "walk")
+    with pytest.raises(DeformError, match="clips"):
+        GltfAnimation(tmp_path / "bump.glb", 3)
+
+
+def _have_bpy():
+    import importlib.util
+
+    return importlib.util.find_spec("bpy") is not None
+
+
+@pytest.fixture(scope="module")
+def waving_arm(tmp_path_factory):
+    """examples/character/make_arm.py run with Blender as a module (bpy): the GLB and
+    Blender's own deformed vertices at a few frames."""
+    if not _have_bpy():
+        pytest.skip("bpy (Blender as a module) is not installed: pip install -e '.[test]'")
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    d = tmp_path_factory.mktemp("arm")
+    script = Path(__file__).resolve().parents[1] / "examples" / "character" / "make_arm.py"
+    r = subprocess.run([sys.executable, str(script), str(d / "arm.glb"), "--evaluated",
+                        str(d / "blender.npz")], capture_output=True, text=True, timeout=300,
+                       cwd=d)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return d
+
+
+def test_a_gltf_skin_deforms_as_blender_deforms_it(waving_arm):
+    g = GltfAnimation(waving_arm / "arm.glb")
+    ev = np.load(waving_arm / "blender.npz")
+    rest = ev["rest"]
+    # each glTF vertex is one of Blender's (split at UV seams): match them by rest position
+    key = {tuple(np.round(p, 6)): k for k, p in enumerate(rest)}
+    idx = np.array([key[tuple(np.round(p, 6))] for p in g.base])
+    for frame in (5, 10, 13, 20):
+        want = ev[f"f{frame}"][idx]
+        assert np.abs(want - rest[idx]).max() > 0.05                  # it moved
+        assert np.abs(g.points((frame - 1) / 24.0) - want).max() < 1e-5
+
+
+def test_rain_on_a_waving_skinned_arm_from_a_scene_file(waving_arm, tmp_path):
+    from dropsim.io.run import run_to_folder
+    from dropsim.io.scenefile import build_scene, load_scene
+
+    (tmp_path / "scene.toml").write_text(
+        '[simulation]\nfps = 24\nsubsteps = 8\nframes = 12\ncapacity = 4000\nseed = 1\n'
+        '[environment]\nkill_plane = -1.0\n'
+        f'[[bodies]]\nname = "arm"\nmesh = "{waving_arm / "arm.glb"}"\n'
+        'animation = "0"\nloop = true\nresolution = 128\n'
+        '[bodies.material]\npinning = 0.8\n'
+        '[[emitters]]\ntype = "rain"\nintensity = 400\nheight = 0.9\nsize = [0.3, 0.3]\n'
+        'center = [0.0, 0.0]\nd_min = 1e-3\nd_max = 3e-3\n')
+    spec = load_scene(tmp_path / "scene.toml")
+    sc = build_scene(spec)
+    assert sc.bodies[0].deformation is not None
+    for _ in sc.run_frames(spec.frames, spec.dt, spec.substeps):
+        pass
+    c, mb = sc.counts(), sc.mass_budget()
+    assert c["attached_total"] > 5
+    assert mb["total"] == pytest.approx(mb["added"], rel=1e-12, abs=0)
+    d = sc.droplets()
+    on = d["phase"] == SURFACE
+    assert on.any()
+    # the drops on the arm are on its surface as it is now (within a drop's height)
+    from dropsim.geometry.bvh import closest_points
+
+    from dropsim.backend import warp
+
+    wp = warp()
+    body = sc.bodies[0]
+    M = body.matrix(sc.time)
+    obj = (d["world"][on] - M[:3, 3]) @ M[:3, :3]
+    X = body.points(sc.time)
+    now = wp.Mesh(points=wp.array(X.astype(np.float32), dtype=wp.vec3, device=sc.device),
+                  indices=wp.array(body.atlas.faces.reshape(-1).astype(np.int32),
+                                   dtype=wp.int32, device=sc.device))
+    f, bary = closest_points(now, obj, sc.device)
+    near = np.einsum("nk,nkd->nd", bary, X[body.atlas.faces[f]])
+    assert np.linalg.norm(near - obj, axis=1).max() < 1e-4
+    out = tmp_path / "run"
+    run_to_folder(spec, out)
+    assert (out / "arm_points.0012.npy").is_file()

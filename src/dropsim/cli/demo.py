@@ -16,6 +16,11 @@ frames), ``out/demo_still.png`` (the pane's last frame), ``out/demo_bunny.png``,
 ``out/demo_windshield.png``, the runs with all their maps in ``out/demo-pane/``,
 ``out/demo/`` (the bunny) and ``out/demo-windshield/``, and the bake's textures and contact
 sheet in ``out/bake/``.
+
+``--scene face``: the paper's face experiments on MediaPipe's canonical face: tears from the
+inner corners of the eyes running down the cheeks (figure 17) and sweat beading on the forehead
+and running in 5 m/s of air (figure 19): ``out/demo_tears.png``, ``out/demo_sweat.png``,
+``out/demo.mp4`` of both, the runs in ``out/demo-tears/`` and ``out/demo-sweat/``.
 """
 
 from __future__ import annotations
@@ -33,7 +38,9 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
          size: str = typer.Option("960x540", "--size", help="Video size WIDTHxHEIGHT."),
          resolution: int = typer.Option(512, "-r", "--resolution", help="Map resolution."),
          scene: str = typer.Option("all", "--scene", help="pane, bunny, windshield or all (the "
-                                                          "pane, the bunny, the windshield).")):
+                                                          "pane, the bunny, the windshield); "
+                                                          "face: tears and sweat on a face "
+                                                          "(the paper's figures 17-19).")):
     """Rain on a window pane, on the bunny and on a windshield at 90 km/h: maps, a video, a
     contact sheet and the bake's textures in out/."""
     import numpy as np
@@ -42,23 +49,28 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
     from ..render.gl import RenderError
     from ..render.video import contact_sheet_of, render_run, run_bodies
     from ..io.run import read_manifest
-    from ..io.builtins import demo_scene, pane_scene, windshield_scene
+    from ..io.builtins import demo_scene, face_scenes, pane_scene, windshield_scene
     from ..io.export import bake_to_folder
-    from ..render.cameras import bunny_camera, pane_camera, road_stage, windshield_camera
+    from ..render.cameras import (bunny_camera, face_camera, pane_camera, road_stage,
+                                  windshield_camera)
     from ..io.run import run_summary
     from .common import parse_size, print_summary, run_with_bar
 
     if not (0 < seconds <= 600) or not (1 <= fps <= 120):
         raise typer.BadParameter("--seconds must be in (0, 600] and --fps in [1, 120]")
-    if scene not in ("pane", "bunny", "windshield", "all"):
-        raise typer.BadParameter(f"{scene!r}: give pane, bunny, windshield or all",
+    if scene not in ("pane", "bunny", "windshield", "face", "all"):
+        raise typer.BadParameter(f"{scene!r}: give pane, bunny, windshield, face or all",
                                  param_hint="--scene")
     w, h = parse_size(size)
-    shots = [s for s in ("pane", "bunny", "windshield") if scene in (s, "all")]
-    make = {"pane": pane_scene, "bunny": demo_scene, "windshield": windshield_scene}
-    folders = {"pane": "demo-pane", "bunny": "demo", "windshield": "demo-windshield"}
+    shots = ([s for s in ("pane", "bunny", "windshield") if scene in (s, "all")]
+             if scene != "face" else ["tears", "sweat"])
+    make = {"pane": pane_scene, "bunny": demo_scene, "windshield": windshield_scene,
+            "tears": lambda *a: face_scenes(*a)[0], "sweat": lambda *a: face_scenes(*a)[1]}
+    folders = {"pane": "demo-pane", "bunny": "demo", "windshield": "demo-windshield",
+               "tears": "demo-tears", "sweat": "demo-sweat"}
     with user_errors():
-        bake_to_folder("builtin:bunny", resolution, out / "bake", say=console.print)
+        bake_to_folder("builtin:face" if scene == "face" else "builtin:bunny", resolution,
+                       out / "bake", say=console.print)
         frames = {}
         for shot in shots:
             spec = make[shot](seconds, fps, resolution)
@@ -70,6 +82,8 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
                 cam = pane_camera(w, h)
             elif shot == "windshield":
                 cam, stage = windshield_camera(w, h), road_stage()
+            elif shot in ("tears", "sweat"):
+                cam = face_camera(shot)
             else:
                 cam = bunny_camera(run_bodies(read_manifest(folder)))
             try:
@@ -92,7 +106,7 @@ def main(out: Path = typer.Option(Path("out"), "-o", "--out", help="Output folde
         write_png(out / "demo_sheet.png", contact_sheet_of(imgs), bits=8, flip=False)
         write_png(out / "demo_still.png", read_png(frames[shots[0]][-1], flip=False)[0], bits=8,
                   flip=False)
-        for s in ("bunny", "windshield"):
+        for s in ("bunny", "windshield", "tears", "sweat"):
             if s in frames:
                 write_png(out / f"demo_{s}.png", read_png(frames[s][-1], flip=False)[0],
                           bits=8, flip=False)

@@ -33,7 +33,7 @@ def atlases(path):
         raise FileProblem(f"{p / 'manifest.json'}: no scene_data; the run folder is damaged")
     name = man.get("scene") if isinstance(man.get("scene"), str) else "scene"
     spec = parse_scene(data, base_dir=str(man.get("scene_dir", ".")), name=name)
-    return [(atlas, b.name) for b, atlas, _ in build_bodies(spec)], folder
+    return [(atlas, b.name) for b, atlas, _, _ in build_bodies(spec)], folder
 
 
 def run_export_mesh(path, out=None) -> list[Path]:

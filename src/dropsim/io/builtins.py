@@ -201,7 +201,7 @@ def _tears(wind=(0.0, 0.0, 0.0), name="tears", seconds=4.0, fps=30.0, resolution
                          {**tear, "point": _below("left_eye_inner", 0.006), "start": 0.4}]}
 
 
-def _sweat(wind=(0.0, 0.0, 5.0), name="sweat", seconds=4.0, fps=30.0, resolution=512):
+def _sweat(wind=(0.0, 0.0, 5.0), name="sweat", seconds=6.0, fps=30.0, resolution=512):
     """Sweat beading on the forehead and running (the paper's figure 19: 5 m/s of air at the
     face)."""
     from ..geometry.shapes import face_landmark

@@ -8,6 +8,7 @@ button and ``sweep`` read, and all of them name files through this module::
     BODY_wetness.####.png    8-bit wetness
     BODY_coverage.####.png   8-bit coverage
     BODY.obj, BODY.glb       the body's mesh with the UVs the maps use
+    BODY_points.####.npy     a deforming body's vertices at the frame (object space)
     air.####.npz             air droplets (points, radii, ids)
     air.####.ply             air droplets as a PLY point cloud (outputs.ply)
     air.usdc                 the run as a USD stage (outputs.usd)
@@ -29,7 +30,7 @@ from __future__ import annotations
 import re
 
 __all__ = ["MANIFEST", "RECORDS", "INDEX", "STATE", "SUMMARY", "USD", "MARKER", "VIDEO",
-           "MAP_KINDS", "FIXED", "map_file", "map_files", "air_file", "mesh_file",
+           "MAP_KINDS", "FIXED", "map_file", "map_files", "air_file", "mesh_file", "points_file",
            "render_frame_file", "FRAME_FILE", "MESH_FILE", "AIR_FILE", "RENDER_FILE",
            "RENDER_DIRS", "RENDER_MARKER"]
 
@@ -52,8 +53,8 @@ MAP_KINDS = {"height": "exr", "normal": "png", "wetness": "png", "coverage": "pn
 FIXED = (MANIFEST, RECORDS, INDEX, STATE, SUMMARY, USD, MARKER)
 
 _BODY = r"(?P<body>[A-Za-z0-9_][A-Za-z0-9_.\-]*)"
-FRAME_FILE = re.compile(rf"^{_BODY}_(?P<kind>height|normal|wetness|coverage)\.(?P<frame>\d{{4,}})"
-                        r"\.(exr|png)$")
+FRAME_FILE = re.compile(rf"^{_BODY}_(?P<kind>height|normal|wetness|coverage|points)\."
+                        r"(?P<frame>\d{4,})\.(exr|png|npy)$")
 MESH_FILE = re.compile(rf"^{_BODY}\.(obj|glb)$")
 AIR_FILE = re.compile(r"^air\.(?P<frame>\d{4,})\.(npz|ply)$")
 RENDER_FILE = re.compile(r"^(frame\.\d{4,}\.png|video\.mp4)$")
@@ -74,6 +75,13 @@ def air_file(frame: int, ext: str = "npz") -> str:
     if ext not in ("npz", "ply"):
         raise ValueError(f"air files are npz or ply, not {ext!r}")
     return f"air.{int(frame):04d}.{ext}"
+
+
+def points_file(body: str, frame: int) -> str:
+    """``BODY_points.####.npy``: a deforming body's vertices at a frame ((V, 3) float32, in
+    the order of ``BODY.obj``'s vertices, object space: the frame's record has the
+    transform)."""
+    return f"{body}_points.{int(frame):04d}.npy"
 
 
 def mesh_file(body: str, ext: str) -> str:

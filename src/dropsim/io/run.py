@@ -553,7 +553,9 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
 
     def emit(item, maps):
         f, snap, head, transforms = item
-        fo = FrameOutput(f, maps, snap.air_droplets(sc.water.density), spec.maps)
+        fo = FrameOutput(f, maps, snap.air_droplets(sc.water.density), spec.maps,
+                         {b.name: b.points(snap.time) for b in sc.bodies
+                          if b.deformation is not None})
         writer.put(functools.partial(write, f, fo, head, transforms))
         waiting[f] = head["counts"]
 
@@ -612,7 +614,8 @@ def _run(spec, sc, painters, out, n_frames, records, start, progress, on_file):
             for f in range(1, n_frames + 1):
                 with np.load(inside(out, layout.air_file(f)), allow_pickle=False) as z:
                     data.append((z["points"], z["radii"], z["ids"]))
-            bodies = [(b.name, b.atlas, b.matrix) for b in sc.bodies] if spec.write_maps else []
+            bodies = [(b.name, b.atlas, b.matrix, b.points if b.deformation is not None else
+                       None) for b in sc.bodies] if spec.write_maps else []
             write_usd_points(out / layout.USD, data, spec.fps, bodies, frame_dt)
             manifest["usd"] = layout.USD
             write_json(out / layout.MANIFEST, manifest)

@@ -164,8 +164,23 @@ class BodySpec:
                                             "shown": "bodyN (N: its index)"})
     mesh: str = field(default="", metadata={"doc": "mesh file (OBJ, PLY, STL, glTF, GLB), "
                                                    "relative to the scene file, or "
-                                                   "builtin:NAME", "type": "string",
+                                                   "builtin:NAME; a run of # names a "
+                                                   "sequence of files, one per frame "
+                                                   "(walk.####.obj: a deforming body, "
+                                                   "see sequence_fps)", "type": "string",
                                             "shown": "required"})
+    sequence_fps: float | None = param(None, "frames/s", 0.0, 1e4, "frame rate of a mesh "
+                                       "sequence (mesh = \"walk.####.obj\"; the first file "
+                                       "is t = 0, interpolated between frames)", lo_open=True,
+                                       auto="the simulation's fps")
+    animation: str | None = field(default=None, metadata={
+        "doc": "a deforming glTF body: the clip (name, or its index as a string) that plays "
+               "the file's skin and morph targets", "type": "string", "shown": "none (rigid)"})
+    loop: bool = param(False, choices=(False, True), doc="a deforming body's motion repeats "
+                       "(else it holds its last frame)")
+    fit_rigid: bool = param(True, choices=(True, False), doc="a deforming body's "
+                            "least-squares rigid motion goes through its frame (exact "
+                            "rotating-frame terms); false: all of it is deformation")
     scale: float = param(1.0, "", 1e-9, 1e9, "multiplies the file's coordinates to get metres "
                          "(one number, or [x, y, z]); applied when the mesh is loaded")
     unwrap: bool = param(False, choices=(False, True), doc="make a new atlas with xatlas even "
@@ -330,6 +345,15 @@ def _body(w, i, b, base, taken) -> BodySpec:
     def mesh(where, m):
         if not isinstance(m, str) or not m or "\x00" in m:
             raise SceneError(f"{where}={short(m)}: must be a file path or builtin:NAME")
+        if "#" in Path(m).name and not m.startswith("builtin:"):
+            from ..deform import DeformError, sequence_files
+
+            p = Path(m) if Path(m).is_absolute() else base / m
+            try:
+                sequence_files(p)
+            except DeformError as exc:
+                raise SceneError(f"{where}={short(m)}: {exc}") from None
+            return str(p)
         return m if m.startswith("builtin:") else located(where, m, Path.exists)
 
     def heat(where, h):
@@ -371,6 +395,13 @@ def _body(w, i, b, base, taken) -> BodySpec:
                 hooks={"mesh": mesh, "keyframes": keyframes, "heat": heat})
     if per_axis:
         bs.scale = scale(f"{w}.scale", b["scale"])
+    seq = "#" in Path(bs.mesh).name and not bs.mesh.startswith("builtin:")
+    if bs.animation is not None and (seq or Path(bs.mesh).suffix.lower() not in (".gltf",
+                                                                                ".glb")):
+        raise SceneError(f"{w}.animation: only a glTF/GLB mesh has animation clips")
+    if bs.sequence_fps is not None and not seq:
+        raise SceneError(f"{w}.sequence_fps: the mesh is not a sequence (name its frames "
+                         "with a run of #: walk.####.obj)")
     if bs.keyframes is not None and bs.angular_velocity is not None:
         raise SceneError(f"{w}: give keyframes or angular_velocity, not both")
     if bs.keyframes is not None and bs.velocity is not None:
@@ -513,8 +544,15 @@ def build_scene(spec: SceneSpec, device=None):
     check_fits(spec)
     sc = Scene(capacity=spec.capacity, params=spec.surface, environment=spec.environment,
                water=spec.water, device=device, seed=spec.seed)
-    for b, atlas, tf in build_bodies(spec):
+    for b, atlas, tf, deformation in build_bodies(spec):
         body = sc.add_body(atlas, transform=tf, material=b.material, name=b.name)
+        if deformation is not None:
+            from ..deform import DeformError
+
+            try:
+                sc.set_deformation(body, deformation, fit_rigid=b.fit_rigid)
+            except (DeformError, ValueError) as exc:
+                raise SceneError(f"{b.name}: {exc}") from None
         if b.heat is not None:
             try:
                 sc.set_heat(body, heat_image(b.heat), b.heat_rate)
@@ -553,9 +591,23 @@ def heat_image(path) -> "np.ndarray":
     return a
 
 
+def body_deformation(b: "BodySpec", fps: float):
+    """The :class:`dropsim.deform.Deformation` a body's table asks for (a mesh sequence, a
+    glTF clip), or None for a rigid body."""
+    from ..deform import GltfAnimation, MeshSequence
+
+    if "#" in Path(b.mesh).name and not b.mesh.startswith("builtin:"):
+        return MeshSequence(b.mesh, b.sequence_fps or fps, scale=b.scale, loop=b.loop)
+    if b.animation is not None:
+        clip = int(b.animation) if b.animation.isdigit() else b.animation
+        return GltfAnimation(b.mesh, clip, scale=b.scale, loop=b.loop)
+    return None
+
+
 def build_bodies(spec: SceneSpec):
-    """[(BodySpec, Atlas, transform)] of a spec: meshes loaded and baked (cached), transforms
-    made; nothing else (no pool, no BVH), for readers such as the renderer."""
+    """[(BodySpec, Atlas, transform, deformation or None)] of a spec: meshes loaded and baked
+    (cached), transforms and deformations made; nothing else (no pool, no BVH), for readers
+    such as the renderer."""
     from ..geometry.atlas import bake_cached
     from ..geometry.load import load_mesh
     from ..geometry.mesh import MeshError
@@ -564,7 +616,11 @@ def build_bodies(spec: SceneSpec):
     out = []
     for i, b in enumerate(spec.bodies):
         try:
-            mesh = load_mesh(b.mesh, scale=b.scale, unwrap=b.unwrap)
+            deformation = body_deformation(b, spec.fps)
+            if deformation is not None:
+                mesh = deformation.rest_mesh(b.name, unwrap=b.unwrap)
+            else:
+                mesh = load_mesh(b.mesh, scale=b.scale, unwrap=b.unwrap)
         except MeshError as exc:
             raise SceneError(f"bodies[{i}].mesh: {exc}") from None
         atlas, _ = bake_cached(mesh, b.resolution)
@@ -576,6 +632,6 @@ def build_bodies(spec: SceneSpec):
                       b.velocity or (0.0, 0.0, 0.0))
         else:
             tf = rigid(b.translate, b.rotate)
-        out.append((b, atlas, tf))
+        out.append((b, atlas, tf, deformation))
     return out
 

@@ -52,8 +52,10 @@ def _extent(p, r):
     return np.stack([(p - r).min(0), (p + r).max(0)]).astype(np.float32)
 
 
-def _mesh(stage, path, atlas, matrices, frames):
-    """A UsdGeom.Mesh of the atlas's triangles with st (face-varying, v up) and normals."""
+def _mesh(stage, path, atlas, matrices, frames, points=None):
+    """A UsdGeom.Mesh of the atlas's triangles with st (face-varying, v up) and normals;
+    ``points``: a deforming body's vertices at each frame ([(V, 3)]), time-sampled with their
+    normals and extent."""
     Gf, Sdf, _, UsdGeom, _, Vt = _pxr()
 
     mesh = UsdGeom.Mesh.Define(stage, Sdf.Path(path))
@@ -73,6 +75,22 @@ def _mesh(stage, path, atlas, matrices, frames):
                                                  UsdGeom.Tokens.faceVarying)
     st.Set(Vt.Vec2fArray.FromNumpy(np.asarray(atlas.uvs, np.float32)[
         np.asarray(atlas.face_uvs).reshape(-1)]))
+    if points is not None:
+        from ..geometry.mesh import corner_normals
+
+        cn = mesh.GetNormalsAttr()
+        ext = mesh.GetExtentAttr()
+        for f, P in zip(frames, points):
+            P = np.asarray(P, np.float64)
+            tri = P[atlas.faces]
+            fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+            crease = float(atlas.settings.get("crease_angle", 60.0))
+            N = corner_normals(atlas.faces, tri, fn, crease)
+            P32 = P.astype(np.float32)
+            mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(P32), f)
+            cn.Set(Vt.Vec3fArray.FromNumpy(np.asarray(N, np.float32).reshape(-1, 3)), f)
+            ext.Set(Vt.Vec3fArray.FromNumpy(np.stack([P32.min(0), P32.max(0)])), f)
     op = mesh.AddTransformOp()
     mats = [np.asarray(m, float) for m in matrices]
     if all(np.array_equal(mats[0], m) for m in mats):
@@ -145,7 +163,7 @@ def write_usd(path, air_frames, fps: float, bodies=(), frame_dt: float | None = 
     """Write the run's stage to ``path`` (atomically).
 
     ``air_frames``: [(points, radii, ids)] per frame, frame 1 first. ``bodies``: [(name,
-    atlas, transform(t) -> 4x4)] to add as meshes with their map sequences (files named as
+    atlas, transform(t) -> 4x4[, points(t) -> (V, 3) of a deforming body or None])] to add as meshes with their map sequences (files named as
     ``dropsim simulate`` writes them, beside the stage); ``frame_dt`` the seconds per frame.
     """
     Gf, Sdf, Usd, UsdGeom, UsdShade, Vt = _pxr()
@@ -172,9 +190,12 @@ def write_usd(path, air_frames, fps: float, bodies=(), frame_dt: float | None = 
             pts.GetWidthsAttr().Set(Vt.FloatArray.FromNumpy(2 * r), k)
             pts.GetIdsAttr().Set(Vt.Int64Array.FromNumpy(np.asarray(i, np.int64)), k)
             pts.GetExtentAttr().Set(Vt.Vec3fArray.FromNumpy(_extent(p, r)), k)
-        for name, atlas, transform in bodies:
+        for body in bodies:
+            name, atlas, transform = body[:3]
+            points = body[3] if len(body) > 3 else None
             mats = [transform(f * (frame_dt or 0.0)) for f in frames]
-            mesh = _mesh(stage, f"/World/{name}", atlas, mats, frames)
+            mesh = _mesh(stage, f"/World/{name}", atlas, mats, frames, None if points is None
+                         else [points(f * (frame_dt or 0.0)) for f in frames])
             mat = _material(stage, "/World", name, frames)
             UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
         stage.GetRootLayer().Save()

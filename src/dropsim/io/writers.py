@@ -10,11 +10,12 @@ name and renamed (:mod:`dropsim.base.files`).
     maps     BODY_{height,normal,wetness,coverage}    outputs.maps (default on)
     air      air.####.npz                             always
     ply      air.####.ply                             outputs.ply
+    points   BODY_points.####.npy                     a deforming body (always)
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -37,6 +38,8 @@ class FrameOutput:
     maps: dict
     air: tuple
     map_params: object
+    #: {body name: (V, 3) float32 vertices at the frame, object space}: deforming bodies
+    points: dict = field(default_factory=dict)
 
 
 def write_ply(path, points, radii, ids):
@@ -92,12 +95,21 @@ def _ply(folder: Path, fo: FrameOutput, done):
     done(name)
 
 
+def _points(folder: Path, fo: FrameOutput, done):
+    for name, pts in fo.points.items():
+        fname = layout.points_file(name, fo.frame)
+        with atomic_path(folder / fname) as tmp, open(tmp, "wb") as fh:
+            np.save(fh, np.asarray(pts, np.float32))
+        done(fname)
+
+
 #: per-frame writers in the order a frame's files are written: name -> (outputs key or None
 #: for always, function(folder, FrameOutput, done(name)))
 FRAME_WRITERS: dict[str, tuple[str | None, Callable]] = {
     "maps": ("maps", _maps),
     "air": (None, _air),
     "ply": ("ply", _ply),
+    "points": (None, _points),
 }
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..io.builtins import DRIVE, PANE_CENTRE, WINDSHIELD_CENTRE
 
-__all__ = ["pane_camera", "bunny_camera", "windshield_camera", "road_stage",
+__all__ = ["pane_camera", "bunny_camera", "windshield_camera", "face_camera", "road_stage",
            "median_drop_pixels"]
 
 
@@ -60,6 +60,18 @@ def median_drop_pixels(scene, camera, width, height, body=0):
                         width, height)
     n = len(p)
     return float(np.median(np.linalg.norm(px[n:] - px[:n], axis=1)))
+
+
+def face_camera(shot: str = "tears"):
+    """In front of the face, a little to its side and above (tears: the eyes and cheeks;
+    sweat: the forehead)."""
+    from .gl import Camera
+
+    if shot == "sweat":
+        return Camera(eye=(0.09, 0.09, 0.30), target=(0.0, 0.035, 0.04), fov=34.0,
+                      near=0.01, far=5.0)
+    return Camera(eye=(0.10, 0.05, 0.30), target=(0.0, 0.0, 0.04), fov=36.0, near=0.01,
+                  far=5.0)
 
 
 def bunny_camera(bodies):

@@ -126,14 +126,9 @@ class BodyView:
 
     def __init__(self, ctx, atlas, base_color=(0.82, 0.78, 0.72)):
         self.ctx = ctx
-        tri = atlas.vertices[atlas.faces]                         # (F, 3, 3)
-        nrm = atlas.corner_normals
-        uv = atlas.uvs[atlas.face_uvs]
-        T = np.repeat(atlas.frame[:, None, 0], 3, 1)
-        B = np.repeat(atlas.frame[:, None, 1], 3, 1)
-        sign = np.sign(np.sum(np.cross(nrm, T) * B, -1, keepdims=True))
-        sign[sign == 0] = 1
-        data = np.concatenate([tri, nrm, T, sign, uv], -1).reshape(-1, 12).astype(np.float32)
+        self.atlas = atlas
+        data = self._vertices(atlas.vertices[atlas.faces], atlas.corner_normals,
+                              atlas.frame[:, 0], atlas.frame[:, 1])
         self.vbo = ctx.buffer(data.tobytes())
         self.n = len(data)
         R = atlas.resolution
@@ -150,6 +145,28 @@ class BodyView:
         for t in (self.t_normal, self.t_cov, self.t_wet, self.t_height):
             t.repeat_x = t.repeat_y = False
         self.vaos = {}
+
+    def _vertices(self, tri, nrm, T, B):
+        uv = self.atlas.uvs[self.atlas.face_uvs]
+        T = np.repeat(T[:, None], 3, 1)
+        B = np.repeat(B[:, None], 3, 1)
+        sign = np.sign(np.sum(np.cross(nrm, T) * B, -1, keepdims=True))
+        sign[sign == 0] = 1
+        return np.concatenate([tri, nrm, T, sign, uv], -1).reshape(-1, 12).astype(np.float32)
+
+    def set_points(self, X):
+        """Move the body's vertices to X ((V, 3), object space: a deforming body's shape at
+        a frame); normals and tangents follow."""
+        from ..geometry.atlas import face_jacobians, tangent_frames
+        from ..geometry.mesh import Mesh
+
+        a = self.atlas
+        m = Mesh(vertices=np.asarray(X, np.float64), faces=a.faces, uvs=a.uvs,
+                 face_uvs=a.face_uvs, uv_source=np.zeros(len(a.uvs), np.int64), name=a.name,
+                 crease_angle=float(a.settings.get("crease_angle", 60.0)))
+        fr = tangent_frames(face_jacobians(m), m.face_normals)
+        self.vbo.write(self._vertices(m.triangles, m.corner_normals, fr[:, 0],
+                                      fr[:, 1]).tobytes())
 
     def vao(self, prog):
         key = id(prog)

@@ -126,10 +126,13 @@ class RenderBody:
     transform: object
     look: str = "opaque"
     color: tuple = (0.82, 0.78, 0.72)
+    #: a deforming body's :class:`dropsim.deform.DeformedBody` (None: rigid)
+    deform: object = None
 
     def matrix(self, t: float) -> np.ndarray:
-        return np.asarray(self.transform(t) if callable(self.transform) else self.transform,
-                          dtype=float)
+        m = np.asarray(self.transform(t) if callable(self.transform) else self.transform,
+                       dtype=float)
+        return m if self.deform is None else m @ self.deform.pose(t)
 
 
 def run_bodies(manifest) -> list[RenderBody]:
@@ -144,8 +147,11 @@ def run_bodies(manifest) -> list[RenderBody]:
     spec = parse_scene(data, base_dir=str(manifest.get("scene_dir", ".")),
                        name=name if isinstance(name, str) else "scene",
                        source=str(manifest.get("source", "")))
-    return [RenderBody(b.name, atlas, tf, b.look, tuple(b.color))
-            for b, atlas, tf in build_bodies(spec)]
+    from ..deform import DeformedBody
+
+    return [RenderBody(b.name, atlas, tf, b.look, tuple(b.color),
+                       None if d is None else DeformedBody(d, atlas, b.fit_rigid))
+            for b, atlas, tf, d in build_bodies(spec)]
 
 
 def stage_for(bodies, t: float = 0.0):
@@ -258,6 +264,9 @@ class RunFrames:
             self.views[b.name].set_maps(*_maps(self.run, b.name, f, self.conv,
                                                b.atlas.resolution))
         t = f * self.frame_dt
+        for b in self.bodies:
+            if b.deform is not None:               # the surface as it is at the frame
+                self.views[b.name].set_points(b.deform.object_points(t))
         posed = [(self.views[b.name], b.matrix(t)) for b in self.bodies]
         if layer == "drops":
             return self.renderer.render_drops(self.cam, posed)

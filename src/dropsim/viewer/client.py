@@ -108,7 +108,7 @@ class ClientServer:
                               "dropsim")
         self.engine = {p.name: p for p in JS.iterdir() if p.suffix in (".js", ".ts")}
         self.wgsl = {p.name: p for p in WGSL.glob("*.wgsl")}
-        b, atlas, _ = build_bodies(dataclasses.replace(spec, bodies=spec.bodies[:1]))[0]
+        b, atlas, _, _ = build_bodies(dataclasses.replace(spec, bodies=spec.bodies[:1]))[0]
         with tempfile.TemporaryDirectory() as tmp:
             self.body = write_web_body(atlas, tmp, b.name).read_bytes()
         self.csp = csp(self.files["client.html"].read_text())
