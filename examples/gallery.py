@@ -79,8 +79,9 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     lines = ["# Gallery", "",
              "Stills of the experiments of Lin et al. 2022 and of scenes beyond them, made by "
-             "`python examples/gallery.py` from the built-in scenes ({} frames at 30 fps each, "
-             "the last one rendered by `dropsim.render`).".format(a.frames), ""]
+             "`python examples/gallery.py` from the built-in scenes ({} frames at 30 fps each; "
+             "the face shots 120 and 150: tears and sweat take longer to run; the last one "
+             "rendered by `dropsim.render`).".format(a.frames), ""]
     made = []
     with tempfile.TemporaryDirectory() as tmp:
         for stem, name, variant, fig, caption, az, el, margin in SHOTS:

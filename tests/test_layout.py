@@ -22,7 +22,7 @@ LAYERS = {
     "dropsim.physics": 2,
     "dropsim.maps": 3,
     "dropsim.scene": 4, "dropsim.world": 4, "dropsim.stages": 4, "dropsim.emitters": 4, "dropsim.baselines": 4,
-    "dropsim.wipers": 4,
+    "dropsim.wipers": 4, "dropsim.deform": 4,
     "dropsim.io": 5,
     "dropsim.render": 6, "dropsim.viewer": 6, "dropsim.sweep": 6, "dropsim.bench": 6,
     "dropsim.cli": 7, "dropsim.__main__": 7,

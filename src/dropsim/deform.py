@@ -588,13 +588,10 @@ class DeformedBody:
             self.rep, self.inv = first, inv.reshape(-1)
         self.rest = V
         self._cache = {}
-        from .geometry.mesh import Mesh as _M
-
-        m = _M(vertices=V, faces=atlas.faces, uvs=atlas.uvs, face_uvs=atlas.face_uvs,
-               uv_source=np.zeros(len(atlas.uvs), np.int64), name=atlas.name,
-               crease_angle=float(atlas.settings.get("crease_angle", 60.0)))
-        self._edges = m.edges
-        self._crease = m.crease_angle
+        self._mesh = Mesh(vertices=V, faces=atlas.faces, uvs=atlas.uvs, face_uvs=atlas.face_uvs,
+                          uv_source=np.zeros(len(atlas.uvs), np.int64), name=atlas.name,
+                          crease_angle=float(atlas.settings.get("crease_angle", 60.0)))
+        self._mesh.edges                                   # (made once, shared)
         f, c = atlas.he_face, atlas.he_corner
         self._he_a = atlas.faces[f, c]
         self._he_b = atlas.faces[f, (c + 1) % 3]
@@ -649,19 +646,18 @@ class DeformedBody:
 
     def tables(self, X: np.ndarray) -> dict:
         """The SurfaceModel fields of this body with its vertices at X (:func:`deformed_tables`)."""
-        return deformed_tables(self.atlas, X, self._edges, self._crease, self._he_a,
-                               self._he_b, self._he_twin_face)
+        return deformed_tables(self.atlas, self._mesh.moved(X), self._he_a, self._he_b,
+                               self._he_twin_face)
 
 
-def deformed_tables(atlas, X, edges, crease, he_a, he_b, he_twin_face) -> dict:
+def deformed_tables(atlas, m: Mesh, he_a, he_b, he_twin_face) -> dict:
     """Every per-face field of the surface model for an atlas whose vertices are at X (the
     atlas's topology, UVs and seams kept): corner positions and crease-aware normals, face
     normals, tangent frames, shape operators (curvature), Jacobians and their pseudo-inverses,
-    and the seams' hinge rotations. Each (count, ...) float32, flattened per corner where the
-    surface model is."""
-    m = Mesh(vertices=X, faces=atlas.faces, uvs=atlas.uvs, face_uvs=atlas.face_uvs,
-             uv_source=np.zeros(len(atlas.uvs), np.int64), name=atlas.name, crease_angle=crease)
-    m._cache["edges"] = edges
+    and the seams' hinge rotations. ``m``: the atlas's mesh with its vertices moved to X
+    (:meth:`dropsim.geometry.mesh.Mesh.moved`). Each (count, ...), flattened per corner where
+    the surface model is."""
+    X = m.vertices
     J = face_jacobians(m)
     fn = m.face_normals
     frames = tangent_frames(J, fn)
@@ -693,7 +689,7 @@ class DeformStage:
         pass
 
     def step(self, model, state, control, dt):
-        if model.surface is None:
+        if model.surface is None or all(mo.deform is None for mo in control.motions):
             return
         ho = 0
         for b, mo in zip(model.bodies, control.motions):

@@ -389,8 +389,7 @@ class Scene:
         dt = check_dt(dt)
         m, s, c = self.model, self.state, self.control
         self.emit.step(m, s, c, dt)
-        if any(mo.deform is not None for mo in c.motions):
-            self.deform.step(m, s, c, dt)
+        self.deform.step(m, s, c, dt)
         self.body_frames.step(m, s, c, dt)
         self.air.step(m, s, c, dt)
         if m.bodies:

@@ -133,6 +133,15 @@ class Mesh:
                                                                      self.face_normals,
                                                                      self.crease_angle))
 
+    def moved(self, vertices) -> "Mesh":
+        """The same mesh with its vertices at ``vertices`` (V, 3): triangles, UVs and what
+        depends on them alone (the edge table, the islands) shared, the rest made anew."""
+        keep = {k: v for k, v in self._cache.items()
+                if k in ("edges", "face_islands", "uv_triangles")}
+        return Mesh(vertices=np.asarray(vertices, np.float64), faces=self.faces, uvs=self.uvs,
+                    face_uvs=self.face_uvs, uv_source=self.uv_source, name=self.name,
+                    crease_angle=self.crease_angle, source=self.source, _cache=keep)
+
     @property
     def edges(self) -> "EdgeTable":
         """Half-edge classification (interior, seam, border) and twins."""

@@ -172,9 +172,9 @@ SKIN_MATERIAL = {"contact_angle": 85.0, "advancing_angle": 95.0, "receding_angle
                  "adhesion": 1.5}
 
 
-def _face_body(resolution=512):
+def _face_body(resolution=512, **material):
     return {"name": "face", "mesh": "builtin:face", "resolution": resolution,
-            "color": [0.80, 0.60, 0.50], "material": dict(SKIN_MATERIAL)}
+            "color": [0.80, 0.60, 0.50], "material": {**SKIN_MATERIAL, **material}}
 
 
 def _below(landmark, dy):
@@ -203,7 +203,8 @@ def _tears(wind=(0.0, 0.0, 0.0), name="tears", seconds=4.0, fps=30.0, resolution
 
 def _sweat(wind=(0.0, 0.0, 5.0), name="sweat", seconds=6.0, fps=30.0, resolution=512):
     """Sweat beading on the forehead and running (the paper's figure 19: 5 m/s of air at the
-    face)."""
+    face). The pores give about ten times a heavy real sweat rate (some 0.1 mg/(cm^2 s) on a
+    forehead), so that the beads grow and run within seconds; wet skin holds them less."""
     from ..geometry.shapes import face_landmark
 
     fh = face_landmark("forehead")
@@ -214,9 +215,9 @@ def _sweat(wind=(0.0, 0.0, 5.0), name="sweat", seconds=6.0, fps=30.0, resolution
                            "seed": 4, "capacity": 40000,
                            "surface": {"trail_subdivision": 1, "coalesce_every": 1}},
             "environment": {"wind": list(wind), "kill_plane": -0.3},
-            "bodies": [_face_body(resolution)],
+            "bodies": [_face_body(resolution, pinning=0.35)],
             "emitters": [{"type": "sweat", "body": "face", "point": [float(x) for x in fh],
-                          "radius": 0.035, "pores": 40, "mass_rate": 2.5e-5,
+                          "radius": 0.035, "pores": 40, "mass_rate": 4e-5,
                           "droplet_mass": 2e-7},
                          {"type": "condensation", "body": "face", "count": 400,
                           "median_diameter": 0.4e-3, "sigma": 1.3}]}
