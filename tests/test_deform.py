@@ -511,3 +511,50 @@ def test_rain_on_a_waving_skinned_arm_from_a_scene_file(waving_arm, tmp_path):
     out = tmp_path / "run"
     run_to_folder(spec, out)
     assert (out / "arm_points.0012.npy").is_file()
+
+
+def test_the_update_kernels_give_the_numpy_twins_tables_on_a_bent_bunny():
+    """The surface model's rows of a deforming body from the kernels (float32) against
+    :func:`dropsim.deform.deformed_tables` (numpy, float64) on the bunny's xatlas atlas (its
+    seams' hinge rotations too), bent: positions and unit vectors within 1e-5, the Jacobians
+    and their inverses within 1e-4 of their largest, the shape operators (curvature, 1/m)
+    within 1e-3 of their largest."""
+    from dropsim import shapes
+
+    sc = Scene(capacity=10)
+    b = sc.add_body(shapes.bunny(), resolution=128)
+    rest = b.atlas.vertices.copy()
+    ext = np.ptp(rest, axis=0).max()
+
+    def bend(t):
+        X = rest.copy()
+        X[:, 1] += 0.1 * (X[:, 0] / ext) ** 2 * ext
+        X[:, 2] *= 1.0 + 0.2 * X[:, 1] / ext
+        return X
+
+    d = sc.set_deformation(b, bend, fit_rigid=False)
+    sc.step(1e-3)
+    X = d.object_points(0.0)
+    want = d.tables(X)
+    s = sc.model.surface
+    F = len(b.atlas.faces)
+    for name, tol, rel in (("corner_pos", 1e-6, False), ("corner_nrm", 1e-5, False),
+                           ("face_normal", 1e-5, False), ("face_T", 1e-5, False),
+                           ("face_B", 1e-5, False), ("face_J", 1e-4, True),
+                           ("face_pinv", 1e-4, True), ("face_shape", 1e-3, True),
+                           ("he_rot", 1e-5, False)):
+        got = getattr(s, name).numpy().astype(float)
+        w = np.asarray(want[name], float).reshape(got.shape)
+        scale = np.abs(w).max() if rel else 1.0
+        assert np.abs(got - w).max() <= tol * scale, name
+    assert len(b.atlas.he_face) > 100 and F > 3000
+    # at rest the kernels give the baked tables
+    sc2 = Scene(capacity=10)
+    b2 = sc2.add_body(shapes.bunny(), resolution=128)
+    baked = {k: getattr(sc2.model.surface, k).numpy().copy() for k in ("corner_nrm", "face_T",
+                                                                         "face_shape", "he_rot")}
+    sc2.set_deformation(b2, lambda t: b2.atlas.vertices, fit_rigid=False)
+    sc2.step(1e-3)
+    for k, v in baked.items():
+        got = getattr(sc2.model.surface, k).numpy()
+        assert np.abs(got - v).max() <= (1e-3 * np.abs(v).max() if k == "face_shape" else 1e-5), k

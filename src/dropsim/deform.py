@@ -33,11 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .backend import host_write
+from .backend import host_write, warp
 from .geometry.atlas import (face_jacobians, hinge_rotation, pinv_jacobian, shape_operators,
                              tangent_frames)
 from .geometry.mesh import Mesh, MeshError, from_arrays
 from .params import ParameterError
+
+wp = warp()
 
 __all__ = ["DeformError", "Deformation", "MeshSequence", "GltfAnimation", "PointsFunction",
            "DeformedBody", "DeformStage", "deformed_tables", "rigid_fit", "sequence_files",
@@ -644,6 +646,15 @@ class DeformedBody:
         Xm, X0, Xp = (self.object_points(t + s * h) for s in (-1.0, 0.0, 1.0))
         return X0, (Xp - Xm) / (2 * h), (Xp - 2 * X0 + Xm) / (h * h)
 
+    def updater(self, device):
+        """The kernels' fixed tables for this body on ``device`` (made once)."""
+        upd = getattr(self, "_update", None)
+        if upd is None or upd.device != device:
+            from .physics.surface_update import SurfaceUpdate
+
+            upd = self._update = SurfaceUpdate(self.atlas, self._mesh.crease_angle, device)
+        return upd
+
     def tables(self, X: np.ndarray) -> dict:
         """The SurfaceModel fields of this body with its vertices at X (:func:`deformed_tables`)."""
         return deformed_tables(self.atlas, self._mesh.moved(X), self._he_a, self._he_b,
@@ -671,16 +682,12 @@ def deformed_tables(atlas, m: Mesh, he_a, he_b, he_twin_face) -> dict:
             "he_rot": rot}
 
 
-#: (field, per: "corner" 3 rows a face, "face" one, "he" one a border half-edge)
-_ROWS = {"corner_pos": "corner", "corner_nrm": "corner", "face_normal": "face", "face_T": "face",
-         "face_B": "face", "face_shape": "face", "face_J": "face", "face_pinv": "face",
-         "he_rot": "he", "corner_vel": "corner", "corner_acc": "corner"}
-
-
 class DeformStage:
     """Stage 1b (before the body frames): each deforming body's surface as it is at the
-    step's start: the surface model's rows of its faces and seams written again, its corners'
-    velocity and acceleration (the residual deformation's, object frame), its BVH refit."""
+    step's start: the surface model's rows of its faces and seams written again by kernels
+    (:mod:`dropsim.physics.surface_update`; :func:`deformed_tables` is their numpy twin), its
+    corners' velocity and acceleration (the residual deformation's, object frame), its BVH
+    refit."""
 
     def __init__(self):
         self.reset()
@@ -696,17 +703,9 @@ class DeformStage:
             d = mo.deform
             if d is not None:
                 X, vel, acc = d.motion(state.time, dt)
-                tab = d.tables(X)
-                F = len(b.atlas.faces)
-                tab["corner_vel"] = vel[b.atlas.faces].reshape(-1, 3)
-                tab["corner_acc"] = acc[b.atlas.faces].reshape(-1, 3)
-                fo = b.face_offset
-                spans = {"corner": slice(3 * fo, 3 * (fo + F)), "face": slice(fo, fo + F),
-                         "he": slice(ho, ho + len(b.atlas.he_face))}
-                for name, rows in _ROWS.items():
-                    host_write(getattr(model.surface, name), tab[name].astype(np.float32),
-                               spans[rows])
-                host_write(b.wp_mesh.points, X.astype(np.float32))
+                upd = d.updater(model.device)
+                upd.run(model.surface, b.face_offset, ho, X, vel, acc)
+                wp.copy(b.wp_mesh.points, upd.X)
                 b.wp_mesh.refit()
                 # (the air step casts a drop's path less the surface's motion near it)
                 host_write(model.air_bodies.deform_speed,
