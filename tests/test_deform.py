@@ -558,3 +558,105 @@ def test_the_update_kernels_give_the_numpy_twins_tables_on_a_bent_bunny():
     for k, v in baked.items():
         got = getattr(sc2.model.surface, k).numpy()
         assert np.abs(got - v).max() <= (1e-3 * np.abs(v).max() if k == "face_shape" else 1e-5), k
+
+
+def test_the_viewer_streams_a_deforming_bodys_surface_each_frame(tmp_path):
+    from dropsim.io.scenefile import load_scene
+    from dropsim.viewer.session import LiveSim, unpack
+
+    V, F, UV = _grid(8)
+    for k in range(4):
+        X = V.copy()
+        X[:, 1] += 0.02 * k * np.sin(15 * X[:, 0])
+        _write_obj(tmp_path / f"leaf.{k:03d}.obj", X, F, UV)
+    (tmp_path / "scene.toml").write_text(
+        '[simulation]\nfps = 10\nsubsteps = 3\nframes = 4\ncapacity = 200\n'
+        '[[bodies]]\nname = "leaf"\nmesh = "leaf.###.obj"\nresolution = 64\n')
+    sim = LiveSim(load_scene(tmp_path / "scene.toml"), resolution=64)
+    mesh_head, mesh_blob = unpack(sim.mesh_message(0))
+    rest = np.frombuffer(mesh_blob[slice(mesh_head["position"][0], sum(mesh_head["position"]))],
+                         "<f4").reshape(-1, 3)
+    got = []
+    for _ in range(2):
+        sim.step_frame()
+        h, blob = unpack(sim.frame_message())
+        b = h["bodies"][0]
+        o, n = b["points"]
+        P = np.frombuffer(blob[o:o + n], "<f4").reshape(-1, 3)
+        assert P.shape == rest.shape
+        o, n = b["normals"]
+        N = np.frombuffer(blob[o:o + n], "<f4").reshape(-1, 3)
+        assert np.allclose(np.linalg.norm(N, axis=1), 1.0, atol=1e-5)
+        got.append(P)
+    assert np.abs(got[1] - got[0]).max() > 1e-3            # it moved between the frames
+    assert np.abs(got[0] - rest).max() > 1e-4
+
+
+def _leaf_scene(tmp_path, extra="", mesh="leaf.###.obj", frames=6):
+    V, F, UV = _grid(6)
+    for k in range(5):
+        X = V.copy()
+        X[:, 1] += 0.01 * k * np.sin(12 * X[:, 0])
+        _write_obj(tmp_path / f"leaf.{k:03d}.obj", X, F, UV)
+    p = tmp_path / "scene.toml"
+    p.write_text(f'[simulation]\nfps = 30\nsubsteps = 4\nframes = {frames}\ncapacity = 500\n'
+                 '[outputs]\ncheckpoint_frames = 3\n'
+                 f'[[bodies]]\nname = "leaf"\nmesh = "{mesh}"\nresolution = 64\n{extra}'
+                 '[bodies.material]\npinning = 0.2\n'
+                 '[[emitters]]\ntype = "condensation"\nbody = "leaf"\ncount = 40\n'
+                 'median_diameter = 3e-3\n')
+    return p
+
+
+@pytest.mark.parametrize("extra, mesh, match", [
+    ('sequence_fps = 0\n', "leaf.###.obj", "sequence_fps"),
+    ('sequence_fps = nan\n', "leaf.###.obj", "sequence_fps"),
+    ('sequence_fps = 24\n', "leaf.000.obj", "not a sequence"),
+    ('animation = "walk"\n', "leaf.###.obj", "only a glTF"),
+    ('loop = "yes"\n', "leaf.###.obj", "loop"),
+    ('', "missing.####.obj", "0 file"),
+    ('fit_rigid = 2\n', "leaf.###.obj", "fit_rigid"),
+])
+def test_a_bad_deforming_body_in_a_scene_file_is_refused_by_name(tmp_path, extra, mesh, match):
+    from dropsim.io.scenefile import SceneError, load_scene
+
+    p = _leaf_scene(tmp_path, extra, mesh)
+    with pytest.raises(SceneError, match=match):
+        load_scene(p)
+
+
+def test_a_sequence_with_a_nan_frame_or_a_torn_surface_is_refused(tmp_path):
+    from dropsim.io.scenefile import SceneError, build_scene, load_scene
+
+    p = _leaf_scene(tmp_path)
+    V, F, UV = _grid(6)
+    X = V.copy()
+    X[3, 1] = np.nan
+    _write_obj(tmp_path / "leaf.004.obj", X, F, UV)
+    with pytest.raises(SceneError, match=r"leaf\.004\.obj: NaN"):
+        build_scene(load_scene(p))
+    # two vertices that share a position in the first frame (a UV seam of a file that
+    # splits them) come apart later: the surface tears, a topology change
+    V2 = np.r_[V, V[[2]]]
+    F2 = F.copy()
+    F2[F2 == 2] = np.where(np.arange((F2 == 2).sum()) % 2 == 0, 2, len(V))
+    UV2 = np.r_[UV, UV[[2]]]
+    for k in range(5):
+        X = V2.copy()
+        X[-1, 1] += 0.01 * k
+        _write_obj(tmp_path / f"leaf.{k:03d}.obj", X, F2, UV2)
+    with pytest.raises(SceneError, match=r"leaf\.001\.obj vertices .* tears open"):
+        build_scene(load_scene(p))
+
+
+def test_a_deforming_run_resumes_byte_for_byte(tmp_path):
+    from dropsim.io.run import run_to_folder
+    from dropsim.io.scenefile import load_scene
+
+    spec = load_scene(_leaf_scene(tmp_path, "loop = true\n"))
+    run_to_folder(spec, tmp_path / "a")
+    run_to_folder(spec, tmp_path / "b", frames=3)
+    run_to_folder(spec, tmp_path / "b", resume=True)
+    for f in (4, 6):
+        for name in (f"leaf_points.{f:04d}.npy", f"leaf_height.{f:04d}.exr"):
+            assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()

@@ -588,6 +588,9 @@ class DeformedBody:
                                   f"body was baked from ({len(rest)} points, {len(V)} atlas "
                                   "vertices); make the body from the deformation's rest_mesh()")
             self.rep, self.inv = first, inv.reshape(-1)
+            for k, P in enumerate(getattr(deformation, "samples", ())):
+                self._check_welds(P, f"{Path(deformation.files[k]).name}" if hasattr(
+                    deformation, "files") else f"frame {k}")
         self.rest = V
         self._cache = {}
         self._mesh = Mesh(vertices=V, faces=atlas.faces, uvs=atlas.uvs, face_uvs=atlas.face_uvs,
@@ -611,14 +614,7 @@ class DeformedBody:
                               f"{'not finite' if P.ndim == 2 and P.shape[1:] == (3,) and len(P) == len(self.deformation.rest) else f'of shape {P.shape}'}"
                               f"; they must be ({len(self.deformation.rest)}, 3) finite")
         if self.rep is not None:
-            X = P[self.rep]
-            gap = np.linalg.norm(P - X[self.inv], axis=1).max()
-            ext = float(np.ptp(X, axis=0).max()) or 1.0
-            if gap > 1e-6 * ext:
-                raise DeformError(f"{self.deformation.name}: at t = {key:g} s vertices that "
-                                  f"share a position in the rest shape are {gap:.3g} m apart: "
-                                  "the surface tears open, a change of topology; a deforming "
-                                  "body keeps its triangles (weld them in the modelling tool)")
+            X = self._check_welds(P, f"t = {key:g} s")
         else:
             X = P
         M = np.eye(4)
@@ -630,6 +626,18 @@ class DeformedBody:
             self._cache.clear()
         self._cache[key] = (M, X)
         return M, X
+
+    def _check_welds(self, P, where):
+        """P in the atlas's order; refused if vertices the atlas welded have come apart."""
+        X = P[self.rep]
+        gap = np.linalg.norm(P - X[self.inv], axis=1).max()
+        ext = float(np.ptp(X, axis=0).max()) or 1.0
+        if gap > 1e-6 * ext:
+            raise DeformError(f"{self.deformation.name}: at {where} vertices that share a "
+                              f"position in the rest shape are {gap:.3g} m apart: the surface "
+                              "tears open, a change of topology; a deforming body keeps its "
+                              "triangles (weld them in the modelling tool)")
+        return X
 
     def pose(self, t: float) -> np.ndarray:
         """The rigid part at t: world-from-object before the body's own transform."""

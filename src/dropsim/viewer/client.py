@@ -65,6 +65,9 @@ def client_scene(spec) -> tuple[dict, list[str]]:
         notes.append("wipers are not in the page's engine yet: left out")
     if any(b2.heat for b2 in spec.bodies):
         notes.append("heated zones are not in the page's engine yet: left out")
+    if "#" in Path(b.mesh).name or b.animation is not None:
+        notes.append(f"{b.name!r}: a deforming body is not in the page's engine yet: it keeps "
+                     "its first shape (dropsim view without --client deforms it)")
     rain = []
     for kind, kw in spec.emitters:
         if kind == "rain":        # (an endless rain's stop = inf is the default: left out)

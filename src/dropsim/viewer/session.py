@@ -490,6 +490,11 @@ class LiveSim:
             bodies.append({"matrix": [float(x) for x in b.matrix(sc.time).T.reshape(-1)],
                            "normal": add(_png(nrm)), "data": add(_png(data)),
                            "height_scale": hmax})
+            if b.deformation is not None:          # its surface as it is, vertex by vertex
+                rows = 3 * b.face_offset + self._render_corners(b)
+                s = sc.model.surface
+                bodies[-1]["points"] = add(s.corner_pos.numpy()[rows].astype("<f4").tobytes())
+                bodies[-1]["normals"] = add(s.corner_nrm.numpy()[rows].astype("<f4").tobytes())
         pos, rad, _ = air_droplets(sc, self.snapshot())
         if len(pos) > MAX_AIR_SENT:
             keep = np.argsort(-rad)[:MAX_AIR_SENT]
@@ -511,6 +516,15 @@ class LiveSim:
                 "controls": self.controls,
                 "limits": {k: control_limits(k) for k in CONTROLS},
                 "textures": {"baked": list(BAKED), "live": list(LIVE_MAPS)}}
+
+    def _render_corners(self, b):
+        """The face corner each render vertex of body ``b``'s mesh message is taken from."""
+        cache = self.__dict__.setdefault("_corners", {})
+        if b.index not in cache:
+            from ..io.meshfile import corner_vertices
+
+            cache[b.index] = corner_vertices(b.atlas)["corner"]
+        return cache[b.index]
 
     def mesh_message(self, body: int) -> bytes:
         """The body's render mesh (object space): float32 position, normal, tangent (xyzw),

@@ -190,6 +190,13 @@ async function onFrame(buf, again = false) {
       b.group.matrix.fromArray(hb.matrix);
       b.group.matrixWorldNeedsUpdate = true;
       b.heightScale = hb.height_scale;
+      if (hb.points) {                 // a deforming body: its surface as it is now
+        const g = b.mesh.geometry;
+        g.attributes.position.array.set(new Float32Array(slice(p, hb.points)));
+        g.attributes.normal.array.set(new Float32Array(slice(p, hb.normals)));
+        g.attributes.position.needsUpdate = g.attributes.normal.needsUpdate = true;
+        g.computeBoundingSphere();
+      }
     }
     const air = new Float32Array(slice(p, h.air.data));
     const n = Math.min(h.air.count, AIR_MAX);
