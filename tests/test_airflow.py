@@ -221,11 +221,11 @@ def test_a_moving_body_in_a_scene_file(tmp_path):
     base = 'name = "v"\n[[bodies]]\nmesh = "builtin:plane"\nresolution = 16\n'
     spec = parse_scene(base + "velocity = [25.0, 0.0, -1.0]\ntranslate = [1.0, 0.0, 0.0]\n",
                        tmp_path)
-    (_, _, tf), = build_bodies(spec)
+    (_, _, tf, _), = build_bodies(spec)
     np.testing.assert_allclose(tf(2.0)[:3, 3], [51.0, 0.0, -2.0])
     spec = parse_scene(base + "velocity = [0.0, 1.0, 0.0]\nangular_velocity = [0, 2, 0]\n",
                        tmp_path)
-    (_, _, tf), = build_bodies(spec)
+    (_, _, tf, _), = build_bodies(spec)
     np.testing.assert_allclose(tf(0.5)[:3, 3], [0.0, 0.5, 0.0])
     assert abs(tf(0.5)[0, 0] - math.cos(1.0)) < 1e-12
     with pytest.raises(SceneError, match="keyframes or velocity, not both"):

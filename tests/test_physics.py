@@ -319,7 +319,7 @@ def test_spin_in_scene_files_and_differenced_keyframes(tmp_path):
 
     spec = parse_scene({"bodies": [{"name": "p", "mesh": "builtin:plane", "resolution": 16,
                                     "angular_velocity": [0, 3.0, 0]}]})
-    (_, _, tf), = build_bodies(spec)
+    (_, _, tf, _), = build_bodies(spec)
     np.testing.assert_allclose(angular_motion(tf, 0.4, 1e-3)[0], [0, 3.0, 0])
     kf = Keyframes([0, 1], [[0, 0, 0]] * 2, [[0, 0, 0], [0, math.degrees(3.0), 0]])
     w, al = angular_motion(kf, 0.5, 1e-3)
