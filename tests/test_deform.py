@@ -660,3 +660,29 @@ def test_a_deforming_run_resumes_byte_for_byte(tmp_path):
     for f in (4, 6):
         for name in (f"leaf_points.{f:04d}.npy", f"leaf_height.{f:04d}.exr"):
             assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+
+
+def test_export_mesh_writes_a_deforming_body_as_it_is_at_a_frame(tmp_path):
+    import trimesh
+
+    from dropsim.base.safety import FileProblem
+    from dropsim.cli.export_mesh import run_export_mesh
+    from dropsim.io.run import run_to_folder
+    from dropsim.io.scenefile import load_scene
+
+    spec = load_scene(_leaf_scene(tmp_path, frames=4))
+    run_to_folder(spec, tmp_path / "run")
+    paths = run_export_mesh(tmp_path / "run", tmp_path / "meshes", frame=4)
+    assert sorted(p.name for p in paths) == ["leaf.0004.glb", "leaf.0004.obj"]
+    pts = np.load(tmp_path / "run" / "leaf_points.0004.npy")
+    m = trimesh.load(tmp_path / "meshes" / "leaf.0004.obj", process=False, force="mesh")
+    # (the OBJ's vertices are the atlas's, in its order)
+    assert np.abs(np.asarray(m.vertices) - pts).max() < 1e-6
+    rest = run_export_mesh(tmp_path / "run", tmp_path / "rest")
+    r = trimesh.load(rest[0], process=False, force="mesh")
+    assert np.abs(np.asarray(r.vertices) - pts).max() > 1e-4          # the rest shape differs
+    with pytest.raises(FileProblem, match="no frame 9"):
+        run_export_mesh(tmp_path / "run", tmp_path / "x", frame=9)
+    np.save(tmp_path / "run" / "leaf_points.0003.npy", np.zeros((3, 3), np.float32))
+    with pytest.raises(FileProblem, match="damaged"):
+        run_export_mesh(tmp_path / "run", tmp_path / "x", frame=3)

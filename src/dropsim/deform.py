@@ -42,7 +42,7 @@ from .params import ParameterError
 wp = warp()
 
 __all__ = ["DeformError", "Deformation", "MeshSequence", "GltfAnimation", "PointsFunction",
-           "DeformedBody", "DeformStage", "deformed_tables", "rigid_fit", "sequence_files",
+           "DeformedBody", "DeformStage", "deformed_tables", "posed_atlas", "rigid_fit", "sequence_files",
            "read_raw_mesh"]
 
 
@@ -667,6 +667,21 @@ class DeformedBody:
         """The SurfaceModel fields of this body with its vertices at X (:func:`deformed_tables`)."""
         return deformed_tables(self.atlas, self._mesh.moved(X), self._he_a, self._he_b,
                                self._he_twin_face)
+
+
+def posed_atlas(atlas, X):
+    """The atlas with its vertices at X ((V, 3), its vertex order) and what the mesh writers
+    read of them made again (corner normals, face normals, Jacobians, tangent frames): for
+    writing a deforming body's mesh as it is at a frame."""
+    import dataclasses
+
+    m = Mesh(vertices=np.asarray(X, np.float64), faces=atlas.faces, uvs=atlas.uvs,
+             face_uvs=atlas.face_uvs, uv_source=np.zeros(len(atlas.uvs), np.int64),
+             name=atlas.name, crease_angle=float(atlas.settings.get("crease_angle", 60.0)))
+    J = face_jacobians(m)
+    return dataclasses.replace(atlas, vertices=m.vertices, corner_normals=m.corner_normals,
+                               face_normals=m.face_normals, jacobian=J,
+                               frame=tangent_frames(J, m.face_normals))
 
 
 def deformed_tables(atlas, m: Mesh, he_a, he_b, he_twin_face) -> dict:

@@ -36,16 +36,44 @@ def atlases(path):
     return [(atlas, b.name) for b, atlas, _, _ in build_bodies(spec)], folder
 
 
-def run_export_mesh(path, out=None) -> list[Path]:
+def run_export_mesh(path, out=None, frame: int | None = None) -> list[Path]:
     """Write ``NAME.obj`` and ``NAME.glb`` for a bake folder (or its ``atlas.npz``) or for each
-    body of a run folder; into ``out`` (default: the folder itself). Returns the paths."""
+    body of a run folder; into ``out`` (default: the folder itself). ``frame``: a run's
+    frame: ``NAME.####.obj`` / ``.glb``, a deforming body as it is at that frame (from its
+    ``NAME_points.####.npy``), a rigid one as it is. Returns the paths."""
+    from ..base.safety import FileProblem
+    from ..io import layout
     from ..io.meshfile import export_mesh
 
     found, folder = atlases(path)
     dest = Path(out) if out is not None else folder
+    if frame is not None and (found and found[0][1] is None):
+        raise FileProblem(f"{path}: --frame needs a run folder (a bake has no frames)")
     paths = []
     for atlas, name in found:
-        paths += export_mesh(atlas, dest, name)
+        if frame is None:
+            paths += export_mesh(atlas, dest, name)
+            continue
+        import numpy as np
+
+        from ..deform import posed_atlas
+
+        pts = folder / layout.points_file(name, frame)
+        if pts.is_file():
+            try:
+                X = np.load(pts, allow_pickle=False)
+            except (OSError, ValueError) as exc:
+                raise FileProblem(f"{pts}: not a readable .npy file ({exc}); simulate the run "
+                                  "again") from None
+            if X.shape != (len(atlas.vertices), 3) or not np.isfinite(X).all():
+                raise FileProblem(f"{pts}: {X.shape} points{'' if np.isfinite(X).all() else ', not all finite'}; "
+                                  f"{name} has {len(atlas.vertices)} vertices: the run folder "
+                                  "is damaged, simulate it again")
+            atlas = posed_atlas(atlas, X)
+        elif not (folder / layout.map_file(name, "height", frame)).is_file() and not (
+                folder / layout.air_file(frame)).is_file():
+            raise FileProblem(f"{folder}: no frame {frame} (see dropsim info {folder})")
+        paths += export_mesh(atlas, dest, f"{name}.{int(frame):04d}")
     return paths
 
 
@@ -62,10 +90,12 @@ def run_export_web(path, out=None) -> list[Path]:
 def main(path: Path = typer.Argument(..., help="A bake folder (or its atlas.npz) or a run "
                                                "folder."),
          out: Path = typer.Option(None, "-o", "--out", help="Output folder (default: PATH's "
-                                                            "folder).")):
+                                                            "folder)."),
+         frame: int = typer.Option(None, "--frame", min=1, help="A run's frame: each body as "
+                                   "it is then (a deforming body's shape), NAME.####.obj/glb.")):
     """Write the mesh with the UVs the maps use (NAME.obj, NAME.glb with tangents)."""
     with user_errors():
-        paths = run_export_mesh(path, out)
+        paths = run_export_mesh(path, out, frame)
     for q in paths:
         console.print(f"wrote {q}")
 
