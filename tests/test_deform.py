@@ -327,17 +327,81 @@ def test_rigid_fit_recovers_a_rotation_and_translation():
     assert np.allclose(R2, R, atol=1e-12) and np.allclose(T2, T, atol=1e-12)
 
 
-def test_the_webgpu_engine_refuses_a_deforming_body():
+@pytest.fixture(scope="module")
+def wgpu_engine():
     pytest.importorskip("wgpu")
+    from dropsim.webgpu import engine
     from dropsim.webgpu.engine import EngineError
 
     try:
-        sc = Scene(capacity=10, device="wgpu")
-    except EngineError:
-        pytest.skip("no WebGPU adapter here")
-    b = sc.add_body(plane(0.2), resolution=32)
-    with pytest.raises(ParameterError, match="not in the WebGPU engine"):
-        sc.set_deformation(b, lambda t: b.atlas.vertices)
+        return engine()
+    except EngineError as exc:
+        pytest.skip(f"no WebGPU adapter here: {exc}")
+
+
+def _waving(dev, fit, seed=4):
+    sc = Scene(capacity=3000, seed=seed, device=dev,
+               params=SurfaceParams(trail_subdivision=1))
+    b = sc.add_body(subdivide(plane(0.3), 3), resolution=128,
+                    material=Material(pinning=0.05, mu_static=0.05))
+    rest = b.atlas.vertices.copy()
+
+    def wave(t):                   # a travelling wave, tilting as it goes, and a sway
+        X = rest.copy()
+        X[:, 1] += 0.03 * np.sin(25 * X[:, 0] - 12 * t) + 0.3 * X[:, 0] + 0.2 * X[:, 2]
+        X[:, 0] += 0.02 * np.sin(7 * t)
+        return X
+
+    sc.set_deformation(b, wave, fit_rigid=fit)
+    sc.scatter(b, 600, lambda rng, k: rng.uniform(1e-6, 3e-5, k))
+    sc.add_air_droplets(np.c_[np.linspace(-0.1, 0.1, 20), np.full(20, 0.08), np.zeros(20)],
+                        np.zeros((20, 3)), 2e-6)
+    return sc
+
+
+@pytest.mark.parametrize("fit", [True, False])
+def test_a_deforming_body_on_the_webgpu_engine_is_the_warp_engines(wgpu_engine, fit):
+    """The surface step in WGSL (the corners' motion as inertia and relative air, the
+    surface's velocity given to a drop that leaves), the deform stage's tables uploaded, the
+    air step the Warp kernel's: a waving, swaying plate with drops sliding, merging, laying
+    trails and landing. The same counts of every event, the mass budget exact, 99 % of the
+    droplets within 1e-4 m of the Warp engine's (float32 in another order)."""
+    out = {}
+    for dev in ("cpu", "wgpu"):
+        sc = _waving(dev, fit)
+        for _ in range(60):
+            sc.step(1 / 300)
+        out[dev] = sc
+    a, w = out["cpu"], out["wgpu"]
+    assert w.engine == "wgpu"
+    ca, cw = a.counts(), w.counts()
+    assert ca["attached_total"] >= 10 and ca["merged_total"] > 5
+    assert cw == ca
+    for sc in (a, w):
+        mb = sc.mass_budget()
+        assert mb["total"] == pytest.approx(mb["added"], rel=1e-12, abs=0)
+    da, dw = a.droplets(), w.droplets()
+    oa, ow = np.argsort(da["id"]), np.argsort(dw["id"])
+    assert (da["id"][oa] == dw["id"][ow]).all()
+    near = np.linalg.norm(dw["world"][ow] - da["world"][oa], axis=1) <= 1e-4
+    assert near.mean() >= 0.99, near.mean()
+
+
+def test_a_flapping_plate_throws_its_drop_on_the_webgpu_engine_too(wgpu_engine):
+    got = {}
+    for dev in ("cpu", "wgpu"):
+        sc = Scene(capacity=100, params=NO_MERGE, device=dev)
+        b = sc.add_body(plane(0.2), resolution=64,
+                        material=Material(pinning=0.0, adhesion=0.0, mu_static=0.0))
+        rest = b.atlas.vertices.copy()
+        sc.set_deformation(b, lambda t: rest + [0.0, 3.0 * min(t, 0.05) - 30.0 * min(
+            t, 0.05) ** 2 * (t > 0.04), 0.0], fit_rigid=False)
+        sc.add_droplets(b, [[0.5, 0.5]], 1e-5)
+        for _ in range(60):
+            sc.step(1 / 600)
+        got[dev] = sc.droplets()
+    assert got["wgpu"]["phase"][0] == AIR == got["cpu"]["phase"][0]
+    assert np.abs(got["wgpu"]["world"] - got["cpu"]["world"]).max() < 1e-4
 
 
 def test_bad_deformations_are_refused_with_the_reason():

@@ -338,7 +338,8 @@ class Scene:
         (V, 3, object space); None makes it rigid again. Each step then uses the surface as it
         is at that time (see :mod:`dropsim.deform`); ``fit_rigid``: the least-squares rigid
         motion of the points goes through the body's frame (False: all of it is deformation).
-        The WebGPU engine has no deforming bodies yet."""
+        On the WebGPU engine the update and, while a body deforms, the air step are the Warp
+        kernels' on the host pool; the surface step is WGSL's."""
         from .deform import DeformedBody, Deformation, PointsFunction
 
         b = self.body(body)
@@ -352,9 +353,6 @@ class Scene:
                 b.wp_mesh.refit()
                 self.builder.geometry_changed()
         else:
-            if self.engine == "wgpu":
-                raise ParameterError("deforming bodies are not in the WebGPU engine yet: run "
-                                     "this scene on the Warp engine (--device cpu or cuda)")
             if not isinstance(deformation, Deformation):
                 from .geometry.mesh import Mesh
 

@@ -6,7 +6,10 @@ works on, runs, and reads them back. What a stage does to the pool's bookkeeping
 attached, a slot freed onto the free stack in slot order, the event counters, the mass
 budget's float64 sums) is done here on the host, as the Warp engine's kernels do it on the
 CPU, so the run folder, checkpoints, the mass budget and ``--resume`` are the Warp engine's.
-Emission, body frames and laying trails stay the Warp engine's (on the CPU).
+Emission, body frames and laying trails stay the Warp engine's (on the CPU); so do a
+deforming body's update (the deform stage's kernels write the model's rows on the host, the
+surface program reads them uploaded again, with the corners' motion) and, while a body
+deforms, the air step.
 
 The masses the programs see are float32; the pool's float64 masses change on the host only:
 by evaporation (the program's float32 loss), merging (the float64 sum) and the conversions.
@@ -74,6 +77,10 @@ class WgpuAirStep(AirStep):
                                                  [b.face_offset for b in m.bodies], cap))
 
     def step(self, model, state, control, dt):
+        if any(mo.deform is not None for mo in control.motions):
+            # a deforming body: the Warp kernel on the host pool (its cast takes the path
+            # less the surface's motion near the drop, against the BVH refit this step)
+            return super().step(model, state, control, dt)
         ap = self.params(model, state, control, dt)
         pool = state.pool
         n = pool.high_water()
@@ -155,6 +162,11 @@ class WgpuSurfaceStep(SurfaceStep):
             return
         sp = self.params.get(model, control, dt)
         gpu = self.gpu.get(model, pool.capacity)
+        deforming = [mo.deform is not None for mo in control.motions]
+        if any(deforming) or gpu.deforming is not None:
+            # (the deform stage rewrote the model's rows on the host: up they go, with the
+            # corners' motion; trails and coalescence read the same buffers after)
+            gpu.refresh(model.surface, deforming)
         r = gpu.step(sp, model.body_structs, _fields(pool, n))
         ev = r["event"]
         keep = surf[ev[surf] == 0]

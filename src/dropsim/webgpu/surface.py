@@ -61,6 +61,15 @@ def tables(sm) -> dict:
     return {"corners": corners, "faces": faces, "hes": hes}
 
 
+def motion_table(sm) -> np.ndarray:
+    """(3F, 8) float32: each corner's surface velocity (3), 0, acceleration (3), 0 (a
+    deforming body's; zero on a rigid one), as surface.wgsl's ``motion`` reads them."""
+    vel, acc = _np(sm.corner_vel), _np(sm.corner_acc)
+    out = np.zeros((max(len(vel), 1), 8), np.float32)
+    out[:len(vel), 0:3], out[:len(vel), 4:7] = vel, acc
+    return out
+
+
 class SurfaceStep:
     """The surface step of a scene model's ``SurfaceModel`` ``sm`` for pools of up to
     ``capacity`` slots."""
@@ -71,12 +80,23 @@ class SurfaceStep:
         t = tables(sm)
         self.corners, self.faces, self.hes = (e.buffer(t["corners"]), e.buffer(t["faces"]),
                                               e.buffer(t["hes"]))
+        self.motion = e.buffer(motion_table(sm))
+        #: per body: 1.0 where it deforms (surface.wgsl then reads its corners' motion)
+        self.deforming = None
         self.slots = e.buffer(size=self.capacity * 24 * 4)
         self.n = 0
         self.outs = e.buffer(size=self.capacity * 8 * 4)
 
-    @staticmethod
-    def bodies(bs) -> np.ndarray:
+    def refresh(self, sm, deforming):
+        """Upload the model's tables again (a deforming body changed them this step) and its
+        corners' motion; ``deforming``: per body, whether it deforms."""
+        t = tables(sm)
+        for k in ("corners", "faces", "hes"):
+            self.engine.write(getattr(self, k), t[k])
+        self.engine.write(self.motion, motion_table(sm))
+        self.deforming = np.asarray(deforming, np.float32)
+
+    def bodies(self, bs) -> np.ndarray:
         """(B, 40) float32 of the Warp engine's ``BodyState``."""
         g = _np(bs.gravity)
         B = len(g)
@@ -89,6 +109,8 @@ class SurfaceStep:
             out[:, 13 + k] = _np(getattr(bs, name))
         out[:, 22:31] = _np(bs.rot).reshape(B, 9)
         out[:, 31:34], out[:, 34:37] = _np(bs.trans), _np(bs.lin_vel)
+        if self.deforming is not None:
+            out[:, 37] = self.deforming
         return out
 
     def write_slots(self, st: dict) -> int:
@@ -130,7 +152,7 @@ class SurfaceStep:
         vals = [int(getattr(sp, k)) if k in _INTS else float(getattr(sp, k)) for k in _STEP]
         u = e.uniform(*vals, int(n), float(sp.boundary_layer), float(sp.lift_ratio), 0)
         e.run("surface", line_groups(n), u, self.corners, self.faces,
-              self.hes, e.buffer(self.bodies(bs)), self.slots, self.outs)
+              self.hes, e.buffer(self.bodies(bs)), self.slots, self.outs, self.motion)
         out = self.read_slots(n)
         o = e.read(self.outs, np.float32, (self.capacity, 8))[:n]
         oi = o.view(np.int32)

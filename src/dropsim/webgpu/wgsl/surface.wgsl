@@ -15,7 +15,10 @@
 //           twin uv b (2), hinge rotation (9, row-major)
 //   bodies: 40 a body: gravity (3), wind (3), omega (3), alpha (3), serial, mu_k, mu_s,
 //           cap_factor, sin, cos, theta, delta_cos, beta, adhesion, rot (9), trans (3),
-//           lin_vel (3), 0 (object-frame vectors but rot, trans, lin_vel)
+//           lin_vel (3), deforming (1.0: read motion), 0, 0 (object-frame vectors but rot,
+//           trans, lin_vel)
+//   motion:  8 a corner (3 a face), read only for a deforming body: the surface's own
+//           velocity (3), 0, acceleration (3), 0 (object frame; dropsim.deform)
 //   slots:  24 a slot, read and written: phase, face, flags, sleep_serial, uv (2), v (3),
 //           accel (3), position (3), mass, age, trail_acc, attract (3), evaporated (this
 //           step's), id, 0
@@ -41,6 +44,7 @@ struct P {
 @group(0) @binding(4) var<storage, read> bodies: array<f32>;
 @group(0) @binding(5) var<storage, read_write> slots: array<f32>;
 @group(0) @binding(6) var<storage, read_write> outs: array<f32>;
+@group(0) @binding(7) var<storage, read> motion: array<f32>;
 
 const FREE: i32 = 0;
 const SURFACE: i32 = 1;
@@ -75,8 +79,7 @@ fn rot_mul(b: i32, v: vec3<f32>) -> vec3<f32> {
 fn contact_radius(m: f32, b: i32) -> f32 {
     return shape_contact_radius(m, p.rho, bf(b, 15), bf(b, 16), p.radius_law, p.paper_k);
 }
-fn wind_drag(a: f32, b: i32, n: vec3<f32>, rel: vec3<f32>) -> vec3<f32> {
-    let wind = bv3(b, 3);
+fn wind_drag(a: f32, b: i32, n: vec3<f32>, wind: vec3<f32>, rel: vec3<f32>) -> vec3<f32> {
     if (dot(wind, n) > 0.0) { return vec3<f32>(0.0); }
     let th = bf(b, 18);
     let st = bf(b, 16);
@@ -110,9 +113,23 @@ fn frame_accel(x: vec3<f32>, v: vec3<f32>, n: vec3<f32>, b: i32) -> vec3<f32> {
     let wt = w - dot(w, n) * n;
     return spin_accel(w, bv3(b, 9), x) - 2.0 * cross(wt, v);
 }
-fn air_drag(x: vec3<f32>, v: vec3<f32>, a: f32, b: i32, n: vec3<f32>) -> vec3<f32> {
-    let rel = bv3(b, 3) - cross(bv3(b, 6), x) - v;
-    return wind_drag(a, b, n, rel);
+// the air relative to the droplet: the surface point moves with the body (w x x) and with
+// its own deformation (vs)
+fn air_drag(x: vec3<f32>, v: vec3<f32>, a: f32, b: i32, n: vec3<f32>, vs: vec3<f32>) -> vec3<f32> {
+    let free = bv3(b, 3) - vs;
+    let rel = free - cross(bv3(b, 6), x) - v;
+    return wind_drag(a, b, n, free, rel);
+}
+// a deforming surface's own velocity (o = 0) or acceleration (o = 4) at barycentrics l of
+// face f (zero on a rigid body)
+fn surface_motion(f: i32, l: vec3<f32>, o: u32) -> vec3<f32> {
+    if (bf(face_body(f), 37) == 0.0) { return vec3<f32>(0.0); }
+    var r = vec3<f32>(0.0);
+    for (var k = 0u; k < 3u; k++) {
+        let c = 8u * (3u * u32(f) + k) + o;
+        r = r + l[k] * vec3<f32>(motion[c], motion[c + 1u], motion[c + 2u]);
+    }
+    return r;
 }
 
 // ---------------------------------------------------------------- slots
@@ -137,7 +154,8 @@ fn detach(i: u32, f: i32, q: vec2<f32>, v: vec3<f32>, pull: f32, m: f32, b: i32,
     let vn = max(pull, 0.0) / m * h;
     set_si(i, 0u, AIR);
     set_sv3(i, 12u, rot_mul(b, x + r_sphere * n) + bv3(b, 31));
-    set_sv3(i, 6u, rot_mul(b, v + vn * n + cross(bv3(b, 6), x)) + bv3(b, 34));
+    set_sv3(i, 6u, rot_mul(b, v + vn * n + cross(bv3(b, 6), x) + surface_motion(f, l, 0u))
+        + bv3(b, 34));
     set_si(i, 2u, si(i, 2u) & ~PINNED);
     outs[8u * i] = 1.0;
 }
@@ -150,8 +168,8 @@ fn substep(i: u32, f: i32, q: vec2<f32>, v: vec3<f32>, h: f32, m: f32, a: f32) -
     let l = face_bary(f, q);
     let n = interp_normal(f, l);
     let x = point_on_face(f, l);
-    let drag = air_drag(x, v, a, b, n);
-    let fe = m * (bv3(b, 0) + frame_accel(x, v, n, b)) + drag;
+    let drag = air_drag(x, v, a, b, n, surface_motion(f, l, 0u));
+    let fe = m * (bv3(b, 0) - surface_motion(f, l, 4u) + frame_accel(x, v, n, b)) + drag;
     let speed = length(v);
     var kn = 0.0;
     if (speed > 0.0) { kn = normal_curvature(f, v / speed); }
