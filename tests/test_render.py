@@ -163,6 +163,28 @@ def test_render_command_and_short_demo(tmp_path):
 
 
 @pytest.mark.slow
+def test_demo_scene_face_renders_the_tears_and_the_sweat(tmp_path):
+    """dropsim demo --scene face: both face shots simulated and rendered, the face in the
+    frame (skin-coloured pixels in the middle of the picture)."""
+    out = tmp_path / "f"
+    r = runner.invoke(app, ["demo", "--scene", "face", "-o", str(out), "--seconds", "0.5",
+                            "--fps", "8", "--size", "96x64", "-r", "64"])
+    assert r.exit_code == 0, r.output
+    from dropsim.base.files import read_png
+
+    for name in ("demo_tears.png", "demo_sweat.png", "demo.mp4", "demo-tears/manifest.json",
+                 "demo-sweat/manifest.json", "bake/contact_sheet.png"):
+        assert (out / name).stat().st_size > 0, name
+    for name in ("demo_tears.png", "demo_sweat.png"):
+        img = read_png(out / name, flip=False)[0].astype(float)
+        mid = img[20:44, 30:66, :3]
+        skin = (mid[..., 0] > mid[..., 2] + 25).mean()          # red over blue: skin
+        assert skin > 0.5, (name, skin)
+    r = runner.invoke(app, ["demo", "--scene", "faces", "-o", str(out)])
+    assert r.exit_code == 2 and "face" in r.output
+
+
+@pytest.mark.slow
 def test_simulate_preview_renders_while_simulating(tmp_path):
     out = tmp_path / "p"
     r = runner.invoke(app, ["simulate", "--builtin", "two-surfaces", "--frames", "4", "-o",
