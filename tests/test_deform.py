@@ -750,3 +750,73 @@ def test_export_mesh_writes_a_deforming_body_as_it_is_at_a_frame(tmp_path):
     np.save(tmp_path / "run" / "leaf_points.0003.npy", np.zeros((3, 3), np.float32))
     with pytest.raises(FileProblem, match="damaged"):
         run_export_mesh(tmp_path / "run", tmp_path / "x", frame=3)
+
+
+def _rigid_as_files(tmp_path, mesh, T, fps, frames):
+    """One OBJ a frame of ``mesh`` moved by T (corners written per face, UVs with them, so
+    the file keeps its vertex order), read back as a MeshSequence."""
+    V, F = mesh.vertices, mesh.faces
+    UVf = mesh.uvs[mesh.face_uvs]
+    for k in range(frames):
+        M = T(k / fps)
+        X = V @ M[:3, :3].T + M[:3, 3]
+        lines = [f"v {x:.12f} {y:.12f} {z:.12f}" for x, y, z in X]
+        lines += [f"vt {u:.12f} {v:.12f}" for u, v in UVf.reshape(-1, 2)]
+        lines += [f"f {a + 1}/{3 * i + 1} {b + 1}/{3 * i + 2} {c + 1}/{3 * i + 3}"
+                  for i, (a, b, c) in enumerate(F)]
+        (tmp_path / f"p{int(fps)}.{k:04d}.obj").write_text("\n".join(lines) + "\n")
+    return MeshSequence(tmp_path / f"p{int(fps)}.####.obj", fps=fps)
+
+
+def _rigid_vs_sequence(mesh, T, seq, steps=60, dt=1 / 300):
+    from dropsim.params import Environment
+
+    out = []
+    for kind in ("rigid", "sequence"):
+        sc = Scene(capacity=100, params=NO_MERGE, environment=Environment(kill_plane=-10.0))
+        if kind == "rigid":
+            b = sc.add_body(mesh, resolution=128, material=Material(pinning=0.1), transform=T)
+        else:
+            b = sc.add_body(seq.rest_mesh("p"), resolution=128, material=Material(pinning=0.1))
+            sc.set_deformation(b, seq)
+        sc.add_droplets(b, UV, MASS)
+        for _ in range(steps):
+            sc.step(dt)
+        d = sc.droplets()
+        o = np.argsort(d["id"])
+        out.append((d["world"][o], d["phase"][o]))
+    (a, pa), (s, ps) = out
+    assert (pa == ps).all() and (pa == SURFACE).sum() >= 2
+    return float(np.abs(s - a).max())
+
+
+def test_a_uniformly_accelerated_plate_as_mesh_files_gives_the_rigid_bodys_droplets(tmp_path):
+    """The sequence's cubics reproduce a uniform acceleration exactly (its end tangents the
+    parabola's): a plate at 0.5 m/s accelerating at 2 m/s^2, one OBJ a frame at 30 fps,
+    gives the droplets of the same motion as a rigid body within 1e-6 m after 0.2 s."""
+    mesh = _tilted(25.0, 0.3)
+    T = (lambda t: np.array([[1, 0, 0, 0.5 * t + t * t], [0, 1, 0, 0], [0, 0, 1, 0],
+                             [0, 0, 0, 1.0]]))
+    assert _rigid_vs_sequence(mesh, T, _rigid_as_files(tmp_path, mesh, T, 30.0, 16)) < 1e-6
+
+
+def test_a_spinning_plate_as_mesh_files_converges_to_the_rigid_bodys_droplets(tmp_path):
+    """A plate spinning at 3 rad/s (a Spin) written one OBJ a frame: between frames the cubics
+    bend the turn a little, an error of the second order in the turn per frame in the frame's
+    angular acceleration: the fitted pose is within 1e-4 of the Spin's at 30 fps (0.1 rad a
+    frame) and 4 times closer (or more) at 60; the droplets agree with the rigid body's
+    within 1 mm after 0.2 s (they travel 10 cm; sliding drops amplify float32 round-off: the
+    same spin given as an exact function of time lands 0.2-0.3 mm off too)."""
+    from dropsim.deform import DeformedBody
+    from dropsim.geometry.atlas import bake
+    from dropsim.geometry.transforms import Spin
+
+    mesh = _tilted(25.0, 0.3)
+    T = Spin((0.0, 3.0, 0.0))
+    errs = []
+    for fps, n in ((30.0, 16), (60.0, 31)):
+        seq = _rigid_as_files(tmp_path, mesh, T, fps, n)
+        d = DeformedBody(seq, bake(seq.rest_mesh("p"), 32))
+        errs.append(max(np.abs(d.pose(t) - T(t)).max() for t in np.linspace(0, 0.3, 37)))
+        assert _rigid_vs_sequence(mesh, T, seq) < 1e-3
+    assert errs[0] < 1e-4 and errs[0] / errs[1] > 4.0, errs

@@ -155,12 +155,29 @@ class Deformation:
                            source=self.name)
 
 
+def _tangent(P, ext_t, j):
+    """d/dt at sample j of samples P(k) at times ext_t: Catmull-Rom inside (the difference
+    over the neighbours), at an end the derivative of the parabola through the three end
+    samples (exact for a uniformly accelerated motion, as the inner tangents are)."""
+    last = len(ext_t) - 1
+    if 0 < j < last:
+        return (P(j + 1) - P(j - 1)) / (ext_t[j + 1] - ext_t[j - 1])
+    if last < 2:
+        return (P(1) - P(0)) / (ext_t[1] - ext_t[0])
+    a, b, c = (0, 1, 2) if j == 0 else (last, last - 1, last - 2)
+    ta, tb, tc = ext_t[a], ext_t[b], ext_t[c]
+    return (P(a) * ((ta - tb) + (ta - tc)) / ((ta - tb) * (ta - tc))
+            + P(b) * (ta - tc) / ((tb - ta) * (tb - tc))
+            + P(c) * (ta - tb) / ((tc - ta) * (tc - tb)))
+
+
 def _hermite(samples, times, t, loop):
     """Cubic Hermite interpolation of (K, V, 3) samples at ``times`` (increasing) at t, with
-    Catmull-Rom tangents (finite differences over the neighbours; one-sided at the ends): C1
-    in time, so the velocity is continuous and the acceleration finite. Outside the samples
-    it holds the first or last (``loop``: wraps, the last sample followed by the first one
-    frame later)."""
+    the tangents of :func:`_tangent`: C1 in time, so the velocity is continuous and the
+    acceleration finite, and a uniformly accelerated motion is reproduced exactly. Before the
+    first sample it goes on along the parabola through the first three (the first frame is in
+    motion: a difference across t = 0 sees no jolt); after the last it holds the last (``loop``: wraps,
+    the last sample followed by the first one frame later)."""
     K = len(times)
     if loop:
         period = times[-1] - times[0] + (times[-1] - times[-2])
@@ -169,26 +186,31 @@ def _hermite(samples, times, t, loop):
                                                              times[1] + period]])
         idx = np.r_[K - 1, np.arange(K), 0, 1]
     else:
-        if t <= times[0]:
-            return samples[0].astype(np.float64)
-        if t >= times[-1]:
-            return samples[-1].astype(np.float64)
         ext_t = times
         idx = np.arange(K)
+
+    def P(j):
+        return samples[idx[j]].astype(np.float64)
+
+    if not loop:
+        if t < times[0]:
+            if K < 3:
+                return P(0) + (t - times[0]) * _tangent(P, ext_t, 0)
+            t0, t1, t2 = times[0], times[1], times[2]        # the first three's parabola
+            return (P(0) * (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2))
+                    + P(1) * (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2))
+                    + P(2) * (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1)))
+        if t >= times[-1]:
+            return P(K - 1)
     k = int(np.searchsorted(ext_t, t, side="right") - 1)
     k = min(max(k, 0), len(ext_t) - 2)
     t0, t1 = ext_t[k], ext_t[k + 1]
-    P0, P1 = samples[idx[k]].astype(np.float64), samples[idx[k + 1]].astype(np.float64)
-
-    def tangent(j):
-        a, b = max(j - 1, 0), min(j + 1, len(ext_t) - 1)
-        return (samples[idx[b]].astype(np.float64) - samples[idx[a]]) / (ext_t[b] - ext_t[a])
-
     h = t1 - t0
     s = (t - t0) / h
     h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
     h01, h11 = -2 * s ** 3 + 3 * s ** 2, s ** 3 - s ** 2
-    return h00 * P0 + h10 * h * tangent(k) + h01 * P1 + h11 * h * tangent(k + 1)
+    return (h00 * P(k) + h10 * h * _tangent(P, ext_t, k) + h01 * P(k + 1)
+            + h11 * h * _tangent(P, ext_t, k + 1))
 
 
 class MeshSequence(Deformation):
