@@ -54,9 +54,9 @@ def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
                 points: wp.array(dtype=wp.vec3), groups: wp.array(dtype=wp.int32),
                 radius: wp.array(dtype=float), a_max: wp.array(dtype=float)):
     """Points, groups (body, -1 for no surface droplet) and contact radii for the hash grid;
-    the largest radius into a_max[0] (zeroed before); against the grid as built: how far
-    droplets have moved (gs.watch[0], a maximum) and which have joined a group since
-    (gs.recent)."""
+    the largest radius into a_max[0] and the largest speed into a_max[1] (zeroed before);
+    against the grid as built: how far droplets have moved (gs.watch[0], a maximum) and which
+    have joined a group since (gs.recent)."""
     i = wp.tid()
     x = pool.position[i]
     points[i] = x
@@ -65,6 +65,7 @@ def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
         groups[i] = b
         radius[i] = body_contact_radius(pool.mass[i], b, bs, sp)
         wp.atomic_max(a_max, 0, radius[i])
+        wp.atomic_max(a_max, 1, wp.length(pool.velocity[i]))
         moved = float(1.0e30)
         if i < gs.n_built and gs.built_groups[i] == b:
             moved = wp.length(x - gs.built_points[i])
@@ -82,20 +83,38 @@ def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
 
 
 @wp.func
+def swept_distance(dx: wp.vec3, dv: wp.vec3, T: float) -> float:
+    """The least distance over the last T seconds of two droplets now dx apart whose relative
+    velocity is dv, their paths taken straight: min over tau in [-T, 0] of |dx + tau dv|
+    (now, |dx|, when T = 0 or they do not move apart)."""
+    vv = wp.dot(dv, dv)
+    tau = float(0.0)
+    if T > 0.0 and vv > 0.0:
+        tau = wp.clamp(-wp.dot(dx, dv) / vv, -T, 0.0)
+    return wp.length(dx + tau * dv)
+
+
+@wp.func
 def partner_candidate(i: int, j: int, body: int, xi: wp.vec3, ai: float, skip: int,
                       second: int, attraction: float, merge_distance: float, pool: Pool,
                       points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
                       groups: wp.array(dtype=wp.int32), sp: StepParams,
                       wake: wp.array(dtype=wp.int32), gs: GridState, from_recent: int,
-                      force: wp.vec3, gap: float, best: float, bj: int):
-    """One neighbour j of droplet i: its attraction, gap and merge candidacy added in."""
+                      sweep: float, force: wp.vec3, gap: float, best: float, bj: int):
+    """One neighbour j of droplet i: its attraction, gap and merge candidacy added in (the
+    candidacy by the least distance since the last search, ``sweep`` seconds ago: 0 = now)."""
     if j == i or groups[j] != body:         # itself, or a stale grid entry (freed, left)
         return force, gap, best, bj
     dx = points[j] - xi
     aj = radius[j]
     reach = ai + aj
     d2 = wp.dot(dx, dx)
-    if d2 >= reach * reach:
+    # (over the time both have been on the surface, their ages: a trail droplet laid since
+    # the last search has not been crossed by the drop that laid it, a drop that landed
+    # since came from the air)
+    window = wp.min(sweep, float(wp.min(pool.age[i], pool.age[j])))
+    met = swept_distance(dx, pool.velocity[j] - pool.velocity[i], window)
+    if d2 >= reach * reach and met >= merge_distance * reach:
         return force, gap, best, bj
     if from_recent == 0 and wp.length(points[j] - gs.built_points[j]) > gs.slack:
         return force, gap, best, bj          # moved too far: found through the recent grid
@@ -104,14 +123,14 @@ def partner_candidate(i: int, j: int, body: int, xi: wp.vec3, ai: float, skip: i
     dist = wp.sqrt(d2)
     f = force
     g = gap
-    if dist > 0.0:
+    if dist > 0.0 and d2 < reach * reach:
         f = force + attraction * sp.gamma * 2.0 * wp.min(ai, aj) * dx / dist
         g = wp.min(gap, dist - merge_distance * reach)
     b = best
     k = bj
-    if dist < merge_distance * reach:
-        if dist < best or (dist == best and j < bj):
-            b = dist
+    if met < merge_distance * reach:
+        if met < best or (met == best and j < bj):
+            b = met
             k = j
     return f, g, b, k
 
@@ -146,7 +165,7 @@ def wake_near(grid: wp.uint64, i: int, x: wp.vec3, a: float, body: int,
 def find_partners(
     grid: wp.uint64, model: SurfaceModel, bs: BodyState, sp: StepParams,
     a_max: wp.array(dtype=float), attraction: float, merge_distance: float, interval: float,
-    pool: Pool,
+    sweep: float, pool: Pool,
     points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
     groups: wp.array(dtype=wp.int32), gs: GridState, skip: int, second: int,
     # outputs
@@ -188,20 +207,22 @@ def find_partners(
     bj = int(-1)
     force = wp.vec3(0.0)
     gap = float(1.0e30)
-    q = wp.hash_grid_query(grid, xi, ai + a_max[0] + gs.watch[0], body)
+    # (reaching as far as two droplets can have come apart since the last search)
+    swept = sweep * (wp.length(pool.velocity[i]) + a_max[1])
+    q = wp.hash_grid_query(grid, xi, ai + a_max[0] + gs.watch[0] + swept, body)
     j = int(0)
     while wp.hash_grid_query_next(q, j):
         force, gap, best, bj = partner_candidate(i, j, body, xi, ai, skip, second, attraction,
                                                  merge_distance, pool, points, radius, groups,
-                                                 sp, wake, gs, 0, force, gap, best, bj)
+                                                 sp, wake, gs, 0, sweep, force, gap, best, bj)
     if gs.n_recent > 0:
-        q2 = wp.hash_grid_query(gs.recent_grid, xi, ai + a_max[0], body)
+        q2 = wp.hash_grid_query(gs.recent_grid, xi, ai + a_max[0] + swept, body)
         k = int(0)
         while wp.hash_grid_query_next(q2, k):
             force, gap, best, bj = partner_candidate(i, gs.recent[k], body, xi, ai, skip,
                                                      second, attraction, merge_distance, pool,
                                                      points, radius, groups, sp, wake, gs, 1,
-                                                     force, gap, best, bj)
+                                                     sweep, force, gap, best, bj)
     partner[i] = bj
     # beyond the most that can hold the droplet (static friction under its weight and
     # adhesion, and the contact-line retention), at most what closes the gap in the interval
@@ -291,7 +312,7 @@ class Coalescer:
         self.groups = wp.zeros(capacity, dtype=wp.int32, device=d)
         self.radius = wp.zeros(capacity, dtype=float, device=d)
         self.wake = wp.zeros(capacity, dtype=wp.int32, device=d)
-        self.a_max = wp.zeros(1, dtype=float, device=d)
+        self.a_max = wp.zeros(2, dtype=float, device=d)   # [largest radius, largest speed]
         dim = 64 if capacity <= 1 << 20 else 128        # builds are rare: room over speed
         self.grid = wp.HashGrid(dim, dim, dim, device=d)
         self.recent_grid = wp.HashGrid(16, 16, 16, device=d)
@@ -369,7 +390,8 @@ class Coalescer:
         for second in ((0, 1) if skip else (0,)):
             wp.launch(find_partners, dim=n,
                       inputs=[self.grid.id, model, bs, sp, self.a_max, params.attraction,
-                              params.merge_distance, sp.dt * params.coalesce_every, ps,
+                              params.merge_distance, sp.dt * params.coalesce_every,
+                              sp.dt * params.coalesce_every if params.swept_merge else 0.0, ps,
                               self.points, self.radius, self.groups, gs, skip, second],
                       outputs=[self.partner, self.wake], device=d)
         wp.launch(merge_pairs, dim=n, inputs=[model, sp, self.partner, self.points, ps],

@@ -70,6 +70,7 @@ def attach(i: int, pool: Pool, body: int, gf: int, l: wp.vec3, x_hit: wp.vec3, v
     pool.accel[i] = wp.vec3(0.0)
     pool.flags[i] = 0
     pool.trail_acc[i] = 0.0
+    pool.age[i] = wp.float32(0.0)        # (on the surface since now: coalescence's sweep)
     wp.atomic_add(pool.stats, ST_ABSORBED, wp.float64(m * wp.abs(vn)))
     wp.atomic_add(pool.stats, ST_ATTACHED, pool.mass[i])
     wp.atomic_add(pool.events, EV_ATTACHED, 1)

@@ -23,7 +23,7 @@ accel      (N,)         vec3     tangential acceleration of the drive at the cur
                                  position (m/s^2, Velocity-Verlet state)
 mass       (N,)         float64  kg
 flags      (N,)         int32    PINNED 1, TRAIL 2
-age        (N,)         float32  seconds since the droplet was made
+age        (N,)         float32  seconds since the droplet was made, or last landed
 id         (N,)         int32    stable id, unique over the scene's life (-1 free)
 evaporated (N,)         float64  kg evaporated by whatever occupied this slot (kept
                                  when the slot is freed, so the budget is exact)

@@ -34,10 +34,11 @@ class Coalesce:
         self.merged = e.buffer(size=cap * 4)
         self.a_max = e.buffer(size=4)
 
-    def run(self, sp, bs, params) -> dict:
+    def run(self, sp, bs, params, v_max: float = 0.0) -> dict:
         """One search and merge over the slots uploaded to ``surface`` (its ``n``), with the
         step's ``sp``, the bodies' ``bs`` and the SurfaceParams ``params`` (attraction,
-        merge_distance, coalesce_every). Returns the slots after (``read_slots``) with
+        merge_distance, coalesce_every, swept_merge; ``v_max`` the surface droplets' largest speed).
+        Returns the slots after (``read_slots``) with
         "partner" and "merged" (1: the slot was merged away)."""
         e, s = self.engine, self.s
         n = s.n
@@ -59,7 +60,7 @@ class Coalesce:
         interval = float(sp.dt) * int(params.coalesce_every)
         u = e.uniform(int(n), self.grid.dim, cell, float(params.attraction),
                       float(params.merge_distance), interval, float(sp.gamma), float(sp.eta),
-                      amax, 0.0, 0.0, 0.0)
+                      amax, interval if params.swept_merge else 0.0, float(v_max), 0.0)
         gr = self.grid
         e.run("coalesce_partners", groups, u, s.slots, self.points, self.groups, bodies,
               gr.starts, gr.counts, gr.sorted, self.partner)

@@ -137,6 +137,7 @@ class WgpuAirStep(AirStep):
         pool.accel.numpy()[land] = 0.0
         pool.flags.numpy()[land] = 0
         pool.trail_acc.numpy()[land] = 0.0
+        pool.age.numpy()[land] = 0.0
         stats, ev = pool.stats.numpy(), pool.events.numpy()
         m32 = m.astype(np.float32)
         stats[ST_ABSORBED] += float(np.sum((m32 * np.abs(vn)).astype(np.float64)))
@@ -218,7 +219,9 @@ class WgpuCoalesceStep(CoalesceStep):
         if getattr(self, "_co_key", None) is not gpu:
             self._co, self._co_key = Coalesce(gpu), gpu
         gpu.write_slots(_fields(pool, n))
-        r = self._co.run(self.params.get(model, control, dt), model.body_structs, p)
+        surf_v = pool.velocity.numpy()[:n][ph == SURFACE]
+        v_max = float(np.linalg.norm(surf_v, axis=1).max()) if len(surf_v) else 0.0
+        r = self._co.run(self.params.get(model, control, dt), model.body_structs, p, v_max)
         pool.attract.numpy()[:n] = r["attract"]
         surf = np.flatnonzero(ph == SURFACE)
         pool.flags.numpy()[surf] = r["flags"][surf]

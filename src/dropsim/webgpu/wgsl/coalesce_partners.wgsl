@@ -7,13 +7,17 @@
 // droplet plus what closes its gap to the merge distance over the interval to the next
 // search, against its viscous drag; it is kept in the slot's attract. A sleeper whose force
 // changed wakes. Every droplet searches every time (the Warp engine's sleepers skip the
-// search when nothing near them changed, which gives the same forces).
+// search when nothing near them changed, which gives the same forces). The merge partner is
+// chosen by the least distance since the last search, `sweep` seconds ago, the two paths
+// taken straight at the droplets' velocities now (coalesce.py's swept_distance; sweep 0:
+// where they are now); `v_max`, the largest speed, widens the query by what two droplets can
+// have come apart.
 // Slot layout as in surface.wgsl; points: xyz and contact radius; bodies as in surface.wgsl.
 
 struct P {
     n: u32, dim: i32, cell: f32, attraction: f32,
     merge_distance: f32, interval: f32, gamma: f32, eta: f32,
-    a_max: f32, _a: f32, _b: f32, _c: f32,
+    a_max: f32, sweep: f32, v_max: f32, _c: f32,
 }
 
 @group(0) @binding(0) var<uniform> p: P;
@@ -31,6 +35,14 @@ const SLEEP: i32 = 4;
 
 fn wrap(x: i32, d: i32) -> i32 { return ((x % d) + d) % d; }
 
+// min over tau in [-T, 0] of |dx + tau dv| (coalesce.py's swept_distance)
+fn swept_distance(dx: vec3<f32>, dv: vec3<f32>, T: f32) -> f32 {
+    let vv = dot(dv, dv);
+    var tau = 0.0;
+    if (T > 0.0 && vv > 0.0) { tau = clamp(-dot(dx, dv) / vv, -T, 0.0); }
+    return length(dx + tau * dv);
+}
+
 @compute @workgroup_size(64, 1, 1)
 fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     let i = g.y * 65535u * 64u + g.x;
@@ -47,9 +59,12 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     let body = groups[i];
     let xi = points[i].xyz;
     let ai = points[i].w;
-    let r = ai + p.a_max;
+    let vi = vec3<f32>(slots[s + 6u], slots[s + 7u], slots[s + 8u]);
+    let r = ai + p.a_max + p.sweep * (length(vi) + p.v_max);
     let lo = vec3<i32>(floor((xi - vec3<f32>(r)) / p.cell));
-    let hi = vec3<i32>(floor((xi + vec3<f32>(r)) / p.cell));
+    var hi = vec3<i32>(floor((xi + vec3<f32>(r)) / p.cell));
+    // (a box wider than the grid visits each cell once)
+    hi = min(hi, lo + vec3<i32>(p.dim - 1));
     var best = 1.0e30;
     var bj = -1;
     var force = vec3<f32>(0.0);
@@ -68,15 +83,22 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
                     let aj = points[j].w;
                     let reach = ai + aj;
                     let d2 = dot(dx, dx);
-                    if (d2 >= reach * reach) { continue; }
+                    let sj = 24u * j;
+                    let vj = vec3<f32>(slots[sj + 6u], slots[sj + 7u], slots[sj + 8u]);
+                    // (over the time both have been on the surface, their ages: a trail
+                    // droplet laid since the last search has not been crossed by the drop
+                    // that laid it, a drop that landed since came from the air)
+                    let window = min(p.sweep, min(slots[s + 16u], slots[sj + 16u]));
+                    let met = swept_distance(dx, vj - vi, window);
+                    if (d2 >= reach * reach && met >= p.merge_distance * reach) { continue; }
                     let dist = sqrt(d2);
-                    if (dist > 0.0) {
+                    if (dist > 0.0 && d2 < reach * reach) {
                         force = force + p.attraction * p.gamma * 2.0 * min(ai, aj) * dx / dist;
                         gap = min(gap, dist - p.merge_distance * reach);
                     }
-                    if (dist < p.merge_distance * reach) {
-                        if (dist < best || (dist == best && i32(j) < bj)) {
-                            best = dist;
+                    if (met < p.merge_distance * reach) {
+                        if (met < best || (met == best && i32(j) < bj)) {
+                            best = met;
                             bj = i32(j);
                         }
                     }

@@ -1,0 +1,131 @@
+"""Merging along the paths of fast drops (issue 28, "fast drops"): two drops that cross
+within a step merge. The coalescence search takes each pair's straight paths at their
+velocities over the interval since the last search and merges them when they came within the
+merge distance at the same moment (``SurfaceParams.swept_merge``, default on); without it only
+where they are now counts. Checked on both engines: a drop at 3 m/s jumping over a resting one
+in one step (merged with, not without); a near miss (3 mm to the side: not merged, either
+way); drops running side by side (never merged); and at 30 m/s of air up a raked pane, a
+runner that sweeps up every bead in its lane."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dropsim.geometry.shapes import plane
+from dropsim.params import Environment, Material, SurfaceParams
+from dropsim.physics.pool import SURFACE
+from dropsim.scene import Scene
+
+SLIPPERY = Material(contact_angle=90.0, pinning=0.0, mu_static=0.0, mu_kinetic=0.0, beta=0.0,
+                    adhesion=0.0)
+
+
+def _engines():
+    out = ["cpu"]
+    try:
+        from dropsim.webgpu import engine
+
+        engine()
+        out.append("wgpu")
+    except Exception:                       # (no wgpu or no adapter: the Warp engine only)
+        pass
+    return out
+
+
+ENGINES = _engines()
+
+
+def _jump(dev, swept, offset=0.0, speed=3.0, ahead=0.005):
+    """A 5 mg drop at `speed` m/s along +x on a level, frictionless plate, and a resting 5 mg
+    drop `ahead` m in front of it and `offset` m to the side; one step of 1/300 s."""
+    sc = Scene(capacity=16, device=dev, params=SurfaceParams(
+        swept_merge=swept, trail_subdivision=0))
+    b = sc.add_body(plane(0.2), resolution=64, material=SLIPPERY)
+    u0 = 0.3
+    sc.add_droplets(b, [[u0, 0.5]], 5e-6, velocity=[speed, 0.0, 0.0])
+    sc.add_droplets(b, [[u0 + ahead / 0.2, 0.5 + offset / 0.2]], 5e-6)
+    sc.step(1 / 300)
+    return sc
+
+
+@pytest.mark.parametrize("dev", ENGINES)
+def test_a_drop_that_jumps_over_another_in_one_step_merges_with_it(dev):
+    a = _jump(dev, True)
+    c = a.counts()
+    assert c["merged_total"] == 1 and c["surface"] == 1
+    mb = a.mass_budget()
+    assert mb["surface"] == pytest.approx(1e-5, rel=1e-12)
+    # momentum kept: the merged drop goes on at half the speed
+    v = a.droplets()["velocity"][0]
+    assert v[0] == pytest.approx(1.5, rel=0.02) and abs(v[2]) < 1e-3
+    # without the sweep only where they are now counts: 5 mm apart, they do not merge
+    b = _jump(dev, False)
+    assert b.counts()["merged_total"] == 0 and b.counts()["surface"] == 2
+    d = b.droplets()
+    assert abs(d["position"][0, 0] - d["position"][1, 0]) > 0.004        # it jumped over
+
+
+@pytest.mark.parametrize("dev", ENGINES)
+def test_a_near_miss_and_drops_side_by_side_do_not_merge(dev):
+    # 3 mm to the side: twice the merge distance of two 5 mg drops at 90 degrees
+    assert _jump(dev, True, offset=0.003).counts()["merged_total"] == 0
+    # running side by side, 4 mm apart, at the same speed: never closer than now
+    sc = Scene(capacity=16, device=dev, params=SurfaceParams(trail_subdivision=0))
+    b = sc.add_body(plane(0.2), resolution=64, material=SLIPPERY)
+    sc.add_droplets(b, [[0.3, 0.5], [0.3, 0.52]], 5e-6, velocity=[2.0, 0.0, 0.0])
+    for _ in range(10):
+        sc.step(1 / 300)
+    assert sc.counts()["merged_total"] == 0 and sc.counts()["surface"] == 2
+
+
+@pytest.mark.parametrize("dev", ENGINES)
+def test_the_swept_check_follows_the_law_for_other_speeds_and_gaps(dev):
+    """Merged exactly when the crossing is within the interval: a drop at 1.5-4.5 m/s with
+    the resting one 4-14 mm ahead crosses it in one step of 1/300 s when ahead < speed / 300
+    (less what friction takes: none here); the law's margins kept (within 1.5 mm of it,
+    either way, is not tested: the merge distance)."""
+    for speed in (1.5, 3.0, 4.5):
+        travel = speed / 300
+        for ahead in (0.004, 0.009, 0.014):
+            if abs(ahead - travel) < 0.002:
+                continue
+            sc = _jump(dev, True, speed=speed, ahead=ahead)
+            assert sc.counts()["merged_total"] == int(ahead < travel), (speed, ahead)
+
+
+@pytest.mark.parametrize("dev", ENGINES)
+def test_at_30_m_s_a_runner_sweeps_up_every_bead_in_its_lane(dev):
+    """A raked pane (60 degrees) in 30 m/s of air over a 2 cm boundary layer: a 40 mg drop
+    running up it at 4 m/s (6.7 mm a step of 1/600 s) meets a column of 12 small beads (0.5
+    mg, pinned) 8 mm apart in its lane and 12 more 10 mm to the side. With the sweep it takes
+    every bead of its lane and none of the others; without, it jumps over some of them. (A
+    search merges a drop with one partner: a drop that crosses two in one step takes the
+    nearer, the other at the next search if it is still within reach.)"""
+    from dropsim.geometry.transforms import rigid
+
+    def run(swept):
+        env = Environment(wind=(0.0, 0.0, 30.0), boundary_layer=0.02)
+        sc = Scene(capacity=64, device=dev, environment=env,
+                   params=SurfaceParams(swept_merge=swept, trail_subdivision=0))
+        b = sc.add_body(plane(0.6), resolution=128, transform=rigid((0, 0, 0), (-60, 0, 0)),
+                        material=Material(contact_angle=70.0, pinning=0.6, mu_static=0.2,
+                                          mu_kinetic=0.02, beta=10.0))
+        sc.add_droplets(b, [[0.5, 0.85]], 4e-5, velocity=[0.0, 0.0, 4.0])
+        vs = 0.8 - 0.008 / 0.6 * np.arange(12)
+        lane = sc.add_droplets(b, np.c_[np.full(12, 0.5), vs], 5e-7)
+        side = sc.add_droplets(b, np.c_[np.full(12, 0.5 + 0.01 / 0.6), vs], 5e-7)
+        ids = sc.pool.id.numpy()
+        lane_ids, side_ids = set(ids[lane].tolist()), set(ids[side].tolist())
+        for _ in range(40):
+            sc.step(1 / 600)
+        d = sc.droplets()
+        alive = set(d["id"][d["phase"] == SURFACE].tolist())
+        mb = sc.mass_budget()
+        assert mb["total"] == pytest.approx(mb["added"], rel=1e-12)
+        return len(lane_ids - alive), len(side_ids - alive), sc
+
+    lane_gone, side_gone, sc = run(True)
+    assert lane_gone == 12 and side_gone == 0
+    lane_gone0, _, _ = run(False)
+    assert lane_gone0 < 12
