@@ -1,8 +1,9 @@
 """Merging along the paths of fast drops (issue 28, "fast drops"): two drops that cross
 within a step merge. The coalescence search takes each pair's straight paths at their
 velocities over the interval since the last search and merges them when they came within the
-merge distance at the same moment (``SurfaceParams.swept_merge``, default on); without it only
-where they are now counts. Checked on both engines: a drop at 3 m/s jumping over a resting one
+merge distance at the same moment (``SurfaceParams.swept_merge``, off by default: its search
+reaches as far as the fastest drop goes, at most 4 cells); without it only where they are now
+counts. Checked on both engines: a drop at 3 m/s jumping over a resting one
 in one step (merged with, not without); a near miss (3 mm to the side: not merged, either
 way); drops running side by side (never merged); and at 30 m/s of air up a raked pane, a
 runner that sweeps up every bead in its lane."""
@@ -71,7 +72,8 @@ def test_a_near_miss_and_drops_side_by_side_do_not_merge(dev):
     # 3 mm to the side: twice the merge distance of two 5 mg drops at 90 degrees
     assert _jump(dev, True, offset=0.003).counts()["merged_total"] == 0
     # running side by side, 4 mm apart, at the same speed: never closer than now
-    sc = Scene(capacity=16, device=dev, params=SurfaceParams(trail_subdivision=0))
+    sc = Scene(capacity=16, device=dev, params=SurfaceParams(swept_merge=True,
+                                                             trail_subdivision=0))
     b = sc.add_body(plane(0.2), resolution=64, material=SLIPPERY)
     sc.add_droplets(b, [[0.3, 0.5], [0.3, 0.52]], 5e-6, velocity=[2.0, 0.0, 0.0])
     for _ in range(10):

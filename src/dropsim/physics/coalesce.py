@@ -207,8 +207,9 @@ def find_partners(
     bj = int(-1)
     force = wp.vec3(0.0)
     gap = float(1.0e30)
-    # (reaching as far as two droplets can have come apart since the last search)
-    swept = sweep * (wp.length(pool.velocity[i]) + a_max[1])
+    # (reaching as far as two droplets can have come apart since the last search, at most 4
+    # cells of 2 a_max: the cost of a query grows with the cube of its reach)
+    swept = wp.min(sweep * (wp.length(pool.velocity[i]) + a_max[1]), 8.0 * a_max[0])
     q = wp.hash_grid_query(grid, xi, ai + a_max[0] + gs.watch[0] + swept, body)
     j = int(0)
     while wp.hash_grid_query_next(q, j):

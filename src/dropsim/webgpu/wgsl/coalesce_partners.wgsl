@@ -60,7 +60,8 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     let xi = points[i].xyz;
     let ai = points[i].w;
     let vi = vec3<f32>(slots[s + 6u], slots[s + 7u], slots[s + 8u]);
-    let r = ai + p.a_max + p.sweep * (length(vi) + p.v_max);
+    // (at most 4 cells farther: the cost of a query grows with the cube of its reach)
+    let r = ai + p.a_max + min(p.sweep * (length(vi) + p.v_max), 4.0 * p.cell);
     let lo = vec3<i32>(floor((xi - vec3<f32>(r)) / p.cell));
     var hi = vec3<i32>(floor((xi + vec3<f32>(r)) / p.cell));
     // (a box wider than the grid visits each cell once)
