@@ -739,6 +739,16 @@ export default {
     "unit": ""
    },
    {
+    "choices": [
+     false,
+     true
+    ],
+    "default": false,
+    "doc": "merge two drops that came within the merge distance at the same moment since the last search, their paths taken straight at their velocities now (two fast drops that cross within a step merge; the search reaches as far as the fastest drop goes, at most 4 grid cells: it costs more where drops run fast); false: only where they are now",
+    "kind": "bool",
+    "name": "swept_merge"
+   },
+   {
     "auto": "",
     "default": 0.0,
     "doc": "evaporation rate per metre of contact radius: dm/dt = -evaporation * a (diffusion-limited; 0: off)",
