@@ -285,12 +285,11 @@ class SurfaceParams(_Validated):
                               "sum of their contact radii: F = attraction gamma min(w1, w2)")
     merge_distance: float = param(0.5, "", 0.0, 1.0, "merge when closer than this fraction of "
                                   "the sum of the contact radii")
-    swept_merge: bool = param(False, choices=(False, True), doc="merge two drops that came "
+    swept_merge: bool = param(True, choices=(True, False), doc="merge two drops that came "
                               "within the merge distance at the same moment since the last "
                               "search, their paths taken straight at their velocities now (two "
-                              "fast drops that cross within a step merge; the search reaches "
-                              "as far as the fastest drop goes, at most 4 grid cells: it costs "
-                              "more where drops run fast); false: only where they are now")
+                              "fast drops that cross within a step merge, however far they "
+                              "went); false: only where they are now")
     evaporation: float = param(0.0, "kg/(m s)", 0.0, 1.0, "evaporation rate per metre of contact "
                                "radius: dm/dt = -evaporation * a (diffusion-limited; 0: off)")
     min_mass: float = param(1e-10, "kg", 0.0, 1.0, "droplets lighter than this evaporate away")

@@ -12,6 +12,8 @@ it owns the grid and the scratch arrays and launches the three kernels.
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..backend import warp
 from .model import BodyState, StepParams, SurfaceModel, body_contact_radius
 from .pool import EV_MERGED, SLEEP, SURFACE, TRAIL, Pool, free_slot
@@ -20,6 +22,11 @@ from .walk import ARRIVED, face_bary, point_on_face, walk
 wp = warp()
 
 __all__ = ["grid_points", "find_partners", "merge_pairs", "Coalescer"]
+
+#: a droplet whose path since the last search is longer than this many times the largest
+#: contact radius is fast: its path's box goes in a BVH (the others' searches reach farther
+#: by the longest slow path instead)
+FAST = wp.constant(1.0)
 
 
 @wp.struct
@@ -54,7 +61,7 @@ def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
                 points: wp.array(dtype=wp.vec3), groups: wp.array(dtype=wp.int32),
                 radius: wp.array(dtype=float), a_max: wp.array(dtype=float)):
     """Points, groups (body, -1 for no surface droplet) and contact radii for the hash grid;
-    the largest radius into a_max[0] and the largest speed into a_max[1] (zeroed before);
+    the largest radius into a_max[0] (zeroed before);
     against the grid as built: how far droplets have moved (gs.watch[0], a maximum) and which
     have joined a group since (gs.recent)."""
     i = wp.tid()
@@ -65,7 +72,6 @@ def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
         groups[i] = b
         radius[i] = body_contact_radius(pool.mass[i], b, bs, sp)
         wp.atomic_max(a_max, 0, radius[i])
-        wp.atomic_max(a_max, 1, wp.length(pool.velocity[i]))
         moved = float(1.0e30)
         if i < gs.n_built and gs.built_groups[i] == b:
             moved = wp.length(x - gs.built_points[i])
@@ -92,6 +98,70 @@ def swept_distance(dx: wp.vec3, dv: wp.vec3, T: float) -> float:
     if T > 0.0 and vv > 0.0:
         tau = wp.clamp(-wp.dot(dx, dv) / vv, -T, 0.0)
     return wp.length(dx + tau * dv)
+
+
+@wp.func
+def sweep_window(pool: Pool, i: int, sweep: float) -> float:
+    """How far back droplet i's path counts: the time since the last search, at most the
+    time it has been on the surface (its age: a drop that landed since came from the air, a
+    trail droplet laid since has not been crossed by the drop that laid it)."""
+    return wp.min(sweep, float(pool.age[i]))
+
+
+@wp.kernel
+def fast_boxes(pool: Pool, points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
+               groups: wp.array(dtype=wp.int32), a_max: wp.array(dtype=float), sweep: float,
+               merge_distance: float,
+               # outputs
+               count: wp.array(dtype=wp.int32), fast: wp.array(dtype=wp.int32),
+               lowers: wp.array(dtype=wp.vec3), uppers: wp.array(dtype=wp.vec3)):
+    """The fast droplets: those whose path since the last search is longer than FAST times
+    the largest contact radius, listed (``count[0]`` of them, zeroed before) with the box of
+    that path widened by merge_distance times their radius, for a BVH: two droplets met
+    within the merge distance only if their boxes overlap."""
+    i = wp.tid()
+    if groups[i] < 0:
+        return
+    w = sweep_window(pool, i, sweep)
+    v = pool.velocity[i]
+    path = wp.length(v) * w
+    if path <= FAST * a_max[0]:
+        return
+    k = wp.atomic_add(count, 0, 1)
+    x = points[i]
+    y = x - w * v
+    e = merge_distance * radius[i]
+    fast[k] = i
+    lowers[k] = wp.min(x, y) - wp.vec3(e, e, e)
+    uppers[k] = wp.max(x, y) + wp.vec3(e, e, e)
+
+
+@wp.func
+def fast_candidates(bvh: wp.uint64, fast: wp.array(dtype=wp.int32), i: int, body: int,
+                    xi: wp.vec3, ai: float, merge_distance: float, sweep: float, pool: Pool,
+                    points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
+                    groups: wp.array(dtype=wp.int32), best: float, bj: int):
+    """The fast droplets droplet i met within the merge distance since the last search (the
+    BVH of their paths' boxes, queried with the box of i's own path): the least distance and
+    the lowest slot at it, with ``best``, ``bj`` so far."""
+    w = sweep_window(pool, i, sweep)
+    vi = pool.velocity[i]
+    y = xi - w * vi
+    e = merge_distance * ai
+    q = wp.bvh_query_aabb(bvh, wp.min(xi, y) - wp.vec3(e, e, e), wp.max(xi, y) + wp.vec3(e, e, e))
+    k = int(0)
+    b = best
+    c = bj
+    while wp.bvh_query_next(q, k):
+        j = fast[k]
+        if j != i and groups[j] == body:
+            reach = ai + radius[j]
+            window = wp.min(w, sweep_window(pool, j, sweep))
+            met = swept_distance(points[j] - xi, pool.velocity[j] - vi, window)
+            if met < merge_distance * reach and (met < b or (met == b and j < c)):
+                b = met
+                c = j
+    return b, c
 
 
 @wp.func
@@ -168,8 +238,10 @@ def find_partners(
     sweep: float, pool: Pool,
     points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
     groups: wp.array(dtype=wp.int32), gs: GridState, skip: int, second: int,
+    fast_bvh: wp.uint64, n_fast: int, fast: wp.array(dtype=wp.int32),
     # outputs
-    partner: wp.array(dtype=wp.int32), wake: wp.array(dtype=wp.int32),
+    partner: wp.array(dtype=wp.int32), best_met: wp.array(dtype=float),
+    wake: wp.array(dtype=wp.int32),
 ):
     """Neighbours in object space (hash grid): attraction within the sum of contact radii
     (written to pool.attract), and the nearest neighbour within the merge distance as merge
@@ -193,23 +265,34 @@ def find_partners(
             wake_near(grid, i, gs.prev_points[i], gs.prev_radius[i], pg, a_max, pool, points,
                       radius, groups, gs, wake)
     partner[i] = -1
+    best_met[i] = 1.0e30
     if pool.phase[i] != SURFACE:
         pool.attract[i] = wp.vec3(0.0)
         return
     asleep = (pool.flags[i] & SLEEP) != 0
-    if second == 0 and skip == 1 and asleep:
-        return                              # its neighbours are as they were: nothing changes
-    old = pool.attract[i]
     body = groups[i]
     xi = points[i]
     ai = radius[i]
     best = float(1.0e30)
     bj = int(-1)
+    # the fast droplets it met since the last search (a sleeper too: one may have run past)
+    if n_fast > 0:
+        best, bj = fast_candidates(fast_bvh, fast, i, body, xi, ai, merge_distance, sweep, pool,
+                                   points, radius, groups, best, bj)
+    if second == 0 and skip == 1 and asleep and bj < 0:
+        return                              # its neighbours are as they were: nothing changes
+    old = pool.attract[i]
     force = wp.vec3(0.0)
     gap = float(1.0e30)
-    # (reaching as far as two droplets can have come apart since the last search, at most 4
-    # cells of 2 a_max: the cost of a query grows with the cube of its reach)
-    swept = wp.min(sweep * (wp.length(pool.velocity[i]) + a_max[1]), 8.0 * a_max[0])
+    # (with the sweep, a slow droplet reaches twice its path farther: two slow droplets can
+    # have come apart by at most their paths, so the one with the longer path finds the
+    # other, which learns of it by its claim; a fast droplet's path is in the BVH, where a
+    # slow one that it met finds it)
+    swept = float(0.0)
+    if sweep > 0.0:
+        path = wp.length(pool.velocity[i]) * sweep_window(pool, i, sweep)
+        if path <= FAST * a_max[0]:
+            swept = 2.0 * path
     q = wp.hash_grid_query(grid, xi, ai + a_max[0] + gs.watch[0] + swept, body)
     j = int(0)
     while wp.hash_grid_query_next(q, j):
@@ -225,6 +308,7 @@ def find_partners(
                                                      points, radius, groups, sp, wake, gs, 1,
                                                      sweep, force, gap, best, bj)
     partner[i] = bj
+    best_met[i] = best
     # beyond the most that can hold the droplet (static friction under its weight and
     # adhesion, and the contact-line retention), at most what closes the gap in the interval
     m = float(pool.mass[i])
@@ -246,6 +330,47 @@ def find_partners(
     pool.attract[i] = force
     if asleep and (force[0] != old[0] or force[1] != old[1] or force[2] != old[2]):
         pool.flags[i] = pool.flags[i] & ~SLEEP
+
+
+@wp.kernel
+def claim_least(partner: wp.array(dtype=wp.int32), best_met: wp.array(dtype=float),
+                claim_met: wp.array(dtype=float)):
+    """Each droplet's partner learns the least distance at which a droplet chose it (with the
+    sweep a pair may be found from one side only: the droplet that went farther searches
+    farther back, and a slow droplet finds a fast one that ran past it in the BVH)."""
+    i = wp.tid()
+    j = partner[i]
+    if j >= 0:
+        wp.atomic_min(claim_met, j, best_met[i])
+
+
+@wp.kernel
+def claim_lowest(partner: wp.array(dtype=wp.int32), best_met: wp.array(dtype=float),
+                 claim_met: wp.array(dtype=float), claim_slot: wp.array(dtype=wp.int32)):
+    """... and the lowest slot that chose it at that distance."""
+    i = wp.tid()
+    j = partner[i]
+    if j >= 0 and best_met[i] == claim_met[j]:
+        wp.atomic_min(claim_slot, j, i)
+
+
+@wp.kernel
+def claimed_partner(partner: wp.array(dtype=wp.int32), best_met: wp.array(dtype=float),
+                    claim_met: wp.array(dtype=float), claim_slot: wp.array(dtype=wp.int32),
+                    none: int, eff: wp.array(dtype=wp.int32)):
+    """Each droplet's partner: the nearer (then the lower slot) of the one it found and the one
+    that chose it (``none``: no claim). Where every pair is found from both sides the claims
+    change nothing: a droplet's own choice is at most as far as any that chose it."""
+    i = wp.tid()
+    p = partner[i]
+    c = claim_slot[i]
+    e = p
+    if c != none:
+        m = best_met[i]
+        cm = claim_met[i]
+        if p < 0 or cm < m or (cm == m and c < p):
+            e = c
+    eff[i] = e
 
 
 @wp.kernel
@@ -309,11 +434,22 @@ class Coalescer:
         d = device
         self.device = d
         self.partner = wp.zeros(capacity, dtype=wp.int32, device=d)
+        # the sweep's fast droplets (their paths' boxes in a BVH) and the claims on partners
+        self.best_met = wp.zeros(capacity, dtype=float, device=d)
+        self.fast = wp.zeros(capacity, dtype=wp.int32, device=d)
+        self.fast_count = wp.zeros(1, dtype=wp.int32, device=d)
+        self.fast_lowers = wp.zeros(capacity, dtype=wp.vec3, device=d)
+        self.fast_uppers = wp.zeros(capacity, dtype=wp.vec3, device=d)
+        self.fast_bvh = None
+        self.n_fast = 0
+        self.claim_met = wp.zeros(capacity, dtype=float, device=d)
+        self.claim_slot = wp.zeros(capacity, dtype=wp.int32, device=d)
+        self.claimed = wp.zeros(capacity, dtype=wp.int32, device=d)
         self.points = wp.zeros(capacity, dtype=wp.vec3, device=d)
         self.groups = wp.zeros(capacity, dtype=wp.int32, device=d)
         self.radius = wp.zeros(capacity, dtype=float, device=d)
         self.wake = wp.zeros(capacity, dtype=wp.int32, device=d)
-        self.a_max = wp.zeros(2, dtype=float, device=d)   # [largest radius, largest speed]
+        self.a_max = wp.zeros(1, dtype=float, device=d)   # the largest contact radius
         dim = 64 if capacity <= 1 << 20 else 128        # builds are rare: room over speed
         self.grid = wp.HashGrid(dim, dim, dim, device=d)
         self.recent_grid = wp.HashGrid(16, 16, 16, device=d)
@@ -386,14 +522,50 @@ class Coalescer:
                 self.recent_grid.build(gs.recent_points[:gs.n_recent], self.cell,
                                        groups=gs.recent_groups[:gs.n_recent])
         self.searches += 1
+        sweep = sp.dt * params.coalesce_every if params.swept_merge else 0.0
+        n_fast, bvh = self._fast(ps, n, sweep, params.merge_distance)
         # sleepers skip the search only when it runs every step (then none has come within
         # reach of another unseen: see find_partners)
         for second in ((0, 1) if skip else (0,)):
             wp.launch(find_partners, dim=n,
                       inputs=[self.grid.id, model, bs, sp, self.a_max, params.attraction,
-                              params.merge_distance, sp.dt * params.coalesce_every,
-                              sp.dt * params.coalesce_every if params.swept_merge else 0.0, ps,
-                              self.points, self.radius, self.groups, gs, skip, second],
-                      outputs=[self.partner, self.wake], device=d)
-        wp.launch(merge_pairs, dim=n, inputs=[model, sp, self.partner, self.points, ps],
-                  device=d)
+                              params.merge_distance, sp.dt * params.coalesce_every, sweep, ps,
+                              self.points, self.radius, self.groups, gs, skip, second, bvh,
+                              n_fast, self.fast],
+                      outputs=[self.partner, self.best_met, self.wake], device=d)
+        partner = self.partner
+        if sweep > 0.0:
+            # with the sweep a pair is found by one of the two (the slower does not search as
+            # far back as the faster went), which claims the other
+            none = np.iinfo(np.int32).max
+            self.claim_met.fill_(1.0e30)
+            self.claim_slot.fill_(none)
+            wp.launch(claim_least, dim=n, inputs=[self.partner, self.best_met],
+                      outputs=[self.claim_met], device=d)
+            wp.launch(claim_lowest, dim=n, inputs=[self.partner, self.best_met, self.claim_met],
+                      outputs=[self.claim_slot], device=d)
+            wp.launch(claimed_partner, dim=n, inputs=[self.partner, self.best_met,
+                                                      self.claim_met, self.claim_slot, none],
+                      outputs=[self.claimed], device=d)
+            partner = self.claimed
+        wp.launch(merge_pairs, dim=n, inputs=[model, sp, partner, self.points, ps], device=d)
+
+    def _fast(self, ps, n: int, sweep: float, merge_distance: float):
+        """The fast droplets of this search in a BVH of their paths' boxes: (count, its id);
+        (0, 0) without the sweep or without one. The count is read back (on a GPU, one wait
+        a search while the sweep is on)."""
+        self.fast_bvh = None
+        self.n_fast = 0
+        if sweep <= 0.0:
+            return 0, 0
+        self.fast_count.zero_()
+        wp.launch(fast_boxes, dim=n, inputs=[ps, self.points, self.radius, self.groups,
+                                             self.a_max, sweep, merge_distance],
+                  outputs=[self.fast_count, self.fast, self.fast_lowers, self.fast_uppers],
+                  device=self.device)
+        k = int(self.fast_count.numpy()[0])
+        if k == 0:
+            return 0, 0
+        self.fast_bvh = wp.Bvh(self.fast_lowers[:k], self.fast_uppers[:k])
+        self.n_fast = k
+        return k, self.fast_bvh.id

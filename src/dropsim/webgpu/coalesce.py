@@ -30,16 +30,20 @@ class Coalesce:
         self.grid = Grid(dim, cap, e)
         self.points = e.buffer(size=cap * 16)
         self.groups = e.buffer(size=cap * 4)
-        self.partner = e.buffer(size=cap * 4)
+        self.partner = e.buffer(size=2 * cap * 4)     # [partners, bits of their distances]
         self.merged = e.buffer(size=cap * 4)
         self.a_max = e.buffer(size=4)
+        self.fast = e.buffer(size=(cap + 1) * 4)       # [count, slots...]
+        self.claim_met = e.buffer(size=cap * 4)
+        self.claim_slot = e.buffer(size=cap * 4)
+        self.claimed = e.buffer(size=cap * 4)
 
-    def run(self, sp, bs, params, v_max: float = 0.0) -> dict:
+    def run(self, sp, bs, params) -> dict:
         """One search and merge over the slots uploaded to ``surface`` (its ``n``), with the
         step's ``sp``, the bodies' ``bs`` and the SurfaceParams ``params`` (attraction,
-        merge_distance, coalesce_every, swept_merge; ``v_max`` the surface droplets' largest speed).
-        Returns the slots after (``read_slots``) with
-        "partner" and "merged" (1: the slot was merged away)."""
+        merge_distance, coalesce_every, swept_merge). Returns the slots after
+        (``read_slots``) with "partner" (each droplet's, claims counted) and "merged" (1: the
+        slot was merged away)."""
         e, s = self.engine, self.s
         n = s.n
         bodies = e.buffer(s.bodies(bs))
@@ -58,15 +62,35 @@ class Coalesce:
         cell = 2.0 * max(amax, 1e-7)
         self.grid.build(self.points, self.groups, n, cell)
         interval = float(sp.dt) * int(params.coalesce_every)
+        sweep = interval if params.swept_merge else 0.0
+        n_fast = 0
+        if sweep > 0.0:
+            e.clear(self.fast)
+            e.run("coalesce_fast", groups, e.uniform(int(n), sweep, amax, 0), s.slots,
+                  self.groups, self.fast)
+            n_fast = int(e.read(self.fast, np.uint32, (1,))[0])
         u = e.uniform(int(n), self.grid.dim, cell, float(params.attraction),
                       float(params.merge_distance), interval, float(sp.gamma), float(sp.eta),
-                      amax, interval if params.swept_merge else 0.0, float(v_max), 0.0)
+                      amax, sweep, int(s.capacity), 0.0)
         gr = self.grid
         e.run("coalesce_partners", groups, u, s.slots, self.points, self.groups, bodies,
               gr.starts, gr.counts, gr.sorted, self.partner)
+        partner = self.partner
+        if sweep > 0.0:
+            if n_fast > 0:
+                e.run("coalesce_fast_partners", groups,
+                      e.uniform(int(n), int(s.capacity), sweep, float(params.merge_distance)),
+                      s.slots, self.points, self.groups, self.fast, self.partner)
+            # with the sweep a pair may be found from one side only: claims
+            e.clear(self.claim_met)
+            e.clear(self.claim_slot)
+            for mode in (0, 1, 2):
+                e.run("coalesce_claim", groups, e.uniform(int(n), mode, int(s.capacity), 0),
+                      self.partner, self.claim_met, self.claim_slot, self.claimed)
+            partner = self.claimed
         e.run("coalesce_merge", groups, e.uniform(int(n), int(sp.seam_mode), int(sp.max_walk), 0),
-              s.corners, s.faces, s.hes, s.slots, self.points, self.partner, self.merged)
+              s.corners, s.faces, s.hes, s.slots, self.points, partner, self.merged)
         out = s.read_slots(n)
-        out["partner"] = e.read(self.partner, np.int32, (s.capacity,))[:n]
+        out["partner"] = e.read(partner, np.int32, (s.capacity,))[:n]
         out["merged"] = e.read(self.merged, np.int32, (s.capacity,))[:n]
         return out

@@ -219,9 +219,7 @@ class WgpuCoalesceStep(CoalesceStep):
         if getattr(self, "_co_key", None) is not gpu:
             self._co, self._co_key = Coalesce(gpu), gpu
         gpu.write_slots(_fields(pool, n))
-        surf_v = pool.velocity.numpy()[:n][ph == SURFACE]
-        v_max = float(np.linalg.norm(surf_v, axis=1).max()) if len(surf_v) else 0.0
-        r = self._co.run(self.params.get(model, control, dt), model.body_structs, p, v_max)
+        r = self._co.run(self.params.get(model, control, dt), model.body_structs, p)
         pool.attract.numpy()[:n] = r["attract"]
         surf = np.flatnonzero(ph == SURFACE)
         pool.flags.numpy()[surf] = r["flags"][surf]

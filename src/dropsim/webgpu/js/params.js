@@ -740,11 +740,11 @@ export default {
    },
    {
     "choices": [
-     false,
-     true
+     true,
+     false
     ],
-    "default": false,
-    "doc": "merge two drops that came within the merge distance at the same moment since the last search, their paths taken straight at their velocities now (two fast drops that cross within a step merge; the search reaches as far as the fastest drop goes, at most 4 grid cells: it costs more where drops run fast); false: only where they are now",
+    "default": true,
+    "doc": "merge two drops that came within the merge distance at the same moment since the last search, their paths taken straight at their velocities now (two fast drops that cross within a step merge, however far they went); false: only where they are now",
     "kind": "bool",
     "name": "swept_merge"
    },

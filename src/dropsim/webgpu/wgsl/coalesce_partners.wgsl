@@ -10,14 +10,18 @@
 // search when nothing near them changed, which gives the same forces). The merge partner is
 // chosen by the least distance since the last search, `sweep` seconds ago, the two paths
 // taken straight at the droplets' velocities now (coalesce.py's swept_distance; sweep 0:
-// where they are now); `v_max`, the largest speed, widens the query by what two droplets can
-// have come apart.
+// where they are now), over at most each one's age. A slow droplet's query then reaches
+// farther by twice its path (two slow droplets came apart by at most their two paths: the
+// one that went farther finds the other, which learns of it by its claim,
+// coalesce_claim.wgsl); the fast ones (coalesce_fast.wgsl's list) are checked after, by
+// coalesce_fast_partners.wgsl. The least distance found is kept (its bits) in
+// partner[cap + i].
 // Slot layout as in surface.wgsl; points: xyz and contact radius; bodies as in surface.wgsl.
 
 struct P {
     n: u32, dim: i32, cell: f32, attraction: f32,
     merge_distance: f32, interval: f32, gamma: f32, eta: f32,
-    a_max: f32, sweep: f32, v_max: f32, _c: f32,
+    a_max: f32, sweep: f32, cap: u32, _c: f32,
 }
 
 @group(0) @binding(0) var<uniform> p: P;
@@ -28,10 +32,11 @@ struct P {
 @group(0) @binding(5) var<storage, read> starts: array<u32>;
 @group(0) @binding(6) var<storage, read> counts: array<u32>;
 @group(0) @binding(7) var<storage, read> sorted: array<u32>;
-@group(0) @binding(8) var<storage, read_write> partner: array<i32>;
+@group(0) @binding(8) var<storage, read_write> partner: array<i32>;   // [partners, best bits]
 
 const SURFACE: i32 = 1;
 const SLEEP: i32 = 4;
+const FAST: f32 = 1.0;      // (coalesce.py's FAST: a path longer than FAST a_max is fast)
 
 fn wrap(x: i32, d: i32) -> i32 { return ((x % d) + d) % d; }
 
@@ -49,6 +54,7 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     if (i >= p.n) { return; }
     let s = 24u * i;
     partner[i] = -1;
+    partner[p.cap + i] = bitcast<i32>(1.0e30);
     if (bitcast<i32>(slots[s]) != SURFACE) {
         slots[s + 18u] = 0.0;
         slots[s + 19u] = 0.0;
@@ -60,8 +66,13 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     let xi = points[i].xyz;
     let ai = points[i].w;
     let vi = vec3<f32>(slots[s + 6u], slots[s + 7u], slots[s + 8u]);
-    // (at most 4 cells farther: the cost of a query grows with the cube of its reach)
-    let r = ai + p.a_max + min(p.sweep * (length(vi) + p.v_max), 4.0 * p.cell);
+    let wi = min(p.sweep, slots[s + 16u]);
+    var swept = 0.0;
+    if (p.sweep > 0.0) {
+        let path = length(vi) * wi;
+        if (path <= FAST * p.a_max) { swept = 2.0 * path; }
+    }
+    let r = ai + p.a_max + swept;
     let lo = vec3<i32>(floor((xi - vec3<f32>(r)) / p.cell));
     var hi = vec3<i32>(floor((xi + vec3<f32>(r)) / p.cell));
     // (a box wider than the grid visits each cell once)
@@ -89,7 +100,7 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
                     // (over the time both have been on the surface, their ages: a trail
                     // droplet laid since the last search has not been crossed by the drop
                     // that laid it, a drop that landed since came from the air)
-                    let window = min(p.sweep, min(slots[s + 16u], slots[sj + 16u]));
+                    let window = min(wi, min(p.sweep, slots[sj + 16u]));
                     let met = swept_distance(dx, vj - vi, window);
                     if (d2 >= reach * reach && met >= p.merge_distance * reach) { continue; }
                     let dist = sqrt(d2);
@@ -108,6 +119,7 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
         }
     }
     partner[i] = bj;
+    partner[p.cap + i] = bitcast<i32>(best);
     let m = slots[s + 15u];
     let k = 40 * body;
     let gvec = vec3<f32>(bodies[k], bodies[k + 1], bodies[k + 2]);
