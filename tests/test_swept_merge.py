@@ -1,12 +1,15 @@
 """Merging along the paths of fast drops (issue 28, "fast drops"): two drops that cross
 within a step merge. The coalescence search takes each pair's straight paths at their
 velocities over the interval since the last search and merges them when they came within the
-merge distance at the same moment (``SurfaceParams.swept_merge``, off by default: its search
-reaches as far as the fastest drop goes, at most 4 cells); without it only where they are now
-counts. Checked on both engines: a drop at 3 m/s jumping over a resting one
-in one step (merged with, not without); a near miss (3 mm to the side: not merged, either
-way); drops running side by side (never merged); and at 30 m/s of air up a raked pane, a
-runner that sweeps up every bead in its lane."""
+merge distance at the same moment (``SurfaceParams.swept_merge``, on by default: fast drops'
+paths in a BVH, slow drops' queries reaching twice their paths farther, claims for pairs
+found from one side); without it only where they are now counts. Checked on both engines: a
+drop at 3 m/s jumping over a resting one in one step (merged with, not without); a near miss
+(3 mm to the side: not merged, either way); drops running side by side (never merged); at
+30 m/s, a drop that runs 0.46 m in a step takes a resting one anywhere on its path, two
+crossing drops merge only if they meet, a sleeper run over merges; 400 drops at up to 30 m/s
+merge the same on both engines; and at 30 m/s of air up a raked pane, a runner that sweeps
+up every bead in its lane."""
 
 from __future__ import annotations
 
@@ -246,3 +249,23 @@ def test_rain_at_speed_merges_the_same_on_both_engines_and_keeps_the_water():
             np.testing.assert_array_equal(da["id"][ka], dw["id"][kw])
             np.testing.assert_allclose(da["mass"][ka], dw["mass"][kw], rtol=1e-6)
             np.testing.assert_allclose(da["position"][ka], dw["position"][kw], atol=1e-4)
+
+
+@pytest.mark.parametrize("dev", ENGINES)
+def test_with_a_search_every_fourth_step_the_sweep_covers_all_four(dev):
+    """coalesce_every = 4 at steps of 1/240 s: the search looks back over the four steps
+    since the last one. A drop at 30 m/s passes a resting one 0.2 m ahead in its second
+    step, the first after a search: merged at the next search, three steps later (not
+    before: one step in four searches), and without the sweep not at all."""
+    for swept in (True, False):
+        sc = Scene(capacity=16, device=dev, environment=Environment(lift_ratio=0.0),
+                   params=SurfaceParams(swept_merge=swept, trail_subdivision=0,
+                                        coalesce_every=4))
+        b = sc.add_body(plane(2.0), resolution=128, material=SLIPPERY)
+        sc.add_droplets(b, [_uv(-0.7, 0.0)], 5e-6, velocity=[30.0, 0.0, 0.0])
+        sc.add_droplets(b, [_uv(-0.5, 0.0)], 5e-6)
+        merged = []
+        for _ in range(8):
+            sc.step(1 / 240)
+            merged.append(sc.counts()["merged_total"])
+        assert merged == ([0, 0, 0, 0, 1, 1, 1, 1] if swept else [0] * 8), (swept, merged)
