@@ -23,9 +23,9 @@ wp = warp()
 
 __all__ = ["grid_points", "find_partners", "merge_pairs", "Coalescer"]
 
-#: a droplet whose path since the last search is longer than this many times the largest
-#: contact radius is fast: its path's box goes in a BVH (the others' searches reach farther
-#: by the longest slow path instead)
+#: a droplet whose path since the last search is longer than this many times its contact
+#: radius is fast: its path's box goes in a BVH (a slow one's search reaches farther by twice
+#: its path instead)
 FAST = wp.constant(1.0)
 
 
@@ -54,24 +54,49 @@ class GridState:
     prev_groups: wp.array(dtype=wp.int32)
 
 
+@wp.func
+def sweep_window(pool: Pool, i: int, sweep: float) -> float:
+    """How far back droplet i's path counts: the time since the last search, at most the
+    time it has been on the surface (its age: a drop that landed since came from the air, a
+    trail droplet laid since has not been crossed by the drop that laid it)."""
+    return wp.min(sweep, float(pool.age[i]))
+
+
 @wp.kernel
 def grid_points(model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Pool,
-                gs: GridState,
+                gs: GridState, sweep: float, merge_distance: float,
                 # outputs
                 points: wp.array(dtype=wp.vec3), groups: wp.array(dtype=wp.int32),
-                radius: wp.array(dtype=float), a_max: wp.array(dtype=float)):
+                radius: wp.array(dtype=float), a_max: wp.array(dtype=float),
+                fast_count: wp.array(dtype=wp.int32), fast: wp.array(dtype=wp.int32),
+                lowers: wp.array(dtype=wp.vec3), uppers: wp.array(dtype=wp.vec3)):
     """Points, groups (body, -1 for no surface droplet) and contact radii for the hash grid;
     the largest radius into a_max[0] (zeroed before);
     against the grid as built: how far droplets have moved (gs.watch[0], a maximum) and which
-    have joined a group since (gs.recent)."""
+    have joined a group since (gs.recent). With the sweep, the fast droplets, those whose
+    path since the last search is longer than FAST times their contact radius, listed
+    (``fast_count[0]`` of them, zeroed before) with the box of that path widened by
+    merge_distance times their radius, for a BVH: two droplets met within the merge distance
+    only if their boxes overlap."""
     i = wp.tid()
     x = pool.position[i]
     points[i] = x
     if pool.phase[i] == SURFACE:
         b = model.face_body[pool.face[i]]
         groups[i] = b
-        radius[i] = body_contact_radius(pool.mass[i], b, bs, sp)
-        wp.atomic_max(a_max, 0, radius[i])
+        a = body_contact_radius(pool.mass[i], b, bs, sp)
+        radius[i] = a
+        wp.atomic_max(a_max, 0, a)
+        if sweep > 0.0:
+            w = sweep_window(pool, i, sweep)
+            v = pool.velocity[i]
+            if wp.length(v) * w > FAST * a:
+                k = wp.atomic_add(fast_count, 0, 1)
+                y = x - w * v
+                e = merge_distance * a
+                fast[k] = i
+                lowers[k] = wp.min(x, y) - wp.vec3(e, e, e)
+                uppers[k] = wp.max(x, y) + wp.vec3(e, e, e)
         moved = float(1.0e30)
         if i < gs.n_built and gs.built_groups[i] == b:
             moved = wp.length(x - gs.built_points[i])
@@ -98,42 +123,6 @@ def swept_distance(dx: wp.vec3, dv: wp.vec3, T: float) -> float:
     if T > 0.0 and vv > 0.0:
         tau = wp.clamp(-wp.dot(dx, dv) / vv, -T, 0.0)
     return wp.length(dx + tau * dv)
-
-
-@wp.func
-def sweep_window(pool: Pool, i: int, sweep: float) -> float:
-    """How far back droplet i's path counts: the time since the last search, at most the
-    time it has been on the surface (its age: a drop that landed since came from the air, a
-    trail droplet laid since has not been crossed by the drop that laid it)."""
-    return wp.min(sweep, float(pool.age[i]))
-
-
-@wp.kernel
-def fast_boxes(pool: Pool, points: wp.array(dtype=wp.vec3), radius: wp.array(dtype=float),
-               groups: wp.array(dtype=wp.int32), a_max: wp.array(dtype=float), sweep: float,
-               merge_distance: float,
-               # outputs
-               count: wp.array(dtype=wp.int32), fast: wp.array(dtype=wp.int32),
-               lowers: wp.array(dtype=wp.vec3), uppers: wp.array(dtype=wp.vec3)):
-    """The fast droplets: those whose path since the last search is longer than FAST times
-    the largest contact radius, listed (``count[0]`` of them, zeroed before) with the box of
-    that path widened by merge_distance times their radius, for a BVH: two droplets met
-    within the merge distance only if their boxes overlap."""
-    i = wp.tid()
-    if groups[i] < 0:
-        return
-    w = sweep_window(pool, i, sweep)
-    v = pool.velocity[i]
-    path = wp.length(v) * w
-    if path <= FAST * a_max[0]:
-        return
-    k = wp.atomic_add(count, 0, 1)
-    x = points[i]
-    y = x - w * v
-    e = merge_distance * radius[i]
-    fast[k] = i
-    lowers[k] = wp.min(x, y) - wp.vec3(e, e, e)
-    uppers[k] = wp.max(x, y) + wp.vec3(e, e, e)
 
 
 @wp.func
@@ -241,7 +230,7 @@ def find_partners(
     fast_bvh: wp.uint64, n_fast: int, fast: wp.array(dtype=wp.int32),
     # outputs
     partner: wp.array(dtype=wp.int32), best_met: wp.array(dtype=float),
-    wake: wp.array(dtype=wp.int32),
+    wake: wp.array(dtype=wp.int32), need_claims: wp.array(dtype=wp.int32),
 ):
     """Neighbours in object space (hash grid): attraction within the sum of contact radii
     (written to pool.attract), and the nearest neighbour within the merge distance as merge
@@ -291,7 +280,7 @@ def find_partners(
     swept = float(0.0)
     if sweep > 0.0:
         path = wp.length(pool.velocity[i]) * sweep_window(pool, i, sweep)
-        if path <= FAST * a_max[0]:
+        if path <= FAST * ai:
             swept = 2.0 * path
     q = wp.hash_grid_query(grid, xi, ai + a_max[0] + gs.watch[0] + swept, body)
     j = int(0)
@@ -309,6 +298,10 @@ def find_partners(
                                                      sweep, force, gap, best, bj)
     partner[i] = bj
     best_met[i] = best
+    # a partner that is farther than the merge distance now was found by the sweep, maybe
+    # from this side only: the claims must settle it (one closer now found this one too)
+    if bj >= 0 and wp.length(points[bj] - xi) >= merge_distance * (ai + radius[bj]):
+        need_claims[0] = 1
     # beyond the most that can hold the droplet (static friction under its weight and
     # adhesion, and the contact-line retention), at most what closes the gap in the interval
     m = float(pool.mass[i])
@@ -445,6 +438,7 @@ class Coalescer:
         self.claim_met = wp.zeros(capacity, dtype=float, device=d)
         self.claim_slot = wp.zeros(capacity, dtype=wp.int32, device=d)
         self.claimed = wp.zeros(capacity, dtype=wp.int32, device=d)
+        self.need_claims = wp.zeros(1, dtype=wp.int32, device=d)
         self.points = wp.zeros(capacity, dtype=wp.vec3, device=d)
         self.groups = wp.zeros(capacity, dtype=wp.int32, device=d)
         self.radius = wp.zeros(capacity, dtype=float, device=d)
@@ -490,8 +484,12 @@ class Coalescer:
         self.a_max.zero_()
         gs.watch.zero_()
         gs.recent_count.zero_()
-        wp.launch(grid_points, dim=n, inputs=[model, bs, sp, ps, gs],
-                  outputs=[self.points, self.groups, self.radius, self.a_max], device=d)
+        sweep = sp.dt * params.coalesce_every if params.swept_merge else 0.0
+        self.fast_count.zero_()
+        wp.launch(grid_points, dim=n, inputs=[model, bs, sp, ps, gs, sweep,
+                                              params.merge_distance],
+                  outputs=[self.points, self.groups, self.radius, self.a_max, self.fast_count,
+                           self.fast, self.fast_lowers, self.fast_uppers], device=d)
         skip = int(sp.sleep == 1 and params.coalesce_every == 1)
         host = d.is_cpu                    # reading the counters back costs nothing there
         amax = float(self.a_max.numpy()[0]) if host else None
@@ -522,8 +520,8 @@ class Coalescer:
                 self.recent_grid.build(gs.recent_points[:gs.n_recent], self.cell,
                                        groups=gs.recent_groups[:gs.n_recent])
         self.searches += 1
-        sweep = sp.dt * params.coalesce_every if params.swept_merge else 0.0
-        n_fast, bvh = self._fast(ps, n, sweep, params.merge_distance)
+        n_fast, bvh = self._fast(sweep)
+        self.need_claims.zero_()
         # sleepers skip the search only when it runs every step (then none has come within
         # reach of another unseen: see find_partners)
         for second in ((0, 1) if skip else (0,)):
@@ -532,9 +530,12 @@ class Coalescer:
                               params.merge_distance, sp.dt * params.coalesce_every, sweep, ps,
                               self.points, self.radius, self.groups, gs, skip, second, bvh,
                               n_fast, self.fast],
-                      outputs=[self.partner, self.best_met, self.wake], device=d)
+                      outputs=[self.partner, self.best_met, self.wake, self.need_claims],
+                      device=d)
         partner = self.partner
-        if sweep > 0.0:
+        # (on a GPU the claims run whenever the sweep is on: they change nothing where they
+        # are not needed, and reading the flag back would cost a wait)
+        if sweep > 0.0 and (not host or self.need_claims.numpy()[0]):
             # with the sweep a pair is found by one of the two (the slower does not search as
             # far back as the faster went), which claims the other
             none = np.iinfo(np.int32).max
@@ -550,19 +551,14 @@ class Coalescer:
             partner = self.claimed
         wp.launch(merge_pairs, dim=n, inputs=[model, sp, partner, self.points, ps], device=d)
 
-    def _fast(self, ps, n: int, sweep: float, merge_distance: float):
-        """The fast droplets of this search in a BVH of their paths' boxes: (count, its id);
-        (0, 0) without the sweep or without one. The count is read back (on a GPU, one wait
-        a search while the sweep is on)."""
+    def _fast(self, sweep: float):
+        """The fast droplets of this search (listed by grid_points) in a BVH of their paths'
+        boxes: (count, its id); (0, 0) without the sweep or without one. The count is read
+        back (on a GPU, one wait a search while the sweep is on)."""
         self.fast_bvh = None
         self.n_fast = 0
         if sweep <= 0.0:
             return 0, 0
-        self.fast_count.zero_()
-        wp.launch(fast_boxes, dim=n, inputs=[ps, self.points, self.radius, self.groups,
-                                             self.a_max, sweep, merge_distance],
-                  outputs=[self.fast_count, self.fast, self.fast_lowers, self.fast_uppers],
-                  device=self.device)
         k = int(self.fast_count.numpy()[0])
         if k == 0:
             return 0, 0

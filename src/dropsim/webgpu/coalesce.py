@@ -66,8 +66,8 @@ class Coalesce:
         n_fast = 0
         if sweep > 0.0:
             e.clear(self.fast)
-            e.run("coalesce_fast", groups, e.uniform(int(n), sweep, amax, 0), s.slots,
-                  self.groups, self.fast)
+            e.run("coalesce_fast", groups, e.uniform(int(n), sweep, 0, 0), s.slots,
+                  self.points, self.groups, self.fast)
             n_fast = int(e.read(self.fast, np.uint32, (1,))[0])
         u = e.uniform(int(n), self.grid.dim, cell, float(params.attraction),
                       float(params.merge_distance), interval, float(sp.gamma), float(sp.eta),
@@ -81,7 +81,8 @@ class Coalesce:
                 e.run("coalesce_fast_partners", groups,
                       e.uniform(int(n), int(s.capacity), sweep, float(params.merge_distance)),
                       s.slots, self.points, self.groups, self.fast, self.partner)
-            # with the sweep a pair may be found from one side only: claims
+            # with the sweep a pair may be found from one side only: claims (always: where
+            # they are not needed they change nothing)
             e.clear(self.claim_met)
             e.clear(self.claim_slot)
             for mode in (0, 1, 2):

@@ -36,7 +36,7 @@ struct P {
 
 const SURFACE: i32 = 1;
 const SLEEP: i32 = 4;
-const FAST: f32 = 1.0;      // (coalesce.py's FAST: a path longer than FAST a_max is fast)
+const FAST: f32 = 1.0;      // (coalesce.py's FAST: a path longer than FAST a_i is fast)
 
 fn wrap(x: i32, d: i32) -> i32 { return ((x % d) + d) % d; }
 
@@ -70,7 +70,7 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     var swept = 0.0;
     if (p.sweep > 0.0) {
         let path = length(vi) * wi;
-        if (path <= FAST * p.a_max) { swept = 2.0 * path; }
+        if (path <= FAST * ai) { swept = 2.0 * path; }
     }
     let r = ai + p.a_max + swept;
     let lo = vec3<i32>(floor((xi - vec3<f32>(r)) / p.cell));
