@@ -90,3 +90,27 @@ def test_the_road_moves_under_the_car_and_the_sky_stays():
     road = a[120:, :, :].mean(axis=2)
     assert (road > 150).mean() > 0.002            # white paint on the dark asphalt
     assert np.median(road) < 110
+
+
+@pytest.mark.parametrize("crosswind", [0.0, 3.0])
+def test_on_the_side_window_the_air_drives_the_drops_back_along_the_glass(crosswind):
+    """The built-in side window (upright, its top leaning 15 degrees in), 25 m/s along it
+    and a crosswind of 0 or 3 m/s onto it, 0.6 s of rain: the rain lands on it, and at
+    least 80 % of the drops that move run rearwards (+z, the air's way) faster than they
+    run down (gravity pulls them down the pane, the boundary layer's drag back along it,
+    and the drag wins); the mass budget balances."""
+    from dropsim.io.builtins import side_window_scene
+
+    spec = side_window_scene(0.6, 30.0, 128, crosswind=crosswind)
+    sc = build_scene(spec)
+    sc.run(int(round(0.6 * 30 * spec.substeps)), spec.dt)
+    assert sc.counts()["attached_total"] > 30, sc.counts()
+    d = sc.droplets()
+    on = (d["phase"] == SURFACE) & ((d["flags"] & TRAIL) == 0)
+    v = d["world_velocity"][on]
+    moving = np.linalg.norm(v, axis=1) > 0.02
+    assert moving.sum() > 10
+    back = v[moving][:, 2] > np.abs(v[moving][:, 1])
+    assert back.mean() >= 0.8, back.mean()
+    mb = sc.mass_budget()
+    assert abs(mb["total"] - mb["added"]) <= 1e-9 * mb["added"]

@@ -11,7 +11,8 @@ from .scenefile import SceneError, SceneSpec, parse_scene
 
 __all__ = ["BUILTINS", "builtin_scene", "describe_builtins", "demo_scene", "pane_scene",
            "windshield_scene", "face_scenes", "RAIN_MATERIAL", "SKIN_MATERIAL", "PANE_TILT", "PANE_SIZE", "PANE_CENTRE",
-           "WINDSHIELD_RAKE", "WINDSHIELD_CENTRE", "DRIVE"]
+           "WINDSHIELD_RAKE", "WINDSHIELD_CENTRE", "DRIVE", "SIDE_WINDOW_LEAN",
+           "SIDE_WINDOW_CENTRE", "side_window_scene"]
 
 
 RAIN_MATERIAL = {"mu_kinetic": 0.02, "pinning": 0.3, "beta": 30.0, "adhesion": 1.5}
@@ -165,6 +166,46 @@ def _windshield(seconds: float = 3.0, fps: float = 30.0, resolution: int = 512) 
 
 BUILTINS["windshield"] = _windshield()
 
+#: the driver's side window: 0.9 m long and 0.45 m high, its top leaning 15 degrees in (the
+#: glass faces out, -x, and a little up), beside and behind the windshield
+SIDE_WINDOW_LEAN, SIDE_WINDOW_CENTRE = 15.0, (-0.8, 1.05, 0.55)
+
+
+def _side_window(seconds: float = 3.0, fps: float = 30.0, resolution: int = 512,
+                 crosswind: float = 3.0) -> dict:
+    """The driver's side window at 25 m/s through rain with a ``crosswind`` (m/s, from the
+    left: it brings the rain onto the window), in the car's frame: the air runs along the
+    glass, rearwards, and drags the drops back along it (they run sideways across the pane,
+    not down it); its boundary layer has grown over the 2 m of car in front (about 4 cm)."""
+    frames = max(int(round(seconds * fps)), 1)
+    cx, cy, cz = SIDE_WINDOW_CENTRE
+    return {
+        "name": "side-window",
+        "description": "a car's side window at 25 m/s through rain: the drops run back along "
+                       "the glass",
+        "simulation": {"fps": fps, "substeps": 17, "frames": frames, "seed": 7,
+                       "capacity": 40000,
+                       "surface": {"trail_subdivision": 1, "coalesce_every": 2,
+                                   "trail_spacing": 15.0, "film_age": 0.5}},
+        "environment": {"wind": [crosswind, 0.0, DRIVE], "boundary_layer": 0.04,
+                        "lift_ratio": 1.0, "kill_plane": 0.3},
+        "maps": {"elongation": 1.6},
+        "bodies": [
+            # (the plane's x is up the glass, its z along the car, its normal out)
+            {"name": "side-window", "mesh": "builtin:plane", "scale": [0.45, 1.0, 0.9],
+             "resolution": resolution, "rotate": [0, 0, 90.0 - SIDE_WINDOW_LEAN],
+             "translate": [cx, cy, cz], "look": "glass",
+             "material": {"contact_angle": 60.0, "advancing_angle": 75.0,
+                          "receding_angle": 40.0, "mu_kinetic": 0.05, "mu_static": 0.3,
+                          "pinning": 1.0, "beta": 40.0}}],
+        "emitters": [{"type": "rain", "intensity": 60.0, "height": cy + 0.6,
+                      "size": [0.5, 1.0], "center": [cx, cz], "d_min": 1.0e-3,
+                      "d_max": 4.5e-3, "aim": "upwind"}],
+    }
+
+
+BUILTINS["side-window"] = _side_window()
+
 
 #: skin: a contact angle near 90 degrees (sebum), drops held back by the skin's texture
 SKIN_MATERIAL = {"contact_angle": 85.0, "advancing_angle": 95.0, "receding_angle": 65.0,
@@ -239,6 +280,12 @@ def windshield_scene(seconds: float, fps: float, resolution: int):
     """The windshield shot (see :func:`_windshield`)."""
     return parse_scene(_windshield(seconds, fps, resolution), name="windshield",
                        source="dropsim demo")
+
+
+def side_window_scene(seconds: float, fps: float, resolution: int, crosswind: float = 3.0):
+    """The side window (see :func:`_side_window`)."""
+    return parse_scene(_side_window(seconds, fps, resolution, crosswind), name="side-window",
+                       source="builtin:side-window")
 
 
 def demo_scene(seconds: float, fps: float, resolution: int):
