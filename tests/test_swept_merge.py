@@ -269,3 +269,140 @@ def test_with_a_search_every_fourth_step_the_sweep_covers_all_four(dev):
             sc.step(1 / 240)
             merged.append(sc.counts()["merged_total"])
         assert merged == ([0, 0, 0, 0, 1, 1, 1, 1] if swept else [0] * 8), (swept, merged)
+
+
+def _searched(sc, dt, steps):
+    """Run ``steps`` steps of ``dt``, capturing each search: the points, contact radii, groups,
+    velocities and ages it saw, and the partners it chose (claims counted)."""
+    co = sc.coalescer
+    seen = []
+    run = co.run
+
+    def spy(model, bs, sp, pool, n, params):
+        vel, age = pool.velocity.numpy()[:n].copy(), pool.age.numpy()[:n].copy()
+        run(model, bs, sp, pool, n, params)
+        seen.append(dict(x=co.points.numpy()[:n].astype(float), a=co.radius.numpy()[:n].astype(float),
+                         g=co.groups.numpy()[:n].copy(), v=vel.astype(float), age=age.astype(float),
+                         chosen=co.chosen.numpy()[:n].copy(), T=sp.dt * params.coalesce_every,
+                         md=params.merge_distance))
+    co.run = spy
+    for _ in range(steps):
+        sc.step(dt)
+    co.run = run
+    return seen
+
+
+def _met(s):
+    """The least distance since the last search of every pair (float64, numpy), inf across
+    bodies and for slots that are not surface droplets."""
+    x, v, g = s["x"], s["v"], s["g"]
+    w = np.minimum(s["T"], s["age"])
+    dx = x[None, :, :] - x[:, None, :]
+    dv = v[None, :, :] - v[:, None, :]
+    win = np.minimum(w[:, None], w[None, :])
+    vv = (dv * dv).sum(-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tau = np.where(vv > 0, np.clip(-(dx * dv).sum(-1) / np.where(vv > 0, vv, 1), -win, 0), 0)
+    met = np.linalg.norm(dx + tau[..., None] * dv, axis=-1)
+    ok = (g[:, None] == g[None, :]) & (g[:, None] >= 0)
+    np.fill_diagonal(ok, False)
+    return np.where(ok, met, np.inf)
+
+
+@pytest.mark.parametrize("dt, vmax, mass", [(1 / 60, 30.0, 2e-6), (1 / 240, 5.0, 5e-7),
+                                            (1 / 30, 1.0, 1e-5)])
+def test_every_pair_that_met_is_found_whatever_its_speeds(dt, vmax, mass):
+    """The search against brute force (every pair's least distance in numpy, float64), on
+    400 drops of a fixed mass on a 0.6 m plate, a third at rest, the others at up to vmax in random directions
+    (so that some drops are fast, in the BVH, and some slow, searching farther), over three
+    steps of dt. Sound: every merge is of a pair that came within the merge distance (2 % of
+    margin for float32). Complete: a pair that met, where neither met any other drop (2 %
+    margin), merges, whether it was found from both sides or one."""
+    rng = np.random.default_rng(7)
+    n = 400
+    sc, b = _plate("cpu", capacity=2 * n, size=0.6,
+                   material=Material(contact_angle=80.0, pinning=0.05, mu_static=0.02,
+                                     mu_kinetic=0.01, beta=1.0))
+    uv = rng.uniform(0.05, 0.95, (n, 2))
+    ang = rng.uniform(0, 2 * np.pi, n)
+    speed = np.where(np.arange(n) % 3 == 0, 0.0, rng.uniform(0.0, vmax, n))
+    sc.add_droplets(b, uv, mass)
+    # (velocities set in the pool: add_droplets takes one for all)
+    sc.pool.velocity.numpy()[:n] = np.c_[speed * np.cos(ang), np.zeros(n), speed * np.sin(ang)]
+    seen = _searched(sc, dt, 3)
+    found = lonely = fast = 0
+    for s in seen:
+        met = _met(s)
+        reach = s["md"] * (s["a"][:, None] + s["a"][None, :])
+        c = s["chosen"]
+        path = np.linalg.norm(s["v"], axis=1) * np.minimum(s["T"], s["age"])
+        fast += int(((path > s["a"]) & (s["g"] >= 0)).sum())
+        for i in np.flatnonzero(c >= 0):
+            j = c[i]
+            if j > i and c[j] == i:                 # merged
+                assert met[i, j] < 1.02 * reach[i, j], (i, j, met[i, j], reach[i, j])
+                found += 1
+        near = met < 0.98 * reach
+        far = met < 1.02 * reach
+        for i, j in zip(*np.nonzero(near)):
+            if i < j and far[i].sum() == 1 and far[j].sum() == 1:
+                lonely += 1
+                assert c[i] == j and c[j] == i, (i, j, met[i, j], reach[i, j], c[i], c[j])
+    # (found 50 / 12 / 41 merges, 31 / 11 / 38 of them lonely pairs, 323 / 755 / 671 fast
+    # drops over the three searches of the three cases when written)
+    assert found >= 5 and lonely >= 5 and fast >= 50, (found, lonely, fast)
+
+
+def test_the_claims_change_nothing_where_both_sides_found_the_pair():
+    """On a CPU the claims run only in a search where a partner may have been found from one
+    side (chosen beyond the merge distance now, or in the second pass among woken sleepers);
+    running them in every search gives the same drops, bit for bit (400 drops at up to
+    30 m/s, two seeds; the frame benchmark's scene with 3,000 drops on the bunny, pinned
+    (settling: sleepers, woken ones) and sliding, 20 steps of 1 ms, where the flag is up in
+    some searches and down in others)."""
+    from dropsim.geometry.shapes import bunny
+
+    def rain(always, seed):
+        orig = Scene.__init__
+
+        def init(self, *a, **k):
+            orig(self, *a, **k)
+            self.coalescer.always_claims = always
+        Scene.__init__ = init
+        try:
+            sc = _rain_on_a_plate("cpu", seed)
+        finally:
+            Scene.__init__ = orig
+        return sc
+
+    def same(a, b):
+        da, db = a.droplets(), b.droplets()
+        ka, kb = np.argsort(da["id"]), np.argsort(db["id"])
+        np.testing.assert_array_equal(da["id"][ka], db["id"][kb])
+        np.testing.assert_array_equal(da["position"][ka], db["position"][kb])
+        np.testing.assert_array_equal(da["mass"][ka], db["mass"][kb])
+
+    for seed in (1, 2):
+        same(rain(False, seed), rain(True, seed))
+    from dropsim.bench.tables import frame_scene
+    from dropsim.geometry.atlas import bake_cached
+
+    atlas = bake_cached(bunny(), 256)[0]
+    flags = []
+    for pinning in (0.5, 0.0):
+        runs = []
+        for always in (False, True):
+            sc, _ = frame_scene(atlas, 3000, "cpu", pinning=pinning)
+            co = sc.coalescer
+            co.always_claims = always
+            run = co.run
+
+            def spy(*a, co=co, run=run):
+                run(*a)
+                flags.append(int(co.need_claims.numpy()[0]))
+            co.run = spy
+            sc.run(20, 1e-3)
+            runs.append(sc)
+        assert runs[0].counts()["merged_total"] > 50
+        same(*runs)
+    assert 0 < sum(flags) < len(flags), flags

@@ -298,9 +298,12 @@ def find_partners(
                                                      sweep, force, gap, best, bj)
     partner[i] = bj
     best_met[i] = best
-    # a partner that is farther than the merge distance now was found by the sweep, maybe
-    # from this side only: the claims must settle it (one closer now found this one too)
-    if bj >= 0 and wp.length(points[bj] - xi) >= merge_distance * (ai + radius[bj]):
+    # a partner found from this side only must be settled by the claims: one farther than
+    # the merge distance now (only the sweep finds it), or one chosen in the second pass (it
+    # may be a sleeper that did not search); one closer now, chosen in the first pass,
+    # searched and found this one too
+    if bj >= 0 and (second == 1 or
+                    wp.length(points[bj] - xi) >= merge_distance * (ai + radius[bj])):
         need_claims[0] = 1
     # beyond the most that can hold the droplet (static friction under its weight and
     # adhesion, and the contact-line retention), at most what closes the gap in the interval
@@ -473,6 +476,7 @@ class Coalescer:
         self.searches = 0
         self.builds = 0
         self.reuse = True           # False: rebuild the big grid every search (for tests)
+        self.always_claims = False  # True: claims in every search with the sweep (for tests)
 
     def run(self, model: SurfaceModel, bs: BodyState, sp: StepParams, pool, n: int, params):
         """Attract and merge the surface droplets among slots < n."""
@@ -535,7 +539,7 @@ class Coalescer:
         partner = self.partner
         # (on a GPU the claims run whenever the sweep is on: they change nothing where they
         # are not needed, and reading the flag back would cost a wait)
-        if sweep > 0.0 and (not host or self.need_claims.numpy()[0]):
+        if sweep > 0.0 and (not host or self.always_claims or self.need_claims.numpy()[0]):
             # with the sweep a pair is found by one of the two (the slower does not search as
             # far back as the faster went), which claims the other
             none = np.iinfo(np.int32).max
@@ -549,6 +553,7 @@ class Coalescer:
                                                       self.claim_met, self.claim_slot, none],
                       outputs=[self.claimed], device=d)
             partner = self.claimed
+        self.chosen = partner         # (each droplet's partner this search, claims counted)
         wp.launch(merge_pairs, dim=n, inputs=[model, sp, partner, self.points, ps], device=d)
 
     def _fast(self, sweep: float):
