@@ -52,8 +52,8 @@ def test_a_heated_zone_evaporates_the_drops_on_it_at_the_law_s_rate_and_no_other
 
 def test_a_heat_image_in_a_scene_file_and_what_it_refuses(tmp_path):
     """A PNG's top row is v = 1 (as the maps): a drop under its white top half evaporates, one
-    under its black bottom half does not; a non-square image, a missing file, a bad rate and
-    the WebGPU engine are refused with the reason."""
+    under its black bottom half does not; a non-square image, a missing file and a bad rate
+    are refused with the reason."""
     import tomllib
 
     from dropsim.base.files import write_png
@@ -95,13 +95,49 @@ def test_a_heat_image_in_a_scene_file_and_what_it_refuses(tmp_path):
         sc.set_heat(b, np.zeros((4, 4)), float("nan"))
 
 
-def test_the_webgpu_engine_says_it_has_no_heated_zones():
+def _engines():
     from dropsim.webgpu.engine import EngineError
 
     try:
-        sc = Scene(capacity=4, device="wgpu")
-    except EngineError as exc:
-        pytest.skip(f"no WebGPU adapter here: {exc}")
-    b = sc.add_body(baked("plane", 32, size=0.2, n=4)[1])
-    with pytest.raises(ParameterError, match="heated zones are not in the WebGPU engine yet"):
-        sc.set_heat(b, np.ones((4, 4)), 1e-5)
+        Scene(capacity=4, device="wgpu")
+    except (EngineError, ImportError):
+        return ["cpu"]
+    return ["cpu", "wgpu"]
+
+
+@pytest.mark.parametrize("dev", _engines())
+def test_a_heated_zone_works_the_same_on_both_engines(dev):
+    """Two bodies, one heated by a gradient image (its texels' rates differ), the other not:
+    12 drops at rest and sliding over both for 0.5 s lose what they lose on the Warp engine
+    (on the WebGPU engine, float32 masses: within 2e-5 of each drop's loss), none on the cold
+    body, and the mass budget counts it evaporated. (The wgpu run is compared with the cpu one
+    made in the same test.)"""
+    _, atlas = baked("plane", 64, size=0.2, n=4)
+
+    def run(device):
+        sc = Scene(capacity=32, device=device,
+                   params=SurfaceParams(coalescence=False, trail_subdivision=0))
+        hot = sc.add_body(atlas, material=Material(pinning=0.2))
+        cold = sc.add_body(atlas, material=Material(pinning=0.2),
+                           transform=np.array([[1, 0, 0, 0.5], [0, 1, 0, 0], [0, 0, 1, 0],
+                                               [0, 0, 0, 1]], float))
+        img = np.tile(np.linspace(0.0, 1.0, 32, dtype=np.float32), (32, 1))   # hotter by u
+        sc.set_heat(hot, img, K)
+        uv = np.array([[0.1, 0.5], [0.3, 0.3], [0.5, 0.7], [0.7, 0.5], [0.9, 0.2],
+                       [0.6, 0.9]])
+        sc.add_droplets(hot, uv, M0, velocity=[0.05, 0.0, 0.0])
+        sc.add_droplets(cold, uv, M0)
+        sc.run(100, 1 / 200)
+        d = sc.droplets()
+        k = np.argsort(d["id"])
+        return d["mass"][k], d["body"][k], sc.mass_budget()
+
+    m, body, mb = run(dev)
+    lost = M0 - m
+    assert (lost[body == 1] == 0).all() and (lost[body == 0] > 0).all()
+    assert len(np.unique(np.round(lost[body == 0], 12))) > 3        # the gradient shows
+    assert mb["evaporated"] == pytest.approx(lost.sum(), rel=1e-5)
+    assert abs(mb["total"] - mb["added"]) <= 1e-9 * mb["added"]
+    if dev == "wgpu":
+        m0, _, _ = run("cpu")
+        np.testing.assert_allclose(lost, M0 - m0, rtol=2e-5, atol=1e-12)

@@ -325,10 +325,7 @@ class Scene:
         in [0, 1] over the body's atlas, rows by v (row 0 at v = 0: flip a picture, whose top
         row is v = 1), adds ``rate`` x image kg/(m s) to the evaporation of the body's drops
         there (dm/dt = -k a, the law of ``SurfaceParams.evaporation``); None removes it. With
-        a heated zone no droplet sleeps. The WebGPU engine has no heated zones yet."""
-        if self.engine == "wgpu" and image is not None:
-            raise ParameterError("heated zones are not in the WebGPU engine yet: run this "
-                                 "scene on the Warp engine (--device cpu or cuda)")
+        a heated zone no droplet sleeps. Both engines have it (the page does not yet)."""
         self.builder.set_heat(self.body(body).index, image, rate)
 
     def set_deformation(self, body, deformation, *, fit_rigid: bool = True):

@@ -70,6 +70,22 @@ def motion_table(sm) -> np.ndarray:
     return out
 
 
+def heat_table(bs) -> np.ndarray:
+    """The heated zones of the Warp engine's ``BodyState`` as surface.wgsl's ``heat`` reads
+    them: per body (1 + where its texture starts, texels a side, rate), then the textures;
+    zeros where no body is heated."""
+    off, res, rate = _np(bs.heat_off), _np(bs.heat_res), _np(bs.heat_rate)
+    B = len(off)
+    head = np.zeros((B, 3), np.float32)
+    if (off < 0).all():
+        return head.reshape(-1) if B else np.zeros(4, np.float32)
+    hi = head.view(np.int32)
+    hi[:, 0] = np.where(off >= 0, off + 3 * B + 1, 0)
+    hi[:, 1] = res
+    head[:, 2] = rate
+    return np.concatenate([head.reshape(-1), _np(bs.heat_tex).astype(np.float32)])
+
+
 class SurfaceStep:
     """The surface step of a scene model's ``SurfaceModel`` ``sm`` for pools of up to
     ``capacity`` slots."""
@@ -81,6 +97,7 @@ class SurfaceStep:
         self.corners, self.faces, self.hes = (e.buffer(t["corners"]), e.buffer(t["faces"]),
                                               e.buffer(t["hes"]))
         self.motion = e.buffer(motion_table(sm))
+        self.heat, self._heat_of = e.buffer(np.zeros(4, np.float32)), None
         #: per body: 1.0 where it deforms (surface.wgsl then reads its corners' motion)
         self.deforming = None
         self.slots = e.buffer(size=self.capacity * 24 * 4)
@@ -151,8 +168,11 @@ class SurfaceStep:
         n = self.write_slots(st) if st is not None else self.n
         vals = [int(getattr(sp, k)) if k in _INTS else float(getattr(sp, k)) for k in _STEP]
         u = e.uniform(*vals, int(n), float(sp.boundary_layer), float(sp.lift_ratio), 0)
+        if self._heat_of is not bs:            # (the bodies' structs are made again when a
+            self.heat, self._heat_of = e.buffer(heat_table(bs)), bs   # heat or material changes)
         e.run("surface", line_groups(n), u, self.corners, self.faces,
-              self.hes, e.buffer(self.bodies(bs)), self.slots, self.outs, self.motion)
+              self.hes, e.buffer(self.bodies(bs)), self.slots, self.outs, self.motion,
+              self.heat)
         out = self.read_slots(n)
         o = e.read(self.outs, np.float32, (self.capacity, 8))[:n]
         oi = o.view(np.int32)

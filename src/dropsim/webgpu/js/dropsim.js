@@ -586,6 +586,7 @@ export class Simulation {
       ledger: storage(C * LEDGER_WORDS * 4), free: storage(C * 4), counters: storage(32),
       drops: storage(C * 12 * 4), hits: storage(C * 8 * 4),
       motion: storage(32),           // (surface.wgsl's deforming-body motion: none here)
+      heat: storage(16),             // (surface.wgsl's heated zones: none here)
       incoming: storage(INCOMING * SLOT_WORDS * 4),
       step: device.createBuffer({ size: 112, usage: U.UNIFORM | U.COPY_DST }),
       air: device.createBuffer({ size: 80, usage: U.UNIFORM | U.COPY_DST }),
@@ -857,7 +858,8 @@ export class Simulation {
     run("air_gather", g, [B.n, B.slots, B.drops]);
     run("air", g, [B.air, B.drops, B.airBodies, B.nodes, B.tris, B.hits]);
     run("air_events", g, [B.n, B.slots, B.drops, B.hits, B.airBodies, B.corners, B.ledger, B.free, B.counters]);
-    run("surface", g, [B.step, B.corners, B.faces, B.hes, B.bodies, B.slots, B.outs, B.motion]);
+    run("surface", g, [B.step, B.corners, B.faces, B.hes, B.bodies, B.slots, B.outs, B.motion,
+                       B.heat]);
     run("surface_events", g, [B.n, B.slots, B.outs, B.ledger, B.free, B.counters]);
     pass.end();
     q.submit([enc.finish()]);

@@ -45,6 +45,10 @@ struct P {
 @group(0) @binding(5) var<storage, read_write> slots: array<f32>;
 @group(0) @binding(6) var<storage, read_write> outs: array<f32>;
 @group(0) @binding(7) var<storage, read> motion: array<f32>;
+// heated zones: per body b, heat[3b] = 1 + where its texture starts in heat (as i32 bits; 0:
+// none), heat[3b + 1] its texels a side (i32 bits), heat[3b + 2] its rate (kg/(m s) at 1);
+// the textures after, rows by v (physics/model.py's heat_at); all zero: none anywhere
+@group(0) @binding(8) var<storage, read> heat: array<f32>;
 
 const FREE: i32 = 0;
 const SURFACE: i32 = 1;
@@ -231,6 +235,17 @@ fn substeps_for(f: i32, speed: f32, drive: f32, dt: f32, a: f32) -> i32 {
     return clamp(n, 1, p.max_substeps);
 }
 
+// the extra evaporation rate of a heated zone at uv q on body b (0: none): its texture's
+// nearest texel times its rate (physics/model.py's heat_at)
+fn heat_at(b: i32, q: vec2<f32>) -> f32 {
+    let o = bitcast<i32>(heat[3 * b]) - 1;
+    if (o < 0) { return 0.0; }
+    let R = bitcast<i32>(heat[3 * b + 1]);
+    let x = clamp(i32(q.x * f32(R)), 0, R - 1);
+    let y = clamp(i32(q.y * f32(R)), 0, R - 1);
+    return heat[3 * b + 2] * heat[o + y * R + x];
+}
+
 @compute @workgroup_size(64, 1, 1)
 fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     let i = g.y * 65535u * 64u + g.x;
@@ -260,9 +275,10 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
         set_si(i, 2u, si(i, 2u) & ~SLEEP);
     }
     var a = contact_radius(slots[24u * i + 15u], b);
-    if (p.evaporation > 0.0) {
+    let k_ev = p.evaporation + heat_at(b, q);          // (a heated zone adds to it)
+    if (k_ev > 0.0) {
         let m0 = slots[24u * i + 15u];
-        let dm = p.evaporation * a * dt;
+        let dm = k_ev * a * dt;
         if (m0 - dm < p.min_mass) {
             slots[24u * i + 21u] = m0;
             outs[o] = 2.0;
