@@ -6,8 +6,10 @@ F = attraction gamma min(w1, w2) along the line between them (kept in ``pool.att
 next search), limited so that over the time to that search it can draw a droplet at most to
 the merge distance of its nearest neighbour, never past it; mutual nearest neighbours closer
 than ``merge_distance`` times that sum merge into
-one at their centre of mass, with mass and momentum conserved. :class:`Coalescer` is the stage:
-it owns the grid and the scratch arrays and launches the three kernels.
+one at their centre of mass, with mass and momentum conserved; with ``swept_merge`` (the
+default) "closer" is by the least distance since the last search, fast drops' paths in a BVH
+and claims for pairs found from one side (``docs/method.md``). :class:`Coalescer` is the
+stage: it owns the grid, the BVH and the scratch arrays and launches the kernels.
 """
 
 from __future__ import annotations
