@@ -33,6 +33,10 @@ SHOTS = [
      "rain, from the driver's seat: drops land on the raked glass, run up it in the air's "
      "boundary layer and are blown off its top; two wipers gather them into the lines of "
      "beads at their blades; the road moves under the car", None, None, None),
+    ("side-window", "side-window", 0, "beyond the paper", "the driver's side window at "
+     "25 m/s through rain with a 3 m/s crosswind, seen from outside (the car's front to the "
+     "left): the air runs along the glass and the drops run back along it, to the right, "
+     "leaving streaks; the road moves past behind it", None, None, None),
     ("tears", "tears", 0, "Fig. 17", "tears well at the inner corners of both eyes of "
      "MediaPipe's canonical face, run down the cheeks leaving wet tracks, gather at the lips "
      "and drip off the chin; no wind", "face", None, None),
@@ -46,7 +50,7 @@ SHOTS = [
 
 #: shots that need longer to show what they show (frames at 30 fps, when --frames is not
 #: a quick test's few)
-MIN_FRAMES = {"tears": 120, "tears-wind-x10": 120, "sweat": 150}
+MIN_FRAMES = {"tears": 120, "tears-wind-x10": 120, "sweat": 150, "side-window": 90}
 
 
 def bridge_scene(frames):
@@ -80,7 +84,8 @@ def main(argv=None):
     lines = ["# Gallery", "",
              "Stills of the experiments of Lin et al. 2022 and of scenes beyond them, made by "
              "`python examples/gallery.py` from the built-in scenes ({} frames at 30 fps each; "
-             "the face shots 120 and 150: tears and sweat take longer to run; the last one "
+             "the side window 90, the face shots 120 and 150: tears and sweat take longer to "
+             "run; the last one "
              "rendered by `dropsim.render`).".format(a.frames), ""]
     made = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -98,6 +103,10 @@ def main(argv=None):
                 from dropsim.render.cameras import road_stage, windshield_camera
 
                 cam, stage = windshield_camera(w, h), road_stage()
+            elif name == "side-window":          # from outside, close to the glass
+                from dropsim.render.cameras import road_stage, side_window_camera
+
+                cam, stage = side_window_camera(w, h), road_stage()
             elif az in ("face", "face-sweat"):  # the face, from in front
                 from dropsim.render.cameras import face_camera
 

@@ -114,3 +114,22 @@ def test_on_the_side_window_the_air_drives_the_drops_back_along_the_glass(crossw
     assert back.mean() >= 0.8, back.mean()
     mb = sc.mass_budget()
     assert abs(mb["total"] - mb["added"]) <= 1e-9 * mb["added"]
+
+
+def test_the_side_window_camera_looks_at_the_outside_of_the_glass():
+    """The gallery's side-window camera stands outside the glass (on its outward normal's
+    side), 0.2-0.5 m off it, looking at the pane: its centre is within 10 degrees of the
+    view's axis."""
+    from dropsim.io.builtins import SIDE_WINDOW_CENTRE, SIDE_WINDOW_LEAN
+    from dropsim.render.cameras import side_window_camera
+
+    cam = side_window_camera(640, 360)
+    c = np.asarray(SIDE_WINDOW_CENTRE)
+    lean = math.radians(SIDE_WINDOW_LEAN)
+    n = np.array([-math.cos(lean), math.sin(lean), 0.0])
+    eye, target = np.asarray(cam.eye), np.asarray(cam.target)
+    off = (eye - c) @ n
+    assert 0.2 < off < 0.5
+    axis = (target - eye) / np.linalg.norm(target - eye)
+    to_c = (c - eye) / np.linalg.norm(c - eye)
+    assert math.degrees(math.acos(np.clip(axis @ to_c, -1, 1))) < 10.0

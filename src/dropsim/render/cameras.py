@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from ..io.builtins import DRIVE, PANE_CENTRE, WINDSHIELD_CENTRE
+from ..io.builtins import (DRIVE, PANE_CENTRE, SIDE_WINDOW_CENTRE, SIDE_WINDOW_LEAN,
+                           WINDSHIELD_CENTRE)
 
 __all__ = ["pane_camera", "bunny_camera", "windshield_camera", "face_camera", "road_stage",
            "median_drop_pixels"]
@@ -26,6 +27,21 @@ def windshield_camera(width: int, height: int):
     cx, cy, cz = WINDSHIELD_CENTRE
     return Camera(eye=(cx - 0.3, cy + 0.06, cz + 0.42), target=(cx - 0.2, cy - 0.3, cz - 4.0),
                   fov=36.0, near=0.02, far=400.0)
+
+
+def side_window_camera(width: int, height: int):
+    """Outside the driver's side window, 0.3 m off the glass, a little below and behind its
+    middle, looking at it (the car's front to the left of the frame): a 36-degree view that
+    shows about 0.2 m of the pane, its drops several pixels across at 640 x 360."""
+    import math
+
+    from .gl import Camera
+
+    cx, cy, cz = SIDE_WINDOW_CENTRE
+    lean = math.radians(SIDE_WINDOW_LEAN)
+    n = (-math.cos(lean), math.sin(lean), 0.0)          # the glass's outward normal
+    eye = (cx + 0.3 * n[0], cy + 0.3 * n[1] - 0.06, cz + 0.1)
+    return Camera(eye=eye, target=(cx, cy + 0.02, cz + 0.05), fov=36.0, near=0.02, far=400.0)
 
 
 def road_stage(speed: float = DRIVE):
