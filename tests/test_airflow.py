@@ -233,3 +233,129 @@ def test_a_moving_body_in_a_scene_file(tmp_path):
                     "{time = 1.0, translate = [1.0, 0.0, 0.0]}]\n", tmp_path)
     with pytest.raises(SceneError, match="velocity"):
         parse_scene(base + "velocity = [1.0, 0.0]\n", tmp_path)
+
+
+def _flow_engines():
+    try:
+        Scene(capacity=4, device="wgpu")
+    except Exception:                       # (no wgpu or no adapter)
+        return ["cpu"]
+    return ["cpu", "wgpu"]
+
+
+def _flow_plate(dev, flow, wind=(0.0, -12.0, 0.0), delta=0.0):
+    """A level plate (normal +y) with a flow texture, the air coming straight down at it
+    (no tangential part of its own: without the texture nothing drives the drops), drops
+    of 5 and 20 mg on its four quadrants, on glass with no pinning or friction; one step of
+    1 ms."""
+    _, atlas = baked("plane", 64, size=0.4, n=4)
+    env = Environment(wind=wind, boundary_layer=delta, lift_ratio=0.0)
+    sc = Scene(capacity=16, device=dev, environment=env,
+               params=SurfaceParams(coalescence=False, trail_subdivision=0, sleep=False))
+    b = sc.add_body(atlas, material=Material(contact_angle=70.0, pinning=0.0, mu_static=0.0,
+                                             mu_kinetic=0.0, beta=0.0, adhesion=1.0))
+    if flow is not None:
+        sc.set_flow(b, flow)
+    uv = [[0.25, 0.25], [0.75, 0.25], [0.25, 0.75], [0.75, 0.75]]
+    sc.add_droplets(b, uv, 5e-6)
+    sc.add_droplets(b, uv, 2e-5)
+    sc.step(1e-3)
+    d = sc.droplets()
+    k = np.argsort(d["id"])
+    return {key: d[key][k] for key in ("velocity", "mass", "uv")}, sc
+
+
+def _quadrant_flow(R=16):
+    """Per unit free-stream speed, rows by v: left half (u < 1/2) +x at 2, right half -z at
+    1 below v = 1/2 and +x at 0.5 above it."""
+    f = np.zeros((R, R, 3), np.float32)
+    f[:, : R // 2] = [2.0, 0.0, 0.0]
+    f[: R // 2, R // 2:] = [0.0, 0.0, -1.0]
+    f[R // 2:, R // 2:] = [0.5, 0.0, 0.0]
+    return f
+
+
+@pytest.mark.parametrize("dev", _flow_engines())
+@pytest.mark.parametrize("delta", [0.0, 0.01])
+def test_a_flow_texture_drives_each_drop_with_the_air_at_its_texel(dev, delta):
+    """The air over the plate from a flow texture (per unit free-stream speed, 12 m/s): each
+    drop starts to move along its texel's flow, with the acceleration the drag law gives for
+    that air (numpy's wind_drag, in and out of a 1 cm boundary layer): within 2 %; without
+    the texture the drops stay put (the free stream has no tangential part)."""
+    r, _ = _flow_plate(dev, _quadrant_flow(), delta=delta)
+    rest, _ = _flow_plate(dev, None, delta=delta)
+    assert np.abs(rest["velocity"]).max() < 1e-9
+    water = Water()
+    th = math.radians(70.0)
+    for k in range(8):
+        u, v = r["uv"][k]
+        want_dir = (np.array([2.0, 0, 0]) if u < 0.5 else
+                    np.array([0, 0, -1.0]) if v < 0.5 else np.array([0.5, 0, 0]))
+        m = float(r["mass"][k])
+        a = float(shape.droplet_contact_radius(m, water.density, th, "cap", 250.0))
+        air = 12.0 * want_dir
+        F = forces.wind_drag(a, th, np.array([0.0, 1.0, 0.0]), air, air, water.air_density,
+                             Environment().drag_coefficient, delta)
+        want = F / m * 1e-3
+        np.testing.assert_allclose(r["velocity"][k], want, rtol=0.02,
+                                   atol=0.02 * np.linalg.norm(want))
+
+
+def test_a_flow_texture_on_both_engines_is_the_same_and_bad_ones_are_refused(tmp_path):
+    """The WebGPU engine's drops with a flow texture are the Warp engine's (velocities within
+    1e-5 m/s); a texture of the wrong shape, with NaN, or beyond 10 times the free stream is
+    refused with the reason, and in a scene file a missing file, a file that is not .npy and
+    one that does not hold numbers are too."""
+    from dropsim.io.scenefile import SceneError, build_scene, parse_scene
+    from dropsim.params import ParameterError
+
+    if "wgpu" in _flow_engines():
+        a, _ = _flow_plate("cpu", _quadrant_flow())
+        w, _ = _flow_plate("wgpu", _quadrant_flow())
+        np.testing.assert_allclose(w["velocity"], a["velocity"], atol=1e-5)
+    _, sc = _flow_plate("cpu", None)
+    b = sc.bodies[0]
+    for bad, msg in ((np.zeros((4, 5, 3)), "square"), (np.zeros((4, 4)), "square"),
+                     (np.full((4, 4, 3), np.nan), "finite"), (np.full((4, 4, 3), 50.0),
+                                                                 "at most a few times")):
+        with pytest.raises(ParameterError, match=msg):
+            sc.set_flow(b, bad)
+    np.save(tmp_path / "flow.npy", _quadrant_flow())
+    np.save(tmp_path / "words.npy", np.array(["a", "b"]))
+    (tmp_path / "flow.png").write_bytes(b"not a png")
+    base = {"name": "f", "simulation": {"fps": 30, "substeps": 2, "frames": 1},
+            "environment": {"wind": [0.0, -12.0, 0.0], "lift_ratio": 0.0},
+            "bodies": [{"name": "glass", "mesh": "builtin:plane", "scale": 0.2,
+                        "resolution": 32, "material": {"pinning": 0.0, "mu_static": 0.0,
+                                                       "mu_kinetic": 0.0}}]}
+
+    def with_flow(f):
+        d = {**base, "bodies": [{**base["bodies"][0], "flow": f}]}
+        return parse_scene(d, tmp_path)
+
+    sc2 = build_scene(with_flow("flow.npy"))
+    sc2.add_droplets(sc2.bodies[0], [[0.25, 0.5]], 5e-6)
+    sc2.step(1e-3)
+    assert sc2.droplets()["velocity"][0][0] > 0        # the left half's +x air
+    with pytest.raises(SceneError, match="no such file"):
+        with_flow("nope.npy")
+    with pytest.raises(SceneError, match="must be a .npy file"):
+        with_flow("flow.png")
+    with pytest.raises(SceneError, match="glass.flow"):
+        build_scene(with_flow("words.npy"))
+
+
+def test_the_page_says_it_leaves_a_flow_texture_out(tmp_path):
+    """`dropsim view --client` on a scene with a flow texture: the page's scene says the
+    texture is left out (its drops meet the free stream there)."""
+    from dropsim.io.scenefile import parse_scene
+    from dropsim.viewer.client import client_scene
+
+    np.save(tmp_path / "flow.npy", _quadrant_flow())
+    spec = parse_scene({"name": "f", "bodies": [{"name": "glass", "mesh": "builtin:plane",
+                                                 "flow": "flow.npy"}]}, tmp_path)
+    _, notes = client_scene(spec)
+    assert any("flow textures are not in the page" in n for n in notes), notes
+    _, notes = client_scene(parse_scene({"name": "g", "bodies": [
+        {"name": "glass", "mesh": "builtin:plane"}]}, tmp_path))
+    assert not any("flow" in n for n in notes)

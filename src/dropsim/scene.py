@@ -328,6 +328,15 @@ class Scene:
         a heated zone no droplet sleeps. Both engines have it (the page does not yet)."""
         self.builder.set_heat(self.body(body).index, image, rate)
 
+    def set_flow(self, body, flow):
+        """A flow texture (the air over a car's glass from a CFD run, say): ``flow`` (R, R, 3)
+        over the body's atlas, rows by v (row 0 at v = 0), the air's velocity over the surface
+        per unit free-stream speed, in the body's frame and relative to its surface; the drops
+        there then meet that times the speed of the wind relative to the body (its tangential
+        part, in the boundary layer, as the free stream's would be) instead of the free
+        stream. None removes it. Both engines have it (the page does not yet)."""
+        self.builder.set_flow(self.body(body).index, flow)
+
     def set_deformation(self, body, deformation, *, fit_rigid: bool = True):
         """Make a body deform: ``deformation`` a :class:`dropsim.deform.Deformation`
         (:class:`~dropsim.deform.MeshSequence`, :class:`~dropsim.deform.GltfAnimation`) whose

@@ -226,6 +226,7 @@ class ModelBuilder:
         self.bodies: list[Body] = []
         self.materials: list[Material] = []
         self.heats: list = []              # per body None or (image, rate): heated zones
+        self.flows: list = []              # per body None or (R, R, 3): flow textures
         self._model = None
         self._geometry = self._structs = None
         self._geometry_version = self._structs_version = 0
@@ -253,6 +254,7 @@ class ModelBuilder:
         self.bodies.append(body)
         self.materials.append(material)
         self.heats.append(None)
+        self.flows.append(None)
         control.motions.append(motion)
         self._stale_geometry = self._stale_materials = True
         self._model = None
@@ -297,6 +299,29 @@ class ModelBuilder:
         self._stale_materials = True
         self._model = None
 
+    def set_flow(self, index: int, flow):
+        """A flow texture on body ``index``: (R, R, 3), rows by v (row 0 at v = 0), the air
+        over its surface per unit free-stream speed, in the body's frame and relative to its
+        surface; None removes it."""
+        if flow is not None:
+            f = np.asarray(flow, dtype=np.float64)
+            if f.ndim != 3 or f.shape[0] != f.shape[1] or f.shape[0] < 1 or f.shape[2] != 3:
+                raise ParameterError(f"flow texture of shape {f.shape}: give a square (R, R, 3) "
+                                     "array of the air's velocity over the surface per unit "
+                                     "free-stream speed (x, y, z in the body's frame)")
+            if not np.isfinite(f).all():
+                raise ParameterError("flow texture: its values must be finite (it has NaN or "
+                                     "inf)")
+            big = float(np.abs(f).max())
+            if big > 10.0:
+                raise ParameterError(f"flow texture: a value of {big:.4g} times the free "
+                                     "stream; the air over a surface is at most a few times "
+                                     "it (give it per unit free-stream speed, |values| <= 10)")
+            flow = f.astype(np.float32)
+        self.flows[index] = flow
+        self._stale_materials = True
+        self._model = None
+
     def set_params(self, params: SurfaceParams):
         if not isinstance(params, SurfaceParams):
             raise ParameterError(f"params must be a dropsim.params.SurfaceParams, not "
@@ -324,7 +349,8 @@ class ModelBuilder:
             self._stale_geometry = False
             self._geometry_version += 1
         if self._stale_materials:
-            self._structs = (M.pack_materials(self.materials, self.device, self.heats)
+            self._structs = (M.pack_materials(self.materials, self.device, self.heats,
+                                              self.flows)
                              if self.bodies else None)
             self._stale_materials = False
             self._structs_version += 1

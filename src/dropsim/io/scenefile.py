@@ -207,10 +207,16 @@ class BodySpec:
     heat: str | None = field(default=None, metadata={
         "doc": "a heated zone: a square greyscale PNG over the body's atlas (top row v = 1, "
                "as its maps), relative to the scene file; white adds heat_rate to the "
-               "evaporation there (not on the WebGPU engine)", "type": "string",
+               "evaporation there", "type": "string",
         "shown": "none"})
     heat_rate: float = param(2e-6, "kg/(m s)", 0.0, 1.0, "evaporation added where the heat "
                              "image is white: dm/dt = -(evaporation + heat_rate x image) a")
+    flow: str | None = field(default=None, metadata={
+        "doc": "a flow texture: a .npy file of shape (R, R, 3) over the body's atlas (row 0 "
+               "at v = 0), the air over the surface per unit free-stream speed in the body's "
+               "frame (from a CFD run), relative to the scene file; its drops meet that times "
+               "the wind's speed relative to the body instead of the free stream",
+        "type": "string", "shown": "none"})
     look: str = param("opaque", choices=("opaque", "glass"), doc="how `dropsim render` draws "
                       "it: 'opaque', or 'glass' (a clear pane: the scene behind shows through, "
                       "its drops are lenses)")
@@ -361,6 +367,14 @@ def _body(w, i, b, base, taken) -> BodySpec:
             raise SceneError(f"{where}={short(h)}: must be a PNG file's path")
         return located(where, h, Path.is_file)
 
+    def flow(where, h):
+        if not isinstance(h, str) or not h or "\x00" in h:
+            raise SceneError(f"{where}={short(h)}: must be a .npy file's path")
+        if Path(h).suffix.lower() != ".npy":
+            raise SceneError(f"{where}={short(h)}: must be a .npy file (numpy.save of an "
+                             "(R, R, 3) float array)")
+        return located(where, h, Path.is_file)
+
     def scale(where, v):
         if not isinstance(v, list):
             return v                                  # one number: checked as the field
@@ -392,7 +406,7 @@ def _body(w, i, b, base, taken) -> BodySpec:
     given = {**b, "name": _safe(f"{w}.name", b.get("name", f"body{i}"))}
     per_axis = isinstance(b.get("scale"), list)
     bs = _table(w, BodySpec, {**given, "scale": 1.0} if per_axis else given,
-                hooks={"mesh": mesh, "keyframes": keyframes, "heat": heat})
+                hooks={"mesh": mesh, "keyframes": keyframes, "heat": heat, "flow": flow})
     if per_axis:
         bs.scale = scale(f"{w}.scale", b["scale"])
     seq = "#" in Path(bs.mesh).name and not bs.mesh.startswith("builtin:")
@@ -553,6 +567,11 @@ def build_scene(spec: SceneSpec, device=None):
                 sc.set_deformation(body, deformation, fit_rigid=b.fit_rigid)
             except (DeformError, ValueError) as exc:
                 raise SceneError(f"{b.name}: {exc}") from None
+        if b.flow is not None:
+            try:
+                sc.set_flow(body, flow_texture(b.flow))
+            except ValueError as exc:
+                raise SceneError(f"{b.name}.flow: {exc}") from None
         if b.heat is not None:
             try:
                 sc.set_heat(body, heat_image(b.heat), b.heat_rate)
@@ -572,6 +591,20 @@ def build_scene(spec: SceneSpec, device=None):
     except ValueError as exc:
         raise SceneError(str(exc)) from None
     return sc
+
+
+def flow_texture(path) -> "np.ndarray":
+    """A flow texture file (.npy, (R, R, 3) floats, rows by v) as float32; a ValueError that
+    names what is wrong with it."""
+    import numpy as np
+
+    try:
+        a = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a numpy .npy file ({exc})") from None
+    if a.dtype.kind not in "fiu":
+        raise ValueError(f"{path}: holds {a.dtype} values; a flow texture is numbers")
+    return a.astype(np.float32)
 
 
 def heat_image(path) -> "np.ndarray":

@@ -90,6 +90,11 @@ class BodyState:
     heat_res: wp.array(dtype=wp.int32)
     heat_rate: wp.array(dtype=float)
     heat_tex: wp.array(dtype=float)
+    # flow textures: each body's air over its surface per unit free-stream speed (object
+    # frame, relative to the surface), flattened into flow_tex at flow_off (-1: none)
+    flow_off: wp.array(dtype=wp.int32)
+    flow_res: wp.array(dtype=wp.int32)
+    flow_tex: wp.array(dtype=wp.vec3)
 
 
 @wp.struct
@@ -231,10 +236,10 @@ def _f32(a, dtype, device):
     return wp.array(np.asarray(a, np.float32), dtype=dtype, device=device)
 
 
-def pack_materials(materials, device, heats=None) -> BodyState:
+def pack_materials(materials, device, heats=None, flows=None) -> BodyState:
     """A :class:`BodyState` for bodies with these materials (frames zero until
     :func:`write_frames`); ``heats``: per body None or (image (R, R) float32 in [0, 1], rows
-    by v, rate kg/(m s))."""
+    by v, rate kg/(m s)); ``flows``: per body None or an (R, R, 3) flow texture, rows by v."""
     B = len(materials)
     cols = {k: np.zeros(B) for k in ("mu_k", "mu_s", "cap", "sin", "cos", "th", "dc", "beta",
                                      "adh")}
@@ -270,6 +275,16 @@ def pack_materials(materials, device, heats=None) -> BodyState:
     bs.heat_res = wp.array(res.astype(np.int32), dtype=wp.int32, device=device)
     bs.heat_rate = _f32(rate, float, device)
     bs.heat_tex = _f32(np.concatenate(tex) if tex else np.zeros(1), float, device)
+    off, res, tex, n = np.full(B, -1), np.zeros(B), [], 0
+    for i, fl in enumerate(flows or [None] * B):
+        if fl is None:
+            continue
+        off[i], res[i] = n, fl.shape[0]
+        tex.append(np.asarray(fl, np.float32).reshape(-1, 3))
+        n += fl.shape[0] * fl.shape[1]
+    bs.flow_off = wp.array(off.astype(np.int32), dtype=wp.int32, device=device)
+    bs.flow_res = wp.array(res.astype(np.int32), dtype=wp.int32, device=device)
+    bs.flow_tex = _f32(np.concatenate(tex) if tex else np.zeros((1, 3)), wp.vec3, device)
     return bs
 
 
@@ -284,6 +299,18 @@ def heat_at(bs: BodyState, body: int, uv: wp.vec2) -> float:
     i = wp.clamp(int(uv[0] * float(R)), 0, R - 1)
     j = wp.clamp(int(uv[1] * float(R)), 0, R - 1)
     return bs.heat_rate[body] * bs.heat_tex[o + j * R + i]
+
+
+@wp.func
+def flow_at(bs: BodyState, body: int, uv: wp.vec2) -> wp.vec3:
+    """The air over a body's surface at uv per unit free-stream speed (object frame) from its
+    flow texture's nearest texel; (0, 0, 0) with a zero length for no texture is not told
+    apart here: check bs.flow_off[body] >= 0 first."""
+    o = bs.flow_off[body]
+    R = bs.flow_res[body]
+    i = wp.clamp(int(uv[0] * float(R)), 0, R - 1)
+    j = wp.clamp(int(uv[1] * float(R)), 0, R - 1)
+    return bs.flow_tex[o + j * R + i]
 
 
 def write_frames(bs: BodyState, frames):

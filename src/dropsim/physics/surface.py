@@ -13,7 +13,7 @@ from ..backend import warp
 from .convert import detach
 from .evaporate import evaporate, join_film
 from .forces import wp_friction, wp_normal_force, wp_pinning_hold, wp_wind_drag
-from .model import BodyState, StepParams, SurfaceModel, body_contact_radius, heat_at
+from .model import BodyState, StepParams, SurfaceModel, body_contact_radius, flow_at, heat_at
 from .pool import PINNED, SLEEP, SURFACE, Pool
 from .trails import TrailRequests
 from .walk import (LEFT_BORDER, face_bary, interp_normal, keep_speed_tangent, normal_curvature,
@@ -64,12 +64,18 @@ def frame_accel(x: wp.vec3, v: wp.vec3, n: wp.vec3, body: int, bs: BodyState) ->
 
 @wp.func
 def air_drag(x: wp.vec3, v: wp.vec3, a: float, body: int, n: wp.vec3, bs: BodyState,
-             sp: StepParams, vs: wp.vec3) -> wp.vec3:
+             sp: StepParams, vs: wp.vec3, uv: wp.vec2) -> wp.vec3:
     """Wind drag on the air's velocity relative to the droplet (the surface point moves with
     the body, w x x, and with its own deformation, vs), its tangential part in the boundary
-    layer."""
+    layer. With a flow texture the air over the surface at uv is the texture's (per unit
+    free-stream speed, in the body's frame, relative to its surface) times the free stream's
+    speed there, |wind - w x x|."""
     free = bs.wind[body] - vs
     rel = free - wp.cross(bs.omega[body], x) - v
+    if bs.flow_off[body] >= 0:
+        u = wp.length(bs.wind[body] - wp.cross(bs.omega[body], x))
+        free = u * flow_at(bs, body, uv) - vs
+        rel = free - v
     return wp_wind_drag(a, bs.theta[body], bs.sin_theta[body], bs.cos_theta[body], n,
                         free, rel, sp.rho_air, sp.cd, sp.boundary_layer)
 
@@ -103,7 +109,7 @@ def substep(i: int, model: SurfaceModel, bs: BodyState, sp: StepParams, pool: Po
     l = face_bary(model, f, p)
     n = interp_normal(model, f, l)
     x = point_on_face(model, f, l)
-    drag = air_drag(x, v, a, body, n, bs, sp, surface_velocity(model, f, l))
+    drag = air_drag(x, v, a, body, n, bs, sp, surface_velocity(model, f, l), p)
     # (a deforming surface's own acceleration is an inertial force, as the frame's is)
     fe = mf * (bs.gravity[body] - surface_accel(model, f, l)
                + frame_accel(x, v, n, body, bs)) + drag

@@ -71,19 +71,26 @@ def motion_table(sm) -> np.ndarray:
 
 
 def heat_table(bs) -> np.ndarray:
-    """The heated zones of the Warp engine's ``BodyState`` as surface.wgsl's ``heat`` reads
-    them: per body (1 + where its texture starts, texels a side, rate), then the textures;
-    zeros where no body is heated."""
+    """The heated zones and flow textures of the Warp engine's ``BodyState`` as surface.wgsl's
+    ``heat`` reads them: per body (1 + where its heat texture starts, texels a side, rate,
+    1 + where its flow texture starts, texels a side), then the textures; zeros where no body
+    has either."""
     off, res, rate = _np(bs.heat_off), _np(bs.heat_res), _np(bs.heat_rate)
+    foff, fres = _np(bs.flow_off), _np(bs.flow_res)
     B = len(off)
-    head = np.zeros((B, 3), np.float32)
-    if (off < 0).all():
+    head = np.zeros((B, 5), np.float32)
+    if (off < 0).all() and (foff < 0).all():
         return head.reshape(-1) if B else np.zeros(4, np.float32)
+    heat = _np(bs.heat_tex).astype(np.float32) if (off >= 0).any() else np.zeros(0, np.float32)
     hi = head.view(np.int32)
-    hi[:, 0] = np.where(off >= 0, off + 3 * B + 1, 0)
+    hi[:, 0] = np.where(off >= 0, off + 5 * B + 1, 0)
     hi[:, 1] = res
     head[:, 2] = rate
-    return np.concatenate([head.reshape(-1), _np(bs.heat_tex).astype(np.float32)])
+    hi[:, 3] = np.where(foff >= 0, 3 * foff + 5 * B + len(heat) + 1, 0)
+    hi[:, 4] = fres
+    flow = (_np(bs.flow_tex).astype(np.float32).reshape(-1) if (foff >= 0).any()
+            else np.zeros(0, np.float32))
+    return np.concatenate([head.reshape(-1), heat, flow])
 
 
 class SurfaceStep:

@@ -45,9 +45,11 @@ struct P {
 @group(0) @binding(5) var<storage, read_write> slots: array<f32>;
 @group(0) @binding(6) var<storage, read_write> outs: array<f32>;
 @group(0) @binding(7) var<storage, read> motion: array<f32>;
-// heated zones: per body b, heat[3b] = 1 + where its texture starts in heat (as i32 bits; 0:
-// none), heat[3b + 1] its texels a side (i32 bits), heat[3b + 2] its rate (kg/(m s) at 1);
-// the textures after, rows by v (physics/model.py's heat_at); all zero: none anywhere
+// heated zones and flow textures: per body b, heat[5b] = 1 + where its heat texture starts
+// in heat (as i32 bits; 0: none), heat[5b + 1] its texels a side (i32 bits), heat[5b + 2]
+// its rate (kg/(m s) at 1), heat[5b + 3] = 1 + where its flow texture starts (3 floats a
+// texel; 0: none), heat[5b + 4] its texels a side; the textures after, rows by v
+// (physics/model.py's heat_at, flow_at); all zero: none anywhere
 @group(0) @binding(8) var<storage, read> heat: array<f32>;
 
 const FREE: i32 = 0;
@@ -119,9 +121,17 @@ fn frame_accel(x: vec3<f32>, v: vec3<f32>, n: vec3<f32>, b: i32) -> vec3<f32> {
 }
 // the air relative to the droplet: the surface point moves with the body (w x x) and with
 // its own deformation (vs)
-fn air_drag(x: vec3<f32>, v: vec3<f32>, a: f32, b: i32, n: vec3<f32>, vs: vec3<f32>) -> vec3<f32> {
-    let free = bv3(b, 3) - vs;
-    let rel = free - cross(bv3(b, 6), x) - v;
+fn air_drag(x: vec3<f32>, v: vec3<f32>, a: f32, b: i32, n: vec3<f32>, vs: vec3<f32>,
+            q: vec2<f32>) -> vec3<f32> {
+    var free = bv3(b, 3) - vs;
+    var rel = free - cross(bv3(b, 6), x) - v;
+    // (a flow texture: the air over the surface per unit free-stream speed; physics/surface.py)
+    let t = flow_texel(b, q);
+    if (t >= 0) {
+        let u = length(bv3(b, 3) - cross(bv3(b, 6), x));
+        free = u * vec3<f32>(heat[t], heat[t + 1], heat[t + 2]) - vs;
+        rel = free - v;
+    }
     return wind_drag(a, b, n, free, rel);
 }
 // a deforming surface's own velocity (o = 0) or acceleration (o = 4) at barycentrics l of
@@ -172,7 +182,7 @@ fn substep(i: u32, f: i32, q: vec2<f32>, v: vec3<f32>, h: f32, m: f32, a: f32) -
     let l = face_bary(f, q);
     let n = interp_normal(f, l);
     let x = point_on_face(f, l);
-    let drag = air_drag(x, v, a, b, n, surface_motion(f, l, 0u));
+    let drag = air_drag(x, v, a, b, n, surface_motion(f, l, 0u), q);
     let fe = m * (bv3(b, 0) - surface_motion(f, l, 4u) + frame_accel(x, v, n, b)) + drag;
     let speed = length(v);
     var kn = 0.0;
@@ -238,12 +248,22 @@ fn substeps_for(f: i32, speed: f32, drive: f32, dt: f32, a: f32) -> i32 {
 // the extra evaporation rate of a heated zone at uv q on body b (0: none): its texture's
 // nearest texel times its rate (physics/model.py's heat_at)
 fn heat_at(b: i32, q: vec2<f32>) -> f32 {
-    let o = bitcast<i32>(heat[3 * b]) - 1;
+    let o = bitcast<i32>(heat[5 * b]) - 1;
     if (o < 0) { return 0.0; }
-    let R = bitcast<i32>(heat[3 * b + 1]);
+    let R = bitcast<i32>(heat[5 * b + 1]);
     let x = clamp(i32(q.x * f32(R)), 0, R - 1);
     let y = clamp(i32(q.y * f32(R)), 0, R - 1);
-    return heat[3 * b + 2] * heat[o + y * R + x];
+    return heat[5 * b + 2] * heat[o + y * R + x];
+}
+
+// where body b has a flow texture: the texel's start in heat (-1: none)
+fn flow_texel(b: i32, q: vec2<f32>) -> i32 {
+    let o = bitcast<i32>(heat[5 * b + 3]) - 1;
+    if (o < 0) { return -1; }
+    let R = bitcast<i32>(heat[5 * b + 4]);
+    let x = clamp(i32(q.x * f32(R)), 0, R - 1);
+    let y = clamp(i32(q.y * f32(R)), 0, R - 1);
+    return o + 3 * (y * R + x);
 }
 
 @compute @workgroup_size(64, 1, 1)
