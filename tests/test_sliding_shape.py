@@ -10,7 +10,7 @@ import pytest
 
 from dropsim.maps.painter import Painter
 from dropsim.maps.splat import corner_speed, footprint_axes
-from dropsim.params import MapParams, Material, ParameterError, SurfaceParams, Water
+from dropsim.params import MapParams, Material, SurfaceParams, Water
 from dropsim.scene import Scene
 from conftest import baked
 
@@ -84,25 +84,49 @@ def test_the_stretch_follows_the_velocity_and_relaxes_when_the_drop_stops():
     assert (x.max() - x.min()) / (y.max() - y.min()) == pytest.approx(1.0, abs=0.04)
 
 
-def test_without_elongation_the_footprint_is_round_at_any_speed_and_wgpu_says_it_lacks_it():
+def test_without_elongation_the_footprint_is_round_at_any_speed():
     U = corner_speed(MAT, Water())
     r = footprint(2 * U, elongation=1.0)
     assert r["L"] / r["W"] == pytest.approx(1.0, abs=0.02)
-    with pytest.raises(ParameterError, match="elongation=1.8: sliding drops' stretched "
-                                             "footprints are not in the wgpu maps"):
-        footprint(U, backend="wgpu")
 
 
-def test_on_the_webgpu_engine_stretched_footprints_are_painted_by_the_cpu_maps():
-    """A scene of the WebGPU engine paints with the wgpu maps, unless its footprints stretch:
-    then its painter takes the CPU's maps (the wgpu maps lack them) instead of refusing."""
+def _has_wgpu():
     from dropsim.webgpu.engine import EngineError
 
     try:
-        sc = Scene(capacity=4, device="wgpu")
-    except EngineError as exc:
-        pytest.skip(f"no WebGPU adapter here: {exc}")
+        Scene(capacity=4, device="wgpu")
+    except (EngineError, ImportError):
+        return False
+    return True
+
+
+@pytest.mark.parametrize("frac, direction", [(0.5, (1.0, 0.0, 0.0)), (1.0, (0.6, 0.0, 0.8)),
+                                             (2.0, (0.0, 0.0, -1.0))])
+def test_the_wgpu_maps_stretch_a_sliding_drop_as_the_cpu_maps_do(frac, direction):
+    """The wgpu maps (splat.wgsl) draw the stretched footprint the CPU's draw: at 1/2, 1 and 2
+    times the corner speed, along three directions, the coverage differs in at most 0.5 % of
+    the footprint's texels (its rim: the two round a texel's distance differently), the
+    height within 1e-6 m, and the aspect is the law's within 4 %."""
+    if not _has_wgpu():
+        pytest.skip("no WebGPU adapter here")
+    U = corner_speed(MAT, Water())
+    cpu = footprint(frac * U, direction=direction, backend="numpy")
+    gpu = footprint(frac * U, direction=direction, backend="wgpu")
+    assert gpu["p"]._backend() == "wgpu"
+    A = 1.0 + 0.8 * min(frac, 1.0)
+    assert gpu["L"] / gpu["W"] == pytest.approx(A, rel=0.04)
+    fc, fg = cpu["p"].paint(), gpu["p"].paint()
+    on = fc.coverage > 0
+    assert (fc.coverage != fg.coverage).sum() <= 0.005 * on.sum()
+    assert np.abs(fc.height - fg.height).max() < 1e-6
+    assert gpu["vol"] == pytest.approx(cpu["vol"], rel=0.01)
+
+
+def test_on_the_webgpu_engine_stretched_footprints_are_painted_by_the_wgpu_maps():
+    """A scene of the WebGPU engine paints with the wgpu maps, stretched footprints too."""
+    if not _has_wgpu():
+        pytest.skip("no WebGPU adapter here")
+    sc = Scene(capacity=4, device="wgpu")
     b = sc.add_body(baked("plane", 64, size=0.05, n=4)[1], material=MAT)
     assert Painter.for_body(sc, b)._backend() == "wgpu"
-    p = Painter.for_body(sc, b, MapParams(elongation=1.5))
-    assert p._backend() == "numpy"
+    assert Painter.for_body(sc, b, MapParams(elongation=1.5))._backend() == "wgpu"

@@ -830,8 +830,10 @@ window.user = { mesh };
 
 @browser_only
 @pytest.mark.slow
-@pytest.mark.parametrize("contact_angle, profile", [(90.0, "cap"), (60.0, "paper")])
-def test_the_pages_maps_are_the_python_webgpu_engines(page, site, contact_angle, profile):
+@pytest.mark.parametrize("contact_angle, profile, elongation",
+                         [(90.0, "cap", 1.0), (60.0, "paper", 1.0), (60.0, "cap", 1.6)])
+def test_the_pages_maps_are_the_python_webgpu_engines(page, site, contact_angle, profile,
+                                                      elongation):
     """Height, coverage and normals of the same droplets on the bunny's atlas (seams
     included, a resolution no tile divides) drawn by the page (pack_drops, splat, gutter_fill,
     normals on the pool it keeps on the GPU) and by the Python WebGPU engine's GpuSplat and
@@ -839,7 +841,9 @@ def test_the_pages_maps_are_the_python_webgpu_engines(page, site, contact_angle,
     the same program on two drivers (their sqrt and pow round differently in the last bits),
     so all but 0.1 % of the texels within 1e-5 of the height's peak (every one within 1e-4)
     and 1e-4 in the normals, the coverage equal but where a contact line's texel rounds the
-    other way."""
+    other way. The third case slides the drops at up to twice the corner speed in random
+    directions along their faces, their footprints stretched (elongation 1.6): the page
+    takes each one's uv velocity from its face's J^+ on the GPU, the host from numpy."""
     from dropsim.io.web import write_web_body
     from dropsim.maps.gutter import gutter_source
     from dropsim.maps.normal import gradient_frames, gradient_planes
@@ -857,24 +861,33 @@ def test_the_pages_maps_are_the_python_webgpu_engines(page, site, contact_angle,
     name = write_web_body(atlas, bodies, f"bunny-maps-{profile}").name
     faces, uv, mass = _droplets(atlas, 300, 21, 1e-7, 4e-5)
     material = {"contact_angle": contact_angle}
-    drops = [{"uv": [float(a), float(b)], "mass": float(m), "face": int(f)}
-             for f, (a, b), m in zip(faces, uv, mass)]
-    r = page.evaluate("""async ([url, drops, material, profile]) => {
+    vel = np.zeros((len(faces), 3))
+    if elongation != 1.0:                 # along each face: J times a random uv direction
+        rng = np.random.default_rng(4)
+        t = np.einsum("nij,nj->ni", atlas.jacobian[faces], rng.normal(size=(len(faces), 2)))
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        vel = t * rng.uniform(0.0, 0.6, (len(faces), 1))        # corner speed: 0.45 m/s here
+    drops = [{"uv": [float(a), float(b)], "mass": float(m), "face": int(f),
+              "velocity": [float(x) for x in v]}
+             for f, (a, b), m, v in zip(faces, uv, mass, vel)]
+    r = page.evaluate("""async ([url, drops, material, profile, elongation]) => {
         const sim = await D.createSimulation(await D.loadBody(url),
-            {capacity: 512, material, maps: {profile}});
+            {capacity: 512, material, maps: {profile, elongation}});
         sim.addDroplets(drops);
         sim.flush();
         const m = await sim.readMaps();
         return {R: m.resolution, C: Array.from(m.coverage), H: Array.from(m.height),
                 N: Array.from(m.normal)};
-    }""", [f"/body/{name}", drops, material, profile])
+    }""", [f"/body/{name}", drops, material, profile, elongation])
     R = atlas.resolution
     assert r["R"] == R
     sc = Scene(capacity=512, device="cpu")
     mat = Material(**material)
     b = sc.add_body(atlas, material=mat)
-    sc.add_droplets_on_faces(b, faces, uv, mass)
-    gs = GpuSplat(atlas, 0, drop_shape(mat, Water(), SurfaceParams()),
+    slots = sc.add_droplets_on_faces(b, faces, uv, mass)
+    sc.pool.velocity.numpy()[slots] = vel
+    gs = GpuSplat(atlas, 0, drop_shape(mat, Water(), SurfaceParams(),
+                                       MapParams(elongation=elongation)),
                   choice_code(MapParams, "profile", profile), 512)
     passes = MapPasses(atlas, gutter_source(atlas), gradient_planes(gradient_frames(atlas)),
                        MapParams(bridge=False, profile=profile))

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..backend import warp
 from ..base.threads import alone, at_once, background, threads
-from ..params import MapParams, Material, ParameterError, SurfaceParams, Water
+from ..params import MapParams, Material, SurfaceParams, Water
 from .bridge import bridge_numpy, bridge_warp
 from .gutter import dilate, gutter_rotations, gutter_source
 from .normal import (encode_normal, gradient_frames, gradient_planes, normal_stencils,
@@ -83,11 +83,6 @@ class Painter:
         self.pm = paint_model(a, face_offset, self.device)
         self.shape = drop_shape(material or Material(), water or Water(),
                                 surface or SurfaceParams(), self.params)
-        if self.params.elongation != 1.0 and self._backend() == "wgpu":
-            raise ParameterError(f"MapParams.elongation={self.params.elongation:g}: sliding "
-                                 "drops' stretched footprints are not in the wgpu maps yet; "
-                                 "set [maps] elongation = 1, or backend = \"numpy\" or "
-                                 "\"warp\"")
         # gutter: off-island band texels read the height at their partner texel
         self.gutter_src = gutter_source(a)
         self._gutter = gutter_rotations(a, self.gutter_src)
@@ -110,12 +105,10 @@ class Painter:
     @classmethod
     def for_body(cls, scene, body, params: MapParams | None = None) -> "Painter":
         """The painter of one body of a scene (a Body, its index or its name). On a scene of
-        the WebGPU engine (``Scene(device="wgpu")``) the maps' "auto" backend is "wgpu" (with
-        ``elongation`` other than 1, which the wgpu maps lack, the CPU's)."""
+        the WebGPU engine (``Scene(device="wgpu")``) the maps' "auto" backend is "wgpu"."""
         b = scene.body(body)
         params = params or MapParams()
-        if getattr(scene, "engine", "warp") == "wgpu" and params.backend == "auto" and \
-                params.elongation == 1.0:       # (stretched footprints: the CPU's maps)
+        if getattr(scene, "engine", "warp") == "wgpu" and params.backend == "auto":
             import dataclasses
 
             params = dataclasses.replace(params, backend="wgpu")

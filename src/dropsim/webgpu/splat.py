@@ -23,9 +23,12 @@ __all__ = ["GpuSplat", "pack_drops", "splat_tables", "DROP_WORDS"]
 DROP_WORDS = 8
 
 
-def pack_drops(pool, n: int) -> np.ndarray:
+def pack_drops(pool, n: int, jacobian=None, face_offset: int = 0) -> np.ndarray:
     """(n, 8) float32 of the first ``n`` slots of a pool (or a snapshot's pool): phase, face,
-    id (their int32 bits), u, v, mass (kg, rounded to float32 as the Warp kernels round it)."""
+    id (their int32 bits), u, v, mass (kg, rounded to float32 as the Warp kernels round it),
+    and, with the body's ``jacobian`` (F, 3, 2) (its faces from ``face_offset``), the velocity
+    of those on it in their face's uv (the least-squares J^+ v; J times it is v along the
+    surface), for the stretched footprints."""
     s = pool.struct
     out = np.zeros((n, DROP_WORDS), np.float32)
     iv = out.view(np.int32)
@@ -34,6 +37,17 @@ def pack_drops(pool, n: int) -> np.ndarray:
     iv[:, 2] = s.id.numpy()[:n]
     out[:, 3:5] = s.uv.numpy()[:n]
     out[:, 5] = s.mass.numpy()[:n].astype(np.float32)
+    if jacobian is not None:
+        f = iv[:, 1] - face_offset
+        on = (iv[:, 0] == SURFACE) & (f >= 0) & (f < len(jacobian))
+        J = np.asarray(jacobian, np.float64)[f[on]]
+        v = s.velocity.numpy()[:n][on].astype(np.float64)
+        JtJ = np.einsum("nki,nkj->nij", J, J)
+        rhs = np.einsum("nki,nk->ni", J, v)
+        ok = np.abs(np.linalg.det(JtJ)) > 0
+        w = np.zeros((len(J), 2))
+        w[ok] = np.linalg.solve(JtJ[ok], rhs[ok][..., None])[..., 0]
+        out[on, 6:8] = w
     return out
 
 
@@ -75,6 +89,8 @@ class GpuSplat:
         self.drops, self.prev = e.buffer(size=words), e.buffer(size=words)
         self.shape = (float(shape.rho), float(shape.cap_factor), float(shape.sin_theta),
                       float(shape.cos_theta), int(shape.radius_law), float(shape.paper_k))
+        self.stretch = (float(shape.stretch), float(shape.ca_speed))
+        self.jacobian = a.jacobian if shape.stretch > 0 else None
         self.profile = int(profile)
         self.u_clear = e.uniform(2 * R * R, 0, 0, 0)
         self.last = np.zeros((0, DROP_WORDS), np.float32)     # the slots at the last paint
@@ -91,14 +107,15 @@ class GpuSplat:
         e = self.engine
         n = min(max(int(pool.high_water()), self.n), self.capacity)
         self.n = int(pool.high_water())
-        self.now = pack_drops(pool, n)
+        self.now = pack_drops(pool, n, self.jacobian, self.face_offset)
         before = np.zeros_like(self.now)
         k = min(len(self.last), n)
         before[:k] = self.last[:k]
         e.write(self.drops, self.now)
         e.write(self.prev, before)
         e.run("clear", line_groups(2 * self.R * self.R), self.u_clear, self.raw)
-        e.run("splat", line_groups(n), self._uniform(n, (self.profile, SURFACE)), self.texel,
+        e.run("splat", line_groups(n), self._uniform(n, (self.profile, SURFACE,
+                                                         *self.stretch, 0, 0)), self.texel,
               self.face, self.he, self.drops, self.raw)
         return self.raw
 

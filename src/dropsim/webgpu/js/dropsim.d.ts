@@ -27,7 +27,11 @@ export declare function readBody(buffer: ArrayBuffer, name?: string): Body;
 export declare function loadBody(url: string | URL): Promise<Body>;
 export declare function wgslSource(base: URL, name: string): Promise<string>;
 
-export interface Droplet { uv: [number, number]; mass: number; face?: number }
+export interface Droplet {
+  uv: [number, number]; mass: number; face?: number;
+  /** m/s along the surface, in the body's frame (default at rest) */
+  velocity?: [number, number, number];
+}
 
 export interface Droplets {
   n: number;

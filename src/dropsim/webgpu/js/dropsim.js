@@ -558,10 +558,6 @@ export class Simulation {
     this.surface = makeParams("surface", opts.surface);
     this.environment = makeParams("environment", opts.environment);
     this.maps = makeParams("maps", opts.maps);
-    if (this.maps.elongation !== 1) {
-      throw new DropsimError(`MapParams.elongation=${short(this.maps.elongation)}: sliding drops' ` +
-        "stretched footprints are not in the page yet; give 1 (round)");
-    }
     this.rotate = checkVec("rotate", opts.rotate, 3, 1e6);
     this.tilt = checkVec("tilt", opts.tilt, 2, 90);
     this.translate = checkVec("translate", opts.translate, 3, 1e6);
@@ -719,7 +715,7 @@ export class Simulation {
   /** Put droplets on the body: ``drops`` a list of {uv: [u, v], mass (kg), face (optional: it
    * is found from uv)}; they join the pool at the next step. Returns their ids. */
   addDroplets(drops) {
-    if (!Array.isArray(drops)) throw new DropsimError("addDroplets: give a list of {uv, mass}");
+    if (!Array.isArray(drops)) throw new DropsimError("addDroplets: give a list of {uv, mass} (face, velocity optional)");
     const c = this._corners;
     const made = drops.map((d, k) => {
       const uv = checkVec(`droplet ${k} uv`, d && d.uv, 2);
@@ -727,6 +723,8 @@ export class Simulation {
       if (!isNumber(m) || !Number.isFinite(m) || !(m > 0)) {
         throw new DropsimError(`droplet ${k}: mass=${short(m)}: droplet mass must be positive and finite (kg)`);
       }
+      const vel = d.velocity === undefined ? [0, 0, 0] :
+        checkVec(`droplet ${k} velocity`, d.velocity, 3, 1e4);
       const f = d.face === undefined ? this.locate(uv) : d.face;
       if (!Number.isInteger(f) || f < 0 || f >= this.body.faces) {
         throw new DropsimError(`droplet ${k}: uv ${repr(uv)} is not on the surface of body ` +
@@ -742,6 +740,9 @@ export class Simulation {
       s[5] = uv[1];
       for (let j = 0; j < 3; j++) s[12 + j] = l0 * c[o + j] + l1 * c[o + 8 + j] + l2 * c[o + 16 + j];
       s[15] = m;
+      s[6] = vel[0];
+      s[7] = vel[1];
+      s[8] = vel[2];
       return [s, m];
     });
     return made.map(([s, m]) => this._queue(s, m));     // (all checked before any is queued)
@@ -931,7 +932,7 @@ export class Simulation {
       island: buf(texel.slice(0, R * R)), G: buf(t.map_G),
       drops: storage(this.capacity * 8 * 4), raw: storage(2 * R * R * 4),
       filled: storage(2 * R * R * 4), normal: storage(3 * R * R * 4),
-      uSplat: uni(12), uClear: uni(4), uRes: uni(4), uNormal: uni(4), uN: uni(4),
+      uSplat: uni(16), uClear: uni(4), uRes: uni(4), uNormal: uni(4), uN: uni(4),
     };
     return this._maps;
   }
@@ -943,13 +944,18 @@ export class Simulation {
   paint() {
     const M = this._mapsSetup(), R = M.R, q = this.device.queue;
     const th = (this.material.contact_angle * Math.PI) / 180, c = Math.cos(th);
-    const u = new ArrayBuffer(48), f = new Float32Array(u), i = new Int32Array(u);
+    const u = new ArrayBuffer(64), f = new Float32Array(u), i = new Int32Array(u);
     i.set([R, this.body.faces, 0, this.bound], 0);
     f.set([this.water.density, (Math.PI * (2 - 3 * c + c ** 3)) / 3, Math.sin(th), c], 4);
     i[8] = choiceCode("surface", "radius_law", this.surface.radius_law);
     f[9] = this.surface.paper_radius_per_mass;
     i[10] = choiceCode("maps", "profile", this.maps.profile);
     i[11] = PHASE.SURFACE;
+    // sliding drops' stretched footprints (maps/splat.py's drop_shape): the stretch, and the
+    // Cox-Voinov corner speed theta_r^3 / (9 ln(L/l)) gamma / eta with ln(L/l) = 10
+    f[12] = this.maps.elongation - 1;
+    f[13] = ((this.material.receding_angle * Math.PI) / 180) ** 3 / 90 *
+      this.water.surface_tension / this.water.viscosity;
     q.writeBuffer(M.uSplat, 0, u);
     q.writeBuffer(M.uClear, 0, new Uint32Array([2 * R * R, 0, 0, 0]));
     q.writeBuffer(M.uN, 0, new Uint32Array([this.bound, 0, 0, 0]));
@@ -965,7 +971,7 @@ export class Simulation {
       pass.dispatchWorkgroups(...groups);
     };
     const t = Math.ceil(R / 8);
-    run("pack_drops", lineGroups(this.bound), [M.uN, B.slots, M.drops]);
+    run("pack_drops", lineGroups(this.bound), [M.uN, B.slots, M.drops, B.faces]);
     run("clear", lineGroups(2 * R * R), [M.uClear, M.raw]);
     run("splat", lineGroups(this.bound), [M.uSplat, M.texel, M.face, M.he, M.drops, M.raw]);
     run("gutter_fill", [t, t, 2], [M.uRes, M.raw, M.gutter, M.filled]);

@@ -2,7 +2,9 @@
 // atlas as its profile over its contact disc, the footprint measured in metres through the
 // face's Jacobian J (so a droplet on a stretched island is round on the model), the parts
 // beyond its island's border drawn around its centre carried across the seam (eq. 25).
-// Overlaps keep the higher surface.
+// Overlaps keep the higher surface. A sliding drop's footprint is stretched along its
+// velocity (maps/splat.py's footprint_axes: two half-ellipses on its direction, the tail
+// longer, the round footprint's area) where `stretch` (MapParams.elongation - 1) is not 0.
 //
 // WGSL has no float atomics. Heights and coverage are >= 0, and for floats >= 0 the order
 // of their bit patterns as u32 is the order of their values, so atomicMax on the bits is an
@@ -14,13 +16,15 @@
 //   face:  8 words a face: J row-major (J00 J01 J10 J11 J20 J21), island (i32 bits), 0
 //   he:    16 words a half-edge: face, island, twin (i32 bits), uv a, uv b, twin uv a,
 //          twin uv b, map row-major (m00 m01 m10 m11), 0
-//   drops: 8 words a slot: phase, face, id (i32 bits), u, v, mass (kg), 0, 0
+//   drops: 8 words a slot: phase, face, id (i32 bits), u, v, mass (kg), and its velocity in
+//          the face's uv (du/dt, dv/dt: J times it is its velocity along the surface)
 //   out:   coverage (plane 0) and height (plane 1) as f32 bits
 
 struct P {
     res: i32, n_faces: i32, face_offset: i32, n_slots: i32,
     rho: f32, cap_factor: f32, sin_theta: f32, cos_theta: f32,
     radius_law: i32, paper_k: f32, profile: i32, surface: i32,
+    stretch: f32, ca_speed: f32, _a: u32, _b: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: P;
@@ -32,6 +36,16 @@ struct P {
 
 //! include lib_shape.wgsl
 const PROFILE_PAPER: i32 = 1;
+const TAIL: f32 = 0.5;      // (maps/splat.py's TAIL: the tail's share of the stretch)
+
+// (front, rear, across) of a footprint sliding at `speed` (maps/splat.py's footprint_axes)
+fn footprint_axes(speed: f32) -> vec3<f32> {
+    var A = 1.0;
+    if (p.ca_speed > 0.0) { A = 1.0 + p.stretch * min(speed / p.ca_speed, 1.0); }
+    let sc = sqrt(A);
+    let k = TAIL * (sc - 1.0) / sc;
+    return vec3<f32>(sc * (1.0 - k), sc * (1.0 + k), sc);
+}
 
 fn contact_radius(m: f32) -> f32 {
     return shape_contact_radius(m, p.rho, p.cap_factor, p.sin_theta, p.radius_law, p.paper_k);
@@ -73,11 +87,14 @@ fn profile_at(d: f32, a: f32, Rs: f32, h0: f32) -> f32 {
     return sqrt(max(Rs * Rs - d * d, 0.0)) - (Rs - h0);
 }
 
-fn draw(c: vec2<f32>, f: i32, a: f32, Rs: f32, h0: f32) {
+// the footprint of contact radius a at uv c on face f's island; a sliding one's (axes not 1)
+// stretched along its direction t (object space), its window reaching its longest semi-axis
+fn draw(c: vec2<f32>, f: i32, a: f32, Rs: f32, h0: f32, t: vec3<f32>, axes: vec3<f32>) {
     let ju = ju_of(f);
     let jv = jv_of(f);
     let isl = face_island(f);
-    let box = disc_box(c, ju, jv, a);
+    let round = axes.z == 1.0;
+    let box = disc_box(c, ju, jv, a * max(axes.y, 1.0));
     let res = f32(p.res);
     let nn = p.res * p.res;
     for (var j = box.z; j <= box.w; j++) {
@@ -85,7 +102,15 @@ fn draw(c: vec2<f32>, f: i32, a: f32, Rs: f32, h0: f32) {
             if (island_at(j, i) != isl) { continue; }
             let du = (f32(i) + 0.5) / res - c.x;
             let dv = (f32(j) + 0.5) / res - c.y;
-            let d = length(ju * du + jv * dv);
+            let o = ju * du + jv * dv;
+            var d = length(o);
+            if (!round) {
+                let x = dot(o, t);
+                let y2 = max(dot(o, o) - x * x, 0.0);
+                var sx = axes.x;
+                if (x < 0.0) { sx = axes.y; }
+                d = sqrt((x / sx) * (x / sx) + y2 * axes.z * axes.z);
+            }
             if (d < a) {
                 let t = j * p.res + i;
                 atomicMax(&out[nn + t], bitcast<u32>(max(profile_at(d, a, Rs, h0), 0.0)));
@@ -141,19 +166,30 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     let a = contact_radius(drops[8 * k + 5]);
     let Rs = a / p.sin_theta;
     let h0 = Rs * (1.0 - p.cos_theta);
-    draw(c, f, a, Rs, h0);
     let ju = ju_of(f);
     let jv = jv_of(f);
+    var axes = vec3<f32>(1.0);
+    var t = vec3<f32>(0.0);
+    if (p.stretch > 0.0) {
+        let v = ju * drops[8 * k + 6] + jv * drops[8 * k + 7];
+        let sp = length(v);
+        if (sp > 0.0) {
+            axes = footprint_axes(sp);
+            t = v / sp;
+        }
+    }
+    draw(c, f, a, Rs, h0, t, axes);
     let isl = face_island(f);
-    let e1 = seam_edge(c, ju, jv, a, isl, -1);
+    let reach = a * max(axes.y, 1.0);
+    let e1 = seam_edge(c, ju, jv, reach, isl, -1);
     var e2 = -1;
-    if (e1 >= 0) { e2 = seam_edge(c, ju, jv, a, isl, e1); }
+    if (e1 >= 0) { e2 = seam_edge(c, ju, jv, reach, isl, e1); }
     for (var n = 0; n < 2; n++) {
         var h = e1;
         if (n == 1) { h = e2; }
         if (h < 0) { continue; }
         let c2 = across(h, c);
         let f2 = he_i(he_i(h, 2), 0);
-        draw(c2, f2, a, Rs, h0);
+        draw(c2, f2, a, Rs, h0, t, axes);
     }
 }
