@@ -182,11 +182,14 @@ def test_a_wiper_from_a_scene_file_and_the_values_it_refuses(tmp_path):
 
 
 @pytest.mark.slow
-def test_the_wipers_on_the_webgpu_engine_are_the_warp_engines():
-    """The same pane and wiper on both engines (the WebGPU engine's pool in host memory, the
-    blade the same kernel there): the sector is cleared on both, and they agree on the
-    count of drops and the film the blade left (1e-6 of it: the engines' surface steps
-    round float32 differently)."""
+@pytest.mark.parametrize("case", ["sector", "over the edge"])
+def test_the_wipers_on_the_webgpu_engine_are_the_warp_engines(case):
+    """The same pane and wiper on both engines (the WebGPU engine's blade in wipe.wgsl on its
+    own slots): the sector is cleared on both, and they agree drop for drop (the same ones
+    left, the same ones shed into the air, each within 1e-5 m of the other: the engines'
+    float32 round differently) and on the film the blade left (1e-5 of it: the sum of many
+    float32 paths; measured 6e-6 over the edge, 1e-7 in the sector). "over the edge":
+    a blade that reaches past a 0.6 m pane's sides pushes drops off it, and they fly."""
     from dropsim.webgpu import engine
     from dropsim.webgpu.engine import EngineError
 
@@ -194,8 +197,13 @@ def test_the_wipers_on_the_webgpu_engine_are_the_warp_engines():
         engine()
     except EngineError as exc:
         pytest.skip(f"no WebGPU adapter here: {exc}")
-    _, atlas = baked("plane", 128, size=1.0, n=8)
-    w = Wiper(sweep=150.0, **WIPER)
+    if case == "sector":
+        _, atlas = baked("plane", 128, size=1.0, n=8)
+        w = Wiper(sweep=150.0, **WIPER)
+    else:
+        _, atlas = baked("plane", 128, size=0.6, n=8)
+        w = Wiper(body=0, pivot=(0.0, 0.0, 0.0), rest=(1.0, 0.0, 0.0), arm=0.3, blade=0.3,
+                  period=1.0, sweep=150.0)
     lo, hi = w.radii
     got = {}
     for dev in ("cpu", "wgpu"):
@@ -207,10 +215,18 @@ def test_the_wipers_on_the_webgpu_engine_are_the_warp_engines():
         d = sc.pool.numpy(live_only=True)
         r, a = polar(w, d["position"])
         sel = (d["phase"] == SURFACE) & (r > lo + 0.01) & (r < hi - 0.01) & (a > 10) & (a < 140)
-        got[dev] = (d["mass"][sel].sum(), sc.mass_budget()["film"], sc.counts()["surface"])
+        k = np.argsort(d["id"])
+        got[dev] = (d["mass"][sel].sum(), sc.mass_budget()["film"], sc.counts(),
+                    {f: d[f][k] for f in ("id", "phase", "position")})
     assert got["cpu"][0] == 0.0 and got["wgpu"][0] == 0.0
     assert got["cpu"][2] == got["wgpu"][2]
-    assert got["cpu"][1] > 0 and abs(got["cpu"][1] - got["wgpu"][1]) <= 1e-6 * got["cpu"][1]
+    if case == "over the edge":
+        assert got["cpu"][2]["detached_total"] > 5, got["cpu"][2]
+    assert got["cpu"][1] > 0 and abs(got["cpu"][1] - got["wgpu"][1]) <= 1e-5 * got["cpu"][1]
+    dc, dw = got["cpu"][3], got["wgpu"][3]
+    np.testing.assert_array_equal(dc["id"], dw["id"])
+    np.testing.assert_array_equal(dc["phase"], dw["phase"])
+    np.testing.assert_allclose(dc["position"], dw["position"], atol=1e-5)
 
 
 WIPER_SCENE = """

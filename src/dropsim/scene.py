@@ -84,7 +84,7 @@ class Scene:
         if self.engine == "wgpu":
             from .webgpu import engine
             from .webgpu.stages import (WgpuAirStep, WgpuCoalesceStep, WgpuSurfaceStep,
-                                        WgpuTrailStep)
+                                        WgpuTrailStep, WgpuWipeStage)
 
             engine()                       # (no WebGPU here: say so now, not at the first step)
 
@@ -92,6 +92,7 @@ class Scene:
             self.surface = WgpuSurfaceStep(shared, trails)
             self.trails = WgpuTrailStep(shared, trails, self.surface)
             self.coalesce = WgpuCoalesceStep(shared, self.coalescer, self.surface)
+            self.wipe = WgpuWipeStage(shared, self.wipers, self.surface)
         else:
             self.air = AirStep()
             self.surface = SurfaceStep(shared, trails)

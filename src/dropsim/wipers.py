@@ -275,11 +275,13 @@ class WipeStage:
             self._dtype = np.dtype(WipeMotion.numpy_dtype())
         return self._arrays[1:]
 
-    def step(self, model, state, control, dt):
+    def motion(self, t: float, dt: float):
+        """Each blade's motion over the step from t (WipeMotion's fields, a numpy structured
+        array), or None where no blade moves."""
         if not self.wipers:
-            return
-        t = state.time
-        ws, motion = self._tables(model.device)
+            return None
+        if getattr(self, "_dtype", None) is None:
+            self._dtype = np.dtype(WipeMotion.numpy_dtype())
         mo = np.zeros(len(self.wipers), dtype=self._dtype)
         for k, bw in enumerate(self.wipers):
             phi0, phi1 = wiper_angle(bw.wiper, t), wiper_angle(bw.wiper, t + dt)
@@ -294,6 +296,12 @@ class WipeStage:
             mo[k]["n1"] = s * (c1 * bw.e2 - s1 * bw.e1)
             mo[k]["d0"] = c0 * bw.e1 + s0 * bw.e2
         if not (mo["phi0"] != mo["phi1"]).any():
+            return None
+        return mo
+
+    def step(self, model, state, control, dt):
+        mo = self.motion(state.time, dt)
+        if mo is None:
             return
         ws, motion = self._tables(model.device)
         host_write(motion, mo)

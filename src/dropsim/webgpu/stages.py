@@ -22,12 +22,15 @@ import numpy as np
 from ..physics.pool import (AIR, EV_ATTACHED, EV_DETACHED, EV_LOST, EV_MERGED, FREE,
                             ST_ABSORBED, ST_ATTACHED, ST_FILM, ST_LOST, SURFACE)
 from ..stages import AirStep, CoalesceStep, SurfaceStep, TrailStep
+from ..wipers import WipeStage
 from .air import LANDED, LOST, AirStep as GpuAir
 from .coalesce import Coalesce
+from .engine import line_groups
 from .surface import DETACHED, EVAPORATED, FILM, SurfaceStep as GpuSurface
 from .trails import GpuTrails, lay
 
-__all__ = ["WgpuAirStep", "WgpuSurfaceStep", "WgpuTrailStep", "WgpuCoalesceStep", "free_slots"]
+__all__ = ["WgpuAirStep", "WgpuSurfaceStep", "WgpuTrailStep", "WgpuCoalesceStep",
+           "WgpuWipeStage", "free_slots"]
 
 _FIELDS = ("phase", "face", "flags", "sleep_serial", "uv", "velocity", "accel", "position",
            "mass", "age", "trail_acc", "attract", "id")
@@ -264,3 +267,69 @@ class WgpuTrailStep(TrailStep):
             req.uv.numpy()[asked], req.back.numpy()[asked],
             pool.mass.numpy()[asked].astype(np.float32))
         lay(pool, asked, cnt[asked], places, sp.trail_fraction)
+
+
+class WgpuWipeStage(WipeStage):
+    """The wipe stage on the WebGPU engine (``wgsl/wipe.wgsl``, on the surface step's tables
+    and slots); while a body deforms, the Warp kernel on the host pool (its pushes walk the
+    surface as it is this step, and a shed drop leaves with the surface's own motion)."""
+
+    def __init__(self, params, wipers: list, surface: "WgpuSurfaceStep"):
+        super().__init__(params, wipers)
+        self.surface = surface
+
+    def step(self, model, state, control, dt):
+        mo = self.motion(state.time, dt)
+        if mo is None:
+            return
+        if any(m.deform is not None for m in control.motions):
+            return super().step(model, state, control, dt)
+        pool = state.pool
+        n = pool.high_water()
+        ph = pool.phase.numpy()[:n]
+        if not (ph == SURFACE).any():
+            return
+        gpu = self.surface.gpu.get(model, pool.capacity)
+        e = gpu.engine
+        sp = self.params.get(model, control, dt)
+        table = np.zeros((len(self.wipers), 32), np.float32)
+        ti = table.view(np.int32)
+        for k, bw in enumerate(self.wipers):
+            st = bw.struct
+            ti[k, 0] = bw.body
+            table[k, 1:4], table[k, 4:7] = st.pivot, st.axis
+            table[k, 7:10], table[k, 10:13] = st.e1, st.e2
+            table[k, 13:16] = st.r_in, st.r_out, st.film
+            table[k, 16:18] = mo[k]["phi0"], mo[k]["phi1"]
+            table[k, 18:21], table[k, 21:24], table[k, 24:27] = (mo[k]["n0"], mo[k]["n1"],
+                                                                 mo[k]["d0"])
+            table[k, 27] = mo[k]["dt"]
+        gpu.write_slots(_fields(pool, n))
+        if getattr(self, "_outs", None) is None or self._outs[0] != pool.capacity:
+            self._outs = (pool.capacity, e.buffer(size=pool.capacity * 16))
+        outs = self._outs[1]
+        u = e.uniform(int(n), len(self.wipers), int(sp.seam_mode), int(sp.max_walk),
+                      float(sp.rho), float(sp.min_mass), int(sp.radius_law), float(sp.paper_k))
+        e.run("wipe", line_groups(n), u, gpu.corners, gpu.faces, gpu.hes,
+              e.buffer(gpu.bodies(model.body_structs)), gpu.slots, outs, e.buffer(table))
+        r = gpu.read_slots(n)
+        o = e.read(outs, np.float32, (pool.capacity, 4))[:n]
+        ev = o[:, 0].astype(np.int32)
+        moved = np.flatnonzero((ev == 1) | (ev == 3))
+        if len(moved) == 0 and not (ev == 2).any():
+            return
+        for k in ("face", "uv", "velocity", "accel", "position", "flags"):
+            getattr(pool, k).numpy()[moved] = r[k][moved]
+        mass, stats = pool.mass.numpy(), pool.stats.numpy()
+        dm = o[moved, 1].astype(np.float64)
+        mass[moved] -= dm
+        stats[ST_FILM] += float(dm.sum())
+        shed = np.flatnonzero(ev == 3)
+        if len(shed):
+            pool.phase.numpy()[shed] = AIR
+            pool.events.numpy()[EV_DETACHED] += len(shed)
+        gone = np.flatnonzero(ev == 2)
+        if len(gone):
+            stats[ST_FILM] += float(mass[gone].sum())
+            pool.velocity.numpy()[gone] = 0.0
+            free_slots(pool, gone)
