@@ -343,6 +343,11 @@ def test_a_flow_texture_on_both_engines_is_the_same_and_bad_ones_are_refused(tmp
         with_flow("flow.png")
     with pytest.raises(SceneError, match="glass.flow"):
         build_scene(with_flow("words.npy"))
+    big = np.lib.format.open_memmap(tmp_path / "big.npy", mode="w+", dtype=np.float32,
+                                    shape=(4096, 4096, 3))       # (sparse: never written)
+    del big
+    with pytest.raises(SceneError, match="at most 2048"):
+        build_scene(with_flow("big.npy"))
 
 
 def test_the_page_says_it_leaves_a_flow_texture_out(tmp_path):

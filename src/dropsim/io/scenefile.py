@@ -58,6 +58,7 @@ class SceneWarning(UserWarning):
 
 #: largest scene file read (bytes)
 MAX_SCENE_BYTES = 4 << 20
+MAX_FLOW_TEXELS = 2048         # a flow texture's side at most (2048^2 x 3 float32: 48 MiB)
 
 #: bytes per pool slot (the pool's fields, the free stack, trail and coalescence scratch), and
 #: per texel of a body (atlas textures, painter buffers and the bake's temporaries), measured
@@ -599,12 +600,16 @@ def flow_texture(path) -> "np.ndarray":
     import numpy as np
 
     try:
-        a = np.load(path, allow_pickle=False)
+        a = np.load(path, mmap_mode="r", allow_pickle=False)    # (its shape before its data)
     except (OSError, ValueError) as exc:
         raise ValueError(f"{path}: not a numpy .npy file ({exc})") from None
-    if a.dtype.kind not in "fiu":
-        raise ValueError(f"{path}: holds {a.dtype} values; a flow texture is numbers")
-    return a.astype(np.float32)
+    if not isinstance(a, np.ndarray) or a.dtype.kind not in "fiu":
+        raise ValueError(f"{path}: holds {getattr(a, 'dtype', type(a).__name__)} values; a "
+                         "flow texture is numbers")
+    if a.ndim == 3 and a.shape[0] > MAX_FLOW_TEXELS:
+        raise ValueError(f"{path}: {a.shape[0]} texels a side; a flow texture has at most "
+                         f"{MAX_FLOW_TEXELS} (the air varies over centimetres, not texels)")
+    return np.array(a, np.float32)
 
 
 def heat_image(path) -> "np.ndarray":
