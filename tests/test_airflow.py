@@ -360,7 +360,7 @@ def test_the_page_says_it_leaves_a_flow_texture_out(tmp_path):
     spec = parse_scene({"name": "f", "bodies": [{"name": "glass", "mesh": "builtin:plane",
                                                  "flow": "flow.npy"}]}, tmp_path)
     _, notes = client_scene(spec)
-    assert any("flow textures are not in the page" in n for n in notes), notes
+    assert any("flow textures" in n and "does not send them" in n for n in notes), notes
     _, notes = client_scene(parse_scene({"name": "g", "bodies": [
         {"name": "glass", "mesh": "builtin:plane"}]}, tmp_path))
     assert not any("flow" in n for n in notes)

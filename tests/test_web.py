@@ -1077,3 +1077,85 @@ def test_the_pane_example_rains_onto_the_glass_draws_lenses_and_its_controls_rea
     pg.wait_for_function(f"() => window.example.steps > {steps}", timeout=30000)
     assert not errors, errors
     pg.close()
+
+
+@browser_only
+@pytest.mark.slow
+def test_heat_and_flow_textures_in_the_page_are_the_python_webgpu_engines(page, site):
+    """A level plate with a heated zone (a gradient image) and a flow texture (the air
+    per unit free-stream speed: +x on one half, -z on the other) under air coming straight
+    down at it, set through the page's setHeat and setFlow, 10 steps: each drop's mass and
+    velocity are those of Scene(device="wgpu") with set_heat and set_flow (the same program:
+    masses within 1e-9 kg of 2e-5, velocities within 1e-4 m/s), the hot drops lost mass and
+    every drop moves along its texel's air; a bad image or texture is refused with the
+    Python engine's words and the simulation goes on; null removes them."""
+    from dropsim.io.web import write_web_body
+    from dropsim.params import Environment
+
+    url, bodies = site
+    atlas = _body("plane", 64)
+    name = write_web_body(atlas, bodies, "heat-flow-plate").name
+    R = 16
+    heat = np.tile(np.linspace(0.0, 1.0, R, dtype=np.float32), (R, 1))
+    flow = np.zeros((R, R, 3), np.float32)
+    flow[:, : R // 2] = [1.5, 0.0, 0.0]
+    flow[:, R // 2:] = [0.0, 0.0, -1.0]
+    faces, uv, mass = _droplets(atlas, 60, 8, 2e-5, 2e-5)
+    material = {"pinning": 0.0, "mu_static": 0.0, "mu_kinetic": 0.0, "beta": 0.0}
+    env = {"wind": [0.0, -12.0, 0.0], "lift_ratio": 0.0}
+    drops = [{"uv": [float(a), float(b)], "mass": float(m), "face": int(f)}
+             for f, (a, b), m in zip(faces, uv, mass)]
+    r = page.evaluate("""async ([url, drops, material, env, heat, flow]) => {
+        const sim = await D.createSimulation(await D.loadBody(url),
+            {capacity: 256, material, environment: env, surface: {coalescence: false}});
+        const errors = [];
+        const cases = [
+            ["setHeat", [[[0, 1], [1]], 1e-4]],
+            ["setHeat", [[[0, 2], [1, 1]], 1e-4]],
+            ["setHeat", [[[0, 1], [1, 1]], NaN]],
+            ["setFlow", [[[[0, 0]]]]],
+            ["setFlow", [[[[50, 0, 0]]]]],
+        ];
+        for (const [f, args] of cases) {
+            try { sim[f](...args); errors.push(null); } catch (e) { errors.push(String(e.message)); }
+        }
+        sim.setHeat(heat, 1e-4);
+        sim.setFlow(flow);
+        sim.addDroplets(drops);
+        for (let k = 0; k < 10; k++) sim.step(1e-3);
+        const end = await sim.readDroplets();
+        sim.setHeat(null);
+        sim.setFlow(null);
+        sim.step(1e-3);
+        return {end, errors, after: await sim.readDroplets()};
+    }""", [f"/body/{name}", drops, material, env, heat.tolist(), flow.tolist()])
+    e = r["errors"]
+    assert e[0] and "heat image of rows of different lengths: give a square (R, R)" in e[0], e
+    assert e[1] and "must be finite and in [0, 1]" in e[1], e
+    assert e[2] and "heat rate=nan" in e[2], e
+    assert e[3] and "flow texture of shape (1, 1, 2): give a square (R, R, 3)" in e[3], e
+    assert e[4] and "at most a few times it" in e[4], e
+    sc, b = _scene(atlas, (0.0, 0.0, 0.0), material, {})
+    sc.environment = Environment(**env)
+    sc.set_heat(b, heat, 1e-4)
+    sc.set_flow(b, flow)
+    slots = sc.add_droplets_on_faces(b, faces, uv, mass)
+    for _ in range(10):
+        sc.step(1e-3)
+    end = r["end"]
+    ids = np.array(end["id"])
+    k = np.argsort(ids)
+    m_web, v_web = np.array(end["mass"])[k], np.array(end["velocity"])[k]
+    d = sc.droplets()
+    kk = np.argsort(d["id"])
+    m_py, v_py = d["mass"][kk], d["velocity"][kk]
+    assert len(m_web) == len(m_py) == 60
+    assert (m_py < 2e-5).mean() > 0.8                    # the heat took some
+    np.testing.assert_allclose(m_web, m_py, atol=1e-9)
+    np.testing.assert_allclose(v_web, v_py, atol=1e-4)
+    assert np.abs(v_py).max() > 0.05                     # the flow moved them
+    u = np.array(end["uv"])[k][:, 0]
+    assert (v_web[u < 0.45][:, 0] > 0).all() and (v_web[u > 0.55][:, 2] < 0).all()
+    after = np.array(r["after"]["mass"])[np.argsort(np.array(r["after"]["id"]))]
+    np.testing.assert_array_equal(after, m_web)          # the heat removed: no more loss
+    assert not page.errors, page.errors

@@ -64,10 +64,11 @@ def client_scene(spec) -> tuple[dict, list[str]]:
     if spec.wipers:
         notes.append("wipers are not in the page's engine yet: left out")
     if any(b2.heat for b2 in spec.bodies):
-        notes.append("heated zones are not in the page's engine yet: left out")
+        notes.append("heated zones: the page's engine has them (setHeat), but view --client "
+                     "does not send them yet: left out")
     if any(b2.flow for b2 in spec.bodies):
-        notes.append("flow textures are not in the page's engine yet: its drops meet the "
-                     "free stream")
+        notes.append("flow textures: the page's engine has them (setFlow), but view --client "
+                     "does not send them yet: its drops meet the free stream")
     if "#" in Path(b.mesh).name or b.animation is not None:
         notes.append(f"{b.name!r}: a deforming body is not in the page's engine yet: it keeps "
                      "its first shape (dropsim view without --client deforms it)")

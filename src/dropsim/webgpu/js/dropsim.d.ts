@@ -70,6 +70,10 @@ export declare class Simulation {
   rotation(t?: number): number[];
   locate(uv: [number, number]): number;
   addDroplets(drops: Droplet[]): number[];   // ids; in the pool after flush() or a step
+  /** a heated zone: R rows of R values in [0, 1] (row 0 at v = 0), kg/(m s) at 1; null: none */
+  setHeat(image: number[][] | null, rate?: number): void;
+  /** a flow texture: R rows of R [x, y, z], the air per unit free-stream speed; null: none */
+  setFlow(flow: [number, number, number][][] | null): void;
   step(dt?: number): void;
   /** Fixed steps for `seconds` of wall time (at most maxStepsPerFrame); 0 while the GPU is
    * still on the last call's steps. Returns the steps run. */

@@ -348,7 +348,7 @@ function bodyRow(mat, R, trans, gravity, wind, omegaWorld, serial) {
   return row;
 }
 
-function stepParams(surface, water, env, dt) {
+function stepParams(surface, water, env, dt, heated = false) {
   const p = surface;
   return {
     dt, rho: water.density, gamma: water.surface_tension, eta: water.viscosity,
@@ -358,10 +358,31 @@ function stepParams(surface, water, env, dt) {
     trail_speed: p.trail_speed, trail_count: (1 << p.trail_subdivision) - 1,
     trail_min_mass: p.trail_min_mass, trail_spacing: p.trail_spacing, evaporation: p.evaporation,
     min_mass: p.min_mass, max_walk: p.max_walk, film_mass: p.film_mass, film_age: p.film_age,
-    sleep: p.sleep && p.evaporation === 0 ? 1 : 0, substep_length: p.substep_length,
+    sleep: p.sleep && p.evaporation === 0 && !heated ? 1 : 0, substep_length: p.substep_length,
     substep_floor: p.substep_floor, substep_curvature: p.substep_curvature,
     max_substeps: p.max_substeps, boundary_layer: env.boundary_layer, lift_ratio: env.lift_ratio,
   };
+}
+
+/** ``a`` as R rows of R entries (numbers, or arrays of ``k`` numbers where k > 1), or a
+ * DropsimError in the Python engine's words (``what`` of shape ...: give a square ...). */
+function squareRows(a, k, what, give) {
+  const shape = (x) => (Array.isArray(x) ? [x.length, ...(x.length ? shape(x[0]) : [])] : []);
+  const sh = shape(a);
+  const want = k === 1 ? 2 : 3;
+  const ok = Array.isArray(a) && a.length > 0 && sh.length === want && sh[0] === sh[1] &&
+    (k === 1 || sh[2] === k) &&
+    a.every((row) => Array.isArray(row) && row.length === a.length &&
+      row.every((x) => (k === 1 ? isNumber(x) : Array.isArray(x) && x.length === k &&
+        x.every(isNumber))));
+  if (!ok) {
+    const dims = k === 1 ? "(R, R)" : `(R, R, ${k})`;
+    const ragged = Array.isArray(a) && a.some((row) => !Array.isArray(row) ||
+      row.length !== a[0].length);
+    const got = ragged ? "rows of different lengths" : `shape (${sh.join(", ")})`;
+    throw new DropsimError(`${what} of ${got}: give a square ${dims} ${give}`);
+  }
+  return a;
 }
 
 function checkVec(name, v, n, most) {
@@ -564,6 +585,9 @@ export class Simulation {
     this.spin = checkVec("angular_velocity", opts.angular_velocity, 3, 1e4);
     this._unsupported();
     this.rains = [];
+    this._heat = null;              // (setHeat, setFlow: surface.wgsl's heat buffer)
+    this._flow = null;
+    this._texturesDirty = false;
     const U = GPUBufferUsage;
     const buf = (data, usage) => {
       const b = device.createBuffer({ size: Math.max(16, data.byteLength), usage: usage | U.COPY_DST });
@@ -591,6 +615,86 @@ export class Simulation {
     };
     this._corners = t.corners;
     for (const r of opts.rain) this.addRain(r);
+  }
+
+  /** A heated zone (Scene.set_heat): ``image`` R rows of R numbers in [0, 1] over the
+   * body's atlas, rows by v (row 0 at v = 0), adds ``rate`` x image kg/(m s) to the
+   * evaporation there (dm/dt = -k a); null removes it. While heated no droplet sleeps. A
+   * wrong image or rate throws with the reason and changes nothing. */
+  setHeat(image, rate) {
+    if (image === null || image === undefined) {
+      this._heat = null;
+    } else {
+      const rows = squareRows(image, 1, "heat image", "image of values in [0, 1]");
+      const R = rows.length, data = new Float32Array(R * R);
+      rows.forEach((row, j) => row.forEach((x, i) => { data[j * R + i] = x; }));
+      let lo = Infinity, hi = -Infinity;
+      for (const x of data) { lo = Math.min(lo, x); hi = Math.max(hi, x); }
+      if (!data.every(Number.isFinite) || lo < 0 || hi > 1) {
+        throw new DropsimError("heat image: its values must be finite and in [0, 1] " +
+          `(they are in [${fmtG(lo)}, ${fmtG(hi)}])`);
+      }
+      if (!isNumber(rate) || !Number.isFinite(rate) || rate < 0 || rate > 1) {
+        throw new DropsimError(`heat rate=${short(rate)}: must be a number in [0, 1] ` +
+          "kg/(m s) (the evaporation added where the image is 1)");
+      }
+      this._heat = { R, data, rate };
+    }
+    this._texturesDirty = true;
+    this.serial += 1;
+  }
+
+  /** A flow texture (Scene.set_flow): ``flow`` R rows of R [x, y, z] over the body's atlas,
+   * rows by v (row 0 at v = 0), the air over the surface per unit free-stream speed in the
+   * body's frame, relative to its surface; the drops there meet that times the wind's speed
+   * relative to the body instead of the free stream. null removes it; a wrong one throws. */
+  setFlow(flow) {
+    if (flow === null || flow === undefined) {
+      this._flow = null;
+    } else {
+      const rows = squareRows(flow, 3, "flow texture", "array of the air's velocity over the " +
+        "surface per unit free-stream speed (x, y, z in the body's frame)");
+      const R = rows.length, data = new Float32Array(3 * R * R);
+      rows.forEach((row, j) => row.forEach((v, i) => data.set(v, 3 * (j * R + i))));
+      if (!data.every(Number.isFinite)) {
+        throw new DropsimError("flow texture: its values must be finite (it has NaN or inf)");
+      }
+      let big = 0;
+      for (const x of data) big = Math.max(big, Math.abs(x));
+      if (big > 10) {
+        throw new DropsimError(`flow texture: a value of ${fmtG(big)} times the free stream; ` +
+          "the air over a surface is at most a few times it (give it per unit free-stream " +
+          "speed, |values| <= 10)");
+      }
+      this._flow = { R, data };
+    }
+    this._texturesDirty = true;
+    this.serial += 1;
+  }
+
+  /** surface.wgsl's heat buffer (webgpu/surface.py's heat_table, one body). */
+  _uploadTextures() {
+    const h = this._heat, f = this._flow;
+    const nh = h ? h.data.length : 0, nf = f ? f.data.length : 0;
+    const words = new Float32Array(Math.max(5 + nh + nf, 4));
+    const wi = new Int32Array(words.buffer);
+    if (h) {
+      wi[0] = 5 + 1;
+      wi[1] = h.R;
+      words[2] = h.rate;
+      words.set(h.data, 5);
+    }
+    if (f) {
+      wi[3] = 5 + nh + 1;
+      wi[4] = f.R;
+      words.set(f.data, 5 + nh);
+    }
+    const buf = this.device.createBuffer({ size: Math.max(16, words.byteLength),
+      usage: GPUBufferUsage.STORAGE | GPUBufferUsage.COPY_DST });
+    this.device.queue.writeBuffer(buf, 0, words);
+    if (this.buffers.heat) this.buffers.heat.destroy();
+    this.buffers.heat = buf;
+    this._texturesDirty = false;
   }
 
   _unsupported() {
@@ -764,7 +868,9 @@ export class Simulation {
   }
 
   _writeStep(n) {
-    const sp = stepParams(this.surface, this.water, this.environment, this.dt);
+    const sp = stepParams(this.surface, this.water, this.environment, this.dt,
+      this._heat !== null);
+    if (this._texturesDirty) this._uploadTextures();
     const words = new ArrayBuffer(112);
     const f = new Float32Array(words), i = new Int32Array(words), u = new Uint32Array(words);
     STEP.forEach((name, k) => { if (INTS.has(name)) i[k] = sp[name]; else f[k] = sp[name]; });
