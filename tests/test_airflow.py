@@ -350,17 +350,34 @@ def test_a_flow_texture_on_both_engines_is_the_same_and_bad_ones_are_refused(tmp
         build_scene(with_flow("big.npy"))
 
 
-def test_the_page_says_it_leaves_a_flow_texture_out(tmp_path):
-    """`dropsim view --client` on a scene with a flow texture: the page's scene says the
-    texture is left out (its drops meet the free stream there)."""
+def test_view_client_sends_the_flow_texture_and_the_heat_to_the_page(tmp_path):
+    """`dropsim view --client` on a scene whose body has a flow texture and a heated zone:
+    the page's options carry both (as the scene file gives them, thinned to 128 and 256
+    texels a side when larger, with a note), so that the page's setFlow and setHeat get
+    them; a scene without them sends neither."""
+    from dropsim.base.files import write_png
     from dropsim.io.scenefile import parse_scene
     from dropsim.viewer.client import client_scene
 
     np.save(tmp_path / "flow.npy", _quadrant_flow())
-    spec = parse_scene({"name": "f", "bodies": [{"name": "glass", "mesh": "builtin:plane",
-                                                 "flow": "flow.npy"}]}, tmp_path)
-    _, notes = client_scene(spec)
-    assert any("flow textures" in n and "does not send them" in n for n in notes), notes
-    _, notes = client_scene(parse_scene({"name": "g", "bodies": [
-        {"name": "glass", "mesh": "builtin:plane"}]}, tmp_path))
-    assert not any("flow" in n for n in notes)
+    big = np.zeros((300, 300, 3), np.float32)
+    big[:, :150] = [1.0, 0.0, 0.0]
+    np.save(tmp_path / "big.npy", big)
+    img = np.zeros((16, 16), np.float32)
+    img[8:] = 1.0
+    write_png(tmp_path / "heat.png", img, flip=False)
+
+    def scene(**extra):
+        return parse_scene({"name": "f", "bodies": [{"name": "glass", "mesh": "builtin:plane",
+                                                     **extra}]}, tmp_path)
+
+    opts, notes = client_scene(scene(flow="flow.npy", heat="heat.png", heat_rate=1e-5))
+    np.testing.assert_array_equal(np.array(opts["flow"], np.float32), _quadrant_flow())
+    assert opts["heat"]["rate"] == 1e-5 and np.array(opts["heat"]["rows"]).shape == (16, 16)
+    assert not any("flow" in n or "heat" in n for n in notes), notes
+    opts, notes = client_scene(scene(flow="big.npy"))
+    f = np.array(opts["flow"])
+    assert f.shape == (100, 100, 3) and f[0, 0, 0] == 1.0 and f[0, -1, 0] == 0.0
+    assert any("one texel in 3 each way (300 -> 100 a side)" in n for n in notes), notes
+    opts, notes = client_scene(scene())
+    assert "flow" not in opts and "heat" not in opts

@@ -765,6 +765,54 @@ def test_view_client_simulates_rain_in_the_page_and_says_so(page, site):
         c.close()
 
 
+@browser_only
+@pytest.mark.slow
+def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, site, tmp_path):
+    """`dropsim view --client` on a plate with a heated zone and a flow texture (the air run
+    along +x over it at 2x the wind's speed): the page's simulation has both (the texture's
+    size and rate as the scene file gives them), runs without an error, and its drops run
+    along +x although the wind comes straight down at the plate."""
+    from dropsim.base.files import write_png
+    from dropsim.io.scenefile import parse_scene
+
+    flow = np.zeros((8, 8, 3), np.float32)
+    flow[..., 0] = 2.0
+    np.save(tmp_path / "flow.npy", flow)
+    write_png(tmp_path / "heat.png", np.ones((4, 4), np.float32), flip=False)
+    spec = parse_scene({
+        "name": "textured", "simulation": {"fps": 60, "substeps": 1, "frames": 100},
+        "environment": {"wind": [0.0, -10.0, 0.0], "lift_ratio": 0.0},
+        "bodies": [{"name": "plate", "mesh": "builtin:plane", "scale": 0.5, "flow": "flow.npy",
+                    "heat": "heat.png", "heat_rate": 1e-6,
+                    "material": {"pinning": 0.0, "mu_static": 0.0, "mu_kinetic": 0.0,
+                                 "beta": 0.0}}],
+        "emitters": [{"type": "drops", "positions": [[0.0, 0.3, 0.0]], "mass": 1e-5}]},
+        tmp_path)
+    c = _Client(spec)
+    try:
+        ctx = page.context.browser.new_context(viewport={"width": 600, "height": 400})
+        pg = ctx.new_page()
+        pg.goto(c.url, timeout=120000)
+        pg.wait_for_function("() => window.dropsimClient && window.dropsimClient.ready && "
+                             "window.dropsimClient.frames > 3", timeout=90000)
+        st = pg.evaluate("""async () => {
+            const s = dropsimClient.sim;
+            s.addDroplets([{uv: [0.3, 0.5], mass: 1e-5}]);
+            for (let k = 0; k < 5; k++) s.step(1e-3);
+            const d = await s.readDroplets();
+            const k = d.id.indexOf(Math.max(...d.id));
+            return {flowR: s._flow && s._flow.R, heatR: s._heat && s._heat.R,
+                    rate: s._heat && s._heat.rate, v: d.velocity[k],
+                    errors: dropsimClient.errors};
+        }""")
+        assert st["flowR"] == 8 and st["heatR"] == 4 and st["rate"] == pytest.approx(1e-6)
+        assert st["errors"] == []
+        assert st["v"][0] > 0.01 and abs(st["v"][2]) < 1e-3 * st["v"][0], st
+        ctx.close()
+    finally:
+        c.close()
+
+
 def test_view_client_from_the_command_line_prints_its_notes_and_url(tmp_path):
     import os
     import signal

@@ -63,12 +63,17 @@ def client_scene(spec) -> tuple[dict, list[str]]:
                      "still")
     if spec.wipers:
         notes.append("wipers are not in the page's engine yet: left out")
-    if any(b2.heat for b2 in spec.bodies):
-        notes.append("heated zones: the page's engine has them (setHeat), but view --client "
-                     "does not send them yet: left out")
-    if any(b2.flow for b2 in spec.bodies):
-        notes.append("flow textures: the page's engine has them (setFlow), but view --client "
-                     "does not send them yet: its drops meet the free stream")
+    textures = {}
+    if b.heat:
+        from ..io.scenefile import heat_image
+
+        img = _coarse(heat_image(b.heat), MAX_HEAT_TEXELS, notes, "heat image")
+        textures["heat"] = {"rows": img.tolist(), "rate": float(b.heat_rate)}
+    if b.flow:
+        from ..io.scenefile import flow_texture
+
+        flow = _coarse(flow_texture(b.flow), MAX_FLOW_TEXELS, notes, "flow texture")
+        textures["flow"] = flow.tolist()
     if "#" in Path(b.mesh).name or b.animation is not None:
         notes.append(f"{b.name!r}: a deforming body is not in the page's engine yet: it keeps "
                      "its first shape (dropsim view without --client deforms it)")
@@ -89,8 +94,24 @@ def client_scene(spec) -> tuple[dict, list[str]]:
             "environment": env, "rain": rain, "rotate": list(b.rotate),
             "translate": list(b.translate),
             "angular_velocity": list(b.angular_velocity or (0.0, 0.0, 0.0)),
-            "fps": spec.fps}
+            "fps": spec.fps, **textures}
     return opts, notes
+
+
+#: the heated zone and flow texture go to the page at most this many texels a side (JSON)
+MAX_HEAT_TEXELS, MAX_FLOW_TEXELS = 256, 128
+
+
+def _coarse(a, most: int, notes: list, what: str):
+    """``a`` (R, R, ...) at most ``most`` texels a side for the page (every k-th texel, the
+    nearest-texel lookup the engines use), with a note when it had to be thinned."""
+    R = a.shape[0]
+    if R <= most:
+        return a
+    k = -(-R // most)
+    notes.append(f"the {what} goes to the page thinned to one texel in {k} each way ({R} -> "
+                 f"{len(range(0, R, k))} a side)")
+    return a[::k, ::k]
 
 
 class ClientServer:

@@ -49,7 +49,13 @@ async function main() {
     seed: scene.seed, water: scene.water, material: scene.material, surface: scene.surface,
     environment: scene.environment, rain: scene.rain, rotate: scene.rotate,
     translate: scene.translate, angular_velocity: scene.angular_velocity };
-  let sim = state.sim = await D.createSimulation(body, opts);
+  // (a heated zone and a flow texture of the scene's body, as the scene file gives them)
+  const textured = (s) => {
+    if (scene.heat) s.setHeat(scene.heat.rows, scene.heat.rate);
+    if (scene.flow) s.setFlow(scene.flow);
+    return s;
+  };
+  let sim = state.sim = textured(await D.createSimulation(body, opts));
 
   const view = $("view");
   renderer.setSize(view.clientWidth || 800, view.clientHeight || 600);
@@ -125,7 +131,7 @@ async function main() {
   }
   let paused = false;
   $("pause").onclick = () => { paused = !paused; $("pause").textContent = paused ? "resume" : "pause"; };
-  $("reset").onclick = async () => { sim = state.sim = await D.createSimulation(body, opts); };
+  $("reset").onclick = async () => { sim = state.sim = textured(await D.createSimulation(body, opts)); };
 
   const m4 = new THREE.Matrix4(), q = new THREE.Quaternion(), pos = new THREE.Vector3(), scl = new THREE.Vector3();
   const Rw = new THREE.Matrix4();
