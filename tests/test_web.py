@@ -768,10 +768,11 @@ def test_view_client_simulates_rain_in_the_page_and_says_so(page, site):
 @browser_only
 @pytest.mark.slow
 def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, site, tmp_path):
-    """`dropsim view --client` on a plate with a heated zone and a flow texture (the air run
-    along +x over it at 2x the wind's speed): the page's simulation has both (the texture's
-    size and rate as the scene file gives them), runs without an error, and its drops run
-    along +x although the wind comes straight down at the plate."""
+    """`dropsim view --client` on a plate with a heated zone, a flow texture (the air run
+    along +x over it at 2x the wind's speed) and a wiper (parked: its first stroke comes
+    later): the page's simulation has all three (the texture's size and rate as the scene
+    file gives them), says it does not draw the blade, runs without an error, and its drops
+    run along +x although the wind comes straight down at the plate."""
     from dropsim.base.files import write_png
     from dropsim.io.scenefile import parse_scene
 
@@ -786,6 +787,8 @@ def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, sit
                     "heat": "heat.png", "heat_rate": 1e-6,
                     "material": {"pinning": 0.0, "mu_static": 0.0, "mu_kinetic": 0.0,
                                  "beta": 0.0}}],
+        "wipers": [{"body": "plate", "pivot": [0.0, 0.0, 0.24], "arm": 0.1, "blade": 0.1,
+                    "period": 2.0, "start": 10.0}],
         "emitters": [{"type": "drops", "positions": [[0.0, 0.3, 0.0]], "mass": 1e-5}]},
         tmp_path)
     c = _Client(spec)
@@ -803,9 +806,11 @@ def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, sit
             const k = d.id.indexOf(Math.max(...d.id));
             return {flowR: s._flow && s._flow.R, heatR: s._heat && s._heat.R,
                     rate: s._heat && s._heat.rate, v: d.velocity[k],
-                    errors: dropsimClient.errors};
+                    errors: dropsimClient.errors, wipers: s.wipers.length,
+                    notes: document.getElementById("notes").textContent};
         }""")
         assert st["flowR"] == 8 and st["heatR"] == 4 and st["rate"] == pytest.approx(1e-6)
+        assert st["wipers"] == 1 and "does not draw the blades" in st["notes"], st
         assert st["errors"] == []
         assert st["v"][0] > 0.01 and abs(st["v"][2]) < 1e-3 * st["v"][0], st
         ctx.close()
@@ -1206,4 +1211,97 @@ def test_heat_and_flow_textures_in_the_page_are_the_python_webgpu_engines(page, 
     assert (v_web[u < 0.45][:, 0] > 0).all() and (v_web[u > 0.55][:, 2] < 0).all()
     after = np.array(r["after"]["mass"])[np.argsort(np.array(r["after"]["id"]))]
     np.testing.assert_array_equal(after, m_web)          # the heat removed: no more loss
+    assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["sector", "over the edge"])
+def test_a_wiper_in_the_page_is_the_python_webgpu_engines(page, site, case):
+    """The same plate, drops and wiper (the scene file's [[wipers]] keys) stepped in the page
+    (addWiper: wipe.wgsl and wipe_events.wgsl on the pool it keeps on the GPU) and by
+    Scene(device="wgpu"), steps of 5 ms. After 10 steps: the same drops on the plate and in
+    the air, each within 1e-4 m of the other engine's, and the film in both mass budgets
+    within 5e-4 of each other (float32 on two drivers: a drop at the blade is pushed every
+    step, and their sin, cos and atan2 round differently). After the blade's whole way out
+    (100 steps; the two drift apart by up to millimetres then) the sector is clean on both and
+    both budgets are exact; "over the edge": a blade reaching past the plate's sides sheds
+    drops, on both. Bad wipers are refused with the Python engine's words."""
+    from dropsim.io.web import write_web_body
+    from dropsim.physics.pool import SURFACE
+    from dropsim.wipers import Wiper
+
+    url, bodies = site
+    atlas = _body("plane", 64)
+    name = write_web_body(atlas, bodies, "wiped-plate").name
+    faces, uv, mass = _droplets(atlas, 300, 12, 1e-7, 4e-6)
+    material = {"pinning": 1.0, "mu_static": 0.3}
+    wiper = ({"pivot": [0.0, 0.0, 0.2], "rest": [1.0, 0.0, 0.0], "arm": 0.28, "blade": 0.3,
+              "period": 1.0, "sweep": 150.0} if case == "sector" else
+             {"pivot": [0.2, 0.0, 0.0], "rest": [0.0, 0.0, -1.0], "arm": 0.35, "blade": 0.3,
+              "period": 1.0, "sweep": -150.0})
+    drops = [{"uv": [float(a), float(b)], "mass": float(m), "face": int(f)}
+             for f, (a, b), m in zip(faces, uv, mass)]
+    r = page.evaluate("""async ([url, drops, material, wiper]) => {
+        const sim = await D.createSimulation(await D.loadBody(url),
+            {capacity: 1024, material, surface: {coalescence: false}});
+        const errors = [];
+        for (const bad of [{...wiper, sweep: 0}, {...wiper, blade: 1.0}, {...wiper, rest: [0, 1, 0]},
+                           {...wiper, pivot: [5, 0, 5]}, {...wiper, colour: 1},
+                           {...wiper, pivot: [NaN, 0, 0]}]) {
+            try { sim.addWiper(bad); errors.push(null); } catch (e) { errors.push(String(e.message)); }
+        }
+        sim.addWiper(wiper);
+        sim.addDroplets(drops);
+        for (let k = 0; k < 10; k++) sim.step(5e-3);
+        const early = {end: await sim.readDroplets(), budget: await sim.massBudget()};
+        for (let k = 10; k < 100; k++) sim.step(5e-3);
+        return {early, end: await sim.readDroplets(), budget: await sim.massBudget(), errors,
+                n: sim.wipers.length};
+    }""", [f"/body/{name}", drops, material, wiper])
+    e = r["errors"]
+    assert r["n"] == 1 and all(e), e
+    assert "Wiper.sweep=0: must not be 0" in e[0]
+    assert "Wiper.blade=1" in e[1] and "must be at most 2 arm" in e[1]
+    assert "lies along the axis" in e[2]
+    assert "never meets the body" in e[3]
+    assert "colour" in e[4]
+    assert "Wiper.pivot=" in e[5]
+    w = Wiper(body=0, **{k: tuple(v) if isinstance(v, list) else v for k, v in wiper.items()})
+    sc, b = _scene(atlas, (0.0, 0.0, 0.0), material, {})
+    sc.add_wiper(w)
+    sc.add_droplets_on_faces(b, faces, uv, mass)
+
+    def live(d, ids):
+        keep = np.asarray(ids) >= 0
+        k = np.argsort(np.asarray(ids)[keep])
+        return {f: np.asarray(d[f])[keep][k] for f in ("id", "phase", "position", "mass")}
+
+    for _ in range(10):
+        sc.step(5e-3)
+    web, py = live(r["early"]["end"], r["early"]["end"]["id"]), live(sc.droplets(),
+                                                                      sc.droplets()["id"])
+    np.testing.assert_array_equal(web["id"], py["id"])
+    np.testing.assert_array_equal(web["phase"], py["phase"])
+    on = py["phase"] == SURFACE
+    np.testing.assert_allclose(web["position"][on], py["position"][on], atol=1e-4)
+    f_web, f_py = r["early"]["budget"]["film"], sc.mass_budget()["film"]
+    assert f_py > 0 and abs(f_web - f_py) <= 5e-4 * f_py, (f_web, f_py)
+    for _ in range(90):
+        sc.step(5e-3)
+    lo, hi = w.radii
+    bw = sc.wipers[0]
+    for d in (live(r["end"], r["end"]["id"]), live(sc.droplets(), sc.droplets()["id"])):
+        rel = d["position"].astype(float) - np.asarray(w.pivot)
+        rad = np.hypot(rel[:, 0], rel[:, 2])
+        ang = np.degrees(np.arctan2(rel @ bw.e2, rel @ bw.e1)) * np.sign(w.sweep)
+        sel = ((d["phase"] == SURFACE) & (rad > lo + 0.01) & (rad < hi - 0.01) & (ang > 10)
+               & (ang < 140))
+        assert d["mass"][sel].sum() == 0.0, d["mass"][sel].sum()
+    if case == "over the edge":
+        assert sc.counts()["detached_total"] > 3
+        assert r["budget"]["detached"] > 3                   # shed in the page too
+    bud, mb = r["budget"], sc.mass_budget()
+    assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"], bud
+    assert abs(mb["total"] - mb["added"]) <= 1e-9 * mb["added"], mb
     assert not page.errors, page.errors

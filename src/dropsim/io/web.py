@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..emitters import Rain
+from ..wipers import Wiper
 from ..params import Environment, MapParams, Material, SurfaceParams, Water
 from .meshfile import file_label, write_glb
 
@@ -45,7 +46,8 @@ __all__ = ["write_web_body", "map_tables", "params_schema", "params_module", "WE
 WEB_FORMAT, WEB_VERSION = "dropsim-web-body", 1
 #: the parameter tables the page accepts, by their scene file names
 SCHEMA_CLASSES = {"water": Water, "material": Material, "surface": SurfaceParams,
-                  "environment": Environment, "rain": Rain, "maps": MapParams}
+                  "environment": Environment, "rain": Rain, "maps": MapParams,
+                  "wiper": Wiper}
 
 
 def write_web_body(atlas, out_dir, name: str | None = None) -> Path:
@@ -91,7 +93,10 @@ def _field(f):
     md = f.metadata
     d = {"name": f.name, "doc": md.get("doc", "")}
     if "vector" in md or ("unit" in md and isinstance(f.default, tuple)):
-        d.update(kind="vector", n=md.get("vector", 3), default=list(f.default or ()),
+        if f.default is None:
+            d["optional"] = True              # (None: the engine's own default, e.g. an axis)
+        d.update(kind="vector", n=md.get("vector", 3),
+                 default=None if f.default is None else list(f.default),
                  unit=md.get("vunit") or md.get("unit") or "", most=md.get("most"),
                  positive=bool(md.get("positive")),
                  lo=md.get("lo") if "vector" in md else None,

@@ -61,8 +61,16 @@ def client_scene(spec) -> tuple[dict, list[str]]:
     if b.velocity is not None and any(b.velocity):
         notes.append(f"{b.name!r}: a moving body (velocity) is not in the page yet: it stands "
                      "still")
-    if spec.wipers:
-        notes.append("wipers are not in the page's engine yet: left out")
+    wipers = []
+    for kw in spec.wipers:               # (the page's one body: the first body's blades)
+        if kw.get("body", 0) not in (0, b.name):
+            notes.append(f"a wiper on body {kw.get('body')!r}: the page has the first body "
+                         "only: left out")
+            continue
+        wipers.append({k: (list(v) if isinstance(v, tuple) else v) for k, v in kw.items()
+                       if k not in ("body", "streaks")})
+    if wipers:
+        notes.append("wipers: the page pushes the drops, but does not draw the blades")
     textures = {}
     if b.heat:
         from ..io.scenefile import heat_image
@@ -94,7 +102,7 @@ def client_scene(spec) -> tuple[dict, list[str]]:
             "environment": env, "rain": rain, "rotate": list(b.rotate),
             "translate": list(b.translate),
             "angular_velocity": list(b.angular_velocity or (0.0, 0.0, 0.0)),
-            "fps": spec.fps, **textures}
+            "fps": spec.fps, "wipers": wipers, **textures}
     return opts, notes
 
 

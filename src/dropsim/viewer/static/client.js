@@ -49,10 +49,12 @@ async function main() {
     seed: scene.seed, water: scene.water, material: scene.material, surface: scene.surface,
     environment: scene.environment, rain: scene.rain, rotate: scene.rotate,
     translate: scene.translate, angular_velocity: scene.angular_velocity };
-  // (a heated zone and a flow texture of the scene's body, as the scene file gives them)
+  // (a heated zone, a flow texture and wipers of the scene's body, as the scene file gives
+  // them)
   const textured = (s) => {
     if (scene.heat) s.setHeat(scene.heat.rows, scene.heat.rate);
     if (scene.flow) s.setFlow(scene.flow);
+    for (const w of scene.wipers || []) s.addWiper(w);
     return s;
   };
   let sim = state.sim = textured(await D.createSimulation(body, opts));

@@ -106,6 +106,7 @@ function rangeText(f) {
 const isNumber = (v) => typeof v === "number";
 
 function checkVector(cls, f, v) {
+  if (f.optional && (v === null || v === undefined)) return null;
   const where = `${cls}.${f.name}=${short(v)}`;
   const u = f.unit ? ` ${f.unit}` : "";
   if (!Array.isArray(v) || v.length !== f.n || !v.every((c) => isNumber(c) && Number.isFinite(c))) {
@@ -364,6 +365,33 @@ function stepParams(surface, water, env, dt, heated = false) {
   };
 }
 
+const dot3 = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+const cross3 = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+  a[0] * b[1] - a[1] * b[0]];
+
+/** The point of triangle (a, b, c) nearest p (Ericson, Real-Time Collision Detection 5.1.5). */
+function closestOnTriangle(p, a, b, c) {
+  const sub = (u, v) => [u[0] - v[0], u[1] - v[1], u[2] - v[2]];
+  const at = (u, v, t) => [u[0] + t * v[0], u[1] + t * v[1], u[2] + t * v[2]];
+  const ab = sub(b, a), ac = sub(c, a), ap = sub(p, a);
+  const d1 = dot3(ab, ap), d2 = dot3(ac, ap);
+  if (d1 <= 0 && d2 <= 0) return a;
+  const bp = sub(p, b), d3 = dot3(ab, bp), d4 = dot3(ac, bp);
+  if (d3 >= 0 && d4 <= d3) return b;
+  const vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return at(a, ab, d1 / (d1 - d3));
+  const cp = sub(p, c), d5 = dot3(ab, cp), d6 = dot3(ac, cp);
+  if (d6 >= 0 && d5 <= d6) return c;
+  const vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return at(a, ac, d2 / (d2 - d6));
+  const va = d3 * d6 - d5 * d4;
+  if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0) {
+    return at(b, sub(c, b), (d4 - d3) / ((d4 - d3) + (d5 - d6)));
+  }
+  const den = 1 / (va + vb + vc), v = vb * den, w = vc * den;
+  return [a[0] + ab[0] * v + ac[0] * w, a[1] + ab[1] * v + ac[1] * w, a[2] + ab[2] * v + ac[2] * w];
+}
+
 /** ``a`` as R rows of R entries (numbers, or arrays of ``k`` numbers where k > 1), or a
  * DropsimError in the Python engine's words (``what`` of shape ...: give a square ...). */
 function squareRows(a, k, what, give) {
@@ -607,6 +635,9 @@ export class Simulation {
       drops: storage(C * 12 * 4), hits: storage(C * 8 * 4),
       motion: storage(32),           // (surface.wgsl's deforming-body motion: none here)
       heat: storage(16),             // (surface.wgsl's heated zones: none here)
+      wipeOuts: storage(C * 16),     // (wipe.wgsl's events)
+      wipers: storage(16),           // (wipe.wgsl's blades: addWiper)
+      uWipe: device.createBuffer({ size: 32, usage: U.UNIFORM | U.COPY_DST }),
       incoming: storage(INCOMING * SLOT_WORDS * 4),
       step: device.createBuffer({ size: 112, usage: U.UNIFORM | U.COPY_DST }),
       air: device.createBuffer({ size: 80, usage: U.UNIFORM | U.COPY_DST }),
@@ -614,7 +645,103 @@ export class Simulation {
       emit: device.createBuffer({ size: 16, usage: U.UNIFORM | U.COPY_DST }),
     };
     this._corners = t.corners;
+    this._faces = t.faces;
+    this.wipers = [];
     for (const r of opts.rain) this.addRain(r);
+  }
+
+  /** A wiper (the scene file's [[wipers]] keys, Scene.add_wiper; the page's one body): a
+   * blade on an arm turning about ``pivot`` (object space) that pushes the drops it meets
+   * ahead of it, leaves a film and sheds drops pushed over an edge (wipe.wgsl, as the Python
+   * engines do). A wrong value throws with the Python engine's words. Returns its index. */
+  addWiper(given = {}) {
+    if (given === null || typeof given !== "object" || Array.isArray(given)) {
+      throw new DropsimError(`Wiper: must be a table of values, not ${short(given)}`);
+    }
+    const { body, ...rest } = given;
+    if (body !== undefined && body !== 0 && body !== this.body.name) {
+      throw new DropsimError(`Wiper.body=${short(body)}: the page has one body, ` +
+        `${repr(this.body.name)} (0)`);
+    }
+    const w = makeParams("wiper", rest);
+    if (w.sweep === 0) throw new DropsimError("Wiper.sweep=0: must not be 0 (a blade that never moves)");
+    if (w.blade > 2 * w.arm) {
+      throw new DropsimError(`Wiper.blade=${short(w.blade)}: must be at most 2 arm ` +
+        `(${short(2 * w.arm)}: the blade would cross the pivot)`);
+    }
+    const len = (v) => Math.hypot(v[0], v[1], v[2]);
+    if (!(len(w.rest) > 0)) throw new DropsimError("Wiper.rest=(0, 0, 0): must be a direction");
+    if (w.axis !== null && !(len(w.axis) > 0)) throw new DropsimError("Wiper.axis=(0, 0, 0): must be a direction");
+    let a = w.axis !== null ? w.axis : this._normalNearest(w.pivot);
+    a = a.map((x) => x / len(a));
+    const ra = dot3(w.rest, a);
+    let e1 = w.rest.map((x, k) => x - ra * a[k]);
+    if (!(len(e1) > 1e-9 * len(w.rest))) {
+      throw new DropsimError(`Wiper.rest=${short(w.rest)}: lies along the axis ${short(a)}; ` +
+        "give a direction across it");
+    }
+    e1 = e1.map((x) => x / len(e1));
+    const e2 = cross3(a, e1);
+    const lo = w.arm - 0.5 * w.blade, hi = w.arm + 0.5 * w.blade;
+    const P = this._corners;
+    let near = Infinity, meets = false;
+    for (let c = 0; c < P.length / 8; c++) {
+      const r = [0, 1, 2].map((k) => P[8 * c + k] - w.pivot[k]);
+      const along = dot3(r, a), rho = len(r.map((x, k) => x - along * a[k]));
+      near = Math.min(near, len(r));
+      if (rho >= lo && rho <= hi && Math.abs(along) <= w.arm) meets = true;
+    }
+    if (!meets) {
+      throw new DropsimError(`Wiper: its blade (radii ${fmtG(lo)} to ${fmtG(hi)} m from the ` +
+        `pivot ${short(w.pivot)}) never meets the body ${repr(this.body.name)} (its surface is ` +
+        `${fmtG(near)} m from the pivot at the nearest); pivot, arm and blade are in the body's ` +
+        "object space, in metres");
+    }
+    this.wipers.push({ w, axis: a, e1, e2 });
+    if (this.buffers.wipers) this.buffers.wipers.destroy();
+    this.buffers.wipers = this.device.createBuffer({ size: this.wipers.length * 128,
+      usage: GPUBufferUsage.STORAGE | GPUBufferUsage.COPY_DST });
+    return this.wipers.length - 1;
+  }
+
+  /** The normal of the face nearest a point (object space), as Wiper's default axis. */
+  _normalNearest(x) {
+    const P = this._corners, F = this._faces;
+    let best = Infinity, bf = 0;
+    for (let f = 0; f < P.length / 24; f++) {
+      const v = [0, 1, 2].map((k) => [P[24 * f + 8 * k], P[24 * f + 8 * k + 1], P[24 * f + 8 * k + 2]]);
+      const q = closestOnTriangle(x, v[0], v[1], v[2]);
+      const d = Math.hypot(q[0] - x[0], q[1] - x[1], q[2] - x[2]);
+      if (d < best) { best = d; bf = f; }
+    }
+    return [F[36 * bf], F[36 * bf + 1], F[36 * bf + 2]];
+  }
+
+  /** wipe.wgsl's table for the step from the time now (wipers.py's WipeStage.motion);
+   * false when no blade moves. */
+  _wipeTable(dt) {
+    const angle = (w, t) => {
+      if (t < w.start) return 0;
+      const tau = (t - w.start) % (w.period + w.pause);
+      const phase = Math.min(tau / w.period, 1);
+      return (w.sweep * Math.PI / 180) * 0.5 * (1 - Math.cos(2 * Math.PI * phase));
+    };
+    const T = new Float32Array(32 * this.wipers.length), Ti = new Int32Array(T.buffer);
+    let moving = false;
+    this.wipers.forEach(({ w, axis, e1, e2 }, k) => {
+      const o = 32 * k, p0 = angle(w, this.time), p1 = angle(w, this.time + dt);
+      Ti[o] = 0;
+      T.set(w.pivot, o + 1); T.set(axis, o + 4); T.set(e1, o + 7); T.set(e2, o + 10);
+      T[o + 13] = w.arm - 0.5 * w.blade; T[o + 14] = w.arm + 0.5 * w.blade; T[o + 15] = w.film;
+      T[o + 16] = p0; T[o + 17] = p1; T[o + 27] = dt;
+      if (p0 === p1) return;
+      moving = true;
+      const s = p1 > p0 ? 1 : -1, c0 = Math.cos(p0), s0 = Math.sin(p0), c1 = Math.cos(p1), s1 = Math.sin(p1);
+      T.set(e2.map((x, j) => s * (c0 * x - s0 * e1[j])), o + 18);
+      T.set(e2.map((x, j) => s * (c1 * x - s1 * e1[j])), o + 21);
+      T.set(e1.map((x, j) => c0 * x + s0 * e2[j]), o + 24);
+    });
+    return moving ? T : false;
   }
 
   /** A heated zone (Scene.set_heat): ``image`` R rows of R numbers in [0, 1] over the
@@ -954,6 +1081,18 @@ export class Simulation {
     const q = this.device.queue;
     this._writeStep(this.bound);
     this.dt = keep;
+    const wipe = this.wipers.length ? this._wipeTable(dt) : false;
+    if (wipe) {
+      q.writeBuffer(B.wipers, 0, wipe);
+      const u = new ArrayBuffer(32), ui = new Int32Array(u), uf = new Float32Array(u);
+      ui[0] = this.bound; ui[1] = this.wipers.length;
+      ui[2] = choiceCode("surface", "seam_mode", this.surface.seam_mode);
+      ui[3] = this.surface.max_walk;
+      uf[4] = this.water.density; uf[5] = this.surface.min_mass;
+      ui[6] = choiceCode("surface", "radius_law", this.surface.radius_law);
+      uf[7] = this.surface.paper_radius_per_mass;
+      q.writeBuffer(B.uWipe, 0, u);
+    }
     const enc = this.device.createCommandEncoder();
     const pass = enc.beginComputePass();
     const run = (name, groups, buffers) => {
@@ -968,6 +1107,10 @@ export class Simulation {
     run("surface", g, [B.step, B.corners, B.faces, B.hes, B.bodies, B.slots, B.outs, B.motion,
                        B.heat]);
     run("surface_events", g, [B.n, B.slots, B.outs, B.ledger, B.free, B.counters]);
+    if (wipe) {
+      run("wipe", g, [B.uWipe, B.corners, B.faces, B.hes, B.bodies, B.slots, B.wipeOuts, B.wipers]);
+      run("wipe_events", g, [B.n, B.slots, B.wipeOuts, B.ledger, B.free, B.counters]);
+    }
     pass.end();
     q.submit([enc.finish()]);
     this.time += dt;
@@ -1212,4 +1355,5 @@ export async function createSimulation(body, opts = {}) {
 
 /** The WGSL programs the page runs (files of ../wgsl/). */
 export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air", "air_events",
-  "surface", "surface_events", "pack_drops", "clear", "splat", "gutter_fill", "normals"]);
+  "surface", "surface_events", "pack_drops", "clear", "splat", "gutter_fill", "normals",
+  "wipe", "wipe_events"]);

@@ -946,5 +946,162 @@ export default {
     "unit": "Pa s"
    }
   ]
+ },
+ "wiper": {
+  "class": "Wiper",
+  "fields": [
+   {
+    "default": [
+     0.0,
+     0.0,
+     0.0
+    ],
+    "doc": "where the arm turns, in the body's object space (its mesh's coordinates, scaled)",
+    "hi": null,
+    "kind": "vector",
+    "length": null,
+    "lo": null,
+    "most": 1000000.0,
+    "n": 3,
+    "name": "pivot",
+    "positive": false,
+    "unit": "m"
+   },
+   {
+    "default": null,
+    "doc": "the axis the arm turns about (object space); default: the surface's normal at the point nearest the pivot",
+    "hi": null,
+    "kind": "vector",
+    "length": null,
+    "lo": null,
+    "most": null,
+    "n": 3,
+    "name": "axis",
+    "optional": true,
+    "positive": false,
+    "unit": ""
+   },
+   {
+    "default": [
+     1.0,
+     0.0,
+     0.0
+    ],
+    "doc": "the arm's direction at rest (object space; its part across the axis is used)",
+    "hi": null,
+    "kind": "vector",
+    "length": null,
+    "lo": null,
+    "most": null,
+    "n": 3,
+    "name": "rest",
+    "positive": false,
+    "unit": ""
+   },
+   {
+    "auto": "",
+    "default": 0.5,
+    "doc": "pivot to the blade's middle",
+    "hi": 1000.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "arm",
+    "unit": "m"
+   },
+   {
+    "auto": "",
+    "default": 0.5,
+    "doc": "length of the blade (it covers the radii arm - blade/2 to arm + blade/2; at most 2 arm)",
+    "hi": 1000.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "blade",
+    "unit": "m"
+   },
+   {
+    "auto": "",
+    "default": 110.0,
+    "doc": "the stroke's angle from rest (positive: counter-clockwise about the axis)",
+    "hi": 359.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": -359.0,
+    "lo_open": false,
+    "name": "sweep",
+    "unit": "deg"
+   },
+   {
+    "auto": "",
+    "default": 1.2,
+    "doc": "one stroke, out and back",
+    "hi": 10000.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "period",
+    "unit": "s"
+   },
+   {
+    "auto": "",
+    "default": 0.0,
+    "doc": "at rest between strokes",
+    "hi": 10000.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "pause",
+    "unit": "s"
+   },
+   {
+    "auto": "",
+    "default": 0.0,
+    "doc": "when the first stroke starts",
+    "hi": 1000000.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "start",
+    "unit": "s"
+   },
+   {
+    "auto": "",
+    "default": 2e-06,
+    "doc": "thickness of the water film the blade leaves behind (taken from the drops it pushes)",
+    "hi": 0.001,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "film",
+    "unit": "m"
+   },
+   {
+    "auto": "",
+    "default": 0.12,
+    "doc": "wetness of the faint streaks left where the blade passed (the strongest; 0: none)",
+    "hi": 1.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "streaks",
+    "unit": ""
+   }
+  ]
  }
 };
