@@ -16,13 +16,7 @@ struct P { n: u32, cap: u32, sweep: f32, merge_distance: f32 }
 @group(0) @binding(4) var<storage, read> fast: array<u32>;
 @group(0) @binding(5) var<storage, read_write> partner: array<i32>;
 
-// min over tau in [-T, 0] of |dx + tau dv| (coalesce.py's swept_distance)
-fn swept_distance(dx: vec3<f32>, dv: vec3<f32>, T: f32) -> f32 {
-    let vv = dot(dv, dv);
-    var tau = 0.0;
-    if (T > 0.0 && vv > 0.0) { tau = clamp(-dot(dx, dv) / vv, -T, 0.0); }
-    return length(dx + tau * dv);
-}
+//! include lib_sweep.wgsl
 
 @compute @workgroup_size(64, 1, 1)
 fn main(@builtin(global_invocation_id) g: vec3<u32>) {

@@ -40,13 +40,7 @@ const FAST: f32 = 1.0;      // (coalesce.py's FAST: a path longer than FAST a_i 
 
 fn wrap(x: i32, d: i32) -> i32 { return ((x % d) + d) % d; }
 
-// min over tau in [-T, 0] of |dx + tau dv| (coalesce.py's swept_distance)
-fn swept_distance(dx: vec3<f32>, dv: vec3<f32>, T: f32) -> f32 {
-    let vv = dot(dv, dv);
-    var tau = 0.0;
-    if (T > 0.0 && vv > 0.0) { tau = clamp(-dot(dx, dv) / vv, -T, 0.0); }
-    return length(dx + tau * dv);
-}
+//! include lib_sweep.wgsl
 
 @compute @workgroup_size(64, 1, 1)
 fn main(@builtin(global_invocation_id) g: vec3<u32>) {

@@ -34,16 +34,7 @@ const PI: f32 = 3.141592653589793;
 //! include lib_shape.wgsl
 //! include lib_surface.wgsl
 
-fn bv3(b: i32, o: i32) -> vec3<f32> {
-    let k = 40 * b + o;
-    return vec3<f32>(bodies[k], bodies[k + 1], bodies[k + 2]);
-}
-fn rot_mul(b: i32, v: vec3<f32>) -> vec3<f32> {
-    let k = 40 * b + 22;
-    return vec3<f32>(bodies[k] * v.x + bodies[k + 1] * v.y + bodies[k + 2] * v.z,
-                     bodies[k + 3] * v.x + bodies[k + 4] * v.y + bodies[k + 5] * v.z,
-                     bodies[k + 6] * v.x + bodies[k + 7] * v.y + bodies[k + 8] * v.z);
-}
+//! include lib_bodies.wgsl
 fn wv3(w: u32, o: u32) -> vec3<f32> {
     let k = 32u * w + o;
     return vec3<f32>(wipers[k], wipers[k + 1u], wipers[k + 2u]);
@@ -83,7 +74,7 @@ fn push(i: u32, x: vec3<f32>, b: i32, w: u32) -> bool {
     let psi = phi0 + wrap(atan2(dot(ra, e2), dot(ra, e1)) - phi0);
     let k = 24u * i;
     let m = slots[k + 15u];
-    let a = shape_contact_radius(m, p.rho, bodies[40 * b + 15], bodies[40 * b + 16],
+    let a = shape_contact_radius(m, p.rho, bf(b, 15), bf(b, 16),
                                  p.radius_law, p.paper_k);
     let lead = min(a, 0.02) / rho;                     // ahead of the blade by a contact radius
     if (s * (psi - phi0) < -lead || s * (psi - phi1) >= lead) { return false; }
