@@ -262,6 +262,7 @@ class WipeStage:
     def __init__(self, params, wipers: list):
         self.params, self.wipers = params, wipers
         self._arrays = None            # (wipers' count, device) -> the kernel's arrays
+        self._dtype = np.dtype(WipeMotion.numpy_dtype())
 
     def reset(self):
         pass
@@ -272,7 +273,6 @@ class WipeStage:
             ws = wp.array([bw.struct for bw in self.wipers], dtype=WipeParams, device=device)
             motion = wp.zeros(len(self.wipers), dtype=WipeMotion, device=device)
             self._arrays = (key, ws, motion)
-            self._dtype = np.dtype(WipeMotion.numpy_dtype())
         return self._arrays[1:]
 
     def motion(self, t: float, dt: float):
@@ -280,8 +280,6 @@ class WipeStage:
         array), or None where no blade moves."""
         if not self.wipers:
             return None
-        if getattr(self, "_dtype", None) is None:
-            self._dtype = np.dtype(WipeMotion.numpy_dtype())
         mo = np.zeros(len(self.wipers), dtype=self._dtype)
         for k, bw in enumerate(self.wipers):
             phi0, phi1 = wiper_angle(bw.wiper, t), wiper_angle(bw.wiper, t + dt)

@@ -119,6 +119,15 @@ PANE_TILT, PANE_SIZE, PANE_CENTRE = 78.0, 0.3, (0.0, 0.17, 0.0)
 WINDSHIELD_RAKE, WINDSHIELD_CENTRE, DRIVE = -30.0, (0.0, 1.1, 0.0), 25.0
 
 
+#: a car's glass: water beads on it at 60 degrees, pinned until the air or a blade moves it
+CAR_GLASS = {"contact_angle": 60.0, "advancing_angle": 75.0, "receding_angle": 40.0,
+             "mu_kinetic": 0.05, "mu_static": 0.3, "pinning": 1.0, "beta": 40.0}
+#: the car scenes' surface settings: trails (their many tiny drops kept in check by spacing
+#: and the film), merging every second step
+CAR_SURFACE = {"trail_subdivision": 1, "coalesce_every": 2, "trail_spacing": 15.0,
+               "film_age": 0.5}
+
+
 def _windshield(seconds: float = 3.0, fps: float = 30.0, resolution: int = 512) -> dict:
     """Driving at 25 m/s (90 km/h) through rain with two wipers going: a car's windshield,
     in the car's frame (the air and the rain come at it at the car's speed; the drops feel
@@ -139,8 +148,7 @@ def _windshield(seconds: float = 3.0, fps: float = 30.0, resolution: int = 512) 
                        "driver's seat",
         "simulation": {"fps": fps, "substeps": 17, "frames": frames, "seed": 5,
                        "capacity": 60000,
-                       "surface": {"trail_subdivision": 1, "coalesce_every": 2,
-                                   "trail_spacing": 15.0, "film_age": 0.5}},
+                       "surface": dict(CAR_SURFACE)},
         "environment": {"wind": [0.0, 0.0, DRIVE], "boundary_layer": 0.02, "lift_ratio": 1.0,
                         "kill_plane": 0.3},
         "maps": {"elongation": 1.6},          # drops running up the glass drawn long
@@ -148,9 +156,7 @@ def _windshield(seconds: float = 3.0, fps: float = 30.0, resolution: int = 512) 
             {"name": "windshield", "mesh": "builtin:windshield", "resolution": resolution,
              "rotate": [WINDSHIELD_RAKE, 0, 0], "translate": list(WINDSHIELD_CENTRE),
              "look": "glass",
-             "material": {"contact_angle": 60.0, "advancing_angle": 75.0,
-                          "receding_angle": 40.0, "mu_kinetic": 0.05, "mu_static": 0.3,
-                          "pinning": 1.0, "beta": 40.0}},
+             "material": dict(CAR_GLASS)},
             # (the hood in front, and on under the glass as the dashboard, where no rain gets)
             {"name": "hood", "mesh": "builtin:plane", "scale": [1.8, 1.0, 2.4],
              "resolution": max(resolution // 4, 64), "rotate": [-4.0, 0, 0],
@@ -185,8 +191,7 @@ def _side_window(seconds: float = 3.0, fps: float = 30.0, resolution: int = 512,
                        "the glass",
         "simulation": {"fps": fps, "substeps": 17, "frames": frames, "seed": 7,
                        "capacity": 40000,
-                       "surface": {"trail_subdivision": 1, "coalesce_every": 2,
-                                   "trail_spacing": 15.0, "film_age": 0.5}},
+                       "surface": dict(CAR_SURFACE)},
         "environment": {"wind": [crosswind, 0.0, DRIVE], "boundary_layer": 0.04,
                         "lift_ratio": 1.0, "kill_plane": 0.3},
         "maps": {"elongation": 1.6},
@@ -195,9 +200,7 @@ def _side_window(seconds: float = 3.0, fps: float = 30.0, resolution: int = 512,
             {"name": "side-window", "mesh": "builtin:plane", "scale": [0.45, 1.0, 0.9],
              "resolution": resolution, "rotate": [0, 0, 90.0 - SIDE_WINDOW_LEAN],
              "translate": [cx, cy, cz], "look": "glass",
-             "material": {"contact_angle": 60.0, "advancing_angle": 75.0,
-                          "receding_angle": 40.0, "mu_kinetic": 0.05, "mu_static": 0.3,
-                          "pinning": 1.0, "beta": 40.0}}],
+             "material": dict(CAR_GLASS)}],
         "emitters": [{"type": "rain", "intensity": 60.0, "height": cy + 0.6,
                       "size": [0.5, 1.0], "center": [cx, cz], "d_min": 1.0e-3,
                       "d_max": 4.5e-3, "aim": "upwind"}],

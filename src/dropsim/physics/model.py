@@ -304,8 +304,7 @@ def heat_at(bs: BodyState, body: int, uv: wp.vec2) -> float:
 @wp.func
 def flow_at(bs: BodyState, body: int, uv: wp.vec2) -> wp.vec3:
     """The air over a body's surface at uv per unit free-stream speed (object frame) from its
-    flow texture's nearest texel; (0, 0, 0) with a zero length for no texture is not told
-    apart here: check bs.flow_off[body] >= 0 first."""
+    flow texture's nearest texel; only for a body that has one (bs.flow_off[body] >= 0)."""
     o = bs.flow_off[body]
     R = bs.flow_res[body]
     i = wp.clamp(int(uv[0] * float(R)), 0, R - 1)

@@ -70,12 +70,15 @@ def air_drag(x: wp.vec3, v: wp.vec3, a: float, body: int, n: wp.vec3, bs: BodySt
     layer. With a flow texture the air over the surface at uv is the texture's (per unit
     free-stream speed, in the body's frame, relative to its surface) times the free stream's
     speed there, |wind - w x x|."""
-    free = bs.wind[body] - vs
-    rel = free - wp.cross(bs.omega[body], x) - v
+    free = wp.vec3(0.0)
+    rel = wp.vec3(0.0)
     if bs.flow_off[body] >= 0:
         u = wp.length(bs.wind[body] - wp.cross(bs.omega[body], x))
         free = u * flow_at(bs, body, uv) - vs
         rel = free - v
+    else:
+        free = bs.wind[body] - vs
+        rel = free - wp.cross(bs.omega[body], x) - v
     return wp_wind_drag(a, bs.theta[body], bs.sin_theta[body], bs.cos_theta[body], n,
                         free, rel, sp.rho_air, sp.cd, sp.boundary_layer)
 

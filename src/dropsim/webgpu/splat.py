@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry.atlas import pinv_jacobian
 from ..maps.splat import erf_table
 from ..physics.pool import FREE, SURFACE
 from .engine import engine as default_engine, line_groups
@@ -23,12 +24,13 @@ __all__ = ["GpuSplat", "pack_drops", "splat_tables", "DROP_WORDS"]
 DROP_WORDS = 8
 
 
-def pack_drops(pool, n: int, jacobian=None, face_offset: int = 0) -> np.ndarray:
+def pack_drops(pool, n: int, pinv=None, face_offset: int = 0) -> np.ndarray:
     """(n, 8) float32 of the first ``n`` slots of a pool (or a snapshot's pool): phase, face,
     id (their int32 bits), u, v, mass (kg, rounded to float32 as the Warp kernels round it),
-    and, with the body's ``jacobian`` (F, 3, 2) (its faces from ``face_offset``), the velocity
-    of those on it in their face's uv (the least-squares J^+ v; J times it is v along the
-    surface), for the stretched footprints."""
+    and, with the body's Jacobians' pseudo-inverses ``pinv`` (F, 2, 3)
+    (:func:`~dropsim.geometry.atlas.pinv_jacobian`; its faces from ``face_offset``), the
+    velocity of those on it in their face's uv, J^+ v (J times it is v along the surface),
+    for the stretched footprints."""
     s = pool.struct
     out = np.zeros((n, DROP_WORDS), np.float32)
     iv = out.view(np.int32)
@@ -37,17 +39,11 @@ def pack_drops(pool, n: int, jacobian=None, face_offset: int = 0) -> np.ndarray:
     iv[:, 2] = s.id.numpy()[:n]
     out[:, 3:5] = s.uv.numpy()[:n]
     out[:, 5] = s.mass.numpy()[:n].astype(np.float32)
-    if jacobian is not None:
+    if pinv is not None:
         f = iv[:, 1] - face_offset
-        on = (iv[:, 0] == SURFACE) & (f >= 0) & (f < len(jacobian))
-        J = np.asarray(jacobian, np.float64)[f[on]]
+        on = (iv[:, 0] == SURFACE) & (f >= 0) & (f < len(pinv))
         v = s.velocity.numpy()[:n][on].astype(np.float64)
-        JtJ = np.einsum("nki,nkj->nij", J, J)
-        rhs = np.einsum("nki,nk->ni", J, v)
-        ok = np.abs(np.linalg.det(JtJ)) > 0
-        w = np.zeros((len(J), 2))
-        w[ok] = np.linalg.solve(JtJ[ok], rhs[ok][..., None])[..., 0]
-        out[on, 6:8] = w
+        out[on, 6:8] = np.einsum("nij,nj->ni", pinv[f[on]], v)
     return out
 
 
@@ -90,7 +86,9 @@ class GpuSplat:
         self.shape = (float(shape.rho), float(shape.cap_factor), float(shape.sin_theta),
                       float(shape.cos_theta), int(shape.radius_law), float(shape.paper_k))
         self.stretch = (float(shape.stretch), float(shape.ca_speed))
-        self.jacobian = a.jacobian if shape.stretch > 0 else None
+        # (the uv velocity of a stretched footprint's drop: J^+ v, the pseudo-inverses once)
+        self.pinv = pinv_jacobian(np.asarray(a.jacobian, np.float64)) if shape.stretch > 0 \
+            else None
         self.profile = int(profile)
         self.u_clear = e.uniform(2 * R * R, 0, 0, 0)
         self.last = np.zeros((0, DROP_WORDS), np.float32)     # the slots at the last paint
@@ -107,7 +105,7 @@ class GpuSplat:
         e = self.engine
         n = min(max(int(pool.high_water()), self.n), self.capacity)
         self.n = int(pool.high_water())
-        self.now = pack_drops(pool, n, self.jacobian, self.face_offset)
+        self.now = pack_drops(pool, n, self.pinv, self.face_offset)
         before = np.zeros_like(self.now)
         k = min(len(self.last), n)
         before[:k] = self.last[:k]

@@ -113,16 +113,15 @@ fn frame_accel(x: vec3<f32>, v: vec3<f32>, n: vec3<f32>, b: i32) -> vec3<f32> {
 // its own deformation (vs)
 fn air_drag(x: vec3<f32>, v: vec3<f32>, a: f32, b: i32, n: vec3<f32>, vs: vec3<f32>,
             q: vec2<f32>) -> vec3<f32> {
-    var free = bv3(b, 3) - vs;
-    var rel = free - cross(bv3(b, 6), x) - v;
     // (a flow texture: the air over the surface per unit free-stream speed; physics/surface.py)
     let t = flow_texel(b, q);
     if (t >= 0) {
         let u = length(bv3(b, 3) - cross(bv3(b, 6), x));
-        free = u * vec3<f32>(heat[t], heat[t + 1], heat[t + 2]) - vs;
-        rel = free - v;
+        let free = u * vec3<f32>(heat[t], heat[t + 1], heat[t + 2]) - vs;
+        return wind_drag(a, b, n, free, free - v);
     }
-    return wind_drag(a, b, n, free, rel);
+    let free = bv3(b, 3) - vs;
+    return wind_drag(a, b, n, free, free - cross(bv3(b, 6), x) - v);
 }
 // a deforming surface's own velocity (o = 0) or acceleration (o = 4) at barycentrics l of
 // face f (zero on a rigid body)
