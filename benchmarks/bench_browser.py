@@ -2,12 +2,12 @@
 chromium finds), beside the Python WebGPU engine (wgpu: lavapipe here) and the Warp engine
 (CPU) in the same run: surface steps a second for 10k, 100k and 1M droplets resting and
 sliding on the bunny (1/60 s steps, the whole step of the page: emission, the air stage,
-the surface step and its events), and frames a second of the page's frame (one step and a
+the surface step and its events; then the same with coalescence, the page's default), and frames a second of the page's frame (one step and a
 readback of every droplet, as `dropsim view --client` draws them).
 
     python benchmarks/bench_browser.py [--sizes 10000,100000,1000000] [--out FILE]
 
-The maps (512^2 to 2048^2) are not in the page's engine yet, so no row has them.
+The page paints maps (`paint()`), but no row times them yet.
 """
 
 from __future__ import annotations
@@ -35,9 +35,10 @@ import * as D from "/js/dropsim.js";
 window.D = D;
 window.ready = true;
 </script></body></html>"""
-RUN = """async ([n, steps, frames]) => {
+RUN = """async ([n, steps, frames, merge]) => {
     const body = await D.loadBody('/data/bunny.web.glb');
-    const sim = await D.createSimulation(body, {capacity: n, material: {pinning: 0.2}});
+    const sim = await D.createSimulation(body, {capacity: n, material: {pinning: 0.2},
+                                                surface: {coalescence: merge}});
     const c = body.tables.corners, F = body.faces;
     let seed = 12345;
     const rnd = () => ((seed = (seed * 1664525 + 1013904223) >>> 0) / 4294967296);
@@ -65,7 +66,8 @@ RUN = """async ([n, steps, frames]) => {
     const info = sim.device.adapterInfo || {};
     const budget = await sim.massBudget();
     sim.device.destroy();
-    return {step_s, frame_s, on_surface: budget.surface > 0, adapter: info.description || info.vendor || ''};
+    return {step_s, frame_s, on_surface: budget.surface > 0, merged: budget.merged,
+            adapter: info.description || info.vendor || ''};
 }"""
 
 
@@ -126,13 +128,13 @@ def python_rows(atlas, n, steps):
     sp = sc.surface.params.get(m_, c_, 1 / 60)
     gpu.step(sp, m_.body_structs, st)                       # (compile, upload)
     vals = [int(getattr(sp, k)) if k in _INTS else float(getattr(sp, k)) for k in _STEP]
-    u = e.uniform(*vals, int(n), 0, 0, 0)
-    bodies = e.buffer(SurfaceStep.bodies(m_.body_structs))
+    u = e.uniform(*vals, int(n), float(sp.boundary_layer), float(sp.lift_ratio), 0)
+    bodies = e.buffer(gpu.bodies(m_.body_structs))
     e.read(gpu.outs, np.float32, (1, 8))
     t = time.perf_counter()
-    for _ in range(steps):
+    for _ in range(steps):                 # (SurfaceStep.step's dispatch, without its readback)
         e.run("surface", line_groups(n), u, gpu.corners, gpu.faces, gpu.hes, bodies, gpu.slots,
-              gpu.outs)
+              gpu.outs, gpu.motion, gpu.heat)
         e.flush()
     e.read(gpu.outs, np.float32, (1, 8))                     # (waits for the GPU)
     out["wgpu"] = (time.perf_counter() - t) / steps
@@ -176,12 +178,15 @@ def main():
             for n in sizes:
                 steps = a.steps or max(2, min(50, 2_000_000 // n))
                 frames = 0 if n > 200_000 else max(2, steps // 2)
-                r = page.evaluate(RUN, [n, steps, frames])
+                r = page.evaluate(RUN, [n, steps, frames, False])
+                rm = page.evaluate(RUN, [n, max(2, steps // 2), 0, True])
                 py = python_rows(atlas, n, steps)
                 base = py["warp_cpu"]
                 rows.append({"droplets": n, "steps": steps,
                              "page_step_ms": 1e3 * r["step_s"],
                              "page_steps_per_s": 1 / r["step_s"],
+                             "page_merging_step_ms": 1e3 * rm["step_s"],
+                             "page_merges": rm["merged"],
                              "page_frames_per_s": (1 / r["frame_s"]) if r["frame_s"] else None,
                              "wgpu_step_ms": 1e3 * py["wgpu"],
                              "warp_cpu_step_ms": 1e3 * base,
@@ -193,15 +198,17 @@ def main():
         srv.shutdown()
     shown = [{k: (float(f"{v:.3g}") if isinstance(v, float) else v) for k, v in r.items()}
              for r in rows]
-    print_table(shown, ["droplets", "page_step_ms", "page_steps_per_s", "page_frames_per_s",
+    print_table(shown, ["droplets", "page_step_ms", "page_steps_per_s", "page_merging_step_ms",
+                       "page_frames_per_s",
                        "wgpu_step_ms", "warp_cpu_step_ms", "page_vs_warp_cpu",
                        "wgpu_vs_warp_cpu"])
     print(f"page adapter: {rows[0]['page_adapter'] or 'unnamed'}; wgpu adapter: "
           f"{rows[0]['wgpu_adapter']}; yardstick {yard * 1e3:.1f} ms")
     write_json(a.out, {"benchmark": "browser", "yardstick_s": yard, "rows": rows,
-                       "maps": "not in the page's engine yet",
+                       "maps": "not timed",
                        "what": "page: a whole step of dropsim-web (emit, air, surface and "
-                               "their events); wgpu: surface.wgsl alone via the Python engine; "
+                               "their events), coalescence off; page_merging: the same with "
+                               "coalescence every step (the page's default); wgpu: surface.wgsl alone via the Python engine; "
                                "warp_cpu: Scene.step on the CPU (surface, no coalescence)"})
 
 

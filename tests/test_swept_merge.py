@@ -233,8 +233,8 @@ def _rain_on_a_plate(dev, seed, n=400):
 
 def test_rain_at_speed_merges_the_same_on_both_engines_and_keeps_the_water():
     """400 drops, half of them running at 2-30 m/s, two seeds: the Warp engine (a BVH of the
-    fast drops' paths, sleepers skipping) and the WebGPU engine (every drop checked against
-    the list of fast ones) merge the same drops; the mass budget is exact; with the sweep
+    fast drops' paths, sleepers skipping) and the WebGPU engine (a grid of the fast drops'
+    boxes) merge the same drops; the mass budget is exact; with the sweep
     more drops merge than without it would (checked on the Warp engine)."""
     for seed in (1, 2):
         a = _rain_on_a_plate("cpu", seed)
@@ -274,6 +274,8 @@ def test_with_a_search_every_fourth_step_the_sweep_covers_all_four(dev):
 def _searched(sc, dt, steps):
     """Run ``steps`` steps of ``dt``, capturing each search: the points, contact radii, groups,
     velocities and ages it saw, and the partners it chose (claims counted)."""
+    if sc.engine == "wgpu":
+        return _searched_wgpu(sc, dt, steps)
     co = sc.coalescer
     seen = []
     run = co.run
@@ -289,6 +291,36 @@ def _searched(sc, dt, steps):
     for _ in range(steps):
         sc.step(dt)
     co.run = run
+    return seen
+
+
+def _searched_wgpu(sc, dt, steps):
+    """:func:`_searched` on the WebGPU engine (webgpu/coalesce.py's Coalesce.run: the slots
+    as uploaded, its points and groups, the partners with claims)."""
+    from dropsim.webgpu.coalesce import Coalesce
+
+    seen = []
+    run = Coalesce.run
+
+    def spy(self, sp, bs, params):
+        n = self.s.n
+        st = self.s.read_slots(n)
+        vel, age = st["velocity"].astype(float), st["age"].astype(float)
+        out = run(self, sp, bs, params)
+        e = self.engine
+        pts = e.read(self.points, np.float32, (self.s.capacity, 4))[:n].astype(float)
+        seen.append(dict(x=pts[:, :3], a=pts[:, 3], g=e.read(self.groups, np.int32,
+                                                               (self.s.capacity,))[:n].copy(),
+                         v=vel, age=age, chosen=out["partner"].copy(),
+                         T=sp.dt * params.coalesce_every, md=params.merge_distance))
+        return out
+
+    Coalesce.run = spy
+    try:
+        for _ in range(steps):
+            sc.step(dt)
+    finally:
+        Coalesce.run = run
     return seen
 
 
@@ -309,23 +341,31 @@ def _met(s):
     return np.where(ok, met, np.inf)
 
 
+@pytest.mark.parametrize("dev", ENGINES)
 @pytest.mark.parametrize("dt, vmax, mass", [(1 / 60, 30.0, 2e-6), (1 / 240, 5.0, 5e-7),
-                                            (1 / 30, 1.0, 1e-5)])
-def test_every_pair_that_met_is_found_whatever_its_speeds(dt, vmax, mass):
+                                            (1 / 30, 1.0, 1e-5), (1 / 60, -30.0, 0.0)])
+def test_every_pair_that_met_is_found_whatever_its_speeds(dev, dt, vmax, mass):
     """The search against brute force (every pair's least distance in numpy, float64), on
     400 drops of a fixed mass on a 0.6 m plate, a third at rest, the others at up to vmax in random directions
     (so that some drops are fast, in the BVH, and some slow, searching farther), over three
-    steps of dt. Sound: every merge is of a pair that came within the merge distance (2 % of
-    margin for float32). Complete: a pair that met, where neither met any other drop (2 %
-    margin), merges, whether it was found from both sides or one."""
+    steps of dt. The last case mixes sizes (0.2 to 20 mg) and speeds: most drops at up to
+    0.3 m/s, one in twenty at up to 30 m/s (the WebGPU engine's grid of fast drops then has
+    cells as wide as the fastest one's path). Sound: every merge is of a pair that came within
+    the merge distance (2 % of margin for float32). Complete: a pair that met, where neither
+    met any other drop (2 % margin), merges, whether it was found from both sides or one."""
     rng = np.random.default_rng(7)
     n = 400
-    sc, b = _plate("cpu", capacity=2 * n, size=0.6,
+    sc, b = _plate(dev, capacity=2 * n, size=0.6,
                    material=Material(contact_angle=80.0, pinning=0.05, mu_static=0.02,
                                      mu_kinetic=0.01, beta=1.0))
     uv = rng.uniform(0.05, 0.95, (n, 2))
     ang = rng.uniform(0, 2 * np.pi, n)
-    speed = np.where(np.arange(n) % 3 == 0, 0.0, rng.uniform(0.0, vmax, n))
+    if vmax < 0:                                  # (the mixed case)
+        mass = rng.uniform(2e-7, 2e-5, n)
+        speed = np.where(np.arange(n) % 20 == 1, rng.uniform(0.0, -vmax, n),
+                         rng.uniform(0.0, 0.3, n))
+    else:
+        speed = np.where(np.arange(n) % 3 == 0, 0.0, rng.uniform(0.0, vmax, n))
     sc.add_droplets(b, uv, mass)
     # (velocities set in the pool: add_droplets takes one for all)
     sc.pool.velocity.numpy()[:n] = np.c_[speed * np.cos(ang), np.zeros(n), speed * np.sin(ang)]
@@ -348,8 +388,9 @@ def test_every_pair_that_met_is_found_whatever_its_speeds(dt, vmax, mass):
             if i < j and far[i].sum() == 1 and far[j].sum() == 1:
                 lonely += 1
                 assert c[i] == j and c[j] == i, (i, j, met[i, j], reach[i, j], c[i], c[j])
-    # (found 50 / 12 / 41 merges, 31 / 11 / 38 of them lonely pairs, 323 / 755 / 671 fast
-    # drops over the three searches of the three cases when written)
+    # (found 50 / 12 / 41 / 25 merges, 31 / 11 / 38 / 22 of them lonely pairs, 323 / 755 /
+    # 671 / 593 fast drops over the three searches of the four cases when written, the same
+    # on both engines)
     assert found >= 5 and lonely >= 5 and fast >= 50, (found, lonely, fast)
 
 

@@ -260,7 +260,7 @@ def _scene(atlas, rotate, material, surface=None, device="wgpu"):
     from dropsim.params import Material, SurfaceParams
     from dropsim.scene import Scene
 
-    sp = SurfaceParams(coalescence=False, **(surface or {}))
+    sp = SurfaceParams(**{"coalescence": False, **(surface or {})})
     sc = Scene(capacity=4096, seed=1, params=sp, device=device)
     b = sc.add_body(atlas, transform=rigid((0.0, 0.0, 0.0), rotate),
                     material=Material(**material))
@@ -319,8 +319,8 @@ def test_the_pages_engine_is_the_python_webgpu_engine(page, site, case):
     faces, uv, mass = _droplets(atlas, 400, 3)
     sc, b = _scene(atlas, rotate, material, surface)
     sc.add_droplets_on_faces(b, faces, uv, mass)
-    opts = {"rotate": list(rotate), "material": material, "surface": surface,
-            "capacity": 1024}
+    opts = {"rotate": list(rotate), "material": material,
+            "surface": {"coalescence": False, **surface}, "capacity": 1024}
     r = _run_page(page, f"/body/{name}", opts, faces, uv, mass, steps)
     start = np.array(r["start"]["position"])
     np.testing.assert_allclose(start, sc.pool.position.numpy()[:400], atol=1e-6)
@@ -374,7 +374,7 @@ def test_drops_cross_the_bunnys_seams_in_the_page_without_a_jump(page, site):
              for f, (a, b), m in zip(faces, uv, mass)]
     r = page.evaluate("""async ([url, drops]) => {
         const sim = await D.createSimulation(await D.loadBody(url),
-            {material: {pinning: 0}});
+            {material: {pinning: 0}, surface: {coalescence: false}});
         sim.addDroplets(drops);
         sim.flush();
         const frames = [];
@@ -631,7 +631,8 @@ def test_drops_thrown_at_the_bunny_land_where_the_python_engine_lands_them(page,
              for a, b, c in zip(x, v, m)]
     r = page.evaluate("""async ([url, drops]) => {
         const sim = await D.createSimulation(await D.loadBody(url),
-            {capacity: 1024, dt: 1 / 240, material: {pinning: 0.5, beta: 1000}});
+            {capacity: 1024, dt: 1 / 240, material: {pinning: 0.5, beta: 1000},
+             surface: {coalescence: false}});
         sim.addAirDroplets(drops);
         for (let k = 0; k < 24; k++) sim.step();
         return {d: await sim.readDroplets(), b: await sim.massBudget()};
@@ -712,6 +713,8 @@ def test_the_client_mode_serves_the_scene_for_the_page_and_only_its_files():
         st, body = _get(c.url + "scene.json")
         scene = json.loads(body)
         assert st == 200 and scene["surface"]["trail_subdivision"] == 0
+        assert scene["surface"]["coalescence"] is True           # (the page merges drops)
+        assert not any("coalescence" in n for n in c.server.notes), c.server.notes
         assert scene["rain"] and scene["rain"][0]["intensity"] == 10.0
         assert "stop" not in scene["rain"][0]                  # (endless: the default)
         st, glb = _get(c.url + "body.web.glb")
@@ -752,11 +755,15 @@ def test_view_client_simulates_rain_in_the_page_and_says_so(page, site):
                          "dt: dropsimClient.sim.dt, errors: dropsimClient.errors})")
         assert st["errors"] == [] and st["steps"] > 10
         assert abs(st["t"] - st["steps"] * st["dt"]) < 1e-6       # fixed steps
-        shot = np.asarray(Image.open(io.BytesIO(pg.screenshot())).convert("RGB"))[:, :600]
         bg = np.array([0x1b, 0x1f, 0x24])
+        for _ in range(20):              # drops drawn on and around it, as the rain goes on
+            shot = np.asarray(Image.open(io.BytesIO(pg.screenshot())).convert("RGB"))[:, :600]
+            bluish = (shot[..., 2].astype(int) - shot[..., 0] > 25) & (shot[..., 2] > 120)
+            if bluish.sum() > 20:
+                break
+            pg.wait_for_timeout(500)
         assert (np.abs(shot.astype(int) - bg).sum(-1) > 40).mean() > 0.1   # the model is there
-        bluish = (shot[..., 2].astype(int) - shot[..., 0] > 25) & (shot[..., 2] > 120)
-        assert bluish.sum() > 20                                  # drops drawn on and around it
+        assert bluish.sum() > 20
         pg.eval_on_selector("input[data-control='tilt x (deg)']",
                             "(e) => { e.value = 30; e.dispatchEvent(new Event('input')); }")
         assert pg.evaluate("() => dropsimClient.sim.tilt") == [30, 0]
@@ -1304,4 +1311,91 @@ def test_a_wiper_in_the_page_is_the_python_webgpu_engines(page, site, case):
     bud, mb = r["budget"], sc.mass_budget()
     assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"], bud
     assert abs(mb["total"] - mb["added"]) <= 1e-9 * mb["added"], mb
+    assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["tilted plate, swept", "bunny, every 2nd step, not swept",
+                                  "steep plate, fast drops"])
+def test_drops_merge_in_the_page_as_in_the_python_webgpu_engine(page, site, case):
+    """Coalescence in the page (coalesce_*.wgsl, the grid and the page's own
+    coalesce_setup.wgsl and coalesce_free.wgsl, nothing read back) against Scene(device="wgpu")
+    on crowded drops: after the first search the same slots are merged away (float32 on two
+    drivers: at most 1 % of the pairs near the merge distance may go the other way) and each
+    keeper holds the same mass (float32 sums: 1e-6) at the same place (1e-5 m); after 12
+    steps the merge counts agree within 3 %, both budgets are exact and the merged-away slots
+    are back on the free stack (new drops fill them)."""
+    from dropsim.io.web import write_web_body
+    from dropsim.physics.pool import EV_MERGED, FREE, SURFACE
+
+    url, bodies = site
+    if case.startswith("bunny"):
+        atlas, rotate = _body("bunny", 64), (0.0, 0.0, 0.0)
+        surface = {"coalescence": True, "coalesce_every": 2, "swept_merge": False}
+        material = {"pinning": 0.0}
+        faces, uv, mass = _droplets(atlas, 1500, 21, 1e-6, 3e-5)
+    else:
+        atlas = _body("plane", 64)
+        rotate = (30.0, 0.0, 12.0) if case.startswith("tilted") else (75.0, 0.0, 5.0)
+        surface = {"coalescence": True}
+        material = ({"pinning": 0.3, "mu_kinetic": 0.05} if case.startswith("tilted") else
+                    {"pinning": 0.0, "mu_kinetic": 0.0, "contact_angle": 100.0})
+        rng = np.random.default_rng(22)
+        uv = rng.uniform(0.45, 0.55, (600, 2))
+        mass = rng.uniform(2e-7, 4e-5, 600)
+        faces = None
+    sc, b = _scene(atlas, rotate, material, surface)
+    if faces is None:
+        slots = sc.add_droplets(b, uv, mass)
+        faces = sc.pool.face.numpy()[slots].copy()
+        uv = sc.pool.uv.numpy()[slots].astype(float)
+    else:
+        sc.add_droplets_on_faces(b, faces, uv, mass)
+    n = len(mass)
+    name = write_web_body(atlas, bodies, "merge-" + case.split(",")[0].replace(" ", "-")).name
+    drops = [{"uv": [float(a), float(c)], "mass": float(m), "face": int(f)}
+             for f, (a, c), m in zip(faces, uv, mass)]
+    r = page.evaluate("""async ([url, drops, opts]) => {
+        const sim = await D.createSimulation(await D.loadBody(url), {capacity: 4096, ...opts});
+        sim.addDroplets(drops);
+        sim.step();
+        const first = {end: await sim.readDroplets(), budget: await sim.massBudget()};
+        for (let k = 1; k < 12; k++) sim.step();
+        const late = {end: await sim.readDroplets(), budget: await sim.massBudget()};
+        sim.addDroplets(drops.slice(0, 50));
+        sim.flush();
+        return {first, late, refill: await sim.massBudget()};
+    }""", [f"/body/{name}", drops, {"rotate": list(rotate), "material": material,
+                                    "surface": surface}])
+    sc.step(1 / 60)
+    pool = sc.pool
+    gone_py = pool.phase.numpy()[:n] == FREE
+    first = r["first"]["end"]
+    gone_web = np.array(first["phase"][:n]) == FREE
+    merged_py = int(pool.events.numpy()[EV_MERGED])
+    assert merged_py >= 20, merged_py
+    assert r["first"]["budget"]["merged"] == gone_web.sum() > 0
+    assert (gone_py != gone_web).sum() <= 0.01 * n + 1, (gone_py.sum(), gone_web.sum())
+    keep = (pool.phase.numpy()[:n] == SURFACE) & (np.array(first["phase"][:n]) == SURFACE)
+    m_web, m_py = np.array(first["mass"][:n]), pool.mass.numpy()[:n]
+    close = np.abs(m_web[keep] - m_py[keep]) <= 1e-6 * m_py[keep]
+    assert close.mean() >= 0.98, close.mean()
+    grew = keep & (m_py > mass * (1 + 1e-6))              # the keepers of a merge
+    assert grew.sum() >= 10
+    d = np.linalg.norm(np.array(first["position"])[:n] - pool.position.numpy()[:n], axis=1)
+    assert np.quantile(d[grew], 0.98) <= 1e-5, np.sort(d[grew])[-5:]
+    for _ in range(11):
+        sc.step(1 / 60)
+    late = r["late"]["budget"]
+    merged_py = int(pool.events.numpy()[EV_MERGED])
+    assert abs(late["merged"] - merged_py) <= 0.03 * merged_py + 1, (late["merged"], merged_py)
+    for bud in (r["first"]["budget"], late, r["refill"]):
+        assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"], bud
+    mb = sc.mass_budget()
+    assert abs(mb["total"] - mb["added"]) <= 1e-9 * mb["added"]
+    # every slot merged away is on the free stack: 50 new drops take freed slots, not new ones
+    assert late["free_slots"] >= late["merged"] >= 50
+    assert r["refill"]["high_water"] == late["high_water"]
+    assert r["refill"]["free_slots"] == late["free_slots"] - 50
     assert not page.errors, page.errors

@@ -13,9 +13,16 @@ from ..params import SurfaceParams, choice_code
 from .engine import line_groups
 from .grid import Grid
 
-__all__ = ["Coalesce"]
+__all__ = ["Coalesce", "fast_cell"]
 
 _PAPER = choice_code(SurfaceParams, "radius_law", "paper")
+
+
+def fast_cell(ext) -> np.float32:
+    """The fast grid's cell edge (float32, as coalesce_setup.wgsl computes it in the page):
+    a little wider than ``ext``, the widest box of a surface droplet's path
+    (coalesce_fast.wgsl), so that no box spans more than two cells an axis."""
+    return np.float32(1.02) * np.float32(ext) + np.float32(1e-9)
 
 
 class Coalesce:
@@ -34,6 +41,11 @@ class Coalesce:
         self.merged = e.buffer(size=cap * 4)
         self.a_max = e.buffer(size=4)
         self.fast = e.buffer(size=(cap + 1) * 4)       # [count, slots...]
+        # the fast droplets' box centres in a grid of their own (coalesce_fast.wgsl)
+        self.fast_points = e.buffer(size=cap * 16)
+        self.fast_groups = e.buffer(size=cap * 4)
+        self.ext = e.buffer(size=4)
+        self.fast_grid = Grid(max(4, dim // 2), cap, e)   # (its scan costs less)
         self.claim_met = e.buffer(size=cap * 4)
         self.claim_slot = e.buffer(size=cap * 4)
         self.claimed = e.buffer(size=cap * 4)
@@ -66,8 +78,11 @@ class Coalesce:
         n_fast = 0
         if sweep > 0.0:
             e.clear(self.fast)
-            e.run("coalesce_fast", groups, e.uniform(int(n), sweep, 0, 0), s.slots,
-                  self.points, self.groups, self.fast)
+            e.clear(self.ext)
+            e.run("coalesce_fast", groups,
+                  e.uniform(int(n), sweep, float(params.merge_distance), 0), s.slots,
+                  self.points, self.groups, self.fast, self.fast_points, self.fast_groups,
+                  self.ext)
             n_fast = int(e.read(self.fast, np.uint32, (1,))[0])
         u = e.uniform(int(n), self.grid.dim, cell, float(params.attraction),
                       float(params.merge_distance), interval, float(sp.gamma), float(sp.eta),
@@ -78,9 +93,14 @@ class Coalesce:
         partner = self.partner
         if sweep > 0.0:
             if n_fast > 0:
+                cf = fast_cell(e.read(self.ext, np.float32, (1,))[0])
+                fg = self.fast_grid
+                fg.build(self.fast_points, self.fast_groups, n, float(cf))
                 e.run("coalesce_fast_partners", groups,
-                      e.uniform(int(n), int(s.capacity), sweep, float(params.merge_distance)),
-                      s.slots, self.points, self.groups, self.fast, self.partner)
+                      e.uniform(int(n), int(s.capacity), sweep, float(params.merge_distance),
+                                fg.dim, float(cf), 0, 0),
+                      s.slots, self.points, self.groups, fg.starts, fg.counts, fg.sorted,
+                      self.partner)
             # with the sweep a pair may be found from one side only: claims (always: where
             # they are not needed they change nothing)
             e.clear(self.claim_met)

@@ -1,7 +1,7 @@
 """The neighbour grid on the WebGPU engine: a counting sort of points into the cells of a
-periodic grid, with a work-efficient prefix sum (``scan_block.wgsl``, ``scan_add.wgsl``;
-Blelloch 1990), deterministic whatever order the GPU runs the points in (each cell's points
-in index order). What coalescence and the splat's neighbour queries read: for cell c, the
+periodic grid, with a work-efficient prefix sum (``scan_block.wgsl``, ``scan_add.wgsl``:
+a raking scan of 512-element blocks, two barriers a block), deterministic whatever order the
+GPU runs the points in (each cell's points in index order). What coalescence and the splat's neighbour queries read: for cell c, the
 points ``sorted[starts[c] : starts[c] + counts[c]]``.
 
 Integer atomics only (WGSL has no float atomics): a point's cell and its place in the cell

@@ -41,8 +41,10 @@ export interface Droplets {
 }
 
 export interface MassBudget {
-  surface: number; air: number; evaporated: number; film: number;
-  detached: number; added: number; total: number;
+  surface: number; air: number; evaporated: number; film: number; lost: number;
+  refused: number; pending: number; added: number; total: number;
+  landed: number; detached: number; merged: number; refused_count: number;
+  free_slots: number; high_water: number;
 }
 
 export interface SimulationOptions {

@@ -11,8 +11,10 @@
 // a mass budget kept per slot. The rain's drop sizes, times and places are drawn here on the
 // host (the Marshall-Palmer spectrum of the Python engine's Rain, with a seeded generator of
 // this file's own); the maps of height, coverage and normals (pack_drops.wgsl, splat.wgsl,
-// gutter_fill.wgsl, normals.wgsl). Not yet in the page: coalescence, trails, the maps'
-// liquid bridges and the wetness (the Python engines have them).
+// gutter_fill.wgsl, normals.wgsl); coalescence (attraction and merging, with the swept merge:
+// coalesce_*.wgsl and the neighbour grid's grid_*.wgsl and scan_*.wgsl, as `--device wgpu`
+// runs them, its host's part on the GPU too). Not yet in the page: trails, the maps' liquid
+// bridges and the wetness (the Python engines have them).
 
 import PARAMS from "./params.js";
 
@@ -25,6 +27,10 @@ const LEDGER_WORDS = 8;
 const AIR_BODY_WORDS = 24;
 const INCOMING = 16384;          // most new drops placed in one step (more wait for the next)
 const GROUP = 64;
+const COALESCE_DIM = 64;         // the neighbour grid's cells a side (webgpu/coalesce.py's)
+const FAST_DIM = 32;             // the fast drops' grid's (webgpu/coalesce.py's)
+const SETUP_WORDS = 28;          // coalesce_setup.wgsl's four uniforms
+const SCAN_BLOCK = 512;          // elements a workgroup of scan_block.wgsl scans
 const MAX_GROUPS = 65535;
 // StepParams in the order of surface.wgsl's uniform; the ints are i32
 const STEP = ["dt", "rho", "gamma", "eta", "rho_air", "cd", "radius_law", "paper_k", "seam_mode",
@@ -1112,9 +1118,129 @@ export class Simulation {
       run("wipe_events", g, [B.n, B.slots, B.wipeOuts, B.ledger, B.free, B.counters]);
     }
     pass.end();
+    const sp = this.surface;
+    if (sp.coalescence && this.steps % sp.coalesce_every === 0) this._coalesce(enc, dt);
     q.submit([enc.finish()]);
     this.time += dt;
     this.steps += 1;
+  }
+
+  _coalesceSetup() {
+    if (this._co) return this._co;
+    const d = this.device, U = GPUBufferUsage, C = this.capacity;
+    const storage = (bytes) => d.createBuffer({ size: Math.max(16, bytes),
+      usage: U.STORAGE | U.COPY_DST | U.COPY_SRC });
+    const uni = (bytes) => d.createBuffer({ size: bytes, usage: U.UNIFORM | U.COPY_DST });
+    const grid = (dim) => {          // webgpu/grid.py's Grid, with its scan's levels
+      const cells = dim ** 3, levels = [];
+      for (let n = cells; ; n = Math.ceil(n / SCAN_BLOCK)) {
+        const blocks = Math.ceil(n / SCAN_BLOCK);
+        const u = uni(16);
+        d.queue.writeBuffer(u, 0, new Uint32Array([n, 0, 0, 0]));
+        levels.push({ n, blocks, u, sums: storage(blocks * 4) });
+        if (blocks <= 1) break;
+      }
+      return { dim, cells, levels, u: uni(16), counts: storage(cells * 4),
+        starts: storage(cells * 4), fill: storage(cells * 4), cellOf: storage(C * 4),
+        sorted: storage(C * 4), scattered: storage(C * 4) };
+    };
+    this._co = {
+      points: storage(C * 16), groups: storage(C * 4), partner: storage(2 * C * 4),
+      merged: storage(C * 4), aMax: storage(4), fast: storage((C + 1) * 4),
+      fastPoints: storage(C * 16), fastGroups: storage(C * 4), ext: storage(4),
+      claimMet: storage(C * 4), claimSlot: storage(C * 4), claimed: storage(C * 4),
+      given: storage(SETUP_WORDS * 4), made: storage(SETUP_WORDS * 4),
+      grid: grid(COALESCE_DIM), fastGrid: grid(FAST_DIM),
+      uPoints: uni(16), uPartners: uni(48), uFast: uni(16), uFastPartners: uni(32),
+      uClaim: [0, 1, 2].map(() => uni(16)), uMerge: uni(16),
+    };
+    return this._co;
+  }
+
+  /** Record coalescence (webgpu/coalesce.py's Coalesce.run, with its host's part on the GPU:
+   * the grids' cells from the largest contact radius and the widest path,
+   * coalesce_setup.wgsl; the slots merged away freed, coalesce_free.wgsl) into ``enc`` after
+   * the step's other programs. */
+  _coalesce(enc, dt) {
+    const K = this._coalesceSetup(), B = this.buffers, q = this.device.queue, sp = this.surface;
+    const n = this.bound, C = this.capacity;
+    const interval = dt * sp.coalesce_every, sweep = sp.swept_merge ? interval : 0;
+    const words = (ints, floats) => {
+      const a = new ArrayBuffer(4 * Math.max(ints.length, floats.length));
+      const i = new Int32Array(a), f = new Float32Array(a);
+      ints.forEach((x, k) => { if (x !== null) i[k] = x; });
+      floats.forEach((x, k) => { if (x !== null) f[k] = x; });
+      return a;
+    };
+    const rl = choiceCode("surface", "radius_law", sp.radius_law);
+    const md = sp.merge_distance;
+    q.writeBuffer(K.uPoints, 0, words([n, rl], [null, null, sp.paper_radius_per_mass,
+      this.water.density]));
+    const _ = null, D = COALESCE_DIM, F = FAST_DIM;
+    // (coalesce_setup.wgsl's words: the four uniforms with cells and a_max left 0)
+    q.writeBuffer(K.given, 0, words(
+      [n, D, _, 0, n, D, _, _, _, _, _, _, _, _, C, 0, n, F, _, 0, n, C, _, _, F, _, 0, 0],
+      [_, _, 0, _, _, _, 0, sp.attraction, md, interval, this.water.surface_tension,
+        this.water.viscosity, 0, sweep, _, _, _, _, 0, _, _, _, sweep, md, _, 0]));
+    q.writeBuffer(K.uFast, 0, words([n, _, _, 0], [_, sweep, md]));
+    K.uClaim.forEach((u, mode) => q.writeBuffer(u, 0, new Uint32Array([n, mode, C, 0])));
+    q.writeBuffer(K.uMerge, 0, words([n, choiceCode("surface", "seam_mode", sp.seam_mode),
+      sp.max_walk, 0], []));
+    for (const b of [K.aMax, K.merged, K.fast, K.ext, K.claimMet, K.claimSlot, K.grid.counts,
+      K.grid.fill, K.fastGrid.counts, K.fastGrid.fill]) {
+      enc.clearBuffer(b);
+    }
+    const g = lineGroups(n);
+    let pass;
+    const run = (name, groups, buffers) => {
+      pass.setPipeline(this.programs[name]);
+      pass.setBindGroup(0, this._bind(name, buffers));
+      pass.dispatchWorkgroups(...groups);
+    };
+    const build = (G, points, groups) => {      // (webgpu/grid.py's Grid.build)
+      pass = enc.beginComputePass();
+      run("grid_count", g, [G.u, points, groups, G.counts, G.cellOf]);
+      pass.end();
+      enc.copyBufferToBuffer(G.counts, 0, G.starts, 0, 4 * G.cells);
+      pass = enc.beginComputePass();
+      const data = [G.starts, ...G.levels.slice(0, -1).map((l) => l.sums)];
+      G.levels.forEach((l, k) => run("scan_block", [l.blocks, 1, 1], [l.u, data[k], l.sums]));
+      for (let k = G.levels.length - 2; k >= 0; k--) {
+        const l = G.levels[k];
+        run("scan_add", [l.blocks, 1, 1], [l.u, data[k], l.sums]);
+      }
+      run("grid_scatter", g, [B.n, G.cellOf, G.starts, G.fill, G.scattered]);
+      run("grid_rank", g, [B.n, G.cellOf, G.starts, G.counts, G.scattered, G.sorted]);
+    };
+    pass = enc.beginComputePass();
+    run("coalesce_points", g, [K.uPoints, B.slots, B.faces, B.bodies, K.points, K.groups, K.aMax]);
+    if (sweep > 0) {
+      run("coalesce_fast", g, [K.uFast, B.slots, K.points, K.groups, K.fast, K.fastPoints,
+        K.fastGroups, K.ext]);
+    }
+    run("coalesce_setup", [1, 1, 1], [K.given, K.aMax, K.ext, K.made]);
+    pass.end();
+    enc.copyBufferToBuffer(K.made, 0, K.grid.u, 0, 16);
+    enc.copyBufferToBuffer(K.made, 16, K.uPartners, 0, 48);
+    enc.copyBufferToBuffer(K.made, 64, K.fastGrid.u, 0, 16);
+    enc.copyBufferToBuffer(K.made, 80, K.uFastPartners, 0, 32);
+    build(K.grid, K.points, K.groups);
+    const G = K.grid, FG = K.fastGrid;
+    run("coalesce_partners", g, [K.uPartners, B.slots, K.points, K.groups, B.bodies, G.starts,
+      G.counts, G.sorted, K.partner]);
+    let partner = K.partner;
+    if (sweep > 0) {
+      pass.end();
+      build(FG, K.fastPoints, K.fastGroups);
+      run("coalesce_fast_partners", g, [K.uFastPartners, B.slots, K.points, K.groups, FG.starts,
+        FG.counts, FG.sorted, K.partner]);
+      for (const u of K.uClaim) run("coalesce_claim", g, [u, K.partner, K.claimMet, K.claimSlot, K.claimed]);
+      partner = K.claimed;
+    }
+    run("coalesce_merge", g, [K.uMerge, B.corners, B.faces, B.hes, B.slots, K.points, partner,
+      K.merged]);
+    run("coalesce_free", g, [B.n, K.merged, B.free, B.counters]);
+    pass.end();
   }
 
   /** Advance by ``seconds`` of wall time in fixed steps (the display rate does not change
@@ -1264,14 +1390,14 @@ export class Simulation {
   /** The mass budget (kg): on the surface, in the air, evaporated, film, lost (below the kill
    * plane or out of bounds), refused (the pool was full), pending (not yet in the pool);
    * "total" is their sum and "added" what was put in (equal to float32 round-off); and the
-   * counts of landings, detachments, losses and refusals. */
+   * counts of landings, detachments, merges, losses and refusals. */
   async massBudget() {
     const d = await this.readDroplets();
     const n = this.bound;
     const ledger = new Float32Array(await this._read(this.buffers.ledger, n * LEDGER_WORDS * 4));
     const cnt = new Uint32Array(await this._read(this.buffers.counters, 32));
     const out = { surface: 0, air: 0, evaporated: 0, film: 0, lost: 0, refused: 0, pending: 0,
-      added: this.added, landed: 0, detached: 0, refused_count: cnt[2], free_slots: cnt[0],
+      added: this.added, landed: 0, detached: 0, merged: cnt[5], refused_count: cnt[2], free_slots: cnt[0],
       high_water: cnt[1] };
     for (let s = 0; s < n; s++) {
       if (d.phase[s] === PHASE.SURFACE) out.surface += d.mass[s];
@@ -1356,4 +1482,6 @@ export async function createSimulation(body, opts = {}) {
 /** The WGSL programs the page runs (files of ../wgsl/). */
 export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air", "air_events",
   "surface", "surface_events", "pack_drops", "clear", "splat", "gutter_fill", "normals",
-  "wipe", "wipe_events"]);
+  "wipe", "wipe_events", "coalesce_points", "coalesce_setup", "grid_count", "scan_block",
+  "scan_add", "grid_scatter", "grid_rank", "coalesce_fast", "coalesce_partners",
+  "coalesce_fast_partners", "coalesce_claim", "coalesce_merge", "coalesce_free"]);

@@ -4,6 +4,8 @@
 // slot is emptied and reported (outs: 1 a slot merged away) for the pool to free.
 // Slot layout as in surface.wgsl (corners, faces, hes too).
 
+// _a is always 0: the id of the slot merged away is -1, whose bits are a NaN, which may not be
+// a constant f32 (a browser's compiler refuses it), so it is made from the uniform.
 struct P { n: u32, seam_mode: i32, max_walk: i32, _a: u32 }
 
 @group(0) @binding(0) var<uniform> p: P;
@@ -76,6 +78,6 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     slots[sj + 8u] = 0.0;
     slots[sj + 15u] = 0.0;
     slots[sj] = bitcast<f32>(FREE);
-    slots[sj + 22u] = bitcast<f32>(-1);
+    slots[sj + 22u] = bitcast<f32>(i32(p._a) - 1);
     outs[uj] = 1u;
 }

@@ -38,7 +38,7 @@ const SURFACE: i32 = 1;
 const SLEEP: i32 = 4;
 const FAST: f32 = 1.0;      // (coalesce.py's FAST: a path longer than FAST a_i is fast)
 
-fn wrap(x: i32, d: i32) -> i32 { return ((x % d) + d) % d; }
+//! include lib_grid.wgsl
 
 //! include lib_sweep.wgsl
 
@@ -79,7 +79,7 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     for (var cz = lo.z; cz <= hi.z; cz++) {
         for (var cy = lo.y; cy <= hi.y; cy++) {
             for (var cx = lo.x; cx <= hi.x; cx++) {
-                let c = wrap(cx, d) + d * (wrap(cy, d) + d * wrap(cz, d));
+                let c = cell_index(cx, cy, cz, d);
                 let s0 = starts[c];
                 let cnt = counts[c];
                 for (var k = 0u; k < cnt; k++) {

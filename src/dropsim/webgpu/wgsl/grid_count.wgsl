@@ -11,7 +11,7 @@ struct P { n: u32, dim: i32, cell: f32, _a: u32 }
 @group(0) @binding(3) var<storage, read_write> counts: array<atomic<u32>>;
 @group(0) @binding(4) var<storage, read_write> cell_of: array<i32>;
 
-fn wrap(x: i32, d: i32) -> i32 { return ((x % d) + d) % d; }
+//! include lib_grid.wgsl
 
 @compute @workgroup_size(64, 1, 1)
 fn main(@builtin(global_invocation_id) g: vec3<u32>) {
@@ -23,7 +23,7 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     }
     let q = floor(points[k].xyz / p.cell);
     let d = p.dim;
-    let c = wrap(i32(q.x), d) + d * (wrap(i32(q.y), d) + d * wrap(i32(q.z), d));
+    let c = cell_index(i32(q.x), i32(q.y), i32(q.z), d);
     cell_of[k] = c;
     atomicAdd(&counts[c], 1u);
 }

@@ -6,7 +6,8 @@
 // counters (atomic u32): 0 the free stack's top, 1 the high-water mark (slots ever used),
 //   2 drops refused because the pool was full, 3 and 4 their mass in picograms (1e-12 kg),
 //   low and high words of a 64-bit sum (each drop rounded to the nearest pg: the error of
-//   the sum is at most 0.5 pg a drop; a drop of up to 4 g fits a word), 5..7 0.
+//   the sum is at most 0.5 pg a drop; a drop of up to 4 g fits a word), 5 the merges
+//   (coalesce_free.wgsl), 6 and 7 0.
 // The includer declares slots, free and counters (bindings of its own).
 
 const FREE: i32 = 0;

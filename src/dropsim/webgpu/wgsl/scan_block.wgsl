@@ -1,8 +1,10 @@
-// Exclusive prefix sum, first level (Blelloch's work-efficient scan): each workgroup of 256
-// invocations scans 512 u32 of `data` in workgroup memory (an up-sweep that builds partial
-// sums in a balanced tree, then a down-sweep), writes the scan back in place and its block's
-// total to sums[block]. scan_add.wgsl then adds the scanned totals of the blocks before.
-// O(n) additions in all, 2 log2(512) barriers a block.
+// Exclusive prefix sum, first level: each workgroup scans 512 u32 of `data` in place and
+// writes its block's total to sums[block]; scan_add.wgsl then adds the scanned totals of the
+// blocks before. A raking scan: each of 64 invocations scans 8 consecutive elements in
+// registers, one invocation scans the 64 totals in workgroup memory, and each adds its
+// total's scan to its 8. O(n) additions and two barriers a block (a tree scan of 512 takes
+// 18, and a CPU driver such as SwiftShader runs each barrier as a switch between the
+// invocations). u32 arithmetic: totals wrap past 2^32.
 
 struct P { n: u32, _a: u32, _b: u32, _c: u32 }
 
@@ -10,43 +12,35 @@ struct P { n: u32, _a: u32, _b: u32, _c: u32 }
 @group(0) @binding(1) var<storage, read_write> data: array<u32>;
 @group(0) @binding(2) var<storage, read_write> sums: array<u32>;
 
-const B: u32 = 512u;
-var<workgroup> t: array<u32, 512>;
+const B: u32 = 512u;          // elements a block
+const T: u32 = 64u;           // invocations a workgroup
+const R: u32 = 8u;            // elements an invocation (B / T)
+var<workgroup> t: array<u32, 64>;
 
-@compute @workgroup_size(256, 1, 1)
+@compute @workgroup_size(64, 1, 1)
 fn main(@builtin(local_invocation_id) l: vec3<u32>, @builtin(workgroup_id) w: vec3<u32>) {
-    let base = w.x * B;
-    let a = 2u * l.x;
-    let b = a + 1u;
-    t[a] = select(0u, data[base + a], base + a < p.n);
-    t[b] = select(0u, data[base + b], base + b < p.n);
-    var off = 1u;
-    for (var d = B >> 1u; d > 0u; d >>= 1u) {               // up-sweep
-        workgroupBarrier();
-        if (l.x < d) {
-            let ai = off * (a + 1u) - 1u;
-            let bi = off * (a + 2u) - 1u;
-            t[bi] += t[ai];
-        }
-        off <<= 1u;
+    let base = w.x * B + l.x * R;
+    var v: array<u32, 8>;
+    var s = 0u;
+    for (var k = 0u; k < R; k++) {
+        let x = select(0u, data[base + k], base + k < p.n);
+        v[k] = s;
+        s += x;
     }
+    t[l.x] = s;
     workgroupBarrier();
     if (l.x == 0u) {
-        sums[w.x] = t[B - 1u];
-        t[B - 1u] = 0u;
-    }
-    for (var d = 1u; d < B; d <<= 1u) {                     // down-sweep
-        off >>= 1u;
-        workgroupBarrier();
-        if (l.x < d) {
-            let ai = off * (a + 1u) - 1u;
-            let bi = off * (a + 2u) - 1u;
-            let x = t[ai];
-            t[ai] = t[bi];
-            t[bi] += x;
+        var acc = 0u;
+        for (var k = 0u; k < T; k++) {
+            let x = t[k];
+            t[k] = acc;
+            acc += x;
         }
+        sums[w.x] = acc;
     }
     workgroupBarrier();
-    if (base + a < p.n) { data[base + a] = t[a]; }
-    if (base + b < p.n) { data[base + b] = t[b]; }
+    let off = t[l.x];
+    for (var k = 0u; k < R; k++) {
+        if (base + k < p.n) { data[base + k] = v[k] + off; }
+    }
 }
