@@ -146,6 +146,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="10000,100000,1000000")
     ap.add_argument("--steps", type=int, default=None, help="timed steps (default: by size)")
+    ap.add_argument("--merge-max", type=int, default=100_000,
+                    help="time the merging step up to this many droplets")
     ap.add_argument("--chromium", default=shutil.which("chromium") or "chromium")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "browser.json"))
     a = ap.parse_args()
@@ -179,14 +181,18 @@ def main():
                 steps = a.steps or max(2, min(50, 2_000_000 // n))
                 frames = 0 if n > 200_000 else max(2, steps // 2)
                 r = page.evaluate(RUN, [n, steps, frames, False])
-                rm = page.evaluate(RUN, [n, max(2, steps // 2), 0, True])
+                # (merging from a scatter this crowded is a first few steps of thousands of
+                # merges a step; at 1M that takes the CPU emulation many minutes, so only
+                # up to merge_max)
+                rm = (page.evaluate(RUN, [n, max(2, steps // 2), 0, True])
+                      if n <= a.merge_max else None)
                 py = python_rows(atlas, n, steps)
                 base = py["warp_cpu"]
                 rows.append({"droplets": n, "steps": steps,
                              "page_step_ms": 1e3 * r["step_s"],
                              "page_steps_per_s": 1 / r["step_s"],
-                             "page_merging_step_ms": 1e3 * rm["step_s"],
-                             "page_merges": rm["merged"],
+                             "page_merging_step_ms": 1e3 * rm["step_s"] if rm else None,
+                             "page_merges": rm["merged"] if rm else None,
                              "page_frames_per_s": (1 / r["frame_s"]) if r["frame_s"] else None,
                              "wgpu_step_ms": 1e3 * py["wgpu"],
                              "warp_cpu_step_ms": 1e3 * base,

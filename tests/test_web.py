@@ -198,6 +198,18 @@ def test_the_package_packs_with_the_wgsl_programs_as_they_are(tmp_path):
     assert pkg["types"] == "./src/dropsim.d.ts" and pkg["type"] == "module"
 
 
+@pytest.mark.skipif(shutil.which("node") is None, reason="needs node (.ci/run has it for npm)")
+def test_every_script_of_the_package_and_the_pages_parses():
+    """A syntax error in the engine or a page's script fails here in a second, not as a page
+    that never says it is ready."""
+    files = sorted(JS.glob("*.js")) + sorted(STATIC.glob("*.js")) + \
+        sorted((ROOT / "examples" / "web").glob("*.js"))
+    assert len(files) >= 4
+    for f in files:
+        r = subprocess.run(["node", "--check", str(f)], capture_output=True, text=True)
+        assert r.returncode == 0, f"{f.name}: {r.stderr[-500:]}"
+
+
 # ------------------------------------------------------------------ the page
 
 class _Handler(http.server.SimpleHTTPRequestHandler):
@@ -255,13 +267,13 @@ def page(site):
         b.close()
 
 
-def _scene(atlas, rotate, material, surface=None, device="wgpu"):
+def _scene(atlas, rotate, material, surface=None, device="wgpu", capacity=4096):
     from dropsim.geometry.transforms import rigid
     from dropsim.params import Material, SurfaceParams
     from dropsim.scene import Scene
 
     sp = SurfaceParams(**{"coalescence": False, **(surface or {})})
-    sc = Scene(capacity=4096, seed=1, params=sp, device=device)
+    sc = Scene(capacity=capacity, seed=1, params=sp, device=device)
     b = sc.add_body(atlas, transform=rigid((0.0, 0.0, 0.0), rotate),
                     material=Material(**material))
     return sc, b
@@ -709,12 +721,13 @@ def test_the_client_mode_serves_the_scene_for_the_page_and_only_its_files():
 
     c = _Client(builtin_scene("bunny")[0])
     try:
-        assert "trails are not in the page's engine yet: left out" in c.server.notes
         st, body = _get(c.url + "scene.json")
         scene = json.loads(body)
-        assert st == 200 and scene["surface"]["trail_subdivision"] == 0
-        assert scene["surface"]["coalescence"] is True           # (the page merges drops)
-        assert not any("coalescence" in n for n in c.server.notes), c.server.notes
+        # (the page merges drops and lays trails: the scene's own values)
+        assert st == 200 and scene["surface"]["trail_subdivision"] == 1
+        assert scene["surface"]["coalescence"] is True
+        assert not any("coalescence" in n or "trail" in n for n in c.server.notes), \
+            c.server.notes
         assert scene["rain"] and scene["rain"][0]["intensity"] == 10.0
         assert "stop" not in scene["rain"][0]                  # (endless: the default)
         st, glb = _get(c.url + "body.web.glb")
@@ -833,12 +846,13 @@ def test_view_client_from_the_command_line_prints_its_notes_and_url(tmp_path):
 
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen([sys.executable, "-m", "dropsim", "view", "--client", "--builtin",
-                          "bunny", "--resolution", "64"], stdout=subprocess.PIPE,
+                          "two-surfaces", "--resolution", "64"], stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, text=True, env=env, cwd=tmp_path)
     url, lines = wait_for_url(p)
     assert url, "".join(lines)
     assert "the page simulates" in lines[-1]
-    assert any("trails are not in the page" in x for x in lines)
+    assert any("the page simulates the first body ('upper') only" in x for x in lines)
+    assert any("a drops emitter is not in the page yet" in x for x in lines)
     assert _get(url + "scene.json")[0] == 200
     p.send_signal(signal.SIGINT)
     p.wait(10)
@@ -890,20 +904,25 @@ window.user = { mesh };
 
 @browser_only
 @pytest.mark.slow
-@pytest.mark.parametrize("contact_angle, profile, elongation",
-                         [(90.0, "cap", 1.0), (60.0, "paper", 1.0), (60.0, "cap", 1.6)])
+@pytest.mark.parametrize("contact_angle, profile, elongation, bridge",
+                         [(90.0, "cap", 1.0, 0.0), (60.0, "paper", 1.0, 0.0),
+                          (60.0, "cap", 1.6, 0.0), (75.0, "cap", 1.0, 4.0),
+                          (75.0, "paper", 1.0, 12.0)])
 def test_the_pages_maps_are_the_python_webgpu_engines(page, site, contact_angle, profile,
-                                                      elongation):
+                                                      elongation, bridge):
     """Height, coverage and normals of the same droplets on the bunny's atlas (seams
-    included, a resolution no tile divides) drawn by the page (pack_drops, splat, gutter_fill,
-    normals on the pool it keeps on the GPU) and by the Python WebGPU engine's GpuSplat and
-    MapPasses (bridge off, as in the page; gutters filled, as the page hands its maps out):
-    the same program on two drivers (their sqrt and pow round differently in the last bits),
-    so all but 0.1 % of the texels within 1e-5 of the height's peak (every one within 1e-4)
-    and 1e-4 in the normals, the coverage equal but where a contact line's texel rounds the
-    other way. The third case slides the drops at up to twice the corner speed in random
-    directions along their faces, their footprints stretched (elongation 1.6): the page
-    takes each one's uv velocity from its face's J^+ on the GPU, the host from numpy."""
+    included, a resolution no tile divides) drawn by the page (pack_drops, splat, the
+    bridges, gutter_fill, normals on the pool it keeps on the GPU) and by the Python WebGPU
+    engine's GpuSplat and MapPasses (gutters filled, as the page hands its maps out): the
+    same program on two drivers (their sqrt and pow round differently in the last bits), so
+    all but 0.1 % of the texels within 1e-5 of the height's peak (every one within 1e-4) and
+    1e-4 in the normals, the coverage equal but where a contact line's texel rounds the other
+    way. The third case slides the drops at up to twice the corner speed in random directions
+    along their faces, their footprints stretched (elongation 1.6): the page takes each one's
+    uv velocity from its face's J^+ on the GPU, the host from numpy. The last two draw the
+    liquid bridges (bridge_radius 4: one closing disc; 12: three, 6 texels each): the blur's
+    float32 sums and the levels' powers round on each driver, so the height within 1e-4 of
+    its peak and the coverage within 1e-4 (99.9 %), the normals within 3e-4."""
     from dropsim.io.web import write_web_body
     from dropsim.maps.gutter import gutter_source
     from dropsim.maps.normal import gradient_frames, gradient_planes
@@ -930,15 +949,16 @@ def test_the_pages_maps_are_the_python_webgpu_engines(page, site, contact_angle,
     drops = [{"uv": [float(a), float(b)], "mass": float(m), "face": int(f),
               "velocity": [float(x) for x in v]}
              for f, (a, b), m, v in zip(faces, uv, mass, vel)]
-    r = page.evaluate("""async ([url, drops, material, profile, elongation]) => {
+    r = page.evaluate("""async ([url, drops, material, profile, elongation, bridge]) => {
         const sim = await D.createSimulation(await D.loadBody(url),
-            {capacity: 512, material, maps: {profile, elongation}});
+            {capacity: 512, material, maps: {profile, elongation, bridge: bridge > 0,
+                                             bridge_radius: bridge || 4}});
         sim.addDroplets(drops);
         sim.flush();
         const m = await sim.readMaps();
         return {R: m.resolution, C: Array.from(m.coverage), H: Array.from(m.height),
                 N: Array.from(m.normal)};
-    }""", [f"/body/{name}", drops, material, profile, elongation])
+    }""", [f"/body/{name}", drops, material, profile, elongation, bridge])
     R = atlas.resolution
     assert r["R"] == R
     sc = Scene(capacity=512, device="cpu")
@@ -950,7 +970,8 @@ def test_the_pages_maps_are_the_python_webgpu_engines(page, site, contact_angle,
                                        MapParams(elongation=elongation)),
                   choice_code(MapParams, "profile", profile), 512)
     passes = MapPasses(atlas, gutter_source(atlas), gradient_planes(gradient_frames(atlas)),
-                       MapParams(bridge=False, profile=profile))
+                       MapParams(bridge=bridge > 0, bridge_radius=bridge or 4.0,
+                                 profile=profile))
     H, C, N = passes.run_raw(gs.splat(sc.pool))
     src = gutter_source(atlas).reshape(-1)                # (the page's maps: gutters filled)
     g = np.flatnonzero(src >= 0)
@@ -961,9 +982,20 @@ def test_the_pages_maps_are_the_python_webgpu_engines(page, site, contact_angle,
     Nw = np.array(r["N"], np.float32).reshape(R, R, 3)
     assert H.max() > 1e-4 and (C > 0).mean() > 0.02              # drops were drawn
     dh = np.abs(Hw - H) / H.max()
+    dn = np.abs(Nw - N).max(axis=-1)
+    if bridge:
+        assert np.quantile(dh, 0.999) <= 1e-4, np.sort(dh.reshape(-1))[-5:]
+        dc = np.abs(Cw - C)
+        assert np.quantile(dc, 0.999) <= 1e-4, np.sort(dc.reshape(-1))[-5:]
+        assert np.quantile(dn, 0.999) <= 3e-4, np.sort(dn.reshape(-1))[-5:]
+        # (the bridge is there: coverage between drops that the splat alone leaves dry)
+        plain = MapPasses(atlas, gutter_source(atlas), gradient_planes(gradient_frames(atlas)),
+                          MapParams(bridge=False, profile=profile))
+        C0 = plain.run_raw(gs.splat(sc.pool))[1]
+        assert ((C > 0.05) & (C0 == 0)).sum() > 20
+        return
     assert np.quantile(dh, 0.999) <= 1e-5 and dh.max() <= 1e-4, np.sort(dh.reshape(-1))[-5:]
     assert (Cw != C).mean() <= 1e-3
-    dn = np.abs(Nw - N).max(axis=-1)
     assert np.quantile(dn, 0.999) <= 1e-4, np.sort(dn.reshape(-1))[-5:]
 
 
@@ -1398,4 +1430,90 @@ def test_drops_merge_in_the_page_as_in_the_python_webgpu_engine(page, site, case
     assert late["free_slots"] >= late["merged"] >= 50
     assert r["refill"]["high_water"] == late["high_water"]
     assert r["refill"]["free_slots"] == late["free_slots"] - 50
+    assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["tilted plate", "bunny, with merging"])
+def test_trails_in_the_page_are_the_python_webgpu_engines(page, site, case):
+    """Sliding drops lay trails in the page (trails.wgsl's places; the requests gathered, the
+    slots taken and the mass moved on the GPU: trail_gather, trail_lay, trail_commit) as
+    Scene(device="wgpu") lays them: on a tilted plate, 20 frames, coalescence off, the same
+    number of trail droplets (within 2 %: float32 on two drivers), 98 % of the Python
+    engine's within 1e-5 m of one of the page's and with its mass (1e-5), each trail
+    droplet flagged TRAIL and numbered from 2^30, the droplets that laid them as light as in
+    Python (1e-5); on the bunny with merging on and too small a pool, trails laid, merged
+    and refused, the counts within 10 %. Both budgets are exact."""
+    from dropsim.io.web import write_web_body
+    from dropsim.physics.pool import SURFACE, TRAIL
+
+    url, bodies = site
+    if case == "tilted plate":
+        atlas, rotate, frames = _body("plane", 64), (35.0, 0.0, 10.0), 20
+        surface = {"coalescence": False, "trail_subdivision": 2}
+        material = {"pinning": 0.1, "mu_kinetic": 0.05, "contact_angle": 80.0}
+        faces, uv, mass = _droplets(atlas, 300, 31, 5e-6, 4e-5)
+        capacity = 8192                  # (room for every trail droplet: 4,600-odd)
+    else:
+        atlas, rotate, frames = _body("bunny", 64), (0.0, 0.0, 0.0), 15
+        surface = {"coalescence": True, "trail_subdivision": 1}
+        material = {"pinning": 0.0}
+        faces, uv, mass = _droplets(atlas, 400, 32, 5e-6, 4e-5)
+        capacity = 1024                  # (too few: trail droplets are refused)
+    n = len(mass)
+    name = write_web_body(atlas, bodies, "trails-" + case.split(",")[0].replace(" ", "-")).name
+    sc, b = _scene(atlas, rotate, material, surface, capacity=capacity)
+    sc.add_droplets_on_faces(b, faces, uv, mass)
+    drops = [{"uv": [float(a), float(c)], "mass": float(m), "face": int(f)}
+             for f, (a, c), m in zip(faces, uv, mass)]
+    r = page.evaluate("""async ([url, drops, opts, frames]) => {
+        const sim = await D.createSimulation(await D.loadBody(url), opts);
+        sim.addDroplets(drops);
+        for (let k = 0; k < frames; k++) sim.step();
+        return {end: await sim.readDroplets(), budget: await sim.massBudget()};
+    }""", [f"/body/{name}", drops, {"rotate": list(rotate), "material": material,
+                                    "surface": surface, "capacity": capacity}, frames])
+    for _ in range(frames):
+        sc.step(1 / 60)
+    d = sc.droplets()
+    end = r["end"]
+    ph, fl = np.array(end["phase"]), np.array(end["flags"])
+    ids = np.array(end["id"])
+    web_trail = (ph == SURFACE) & ((fl & TRAIL) != 0) & (ids >= 2 ** 30)
+    py_trail = (d["phase"] == SURFACE) & (d["id"] >= n)
+    nw, npy = int(web_trail.sum()), int(py_trail.sum())
+    bud = r["budget"]
+    assert npy >= 30 and nw >= 30, (nw, npy)
+    assert bud["trail_drops"] >= nw
+    over = int(sc.pool.overflow.numpy()[0])
+    assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"], bud
+    mb = sc.mass_budget()
+    assert abs(mb["total"] - mb["added"]) <= 1e-9 * mb["added"]
+    if case != "tilted plate":
+        # (which requests find the last free slots is the order of the GPU's atomics here,
+        # slot order in Python: the counts, not the droplets, compare)
+        assert bud["merged"] > 0 and abs(nw - npy) <= 0.1 * npy, (nw, npy)
+        assert over > 50 and abs(bud["trail_overflow"] - over) <= 0.1 * over, \
+            (bud["trail_overflow"], over)
+        assert not page.errors, page.errors
+        return
+    assert over == 0 and bud["trail_overflow"] == 0
+    assert abs(nw - npy) <= 0.02 * npy + 1, (nw, npy)
+    assert ((fl[ids >= 2 ** 30] & TRAIL) != 0).all()
+    pw = np.array(end["position"])[web_trail]
+    mw = np.array(end["mass"])[web_trail]
+    pp, mp = d["position"][py_trail], d["mass"][py_trail]
+    dist = np.linalg.norm(pp[:, None, :] - pw[None, :, :], axis=-1)
+    near = dist.argmin(1)
+    ok = (dist.min(1) <= 1e-5) & (np.abs(mw[near] - mp) <= 1e-5 * mp)
+    assert ok.mean() >= 0.98, (ok.mean(), np.sort(dist.min(1))[-5:])
+    # the droplets that laid them lost what they laid
+    m_py = {int(i): m for i, m in zip(d["id"], d["mass"]) if i < n}
+    m_web = {int(i): m for i, m in zip(ids, end["mass"]) if 0 <= i < n}
+    both = sorted(set(m_py) & set(m_web))
+    assert len(both) >= 0.98 * len(m_py)
+    a, w = np.array([m_py[i] for i in both]), np.array([m_web[i] for i in both])
+    assert (np.abs(w - a) <= 1e-5 * a).mean() >= 0.98
+    assert (a < mass[both] * (1 - 1e-6)).sum() >= 20
     assert not page.errors, page.errors

@@ -7,8 +7,8 @@ the scene's first body as ``NAME.web.glb`` (:mod:`dropsim.io.web`) and the scene
 WebSocket: the page steps the droplets at its own fixed time step. Without WebGPU the page
 says so and names the server mode (``dropsim view`` without ``--client``).
 
-What the page's engine does not have yet (trails, the maps' bridges and
-wetness, more than one body, keyframed motion, sources) is left out of its scene, and
+What the page's engine does not have yet (the maps' bridges, the trails' wet strokes and
+the wetness, more than one body, keyframed motion, sources) is left out of its scene, and
 :func:`client_scene` says what was left out. The page draws the droplets and the maps it
 reads back (height to a normal map, coverage to a darker colour) with three.js.
 """
@@ -51,9 +51,6 @@ def client_scene(spec) -> tuple[dict, list[str]]:
     if len(spec.bodies) > 1:
         notes.append(f"the page simulates the first body ({b.name!r}) only")
     surface = _table(spec.surface)
-    if surface["trail_subdivision"]:
-        notes.append("trails are not in the page's engine yet: left out")
-        surface["trail_subdivision"] = 0
     if b.keyframes:
         notes.append(f"{b.name!r}: keyframed motion is not in the page yet: it stands still")
     if b.velocity is not None and any(b.velocity):

@@ -43,7 +43,8 @@ export interface Droplets {
 export interface MassBudget {
   surface: number; air: number; evaporated: number; film: number; lost: number;
   refused: number; pending: number; added: number; total: number;
-  landed: number; detached: number; merged: number; refused_count: number;
+  landed: number; detached: number; merged: number; trail_drops: number;
+  trail_overflow: number; refused_count: number;
   free_slots: number; high_water: number;
 }
 

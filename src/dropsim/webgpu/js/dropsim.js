@@ -11,12 +11,14 @@
 // a mass budget kept per slot. The rain's drop sizes, times and places are drawn here on the
 // host (the Marshall-Palmer spectrum of the Python engine's Rain, with a seeded generator of
 // this file's own); the maps of height, coverage and normals (pack_drops.wgsl, splat.wgsl,
-// gutter_fill.wgsl, normals.wgsl); coalescence (attraction and merging, with the swept merge:
+// the liquid bridges' blur.wgsl, morph.wgsl and bridge_mix.wgsl, gutter_fill.wgsl,
+// normals.wgsl); coalescence (attraction and merging, with the swept merge:
 // coalesce_*.wgsl and the neighbour grid's grid_*.wgsl and scan_*.wgsl, as `--device wgpu`
-// runs them, its host's part on the GPU too). Not yet in the page: trails, the maps' liquid
-// bridges and the wetness (the Python engines have them).
+// runs them, its host's part on the GPU too); trails (trails.wgsl's places, the slots taken
+// and the mass moved on the GPU: trail_gather, trail_lay, trail_commit). Not yet in the page:
+// the trails' wet strokes and the wetness (the Python engines have them).
 
-import PARAMS from "./params.js";
+import PARAMS, { DISC_ROWS } from "./params.js";
 
 export const FORMAT = "dropsim-web-body";
 export const PHASE = Object.freeze({ FREE: 0, SURFACE: 1, AIR: 2 });
@@ -30,6 +32,9 @@ const GROUP = 64;
 const COALESCE_DIM = 64;         // the neighbour grid's cells a side (webgpu/coalesce.py's)
 const FAST_DIM = 32;             // the fast drops' grid's (webgpu/coalesce.py's)
 const SETUP_WORDS = 28;          // coalesce_setup.wgsl's four uniforms
+const MAX_TRAIL_REQUESTS = 8192; // trail requests laid in one step (their places: 2 KB each)
+const MAX_PASS_RADIUS = 8;       // maps/bridge.py's: the widest closing disc of one pass
+const TRAIL_ID_BASE = 1 << 30;   // trail droplets' ids (trail_lay.wgsl; the host's are below)
 const SCAN_BLOCK = 512;          // elements a workgroup of scan_block.wgsl scans
 const MAX_GROUPS = 65535;
 // StepParams in the order of surface.wgsl's uniform; the ints are i32
@@ -617,7 +622,6 @@ export class Simulation {
     this.tilt = checkVec("tilt", opts.tilt, 2, 90);
     this.translate = checkVec("translate", opts.translate, 3, 1e6);
     this.spin = checkVec("angular_velocity", opts.angular_velocity, 3, 1e4);
-    this._unsupported();
     this.rains = [];
     this._heat = null;              // (setHeat, setFlow: surface.wgsl's heat buffer)
     this._flow = null;
@@ -830,14 +834,6 @@ export class Simulation {
     this._texturesDirty = false;
   }
 
-  _unsupported() {
-    const s = this.surface;
-    if (s.trail_subdivision > 0) {
-      throw new DropsimError(`SurfaceParams.trail_subdivision=${short(s.trail_subdivision)}: trails ` +
-        "are not in the page's engine yet; use 0 here (the Python engines lay them)");
-    }
-  }
-
   /** Add rain (the scene file's [[rain]] keys); returns it (its numberFlux, waterFlux,
    * emitted, emittedMass). */
   addRain(given = {}) {
@@ -870,14 +866,7 @@ export class Simulation {
       }
       const given = { ...this._given[table], [key.slice(dot + 1)]: value };
       const next = makeParams(table, given);
-      const keep = this[table];
       this[table] = next;
-      try {
-        this._unsupported();
-      } catch (e) {
-        this[table] = keep;
-        throw e;
-      }
       this._given[table] = given;
     }
     this.serial += 1;            // wakes the sleeping droplets: their forces may have changed
@@ -1085,6 +1074,10 @@ export class Simulation {
     this.flush();
     const B = this.buffers;
     const q = this.device.queue;
+    const trails = this.surface.trail_subdivision > 0;
+    // (trail droplets are laid on the GPU, above the high-water mark once the free stack is
+    // used up: the steps then run over every slot, as the host cannot know the mark)
+    if (trails) this.bound = this.capacity;
     this._writeStep(this.bound);
     this.dt = keep;
     const wipe = this.wipers.length ? this._wipeTable(dt) : false;
@@ -1100,7 +1093,7 @@ export class Simulation {
       q.writeBuffer(B.uWipe, 0, u);
     }
     const enc = this.device.createCommandEncoder();
-    const pass = enc.beginComputePass();
+    let pass = enc.beginComputePass();
     const run = (name, groups, buffers) => {
       pass.setPipeline(this.programs[name]);
       pass.setBindGroup(0, this._bind(name, buffers));
@@ -1113,6 +1106,11 @@ export class Simulation {
     run("surface", g, [B.step, B.corners, B.faces, B.hes, B.bodies, B.slots, B.outs, B.motion,
                        B.heat]);
     run("surface_events", g, [B.n, B.slots, B.outs, B.ledger, B.free, B.counters]);
+    if (trails) {
+      pass.end();
+      this._trails(enc);
+      pass = enc.beginComputePass();
+    }
     if (wipe) {
       run("wipe", g, [B.uWipe, B.corners, B.faces, B.hes, B.bodies, B.slots, B.wipeOuts, B.wipers]);
       run("wipe_events", g, [B.n, B.slots, B.wipeOuts, B.ledger, B.free, B.counters]);
@@ -1123,6 +1121,51 @@ export class Simulation {
     q.submit([enc.finish()]);
     this.time += dt;
     this.steps += 1;
+  }
+
+  /** Record laying trails (webgpu/trails.py: trails.wgsl's places; the requests gathered,
+   * the slots taken and the mass moved on the GPU: trail_gather.wgsl, count_uniform.wgsl,
+   * trail_lay.wgsl, trail_commit.wgsl) into ``enc`` after the surface step's events. */
+  _trails(enc) {
+    const d = this.device, U = GPUBufferUsage, q = d.queue, sp = this.surface, C = this.capacity;
+    if (!this._tr) {
+      const storage = (bytes) => d.createBuffer({ size: Math.max(16, bytes),
+        usage: U.STORAGE | U.COPY_DST | U.COPY_SRC });
+      const uni = (bytes) => d.createBuffer({ size: bytes, usage: U.UNIFORM | U.COPY_DST });
+      const R = Math.min(C, MAX_TRAIL_REQUESTS);
+      this._tr = { R, reqs: storage(R * 48), places: storage(R * 64 * 32), tally: storage(16),
+        given: storage(64), made: storage(64), uTrails: uni(32), uGather: uni(16),
+        uLay: uni(16), uCommit: uni(16) };
+    }
+    const T = this._tr, B = this.buffers, R = T.R;
+    const words = new ArrayBuffer(64), i = new Int32Array(words), f = new Float32Array(words);
+    i.set([R, choiceCode("surface", "seam_mode", sp.seam_mode), sp.max_walk,
+      choiceCode("surface", "radius_law", sp.radius_law)], 0);
+    f.set([sp.paper_radius_per_mass, this.water.density, sp.trail_spacing, 0], 4);
+    q.writeBuffer(T.given, 0, words);
+    q.writeBuffer(T.uGather, 0, new Uint32Array([this.bound, R, 0, 0]));
+    const lay = new ArrayBuffer(16), li = new Uint32Array(lay);
+    li.set([R, C, 0, TRAIL_ID_BASE]);
+    new Float32Array(lay)[2] = sp.trail_mass_fraction;
+    q.writeBuffer(T.uLay, 0, lay);
+    q.writeBuffer(T.uCommit, 0, new Uint32Array([C, 0, 0, 0]));
+    enc.clearBuffer(T.tally);
+    let pass;
+    const run = (name, groups, buffers) => {
+      pass.setPipeline(this.programs[name]);
+      pass.setBindGroup(0, this._bind(name, buffers));
+      pass.dispatchWorkgroups(...groups);
+    };
+    pass = enc.beginComputePass();
+    run("trail_gather", lineGroups(this.bound), [T.uGather, B.slots, B.outs, T.reqs, T.tally]);
+    run("count_uniform", [1, 1, 1], [T.given, T.tally, T.made]);
+    pass.end();
+    enc.copyBufferToBuffer(T.made, 0, T.uTrails, 0, 32);
+    pass = enc.beginComputePass();
+    run("trails", lineGroups(R), [T.uTrails, B.corners, B.faces, B.hes, B.bodies, T.reqs, T.places]);
+    run("trail_lay", lineGroups(R), [T.uLay, T.reqs, T.places, B.slots, B.free, B.counters, T.tally]);
+    run("trail_commit", [1, 1, 1], [T.uCommit, B.counters, T.tally]);
+    pass.end();
   }
 
   _coalesceSetup() {
@@ -1313,9 +1356,10 @@ export class Simulation {
   }
 
   /** Draw the maps of the droplets on the surface now, on the GPU (splat.wgsl with the
-   * scene file's [maps] profile, the gutter filled from the partner islands, normals.wgsl):
-   * the buffers of :attr:`mapBuffers` hold them after it (the liquid bridges, the wetness
-   * and the trails' strokes are not in the page yet). */
+   * scene file's [maps] profile; the liquid bridges with [maps] bridge: blur.wgsl,
+   * morph.wgsl, bridge_mix.wgsl, as the Python engine draws them; the gutter filled from the
+   * partner islands, normals.wgsl): the buffers of :attr:`mapBuffers` hold them after it
+   * (the wetness and the trails' strokes are not in the page yet). */
   paint() {
     const M = this._mapsSetup(), R = M.R, q = this.device.queue;
     const th = (this.material.contact_angle * Math.PI) / 180, c = Math.cos(th);
@@ -1349,10 +1393,69 @@ export class Simulation {
     run("pack_drops", lineGroups(this.bound), [M.uN, B.slots, M.drops, B.faces]);
     run("clear", lineGroups(2 * R * R), [M.uClear, M.raw]);
     run("splat", lineGroups(this.bound), [M.uSplat, M.texel, M.face, M.he, M.drops, M.raw]);
-    run("gutter_fill", [t, t, 2], [M.uRes, M.raw, M.gutter, M.filled]);
+    const br = this._bridgeSetup();
+    if (br) {         // (webgpu/maps.py's MapPasses.run_raw: the liquid bridges)
+      run("gutter_fill", [t, t, 2], [M.uRes, M.raw, M.gutter, br.g]);
+      run("blur", [t, t, 2], [br.uBlur[0], br.g, br.w, br.tmp]);
+      run("blur", [t, t, 2], [br.uBlur[1], br.tmp, br.w, br.blurred]);
+      let x = br.g, k = 0;
+      for (const erode of [0, 1]) {     // dilation by each disc, then erosion by each
+        for (const disc of br.discs) {
+          const y = br.spare[k % 2];
+          run("morph", [t, t, 2], [disc.u[erode], x, disc.rows, y]);
+          x = y;
+          k += 1;
+        }
+      }
+      run("bridge_mix", [t, t, 1], [br.uMix, M.raw, br.blurred, x, br.on, br.out]);
+    }
+    run("gutter_fill", [t, t, 2], [M.uRes, br ? br.out : M.raw, M.gutter, M.filled]);
     run("normals", [t, t, 1], [M.uNormal, M.filled, M.valid, M.island, M.G, M.normal]);
     pass.end();
     q.submit([enc.finish()]);
+  }
+
+  /** The liquid bridges' buffers for the maps' parameters now (null: no bridge), made again
+   * when bridge_radius changes. */
+  _bridgeSetup() {
+    const mp = this.maps, M = this._maps;
+    if (!mp.bridge || !(mp.bridge_radius > 0)) return null;
+    const key = `${mp.bridge_radius}/${mp.levels_black}/${mp.levels_gamma}/${mp.levels_white}`;
+    if (this._br && this._br.key === key) return this._br;
+    const d = this.device, U = GPUBufferUsage, R = M.R, two = 2 * R * R * 4;
+    const storage = (bytes) => d.createBuffer({ size: Math.max(16, bytes),
+      usage: U.STORAGE | U.COPY_DST | U.COPY_SRC });
+    const filled = (data) => {
+      const b = storage(data.byteLength);
+      d.queue.writeBuffer(b, 0, data);
+      return b;
+    };
+    const uni = (ints, floats = []) => {
+      const a = new ArrayBuffer(16), i = new Int32Array(a), f = new Float32Array(a);
+      ints.forEach((x, k) => { i[k] = x; });
+      floats.forEach((x, k) => { if (x !== null) f[k] = x; });
+      const b = d.createBuffer({ size: 16, usage: U.UNIFORM | U.COPY_DST });
+      d.queue.writeBuffer(b, 0, a);
+      return b;
+    };
+    if (this._br) for (const b of this._br.owned) b.destroy();
+    const [w, r] = gaussWeights(mp.bridge_radius);
+    const island = new Int32Array(this.body.tables.map_texel.buffer,
+      this.body.tables.map_texel.byteOffset, R * R);
+    const discs = closingParts(Math.floor(r / 2)).map((rc) => ({
+      rows: filled(Int32Array.from(DISC_ROWS[rc])),
+      u: [0, 1].map((erode) => uni([R, rc, erode, 0])) }));
+    const br = {
+      key, w: filled(w), g: storage(two), tmp: storage(two), blurred: storage(two),
+      spare: [storage(two), storage(two)], out: storage(two),
+      on: filled(Int32Array.from(island, (x) => (x >= 0 ? 1 : 0))),
+      uBlur: [0, 1].map((axis) => uni([R, r, axis, 0])), discs,
+      uMix: uni([R], [null, mp.levels_black, 1 / mp.levels_gamma, mp.levels_white]),
+    };
+    br.owned = [br.w, br.g, br.tmp, br.blurred, ...br.spare, br.out, br.on, ...br.uBlur,
+      br.uMix, ...discs.flatMap((c) => [c.rows, ...c.u])];
+    this._br = br;
+    return br;
   }
 
   /** The GPU buffers of the maps :meth:`paint` draws, for a renderer on the same device:
@@ -1373,11 +1476,13 @@ export class Simulation {
     return { resolution: M.R, coverage: ch.slice(0, n), height: ch.slice(n), normal: N };
   }
 
-  /** The pool's slots up to the highest used, as arrays: phase (0 free, 1 surface, 2 air),
-   * face, flags, uv, velocity, position (surface droplets: object space; air: world), mass,
-   * age, id (-1: free). Drops added since the last step are not in it yet. */
+  /** The pool's slots up to the highest used (``n`` of them), as arrays: phase (0 free,
+   * 1 surface, 2 air), face, flags, uv, velocity, position (surface droplets: object space;
+   * air: world), mass, age, id (-1: free; trail droplets from 2^30 on). Drops added since the last step are not in it yet. */
   async readDroplets() {
-    const n = this.bound;
+    // (the slots up to the GPU's high-water mark: with trails the steps run over every slot)
+    const top = new Uint32Array(await this._read(this.buffers.counters, 8))[1];
+    const n = Math.min(this.bound, top);
     const raw = await this._read(this.buffers.slots, n * SLOT_WORDS * 4);
     const f = new Float32Array(raw), i = new Int32Array(raw);
     const pick = (w, k) => Array.from({ length: n }, (_, s) => (k === 1 ? f[s * SLOT_WORDS + w] :
@@ -1393,11 +1498,12 @@ export class Simulation {
    * counts of landings, detachments, merges, losses and refusals. */
   async massBudget() {
     const d = await this.readDroplets();
-    const n = this.bound;
+    const n = d.n;
     const ledger = new Float32Array(await this._read(this.buffers.ledger, n * LEDGER_WORDS * 4));
     const cnt = new Uint32Array(await this._read(this.buffers.counters, 32));
     const out = { surface: 0, air: 0, evaporated: 0, film: 0, lost: 0, refused: 0, pending: 0,
-      added: this.added, landed: 0, detached: 0, merged: cnt[5], refused_count: cnt[2], free_slots: cnt[0],
+      added: this.added, landed: 0, detached: 0, merged: cnt[5], trail_drops: cnt[6],
+      trail_overflow: cnt[7], refused_count: cnt[2], free_slots: cnt[0],
       high_water: cnt[1] };
     for (let s = 0; s < n; s++) {
       if (d.phase[s] === PHASE.SURFACE) out.surface += d.mass[s];
@@ -1414,6 +1520,23 @@ export class Simulation {
     out.total = out.surface + out.air + out.evaporated + out.film + out.lost + out.refused + out.pending;
     return out;
   }
+}
+
+/** maps/bridge.py's gauss_weights: the blur's normalised Gaussian taps (float32) and reach
+ * r = ceil(3 sigma). */
+function gaussWeights(sigma) {
+  const r = Math.max(Math.ceil(3 * sigma), 0);
+  if (r === 0) return [new Float32Array([1]), 0];
+  const w = Array.from({ length: 2 * r + 1 }, (_, k) => Math.exp(-0.5 * ((k - r) / sigma) ** 2));
+  const sum = w.reduce((a, b) => a + b, 0);
+  return [Float32Array.from(w, (x) => x / sum), r];
+}
+
+/** maps/bridge.py's closing_parts: disc radii of at most MAX_PASS_RADIUS adding up to rc. */
+function closingParts(rc) {
+  if (rc <= 0) return [];
+  const n = Math.ceil(rc / MAX_PASS_RADIUS);
+  return Array.from({ length: n }, (_, k) => Math.floor(rc / n) + (k < rc % n ? 1 : 0));
 }
 
 function airSlot(x, v, m) {
@@ -1484,4 +1607,5 @@ export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air
   "surface", "surface_events", "pack_drops", "clear", "splat", "gutter_fill", "normals",
   "wipe", "wipe_events", "coalesce_points", "coalesce_setup", "grid_count", "scan_block",
   "scan_add", "grid_scatter", "grid_rank", "coalesce_fast", "coalesce_partners",
-  "coalesce_fast_partners", "coalesce_claim", "coalesce_merge", "coalesce_free"]);
+  "coalesce_fast_partners", "coalesce_claim", "coalesce_merge", "coalesce_free", "trail_gather",
+  "count_uniform", "trails", "trail_lay", "trail_commit", "blur", "morph", "bridge_mix"]);

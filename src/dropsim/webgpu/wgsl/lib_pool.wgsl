@@ -7,7 +7,8 @@
 //   2 drops refused because the pool was full, 3 and 4 their mass in picograms (1e-12 kg),
 //   low and high words of a 64-bit sum (each drop rounded to the nearest pg: the error of
 //   the sum is at most 0.5 pg a drop; a drop of up to 4 g fits a word), 5 the merges
-//   (coalesce_free.wgsl), 6 and 7 0.
+//   (coalesce_free.wgsl), 6 the trail droplets laid (trail_lay.wgsl: their ids), 7 the trail
+//   droplets that found the pool full.
 // The includer declares slots, free and counters (bindings of its own).
 
 const FREE: i32 = 0;
