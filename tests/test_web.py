@@ -1517,3 +1517,59 @@ def test_trails_in_the_page_are_the_python_webgpu_engines(page, site, case):
     assert (np.abs(w - a) <= 1e-5 * a).mean() >= 0.98
     assert (a < mass[both] * (1 - 1e-6)).sum() >= 20
     assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+def test_the_pages_wetness_is_the_python_webgpu_engines(page, site):
+    """Drops sliding down a tilted plate, a paint every frame for 8 frames, in the page
+    (wet_age, strokes, wet_over on its GPU pool) and by Scene(device="wgpu") with its painter
+    (maps backend wgpu): the same wetness, within 1e-4 (all but 0.2 % of the texels: where a
+    drop's place differs in the last bits, its stroke's edge moves a texel; equal when
+    written), with wet streaks behind the drops that their coverage no longer covers; with a
+    half-life of 0.05 s instead of 2 s the streaks hold less than 0.8 times the water, on
+    both."""
+    from dropsim.io.web import write_web_body
+    from dropsim.maps.painter import Painter
+    from dropsim.params import MapParams
+
+    url, bodies = site
+    atlas = _body("plane", 64)
+    rotate = (40.0, 0.0, 10.0)
+    material = {"pinning": 0.1, "mu_kinetic": 0.05, "contact_angle": 80.0}
+    faces, uv, mass = _droplets(atlas, 80, 41, 5e-6, 3e-5)
+    name = write_web_body(atlas, bodies, "wet-plate").name
+    drops = [{"uv": [float(a), float(c)], "mass": float(m), "face": int(f)}
+             for f, (a, c), m in zip(faces, uv, mass)]
+    R = atlas.resolution
+    held = {}
+    for half_life in (2.0, 0.05):
+        maps = {"bridge": False, "wetness_half_life": half_life}
+        r = page.evaluate("""async ([url, drops, opts]) => {
+            const sim = await D.createSimulation(await D.loadBody(url), {capacity: 256, ...opts});
+            sim.addDroplets(drops);
+            sim.flush();
+            sim.paint();
+            for (let k = 0; k < 8; k++) { sim.step(); sim.paint(); }
+            const m = await sim.readMaps();
+            return {W: Array.from(m.wetness)};
+        }""", [f"/body/{name}", drops, {"rotate": list(rotate), "material": material,
+                                        "surface": {"coalescence": False}, "maps": maps}])
+        sc, b = _scene(atlas, rotate, material, {}, capacity=256)
+        sc.add_droplets_on_faces(b, faces, uv, mass)
+        pa = Painter.for_body(sc, b, MapParams(backend="wgpu", **maps))
+        pa.paint(0.0)
+        for _ in range(8):
+            sc.step(1 / 60)
+            fm = pa.paint(1 / 60)
+        # (the page's readMaps paints once more, no time after: the same wetness)
+        Ww = np.array(r["W"], np.float32).reshape(R, R)
+        W = fm.wetness
+        streak = (W > 0.05) & (fm.coverage == 0)
+        assert streak.sum() > 100, streak.sum()
+        d = np.abs(Ww - W)
+        assert np.quantile(d, 0.998) <= 1e-4, np.sort(d.reshape(-1))[-8:]
+        held[half_life] = (float(W[streak].sum()), float(Ww[streak].sum()))
+    for k in (0, 1):      # (0.73 when written: the drops speed up, so the fresh strokes,
+        assert held[0.05][k] < 0.8 * held[2.0][k], held     # the least faded, are the longest)
+    assert not page.errors, page.errors

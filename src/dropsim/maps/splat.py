@@ -430,11 +430,15 @@ STROKE_PEAK, STROKE_SOFT = 0.85, 1.0
 ERF_TOP, ERF_STEPS = 4.0, 2048
 
 
-def erf_table(device):
-    """erf on [0, ERF_TOP] at ERF_STEPS + 2 points (the last repeated), on ``device``."""
+def erf_numbers() -> np.ndarray:
+    """erf on [0, ERF_TOP] at ERF_STEPS + 2 points (the last repeated), float32."""
     x = np.linspace(0.0, ERF_TOP, ERF_STEPS + 1)
-    v = np.array([math.erf(t) for t in x] + [math.erf(ERF_TOP)], np.float32)
-    return wp.array(v, dtype=float, device=device)
+    return np.array([math.erf(t) for t in x] + [math.erf(ERF_TOP)], np.float32)
+
+
+def erf_table(device):
+    """:func:`erf_numbers` on ``device``."""
+    return wp.array(erf_numbers(), dtype=float, device=device)
 
 
 @wp.func

@@ -7,10 +7,10 @@ the scene's first body as ``NAME.web.glb`` (:mod:`dropsim.io.web`) and the scene
 WebSocket: the page steps the droplets at its own fixed time step. Without WebGPU the page
 says so and names the server mode (``dropsim view`` without ``--client``).
 
-What the page's engine does not have yet (the maps' bridges, the trails' wet strokes and
-the wetness, more than one body, keyframed motion, sources) is left out of its scene, and
+What the page's engine does not have yet (more than one body, keyframed motion, sources,
+the wipers' blades drawn and drying the wetness) is left out of its scene, and
 :func:`client_scene` says what was left out. The page draws the droplets and the maps it
-reads back (height to a normal map, coverage to a darker colour) with three.js.
+reads back (height to a normal map, the wetness to a darker colour) with three.js.
 """
 
 from __future__ import annotations
@@ -65,7 +65,8 @@ def client_scene(spec) -> tuple[dict, list[str]]:
         wipers.append({k: (list(v) if isinstance(v, tuple) else v) for k, v in kw.items()
                        if k not in ("body", "streaks")})
     if wipers:
-        notes.append("wipers: the page pushes the drops, but does not draw the blades")
+        notes.append("wipers: the page pushes the drops, but does not draw the blades or dry "
+                     "the wetness under them")
     textures = {}
     if b.heat:
         from ..io.scenefile import heat_image

@@ -74,8 +74,9 @@ async function main() {
   g.setAttribute("uv", new THREE.BufferAttribute(body.mesh.uv, 2));
   g.setIndex(new THREE.BufferAttribute(body.mesh.index, 1));
   g.computeBoundingSphere();
-  // the maps the page draws (height -> normals, coverage): the model's normal map and a
-  // darker, glossier colour where water covers it
+  // the maps the page draws (height -> normals, wetness): the model's normal map and a
+  // darker, bluer colour where water is or has been (the wetness: at least the coverage,
+  // with the wet streaks of the drops that ran, fading with wetness_half_life)
   const R = body.info.resolution;
   const normalData = new Uint8Array(R * R * 4).fill(255);
   const wetData = new Uint8Array(R * R * 4).fill(255);
@@ -140,7 +141,7 @@ async function main() {
   let reading = false, last = performance.now();
   async function drawMaps() {
     const maps = await sim.readMaps();
-    const N = maps.normal, C = maps.coverage;
+    const N = maps.normal, C = maps.wetness;
     for (let t = 0; t < R * R; t++) {
       normalData[4 * t] = Math.round(127.5 + 127.5 * N[3 * t]);
       normalData[4 * t + 1] = Math.round(127.5 + 127.5 * N[3 * t + 1]);

@@ -15,10 +15,11 @@
 // normals.wgsl); coalescence (attraction and merging, with the swept merge:
 // coalesce_*.wgsl and the neighbour grid's grid_*.wgsl and scan_*.wgsl, as `--device wgpu`
 // runs them, its host's part on the GPU too); trails (trails.wgsl's places, the slots taken
-// and the mass moved on the GPU: trail_gather, trail_lay, trail_commit). Not yet in the page:
-// the trails' wet strokes and the wetness (the Python engines have them).
+// and the mass moved on the GPU: trail_gather, trail_lay, trail_commit); the wetness with
+// the wet strokes (wet_age, strokes, wet_over). Not yet in the page: the wipers' blades over
+// the wetness (the Python engines have them).
 
-import PARAMS, { DISC_ROWS } from "./params.js";
+import PARAMS, { DISC_ROWS, ERF_TABLE } from "./params.js";
 
 export const FORMAT = "dropsim-web-body";
 export const PHASE = Object.freeze({ FREE: 0, SURFACE: 1, AIR: 2 });
@@ -1351,6 +1352,11 @@ export class Simulation {
       drops: storage(this.capacity * 8 * 4), raw: storage(2 * R * R * 4),
       filled: storage(2 * R * R * 4), normal: storage(3 * R * R * 4),
       uSplat: uni(16), uClear: uni(4), uRes: uni(4), uNormal: uni(4), uN: uni(4),
+      // the wetness (two buffers, swapped each paint), the drops of the last paint for the
+      // strokes, the strokes' erf table
+      wet: [storage(R * R * 4), storage(R * R * 4)], cur: 0,
+      prev: storage(this.capacity * 8 * 4), erf: buf(Float32Array.from(ERF_TABLE)),
+      uStrokes: uni(16), uAge: uni(4), paintedAt: null,
     };
     return this._maps;
   }
@@ -1358,8 +1364,10 @@ export class Simulation {
   /** Draw the maps of the droplets on the surface now, on the GPU (splat.wgsl with the
    * scene file's [maps] profile; the liquid bridges with [maps] bridge: blur.wgsl,
    * morph.wgsl, bridge_mix.wgsl, as the Python engine draws them; the gutter filled from the
-   * partner islands, normals.wgsl): the buffers of :attr:`mapBuffers` hold them after it
-   * (the wetness and the trails' strokes are not in the page yet). */
+   * partner islands, normals.wgsl) and the wetness (aged by the simulated time since the
+   * last paint with [maps] wetness_half_life, the wet strokes of the drops that moved since,
+   * at least the coverage: wet_age.wgsl, strokes.wgsl, wet_over.wgsl; the wipers' blades do
+   * not dry it in the page): the buffers of :attr:`mapBuffers` hold them after it. */
   paint() {
     const M = this._mapsSetup(), R = M.R, q = this.device.queue;
     const th = (this.material.contact_angle * Math.PI) / 180, c = Math.cos(th);
@@ -1411,7 +1419,28 @@ export class Simulation {
     }
     run("gutter_fill", [t, t, 2], [M.uRes, br ? br.out : M.raw, M.gutter, M.filled]);
     run("normals", [t, t, 1], [M.uNormal, M.filled, M.valid, M.island, M.G, M.normal]);
+    // the wetness (maps/painter.py): aged by the time since the last paint, the strokes of
+    // the drops that moved since, at least the coverage, its gutter at least its partner's
+    const dtFrame = M.paintedAt === null ? 0 : this.time - M.paintedAt;
+    M.paintedAt = this.time;
+    const hl = this.maps.wetness_half_life;
+    const factor = dtFrame > 0 ? Math.fround(hl > 0 ? 0.5 ** (dtFrame / hl) : 0) : 1;
+    const ua = new ArrayBuffer(16);
+    new Uint32Array(ua)[0] = R * R;
+    new Float32Array(ua)[1] = factor;
+    q.writeBuffer(M.uAge, 0, ua);
+    const us = u.slice(0, 64), usi = new Int32Array(us);
+    usi[10] = PHASE.SURFACE;
+    usi[11] = 0;
+    q.writeBuffer(M.uStrokes, 0, us);
+    const wet = M.wet[M.cur], next = M.wet[1 - M.cur];
+    run("wet_age", lineGroups(R * R), [M.uAge, wet]);
+    run("strokes", lineGroups(this.bound), [M.uStrokes, M.texel, M.face, M.drops, M.prev, M.erf,
+      wet]);
+    run("wet_over", [t, t, 1], [M.uRes, wet, M.filled, M.gutter, next]);
+    M.cur = 1 - M.cur;
     pass.end();
+    enc.copyBufferToBuffer(M.drops, 0, M.prev, 0, this.capacity * 8 * 4);
     q.submit([enc.finish()]);
   }
 
@@ -1460,20 +1489,24 @@ export class Simulation {
 
   /** The GPU buffers of the maps :meth:`paint` draws, for a renderer on the same device:
    * "maps" (coverage, then height in metres, R x R float32 each, gutters filled), "normal"
-   * (R x R x 3 float32 tangent-space normals), and "resolution" R. */
+   * (R x R x 3 float32 tangent-space normals), "wetness" (R x R float32; another buffer
+   * after the next paint) and "resolution" R. */
   get mapBuffers() {
     const M = this._mapsSetup();
-    return { maps: M.filled, normal: M.normal, resolution: M.R };
+    return { maps: M.filled, normal: M.normal, wetness: M.wet[M.cur], resolution: M.R };
   }
 
-  /** :meth:`paint`, then the maps read back: {resolution, coverage, height (m), normal}
+  /** :meth:`paint`, then the maps read back: {resolution, coverage, height (m), normal,
+   * wetness}
    * (Float32Arrays, row 0 first, as the Python engines' arrays). */
   async readMaps() {
     this.paint();
     const M = this._maps, n = M.R * M.R;
     const ch = new Float32Array(await this._read(M.filled, 2 * n * 4));
     const N = new Float32Array(await this._read(M.normal, 3 * n * 4));
-    return { resolution: M.R, coverage: ch.slice(0, n), height: ch.slice(n), normal: N };
+    const W = new Float32Array(await this._read(M.wet[M.cur], n * 4));
+    return { resolution: M.R, coverage: ch.slice(0, n), height: ch.slice(n), normal: N,
+      wetness: W };
   }
 
   /** The pool's slots up to the highest used (``n`` of them), as arrays: phase (0 free,
@@ -1608,4 +1641,5 @@ export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air
   "wipe", "wipe_events", "coalesce_points", "coalesce_setup", "grid_count", "scan_block",
   "scan_add", "grid_scatter", "grid_rank", "coalesce_fast", "coalesce_partners",
   "coalesce_fast_partners", "coalesce_claim", "coalesce_merge", "coalesce_free", "trail_gather",
-  "count_uniform", "trails", "trail_lay", "trail_commit", "blur", "morph", "bridge_mix"]);
+  "count_uniform", "trails", "trail_lay", "trail_commit", "blur", "morph", "bridge_mix",
+  "wet_age", "strokes", "wet_over"]);
