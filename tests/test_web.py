@@ -1573,3 +1573,100 @@ def test_the_pages_wetness_is_the_python_webgpu_engines(page, site):
     for k in (0, 1):      # (0.73 when written: the drops speed up, so the fresh strokes,
         assert held[0.05][k] < 0.8 * held[2.0][k], held     # the least faded, are the longest)
     assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["keyframes", "velocity and spin"])
+def test_a_moving_body_in_the_page_is_the_python_webgpu_engines(page, site, case):
+    """A plate moved by keyframes (turning 40 degrees and rising over 0.5 s: linear in the
+    origin, the short way in the rotation) or driven at a constant velocity while it spins,
+    in the page (its frame, velocity, acceleration and turning from central differences over
+    the step, as world.py's BodyMotion gives them) and in Scene(device="wgpu") with the same
+    transform (geometry/transforms.py's Keyframes, Spin): after one step every drop within
+    1e-6 m of the Python engine's (the same frame terms: float32 round-off on two drivers);
+    after 30 frames, the drops sliding fast on a plate that turns and speeds up, 98 % within
+    1e-4 m (4e-5 when written) and on the same face, the same ones gone into the air; the
+    page's frame the transform's (1e-9); bad keyframes get the scene file's words."""
+    from dropsim.geometry.transforms import Keyframes, Spin
+    from dropsim.io.web import write_web_body
+    from dropsim.params import Material, SurfaceParams
+    from dropsim.physics.pool import SURFACE
+    from dropsim.scene import Scene
+
+    url, bodies = site
+    atlas = _body("plane", 64)
+    material = {"pinning": 0.2, "mu_kinetic": 0.05, "contact_angle": 80.0}
+    faces, uv, mass = _droplets(atlas, 300, 51, 2e-6, 3e-5)
+    name = write_web_body(atlas, bodies, "moving-plate").name
+    if case == "keyframes":
+        keys = [{"time": 0.0, "translate": [0.0, 0.0, 0.0], "rotate": [10.0, 0.0, 0.0]},
+                {"time": 0.2, "translate": [0.0, 0.05, 0.02], "rotate": [30.0, 0.0, 10.0]},
+                {"time": 0.5, "translate": [0.1, 0.2, 0.0], "rotate": [50.0, 20.0, 5.0]}]
+        opts = {"keyframes": keys}
+        tf = Keyframes([k["time"] for k in keys], [k["translate"] for k in keys],
+                       [k["rotate"] for k in keys])
+    else:
+        opts = {"velocity": [3.0, 0.0, 1.0], "angular_velocity": [0.0, 0.0, 2.0],
+                "rotate": [20.0, 0.0, 0.0], "translate": [0.0, 0.5, 0.0]}
+        tf = Spin((0.0, 0.0, 2.0), translate=(0.0, 0.5, 0.0), rotate=(20.0, 0.0, 0.0),
+                  velocity=(3.0, 0.0, 1.0))
+    drops = [{"uv": [float(a), float(c)], "mass": float(m), "face": int(f)}
+             for f, (a, c), m in zip(faces, uv, mass)]
+    bad = [{"keyframes": keys, "angular_velocity": [0, 1, 0]},
+           {"keyframes": [{"time": 0}, {"time": 0}]},
+           {"keyframes": [{"time": 0}, {"time": 1, "rotate": [0, 200, 0]}]},
+           {"keyframes": [{"time": 0, "scale": 2}]},
+           {"keyframes": keys, "velocity": [1, 0, 0]}] if case == "keyframes" else []
+    r = page.evaluate("""async ([url, drops, opts, material, bad]) => {
+        const body = await D.loadBody(url);
+        const errors = [];
+        for (const b of bad) {
+            try { await D.createSimulation(body, {capacity: 8, ...b}); errors.push(null); }
+            catch (e) { errors.push(String(e.message)); }
+        }
+        const sim = await D.createSimulation(body, {capacity: 1024, material,
+            surface: {coalescence: false}, ...opts});
+        sim.addDroplets(drops);
+        sim.step();
+        const first = await sim.readDroplets();
+        for (let k = 1; k < 30; k++) sim.step();
+        const frames = [0.1, 0.35, 0.7].map((t) => sim.frame(t));
+        return {first, end: await sim.readDroplets(), errors, frames};
+    }""", [f"/body/{name}", drops, opts, material, bad])
+    sc = Scene(capacity=1024, seed=1, params=SurfaceParams(coalescence=False), device="wgpu")
+    b = sc.add_body(atlas, transform=tf, material=Material(**material))
+    sc.add_droplets_on_faces(b, faces, uv, mass)
+    n = len(mass)
+    sc.step(1 / 60)                   # (one step: the same frame terms, float32 round-off)
+    d1 = np.linalg.norm(np.array(r["first"]["position"])[:n] - sc.pool.position.numpy()[:n],
+                        axis=1)
+    assert d1.max() <= 1e-6, np.sort(d1)[-5:]
+    for _ in range(29):
+        sc.step(1 / 60)
+    for t, f in zip([0.1, 0.35, 0.7], r["frames"]):
+        m = tf(t)
+        np.testing.assert_allclose(np.array(f["R"]).reshape(3, 3), m[:3, :3], atol=1e-9)
+        np.testing.assert_allclose(f["origin"], m[:3, 3], atol=1e-9)
+    end = r["end"]
+    on_web = np.array(end["phase"][:n]) == SURFACE
+    on_py = sc.pool.phase.numpy()[:n] == SURFACE
+    assert (on_web == on_py).mean() >= 0.98
+    both = on_web & on_py
+    assert both.sum() > 100
+    d = np.linalg.norm(np.array(end["position"])[:n][both] - sc.pool.position.numpy()[:n][both],
+                       axis=1)
+    assert np.quantile(d, 0.98) <= 1e-4, np.sort(d)[-5:]
+    assert (np.array(end["face"][:n])[both] == sc.pool.face.numpy()[:n][both]).mean() >= 0.98
+    slid = np.linalg.norm(sc.pool.position.numpy()[:n][both] -
+                          np.array(r["first"]["position"])[:n][both], axis=1)
+    assert (slid > 1e-3).sum() > 50                      # (they ran on the moving plate)
+    e = r["errors"]
+    if case == "keyframes":
+        assert all(e), e
+        assert "give keyframes or angular_velocity, not both" in e[0]
+        assert "keyframes: times must increase" in e[1]
+        assert "rotate[1] turns +200 degrees" in e[2] and "under 180" in e[2]
+        assert "scale" in e[3]
+        assert "give keyframes or velocity, not both" in e[4]
+    assert not page.errors, page.errors

@@ -7,8 +7,8 @@ the scene's first body as ``NAME.web.glb`` (:mod:`dropsim.io.web`) and the scene
 WebSocket: the page steps the droplets at its own fixed time step. Without WebGPU the page
 says so and names the server mode (``dropsim view`` without ``--client``).
 
-What the page's engine does not have yet (more than one body, keyframed motion, sources,
-the wipers' blades drawn and drying the wetness) is left out of its scene, and
+What the page's engine does not have yet (more than one body, sources, the wipers' blades
+drawn and drying the wetness) is left out of its scene, and
 :func:`client_scene` says what was left out. The page draws the droplets and the maps it
 reads back (height to a normal map, the wetness to a darker colour) with three.js.
 """
@@ -51,11 +51,6 @@ def client_scene(spec) -> tuple[dict, list[str]]:
     if len(spec.bodies) > 1:
         notes.append(f"the page simulates the first body ({b.name!r}) only")
     surface = _table(spec.surface)
-    if b.keyframes:
-        notes.append(f"{b.name!r}: keyframed motion is not in the page yet: it stands still")
-    if b.velocity is not None and any(b.velocity):
-        notes.append(f"{b.name!r}: a moving body (velocity) is not in the page yet: it stands "
-                     "still")
     wipers = []
     for kw in spec.wipers:               # (the page's one body: the first body's blades)
         if kw.get("body", 0) not in (0, b.name):
@@ -98,6 +93,10 @@ def client_scene(spec) -> tuple[dict, list[str]]:
             "environment": env, "rain": rain, "rotate": list(b.rotate),
             "translate": list(b.translate),
             "angular_velocity": list(b.angular_velocity or (0.0, 0.0, 0.0)),
+            # (the page moves the body as the Python engines do: keyframes, or a velocity)
+            "keyframes": ([{"time": float(t), "translate": list(tr), "rotate": list(r)}
+                           for t, tr, r in b.keyframes] if b.keyframes else None),
+            "velocity": list(b.velocity) if b.velocity is not None else None,
             "fps": spec.fps, "wipers": wipers, **textures}
     return opts, notes
 

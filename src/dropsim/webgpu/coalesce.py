@@ -26,7 +26,8 @@ def fast_cell(ext) -> np.float32:
 
 
 class Coalesce:
-    """Coalescence over ``surface``'s slots (a SurfaceStep), a grid of ``dim``^3 cells."""
+    """Coalescence over ``surface``'s slots (a SurfaceStep), a grid of at most ``dim``^3
+    cells."""
 
     def __init__(self, surface, dim: int = 64):
         if dim < 4:
@@ -34,7 +35,7 @@ class Coalesce:
         self.s = surface
         e = self.engine = surface.engine
         cap = surface.capacity
-        self.grid = Grid(dim, cap, e)
+        self.dim, self.capacity, self._grids = int(dim), cap, {}
         self.points = e.buffer(size=cap * 16)
         self.groups = e.buffer(size=cap * 4)
         self.partner = e.buffer(size=2 * cap * 4)     # [partners, bits of their distances]
@@ -45,10 +46,14 @@ class Coalesce:
         self.fast_points = e.buffer(size=cap * 16)
         self.fast_groups = e.buffer(size=cap * 4)
         self.ext = e.buffer(size=4)
-        self.fast_grid = Grid(max(4, dim // 2), cap, e)   # (its scan costs less)
         self.claim_met = e.buffer(size=cap * 4)
         self.claim_slot = e.buffer(size=cap * 4)
         self.claimed = e.buffer(size=cap * 4)
+
+    def _grid(self, dim: int) -> Grid:
+        if dim not in self._grids:
+            self._grids[dim] = Grid(dim, self.capacity, self.engine)
+        return self._grids[dim]
 
     def run(self, sp, bs, params) -> dict:
         """One search and merge over the slots uploaded to ``surface`` (its ``n``), with the
@@ -72,6 +77,13 @@ class Coalesce:
             out.update(partner=np.full(n, -1, np.int32), merged=np.zeros(n, np.int32))
             return out
         cell = 2.0 * max(amax, 1e-7)
+        # the grids' sizes from the slots searched (cells about as many as drops, 8 to dim a
+        # side: on a small pool a 64^3 grid's clearing and scan cost more than the search;
+        # the page sizes them the same way)
+        D = min(8, self.dim)
+        while D < self.dim and D ** 3 < n:
+            D *= 2
+        self.grid, self.fast_grid = self._grid(D), self._grid(max(4, D // 2))
         self.grid.build(self.points, self.groups, n, cell)
         interval = float(sp.dt) * int(params.coalesce_every)
         sweep = interval if params.swept_merge else 0.0

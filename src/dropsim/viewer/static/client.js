@@ -48,7 +48,8 @@ async function main() {
   const opts = { device, capacity: scene.capacity, dt: scene.dt, maxStepsPerFrame: scene.maxStepsPerFrame,
     seed: scene.seed, water: scene.water, material: scene.material, surface: scene.surface,
     environment: scene.environment, rain: scene.rain, rotate: scene.rotate,
-    translate: scene.translate, angular_velocity: scene.angular_velocity };
+    translate: scene.translate, angular_velocity: scene.angular_velocity,
+    keyframes: scene.keyframes, velocity: scene.velocity };
   // (a heated zone, a flow texture and wipers of the scene's body, as the scene file gives
   // them)
   const textured = (s) => {
@@ -159,9 +160,8 @@ async function main() {
     reading = true;
     try {
       const d = await sim.readDroplets();
-      const R = sim.rotation();
-      Rw.set(R[0], R[1], R[2], sim.translate[0], R[3], R[4], R[5], sim.translate[1],
-        R[6], R[7], R[8], sim.translate[2], 0, 0, 0, 1);
+      const f = sim.frame(), R = f.R, o = f.origin;      // (a keyframed or moving body's too)
+      Rw.set(R[0], R[1], R[2], o[0], R[3], R[4], R[5], o[1], R[6], R[7], R[8], o[2], 0, 0, 0, 1);
       model.matrix.copy(Rw);
       model.matrixAutoUpdate = false;
       const th = (sim.material.contact_angle * Math.PI) / 180;

@@ -60,6 +60,11 @@ export interface SimulationOptions {
   translate?: [number, number, number];
   angular_velocity?: [number, number, number];
   tilt?: [number, number];
+  /** a body moving at this constant velocity (m/s; not with keyframes) */
+  velocity?: [number, number, number] | null;
+  /** a keyframed body (the scene file's keyframes; not with angular_velocity or velocity) */
+  keyframes?: { time: number; translate?: [number, number, number];
+    rotate?: [number, number, number] }[] | null;
   wgsl?: string | URL;
 }
 

@@ -30,8 +30,7 @@ const LEDGER_WORDS = 8;
 const AIR_BODY_WORDS = 24;
 const INCOMING = 16384;          // most new drops placed in one step (more wait for the next)
 const GROUP = 64;
-const COALESCE_DIM = 64;         // the neighbour grid's cells a side (webgpu/coalesce.py's)
-const FAST_DIM = 32;             // the fast drops' grid's (webgpu/coalesce.py's)
+const COALESCE_DIM = 64;         // the neighbour grid's most cells a side (webgpu/coalesce.py's)
 const SETUP_WORDS = 28;          // coalesce_setup.wgsl's four uniforms
 const MAX_TRAIL_REQUESTS = 8192; // trail requests laid in one step (their places: 2 KB each)
 const MAX_PASS_RADIUS = 8;       // maps/bridge.py's: the widest closing disc of one pass
@@ -341,7 +340,8 @@ function mul(A, B) {
 
 const mulTv = (R, v) => [0, 1, 2].map((j) => R[j] * v[0] + R[3 + j] * v[1] + R[6 + j] * v[2]);
 
-function bodyRow(mat, R, trans, gravity, wind, omegaWorld, serial) {
+function bodyRow(mat, R, trans, gravity, wind, omegaWorld, serial, alphaWorld = [0, 0, 0],
+  linVel = [0, 0, 0]) {
   const row = new Float32Array(BODY_WORDS);
   const ints = new Int32Array(row.buffer);
   const th = (mat.contact_angle * Math.PI) / 180;
@@ -349,7 +349,7 @@ function bodyRow(mat, R, trans, gravity, wind, omegaWorld, serial) {
   row.set(mulTv(R, gravity), 0);
   row.set(mulTv(R, wind), 3);
   row.set(mulTv(R, omegaWorld), 6);
-  row.set([0, 0, 0], 9);
+  row.set(mulTv(R, alphaWorld), 9);
   ints[12] = serial;
   const rad = (d) => (d * Math.PI) / 180;
   row.set([mat.mu_kinetic, mat.mu_static, (Math.PI * (2 - 3 * c + c ** 3)) / 3, Math.sin(th), c, th,
@@ -357,8 +357,109 @@ function bodyRow(mat, R, trans, gravity, wind, omegaWorld, serial) {
     mat.beta, mat.adhesion], 13);
   row.set(R, 22);
   row.set(trans, 31);
-  row.set([0, 0, 0], 34);
+  row.set(linVel, 34);
   return row;
+}
+
+const transpose = (A) => [A[0], A[3], A[6], A[1], A[4], A[7], A[2], A[5], A[8]];
+
+/** geometry/transforms.py's rotation_vector: axis times angle (rad, at most pi) of a
+ * rotation matrix (row-major), through its quaternion (Shepperd). */
+function rotationVector(R) {
+  const at = (i, j) => R[3 * i + j];
+  const tr = at(0, 0) + at(1, 1) + at(2, 2);
+  const d = [at(0, 0), at(1, 1), at(2, 2), tr];
+  let k = 0;
+  for (let i = 1; i < 4; i++) if (d[i] > d[k]) k = i;
+  let w, v;
+  if (k === 3) {
+    w = 0.5 * Math.sqrt(Math.max(1 + tr, 0));
+    v = [at(2, 1) - at(1, 2), at(0, 2) - at(2, 0), at(1, 0) - at(0, 1)].map((x) => x / (4 * w));
+  } else {
+    const i = k, j = (k + 1) % 3, l = (k + 2) % 3;
+    v = [0, 0, 0];
+    v[i] = 0.5 * Math.sqrt(Math.max(1 + at(i, i) - at(j, j) - at(l, l), 0));
+    v[j] = (at(j, i) + at(i, j)) / (4 * v[i]);
+    v[l] = (at(l, i) + at(i, l)) / (4 * v[i]);
+    w = (at(l, j) - at(j, l)) / (4 * v[i]);
+  }
+  if (w < 0) {
+    w = -w;
+    v = v.map((x) => -x);
+  }
+  const s = Math.hypot(...v);
+  const theta = 2 * Math.atan2(s, w);
+  const f = s > 1e-9 ? theta / s : (2 / w) * (1 + (s * s) / (3 * w * w));
+  return v.map((x) => x * f);
+}
+
+/** geometry/transforms.py's rotvec_matrix: the rotation of a rotation vector, through its
+ * quaternion. */
+function rotvecMatrix(r) {
+  const th = Math.hypot(...r);
+  const half = th > 1e-6 ? Math.sin(th / 2) / th : 0.5 - (th * th) / 48;
+  const w = Math.cos(th / 2), [x, y, z] = r.map((c) => half * c);
+  return [w * w + x * x - y * y - z * z, 2 * (x * y - z * w), 2 * (x * z + y * w),
+    2 * (x * y + z * w), w * w - x * x + y * y - z * z, 2 * (y * z - x * w),
+    2 * (x * z - y * w), 2 * (y * z + x * w), w * w - x * x - y * y + z * z];
+}
+
+/** The scene file's keyframes ([{time, translate, rotate}, ...]) checked as the Python
+ * engine checks them (io/scenefile.py, geometry/transforms.py's check_turns), with each key's
+ * rotation and the turn to the next made once. */
+function checkKeyframes(keys) {
+  if (!Array.isArray(keys) || keys.length === 0) {
+    throw new DropsimError(`keyframes=${short(keys)}: must be a non-empty array of tables`);
+  }
+  const out = keys.map((key, k) => {
+    const where = `keyframes[${k}]`;
+    if (key === null || typeof key !== "object" || Array.isArray(key)) {
+      throw new DropsimError(`${where}: must be a table of time, translate, rotate`);
+    }
+    for (const name of Object.keys(key)) {
+      if (!["time", "translate", "rotate"].includes(name)) {
+        throw new DropsimError(unknownKey(where, name, ["time", "translate", "rotate"]));
+      }
+    }
+    const time = key.time === undefined ? 0 : key.time;
+    if (!isNumber(time) || !Number.isFinite(time) || time < 0 || time > 1e9) {
+      throw new DropsimError(`${where}.time=${short(time)}: must be a number in [0, 1e+09] s`);
+    }
+    return { time, translate: checkVec(`${where}.translate`, key.translate || [0, 0, 0], 3, 1e6),
+      rotate: checkVec(`${where}.rotate`, key.rotate || [0, 0, 0], 3, 1e6) };
+  });
+  for (let k = 1; k < out.length; k++) {
+    if (!(out[k].time > out[k - 1].time)) throw new DropsimError("keyframes: times must increase");
+  }
+  for (let k = 0; k + 1 < out.length; k++) {
+    const d = out[k + 1].rotate.map((x, i) => x - out[k].rotate[i]);
+    let i = 0;
+    for (let j = 1; j < 3; j++) if (Math.abs(d[j]) > Math.abs(d[i])) i = j;
+    if (Math.abs(d[i]) >= 180) {
+      throw new DropsimError(`keyframes[${k}] to [${k + 1}]: rotate[${i}] turns ` +
+        `${d[i] > 0 ? "+" : ""}${fmtG(d[i])} degrees; a turn between two keys must be under 180 ` +
+        "degrees (keys are interpolated the short way): add keys in between (every 90 degrees, " +
+        "say), or give angular_velocity for a steady spin");
+    }
+  }
+  const rots = out.map((key) => eulerXYZ(key.rotate));
+  const turns = rots.slice(1).map((b, k) => rotationVector(mul(transpose(rots[k]), b)));
+  return { times: out.map((key) => key.time), origins: out.map((key) => key.translate), rots,
+    turns, given: out };
+}
+
+/** The keyframed frame at ``t``: {R, origin} (geometry/transforms.py's Keyframes.__call__). */
+function keyframeAt(kf, t) {
+  const T = kf.times, n = T.length;
+  const tc = Math.min(Math.max(t, T[0]), T[n - 1]);
+  if (n === 1) return { R: kf.rots[0], origin: kf.origins[0].slice() };
+  let k = 0;
+  while (k + 1 < n && T[k + 1] <= tc) k += 1;
+  k = Math.min(k, n - 2);
+  const share = (tc - T[k]) / (T[k + 1] - T[k]);
+  const R = mul(kf.rots[k], rotvecMatrix(kf.turns[k].map((x) => share * x)));
+  const origin = [0, 1, 2].map((i) => kf.origins[k][i] + share * (kf.origins[k + 1][i] - kf.origins[k][i]));
+  return { R, origin };
 }
 
 function stepParams(surface, water, env, dt, heated = false) {
@@ -623,6 +724,18 @@ export class Simulation {
     this.tilt = checkVec("tilt", opts.tilt, 2, 90);
     this.translate = checkVec("translate", opts.translate, 3, 1e6);
     this.spin = checkVec("angular_velocity", opts.angular_velocity, 3, 1e4);
+    this.velocity = opts.velocity === null || opts.velocity === undefined ? null
+      : checkVec("velocity", opts.velocity, 3, 1e4);
+    this.keyframes = opts.keyframes === null || opts.keyframes === undefined ? null
+      : checkKeyframes(opts.keyframes);
+    if (this.keyframes && this.spin.some((x) => x !== 0)) {
+      throw new DropsimError("give keyframes or angular_velocity, not both");
+    }
+    if (this.keyframes && this.velocity) {
+      throw new DropsimError("give keyframes or velocity, not both (keyframes move the body " +
+        "themselves)");
+    }
+    this._frameKey = null;
     this.rains = [];
     this._heat = null;              // (setHeat, setFlow: surface.wgsl's heat buffer)
     this._flow = null;
@@ -856,7 +969,13 @@ export class Simulation {
     if (key === "tilt") this.tilt = checkVec("tilt", value, 2, 90);
     else if (key === "rotate") this.rotate = checkVec("rotate", value, 3, 1e6);
     else if (key === "translate") this.translate = checkVec("translate", value, 3, 1e6);
-    else if (key === "angular_velocity") this.spin = checkVec("angular_velocity", value, 3, 1e4);
+    else if (key === "angular_velocity") {
+      const w = checkVec("angular_velocity", value, 3, 1e4);
+      if (this.keyframes && w.some((x) => x !== 0)) {
+        throw new DropsimError("give keyframes or angular_velocity, not both");
+      }
+      this.spin = w;
+    }
     else if (key === "dt") this.dt = checkDt(value);
     else {
       const dot = typeof key === "string" ? key.indexOf(".") : -1;
@@ -874,15 +993,59 @@ export class Simulation {
   }
 
   /** The body's rotation (world from object, row-major) at time ``t``: the spin, the tilt
-   * (about world x, then z), the scene's rotation. */
+   * (about world x, then z), the scene's rotation (or its keyframes'). */
   rotation(t = this.time) {
+    return this.frame(t).R;
+  }
+
+  /** The body's frame at time ``t``: {R (world from object, row-major), origin (m)}: the
+   * keyframes' (linear in the origin, the short way in the rotation, held before the first
+   * key and after the last; geometry/transforms.py's Keyframes), or the spin about the
+   * origin at translate plus velocity t; the tilt (about world x, then z) after either. */
+  frame(t = this.time) {
     const tilt = mul(eulerXYZ([0, 0, this.tilt[1]]), eulerXYZ([this.tilt[0], 0, 0]));
-    return mul(rotvec(this.spin, t), mul(tilt, eulerXYZ(this.rotate)));
+    if (this.keyframes) {
+      const k = keyframeAt(this.keyframes, t);
+      return { R: mul(tilt, k.R), origin: k.origin };
+    }
+    const v = this.velocity || [0, 0, 0];
+    return { R: mul(rotvec(this.spin, t), mul(tilt, eulerXYZ(this.rotate))),
+      origin: this.translate.map((x, i) => x + v[i] * t) };
+  }
+
+  /** Whether the body moves (a frame that changes with time). */
+  get moving() {
+    return Boolean(this.keyframes) || Boolean(this.velocity && this.velocity.some((x) => x !== 0))
+      || this.spin.some((x) => x !== 0);
+  }
+
+  /** The body's motion at ``t`` over a step ``dt`` (world/BodyMotion.motion): {R, origin,
+   * velocity, acceleration, omega, alpha}, world axes; central differences over dt of the
+   * origin, and of the rotation for keyframes (a spin's own angular velocity otherwise). */
+  motion(t, dt) {
+    const f0 = this.frame(t);
+    const z = [0, 0, 0];
+    if (!this.moving) return { ...f0, velocity: z, acceleration: z, omega: z, alpha: z };
+    const fm = this.frame(t - dt), fp = this.frame(t + dt);
+    const velocity = [0, 1, 2].map((i) => (fp.origin[i] - fm.origin[i]) / (2 * dt));
+    const acceleration = [0, 1, 2].map((i) =>
+      (fp.origin[i] - 2 * f0.origin[i] + fm.origin[i]) / (dt * dt));
+    let omega = this.spin.slice(), alpha = z;
+    if (this.keyframes) {
+      const wm = rotationVector(mul(f0.R, transpose(fm.R))).map((x) => x / dt);
+      const wp = rotationVector(mul(fp.R, transpose(f0.R))).map((x) => x / dt);
+      omega = [0, 1, 2].map((i) => 0.5 * (wm[i] + wp[i]));
+      alpha = [0, 1, 2].map((i) => (wp[i] - wm[i]) / dt);
+    }
+    return { ...f0, velocity, acceleration, omega, alpha };
   }
 
   /** Lowest and highest world y of the body now (a spinning one: its bounding sphere's). */
   heightRange() {
-    const R = this.rotation(), P = this.body.mesh.position, tr = this.translate;
+    // (a moving body: its place at t = 0 and the sphere about it, as the Python engine takes
+    // its bodies' reach)
+    const f = this.frame(this.moving && (this.keyframes || this.velocity) ? 0 : this.time);
+    const R = f.R, P = this.body.mesh.position, tr = f.origin;
     let lo = Infinity, hi = -Infinity;
     const n = P.length / 3;
     const w = [];
@@ -893,7 +1056,7 @@ export class Simulation {
       lo = Math.min(lo, x[1]);
       hi = Math.max(hi, x[1]);
     }
-    if (this.spin.some((x) => x !== 0)) {
+    if (this.moving) {
       const c = [0, 1, 2].map((i) => w.reduce((s, x) => s + x[i], 0) / n);
       const r = Math.max(...w.map((x) => Math.hypot(x[0] - c[0], x[1] - c[1], x[2] - c[2])));
       lo = Math.min(lo, c[1] - r);
@@ -908,7 +1071,8 @@ export class Simulation {
     if (this.environment.kill_plane !== null) return this.environment.kill_plane;
     // (made again only when the body's placement or motion changes, as the Python engine
     // keys it: not every step's walk over every vertex)
-    const key = JSON.stringify([this.rotate, this.tilt, this.translate, this.spin]);
+    const key = JSON.stringify([this.rotate, this.tilt, this.translate, this.spin,
+      this.velocity, this.keyframes && this.keyframes.given]);
     if (this._killKey !== key) {
       const [lo, hi] = this.heightRange();
       this._kill = lo - Math.max(0.01, 0.05 * (hi - lo));
@@ -1006,14 +1170,22 @@ export class Simulation {
     const env = this.environment;
     const gust = Math.sin((2 * Math.PI * this.time) / env.gust_period);
     const wind = env.wind.map((w, k) => w + env.gust[k] * gust);
-    const R = this.rotation();
-    q.writeBuffer(this.buffers.bodies, 0,
-      bodyRow(this.material, R, this.translate, env.gravity, wind, this.spin, this.serial));
+    const mo = this.motion(this.time, this.dt);
+    const R = mo.R;
+    // the drops ride with the body: gravity less its acceleration, the wind less its velocity
+    const g = env.gravity.map((x, i) => x - mo.acceleration[i]);
+    const air = wind.map((x, i) => x - mo.velocity[i]);
+    // (a frame that changed wakes the sleepers, as the Python engine's body-frame stage does)
+    const key = JSON.stringify([R, mo.origin, mo.velocity, g, air, mo.omega, mo.alpha]);
+    if (this._frameKey !== null && key !== this._frameKey) this.serial += 1;
+    this._frameKey = key;
+    q.writeBuffer(this.buffers.bodies, 0, bodyRow(this.material, R, mo.origin, g, air, mo.omega,
+      this.serial, mo.alpha, mo.velocity));
     const ab = new Float32Array(AIR_BODY_WORDS);
     ab.set(R, 0);
-    ab.set(this.translate, 9);
-    ab.set([0, 0, 0], 12);
-    ab.set(this.spin, 15);                     // (face, node and triangle offsets: 0)
+    ab.set(mo.origin, 9);
+    ab.set(mo.velocity, 12);
+    ab.set(mo.omega, 15);                      // (face, node and triangle offsets: 0)
     q.writeBuffer(this.buffers.airBodies, 0, ab);
     const a = new ArrayBuffer(80);
     const af = new Float32Array(a), ai = new Int32Array(a), au = new Uint32Array(a);
@@ -1194,7 +1366,7 @@ export class Simulation {
       fastPoints: storage(C * 16), fastGroups: storage(C * 4), ext: storage(4),
       claimMet: storage(C * 4), claimSlot: storage(C * 4), claimed: storage(C * 4),
       given: storage(SETUP_WORDS * 4), made: storage(SETUP_WORDS * 4),
-      grid: grid(COALESCE_DIM), fastGrid: grid(FAST_DIM),
+      grids: {}, grid,
       uPoints: uni(16), uPartners: uni(48), uFast: uni(16), uFastPartners: uni(32),
       uClaim: [0, 1, 2].map(() => uni(16)), uMerge: uni(16),
     };
@@ -1220,7 +1392,14 @@ export class Simulation {
     const md = sp.merge_distance;
     q.writeBuffer(K.uPoints, 0, words([n, rl], [null, null, sp.paper_radius_per_mass,
       this.water.density]));
-    const _ = null, D = COALESCE_DIM, F = FAST_DIM;
+    // the grids' sizes from the slots searched (cells about as many as drops, 8 to 64 a
+    // side: on a small pool a 64^3 grid's clearing and scan would cost more than the search)
+    let D = 8;
+    while (D < COALESCE_DIM && D * D * D < n) D *= 2;
+    const F = Math.max(4, D / 2);
+    for (const dim of [D, F]) if (!K.grids[dim]) K.grids[dim] = K.grid(dim);
+    const G = K.grids[D], FG = K.grids[F];
+    const _ = null;
     // (coalesce_setup.wgsl's words: the four uniforms with cells and a_max left 0)
     q.writeBuffer(K.given, 0, words(
       [n, D, _, 0, n, D, _, _, _, _, _, _, _, _, C, 0, n, F, _, 0, n, C, _, _, F, _, 0, 0],
@@ -1230,8 +1409,8 @@ export class Simulation {
     K.uClaim.forEach((u, mode) => q.writeBuffer(u, 0, new Uint32Array([n, mode, C, 0])));
     q.writeBuffer(K.uMerge, 0, words([n, choiceCode("surface", "seam_mode", sp.seam_mode),
       sp.max_walk, 0], []));
-    for (const b of [K.aMax, K.merged, K.fast, K.ext, K.claimMet, K.claimSlot, K.grid.counts,
-      K.grid.fill, K.fastGrid.counts, K.fastGrid.fill]) {
+    for (const b of [K.aMax, K.merged, K.fast, K.ext, K.claimMet, K.claimSlot, G.counts, G.fill,
+      FG.counts, FG.fill]) {
       enc.clearBuffer(b);
     }
     const g = lineGroups(n);
@@ -1264,12 +1443,11 @@ export class Simulation {
     }
     run("coalesce_setup", [1, 1, 1], [K.given, K.aMax, K.ext, K.made]);
     pass.end();
-    enc.copyBufferToBuffer(K.made, 0, K.grid.u, 0, 16);
+    enc.copyBufferToBuffer(K.made, 0, G.u, 0, 16);
     enc.copyBufferToBuffer(K.made, 16, K.uPartners, 0, 48);
-    enc.copyBufferToBuffer(K.made, 64, K.fastGrid.u, 0, 16);
+    enc.copyBufferToBuffer(K.made, 64, FG.u, 0, 16);
     enc.copyBufferToBuffer(K.made, 80, K.uFastPartners, 0, 32);
-    build(K.grid, K.points, K.groups);
-    const G = K.grid, FG = K.fastGrid;
+    build(G, K.points, K.groups);
     run("coalesce_partners", g, [K.uPartners, B.slots, K.points, K.groups, B.bodies, G.starts,
       G.counts, G.sorted, K.partner]);
     let partner = K.partner;
@@ -1590,7 +1768,7 @@ function airSlot(x, v, m) {
 export async function createSimulation(body, opts = {}) {
   const known = ["device", "capacity", "dt", "maxStepsPerFrame", "seed", "water", "material",
     "surface", "environment", "rain", "maps", "rotate", "translate", "angular_velocity", "tilt",
-    "wgsl"];
+    "velocity", "keyframes", "wgsl"];
   for (const key of Object.keys(opts)) {
     if (!known.includes(key)) throw new DropsimError(unknownKey("createSimulation", key, known));
   }
