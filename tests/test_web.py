@@ -1670,3 +1670,79 @@ def test_a_moving_body_in_the_page_is_the_python_webgpu_engines(page, site, case
         assert "scale" in e[3]
         assert "give keyframes or velocity, not both" in e[4]
     assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+def test_a_source_in_the_page_is_the_python_engines(page, site):
+    """Two sources on a tilted plate (the scene file's type = "source": one at a uv point,
+    one at the surface point nearest an object-space point; SurfaceSource), 40 frames, in the
+    page (addSource: the count a step from the same float64 sum and floor division, the
+    droplets at the same place) and in Scene(device="wgpu"): the same number of droplets
+    from each, the same mass, their places after they ran within 1e-5 m (98 %), both
+    budgets exact; one that opens late and one that closes early make none outside their
+    time; bad sources get the Python engine's words."""
+    from dropsim.emitters import SurfaceSource
+    from dropsim.geometry.transforms import rigid
+    from dropsim.io.web import write_web_body
+    from dropsim.params import Material, SurfaceParams
+    from dropsim.physics.pool import SURFACE
+    from dropsim.scene import Scene
+
+    url, bodies = site
+    atlas = _body("plane", 64)
+    name = write_web_body(atlas, bodies, "source-plate").name
+    material = {"pinning": 0.2, "mu_kinetic": 0.05, "contact_angle": 80.0}
+    rotate = (35.0, 0.0, 0.0)
+    sources = [{"uv": [0.31, 0.77], "mass_rate": 3e-5, "droplet_mass": 7e-7},
+               {"point": [0.123, 0.05, -0.21], "mass_rate": 1.1e-5, "droplet_mass": 4e-7,
+                "start": 0.2, "stop": 0.5}]
+    bad = [{"mass_rate": 1e-5, "droplet_mass": 1e-6},
+           {"uv": [0.5, 0.5], "point": [0, 0, 0]},
+           {"uv": [0.5, 0.5], "mass_rate": 0},
+           {"uv": [1.5, 0.5]},
+           {"uv": [0.5, 0.5], "body": 3},
+           {"uv": [0.5, 0.5], "colour": 1}]
+    r = page.evaluate("""async ([url, sources, material, rotate, bad]) => {
+        const sim = await D.createSimulation(await D.loadBody(url), {capacity: 1024,
+            material, rotate, surface: {coalescence: false}});
+        const errors = [];
+        for (const b of bad) {
+            try { sim.addSource(b); errors.push(null); } catch (e) { errors.push(String(e.message)); }
+        }
+        const made = sources.map((s) => sim.addSource(s));
+        for (let k = 0; k < 40; k++) sim.step();
+        return {end: await sim.readDroplets(), budget: await sim.massBudget(), errors,
+                emitted: made.map((s) => [s.emitted, s.emittedMass]), n: sim.sources.length};
+    }""", [f"/body/{name}", sources, material, list(rotate), bad])
+    sc = Scene(capacity=1024, seed=1, params=SurfaceParams(coalescence=False), device="wgpu")
+    b = sc.add_body(atlas, transform=rigid((0.0, 0.0, 0.0), rotate), material=Material(**material))
+    srcs = [SurfaceSource(body=0, **{k: tuple(v) if isinstance(v, list) else v
+                                     for k, v in s.items()}) for s in sources]
+    for s in srcs:
+        sc.add_emitter(s)
+    for _ in range(40):
+        sc.step(1 / 60)
+    assert r["n"] == 2
+    assert [e[0] for e in r["emitted"]] == [s.emitted for s in srcs], (r["emitted"],
+                                                                       [s.emitted for s in srcs])
+    assert srcs[0].emitted == 28 and 0 < srcs[1].emitted < 20     # (3e-5 kg/s x 40/60 s: 28.6)
+    for (n, m), s in zip(r["emitted"], srcs):
+        assert m == pytest.approx(s.emitted_mass, rel=1e-12)
+    end = r["end"]
+    on = np.array(end["phase"]) == SURFACE
+    pw = np.array(end["position"])[on]
+    py = sc.pool.position.numpy()[sc.pool.phase.numpy() == SURFACE]
+    assert len(pw) == len(py) == sum(s.emitted for s in srcs)
+    dist = np.linalg.norm(py[:, None, :] - pw[None, :, :], axis=-1).min(1)
+    assert np.quantile(dist, 0.98) <= 1e-5, np.sort(dist)[-5:]
+    bud = r["budget"]
+    assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"], bud
+    e = r["errors"]
+    assert all(e), e
+    assert "give exactly one of uv or point" in e[0] and "give exactly one of uv or point" in e[1]
+    assert "SurfaceSource.mass_rate=0" in e[2]
+    assert "not on the surface" in e[3]
+    assert "SurfaceSource.body=3" in e[4]
+    assert "colour" in e[5]
+    assert not page.errors, page.errors

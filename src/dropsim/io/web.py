@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..emitters import Rain
+from ..emitters import Rain, SurfaceSource
 from ..wipers import Wiper
 from ..params import Environment, MapParams, Material, SurfaceParams, Water
 from .meshfile import file_label, write_glb
@@ -47,7 +47,7 @@ WEB_FORMAT, WEB_VERSION = "dropsim-web-body", 1
 #: the parameter tables the page accepts, by their scene file names
 SCHEMA_CLASSES = {"water": Water, "material": Material, "surface": SurfaceParams,
                   "environment": Environment, "rain": Rain, "maps": MapParams,
-                  "wiper": Wiper}
+                  "wiper": Wiper, "source": SurfaceSource}
 
 
 def write_web_body(atlas, out_dir, name: str | None = None) -> Path:

@@ -56,6 +56,7 @@ async function main() {
     if (scene.heat) s.setHeat(scene.heat.rows, scene.heat.rate);
     if (scene.flow) s.setFlow(scene.flow);
     for (const w of scene.wipers || []) s.addWiper(w);
+    for (const src of scene.sources || []) s.addSource(src);
     return s;
   };
   let sim = state.sim = textured(await D.createSimulation(body, opts));

@@ -76,6 +76,12 @@ export declare class Simulation {
   water: Params; material: Params; surface: Params; environment: Params;
   set(key: string, value: unknown): void;
   rotation(t?: number): number[];
+  /** the body's frame at t (world from object, row-major R; origin in m) */
+  frame(t?: number): { R: number[]; origin: [number, number, number] };
+  /** the body's motion at t over a step dt: central differences, world axes */
+  motion(t: number, dt: number): { R: number[]; origin: number[]; velocity: number[];
+    acceleration: number[]; omega: number[]; alpha: number[] };
+  readonly moving: boolean;
   locate(uv: [number, number]): number;
   addDroplets(drops: Droplet[]): number[];   // ids; in the pool after flush() or a step
   /** a wiper: the scene file's [[wipers]] keys (pivot, rest, axis, arm, blade, sweep,
@@ -91,12 +97,16 @@ export declare class Simulation {
   advance(seconds: number): number;
   readDroplets(): Promise<Droplets>;
   paint(): void;
-  readonly mapBuffers: { maps: GPUBuffer; normal: GPUBuffer; resolution: number };
-  readMaps(): Promise<{ resolution: number; coverage: Float32Array; height: Float32Array; normal: Float32Array }>;
+  readonly mapBuffers: { maps: GPUBuffer; normal: GPUBuffer; wetness: GPUBuffer; resolution: number };
+  readMaps(): Promise<{ resolution: number; coverage: Float32Array; height: Float32Array;
+    normal: Float32Array; wetness: Float32Array }>;
   flush(): void;
   addAirDroplets(drops: { position: [number, number, number]; velocity?: [number, number, number]; mass: number }[]): number[];
   addRain(rain?: Params): { numberFlux: number; waterFlux: number; emitted: number; emittedMass: number };
   clearRain(): void;
+  /** a source (the scene file's type = "source" keys: uv or point, mass_rate, droplet_mass,
+   * start, stop) */
+  addSource(source: Params): { emitted: number; emittedMass: number };
   heightRange(): [number, number];
   killHeight(): number;
   massBudget(): Promise<MassBudget>;

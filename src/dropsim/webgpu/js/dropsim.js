@@ -448,6 +448,22 @@ function checkKeyframes(keys) {
     turns, given: out };
 }
 
+/** [velocity, keyframes] of createSimulation's options, checked (null where not given). */
+function checkMotion(opts) {
+  const given = (x) => x !== null && x !== undefined;
+  const velocity = given(opts.velocity) ? checkVec("velocity", opts.velocity, 3, 1e4) : null;
+  const keyframes = given(opts.keyframes) ? checkKeyframes(opts.keyframes) : null;
+  const spin = given(opts.angular_velocity) ? opts.angular_velocity : [0, 0, 0];
+  if (keyframes && Array.isArray(spin) && spin.some((x) => x !== 0)) {
+    throw new DropsimError("give keyframes or angular_velocity, not both");
+  }
+  if (keyframes && velocity) {
+    throw new DropsimError("give keyframes or velocity, not both (keyframes move the body " +
+      "themselves)");
+  }
+  return [velocity, keyframes];
+}
+
 /** The keyframed frame at ``t``: {R, origin} (geometry/transforms.py's Keyframes.__call__). */
 function keyframeAt(kf, t) {
   const T = kf.times, n = T.length;
@@ -609,6 +625,76 @@ function trapz(y, x) {
   return s;
 }
 
+/** Python's float floor division (CPython's float_floor_div), so that a source's count of
+ * droplets a step is the Python engine's to the bit. */
+function floorDiv(a, b) {
+  const mod = a % b;
+  let div = (a - mod) / b;
+  if (mod !== 0 && (b < 0) !== (mod < 0)) div -= 1;
+  let fl = Math.floor(div);
+  if (div - fl > 0.5) fl += 1;
+  return fl;
+}
+
+/** A source on the body (the scene file's [[emitters]] with type = "source", the Python
+ * engine's SurfaceSource): mass_rate kg/s released as droplets of droplet_mass kg at a uv
+ * point, or at the surface point nearest an object-space point, between start and stop. */
+class Source {
+  constructor(given, sim) {
+    if (given === null || typeof given !== "object" || Array.isArray(given)) {
+      throw new DropsimError(`SurfaceSource: must be a table of values, not ${short(given)}`);
+    }
+    const g = { ...given };
+    if ("type" in g) {
+      if (g.type !== "source") {
+        throw new DropsimError(`SurfaceSource: type=${repr(g.type)}: addSource takes type "source"`);
+      }
+      delete g.type;
+    }
+    if ("body" in g) {
+      if (g.body !== 0 && g.body !== sim.body.name) {
+        throw new DropsimError(`SurfaceSource.body=${repr(g.body)}: the page has one body, ` +
+          `0 or ${repr(sim.body.name)}`);
+      }
+      delete g.body;
+    }
+    const p = this.p = makeParams("source", g);
+    if ((p.uv === null) === (p.point === null)) {
+      throw new DropsimError("SurfaceSource: give exactly one of uv or point");
+    }
+    if (p.uv !== null) {
+      this.face = sim.locate(p.uv);
+      if (this.face < 0) {
+        throw new DropsimError(`SurfaceSource.uv=${short(p.uv)}: not on the surface of body ` +
+          `${repr(sim.body.name)} (uv points must fall inside the atlas's triangles)`);
+      }
+      this.uv = p.uv.slice();
+    } else {                       // (the nearest surface point, its uv from its weights)
+      const [f, w] = sim._nearest(p.point);
+      const c = sim._corners, o = 24 * f;
+      this.face = f;
+      this.uv = [0, 1].map((j) => w[0] * c[o + 3 + j] + w[1] * c[o + 11 + j] + w[2] * c[o + 19 + j]);
+    }
+    this.acc = 0;
+    this.emitted = 0;
+    this.emittedMass = 0;
+  }
+
+  /** The droplets of the step from ``t`` to ``t + dt``: their count (SurfaceSource.emit). */
+  emit(t, dt) {
+    const p = this.p;
+    if (!(p.start <= t && t < p.stop)) return 0;
+    this.acc += p.mass_rate * dt;
+    const n = floorDiv(this.acc, p.droplet_mass);
+    if (n > 0) {
+      this.acc -= n * p.droplet_mass;
+      this.emitted += n;
+      this.emittedMass += n * p.droplet_mass;
+    }
+    return n;
+  }
+}
+
 /** Rain with the scene file's [[rain]] keys (intensity mm/h, height, center, shape, size,
  * radius, d_min, d_max, normalise, start, stop, aim): the Marshall-Palmer spectrum of drop
  * sizes at their terminal speeds, normalised to the intensity, as the Python engine's Rain. */
@@ -724,19 +810,10 @@ export class Simulation {
     this.tilt = checkVec("tilt", opts.tilt, 2, 90);
     this.translate = checkVec("translate", opts.translate, 3, 1e6);
     this.spin = checkVec("angular_velocity", opts.angular_velocity, 3, 1e4);
-    this.velocity = opts.velocity === null || opts.velocity === undefined ? null
-      : checkVec("velocity", opts.velocity, 3, 1e4);
-    this.keyframes = opts.keyframes === null || opts.keyframes === undefined ? null
-      : checkKeyframes(opts.keyframes);
-    if (this.keyframes && this.spin.some((x) => x !== 0)) {
-      throw new DropsimError("give keyframes or angular_velocity, not both");
-    }
-    if (this.keyframes && this.velocity) {
-      throw new DropsimError("give keyframes or velocity, not both (keyframes move the body " +
-        "themselves)");
-    }
+    [this.velocity, this.keyframes] = checkMotion(opts);
     this._frameKey = null;
     this.rains = [];
+    this.sources = [];
     this._heat = null;              // (setHeat, setFlow: surface.wgsl's heat buffer)
     this._flow = null;
     this._texturesDirty = false;
@@ -826,6 +903,34 @@ export class Simulation {
     this.buffers.wipers = this.device.createBuffer({ size: this.wipers.length * 128,
       usage: GPUBufferUsage.STORAGE | GPUBufferUsage.COPY_DST });
     return this.wipers.length - 1;
+  }
+
+  /** The face nearest a point (object space) and the point's barycentric weights in it. */
+  _nearest(x) {
+    const P = this._corners;
+    let best = Infinity, bf = 0, bq = null;
+    for (let f = 0; f < P.length / 24; f++) {
+      const v = [0, 1, 2].map((k) => [P[24 * f + 8 * k], P[24 * f + 8 * k + 1], P[24 * f + 8 * k + 2]]);
+      const q = closestOnTriangle(x, v[0], v[1], v[2]);
+      const d = Math.hypot(q[0] - x[0], q[1] - x[1], q[2] - x[2]);
+      if (d < best) { best = d; bf = f; bq = q; }
+    }
+    const v = [0, 1, 2].map((k) => [P[24 * bf + 8 * k], P[24 * bf + 8 * k + 1], P[24 * bf + 8 * k + 2]]);
+    const e1 = v[1].map((c, i) => c - v[0][i]), e2 = v[2].map((c, i) => c - v[0][i]);
+    const d = bq.map((c, i) => c - v[0][i]);
+    const a11 = dot3(e1, e1), a12 = dot3(e1, e2), a22 = dot3(e2, e2);
+    const b1 = dot3(d, e1), b2 = dot3(d, e2), det = a11 * a22 - a12 * a12;
+    const l1 = det > 0 ? (a22 * b1 - a12 * b2) / det : 0, l2 = det > 0 ? (a11 * b2 - a12 * b1) / det : 0;
+    return [bf, [1 - l1 - l2, l1, l2]];
+  }
+
+  /** A source of droplets on the body (the scene file's [[emitters]] with type = "source":
+   * uv or point, mass_rate, droplet_mass, start, stop); a wrong value throws with the Python
+   * engine's words. Returns it (its emitted, emittedMass). */
+  addSource(given = {}) {
+    const src = new Source(given, this);
+    this.sources.push(src);
+    return src;
   }
 
   /** The normal of the face nearest a point (object space), as Wiper's default axis. */
@@ -1242,6 +1347,13 @@ export class Simulation {
     for (const r of this.rains) {
       for (const d of r.emit(this.time, dt, this.environment, this.water.density)) {
         this._queue(airSlot(d.x, d.v, d.m), d.m);
+      }
+    }
+    for (const src of this.sources) {
+      const n = src.emit(this.time, dt);
+      if (n > 0) {
+        this.addDroplets(Array.from({ length: n }, () => ({ uv: src.uv, face: src.face,
+          mass: src.p.droplet_mass })));
       }
     }
     this.flush();
@@ -1784,6 +1896,7 @@ export async function createSimulation(body, opts = {}) {
   }
   if (!Number.isInteger(o.seed) || o.seed < 0) throw new DropsimError(`seed=${short(o.seed)}: must be a whole number >= 0`);
   if (!Array.isArray(o.rain)) o.rain = [o.rain];
+  checkMotion(o);                  // (before the programs are compiled: a bad value is quick)
   if (!body || !body.tables || !body.tables.bvh_nodes) {
     throw new DropsimError("createSimulation: give a body from loadBody(URL of NAME.web.glb); " +
       "a file without its BVH tables is from an older dropsim: write it again with `dropsim export-web`");

@@ -575,6 +575,91 @@ export default {
    }
   ]
  },
+ "source": {
+  "class": "SurfaceSource",
+  "fields": [
+   {
+    "default": null,
+    "doc": "uv point of the source (give uv or point)",
+    "hi": null,
+    "kind": "vector",
+    "length": null,
+    "lo": null,
+    "most": null,
+    "n": 2,
+    "name": "uv",
+    "optional": true,
+    "positive": false,
+    "unit": ""
+   },
+   {
+    "default": null,
+    "doc": "object-space point; the source sits at the nearest surface point",
+    "hi": null,
+    "kind": "vector",
+    "length": null,
+    "lo": null,
+    "most": null,
+    "n": 3,
+    "name": "point",
+    "optional": true,
+    "positive": false,
+    "unit": "m"
+   },
+   {
+    "auto": "",
+    "default": 1e-06,
+    "doc": "water released per second",
+    "hi": 1.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "mass_rate",
+    "unit": "kg/s"
+   },
+   {
+    "auto": "",
+    "default": 1e-06,
+    "doc": "mass of each droplet",
+    "hi": 1.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "droplet_mass",
+    "unit": "kg"
+   },
+   {
+    "auto": "",
+    "default": 0.0,
+    "doc": "the source opens",
+    "hi": null,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "start",
+    "unit": "s"
+   },
+   {
+    "auto": "",
+    "default": Infinity,
+    "doc": "the source closes",
+    "hi": null,
+    "hi_open": false,
+    "inf_ok": true,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "stop",
+    "unit": "s"
+   }
+  ]
+ },
  "surface": {
   "class": "SurfaceParams",
   "fields": [
