@@ -852,7 +852,6 @@ def test_view_client_from_the_command_line_prints_its_notes_and_url(tmp_path):
     assert url, "".join(lines)
     assert "the page simulates" in lines[-1]
     assert any("the page simulates the first body ('upper') only" in x for x in lines)
-    assert any("a drops emitter is not in the page yet" in x for x in lines)
     assert _get(url + "scene.json")[0] == 200
     p.send_signal(signal.SIGINT)
     p.wait(10)
@@ -1745,4 +1744,87 @@ def test_a_source_in_the_page_is_the_python_engines(page, site):
     assert "not on the surface" in e[3]
     assert "SurfaceSource.body=3" in e[4]
     assert "colour" in e[5]
+    assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+def test_drops_and_condensation_in_the_page(page, site):
+    """The scene file's type = "drops" and type = "condensation" in the page (addEmitter):
+    drops released in the first step that ends after their time fall onto a plate as Scene(device="wgpu")
+    drops them (the same number land, 98 % within 1e-5 m); condensation makes its count of
+    droplets at the first step, area-weighted over the body (the plate's halves within 4 %
+    of half) and log-normal (the median diameter within 4 % and the geometric standard
+    deviation within 5 % of the table's); both budgets exact; bad tables get the Python
+    engine's words (a list of vectors included)."""
+    from dropsim.emitters import Drops
+    from dropsim.io.web import write_web_body
+    from dropsim.params import Material, SurfaceParams
+    from dropsim.physics.pool import SURFACE
+    from dropsim.scene import Scene
+
+    url, bodies = site
+    atlas = _body("plane", 64)
+    name = write_web_body(atlas, bodies, "emit-plate").name
+    rng = np.random.default_rng(61)
+    pos = np.c_[rng.uniform(-0.4, 0.4, 60), rng.uniform(0.05, 0.3, 60), rng.uniform(-0.4, 0.4, 60)]
+    drops = {"type": "drops", "positions": pos.tolist(), "velocity": [0.3, -1.0, 0.0],
+             "mass": 2e-6, "time": 0.1}
+    cond = {"type": "condensation", "count": 4000, "median_diameter": 6e-4, "sigma": 1.4}
+    bad = [{"type": "drops", "positions": []}, {"type": "drops", "positions": [[0, 1]]},
+           {"type": "condensation", "count": -1}, {"type": "condensation", "sigma": 0.5},
+           {"type": "sweat"}, {"type": "drops", "colour": 1}]
+    r = page.evaluate("""async ([url, drops, cond, bad]) => {
+        const sim = await D.createSimulation(await D.loadBody(url), {capacity: 8192,
+            surface: {coalescence: false}, material: {pinning: 1.0}});
+        const errors = [];
+        for (const b of bad) {
+            try { sim.addEmitter(b); errors.push(null); } catch (e) { errors.push(String(e.message)); }
+        }
+        const d = sim.addEmitter(drops);
+        const early = [];
+        for (let k = 0; k < 8; k++) { sim.step(); early.push(d.emitted); }
+        for (let k = 8; k < 40; k++) sim.step();
+        const dropsEnd = await sim.readDroplets();
+        const c = sim.addEmitter(cond);
+        sim.step();
+        return {early, dropsEnd, after: await sim.readDroplets(), budget: await sim.massBudget(),
+                errors, condEmitted: c.emitted, condMass: c.emittedMass};
+    }""", [f"/body/{name}", drops, cond, bad])
+    e = r["errors"]
+    assert all(e), e
+    assert "Drops.positions=[]: must be a non-empty list of 3-vectors" in e[0]
+    assert "item 0 must be 3 finite numbers" in e[1]
+    assert "Condensation.count=-1" in e[2] and "Condensation.sigma=0.5" in e[3]
+    assert "sweat is not in the page yet" in e[4] and "colour" in e[5]
+    # (released in the first step that ends past 0.1 s: the 7th of 1/60 s, as in Python,
+    # whose clock sums the steps the same way: after 6 it reads 0.09999999999999999)
+    assert r["early"] == [0, 0, 0, 0, 0, 0, 60, 60], r["early"]
+    sc = Scene(capacity=8192, seed=1, params=SurfaceParams(coalescence=False), device="wgpu")
+    sc.add_body(atlas, material=Material(pinning=1.0))
+    sc.add_emitter(Drops(positions=tuple(map(tuple, pos)), velocity=(0.3, -1.0, 0.0),
+                         mass=2e-6, time=0.1))
+    for _ in range(40):
+        sc.step(1 / 60)
+    de = r["dropsEnd"]
+    on_w = np.array(de["phase"]) == SURFACE
+    on_p = sc.pool.phase.numpy() == SURFACE
+    assert on_w.sum() == on_p.sum() >= 40, (on_w.sum(), on_p.sum())
+    pw, pp = np.array(de["position"])[on_w], sc.pool.position.numpy()[on_p]
+    dist = np.linalg.norm(pp[:, None, :] - pw[None, :, :], axis=-1).min(1)
+    assert np.quantile(dist, 0.98) <= 1e-5, np.sort(dist)[-5:]
+    # condensation: its count at the first step, over the plate by area, log-normal
+    a = r["after"]
+    new = (np.array(a["phase"]) == SURFACE) & (np.array(a["id"]) >= 60)
+    assert r["condEmitted"] == new.sum() == 4000
+    m = np.array(a["mass"])[new]
+    assert np.sum(m) == pytest.approx(r["condMass"], rel=1e-5)
+    D = (6 * m / (np.pi * 1000.0)) ** (1 / 3)
+    assert np.median(D) == pytest.approx(6e-4, rel=0.04)
+    assert np.exp(np.std(np.log(D))) == pytest.approx(1.4, rel=0.05)
+    x = np.array(a["position"])[new]
+    for k in (0, 2):
+        assert abs((x[:, k] > 0).mean() - 0.5) <= 0.04
+    bud = r["budget"]
+    assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"], bud
     assert not page.errors, page.errors

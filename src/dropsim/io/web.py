@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..emitters import Rain, SurfaceSource
+from ..emitters import Condensation, Drops, Rain, SurfaceSource
 from ..wipers import Wiper
 from ..params import Environment, MapParams, Material, SurfaceParams, Water
 from .meshfile import file_label, write_glb
@@ -47,7 +47,8 @@ WEB_FORMAT, WEB_VERSION = "dropsim-web-body", 1
 #: the parameter tables the page accepts, by their scene file names
 SCHEMA_CLASSES = {"water": Water, "material": Material, "surface": SurfaceParams,
                   "environment": Environment, "rain": Rain, "maps": MapParams,
-                  "wiper": Wiper, "source": SurfaceSource}
+                  "wiper": Wiper, "source": SurfaceSource, "drops": Drops,
+                  "condensation": Condensation}
 
 
 def write_web_body(atlas, out_dir, name: str | None = None) -> Path:
@@ -95,6 +96,8 @@ def _field(f):
     if "vector" in md or ("unit" in md and isinstance(f.default, tuple)):
         if f.default is None:
             d["optional"] = True              # (None: the engine's own default, e.g. an axis)
+        if md.get("many"):
+            d["many"] = True
         d.update(kind="vector", n=md.get("vector", 3),
                  default=None if f.default is None else list(f.default),
                  unit=md.get("vunit") or md.get("unit") or "", most=md.get("most"),

@@ -7,8 +7,8 @@ the scene's first body as ``NAME.web.glb`` (:mod:`dropsim.io.web`) and the scene
 WebSocket: the page steps the droplets at its own fixed time step. Without WebGPU the page
 says so and names the server mode (``dropsim view`` without ``--client``).
 
-What the page's engine does not have yet (more than one body, the emitters but rain and
-sources, the wipers' blades drawn and drying the wetness) is left out of its scene, and
+What the page's engine does not have yet (more than one body, sweat, the wipers' blades
+drawn and drying the wetness) is left out of its scene, and
 :func:`client_scene` says what was left out. The page draws the droplets and the maps it
 reads back (height to a normal map, the wetness to a darker colour) with three.js.
 """
@@ -76,18 +76,20 @@ def client_scene(spec) -> tuple[dict, list[str]]:
     if "#" in Path(b.mesh).name or b.animation is not None:
         notes.append(f"{b.name!r}: a deforming body is not in the page's engine yet: it keeps "
                      "its first shape (dropsim view without --client deforms it)")
-    rain, sources = [], []
+    rain, sources = [], []            # (sources: the page's other emitters, with their type)
     for kind, kw in spec.emitters:
         # (an endless rain's or source's stop = inf is the default: left out)
         table = {k: (list(v) if isinstance(v, tuple) else v) for k, v in kw.items()
                  if not (isinstance(v, float) and math.isinf(v))}
         if kind == "rain":
             rain.append(table)
-        elif kind == "source" and table.get("body", 0) in (0, b.name):
+        elif kind in ("source", "condensation") and table.get("body", 0) in (0, b.name):
             table.pop("body", None)
-            sources.append(table)
-        elif kind == "source":
-            notes.append(f"a source on body {table.get('body')!r}: the page has the first body "
+            sources.append({"type": kind, **table})
+        elif kind == "drops":
+            sources.append({"type": kind, **table})
+        elif kind in ("source", "condensation"):
+            notes.append(f"a {kind} on body {table.get('body')!r}: the page has the first body "
                          "only: left out")
         else:
             notes.append(f"a {kind} emitter is not in the page yet: left out")

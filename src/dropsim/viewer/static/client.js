@@ -56,7 +56,7 @@ async function main() {
     if (scene.heat) s.setHeat(scene.heat.rows, scene.heat.rate);
     if (scene.flow) s.setFlow(scene.flow);
     for (const w of scene.wipers || []) s.addWiper(w);
-    for (const src of scene.sources || []) s.addSource(src);
+    for (const e of scene.sources || []) s.addEmitter(e);
     return s;
   };
   let sim = state.sim = textured(await D.createSimulation(body, opts));

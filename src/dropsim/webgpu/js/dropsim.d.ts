@@ -107,6 +107,12 @@ export declare class Simulation {
   /** a source (the scene file's type = "source" keys: uv or point, mass_rate, droplet_mass,
    * start, stop) */
   addSource(source: Params): { emitted: number; emittedMass: number };
+  /** air drops released once (type = "drops": positions, velocity, mass, time) */
+  addDrops(drops: Params): { emitted: number; emittedMass: number };
+  /** condensation at the next step (type = "condensation": count, median_diameter, sigma) */
+  addCondensation(condensation: Params): { emitted: number; emittedMass: number };
+  /** any of the above by the scene file's [[emitters]] table and its type */
+  addEmitter(emitter: Params & { type: "rain" | "source" | "drops" | "condensation" }): unknown;
   heightRange(): [number, number];
   killHeight(): number;
   massBudget(): Promise<MassBudget>;

@@ -119,9 +119,19 @@ const isNumber = (v) => typeof v === "number";
 function checkVector(cls, f, v) {
   if (f.optional && (v === null || v === undefined)) return null;
   const where = `${cls}.${f.name}=${short(v)}`;
+  if (f.many) {                   // (a list of vectors: params.py's _vector_value)
+    if (!Array.isArray(v) || v.length === 0) {
+      throw new DropsimError(`${where}: must be a non-empty list of ${f.n}-vectors`);
+    }
+    return v.map((x, k) => checkOne(where, f, x, `item ${k} `));
+  }
+  return checkOne(where, f, v, "");
+}
+
+function checkOne(where, f, v, label) {
   const u = f.unit ? ` ${f.unit}` : "";
   if (!Array.isArray(v) || v.length !== f.n || !v.every((c) => isNumber(c) && Number.isFinite(c))) {
-    throw new DropsimError(`${where}: must be ${f.n} finite numbers${f.n === 3 ? " (x, y, z)" : ""}`);
+    throw new DropsimError(`${where}: ${label}must be ${f.n} finite numbers${f.n === 3 ? " (x, y, z)" : ""}`);
   }
   if (f.most !== null && f.most !== undefined && v.some((c) => Math.abs(c) > f.most)) {
     throw new DropsimError(`${where}: each number must be within [-${fmtG(f.most)}, ${fmtG(f.most)}]${u}`);
@@ -695,6 +705,102 @@ class Source {
   }
 }
 
+/** An emitter's table without its type and body (the page's one body: 0 or its name). */
+function emitterTable(given, type, cls, sim) {
+  if (given === null || typeof given !== "object" || Array.isArray(given)) {
+    throw new DropsimError(`${cls}: must be a table of values, not ${short(given)}`);
+  }
+  const g = { ...given };
+  if ("type" in g) {
+    if (g.type !== type) throw new DropsimError(`${cls}: type=${repr(g.type)}: this takes type "${type}"`);
+    delete g.type;
+  }
+  if ("body" in g) {
+    if (g.body !== 0 && g.body !== sim.body.name) {
+      throw new DropsimError(`${cls}.body=${repr(g.body)}: the page has one body, 0 or ` +
+        `${repr(sim.body.name)}`);
+    }
+    delete g.body;
+  }
+  return g;
+}
+
+/** Air droplets released once, in the step that reaches ``time`` (the scene file's type =
+ * "drops", the Python engine's Drops): world positions, one velocity and one mass for all. */
+class DropsEmitter {
+  constructor(given, sim) {
+    this.p = makeParams("drops", emitterTable(given, "drops", "Drops", sim));
+    this.done = false;
+    this.emitted = 0;
+    this.emittedMass = 0;
+  }
+
+  /** The drops of the step from ``t`` to ``t + dt``: [{x, v, m}]. */
+  emit(t, dt) {
+    const p = this.p;
+    if (this.done || t + dt <= p.time) return [];
+    this.done = true;
+    this.emitted = p.positions.length;
+    this.emittedMass = p.mass * p.positions.length;
+    return p.positions.map((x) => ({ x, v: p.velocity, m: p.mass }));
+  }
+}
+
+/** An initial scatter of ``count`` droplets over the body, area-weighted, at the first step
+ * (the scene file's type = "condensation", the Python engine's Condensation): the diameters of
+ * their equivalent spheres log-normal with median ``median_diameter`` (m) and geometric
+ * standard deviation ``sigma``. The places and sizes are drawn with the page's own seeded
+ * generator (the same law as Python's, not the same numbers). */
+class CondensationEmitter {
+  constructor(given, sim, index) {
+    this.p = makeParams("condensation", emitterTable(given, "condensation", "Condensation", sim));
+    this.rnd = mulberry32(sim.seed * 104729 + index + 17);
+    this.done = false;
+    this.emitted = 0;
+    this.emittedMass = 0;
+  }
+
+  /** The droplets of its step: [{face, uv, mass}] (none after the first step). */
+  emit(sim) {
+    if (this.done) return [];
+    this.done = true;
+    const p = this.p, c = sim._corners, F = sim.body.faces, rnd = this.rnd;
+    if (!sim._areaCdf) {                  // (the faces' areas, as a running sum)
+      const cdf = new Float64Array(F);
+      let sum = 0;
+      for (let f = 0; f < F; f++) {
+        const o = 24 * f, v = [0, 1, 2].map((k) => [c[o + 8 * k], c[o + 8 * k + 1], c[o + 8 * k + 2]]);
+        const a = v[1].map((x, i) => x - v[0][i]), b = v[2].map((x, i) => x - v[0][i]);
+        sum += 0.5 * Math.hypot(...cross3(a, b));
+        cdf[f] = sum;
+      }
+      sim._areaCdf = cdf;
+    }
+    const cdf = sim._areaCdf, total = cdf[F - 1];
+    const normal = () => {                // (Box-Muller)
+      const u = 1 - rnd(), v = rnd();
+      return Math.sqrt(-2 * Math.log(u)) * Math.cos(2 * Math.PI * v);
+    };
+    const out = [];
+    for (let k = 0; k < p.count; k++) {
+      const x = rnd() * total;
+      let lo = 0, hi = F - 1;
+      while (lo < hi) {
+        const mid = (lo + hi) >> 1;
+        if (cdf[mid] > x) hi = mid; else lo = mid + 1;
+      }
+      const s = Math.sqrt(rnd()), r2 = rnd(), w = [1 - s, s * (1 - r2), s * r2], o = 24 * lo;
+      const uv = [0, 1].map((j) => w[0] * c[o + 3 + j] + w[1] * c[o + 11 + j] + w[2] * c[o + 19 + j]);
+      const D = p.median_diameter * Math.exp(Math.log(p.sigma) * normal());
+      const mass = (sim.water.density * Math.PI * D ** 3) / 6;
+      out.push({ face: lo, uv, mass });
+      this.emittedMass += mass;
+    }
+    this.emitted = out.length;
+    return out;
+  }
+}
+
 /** Rain with the scene file's [[rain]] keys (intensity mm/h, height, center, shape, size,
  * radius, d_min, d_max, normalise, start, stop, aim): the Marshall-Palmer spectrum of drop
  * sizes at their terminal speeds, normalised to the intensity, as the Python engine's Rain. */
@@ -814,6 +920,7 @@ export class Simulation {
     this._frameKey = null;
     this.rains = [];
     this.sources = [];
+    this.emitters = [];             // (drops, condensation)
     this._heat = null;              // (setHeat, setFlow: surface.wgsl's heat buffer)
     this._flow = null;
     this._texturesDirty = false;
@@ -931,6 +1038,37 @@ export class Simulation {
     const src = new Source(given, this);
     this.sources.push(src);
     return src;
+  }
+
+  /** Air droplets released once (the scene file's type = "drops" keys: positions, velocity,
+   * mass, time); returns the emitter (its emitted, emittedMass). */
+  addDrops(given = {}) {
+    const e = new DropsEmitter(given, this);
+    this.emitters.push(e);
+    return e;
+  }
+
+  /** Condensation on the body (the scene file's type = "condensation" keys: count,
+   * median_diameter, sigma), at the next step; returns the emitter. */
+  addCondensation(given = {}) {
+    const e = new CondensationEmitter(given, this, this.emitters.length);
+    this.emitters.push(e);
+    return e;
+  }
+
+  /** An emitter by the scene file's [[emitters]] table: its ``type`` is "rain", "source",
+   * "drops" or "condensation" (sweat is not in the page yet). */
+  addEmitter(given = {}) {
+    const type = given && given.type;
+    if (type === "rain") {
+      const { type: _, ...rain } = given;
+      return this.addRain(rain);
+    }
+    if (type === "source") return this.addSource(given);
+    if (type === "drops") return this.addDrops(given);
+    if (type === "condensation") return this.addCondensation(given);
+    throw new DropsimError(`emitter type=${repr(type)}: one of "rain", "source", "drops", ` +
+      `"condensation"${type === "sweat" ? " (sweat is not in the page yet)" : ""}`);
   }
 
   /** The normal of the face nearest a point (object space), as Wiper's default axis. */
@@ -1347,6 +1485,14 @@ export class Simulation {
     for (const r of this.rains) {
       for (const d of r.emit(this.time, dt, this.environment, this.water.density)) {
         this._queue(airSlot(d.x, d.v, d.m), d.m);
+      }
+    }
+    for (const e of this.emitters) {
+      if (e instanceof DropsEmitter) {
+        for (const d of e.emit(this.time, dt)) this._queue(airSlot(d.x, d.v, d.m), d.m);
+      } else {
+        const made = e.emit(this);
+        if (made.length) this.addDroplets(made);
       }
     }
     for (const src of this.sources) {
