@@ -1773,7 +1773,7 @@ def test_drops_and_condensation_in_the_page(page, site):
     cond = {"type": "condensation", "count": 4000, "median_diameter": 6e-4, "sigma": 1.4}
     bad = [{"type": "drops", "positions": []}, {"type": "drops", "positions": [[0, 1]]},
            {"type": "condensation", "count": -1}, {"type": "condensation", "sigma": 0.5},
-           {"type": "sweat"}, {"type": "drops", "colour": 1}]
+           {"type": "snow"}, {"type": "drops", "colour": 1}]
     r = page.evaluate("""async ([url, drops, cond, bad]) => {
         const sim = await D.createSimulation(await D.loadBody(url), {capacity: 8192,
             surface: {coalescence: false}, material: {pinning: 1.0}});
@@ -1796,7 +1796,8 @@ def test_drops_and_condensation_in_the_page(page, site):
     assert "Drops.positions=[]: must be a non-empty list of 3-vectors" in e[0]
     assert "item 0 must be 3 finite numbers" in e[1]
     assert "Condensation.count=-1" in e[2] and "Condensation.sigma=0.5" in e[3]
-    assert "sweat is not in the page yet" in e[4] and "colour" in e[5]
+    assert 'one of "rain", "source", "drops", "condensation", "sweat"' in e[4]
+    assert "colour" in e[5]
     # (released in the first step that ends past 0.1 s: the 7th of 1/60 s, as in Python,
     # whose clock sums the steps the same way: after 6 it reads 0.09999999999999999)
     assert r["early"] == [0, 0, 0, 0, 0, 0, 60, 60], r["early"]
@@ -1825,6 +1826,96 @@ def test_drops_and_condensation_in_the_page(page, site):
     x = np.array(a["position"])[new]
     for k in (0, 2):
         assert abs((x[:, k] > 0).mean() - 0.5) <= 0.04
+    bud = r["budget"]
+    assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"], bud
+    assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+def test_sweat_in_the_page(page, site):
+    """The scene file's type = "sweat" in the page (addEmitter): its pores on the surface
+    within the patch's radius (placed by the page's generator), the droplets released there
+    in turn, as many a step as the Python engine's Sweat releases (the same float64 sum and
+    floor division), the budget exact; a patch off the body gets Python's words."""
+    from dropsim.emitters import Sweat
+    from dropsim.io.web import write_web_body
+    from dropsim.params import SurfaceParams
+    from dropsim.physics.pool import SURFACE
+    from dropsim.scene import Scene
+
+    url, bodies = site
+    atlas = _body("plane", 64)
+    name = write_web_body(atlas, bodies, "sweat-plate").name
+    sweat = {"type": "sweat", "point": [0.1, 0.0, -0.05], "radius": 0.09, "pores": 12,
+             "mass_rate": 2e-5, "droplet_mass": 3e-7, "start": 0.05}
+    r = page.evaluate("""async ([url, sweat]) => {
+        const sim = await D.createSimulation(await D.loadBody(url), {capacity: 2048,
+            surface: {coalescence: false}, material: {pinning: 1.0}});
+        let error = null;
+        try { sim.addEmitter({...sweat, point: [3, 0, 3]}); } catch (e) { error = String(e.message); }
+        const s = sim.addEmitter(sweat);
+        const counts = [];
+        for (let k = 0; k < 30; k++) { sim.step(); counts.push(s.emitted); }
+        return {counts, end: await sim.readDroplets(), budget: await sim.massBudget(), error,
+                pores: s.face.length};
+    }""", [f"/body/{name}", sweat])
+    sc = Scene(capacity=2048, seed=1, params=SurfaceParams(coalescence=False), device="cpu")
+    sc.add_body(atlas)
+    sw = Sweat(body=0, **{k: tuple(v) if isinstance(v, list) else v for k, v in sweat.items()
+                          if k != "type"})
+    sc.add_emitter(sw)
+    py = []
+    for _ in range(30):
+        sc.step(1 / 60)
+        py.append(sw.emitted)
+    assert r["counts"] == py and py[-1] > 20 and py[2] == 0, (r["counts"], py)
+    assert r["pores"] == 12
+    d = r["end"]
+    on = np.array(d["phase"]) == SURFACE
+    x = np.array(d["position"])[on]
+    assert on.sum() == py[-1]
+    assert (np.linalg.norm(x - np.array(sweat["point"]), axis=1) <= 0.09 + 1e-3).all()
+    assert len({tuple(np.round(p, 4)) for p in x}) <= 12       # (pinned: each at its pore)
+    bud = r["budget"]
+    assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"], bud
+    assert r["error"] and "Sweat: no surface of body" in r["error"] and "widen the radius" in r["error"]
+    assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["facet", "tears", "sweat"])
+def test_the_builtin_scenes_emitters_run_in_the_page(page, site, name):
+    """`view --client`'s scene and body (its server's /scene.json and /body.web.glb, the body
+    baked at 64 texels) of the built-in scenes with sources, condensation and sweat make a
+    simulation in the page whose emitters all add droplets within the scene's first second,
+    with no note left about them and the budget exact."""
+    from dropsim.io.builtins import builtin_scene
+
+    url, bodies = site
+    c = _Client(builtin_scene(name)[0])
+    try:
+        assert not any("emitter" in n for n in c.server.notes), c.server.notes
+        st, scene = _get(c.url + "scene.json")
+        st2, glb = _get(c.url + "body.web.glb")
+        assert st == st2 == 200
+    finally:
+        c.close()
+    scene = json.loads(scene)
+    assert scene["sources"]
+    (bodies / f"builtin-{name}.web.glb").write_bytes(glb)
+    opts = {k: scene[k] for k in ("capacity", "dt", "seed", "water", "material", "surface",
+                                  "environment", "rotate", "translate", "angular_velocity",
+                                  "keyframes", "velocity")}
+    opts["capacity"] = min(opts["capacity"], 20000)
+    r = page.evaluate("""async ([url, opts, emitters]) => {
+        const sim = await D.createSimulation(await D.loadBody(url), opts);
+        const made = emitters.map((e) => sim.addEmitter(e));
+        for (let k = 0; k < 60; k++) sim.step();
+        return {emitted: made.map((e) => e.emitted), budget: await sim.massBudget()};
+    }""", [f"/body/builtin-{name}.web.glb", opts, scene["sources"]])
+    assert all(n > 0 for n in r["emitted"]), r["emitted"]
     bud = r["budget"]
     assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"], bud
     assert not page.errors, page.errors

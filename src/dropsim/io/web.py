@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..emitters import Condensation, Drops, Rain, SurfaceSource
+from ..emitters import Condensation, Drops, Rain, SurfaceSource, Sweat
 from ..wipers import Wiper
 from ..params import Environment, MapParams, Material, SurfaceParams, Water
 from .meshfile import file_label, write_glb
@@ -48,7 +48,7 @@ WEB_FORMAT, WEB_VERSION = "dropsim-web-body", 1
 SCHEMA_CLASSES = {"water": Water, "material": Material, "surface": SurfaceParams,
                   "environment": Environment, "rain": Rain, "maps": MapParams,
                   "wiper": Wiper, "source": SurfaceSource, "drops": Drops,
-                  "condensation": Condensation}
+                  "condensation": Condensation, "sweat": Sweat}
 
 
 def write_web_body(atlas, out_dir, name: str | None = None) -> Path:

@@ -7,8 +7,8 @@ the scene's first body as ``NAME.web.glb`` (:mod:`dropsim.io.web`) and the scene
 WebSocket: the page steps the droplets at its own fixed time step. Without WebGPU the page
 says so and names the server mode (``dropsim view`` without ``--client``).
 
-What the page's engine does not have yet (more than one body, sweat, the wipers' blades
-drawn and drying the wetness) is left out of its scene, and
+What the page's engine does not have yet (more than one body, the wipers' blades drawn and
+drying the wetness) is left out of its scene, and
 :func:`client_scene` says what was left out. The page draws the droplets and the maps it
 reads back (height to a normal map, the wetness to a darker colour) with three.js.
 """
@@ -83,12 +83,12 @@ def client_scene(spec) -> tuple[dict, list[str]]:
                  if not (isinstance(v, float) and math.isinf(v))}
         if kind == "rain":
             rain.append(table)
-        elif kind in ("source", "condensation") and table.get("body", 0) in (0, b.name):
+        elif kind in ("source", "condensation", "sweat") and table.get("body", 0) in (0, b.name):
             table.pop("body", None)
             sources.append({"type": kind, **table})
         elif kind == "drops":
             sources.append({"type": kind, **table})
-        elif kind in ("source", "condensation"):
+        elif kind in ("source", "condensation", "sweat"):
             notes.append(f"a {kind} on body {table.get('body')!r}: the page has the first body "
                          "only: left out")
         else:

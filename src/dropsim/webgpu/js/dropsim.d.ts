@@ -111,8 +111,10 @@ export declare class Simulation {
   addDrops(drops: Params): { emitted: number; emittedMass: number };
   /** condensation at the next step (type = "condensation": count, median_diameter, sigma) */
   addCondensation(condensation: Params): { emitted: number; emittedMass: number };
+  /** sweat (type = "sweat": point, radius, pores, mass_rate, droplet_mass, start, stop) */
+  addSweat(sweat: Params): { emitted: number; emittedMass: number };
   /** any of the above by the scene file's [[emitters]] table and its type */
-  addEmitter(emitter: Params & { type: "rain" | "source" | "drops" | "condensation" }): unknown;
+  addEmitter(emitter: Params & { type: "rain" | "source" | "drops" | "condensation" | "sweat" }): unknown;
   heightRange(): [number, number];
   killHeight(): number;
   massBudget(): Promise<MassBudget>;

@@ -801,6 +801,83 @@ class CondensationEmitter {
   }
 }
 
+/** Sweat (the scene file's type = "sweat", the Python engine's Sweat): ``pores`` sources
+ * scattered area-weighted over the surface within ``radius`` m of an object-space ``point``,
+ * releasing ``mass_rate`` kg/s between them as droplets of ``droplet_mass`` kg, the pores in
+ * turn. The pores are placed by the page's own seeded generator (the same law as Python's,
+ * not the same places); the count a step is Python's to the bit (as a Source's). */
+class SweatEmitter {
+  constructor(given, sim, index) {
+    const p = this.p = makeParams("sweat", emitterTable(given, "sweat", "Sweat", sim));
+    const c = sim._corners, F = sim.body.faces;
+    const vtx = (f, k) => [c[24 * f + 8 * k], c[24 * f + 8 * k + 1], c[24 * f + 8 * k + 2]];
+    const dist = (x) => Math.hypot(x[0] - p.point[0], x[1] - p.point[1], x[2] - p.point[2]);
+    const near = [];
+    let nearest = Infinity;
+    for (let f = 0; f < F; f++) {
+      const d = Math.min(dist(vtx(f, 0)), dist(vtx(f, 1)), dist(vtx(f, 2)));
+      nearest = Math.min(nearest, d);
+      if (d <= p.radius) near.push(f);
+    }
+    if (!near.length) {
+      throw new DropsimError(`Sweat: no surface of body ${repr(sim.body.name)} within radius=` +
+        `${fmtG(p.radius)} m of point=${short(p.point)} (the nearest is ${fmtG(nearest)} m away); ` +
+        "move the point onto the body (object space, m) or widen the radius");
+    }
+    const cdf = new Float64Array(near.length);
+    let sum = 0;
+    near.forEach((f, k) => {
+      const v = [0, 1, 2].map((j) => vtx(f, j));
+      sum += 0.5 * Math.hypot(...cross3(v[1].map((x, i) => x - v[0][i]), v[2].map((x, i) => x - v[0][i])));
+      cdf[k] = sum;
+    });
+    const rnd = mulberry32(sim.seed * 15485863 + 0x5ea7 + index);
+    this.face = [];
+    this.uv = [];
+    for (let tries = 0; tries < 64 * 4 * p.pores && this.face.length < p.pores; tries++) {
+      const x = rnd() * sum;
+      let lo = 0, hi = near.length - 1;
+      while (lo < hi) {
+        const mid = (lo + hi) >> 1;
+        if (cdf[mid] > x) hi = mid; else lo = mid + 1;
+      }
+      const f = near[lo], s = Math.sqrt(rnd()), r2 = rnd(), w = [1 - s, s * (1 - r2), s * r2];
+      const v = [0, 1, 2].map((j) => vtx(f, j));
+      const q = [0, 1, 2].map((i) => w[0] * v[0][i] + w[1] * v[1][i] + w[2] * v[2][i]);
+      if (dist(q) > p.radius) continue;
+      this.face.push(f);
+      this.uv.push([0, 1].map((j) => w[0] * c[24 * f + 3 + j] + w[1] * c[24 * f + 11 + j] +
+        w[2] * c[24 * f + 19 + j]));
+    }
+    if (this.face.length < p.pores) {
+      throw new DropsimError(`Sweat: could not place ${p.pores} pores within radius=` +
+        `${fmtG(p.radius)} m of point=${short(p.point)} on body ${repr(sim.body.name)}; widen the radius`);
+    }
+    this.acc = 0;
+    this.next = 0;
+    this.emitted = 0;
+    this.emittedMass = 0;
+  }
+
+  /** The droplets of the step from ``t`` to ``t + dt``: [{face, uv, mass}]. */
+  emit(t, dt) {
+    const p = this.p;
+    if (!(p.start <= t && t < p.stop)) return [];
+    this.acc += p.mass_rate * dt;
+    const n = floorDiv(this.acc, p.droplet_mass);
+    if (!(n > 0)) return [];
+    this.acc -= n * p.droplet_mass;
+    const out = Array.from({ length: n }, (_, i) => {
+      const k = (this.next + i) % p.pores;
+      return { face: this.face[k], uv: this.uv[k], mass: p.droplet_mass };
+    });
+    this.next = (this.next + n) % p.pores;
+    this.emitted += n;
+    this.emittedMass += n * p.droplet_mass;
+    return out;
+  }
+}
+
 /** Rain with the scene file's [[rain]] keys (intensity mm/h, height, center, shape, size,
  * radius, d_min, d_max, normalise, start, stop, aim): the Marshall-Palmer spectrum of drop
  * sizes at their terminal speeds, normalised to the intensity, as the Python engine's Rain. */
@@ -1056,8 +1133,16 @@ export class Simulation {
     return e;
   }
 
+  /** Sweat on the body (the scene file's type = "sweat" keys: point, radius, pores,
+   * mass_rate, droplet_mass, start, stop); returns the emitter. */
+  addSweat(given = {}) {
+    const e = new SweatEmitter(given, this, this.emitters.length);
+    this.emitters.push(e);
+    return e;
+  }
+
   /** An emitter by the scene file's [[emitters]] table: its ``type`` is "rain", "source",
-   * "drops" or "condensation" (sweat is not in the page yet). */
+   * "drops", "condensation" or "sweat". */
   addEmitter(given = {}) {
     const type = given && given.type;
     if (type === "rain") {
@@ -1067,8 +1152,9 @@ export class Simulation {
     if (type === "source") return this.addSource(given);
     if (type === "drops") return this.addDrops(given);
     if (type === "condensation") return this.addCondensation(given);
+    if (type === "sweat") return this.addSweat(given);
     throw new DropsimError(`emitter type=${repr(type)}: one of "rain", "source", "drops", ` +
-      `"condensation"${type === "sweat" ? " (sweat is not in the page yet)" : ""}`);
+      '"condensation", "sweat"');
   }
 
   /** The normal of the face nearest a point (object space), as Wiper's default axis. */
@@ -1490,6 +1576,9 @@ export class Simulation {
     for (const e of this.emitters) {
       if (e instanceof DropsEmitter) {
         for (const d of e.emit(this.time, dt)) this._queue(airSlot(d.x, d.v, d.m), d.m);
+      } else if (e instanceof SweatEmitter) {
+        const made = e.emit(this.time, dt);
+        if (made.length) this.addDroplets(made);
       } else {
         const made = e.emit(this);
         if (made.length) this.addDroplets(made);

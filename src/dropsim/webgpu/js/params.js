@@ -1074,6 +1074,106 @@ export default {
    }
   ]
  },
+ "sweat": {
+  "class": "Sweat",
+  "fields": [
+   {
+    "default": [
+     0.0,
+     0.0,
+     0.0
+    ],
+    "doc": "object-space centre of the sweating patch (the pores lie on the surface within radius of it)",
+    "hi": null,
+    "kind": "vector",
+    "length": null,
+    "lo": null,
+    "most": null,
+    "n": 3,
+    "name": "point",
+    "positive": false,
+    "unit": "m"
+   },
+   {
+    "auto": "",
+    "default": 0.02,
+    "doc": "radius of the patch",
+    "hi": 1000.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "radius",
+    "unit": "m"
+   },
+   {
+    "auto": "",
+    "default": 40,
+    "doc": "sources in the patch",
+    "hi": 1000000,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "int",
+    "lo": 1,
+    "lo_open": false,
+    "name": "pores",
+    "unit": "pores"
+   },
+   {
+    "auto": "",
+    "default": 2e-06,
+    "doc": "water released per second by all the pores together",
+    "hi": 1.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "mass_rate",
+    "unit": "kg/s"
+   },
+   {
+    "auto": "",
+    "default": 1e-07,
+    "doc": "mass of each droplet",
+    "hi": 1.0,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": true,
+    "name": "droplet_mass",
+    "unit": "kg"
+   },
+   {
+    "auto": "",
+    "default": 0.0,
+    "doc": "sweating starts",
+    "hi": null,
+    "hi_open": false,
+    "inf_ok": false,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "start",
+    "unit": "s"
+   },
+   {
+    "auto": "",
+    "default": Infinity,
+    "doc": "sweating stops",
+    "hi": null,
+    "hi_open": false,
+    "inf_ok": true,
+    "kind": "number",
+    "lo": 0.0,
+    "lo_open": false,
+    "name": "stop",
+    "unit": "s"
+   }
+  ]
+ },
  "water": {
   "class": "Water",
   "fields": [
