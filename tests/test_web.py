@@ -591,8 +591,11 @@ def test_rain_in_the_page_falls_at_its_intensity_and_a_plate_gathers_rate_times_
     name = write_web_body(_plate(0.7), bodies, "plate-rain").name
     T = 1.5
     r = page.evaluate("""async ([url, T]) => {
+        // (coalescence off: merging keeps the water on the plate, and here it would only cost
+        // the CPU's emulation of a GPU time; the merge tests are above)
         const sim = await D.createSimulation(await D.loadBody(url), {capacity: 40000, dt: 5e-3,
-            seed: 5, rain: [{intensity: 20.0, height: 0.6, size: [0.7, 0.7]}]});
+            seed: 5, rain: [{intensity: 20.0, height: 0.6, size: [0.7, 0.7]}],
+            surface: {coalescence: false}});
         const rain = sim.rains[0];
         for (let k = 0; k < 80; k++) sim.step();             // the first drops have landed
         const b1 = await sim.massBudget(), e1 = rain.emitted;
