@@ -2,12 +2,15 @@
 chromium finds), beside the Python WebGPU engine (wgpu: lavapipe here) and the Warp engine
 (CPU) in the same run: surface steps a second for 10k, 100k and 1M droplets resting and
 sliding on the bunny (1/60 s steps, the whole step of the page: emission, the air stage,
-the surface step and its events; then the same with coalescence, the page's default), and frames a second of the page's frame (one step and a
-readback of every droplet, as `dropsim view --client` draws them).
+the surface step and its events; then the same with coalescence, the page's default), and
+frames a second of the page's frame (one step and a readback of every droplet, as
+`dropsim view --client` draws them).
 
     python benchmarks/bench_browser.py [--sizes 10000,100000,1000000] [--out FILE]
 
-The page paints maps (`paint()`), but no row times them yet.
+A second table times the page's maps (`paint()`: splat, bridges, normals, wetness) of 10k
+droplets on the bunny baked at 512, 1024 and 2048 texels (`--maps`), with a step and a paint
+as a frame.
 """
 
 from __future__ import annotations
@@ -68,6 +71,40 @@ RUN = """async ([n, steps, frames, merge]) => {
     sim.device.destroy();
     return {step_s, frame_s, on_surface: budget.surface > 0, merged: budget.merged,
             adapter: info.description || info.vendor || ''};
+}"""
+
+
+MAPS = """async ([url, n, frames]) => {
+    const body = await D.loadBody(url);
+    const sim = await D.createSimulation(body, {capacity: n, material: {pinning: 0.2}});
+    const c = body.tables.corners, F = body.faces;
+    let seed = 12345;
+    const rnd = () => ((seed = (seed * 1664525 + 1013904223) >>> 0) / 4294967296);
+    const drops = new Array(n);
+    for (let i = 0; i < n; i++) {
+        const f = Math.floor(rnd() * F);
+        let a = rnd(), b = rnd();
+        if (a + b > 1) { a = 1 - a; b = 1 - b; }
+        const o = 24 * f;
+        drops[i] = {face: f, mass: 2e-7 + 3e-5 * rnd(),
+                    uv: [a * c[o + 3] + b * c[o + 11] + (1 - a - b) * c[o + 19],
+                         a * c[o + 4] + b * c[o + 12] + (1 - a - b) * c[o + 20]]};
+    }
+    sim.addDroplets(drops);
+    sim.flush();
+    sim.step();
+    sim.paint();
+    await sim.device.queue.onSubmittedWorkDone();
+    let t = performance.now();
+    for (let k = 0; k < frames; k++) sim.paint();
+    await sim.device.queue.onSubmittedWorkDone();
+    const paint_s = (performance.now() - t) / 1000 / frames;
+    t = performance.now();
+    for (let k = 0; k < frames; k++) { sim.step(); sim.paint(); }
+    await sim.device.queue.onSubmittedWorkDone();
+    const frame_s = (performance.now() - t) / 1000 / frames;
+    sim.device.destroy();
+    return {paint_s, frame_s};
 }"""
 
 
@@ -148,6 +185,9 @@ def main():
     ap.add_argument("--steps", type=int, default=None, help="timed steps (default: by size)")
     ap.add_argument("--merge-max", type=int, default=100_000,
                     help="time the merging step up to this many droplets")
+    ap.add_argument("--maps", default="512,1024,2048",
+                    help="map resolutions to time the page's paint() at ('' for none)")
+    ap.add_argument("--maps-droplets", type=int, default=10_000)
     ap.add_argument("--chromium", default=shutil.which("chromium") or "chromium")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "browser.json"))
     a = ap.parse_args()
@@ -160,7 +200,7 @@ def main():
     sizes = [int(x) for x in a.sizes.split(",")]
     atlas = bake_cached(shapes.builtin("bunny"), 64)[0]
     yard = yardstick()
-    rows = []
+    rows, maps_rows = [], []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         write_web_body(atlas, tmp, "bunny")
@@ -200,6 +240,16 @@ def main():
                              "wgpu_vs_warp_cpu": base / py["wgpu"],
                              "page_adapter": r["adapter"], "wgpu_adapter": py["wgpu_adapter"]})
                 print(f"{n} droplets: page {1e3 * r['step_s']:.2f} ms/step", flush=True)
+            for R in [int(x) for x in a.maps.split(",") if x]:
+                # (the bunny baked at R: the page's maps are the body's atlas's size)
+                write_web_body(bake_cached(shapes.builtin("bunny"), R)[0], tmp, f"bunny{R}")
+                frames = 4 if R <= 1024 else 2
+                m = page.evaluate(MAPS, [f"/data/bunny{R}.web.glb", a.maps_droplets, frames])
+                maps_rows.append({"maps": R, "droplets": a.maps_droplets,
+                                  "page_paint_ms": 1e3 * m["paint_s"],
+                                  "page_frame_ms": 1e3 * m["frame_s"],
+                                  "page_frames_per_s": 1 / m["frame_s"]})
+                print(f"{R}^2 maps: paint {1e3 * m['paint_s']:.1f} ms", flush=True)
             browser.close()
         srv.shutdown()
     shown = [{k: (float(f"{v:.3g}") if isinstance(v, float) else v) for k, v in r.items()}
@@ -208,10 +258,17 @@ def main():
                        "page_frames_per_s",
                        "wgpu_step_ms", "warp_cpu_step_ms", "page_vs_warp_cpu",
                        "wgpu_vs_warp_cpu"])
+    if maps_rows:
+        print_table([{k: (float(f"{v:.3g}") if isinstance(v, float) else v)
+                      for k, v in r.items()} for r in maps_rows],
+                    ["maps", "droplets", "page_paint_ms", "page_frame_ms", "page_frames_per_s"])
     print(f"page adapter: {rows[0]['page_adapter'] or 'unnamed'}; wgpu adapter: "
           f"{rows[0]['wgpu_adapter']}; yardstick {yard * 1e3:.1f} ms")
     write_json(a.out, {"benchmark": "browser", "yardstick_s": yard, "rows": rows,
-                       "maps": "not timed",
+                       "maps_rows": maps_rows,
+                       "maps": "page_paint_ms: paint() (splat, bridges, normals, wetness) of "
+                               "the droplets on the bunny baked at that size; page_frame_ms: "
+                               "a step and a paint",
                        "what": "page: a whole step of dropsim-web (emit, air, surface and "
                                "their events), coalescence off; page_merging: the same with "
                                "coalescence every step (the page's default); wgpu: surface.wgsl alone via the Python engine; "
