@@ -38,11 +38,8 @@ import * as D from "/js/dropsim.js";
 window.D = D;
 window.ready = true;
 </script></body></html>"""
-RUN = """async ([n, steps, frames, merge]) => {
-    const body = await D.loadBody('/data/bunny.web.glb');
-    const sim = await D.createSimulation(body, {capacity: n, material: {pinning: 0.2},
-                                                surface: {coalescence: merge}});
-    const c = body.tables.corners, F = body.faces;
+#: n droplets scattered over the body's faces (a seeded generator), put in the pool
+SCATTER = """    const c = body.tables.corners, F = body.faces;
     let seed = 12345;
     const rnd = () => ((seed = (seed * 1664525 + 1013904223) >>> 0) / 4294967296);
     const drops = new Array(n);
@@ -57,7 +54,12 @@ RUN = """async ([n, steps, frames, merge]) => {
     }
     sim.addDroplets(drops);
     sim.flush();
-    sim.step(); sim.step();
+"""
+RUN = """async ([n, steps, frames, merge]) => {
+    const body = await D.loadBody('/data/bunny.web.glb');
+    const sim = await D.createSimulation(body, {capacity: n, material: {pinning: 0.2},
+                                                surface: {coalescence: merge}});
+""" + SCATTER + """    sim.step(); sim.step();
     await sim.device.queue.onSubmittedWorkDone();
     let t = performance.now();
     for (let k = 0; k < steps; k++) sim.step();
@@ -77,22 +79,7 @@ RUN = """async ([n, steps, frames, merge]) => {
 MAPS = """async ([url, n, frames]) => {
     const body = await D.loadBody(url);
     const sim = await D.createSimulation(body, {capacity: n, material: {pinning: 0.2}});
-    const c = body.tables.corners, F = body.faces;
-    let seed = 12345;
-    const rnd = () => ((seed = (seed * 1664525 + 1013904223) >>> 0) / 4294967296);
-    const drops = new Array(n);
-    for (let i = 0; i < n; i++) {
-        const f = Math.floor(rnd() * F);
-        let a = rnd(), b = rnd();
-        if (a + b > 1) { a = 1 - a; b = 1 - b; }
-        const o = 24 * f;
-        drops[i] = {face: f, mass: 2e-7 + 3e-5 * rnd(),
-                    uv: [a * c[o + 3] + b * c[o + 11] + (1 - a - b) * c[o + 19],
-                         a * c[o + 4] + b * c[o + 12] + (1 - a - b) * c[o + 20]]};
-    }
-    sim.addDroplets(drops);
-    sim.flush();
-    sim.step();
+""" + SCATTER + """    sim.step();
     sim.paint();
     await sim.device.queue.onSubmittedWorkDone();
     let t = performance.now();

@@ -635,6 +635,38 @@ function trapz(y, x) {
   return s;
 }
 
+/** Corner k's position (object space) of face f of a corners table (8 words a corner). */
+const faceVertex = (c, f, k) => [c[24 * f + 8 * k], c[24 * f + 8 * k + 1], c[24 * f + 8 * k + 2]];
+
+/** The uv of barycentric weights ``w`` in face f. */
+const faceUv = (c, f, w) => [0, 1].map((j) =>
+  w[0] * c[24 * f + 3 + j] + w[1] * c[24 * f + 11 + j] + w[2] * c[24 * f + 19 + j]);
+
+/** The running sum of the areas of ``faces`` (Float64Array), for area-weighted draws. */
+function areaSums(c, faces) {
+  const cdf = new Float64Array(faces.length);
+  let sum = 0;
+  faces.forEach((f, k) => {
+    const v = [0, 1, 2].map((j) => faceVertex(c, f, j));
+    sum += 0.5 * Math.hypot(...cross3(v[1].map((x, i) => x - v[0][i]), v[2].map((x, i) => x - v[0][i])));
+    cdf[k] = sum;
+  });
+  return cdf;
+}
+
+/** An area-weighted random point of the faces of ``cdf`` (areaSums): [their index, barycentric
+ * weights] (scene.py's scatter_spawn's law: sqrt-uniform weights). */
+function drawPoint(cdf, rnd) {
+  const x = rnd() * cdf[cdf.length - 1];
+  let lo = 0, hi = cdf.length - 1;
+  while (lo < hi) {
+    const mid = (lo + hi) >> 1;
+    if (cdf[mid] > x) hi = mid; else lo = mid + 1;
+  }
+  const s = Math.sqrt(rnd()), r2 = rnd();
+  return [lo, [1 - s, s * (1 - r2), s * r2]];
+}
+
 /** Python's float floor division (CPython's float_floor_div), so that a source's count of
  * droplets a step is the Python engine's to the bit. */
 function floorDiv(a, b) {
@@ -651,24 +683,7 @@ function floorDiv(a, b) {
  * point, or at the surface point nearest an object-space point, between start and stop. */
 class Source {
   constructor(given, sim) {
-    if (given === null || typeof given !== "object" || Array.isArray(given)) {
-      throw new DropsimError(`SurfaceSource: must be a table of values, not ${short(given)}`);
-    }
-    const g = { ...given };
-    if ("type" in g) {
-      if (g.type !== "source") {
-        throw new DropsimError(`SurfaceSource: type=${repr(g.type)}: addSource takes type "source"`);
-      }
-      delete g.type;
-    }
-    if ("body" in g) {
-      if (g.body !== 0 && g.body !== sim.body.name) {
-        throw new DropsimError(`SurfaceSource.body=${repr(g.body)}: the page has one body, ` +
-          `0 or ${repr(sim.body.name)}`);
-      }
-      delete g.body;
-    }
-    const p = this.p = makeParams("source", g);
+    const p = this.p = makeParams("source", emitterTable(given, "source", "SurfaceSource", sim));
     if ((p.uv === null) === (p.point === null)) {
       throw new DropsimError("SurfaceSource: give exactly one of uv or point");
     }
@@ -681,28 +696,34 @@ class Source {
       this.uv = p.uv.slice();
     } else {                       // (the nearest surface point, its uv from its weights)
       const [f, w] = sim._nearest(p.point);
-      const c = sim._corners, o = 24 * f;
       this.face = f;
-      this.uv = [0, 1].map((j) => w[0] * c[o + 3 + j] + w[1] * c[o + 11 + j] + w[2] * c[o + 19 + j]);
+      this.uv = faceUv(sim._corners, f, w);
     }
     this.acc = 0;
     this.emitted = 0;
     this.emittedMass = 0;
   }
 
-  /** The droplets of the step from ``t`` to ``t + dt``: their count (SurfaceSource.emit). */
+  /** The droplets of the step from ``t`` to ``t + dt``: [{face, uv, mass}]. */
   emit(t, dt) {
-    const p = this.p;
-    if (!(p.start <= t && t < p.stop)) return 0;
-    this.acc += p.mass_rate * dt;
-    const n = floorDiv(this.acc, p.droplet_mass);
-    if (n > 0) {
-      this.acc -= n * p.droplet_mass;
-      this.emitted += n;
-      this.emittedMass += n * p.droplet_mass;
-    }
-    return n;
+    const n = released(this, t, dt);
+    return Array.from({ length: n }, () => ({ face: this.face, uv: this.uv, mass: this.p.droplet_mass }));
   }
+}
+
+/** How many droplets a source or sweat (``e``: its parameters p, float64 sum acc and counts)
+ * releases in the step from ``t`` to ``t + dt``, its sum and counts moved on
+ * (SurfaceSource.emit and Sweat.emit: the same float64 sum and floor division). */
+function released(e, t, dt) {
+  const p = e.p;
+  if (!(p.start <= t && t < p.stop)) return 0;
+  e.acc += p.mass_rate * dt;
+  const n = floorDiv(e.acc, p.droplet_mass);
+  if (!(n > 0)) return 0;
+  e.acc -= n * p.droplet_mass;
+  e.emitted += n;
+  e.emittedMass += n * p.droplet_mass;
+  return n;
 }
 
 /** An emitter's table without its type and body (the page's one body: 0 or its name). */
@@ -730,6 +751,7 @@ function emitterTable(given, type, cls, sim) {
 class DropsEmitter {
   constructor(given, sim) {
     this.p = makeParams("drops", emitterTable(given, "drops", "Drops", sim));
+    this.air = true;                 // (its drops go to the air, the others' to the surface)
     this.done = false;
     this.emitted = 0;
     this.emittedMass = 0;
@@ -754,46 +776,31 @@ class DropsEmitter {
 class CondensationEmitter {
   constructor(given, sim, index) {
     this.p = makeParams("condensation", emitterTable(given, "condensation", "Condensation", sim));
+    this.sim = sim;
     this.rnd = mulberry32(sim.seed * 104729 + index + 17);
     this.done = false;
     this.emitted = 0;
     this.emittedMass = 0;
   }
 
-  /** The droplets of its step: [{face, uv, mass}] (none after the first step). */
-  emit(sim) {
+  /** The droplets of the first step: [{face, uv, mass}] (none after it). */
+  emit() {
     if (this.done) return [];
     this.done = true;
-    const p = this.p, c = sim._corners, F = sim.body.faces, rnd = this.rnd;
-    if (!sim._areaCdf) {                  // (the faces' areas, as a running sum)
-      const cdf = new Float64Array(F);
-      let sum = 0;
-      for (let f = 0; f < F; f++) {
-        const o = 24 * f, v = [0, 1, 2].map((k) => [c[o + 8 * k], c[o + 8 * k + 1], c[o + 8 * k + 2]]);
-        const a = v[1].map((x, i) => x - v[0][i]), b = v[2].map((x, i) => x - v[0][i]);
-        sum += 0.5 * Math.hypot(...cross3(a, b));
-        cdf[f] = sum;
-      }
-      sim._areaCdf = cdf;
-    }
-    const cdf = sim._areaCdf, total = cdf[F - 1];
+    const sim = this.sim, p = this.p, c = sim._corners, rnd = this.rnd;
+    if (!sim._areaCdf) sim._areaCdf = areaSums(c, Array.from({ length: sim.body.faces }, (_, f) => f));
+    const cdf = sim._areaCdf;
     const normal = () => {                // (Box-Muller)
       const u = 1 - rnd(), v = rnd();
       return Math.sqrt(-2 * Math.log(u)) * Math.cos(2 * Math.PI * v);
     };
     const out = [];
     for (let k = 0; k < p.count; k++) {
-      const x = rnd() * total;
-      let lo = 0, hi = F - 1;
-      while (lo < hi) {
-        const mid = (lo + hi) >> 1;
-        if (cdf[mid] > x) hi = mid; else lo = mid + 1;
-      }
-      const s = Math.sqrt(rnd()), r2 = rnd(), w = [1 - s, s * (1 - r2), s * r2], o = 24 * lo;
-      const uv = [0, 1].map((j) => w[0] * c[o + 3 + j] + w[1] * c[o + 11 + j] + w[2] * c[o + 19 + j]);
+      const [f, w] = drawPoint(cdf, rnd);
+      const uv = faceUv(c, f, w);
       const D = p.median_diameter * Math.exp(Math.log(p.sigma) * normal());
       const mass = (sim.water.density * Math.PI * D ** 3) / 6;
-      out.push({ face: lo, uv, mass });
+      out.push({ face: f, uv, mass });
       this.emittedMass += mass;
     }
     this.emitted = out.length;
@@ -810,7 +817,7 @@ class SweatEmitter {
   constructor(given, sim, index) {
     const p = this.p = makeParams("sweat", emitterTable(given, "sweat", "Sweat", sim));
     const c = sim._corners, F = sim.body.faces;
-    const vtx = (f, k) => [c[24 * f + 8 * k], c[24 * f + 8 * k + 1], c[24 * f + 8 * k + 2]];
+    const vtx = (f, k) => faceVertex(c, f, k);
     const dist = (x) => Math.hypot(x[0] - p.point[0], x[1] - p.point[1], x[2] - p.point[2]);
     const near = [];
     let nearest = Infinity;
@@ -824,30 +831,17 @@ class SweatEmitter {
         `${fmtG(p.radius)} m of point=${short(p.point)} (the nearest is ${fmtG(nearest)} m away); ` +
         "move the point onto the body (object space, m) or widen the radius");
     }
-    const cdf = new Float64Array(near.length);
-    let sum = 0;
-    near.forEach((f, k) => {
-      const v = [0, 1, 2].map((j) => vtx(f, j));
-      sum += 0.5 * Math.hypot(...cross3(v[1].map((x, i) => x - v[0][i]), v[2].map((x, i) => x - v[0][i])));
-      cdf[k] = sum;
-    });
+    const cdf = areaSums(c, near);
     const rnd = mulberry32(sim.seed * 15485863 + 0x5ea7 + index);
     this.face = [];
     this.uv = [];
     for (let tries = 0; tries < 64 * 4 * p.pores && this.face.length < p.pores; tries++) {
-      const x = rnd() * sum;
-      let lo = 0, hi = near.length - 1;
-      while (lo < hi) {
-        const mid = (lo + hi) >> 1;
-        if (cdf[mid] > x) hi = mid; else lo = mid + 1;
-      }
-      const f = near[lo], s = Math.sqrt(rnd()), r2 = rnd(), w = [1 - s, s * (1 - r2), s * r2];
+      const [k, w] = drawPoint(cdf, rnd), f = near[k];
       const v = [0, 1, 2].map((j) => vtx(f, j));
       const q = [0, 1, 2].map((i) => w[0] * v[0][i] + w[1] * v[1][i] + w[2] * v[2][i]);
       if (dist(q) > p.radius) continue;
       this.face.push(f);
-      this.uv.push([0, 1].map((j) => w[0] * c[24 * f + 3 + j] + w[1] * c[24 * f + 11 + j] +
-        w[2] * c[24 * f + 19 + j]));
+      this.uv.push(faceUv(c, f, w));
     }
     if (this.face.length < p.pores) {
       throw new DropsimError(`Sweat: could not place ${p.pores} pores within radius=` +
@@ -861,19 +855,12 @@ class SweatEmitter {
 
   /** The droplets of the step from ``t`` to ``t + dt``: [{face, uv, mass}]. */
   emit(t, dt) {
-    const p = this.p;
-    if (!(p.start <= t && t < p.stop)) return [];
-    this.acc += p.mass_rate * dt;
-    const n = floorDiv(this.acc, p.droplet_mass);
-    if (!(n > 0)) return [];
-    this.acc -= n * p.droplet_mass;
+    const p = this.p, n = released(this, t, dt);
     const out = Array.from({ length: n }, (_, i) => {
       const k = (this.next + i) % p.pores;
       return { face: this.face[k], uv: this.uv[k], mass: p.droplet_mass };
     });
     this.next = (this.next + n) % p.pores;
-    this.emitted += n;
-    this.emittedMass += n * p.droplet_mass;
     return out;
   }
 }
@@ -1094,12 +1081,12 @@ export class Simulation {
     const P = this._corners;
     let best = Infinity, bf = 0, bq = null;
     for (let f = 0; f < P.length / 24; f++) {
-      const v = [0, 1, 2].map((k) => [P[24 * f + 8 * k], P[24 * f + 8 * k + 1], P[24 * f + 8 * k + 2]]);
+      const v = [0, 1, 2].map((k) => faceVertex(P, f, k));
       const q = closestOnTriangle(x, v[0], v[1], v[2]);
       const d = Math.hypot(q[0] - x[0], q[1] - x[1], q[2] - x[2]);
       if (d < best) { best = d; bf = f; bq = q; }
     }
-    const v = [0, 1, 2].map((k) => [P[24 * bf + 8 * k], P[24 * bf + 8 * k + 1], P[24 * bf + 8 * k + 2]]);
+    const v = [0, 1, 2].map((k) => faceVertex(P, bf, k));
     const e1 = v[1].map((c, i) => c - v[0][i]), e2 = v[2].map((c, i) => c - v[0][i]);
     const d = bq.map((c, i) => c - v[0][i]);
     const a11 = dot3(e1, e1), a12 = dot3(e1, e2), a22 = dot3(e2, e2);
@@ -1159,15 +1146,8 @@ export class Simulation {
 
   /** The normal of the face nearest a point (object space), as Wiper's default axis. */
   _normalNearest(x) {
-    const P = this._corners, F = this._faces;
-    let best = Infinity, bf = 0;
-    for (let f = 0; f < P.length / 24; f++) {
-      const v = [0, 1, 2].map((k) => [P[24 * f + 8 * k], P[24 * f + 8 * k + 1], P[24 * f + 8 * k + 2]]);
-      const q = closestOnTriangle(x, v[0], v[1], v[2]);
-      const d = Math.hypot(q[0] - x[0], q[1] - x[1], q[2] - x[2]);
-      if (d < best) { best = d; bf = f; }
-    }
-    return [F[36 * bf], F[36 * bf + 1], F[36 * bf + 2]];
+    const F = this._faces, [f] = this._nearest(x);
+    return [F[36 * f], F[36 * f + 1], F[36 * f + 2]];
   }
 
   /** wipe.wgsl's table for the step from the time now (wipers.py's WipeStage.motion);
@@ -1537,6 +1517,37 @@ export class Simulation {
     });
   }
 
+  /** A function recording one dispatch of a program by name, its buffers bound in order,
+   * into the compute pass ``at()`` gives (the caller's current one). */
+  _runner(at) {
+    return (name, groups, buffers) => {
+      const pass = at();
+      pass.setPipeline(this.programs[name]);
+      pass.setBindGroup(0, this._bind(name, buffers));
+      pass.dispatchWorkgroups(...groups);
+    };
+  }
+
+  /** A storage buffer (read, written, copied) of ``bytes``, at least 16. */
+  _storage(bytes) {
+    return this.device.createBuffer({ size: Math.max(16, bytes),
+      usage: GPUBufferUsage.STORAGE | GPUBufferUsage.COPY_DST | GPUBufferUsage.COPY_SRC });
+  }
+
+  /** A storage buffer holding ``data`` (a typed array or an ArrayBuffer). */
+  _filled(data) {
+    const b = this._storage(data.byteLength);
+    this.device.queue.writeBuffer(b, 0, data);
+    return b;
+  }
+
+  /** A uniform buffer of ``bytes``, holding ``data`` when given. */
+  _uniform(bytes, data = null) {
+    const b = this.device.createBuffer({ size: bytes, usage: GPUBufferUsage.UNIFORM | GPUBufferUsage.COPY_DST });
+    if (data) this.device.queue.writeBuffer(b, 0, data);
+    return b;
+  }
+
   /** Put the drops added since the last step into the pool now (a step does it first). */
   flush() {
     const B = this.buffers;
@@ -1573,23 +1584,11 @@ export class Simulation {
         this._queue(airSlot(d.x, d.v, d.m), d.m);
       }
     }
-    for (const e of this.emitters) {
-      if (e instanceof DropsEmitter) {
-        for (const d of e.emit(this.time, dt)) this._queue(airSlot(d.x, d.v, d.m), d.m);
-      } else if (e instanceof SweatEmitter) {
-        const made = e.emit(this.time, dt);
-        if (made.length) this.addDroplets(made);
-      } else {
-        const made = e.emit(this);
-        if (made.length) this.addDroplets(made);
-      }
-    }
-    for (const src of this.sources) {
-      const n = src.emit(this.time, dt);
-      if (n > 0) {
-        this.addDroplets(Array.from({ length: n }, () => ({ uv: src.uv, face: src.face,
-          mass: src.p.droplet_mass })));
-      }
+    for (const e of [...this.emitters, ...this.sources]) {
+      const made = e.emit(this.time, dt);
+      if (!made.length) continue;
+      if (e.air) for (const d of made) this._queue(airSlot(d.x, d.v, d.m), d.m);
+      else this.addDroplets(made);
     }
     this.flush();
     const B = this.buffers;
@@ -1614,11 +1613,7 @@ export class Simulation {
     }
     const enc = this.device.createCommandEncoder();
     let pass = enc.beginComputePass();
-    const run = (name, groups, buffers) => {
-      pass.setPipeline(this.programs[name]);
-      pass.setBindGroup(0, this._bind(name, buffers));
-      pass.dispatchWorkgroups(...groups);
-    };
+    const run = this._runner(() => pass);
     const g = lineGroups(this.bound);
     run("air_gather", g, [B.n, B.slots, B.drops]);
     run("air", g, [B.air, B.drops, B.airBodies, B.nodes, B.tris, B.hits]);
@@ -1647,35 +1642,25 @@ export class Simulation {
    * the slots taken and the mass moved on the GPU: trail_gather.wgsl, count_uniform.wgsl,
    * trail_lay.wgsl, trail_commit.wgsl) into ``enc`` after the surface step's events. */
   _trails(enc) {
-    const d = this.device, U = GPUBufferUsage, q = d.queue, sp = this.surface, C = this.capacity;
+    const q = this.device.queue, sp = this.surface, C = this.capacity;
     if (!this._tr) {
-      const storage = (bytes) => d.createBuffer({ size: Math.max(16, bytes),
-        usage: U.STORAGE | U.COPY_DST | U.COPY_SRC });
-      const uni = (bytes) => d.createBuffer({ size: bytes, usage: U.UNIFORM | U.COPY_DST });
+      const storage = (bytes) => this._storage(bytes), uni = (bytes) => this._uniform(bytes);
       const R = Math.min(C, MAX_TRAIL_REQUESTS);
       this._tr = { R, reqs: storage(R * 48), places: storage(R * 64 * 32), tally: storage(16),
         given: storage(64), made: storage(64), uTrails: uni(32), uGather: uni(16),
         uLay: uni(16), uCommit: uni(16) };
     }
     const T = this._tr, B = this.buffers, R = T.R;
-    const words = new ArrayBuffer(64), i = new Int32Array(words), f = new Float32Array(words);
-    i.set([R, choiceCode("surface", "seam_mode", sp.seam_mode), sp.max_walk,
-      choiceCode("surface", "radius_law", sp.radius_law)], 0);
-    f.set([sp.paper_radius_per_mass, this.water.density, sp.trail_spacing, 0], 4);
-    q.writeBuffer(T.given, 0, words);
+    const _ = null;
+    q.writeBuffer(T.given, 0, packWords([R, choiceCode("surface", "seam_mode", sp.seam_mode),
+      sp.max_walk, choiceCode("surface", "radius_law", sp.radius_law), _, _, _, _, _, _, _, _, _, _,
+      _, _], [_, _, _, _, sp.paper_radius_per_mass, this.water.density, sp.trail_spacing, 0]));
     q.writeBuffer(T.uGather, 0, new Uint32Array([this.bound, R, 0, 0]));
-    const lay = new ArrayBuffer(16), li = new Uint32Array(lay);
-    li.set([R, C, 0, TRAIL_ID_BASE]);
-    new Float32Array(lay)[2] = sp.trail_mass_fraction;
-    q.writeBuffer(T.uLay, 0, lay);
+    q.writeBuffer(T.uLay, 0, packWords([R, C, _, TRAIL_ID_BASE], [_, _, sp.trail_mass_fraction]));
     q.writeBuffer(T.uCommit, 0, new Uint32Array([C, 0, 0, 0]));
     enc.clearBuffer(T.tally);
     let pass;
-    const run = (name, groups, buffers) => {
-      pass.setPipeline(this.programs[name]);
-      pass.setBindGroup(0, this._bind(name, buffers));
-      pass.dispatchWorkgroups(...groups);
-    };
+    const run = this._runner(() => pass);
     pass = enc.beginComputePass();
     run("trail_gather", lineGroups(this.bound), [T.uGather, B.slots, B.outs, T.reqs, T.tally]);
     run("count_uniform", [1, 1, 1], [T.given, T.tally, T.made]);
@@ -1690,17 +1675,14 @@ export class Simulation {
 
   _coalesceSetup() {
     if (this._co) return this._co;
-    const d = this.device, U = GPUBufferUsage, C = this.capacity;
-    const storage = (bytes) => d.createBuffer({ size: Math.max(16, bytes),
-      usage: U.STORAGE | U.COPY_DST | U.COPY_SRC });
-    const uni = (bytes) => d.createBuffer({ size: bytes, usage: U.UNIFORM | U.COPY_DST });
+    const C = this.capacity;
+    const storage = (bytes) => this._storage(bytes), uni = (bytes) => this._uniform(bytes);
     const grid = (dim) => {          // webgpu/grid.py's Grid, with its scan's levels
       const cells = dim ** 3, levels = [];
       for (let n = cells; ; n = Math.ceil(n / SCAN_BLOCK)) {
         const blocks = Math.ceil(n / SCAN_BLOCK);
-        const u = uni(16);
-        d.queue.writeBuffer(u, 0, new Uint32Array([n, 0, 0, 0]));
-        levels.push({ n, blocks, u, sums: storage(blocks * 4) });
+        levels.push({ n, blocks, u: this._uniform(16, new Uint32Array([n, 0, 0, 0])),
+          sums: storage(blocks * 4) });
         if (blocks <= 1) break;
       }
       return { dim, cells, levels, u: uni(16), counts: storage(cells * 4),
@@ -1728,16 +1710,9 @@ export class Simulation {
     const K = this._coalesceSetup(), B = this.buffers, q = this.device.queue, sp = this.surface;
     const n = this.bound, C = this.capacity;
     const interval = dt * sp.coalesce_every, sweep = sp.swept_merge ? interval : 0;
-    const words = (ints, floats) => {
-      const a = new ArrayBuffer(4 * Math.max(ints.length, floats.length));
-      const i = new Int32Array(a), f = new Float32Array(a);
-      ints.forEach((x, k) => { if (x !== null) i[k] = x; });
-      floats.forEach((x, k) => { if (x !== null) f[k] = x; });
-      return a;
-    };
     const rl = choiceCode("surface", "radius_law", sp.radius_law);
     const md = sp.merge_distance;
-    q.writeBuffer(K.uPoints, 0, words([n, rl], [null, null, sp.paper_radius_per_mass,
+    q.writeBuffer(K.uPoints, 0, packWords([n, rl], [null, null, sp.paper_radius_per_mass,
       this.water.density]));
     // the grids' sizes from the slots searched (cells about as many as drops, 8 to 64 a
     // side: on a small pool a 64^3 grid's clearing and scan would cost more than the search)
@@ -1748,13 +1723,13 @@ export class Simulation {
     const G = K.grids[D], FG = K.grids[F];
     const _ = null;
     // (coalesce_setup.wgsl's words: the four uniforms with cells and a_max left 0)
-    q.writeBuffer(K.given, 0, words(
+    q.writeBuffer(K.given, 0, packWords(
       [n, D, _, 0, n, D, _, _, _, _, _, _, _, _, C, 0, n, F, _, 0, n, C, _, _, F, _, 0, 0],
       [_, _, 0, _, _, _, 0, sp.attraction, md, interval, this.water.surface_tension,
         this.water.viscosity, 0, sweep, _, _, _, _, 0, _, _, _, sweep, md, _, 0]));
-    q.writeBuffer(K.uFast, 0, words([n, _, _, 0], [_, sweep, md]));
+    q.writeBuffer(K.uFast, 0, packWords([n, _, _, 0], [_, sweep, md]));
     K.uClaim.forEach((u, mode) => q.writeBuffer(u, 0, new Uint32Array([n, mode, C, 0])));
-    q.writeBuffer(K.uMerge, 0, words([n, choiceCode("surface", "seam_mode", sp.seam_mode),
+    q.writeBuffer(K.uMerge, 0, packWords([n, choiceCode("surface", "seam_mode", sp.seam_mode),
       sp.max_walk, 0], []));
     for (const b of [K.aMax, K.merged, K.fast, K.ext, K.claimMet, K.claimSlot, G.counts, G.fill,
       FG.counts, FG.fill]) {
@@ -1762,11 +1737,7 @@ export class Simulation {
     }
     const g = lineGroups(n);
     let pass;
-    const run = (name, groups, buffers) => {
-      pass.setPipeline(this.programs[name]);
-      pass.setBindGroup(0, this._bind(name, buffers));
-      pass.dispatchWorkgroups(...groups);
-    };
+    const run = this._runner(() => pass);
     const build = (G, points, groups) => {      // (webgpu/grid.py's Grid.build)
       pass = enc.beginComputePass();
       run("grid_count", g, [G.u, points, groups, G.counts, G.cellOf]);
@@ -1917,11 +1888,7 @@ export class Simulation {
     new Float32Array(un)[2] = this.maps.normal_strength;
     q.writeBuffer(M.uNormal, 0, un);
     const B = this.buffers, enc = this.device.createCommandEncoder(), pass = enc.beginComputePass();
-    const run = (name, groups, buffers) => {
-      pass.setPipeline(this.programs[name]);
-      pass.setBindGroup(0, this._bind(name, buffers));
-      pass.dispatchWorkgroups(...groups);
-    };
+    const run = this._runner(() => pass);
     const t = Math.ceil(R / 8);
     run("pack_drops", lineGroups(this.bound), [M.uN, B.slots, M.drops, B.faces]);
     run("clear", lineGroups(2 * R * R), [M.uClear, M.raw]);
@@ -1976,22 +1943,9 @@ export class Simulation {
     if (!mp.bridge || !(mp.bridge_radius > 0)) return null;
     const key = `${mp.bridge_radius}/${mp.levels_black}/${mp.levels_gamma}/${mp.levels_white}`;
     if (this._br && this._br.key === key) return this._br;
-    const d = this.device, U = GPUBufferUsage, R = M.R, two = 2 * R * R * 4;
-    const storage = (bytes) => d.createBuffer({ size: Math.max(16, bytes),
-      usage: U.STORAGE | U.COPY_DST | U.COPY_SRC });
-    const filled = (data) => {
-      const b = storage(data.byteLength);
-      d.queue.writeBuffer(b, 0, data);
-      return b;
-    };
-    const uni = (ints, floats = []) => {
-      const a = new ArrayBuffer(16), i = new Int32Array(a), f = new Float32Array(a);
-      ints.forEach((x, k) => { i[k] = x; });
-      floats.forEach((x, k) => { if (x !== null) f[k] = x; });
-      const b = d.createBuffer({ size: 16, usage: U.UNIFORM | U.COPY_DST });
-      d.queue.writeBuffer(b, 0, a);
-      return b;
-    };
+    const R = M.R, two = 2 * R * R * 4;
+    const storage = (bytes) => this._storage(bytes), filled = (data) => this._filled(data);
+    const uni = (ints, floats = []) => this._uniform(16, packWords(ints, floats));
     if (this._br) for (const b of this._br.owned) b.destroy();
     const [w, r] = gaussWeights(mp.bridge_radius);
     const island = new Int32Array(this.body.tables.map_texel.buffer,
@@ -2078,6 +2032,16 @@ export class Simulation {
     out.total = out.surface + out.air + out.evaporated + out.film + out.lost + out.refused + out.pending;
     return out;
   }
+}
+
+/** An ArrayBuffer of 32-bit words, as many as the longer list (a uniform's mixed words):
+ * floats[k] as a float32 where not null, else ints[k] as an int32 where not null, else 0. */
+function packWords(ints, floats = []) {
+  const a = new ArrayBuffer(4 * Math.max(ints.length, floats.length));
+  const i = new Int32Array(a), f = new Float32Array(a);
+  ints.forEach((x, k) => { if (x !== null) i[k] = x; });
+  floats.forEach((x, k) => { if (x !== null) f[k] = x; });
+  return a;
 }
 
 /** maps/bridge.py's gauss_weights: the blur's normalised Gaussian taps (float32) and reach
