@@ -1440,7 +1440,7 @@ def test_drops_merge_in_the_page_as_in_the_python_webgpu_engine(page, site, case
 @pytest.mark.parametrize("case", ["tilted plate", "bunny, with merging"])
 def test_trails_in_the_page_are_the_python_webgpu_engines(page, site, case):
     """Sliding drops lay trails in the page (trails.wgsl's places; the requests gathered, the
-    slots taken and the mass moved on the GPU: trail_gather, trail_lay, trail_commit) as
+    slots taken and the mass moved on the GPU: trail_gather, trail_lay, emit_commit) as
     Scene(device="wgpu") lays them: on a tilted plate, 20 frames, coalescence off, the same
     number of trail droplets (within 2 %: float32 on two drivers), 98 % of the Python
     engine's within 1e-5 m of one of the page's and with its mass (1e-5), each trail

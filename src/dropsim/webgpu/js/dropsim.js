@@ -15,7 +15,7 @@
 // normals.wgsl); coalescence (attraction and merging, with the swept merge:
 // coalesce_*.wgsl and the neighbour grid's grid_*.wgsl and scan_*.wgsl, as `--device wgpu`
 // runs them, its host's part on the GPU too); trails (trails.wgsl's places, the slots taken
-// and the mass moved on the GPU: trail_gather, trail_lay, trail_commit); the wetness with
+// and the mass moved on the GPU: trail_gather, trail_lay, emit_commit); the wetness with
 // the wet strokes (wet_age, strokes, wet_over). Not yet in the page: the wipers' blades over
 // the wetness (the Python engines have them).
 
@@ -1640,7 +1640,7 @@ export class Simulation {
 
   /** Record laying trails (webgpu/trails.py: trails.wgsl's places; the requests gathered,
    * the slots taken and the mass moved on the GPU: trail_gather.wgsl, count_uniform.wgsl,
-   * trail_lay.wgsl, trail_commit.wgsl) into ``enc`` after the surface step's events. */
+   * trail_lay.wgsl, emit_commit.wgsl) into ``enc`` after the surface step's events. */
   _trails(enc) {
     const q = this.device.queue, sp = this.surface, C = this.capacity;
     if (!this._tr) {
@@ -1657,7 +1657,9 @@ export class Simulation {
       _, _], [_, _, _, _, sp.paper_radius_per_mass, this.water.density, sp.trail_spacing, 0]));
     q.writeBuffer(T.uGather, 0, new Uint32Array([this.bound, R, 0, 0]));
     q.writeBuffer(T.uLay, 0, packWords([R, C, _, TRAIL_ID_BASE], [_, _, sp.trail_mass_fraction]));
-    q.writeBuffer(T.uCommit, 0, new Uint32Array([C, 0, 0, 0]));
+    // (emit_commit.wgsl moves the stack's top and the mark after the slots taken: its k is
+    // the tally's word 2, copied into its uniform on the GPU)
+    q.writeBuffer(T.uCommit, 0, new Uint32Array([0, C, 0, 0]));
     enc.clearBuffer(T.tally);
     let pass;
     const run = this._runner(() => pass);
@@ -1669,7 +1671,10 @@ export class Simulation {
     pass = enc.beginComputePass();
     run("trails", lineGroups(R), [T.uTrails, B.corners, B.faces, B.hes, B.bodies, T.reqs, T.places]);
     run("trail_lay", lineGroups(R), [T.uLay, T.reqs, T.places, B.slots, B.free, B.counters, T.tally]);
-    run("trail_commit", [1, 1, 1], [T.uCommit, B.counters, T.tally]);
+    pass.end();
+    enc.copyBufferToBuffer(T.tally, 8, T.uCommit, 0, 4);
+    pass = enc.beginComputePass();
+    run("emit_commit", [1, 1, 1], [T.uCommit, B.counters]);
     pass.end();
   }
 
@@ -2131,5 +2136,5 @@ export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air
   "wipe", "wipe_events", "coalesce_points", "coalesce_setup", "grid_count", "scan_block",
   "scan_add", "grid_scatter", "grid_rank", "coalesce_fast", "coalesce_partners",
   "coalesce_fast_partners", "coalesce_claim", "coalesce_merge", "coalesce_free", "trail_gather",
-  "count_uniform", "trails", "trail_lay", "trail_commit", "blur", "morph", "bridge_mix",
+  "count_uniform", "trails", "trail_lay", "blur", "morph", "bridge_mix",
   "wet_age", "strokes", "wet_over"]);

@@ -1,5 +1,5 @@
-// After emit.wgsl: the free stack's top and the high-water mark after p.k new drops (one
-// invocation).
+// After emit.wgsl, or trail_lay.wgsl (p.k copied there from its tally on the GPU): the free
+// stack's top and the high-water mark after p.k new drops (one invocation).
 //
 //   counters: lib_pool.wgsl's, read and written
 

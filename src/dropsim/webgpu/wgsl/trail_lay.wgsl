@@ -4,7 +4,7 @@
 // mark (lib_pool.wgsl's pool), with trail_fraction of the droplet's mass, which the droplet
 // loses; a request that finds the pool full stops there (counted in counters[7]). Each
 // request takes a run of new-slot numbers by one atomicAdd on tally[2] (the slots are a
-// function of that number: no two requests meet on a slot); trail_commit.wgsl then moves the
+// function of that number: no two requests meet on a slot); emit_commit.wgsl then moves the
 // stack's top and the mark. Trail droplets get ids from id_base (2^30) on, counted in
 // counters[6] (the host numbers the droplets it adds below that).
 //
