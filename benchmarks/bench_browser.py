@@ -32,7 +32,8 @@ from _common import print_table, write_json, yardstick  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 ARGS = ["--enable-unsafe-webgpu", "--enable-features=Vulkan", "--use-vulkan=swiftshader",
-        "--use-webgpu-adapter=swiftshader", "--no-sandbox"]
+        "--use-webgpu-adapter=swiftshader", "--use-gl=angle", "--use-angle=swiftshader",
+        "--enable-unsafe-swiftshader", "--no-sandbox"]
 PAGE = """<!doctype html><html><head><meta charset="utf-8"></head><body><script type="module">
 import * as D from "/js/dropsim.js";
 window.D = D;

@@ -38,9 +38,13 @@ try:
 except ImportError:                                 # pragma: no cover
     sync_playwright = None
 #: WebGPU in headless chromium on the CPU (../shared/NOTES.md)
+#: (--use-angle=swiftshader: WebGL and the compositor on SwiftShader too; without it,
+#: presenting a WebGPU canvas (three.js's WebGPURenderer) destroys the device)
 ARGS = ["--enable-unsafe-webgpu", "--enable-features=Vulkan", "--use-vulkan=swiftshader",
-        "--use-webgpu-adapter=swiftshader", "--no-sandbox", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--no-first-run"]
+        "--use-webgpu-adapter=swiftshader", "--use-gl=angle", "--use-angle=swiftshader",
+        "--enable-unsafe-swiftshader", "--no-sandbox",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        "--no-first-run"]
 browser_only = pytest.mark.skipif(
     CHROMIUM is None or sync_playwright is None,
     reason="needs Debian's chromium (apt-get install chromium; .ci/run installs it) and "
@@ -865,8 +869,10 @@ def test_view_client_from_the_command_line_prints_its_notes_and_url(tmp_path):
 @pytest.mark.slow
 def test_the_readme_snippet_puts_droplets_on_a_users_mesh(page, site):
     """The README's three.js snippet (the block marked ``browser readme-snippet``), as written,
-    in a page of a three.js user (their scene, camera, renderer and mesh): rain lands on the
-    mesh and the snippet's instanced mesh shows the droplets."""
+    in a page of a three.js user (their scene, camera and mesh, its geometry the body file's):
+    WebGPURenderer draws on the simulation's device, rain lands on the mesh, the mesh wears
+    the droplets' material (its normal map the simulation's texture) and the air droplets'
+    mesh is in the scene; the drawn frames change as the rain falls."""
     from test_docs import blocks
 
     from dropsim.io.web import write_web_body
@@ -877,29 +883,46 @@ def test_the_readme_snippet_puts_droplets_on_a_users_mesh(page, site):
                 if lang == "js" and f"browser {name}" in d)
     write_web_body(_plate(0.4), bodies, "your")          # (the user's mesh, baked --web)
     user = """
-const renderer = new THREE.WebGLRenderer();
-renderer.setSize(320, 240);
-document.body.appendChild(renderer.domElement);
+import * as THREE from "three/webgpu";
 const scene = new THREE.Scene();
-const camera = new THREE.PerspectiveCamera(40, 4 / 3, 0.01, 10);
+const camera = new THREE.PerspectiveCamera(40, innerWidth / innerHeight, 0.01, 10);
 camera.position.set(0.3, 0.4, 0.5);
 camera.lookAt(0, 0, 0);
-const mesh = new THREE.Object3D();
+scene.add(new THREE.HemisphereLight(0xffffff, 0x223344, 2));
+const own = (await import("dropsim-web")).readBody(await (await fetch("/body/your.web.glb")).arrayBuffer());
+const g = new THREE.BufferGeometry();          // (as a glTF loader gives the user's mesh)
+for (const [k, n] of [["position", 3], ["normal", 3], ["uv", 2]]) {
+  g.setAttribute(k, new THREE.BufferAttribute(own.mesh[k], n));
+}
+g.setIndex(new THREE.BufferAttribute(own.mesh.index, 1));
+const mesh = new THREE.Mesh(g, new THREE.MeshStandardNodeMaterial());
 scene.add(mesh);
-window.user = { mesh };
+window.user = { mesh, scene };
 """
     html = ('<!doctype html><html><head><meta charset="utf-8"><script type="importmap">'
-            '{"imports": {"three": "/three/build/three.module.js", "dropsim-web": '
-            '"/js/dropsim.js"}}</script></head><body><script type="module">\n'
+            '{"imports": {"three": "/three/build/three.module.js", '
+            '"three/webgpu": "/three/build/three.webgpu.js", '
+            '"three/tsl": "/three/build/three.tsl.js", "dropsim-web": "/js/dropsim.js", '
+            '"dropsim-web/three": "/js/three.js"}}</script></head>'
+            '<body style="margin:0"><script type="module">\n'
             + user + code.replace('"your.web.glb"', '"/body/your.web.glb"') +
-            "\nwindow.user.started = true;\n</script></body></html>")
+            "\nwindow.user.sim = sim;\nwindow.user.started = true;\n</script></body></html>")
     (bodies / "snippet.html").write_text(html)
-    pg = page.context.browser.new_page()
+    pg = page.context.browser.new_page(viewport={"width": 320, "height": 240})
     errors = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
     pg.goto(f"{url}/body/snippet.html", timeout=120000)
     pg.wait_for_function("() => window.user && window.user.started", timeout=90000)
-    pg.wait_for_function("() => window.user.mesh.children[0].count > 20", timeout=90000)
+    first = pg.screenshot()
+    pg.wait_for_function("""async () => (await window.user.sim.massBudget()).surface > 2e-5""",
+                         timeout=90000, polling=1000)
+    got = pg.evaluate("""() => ({
+        normalMap: window.user.mesh.material.normalMap &&
+          window.user.mesh.material.normalMap.sourceTexture === window.user.sim.textures().normal,
+        air: window.user.scene.children.some((c) => c.name === "dropsim air droplets"),
+        steps: window.user.sim.steps })""")
+    assert got["normalMap"] and got["air"], got
+    assert pg.screenshot() != first
     assert not errors, errors
     pg.close()
 
@@ -1080,11 +1103,245 @@ window.done = true;
     pg.close()
 
 
+_READ_TEXTURE = """
+async function readTexture(device, tex, bpp) {
+  const bpr = Math.ceil((tex.width * bpp) / 256) * 256;
+  const buf = device.createBuffer({ size: bpr * tex.height,
+    usage: GPUBufferUsage.MAP_READ | GPUBufferUsage.COPY_DST });
+  const enc = device.createCommandEncoder();
+  enc.copyTextureToBuffer({ texture: tex }, { buffer: buf, bytesPerRow: bpr },
+    [tex.width, tex.height]);
+  device.queue.submit([enc.finish()]);
+  await buf.mapAsync(GPUMapMode.READ);
+  const all = new Uint8Array(buf.getMappedRange()), row = tex.width * bpp;
+  const out = new Uint8Array(row * tex.height);
+  for (let y = 0; y < tex.height; y++) out.set(all.subarray(y * bpr, y * bpr + row), y * row);
+  buf.unmap();
+  buf.destroy();
+  return Array.from(out);
+}
+"""
+
+
+@browser_only
+@pytest.mark.slow
+@pytest.mark.parametrize("capacity", [3000, 4096])
+def test_the_pages_textures_hold_its_maps_and_its_air_droplets(page, site, capacity):
+    """Simulation.textures() after paint(): the normal map is 0.5 n + 0.5 of readMaps' normals
+    (rgba8unorm: within one step of 1/255), the surface texture holds coverage, height in mm
+    and wetness (rgba16float: within half a unit in the last place, 2^-11 relative), row y of
+    each the maps' row y; the drops texture holds every slot's world position (a rotated,
+    moved bunny: its surface droplets taken from the body's frame) and the radius of a sphere
+    of an air droplet's mass, minus the contact radius of a surface droplet's cap at 70
+    degrees, 0 for a free slot. A pool that does not fill the texture's last row (3,000
+    slots) and one that does."""
+    from dropsim.io.web import write_web_body
+
+    url, bodies = site
+    write_web_body(_body("bunny", 64), bodies, "tex-bunny")
+    got = page.evaluate("""async ([url, capacity]) => {""" + _READ_TEXTURE + """
+        const body = await D.loadBody(url);
+        const sim = await D.createSimulation(body, { capacity, seed: 3, rotate: [20, 0, 10],
+          translate: [0.01, 0.02, -0.03], material: { contact_angle: 70 },
+          rain: [{ intensity: 1000, height: 0.25, size: [0.2, 0.2], center: [0, 0] }] });
+        const tex = sim.textures();
+        for (let k = 0; k < 40; k++) sim.step();
+        const maps = await sim.readMaps();           // (a paint: the textures are this paint's)
+        const drops = await sim.readDroplets();
+        return { R: tex.resolution, width: tex.width, height: tex.height,
+          same: sim.textures() === tex,
+          normal: await readTexture(sim.device, tex.normal, 4),
+          surface: await readTexture(sim.device, tex.surface, 8),
+          drops: await readTexture(sim.device, tex.drops, 16),
+          maps: { coverage: Array.from(maps.coverage), height: Array.from(maps.height),
+                  normal: Array.from(maps.normal), wetness: Array.from(maps.wetness) },
+          slots: { n: drops.n, phase: drops.phase, position: drops.position, mass: drops.mass },
+          frame: sim.frame() };
+    }""", [f"{url}/body/tex-bunny.web.glb", capacity])
+    R = got["R"]
+    assert got["same"] and R == 64
+    assert got["width"] == min(capacity, 1024) and got["height"] == -(-capacity // 1024)
+    m = {k: np.asarray(v, np.float64) for k, v in got["maps"].items()}
+    nt = np.asarray(got["normal"], np.uint8).reshape(R * R, 4).astype(float)
+    want = np.clip(0.5 * m["normal"].reshape(R * R, 3) + 0.5, 0, 1) * 255
+    assert np.abs(nt[:, :3] - want).max() <= 1.0, np.abs(nt[:, :3] - want).max()
+    assert (nt[:, 3] == 255).all()
+    st = np.frombuffer(bytes(got["surface"]), np.float16).reshape(R * R, 4).astype(np.float64)
+    for c, (key, scale) in enumerate((("coverage", 1.0), ("height", 1000.0), ("wetness", 1.0))):
+        w = m[key] * scale
+        assert np.all(np.abs(st[:, c] - w) <= np.abs(w) * 2.0 ** -11 + 6e-8), key
+    assert (st[:, 3] == 1).all()
+    assert (m["coverage"] > 0).sum() > 5 and m["height"].max() > 1e-4   # (drops are drawn)
+    dt = np.frombuffer(bytes(got["drops"]), np.float32).reshape(-1, 4)
+    s = got["slots"]
+    n, phase = s["n"], np.asarray(s["phase"])
+    mass, pos = np.asarray(s["mass"]), np.asarray(s["position"])
+    air, on = phase == 2, phase == 1
+    assert air.sum() > 10 and on.sum() > 2      # (rain in the air and on the bunny)
+    Rf, o = np.asarray(got["frame"]["R"]).reshape(3, 3), np.asarray(got["frame"]["origin"])
+    world = np.where(on[:, None], pos @ Rf.T + o, pos)
+    np.testing.assert_allclose(dt[:n, :3], world, rtol=0, atol=2e-6)
+    th = np.radians(70.0)
+    cap = np.pi * (2 - 3 * np.cos(th) + np.cos(th) ** 3) / 3
+    r = np.where(air, np.cbrt(3 * mass / (4 * np.pi * 1000.0)),
+                 np.where(on, -np.cbrt(mass / 1000.0 / cap) * np.sin(th), 0.0))
+    np.testing.assert_allclose(dt[:n, 3], r, rtol=1e-5, atol=1e-9)
+    assert not dt[n:, 3].any()                  # (the slots above the high-water mark)
+
+
+@browser_only
+@pytest.mark.slow
+@pytest.mark.parametrize("where", [(0.5, 0.5), (0.3, 0.7)])
+def test_three_webgpu_renderer_draws_the_pages_maps_on_the_model_with_no_copy(page, site,
+                                                                              where):
+    """dropsim-web/three's wetMaterial on the plate, drawn by three.js's WebGPURenderer on the
+    simulation's device (the normal map an ExternalTexture of Simulation.textures(), no copy
+    through the CPU), seen from the top with a light from +x, then -x, +z, -z: the half of the
+    drop towards the light is the brighter one each time; the wet drop is glossier and darker
+    than the dry plate with the material's defaults; an air droplet (airDrops) and the
+    surface drop's dome (surfaceDrops) are drawn where the simulation has them, and a bad
+    option is refused by name."""
+    from PIL import Image
+    import io
+
+    from dropsim.io.web import write_web_body
+    from dropsim.geometry import shapes
+    from dropsim.geometry.atlas import bake_cached
+
+    url, bodies = site
+    size = 0.2
+    write_web_body(bake_cached(shapes.plane(size=size, n=8), 256)[0], bodies, "lit-gpu")
+    x, z = (where[0] - 0.5) * size, (0.5 - where[1]) * size      # plane(): u, v from x, z
+    html = """<!doctype html><html><head><meta charset="utf-8"><script type="importmap">
+{"imports": {"three": "/three/build/three.module.js",
+             "three/webgpu": "/three/build/three.webgpu.js",
+             "three/tsl": "/three/build/three.tsl.js",
+             "dropsim-web": "/js/dropsim.js", "dropsim-web/three": "/js/three.js"}}
+</script></head><body style="margin:0"><script type="module">
+import * as THREE from "three/webgpu";
+import * as D from "dropsim-web";
+import { wetMaterial, airDrops } from "dropsim-web/three";
+try {
+const body = await D.loadBody("/body/lit-gpu.web.glb");
+const sim = await D.createSimulation(body, {capacity: 16});
+sim.device.lost.then((info) => console.error("lost: " + info.message));
+sim.addDroplets([{uv: [__U__, __V__], mass: 4e-5}]);
+sim.flush();
+const errors = [];
+for (const bad of [{wetness: 1}, {roughness: 2}, {darkening: NaN}]) {
+  try { wetMaterial(sim, bad); } catch (e) { errors.push(e.message); }
+}
+const g = new THREE.BufferGeometry();
+g.setAttribute("position", new THREE.BufferAttribute(body.mesh.position, 3));
+g.setAttribute("normal", new THREE.BufferAttribute(body.mesh.normal, 3));
+g.setAttribute("uv", new THREE.BufferAttribute(body.mesh.uv, 2));
+g.setIndex(new THREE.BufferAttribute(body.mesh.index, 1));
+const scene = new THREE.Scene();
+const lit = wetMaterial(sim, {color: 0x808080, roughness: 0.6, wetRoughness: 0.6, darkening: 0});
+const plate = new THREE.Mesh(g, lit);
+scene.add(plate);
+const air = airDrops(sim);
+scene.add(air);
+const light = new THREE.DirectionalLight(0xffffff, 3.0);
+scene.add(light);
+const cam = new THREE.OrthographicCamera(-0.008, 0.008, 0.008, -0.008, 0.01, 10);
+cam.position.set(__X__, 1, __Z__);
+cam.up.set(0, 0, -1);
+cam.lookAt(__X__, 0, __Z__);
+const r = new THREE.WebGPURenderer({device: sim.device});
+r.setSize(256, 256);
+await r.init();
+document.body.appendChild(r.domElement);
+sim.paint();
+window.show = async (lx, lz, material) => {
+  plate.material = material === "defaults" ? window.defaults : lit;
+  light.position.set(__X__ + lx, 0.7, __Z__ + lz);
+  r.render(scene, cam);
+  await sim.device.queue.onSubmittedWorkDone();
+};
+window.defaults = wetMaterial(sim, {color: 0x808080});
+window.sim = sim;
+window.scene = scene;
+window.errors = errors;
+window.done = true;
+} catch (e) { window.failed = String(e && e.stack || e); }
+</script></body></html>"""
+    for key, value in (("__U__", where[0]), ("__V__", where[1]), ("__X__", x), ("__Z__", z)):
+        html = html.replace(key, repr(float(value)))
+    (bodies / "lit-gpu.html").write_text(html)
+    pg = page.context.browser.new_page(viewport={"width": 256, "height": 256})
+    errors, said = [], []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.on("console", lambda m: said.append(m.text) if m.type in ("error", "warning") else None)
+    pg.goto(f"{url}/body/lit-gpu.html", timeout=120000)
+    pg.wait_for_function("() => window.done || window.failed", timeout=90000)
+    assert pg.evaluate("() => window.failed || null") is None, pg.evaluate("() => window.failed")
+    refused = pg.evaluate("() => window.errors")
+    assert len(refused) == 3 and "unknown option 'wetness'" in refused[0], refused
+    assert "roughness=2" in refused[1] and "darkening=NaN" in refused[2], refused
+
+    def shot(lx, lz, material="lit"):
+        try:
+            pg.evaluate(f"async () => window.show({lx}, {lz}, {material!r})")
+        except Exception as e:
+            raise AssertionError(f"{e}; the page said {said[-8:]}") from None
+        return np.asarray(Image.open(io.BytesIO(pg.screenshot())).convert("RGB"), float)
+
+    yy, xx = np.mgrid[0:256, 0:256] - 127.5
+    disc = np.hypot(xx, yy) < 60                     # (the drop's footprint: ~80 px across)
+    for lx, lz in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        img = shot(lx, lz).mean(axis=2)
+        # image right = +x, image down = +z (the camera's up is -z)
+        toward = ((xx * lx + yy * lz) > 5) & disc
+        away = ((xx * lx + yy * lz) < -5) & disc
+        assert img[toward].mean() > img[away].mean() + 10, (lx, lz, img[toward].mean(),
+                                                            img[away].mean())
+    # the defaults: the drop (wet) differs from the dry plate far from it
+    img = shot(0, 0, "defaults").mean(axis=2)
+    far = np.hypot(xx, yy) > 115
+    centre = np.hypot(xx, yy) < 8
+    assert abs(img[centre].mean() - img[far].mean()) > 5, (img[centre].mean(), img[far].mean())
+    # an air droplet over the plate, up and right in the view: drawn where the simulation
+    # has it (its sphere's radius, 0.78 mm for 2 mg: 12 px), nothing changes far from it
+    before = shot(0, -1)
+    at = pg.evaluate("""async ([x, z]) => {
+        window.sim.addDrops({positions: [[x, 0.004, z]], mass: 2e-6});
+        window.sim.step(1e-4);
+        window.sim.paint();
+        const d = await window.sim.readDroplets();
+        return d.phase.map((p, i) => (p === D.PHASE.AIR ? d.position[i] : null)).filter(Boolean);
+    }""".replace("D.PHASE.AIR", "2"), [x + 0.0055, z - 0.0055])
+    assert len(at) == 1, at
+    after = shot(0, -1)
+    px, py = 127.5 + (at[0][0] - x) / 0.008 * 128, 127.5 + (at[0][2] - z) / 0.008 * 128
+    dist = np.hypot(xx - (px - 127.5), yy - (py - 127.5))
+    change = np.abs(after - before).max(axis=2)
+    assert change[dist < 8].mean() > 20, change[dist < 8].mean()
+    assert change[dist > 20].max() < 3, change[dist > 20].max()
+    # surfaceDrops: the surface drop's dome (4e-5 kg at 90 degrees: a contact radius of
+    # 2.67 mm, 43 px) over its place, nothing beyond it
+    pg.evaluate("""async () => {
+        const { surfaceDrops } = await import("dropsim-web/three");
+        window.scene.add(surfaceDrops(window.sim));
+    }""")
+    domes = shot(0, -1)
+    change = np.abs(domes - after).max(axis=2)
+    r = np.hypot(xx, yy)
+    assert change[r < 30].mean() > 10, change[r < 30].mean()
+    assert change[(r > 50) & (dist > 20)].max() < 3, change[(r > 50) & (dist > 20)].max()
+    assert not errors, errors
+    pg.close()
+
+
 @browser_only
 @pytest.mark.slow
 def test_the_web_example_rains_on_the_bunny_in_the_page(page, site):
     """examples/web/index.html as the README serves it (from the repository's root): the page
-    simulates rain on the bunny itself and draws the drops on it."""
+    simulates rain on the bunny itself and three.js's WebGPURenderer draws the bunny (the
+    droplets' material) over the background."""
+    from PIL import Image
+    import io
+
     from dropsim.io.web import write_web_body
 
     url, bodies = site
@@ -1099,6 +1356,10 @@ def test_the_web_example_rains_on_the_bunny_in_the_page(page, site):
     assert pg.evaluate("() => window.example.error") is None
     assert pg.evaluate("() => window.example.steps") > 0
     assert "drops on it" in pg.text_content("#info")
+    assert pg.evaluate("() => window.example.frames") > 0
+    img = np.asarray(Image.open(io.BytesIO(pg.screenshot())).convert("RGB"), float)
+    background = np.array([0x15, 0x18, 0x1c], float)
+    assert (np.abs(img - background).max(axis=2) > 30).mean() > 0.05   # (the bunny, lit)
     assert not errors, errors
     pg.close()
 

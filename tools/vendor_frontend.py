@@ -24,7 +24,8 @@ FRONTEND = ROOT / "frontend"
 VENDOR = ROOT / "src" / "dropsim" / "viewer" / "static" / "vendor"
 
 # (package, files inside it) that the page imports
-FILES = {"three": ["build/three.module.js", "build/three.core.js",
+FILES = {"three": ["build/three.module.js", "build/three.core.js", "build/three.webgpu.js",
+                   "build/three.tsl.js",
                    "examples/jsm/controls/OrbitControls.js",
                    "examples/jsm/environments/RoomEnvironment.js", "LICENSE"]}
 

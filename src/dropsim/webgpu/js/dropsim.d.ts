@@ -45,7 +45,7 @@ export interface MassBudget {
   refused: number; pending: number; added: number; total: number;
   landed: number; detached: number; merged: number; trail_drops: number;
   trail_overflow: number; refused_count: number;
-  free_slots: number; high_water: number;
+  free_slots: number; high_water: number; surface_count: number; air_count: number;
 }
 
 export interface SimulationOptions {
@@ -97,6 +97,9 @@ export declare class Simulation {
   advance(seconds: number): number;
   readDroplets(): Promise<Droplets>;
   paint(): void;
+  /** The maps and the air droplets as GPU textures on `device`, filled by every paint(). */
+  textures(): Readonly<{ normal: GPUTexture; surface: GPUTexture; drops: GPUTexture;
+    resolution: number; width: number; height: number }>;
   readonly mapBuffers: { maps: GPUBuffer; normal: GPUBuffer; wetness: GPUBuffer; resolution: number };
   readMaps(): Promise<{ resolution: number; coverage: Float32Array; height: Float32Array;
     normal: Float32Array; wetness: Float32Array }>;

@@ -1513,7 +1513,8 @@ export class Simulation {
     const p = this.programs[name];
     return this.device.createBindGroup({
       layout: p.getBindGroupLayout(0),
-      entries: buffers.map((b, k) => ({ binding: k, resource: { buffer: b } })),
+      entries: buffers.map((b, k) => ({ binding: k,
+        resource: typeof GPUTextureView !== "undefined" && b instanceof GPUTextureView ? b : { buffer: b } })),
     });
   }
 
@@ -1936,6 +1937,16 @@ export class Simulation {
       wet]);
     run("wet_over", [t, t, 1], [M.uRes, wet, M.filled, M.gutter, next]);
     M.cur = 1 - M.cur;
+    const T = this._tex;
+    if (T) {          // (textures(): the maps and the air droplets as textures)
+      run("map_textures", [t, t, 1], [M.uRes, M.filled, M.normal, next, T.normalView,
+        T.surfaceView]);
+      const fr = this.frame(), Rf = fr.R;
+      q.writeBuffer(T.uDrops, 0, packWords([this.bound, T.width], [null, null, this.water.density,
+        f[5], Rf[0], Rf[1], Rf[2], f[6], Rf[3], Rf[4], Rf[5], 0, Rf[6], Rf[7], Rf[8], 0,
+        ...fr.origin, 0]));
+      run("drop_texture", lineGroups(this.bound), [T.uDrops, B.slots, T.dropsView]);
+    }
     pass.end();
     enc.copyBufferToBuffer(M.drops, 0, M.prev, 0, this.capacity * 8 * 4);
     q.submit([enc.finish()]);
@@ -1969,6 +1980,33 @@ export class Simulation {
       br.uMix, ...discs.flatMap((c) => [c.rows, ...c.u])];
     this._br = br;
     return br;
+  }
+
+  /** The maps and the air droplets as GPU textures on this simulation's device, for a
+   * renderer on it (three.js: ``new WebGPURenderer({device: sim.device})``, then
+   * ``new ExternalTexture(textures.normal)``; dropsim-web/three does this for you). Made on
+   * the first call; every :meth:`paint` fills them (map_textures.wgsl, drop_texture.wgsl):
+   *   normal: R x R rgba8unorm, the tangent-space normal map (0.5 n + 0.5; x along u, y
+   *     along v, z out of the surface), linear (not sRGB);
+   *   surface: R x R rgba16float, coverage, height (mm), wetness, 1;
+   *   drops: width x height rgba32float, texel (i % width, floor(i / width)) is slot i's
+   *     world position (m) and w: in the air its sphere's radius (m), on the surface minus
+   *     its cap's contact radius (m), 0 for a free slot;
+   * with resolution R, width and height. Row y of a map is v = (y + 0.5) / R (readMaps'
+   * rows); the textures stay this simulation's: do not destroy them. */
+  textures() {
+    if (this._tex) return this._tex.out;
+    const M = this._mapsSetup(), d = this.device, U = GPUTextureUsage;
+    const make = (w, h, format, label) => d.createTexture({ size: [w, h], format, label,
+      usage: U.STORAGE_BINDING | U.TEXTURE_BINDING | U.COPY_SRC });
+    const width = Math.min(this.capacity, 1024), height = Math.ceil(this.capacity / width);
+    const normal = make(M.R, M.R, "rgba8unorm", "dropsim normal map");
+    const surface = make(M.R, M.R, "rgba16float", "dropsim coverage, height, wetness");
+    const drops = make(width, height, "rgba32float", "dropsim air droplets");
+    this._tex = { width, normalView: normal.createView(), surfaceView: surface.createView(),
+      dropsView: drops.createView(), uDrops: this._uniform(80),
+      out: Object.freeze({ normal, surface, drops, resolution: M.R, width, height }) };
+    return this._tex.out;
   }
 
   /** The GPU buffers of the maps :meth:`paint` draws, for a renderer on the same device:
@@ -2012,7 +2050,8 @@ export class Simulation {
   /** The mass budget (kg): on the surface, in the air, evaporated, film, lost (below the kill
    * plane or out of bounds), refused (the pool was full), pending (not yet in the pool);
    * "total" is their sum and "added" what was put in (equal to float32 round-off); and the
-   * counts of landings, detachments, merges, losses and refusals. */
+   * counts of landings, detachments, merges, losses and refusals, and of the droplets on the
+   * surface and in the air (surface_count, air_count). */
   async massBudget() {
     const d = await this.readDroplets();
     const n = d.n;
@@ -2020,11 +2059,17 @@ export class Simulation {
     const cnt = new Uint32Array(await this._read(this.buffers.counters, 32));
     const out = { surface: 0, air: 0, evaporated: 0, film: 0, lost: 0, refused: 0, pending: 0,
       added: this.added, landed: 0, detached: 0, merged: cnt[5], trail_drops: cnt[6],
-      trail_overflow: cnt[7], refused_count: cnt[2], free_slots: cnt[0],
+      trail_overflow: cnt[7], refused_count: cnt[2], free_slots: cnt[0], surface_count: 0,
+      air_count: 0,
       high_water: cnt[1] };
     for (let s = 0; s < n; s++) {
-      if (d.phase[s] === PHASE.SURFACE) out.surface += d.mass[s];
-      else if (d.phase[s] === PHASE.AIR) out.air += d.mass[s];
+      if (d.phase[s] === PHASE.SURFACE) {
+        out.surface += d.mass[s];
+        out.surface_count += 1;
+      } else if (d.phase[s] === PHASE.AIR) {
+        out.air += d.mass[s];
+        out.air_count += 1;
+      }
       const l = LEDGER_WORDS * s;
       out.evaporated += ledger[l];
       out.film += ledger[l + 1];
@@ -2137,4 +2182,4 @@ export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air
   "scan_add", "grid_scatter", "grid_rank", "coalesce_fast", "coalesce_partners",
   "coalesce_fast_partners", "coalesce_claim", "coalesce_merge", "coalesce_free", "trail_gather",
   "count_uniform", "trails", "trail_lay", "blur", "morph", "bridge_mix",
-  "wet_age", "strokes", "wet_over"]);
+  "wet_age", "strokes", "wet_over", "map_textures", "drop_texture"]);

@@ -1,0 +1,171 @@
+// dropsim-web/three: the page's droplets in a three.js scene drawn by WebGPURenderer on the
+// simulation's own device, with no copy through the CPU. The maps (Simulation.textures)
+// become three.js textures (ExternalTexture) that a node material samples: the normal map,
+// roughness and colour from the coverage and the wetness; the air droplets an instanced
+// mesh whose vertex stage reads their positions from the drops texture.
+//
+//   import { WebGPURenderer } from "three/webgpu";
+//   import { createSimulation, loadBody } from "dropsim-web";
+//   import { wetMaterial, airDrops } from "dropsim-web/three";
+//   const sim = await createSimulation(await loadBody(url), { rain: [...] });
+//   const renderer = new WebGPURenderer({ device: sim.device });   // the same device
+//   await renderer.init();
+//   mesh.material = wetMaterial(sim, { color: 0xb8a99a });
+//   scene.add(airDrops(sim));
+//   renderer.setAnimationLoop((now) => { sim.advance(dt); sim.paint(); renderer.render(scene, camera); });
+//
+// three.js (0.187 on, with ExternalTexture) is the page's: this module imports "three/webgpu"
+// and "three/tsl" as a bundler or an import map resolves them.
+
+import {
+  Color, ExternalTexture, FloatType, IcosahedronGeometry, InstancedBufferGeometry, Mesh,
+  MeshStandardNodeMaterial, NearestFilter, Vector2,
+} from "three/webgpu";
+import {
+  clamp, float, instanceIndex, int, ivec2, max, mix, positionLocal, texture, textureLoad,
+  uniform, uv, vec3,
+} from "three/tsl";
+
+import { DropsimError } from "./dropsim.js";
+
+const cache = new WeakMap();
+
+/** The simulation's textures (Simulation.textures) as three.js textures, one set a
+ * simulation: normal (the tangent-space normal map), surface (coverage, height in mm,
+ * wetness), drops (the air droplets: position and radius, read with textureLoad). */
+export function dropletTextures(sim) {
+  if (!sim || typeof sim.textures !== "function") {
+    throw new DropsimError("dropletTextures: give a Simulation from createSimulation()");
+  }
+  let t = cache.get(sim);
+  if (t) return t;
+  const gpu = sim.textures();
+  const wrap = (g, float32 = false) => {
+    const x = new ExternalTexture(g);
+    x.image = { width: g.width, height: g.height };
+    if (float32) {                 // (rgba32float: sampled as unfilterable, never filtered)
+      x.type = FloatType;
+      x.magFilter = x.minFilter = NearestFilter;
+    }
+    x.generateMipmaps = false;
+    x.flipY = false;
+    return x;
+  };
+  t = Object.freeze({ normal: wrap(gpu.normal), surface: wrap(gpu.surface),
+    drops: wrap(gpu.drops, true), resolution: gpu.resolution, width: gpu.width,
+    height: gpu.height });
+  cache.set(sim, t);
+  return t;
+}
+
+const MATERIAL_KEYS = ["color", "roughness", "wetRoughness", "darkening", "normalScale",
+  "metalness"];
+
+function check(name, opts, keys) {
+  if (opts === null || typeof opts !== "object" || Array.isArray(opts)) {
+    throw new DropsimError(`${name}: give its options as an object`);
+  }
+  for (const k of Object.keys(opts)) {
+    if (!keys.includes(k)) {
+      throw new DropsimError(`${name}: unknown option '${k}'; it takes ${keys.join(", ")}`);
+    }
+  }
+}
+
+function unit(name, key, x) {
+  if (typeof x !== "number" || !Number.isFinite(x) || x < 0 || x > 1) {
+    throw new DropsimError(`${name}: ${key}=${x} must be a number in [0, 1]`);
+  }
+  return x;
+}
+
+/** A MeshStandardNodeMaterial for the simulation's body (a mesh with the body file's uv):
+ * its normal map is the droplets' (normalScale, default 1), its roughness goes from
+ * ``roughness`` (dry, default 0.7) to ``wetRoughness`` (default 0.05) with the coverage or
+ * the wetness, whichever is higher, and its colour (``color``, default 0xb8a99a) darkens by
+ * ``darkening`` (default 0.35, the fraction a soaked surface loses) with the wetness.
+ * ``material.userData.dropsim`` holds the uniforms, to change them live. */
+export function wetMaterial(sim, opts = {}) {
+  check("wetMaterial", opts, MATERIAL_KEYS);
+  const o = { color: 0xb8a99a, roughness: 0.7, wetRoughness: 0.05, darkening: 0.35,
+    normalScale: 1, metalness: 0, ...opts };
+  for (const k of ["roughness", "wetRoughness", "darkening", "metalness"]) unit("wetMaterial", k, o[k]);
+  if (typeof o.normalScale !== "number" || !Number.isFinite(o.normalScale)) {
+    throw new DropsimError(`wetMaterial: normalScale=${o.normalScale} must be a finite number`);
+  }
+  const t = dropletTextures(sim);
+  const m = new MeshStandardNodeMaterial({ metalness: o.metalness });
+  m.normalMap = t.normal;
+  m.normalScale = new Vector2(o.normalScale, o.normalScale);
+  const u = { color: uniform(new Color(o.color)), roughness: uniform(o.roughness),
+    wetRoughness: uniform(o.wetRoughness), darkening: uniform(o.darkening) };
+  const s = texture(t.surface, uv());
+  const wet = clamp(max(s.x, s.z), 0, 1);
+  m.colorNode = u.color.mul(float(1).sub(u.darkening.mul(clamp(s.z, 0, 1))));
+  m.roughnessNode = mix(u.roughness, u.wetRoughness, wet);
+  m.userData.dropsim = u;
+  return m;
+}
+
+/** This instance's texel of the drops texture. */
+function dropAt(t) {
+  const i = int(instanceIndex), w = int(t.width);
+  return textureLoad(t.drops, ivec2(i.mod(w), i.div(w)));
+}
+
+/** An instanced mesh of ``geometry`` drawn one instance a slot up to sim.bound. */
+function instanced(sim, t, geometry, m, name) {
+  if (!m.isNodeMaterial) {
+    throw new DropsimError(`${name}: material must be a node material (three/webgpu's ` +
+      "MeshStandardNodeMaterial, MeshPhysicalNodeMaterial, ...)");
+  }
+  const geo = new InstancedBufferGeometry().copy(geometry);
+  geo.instanceCount = 1;
+  const mesh = new Mesh(geo, m);
+  mesh.frustumCulled = false;         // (the vertex stage places them: no bounds to test)
+  // one instance a slot in use (up to the pool's high-water mark), not one a slot of it
+  mesh.onBeforeRender = () => { geo.instanceCount = Math.max(1, sim.bound); };
+  mesh.name = `dropsim ${name === "airDrops" ? "air" : "surface"} droplets`;
+  return mesh;
+}
+
+function detailOf(name, opts) {
+  const detail = opts.detail ?? 1;
+  if (!Number.isInteger(detail) || detail < 0 || detail > 4) {
+    throw new DropsimError(`${name}: detail=${detail} must be a whole number in [0, 4]`);
+  }
+  return detail;
+}
+
+/** The droplets on the surface as one instanced mesh: each a dome of its cap's contact
+ * radius, ``flatten`` (default 0.6) times as tall along the world's y, at its place on the
+ * body (moved with it): a marker of each drop where the maps' texels are coarser than the
+ * drops. Options as :func:`airDrops`'s (the default material a paler, translucent blue). */
+export function surfaceDrops(sim, opts = {}) {
+  check("surfaceDrops", opts, ["material", "detail", "flatten"]);
+  const detail = detailOf("surfaceDrops", opts), flatten = opts.flatten ?? 0.6;
+  unit("surfaceDrops", "flatten", flatten);
+  const t = dropletTextures(sim);
+  const m = opts.material ?? new MeshStandardNodeMaterial({ color: 0x9fc6ff, roughness: 0.05,
+    transparent: true, opacity: 0.85 });
+  const mesh = instanced(sim, t, new IcosahedronGeometry(1, detail), m, "surfaceDrops");
+  const d = dropAt(t), a = max(d.w.negate(), 0);
+  m.positionNode = positionLocal.mul(vec3(a, a.mul(flatten), a)).add(d.xyz);
+  return mesh;
+}
+
+/** The droplets in the air as one instanced mesh (an icosphere of ``detail``, default 1, a
+ * slot of the pool up to its high-water mark, sim.bound), their positions and radii read in the vertex stage from the drops texture; slots
+ * not in the air draw nothing. ``material``: a node material to use (default: a glossy pale
+ * blue MeshStandardNodeMaterial); its positionNode is set here. Add it to the scene's root
+ * (the positions are the world's). */
+export function airDrops(sim, opts = {}) {
+  check("airDrops", opts, ["material", "detail"]);
+  const detail = detailOf("airDrops", opts);
+  const t = dropletTextures(sim);
+  const m = opts.material ?? new MeshStandardNodeMaterial({ color: 0x99ccff, roughness: 0.05 });
+  const mesh = instanced(sim, t, new IcosahedronGeometry(1, detail), m, "airDrops");
+  const d = dropAt(t);
+  m.positionNode = positionLocal.mul(max(d.w, 0)).add(d.xyz);
+  return mesh;
+}

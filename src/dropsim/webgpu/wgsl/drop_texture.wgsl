@@ -1,0 +1,43 @@
+// The droplets as a texture an instanced mesh reads (Simulation.textures in the browser
+// package): texel (i % width, i / width) of `drops` (rgba32float) is slot i's position in the
+// world (m) and
+//   w > 0: a droplet in the air, the radius of its sphere (m);
+//   w < 0: a droplet on the surface, minus the contact radius of its cap (m: the cap of its
+//          volume at the contact angle), its position taken from the body's frame to the
+//          world's (the frame at the paint's time: rows r0..r2, origin);
+//   w = 0: a free slot.
+// One invocation a slot.
+//
+//   slots: 24 a slot (surface.wgsl's layout: phase at 0, position at 12..14, mass at 15)
+
+struct P {
+    n: u32, width: u32, density: f32, cap: f32,       // cap: pi (2 - 3 cos t + cos^3 t) / 3
+    r0: vec4<f32>, r1: vec4<f32>, r2: vec4<f32>,      // (xyz: the rows; r0.w: sin t)
+    origin: vec4<f32>,
+}
+
+@group(0) @binding(0) var<uniform> p: P;
+@group(0) @binding(1) var<storage, read> slots: array<f32>;
+@group(0) @binding(2) var drops: texture_storage_2d<rgba32float, write>;
+
+const SURFACE: i32 = 1;
+const AIR: i32 = 2;
+const PI: f32 = 3.14159265358979;
+
+@compute @workgroup_size(64, 1, 1)
+fn main(@builtin(global_invocation_id) g: vec3<u32>) {
+    let i = g.y * 65535u * 64u + g.x;
+    if (i >= p.n) { return; }
+    let s = 24u * i;
+    let phase = bitcast<i32>(slots[s]);
+    let vol = max(slots[s + 15u], 0.0) / p.density;
+    var x = vec3<f32>(slots[s + 12u], slots[s + 13u], slots[s + 14u]);
+    var r = 0.0;
+    if (phase == AIR) {
+        r = pow(vol * 3.0 / (4.0 * PI), 1.0 / 3.0);
+    } else if (phase == SURFACE) {
+        r = -pow(vol / p.cap, 1.0 / 3.0) * p.r0.w;
+        x = vec3<f32>(dot(p.r0.xyz, x), dot(p.r1.xyz, x), dot(p.r2.xyz, x)) + p.origin.xyz;
+    }
+    textureStore(drops, vec2<i32>(i32(i % p.width), i32(i / p.width)), vec4<f32>(x, r));
+}
