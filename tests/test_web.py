@@ -1734,7 +1734,13 @@ def test_trails_in_the_page_are_the_python_webgpu_engines(page, site, case):
         const sim = await D.createSimulation(await D.loadBody(url), opts);
         sim.addDroplets(drops);
         for (let k = 0; k < frames; k++) sim.step();
-        return {end: await sim.readDroplets(), budget: await sim.massBudget()};
+        sim.textures();                   // (a paint reads the GPU's high-water mark back)
+        sim.paint();
+        for (let i = 0; i < 200 && (sim._hwPending || sim._hwSeen === undefined); i++) {
+          await new Promise((done) => setTimeout(done, 10));
+        }
+        return {end: await sim.readDroplets(), budget: await sim.massBudget(),
+                drawn: sim.drawnSlots};
     }""", [f"/body/{name}", drops, {"rotate": list(rotate), "material": material,
                                     "surface": surface, "capacity": capacity}, frames])
     for _ in range(frames):
@@ -1749,6 +1755,8 @@ def test_trails_in_the_page_are_the_python_webgpu_engines(page, site, case):
     bud = r["budget"]
     assert npy >= 30 and nw >= 30, (nw, npy)
     assert bud["trail_drops"] >= nw
+    # (what a renderer draws of textures().drops: every slot in use, not the whole pool)
+    assert bud["high_water"] <= r["drawn"] <= min(capacity, bud["high_water"] + 256), r["drawn"]
     over = int(sc.pool.overflow.numpy()[0])
     assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"], bud
     mb = sc.mass_budget()

@@ -57,7 +57,8 @@ def static_files(root: Path = STATIC) -> dict[str, Path]:
     for p in sorted(root.rglob("*")):
         if p.is_file() and not p.is_symlink():
             out[p.relative_to(root).as_posix()] = p
-    need = ("index.html", "viewer.js", "vendor/three/build/three.module.js")
+    need = ("index.html", "viewer.js", "vendor/three/build/three.module.js",
+            "vendor/three/build/three.webgpu.js")
     missing = [n for n in need if n not in out]
     if missing:
         raise ViewerError(f"the viewer's files are missing from {root} ({', '.join(missing)}): "

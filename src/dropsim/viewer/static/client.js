@@ -1,11 +1,14 @@
 // `dropsim view --client`: the scene simulated in this page on WebGPU (the browser package,
-// dropsim-web) and drawn with three.js: the body, its droplets as an instanced mesh (a cap's
-// contact radius from each drop's mass), the air drops as small spheres, read back from the
-// simulation's device each frame. window.dropsimClient says how it goes (for tests and tools).
+// dropsim-web) and drawn by three.js's WebGPURenderer on the simulation's own device, with
+// nothing read back to draw: the body wears the maps as textures (dropsim-web/three's
+// wetMaterial: the drops' normal map, wet roughness and colour), its droplets are domes and
+// the air drops spheres placed on the GPU from the drops texture (surfaceDrops, airDrops).
+// window.dropsimClient says how it goes (for tests and tools).
 
-import * as THREE from "three";
+import * as THREE from "three/webgpu";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import * as D from "dropsim-web";
+import { airDrops, surfaceDrops, wetMaterial } from "dropsim-web/three";
 
 const state = window.dropsimClient = { ready: false, frames: 0, steps: 0, drops: 0, mode: "",
   errors: [], sim: null };
@@ -28,8 +31,7 @@ async function main() {
   const scene = await (await fetch("/scene.json")).json();
   $("scene-name").textContent = scene.name;
   $("notes").textContent = (scene.notes || []).join("; ");
-  const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
-  // the simulation's device; the drops reach the renderer through a readback each frame
+  // the simulation's device, which the renderer draws on too
   const adapter = await navigator.gpu.requestAdapter({ powerPreference: "high-performance" });
   if (!adapter) {
     state.mode = "none";
@@ -62,7 +64,13 @@ async function main() {
   let sim = state.sim = textured(await D.createSimulation(body, opts));
 
   const view = $("view");
+  // (no multisampling on a CPU adapter, SwiftShader's: it costs a quarter of the frame rate)
+  const cpu = Boolean(adapterInfo && (adapterInfo.isFallbackAdapter ||
+    /swiftshader|llvmpipe|lavapipe/i.test(`${adapterInfo.vendor} ${adapterInfo.architecture} ${adapterInfo.description}`)));
+  state.antialias = !cpu;
+  const renderer = new THREE.WebGPURenderer({ device, antialias: !cpu });
   renderer.setSize(view.clientWidth || 800, view.clientHeight || 600);
+  await renderer.init();
   view.appendChild(renderer.domElement);
   const world = new THREE.Scene();
   world.background = new THREE.Color(0x1b1f24);
@@ -76,31 +84,24 @@ async function main() {
   g.setAttribute("uv", new THREE.BufferAttribute(body.mesh.uv, 2));
   g.setIndex(new THREE.BufferAttribute(body.mesh.index, 1));
   g.computeBoundingSphere();
-  // the maps the page draws (height -> normals, wetness): the model's normal map and a
-  // darker, bluer colour where water is or has been (the wetness: at least the coverage,
-  // with the wet streaks of the drops that ran, fading with wetness_half_life)
-  const R = body.info.resolution;
-  const normalData = new Uint8Array(R * R * 4).fill(255);
-  const wetData = new Uint8Array(R * R * 4).fill(255);
-  for (let k = 0; k < R * R; k++) normalData.set([128, 128, 255, 255], 4 * k);
-  const normalTex = new THREE.DataTexture(normalData, R, R, THREE.RGBAFormat);
-  const wetTex = new THREE.DataTexture(wetData, R, R, THREE.RGBAFormat);
-  for (const t of [normalTex, wetTex]) {
-    t.magFilter = THREE.LinearFilter;
-    t.minFilter = THREE.LinearFilter;
-    t.needsUpdate = true;
-  }
-  wetTex.colorSpace = THREE.SRGBColorSpace;
-  const model = new THREE.Mesh(g, new THREE.MeshStandardMaterial({ color: 0xb8a99a, roughness: 0.7,
-    map: wetTex, normalMap: normalTex }));
+  // the maps the page draws (height -> normals, wetness) as the model's textures, and the
+  // droplets' meshes: made again for a new simulation (reset)
+  const model = new THREE.Mesh(g);
+  model.matrixAutoUpdate = false;
   world.add(model);
   state.maps = 0;
-  const water = new THREE.MeshStandardMaterial({ color: 0x9fc6ff, roughness: 0.05, metalness: 0.0,
-    transparent: true, opacity: 0.85 });
-  const drops = new THREE.InstancedMesh(new THREE.SphereGeometry(1, 12, 8), water, scene.capacity);
-  drops.count = 0;
-  drops.frustumCulled = false;
-  world.add(drops);
+  let drawn = null;
+  const dress = (s) => {
+    if (drawn) {
+      world.remove(drawn.air, drawn.surface);
+      for (const m of [drawn.air, drawn.surface]) { m.geometry.dispose(); m.material.dispose(); }
+      model.material.dispose();
+    }
+    model.material = wetMaterial(s, { color: 0xb8a99a, roughness: 0.7 });
+    drawn = { air: airDrops(s), surface: surfaceDrops(s) };
+    world.add(drawn.air, drawn.surface);
+  };
+  dress(sim);
   const bs = g.boundingSphere;
   const camera = new THREE.PerspectiveCamera(40, (view.clientWidth || 800) / (view.clientHeight || 600),
     bs.radius * 0.01, bs.radius * 50);
@@ -136,63 +137,16 @@ async function main() {
   }
   let paused = false;
   $("pause").onclick = () => { paused = !paused; $("pause").textContent = paused ? "resume" : "pause"; };
-  $("reset").onclick = async () => { sim = state.sim = textured(await D.createSimulation(body, opts)); };
+  $("reset").onclick = async () => {
+    sim = state.sim = textured(await D.createSimulation(body, opts));
+    dress(sim);
+  };
 
-  const m4 = new THREE.Matrix4(), q = new THREE.Quaternion(), pos = new THREE.Vector3(), scl = new THREE.Vector3();
+  // each frame: the steps, the body's frame (a keyframed or moving body's too), the maps and
+  // the drops' textures painted when the GPU has done the last paint (so a slow GPU paints
+  // less often instead of falling behind), the counts read now and then
+  let painting = false, counting = false, last = performance.now();
   const Rw = new THREE.Matrix4();
-  let reading = false, last = performance.now();
-  async function drawMaps() {
-    const maps = await sim.readMaps();
-    const N = maps.normal, C = maps.wetness;
-    for (let t = 0; t < R * R; t++) {
-      normalData[4 * t] = Math.round(127.5 + 127.5 * N[3 * t]);
-      normalData[4 * t + 1] = Math.round(127.5 + 127.5 * N[3 * t + 1]);
-      normalData[4 * t + 2] = Math.round(127.5 + 127.5 * N[3 * t + 2]);
-      const w = Math.round(255 - 150 * Math.min(C[t], 1));
-      wetData[4 * t] = w;
-      wetData[4 * t + 1] = w;
-      wetData[4 * t + 2] = Math.min(255, w + 40 * Math.min(C[t], 1));
-    }
-    normalTex.needsUpdate = true;
-    wetTex.needsUpdate = true;
-    state.maps += 1;
-  }
-  async function readBack() {
-    reading = true;
-    try {
-      const d = await sim.readDroplets();
-      const f = sim.frame(), R = f.R, o = f.origin;      // (a keyframed or moving body's too)
-      Rw.set(R[0], R[1], R[2], o[0], R[3], R[4], R[5], o[1], R[6], R[7], R[8], o[2], 0, 0, 0, 1);
-      model.matrix.copy(Rw);
-      model.matrixAutoUpdate = false;
-      const th = (sim.material.contact_angle * Math.PI) / 180;
-      const cap = (Math.PI * (2 - 3 * Math.cos(th) + Math.cos(th) ** 3)) / 3;
-      let k = 0;
-      for (let s = 0; s < d.n; s++) {
-        if (d.phase[s] === D.PHASE.FREE) continue;
-        const vol = d.mass[s] / sim.water.density;
-        let r;
-        if (d.phase[s] === D.PHASE.SURFACE) {
-          r = Math.cbrt(vol / cap) * Math.sin(th);             // the cap's contact radius
-          pos.set(...d.position[s]).applyMatrix4(Rw);
-        } else {
-          r = Math.cbrt((3 * vol) / (4 * Math.PI));
-          pos.set(...d.position[s]);
-        }
-        scl.set(r, r * 0.6, r);
-        m4.compose(pos, q, scl);
-        drops.setMatrixAt(k++, m4);
-      }
-      drops.count = k;
-      drops.instanceMatrix.needsUpdate = true;
-      state.drops = k;
-      state.reads = (state.reads || 0) + 1;
-      if (state.reads % 5 === 1) await drawMaps();      // (the maps: every fifth readback)
-    } catch (e) {
-      fail(String(e.message || e));
-    }
-    reading = false;
-  }
   state.ready = true;
   renderer.setAnimationLoop(() => {
     const now = performance.now();
@@ -201,7 +155,25 @@ async function main() {
     if (!paused) {
       try { state.steps += sim.advance(dt); } catch (e) { fail(e.message); }
     }
-    if (!reading && !state.lost) readBack();
+    const f = sim.frame(), R = f.R, o = f.origin;
+    Rw.set(R[0], R[1], R[2], o[0], R[3], R[4], R[5], o[1], R[6], R[7], R[8], o[2], 0, 0, 0, 1);
+    model.matrix.copy(Rw);
+    model.matrixWorldNeedsUpdate = true;
+    if (!painting && !state.lost) {
+      try {
+        sim.paint();
+        state.maps += 1;
+        painting = true;
+        device.queue.onSubmittedWorkDone().then(() => { painting = false; });
+      } catch (e) { fail(e.message); }
+    }
+    if (!counting && !state.lost && state.frames % 10 === 0) {
+      counting = true;
+      const s = sim;
+      s.massBudget().then((b) => {
+        if (s === sim) state.drops = b.surface_count + b.air_count;
+      }).catch((e) => fail(String(e.message || e))).finally(() => { counting = false; });
+    }
     renderer.render(world, camera);
     state.frames += 1;
     $("status").textContent = `t ${sim.time.toFixed(2)} s, ${state.drops} drops, ${state.frames} frames`;

@@ -100,6 +100,8 @@ export declare class Simulation {
   /** The maps and the air droplets as GPU textures on `device`, filled by every paint(). */
   textures(): Readonly<{ normal: GPUTexture; surface: GPUTexture; drops: GPUTexture;
     resolution: number; width: number; height: number }>;
+  /** the slots a renderer of textures().drops draws (the pool's high-water mark) */
+  readonly drawnSlots: number;
   readonly mapBuffers: { maps: GPUBuffer; normal: GPUBuffer; wetness: GPUBuffer; resolution: number };
   readMaps(): Promise<{ resolution: number; coverage: Float32Array; height: Float32Array;
     normal: Float32Array; wetness: Float32Array }>;

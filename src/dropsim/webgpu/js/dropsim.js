@@ -1949,7 +1949,34 @@ export class Simulation {
     }
     pass.end();
     enc.copyBufferToBuffer(M.drops, 0, M.prev, 0, this.capacity * 8 * 4);
+    const hw = T && !this._hwPending ? this._hwStage() : null;
+    if (hw) enc.copyBufferToBuffer(B.counters, 4, hw, 0, 4);   // (the high-water mark)
     q.submit([enc.finish()]);
+    if (hw) {
+      this._hwPending = true;
+      hw.mapAsync(GPUMapMode.READ).then(() => {
+        this._hwSeen = new Uint32Array(hw.getMappedRange())[0];
+        hw.unmap();
+      }, () => {}).finally(() => { this._hwPending = false; });
+    }
+  }
+
+  /** The staging buffer of the high-water mark's readback (drawnSlots). */
+  _hwStage() {
+    if (!this._hw) {
+      this._hw = this.device.createBuffer({ size: 16,
+        usage: GPUBufferUsage.MAP_READ | GPUBufferUsage.COPY_DST });
+    }
+    return this._hw;
+  }
+
+  /** The slots a renderer of :meth:`textures`' drops draws: the pool's slots in use up to its
+   * high-water mark. Without trails the host knows it (bound); with them the trail droplets
+   * are laid on the GPU, so it is the GPU's mark as each paint reads it back (a frame or two
+   * late) and 256 slots more, at most the capacity. */
+  get drawnSlots() {
+    if (!(this.surface.trail_subdivision > 0) || this._hwSeen === undefined) return this.bound;
+    return Math.min(this.capacity, this.bound, this._hwSeen + 256);
   }
 
   /** The liquid bridges' buffers for the maps' parameters now (null: no bridge), made again

@@ -113,7 +113,7 @@ function dropAt(t) {
   return textureLoad(t.drops, ivec2(i.mod(w), i.div(w)));
 }
 
-/** An instanced mesh of ``geometry`` drawn one instance a slot up to sim.bound. */
+/** An instanced mesh of ``geometry`` drawn one instance a slot up to sim.drawnSlots. */
 function instanced(sim, t, geometry, m, name) {
   if (!m.isNodeMaterial) {
     throw new DropsimError(`${name}: material must be a node material (three/webgpu's ` +
@@ -124,7 +124,7 @@ function instanced(sim, t, geometry, m, name) {
   const mesh = new Mesh(geo, m);
   mesh.frustumCulled = false;         // (the vertex stage places them: no bounds to test)
   // one instance a slot in use (up to the pool's high-water mark), not one a slot of it
-  mesh.onBeforeRender = () => { geo.instanceCount = Math.max(1, sim.bound); };
+  mesh.onBeforeRender = () => { geo.instanceCount = Math.max(1, sim.drawnSlots); };
   mesh.name = `dropsim ${name === "airDrops" ? "air" : "surface"} droplets`;
   return mesh;
 }
@@ -155,7 +155,7 @@ export function surfaceDrops(sim, opts = {}) {
 }
 
 /** The droplets in the air as one instanced mesh (an icosphere of ``detail``, default 1, a
- * slot of the pool up to its high-water mark, sim.bound), their positions and radii read in the vertex stage from the drops texture; slots
+ * slot of the pool up to its high-water mark, sim.drawnSlots), their positions and radii read in the vertex stage from the drops texture; slots
  * not in the air draw nothing. ``material``: a node material to use (default: a glossy pale
  * blue MeshStandardNodeMaterial); its positionNode is set here. Add it to the scene's root
  * (the positions are the world's). */
