@@ -10,7 +10,9 @@ frames a second of the page's frame (one step and a readback of every droplet, a
 
 A second table times the page's maps (`paint()`: splat, bridges, normals, wetness) of 10k
 droplets on the bunny baked at 512, 1024 and 2048 texels (`--maps`), with a step and a paint
-as a frame.
+as a frame, and a drawn frame: a step, a paint and three.js's WebGPURenderer drawing the body
+in dropsim-web/three's wet material and the droplets' meshes on a 960 x 540 canvas
+(`--canvas W,H`).
 """
 
 from __future__ import annotations
@@ -34,9 +36,18 @@ ROOT = Path(__file__).resolve().parent.parent
 ARGS = ["--enable-unsafe-webgpu", "--enable-features=Vulkan", "--use-vulkan=swiftshader",
         "--use-webgpu-adapter=swiftshader", "--use-gl=angle", "--use-angle=swiftshader",
         "--enable-unsafe-swiftshader", "--no-sandbox"]
-PAGE = """<!doctype html><html><head><meta charset="utf-8"></head><body><script type="module">
+PAGE = """<!doctype html><html><head><meta charset="utf-8"><script type="importmap">
+{"imports": {"three": "/three/build/three.module.js",
+             "three/webgpu": "/three/build/three.webgpu.js",
+             "three/tsl": "/three/build/three.tsl.js",
+             "dropsim-web": "/js/dropsim.js", "dropsim-web/three": "/js/three.js"}}
+</script></head><body style="margin:0"><script type="module">
 import * as D from "/js/dropsim.js";
+import * as THREE from "three/webgpu";
+import * as DT from "dropsim-web/three";
 window.D = D;
+window.THREE = THREE;
+window.DT = DT;
 window.ready = true;
 </script></body></html>"""
 #: n droplets scattered over the body's faces (a seeded generator), put in the pool
@@ -77,7 +88,7 @@ RUN = """async ([n, steps, frames, merge]) => {
 }"""
 
 
-MAPS = """async ([url, n, frames]) => {
+MAPS = """async ([url, n, frames, W, H]) => {
     const body = await D.loadBody(url);
     const sim = await D.createSimulation(body, {capacity: n, material: {pinning: 0.2}});
 """ + SCATTER + """    sim.step();
@@ -91,8 +102,39 @@ MAPS = """async ([url, n, frames]) => {
     for (let k = 0; k < frames; k++) { sim.step(); sim.paint(); }
     await sim.device.queue.onSubmittedWorkDone();
     const frame_s = (performance.now() - t) / 1000 / frames;
+    // a drawn frame: a step, a paint and three.js's WebGPURenderer drawing the body in its
+    // wet material and the droplets' meshes (dropsim-web/three) on a W x H canvas
+    const THREE = window.THREE, g = new THREE.BufferGeometry();
+    for (const [k, c] of [["position", 3], ["normal", 3], ["uv", 2]]) {
+      g.setAttribute(k, new THREE.BufferAttribute(body.mesh[k], c));
+    }
+    g.setIndex(new THREE.BufferAttribute(body.mesh.index, 1));
+    g.computeBoundingSphere();
+    const { center, radius } = g.boundingSphere;
+    const scene = new THREE.Scene(), sun = new THREE.DirectionalLight(0xffffff, 2.5);
+    sun.position.set(1, 3, 2);
+    scene.add(new THREE.Mesh(g, window.DT.wetMaterial(sim)), window.DT.airDrops(sim),
+              window.DT.surfaceDrops(sim), sun, new THREE.HemisphereLight(0xffffff, 0x223344, 1));
+    const camera = new THREE.PerspectiveCamera(40, W / H, radius / 100, radius * 50);
+    camera.position.set(center.x + 2 * radius, center.y + 1.5 * radius, center.z + 3 * radius);
+    camera.lookAt(center);
+    const renderer = new THREE.WebGPURenderer({ device: sim.device, antialias: false });
+    renderer.setSize(W, H);
+    await renderer.init();
+    document.body.appendChild(renderer.domElement);
+    sim.paint();
+    renderer.render(scene, camera);
+    await sim.device.queue.onSubmittedWorkDone();
+    t = performance.now();
+    for (let k = 0; k < frames; k++) {
+      sim.step(); sim.paint(); renderer.render(scene, camera);
+      await sim.device.queue.onSubmittedWorkDone();
+    }
+    const drawn_s = (performance.now() - t) / 1000 / frames;
+    renderer.domElement.remove();
+    renderer.dispose();
     sim.device.destroy();
-    return {paint_s, frame_s};
+    return {paint_s, frame_s, drawn_s};
 }"""
 
 
@@ -176,9 +218,16 @@ def main():
     ap.add_argument("--maps", default="512,1024,2048",
                     help="map resolutions to time the page's paint() at ('' for none)")
     ap.add_argument("--maps-droplets", type=int, default=10_000)
+    ap.add_argument("--canvas", default="960,540",
+                    help="the drawn frame's canvas, W,H (three.js's WebGPURenderer)")
     ap.add_argument("--chromium", default=shutil.which("chromium") or "chromium")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "browser.json"))
     a = ap.parse_args()
+    try:
+        a.canvas = [int(x) for x in a.canvas.split(",")]
+        assert len(a.canvas) == 2 and all(0 < x <= 8192 for x in a.canvas)
+    except (ValueError, AssertionError):
+        ap.error(f"--canvas {a.canvas!r}: give W,H in pixels (1 to 8192), e.g. 960,540")
     from playwright.sync_api import sync_playwright
 
     from dropsim.geometry import shapes
@@ -195,6 +244,7 @@ def main():
         (tmp / "index.html").write_text(PAGE)
         mounts = {"/js/": ROOT / "src" / "dropsim" / "webgpu" / "js",
                   "/wgsl/": ROOT / "src" / "dropsim" / "webgpu" / "wgsl", "/data/": tmp,
+                  "/three/": ROOT / "src" / "dropsim" / "viewer" / "static" / "vendor" / "three",
                   "/": tmp}
         srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0),
                                               functools.partial(_Files, mounts=mounts))
@@ -232,11 +282,15 @@ def main():
                 # (the bunny baked at R: the page's maps are the body's atlas's size)
                 write_web_body(bake_cached(shapes.builtin("bunny"), R)[0], tmp, f"bunny{R}")
                 frames = 4 if R <= 1024 else 2
-                m = page.evaluate(MAPS, [f"/data/bunny{R}.web.glb", a.maps_droplets, frames])
+                m = page.evaluate(MAPS, [f"/data/bunny{R}.web.glb", a.maps_droplets, frames,
+                                         *a.canvas])
                 maps_rows.append({"maps": R, "droplets": a.maps_droplets,
                                   "page_paint_ms": 1e3 * m["paint_s"],
                                   "page_frame_ms": 1e3 * m["frame_s"],
-                                  "page_frames_per_s": 1 / m["frame_s"]})
+                                  "page_frames_per_s": 1 / m["frame_s"],
+                                  "drawn_frame_ms": 1e3 * m["drawn_s"],
+                                  "drawn_frames_per_s": 1 / m["drawn_s"],
+                                  "canvas": "x".join(map(str, a.canvas))})
                 print(f"{R}^2 maps: paint {1e3 * m['paint_s']:.1f} ms", flush=True)
             browser.close()
         srv.shutdown()
@@ -249,14 +303,17 @@ def main():
     if maps_rows:
         print_table([{k: (float(f"{v:.3g}") if isinstance(v, float) else v)
                       for k, v in r.items()} for r in maps_rows],
-                    ["maps", "droplets", "page_paint_ms", "page_frame_ms", "page_frames_per_s"])
+                    ["maps", "droplets", "page_paint_ms", "page_frame_ms", "page_frames_per_s",
+                     "drawn_frame_ms", "drawn_frames_per_s", "canvas"])
     print(f"page adapter: {rows[0]['page_adapter'] or 'unnamed'}; wgpu adapter: "
           f"{rows[0]['wgpu_adapter']}; yardstick {yard * 1e3:.1f} ms")
     write_json(a.out, {"benchmark": "browser", "yardstick_s": yard, "rows": rows,
                        "maps_rows": maps_rows,
                        "maps": "page_paint_ms: paint() (splat, bridges, normals, wetness) of "
                                "the droplets on the bunny baked at that size; page_frame_ms: "
-                               "a step and a paint",
+                               "a step and a paint; drawn_frame_ms: a step, a paint and "
+                               "three.js's WebGPURenderer drawing the body (wetMaterial) and "
+                               "the droplets (airDrops, surfaceDrops) on the canvas",
                        "what": "page: a whole step of dropsim-web (emit, air, surface and "
                                "their events), coalescence off; page_merging: the same with "
                                "coalescence every step (the page's default); wgpu: surface.wgsl alone via the Python engine; "

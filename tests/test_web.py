@@ -798,8 +798,9 @@ def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, sit
     """`dropsim view --client` on a plate with a heated zone, a flow texture (the air run
     along +x over it at 2x the wind's speed) and a wiper (parked: its first stroke comes
     later): the page's simulation has all three (the texture's size and rate as the scene
-    file gives them), says it does not draw the blade, runs without an error, and its drops
-    run along +x although the wind comes straight down at the plate."""
+    file gives them), draws the blade where the steps sweep it (wipers.py's angle and frame),
+    says it does not dry the wetness under it, runs without an error, and its drops run along
+    +x although the wind comes straight down at the plate."""
     from dropsim.base.files import write_png
     from dropsim.io.scenefile import parse_scene
 
@@ -834,10 +835,27 @@ def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, sit
             return {flowR: s._flow && s._flow.R, heatR: s._heat && s._heat.R,
                     rate: s._heat && s._heat.rate, v: d.velocity[k],
                     errors: dropsimClient.errors, wipers: s.wipers.length,
-                    notes: document.getElementById("notes").textContent};
+                    notes: document.getElementById("notes").textContent,
+                    blades: [0, 10.3, 10.8, 11.9].map((t) => s.wiperBlades(t)[0]),
+                    drawn: dropsimClient.blades};
         }""")
         assert st["flowR"] == 8 and st["heatR"] == 4 and st["rate"] == pytest.approx(1e-6)
-        assert st["wipers"] == 1 and "does not draw the blades" in st["notes"], st
+        assert st["wipers"] == 1 and "draws the blades" in st["notes"], st
+        assert "does not dry the wetness" in st["notes"] and st["drawn"] == 1
+        # (the drawn blade where the steps sweep it: wipers.py's angle and frame, the plate's
+        # normal +y as the axis, its ends at arm -+ blade / 2 from the pivot)
+        from dropsim.wipers import Wiper, _frame, wiper_angle
+
+        w = Wiper(**{k: v for k, v in spec.wipers[0].items() if k != "body"})
+        axis, e1, e2 = _frame(w, (0.0, 1.0, 0.0))
+        for t, b in zip([0, 10.3, 10.8, 11.9], st["blades"]):
+            phi = wiper_angle(w, t)
+            d = np.cos(phi) * e1 + np.sin(phi) * e2
+            assert b["angle"] == pytest.approx(phi, abs=1e-12), (t, b)
+            for key, r in (("inner", w.arm - w.blade / 2), ("outer", w.arm + w.blade / 2)):
+                np.testing.assert_allclose(b[key], np.asarray(w.pivot) + r * d, atol=1e-9)
+            np.testing.assert_allclose(np.abs(b["axis"]), [0, 1, 0], atol=1e-6)
+        assert st["blades"][1]["angle"] > 0.1            # (it sweeps: 0.3 s into a stroke)
         assert st["errors"] == []
         assert st["v"][0] > 0.01 and abs(st["v"][2]) < 1e-3 * st["v"][0], st
         ctx.close()

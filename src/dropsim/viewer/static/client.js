@@ -98,16 +98,50 @@ async function main() {
       model.material.dispose();
     }
     model.material = wetMaterial(s, { color: 0xb8a99a, roughness: 0.7 });
+    model.material.side = THREE.DoubleSide;       // (a pane seen from behind, too)
     drawn = { air: airDrops(s), surface: surfaceDrops(s) };
     world.add(drawn.air, drawn.surface);
   };
   dress(sim);
+  // the wipers' blades (and their arms from the pivot), in the body's frame: moved each frame
+  const rubber = new THREE.MeshStandardNodeMaterial({ color: 0x202326, roughness: 0.6 });
+  const up = new THREE.Vector3(0, 1, 0), dir = new THREE.Vector3();
+  const blades = (scene.wipers || []).map((w) => {
+    const thick = Math.max(0.002, 0.015 * w.blade);
+    const blade = new THREE.Mesh(new THREE.CylinderGeometry(thick, thick, 1, 8), rubber);
+    const arm = new THREE.Mesh(new THREE.CylinderGeometry(0.6 * thick, 0.6 * thick, 1, 6), rubber);
+    model.add(blade, arm);
+    return { blade, arm, pivot: new THREE.Vector3(...w.pivot) };
+  });
+  const span = (m, a, b) => {         // a unit cylinder stretched from a to b
+    dir.subVectors(b, a);
+    m.position.addVectors(a, b).multiplyScalar(0.5);
+    m.scale.set(1, Math.max(dir.length(), 1e-6), 1);
+    m.quaternion.setFromUnitVectors(up, dir.normalize());
+  };
+  const inner = new THREE.Vector3(), outer = new THREE.Vector3();
+  const drawBlades = () => {
+    sim.wiperBlades().forEach((b, k) => {
+      if (!blades[k]) return;
+      inner.set(...b.inner);
+      outer.set(...b.outer);
+      span(blades[k].blade, inner, outer);
+      span(blades[k].arm, blades[k].pivot, inner);
+    });
+  };
+  state.blades = blades.length;
   const bs = g.boundingSphere;
   const camera = new THREE.PerspectiveCamera(40, (view.clientWidth || 800) / (view.clientHeight || 600),
     bs.radius * 0.01, bs.radius * 50);
-  camera.position.set(bs.center.x + bs.radius * 1.6, bs.center.y + bs.radius * 1.2, bs.center.z + bs.radius * 2.4);
+  // (looking at the body where its frame puts it at the start: rotated, moved)
+  const f0 = sim.frame(0), R0 = f0.R;
+  const c0 = new THREE.Vector3(...f0.origin).add(new THREE.Vector3(
+    R0[0] * bs.center.x + R0[1] * bs.center.y + R0[2] * bs.center.z,
+    R0[3] * bs.center.x + R0[4] * bs.center.y + R0[5] * bs.center.z,
+    R0[6] * bs.center.x + R0[7] * bs.center.y + R0[8] * bs.center.z));
+  camera.position.set(c0.x + bs.radius * 1.6, c0.y + bs.radius * 1.2, c0.z + bs.radius * 2.4);
   const orbit = new OrbitControls(camera, renderer.domElement);
-  orbit.target.copy(bs.center);
+  orbit.target.copy(c0);
   orbit.update();
 
   // controls: each one a sim.set or a rain change; a bad value is said, the run goes on
@@ -146,7 +180,8 @@ async function main() {
   // the drops' textures painted when the GPU has done the last paint (so a slow GPU paints
   // less often instead of falling behind), the counts read now and then
   let painting = false, counting = false, last = performance.now();
-  const Rw = new THREE.Matrix4();
+  const Rw = new THREE.Matrix4(), moved = new THREE.Vector3();
+  const seen = new THREE.Vector3(...sim.frame(0).origin);
   state.ready = true;
   renderer.setAnimationLoop(() => {
     const now = performance.now();
@@ -159,6 +194,15 @@ async function main() {
     Rw.set(R[0], R[1], R[2], o[0], R[3], R[4], R[5], o[1], R[6], R[7], R[8], o[2], 0, 0, 0, 1);
     model.matrix.copy(Rw);
     model.matrixWorldNeedsUpdate = true;
+    drawBlades();
+    // (a body that travels, a car's windshield: the camera goes with it)
+    moved.set(o[0] - seen.x, o[1] - seen.y, o[2] - seen.z);
+    if (moved.lengthSq() > 0) {
+      camera.position.add(moved);
+      orbit.target.add(moved);
+      orbit.update();
+      seen.set(o[0], o[1], o[2]);
+    }
     if (!painting && !state.lost) {
       try {
         sim.paint();

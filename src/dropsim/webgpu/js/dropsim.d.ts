@@ -87,6 +87,8 @@ export declare class Simulation {
   /** a wiper: the scene file's [[wipers]] keys (pivot, rest, axis, arm, blade, sweep,
    * period, pause, start, film); returns its index */
   addWiper(wiper: { [key: string]: number | number[] | string | null }): number;
+  /** the wipers' blades at t (default now), in the body's frame */
+  wiperBlades(t?: number): { inner: number[]; outer: number[]; axis: number[]; angle: number }[];
   /** a heated zone: R rows of R values in [0, 1] (row 0 at v = 0), kg/(m s) at 1; null: none */
   setHeat(image: number[][] | null, rate?: number): void;
   /** a flow texture: R rows of R [x, y, z], the air per unit free-stream speed; null: none */

@@ -1153,16 +1153,10 @@ export class Simulation {
   /** wipe.wgsl's table for the step from the time now (wipers.py's WipeStage.motion);
    * false when no blade moves. */
   _wipeTable(dt) {
-    const angle = (w, t) => {
-      if (t < w.start) return 0;
-      const tau = (t - w.start) % (w.period + w.pause);
-      const phase = Math.min(tau / w.period, 1);
-      return (w.sweep * Math.PI / 180) * 0.5 * (1 - Math.cos(2 * Math.PI * phase));
-    };
     const T = new Float32Array(32 * this.wipers.length), Ti = new Int32Array(T.buffer);
     let moving = false;
     this.wipers.forEach(({ w, axis, e1, e2 }, k) => {
-      const o = 32 * k, p0 = angle(w, this.time), p1 = angle(w, this.time + dt);
+      const o = 32 * k, p0 = wiperAngle(w, this.time), p1 = wiperAngle(w, this.time + dt);
       Ti[o] = 0;
       T.set(w.pivot, o + 1); T.set(axis, o + 4); T.set(e1, o + 7); T.set(e2, o + 10);
       T[o + 13] = w.arm - 0.5 * w.blade; T[o + 14] = w.arm + 0.5 * w.blade; T[o + 15] = w.film;
@@ -1175,6 +1169,19 @@ export class Simulation {
       T.set(e1.map((x, j) => c0 * x + s0 * e2[j]), o + 24);
     });
     return moving ? T : false;
+  }
+
+  /** The wipers' blades at time ``t`` (default now), in the body's frame (m): for each
+   * wiper {inner, outer} (the blade's ends, at arm -+ blade / 2 from the pivot along the
+   * arm), {axis} (the pivot's axis) and {angle} (rad from rest), as the steps sweep them. */
+  wiperBlades(t = this.time) {
+    return this.wipers.map(({ w, axis, e1, e2 }) => {
+      const phi = wiperAngle(w, t), c = Math.cos(phi), sn = Math.sin(phi);
+      const d = e1.map((x, j) => c * x + sn * e2[j]);
+      const at = (r) => w.pivot.map((x, j) => x + r * d[j]);
+      return { inner: at(w.arm - 0.5 * w.blade), outer: at(w.arm + 0.5 * w.blade),
+        axis: [...axis], angle: phi };
+    });
   }
 
   /** A heated zone (Scene.set_heat): ``image`` R rows of R numbers in [0, 1] over the
@@ -2109,6 +2116,15 @@ export class Simulation {
     out.total = out.surface + out.air + out.evaporated + out.film + out.lost + out.refused + out.pending;
     return out;
   }
+}
+
+/** A wiper's angle from rest (rad) at time t (wipers.py's wiper_angle): still before its
+ * start, then each period a sweep out and back (1 - cos), then its pause. */
+function wiperAngle(w, t) {
+  if (t < w.start) return 0;
+  const tau = (t - w.start) % (w.period + w.pause);
+  const phase = Math.min(tau / w.period, 1);
+  return (w.sweep * Math.PI / 180) * 0.5 * (1 - Math.cos(2 * Math.PI * phase));
 }
 
 /** An ArrayBuffer of 32-bit words, as many as the longer list (a uniform's mixed words):
