@@ -210,8 +210,11 @@ def test_resume_of_a_finished_run_changes_nothing_and_a_longer_one_goes_on(full,
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_ctrl_c_and_sigterm_stop_after_a_whole_frame_with_a_checkpoint(full, tmp_path, sig):
-    s = scene(tmp_path, frames=9, every=1000)
+def test_ctrl_c_and_sigterm_stop_after_a_whole_frame_with_a_checkpoint(tmp_path, sig):
+    # (60 frames: long enough that the signal, sent after the first, lands in the run)
+    s = scene(tmp_path, frames=60, every=1000)
+    ref = tmp_path / "ref"
+    run_to_folder(load_scene(scene(tmp_path, frames=60, every=1000, name="ref.toml")), ref)
     cut = tmp_path / "cut"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     p = subprocess.Popen([sys.executable, "-m", "dropsim", "simulate", str(s), "-o", str(cut)],
@@ -227,8 +230,8 @@ def test_ctrl_c_and_sigterm_stop_after_a_whole_frame_with_a_checkpoint(full, tmp
         time.sleep(0.05)
     p.send_signal(sig)
     text, _ = p.communicate(timeout=120)
-    if p.returncode == 0:                        # it finished before the signal arrived
-        pytest.skip("the run ended before the signal")
+    if p.returncode == 0 or (p.returncode == -sig and read_manifest(cut)["frames"] == 60):
+        pytest.skip("the run ended before the signal")   # (or as the interpreter exited)
     assert p.returncode == 130, text
     assert "stopped by" in text and "--resume" in text and "Traceback" not in text
     man = read_manifest(cut)
@@ -236,7 +239,7 @@ def test_ctrl_c_and_sigterm_stop_after_a_whole_frame_with_a_checkpoint(full, tmp
     r = subprocess.run([sys.executable, "-m", "dropsim", "simulate", str(s), "-o", str(cut),
                         "--resume"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    a, b = outputs(full), outputs(cut)
+    a, b = outputs(ref), outputs(cut)
     assert a == b
 
 
