@@ -798,9 +798,9 @@ def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, sit
     """`dropsim view --client` on a plate with a heated zone, a flow texture (the air run
     along +x over it at 2x the wind's speed) and a wiper (parked: its first stroke comes
     later): the page's simulation has all three (the texture's size and rate as the scene
-    file gives them), draws the blade where the steps sweep it (wipers.py's angle and frame),
-    says it does not dry the wetness under it, runs without an error, and its drops run along
-    +x although the wind comes straight down at the plate."""
+    file gives them), draws the blade where the steps sweep it (wipers.py's angle and frame)
+    with no note about it, runs without an error, and its drops run along +x although the
+    wind comes straight down at the plate."""
     from dropsim.base.files import write_png
     from dropsim.io.scenefile import parse_scene
 
@@ -840,8 +840,7 @@ def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, sit
                     drawn: dropsimClient.blades};
         }""")
         assert st["flowR"] == 8 and st["heatR"] == 4 and st["rate"] == pytest.approx(1e-6)
-        assert st["wipers"] == 1 and "draws the blades" in st["notes"], st
-        assert "does not dry the wetness" in st["notes"] and st["drawn"] == 1
+        assert st["wipers"] == 1 and "wiper" not in st["notes"] and st["drawn"] == 1, st
         # (the drawn blade where the steps sweep it: wipers.py's angle and frame, the plate's
         # normal +y as the axis, its ends at arm -+ blade / 2 from the pivot)
         from dropsim.wipers import Wiper, _frame, wiper_angle
@@ -1861,6 +1860,96 @@ def test_the_pages_wetness_is_the_python_webgpu_engines(page, site):
         held[half_life] = (float(W[streak].sum()), float(Ww[streak].sum()))
     for k in (0, 1):      # (0.73 when written: the drops speed up, so the fresh strokes,
         assert held[0.05][k] < 0.8 * held[2.0][k], held     # the least faded, are the longest)
+    assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+def test_a_wipers_blade_dries_the_pages_wetness_as_the_python_webgpu_engines(page, site):
+    """A wet plate (1,500 drops on a heated plate: they evaporate within 0.2 s and leave their
+    wetness, fading with a half-life of 100 s), then a wiper's stroke from 0.2 s, a paint every
+    25 ms to 0.45 s (the blade 75 degrees out), in the page (wipe_wet.wgsl over the texels of the blade's band) and by
+    Scene(device="wgpu") with its painter (maps/wipe.py's TexelWipe): the same wetness within
+    1e-4 on 99 % of the texels whose centres are on the plate (the page lists those; the bake
+    also counts texels half a texel beyond an edge); where the blade passed, the wetness is
+    down to its faint streaks (at most ``streaks``, some of them above 0: the same texels and
+    values on both), the band ahead of it still wet."""
+    from dropsim.io.web import write_web_body
+    from dropsim.maps.painter import Painter
+    from dropsim.maps.wipe import about_pivot
+    from dropsim.params import MapParams
+    from dropsim.wipers import Wiper, _frame, wiper_angle
+
+    url, bodies = site
+    atlas = _body("plane", 128)
+    name = write_web_body(atlas, bodies, "wiped-wet").name
+    faces, uv, mass = _droplets(atlas, 1500, 13, 1e-5, 4e-5)
+    material = {"pinning": 1.0, "mu_static": 0.3}
+    wiper = {"pivot": [0.0, 0.0, 0.2], "rest": [1.0, 0.0, 0.0], "arm": 0.28, "blade": 0.3,
+             "period": 1.0, "sweep": 150.0, "streaks": 0.3, "start": 0.2}
+    maps = {"bridge": False, "wetness_half_life": 100.0}
+    heat = np.ones((4, 4)).tolist()
+    drops = [{"uv": [float(a), float(b)], "mass": float(m), "face": int(f)}
+             for f, (a, b), m in zip(faces, uv, mass)]
+    frames, per = 18, 5                          # (a paint every 5 steps of 5 ms)
+    r = page.evaluate("""async ([url, drops, material, wiper, maps, heat, frames, per]) => {
+        const sim = await D.createSimulation(await D.loadBody(url),
+            {capacity: 2048, material, maps, surface: {coalescence: false}});
+        sim.setHeat(heat, 0.3);
+        sim.addWiper(wiper);
+        sim.addDroplets(drops);
+        sim.flush();
+        sim.paint();
+        let before = null;
+        for (let f = 0; f < frames; f++) {
+          for (let k = 0; k < per; k++) sim.step(5e-3);
+          sim.paint();
+          if (f === 7) before = Array.from((await sim.readMaps()).wetness);
+        }
+        const m = await sim.readMaps();
+        const b = await sim.massBudget();
+        return {before, W: Array.from(m.wetness), C: Array.from(m.coverage), t: sim.time,
+                left: b.surface_count};
+    }""", [f"/body/{name}", drops, material, wiper, maps, heat, frames, per])
+    w = Wiper(body=0, **{k: tuple(v) if isinstance(v, list) else v for k, v in wiper.items()})
+    sc, b = _scene(atlas, (0.0, 0.0, 0.0), material, {}, capacity=2048)
+    sc.set_heat(b, np.ones((4, 4)), 0.3)
+    sc.add_wiper(w)
+    sc.add_droplets_on_faces(b, faces, uv, mass)
+    pa = Painter.for_body(sc, b, MapParams(backend="wgpu", **maps))
+    pa.paint(0.0, frame_time=0.0)
+    for f in range(frames):
+        for _ in range(per):
+            sc.step(5e-3)
+        fm = pa.paint(per * 5e-3, frame_time=sc.time)
+        if f == 7:
+            pa.paint(0.0, frame_time=sc.time)    # (the page's readMaps: no time after)
+    fm = pa.paint(0.0, frame_time=sc.time)
+    assert r["t"] == pytest.approx(sc.time, abs=1e-9) and r["left"] == 0   # (all evaporated)
+    R = atlas.resolution
+    W, C = fm.wetness, fm.coverage
+    Ww, before = (np.asarray(r[k], np.float32).reshape(R, R) for k in ("W", "before"))
+    assert not C.any() and not np.any(r["C"])
+    on = atlas.interior
+    d = np.abs(Ww - W)[on]
+    assert (d <= 1e-4).mean() >= 0.99, (np.sort(d)[-10:], (d > 1e-4).mean())
+    # the band the blade swept (from rest to its angle now), and the band ahead of it
+    axis, e1, e2 = _frame(w, (0.0, 1.0, 0.0))
+    _, ra, rho = about_pivot(atlas.position.reshape(-1, 3), w.pivot, axis)
+    psi = np.arctan2(ra @ e2, ra @ e1).reshape(R, R)
+    rho = rho.reshape(R, R)
+    lo, hi = w.arm - w.blade / 2, w.arm + w.blade / 2
+    phi = wiper_angle(w, sc.time)
+    band = on & (rho > lo + 0.01) & (rho < hi - 0.01)
+    swept = band & (psi > 0.05) & (psi < phi - 0.05)
+    ahead = band & (psi > phi + 0.2) & (psi < np.radians(150.0))
+    assert swept.sum() > 100 and ahead.sum() > 100, (swept.sum(), ahead.sum())
+    assert before[swept].max() > 0.5 and (before[swept] > 0.01).sum() > 20   # (wet before)
+    for X in (W, Ww):
+        assert X[swept].max() <= w.streaks + 1e-6
+        assert (X[swept] > 0).sum() > 5               # (the streaks)
+        assert X[ahead].mean() > 3 * X[swept].mean()
+    assert (Ww[swept] == W[swept]).mean() >= 0.99
     assert not page.errors, page.errors
 
 

@@ -6,7 +6,16 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["TexelWipe", "about_pivot"]
+__all__ = ["TexelWipe", "about_pivot", "streak_levels", "STREAK_PITCH"]
+
+#: the radial pitch of a worn blade's streaks (m): one level a ring this wide
+STREAK_PITCH = 7e-4
+
+
+def streak_levels(n: int) -> np.ndarray:
+    """The first ``n`` streak levels (in [0, 1), a blade's fixed pattern: ring k from the
+    inner radius gets level k), the same for every blade and run."""
+    return np.random.default_rng(7).random(int(n)) ** 6
 
 
 def about_pivot(points, pivot, axis):
@@ -33,9 +42,8 @@ class TexelWipe:
         self.index = on[keep]
         self.psi = np.arctan2(ra[keep] @ e2, ra[keep] @ e1)
         # streaks: thin arcs, one level per 0.7 mm of radius (a worn blade's lines)
-        rng = np.random.default_rng(7)
-        levels = rng.random(int(np.ceil((hi - lo) / 7e-4)) + 1) ** 6
-        self.residual = (streaks * levels[((rho[keep] - lo) / 7e-4).astype(int)]
+        levels = streak_levels(int(np.ceil((hi - lo) / STREAK_PITCH)) + 1)
+        self.residual = (streaks * levels[((rho[keep] - lo) / STREAK_PITCH).astype(int)]
                          ).astype(np.float32)
 
     def apply(self, wet: np.ndarray, t0: float, t1: float):

@@ -7,8 +7,7 @@ the scene's first body as ``NAME.web.glb`` (:mod:`dropsim.io.web`) and the scene
 WebSocket: the page steps the droplets at its own fixed time step. Without WebGPU the page
 says so and names the server mode (``dropsim view`` without ``--client``).
 
-What the page's engine does not have yet (more than one body, the wipers' blades drying the
-wetness) is left out of its scene, and :func:`client_scene` says what was left out. The page
+What the page's engine does not have yet (more than one body) is left out of its scene, and :func:`client_scene` says what was left out. The page
 draws with three.js's WebGPURenderer on the simulation's device: the body in the maps'
 textures (dropsim-web/three), the droplets placed on the GPU, the wipers' blades.
 """
@@ -58,10 +57,7 @@ def client_scene(spec) -> tuple[dict, list[str]]:
                          "only: left out")
             continue
         wipers.append({k: (list(v) if isinstance(v, tuple) else v) for k, v in kw.items()
-                       if k not in ("body", "streaks")})
-    if wipers:
-        notes.append("wipers: the page pushes the drops and draws the blades, but does not "
-                     "dry the wetness under them")
+                       if k != "body"})
     textures = {}
     if b.heat:
         from ..io.scenefile import heat_image

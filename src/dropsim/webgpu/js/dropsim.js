@@ -19,7 +19,7 @@
 // the wet strokes (wet_age, strokes, wet_over). Not yet in the page: the wipers' blades over
 // the wetness (the Python engines have them).
 
-import PARAMS, { DISC_ROWS, ERF_TABLE } from "./params.js";
+import PARAMS, { DISC_ROWS, ERF_TABLE, STREAK_LEVELS, STREAK_PITCH } from "./params.js";
 
 export const FORMAT = "dropsim-web-body";
 export const PHASE = Object.freeze({ FREE: 0, SURFACE: 1, AIR: 2 });
@@ -1041,6 +1041,10 @@ export class Simulation {
       throw new DropsimError(`Wiper.blade=${short(w.blade)}: must be at most 2 arm ` +
         `(${short(2 * w.arm)}: the blade would cross the pivot)`);
     }
+    if (Math.ceil(w.blade / STREAK_PITCH) + 1 > STREAK_LEVELS.length) {
+      throw new DropsimError(`Wiper.blade=${short(w.blade)}: at most ` +
+        `${fmtG((STREAK_LEVELS.length - 1) * STREAK_PITCH)} m in the page (its streaks' table)`);
+    }
     const len = (v) => Math.hypot(v[0], v[1], v[2]);
     if (!(len(w.rest) > 0)) throw new DropsimError("Wiper.rest=(0, 0, 0): must be a direction");
     if (w.axis !== null && !(len(w.axis) > 0)) throw new DropsimError("Wiper.axis=(0, 0, 0): must be a direction");
@@ -1875,8 +1879,9 @@ export class Simulation {
    * morph.wgsl, bridge_mix.wgsl, as the Python engine draws them; the gutter filled from the
    * partner islands, normals.wgsl) and the wetness (aged by the simulated time since the
    * last paint with [maps] wetness_half_life, the wet strokes of the drops that moved since,
-   * at least the coverage: wet_age.wgsl, strokes.wgsl, wet_over.wgsl; the wipers' blades do
-   * not dry it in the page): the buffers of :attr:`mapBuffers` hold them after it. */
+   * the wipers' blades over it since the last paint, at least the coverage: wet_age.wgsl,
+   * strokes.wgsl, wipe_wet.wgsl, wet_over.wgsl): the buffers of :attr:`mapBuffers` hold
+   * them after it. */
   paint() {
     const M = this._mapsSetup(), R = M.R, q = this.device.queue;
     const th = (this.material.contact_angle * Math.PI) / 180, c = Math.cos(th);
@@ -1927,6 +1932,7 @@ export class Simulation {
     // the wetness (maps/painter.py): aged by the time since the last paint, the strokes of
     // the drops that moved since, at least the coverage, its gutter at least its partner's
     const dtFrame = M.paintedAt === null ? 0 : this.time - M.paintedAt;
+    const wipes = dtFrame > 0 ? this._wetWipes(M.paintedAt, this.time) : [];
     M.paintedAt = this.time;
     const hl = this.maps.wetness_half_life;
     const factor = dtFrame > 0 ? Math.fround(hl > 0 ? 0.5 ** (dtFrame / hl) : 0) : 1;
@@ -1942,6 +1948,9 @@ export class Simulation {
     run("wet_age", lineGroups(R * R), [M.uAge, wet]);
     run("strokes", lineGroups(this.bound), [M.uStrokes, M.texel, M.face, M.drops, M.prev, M.erf,
       wet]);
+    for (const [band, u] of wipes) {   // (the wipers' blades over the wetness)
+      run("wipe_wet", lineGroups(band.n), [u, band.texel, band.psi, band.residual, wet]);
+    }
     run("wet_over", [t, t, 1], [M.uRes, wet, M.filled, M.gutter, next]);
     M.cur = 1 - M.cur;
     const T = this._tex;
@@ -1984,6 +1993,89 @@ export class Simulation {
   get drawnSlots() {
     if (!(this.surface.trail_subdivision > 0) || this._hwSeen === undefined) return this.bound;
     return Math.min(this.capacity, this.bound, this._hwSeen + 256);
+  }
+
+  /** Each texel whose centre lies in one of the body's uv triangles, with its place there
+   * (object space, m): {index: Int32Array, position: Float64Array (3 a texel)}, made once
+   * from the corners table (for the wipers' bands; the texels half a texel beyond an
+   * island's edge, which the bake also counts as on it, are left out). */
+  _texelPlaces() {
+    if (this._places) return this._places;
+    const R = this.body.info.resolution, c = this.body.tables.corners, F = this.body.faces;
+    const index = [], position = [], taken = new Uint8Array(R * R);
+    for (let f = 0; f < F; f++) {
+      const o = 24 * f;
+      const u = [c[o + 3], c[o + 11], c[o + 19]], v = [c[o + 4], c[o + 12], c[o + 20]];
+      const den = (v[1] - v[2]) * (u[0] - u[2]) + (u[2] - u[1]) * (v[0] - v[2]);
+      if (!(Math.abs(den) > 0)) continue;
+      const x0 = Math.max(0, Math.floor(Math.min(...u) * R - 0.5));
+      const x1 = Math.min(R - 1, Math.ceil(Math.max(...u) * R - 0.5));
+      const y0 = Math.max(0, Math.floor(Math.min(...v) * R - 0.5));
+      const y1 = Math.min(R - 1, Math.ceil(Math.max(...v) * R - 0.5));
+      for (let y = y0; y <= y1; y++) {
+        const tv = (y + 0.5) / R;
+        for (let x = x0; x <= x1; x++) {
+          const k = y * R + x;
+          if (taken[k]) continue;
+          const tu = (x + 0.5) / R;
+          const a = ((v[1] - v[2]) * (tu - u[2]) + (u[2] - u[1]) * (tv - v[2])) / den;
+          const b = ((v[2] - v[0]) * (tu - u[2]) + (u[0] - u[2]) * (tv - v[2])) / den;
+          const g = 1 - a - b;
+          if (a < -1e-9 || b < -1e-9 || g < -1e-9) continue;
+          taken[k] = 1;
+          index.push(k);
+          for (let j = 0; j < 3; j++) position.push(a * c[o + j] + b * c[o + 8 + j] + g * c[o + 16 + j]);
+        }
+      }
+    }
+    this._places = { index: Int32Array.from(index), position: Float64Array.from(position) };
+    return this._places;
+  }
+
+  /** A wiper's band over the maps (maps/wipe.py's TexelWipe): the texels between the
+   * blade's inner and outer radius from the pivot across its axis, each with its angle
+   * about the pivot from the rest direction and its streak's wetness; GPU buffers, made
+   * once a wiper. */
+  _wipeBand(wp) {
+    if (wp.band) return wp.band;
+    const { w, axis, e1, e2 } = wp, P = this._texelPlaces();
+    const lo = w.arm - 0.5 * w.blade, hi = w.arm + 0.5 * w.blade;
+    const texel = [], psi = [], residual = [];
+    for (let i = 0; i < P.index.length; i++) {
+      const r = [0, 1, 2].map((j) => P.position[3 * i + j] - w.pivot[j]);
+      const along = dot3(r, axis), ra = r.map((x, j) => x - along * axis[j]);
+      const rho = Math.hypot(...ra);
+      if (!(rho >= lo && rho <= hi)) continue;
+      texel.push(P.index[i]);
+      psi.push(Math.atan2(dot3(ra, e2), dot3(ra, e1)));
+      residual.push(w.streaks * STREAK_LEVELS[Math.trunc((rho - lo) / STREAK_PITCH)]);
+    }
+    const n = texel.length;
+    wp.band = { n, texel: this._filled(Int32Array.from(n ? texel : [0])),
+      psi: this._filled(Float32Array.from(n ? psi : [0])),
+      residual: this._filled(Float32Array.from(n ? residual : [0])), u: this._uniform(16) };
+    return wp.band;
+  }
+
+  /** [band, uniform] of each wiper whose blade moved between paints at t0 and t1: its swept
+   * angles, [lo, hi], from the angle every 2 ms (maps/wipe.py's TexelWipe.apply). */
+  _wetWipes(t0, t1) {
+    const out = [];
+    for (const wp of this.wipers) {
+      const k = Math.max(2, Math.ceil((t1 - t0) / 2e-3) + 1);
+      let lo = Infinity, hi = -Infinity;
+      for (let j = 0; j < k; j++) {
+        const phi = wiperAngle(wp.w, t0 + ((t1 - t0) * j) / (k - 1));
+        lo = Math.min(lo, phi);
+        hi = Math.max(hi, phi);
+      }
+      if (!(hi > lo)) continue;
+      const band = this._wipeBand(wp);
+      if (!band.n) continue;
+      this.device.queue.writeBuffer(band.u, 0, packWords([band.n], [null, lo, hi, 0.5 * (lo + hi)]));
+      out.push([band, band.u]);
+    }
+    return out;
   }
 
   /** The liquid bridges' buffers for the maps' parameters now (null: no bridge), made again
@@ -2225,4 +2317,4 @@ export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air
   "scan_add", "grid_scatter", "grid_rank", "coalesce_fast", "coalesce_partners",
   "coalesce_fast_partners", "coalesce_claim", "coalesce_merge", "coalesce_free", "trail_gather",
   "count_uniform", "trails", "trail_lay", "blur", "morph", "bridge_mix",
-  "wet_age", "strokes", "wet_over", "map_textures", "drop_texture"]);
+  "wet_age", "strokes", "wet_over", "map_textures", "drop_texture", "wipe_wet"]);
