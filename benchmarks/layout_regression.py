@@ -101,6 +101,21 @@ def run_all(frames: int) -> dict:
     return result
 
 
+def versions() -> dict:
+    """The versions of the libraries whose arithmetic the fingerprints depend on (a newer Warp
+    or numpy may round a kernel or a reduction differently: record the fingerprints again
+    after checking that the code did not change them)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for name in ("warp-lang", "numpy", "scipy", "opencv-python-headless", "trimesh"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     g = ap.add_mutually_exclusive_group(required=True)
@@ -110,11 +125,16 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.record:
         frames = a.frames or 6
-        res = {"frames": frames, "scenes": run_all(frames)}
+        res = {"frames": frames, "versions": versions(), "scenes": run_all(frames)}
         a.record.write_text(json.dumps(res, indent=1, sort_keys=True) + "\n")
         print(f"recorded {sum(map(len, res['scenes'].values()))} fingerprints in {a.record}")
         return 0
     ref = json.loads(a.check.read_text())
+    have, had = versions(), ref.get("versions")
+    if had != have:
+        print(f"note: these fingerprints were recorded with {had or 'unrecorded versions'}; "
+              f"this run has {have}: a difference may be the libraries', not the code's "
+              "(check the code's against its parent's fingerprints in this environment)")
     res = run_all(a.frames or ref["frames"])
     bad = []
     for scene, fps in ref["scenes"].items():
