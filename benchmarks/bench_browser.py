@@ -104,12 +104,7 @@ MAPS = """async ([url, n, frames, W, H]) => {
     const frame_s = (performance.now() - t) / 1000 / frames;
     // a drawn frame: a step, a paint and three.js's WebGPURenderer drawing the body in its
     // wet material and the droplets' meshes (dropsim-web/three) on a W x H canvas
-    const THREE = window.THREE, g = new THREE.BufferGeometry();
-    for (const [k, c] of [["position", 3], ["normal", 3], ["uv", 2]]) {
-      g.setAttribute(k, new THREE.BufferAttribute(body.mesh[k], c));
-    }
-    g.setIndex(new THREE.BufferAttribute(body.mesh.index, 1));
-    g.computeBoundingSphere();
+    const THREE = window.THREE, g = window.DT.bodyGeometry(body);
     const { center, radius } = g.boundingSphere;
     const scene = new THREE.Scene(), sun = new THREE.DirectionalLight(0xffffff, 2.5);
     sun.position.set(1, 3, 2);

@@ -1237,7 +1237,7 @@ def test_three_webgpu_renderer_draws_the_pages_maps_on_the_model_with_no_copy(pa
 </script></head><body style="margin:0"><script type="module">
 import * as THREE from "three/webgpu";
 import * as D from "dropsim-web";
-import { wetMaterial, airDrops } from "dropsim-web/three";
+import { airDrops, bodyGeometry, wetMaterial } from "dropsim-web/three";
 try {
 const body = await D.loadBody("/body/lit-gpu.web.glb");
 const sim = await D.createSimulation(body, {capacity: 16});
@@ -1248,11 +1248,8 @@ const errors = [];
 for (const bad of [{wetness: 1}, {roughness: 2}, {darkening: NaN}]) {
   try { wetMaterial(sim, bad); } catch (e) { errors.push(e.message); }
 }
-const g = new THREE.BufferGeometry();
-g.setAttribute("position", new THREE.BufferAttribute(body.mesh.position, 3));
-g.setAttribute("normal", new THREE.BufferAttribute(body.mesh.normal, 3));
-g.setAttribute("uv", new THREE.BufferAttribute(body.mesh.uv, 2));
-g.setIndex(new THREE.BufferAttribute(body.mesh.index, 1));
+try { bodyGeometry({}); } catch (e) { errors.push(e.message); }
+const g = bodyGeometry(body);
 const scene = new THREE.Scene();
 const lit = wetMaterial(sim, {color: 0x808080, roughness: 0.6, wetRoughness: 0.6, darkening: 0});
 const plate = new THREE.Mesh(g, lit);
@@ -1294,8 +1291,9 @@ window.done = true;
     pg.wait_for_function("() => window.done || window.failed", timeout=90000)
     assert pg.evaluate("() => window.failed || null") is None, pg.evaluate("() => window.failed")
     refused = pg.evaluate("() => window.errors")
-    assert len(refused) == 3 and "unknown option 'wetness'" in refused[0], refused
+    assert len(refused) == 4 and "unknown option 'wetness'" in refused[0], refused
     assert "roughness=2" in refused[1] and "darkening=NaN" in refused[2], refused
+    assert "give a body from loadBody" in refused[3], refused
 
     def shot(lx, lz, material="lit"):
         try:

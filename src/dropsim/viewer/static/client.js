@@ -8,7 +8,7 @@
 import * as THREE from "three/webgpu";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import * as D from "dropsim-web";
-import { airDrops, surfaceDrops, wetMaterial } from "dropsim-web/three";
+import { airDrops, bodyGeometry, surfaceDrops, wetMaterial } from "dropsim-web/three";
 
 const state = window.dropsimClient = { ready: false, frames: 0, steps: 0, drops: 0, mode: "",
   errors: [], sim: null };
@@ -78,12 +78,7 @@ async function main() {
   const sun = new THREE.DirectionalLight(0xffffff, 2.0);
   sun.position.set(1, 2, 1.5);
   world.add(sun);
-  const g = new THREE.BufferGeometry();
-  g.setAttribute("position", new THREE.BufferAttribute(body.mesh.position, 3));
-  g.setAttribute("normal", new THREE.BufferAttribute(body.mesh.normal, 3));
-  g.setAttribute("uv", new THREE.BufferAttribute(body.mesh.uv, 2));
-  g.setIndex(new THREE.BufferAttribute(body.mesh.index, 1));
-  g.computeBoundingSphere();
+  const g = bodyGeometry(body);
   // the maps the page draws (height -> normals, wetness) as the model's textures, and the
   // droplets' meshes: made again for a new simulation (reset)
   const model = new THREE.Mesh(g);

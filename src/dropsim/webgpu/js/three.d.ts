@@ -1,6 +1,9 @@
 // Types of dropsim-web/three (./three.js): the page's droplets in three.js's WebGPURenderer.
-import type { ExternalTexture, Mesh, MeshStandardNodeMaterial, NodeMaterial } from "three/webgpu";
-import type { Simulation } from "./dropsim.js";
+import type { BufferGeometry, ExternalTexture, Mesh, MeshStandardNodeMaterial, NodeMaterial } from "three/webgpu";
+import type { Body, Simulation } from "./dropsim.js";
+
+/** The body's mesh as a BufferGeometry (position, normal, the atlas's uv, index). */
+export declare function bodyGeometry(body: Body): BufferGeometry;
 
 /** Simulation.textures() as three.js textures (one set a simulation). */
 export declare function dropletTextures(sim: Simulation): Readonly<{

@@ -18,8 +18,8 @@
 // and "three/tsl" as a bundler or an import map resolves them.
 
 import {
-  Color, ExternalTexture, FloatType, IcosahedronGeometry, InstancedBufferGeometry, Mesh,
-  MeshStandardNodeMaterial, NearestFilter, Vector2,
+  BufferAttribute, BufferGeometry, Color, ExternalTexture, FloatType, IcosahedronGeometry,
+  InstancedBufferGeometry, Mesh, MeshStandardNodeMaterial, NearestFilter, Vector2,
 } from "three/webgpu";
 import {
   clamp, float, instanceIndex, int, ivec2, max, mix, positionLocal, texture, textureLoad,
@@ -29,6 +29,22 @@ import {
 import { DropsimError } from "./dropsim.js";
 
 const cache = new WeakMap();
+
+/** The body's mesh (loadBody's body.mesh) as a three.js BufferGeometry: position, normal,
+ * the atlas's uv (the maps' coordinates) and the index, its bounding sphere computed (the
+ * same mesh a glTF loader reads from NAME.web.glb). */
+export function bodyGeometry(body) {
+  if (!body || !body.mesh || !body.mesh.position) {
+    throw new DropsimError("bodyGeometry: give a body from loadBody(URL of NAME.web.glb)");
+  }
+  const g = new BufferGeometry();
+  for (const [k, n] of [["position", 3], ["normal", 3], ["uv", 2]]) {
+    g.setAttribute(k, new BufferAttribute(body.mesh[k], n));
+  }
+  g.setIndex(new BufferAttribute(body.mesh.index, 1));
+  g.computeBoundingSphere();
+  return g;
+}
 
 /** The simulation's textures (Simulation.textures) as three.js textures, one set a
  * simulation: normal (the tangent-space normal map), surface (coverage, height in mm,
