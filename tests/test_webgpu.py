@@ -71,12 +71,12 @@ def test_a_program_runs_and_reads_back_what_it_wrote(eng):
 
 @pytest.mark.parametrize("r", range(1, 9))
 def test_the_wgsl_closing_is_opencvs_dilation_and_erosion_to_the_bit(eng, r):
-    """morph.wgsl with OpenCV's disc of radius r (every radius one pass uses) against
-    cv2.dilate and cv2.erode on an image with ties, zeros, negative and isolated texels, the
-    borders included."""
+    """morph_widen.wgsl and morph_rows.wgsl in the steps of bridge.py's disc_plan, with
+    OpenCV's disc of radius r (every radius one pass uses), against cv2.dilate and cv2.erode on
+    an image with ties, zeros, negative and isolated texels, the borders included."""
     import cv2
 
-    from dropsim.webgpu.maps import disc_rows
+    from dropsim.webgpu.maps import morph_steps, run_morph
 
     R = 37
     se = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
@@ -85,10 +85,11 @@ def test_the_wgsl_closing_is_opencvs_dilation_and_erosion_to_the_bit(eng, r):
     img[0, 0], img[-1, -1], img[18, 26] = 2.0, 3.0, -1.0
     img = img.astype(np.float32)
     e = eng
-    x, y, rows = e.buffer(img), e.buffer(size=img.nbytes), e.buffer(disc_rows(se))
+    x, y = e.buffer(img), e.buffer(size=img.nbytes)
+    wide = [e.buffer(size=img.nbytes), e.buffer(size=img.nbytes)]
     groups = ((R + 7) // 8, (R + 7) // 8, 1)
     for erode, ref in ((0, cv2.dilate(img, se)), (1, cv2.erode(img, se))):
-        e.run("morph", groups, e.uniform(R, r, erode, 0), x, rows, y)
+        run_morph(e, groups, morph_steps(e, se, R, erode), x, y, wide)
         np.testing.assert_array_equal(e.read(y, np.float32, (R, R)), ref)
 
 

@@ -3,8 +3,9 @@
 What :func:`~dropsim.maps.bridge.bridge_numpy` and :func:`~dropsim.maps.normal.normals_numpy`
 do, as WGSL programs (``wgsl/``): the raw coverage and height go up as the two planes of one
 buffer; the gutter is filled from the partner island (``gutter_fill``), blurred along rows and
-columns (``blur``), closed by the bridge's discs (``morph``: dilation by each disc, then
-erosion by each), mixed (``bridge_mix``); the result's gutter is filled again and its normals
+columns (``blur``), closed by the bridge's discs (dilation by each disc, then erosion by
+each: ``morph_widen`` and ``morph_rows`` in the steps of :func:`~dropsim.maps.bridge.disc_plan`,
+as the Warp engine's closing), mixed (``bridge_mix``); the result's gutter is filled again and its normals
 taken (``normals``). One submission a frame; the height, coverage and normals come back.
 The closing is exact (max and min); the blur's and the levels' float32 sums and powers round
 as the GPU rounds them (a test bounds the difference from the numpy engine).
@@ -14,18 +15,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..maps.bridge import closing_element, gauss_weights
+from ..maps.bridge import closing_element, disc_plan, gauss_weights
 from .engine import engine as default_engine
 
-__all__ = ["MapPasses", "disc_rows"]
+__all__ = ["MapPasses", "disc_rows", "morph_steps", "run_morph"]
 
 _WG = 8            # the programs' workgroups are 8 x 8
 
 
 def disc_rows(se) -> np.ndarray:
     """The half-width of each row of a disc made by OpenCV (a (2 r + 1)^2 uint8 square whose
-    rows are runs centred on the middle column), -1 for a row with none: what ``morph.wgsl``
-    takes."""
+    rows are runs centred on the middle column), -1 for a row with none (the page's DISC_ROWS,
+    from which it makes disc_plan's steps)."""
     se = np.asarray(se)
     r = se.shape[0] // 2
     out = np.full(se.shape[0], -1, np.int32)
@@ -38,6 +39,34 @@ def disc_rows(se) -> np.ndarray:
             raise ValueError(f"row {k} of the disc is not a run centred on its middle")
         out[k] = w
     return out
+
+
+def morph_steps(e, se, R: int, erode: int) -> list:
+    """The dispatches of a dilation (``erode`` 0) or erosion (1) by the OpenCV disc ``se`` on
+    R x R planes: :func:`~dropsim.maps.bridge.disc_plan`'s steps as ("widen", uniform) and
+    ("rows", uniform, dys buffer), for :func:`run_morph`."""
+    out, first = [], 1
+    for d, rows in disc_plan(se):
+        if d:
+            out.append(("widen", e.uniform(R, d, erode, 0)))
+        if rows:
+            out.append(("rows", e.uniform(R, erode, first, len(rows)),
+                        e.buffer(np.asarray(rows, np.int32))))
+            first = 0
+    return out
+
+
+def run_morph(e, groups, steps, x, y, wide):
+    """The extreme of ``x`` over a disc into ``y`` by :func:`morph_steps`' ``steps``; ``wide``:
+    two spare buffers of x's size for the widened runs (neither x nor y)."""
+    runs = x
+    for step in steps:
+        if step[0] == "widen":
+            wider = wide[0] if runs is not wide[0] else wide[1]
+            e.run("morph_widen", groups, step[1], runs, wider)
+            runs = wider
+        else:
+            e.run("morph_rows", groups, step[1], runs, step[2], y)
 
 
 class MapPasses:
@@ -68,9 +97,8 @@ class MapPasses:
             self.w = e.buffer(np.asarray(w, np.float32))
             self.u_blur = [e.uniform(R, r, axis, 0) for axis in (0, 1)]
             discs = closing_element(params.bridge_radius)
-            self.discs = [(e.buffer(disc_rows(se)),
-                           [e.uniform(R, se.shape[0] // 2, erode, 0) for erode in (0, 1)])
-                          for se in discs]
+            self.discs = [[morph_steps(e, se, R, erode) for erode in (0, 1)] for se in discs]
+            self.wide = [e.buffer(size=two), e.buffer(size=two)]
             self.u_mix = e.uniform(R, float(params.levels_black), 1.0 / params.levels_gamma,
                                    float(params.levels_white))
         self.u_normal = e.uniform(R, 1, float(params.normal_strength), 0.0)
@@ -93,9 +121,9 @@ class MapPasses:
             e.run("blur", two, self.u_blur[1], self.tmp, self.w, self.blurred)
             x, k = self.g, 0
             for erode in (0, 1):             # dilation by each disc, then erosion by each
-                for rows, u in self.discs:
+                for steps in self.discs:
                     y = self.spare[k % 2]
-                    e.run("morph", two, u[erode], x, rows, y)
+                    run_morph(e, two, steps[erode], x, y, self.wide)
                     x, k = y, k + 1
             e.run("bridge_mix", gr, self.u_mix, raw, self.blurred, x, self.on, self.out)
             result = self.out

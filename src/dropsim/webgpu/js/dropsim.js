@@ -11,8 +11,8 @@
 // a mass budget kept per slot. The rain's drop sizes, times and places are drawn here on the
 // host (the Marshall-Palmer spectrum of the Python engine's Rain, with a seeded generator of
 // this file's own); the maps of height, coverage and normals (pack_drops.wgsl, splat.wgsl,
-// the liquid bridges' blur.wgsl, morph.wgsl and bridge_mix.wgsl, gutter_fill.wgsl,
-// normals.wgsl); coalescence (attraction and merging, with the swept merge:
+// the liquid bridges' blur.wgsl, morph_widen.wgsl, morph_rows.wgsl and bridge_mix.wgsl,
+// gutter_fill.wgsl, normals.wgsl); coalescence (attraction and merging, with the swept merge:
 // coalesce_*.wgsl and the neighbour grid's grid_*.wgsl and scan_*.wgsl, as `--device wgpu`
 // runs them, its host's part on the GPU too); trails (trails.wgsl's places, the slots taken
 // and the mass moved on the GPU: trail_gather, trail_lay, emit_commit); the wetness with
@@ -1876,7 +1876,7 @@ export class Simulation {
 
   /** Draw the maps of the droplets on the surface now, on the GPU (splat.wgsl with the
    * scene file's [maps] profile; the liquid bridges with [maps] bridge: blur.wgsl,
-   * morph.wgsl, bridge_mix.wgsl, as the Python engine draws them; the gutter filled from the
+   * morph_widen.wgsl, morph_rows.wgsl, bridge_mix.wgsl, as the Python engine draws them; the gutter filled from the
    * partner islands, normals.wgsl) and the wetness (aged by the simulated time since the
    * last paint with [maps] wetness_half_life, the wet strokes of the drops that moved since,
    * the wipers' blades over it since the last paint, at least the coverage: wet_age.wgsl,
@@ -1920,7 +1920,16 @@ export class Simulation {
       for (const erode of [0, 1]) {     // dilation by each disc, then erosion by each
         for (const disc of br.discs) {
           const y = br.spare[k % 2];
-          run("morph", [t, t, 2], [disc.u[erode], x, disc.rows, y]);
+          let runs = x;               // (webgpu/maps.py's run_morph: disc_plan's steps)
+          for (const st of disc.steps[erode]) {
+            if (st.dys) {
+              run("morph_rows", [t, t, 2], [st.u, runs, st.dys, y]);
+            } else {
+              const wider = br.wide[runs === br.wide[0] ? 1 : 0];
+              run("morph_widen", [t, t, 2], [st.u, runs, wider]);
+              runs = wider;
+            }
+          }
           x = y;
           k += 1;
         }
@@ -2092,18 +2101,30 @@ export class Simulation {
     const [w, r] = gaussWeights(mp.bridge_radius);
     const island = new Int32Array(this.body.tables.map_texel.buffer,
       this.body.tables.map_texel.byteOffset, R * R);
-    const discs = closingParts(Math.floor(r / 2)).map((rc) => ({
-      rows: filled(Int32Array.from(DISC_ROWS[rc])),
-      u: [0, 1].map((erode) => uni([R, rc, erode, 0])) }));
+    const discs = closingParts(Math.floor(r / 2)).map((rc) => {
+      const plan = discPlan(DISC_ROWS[rc]);
+      return { steps: [0, 1].map((erode) => {
+        let first = 1;
+        return plan.flatMap(([d, rows]) => {
+          const out = d ? [{ u: uni([R, d, erode, 0]) }] : [];
+          if (rows.length) {
+            out.push({ u: uni([R, erode, first, rows.length]), dys: filled(Int32Array.from(rows)) });
+            first = 0;
+          }
+          return out;
+        });
+      }) };
+    });
     const br = {
       key, w: filled(w), g: storage(two), tmp: storage(two), blurred: storage(two),
-      spare: [storage(two), storage(two)], out: storage(two),
+      spare: [storage(two), storage(two)], wide: [storage(two), storage(two)], out: storage(two),
       on: filled(Int32Array.from(island, (x) => (x >= 0 ? 1 : 0))),
       uBlur: [0, 1].map((axis) => uni([R, r, axis, 0])), discs,
       uMix: uni([R], [null, mp.levels_black, 1 / mp.levels_gamma, mp.levels_white]),
     };
-    br.owned = [br.w, br.g, br.tmp, br.blurred, ...br.spare, br.out, br.on, ...br.uBlur,
-      br.uMix, ...discs.flatMap((c) => [c.rows, ...c.u])];
+    br.owned = [br.w, br.g, br.tmp, br.blurred, ...br.spare, ...br.wide, br.out, br.on,
+      ...br.uBlur, br.uMix,
+      ...discs.flatMap((c) => c.steps.flat().flatMap((st) => (st.dys ? [st.u, st.dys] : [st.u])))];
     this._br = br;
     return br;
   }
@@ -2239,6 +2260,29 @@ function gaussWeights(sigma) {
   return [Float32Array.from(w, (x) => x / sum), r];
 }
 
+/** maps/bridge.py's disc_plan from a disc's row half-widths (DISC_ROWS[r], -1: a row with
+ * none): [[d, dys]], widening the row runs by d (morph_widen.wgsl) and then taking the rows
+ * dys whose run has the half-width reached (morph_rows.wgsl; empty on the way). */
+function discPlan(hw) {
+  const r = (hw.length - 1) / 2, byWidth = new Map();
+  hw.forEach((w, k) => {
+    if (w < 0) return;
+    if (!byWidth.has(w)) byWidth.set(w, []);
+    byWidth.get(w).push(k - r);
+  });
+  const plan = [];
+  let w = 0;
+  for (const target of [...byWidth.keys()].sort((a, b) => a - b)) {
+    while (w < target) {
+      const d = Math.min(target - w, 2 * w + 1);
+      w += d;
+      plan.push([d, w === target ? byWidth.get(w) : []]);
+    }
+    if (target === 0) plan.push([0, byWidth.get(0)]);
+  }
+  return plan;
+}
+
 /** maps/bridge.py's closing_parts: disc radii of at most MAX_PASS_RADIUS adding up to rc. */
 function closingParts(rc) {
   if (rc <= 0) return [];
@@ -2316,5 +2360,5 @@ export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air
   "wipe", "wipe_events", "coalesce_points", "coalesce_setup", "grid_count", "scan_block",
   "scan_add", "grid_scatter", "grid_rank", "coalesce_fast", "coalesce_partners",
   "coalesce_fast_partners", "coalesce_claim", "coalesce_merge", "coalesce_free", "trail_gather",
-  "count_uniform", "trails", "trail_lay", "blur", "morph", "bridge_mix",
+  "count_uniform", "trails", "trail_lay", "blur", "morph_widen", "morph_rows", "bridge_mix",
   "wet_age", "strokes", "wet_over", "map_textures", "drop_texture", "wipe_wet"]);
