@@ -1249,6 +1249,11 @@ for (const bad of [{wetness: 1}, {roughness: 2}, {darkening: NaN}]) {
   try { wetMaterial(sim, bad); } catch (e) { errors.push(e.message); }
 }
 try { bodyGeometry({}); } catch (e) { errors.push(e.message); }
+try {
+  const shared = new THREE.MeshStandardNodeMaterial();
+  airDrops(sim, {material: shared});
+  airDrops(sim, {material: shared});
+} catch (e) { errors.push(e.message); }
 const g = bodyGeometry(body);
 const scene = new THREE.Scene();
 const lit = wetMaterial(sim, {color: 0x808080, roughness: 0.6, wetRoughness: 0.6, darkening: 0});
@@ -1291,9 +1296,10 @@ window.done = true;
     pg.wait_for_function("() => window.done || window.failed", timeout=90000)
     assert pg.evaluate("() => window.failed || null") is None, pg.evaluate("() => window.failed")
     refused = pg.evaluate("() => window.errors")
-    assert len(refused) == 4 and "unknown option 'wetness'" in refused[0], refused
+    assert len(refused) == 5 and "unknown option 'wetness'" in refused[0], refused
     assert "roughness=2" in refused[1] and "darkening=NaN" in refused[2], refused
     assert "give a body from loadBody" in refused[3], refused
+    assert "already places the instances of airDrops" in refused[4], refused
 
     def shot(lx, lz, material="lit"):
         try:

@@ -135,6 +135,11 @@ function instanced(sim, t, geometry, m, name) {
     throw new DropsimError(`${name}: material must be a node material (three/webgpu's ` +
       "MeshStandardNodeMaterial, MeshPhysicalNodeMaterial, ...)");
   }
+  if (m.userData.dropsimDrops) {      // (its positionNode places one mesh's instances)
+    throw new DropsimError(`${name}: this material already places the instances of ` +
+      `${m.userData.dropsimDrops}; give each mesh a material of its own (material.clone())`);
+  }
+  m.userData.dropsimDrops = name;
   const geo = new InstancedBufferGeometry().copy(geometry);
   geo.instanceCount = 1;
   const mesh = new Mesh(geo, m);
