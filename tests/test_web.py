@@ -1170,9 +1170,11 @@ def test_the_pages_textures_hold_its_maps_and_its_air_droplets(page, site, capac
           normal: await readTexture(sim.device, tex.normal, 4),
           surface: await readTexture(sim.device, tex.surface, 8),
           drops: await readTexture(sim.device, tex.drops, 16),
+          normals: await readTexture(sim.device, tex.normals, 8),
           maps: { coverage: Array.from(maps.coverage), height: Array.from(maps.height),
                   normal: Array.from(maps.normal), wetness: Array.from(maps.wetness) },
-          slots: { n: drops.n, phase: drops.phase, position: drops.position, mass: drops.mass },
+          slots: { n: drops.n, phase: drops.phase, position: drops.position, mass: drops.mass,
+                   face: drops.face },
           frame: sim.frame() };
     }""", [f"{url}/body/tex-bunny.web.glb", capacity])
     R = got["R"]
@@ -1204,6 +1206,17 @@ def test_the_pages_textures_hold_its_maps_and_its_air_droplets(page, site, capac
                  np.where(on, -np.cbrt(mass / 1000.0 / cap) * np.sin(th), 0.0))
     np.testing.assert_allclose(dt[:n, 3], r, rtol=1e-5, atol=1e-9)
     assert not dt[n:, 3].any()                  # (the slots above the high-water mark)
+    # the normals texture: each surface droplet's face normal in the world (rgba16float)
+    nt = np.frombuffer(bytes(got["normals"]), np.float16).reshape(-1, 4).astype(np.float64)
+    atlas = _body("bunny", 64)
+    fn = np.cross(*(atlas.vertices[atlas.faces[:, k]] - atlas.vertices[atlas.faces[:, 0]]
+                    for k in (1, 2)))
+    fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+    face = np.asarray(s["face"])
+    want = np.zeros((n, 4))
+    want[on, :3] = fn[face[on]] @ Rf.T
+    want[on, 3] = 1.0
+    np.testing.assert_allclose(nt[:n], want, rtol=0, atol=2e-3)
 
 
 @browser_only

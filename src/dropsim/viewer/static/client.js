@@ -134,7 +134,16 @@ async function main() {
     R0[0] * bs.center.x + R0[1] * bs.center.y + R0[2] * bs.center.z,
     R0[3] * bs.center.x + R0[4] * bs.center.y + R0[5] * bs.center.z,
     R0[6] * bs.center.x + R0[7] * bs.center.y + R0[8] * bs.center.z));
-  camera.position.set(c0.x + bs.radius * 1.6, c0.y + bs.radius * 1.2, c0.z + bs.radius * 2.4);
+  // (from the side a pane faces, where its normals agree; a closed body from a diagonal)
+  const mean = new THREE.Vector3();
+  const Nv = body.mesh.normal;
+  for (let k = 0; k < Nv.length; k += 3) mean.x += Nv[k], mean.y += Nv[k + 1], mean.z += Nv[k + 2];
+  mean.divideScalar(Math.max(1, Nv.length / 3));
+  mean.set(R0[0] * mean.x + R0[1] * mean.y + R0[2] * mean.z,
+    R0[3] * mean.x + R0[4] * mean.y + R0[5] * mean.z, R0[6] * mean.x + R0[7] * mean.y + R0[8] * mean.z);
+  const look = mean.length() > 0.5 ? mean.normalize().add(new THREE.Vector3(0, 0.3, 0)).normalize()
+    : new THREE.Vector3(1.6, 1.2, 2.4).normalize();
+  camera.position.copy(c0).addScaledVector(look, bs.radius * 3.1);
   const orbit = new OrbitControls(camera, renderer.domElement);
   orbit.target.copy(c0);
   orbit.update();

@@ -101,6 +101,7 @@ export declare class Simulation {
   paint(): void;
   /** The maps and the air droplets as GPU textures on `device`, filled by every paint(). */
   textures(): Readonly<{ normal: GPUTexture; surface: GPUTexture; drops: GPUTexture;
+    normals: GPUTexture;
     resolution: number; width: number; height: number }>;
   /** the slots a renderer of textures().drops draws (the pool's high-water mark) */
   readonly drawnSlots: number;

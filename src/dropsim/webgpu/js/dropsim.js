@@ -1970,7 +1970,8 @@ export class Simulation {
       q.writeBuffer(T.uDrops, 0, packWords([this.bound, T.width], [null, null, this.water.density,
         f[5], Rf[0], Rf[1], Rf[2], f[6], Rf[3], Rf[4], Rf[5], 0, Rf[6], Rf[7], Rf[8], 0,
         ...fr.origin, 0]));
-      run("drop_texture", lineGroups(this.bound), [T.uDrops, B.slots, T.dropsView]);
+      run("drop_texture", lineGroups(this.bound), [T.uDrops, B.slots, T.dropsView, B.faces,
+        T.normalsView]);
     }
     pass.end();
     enc.copyBufferToBuffer(M.drops, 0, M.prev, 0, this.capacity * 8 * 4);
@@ -2139,6 +2140,8 @@ export class Simulation {
    *   drops: width x height rgba32float, texel (i % width, floor(i / width)) is slot i's
    *     world position (m) and w: in the air its sphere's radius (m), on the surface minus
    *     its cap's contact radius (m), 0 for a free slot;
+   *   normals: width x height rgba16float, texel i the world normal of a surface droplet's
+   *     face (w 1; zero for the others);
    * with resolution R, width and height. Row y of a map is v = (y + 0.5) / R (readMaps'
    * rows); the textures stay this simulation's: do not destroy them. */
   textures() {
@@ -2149,10 +2152,12 @@ export class Simulation {
     const width = Math.min(this.capacity, 1024), height = Math.ceil(this.capacity / width);
     const normal = make(M.R, M.R, "rgba8unorm", "dropsim normal map");
     const surface = make(M.R, M.R, "rgba16float", "dropsim coverage, height, wetness");
-    const drops = make(width, height, "rgba32float", "dropsim air droplets");
+    const drops = make(width, height, "rgba32float", "dropsim droplets");
+    const normals = make(width, height, "rgba16float", "dropsim droplets' normals");
     this._tex = { width, normalView: normal.createView(), surfaceView: surface.createView(),
-      dropsView: drops.createView(), uDrops: this._uniform(80),
-      out: Object.freeze({ normal, surface, drops, resolution: M.R, width, height }) };
+      dropsView: drops.createView(), normalsView: normals.createView(),
+      uDrops: this._uniform(80),
+      out: Object.freeze({ normal, surface, drops, normals, resolution: M.R, width, height }) };
     return this._tex.out;
   }
 

@@ -22,8 +22,8 @@ import {
   InstancedBufferGeometry, Mesh, MeshStandardNodeMaterial, NearestFilter, Vector2,
 } from "three/webgpu";
 import {
-  clamp, float, instanceIndex, int, ivec2, max, mix, positionLocal, texture, textureLoad,
-  uniform, uv, vec3,
+  abs, clamp, cross, float, instanceIndex, int, ivec2, max, mix, normalize, normalLocal,
+  positionLocal, texture, textureLoad, transformNormalToView, uniform, uv, vec3,
 } from "three/tsl";
 
 import { DropsimError } from "./dropsim.js";
@@ -68,8 +68,8 @@ export function dropletTextures(sim) {
     return x;
   };
   t = Object.freeze({ normal: wrap(gpu.normal), surface: wrap(gpu.surface),
-    drops: wrap(gpu.drops, true), resolution: gpu.resolution, width: gpu.width,
-    height: gpu.height });
+    drops: wrap(gpu.drops, true), normals: wrap(gpu.normals, true),
+    resolution: gpu.resolution, width: gpu.width, height: gpu.height });
   cache.set(sim, t);
   return t;
 }
@@ -123,10 +123,10 @@ export function wetMaterial(sim, opts = {}) {
   return m;
 }
 
-/** This instance's texel of the drops texture. */
-function dropAt(t) {
+/** This instance's texel of the drops texture (or of another of its size). */
+function dropAt(t, tex = t.drops) {
   const i = int(instanceIndex), w = int(t.width);
-  return textureLoad(t.drops, ivec2(i.mod(w), i.div(w)));
+  return textureLoad(tex, ivec2(i.mod(w), i.div(w)));
 }
 
 /** An instanced mesh of ``geometry`` drawn one instance a slot up to sim.drawnSlots. */
@@ -159,9 +159,9 @@ function detailOf(name, opts) {
 }
 
 /** The droplets on the surface as one instanced mesh: each a dome of its cap's contact
- * radius, ``flatten`` (default 0.6) times as tall along the world's y, at its place on the
- * body (moved with it): a marker of each drop where the maps' texels are coarser than the
- * drops. Options as :func:`airDrops`'s (the default material a paler, translucent blue). */
+ * radius, ``flatten`` (default 0.6) times as tall along its face's normal, at its place on
+ * the body (moved with it): a marker of each drop where the maps' texels are coarser than
+ * the drops. Options as :func:`airDrops`'s (the default material a paler, translucent blue). */
 export function surfaceDrops(sim, opts = {}) {
   check("surfaceDrops", opts, ["material", "detail", "flatten"]);
   const detail = detailOf("surfaceDrops", opts), flatten = opts.flatten ?? 0.6;
@@ -170,8 +170,18 @@ export function surfaceDrops(sim, opts = {}) {
   const m = opts.material ?? new MeshStandardNodeMaterial({ color: 0x9fc6ff, roughness: 0.05,
     transparent: true, opacity: 0.85 });
   const mesh = instanced(sim, t, new IcosahedronGeometry(1, detail), m, "surfaceDrops");
-  const d = dropAt(t), a = max(d.w.negate(), 0);
-  m.positionNode = positionLocal.mul(vec3(a, a.mul(flatten), a)).add(d.xyz);
+  const d = dropAt(t), a = max(d.w.negate(), 0), n = dropAt(t, t.normals).xyz;
+  // (a right-handed frame about the normal: the sphere's y along it, its x and z across; a
+  // left-handed one would turn its triangles' winding and the dome would be culled)
+  const side = abs(n.y).greaterThan(0.9).select(vec3(1, 0, 0), vec3(0, 1, 0));
+  const e1 = normalize(cross(side, n)), e2 = cross(e1, n);
+  const p = positionLocal;
+  m.positionNode = d.xyz.add(e1.mul(p.x.mul(a))).add(n.mul(p.y.mul(a).mul(flatten)))
+    .add(e2.mul(p.z.mul(a)));
+  // (the ellipsoid's normal: the sphere's scaled by the inverse stretch, in that frame)
+  const q = normalLocal;
+  m.normalNode = transformNormalToView(normalize(e1.mul(q.x).add(n.mul(q.y.div(flatten)))
+    .add(e2.mul(q.z))));
   return mesh;
 }
 

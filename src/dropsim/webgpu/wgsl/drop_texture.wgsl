@@ -5,10 +5,13 @@
 //   w < 0: a droplet on the surface, minus the contact radius of its cap (m: the cap of its
 //          volume at the contact angle), its position taken from the body's frame to the
 //          world's (the frame at the paint's time: rows r0..r2, origin);
-//   w = 0: a free slot.
+//   w = 0: a free slot;
+// and texel i of `normals` (rgba16float) the unit normal of a surface droplet's face in the
+// world (w 1; 0 0 0 0 for the others), which a renderer stands its dome on.
 // One invocation a slot.
 //
-//   slots: 24 a slot (surface.wgsl's layout: phase at 0, position at 12..14, mass at 15)
+//   slots: 24 a slot (surface.wgsl's layout: phase at 0, face at 1, position at 12..14, mass
+//   at 15); faces: surface.wgsl's (the face's normal, object space, at 0..2)
 
 struct P {
     n: u32, width: u32, density: f32, cap: f32,       // cap: pi (2 - 3 cos t + cos^3 t) / 3
@@ -19,6 +22,8 @@ struct P {
 @group(0) @binding(0) var<uniform> p: P;
 @group(0) @binding(1) var<storage, read> slots: array<f32>;
 @group(0) @binding(2) var drops: texture_storage_2d<rgba32float, write>;
+@group(0) @binding(3) var<storage, read> faces: array<f32>;
+@group(0) @binding(4) var normals: texture_storage_2d<rgba16float, write>;
 
 const SURFACE: i32 = 1;
 const AIR: i32 = 2;
@@ -33,11 +38,18 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
     let vol = max(slots[s + 15u], 0.0) / p.density;
     var x = vec3<f32>(slots[s + 12u], slots[s + 13u], slots[s + 14u]);
     var r = 0.0;
+    var nw = vec4<f32>(0.0);
     if (phase == AIR) {
         r = pow(vol * 3.0 / (4.0 * PI), 1.0 / 3.0);
     } else if (phase == SURFACE) {
         r = -pow(vol / p.cap, 1.0 / 3.0) * p.r0.w;
         x = vec3<f32>(dot(p.r0.xyz, x), dot(p.r1.xyz, x), dot(p.r2.xyz, x)) + p.origin.xyz;
+        let k = 36u * u32(bitcast<i32>(slots[s + 1u]));
+        let n = vec3<f32>(faces[k], faces[k + 1u], faces[k + 2u]);
+        nw = vec4<f32>(normalize(vec3<f32>(dot(p.r0.xyz, n), dot(p.r1.xyz, n),
+                                           dot(p.r2.xyz, n))), 1.0);
     }
-    textureStore(drops, vec2<i32>(i32(i % p.width), i32(i / p.width)), vec4<f32>(x, r));
+    let at = vec2<i32>(i32(i % p.width), i32(i / p.width));
+    textureStore(drops, at, vec4<f32>(x, r));
+    textureStore(normals, at, nw);
 }
