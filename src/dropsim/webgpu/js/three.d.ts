@@ -28,4 +28,5 @@ export declare function airDrops(sim: Simulation, opts?: { material?: NodeMateri
 /** The droplets on the surface as one instanced mesh of domes (their caps' contact radius,
  * `flatten` times as tall along y), placed on the GPU. */
 export declare function surfaceDrops(sim: Simulation,
-  opts?: { material?: NodeMaterial; detail?: number; flatten?: number }): Mesh;
+  opts?: { material?: NodeMaterial; detail?: number; flatten?: number;
+           geometry?: BufferGeometry }): Mesh;

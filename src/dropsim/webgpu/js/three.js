@@ -29,6 +29,7 @@ import {
 import { DropsimError } from "./dropsim.js";
 
 const cache = new WeakMap();
+const placing = new WeakMap();        // material -> the drops mesh whose instances it places
 
 /** The body's mesh (loadBody's body.mesh) as a three.js BufferGeometry: position, normal,
  * the atlas's uv (the maps' coordinates) and the index, its bounding sphere computed (the
@@ -135,11 +136,11 @@ function instanced(sim, t, geometry, m, name) {
     throw new DropsimError(`${name}: material must be a node material (three/webgpu's ` +
       "MeshStandardNodeMaterial, MeshPhysicalNodeMaterial, ...)");
   }
-  if (m.userData.dropsimDrops) {      // (its positionNode places one mesh's instances)
+  if (placing.has(m)) {               // (its positionNode places one mesh's instances)
     throw new DropsimError(`${name}: this material already places the instances of ` +
-      `${m.userData.dropsimDrops}; give each mesh a material of its own (material.clone())`);
+      `${placing.get(m)}; give each mesh a material of its own (material.clone())`);
   }
-  m.userData.dropsimDrops = name;
+  placing.set(m, name);
   const geo = new InstancedBufferGeometry().copy(geometry);
   geo.instanceCount = 1;
   const mesh = new Mesh(geo, m);
@@ -159,17 +160,29 @@ function detailOf(name, opts) {
 }
 
 /** The droplets on the surface as one instanced mesh: each a dome of its cap's contact
- * radius, ``flatten`` (default 0.6) times as tall along its face's normal, at its place on
- * the body (moved with it): a marker of each drop where the maps' texels are coarser than
- * the drops. Options as :func:`airDrops`'s (the default material a paler, translucent blue). */
+ * radius, ``flatten`` (default 0.6; tan(theta / 2) is a cap's at the contact angle theta)
+ * times as tall along its face's normal, at its place on the body (moved with it): a marker
+ * of each drop where the maps' texels are coarser than the drops, or a lens. Options as
+ * :func:`airDrops`'s (the default material a paler, translucent blue), and ``geometry``: the
+ * unit shape to draw (default an icosphere; a hemisphere for a cap), its y along the normal.
+ * ``mesh.userData.dropsim.flatten`` is a uniform: set its value to change it live. */
 export function surfaceDrops(sim, opts = {}) {
-  check("surfaceDrops", opts, ["material", "detail", "flatten"]);
-  const detail = detailOf("surfaceDrops", opts), flatten = opts.flatten ?? 0.6;
-  unit("surfaceDrops", "flatten", flatten);
+  check("surfaceDrops", opts, ["material", "detail", "flatten", "geometry"]);
+  const detail = detailOf("surfaceDrops", opts), flat = opts.flatten ?? 0.6;
+  if (typeof flat !== "number" || !Number.isFinite(flat) || flat <= 0 || flat > 10) {
+    throw new DropsimError(`surfaceDrops: flatten=${flat} must be a number in (0, 10]`);
+  }
+  if (opts.geometry !== undefined && !(opts.geometry && opts.geometry.isBufferGeometry)) {
+    throw new DropsimError("surfaceDrops: geometry must be a three.js BufferGeometry (a unit " +
+      "shape about the origin, its y along the surface's normal)");
+  }
   const t = dropletTextures(sim);
   const m = opts.material ?? new MeshStandardNodeMaterial({ color: 0x9fc6ff, roughness: 0.05,
     transparent: true, opacity: 0.85 });
-  const mesh = instanced(sim, t, new IcosahedronGeometry(1, detail), m, "surfaceDrops");
+  const mesh = instanced(sim, t, opts.geometry ?? new IcosahedronGeometry(1, detail), m,
+    "surfaceDrops");
+  const flatten = uniform(flat);
+  mesh.userData.dropsim = { flatten };
   const d = dropAt(t), a = max(d.w.negate(), 0), n = dropAt(t, t.normals).xyz;
   // (a right-handed frame about the normal: the sphere's y along it, its x and z across; a
   // left-handed one would turn its triangles' winding and the dome would be culled)
