@@ -1368,6 +1368,45 @@ window.done = true;
 
 
 @browser_only
+def test_simulations_share_a_device_and_its_compiled_programs_until_it_is_destroyed(page,
+                                                                                    site):
+    """createSimulation without a device: the simulations share one device and the programs
+    compiled on it once (the same pipeline objects), each with its own pool; one made with
+    its own device compiles its own; after the shared device is destroyed, the next
+    simulation gets a new one and runs (a step, its droplets read back)."""
+    from dropsim.io.web import write_web_body
+
+    url, bodies = site
+    write_web_body(_body("plane", 16), bodies, "shared")
+    r = page.evaluate("""async (url) => {
+        const body = await D.loadBody(url);
+        const a = await D.createSimulation(body, {capacity: 64});
+        const b = await D.createSimulation(body, {capacity: 128});
+        a.addDroplets([{uv: [0.5, 0.5], mass: 1e-5}]);
+        a.step();
+        const na = (await a.readDroplets()).n, nb = (await b.readDroplets()).n;
+        const adapter = await navigator.gpu.requestAdapter();
+        const own = await adapter.requestDevice({requiredLimits: {maxStorageBuffersPerShaderStage: 10}});
+        const c = await D.createSimulation(body, {capacity: 64, device: own});
+        a.device.destroy();
+        const d = await D.createSimulation(body, {capacity: 64});
+        d.addDroplets([{uv: [0.4, 0.6], mass: 2e-5}]);
+        d.step();
+        const dd = await d.readDroplets();
+        own.destroy();
+        return {sameDevice: a.device === b.device, samePrograms: a.programs === b.programs,
+                na, nb, ownDevice: c.device === own, ownPrograms: c.programs !== a.programs,
+                newDevice: d.device !== a.device, newPrograms: d.programs !== a.programs,
+                dn: dd.n, dmass: dd.mass[0]};
+    }""", f"/body/shared.web.glb")
+    assert r["sameDevice"] and r["samePrograms"] and (r["na"], r["nb"]) == (1, 0), r
+    assert r["ownDevice"] and r["ownPrograms"], r
+    assert r["newDevice"] and r["newPrograms"] and r["dn"] == 1, r
+    assert r["dmass"] == pytest.approx(2e-5, rel=1e-6)
+    assert not page.errors, page.errors
+
+
+@browser_only
 @pytest.mark.slow
 def test_the_web_example_rains_on_the_bunny_in_the_page(page, site):
     """examples/web/index.html as the README serves it (from the repository's root): the page

@@ -130,4 +130,6 @@ export declare class Simulation {
 
 export declare const PROGRAMS: readonly string[];
 
+/** Without options.device the simulations share one device (a new one once it is destroyed
+ * or lost); the programs are compiled once a device. */
 export declare function createSimulation(body: Body, options?: SimulationOptions): Promise<Simulation>;

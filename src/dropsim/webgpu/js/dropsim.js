@@ -2334,29 +2334,58 @@ export async function createSimulation(body, opts = {}) {
     throw new DropsimError("createSimulation: give a body from loadBody(URL of NAME.web.glb); " +
       "a file without its BVH tables is from an older dropsim: write it again with `dropsim export-web`");
   }
-  let device = o.device;
-  if (!device) {
-    if (typeof navigator === "undefined" || !navigator.gpu) {
-      throw new DropsimError("this browser has no WebGPU (navigator.gpu): use a current Chrome, " +
-        "Edge or Safari, or `dropsim view` (the server mode) on this machine");
-    }
-    const adapter = await navigator.gpu.requestAdapter({ powerPreference: "high-performance" });
-    if (!adapter) throw new DropsimError("WebGPU gave no adapter on this machine");
-    device = await adapter.requestDevice({ requiredLimits: {
-      maxStorageBuffersPerShaderStage: Math.min(adapter.limits.maxStorageBuffersPerShaderStage, 10) } });
-  }
+  const device = o.device || await sharedDevice();
   const base = o.wgsl ? new URL(o.wgsl, typeof location !== "undefined" ? location.href : undefined)
     : new URL("../wgsl/", import.meta.url);
-  const programs = {};
-  for (const name of PROGRAMS) {
-    const code = await wgslSource(base, name);
-    const module = device.createShaderModule({ code, label: name });
-    const info = await module.getCompilationInfo();
-    const errs = info.messages.filter((m) => m.type === "error");
-    if (errs.length) throw new DropsimError(`${name}.wgsl: ${errs.map((m) => `${m.lineNum}: ${m.message}`).join("; ")}`);
-    programs[name] = await device.createComputePipelineAsync({ layout: "auto", compute: { module, entryPoint: "main" }, label: name });
+  return new Simulation(device, body, await compiledPrograms(device, base), o);
+}
+
+/** The device the simulations made without one share (made at the first; made again after
+ * it is lost or destroyed): one device, so one set of compiled programs. */
+let shared = null;
+async function sharedDevice() {
+  if (shared && !shared.gone) return shared.device;
+  if (typeof navigator === "undefined" || !navigator.gpu) {
+    throw new DropsimError("this browser has no WebGPU (navigator.gpu): use a current Chrome, " +
+      "Edge or Safari, or `dropsim view` (the server mode) on this machine");
   }
-  return new Simulation(device, body, programs, o);
+  const adapter = await navigator.gpu.requestAdapter({ powerPreference: "high-performance" });
+  if (!adapter) throw new DropsimError("WebGPU gave no adapter on this machine");
+  const device = await adapter.requestDevice({ requiredLimits: {
+    maxStorageBuffersPerShaderStage: Math.min(adapter.limits.maxStorageBuffersPerShaderStage, 10) } });
+  const s = { device, gone: false };
+  device.lost.then(() => { s.gone = true; });
+  const destroy = device.destroy.bind(device);   // (known at once, before lost resolves)
+  device.destroy = () => { s.gone = true; destroy(); };
+  shared = s;
+  return device;
+}
+
+/** The WGSL programs compiled on ``device`` from the folder ``base`` (compiled once a device
+ * and folder: about 1.5 s on a CPU adapter, shared by every simulation on it). */
+const compiled = new WeakMap();
+function compiledPrograms(device, base) {
+  let byBase = compiled.get(device);
+  if (!byBase) compiled.set(device, (byBase = new Map()));
+  const key = String(base);
+  if (!byBase.has(key)) {
+    const made = (async () => {
+      const programs = {};
+      for (const name of PROGRAMS) {
+        const code = await wgslSource(base, name);
+        const module = device.createShaderModule({ code, label: name });
+        const info = await module.getCompilationInfo();
+        const errs = info.messages.filter((m) => m.type === "error");
+        if (errs.length) throw new DropsimError(`${name}.wgsl: ${errs.map((m) => `${m.lineNum}: ${m.message}`).join("; ")}`);
+        programs[name] = await device.createComputePipelineAsync({ layout: "auto",
+          compute: { module, entryPoint: "main" }, label: name });
+      }
+      return Object.freeze(programs);
+    })();
+    byBase.set(key, made);
+    made.catch(() => byBase.delete(key));      // (a failed compile is tried again next time)
+  }
+  return byBase.get(key);
 }
 
 /** The WGSL programs the page runs (files of ../wgsl/). */
