@@ -18,27 +18,9 @@ import numpy as np
 from ..maps.bridge import closing_element, disc_plan, gauss_weights
 from .engine import engine as default_engine
 
-__all__ = ["MapPasses", "disc_rows", "morph_steps", "run_morph"]
+__all__ = ["MapPasses", "morph_steps", "run_morph"]
 
 _WG = 8            # the programs' workgroups are 8 x 8
-
-
-def disc_rows(se) -> np.ndarray:
-    """The half-width of each row of a disc made by OpenCV (a (2 r + 1)^2 uint8 square whose
-    rows are runs centred on the middle column), -1 for a row with none (the page's DISC_ROWS,
-    from which it makes disc_plan's steps)."""
-    se = np.asarray(se)
-    r = se.shape[0] // 2
-    out = np.full(se.shape[0], -1, np.int32)
-    for k, row in enumerate(se):
-        cols = np.flatnonzero(row)
-        if len(cols) == 0:
-            continue
-        w = r - int(cols[0])
-        if int(cols[-1]) != r + w or len(cols) != 2 * w + 1:
-            raise ValueError(f"row {k} of the disc is not a run centred on its middle")
-        out[k] = w
-    return out
 
 
 def morph_steps(e, se, R: int, erode: int) -> list:

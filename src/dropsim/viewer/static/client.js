@@ -21,6 +21,12 @@ function fail(text) {
   say(text);
 }
 
+/** The body's frame (sim.frame(): R row-major, origin) as a three.js matrix, into ``m``. */
+function frameMatrix(f, m) {
+  const R = f.R, o = f.origin;
+  return m.set(R[0], R[1], R[2], o[0], R[3], R[4], R[5], o[1], R[6], R[7], R[8], o[2], 0, 0, 0, 1);
+}
+
 async function main() {
   if (!navigator.gpu) {
     state.mode = "none";
@@ -129,18 +135,13 @@ async function main() {
   const camera = new THREE.PerspectiveCamera(40, (view.clientWidth || 800) / (view.clientHeight || 600),
     bs.radius * 0.01, bs.radius * 50);
   // (looking at the body where its frame puts it at the start: rotated, moved)
-  const f0 = sim.frame(0), R0 = f0.R;
-  const c0 = new THREE.Vector3(...f0.origin).add(new THREE.Vector3(
-    R0[0] * bs.center.x + R0[1] * bs.center.y + R0[2] * bs.center.z,
-    R0[3] * bs.center.x + R0[4] * bs.center.y + R0[5] * bs.center.z,
-    R0[6] * bs.center.x + R0[7] * bs.center.y + R0[8] * bs.center.z));
+  const M0 = frameMatrix(sim.frame(0), new THREE.Matrix4());
+  const c0 = bs.center.clone().applyMatrix4(M0);
   // (from the side a pane faces, where its normals agree; a closed body from a diagonal)
   const mean = new THREE.Vector3();
   const Nv = body.mesh.normal;
   for (let k = 0; k < Nv.length; k += 3) mean.x += Nv[k], mean.y += Nv[k + 1], mean.z += Nv[k + 2];
-  mean.divideScalar(Math.max(1, Nv.length / 3));
-  mean.set(R0[0] * mean.x + R0[1] * mean.y + R0[2] * mean.z,
-    R0[3] * mean.x + R0[4] * mean.y + R0[5] * mean.z, R0[6] * mean.x + R0[7] * mean.y + R0[8] * mean.z);
+  mean.divideScalar(Math.max(1, Nv.length / 3)).applyMatrix3(new THREE.Matrix3().setFromMatrix4(M0));
   const look = mean.length() > 0.5 ? mean.normalize().add(new THREE.Vector3(0, 0.3, 0)).normalize()
     : new THREE.Vector3(1.6, 1.2, 2.4).normalize();
   camera.position.copy(c0).addScaledVector(look, bs.radius * 3.1);
@@ -184,7 +185,7 @@ async function main() {
   // the drops' textures painted when the GPU has done the last paint (so a slow GPU paints
   // less often instead of falling behind), the counts read now and then
   let painting = false, counting = false, last = performance.now();
-  const Rw = new THREE.Matrix4(), moved = new THREE.Vector3();
+  const moved = new THREE.Vector3();
   const seen = new THREE.Vector3(...sim.frame(0).origin);
   state.ready = true;
   renderer.setAnimationLoop(() => {
@@ -194,9 +195,8 @@ async function main() {
     if (!paused) {
       try { state.steps += sim.advance(dt); } catch (e) { fail(e.message); }
     }
-    const f = sim.frame(), R = f.R, o = f.origin;
-    Rw.set(R[0], R[1], R[2], o[0], R[3], R[4], R[5], o[1], R[6], R[7], R[8], o[2], 0, 0, 0, 1);
-    model.matrix.copy(Rw);
+    const f = sim.frame(), o = f.origin;
+    frameMatrix(f, model.matrix);
     model.matrixWorldNeedsUpdate = true;
     drawBlades();
     // (a body that travels, a car's windshield: the camera goes with it)

@@ -16,10 +16,10 @@
 // coalesce_*.wgsl and the neighbour grid's grid_*.wgsl and scan_*.wgsl, as `--device wgpu`
 // runs them, its host's part on the GPU too); trails (trails.wgsl's places, the slots taken
 // and the mass moved on the GPU: trail_gather, trail_lay, emit_commit); the wetness with
-// the wet strokes (wet_age, strokes, wet_over). Not yet in the page: the wipers' blades over
-// the wetness (the Python engines have them).
+// the wet strokes (wet_age, strokes, wet_over) and the wipers' blades over it (wipe_wet); the
+// maps and the droplets as textures for a renderer (map_textures, drop_texture).
 
-import PARAMS, { DISC_ROWS, ERF_TABLE, STREAK_LEVELS, STREAK_PITCH } from "./params.js";
+import PARAMS, { DISC_PLANS, ERF_TABLE, STREAK_LEVELS, STREAK_PITCH } from "./params.js";
 
 export const FORMAT = "dropsim-web-body";
 export const PHASE = Object.freeze({ FREE: 0, SURFACE: 1, AIR: 2 });
@@ -2103,7 +2103,7 @@ export class Simulation {
     const island = new Int32Array(this.body.tables.map_texel.buffer,
       this.body.tables.map_texel.byteOffset, R * R);
     const discs = closingParts(Math.floor(r / 2)).map((rc) => {
-      const plan = discPlan(DISC_ROWS[rc]);
+      const plan = DISC_PLANS[rc];
       return { steps: [0, 1].map((erode) => {
         let first = 1;
         return plan.flatMap(([d, rows]) => {
@@ -2263,29 +2263,6 @@ function gaussWeights(sigma) {
   const w = Array.from({ length: 2 * r + 1 }, (_, k) => Math.exp(-0.5 * ((k - r) / sigma) ** 2));
   const sum = w.reduce((a, b) => a + b, 0);
   return [Float32Array.from(w, (x) => x / sum), r];
-}
-
-/** maps/bridge.py's disc_plan from a disc's row half-widths (DISC_ROWS[r], -1: a row with
- * none): [[d, dys]], widening the row runs by d (morph_widen.wgsl) and then taking the rows
- * dys whose run has the half-width reached (morph_rows.wgsl; empty on the way). */
-function discPlan(hw) {
-  const r = (hw.length - 1) / 2, byWidth = new Map();
-  hw.forEach((w, k) => {
-    if (w < 0) return;
-    if (!byWidth.has(w)) byWidth.set(w, []);
-    byWidth.get(w).push(k - r);
-  });
-  const plan = [];
-  let w = 0;
-  for (const target of [...byWidth.keys()].sort((a, b) => a - b)) {
-    while (w < target) {
-      const d = Math.min(target - w, 2 * w + 1);
-      w += d;
-      plan.push([d, w === target ? byWidth.get(w) : []]);
-    }
-    if (target === 0) plan.push([0, byWidth.get(0)]);
-  }
-  return plan;
 }
 
 /** maps/bridge.py's closing_parts: disc radii of at most MAX_PASS_RADIUS adding up to rc. */
