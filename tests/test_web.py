@@ -680,6 +680,211 @@ def test_drops_thrown_at_the_bunny_land_where_the_python_engine_lands_them(page,
     assert abs(bud["landed"] - sc.counts()["attached_total"]) <= 0.02 * n
 
 
+def _two_bodies():
+    """The bunny (turned, moved left) and a 0.3 m plate tilted 30 degrees to its right: the
+    two bodies of the page's multi-body tests, with their placements and materials."""
+    bunny, plate = _body("bunny", 64), _plate(0.3)
+    place = [{"rotate": [0.0, 30.0, 0.0], "translate": [-0.12, 0.0, 0.0],
+              "material": {"pinning": 0.5, "beta": 1000.0}},
+             {"rotate": [30.0, 0.0, 10.0], "translate": [0.22, 0.02, 0.0],
+              "material": {"pinning": 0.3, "mu_kinetic": 0.05, "contact_angle": 70.0}}]
+    return [bunny, plate], place
+
+
+def test_the_pages_tables_of_two_bodies_are_the_python_models():
+    """joinTables (the page's several bodies in one set of tables) against the tables of the
+    Python engine's model of the same two bodies (physics/model.py's build_model lays them
+    out one after the other): the same words, faces' neighbours, border half-edges and
+    half-edges' twins moved by where each body's rows start; each BVH as flat_bvh makes it,
+    the second after the first. Run in node on the body files' own tables."""
+    if shutil.which("node") is None:
+        pytest.skip("needs node")
+    import tempfile
+
+    from dropsim.io.web import write_web_body
+    from dropsim.physics.model import build_model
+    from dropsim.webgpu.bvh import flat_bvh
+    from dropsim.webgpu.surface import tables
+
+    atlases, _ = _two_bodies()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        paths = [write_web_body(a, tmp, f"b{k}") for k, a in enumerate(atlases)]
+        script = tmp / "join.mjs"
+        script.write_text(
+            f"import {{ readBody, _joinTables }} from {json.dumps((JS / 'dropsim.js').as_uri())};\n"
+            "import { readFileSync, writeFileSync } from 'node:fs';\n"
+            "const bodies = process.argv.slice(2, 4).map((p, k) => {\n"
+            "  const b = readFileSync(p); return readBody(b.buffer.slice(b.byteOffset, "
+            "b.byteOffset + b.length), 'b' + k); });\n"
+            "const [t, offsets] = _joinTables(bodies);\n"
+            "for (const [k, a] of Object.entries(t)) writeFileSync(process.argv[4] + '.' + k, "
+            "Buffer.from(a.buffer));\n"
+            "writeFileSync(process.argv[4] + '.json', JSON.stringify(offsets));\n")
+        out = tmp / "t"
+        subprocess.run(["node", str(script), *map(str, paths), str(out)], check=True)
+        got = {k: np.fromfile(f"{out}.{k}", "<i4") for k in
+               ("corners", "faces", "hes", "bvh_nodes", "bvh_tris")}
+        offsets = json.loads(Path(f"{out}.json").read_text())
+    model = build_model(atlases, device="cpu")
+    want = tables(model[0])
+    for key in ("corners", "faces", "hes"):
+        np.testing.assert_array_equal(got[key], want[key].reshape(-1).view(np.int32), key)
+    F0 = len(atlases[0].faces)
+    assert [o["faceOffset"] for o in offsets] == [0, F0]
+    assert (want["faces"].view(np.int32)[F0:, 25] == 1).all()
+    for key, words in (("bvh_nodes", 8), ("bvh_tris", 12)):
+        parts = [flat_bvh(a.vertices, a.faces)[key == "bvh_tris"] for a in atlases]
+        np.testing.assert_array_equal(got[key], np.concatenate(parts).reshape(-1).view(np.int32))
+        assert offsets[1]["nodeOffset" if key == "bvh_nodes" else "triOffset"] == len(parts[0])
+
+
+@browser_only
+@pytest.mark.slow
+def test_two_bodies_in_the_page_are_the_python_webgpu_engines_two_bodies(page, site):
+    """The bunny and a tilted plate beside it, each placed and with its own material, in one
+    page simulation and in Scene(device="wgpu"): 300 droplets put on each and 500 air drops
+    thrown down over both, 12 steps of 1/240 s. The same drops stay on each body (98 %), on
+    the same faces (their numbers in the pool: the plate's after the bunny's), within 1e-5 m
+    (98 %); drops land on each body where the Python engine lands them; the budgets are exact.
+    Each body's maps (readMaps(k)) are the Python WebGPU engine's splat of that body's
+    droplets alone (its faces from its offset): the height within 1e-5 of its peak on 99.9 %
+    of the texels. The drops texture holds each surface droplet in the world through its own
+    body's frame (2e-6 m) with its body's contact angle. A body named twice and a wrong body
+    are refused by name."""
+    from dropsim.geometry.transforms import rigid
+    from dropsim.io.web import write_web_body
+    from dropsim.maps.gutter import gutter_source
+    from dropsim.maps.normal import gradient_frames, gradient_planes
+    from dropsim.maps.splat import drop_shape
+    from dropsim.params import MapParams, Material, SurfaceParams, Water, choice_code
+    from dropsim.physics.pool import AIR, SURFACE
+    from dropsim.scene import Scene
+    from dropsim.webgpu.maps import MapPasses
+    from dropsim.webgpu.splat import GpuSplat
+
+    url, bodies = site
+    atlases, place = _two_bodies()
+    names = [write_web_body(a, bodies, f"two-{k}").name for k, a in enumerate(atlases)]
+    sc = Scene(capacity=2048, seed=1, params=SurfaceParams(coalescence=False), device="wgpu")
+    bs = [sc.add_body(a, transform=rigid(tuple(p["translate"]), tuple(p["rotate"])),
+                      material=Material(**p["material"])) for a, p in zip(atlases, place)]
+    drops, n_surf = [], 0
+    for k, (a, b) in enumerate(zip(atlases, bs)):
+        faces, uv, mass = _droplets(a, 300, 5 + k)
+        sc.add_droplets_on_faces(b, faces, uv, mass)
+        drops += [{"uv": [float(x), float(y)], "mass": float(m), "face": int(f), "body": k}
+                  for f, (x, y), m in zip(faces, uv, mass)]
+        n_surf += len(faces)
+    rng = np.random.default_rng(12)
+    na = 500
+    x = np.stack([rng.uniform(-0.25, 0.37, na), rng.uniform(0.2, 0.26, na),
+                  rng.uniform(-0.1, 0.1, na)], 1)
+    v = np.stack([rng.normal(0, 0.2, na), rng.uniform(-4, -2, na), rng.normal(0, 0.2, na)], 1)
+    m = rng.uniform(1e-7, 3e-5, na)
+    sc.add_air_droplets(x, v, m)
+    air = [{"position": list(map(float, a)), "velocity": list(map(float, b)), "mass": float(c)}
+           for a, b, c in zip(x, v, m)]
+    # each body's maps before the steps, as the Python WebGPU engine splats them
+    want_maps = []
+    for k, (a, b) in enumerate(zip(atlases, bs)):
+        mat = Material(**place[k]["material"])
+        gs = GpuSplat(a, b.face_offset, drop_shape(mat, Water(), SurfaceParams(), MapParams()),
+                      choice_code(MapParams, "profile", MapParams().profile), 2048)
+        passes = MapPasses(a, gutter_source(a), gradient_planes(gradient_frames(a)),
+                           MapParams(bridge=False))
+        H = passes.run_raw(gs.splat(sc.pool))[0]
+        src = gutter_source(a).reshape(-1)
+        g = np.flatnonzero(src >= 0)
+        H.reshape(-1)[g] = H.reshape(-1)[src[g]]
+        want_maps.append(H)
+    r = page.evaluate("""async ([urls, place, drops, air]) => {""" + _READ_TEXTURE + """
+        const bodies = [];
+        for (const u of urls) bodies.push(await D.loadBody(u));
+        const bad = [];
+        for (const f of [
+            () => D.createSimulation([bodies[0], bodies[0]], {}),
+            () => D.createSimulation(bodies, { bodies: [{}] }),
+            () => D.createSimulation(bodies, { bodies: [{}, { spin: [0, 1, 0] }] })]) {
+          try { await f(); bad.push(null); } catch (e) { bad.push(e.message); }
+        }
+        const sim = await D.createSimulation(bodies, { capacity: 2048, dt: 1 / 240, bodies: place,
+          surface: { coalescence: false, trail_subdivision: 0 }, maps: { bridge: false } });
+        for (const f of [() => sim.addDroplets([{ uv: [0.5, 0.5], mass: 1e-6, body: 2 }]),
+                         () => sim.addSource({ body: "nobody", uv: [0.5, 0.5] }),
+                         () => sim.readMaps(5)]) {
+          try { await f(); bad.push(null); } catch (e) { bad.push(e.message); }
+        }
+        sim.addDroplets(drops);
+        sim.addAirDroplets(air);
+        sim.flush();
+        const maps = [await sim.readMaps(0), await sim.readMaps(1)];
+        const tex = sim.textures(1);
+        for (let k = 0; k < 12; k++) sim.step();
+        sim.paint();
+        const d = await sim.readDroplets();
+        return { bad, d, b: await sim.massBudget(), H: maps.map((x) => Array.from(x.height)),
+          same: sim.textures(0).drops === tex.drops && sim.textures(0).normal !== tex.normal,
+          drops: await readTexture(sim.device, tex.drops, 16),
+          frames: [sim.frame(sim.time, 0), sim.frame(sim.time, 1)],
+          offsets: sim.parts.map((q) => q.faceOffset), name: sim.part(1).name };
+    }""", [[f"/body/{x}" for x in names], place, drops, air])
+    bad = r["bad"]
+    assert "two bodies are named 'two-0'" in bad[0]
+    assert "bodies=" in bad[1] and "give a list of 2 tables" in bad[1]
+    assert "bodies[1]: unknown key 'spin'" in bad[2] and "angular_velocity" in bad[2]
+    assert "droplet 0 body=2" in bad[3] and "0 to 1" in bad[3] and "'two-1'" in bad[3]
+    assert "SurfaceSource.body='nobody'" in bad[4]
+    assert "readMaps body=5" in bad[5]
+    assert r["offsets"] == [0, len(atlases[0].faces)] and r["name"] == "two-1"
+    for k in range(2):
+        Hw = np.array(r["H"][k], np.float32).reshape(want_maps[k].shape)
+        assert want_maps[k].max() > 1e-4
+        dh = np.abs(Hw - want_maps[k]) / want_maps[k].max()
+        assert np.quantile(dh, 0.999) <= 1e-5, (k, np.sort(dh.reshape(-1))[-5:])
+    for _ in range(12):
+        sc.step(1 / 240)
+    n = n_surf + na
+    d = r["d"]
+    ph, web = sc.pool.phase.numpy()[:n], np.array(d["phase"])[:n]
+    assert (ph == web).mean() >= 0.98
+    on = (ph == SURFACE) & (web == SURFACE)
+    face_py, face_web = sc.pool.face.numpy()[:n], np.array(d["face"])[:n]
+    F0 = len(atlases[0].faces)
+    assert (face_web[on] == face_py[on]).mean() >= 0.98
+    landed = on & (np.arange(n) >= n_surf)
+    assert (face_py[landed] < F0).sum() > 20 and (face_py[landed] >= F0).sum() > 20, \
+        "drops land on both bodies"
+    dist = np.linalg.norm(np.array(d["position"])[:n][on] - sc.pool.position.numpy()[:n][on],
+                          axis=1)
+    assert np.quantile(dist, 0.98) <= 1e-5, np.sort(dist)[-5:]
+    both_air = (ph == AIR) & (web == AIR)
+    assert both_air.sum() > 10
+    bud, mb = r["b"], sc.mass_budget()
+    assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"]
+    assert abs(bud["landed"] - sc.counts()["attached_total"]) <= 0.02 * na
+    np.testing.assert_allclose(bud["lost"], mb["lost"], rtol=0.05, atol=1e-9)
+    # the drops texture: each surface droplet through its own body's frame, its own cap
+    assert r["same"]
+    dt = np.frombuffer(bytes(r["drops"]), np.float32).reshape(-1, 4)
+    nn = d["n"]
+    pos, mass = np.array(d["position"]), np.array(d["mass"])
+    phase, face = np.array(d["phase"]), np.array(d["face"])
+    world = pos.copy()
+    rad = np.where(phase == AIR, np.cbrt(3 * mass / (4 * np.pi * 1000.0)), 0.0)
+    for k in range(2):
+        sel = (phase == SURFACE) & ((face >= F0) == (k == 1))
+        assert sel.sum() > 50
+        Rf = np.asarray(r["frames"][k]["R"]).reshape(3, 3)
+        world[sel] = pos[sel] @ Rf.T + np.asarray(r["frames"][k]["origin"])
+        th = np.radians(place[k]["material"].get("contact_angle", 90.0))
+        cap = np.pi * (2 - 3 * np.cos(th) + np.cos(th) ** 3) / 3
+        rad[sel] = -np.cbrt(mass[sel] / 1000.0 / cap) * np.sin(th)
+    np.testing.assert_allclose(dt[:nn, :3], world, rtol=0, atol=2e-6)
+    np.testing.assert_allclose(dt[:nn, 3], rad, rtol=1e-5, atol=1e-9)
+    assert not page.errors, page.errors
+
+
 @browser_only
 @pytest.mark.slow
 def test_a_full_pool_refuses_drops_and_the_budget_still_balances(page, site):
@@ -832,8 +1037,9 @@ def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, sit
             for (let k = 0; k < 5; k++) s.step(1e-3);
             const d = await s.readDroplets();
             const k = d.id.indexOf(Math.max(...d.id));
-            return {flowR: s._flow && s._flow.R, heatR: s._heat && s._heat.R,
-                    rate: s._heat && s._heat.rate, v: d.velocity[k],
+            const b = s.part(0);
+            return {flowR: b._flow && b._flow.R, heatR: b._heat && b._heat.R,
+                    rate: b._heat && b._heat.rate, v: d.velocity[k],
                     errors: dropsimClient.errors, wipers: s.wipers.length,
                     notes: document.getElementById("notes").textContent,
                     blades: [0, 10.3, 10.8, 11.9].map((t) => s.wiperBlades(t)[0]),

@@ -683,21 +683,23 @@ function floorDiv(a, b) {
  * point, or at the surface point nearest an object-space point, between start and stop. */
 class Source {
   constructor(given, sim) {
-    const p = this.p = makeParams("source", emitterTable(given, "source", "SurfaceSource", sim));
+    const [table, part] = emitterTable(given, "source", "SurfaceSource", sim);
+    const p = this.p = makeParams("source", table);
+    this.body = part.index;
     if ((p.uv === null) === (p.point === null)) {
       throw new DropsimError("SurfaceSource: give exactly one of uv or point");
     }
     if (p.uv !== null) {
-      this.face = sim.locate(p.uv);
+      this.face = part.locate(p.uv);
       if (this.face < 0) {
         throw new DropsimError(`SurfaceSource.uv=${short(p.uv)}: not on the surface of body ` +
-          `${repr(sim.body.name)} (uv points must fall inside the atlas's triangles)`);
+          `${repr(part.name)} (uv points must fall inside the atlas's triangles)`);
       }
       this.uv = p.uv.slice();
     } else {                       // (the nearest surface point, its uv from its weights)
-      const [f, w] = sim._nearest(p.point);
+      const [f, w] = part.nearest(p.point);
       this.face = f;
-      this.uv = faceUv(sim._corners, f, w);
+      this.uv = faceUv(part._corners, f, w);
     }
     this.acc = 0;
     this.emitted = 0;
@@ -707,7 +709,8 @@ class Source {
   /** The droplets of the step from ``t`` to ``t + dt``: [{face, uv, mass}]. */
   emit(t, dt) {
     const n = released(this, t, dt);
-    return Array.from({ length: n }, () => ({ face: this.face, uv: this.uv, mass: this.p.droplet_mass }));
+    return Array.from({ length: n }, () => ({ face: this.face, uv: this.uv, mass: this.p.droplet_mass,
+      body: this.body }));
   }
 }
 
@@ -726,7 +729,8 @@ function released(e, t, dt) {
   return n;
 }
 
-/** An emitter's table without its type and body (the page's one body: 0 or its name). */
+/** [an emitter's table without its type and body, the part of its body (its index or name;
+ * default the first)]. */
 function emitterTable(given, type, cls, sim) {
   if (given === null || typeof given !== "object" || Array.isArray(given)) {
     throw new DropsimError(`${cls}: must be a table of values, not ${short(given)}`);
@@ -736,21 +740,19 @@ function emitterTable(given, type, cls, sim) {
     if (g.type !== type) throw new DropsimError(`${cls}: type=${repr(g.type)}: this takes type "${type}"`);
     delete g.type;
   }
+  let part = sim.parts[0];
   if ("body" in g) {
-    if (g.body !== 0 && g.body !== sim.body.name) {
-      throw new DropsimError(`${cls}.body=${repr(g.body)}: the page has one body, 0 or ` +
-        `${repr(sim.body.name)}`);
-    }
+    part = sim.part(g.body, `${cls}.body`);
     delete g.body;
   }
-  return g;
+  return [g, part];
 }
 
 /** Air droplets released once, in the step that reaches ``time`` (the scene file's type =
  * "drops", the Python engine's Drops): world positions, one velocity and one mass for all. */
 class DropsEmitter {
   constructor(given, sim) {
-    this.p = makeParams("drops", emitterTable(given, "drops", "Drops", sim));
+    this.p = makeParams("drops", emitterTable(given, "drops", "Drops", sim)[0]);
     this.air = true;                 // (its drops go to the air, the others' to the surface)
     this.done = false;
     this.emitted = 0;
@@ -775,8 +777,10 @@ class DropsEmitter {
  * generator (the same law as Python's, not the same numbers). */
 class CondensationEmitter {
   constructor(given, sim, index) {
-    this.p = makeParams("condensation", emitterTable(given, "condensation", "Condensation", sim));
+    const [table, part] = emitterTable(given, "condensation", "Condensation", sim);
+    this.p = makeParams("condensation", table);
     this.sim = sim;
+    this.part = part;
     this.rnd = mulberry32(sim.seed * 104729 + index + 17);
     this.done = false;
     this.emitted = 0;
@@ -787,9 +791,9 @@ class CondensationEmitter {
   emit() {
     if (this.done) return [];
     this.done = true;
-    const sim = this.sim, p = this.p, c = sim._corners, rnd = this.rnd;
-    if (!sim._areaCdf) sim._areaCdf = areaSums(c, Array.from({ length: sim.body.faces }, (_, f) => f));
-    const cdf = sim._areaCdf;
+    const sim = this.sim, part = this.part, p = this.p, c = part._corners, rnd = this.rnd;
+    if (!part._areaCdf) part._areaCdf = areaSums(c, Array.from({ length: part.faces }, (_, f) => f));
+    const cdf = part._areaCdf;
     const normal = () => {                // (Box-Muller)
       const u = 1 - rnd(), v = rnd();
       return Math.sqrt(-2 * Math.log(u)) * Math.cos(2 * Math.PI * v);
@@ -800,7 +804,7 @@ class CondensationEmitter {
       const uv = faceUv(c, f, w);
       const D = p.median_diameter * Math.exp(Math.log(p.sigma) * normal());
       const mass = (sim.water.density * Math.PI * D ** 3) / 6;
-      out.push({ face: f, uv, mass });
+      out.push({ face: f, uv, mass, body: part.index });
       this.emittedMass += mass;
     }
     this.emitted = out.length;
@@ -815,8 +819,10 @@ class CondensationEmitter {
  * not the same places); the count a step is Python's to the bit (as a Source's). */
 class SweatEmitter {
   constructor(given, sim, index) {
-    const p = this.p = makeParams("sweat", emitterTable(given, "sweat", "Sweat", sim));
-    const c = sim._corners, F = sim.body.faces;
+    const [table, part] = emitterTable(given, "sweat", "Sweat", sim);
+    const p = this.p = makeParams("sweat", table);
+    const c = part._corners, F = part.faces;
+    this.body = part.index;
     const vtx = (f, k) => faceVertex(c, f, k);
     const dist = (x) => Math.hypot(x[0] - p.point[0], x[1] - p.point[1], x[2] - p.point[2]);
     const near = [];
@@ -827,7 +833,7 @@ class SweatEmitter {
       if (d <= p.radius) near.push(f);
     }
     if (!near.length) {
-      throw new DropsimError(`Sweat: no surface of body ${repr(sim.body.name)} within radius=` +
+      throw new DropsimError(`Sweat: no surface of body ${repr(part.name)} within radius=` +
         `${fmtG(p.radius)} m of point=${short(p.point)} (the nearest is ${fmtG(nearest)} m away); ` +
         "move the point onto the body (object space, m) or widen the radius");
     }
@@ -845,7 +851,7 @@ class SweatEmitter {
     }
     if (this.face.length < p.pores) {
       throw new DropsimError(`Sweat: could not place ${p.pores} pores within radius=` +
-        `${fmtG(p.radius)} m of point=${short(p.point)} on body ${repr(sim.body.name)}; widen the radius`);
+        `${fmtG(p.radius)} m of point=${short(p.point)} on body ${repr(part.name)}; widen the radius`);
     }
     this.acc = 0;
     this.next = 0;
@@ -858,7 +864,7 @@ class SweatEmitter {
     const p = this.p, n = released(this, t, dt);
     const out = Array.from({ length: n }, (_, i) => {
       const k = (this.next + i) % p.pores;
-      return { face: this.face[k], uv: this.uv[k], mass: p.droplet_mass };
+      return { face: this.face[k], uv: this.uv[k], mass: p.droplet_mass, body: this.body };
     });
     this.next = (this.next + n) % p.pores;
     return out;
@@ -951,11 +957,192 @@ class Rain {
 
 // ------------------------------------------------------------------ the simulation
 
-/** Droplets on one body, stepped on a WebGPU device. Make one with :func:`createSimulation`. */
-export class Simulation {
-  constructor(device, body, programs, opts) {
-    this.device = device;
+/** The placement, motion and material keys of a body (createSimulation's, or an entry of its
+ * ``bodies``). */
+const BODY_KEYS = ["rotate", "translate", "angular_velocity", "tilt", "velocity", "keyframes",
+  "material"];
+
+/** One body of a simulation: its file, where its rows start in the simulation's tables, its
+ * placement, motion and material, and its heat, flow and maps. */
+class Part {
+  constructor(body, index, o, offsets) {
     this.body = body;
+    this.index = index;
+    this.name = body.name;
+    this.faces = body.faces;
+    Object.assign(this, offsets);   // faceOffset, heOffset, nodeOffset, triOffset
+    this._corners = body.tables.corners;
+    this._faces = body.tables.faces;
+    this._givenMaterial = { ...o.material };
+    this.material = makeParams("material", o.material);
+    this.rotate = checkVec("rotate", o.rotate, 3, 1e6);
+    this.tilt = checkVec("tilt", o.tilt, 2, 90);
+    this.translate = checkVec("translate", o.translate, 3, 1e6);
+    this.spin = checkVec("angular_velocity", o.angular_velocity, 3, 1e4);
+    [this.velocity, this.keyframes] = checkMotion(o);
+    this.serial = 1;
+    this._frameKey = null;
+    this._heat = null;
+    this._flow = null;
+  }
+
+  /** The frame at ``t`` (Simulation.frame). */
+  frame(t) {
+    const tilt = mul(eulerXYZ([0, 0, this.tilt[1]]), eulerXYZ([this.tilt[0], 0, 0]));
+    if (this.keyframes) {
+      const k = keyframeAt(this.keyframes, t);
+      return { R: mul(tilt, k.R), origin: k.origin };
+    }
+    const v = this.velocity || [0, 0, 0];
+    return { R: mul(rotvec(this.spin, t), mul(tilt, eulerXYZ(this.rotate))),
+      origin: this.translate.map((x, i) => x + v[i] * t) };
+  }
+
+  get moving() {
+    return Boolean(this.keyframes) || Boolean(this.velocity && this.velocity.some((x) => x !== 0))
+      || this.spin.some((x) => x !== 0);
+  }
+
+  /** The motion at ``t`` over a step ``dt`` (Simulation.motion). */
+  motion(t, dt) {
+    const f0 = this.frame(t);
+    const z = [0, 0, 0];
+    if (!this.moving) return { ...f0, velocity: z, acceleration: z, omega: z, alpha: z };
+    const fm = this.frame(t - dt), fp = this.frame(t + dt);
+    const velocity = [0, 1, 2].map((i) => (fp.origin[i] - fm.origin[i]) / (2 * dt));
+    const acceleration = [0, 1, 2].map((i) =>
+      (fp.origin[i] - 2 * f0.origin[i] + fm.origin[i]) / (dt * dt));
+    let omega = this.spin.slice(), alpha = z;
+    if (this.keyframes) {
+      const wm = rotationVector(mul(f0.R, transpose(fm.R))).map((x) => x / dt);
+      const wp = rotationVector(mul(fp.R, transpose(f0.R))).map((x) => x / dt);
+      omega = [0, 1, 2].map((i) => 0.5 * (wm[i] + wp[i]));
+      alpha = [0, 1, 2].map((i) => (wp[i] - wm[i]) / dt);
+    }
+    return { ...f0, velocity, acceleration, omega, alpha };
+  }
+
+  /** Lowest and highest world y now (a moving body: its place at t = 0 and the sphere about
+   * it, as the Python engine takes its bodies' reach; a spinning one's sphere). */
+  heightRange(time) {
+    const f = this.frame(this.moving && (this.keyframes || this.velocity) ? 0 : time);
+    const R = f.R, P = this.body.mesh.position, tr = f.origin;
+    let lo = Infinity, hi = -Infinity;
+    const n = P.length / 3;
+    const w = [];
+    for (let k = 0; k < n; k++) {
+      const p = [P[3 * k], P[3 * k + 1], P[3 * k + 2]];
+      const x = [0, 1, 2].map((i) => R[3 * i] * p[0] + R[3 * i + 1] * p[1] + R[3 * i + 2] * p[2] + tr[i]);
+      w.push(x);
+      lo = Math.min(lo, x[1]);
+      hi = Math.max(hi, x[1]);
+    }
+    if (this.moving) {
+      const c = [0, 1, 2].map((i) => w.reduce((s, x) => s + x[i], 0) / n);
+      const r = Math.max(...w.map((x) => Math.hypot(x[0] - c[0], x[1] - c[1], x[2] - c[2])));
+      lo = Math.min(lo, c[1] - r);
+      hi = Math.max(hi, c[1] + r);
+    }
+    return [lo, hi];
+  }
+
+  /** The face (of this body, its own index) whose atlas triangle holds ``uv``, or -1. */
+  locate(uv) {
+    const c = this._corners;
+    let best = -1, score = -Infinity;
+    for (let f = 0; f < this.faces; f++) {
+      const l = faceBary(c, f, uv);
+      if (!l) continue;
+      const m = Math.min(...l);
+      if (m > score) [best, score] = [f, m];
+    }
+    return score >= -1e-6 ? best : -1;
+  }
+
+  /** The face (its own index) nearest a point (object space) and the point's weights in it. */
+  nearest(x) {
+    const P = this._corners;
+    let best = Infinity, bf = 0, bq = null;
+    for (let f = 0; f < this.faces; f++) {
+      const v = [0, 1, 2].map((k) => faceVertex(P, f, k));
+      const q = closestOnTriangle(x, v[0], v[1], v[2]);
+      const d = Math.hypot(q[0] - x[0], q[1] - x[1], q[2] - x[2]);
+      if (d < best) { best = d; bf = f; bq = q; }
+    }
+    const v = [0, 1, 2].map((k) => faceVertex(P, bf, k));
+    const e1 = v[1].map((c, i) => c - v[0][i]), e2 = v[2].map((c, i) => c - v[0][i]);
+    const d = bq.map((c, i) => c - v[0][i]);
+    const a11 = dot3(e1, e1), a12 = dot3(e1, e2), a22 = dot3(e2, e2);
+    const b1 = dot3(d, e1), b2 = dot3(d, e2), det = a11 * a22 - a12 * a12;
+    const l1 = det > 0 ? (a22 * b1 - a12 * b2) / det : 0, l2 = det > 0 ? (a11 * b2 - a12 * b1) / det : 0;
+    return [bf, [1 - l1 - l2, l1, l2]];
+  }
+
+  /** The normal of the face nearest a point (object space), as Wiper's default axis. */
+  normalNearest(x) {
+    const F = this._faces, [f] = this.nearest(x);
+    return [F[36 * f], F[36 * f + 1], F[36 * f + 2]];
+  }
+}
+
+/** The bodies' tables as one (surface.wgsl's and air.wgsl's): each body's rows after the
+ * last's, its faces' body, neighbours and border half-edges and its half-edges' faces and
+ * twins moved by where its rows start (as physics/model.py's build_model lays several
+ * bodies out); returns [tables, offsets]. */
+function joinTables(bodies) {
+  // (a body without border half-edges has one row of zeros, which no face names: left out)
+  const rows = bodies.map((b) => {
+    const fi = new Int32Array(b.tables.faces.buffer, b.tables.faces.byteOffset, 36 * b.faces);
+    let most = -1;
+    for (let f = 0; f < b.faces; f++) for (let c = 0; c < 3; c++) most = Math.max(most, fi[36 * f + 28 + 3 * c]);
+    return { corners: b.tables.corners.length, faces: b.tables.faces.length, hes: 20 * (most + 1),
+      bvh_nodes: b.tables.bvh_nodes.length, bvh_tris: b.tables.bvh_tris.length };
+  });
+  const offsets = [];
+  let F = 0, H = 0, N = 0, T = 0;
+  bodies.forEach((b, k) => {
+    offsets.push({ faceOffset: F, heOffset: H, nodeOffset: N, triOffset: T });
+    F += b.faces;
+    H += rows[k].hes / 20;
+    N += rows[k].bvh_nodes / 8;
+    T += rows[k].bvh_tris / 12;
+  });
+  const cat = (key) => {
+    const n = rows.reduce((s, r) => s + r[key], 0);
+    const out = new Float32Array(Math.max(n, key === "hes" ? 20 : 0));
+    let at = 0;
+    bodies.forEach((b, k) => {
+      out.set(b.tables[key].subarray(0, rows[k][key]), at);
+      at += rows[k][key];
+    });
+    return out;
+  };
+  const out = { corners: cat("corners"), faces: cat("faces"), hes: cat("hes"),
+    bvh_nodes: cat("bvh_nodes"), bvh_tris: cat("bvh_tris") };
+  const fi = new Int32Array(out.faces.buffer), hi = new Int32Array(out.hes.buffer);
+  const move = (x, by) => (x >= 0 ? x + by : x);
+  bodies.forEach((b, k) => {
+    const { faceOffset: fo, heOffset: ho } = offsets[k];
+    for (let f = fo; f < fo + b.faces; f++) {
+      fi[36 * f + 25] = k;
+      for (let c = 0; c < 3; c++) {
+        fi[36 * f + 26 + 3 * c] = move(fi[36 * f + 26 + 3 * c], fo);
+        fi[36 * f + 28 + 3 * c] = move(fi[36 * f + 28 + 3 * c], ho);
+      }
+    }
+    for (let h = ho; h < ho + rows[k].hes / 20; h++) {
+      hi[20 * h] += fo;
+      hi[20 * h + 2] = move(hi[20 * h + 2], ho);
+    }
+  });
+  return [out, offsets];
+}
+
+/** Droplets on one body or more, stepped on a WebGPU device. Make one with
+ * :func:`createSimulation`. */
+export class Simulation {
+  constructor(device, bodies, programs, opts) {
+    this.device = device;
     this.programs = programs;
     this.capacity = opts.capacity;
     this.dt = opts.dt;
@@ -965,28 +1152,29 @@ export class Simulation {
     this.nextId = 0;
     this.time = 0;
     this.steps = 0;
-    this.serial = 1;
     this.added = 0;              // kg put in, float64 here
     this.accumulator = 0;
     this.pending = [];           // new drops (24-word slots) not yet in the pool
-    this._given = { water: { ...opts.water }, material: { ...opts.material },
-      surface: { ...opts.surface }, environment: { ...opts.environment } };
+    this._given = { water: { ...opts.water }, surface: { ...opts.surface },
+      environment: { ...opts.environment } };
     this.water = makeParams("water", opts.water);
-    this.material = makeParams("material", opts.material);
     this.surface = makeParams("surface", opts.surface);
     this.environment = makeParams("environment", opts.environment);
     this.maps = makeParams("maps", opts.maps);
-    this.rotate = checkVec("rotate", opts.rotate, 3, 1e6);
-    this.tilt = checkVec("tilt", opts.tilt, 2, 90);
-    this.translate = checkVec("translate", opts.translate, 3, 1e6);
-    this.spin = checkVec("angular_velocity", opts.angular_velocity, 3, 1e4);
-    [this.velocity, this.keyframes] = checkMotion(opts);
-    this._frameKey = null;
+    const [t, offsets] = joinTables(bodies);
+    /** The bodies, in the order given: each one's file (loadBody's), index and name, and
+     * where its faces start in the pool's face numbers (faceOffset). */
+    this.parts = bodies.map((b, k) => new Part(b, k, opts.bodies[k], offsets[k]));
+    const names = this.parts.map((q) => q.name);
+    const twice = names.find((x, k) => names.indexOf(x) !== k);
+    if (twice !== undefined) {
+      throw new DropsimError(`two bodies are named ${repr(twice)}: give each body file its own ` +
+        "name (dropsim export-web NAME), so that emitters and wipers can name their body");
+    }
+    this._killKey = null;
     this.rains = [];
     this.sources = [];
     this.emitters = [];             // (drops, condensation)
-    this._heat = null;              // (setHeat, setFlow: surface.wgsl's heat buffer)
-    this._flow = null;
     this._texturesDirty = false;
     const U = GPUBufferUsage;
     const buf = (data, usage) => {
@@ -996,17 +1184,17 @@ export class Simulation {
     };
     const storage = (bytes, extra = 0) => device.createBuffer({ size: Math.max(16, bytes),
       usage: U.STORAGE | U.COPY_DST | U.COPY_SRC | extra });
-    const t = body.tables;
-    const C = this.capacity;
+    const C = this.capacity, NB = this.parts.length;
+    this._tables = t;
     this.buffers = {
       corners: buf(t.corners, U.STORAGE), faces: buf(t.faces, U.STORAGE), hes: buf(t.hes, U.STORAGE),
       nodes: buf(t.bvh_nodes, U.STORAGE), tris: buf(t.bvh_tris, U.STORAGE),
-      bodies: storage(BODY_WORDS * 4), airBodies: storage(AIR_BODY_WORDS * 4),
+      bodies: storage(NB * BODY_WORDS * 4), airBodies: storage(NB * AIR_BODY_WORDS * 4),
       slots: storage(C * SLOT_WORDS * 4), outs: storage(C * OUT_WORDS * 4),
       ledger: storage(C * LEDGER_WORDS * 4), free: storage(C * 4), counters: storage(32),
       drops: storage(C * 12 * 4), hits: storage(C * 8 * 4),
       motion: storage(32),           // (surface.wgsl's deforming-body motion: none here)
-      heat: storage(16),             // (surface.wgsl's heated zones: none here)
+      heat: storage(NB * 5 * 4),     // (surface.wgsl's heated zones: none yet)
       wipeOuts: storage(C * 16),     // (wipe.wgsl's events)
       wipers: storage(16),           // (wipe.wgsl's blades: addWiper)
       uWipe: device.createBuffer({ size: 32, usage: U.UNIFORM | U.COPY_DST }),
@@ -1016,14 +1204,50 @@ export class Simulation {
       n: device.createBuffer({ size: 16, usage: U.UNIFORM | U.COPY_DST }),
       emit: device.createBuffer({ size: 16, usage: U.UNIFORM | U.COPY_DST }),
     };
-    this._corners = t.corners;
-    this._faces = t.faces;
     this.wipers = [];
     for (const r of opts.rain) this.addRain(r);
   }
 
-  /** A wiper (the scene file's [[wipers]] keys, Scene.add_wiper; the page's one body): a
-   * blade on an arm turning about ``pivot`` (object space) that pushes the drops it meets
+  /** The first body's file (loadBody's): the body of a simulation of one. */
+  get body() {
+    return this.parts[0].body;
+  }
+
+  /** The bodies' files, in the order given. */
+  get bodies() {
+    return this.parts.map((q) => q.body);
+  }
+
+  /** The body ``which`` (its index or its file's name) as a part; ``what`` names the asker in
+   * the message of a wrong one. */
+  part(which = 0, what = "body") {
+    if (Number.isInteger(which) && which >= 0 && which < this.parts.length) return this.parts[which];
+    if (typeof which === "string") {
+      const q = this.parts.find((x) => x.name === which);
+      if (q) return q;
+    }
+    const n = this.parts.length;
+    throw new DropsimError(`${what}=${short(which)}: the simulation's bod${n > 1 ? "ies are" : "y is"} ` +
+      `${n > 1 ? `0 to ${n - 1}` : "0"} or by name ${this.parts.map((q) => repr(q.name)).join(", ")}`);
+  }
+
+  /** The material of body ``which`` (default the first). */
+  materialOf(which = 0) {
+    return this.part(which).material;
+  }
+
+  /** The first body's material (the material of a simulation of one). */
+  get material() {
+    return this.parts[0].material;
+  }
+
+  /** Whether any body moves. */
+  get moving() {
+    return this.parts.some((q) => q.moving);
+  }
+
+  /** A wiper (the scene file's [[wipers]] keys, Scene.add_wiper; ``body``: its index or
+   * name, default the first): a blade on an arm turning about ``pivot`` (object space) that pushes the drops it meets
    * ahead of it, leaves a film and sheds drops pushed over an edge (wipe.wgsl, as the Python
    * engines do). A wrong value throws with the Python engine's words. Returns its index. */
   addWiper(given = {}) {
@@ -1031,10 +1255,7 @@ export class Simulation {
       throw new DropsimError(`Wiper: must be a table of values, not ${short(given)}`);
     }
     const { body, ...rest } = given;
-    if (body !== undefined && body !== 0 && body !== this.body.name) {
-      throw new DropsimError(`Wiper.body=${short(body)}: the page has one body, ` +
-        `${repr(this.body.name)} (0)`);
-    }
+    const part = body === undefined ? this.parts[0] : this.part(body, "Wiper.body");
     const w = makeParams("wiper", rest);
     if (w.sweep === 0) throw new DropsimError("Wiper.sweep=0: must not be 0 (a blade that never moves)");
     if (w.blade > 2 * w.arm) {
@@ -1048,7 +1269,7 @@ export class Simulation {
     const len = (v) => Math.hypot(v[0], v[1], v[2]);
     if (!(len(w.rest) > 0)) throw new DropsimError("Wiper.rest=(0, 0, 0): must be a direction");
     if (w.axis !== null && !(len(w.axis) > 0)) throw new DropsimError("Wiper.axis=(0, 0, 0): must be a direction");
-    let a = w.axis !== null ? w.axis : this._normalNearest(w.pivot);
+    let a = w.axis !== null ? w.axis : part.normalNearest(w.pivot);
     a = a.map((x) => x / len(a));
     const ra = dot3(w.rest, a);
     let e1 = w.rest.map((x, k) => x - ra * a[k]);
@@ -1059,7 +1280,7 @@ export class Simulation {
     e1 = e1.map((x) => x / len(e1));
     const e2 = cross3(a, e1);
     const lo = w.arm - 0.5 * w.blade, hi = w.arm + 0.5 * w.blade;
-    const P = this._corners;
+    const P = part._corners;
     let near = Infinity, meets = false;
     for (let c = 0; c < P.length / 8; c++) {
       const r = [0, 1, 2].map((k) => P[8 * c + k] - w.pivot[k]);
@@ -1069,34 +1290,15 @@ export class Simulation {
     }
     if (!meets) {
       throw new DropsimError(`Wiper: its blade (radii ${fmtG(lo)} to ${fmtG(hi)} m from the ` +
-        `pivot ${short(w.pivot)}) never meets the body ${repr(this.body.name)} (its surface is ` +
+        `pivot ${short(w.pivot)}) never meets the body ${repr(part.name)} (its surface is ` +
         `${fmtG(near)} m from the pivot at the nearest); pivot, arm and blade are in the body's ` +
         "object space, in metres");
     }
-    this.wipers.push({ w, axis: a, e1, e2 });
+    this.wipers.push({ w, axis: a, e1, e2, part });
     if (this.buffers.wipers) this.buffers.wipers.destroy();
     this.buffers.wipers = this.device.createBuffer({ size: this.wipers.length * 128,
       usage: GPUBufferUsage.STORAGE | GPUBufferUsage.COPY_DST });
     return this.wipers.length - 1;
-  }
-
-  /** The face nearest a point (object space) and the point's barycentric weights in it. */
-  _nearest(x) {
-    const P = this._corners;
-    let best = Infinity, bf = 0, bq = null;
-    for (let f = 0; f < P.length / 24; f++) {
-      const v = [0, 1, 2].map((k) => faceVertex(P, f, k));
-      const q = closestOnTriangle(x, v[0], v[1], v[2]);
-      const d = Math.hypot(q[0] - x[0], q[1] - x[1], q[2] - x[2]);
-      if (d < best) { best = d; bf = f; bq = q; }
-    }
-    const v = [0, 1, 2].map((k) => faceVertex(P, bf, k));
-    const e1 = v[1].map((c, i) => c - v[0][i]), e2 = v[2].map((c, i) => c - v[0][i]);
-    const d = bq.map((c, i) => c - v[0][i]);
-    const a11 = dot3(e1, e1), a12 = dot3(e1, e2), a22 = dot3(e2, e2);
-    const b1 = dot3(d, e1), b2 = dot3(d, e2), det = a11 * a22 - a12 * a12;
-    const l1 = det > 0 ? (a22 * b1 - a12 * b2) / det : 0, l2 = det > 0 ? (a11 * b2 - a12 * b1) / det : 0;
-    return [bf, [1 - l1 - l2, l1, l2]];
   }
 
   /** A source of droplets on the body (the scene file's [[emitters]] with type = "source":
@@ -1148,20 +1350,14 @@ export class Simulation {
       '"condensation", "sweat"');
   }
 
-  /** The normal of the face nearest a point (object space), as Wiper's default axis. */
-  _normalNearest(x) {
-    const F = this._faces, [f] = this._nearest(x);
-    return [F[36 * f], F[36 * f + 1], F[36 * f + 2]];
-  }
-
   /** wipe.wgsl's table for the step from the time now (wipers.py's WipeStage.motion);
    * false when no blade moves. */
   _wipeTable(dt) {
     const T = new Float32Array(32 * this.wipers.length), Ti = new Int32Array(T.buffer);
     let moving = false;
-    this.wipers.forEach(({ w, axis, e1, e2 }, k) => {
+    this.wipers.forEach(({ w, axis, e1, e2, part }, k) => {
       const o = 32 * k, p0 = wiperAngle(w, this.time), p1 = wiperAngle(w, this.time + dt);
-      Ti[o] = 0;
+      Ti[o] = part.index;
       T.set(w.pivot, o + 1); T.set(axis, o + 4); T.set(e1, o + 7); T.set(e2, o + 10);
       T[o + 13] = w.arm - 0.5 * w.blade; T[o + 14] = w.arm + 0.5 * w.blade; T[o + 15] = w.film;
       T[o + 16] = p0; T[o + 17] = p1; T[o + 27] = dt;
@@ -1175,26 +1371,29 @@ export class Simulation {
     return moving ? T : false;
   }
 
-  /** The wipers' blades at time ``t`` (default now), in the body's frame (m): for each
+  /** The wipers' blades at time ``t`` (default now), each in its body's frame (m): for each
    * wiper {inner, outer} (the blade's ends, at arm -+ blade / 2 from the pivot along the
-   * arm), {axis} (the pivot's axis) and {angle} (rad from rest), as the steps sweep them. */
+   * arm), {axis} (the pivot's axis), {angle} (rad from rest), as the steps sweep them, and
+   * {body} (its body's index). */
   wiperBlades(t = this.time) {
-    return this.wipers.map(({ w, axis, e1, e2 }) => {
+    return this.wipers.map(({ w, axis, e1, e2, part }) => {
       const phi = wiperAngle(w, t), c = Math.cos(phi), sn = Math.sin(phi);
       const d = e1.map((x, j) => c * x + sn * e2[j]);
       const at = (r) => w.pivot.map((x, j) => x + r * d[j]);
       return { inner: at(w.arm - 0.5 * w.blade), outer: at(w.arm + 0.5 * w.blade),
-        axis: [...axis], angle: phi };
+        axis: [...axis], angle: phi, body: part.index };
     });
   }
 
   /** A heated zone (Scene.set_heat): ``image`` R rows of R numbers in [0, 1] over the
    * body's atlas, rows by v (row 0 at v = 0), adds ``rate`` x image kg/(m s) to the
-   * evaporation there (dm/dt = -k a); null removes it. While heated no droplet sleeps. A
-   * wrong image or rate throws with the reason and changes nothing. */
-  setHeat(image, rate) {
+   * evaporation there (dm/dt = -k a); null removes it; ``body``: its index or name (default
+   * the first). While heated no droplet sleeps. A wrong image or rate throws with the reason
+   * and changes nothing. */
+  setHeat(image, rate, body = 0) {
+    const part = this.part(body, "setHeat body");
     if (image === null || image === undefined) {
-      this._heat = null;
+      part._heat = null;
     } else {
       const rows = squareRows(image, 1, "heat image", "image of values in [0, 1]");
       const R = rows.length, data = new Float32Array(R * R);
@@ -1209,19 +1408,21 @@ export class Simulation {
         throw new DropsimError(`heat rate=${short(rate)}: must be a number in [0, 1] ` +
           "kg/(m s) (the evaporation added where the image is 1)");
       }
-      this._heat = { R, data, rate };
+      part._heat = { R, data, rate };
     }
     this._texturesDirty = true;
-    this.serial += 1;
+    part.serial += 1;
   }
 
   /** A flow texture (Scene.set_flow): ``flow`` R rows of R [x, y, z] over the body's atlas,
    * rows by v (row 0 at v = 0), the air over the surface per unit free-stream speed in the
    * body's frame, relative to its surface; the drops there meet that times the wind's speed
-   * relative to the body instead of the free stream. null removes it; a wrong one throws. */
-  setFlow(flow) {
+   * relative to the body instead of the free stream. null removes it; ``body``: its index or
+   * name (default the first); a wrong one throws. */
+  setFlow(flow, body = 0) {
+    const part = this.part(body, "setFlow body");
     if (flow === null || flow === undefined) {
-      this._flow = null;
+      part._flow = null;
     } else {
       const rows = squareRows(flow, 3, "flow texture", "array of the air's velocity over the " +
         "surface per unit free-stream speed (x, y, z in the body's frame)");
@@ -1237,29 +1438,45 @@ export class Simulation {
           "the air over a surface is at most a few times it (give it per unit free-stream " +
           "speed, |values| <= 10)");
       }
-      this._flow = { R, data };
+      part._flow = { R, data };
     }
     this._texturesDirty = true;
-    this.serial += 1;
+    part.serial += 1;
   }
 
-  /** surface.wgsl's heat buffer (webgpu/surface.py's heat_table, one body). */
+  /** Whether a body is heated (then no droplet sleeps, as in the Python engine). */
+  get _heated() {
+    return this.parts.some((q) => q._heat !== null);
+  }
+
+  /** surface.wgsl's heat buffer (webgpu/surface.py's heat_table): 5 words a body, then the
+   * textures. */
   _uploadTextures() {
-    const h = this._heat, f = this._flow;
-    const nh = h ? h.data.length : 0, nf = f ? f.data.length : 0;
-    const words = new Float32Array(Math.max(5 + nh + nf, 4));
+    const NB = this.parts.length;
+    let n = 5 * NB;
+    const at = this.parts.map((q) => {
+      const h = n;
+      n += q._heat ? q._heat.data.length : 0;
+      const f = n;
+      n += q._flow ? q._flow.data.length : 0;
+      return [h, f];
+    });
+    const words = new Float32Array(Math.max(n, 4));
     const wi = new Int32Array(words.buffer);
-    if (h) {
-      wi[0] = 5 + 1;
-      wi[1] = h.R;
-      words[2] = h.rate;
-      words.set(h.data, 5);
-    }
-    if (f) {
-      wi[3] = 5 + nh + 1;
-      wi[4] = f.R;
-      words.set(f.data, 5 + nh);
-    }
+    this.parts.forEach((q, b) => {
+      const h = q._heat, f = q._flow, [ho, fo] = at[b];
+      if (h) {
+        wi[5 * b] = ho + 1;
+        wi[5 * b + 1] = h.R;
+        words[5 * b + 2] = h.rate;
+        words.set(h.data, ho);
+      }
+      if (f) {
+        wi[5 * b + 3] = fo + 1;
+        wi[5 * b + 4] = f.R;
+        words.set(f.data, fo);
+      }
+    });
     const buf = this.device.createBuffer({ size: Math.max(16, words.byteLength),
       usage: GPUBufferUsage.STORAGE | GPUBufferUsage.COPY_DST });
     this.device.queue.writeBuffer(buf, 0, words);
@@ -1282,19 +1499,21 @@ export class Simulation {
   }
 
   /** Set one control or parameter: "tilt" [x, z] deg, "rotate" [x, y, z] deg,
-   * "angular_velocity" [x, y, z] rad/s, "dt" s, or "TABLE.KEY" of the scene file ("material.
-   * contact_angle", "environment.wind", "surface.evaporation", "water.viscosity"). A wrong
-   * value throws with the reason and changes nothing. */
-  set(key, value) {
-    if (key === "tilt") this.tilt = checkVec("tilt", value, 2, 90);
-    else if (key === "rotate") this.rotate = checkVec("rotate", value, 3, 1e6);
-    else if (key === "translate") this.translate = checkVec("translate", value, 3, 1e6);
+   * "translate" [x, y, z] m, "angular_velocity" [x, y, z] rad/s (of body ``body``: its index
+   * or name, default the first), "dt" s, or "TABLE.KEY" of the scene file ("material.
+   * contact_angle" (of body ``body``), "environment.wind", "surface.evaporation",
+   * "water.viscosity"). A wrong value throws with the reason and changes nothing. */
+  set(key, value, body = 0) {
+    const part = this.part(body, "set body");
+    if (key === "tilt") part.tilt = checkVec("tilt", value, 2, 90);
+    else if (key === "rotate") part.rotate = checkVec("rotate", value, 3, 1e6);
+    else if (key === "translate") part.translate = checkVec("translate", value, 3, 1e6);
     else if (key === "angular_velocity") {
       const w = checkVec("angular_velocity", value, 3, 1e4);
-      if (this.keyframes && w.some((x) => x !== 0)) {
+      if (part.keyframes && w.some((x) => x !== 0)) {
         throw new DropsimError("give keyframes or angular_velocity, not both");
       }
-      this.spin = w;
+      part.spin = w;
     }
     else if (key === "dt") this.dt = checkDt(value);
     else {
@@ -1304,95 +1523,76 @@ export class Simulation {
         throw new DropsimError(`unknown control ${repr(key)}: one of tilt, rotate, translate, ` +
           "angular_velocity, dt or TABLE.KEY with TABLE one of water, material, surface, environment");
       }
-      const given = { ...this._given[table], [key.slice(dot + 1)]: value };
+      const name = key.slice(dot + 1);
+      if (table === "material") {
+        const given = { ...part._givenMaterial, [name]: value };
+        part.material = makeParams("material", given);
+        part._givenMaterial = given;
+        part.serial += 1;
+        return;
+      }
+      const given = { ...this._given[table], [name]: value };
       const next = makeParams(table, given);
       this[table] = next;
       this._given[table] = given;
+      for (const q of this.parts) q.serial += 1;
+      return;
     }
-    this.serial += 1;            // wakes the sleeping droplets: their forces may have changed
+    part.serial += 1;            // wakes the sleeping droplets: their forces may have changed
   }
 
-  /** The body's rotation (world from object, row-major) at time ``t``: the spin, the tilt
-   * (about world x, then z), the scene's rotation (or its keyframes'). */
-  rotation(t = this.time) {
-    return this.frame(t).R;
+  /** The rotation (world from object, row-major) of body ``body`` (default the first) at
+   * time ``t``: the spin, the tilt (about world x, then z), the scene's rotation (or its
+   * keyframes'). */
+  rotation(t = this.time, body = 0) {
+    return this.part(body).frame(t).R;
   }
 
-  /** The body's frame at time ``t``: {R (world from object, row-major), origin (m)}: the
-   * keyframes' (linear in the origin, the short way in the rotation, held before the first
-   * key and after the last; geometry/transforms.py's Keyframes), or the spin about the
-   * origin at translate plus velocity t; the tilt (about world x, then z) after either. */
-  frame(t = this.time) {
-    const tilt = mul(eulerXYZ([0, 0, this.tilt[1]]), eulerXYZ([this.tilt[0], 0, 0]));
-    if (this.keyframes) {
-      const k = keyframeAt(this.keyframes, t);
-      return { R: mul(tilt, k.R), origin: k.origin };
-    }
-    const v = this.velocity || [0, 0, 0];
-    return { R: mul(rotvec(this.spin, t), mul(tilt, eulerXYZ(this.rotate))),
-      origin: this.translate.map((x, i) => x + v[i] * t) };
+  /** The frame of body ``body`` (its index or name; default the first) at time ``t``: {R
+   * (world from object, row-major), origin (m)}: the keyframes' (linear in the origin, the
+   * short way in the rotation, held before the first key and after the last;
+   * geometry/transforms.py's Keyframes), or the spin about the origin at translate plus
+   * velocity t; the tilt (about world x, then z) after either. */
+  frame(t = this.time, body = 0) {
+    return this.part(body).frame(t);
   }
 
-  /** Whether the body moves (a frame that changes with time). */
-  get moving() {
-    return Boolean(this.keyframes) || Boolean(this.velocity && this.velocity.some((x) => x !== 0))
-      || this.spin.some((x) => x !== 0);
+  /** The motion of body ``body`` (default the first) at ``t`` over a step ``dt``
+   * (world/BodyMotion.motion): {R, origin, velocity, acceleration, omega, alpha}, world
+   * axes; central differences over dt of the origin, and of the rotation for keyframes (a
+   * spin's own angular velocity otherwise). */
+  motion(t, dt, body = 0) {
+    return this.part(body).motion(t, dt);
   }
 
-  /** The body's motion at ``t`` over a step ``dt`` (world/BodyMotion.motion): {R, origin,
-   * velocity, acceleration, omega, alpha}, world axes; central differences over dt of the
-   * origin, and of the rotation for keyframes (a spin's own angular velocity otherwise). */
-  motion(t, dt) {
-    const f0 = this.frame(t);
-    const z = [0, 0, 0];
-    if (!this.moving) return { ...f0, velocity: z, acceleration: z, omega: z, alpha: z };
-    const fm = this.frame(t - dt), fp = this.frame(t + dt);
-    const velocity = [0, 1, 2].map((i) => (fp.origin[i] - fm.origin[i]) / (2 * dt));
-    const acceleration = [0, 1, 2].map((i) =>
-      (fp.origin[i] - 2 * f0.origin[i] + fm.origin[i]) / (dt * dt));
-    let omega = this.spin.slice(), alpha = z;
-    if (this.keyframes) {
-      const wm = rotationVector(mul(f0.R, transpose(fm.R))).map((x) => x / dt);
-      const wp = rotationVector(mul(fp.R, transpose(f0.R))).map((x) => x / dt);
-      omega = [0, 1, 2].map((i) => 0.5 * (wm[i] + wp[i]));
-      alpha = [0, 1, 2].map((i) => (wp[i] - wm[i]) / dt);
-    }
-    return { ...f0, velocity, acceleration, omega, alpha };
-  }
+  /** The first body's placement and motion (a simulation of one: set them with set()). */
+  get tilt() { return this.parts[0].tilt; }
+  get rotate() { return this.parts[0].rotate; }
+  get translate() { return this.parts[0].translate; }
+  get spin() { return this.parts[0].spin; }
+  get velocity() { return this.parts[0].velocity; }
+  get keyframes() { return this.parts[0].keyframes; }
 
-  /** Lowest and highest world y of the body now (a spinning one: its bounding sphere's). */
+  /** Lowest and highest world y of the bodies now (a moving one: its place at t = 0 and the
+   * sphere about it; a spinning one: its bounding sphere's). */
   heightRange() {
-    // (a moving body: its place at t = 0 and the sphere about it, as the Python engine takes
-    // its bodies' reach)
-    const f = this.frame(this.moving && (this.keyframes || this.velocity) ? 0 : this.time);
-    const R = f.R, P = this.body.mesh.position, tr = f.origin;
     let lo = Infinity, hi = -Infinity;
-    const n = P.length / 3;
-    const w = [];
-    for (let k = 0; k < n; k++) {
-      const p = [P[3 * k], P[3 * k + 1], P[3 * k + 2]];
-      const x = [0, 1, 2].map((i) => R[3 * i] * p[0] + R[3 * i + 1] * p[1] + R[3 * i + 2] * p[2] + tr[i]);
-      w.push(x);
-      lo = Math.min(lo, x[1]);
-      hi = Math.max(hi, x[1]);
-    }
-    if (this.moving) {
-      const c = [0, 1, 2].map((i) => w.reduce((s, x) => s + x[i], 0) / n);
-      const r = Math.max(...w.map((x) => Math.hypot(x[0] - c[0], x[1] - c[1], x[2] - c[2])));
-      lo = Math.min(lo, c[1] - r);
-      hi = Math.max(hi, c[1] + r);
+    for (const q of this.parts) {
+      const [a, b] = q.heightRange(this.time);
+      lo = Math.min(lo, a);
+      hi = Math.max(hi, b);
     }
     return [lo, hi];
   }
 
   /** World height below which air drops are lost (environment.kill_plane, or just below the
-   * body, as the Python engine chooses it). */
+   * lowest body, as the Python engine chooses it). */
   killHeight() {
     if (this.environment.kill_plane !== null) return this.environment.kill_plane;
-    // (made again only when the body's placement or motion changes, as the Python engine
+    // (made again only when a body's placement or motion changes, as the Python engine
     // keys it: not every step's walk over every vertex)
-    const key = JSON.stringify([this.rotate, this.tilt, this.translate, this.spin,
-      this.velocity, this.keyframes && this.keyframes.given]);
+    const key = JSON.stringify(this.parts.map((q) => [q.rotate, q.tilt, q.translate, q.spin,
+      q.velocity, q.keyframes && q.keyframes.given]));
     if (this._killKey !== key) {
       const [lo, hi] = this.heightRange();
       this._kill = lo - Math.max(0.01, 0.05 * (hi - lo));
@@ -1401,17 +1601,10 @@ export class Simulation {
     return this._kill;
   }
 
-  /** The face (of the body) whose atlas triangle holds ``uv``, or -1. */
-  locate(uv) {
-    const c = this._corners;
-    let best = -1, score = -Infinity;
-    for (let f = 0; f < this.body.faces; f++) {
-      const l = faceBary(c, f, uv);
-      if (!l) continue;
-      const m = Math.min(...l);
-      if (m > score) [best, score] = [f, m];
-    }
-    return score >= -1e-6 ? best : -1;
+  /** The face of body ``body`` (its own index; default the first body) whose atlas triangle
+   * holds ``uv``, or -1. */
+  locate(uv, body = 0) {
+    return this.part(body).locate(uv);
   }
 
   _queue(slot, mass) {
@@ -1423,30 +1616,32 @@ export class Simulation {
     return id;
   }
 
-  /** Put droplets on the body: ``drops`` a list of {uv: [u, v], mass (kg), face (optional: it
-   * is found from uv)}; they join the pool at the next step. Returns their ids. */
+  /** Put droplets on a body: ``drops`` a list of {uv: [u, v], mass (kg), body (optional: its
+   * index or name, default the first), face (optional, the body's own face index: it is found
+   * from uv), velocity (optional)}; they join the pool at the next step. Returns their ids. */
   addDroplets(drops) {
-    if (!Array.isArray(drops)) throw new DropsimError("addDroplets: give a list of {uv, mass} (face, velocity optional)");
-    const c = this._corners;
+    if (!Array.isArray(drops)) throw new DropsimError("addDroplets: give a list of {uv, mass} (body, face, velocity optional)");
     const made = drops.map((d, k) => {
       const uv = checkVec(`droplet ${k} uv`, d && d.uv, 2);
+      const part = d.body === undefined ? this.parts[0] : this.part(d.body, `droplet ${k} body`);
+      const c = part._corners;
       const m = d.mass;
       if (!isNumber(m) || !Number.isFinite(m) || !(m > 0)) {
         throw new DropsimError(`droplet ${k}: mass=${short(m)}: droplet mass must be positive and finite (kg)`);
       }
       const vel = d.velocity === undefined ? [0, 0, 0] :
         checkVec(`droplet ${k} velocity`, d.velocity, 3, 1e4);
-      const f = d.face === undefined ? this.locate(uv) : d.face;
-      if (!Number.isInteger(f) || f < 0 || f >= this.body.faces) {
+      const f = d.face === undefined ? part.locate(uv) : d.face;
+      if (!Number.isInteger(f) || f < 0 || f >= part.faces) {
         throw new DropsimError(`droplet ${k}: uv ${repr(uv)} is not on the surface of body ` +
-          `${repr(this.body.name)} (uv points must fall inside the atlas's triangles)`);
+          `${repr(part.name)} (uv points must fall inside the atlas's triangles)`);
       }
       const o = 24 * f;
       const [l0, l1, l2] = faceBary(c, f, uv) || [NaN, NaN, NaN];
       const s = new Float32Array(SLOT_WORDS);
       const si = new Int32Array(s.buffer);
       si[0] = PHASE.SURFACE;
-      si[1] = f;
+      si[1] = part.faceOffset + f;
       s[4] = uv[0];
       s[5] = uv[1];
       for (let j = 0; j < 3; j++) s[12 + j] = l0 * c[o + j] + l1 * c[o + 8 + j] + l2 * c[o + 16 + j];
@@ -1475,8 +1670,7 @@ export class Simulation {
   }
 
   _writeStep(n) {
-    const sp = stepParams(this.surface, this.water, this.environment, this.dt,
-      this._heat !== null);
+    const sp = stepParams(this.surface, this.water, this.environment, this.dt, this._heated);
     if (this._texturesDirty) this._uploadTextures();
     const words = new ArrayBuffer(112);
     const f = new Float32Array(words), i = new Int32Array(words), u = new Uint32Array(words);
@@ -1490,22 +1684,31 @@ export class Simulation {
     const env = this.environment;
     const gust = Math.sin((2 * Math.PI * this.time) / env.gust_period);
     const wind = env.wind.map((w, k) => w + env.gust[k] * gust);
-    const mo = this.motion(this.time, this.dt);
-    const R = mo.R;
-    // the drops ride with the body: gravity less its acceleration, the wind less its velocity
-    const g = env.gravity.map((x, i) => x - mo.acceleration[i]);
-    const air = wind.map((x, i) => x - mo.velocity[i]);
-    // (a frame that changed wakes the sleepers, as the Python engine's body-frame stage does)
-    const key = JSON.stringify([R, mo.origin, mo.velocity, g, air, mo.omega, mo.alpha]);
-    if (this._frameKey !== null && key !== this._frameKey) this.serial += 1;
-    this._frameKey = key;
-    q.writeBuffer(this.buffers.bodies, 0, bodyRow(this.material, R, mo.origin, g, air, mo.omega,
-      this.serial, mo.alpha, mo.velocity));
-    const ab = new Float32Array(AIR_BODY_WORDS);
-    ab.set(R, 0);
-    ab.set(mo.origin, 9);
-    ab.set(mo.velocity, 12);
-    ab.set(mo.omega, 15);                      // (face, node and triangle offsets: 0)
+    const NB = this.parts.length;
+    const rows = new Float32Array(NB * BODY_WORDS), ab = new Float32Array(NB * AIR_BODY_WORDS);
+    const abi = new Int32Array(ab.buffer);
+    for (const part of this.parts) {
+      const mo = part.motion(this.time, this.dt);
+      const R = mo.R;
+      // the drops ride with the body: gravity less its acceleration, the wind less its velocity
+      const g = env.gravity.map((x, i) => x - mo.acceleration[i]);
+      const air = wind.map((x, i) => x - mo.velocity[i]);
+      // (a frame that changed wakes its sleepers, as the Python engine's body-frame stage does)
+      const key = JSON.stringify([R, mo.origin, mo.velocity, g, air, mo.omega, mo.alpha]);
+      if (part._frameKey !== null && key !== part._frameKey) part.serial += 1;
+      part._frameKey = key;
+      rows.set(bodyRow(part.material, R, mo.origin, g, air, mo.omega, part.serial, mo.alpha,
+        mo.velocity), BODY_WORDS * part.index);
+      const o = AIR_BODY_WORDS * part.index;
+      ab.set(R, o);
+      ab.set(mo.origin, o + 9);
+      ab.set(mo.velocity, o + 12);
+      ab.set(mo.omega, o + 15);
+      abi[o + 18] = part.faceOffset;
+      abi[o + 19] = part.nodeOffset;
+      abi[o + 20] = part.triOffset;
+    }
+    q.writeBuffer(this.buffers.bodies, 0, rows);
     q.writeBuffer(this.buffers.airBodies, 0, ab);
     const a = new ArrayBuffer(80);
     const af = new Float32Array(a), ai = new Int32Array(a), au = new Uint32Array(a);
@@ -1515,7 +1718,7 @@ export class Simulation {
     ai[10] = choiceCode("environment", "drag_law", env.drag_law);
     af[11] = this.killHeight();
     af.set([-B, -B, -B, B, B, B], 12);
-    ai[18] = 1;
+    ai[18] = NB;
     au[19] = n;
     q.writeBuffer(this.buffers.air, 0, a);
   }
@@ -1841,14 +2044,23 @@ export class Simulation {
     return out;
   }
 
-  _mapsSetup() {
-    if (this._maps) return this._maps;
-    const t = this.body.tables;
+  /** Body ``part``'s maps' buffers (made at the first paint), and the drops packed for the
+   * splat, which the bodies share. */
+  _mapsSetup(part) {
+    const d = this.device, U = GPUBufferUsage;
+    const storage = (bytes) => d.createBuffer({ size: Math.max(16, bytes), usage: U.STORAGE | U.COPY_DST | U.COPY_SRC });
+    if (!this._packed) {
+      // (the drops as the splat reads them, this paint's and the last's for the strokes)
+      this._packed = { drops: storage(this.capacity * 8 * 4), prev: storage(this.capacity * 8 * 4),
+        uN: d.createBuffer({ size: 16, usage: U.UNIFORM | U.COPY_DST }) };
+    }
+    if (part._maps) return part._maps;
+    const body = part.body, t = body.tables;
     if (!t.map_texel) {
-      throw new DropsimError(`${this.body.name}: the body file has no map tables; write it again ` +
+      throw new DropsimError(`${body.name}: the body file has no map tables; write it again ` +
         "with `dropsim export-web` (this dropsim writes them)");
     }
-    const R = this.body.info.resolution, d = this.device, U = GPUBufferUsage;
+    const R = body.info.resolution;
     const buf = (data) => {
       const b = d.createBuffer({ size: Math.max(16, data.byteLength), usage: U.STORAGE | U.COPY_DST });
       d.queue.writeBuffer(b, 0, data);
@@ -1857,36 +2069,69 @@ export class Simulation {
     const gutter = new Int32Array(t.map_gutter.buffer, t.map_gutter.byteOffset, R * R);
     const texel = new Int32Array(t.map_texel.buffer, t.map_texel.byteOffset, 2 * R * R);
     const uni = (words) => d.createBuffer({ size: words * 4, usage: U.UNIFORM | U.COPY_DST });
-    const storage = (bytes) => d.createBuffer({ size: Math.max(16, bytes), usage: U.STORAGE | U.COPY_DST | U.COPY_SRC });
-    this._maps = {
+    part._maps = {
       R, texel: buf(texel), face: buf(t.map_face), he: buf(t.map_he), gutter: buf(gutter),
       valid: buf(Int32Array.from(gutter, (x) => (x >= 0 ? 1 : 0))),
       island: buf(texel.slice(0, R * R)), G: buf(t.map_G),
-      drops: storage(this.capacity * 8 * 4), raw: storage(2 * R * R * 4),
-      filled: storage(2 * R * R * 4), normal: storage(3 * R * R * 4),
-      uSplat: uni(16), uClear: uni(4), uRes: uni(4), uNormal: uni(4), uN: uni(4),
-      // the wetness (two buffers, swapped each paint), the drops of the last paint for the
-      // strokes, the strokes' erf table
+      raw: storage(2 * R * R * 4), filled: storage(2 * R * R * 4), normal: storage(3 * R * R * 4),
+      uSplat: uni(16), uClear: uni(4), uRes: uni(4), uNormal: uni(4),
+      // the wetness (two buffers, swapped each paint), the strokes' erf table
       wet: [storage(R * R * 4), storage(R * R * 4)], cur: 0,
-      prev: storage(this.capacity * 8 * 4), erf: buf(Float32Array.from(ERF_TABLE)),
-      uStrokes: uni(16), uAge: uni(4), paintedAt: null,
+      erf: buf(Float32Array.from(ERF_TABLE)), uStrokes: uni(16), uAge: uni(4), paintedAt: null,
     };
-    return this._maps;
+    return part._maps;
   }
 
-  /** Draw the maps of the droplets on the surface now, on the GPU (splat.wgsl with the
-   * scene file's [maps] profile; the liquid bridges with [maps] bridge: blur.wgsl,
-   * morph_widen.wgsl, morph_rows.wgsl, bridge_mix.wgsl, as the Python engine draws them; the gutter filled from the
-   * partner islands, normals.wgsl) and the wetness (aged by the simulated time since the
-   * last paint with [maps] wetness_half_life, the wet strokes of the drops that moved since,
-   * the wipers' blades over it since the last paint, at least the coverage: wet_age.wgsl,
-   * strokes.wgsl, wipe_wet.wgsl, wet_over.wgsl): the buffers of :attr:`mapBuffers` hold
-   * them after it. */
+  /** Draw the maps of the droplets on the surface now, on the GPU, for every body (splat.wgsl
+   * with the scene file's [maps] profile; the liquid bridges with [maps] bridge: blur.wgsl,
+   * morph_widen.wgsl, morph_rows.wgsl, bridge_mix.wgsl, as the Python engine draws them; the
+   * gutter filled from the partner islands, normals.wgsl) and the wetness (aged by the
+   * simulated time since the last paint with [maps] wetness_half_life, the wet strokes of the
+   * drops that moved since, the wipers' blades over it since the last paint, at least the
+   * coverage: wet_age.wgsl, strokes.wgsl, wipe_wet.wgsl, wet_over.wgsl): the buffers of
+   * :meth:`mapBuffersOf` hold them after it. */
   paint() {
-    const M = this._mapsSetup(), R = M.R, q = this.device.queue;
-    const th = (this.material.contact_angle * Math.PI) / 180, c = Math.cos(th);
+    for (const part of this.parts) this._mapsSetup(part);
+    const P = this._packed, q = this.device.queue, B = this.buffers;
+    q.writeBuffer(P.uN, 0, new Uint32Array([this.bound, 0, 0, 0]));
+    const enc = this.device.createCommandEncoder(), pass = enc.beginComputePass();
+    const run = this._runner(() => pass);
+    run("pack_drops", lineGroups(this.bound), [P.uN, B.slots, P.drops, B.faces]);
+    for (const part of this.parts) this._paintBody(part, run);
+    const T = this._tex;
+    if (T) {          // (textures(): the droplets as textures, in the world by their bodies)
+      const fr = new Float32Array(16 * this.parts.length);
+      for (const part of this.parts) {
+        const { R: Rf, origin } = part.frame(this.time);
+        const th = (part.material.contact_angle * Math.PI) / 180, c = Math.cos(th);
+        fr.set([Rf[0], Rf[1], Rf[2], Math.sin(th), Rf[3], Rf[4], Rf[5],
+          (Math.PI * (2 - 3 * c + c ** 3)) / 3, Rf[6], Rf[7], Rf[8], 0, ...origin, 0], 16 * part.index);
+      }
+      q.writeBuffer(T.frames, 0, fr);
+      q.writeBuffer(T.uDrops, 0, packWords([this.bound, T.width], [null, null, this.water.density]));
+      run("drop_texture", lineGroups(this.bound), [T.uDrops, B.slots, T.dropsView, B.faces,
+        T.normalsView, T.frames]);
+    }
+    pass.end();
+    enc.copyBufferToBuffer(P.drops, 0, P.prev, 0, this.capacity * 8 * 4);
+    const hw = T && !this._hwPending ? this._hwStage() : null;
+    if (hw) enc.copyBufferToBuffer(B.counters, 4, hw, 0, 4);   // (the high-water mark)
+    q.submit([enc.finish()]);
+    if (hw) {
+      this._hwPending = true;
+      hw.mapAsync(GPUMapMode.READ).then(() => {
+        this._hwSeen = new Uint32Array(hw.getMappedRange())[0];
+        hw.unmap();
+      }, () => {}).finally(() => { this._hwPending = false; });
+    }
+  }
+
+  /** Record body ``part``'s maps into the paint's pass (``run``). */
+  _paintBody(part, run) {
+    const M = part._maps, R = M.R, q = this.device.queue, mat = part.material, P = this._packed;
+    const th = (mat.contact_angle * Math.PI) / 180, c = Math.cos(th);
     const u = new ArrayBuffer(64), f = new Float32Array(u), i = new Int32Array(u);
-    i.set([R, this.body.faces, 0, this.bound], 0);
+    i.set([R, part.faces, part.faceOffset, this.bound], 0);
     f.set([this.water.density, (Math.PI * (2 - 3 * c + c ** 3)) / 3, Math.sin(th), c], 4);
     i[8] = choiceCode("surface", "radius_law", this.surface.radius_law);
     f[9] = this.surface.paper_radius_per_mass;
@@ -1895,23 +2140,19 @@ export class Simulation {
     // sliding drops' stretched footprints (maps/splat.py's drop_shape): the stretch, and the
     // Cox-Voinov corner speed theta_r^3 / (9 ln(L/l)) gamma / eta with ln(L/l) = 10
     f[12] = this.maps.elongation - 1;
-    f[13] = ((this.material.receding_angle * Math.PI) / 180) ** 3 / 90 *
+    f[13] = ((mat.receding_angle * Math.PI) / 180) ** 3 / 90 *
       this.water.surface_tension / this.water.viscosity;
     q.writeBuffer(M.uSplat, 0, u);
     q.writeBuffer(M.uClear, 0, new Uint32Array([2 * R * R, 0, 0, 0]));
-    q.writeBuffer(M.uN, 0, new Uint32Array([this.bound, 0, 0, 0]));
     q.writeBuffer(M.uRes, 0, new Int32Array([R, 0, 0, 0]));
     const un = new ArrayBuffer(16);
     new Int32Array(un).set([R, 1], 0);
     new Float32Array(un)[2] = this.maps.normal_strength;
     q.writeBuffer(M.uNormal, 0, un);
-    const B = this.buffers, enc = this.device.createCommandEncoder(), pass = enc.beginComputePass();
-    const run = this._runner(() => pass);
     const t = Math.ceil(R / 8);
-    run("pack_drops", lineGroups(this.bound), [M.uN, B.slots, M.drops, B.faces]);
     run("clear", lineGroups(2 * R * R), [M.uClear, M.raw]);
-    run("splat", lineGroups(this.bound), [M.uSplat, M.texel, M.face, M.he, M.drops, M.raw]);
-    const br = this._bridgeSetup();
+    run("splat", lineGroups(this.bound), [M.uSplat, M.texel, M.face, M.he, P.drops, M.raw]);
+    const br = this._bridgeSetup(part);
     if (br) {         // (webgpu/maps.py's MapPasses.run_raw: the liquid bridges)
       run("gutter_fill", [t, t, 2], [M.uRes, M.raw, M.gutter, br.g]);
       run("blur", [t, t, 2], [br.uBlur[0], br.g, br.w, br.tmp]);
@@ -1941,7 +2182,7 @@ export class Simulation {
     // the wetness (maps/painter.py): aged by the time since the last paint, the strokes of
     // the drops that moved since, at least the coverage, its gutter at least its partner's
     const dtFrame = M.paintedAt === null ? 0 : this.time - M.paintedAt;
-    const wipes = dtFrame > 0 ? this._wetWipes(M.paintedAt, this.time) : [];
+    const wipes = dtFrame > 0 ? this._wetWipes(part, M.paintedAt, this.time) : [];
     M.paintedAt = this.time;
     const hl = this.maps.wetness_half_life;
     const factor = dtFrame > 0 ? Math.fround(hl > 0 ? 0.5 ** (dtFrame / hl) : 0) : 1;
@@ -1955,35 +2196,17 @@ export class Simulation {
     q.writeBuffer(M.uStrokes, 0, us);
     const wet = M.wet[M.cur], next = M.wet[1 - M.cur];
     run("wet_age", lineGroups(R * R), [M.uAge, wet]);
-    run("strokes", lineGroups(this.bound), [M.uStrokes, M.texel, M.face, M.drops, M.prev, M.erf,
+    run("strokes", lineGroups(this.bound), [M.uStrokes, M.texel, M.face, P.drops, P.prev, M.erf,
       wet]);
-    for (const [band, u] of wipes) {   // (the wipers' blades over the wetness)
-      run("wipe_wet", lineGroups(band.n), [u, band.texel, band.psi, band.residual, wet]);
+    for (const [band, bu] of wipes) {   // (the wipers' blades over the wetness)
+      run("wipe_wet", lineGroups(band.n), [bu, band.texel, band.psi, band.residual, wet]);
     }
     run("wet_over", [t, t, 1], [M.uRes, wet, M.filled, M.gutter, next]);
     M.cur = 1 - M.cur;
-    const T = this._tex;
-    if (T) {          // (textures(): the maps and the air droplets as textures)
+    const T = part._tex;
+    if (T) {          // (textures(): the maps as textures)
       run("map_textures", [t, t, 1], [M.uRes, M.filled, M.normal, next, T.normalView,
         T.surfaceView]);
-      const fr = this.frame(), Rf = fr.R;
-      q.writeBuffer(T.uDrops, 0, packWords([this.bound, T.width], [null, null, this.water.density,
-        f[5], Rf[0], Rf[1], Rf[2], f[6], Rf[3], Rf[4], Rf[5], 0, Rf[6], Rf[7], Rf[8], 0,
-        ...fr.origin, 0]));
-      run("drop_texture", lineGroups(this.bound), [T.uDrops, B.slots, T.dropsView, B.faces,
-        T.normalsView]);
-    }
-    pass.end();
-    enc.copyBufferToBuffer(M.drops, 0, M.prev, 0, this.capacity * 8 * 4);
-    const hw = T && !this._hwPending ? this._hwStage() : null;
-    if (hw) enc.copyBufferToBuffer(B.counters, 4, hw, 0, 4);   // (the high-water mark)
-    q.submit([enc.finish()]);
-    if (hw) {
-      this._hwPending = true;
-      hw.mapAsync(GPUMapMode.READ).then(() => {
-        this._hwSeen = new Uint32Array(hw.getMappedRange())[0];
-        hw.unmap();
-      }, () => {}).finally(() => { this._hwPending = false; });
     }
   }
 
@@ -2005,13 +2228,13 @@ export class Simulation {
     return Math.min(this.capacity, this.bound, this._hwSeen + 256);
   }
 
-  /** Each texel whose centre lies in one of the body's uv triangles, with its place there
-   * (object space, m): {index: Int32Array, position: Float64Array (3 a texel)}, made once
-   * from the corners table (for the wipers' bands; the texels half a texel beyond an
-   * island's edge, which the bake also counts as on it, are left out). */
-  _texelPlaces() {
-    if (this._places) return this._places;
-    const R = this.body.info.resolution, c = this.body.tables.corners, F = this.body.faces;
+  /** Each texel of body ``part``'s maps whose centre lies in one of its uv triangles, with
+   * its place there (object space, m): {index: Int32Array, position: Float64Array (3 a
+   * texel)}, made once from the corners table (for the wipers' bands; the texels half a texel
+   * beyond an island's edge, which the bake also counts as on it, are left out). */
+  _texelPlaces(part) {
+    if (part._places) return part._places;
+    const R = part.body.info.resolution, c = part._corners, F = part.faces;
     const index = [], position = [], taken = new Uint8Array(R * R);
     for (let f = 0; f < F; f++) {
       const o = 24 * f;
@@ -2038,17 +2261,17 @@ export class Simulation {
         }
       }
     }
-    this._places = { index: Int32Array.from(index), position: Float64Array.from(position) };
-    return this._places;
+    part._places = { index: Int32Array.from(index), position: Float64Array.from(position) };
+    return part._places;
   }
 
-  /** A wiper's band over the maps (maps/wipe.py's TexelWipe): the texels between the
+  /** A wiper's band over its body's maps (maps/wipe.py's TexelWipe): the texels between the
    * blade's inner and outer radius from the pivot across its axis, each with its angle
    * about the pivot from the rest direction and its streak's wetness; GPU buffers, made
    * once a wiper. */
   _wipeBand(wp) {
     if (wp.band) return wp.band;
-    const { w, axis, e1, e2 } = wp, P = this._texelPlaces();
+    const { w, axis, e1, e2 } = wp, P = this._texelPlaces(wp.part);
     const lo = w.arm - 0.5 * w.blade, hi = w.arm + 0.5 * w.blade;
     const texel = [], psi = [], residual = [];
     for (let i = 0; i < P.index.length; i++) {
@@ -2067,11 +2290,13 @@ export class Simulation {
     return wp.band;
   }
 
-  /** [band, uniform] of each wiper whose blade moved between paints at t0 and t1: its swept
-   * angles, [lo, hi], from the angle every 2 ms (maps/wipe.py's TexelWipe.apply). */
-  _wetWipes(t0, t1) {
+  /** [band, uniform] of each wiper on body ``part`` whose blade moved between paints at t0
+   * and t1: its swept angles, [lo, hi], from the angle every 2 ms (maps/wipe.py's
+   * TexelWipe.apply). */
+  _wetWipes(part, t0, t1) {
     const out = [];
     for (const wp of this.wipers) {
+      if (wp.part !== part) continue;
       const k = Math.max(2, Math.ceil((t1 - t0) / 2e-3) + 1);
       let lo = Infinity, hi = -Infinity;
       for (let j = 0; j < k; j++) {
@@ -2088,20 +2313,20 @@ export class Simulation {
     return out;
   }
 
-  /** The liquid bridges' buffers for the maps' parameters now (null: no bridge), made again
-   * when bridge_radius changes. */
-  _bridgeSetup() {
-    const mp = this.maps, M = this._maps;
+  /** Body ``part``'s liquid bridges' buffers for the maps' parameters now (null: no bridge),
+   * made again when bridge_radius changes. */
+  _bridgeSetup(part) {
+    const mp = this.maps, M = part._maps;
     if (!mp.bridge || !(mp.bridge_radius > 0)) return null;
     const key = `${mp.bridge_radius}/${mp.levels_black}/${mp.levels_gamma}/${mp.levels_white}`;
-    if (this._br && this._br.key === key) return this._br;
+    if (part._br && part._br.key === key) return part._br;
     const R = M.R, two = 2 * R * R * 4;
     const storage = (bytes) => this._storage(bytes), filled = (data) => this._filled(data);
     const uni = (ints, floats = []) => this._uniform(16, packWords(ints, floats));
-    if (this._br) for (const b of this._br.owned) b.destroy();
+    if (part._br) for (const b of part._br.owned) b.destroy();
     const [w, r] = gaussWeights(mp.bridge_radius);
-    const island = new Int32Array(this.body.tables.map_texel.buffer,
-      this.body.tables.map_texel.byteOffset, R * R);
+    const island = new Int32Array(part.body.tables.map_texel.buffer,
+      part.body.tables.map_texel.byteOffset, R * R);
     const discs = closingParts(Math.floor(r / 2)).map((rc) => {
       const plan = DISC_PLANS[rc];
       return { steps: [0, 1].map((erode) => {
@@ -2126,56 +2351,70 @@ export class Simulation {
     br.owned = [br.w, br.g, br.tmp, br.blurred, ...br.spare, ...br.wide, br.out, br.on,
       ...br.uBlur, br.uMix,
       ...discs.flatMap((c) => c.steps.flat().flatMap((st) => (st.dys ? [st.u, st.dys] : [st.u])))];
-    this._br = br;
+    part._br = br;
     return br;
   }
 
-  /** The maps and the air droplets as GPU textures on this simulation's device, for a
-   * renderer on it (three.js: ``new WebGPURenderer({device: sim.device})``, then
-   * ``new ExternalTexture(textures.normal)``; dropsim-web/three does this for you). Made on
-   * the first call; every :meth:`paint` fills them (map_textures.wgsl, drop_texture.wgsl):
-   *   normal: R x R rgba8unorm, the tangent-space normal map (0.5 n + 0.5; x along u, y
-   *     along v, z out of the surface), linear (not sRGB);
-   *   surface: R x R rgba16float, coverage, height (mm), wetness, 1;
-   *   drops: width x height rgba32float, texel (i % width, floor(i / width)) is slot i's
-   *     world position (m) and w: in the air its sphere's radius (m), on the surface minus
-   *     its cap's contact radius (m), 0 for a free slot;
-   *   normals: width x height rgba16float, texel i the world normal of a surface droplet's
-   *     face (w 1; zero for the others);
+  /** The maps of body ``body`` (its index or name; default the first) and the droplets of
+   * every body as GPU textures on this simulation's device, for a renderer on it (three.js:
+   * ``new WebGPURenderer({device: sim.device})``, then ``new ExternalTexture(textures.normal)``;
+   * dropsim-web/three does this for you). Made on the first call; every :meth:`paint` fills
+   * them (map_textures.wgsl, drop_texture.wgsl):
+   *   normal: R x R rgba8unorm, the body's tangent-space normal map (0.5 n + 0.5; x along u,
+   *     y along v, z out of the surface), linear (not sRGB);
+   *   surface: R x R rgba16float, its coverage, height (mm), wetness, 1;
+   *   drops: width x height rgba32float (the same texture for every body), texel (i % width,
+   *     floor(i / width)) is slot i's world position (m) and w: in the air its sphere's
+   *     radius (m), on a surface minus its cap's contact radius (m), 0 for a free slot;
+   *   normals: width x height rgba16float (the same for every body), texel i the world normal
+   *     of a surface droplet's face (w 1; zero for the others);
    * with resolution R, width and height. Row y of a map is v = (y + 0.5) / R (readMaps'
    * rows); the textures stay this simulation's: do not destroy them. */
-  textures() {
-    if (this._tex) return this._tex.out;
-    const M = this._mapsSetup(), d = this.device, U = GPUTextureUsage;
+  textures(body = 0) {
+    const part = this.part(body, "textures body");
+    if (part._tex) return part._tex.out;
+    const M = this._mapsSetup(part), d = this.device, U = GPUTextureUsage;
     const make = (w, h, format, label) => d.createTexture({ size: [w, h], format, label,
       usage: U.STORAGE_BINDING | U.TEXTURE_BINDING | U.COPY_SRC });
-    const width = Math.min(this.capacity, 1024), height = Math.ceil(this.capacity / width);
-    const normal = make(M.R, M.R, "rgba8unorm", "dropsim normal map");
-    const surface = make(M.R, M.R, "rgba16float", "dropsim coverage, height, wetness");
-    const drops = make(width, height, "rgba32float", "dropsim droplets");
-    const normals = make(width, height, "rgba16float", "dropsim droplets' normals");
-    this._tex = { width, normalView: normal.createView(), surfaceView: surface.createView(),
-      dropsView: drops.createView(), normalsView: normals.createView(),
-      uDrops: this._uniform(80),
-      out: Object.freeze({ normal, surface, drops, normals, resolution: M.R, width, height }) };
-    return this._tex.out;
+    if (!this._tex) {
+      const width = Math.min(this.capacity, 1024), height = Math.ceil(this.capacity / width);
+      const drops = make(width, height, "rgba32float", "dropsim droplets");
+      const normals = make(width, height, "rgba16float", "dropsim droplets' normals");
+      this._tex = { width, height, drops, normals, dropsView: drops.createView(),
+        normalsView: normals.createView(), uDrops: this._uniform(16),
+        frames: this._storage(16 * 4 * this.parts.length) };
+    }
+    const T = this._tex;
+    const normal = make(M.R, M.R, "rgba8unorm", `dropsim normal map (${part.name})`);
+    const surface = make(M.R, M.R, "rgba16float", `dropsim coverage, height, wetness (${part.name})`);
+    part._tex = { normalView: normal.createView(), surfaceView: surface.createView(),
+      out: Object.freeze({ normal, surface, drops: T.drops, normals: T.normals, resolution: M.R,
+        width: T.width, height: T.height, body: part.index }) };
+    return part._tex.out;
   }
 
-  /** The GPU buffers of the maps :meth:`paint` draws, for a renderer on the same device:
-   * "maps" (coverage, then height in metres, R x R float32 each, gutters filled), "normal"
-   * (R x R x 3 float32 tangent-space normals), "wetness" (R x R float32; another buffer
-   * after the next paint) and "resolution" R. */
-  get mapBuffers() {
-    const M = this._mapsSetup();
+  /** The GPU buffers of the maps :meth:`paint` draws for body ``body`` (its index or name;
+   * default the first), for a renderer on the same device: "maps" (coverage, then height in
+   * metres, R x R float32 each, gutters filled), "normal" (R x R x 3 float32 tangent-space
+   * normals), "wetness" (R x R float32; another buffer after the next paint) and
+   * "resolution" R. */
+  mapBuffersOf(body = 0) {
+    const M = this._mapsSetup(this.part(body, "mapBuffersOf body"));
     return { maps: M.filled, normal: M.normal, wetness: M.wet[M.cur], resolution: M.R };
   }
 
-  /** :meth:`paint`, then the maps read back: {resolution, coverage, height (m), normal,
-   * wetness}
-   * (Float32Arrays, row 0 first, as the Python engines' arrays). */
-  async readMaps() {
+  /** The first body's map buffers (:meth:`mapBuffersOf`). */
+  get mapBuffers() {
+    return this.mapBuffersOf(0);
+  }
+
+  /** :meth:`paint`, then body ``body``'s maps (its index or name; default the first) read
+   * back: {resolution, coverage, height (m), normal, wetness} (Float32Arrays, row 0 first, as
+   * the Python engines' arrays). */
+  async readMaps(body = 0) {
+    const part = this.part(body, "readMaps body");
     this.paint();
-    const M = this._maps, n = M.R * M.R;
+    const M = part._maps, n = M.R * M.R;
     const ch = new Float32Array(await this._read(M.filled, 2 * n * 4));
     const N = new Float32Array(await this._read(M.normal, 3 * n * 4));
     const W = new Float32Array(await this._read(M.wet[M.cur], n * 4));
@@ -2282,15 +2521,22 @@ function airSlot(x, v, m) {
   return s;
 }
 
-/** Make a simulation of ``body`` (from :func:`loadBody`) on a WebGPU ``device`` (asked for
- * when not given). Options: capacity (slots), dt (s, the fixed step), maxStepsPerFrame, seed,
- * the scene file's tables water, material, surface, environment and a list of rain tables,
- * and the body's rotate (deg), translate (m), angular_velocity (rad/s), tilt ([x, z] deg);
- * wgsl: the URL of the WGSL folder (default: ../wgsl/ beside this file). */
+/** Make a simulation of ``body`` (from :func:`loadBody`), or of a list of bodies, on a
+ * WebGPU ``device`` (asked for when not given). Options: capacity (slots), dt (s, the fixed
+ * step), maxStepsPerFrame, seed, the scene file's tables water, material, surface,
+ * environment and a list of rain tables, and the body's rotate (deg), translate (m),
+ * angular_velocity (rad/s), tilt ([x, z] deg), velocity (m/s) or keyframes; with several
+ * bodies, ``bodies``: a list (one entry a body, in order) of those placement, motion and
+ * material keys for each (the ones at the top are every body's defaults; an entry's
+ * material is merged over the top one); wgsl: the URL of the WGSL folder (default: ../wgsl/
+ * beside this file). */
 export async function createSimulation(body, opts = {}) {
   const known = ["device", "capacity", "dt", "maxStepsPerFrame", "seed", "water", "material",
     "surface", "environment", "rain", "maps", "rotate", "translate", "angular_velocity", "tilt",
-    "velocity", "keyframes", "wgsl"];
+    "velocity", "keyframes", "wgsl", "bodies"];
+  if (opts === null || typeof opts !== "object" || Array.isArray(opts)) {
+    throw new DropsimError(`createSimulation: options must be a table of values, not ${short(opts)}`);
+  }
   for (const key of Object.keys(opts)) {
     if (!known.includes(key)) throw new DropsimError(unknownKey("createSimulation", key, known));
   }
@@ -2306,15 +2552,47 @@ export async function createSimulation(body, opts = {}) {
   }
   if (!Number.isInteger(o.seed) || o.seed < 0) throw new DropsimError(`seed=${short(o.seed)}: must be a whole number >= 0`);
   if (!Array.isArray(o.rain)) o.rain = [o.rain];
-  checkMotion(o);                  // (before the programs are compiled: a bad value is quick)
-  if (!body || !body.tables || !body.tables.bvh_nodes) {
-    throw new DropsimError("createSimulation: give a body from loadBody(URL of NAME.web.glb); " +
-      "a file without its BVH tables is from an older dropsim: write it again with `dropsim export-web`");
+  const bodies = Array.isArray(body) ? body : [body];
+  if (!bodies.length) throw new DropsimError("createSimulation: give at least one body");
+  bodies.forEach((b, k) => {
+    if (!b || !b.tables || !b.tables.bvh_nodes) {
+      const which = Array.isArray(body) ? `body ${k}` : "a body";
+      throw new DropsimError(`createSimulation: give ${which} from loadBody(URL of NAME.web.glb); ` +
+        "a file without its BVH tables is from an older dropsim: write it again with `dropsim export-web`");
+    }
+  });
+  // each body's placement, motion and material: the top's, then its entry's
+  const top = Object.fromEntries(BODY_KEYS.filter((k) => k in o).map((k) => [k, o[k]]));
+  let entries = bodies.map(() => ({}));
+  if (o.bodies !== undefined) {
+    if (!Array.isArray(o.bodies) || o.bodies.length !== bodies.length) {
+      throw new DropsimError(`createSimulation: bodies=${short(o.bodies)}: give a list of ` +
+        `${bodies.length} table${bodies.length > 1 ? "s" : ""} (one a body, in order) of ` +
+        BODY_KEYS.join(", "));
+    }
+    entries = o.bodies.map((e, k) => {
+      if (e === null || typeof e !== "object" || Array.isArray(e)) {
+        throw new DropsimError(`createSimulation: bodies[${k}]: must be a table of ${BODY_KEYS.join(", ")}`);
+      }
+      for (const key of Object.keys(e)) {
+        if (!BODY_KEYS.includes(key)) throw new DropsimError(unknownKey(`bodies[${k}]`, key, BODY_KEYS));
+      }
+      return e;
+    });
   }
+  o.bodies = entries.map((e) => {
+    const b = { ...top, ...e, material: { ...top.material, ...(e.material || {}) } };
+    // (an entry's keyframes or velocity take the place of the top's spin or motion)
+    if (e.keyframes !== undefined && e.angular_velocity === undefined) b.angular_velocity = [0, 0, 0];
+    if (e.keyframes !== undefined && e.velocity === undefined) delete b.velocity;
+    if ((e.velocity !== undefined || e.angular_velocity !== undefined) && e.keyframes === undefined) delete b.keyframes;
+    return b;
+  });
+  o.bodies.forEach((b) => checkMotion(b));   // (before the programs are compiled: quick)
   const device = o.device || await sharedDevice();
   const base = o.wgsl ? new URL(o.wgsl, typeof location !== "undefined" ? location.href : undefined)
     : new URL("../wgsl/", import.meta.url);
-  return new Simulation(device, body, await compiledPrograms(device, base), o);
+  return new Simulation(device, bodies, await compiledPrograms(device, base), o);
 }
 
 /** The device the simulations made without one share (made at the first; made again after
@@ -2373,3 +2651,6 @@ export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air
   "coalesce_fast_partners", "coalesce_claim", "coalesce_merge", "coalesce_free", "trail_gather",
   "count_uniform", "trails", "trail_lay", "blur", "morph_widen", "morph_rows", "bridge_mix",
   "wet_age", "strokes", "wet_over", "map_textures", "drop_texture", "wipe_wet"]);
+
+/** (joinTables, for the tests) */
+export { joinTables as _joinTables };

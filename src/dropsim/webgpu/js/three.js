@@ -47,16 +47,21 @@ export function bodyGeometry(body) {
   return g;
 }
 
-/** The simulation's textures (Simulation.textures) as three.js textures, one set a
- * simulation: normal (the tangent-space normal map), surface (coverage, height in mm,
- * wetness), drops (the air droplets: position and radius, read with textureLoad). */
-export function dropletTextures(sim) {
+/** The simulation's textures (Simulation.textures) of body ``body`` (its index or name;
+ * default the first) as three.js textures, one set a body: normal (its tangent-space normal
+ * map), surface (its coverage, height in mm, wetness), drops and normals (every body's
+ * droplets: position and radius, read with textureLoad; the same textures for each body). */
+export function dropletTextures(sim, body = 0) {
   if (!sim || typeof sim.textures !== "function") {
     throw new DropsimError("dropletTextures: give a Simulation from createSimulation()");
   }
-  let t = cache.get(sim);
+  const index = sim.part(body, "dropletTextures body").index;
+  let bySim = cache.get(sim);
+  if (!bySim) cache.set(sim, (bySim = new Map()));
+  let t = bySim.get(index);
   if (t) return t;
-  const gpu = sim.textures();
+  const gpu = sim.textures(index);
+  const first = index === 0 ? null : dropletTextures(sim, 0);
   const wrap = (g, float32 = false) => {
     const x = new ExternalTexture(g);
     x.image = { width: g.width, height: g.height };
@@ -68,15 +73,17 @@ export function dropletTextures(sim) {
     x.flipY = false;
     return x;
   };
+  // (one three.js texture of the drops for every body)
   t = Object.freeze({ normal: wrap(gpu.normal), surface: wrap(gpu.surface),
-    drops: wrap(gpu.drops, true), normals: wrap(gpu.normals, true),
-    resolution: gpu.resolution, width: gpu.width, height: gpu.height });
-  cache.set(sim, t);
+    drops: first ? first.drops : wrap(gpu.drops, true),
+    normals: first ? first.normals : wrap(gpu.normals, true),
+    resolution: gpu.resolution, width: gpu.width, height: gpu.height, body: index });
+  bySim.set(index, t);
   return t;
 }
 
 const MATERIAL_KEYS = ["color", "roughness", "wetRoughness", "darkening", "normalScale",
-  "metalness"];
+  "metalness", "body"];
 
 function check(name, opts, keys) {
   if (opts === null || typeof opts !== "object" || Array.isArray(opts)) {
@@ -96,7 +103,8 @@ function unit(name, key, x) {
   return x;
 }
 
-/** A MeshStandardNodeMaterial for the simulation's body (a mesh with the body file's uv):
+/** A MeshStandardNodeMaterial for a body of the simulation (``body``: its index or name,
+ * default the first; a mesh with that body file's uv, bodyGeometry(sim.bodies[k])):
  * its normal map is the droplets' (normalScale, default 1), its roughness goes from
  * ``roughness`` (dry, default 0.7) to ``wetRoughness`` (default 0.05) with the coverage or
  * the wetness, whichever is higher, and its colour (``color``, default 0xb8a99a) darkens by
@@ -110,7 +118,7 @@ export function wetMaterial(sim, opts = {}) {
   if (typeof o.normalScale !== "number" || !Number.isFinite(o.normalScale)) {
     throw new DropsimError(`wetMaterial: normalScale=${o.normalScale} must be a finite number`);
   }
-  const t = dropletTextures(sim);
+  const t = dropletTextures(sim, o.body ?? 0);
   const m = new MeshStandardNodeMaterial({ metalness: o.metalness });
   m.normalMap = t.normal;
   m.normalScale = new Vector2(o.normalScale, o.normalScale);
