@@ -887,6 +887,68 @@ def test_two_bodies_in_the_page_are_the_python_webgpu_engines_two_bodies(page, s
 
 @browser_only
 @pytest.mark.slow
+def test_the_pages_emitters_wipers_heat_and_controls_name_their_body(page, site):
+    """In a page simulation of the bunny and a plate: a source named by the plate's name and
+    condensation on body 1 put their droplets on the plate's faces only (their numbers after
+    the bunny's); a heated zone on the plate evaporates the plate's drops and not the
+    bunny's (no evaporation elsewhere); a wiper on body 1 is placed in the plate's frame
+    (wiperBlades' body) and one whose blade misses the plate names it; set("rotate", ..., 1)
+    turns the plate and not the bunny, and "material.contact_angle" of body 1 is the plate's
+    own."""
+    from dropsim.io.web import write_web_body
+
+    url, bodies = site
+    atlases, place = _two_bodies()
+    names = [write_web_body(a, bodies, f"named-{k}").name for k, a in enumerate(atlases)]
+    F0 = len(atlases[0].faces)
+    r = page.evaluate("""async ([urls, place]) => {
+        const bodies = [];
+        for (const u of urls) bodies.push(await D.loadBody(u));
+        const sim = await D.createSimulation(bodies, { capacity: 4096, dt: 1 / 120, bodies: place,
+          surface: { coalescence: false, trail_subdivision: 0, evaporation: 0 } });
+        const src = sim.addSource({ body: "named-1", uv: [0.5, 0.5], mass_rate: 1e-3,
+                                    droplet_mass: 1e-6 });
+        const cond = sim.addCondensation({ body: 1, count: 80 });
+        sim.addCondensation({ count: 80 });                 // (the bunny's)
+        const hot = Array.from({ length: 8 }, () => new Array(8).fill(1));
+        sim.setHeat(hot, 1e-3, 1);
+        const w = sim.addWiper({ body: 1, pivot: [0, 0, -0.2], rest: [1, 0, 0], axis: [0, 1, 0],
+                                 arm: 0.2, blade: 0.2, sweep: 90, period: 1 });
+        let miss = null;
+        try { sim.addWiper({ body: "named-1", pivot: [5, 5, 5], rest: [1, 0, 0], arm: 0.1, blade: 0.05 }); }
+        catch (e) { miss = e.message; }
+        const m0 = [];
+        sim.step();
+        const d0 = await sim.readDroplets();
+        for (let k = 0; k < 20; k++) sim.step();
+        const d = await sim.readDroplets();
+        const f0 = [sim.frame(0, 0), sim.frame(0, 1)];
+        sim.set("rotate", [0, 0, 45], 1);
+        sim.set("material.contact_angle", 40, 1);
+        return { src: src.emitted, cond: cond.emitted, d0, d, miss, blade: sim.wiperBlades()[w],
+          f0, f1: [sim.frame(0, 0), sim.frame(0, 1)],
+          angles: [sim.materialOf(0).contact_angle, sim.materialOf("named-1").contact_angle] };
+    }""", [[f"/body/{x}" for x in names], place])
+    d0, d = r["d0"], r["d"]
+    ids0 = {i: (f, m) for i, f, m, p in zip(d0["id"], d0["face"], d0["mass"], d0["phase"]) if p == 1}
+    on_plate = [i for i, (f, _) in ids0.items() if f >= F0]
+    on_bunny = [i for i, (f, _) in ids0.items() if f < F0]
+    assert len(on_plate) >= 80 + 8 and len(on_bunny) >= 80          # condensation and the source
+    assert r["src"] >= 8 and r["cond"] == 80
+    # after 20 steps: the plate's drops lost mass to the heat, the bunny's none
+    end = {i: (f, m) for i, f, m, p in zip(d["id"], d["face"], d["mass"], d["phase"]) if p == 1}
+    lost = lambda ids: [ids0[i][1] - end[i][1] for i in ids if i in end]  # noqa: E731
+    assert max(lost(on_bunny)) == 0.0
+    assert np.median(lost(on_plate)) > 0
+    assert r["blade"]["body"] == 1
+    assert "never meets the body 'named-1'" in r["miss"]
+    assert r["f1"][0] == r["f0"][0] and r["f1"][1]["R"] != r["f0"][1]["R"]
+    assert r["angles"] == [90.0, 40]
+    assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
 def test_a_full_pool_refuses_drops_and_the_budget_still_balances(page, site):
     """Heavy rain into a pool of 300 slots: the drops that find it full are counted (their
     mass in picograms, 0.5 pg a drop at most off) and the budget balances to 1e-6; freed slots
@@ -999,6 +1061,56 @@ def test_view_client_simulates_rain_in_the_page_and_says_so(page, site):
 
 @browser_only
 @pytest.mark.slow
+def test_view_client_simulates_every_body_of_the_scene(page, site):
+    """`view --client` of the built-in two-surfaces scene (a drop falls on a tilted plate,
+    runs off its edge and lands on a second one below): /scene.json has both bodies, placed,
+    each served at /body/K.web.glb; the page draws both (each in its own maps' material) and
+    its simulation has both: stepped there, the drop lands on the upper plate and then on the
+    lower one, as the Python engine has it (the lower's faces after the upper's)."""
+    from dropsim.io.builtins import builtin_scene
+    from dropsim.io.scenefile import build_scene
+
+    spec = builtin_scene("two-surfaces")[0]
+    c = _Client(spec)
+    try:
+        st, scene = _get(c.url + "scene.json")
+        scene = json.loads(scene)
+        assert [b["name"] for b in scene["bodies"]] == ["upper", "lower"]
+        assert scene["bodies"][1]["translate"] == [0.2, 0.2, 0.0]
+        assert not any("first body" in n for n in c.server.notes), c.server.notes
+        assert _get(c.url + "body/1.web.glb")[0] == 200 and _get(c.url + "body/2.web.glb")[0] == 404
+        ctx = page.context.browser.new_context(viewport={"width": 600, "height": 400})
+        pg = ctx.new_page()
+        pg.goto(c.url, timeout=120000)
+        pg.wait_for_function("() => window.dropsimClient && window.dropsimClient.ready && "
+                             "window.dropsimClient.frames > 3", timeout=90000)
+        pg.click("#pause")
+        r = pg.evaluate("""async () => {
+            const s = dropsimClient.sim;
+            const seen = [];
+            for (let k = 0; k < 90; k++) {
+              s.step(1 / 60);
+              const d = await s.readDroplets();
+              for (let i = 0; i < d.n; i++) if (d.phase[i] === 1) seen.push(d.face[i]);
+            }
+            return { seen, offsets: s.parts.map((q) => q.faceOffset),
+                     models: dropsimClient.models, errors: dropsimClient.errors,
+                     names: s.parts.map((q) => q.name) };
+        }""")
+        ctx.close()
+    finally:
+        c.close()
+    assert r["errors"] == [] and r["models"] == 2 and r["names"] == ["upper", "lower"]
+    sc = build_scene(spec, device="cpu")
+    F1 = sc.body(1).face_offset
+    assert r["offsets"] == [0, F1]
+    seen = np.array(r["seen"])
+    assert (seen < F1).any() and (seen >= F1).any(), seen          # on the upper, then the lower
+    assert np.flatnonzero(seen < F1)[0] < np.flatnonzero(seen >= F1)[0]
+
+
+@browser_only
+@pytest.mark.slow
 def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, site, tmp_path):
     """`dropsim view --client` on a plate with a heated zone, a flow texture (the air run
     along +x over it at 2x the wind's speed) and a wiper (parked: its first stroke comes
@@ -1081,7 +1193,7 @@ def test_view_client_from_the_command_line_prints_its_notes_and_url(tmp_path):
     url, lines = wait_for_url(p)
     assert url, "".join(lines)
     assert "the page simulates" in lines[-1]
-    assert any("the page simulates the first body ('upper') only" in x for x in lines)
+    assert not any("first body" in x for x in lines), lines
     assert _get(url + "scene.json")[0] == 200
     p.send_signal(signal.SIGINT)
     p.wait(10)

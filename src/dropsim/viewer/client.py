@@ -2,13 +2,15 @@
 
 The server only hands out files: the page (``static/client.html``, ``client.js``), three.js,
 the browser package's engine and its WGSL programs (``dropsim/webgpu/js``, ``webgpu/wgsl``),
-the scene's first body as ``NAME.web.glb`` (:mod:`dropsim.io.web`) and the scene's parameters
-(``/scene.json``, the scene file's own tables). Nothing is simulated here and there is no
+the scene's bodies as ``NAME.web.glb`` files (:mod:`dropsim.io.web`; ``/body/K.web.glb``, the
+first also at ``/body.web.glb``) and the scene's parameters (``/scene.json``, the scene file's
+own tables: the first body's placement, motion and material at the top, every body's in
+``bodies``). Nothing is simulated here and there is no
 WebSocket: the page steps the droplets at its own fixed time step. Without WebGPU the page
 says so and names the server mode (``dropsim view`` without ``--client``).
 
-What the page's engine does not have yet (more than one body) is left out of its scene, and :func:`client_scene` says what was left out. The page
-draws with three.js's WebGPURenderer on the simulation's device: the body in the maps'
+What the page's engine does not have yet (a deforming body's motion) is left out of its
+scene, and :func:`client_scene` says what was left out. The page draws with three.js's WebGPURenderer on the simulation's device: the body in the maps'
 textures (dropsim-web/three), the droplets placed on the GPU, the wipers' blades.
 """
 
@@ -41,69 +43,86 @@ def _table(obj) -> dict:
     return out
 
 
+def _vector(v):
+    return list(v) if isinstance(v, tuple) else v
+
+
 def client_scene(spec) -> tuple[dict, list[str]]:
-    """(the page's options for ``createSimulation``, notes on what was left out) of a scene."""
+    """(the page's options for ``createSimulation``, notes on what was left out) of a scene:
+    the first body's placement, motion and material at the top (a simulation of one), each
+    body's in ``bodies`` (with its heat image and flow texture), emitters and wipers with
+    their body's index."""
+    from ..io.scenefile import flow_texture, heat_image
+
     notes = []
     if not spec.bodies:
         raise ViewerError(f"scene {spec.name!r} has no body: the page simulates droplets on one")
-    b = spec.bodies[0]
-    if len(spec.bodies) > 1:
-        notes.append(f"the page simulates the first body ({b.name!r}) only")
+    names = [b.name for b in spec.bodies]
+
+    def index(which):
+        """A body key (index or name) as the page's index, or None."""
+        if isinstance(which, int) and 0 <= which < len(names):
+            return which
+        return names.index(which) if which in names else None
+
     surface = _table(spec.surface)
     wipers = []
-    for kw in spec.wipers:               # (the page's one body: the first body's blades)
-        if kw.get("body", 0) not in (0, b.name):
-            notes.append(f"a wiper on body {kw.get('body')!r}: the page has the first body "
-                         "only: left out")
+    for kw in spec.wipers:
+        k = index(kw.get("body", 0))
+        if k is None:
+            notes.append(f"a wiper on body {kw.get('body')!r}: no such body: left out")
             continue
-        wipers.append({k: (list(v) if isinstance(v, tuple) else v) for k, v in kw.items()
-                       if k != "body"})
-    textures = {}
-    if b.heat:
-        from ..io.scenefile import heat_image
-
-        img = _coarse(heat_image(b.heat), MAX_HEAT_TEXELS, notes, "heat image")
-        textures["heat"] = {"rows": img.tolist(), "rate": float(b.heat_rate)}
-    if b.flow:
-        from ..io.scenefile import flow_texture
-
-        flow = _coarse(flow_texture(b.flow), MAX_FLOW_TEXELS, notes, "flow texture")
-        textures["flow"] = flow.tolist()
-    if "#" in Path(b.mesh).name or b.animation is not None:
-        notes.append(f"{b.name!r}: a deforming body is not in the page's engine yet: it keeps "
-                     "its first shape (dropsim view without --client deforms it)")
+        wipers.append({**{key: _vector(v) for key, v in kw.items() if key != "body"}, "body": k})
+    bodies = []
+    for k, b in enumerate(spec.bodies):
+        entry = {"name": b.name, "url": f"/body/{k}.web.glb", "rotate": list(b.rotate),
+                 "translate": list(b.translate),
+                 "angular_velocity": list(b.angular_velocity or (0.0, 0.0, 0.0)),
+                 # (the page moves a body as the Python engines do: keyframes, or a velocity)
+                 "keyframes": ([{"time": float(t), "translate": list(tr), "rotate": list(r)}
+                                for t, tr, r in b.keyframes] if b.keyframes else None),
+                 "velocity": list(b.velocity) if b.velocity is not None else None,
+                 "material": _table(b.material)}
+        if b.heat:
+            img = _coarse(heat_image(b.heat), MAX_HEAT_TEXELS, notes, f"{b.name!r}'s heat image")
+            entry["heat"] = {"rows": img.tolist(), "rate": float(b.heat_rate)}
+        if b.flow:
+            flow = _coarse(flow_texture(b.flow), MAX_FLOW_TEXELS, notes,
+                           f"{b.name!r}'s flow texture")
+            entry["flow"] = flow.tolist()
+        if "#" in Path(b.mesh).name or b.animation is not None:
+            notes.append(f"{b.name!r}: a deforming body is not in the page's engine yet: it "
+                         "keeps its first shape (dropsim view without --client deforms it)")
+        bodies.append(entry)
     rain, sources = [], []            # (sources: the page's other emitters, with their type)
     for kind, kw in spec.emitters:
         # (an endless rain's or source's stop = inf is the default: left out)
-        table = {k: (list(v) if isinstance(v, tuple) else v) for k, v in kw.items()
+        table = {k: _vector(v) for k, v in kw.items()
                  if not (isinstance(v, float) and math.isinf(v))}
         if kind == "rain":
             rain.append(table)
-        elif kind in ("source", "condensation", "sweat") and table.get("body", 0) in (0, b.name):
-            table.pop("body", None)
-            sources.append({"type": kind, **table})
+        elif kind in ("source", "condensation", "sweat"):
+            k = index(table.pop("body", 0))
+            if k is None:
+                notes.append(f"a {kind} on body {kw.get('body')!r}: no such body: left out")
+                continue
+            sources.append({"type": kind, **table, "body": k})
         elif kind == "drops":
             sources.append({"type": kind, **table})
-        elif kind in ("source", "condensation", "sweat"):
-            notes.append(f"a {kind} on body {table.get('body')!r}: the page has the first body "
-                         "only: left out")
         else:
             notes.append(f"a {kind} emitter is not in the page yet: left out")
     env = _table(spec.environment)
+    first = {key: bodies[0][key] for key in ("rotate", "translate", "angular_velocity",
+                                             "keyframes", "velocity", "material")}
     # a frame-rate step (the surface step's adaptive substeps keep it accurate there; the
     # scene's own small dt is for the Python engines' maps and trails)
     opts = {"name": spec.name, "description": spec.description,
             "dt": min(1.0 / 60.0, 1.0 / spec.fps), "maxStepsPerFrame": 4,
             "capacity": int(min(spec.capacity, 1 << 20)), "seed": int(spec.seed),
-            "water": _table(spec.water), "material": _table(b.material), "surface": surface,
-            "environment": env, "rain": rain, "sources": sources, "rotate": list(b.rotate),
-            "translate": list(b.translate),
-            "angular_velocity": list(b.angular_velocity or (0.0, 0.0, 0.0)),
-            # (the page moves the body as the Python engines do: keyframes, or a velocity)
-            "keyframes": ([{"time": float(t), "translate": list(tr), "rotate": list(r)}
-                           for t, tr, r in b.keyframes] if b.keyframes else None),
-            "velocity": list(b.velocity) if b.velocity is not None else None,
-            "fps": spec.fps, "wipers": wipers, **textures}
+            "water": _table(spec.water), "surface": surface, "environment": env, "rain": rain,
+            "sources": sources, **first, "bodies": bodies, "fps": spec.fps, "wipers": wipers,
+            # (the first body's textures at the top too, as a simulation of one takes them)
+            **{key: bodies[0][key] for key in ("heat", "flow") if key in bodies[0]}}
     return opts, notes
 
 
@@ -136,7 +155,7 @@ class ClientServer:
         # (the page needs the atlas's triangles and seams, not its texels: a small bake)
         spec = dataclasses.replace(spec, bodies=[
             dataclasses.replace(b, resolution=min(b.resolution, resolution))
-            for b in spec.bodies[:1]] + list(spec.bodies[1:]))
+            for b in spec.bodies])
         self.host, self.port = host, port
         self.options, self.notes = client_scene(spec)
         self.files = static_files()
@@ -145,9 +164,12 @@ class ClientServer:
                               "dropsim")
         self.engine = {p.name: p for p in JS.iterdir() if p.suffix in (".js", ".ts")}
         self.wgsl = {p.name: p for p in WGSL.glob("*.wgsl")}
-        b, atlas, _, _ = build_bodies(dataclasses.replace(spec, bodies=spec.bodies[:1]))[0]
+        self.bodies = []
         with tempfile.TemporaryDirectory() as tmp:
-            self.body = write_web_body(atlas, tmp, b.name).read_bytes()
+            for k, (b, atlas, _, _) in enumerate(build_bodies(spec)):
+                # (each in a folder of its own: two bodies may share a file name)
+                self.bodies.append(write_web_body(atlas, Path(tmp) / str(k), b.name).read_bytes())
+        self.body = self.bodies[0]
         self.csp = csp(self.files["client.html"].read_text())
         self.hosts: set[str] = set()
         self.runner = None
@@ -184,6 +206,7 @@ class ClientServer:
         app.router.add_get("/engine/js/{path}", engine)
         app.router.add_get("/engine/wgsl/{path}", wgsl)
         app.router.add_get("/body.web.glb", self._body)
+        app.router.add_get("/body/{k}.web.glb", self._body)
         app.router.add_get("/scene.json", self._scene)
         await listen(self, app)
         return self.url
@@ -204,7 +227,10 @@ class ClientServer:
         return self._send(p)
 
     async def _body(self, request):
-        return web.Response(body=self.body, content_type="model/gltf-binary")
+        k = request.match_info.get("k", "0")
+        if not (k.isdigit() and int(k) < len(self.bodies)):
+            raise web.HTTPNotFound(text="no such body\n")
+        return web.Response(body=self.bodies[int(k)], content_type="model/gltf-binary")
 
     async def _scene(self, request):
         return web.Response(text=json.dumps({**self.options, "notes": self.notes},

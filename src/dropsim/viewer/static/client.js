@@ -1,6 +1,6 @@
 // `dropsim view --client`: the scene simulated in this page on WebGPU (the browser package,
 // dropsim-web) and drawn by three.js's WebGPURenderer on the simulation's own device, with
-// nothing read back to draw: the body wears the maps as textures (dropsim-web/three's
+// nothing read back to draw: each body wears its maps as textures (dropsim-web/three's
 // wetMaterial: the drops' normal map, wet roughness and colour), its droplets are domes and
 // the air drops spheres placed on the GPU from the drops texture (surfaceDrops, airDrops).
 // window.dropsimClient says how it goes (for tests and tools).
@@ -52,22 +52,29 @@ async function main() {
   state.mode = "page";
   $("mode").textContent = "mode: simulated in this page (WebGPU" +
     (adapterInfo && (adapterInfo.description || adapterInfo.vendor) ? `: ${adapterInfo.description || adapterInfo.vendor}` : "") + ")";
-  const body = await D.loadBody("/body.web.glb");
+  // every body of the scene, each placed, moving and wetting as the scene file says
+  const entries = scene.bodies || [{ url: "/body.web.glb" }];
+  const files = [];
+  for (const e of entries) files.push(await D.loadBody(e.url));
+  const body = files[0];
+  const pick = (e) => Object.fromEntries(["rotate", "translate", "angular_velocity", "keyframes",
+    "velocity", "material"].filter((k) => e[k] !== undefined).map((k) => [k, e[k]]));
   const opts = { device, capacity: scene.capacity, dt: scene.dt, maxStepsPerFrame: scene.maxStepsPerFrame,
-    seed: scene.seed, water: scene.water, material: scene.material, surface: scene.surface,
-    environment: scene.environment, rain: scene.rain, rotate: scene.rotate,
-    translate: scene.translate, angular_velocity: scene.angular_velocity,
-    keyframes: scene.keyframes, velocity: scene.velocity };
-  // (a heated zone, a flow texture and wipers of the scene's body, as the scene file gives
-  // them)
+    seed: scene.seed, water: scene.water, surface: scene.surface,
+    environment: scene.environment, rain: scene.rain,
+    bodies: scene.bodies ? scene.bodies.map(pick) : [pick(scene)] };
+  // (each body's heated zone and flow texture, the wipers and emitters on their bodies, as the
+  // scene file gives them)
   const textured = (s) => {
-    if (scene.heat) s.setHeat(scene.heat.rows, scene.heat.rate);
-    if (scene.flow) s.setFlow(scene.flow);
+    entries.forEach((e, k) => {
+      if (e.heat) s.setHeat(e.heat.rows, e.heat.rate, k);
+      if (e.flow) s.setFlow(e.flow, k);
+    });
     for (const w of scene.wipers || []) s.addWiper(w);
     for (const e of scene.sources || []) s.addEmitter(e);
     return s;
   };
-  let sim = state.sim = textured(await D.createSimulation(body, opts));
+  let sim = state.sim = textured(await D.createSimulation(files, opts));
 
   const view = $("view");
   // (no multisampling on a CPU adapter, SwiftShader's: it costs a quarter of the frame rate)
@@ -85,33 +92,39 @@ async function main() {
   sun.position.set(1, 2, 1.5);
   world.add(sun);
   const g = bodyGeometry(body);
-  // the maps the page draws (height -> normals, wetness) as the model's textures, and the
+  // the maps the page draws (height -> normals, wetness) as each model's textures, and the
   // droplets' meshes: made again for a new simulation (reset)
-  const model = new THREE.Mesh(g);
-  model.matrixAutoUpdate = false;
-  world.add(model);
+  const models = files.map((f, k) => {
+    const m = new THREE.Mesh(k === 0 ? g : bodyGeometry(f));
+    m.matrixAutoUpdate = false;
+    world.add(m);
+    return m;
+  });
+  state.models = models.length;
   state.maps = 0;
   let drawn = null;
   const dress = (s) => {
     if (drawn) {
       world.remove(drawn.air, drawn.surface);
       for (const m of [drawn.air, drawn.surface]) { m.geometry.dispose(); m.material.dispose(); }
-      model.material.dispose();
+      for (const m of models) m.material.dispose();
     }
-    model.material = wetMaterial(s, { color: 0xb8a99a, roughness: 0.7 });
-    model.material.side = THREE.DoubleSide;       // (a pane seen from behind, too)
+    models.forEach((m, k) => {
+      m.material = wetMaterial(s, { color: 0xb8a99a, roughness: 0.7, body: k });
+      m.material.side = THREE.DoubleSide;       // (a pane seen from behind, too)
+    });
     drawn = { air: airDrops(s), surface: surfaceDrops(s) };
     world.add(drawn.air, drawn.surface);
   };
   dress(sim);
-  // the wipers' blades (and their arms from the pivot), in the body's frame: moved each frame
+  // the wipers' blades (and their arms from the pivot), in their body's frame: moved each frame
   const rubber = new THREE.MeshStandardNodeMaterial({ color: 0x202326, roughness: 0.6 });
   const up = new THREE.Vector3(0, 1, 0), dir = new THREE.Vector3();
   const blades = (scene.wipers || []).map((w) => {
     const thick = Math.max(0.002, 0.015 * w.blade);
     const blade = new THREE.Mesh(new THREE.CylinderGeometry(thick, thick, 1, 8), rubber);
     const arm = new THREE.Mesh(new THREE.CylinderGeometry(0.6 * thick, 0.6 * thick, 1, 6), rubber);
-    model.add(blade, arm);
+    models[w.body || 0].add(blade, arm);
     return { blade, arm, pivot: new THREE.Vector3(...w.pivot) };
   });
   const span = (m, a, b) => {         // a unit cylinder stretched from a to b
@@ -134,7 +147,7 @@ async function main() {
   const bs = g.boundingSphere;
   const camera = new THREE.PerspectiveCamera(40, (view.clientWidth || 800) / (view.clientHeight || 600),
     bs.radius * 0.01, bs.radius * 50);
-  // (looking at the body where its frame puts it at the start: rotated, moved)
+  // (looking at the first body where its frame puts it at the start: rotated, moved)
   const M0 = frameMatrix(sim.frame(0), new THREE.Matrix4());
   const c0 = bs.center.clone().applyMatrix4(M0);
   // (from the side a pane faces, where its normals agree; a closed body from a diagonal)
@@ -177,7 +190,7 @@ async function main() {
   let paused = false;
   $("pause").onclick = () => { paused = !paused; $("pause").textContent = paused ? "resume" : "pause"; };
   $("reset").onclick = async () => {
-    sim = state.sim = textured(await D.createSimulation(body, opts));
+    sim = state.sim = textured(await D.createSimulation(files, opts));
     dress(sim);
   };
 
@@ -195,9 +208,11 @@ async function main() {
     if (!paused) {
       try { state.steps += sim.advance(dt); } catch (e) { fail(e.message); }
     }
-    const f = sim.frame(), o = f.origin;
-    frameMatrix(f, model.matrix);
-    model.matrixWorldNeedsUpdate = true;
+    models.forEach((m, k) => {
+      frameMatrix(sim.frame(sim.time, k), m.matrix);
+      m.matrixWorldNeedsUpdate = true;
+    });
+    const o = sim.frame().origin;
     drawBlades();
     // (a body that travels, a car's windshield: the camera goes with it)
     moved.set(o[0] - seen.x, o[1] - seen.y, o[2] - seen.z);

@@ -27,8 +27,13 @@ export declare function readBody(buffer: ArrayBuffer, name?: string): Body;
 export declare function loadBody(url: string | URL): Promise<Body>;
 export declare function wgslSource(base: URL, name: string): Promise<string>;
 
+/** A body of a simulation: its index, or its file's name. */
+export type BodyRef = number | string;
+
 export interface Droplet {
-  uv: [number, number]; mass: number; face?: number;
+  uv: [number, number]; mass: number;
+  /** the body (default the first) and its own face index (default: found from uv) */
+  body?: BodyRef; face?: number;
   /** m/s along the surface, in the body's frame (default at rest) */
   velocity?: [number, number, number];
 }
@@ -46,6 +51,21 @@ export interface MassBudget {
   landed: number; detached: number; merged: number; trail_drops: number;
   trail_overflow: number; refused_count: number;
   free_slots: number; high_water: number; surface_count: number; air_count: number;
+}
+
+/** A body's placement, motion and material (createSimulation's top keys, or an entry of its
+ * `bodies`). */
+export interface BodyOptions {
+  rotate?: [number, number, number];
+  translate?: [number, number, number];
+  angular_velocity?: [number, number, number];
+  tilt?: [number, number];
+  /** a body moving at this constant velocity (m/s; not with keyframes) */
+  velocity?: [number, number, number] | null;
+  /** a keyframed body (the scene file's keyframes; not with angular_velocity or velocity) */
+  keyframes?: { time: number; translate?: [number, number, number];
+    rotate?: [number, number, number] }[] | null;
+  material?: Params;
 }
 
 export interface SimulationOptions {
@@ -66,47 +86,74 @@ export interface SimulationOptions {
   keyframes?: { time: number; translate?: [number, number, number];
     rotate?: [number, number, number] }[] | null;
   wgsl?: string | URL;
+  /** with several bodies: one entry a body, in order, over the top keys (every body's
+   * defaults; an entry's material merged over the top one) */
+  bodies?: BodyOptions[];
+}
+
+/** One body of a simulation (Simulation.parts). */
+export interface Part {
+  readonly body: Body; readonly index: number; readonly name: string;
+  /** where its faces start in the pool's face numbers (Droplets.face) */
+  readonly faceOffset: number;
+  material: Params;
 }
 
 export declare class Simulation {
   readonly device: GPUDevice;
+  /** the first body (a simulation of one) */
   readonly body: Body;
+  /** every body, in the order given */
+  readonly bodies: Body[];
+  readonly parts: Part[];
+  part(body?: BodyRef): Part;
   readonly capacity: number;
   n: number; time: number; steps: number; dt: number;
-  water: Params; material: Params; surface: Params; environment: Params;
-  set(key: string, value: unknown): void;
-  rotation(t?: number): number[];
-  /** the body's frame at t (world from object, row-major R; origin in m) */
-  frame(t?: number): { R: number[]; origin: [number, number, number] };
-  /** the body's motion at t over a step dt: central differences, world axes */
-  motion(t: number, dt: number): { R: number[]; origin: number[]; velocity: number[];
+  water: Params; surface: Params; environment: Params;
+  /** the first body's material; materialOf(k) another's */
+  readonly material: Params;
+  materialOf(body?: BodyRef): Params;
+  /** placement, motion and "material.KEY" of `body` (default the first); the others for all */
+  set(key: string, value: unknown, body?: BodyRef): void;
+  rotation(t?: number, body?: BodyRef): number[];
+  /** a body's frame at t (world from object, row-major R; origin in m) */
+  frame(t?: number, body?: BodyRef): { R: number[]; origin: [number, number, number] };
+  /** a body's motion at t over a step dt: central differences, world axes */
+  motion(t: number, dt: number, body?: BodyRef): { R: number[]; origin: number[]; velocity: number[];
     acceleration: number[]; omega: number[]; alpha: number[] };
+  /** whether any body moves */
   readonly moving: boolean;
-  locate(uv: [number, number]): number;
+  /** the first body's placement */
+  readonly tilt: [number, number]; readonly rotate: number[]; readonly translate: number[];
+  /** a body's own face index of a uv, or -1 */
+  locate(uv: [number, number], body?: BodyRef): number;
   addDroplets(drops: Droplet[]): number[];   // ids; in the pool after flush() or a step
-  /** a wiper: the scene file's [[wipers]] keys (pivot, rest, axis, arm, blade, sweep,
+  /** a wiper: the scene file's [[wipers]] keys (body, pivot, rest, axis, arm, blade, sweep,
    * period, pause, start, film); returns its index */
   addWiper(wiper: { [key: string]: number | number[] | string | null }): number;
-  /** the wipers' blades at t (default now), in the body's frame */
-  wiperBlades(t?: number): { inner: number[]; outer: number[]; axis: number[]; angle: number }[];
+  /** the wipers' blades at t (default now), each in its body's frame */
+  wiperBlades(t?: number): { inner: number[]; outer: number[]; axis: number[]; angle: number;
+    body: number }[];
   /** a heated zone: R rows of R values in [0, 1] (row 0 at v = 0), kg/(m s) at 1; null: none */
-  setHeat(image: number[][] | null, rate?: number): void;
+  setHeat(image: number[][] | null, rate?: number, body?: BodyRef): void;
   /** a flow texture: R rows of R [x, y, z], the air per unit free-stream speed; null: none */
-  setFlow(flow: [number, number, number][][] | null): void;
+  setFlow(flow: [number, number, number][][] | null, body?: BodyRef): void;
   step(dt?: number): void;
   /** Fixed steps for `seconds` of wall time (at most maxStepsPerFrame); 0 while the GPU is
    * still on the last call's steps. Returns the steps run. */
   advance(seconds: number): number;
   readDroplets(): Promise<Droplets>;
   paint(): void;
-  /** The maps and the air droplets as GPU textures on `device`, filled by every paint(). */
-  textures(): Readonly<{ normal: GPUTexture; surface: GPUTexture; drops: GPUTexture;
+  /** A body's maps and every body's droplets as GPU textures on `device`, filled by every
+   * paint() (drops and normals: the same textures for each body). */
+  textures(body?: BodyRef): Readonly<{ normal: GPUTexture; surface: GPUTexture; drops: GPUTexture;
     normals: GPUTexture;
-    resolution: number; width: number; height: number }>;
+    resolution: number; width: number; height: number; body: number }>;
   /** the slots a renderer of textures().drops draws (the pool's high-water mark) */
   readonly drawnSlots: number;
   readonly mapBuffers: { maps: GPUBuffer; normal: GPUBuffer; wetness: GPUBuffer; resolution: number };
-  readMaps(): Promise<{ resolution: number; coverage: Float32Array; height: Float32Array;
+  mapBuffersOf(body?: BodyRef): { maps: GPUBuffer; normal: GPUBuffer; wetness: GPUBuffer; resolution: number };
+  readMaps(body?: BodyRef): Promise<{ resolution: number; coverage: Float32Array; height: Float32Array;
     normal: Float32Array; wetness: Float32Array }>;
   flush(): void;
   addAirDroplets(drops: { position: [number, number, number]; velocity?: [number, number, number]; mass: number }[]): number[];
@@ -132,4 +179,4 @@ export declare const PROGRAMS: readonly string[];
 
 /** Without options.device the simulations share one device (a new one once it is destroyed
  * or lost); the programs are compiled once a device. */
-export declare function createSimulation(body: Body, options?: SimulationOptions): Promise<Simulation>;
+export declare function createSimulation(body: Body | Body[], options?: SimulationOptions): Promise<Simulation>;

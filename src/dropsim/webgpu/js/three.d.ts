@@ -5,10 +5,10 @@ import type { Body, Simulation } from "./dropsim.js";
 /** The body's mesh as a BufferGeometry (position, normal, the atlas's uv, index). */
 export declare function bodyGeometry(body: Body): BufferGeometry;
 
-/** Simulation.textures() as three.js textures (one set a simulation). */
-export declare function dropletTextures(sim: Simulation): Readonly<{
+/** Simulation.textures(body) as three.js textures (one set a body; drops and normals shared). */
+export declare function dropletTextures(sim: Simulation, body?: number | string): Readonly<{
   normal: ExternalTexture; surface: ExternalTexture; drops: ExternalTexture;
-  resolution: number; width: number; height: number }>;
+  normals: ExternalTexture; resolution: number; width: number; height: number; body: number }>;
 
 export interface WetMaterialOptions {
   color?: number | string;      // the dry colour (default 0xb8a99a)
@@ -17,6 +17,7 @@ export interface WetMaterialOptions {
   darkening?: number;           // the fraction of the colour a soaked surface loses (0.35)
   normalScale?: number;         // the droplets' normal map's strength (1)
   metalness?: number;           // (0)
+  body?: number | string;       // the body whose maps it wears (default the first)
 }
 
 /** A MeshStandardNodeMaterial with the droplets' normal map, roughness and colour. */
