@@ -1059,6 +1059,24 @@ def test_view_client_simulates_rain_in_the_page_and_says_so(page, site):
         c.close()
 
 
+
+def test_view_client_scene_gives_each_body_its_own_placement_material_and_look():
+    """client_scene of the pane shot (a glass pane, the bunny behind it): both bodies, each
+    with its own placement and material, the pane's look "glass" (the page draws it see-through),
+    the first body's keys also at the top (a simulation of one), no note left."""
+    from dropsim.io.builtins import pane_scene
+    from dropsim.viewer.client import client_scene
+
+    spec = pane_scene(1.0, 30.0, 128)
+    opts, notes = client_scene(spec)
+    assert [b["name"] for b in opts["bodies"]] == ["pane", "bunny"] and notes == []
+    assert [b["look"] for b in opts["bodies"]] == ["glass", "opaque"]
+    for b, want in zip(opts["bodies"], spec.bodies):
+        assert b["translate"] == list(want.translate) and b["rotate"] == list(want.rotate)
+        assert b["material"]["contact_angle"] == want.material.contact_angle
+    assert opts["rotate"] == opts["bodies"][0]["rotate"]
+    assert opts["material"] == opts["bodies"][0]["material"]
+
 @browser_only
 @pytest.mark.slow
 def test_view_client_simulates_every_body_of_the_scene(page, site):
@@ -1077,6 +1095,7 @@ def test_view_client_simulates_every_body_of_the_scene(page, site):
         scene = json.loads(scene)
         assert [b["name"] for b in scene["bodies"]] == ["upper", "lower"]
         assert scene["bodies"][1]["translate"] == [0.2, 0.2, 0.0]
+        assert [b["look"] for b in scene["bodies"]] == ["opaque", "opaque"]
         assert not any("first body" in n for n in c.server.notes), c.server.notes
         assert _get(c.url + "body/1.web.glb")[0] == 200 and _get(c.url + "body/2.web.glb")[0] == 404
         ctx = page.context.browser.new_context(viewport={"width": 600, "height": 400})

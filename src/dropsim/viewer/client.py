@@ -82,7 +82,7 @@ def client_scene(spec) -> tuple[dict, list[str]]:
                  "keyframes": ([{"time": float(t), "translate": list(tr), "rotate": list(r)}
                                 for t, tr, r in b.keyframes] if b.keyframes else None),
                  "velocity": list(b.velocity) if b.velocity is not None else None,
-                 "material": _table(b.material)}
+                 "material": _table(b.material), "look": b.look}
         if b.heat:
             img = _coarse(heat_image(b.heat), MAX_HEAT_TEXELS, notes, f"{b.name!r}'s heat image")
             entry["heat"] = {"rows": img.tolist(), "rate": float(b.heat_rate)}

@@ -110,7 +110,10 @@ async function main() {
       for (const m of models) m.material.dispose();
     }
     models.forEach((m, k) => {
-      m.material = wetMaterial(s, { color: 0xb8a99a, roughness: 0.7, body: k });
+      const glass = entries[k].look === "glass";   // (the scene file's look: see through it)
+      m.material = wetMaterial(s, glass ? { color: 0xdde8ee, roughness: 0.1, darkening: 0.1, body: k }
+        : { color: 0xb8a99a, roughness: 0.7, body: k });
+      if (glass) Object.assign(m.material, { transparent: true, opacity: 0.35, depthWrite: false });
       m.material.side = THREE.DoubleSide;       // (a pane seen from behind, too)
     });
     drawn = { air: airDrops(s), surface: surfaceDrops(s) };
