@@ -743,3 +743,83 @@ def test_an_adapter_that_is_not_there_is_one_error_line_before_anything_is_writt
     said = r.stdout + r.stderr
     assert "error: DROPSIM_WGPU_ADAPTER='no such gpu' matches no adapter (there are: " in said
     assert "internal error" not in said and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("case", ["bunny bent", "plate waving beside the bunny"])
+def test_the_wgsl_deforming_update_is_the_warp_kernels(eng, case):
+    """deform_*.wgsl (webgpu/deform.py's GpuSurfaceUpdate) against physics/surface_update.py's
+    kernels on the same deformed vertices: the body's rows of the surface tables made again
+    on the GPU from its vertices, their velocity and acceleration. The second body of a model
+    of two (its rows after the first's: fo, ho > 0) on the second case, the other body's rows
+    untouched. float32 on two compilers: corners' positions and the motion exactly, unit
+    vectors (normals, T, B, hinge rotations) within 1e-5, the Jacobian and its pseudo-inverse
+    within 1e-5 of their largest, the shape operator (curvature fitted by least squares)
+    within 1e-4 of its largest."""
+    from dropsim.geometry import shapes
+    from dropsim.geometry.atlas import bake_cached
+    from dropsim.physics.model import build_model
+    from dropsim.physics.surface_update import SurfaceUpdate
+    from dropsim.webgpu.deform import GpuSurfaceUpdate
+    from dropsim.webgpu.surface import motion_table, tables
+
+    bunny = bake_cached(shapes.builtin("bunny"), 64)[0]
+    if case == "bunny bent":
+        atlases, k = [bunny], 0
+    else:
+        atlases, k = [bunny, bake_cached(shapes.plane(size=0.3, n=12), 64)[0]], 1
+    a = atlases[k]
+    sms = build_model(atlases, device="cpu")
+    sm = sms[0]
+    fo = sum(len(x.faces) for x in atlases[:k])
+    ho = sum(len(x.he_face) for x in atlases[:k])
+    V = np.asarray(a.vertices, np.float64)
+    rng = np.random.default_rng(3)
+    c = V.mean(0)
+    # a smooth bend (each point turned about z by an angle growing with its height) and a
+    # wave: vertices, velocity and acceleration all move
+    ang = 0.8 * (V[:, 1] - V[:, 1].min()) / max(np.ptp(V[:, 1]), 1e-9)
+    X = V.copy()
+    X[:, 0] = c[0] + (V[:, 0] - c[0]) * np.cos(ang) - (V[:, 1] - c[1]) * np.sin(ang)
+    X[:, 1] = c[1] + (V[:, 0] - c[0]) * np.sin(ang) + (V[:, 1] - c[1]) * np.cos(ang)
+    X[:, 2] += 0.02 * np.sin(20.0 * V[:, 0])
+    X[:, 1] += 0.01 * np.cos(15.0 * V[:, 2]) * np.sin(11.0 * V[:, 0])
+    vel = rng.normal(0, 0.3, V.shape) + np.cos(9.0 * V)
+    acc = rng.normal(0, 2.0, V.shape)
+    before = tables(sm)
+    bufs = {key: eng.buffer(v) for key, v in before.items()}
+    bufs["motion"] = eng.buffer(motion_table(sm))
+    crease = float(a.settings.get("crease_angle", 60.0))
+    GpuSurfaceUpdate(a, crease, eng).run(bufs["corners"], bufs["faces"], bufs["hes"],
+                                         bufs["motion"], fo, ho, X, vel, acc)
+    got = {key: eng.read(b, np.float32, before[key].shape if key != "motion" else
+                         motion_table(sm).shape) for key, b in bufs.items()}
+    SurfaceUpdate(a, crease, "cpu").run(sm, fo, ho, X, vel, acc)
+    want, wmot = tables(sm), motion_table(sm)
+    F = len(a.faces)
+    rows = slice(fo, fo + F)
+    crn = slice(3 * fo, 3 * (fo + F))
+    # (the other body's rows as they were)
+    other = np.ones(len(want["faces"]), bool)
+    other[rows] = False
+    np.testing.assert_array_equal(got["faces"][other], before["faces"][other])
+    gc, wc = got["corners"][crn], want["corners"][crn]
+    np.testing.assert_array_equal(gc[:, 0:5], wc[:, 0:5])                 # positions, uvs
+    # (the corners' normals weight the faces by their angles there, acos of float32 cosines:
+    # its slope near 0 and pi turns a last-bit difference of the cosine into 1e-4 of a weight)
+    np.testing.assert_allclose(gc[:, 5:8], wc[:, 5:8], rtol=0, atol=2e-4)  # normals
+    np.testing.assert_array_equal(got["motion"][crn], wmot[crn])
+    gf, wf = got["faces"][rows], want["faces"][rows]
+    np.testing.assert_allclose(gf[:, 0:9], wf[:, 0:9], rtol=0, atol=1e-5)  # normal, T, B
+    for lo, hi, tol, what in ((13, 19, 1e-5, "J"), (19, 25, 1e-5, "pinv"), (9, 13, 1e-4, "II")):
+        big = np.abs(wf[:, lo:hi]).max()
+        assert big > 0
+        err = np.abs(gf[:, lo:hi] - wf[:, lo:hi]).max() / big
+        assert err <= tol, (what, err)
+    np.testing.assert_array_equal(gf.view(np.int32)[:, 25:], wf.view(np.int32)[:, 25:])
+    H = len(a.he_face)
+    if H:
+        gh, wh = got["hes"][ho:ho + H], want["hes"][ho:ho + H]
+        np.testing.assert_array_equal(gh[:, :11], wh[:, :11])
+        np.testing.assert_allclose(gh[:, 11:], wh[:, 11:], rtol=0, atol=1e-5)
+        if (np.asarray(a.he_twin) >= 0).any():                           # (the seams turned)
+            assert np.abs(wh[:, 11:] - np.eye(3).reshape(-1)).max() > 1e-3
