@@ -66,6 +66,7 @@ def test_the_web_body_is_a_gltf_mesh_with_the_tables_the_wgsl_surface_step_reads
     from dropsim.io.web import map_tables, write_web_body
     from dropsim.physics.model import build_model
     from dropsim.webgpu.bvh import flat_bvh
+    from dropsim.webgpu.deform import deform_tables
     from dropsim.webgpu.surface import tables
 
     atlas = _body("bunny", 64)
@@ -78,13 +79,25 @@ def test_the_web_body_is_a_gltf_mesh_with_the_tables_the_wgsl_surface_step_reads
     want = tables(build_model([atlas], device="cpu")[0])
     want["bvh_nodes"], want["bvh_tris"] = flat_bvh(atlas.vertices, atlas.faces)
     want.update(map_tables(atlas))
+    want.update({f"deform_{k}": v for k, v in deform_tables(atlas).items()})
+    # (each of the file's vertices is its atlas vertex, at its place)
+    pos = np.asarray(trimesh.load(path, force="mesh", process=False).vertices)
     for key, t in eng["tables"].items():
+        if key == "deform_vertex":
+            v = gltf["bufferViews"][t["bufferView"]]
+            dv = np.frombuffer(blob[v["byteOffset"]:v["byteOffset"] + v["byteLength"]], "<i4")
+            np.testing.assert_allclose(pos, atlas.vertices[dv], atol=1e-6)
+            assert set(dv) == set(range(len(atlas.vertices)))
+            continue
         v = gltf["bufferViews"][t["bufferView"]]
         got = np.frombuffer(blob[v["byteOffset"]:v["byteOffset"] + v["byteLength"]], "<f4")
         np.testing.assert_array_equal(got.view("<i4"), want[key].reshape(-1).view(np.int32))
         assert (t["rows"], t["words"]) == want[key].shape
     assert set(eng["tables"]) == {"corners", "faces", "hes", "bvh_nodes", "bvh_tris",
-                                  "map_texel", "map_face", "map_he", "map_gutter", "map_G"}
+                                  "map_texel", "map_face", "map_he", "map_gutter", "map_G",
+                                  "deform_fixed", "deform_csr", "deform_hinge",
+                                  "deform_vertex"}
+    assert eng["vertices"] == len(atlas.vertices) and eng["crease_angle"] == 60.0
     mesh = trimesh.load(path, force="mesh")               # any glTF loader reads the mesh
     assert len(mesh.faces) == len(atlas.faces)
     np.testing.assert_allclose(mesh.area, eng["area"], rtol=1e-5)
@@ -944,6 +957,113 @@ def test_the_pages_emitters_wipers_heat_and_controls_name_their_body(page, site)
     assert "never meets the body 'named-1'" in r["miss"]
     assert r["f1"][0] == r["f0"][0] and r["f1"][1]["R"] != r["f0"][1]["R"]
     assert r["angles"] == [90.0, 40]
+    assert not page.errors, page.errors
+
+
+@browser_only
+@pytest.mark.slow
+def test_a_deforming_body_in_the_page_is_the_python_webgpu_engines(page, site):
+    """A waving, swaying plate (Scene.set_deformation with fit_rigid=False; the page's
+    setDeformation with the same function of the file's vertices) with 400 drops on it, 60
+    steps of 1/300 s: its tables made again each step on the GPU (deform_*.wgsl) where the
+    Python WebGPU engine uploads the Warp kernels' rows; the corners' motion from central
+    differences in both. The same drops stay on (98 %), 98 % of them within 1e-4 m of the
+    Python engine's (the surface they ride moves 3 cm; float32 rows from two compilers), on
+    the same faces; the budgets exact. Without the deformation they would be centimetres
+    off. A wrong function is refused by name, and null puts the plate back at rest."""
+    from dropsim.geometry.mesh import subdivide
+    from dropsim.geometry.shapes import plane
+    from dropsim.geometry.atlas import bake_cached
+    from dropsim.io.web import write_web_body
+    from dropsim.params import Material, SurfaceParams
+    from dropsim.physics.pool import SURFACE
+    from dropsim.scene import Scene
+
+    url, bodies = site
+    atlas = bake_cached(subdivide(plane(0.3), 3), 64)[0]
+    name = write_web_body(atlas, bodies, "waving").name
+    material = {"pinning": 0.05, "mu_static": 0.05}
+    sc = Scene(capacity=1024, seed=1, device="wgpu",
+               params=SurfaceParams(coalescence=False, trail_subdivision=0))
+    b = sc.add_body(atlas, material=Material(**material))
+    rest = atlas.vertices.copy()
+
+    def wave(t):
+        X = rest.copy()
+        X[:, 1] += 0.03 * np.sin(25 * X[:, 0] - 12 * t) + 0.3 * X[:, 0] + 0.2 * X[:, 2]
+        X[:, 0] += 0.02 * np.sin(7 * t)
+        return X
+
+    sc.set_deformation(b, wave, fit_rigid=False)
+    faces, uv, mass = _droplets(atlas, 400, 8, 1e-6, 3e-5)
+    sc.add_droplets_on_faces(b, faces, uv, mass)
+    drops = [{"uv": [float(x), float(y)], "mass": float(m), "face": int(f)}
+             for f, (x, y), m in zip(faces, uv, mass)]
+    # drops falling onto it while it waves (landing on a moving surface: the cast less its
+    # own motion at the nearest point)
+    rng = np.random.default_rng(5)
+    na = 60
+    ax = np.c_[rng.uniform(-0.12, 0.12, na), rng.uniform(0.06, 0.12, na), rng.uniform(-0.12, 0.12, na)]
+    av = np.c_[np.zeros(na), rng.uniform(-3, -1, na), np.zeros(na)]
+    am = rng.uniform(1e-6, 1e-5, na)
+    sc.add_air_droplets(ax, av, am)
+    air = [{"position": list(map(float, p)), "velocity": list(map(float, q)), "mass": float(m)}
+           for p, q, m in zip(ax, av, am)]
+    r = page.evaluate("""async ([url, drops, material, air]) => {
+        const body = await D.loadBody(url);
+        const sim = await D.createSimulation(body, { capacity: 1024, dt: 1 / 300, material,
+          surface: { coalescence: false, trail_subdivision: 0 } });
+        const rest = body.mesh.position;
+        const wave = (t) => {
+          const X = Float64Array.from(rest);
+          for (let k = 0; k < X.length; k += 3) {
+            const x = X[k], z = X[k + 2];
+            X[k + 1] += 0.03 * Math.sin(25 * x - 12 * t) + 0.3 * x + 0.2 * z;
+            X[k] += 0.02 * Math.sin(7 * t);
+          }
+          return X;
+        };
+        const bad = [];
+        for (const f of [(t) => new Float32Array(5), (t) => wave(t).map((x, k) => (k === 7 ? NaN : x)),
+                         "wave"]) {
+          try { sim.setDeformation(f); bad.push(null); } catch (e) { bad.push(e.message); }
+        }
+        sim.setDeformation(wave);
+        sim.addDroplets(drops);
+        sim.addAirDroplets(air);
+        for (let k = 0; k < 60; k++) sim.step();
+        const d = await sim.readDroplets(), budget = await sim.massBudget();
+        sim.setDeformation(null);
+        sim.step();
+        const back = await sim.readDroplets();
+        return { bad, d, budget, back };
+    }""", [f"/body/{name}", drops, material, air])
+    bad = r["bad"]
+    assert "must return body 'waving'" in bad[0] and "not 5 numbers" in bad[0], bad[0]
+    assert "gave nan for vertex" in bad[1] and "finite" in bad[1], bad[1]
+    assert "give a function of time" in bad[2]
+    for _ in range(60):
+        sc.step(1 / 300)
+    n = len(drops) + na
+    assert sc.counts()["attached_total"] >= 30
+    assert abs(r["budget"]["landed"] - sc.counts()["attached_total"]) <= 2
+    ph, web = sc.pool.phase.numpy()[:n], np.array(r["d"]["phase"])[:n]
+    assert (ph == web).mean() >= 0.98
+    on = (ph == SURFACE) & (web == SURFACE)
+    assert on.sum() > 300
+    pw, pp = np.array(r["d"]["position"])[:n], sc.pool.position.numpy()[:n]
+    dist = np.linalg.norm(pw - pp, axis=1)
+    landed = on & (np.arange(n) >= len(drops))
+    assert landed.sum() > 30 and np.quantile(dist[landed], 0.9) <= 1e-4, np.sort(dist[landed])
+    assert np.quantile(dist[on], 0.98) <= 1e-4, np.sort(dist[on])[-5:]
+    assert (np.array(r["d"]["face"])[:n][on] == sc.pool.face.numpy()[:n][on]).mean() >= 0.98
+    # (the plate waved: the drops ride centimetres above where the rest plate has them)
+    assert np.median(np.abs(pw[on, 1])) > 0.01
+    bud = r["budget"]
+    assert abs(bud["total"] - bud["added"]) <= 1e-6 * bud["added"]
+    # rigid again: the drops back on the rest plate (y = 0)
+    back = np.array(r["back"]["position"])[:n][np.array(r["back"]["phase"])[:n] == SURFACE]
+    assert len(back) > 300 and np.abs(back[:, 1]).max() < 1e-3
     assert not page.errors, page.errors
 
 

@@ -31,8 +31,8 @@ def corner_vertices(atlas):
     """Split the mesh into render vertices, one per distinct (position, uv, normal) corner.
 
     Returns a dict of ``position`` (N, 3), ``normal`` (N, 3), ``tangent`` (N, 4), ``uv`` (N, 2)
-    (v up), ``indices`` (F, 3) into them and ``corner`` (N,): the face corner (3 f + c) each
-    is taken from.
+    (v up), ``indices`` (F, 3) into them, ``corner`` (N,): the face corner (3 f + c) each
+    is taken from, and ``vertex`` (N,): its vertex of the mesh.
     """
     F = np.asarray(atlas.faces)
     cn = np.asarray(atlas.corner_normals, dtype=np.float64)          # (F, 3, 3)
@@ -63,7 +63,7 @@ def corner_vertices(atlas):
                  np.maximum(np.linalg.norm(fallback, axis=1, keepdims=True), 1e-30))
     w = np.where((np.cross(nrm, t) * tv).sum(1) < 0, -1.0, 1.0)
     return {"position": pos, "normal": nrm, "tangent": np.concatenate([t, w[:, None]], 1),
-            "uv": uv, "indices": inv.reshape(-1, 3), "corner": first}
+            "uv": uv, "indices": inv.reshape(-1, 3), "corner": first, "vertex": uniq[:, 0]}
 
 
 def write_obj(atlas, path, name: str | None = None) -> Path:

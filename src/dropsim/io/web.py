@@ -21,7 +21,11 @@ as their bits; the layouts are the ones ``webgpu/wgsl/surface.wgsl`` states in i
   of the twin's, the hinge rotation;
 - ``bvh_nodes`` and ``bvh_tris``: the bounding volume hierarchy ``air.wgsl`` casts the
   landing rays against (:mod:`dropsim.webgpu.bvh`'s layout);
-- ``map_*``: what the maps' programs read (:func:`map_tables`), at the atlas's resolution.
+- ``map_*``: what the maps' programs read (:func:`map_tables`), at the atlas's resolution;
+- ``deform_*``: what a deforming body's update reads (:func:`dropsim.webgpu.deform.deform_tables`:
+  ``deform_fixed``, ``deform_csr``, ``deform_hinge``), and ``deform_vertex``: the atlas's
+  vertex of each of the file's vertices (a vertex split at a seam or a crease is one vertex of
+  the atlas), with ``vertices`` (the atlas's count) and ``crease_angle`` in the info.
 
 :func:`params_schema` is the parameters the page accepts, as the scene file names them, with
 the same defaults, units and ranges (``webgpu/js/params.js`` is generated from it:
@@ -55,18 +59,25 @@ def write_web_body(atlas, out_dir, name: str | None = None) -> Path:
     """Write ``NAME.web.glb`` for ``atlas`` into ``out_dir``; returns its path."""
     from ..physics.model import build_model
     from ..webgpu.bvh import flat_bvh
+    from ..webgpu.deform import deform_tables
     from ..webgpu.surface import tables
+    from .meshfile import corner_vertices
 
     sm = build_model([atlas], device="cpu")[0]
     t = tables(sm)
     t["bvh_nodes"], t["bvh_tris"] = flat_bvh(atlas.vertices, atlas.faces)
     t.update(map_tables(atlas))
+    t.update({f"deform_{k}": v for k, v in deform_tables(atlas).items()})
+    # (the file's vertices are write_glb's, corner_vertices': each one's atlas vertex)
+    t["deform_vertex"] = corner_vertices(atlas)["vertex"].astype(np.int32).reshape(-1, 1)
     a = np.asarray(atlas.vertices, np.float64)[np.asarray(atlas.faces)]
     area = float(0.5 * np.linalg.norm(np.cross(a[:, 1] - a[:, 0], a[:, 2] - a[:, 0]),
                                       axis=1).sum())
     info = {"format": WEB_FORMAT, "version": WEB_VERSION,
             "resolution": int(atlas.resolution), "triangles": int(len(atlas.faces)),
-            "islands": int(atlas.n_islands), "area": area}
+            "islands": int(atlas.n_islands), "area": area,
+            "vertices": int(len(atlas.vertices)),
+            "crease_angle": float(atlas.settings.get("crease_angle", 60.0))}
     label = file_label(name or atlas.name)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..physics.pool import AIR
-from .bvh import flat_bvh, join_bvhs
+from .bvh import flat_bvh, join_bvhs, refit_bvh
 from .engine import engine as default_engine, line_groups
 
 __all__ = ["AirStep", "FLYING", "LANDED", "LOST"]
@@ -31,20 +31,34 @@ class AirStep:
         self.n_bodies = len(meshes)
         self.capacity = int(capacity)
         if meshes:
-            nodes, tris, self.roots = join_bvhs([flat_bvh(v, f) for v, f in meshes])
+            self.trees = [flat_bvh(v, f) for v, f in meshes]
+            self.faces = [f for _, f in meshes]
+            nodes, tris, self.roots = join_bvhs(self.trees)
         else:
             nodes, tris = np.zeros((1, 8), np.float32), np.zeros((1, 12), np.float32)
             self.roots = np.zeros((0, 4), np.int32)
         self.nodes, self.tris = e.buffer(nodes), e.buffer(tris)
         self.face_offsets = np.asarray(face_offsets, np.int32)
         self.drops = e.buffer(size=self.capacity * 12 * 4)
+        #: each body's fastest vertex (m/s) while it deforms (deform), 0 while rigid
+        self.fastest = np.zeros(max(self.n_bodies, 1), np.float32)
         self.hits = e.buffer(size=self.capacity * 8 * 4)
 
-    def step(self, ap, frames, x, v, mass, phase, accel, age):
+    def deform(self, b: int, vertices, fastest: float):
+        """Body ``b`` deforms: its tree refit to its ``vertices`` now (object space) and the
+        speed of its fastest vertex (m/s) for the cast (0: rigid again)."""
+        nodes, tris = refit_bvh(*self.trees[b], vertices, self.faces[b])
+        self.engine.write_at(self.nodes, int(self.roots[b, 0]) * 32, nodes)
+        self.engine.write_at(self.tris, int(self.roots[b, 1]) * 48, tris)
+        self.fastest[b] = fastest
+
+    def step(self, ap, frames, x, v, mass, phase, accel, age, motion=None):
         """One step of the Warp engine's ``AirParams`` ``ap`` for slots given by arrays (x, v,
         accel (n, 3); mass, phase, age (n,)); ``frames``: (rot (B, 3, 3) world from object,
-        trans, lin_vel, omega_world (B, 3)). Returns {"x", "v", "accel", "age", "status",
-        "body", "face", "bary" (n, 3), "frac"} (a landed slot's x and v at its hit)."""
+        trans, lin_vel, omega_world (B, 3)); ``motion``: a GPU buffer of the corners' motion
+        (surface.wgsl's), read for the bodies :meth:`deform` made deform. Returns {"x", "v",
+        "accel", "age", "status", "body", "face", "bary" (n, 3), "frac"} (a landed slot's x
+        and v at its hit, v less a deforming surface's own velocity there)."""
         e = self.engine
         n = len(x)
         if n > self.capacity:
@@ -61,13 +75,17 @@ class AirStep:
             bod[b, 9:12], bod[b, 12:15], bod[b, 15:18] = trans[b], lin_vel[b], omega[b]
             iv = bod[b].view(np.int32)
             iv[18], iv[19], iv[20] = self.face_offsets[b], self.roots[b, 0], self.roots[b, 1]
+            if motion is not None:
+                bod[b, 21] = self.fastest[b]
         e.write(self.drops, d)
         u = e.uniform(float(ap.dt), float(ap.rho), float(ap.rho_air), float(ap.mu_air),
                       *_vec(ap.gravity), *_vec(ap.wind),
                       int(ap.drag_law), float(ap.kill_y), *_vec(ap.lo), *_vec(ap.hi),
                       int(self.n_bodies), int(n))
+        if getattr(self, "_still", None) is None:     # (no body deforms here: no motion read)
+            self._still = e.buffer(np.zeros(8, np.float32))
         e.run("air", line_groups(n), u, self.drops, e.buffer(bod),
-              self.nodes, self.tris, self.hits)
+              self.nodes, self.tris, self.hits, self._still if motion is None else motion)
         out = e.read(self.drops, np.float32, (self.capacity, 12))[:n]
         h = e.read(self.hits, np.float32, (self.capacity, 8))[:n]
         hi = h.view(np.int32)

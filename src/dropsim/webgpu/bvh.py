@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["flat_bvh", "join_bvhs", "LEAF"]
+__all__ = ["flat_bvh", "join_bvhs", "refit_bvh", "LEAF"]
 
 #: the most triangles a leaf holds
 LEAF = 4
@@ -72,3 +72,30 @@ def join_bvhs(trees):
     roots[1:, 0] = np.cumsum([len(t[0]) for t in trees])[:-1]
     roots[1:, 1] = np.cumsum([len(t[1]) for t in trees])[:-1]
     return nodes, tris, roots
+
+
+def refit_bvh(nodes, tris, vertices, faces):
+    """``flat_bvh``'s tree of a mesh whose vertices moved (a deforming body): the same nodes
+    and triangle order, the triangles at ``vertices`` and every box made again bottom up (a
+    node's children come after it), widened by a float32 ulp as flat_bvh widens them.
+    Returns new (nodes, tris)."""
+    V = np.asarray(vertices, np.float64)
+    F = np.asarray(faces, np.int64)
+    tris = np.array(tris, np.float32, copy=True)
+    order = tris.view(np.int32)[:, 3].astype(np.int64)
+    tri = V[F[order]]                                 # (T, 3, 3)
+    t32 = tri.astype(np.float32)
+    tris[:, 0:3], tris[:, 4:7], tris[:, 8:11] = t32[:, 0], t32[:, 1], t32[:, 2]
+    lo_t, hi_t = tri.min(1), tri.max(1)
+    nodes = np.array(nodes, np.float32, copy=True)
+    iv = nodes.view(np.int32)
+    lo, hi = np.zeros((len(nodes), 3)), np.zeros((len(nodes), 3))
+    for k in range(len(nodes) - 1, -1, -1):
+        a, n = int(iv[k, 3]), int(iv[k, 7])
+        if n:
+            lo[k], hi[k] = lo_t[a:a + n].min(0), hi_t[a:a + n].max(0)
+        else:
+            lo[k], hi[k] = np.minimum(lo[a], lo[a + 1]), np.maximum(hi[a], hi[a + 1])
+    nodes[:, 0:3] = np.nextafter(lo.astype(np.float32), -np.inf)
+    nodes[:, 4:7] = np.nextafter(hi.astype(np.float32), np.inf)
+    return nodes, tris

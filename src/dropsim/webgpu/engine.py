@@ -199,6 +199,14 @@ class Engine:
         self.device.queue.write_buffer(buf, 0, memoryview(a).cast("B"))
 
     @_locked
+    def write_at(self, buf, offset: int, data):
+        """Copy a numpy array into ``buf`` from byte ``offset`` (after the dispatches recorded
+        so far)."""
+        self.flush()
+        a = np.ascontiguousarray(data)
+        self.device.queue.write_buffer(buf, int(offset), memoryview(a).cast("B"))
+
+    @_locked
     def read(self, buf, dtype, shape) -> np.ndarray:
         """``buf``'s bytes as a numpy array of ``dtype`` and ``shape`` (submits what is
         recorded, waits for it)."""

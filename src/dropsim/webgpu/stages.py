@@ -8,8 +8,10 @@ budget's float64 sums) is done here on the host, as the Warp engine's kernels do
 CPU, so the run folder, checkpoints, the mass budget and ``--resume`` are the Warp engine's.
 Emission, body frames and laying trails stay the Warp engine's (on the CPU); so do a
 deforming body's update (the deform stage's kernels write the model's rows on the host, the
-surface program reads them uploaded again, with the corners' motion) and, while a body
-deforms, the air step.
+surface program reads them uploaded again, with the corners' motion; the same update in WGSL,
+webgpu/deform.py, is the page's) and, while a body deforms, the wipers' pushes. The air step
+of a deforming body is air.wgsl's too: its tree refit to the deform stage's points, its path
+cast less the surface's own motion near the drop.
 
 The masses the programs see are float32; the pool's float64 masses change on the host only:
 by evaporation (the program's float32 loss), merging (the float64 sum) and the conversions.
@@ -80,10 +82,6 @@ class WgpuAirStep(AirStep):
                                                  [b.face_offset for b in m.bodies], cap))
 
     def step(self, model, state, control, dt):
-        if any(mo.deform is not None for mo in control.motions):
-            # a deforming body: the Warp kernel on the host pool (its cast takes the path
-            # less the surface's motion near the drop, against the BVH refit this step)
-            return super().step(model, state, control, dt)
         ap = self.params(model, state, control, dt)
         pool = state.pool
         n = pool.high_water()
@@ -94,8 +92,10 @@ class WgpuAirStep(AirStep):
         frames = (ab.rot.numpy(), ab.trans.numpy(), ab.lin_vel.numpy(), ab.ang_vel.numpy())
         x, v, a = pool.position.numpy(), pool.velocity.numpy(), pool.accel.numpy()
         mass, age = pool.mass.numpy(), pool.age.numpy()
-        r = self._gpu.get(model, pool.capacity).step(
-            ap, frames, x[:n], v[:n], mass[:n].astype(np.float32), ph, a[:n], age[:n])
+        gpu = self._gpu.get(model, pool.capacity)
+        motion = self._deforming(model, control, gpu)
+        r = gpu.step(ap, frames, x[:n], v[:n], mass[:n].astype(np.float32), ph, a[:n],
+                     age[:n], motion)
         air = np.flatnonzero(ph == AIR)
         age[air] = r["age"][air]
         st = r["status"]
@@ -111,6 +111,26 @@ class WgpuAirStep(AirStep):
             v[lost] = 0.0
             free_slots(pool, lost)
             ev[EV_LOST] += len(lost)
+
+    def _deforming(self, model, control, gpu):
+        """A deforming body's tree refit to its surface this step (the deform stage's
+        points) and the corners' motion for the cast (air.wgsl reads it: the path less the
+        surface's own motion near the drop); a body rigid again back at rest. The motion
+        table's GPU buffer, or None where no body deforms."""
+        was = getattr(gpu, "deforming", set())
+        now = {b.index for b, mo in zip(model.bodies, control.motions) if mo.deform is not None}
+        speed = model.air_bodies.deform_speed.numpy() if now else None
+        for b in model.bodies:
+            if b.index in now:
+                gpu.deform(b.index, b.wp_mesh.points.numpy(), float(speed[b.index]))
+            elif b.index in was:
+                gpu.deform(b.index, b.atlas.vertices, 0.0)
+        gpu.deforming = now
+        if not now:
+            return None
+        from .surface import motion_table
+
+        return gpu.engine.buffer(motion_table(model.surface))
 
     @staticmethod
     def _attach(model, pool, land, r, frames):

@@ -1037,6 +1037,10 @@ class Part {
       lo = Math.min(lo, x[1]);
       hi = Math.max(hi, x[1]);
     }
+    if (this._reach) {          // (a deforming body: its reach over its motion, sampled)
+      lo = Math.min(lo, this._reach[0]);
+      hi = Math.max(hi, this._reach[1]);
+    }
     if (this.moving) {
       const c = [0, 1, 2].map((i) => w.reduce((s, x) => s + x[i], 0) / n);
       const r = Math.max(...w.map((x) => Math.hypot(x[0] - c[0], x[1] - c[1], x[2] - c[2])));
@@ -1101,7 +1105,8 @@ function joinTables(bodies) {
   const offsets = [];
   let F = 0, H = 0, N = 0, T = 0;
   bodies.forEach((b, k) => {
-    offsets.push({ faceOffset: F, heOffset: H, nodeOffset: N, triOffset: T });
+    offsets.push({ faceOffset: F, heOffset: H, nodeOffset: N, triOffset: T, heRows: rows[k].hes / 20,
+      nodeRows: rows[k].bvh_nodes / 8, triRows: rows[k].bvh_tris / 12 });
     F += b.faces;
     H += rows[k].hes / 20;
     N += rows[k].bvh_nodes / 8;
@@ -1444,6 +1449,201 @@ export class Simulation {
     part.serial += 1;
   }
 
+  /** Make body ``body`` (its index or name; default the first) deform: ``fn(t)`` returns its
+   * vertices at time t (s): 3 numbers a vertex of its file (object space, m, in the order of
+   * body.mesh.position and bodyGeometry's position attribute; a vertex the file splits at a
+   * seam or a crease is taken from its first copy). Each step then uses the surface as it is
+   * at the step's time: its tables made again on the GPU (deform_*.wgsl, as the Python
+   * engine's kernels make them), its corners' velocity and acceleration (central
+   * differences of fn over the step: inertia and the air relative to the surface) read by
+   * the surface step, its BVH refit for the landings. As the Python engine's
+   * set_deformation with fit_rigid = false: the body's own frame (rotate, translate, ...)
+   * still places it. null makes it rigid again, in its rest shape. A wrong fn throws. */
+  setDeformation(fn, body = 0) {
+    const part = this.part(body, "setDeformation body");
+    if (fn === null || fn === undefined) {
+      if (part._deform) this._restShape(part);
+      part._deform = null;
+      part._reach = null;
+      part._shapes = (part._shapes || 0) + 1;
+      part.serial += 1;
+      return;
+    }
+    if (typeof fn !== "function") {
+      throw new DropsimError(`setDeformation: give a function of time returning the body's ` +
+        `vertices, or null, not ${short(fn)}`);
+    }
+    const t = part.body.tables, info = part.body.info;
+    if (!t.deform_fixed || !t.deform_vertex) {
+      throw new DropsimError(`${part.name}: the body file has no deforming tables; write it ` +
+        "again with `dropsim export-web` (this dropsim writes them)");
+    }
+    const d = { fn, part, V: info.vertices, N: part.body.mesh.position.length / 3 };
+    this._deformPoints(d, this.time);          // (checked now: a bad fn throws here)
+    if (!part._deformGpu) part._deformGpu = this._deformSetup(part);
+    // its reach over its motion (the kill plane below it), sampled as the Python engine
+    // samples a function's: 32 times over 10 s, each through the body's frame then
+    let lo = Infinity, hi = -Infinity;
+    for (let k = 1; k <= 32; k++) {
+      const t = (10 * k) / 32, X = this._deformPoints(d, t), { R, origin } = part.frame(t);
+      for (let v = 0; v < d.V; v++) {
+        const y = R[3] * X[3 * v] + R[4] * X[3 * v + 1] + R[5] * X[3 * v + 2] + origin[1];
+        lo = Math.min(lo, y);
+        hi = Math.max(hi, y);
+      }
+    }
+    part._reach = [lo, hi];
+    part._deform = d;
+    part._shapes = (part._shapes || 0) + 1;
+    part.serial += 1;
+  }
+
+  /** The atlas's vertices of deformation ``d`` at time t (Float64Array, 3 a vertex). */
+  _deformPoints(d, t) {
+    const x = d.fn(t), n = 3 * d.N;
+    const ok = x && typeof x.length === "number" && x.length === n;
+    if (!ok) {
+      throw new DropsimError(`setDeformation: fn(${fmtG(t)}) must return body ` +
+        `${repr(d.part.name)}'s ${d.N} vertices (${n} numbers: x, y, z of each, object space, ` +
+        `in the order of body.mesh.position), not ${x && typeof x.length === "number" ?
+          `${x.length} numbers` : short(x)}`);
+    }
+    const g = d.part._deformGpu || this._deformSetup(d.part);
+    d.part._deformGpu = g;
+    const out = new Float64Array(3 * d.V);
+    for (let v = 0; v < d.V; v++) {
+      const k = 3 * g.first[v];
+      for (let j = 0; j < 3; j++) {
+        const c = x[k + j];
+        if (!(typeof c === "number" && Number.isFinite(c))) {
+          throw new DropsimError(`setDeformation: fn(${fmtG(t)}) gave ${short(c)} for vertex ` +
+            `${g.first[v]}'s ${"xyz"[j]}: the vertices must be finite numbers (m)`);
+        }
+        out[3 * v + j] = c;
+      }
+    }
+    return out;
+  }
+
+  /** Body ``part``'s update's buffers (deform_*.wgsl's), made once. */
+  _deformSetup(part) {
+    const t = part.body.tables, V = part.body.info.vertices, F = part.faces;
+    const vi = new Int32Array(t.deform_vertex.buffer, t.deform_vertex.byteOffset, t.deform_vertex.length);
+    const first = new Int32Array(V).fill(-1);
+    vi.forEach((v, k) => { if (first[v] < 0) first[v] = k; });
+    if (first.some((k) => k < 0)) {
+      throw new DropsimError(`${part.name}: the body file's deform_vertex table misses vertices; ` +
+        "write it again with `dropsim export-web`");
+    }
+    const cos = Math.cos((part.body.info.crease_angle * Math.PI) / 180);
+    const H = part.heRows;
+    const uni = (n) => this._uniform(32, packWords([n, part.faceOffset, part.heOffset, V],
+      [null, null, null, null, cos]));
+    if (this.buffers.motion.size < 3 * this._tables.faces.length / 36 * 32) {
+      this.buffers.motion.destroy();
+      this.buffers.motion = this._storage(3 * (this._tables.faces.length / 36) * 32);
+    }
+    return { first, fixed: this._filled(t.deform_fixed), csr: this._filled(t.deform_csr),
+      hinge: this._filled(t.deform_hinge), points: this._storage(48 * V),
+      scratch: this._storage(16 * F), S: this._storage(36 * F), Sc: this._storage(108 * F),
+      uF: uni(F), uC: uni(3 * F), uH: uni(Math.max(H, 1)), H,
+      fixedInts: new Int32Array(t.deform_fixed.buffer, t.deform_fixed.byteOffset, t.deform_fixed.length),
+      nodes: new Float32Array(8 * part.nodeRows), tris: new Float32Array(12 * part.triRows) };
+  }
+
+  /** Record body ``part``'s update for the step from now over ``dt`` (its surface at the
+   * step's time, its corners' motion by central differences over dt), and refit its BVH. */
+  _deformStep(part, run, dt) {
+    const d = part._deform, g = part._deformGpu, V = d.V, F = part.faces, q = this.device.queue;
+    const Xm = this._deformPoints(d, this.time - dt), X0 = this._deformPoints(d, this.time);
+    const Xp = this._deformPoints(d, this.time + dt);
+    const pts = new Float32Array(12 * V);
+    for (let v = 0; v < V; v++) {
+      for (let j = 0; j < 3; j++) {
+        const k = 3 * v + j;
+        pts[12 * v + j] = X0[k];
+        pts[12 * v + 4 + j] = (Xp[k] - Xm[k]) / (2 * dt);
+        pts[12 * v + 8 + j] = (Xp[k] - 2 * X0[k] + Xm[k]) / (dt * dt);
+      }
+    }
+    q.writeBuffer(g.points, 0, pts);
+    let fastest = 0;
+    for (let v = 0; v < V; v++) {
+      fastest = Math.max(fastest, Math.hypot(pts[12 * v + 4], pts[12 * v + 5], pts[12 * v + 6]));
+    }
+    const B = this.buffers;
+    run("deform_faces", lineGroups(F), [g.uF, g.points, g.fixed, B.corners, B.faces, B.motion, g.scratch]);
+    run("deform_normals", lineGroups(3 * F), [g.uC, g.fixed, g.csr, B.faces, g.scratch, B.corners]);
+    run("deform_tensor", lineGroups(F), [g.uF, B.corners, B.faces, g.S]);
+    run("deform_average", lineGroups(3 * F), [g.uC, g.fixed, g.csr, B.faces, g.scratch, g.S, g.Sc]);
+    run("deform_shape", lineGroups(F), [g.uF, g.Sc, B.faces]);
+    if (g.H) run("deform_hinge", lineGroups(g.H), [g.uH, g.points, g.hinge, B.faces, B.hes]);
+    this._refit(part, X0);
+    if (d.fastest !== fastest) {        // (air.wgsl's table: written again with it)
+      d.fastest = fastest;
+      const ab = new Float32Array([fastest]);
+      q.writeBuffer(B.airBodies, 4 * (AIR_BODY_WORDS * part.index + 21), ab);
+    }
+  }
+
+  /** Body ``part``'s BVH (bvh.py's layout) with its triangles at X (the atlas's vertices,
+   * Float64Array) and its boxes refit bottom up (a node's children come after it), each
+   * widened by a float32 ulp as flat_bvh widens them; written to the GPU. */
+  _refit(part, X) {
+    const g = part._deformGpu, t = this._tables, fx = g.fixedInts;
+    const nodes = g.nodes, tris = g.tris;
+    nodes.set(t.bvh_nodes.subarray(8 * part.nodeOffset, 8 * (part.nodeOffset + part.nodeRows)));
+    const ni = new Int32Array(nodes.buffer), ti = new Int32Array(t.bvh_tris.buffer);
+    const T = part.triRows, lo = new Float64Array(3 * T), hi = new Float64Array(3 * T);
+    for (let k = 0; k < T; k++) {
+      const f = ti[12 * (part.triOffset + k) + 3];
+      tris[12 * k + 3] = t.bvh_tris[12 * (part.triOffset + k) + 3];
+      for (let j = 0; j < 3; j++) { lo[3 * k + j] = Infinity; hi[3 * k + j] = -Infinity; }
+      for (let c = 0; c < 3; c++) {
+        const v = fx[8 * f + c];
+        for (let j = 0; j < 3; j++) {
+          const x = X[3 * v + j];
+          tris[12 * k + 4 * c + j] = x;
+          lo[3 * k + j] = Math.min(lo[3 * k + j], x);
+          hi[3 * k + j] = Math.max(hi[3 * k + j], x);
+        }
+      }
+    }
+    const box = new Float64Array(6 * part.nodeRows);
+    for (let k = part.nodeRows - 1; k >= 0; k--) {
+      const a = ni[8 * k + 3], count = ni[8 * k + 7];
+      const b = box.subarray(6 * k, 6 * k + 6);
+      b.set([Infinity, Infinity, Infinity, -Infinity, -Infinity, -Infinity]);
+      const take = (l, h, o) => {
+        for (let j = 0; j < 3; j++) {
+          b[j] = Math.min(b[j], l[o + j]);
+          b[3 + j] = Math.max(b[3 + j], h[o + j]);
+        }
+      };
+      if (count > 0) for (let q = a; q < a + count; q++) take(lo, hi, 3 * q);
+      else for (const c of [a, a + 1]) take(box, box.subarray(3), 6 * c);
+      for (let j = 0; j < 3; j++) {
+        nodes[8 * k + j] = nextFloat32(b[j], -1);
+        nodes[8 * k + 4 + j] = nextFloat32(b[3 + j], 1);
+      }
+    }
+    const q = this.device.queue;
+    q.writeBuffer(this.buffers.nodes, 32 * part.nodeOffset, nodes);
+    q.writeBuffer(this.buffers.tris, 48 * part.triOffset, tris);
+  }
+
+  /** Body ``part``'s rows of the tables and its BVH back to its rest shape (rigid again). */
+  _restShape(part) {
+    const t = this._tables, q = this.device.queue, B = this.buffers, F = part.faces;
+    const cut = (a, words, from, rows) => a.subarray(words * from, words * (from + rows));
+    q.writeBuffer(B.corners, 32 * 3 * part.faceOffset, cut(t.corners, 24, part.faceOffset, F));
+    q.writeBuffer(B.faces, 144 * part.faceOffset, cut(t.faces, 36, part.faceOffset, F));
+    if (part.heRows) q.writeBuffer(B.hes, 80 * part.heOffset, cut(t.hes, 20, part.heOffset, part.heRows));
+    q.writeBuffer(B.nodes, 32 * part.nodeOffset, cut(t.bvh_nodes, 8, part.nodeOffset, part.nodeRows));
+    q.writeBuffer(B.tris, 48 * part.triOffset, cut(t.bvh_tris, 12, part.triOffset, part.triRows));
+    q.writeBuffer(B.motion, 96 * part.faceOffset, new Float32Array(24 * F));
+  }
+
   /** Whether a body is heated (then no droplet sleeps, as in the Python engine). */
   get _heated() {
     return this.parts.some((q) => q._heat !== null);
@@ -1592,7 +1792,7 @@ export class Simulation {
     // (made again only when a body's placement or motion changes, as the Python engine
     // keys it: not every step's walk over every vertex)
     const key = JSON.stringify(this.parts.map((q) => [q.rotate, q.tilt, q.translate, q.spin,
-      q.velocity, q.keyframes && q.keyframes.given]));
+      q.velocity, q.keyframes && q.keyframes.given, q._shapes || 0]));
     if (this._killKey !== key) {
       const [lo, hi] = this.heightRange();
       this._kill = lo - Math.max(0.01, 0.05 * (hi - lo));
@@ -1697,8 +1897,12 @@ export class Simulation {
       const key = JSON.stringify([R, mo.origin, mo.velocity, g, air, mo.omega, mo.alpha]);
       if (part._frameKey !== null && key !== part._frameKey) part.serial += 1;
       part._frameKey = key;
+      // (a deforming body changes every step: its droplets never sleep, and surface.wgsl
+      // reads its corners' motion)
+      if (part._deform) part.serial += 1;
       rows.set(bodyRow(part.material, R, mo.origin, g, air, mo.omega, part.serial, mo.alpha,
         mo.velocity), BODY_WORDS * part.index);
+      rows[BODY_WORDS * part.index + 37] = part._deform ? 1 : 0;
       const o = AIR_BODY_WORDS * part.index;
       ab.set(R, o);
       ab.set(mo.origin, o + 9);
@@ -1707,6 +1911,7 @@ export class Simulation {
       abi[o + 18] = part.faceOffset;
       abi[o + 19] = part.nodeOffset;
       abi[o + 20] = part.triOffset;
+      ab[o + 21] = part._deform ? part._deform.fastest || 0 : 0;  // (its fastest vertex, m/s)
     }
     q.writeBuffer(this.buffers.bodies, 0, rows);
     q.writeBuffer(this.buffers.airBodies, 0, ab);
@@ -1829,9 +2034,10 @@ export class Simulation {
     const enc = this.device.createCommandEncoder();
     let pass = enc.beginComputePass();
     const run = this._runner(() => pass);
+    for (const part of this.parts) if (part._deform) this._deformStep(part, run, dt);
     const g = lineGroups(this.bound);
     run("air_gather", g, [B.n, B.slots, B.drops]);
-    run("air", g, [B.air, B.drops, B.airBodies, B.nodes, B.tris, B.hits]);
+    run("air", g, [B.air, B.drops, B.airBodies, B.nodes, B.tris, B.hits, B.motion]);
     run("air_events", g, [B.n, B.slots, B.drops, B.hits, B.airBodies, B.corners, B.ledger, B.free, B.counters]);
     run("surface", g, [B.step, B.corners, B.faces, B.hes, B.bodies, B.slots, B.outs, B.motion,
                        B.heat]);
@@ -2494,6 +2700,20 @@ function packWords(ints, floats = []) {
   return a;
 }
 
+const f32 = new Float32Array(1), i32 = new Int32Array(f32.buffer);
+
+/** The float32 next to ``x`` (its float32 rounding) towards ``dir`` (-1 or 1): numpy's
+ * nextafter(float32(x), -inf or inf), as flat_bvh widens its boxes. */
+function nextFloat32(x, dir) {
+  f32[0] = x;
+  if (f32[0] === 0) {
+    i32[0] = 1;
+    return dir > 0 ? f32[0] : -f32[0];
+  }
+  i32[0] += (f32[0] > 0) === (dir > 0) ? 1 : -1;
+  return f32[0];
+}
+
 /** maps/bridge.py's gauss_weights: the blur's normalised Gaussian taps (float32) and reach
  * r = ceil(3 sigma). */
 function gaussWeights(sigma) {
@@ -2650,7 +2870,8 @@ export const PROGRAMS = Object.freeze(["emit", "emit_commit", "air_gather", "air
   "scan_add", "grid_scatter", "grid_rank", "coalesce_fast", "coalesce_partners",
   "coalesce_fast_partners", "coalesce_claim", "coalesce_merge", "coalesce_free", "trail_gather",
   "count_uniform", "trails", "trail_lay", "blur", "morph_widen", "morph_rows", "bridge_mix",
-  "wet_age", "strokes", "wet_over", "map_textures", "drop_texture", "wipe_wet"]);
+  "wet_age", "strokes", "wet_over", "map_textures", "drop_texture", "wipe_wet", "deform_faces",
+  "deform_normals", "deform_tensor", "deform_average", "deform_shape", "deform_hinge"]);
 
 /** (joinTables, for the tests) */
 export { joinTables as _joinTables };

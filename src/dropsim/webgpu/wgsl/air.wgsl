@@ -5,10 +5,17 @@
 // nearest hit). One invocation a slot.
 //
 // drops: 12 words a slot, read and written: x (3), mass (kg), v (3), phase (i32 bits),
-//        a (3), age (s). A landed drop is left at its hit point with its velocity there.
+//        a (3), age (s). A landed drop is left at its hit point with its velocity there
+//        (less a deforming surface's own velocity at the hit, world axes: what the pool's
+//        attach then takes as relative to the body's frame is relative to the surface).
 // bodies: 24 words a body: world-from-object rotation (9, row-major), translation (3),
 //        linear velocity (3), angular velocity (3, world), face offset, node offset,
-//        triangle offset (i32 bits), 0.
+//        triangle offset (i32 bits), and a deforming body's fastest vertex (m/s; 0: rigid).
+// motion: surface.wgsl's (8 words a corner: the surface's own velocity, object frame), read
+//        for a deforming body: the path is cast less the surface's own motion at the point
+//        of the body nearest the drop (the Warp kernel's mesh_query_point), so that a moving
+//        surface cannot pass through a drop (exact where the surface moves as one, first
+//        order elsewhere).
 // hits:  8 words a slot, written: status (0 flying, 1 landed, 2 lost: below the kill plane
 //        or out of bounds), body, global face (i32 bits), barycentric weights of the face's
 //        corners 0 and 1, the fraction of the step at the hit, 0, 0.
@@ -29,8 +36,10 @@ struct P {
 @group(0) @binding(3) var<storage, read> nodes: array<f32>;
 @group(0) @binding(4) var<storage, read> tris: array<f32>;
 @group(0) @binding(5) var<storage, read_write> hits: array<f32>;
+@group(0) @binding(6) var<storage, read> motion: array<f32>;
 
 const AIR: i32 = 2;
+const EDGE: f32 = 1.0e-6;
 const DRAG_RAINDROP: i32 = 0;
 const DRAG_NONE: i32 = 2;
 const PI: f32 = 3.141592653589793;
@@ -121,10 +130,12 @@ fn ray_cast(root: i32, tri0: i32, o: vec3<f32>, d: vec3<f32>, tmax: f32) -> Hit 
             let id = 1.0 / det;
             let tv = o - v0;
             let b1 = dot(tv, pv) * id;
-            if (b1 < 0.0 || b1 > 1.0) { continue; }
+            // (the edges widened by EDGE: a ray along an edge two triangles share rounds
+            // out of both in float32 and would slip between them)
+            if (b1 < -EDGE || b1 > 1.0 + EDGE) { continue; }
             let qv = cross(tv, e1);
             let b2 = dot(d, qv) * id;
-            if (b2 < 0.0 || b1 + b2 > 1.0) { continue; }
+            if (b2 < -EDGE || b1 + b2 > 1.0 + EDGE) { continue; }
             let th = dot(e2, qv) * id;
             if (th >= 0.0 && th <= best.t) {
                 best = Hit(th, bitcast<i32>(tris[t + 3]), 1.0 - b1 - b2, b1);
@@ -132,6 +143,103 @@ fn ray_cast(root: i32, tri0: i32, o: vec3<f32>, d: vec3<f32>, tmax: f32) -> Hit 
         }
     }
     return best;
+}
+
+// the squared distance from p to the box of node k
+fn box_dist2(k: i32, q: vec3<f32>) -> f32 {
+    let b = 8 * k;
+    let lo = vec3<f32>(nodes[b], nodes[b + 1], nodes[b + 2]);
+    let hi = vec3<f32>(nodes[b + 4], nodes[b + 5], nodes[b + 6]);
+    let d = max(max(lo - q, q - hi), vec3<f32>(0.0));
+    return dot(d, d);
+}
+
+// the barycentric weights of the point of triangle (a, b, c) nearest q (Ericson, Real-Time
+// Collision Detection 5.1.5)
+fn nearest_weights(q: vec3<f32>, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>) -> vec3<f32> {
+    let ab = b - a;
+    let ac = c - a;
+    let ap = q - a;
+    let d1 = dot(ab, ap);
+    let d2 = dot(ac, ap);
+    if (d1 <= 0.0 && d2 <= 0.0) { return vec3<f32>(1.0, 0.0, 0.0); }
+    let bp = q - b;
+    let d3 = dot(ab, bp);
+    let d4 = dot(ac, bp);
+    if (d3 >= 0.0 && d4 <= d3) { return vec3<f32>(0.0, 1.0, 0.0); }
+    let vc = d1 * d4 - d3 * d2;
+    if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
+        let t = d1 / (d1 - d3);
+        return vec3<f32>(1.0 - t, t, 0.0);
+    }
+    let cp = q - c;
+    let d5 = dot(ab, cp);
+    let d6 = dot(ac, cp);
+    if (d6 >= 0.0 && d5 <= d6) { return vec3<f32>(0.0, 0.0, 1.0); }
+    let vb = d5 * d2 - d1 * d6;
+    if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
+        let t = d2 / (d2 - d6);
+        return vec3<f32>(1.0 - t, 0.0, t);
+    }
+    let va = d3 * d6 - d5 * d4;
+    if (va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0) {
+        let t = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return vec3<f32>(0.0, 1.0 - t, t);
+    }
+    let den = 1.0 / (va + vb + vc);
+    let v = vb * den;
+    let w = vc * den;
+    return vec3<f32>(1.0 - v - w, v, w);
+}
+
+// the surface's own velocity (object frame) at the point of a body's tree nearest q within
+// reach (zero where none is that near)
+fn surface_velocity(root: i32, tri0: i32, fo: i32, q: vec3<f32>, reach: f32) -> vec3<f32> {
+    var best = reach * reach;
+    var vel = vec3<f32>(0.0);
+    var stack: array<i32, 64>;
+    var sp = 1;
+    stack[0] = root;
+    while (sp > 0) {
+        sp--;
+        let k = stack[sp];
+        if (box_dist2(k, q) > best) { continue; }
+        let a = bitcast<i32>(nodes[8 * k + 3]);
+        let count = bitcast<i32>(nodes[8 * k + 7]);
+        if (count == 0) {
+            if (sp < 62) {
+                stack[sp] = root + a;
+                stack[sp + 1] = root + a + 1;
+                sp += 2;
+            }
+            continue;
+        }
+        for (var j = 0; j < count; j++) {
+            let t = 12 * (tri0 + a + j);
+            let v0 = vec3<f32>(tris[t], tris[t + 1], tris[t + 2]);
+            let v1 = vec3<f32>(tris[t + 4], tris[t + 5], tris[t + 6]);
+            let v2 = vec3<f32>(tris[t + 8], tris[t + 9], tris[t + 10]);
+            let w = nearest_weights(q, v0, v1, v2);
+            let d = w.x * v0 + w.y * v1 + w.z * v2 - q;
+            let d2 = dot(d, d);
+            if (d2 <= best) {
+                best = d2;
+                let c = 24 * (fo + bitcast<i32>(tris[t + 3]));
+                vel = w.x * vec3<f32>(motion[c], motion[c + 1], motion[c + 2]) +
+                      w.y * vec3<f32>(motion[c + 8], motion[c + 9], motion[c + 10]) +
+                      w.z * vec3<f32>(motion[c + 16], motion[c + 17], motion[c + 18]);
+            }
+        }
+    }
+    return vel;
+}
+
+// R w for body b's rotation (object to world)
+fn to_world(b: u32, w: vec3<f32>) -> vec3<f32> {
+    let r = 24u * b;
+    return vec3<f32>(bodies[r] * w.x + bodies[r + 1u] * w.y + bodies[r + 2u] * w.z,
+                     bodies[r + 3u] * w.x + bodies[r + 4u] * w.y + bodies[r + 5u] * w.z,
+                     bodies[r + 6u] * w.x + bodies[r + 7u] * w.y + bodies[r + 8u] * w.z);
 }
 
 @compute @workgroup_size(64, 1, 1)
@@ -163,7 +271,13 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
         let T = v3(r + 9u);
         let o = to_object(u32(b), x - T);
         // the path relative to the body, in the world axes of its pose now
-        let segw = seg - (v3(r + 12u) + cross(v3(r + 15u), x1 - T)) * dt;
+        var segw = seg - (v3(r + 12u) + cross(v3(r + 15u), x1 - T)) * dt;
+        let fast = bodies[r + 21u];
+        if (fast > 0.0) {          // (a deforming body: less its surface's own motion there)
+            let vs = surface_velocity(bitcast<i32>(bodies[r + 19u]), bitcast<i32>(bodies[r + 20u]),
+                                      bitcast<i32>(bodies[r + 18u]), o, length(segw) + fast * dt);
+            segw = segw - to_world(u32(b), vs) * dt;
+        }
         let L = length(segw);
         if (L > 0.0) {
             let q = ray_cast(bitcast<i32>(bodies[r + 19u]), bitcast<i32>(bodies[r + 20u]), o,
@@ -183,7 +297,15 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
         let r = 24u * u32(hb);
         // the hit point in the world at the body's pose now (what the pool's attach takes)
         let xh = x + hseg * best;
-        let vh = v + (a0 + (a1 - a0) * (0.5 * best)) * (best * dt);
+        var vh = v + (a0 + (a1 - a0) * (0.5 * best)) * (best * dt);
+        if (bodies[r + 21u] > 0.0) {
+            let c = 24 * (bitcast<i32>(bodies[r + 18u]) + hit.face);
+            let w = vec3<f32>(hit.u, hit.v, 1.0 - hit.u - hit.v);
+            let vs = w.x * vec3<f32>(motion[c], motion[c + 1], motion[c + 2]) +
+                     w.y * vec3<f32>(motion[c + 8], motion[c + 9], motion[c + 10]) +
+                     w.z * vec3<f32>(motion[c + 16], motion[c + 17], motion[c + 18]);
+            vh = vh - to_world(u32(hb), vs);
+        }
         drops[s] = xh.x; drops[s + 1u] = xh.y; drops[s + 2u] = xh.z;
         drops[s + 4u] = vh.x; drops[s + 5u] = vh.y; drops[s + 6u] = vh.z;
         hits[h] = 1.0;
