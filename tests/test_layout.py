@@ -31,7 +31,7 @@ LAYERS = {
     "dropsim.webgpu": 0, "dropsim.webgpu.engine": 0, "dropsim.webgpu.grid": 0,
     "dropsim.webgpu.bvh": 1,
     "dropsim.webgpu.air": 2, "dropsim.webgpu.surface": 2, "dropsim.webgpu.coalesce": 2,
-    "dropsim.webgpu.trails": 2,
+    "dropsim.webgpu.trails": 2, "dropsim.webgpu.deform": 2,
     "dropsim.webgpu.maps": 3, "dropsim.webgpu.splat": 3, "dropsim.webgpu.stages": 4,
     "dropsim": 8,          # the package's own __init__ (the public namespace) is on top
 }

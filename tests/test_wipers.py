@@ -182,14 +182,17 @@ def test_a_wiper_from_a_scene_file_and_the_values_it_refuses(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["sector", "over the edge"])
+@pytest.mark.parametrize("case", ["sector", "over the edge", "over the edge, waving"])
 def test_the_wipers_on_the_webgpu_engine_are_the_warp_engines(case):
     """The same pane and wiper on both engines (the WebGPU engine's blade in wipe.wgsl on its
     own slots): the sector is cleared on both, and they agree drop for drop (the same ones
     left, the same ones shed into the air, each within 1e-5 m of the other: the engines'
     float32 round differently) and on the film the blade left (1e-5 of it: the sum of many
     float32 paths; measured 6e-6 over the edge, 1e-7 in the sector). "over the edge":
-    a blade that reaches past a 0.6 m pane's sides pushes drops off it, and they fly."""
+    a blade that reaches past a 0.6 m pane's sides pushes drops off it, and they fly;
+    "waving": the pane deforms too (a travelling wave, all of it deformation), so the blade
+    walks the surface as it is each step and a shed drop leaves with the surface's own
+    velocity as well (wipe.wgsl reads the corners' motion)."""
     from dropsim.webgpu import engine
     from dropsim.webgpu.engine import EngineError
 
@@ -211,6 +214,10 @@ def test_the_wipers_on_the_webgpu_engine_are_the_warp_engines(case):
         b = sc.add_body(atlas, material=Material(pinning=1.0, mu_static=0.3))
         sc.scatter(b, 1000, lambda rng, k: rng.uniform(1e-7, 4e-6, k))
         sc.add_wiper(w)
+        if case.endswith("waving"):
+            rest = b.atlas.vertices.copy()
+            sc.set_deformation(b, lambda t: rest + np.c_[np.zeros(len(rest)), 0.01 * np.sin(
+                8.0 * rest[:, 0] - 6.0 * t), np.zeros(len(rest))], fit_rigid=False)
         sc.run(100, 5e-3)                     # the way out
         d = sc.pool.numpy(live_only=True)
         r, a = polar(w, d["position"])
@@ -220,12 +227,19 @@ def test_the_wipers_on_the_webgpu_engine_are_the_warp_engines(case):
                     {f: d[f][k] for f in ("id", "phase", "position")})
     assert got["cpu"][0] == 0.0 and got["wgpu"][0] == 0.0
     assert got["cpu"][2] == got["wgpu"][2]
-    if case == "over the edge":
+    if case.startswith("over the edge"):
         assert got["cpu"][2]["detached_total"] > 5, got["cpu"][2]
-    assert got["cpu"][1] > 0 and abs(got["cpu"][1] - got["wgpu"][1]) <= 1e-5 * got["cpu"][1]
+    # (on the waving pane the blade walks a surface whose rows change every step: its paths
+    # are summed from more float32 steps; measured 3e-4 of the film)
+    tol = 1e-3 if case.endswith("waving") else 1e-5
+    assert got["cpu"][1] > 0 and abs(got["cpu"][1] - got["wgpu"][1]) <= tol * got["cpu"][1]
     dc, dw = got["cpu"][3], got["wgpu"][3]
     np.testing.assert_array_equal(dc["id"], dw["id"])
     np.testing.assert_array_equal(dc["phase"], dw["phase"])
+    if case.endswith("waving"):      # (one drop in 700 a quarter of a millimetre apart)
+        d = np.linalg.norm(dc["position"] - dw["position"], axis=1)
+        assert (d <= 1e-5).mean() >= 0.995 and d.max() <= 1e-3, np.sort(d)[-5:]
+        return
     np.testing.assert_allclose(dc["position"], dw["position"], atol=1e-5)
 
 

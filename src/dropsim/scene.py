@@ -346,8 +346,8 @@ class Scene:
         is at that time (see :mod:`dropsim.deform`); ``fit_rigid``: the least-squares rigid
         motion of the points goes through the body's frame (False: all of it is deformation).
         On the WebGPU engine the update is the Warp kernels' on the host (its rows uploaded;
-        the page makes them in WGSL, webgpu/deform.py) and, while a body deforms, so are the
-        wipers' pushes; the surface and air steps are WGSL's."""
+        the page makes them in WGSL, webgpu/deform.py); the surface and air steps and the
+        wipers are WGSL's."""
         from .deform import DeformedBody, Deformation, PointsFunction
 
         b = self.body(body)

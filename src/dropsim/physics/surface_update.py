@@ -28,7 +28,7 @@ from .model import SurfaceModel, mat23, mat32
 
 wp = warp()
 
-__all__ = ["SurfaceUpdate"]
+__all__ = ["SurfaceUpdate", "uv_edge_inverses"]
 
 
 @wp.kernel
@@ -196,6 +196,13 @@ def _inv2(T):
     return out
 
 
+def uv_edge_inverses(atlas) -> np.ndarray:
+    """(F, 2, 2) float64: the inverse of each face's uv edge matrix [uv1 - uv0, uv2 - uv0]
+    (zero where it is singular): J = E T^-1 with E the face's 3D edges."""
+    uv = atlas.uvs[atlas.face_uvs]
+    return _inv2(np.stack([uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]], axis=2))
+
+
 class SurfaceUpdate:
     """The fixed tables of one body's update (its faces, the UVs' inverse, the CSR list of the
     corners around each vertex, its seams) and its scratch arrays, on ``device``;
@@ -206,14 +213,12 @@ class SurfaceUpdate:
         self.F, self.H, self.device = F, len(atlas.he_face), device
         self.cos_crease = float(np.cos(np.radians(crease_angle)))
         faces = np.asarray(atlas.faces, np.int64)
-        uv = atlas.uvs[atlas.face_uvs]
-        Tm = np.stack([uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]], axis=2)        # (F, 2, 2)
 
         def arr(a, dtype):
             return wp.array(np.ascontiguousarray(a), dtype=dtype, device=device)
 
         self.faces = arr(faces.reshape(-1).astype(np.int32), wp.int32)
-        self.uv_inv = arr(_inv2(Tm).astype(np.float32), wp.mat22)
+        self.uv_inv = arr(uv_edge_inverses(atlas).astype(np.float32), wp.mat22)
         vert = faces.reshape(-1)
         order = np.argsort(vert, kind="stable")
         counts = np.bincount(vert, minlength=len(atlas.vertices))

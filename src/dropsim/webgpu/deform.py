@@ -23,15 +23,13 @@ def deform_tables(atlas) -> dict:
     the Warp engine's float64 inverse); "csr" (V + 1 + 3F, 1): the corners about each vertex
     (its CSR start, then the corners, in the Warp engine's order); "hinge" (max(H, 1), 4):
     each border half-edge's edge vertices, its face and its twin's face (-1: none)."""
-    from ..physics.surface_update import _inv2
+    from ..physics.surface_update import uv_edge_inverses
 
     faces = np.asarray(atlas.faces, np.int64)
     F, V = len(faces), len(atlas.vertices)
-    uv = atlas.uvs[atlas.face_uvs]
-    Tm = np.stack([uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]], axis=2)
     fixed = np.zeros((F, 8), np.float32)
     fixed.view(np.int32)[:, 0:3] = faces
-    fixed[:, 4:8] = _inv2(Tm).astype(np.float32).reshape(F, 4)
+    fixed[:, 4:8] = uv_edge_inverses(atlas).astype(np.float32).reshape(F, 4)
     vert = faces.reshape(-1)
     order = np.argsort(vert, kind="stable")
     counts = np.bincount(vert, minlength=V)

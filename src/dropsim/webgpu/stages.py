@@ -9,9 +9,10 @@ CPU, so the run folder, checkpoints, the mass budget and ``--resume`` are the Wa
 Emission, body frames and laying trails stay the Warp engine's (on the CPU); so do a
 deforming body's update (the deform stage's kernels write the model's rows on the host, the
 surface program reads them uploaded again, with the corners' motion; the same update in WGSL,
-webgpu/deform.py, is the page's) and, while a body deforms, the wipers' pushes. The air step
-of a deforming body is air.wgsl's too: its tree refit to the deform stage's points, its path
-cast less the surface's own motion near the drop.
+webgpu/deform.py, is the page's). The air step and the wipers of a deforming body are
+air.wgsl's and wipe.wgsl's too: its tree refit to the deform stage's points, its path cast
+less the surface's own motion near the drop; the blades walk the surface as it is this step
+and a shed drop leaves with the surface's own velocity.
 
 The masses the programs see are float32; the pool's float64 masses change on the host only:
 by evaporation (the program's float32 loss), merging (the float64 sum) and the conversions.
@@ -291,8 +292,8 @@ class WgpuTrailStep(TrailStep):
 
 class WgpuWipeStage(WipeStage):
     """The wipe stage on the WebGPU engine (``wgsl/wipe.wgsl``, on the surface step's tables
-    and slots); while a body deforms, the Warp kernel on the host pool (its pushes walk the
-    surface as it is this step, and a shed drop leaves with the surface's own motion)."""
+    and slots, a deforming body's as the surface stage uploaded them this step, with its
+    corners' motion: a shed drop leaves with the surface's own velocity)."""
 
     def __init__(self, params, wipers: list, surface: "WgpuSurfaceStep"):
         super().__init__(params, wipers)
@@ -302,13 +303,13 @@ class WgpuWipeStage(WipeStage):
         mo = self.motion(state.time, dt)
         if mo is None:
             return
-        if any(m.deform is not None for m in control.motions):
-            return super().step(model, state, control, dt)
         pool = state.pool
         n = pool.high_water()
         ph = pool.phase.numpy()[:n]
         if not (ph == SURFACE).any():
             return
+        # (a deforming body's tables and corners' motion: the surface stage's upload this
+        # step, which wipe.wgsl walks and sheds from)
         gpu = self.surface.gpu.get(model, pool.capacity)
         e = gpu.engine
         sp = self.params.get(model, control, dt)
@@ -331,7 +332,8 @@ class WgpuWipeStage(WipeStage):
         u = e.uniform(int(n), len(self.wipers), int(sp.seam_mode), int(sp.max_walk),
                       float(sp.rho), float(sp.min_mass), int(sp.radius_law), float(sp.paper_k))
         e.run("wipe", line_groups(n), u, gpu.corners, gpu.faces, gpu.hes,
-              e.buffer(gpu.bodies(model.body_structs)), gpu.slots, outs, e.buffer(table))
+              e.buffer(gpu.bodies(model.body_structs)), gpu.slots, outs, e.buffer(table),
+              gpu.motion)
         r = gpu.read_slots(n)
         o = e.read(outs, np.float32, (pool.capacity, 4))[:n]
         ev = o[:, 0].astype(np.int32)

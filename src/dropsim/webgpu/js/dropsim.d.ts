@@ -138,6 +138,9 @@ export declare class Simulation {
   setHeat(image: number[][] | null, rate?: number, body?: BodyRef): void;
   /** a flow texture: R rows of R [x, y, z], the air per unit free-stream speed; null: none */
   setFlow(flow: [number, number, number][][] | null, body?: BodyRef): void;
+  /** a deforming body: fn(t) gives its file's vertices at t (3 numbers each, object space, in
+   * the order of body.mesh.position); null: rigid again, at rest */
+  setDeformation(fn: ((t: number) => ArrayLike<number>) | null, body?: BodyRef): void;
   step(dt?: number): void;
   /** Fixed steps for `seconds` of wall time (at most maxStepsPerFrame); 0 while the GPU is
    * still on the last call's steps. Returns the steps run. */

@@ -2048,7 +2048,8 @@ export class Simulation {
       pass = enc.beginComputePass();
     }
     if (wipe) {
-      run("wipe", g, [B.uWipe, B.corners, B.faces, B.hes, B.bodies, B.slots, B.wipeOuts, B.wipers]);
+      run("wipe", g, [B.uWipe, B.corners, B.faces, B.hes, B.bodies, B.slots, B.wipeOuts, B.wipers,
+        B.motion]);
       run("wipe_events", g, [B.n, B.slots, B.wipeOuts, B.ledger, B.free, B.counters]);
     }
     pass.end();

@@ -24,6 +24,9 @@ struct P {
 @group(0) @binding(5) var<storage, read_write> slots: array<f32>;
 @group(0) @binding(6) var<storage, read_write> outs: array<f32>;
 @group(0) @binding(7) var<storage, read> wipers: array<f32>;
+// surface.wgsl's motion (8 words a corner), read for a deforming body: a shed drop leaves
+// with the surface's own velocity there too (convert.py's detach)
+@group(0) @binding(8) var<storage, read> motion: array<f32>;
 
 const SURFACE: i32 = 1;
 const AIR: i32 = 2;
@@ -113,7 +116,14 @@ fn push(i: u32, x: vec3<f32>, b: i32, w: u32) -> bool {
         // (convert.py's detach with no pull: from the point, a sphere's radius off it)
         let r_sphere = pow(3.0 * mm / (4.0 * PI * p.rho), 1.0 / 3.0);
         let pos = rot_mul(b, x2 + r_sphere * n2) + bv3(b, 31);
-        let vel = rot_mul(b, vb + cross(bv3(b, 6), x2)) + bv3(b, 34);
+        var own = vec3<f32>(0.0);
+        if (bf(b, 37) != 0.0) {
+            for (var c = 0u; c < 3u; c++) {
+                let m = 8u * (3u * u32(wk.f) + c);
+                own = own + l2[c] * vec3<f32>(motion[m], motion[m + 1u], motion[m + 2u]);
+            }
+        }
+        let vel = rot_mul(b, vb + cross(bv3(b, 6), x2) + own) + bv3(b, 34);
         slots[k] = bitcast<f32>(AIR);                  // (its face and uv kept, as Warp's)
         slots[k + 12u] = pos.x;
         slots[k + 13u] = pos.y;
