@@ -68,23 +68,16 @@ export interface BodyOptions {
   material?: Params;
 }
 
-export interface SimulationOptions {
+/** The simulation's options; the body keys (BodyOptions) place the body, or with several are
+ * every body's defaults. */
+export interface SimulationOptions extends BodyOptions {
   device?: GPUDevice;
   capacity?: number;
   dt?: number;
   maxStepsPerFrame?: number;
   seed?: number;
-  water?: Params; material?: Params; surface?: Params; environment?: Params; maps?: Params;
+  water?: Params; surface?: Params; environment?: Params; maps?: Params;
   rain?: Params[];
-  rotate?: [number, number, number];
-  translate?: [number, number, number];
-  angular_velocity?: [number, number, number];
-  tilt?: [number, number];
-  /** a body moving at this constant velocity (m/s; not with keyframes) */
-  velocity?: [number, number, number] | null;
-  /** a keyframed body (the scene file's keyframes; not with angular_velocity or velocity) */
-  keyframes?: { time: number; translate?: [number, number, number];
-    rotate?: [number, number, number] }[] | null;
   wgsl?: string | URL;
   /** with several bodies: one entry a body, in order, over the top keys (every body's
    * defaults; an entry's material merged over the top one) */

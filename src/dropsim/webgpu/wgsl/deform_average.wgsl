@@ -15,10 +15,6 @@
 
 //! include lib_deform.wgsl
 
-fn face_normal(g: u32) -> vec3<f32> {
-    return vec3<f32>(faces[36u * g], faces[36u * g + 1u], faces[36u * g + 2u]);
-}
-
 @compute @workgroup_size(64, 1, 1)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.y * 65535u * 64u + gid.x;

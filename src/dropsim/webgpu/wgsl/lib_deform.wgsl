@@ -11,3 +11,9 @@
 //   scratch: 4 words a face: its area, its corners' angles (3)
 //   S: 9 words a face (deform_tensor) or a corner (deform_average): a 3D tensor, row-major
 struct U { n: u32, fo: u32, ho: u32, n_verts: u32, cos_crease: f32, _a: u32, _b: u32, _c: u32, }
+
+// the normal of face g of the surface tables (every program that includes this declares
+// `faces`)
+fn face_normal(g: u32) -> vec3<f32> {
+    return vec3<f32>(faces[36u * g], faces[36u * g + 1u], faces[36u * g + 2u]);
+}
