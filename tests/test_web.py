@@ -1250,6 +1250,78 @@ def test_view_client_simulates_every_body_of_the_scene(page, site):
 
 @browser_only
 @pytest.mark.slow
+def test_view_client_deforms_a_body_from_a_mesh_sequence(page, site, tmp_path):
+    """`view --client` of a scene whose body is a mesh sequence (a plate rising 1 cm a frame
+    at 10 frames/s and bending): /scene.json says so and /deform/0.bin holds its vertices
+    sampled over its duration (the atlas's order); the page hands them to setDeformation, so
+    a drop put on it rides it (its height the sequence's at its place, within 1e-4 m, the
+    vertices interpolated between samples), and the drawn mesh moves with it. No note says
+    the body is rigid in the page."""
+    import tomllib
+
+    from test_deform import _grid, _write_obj
+
+    from dropsim.deform import MeshSequence
+    from dropsim.io.scenefile import parse_scene
+
+    V, F, UV = _grid(8, 0.3)
+    for k in range(5):
+        X = V.copy()
+        X[:, 1] += 0.01 * k + 0.02 * k * X[:, 0] ** 2
+        _write_obj(tmp_path / f"lift.{k:03d}.obj", X, F, UV)
+    spec = parse_scene(tomllib.loads(
+        '[simulation]\nfps = 30\nframes = 12\ncapacity = 500\n'
+        '[[bodies]]\nname = "lift"\nmesh = "lift.###.obj"\nsequence_fps = 10\n'
+        'resolution = 64\n[bodies.material]\npinning = 2.0\n'), tmp_path)
+    c = _Client(spec)
+    try:
+        assert not any("rigid" in n or "first shape" in n for n in c.server.notes), c.server.notes
+        scene = json.loads(_get(c.url + "scene.json")[1])
+        d = scene["bodies"][0]["deform"]
+        times = np.array(d["times"])
+        assert times[0] == 0 and times[-1] == pytest.approx(0.4) and len(times) == 25
+        st, raw = _get(c.url + "deform/0.bin")
+        pts = np.frombuffer(raw, np.float32).reshape(len(times), d["vertices"], 3)
+        seq = MeshSequence(tmp_path / "lift.###.obj", fps=10.0)
+        # (the atlas's order: the file's vertices welded by position, np.unique's order)
+        _, first = np.unique(np.asarray(seq.rest), axis=0, return_index=True)
+        np.testing.assert_allclose(pts[12], seq.points(times[12])[first], atol=1e-6)
+        ctx = page.context.browser.new_context(viewport={"width": 500, "height": 400})
+        pg = ctx.new_page()
+        pg.goto(c.url, timeout=120000)
+        pg.wait_for_function("() => window.dropsimClient && window.dropsimClient.ready && "
+                             "window.dropsimClient.frames > 3", timeout=90000)
+        pg.click("#pause")
+        r = pg.evaluate("""async () => {
+            const s = dropsimClient.sim;
+            const y0 = s.time;
+            s.addDroplets([{ uv: [0.5, 0.5], mass: 1e-6 }]);
+            const ys = [];
+            while (s.time < 0.35) {
+              s.step(1 / 60);
+              const d = await s.readDroplets();
+              const k = d.id.indexOf(Math.max(...d.id));
+              ys.push([s.time, d.position[k], d.phase[k]]);
+            }
+            return { ys, deforming: dropsimClient.deforming, errors: dropsimClient.errors,
+                     t0: y0 };
+        }""")
+        ctx.close()
+    finally:
+        c.close()
+    assert r["errors"] == [] and r["deforming"] == 1
+    ys = r["ys"]
+    assert all(p == 1 for _, _, p in ys)                       # (stays on: pinned)
+    for t, x, _ in ys[5:]:
+        # (a step uses the surface as it is at its start, as the Python engine's deform stage)
+        t = t - 1 / 60
+        want = np.interp(t, [0.0, 0.1, 0.2, 0.3, 0.4], [0.0, 0.01, 0.02, 0.03, 0.04])
+        assert abs(x[1] - (want + 0.02 * 10 * t * x[0] ** 2)) <= 1e-4, (t, x)
+    assert ys[-1][1][1] > 0.025                                # (it rose with the plate)
+
+
+@browser_only
+@pytest.mark.slow
 def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, site, tmp_path):
     """`dropsim view --client` on a plate with a heated zone, a flow texture (the air run
     along +x over it at 2x the wind's speed) and a wiper (parked: its first stroke comes

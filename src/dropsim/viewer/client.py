@@ -9,8 +9,11 @@ own tables: the first body's placement, motion and material at the top, every bo
 WebSocket: the page steps the droplets at its own fixed time step. Without WebGPU the page
 says so and names the server mode (``dropsim view`` without ``--client``).
 
-What the page's engine does not have yet (a deforming body's motion) is left out of its
-scene, and :func:`client_scene` says what was left out. The page draws with three.js's WebGPURenderer on the simulation's device: the body in the maps'
+A deforming body's motion (a mesh sequence, a glTF clip) goes to the page sampled: its
+vertices at most 60 times a second over its duration, ``/deform/K.bin`` (float32, frame by
+frame, the atlas's vertex order), which the page interpolates and hands to
+``setDeformation``; what the page's engine does not have is left out of its scene, and
+:func:`client_scene` says what was left out. The page draws with three.js's WebGPURenderer on the simulation's device: the body in the maps'
 textures (dropsim-web/three), the droplets placed on the GPU, the wipers' blades.
 """
 
@@ -20,6 +23,8 @@ import json
 import math
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 from aiohttp import web
 
@@ -90,9 +95,6 @@ def client_scene(spec) -> tuple[dict, list[str]]:
             flow = _coarse(flow_texture(b.flow), MAX_FLOW_TEXELS, notes,
                            f"{b.name!r}'s flow texture")
             entry["flow"] = flow.tolist()
-        if "#" in Path(b.mesh).name or b.animation is not None:
-            notes.append(f"{b.name!r}: a deforming body is not in the page's engine yet: it "
-                         "keeps its first shape (dropsim view without --client deforms it)")
         bodies.append(entry)
     rain, sources = [], []            # (sources: the page's other emitters, with their type)
     for kind, kw in spec.emitters:
@@ -128,6 +130,33 @@ def client_scene(spec) -> tuple[dict, list[str]]:
 
 #: the heated zone and flow texture go to the page at most this many texels a side (JSON)
 MAX_HEAT_TEXELS, MAX_FLOW_TEXELS = 256, 128
+#: a deforming body's samples go to the page at most this often (Hz) and this large (bytes)
+DEFORM_RATE, DEFORM_BYTES = 60.0, 64 << 20
+
+
+def deform_samples(deformation, atlas, name: str, notes: list):
+    """(times (n,), points (n, V, 3) float32 in the atlas's order, object space, loop) of a
+    deforming body for the page: its motion sampled at most DEFORM_RATE times a second over
+    its duration (10 s of an endless one), all of it as deformation (the page moves the
+    body's frame by its own keys only), thinned to DEFORM_BYTES with a note."""
+    from ..deform import DeformedBody
+
+    db = DeformedBody(deformation, atlas, fit_rigid=False)
+    dur = float(deformation.duration)
+    loop = bool(getattr(deformation, "loop", False)) and dur > 0
+    if not (dur > 0 and math.isfinite(dur)):
+        dur = 10.0
+    V = len(atlas.vertices)
+    rate = DEFORM_RATE
+    most = max(int(DEFORM_BYTES // (12 * V)), 2)
+    if dur * rate + 1 > most:
+        rate = (most - 1) / dur
+        notes.append(f"{name!r}'s deformation goes to the page {rate:.3g} times a second "
+                     f"({DEFORM_BYTES >> 20} MB at most)")
+    n = max(int(math.ceil(dur * rate)) + 1, 2)
+    times = np.linspace(0.0, dur, n)
+    pts = np.stack([db.object_points(t) for t in times]).astype(np.float32)
+    return times, pts, loop
 
 
 def _coarse(a, most: int, notes: list, what: str):
@@ -164,11 +193,17 @@ class ClientServer:
                               "dropsim")
         self.engine = {p.name: p for p in JS.iterdir() if p.suffix in (".js", ".ts")}
         self.wgsl = {p.name: p for p in WGSL.glob("*.wgsl")}
-        self.bodies = []
+        self.bodies, self.deforms = [], {}
         with tempfile.TemporaryDirectory() as tmp:
-            for k, (b, atlas, _, _) in enumerate(build_bodies(spec)):
+            for k, (b, atlas, _, deformation) in enumerate(build_bodies(spec)):
                 # (each in a folder of its own: two bodies may share a file name)
                 self.bodies.append(write_web_body(atlas, Path(tmp) / str(k), b.name).read_bytes())
+                if deformation is not None:
+                    times, pts, loop = deform_samples(deformation, atlas, b.name, self.notes)
+                    self.deforms[k] = pts.tobytes()
+                    self.options["bodies"][k]["deform"] = {
+                        "url": f"/deform/{k}.bin", "times": [float(t) for t in times],
+                        "vertices": int(pts.shape[1]), "loop": loop}
         self.body = self.bodies[0]
         self.csp = csp(self.files["client.html"].read_text())
         self.hosts: set[str] = set()
@@ -207,6 +242,7 @@ class ClientServer:
         app.router.add_get("/engine/wgsl/{path}", wgsl)
         app.router.add_get("/body.web.glb", self._body)
         app.router.add_get("/body/{k}.web.glb", self._body)
+        app.router.add_get("/deform/{k}.bin", self._deform)
         app.router.add_get("/scene.json", self._scene)
         await listen(self, app)
         return self.url
@@ -231,6 +267,12 @@ class ClientServer:
         if not (k.isdigit() and int(k) < len(self.bodies)):
             raise web.HTTPNotFound(text="no such body\n")
         return web.Response(body=self.bodies[int(k)], content_type="model/gltf-binary")
+
+    async def _deform(self, request):
+        k = request.match_info["k"]
+        if not (k.isdigit() and int(k) in self.deforms):
+            raise web.HTTPNotFound(text="no such deformation\n")
+        return web.Response(body=self.deforms[int(k)], content_type="application/octet-stream")
 
     async def _scene(self, request):
         return web.Response(text=json.dumps({**self.options, "notes": self.notes},

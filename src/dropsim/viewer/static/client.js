@@ -74,7 +74,33 @@ async function main() {
     for (const e of scene.sources || []) s.addEmitter(e);
     return s;
   };
-  let sim = state.sim = textured(await D.createSimulation(files, opts));
+  // a deforming body's motion, sampled by the server (the atlas's vertices frame by frame),
+  // linear between samples, to the file's vertices
+  const motions = [];
+  for (const [k, e] of entries.entries()) {
+    if (!e.deform) continue;
+    const raw = new Float32Array(await (await fetch(e.deform.url)).arrayBuffer());
+    const T = e.deform.times, V = e.deform.vertices, n = T.length, end = T[n - 1];
+    const t2 = files[k].tables.deform_vertex, map = new Int32Array(t2.buffer, t2.byteOffset, t2.length);
+    const out = new Float64Array(3 * map.length);
+    motions.push([k, (t) => {
+      let u = e.deform.loop ? ((t % end) + end) % end : Math.min(Math.max(t, 0), end);
+      let i = 0;
+      while (i + 2 < n && T[i + 1] <= u) i += 1;
+      const w = Math.min(Math.max((u - T[i]) / (T[i + 1] - T[i]), 0), 1);
+      const a = 3 * V * i, b = 3 * V * (i + 1);
+      map.forEach((v, j) => {
+        for (let c = 0; c < 3; c++) out[3 * j + c] = (1 - w) * raw[a + 3 * v + c] + w * raw[b + 3 * v + c];
+      });
+      return out;
+    }]);
+  }
+  state.deforming = motions.length;
+  const deformed = (s) => {
+    for (const [k, fn] of motions) s.setDeformation(fn, k);
+    return s;
+  };
+  let sim = state.sim = deformed(textured(await D.createSimulation(files, opts)));
 
   const view = $("view");
   // (no multisampling on a CPU adapter, SwiftShader's: it costs a quarter of the frame rate)
@@ -193,7 +219,7 @@ async function main() {
   let paused = false;
   $("pause").onclick = () => { paused = !paused; $("pause").textContent = paused ? "resume" : "pause"; };
   $("reset").onclick = async () => {
-    sim = state.sim = textured(await D.createSimulation(files, opts));
+    sim = state.sim = deformed(textured(await D.createSimulation(files, opts)));
     dress(sim);
   };
 
@@ -215,6 +241,13 @@ async function main() {
       frameMatrix(sim.frame(sim.time, k), m.matrix);
       m.matrixWorldNeedsUpdate = true;
     });
+    for (const [k, fn] of motions) {     // (a deforming body drawn in its shape now)
+      const g = models[k].geometry;
+      g.attributes.position.array.set(fn(sim.time));
+      g.attributes.position.needsUpdate = true;
+      g.computeVertexNormals();
+      g.computeBoundingSphere();
+    }
     const o = sim.frame().origin;
     drawBlades();
     // (a body that travels, a car's windshield: the camera goes with it)

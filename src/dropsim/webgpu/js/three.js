@@ -39,10 +39,11 @@ export function bodyGeometry(body) {
     throw new DropsimError("bodyGeometry: give a body from loadBody(URL of NAME.web.glb)");
   }
   const g = new BufferGeometry();
+  // (copies: a user may move the vertices, a deforming body's, without changing the body)
   for (const [k, n] of [["position", 3], ["normal", 3], ["uv", 2]]) {
-    g.setAttribute(k, new BufferAttribute(body.mesh[k], n));
+    g.setAttribute(k, new BufferAttribute(body.mesh[k].slice(), n));
   }
-  g.setIndex(new BufferAttribute(body.mesh.index, 1));
+  g.setIndex(new BufferAttribute(body.mesh.index.slice(), 1));
   g.computeBoundingSphere();
   return g;
 }
