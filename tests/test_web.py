@@ -818,7 +818,9 @@ def test_two_bodies_in_the_page_are_the_python_webgpu_engines_two_bodies(page, s
         for (const f of [
             () => D.createSimulation([bodies[0], bodies[0]], {}),
             () => D.createSimulation(bodies, { bodies: [{}] }),
-            () => D.createSimulation(bodies, { bodies: [{}, { spin: [0, 1, 0] }] })]) {
+            () => D.createSimulation(bodies, { bodies: [{}, { spin: [0, 1, 0] }] }),
+            () => D.createSimulation(bodies, { bodies: [{}, { material: { contact_angle: 500 } }] }),
+            () => D.createSimulation(bodies, { bodies: [{ rotate: [0, NaN, 0] }, {}] })]) {
           try { await f(); bad.push(null); } catch (e) { bad.push(e.message); }
         }
         const sim = await D.createSimulation(bodies, { capacity: 2048, dt: 1 / 240, bodies: place,
@@ -846,9 +848,11 @@ def test_two_bodies_in_the_page_are_the_python_webgpu_engines_two_bodies(page, s
     assert "two bodies are named 'two-0'" in bad[0]
     assert "bodies=" in bad[1] and "give a list of 2 tables" in bad[1]
     assert "bodies[1]: unknown key 'spin'" in bad[2] and "angular_velocity" in bad[2]
-    assert "droplet 0 body=2" in bad[3] and "0 to 1" in bad[3] and "'two-1'" in bad[3]
-    assert "SurfaceSource.body='nobody'" in bad[4]
-    assert "readMaps body=5" in bad[5]
+    assert bad[3].startswith("bodies[1] ('two-1'): Material.contact_angle=500"), bad[3]
+    assert bad[4].startswith("bodies[0] ('two-0'): rotate=") and "finite" in bad[4], bad[4]
+    assert "droplet 0 body=2" in bad[5] and "0 to 1" in bad[5] and "'two-1'" in bad[5]
+    assert "SurfaceSource.body='nobody'" in bad[6]
+    assert "readMaps body=5" in bad[7]
     assert r["offsets"] == [0, len(atlases[0].faces)] and r["name"] == "two-1"
     for k in range(2):
         Hw = np.array(r["H"][k], np.float32).reshape(want_maps[k].shape)

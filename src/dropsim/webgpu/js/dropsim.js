@@ -1169,7 +1169,16 @@ export class Simulation {
     const [t, offsets] = joinTables(bodies);
     /** The bodies, in the order given: each one's file (loadBody's), index and name, and
      * where its faces start in the pool's face numbers (faceOffset). */
-    this.parts = bodies.map((b, k) => new Part(b, k, opts.bodies[k], offsets[k]));
+    this.parts = bodies.map((b, k) => {
+      try {
+        return new Part(b, k, opts.bodies[k], offsets[k]);
+      } catch (e) {      // (with several bodies, which one's value it was)
+        if (bodies.length > 1 && e instanceof DropsimError) {
+          throw new DropsimError(`bodies[${k}] (${repr(b.name)}): ${e.message}`);
+        }
+        throw e;
+      }
+    });
     const names = this.parts.map((q) => q.name);
     const twice = names.find((x, k) => names.indexOf(x) !== k);
     if (twice !== undefined) {
