@@ -345,9 +345,9 @@ class Scene:
         (V, 3, object space); None makes it rigid again. Each step then uses the surface as it
         is at that time (see :mod:`dropsim.deform`); ``fit_rigid``: the least-squares rigid
         motion of the points goes through the body's frame (False: all of it is deformation).
-        On the WebGPU engine the update is the Warp kernels' on the host (its rows uploaded;
-        the page makes them in WGSL, webgpu/deform.py); the surface and air steps and the
-        wipers are WGSL's."""
+        On the WebGPU engine the GPU's tables are made again by the WGSL update
+        (webgpu/deform.py; the Warp kernels keep the host's rows), and the surface and air
+        steps and the wipers are WGSL's."""
         from .deform import DeformedBody, Deformation, PointsFunction
 
         b = self.body(body)

@@ -6,10 +6,11 @@ works on, runs, and reads them back. What a stage does to the pool's bookkeeping
 attached, a slot freed onto the free stack in slot order, the event counters, the mass
 budget's float64 sums) is done here on the host, as the Warp engine's kernels do it on the
 CPU, so the run folder, checkpoints, the mass budget and ``--resume`` are the Warp engine's.
-Emission, body frames and laying trails stay the Warp engine's (on the CPU); so do a
-deforming body's update (the deform stage's kernels write the model's rows on the host, the
-surface program reads them uploaded again, with the corners' motion; the same update in WGSL,
-webgpu/deform.py, is the page's). The air step and the wipers of a deforming body are
+Emission, body frames and laying trails stay the Warp engine's (on the CPU). A deforming
+body's rows of the GPU's tables and its corners' motion are made again each step by the WGSL
+update (webgpu/deform.py, as the page does), from the deform stage's points and motion; the
+deform stage's kernels still write the host model's rows, which the host's bookkeeping (a
+landing's normal, the trees' points) reads. The air step and the wipers of a deforming body are
 air.wgsl's and wipe.wgsl's too: its tree refit to the deform stage's points, its path cast
 less the surface's own motion near the drop; the blades walk the surface as it is this step
 and a shed drop leaves with the surface's own velocity.
@@ -189,9 +190,7 @@ class WgpuSurfaceStep(SurfaceStep):
         gpu = self.gpu.get(model, pool.capacity)
         deforming = [mo.deform is not None for mo in control.motions]
         if any(deforming) or gpu.deforming is not None:
-            # (the deform stage rewrote the model's rows on the host: up they go, with the
-            # corners' motion; trails and coalescence read the same buffers after)
-            gpu.refresh(model.surface, deforming)
+            self._deform(model, state, control, dt, gpu, deforming)
         r = gpu.step(sp, model.body_structs, _fields(pool, n))
         ev = r["event"]
         keep = surf[ev[surf] == 0]
@@ -220,6 +219,34 @@ class WgpuSurfaceStep(SurfaceStep):
         req.face.numpy()[asked] = r["trail_face"][asked]
         req.uv.numpy()[asked] = r["trail_uv"][asked]
         req.back.numpy()[asked] = r["trail_back"][asked]
+
+
+    def _deform(self, model, state, control, dt, gpu, deforming):
+        """A deforming body's rows of the GPU's tables made again by the WGSL update
+        (webgpu/deform.py) from its points and their motion this step (the deform stage's,
+        which wrote the host model's rows with the Warp kernels); trails, coalescence and the
+        wipers read the same buffers after. A body no longer deforming: the host's rows
+        uploaded once."""
+        from .deform import GpuSurfaceUpdate
+
+        was = gpu.deforming
+        if was is not None and (np.asarray(deforming, bool) < (was > 0)).any():
+            gpu.refresh(model.surface, deforming)
+        ups = getattr(gpu, "updates", None)
+        if ups is None:
+            ups = gpu.updates = {}
+        ho = 0
+        for b, mo in zip(model.bodies, control.motions):
+            if mo.deform is not None:
+                up = ups.get(b.index)
+                if up is None:
+                    up = ups[b.index] = GpuSurfaceUpdate(
+                        b.atlas, float(b.atlas.settings.get("crease_angle", 60.0)), gpu.engine)
+                X, vel, acc = mo.deform.motion(state.time, dt)
+                up.run(gpu.corners, gpu.faces, gpu.hes, gpu.motion, b.face_offset, ho, X, vel,
+                       acc)
+            ho += len(b.atlas.he_face)
+        gpu.deforming = np.asarray(deforming, np.float32)
 
 
 class WgpuCoalesceStep(CoalesceStep):
