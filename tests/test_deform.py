@@ -289,6 +289,11 @@ def test_a_scene_file_body_from_a_mesh_sequence_runs_and_writes_its_points(tmp_p
     spec = load_scene(tmp_path / "scene.toml")
     out = tmp_path / "out"
     run_to_folder(spec, out)
+    from dropsim.io.info import inspect
+
+    summary, problems = inspect(out)                # (`dropsim info` calls the run valid)
+    assert problems == [], problems
+    assert inspect(out / "leaf_points.0003.npy")[0]["vertices"] == len(V)
     pts = np.load(out / "leaf_points.0003.npy")
     seq = MeshSequence(tmp_path / "leaf.###.obj", fps=30.0)
     X = seq.points(3 / 30)
@@ -820,3 +825,21 @@ def test_a_spinning_plate_as_mesh_files_converges_to_the_rigid_bodys_droplets(tm
         errs.append(max(np.abs(d.pose(t) - T(t)).max() for t in np.linspace(0, 0.3, 37)))
         assert _rigid_vs_sequence(mesh, T, seq) < 1e-3
     assert errs[0] < 1e-4 and errs[0] / errs[1] > 4.0, errs
+
+
+def test_info_checks_a_deforming_bodys_points_and_names_what_is_wrong(tmp_path):
+    """`dropsim info` on BODY_points.####.npy files: (V, 3) floats are valid; NaN, another
+    shape, Python objects and a damaged file are each a problem naming the file and why."""
+    from dropsim.io.info import inspect
+
+    np.save(tmp_path / "ok.npy", np.zeros((5, 3), np.float32))
+    assert inspect(tmp_path / "ok.npy") == ({"path": str(tmp_path / "ok.npy"),
+                                             "kind": "deforming body's points", "vertices": 5}, [])
+    np.save(tmp_path / "nan.npy", np.array([[np.nan, 0.0, 0.0]]))
+    np.save(tmp_path / "flat.npy", np.zeros((4, 2)))
+    np.save(tmp_path / "obj.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    (tmp_path / "cut.npy").write_bytes(b"garbage")
+    for name, why in (("nan", "NaN or infinite points"), ("flat", "of shape (4, 2)"),
+                      ("obj", "holds object"), ("cut", "not a readable .npy")):
+        _, probs = inspect(tmp_path / f"{name}.npy")
+        assert len(probs) == 1 and f"{name}.npy" in probs[0] and why in probs[0], probs

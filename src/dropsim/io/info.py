@@ -48,11 +48,12 @@ def _inspect(p: Path, all_frames=False):
     kind = p.suffix.lower()
     if p.name == layout.MANIFEST:
         return _manifest(p, all_frames)
-    readers = {".npz": _npz, ".ply": _ply, ".usd": _usd, ".usdc": _usd, ".usda": _usd,
-               ".json": _bake_json, ".png": _png, ".exr": _exr, ".obj": _mesh, ".glb": _mesh}
+    readers = {".npz": _npz, ".npy": _npy, ".ply": _ply, ".usd": _usd, ".usdc": _usd,
+               ".usda": _usd, ".json": _bake_json, ".png": _png, ".exr": _exr, ".obj": _mesh,
+               ".glb": _mesh}
     if kind not in readers:
-        return {"path": str(p)}, [f"{p}: not a file type dropsim writes (.npz, .json, .png, "
-                                  ".exr, .ply, .usdc, .obj, .glb)"]
+        return {"path": str(p)}, [f"{p}: not a file type dropsim writes (.npz, .npy, .json, "
+                                  ".png, .exr, .ply, .usdc, .obj, .glb)"]
     return readers[kind](p)
 
 
@@ -111,6 +112,36 @@ def _npz(p: Path):
         return {"path": str(p), "kind": "run state", "frame": meta.get("frame"),
                 "time": meta.get("time"), "capacity": int(len(mass))}, probs
     return _atlas(p)
+
+
+def _npy(p: Path):
+    """A deforming body's vertices at a frame (``BODY_points.####.npy``: (V, 3) floats,
+    object space, m), checked from its header before it is read."""
+    kind = "deforming body's points"
+    with open(p, "rb") as fh:
+        try:
+            version = np.lib.format.read_magic(fh)
+            read = {(1, 0): np.lib.format.read_array_header_1_0,
+                    (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+            if read is None:
+                return {"path": str(p), "kind": kind}, [f"{p}: an .npy of unknown format "
+                                                       f"version {version}"]
+            shape, _, dtype = read(fh)
+        except ValueError as exc:
+            return {"path": str(p), "kind": kind}, [f"{p}: not a readable .npy ({exc}); the "
+                                                   "file is damaged or not an array"]
+    if dtype.hasobject or dtype.kind != "f" or len(shape) != 2 or shape[1] != 3:
+        return {"path": str(p), "kind": kind}, [
+            f"{p}: holds {dtype} of shape {tuple(shape)}; a body's points are (V, 3) floats"]
+    check_memory(f"{p}", float(np.prod(shape, dtype=np.float64)) * dtype.itemsize,
+                 "it is larger than any body dropsim writes: is it the file you meant?")
+    try:
+        X = np.load(p, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        return {"path": str(p), "kind": kind}, [f"{p}: could not be read ({exc}); the file "
+                                               "is damaged or truncated"]
+    probs = [] if np.isfinite(X).all() else [f"{p}: NaN or infinite points"]
+    return {"path": str(p), "kind": kind, "vertices": int(shape[0])}, probs
 
 
 def _ply(p: Path):
