@@ -1134,8 +1134,10 @@ def test_the_client_mode_serves_the_scene_for_the_page_and_only_its_files():
         for path in ("engine/js/dropsim.js", "engine/js/params.js", "engine/wgsl/air.wgsl",
                      "static/client.js", "static/vendor/three/build/three.module.js", ""):
             assert _get(c.url + path)[0] == 200, path
+        assert _get(c.url + "body/0.web.glb")[1] == glb         # (every body at /body/K)
         for path in ("engine/js/../client.py", "engine/wgsl/%2e%2e%2fengine.py",
-                     "static/../client.py", "engine/js/nothing.js", "mesh/0"):
+                     "static/../client.py", "engine/js/nothing.js", "mesh/0", "body/1.web.glb",
+                     "body/-1.web.glb", "body/%2e%2e.web.glb", "deform/0.bin", "deform/x.bin"):
             assert _get(c.url + path)[0] == 404, path
     finally:
         c.close()
