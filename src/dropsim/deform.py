@@ -619,11 +619,10 @@ class DeformedBody:
                           uv_source=np.zeros(len(atlas.uvs), np.int64), name=atlas.name,
                           crease_angle=float(atlas.settings.get("crease_angle", 60.0)))
         self._mesh.edges                                   # (made once, shared)
-        f, c = atlas.he_face, atlas.he_corner
-        self._he_a = atlas.faces[f, c]
-        self._he_b = atlas.faces[f, (c + 1) % 3]
-        self._he_twin_face = np.where(atlas.he_twin >= 0, atlas.he_face[np.maximum(
-            atlas.he_twin, 0)], atlas.he_face)
+        from .physics.surface_update import update_indices
+
+        ix = update_indices(atlas)
+        self._he_a, self._he_b, self._he_twin_face = ix["he_a"], ix["he_b"], ix["he_twin_face"]
 
     def _eval(self, t: float):
         key = float(t)

@@ -28,7 +28,7 @@ from .model import SurfaceModel, mat23, mat32
 
 wp = warp()
 
-__all__ = ["SurfaceUpdate", "uv_edge_inverses"]
+__all__ = ["SurfaceUpdate", "uv_edge_inverses", "update_indices"]
 
 
 @wp.kernel
@@ -203,6 +203,25 @@ def uv_edge_inverses(atlas) -> np.ndarray:
     return _inv2(np.stack([uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]], axis=2))
 
 
+def update_indices(atlas) -> dict:
+    """The update's index tables of an atlas (int64 numpy): "corner_vert" (3F) each corner's
+    vertex; "vstart" (V + 1) and "vcorner" (3F) the corners about each vertex (CSR, corners
+    in their order); and per seam half-edge (H) "he_a", "he_b" its edge's vertices, "he_face"
+    its face, "he_twin_face" its twin's face (its own where it has none) and "has_twin".
+    The Warp kernels (:class:`SurfaceUpdate`), the WGSL programs
+    (:func:`dropsim.webgpu.deform.deform_tables`) and the numpy twin read the same."""
+    faces = np.asarray(atlas.faces, np.int64)
+    vert = faces.reshape(-1)
+    counts = np.bincount(vert, minlength=len(atlas.vertices))
+    f, c = np.asarray(atlas.he_face, np.int64), np.asarray(atlas.he_corner, np.int64)
+    twin = np.asarray(atlas.he_twin, np.int64)
+    has = twin >= 0
+    return {"corner_vert": vert, "vstart": np.r_[0, np.cumsum(counts)],
+            "vcorner": np.argsort(vert, kind="stable"), "he_a": faces[f, c],
+            "he_b": faces[f, (c + 1) % 3], "he_face": f,
+            "he_twin_face": np.where(has, f[np.maximum(twin, 0)], f), "has_twin": has}
+
+
 class SurfaceUpdate:
     """The fixed tables of one body's update (its faces, the UVs' inverse, the CSR list of the
     corners around each vertex, its seams) and its scratch arrays, on ``device``;
@@ -219,22 +238,13 @@ class SurfaceUpdate:
 
         self.faces = arr(faces.reshape(-1).astype(np.int32), wp.int32)
         self.uv_inv = arr(uv_edge_inverses(atlas).astype(np.float32), wp.mat22)
-        vert = faces.reshape(-1)
-        order = np.argsort(vert, kind="stable")
-        counts = np.bincount(vert, minlength=len(atlas.vertices))
-        self.vstart = arr(np.r_[0, np.cumsum(counts)].astype(np.int32), wp.int32)
-        self.vcorner = arr(order.astype(np.int32), wp.int32)
-        self.corner_vert = arr(vert.astype(np.int32), wp.int32)
-        f, c = atlas.he_face, atlas.he_corner
-        has = atlas.he_twin >= 0
+        ix = update_indices(atlas)
+        for k in ("vstart", "vcorner", "corner_vert"):
+            setattr(self, k, arr(ix[k].astype(np.int32), wp.int32))
         H = max(self.H, 1)
-        pad = (lambda a: np.r_[a, np.zeros(H - len(a), a.dtype)] if len(a) < H else a)
-        self.he_a = arr(pad(faces[f, c].astype(np.int32)), wp.int32)
-        self.he_b = arr(pad(faces[f, (c + 1) % 3].astype(np.int32)), wp.int32)
-        self.he_face = arr(pad(np.asarray(f, np.int32)), wp.int32)
-        self.he_twin_face = arr(pad(np.where(has, atlas.he_face[np.maximum(atlas.he_twin, 0)],
-                                             f).astype(np.int32)), wp.int32)
-        self.has_twin = arr(pad(has.astype(np.int32)), wp.int32)
+        for k in ("he_a", "he_b", "he_face", "he_twin_face", "has_twin"):
+            a = ix[k].astype(np.int32)
+            setattr(self, k, arr(np.r_[a, np.zeros(H - len(a), np.int32)], wp.int32))
         V = len(atlas.vertices)
         self.X = wp.zeros(V, dtype=wp.vec3, device=device)
         self.vel = wp.zeros(V, dtype=wp.vec3, device=device)

@@ -23,25 +23,20 @@ def deform_tables(atlas) -> dict:
     the Warp engine's float64 inverse); "csr" (V + 1 + 3F, 1): the corners about each vertex
     (its CSR start, then the corners, in the Warp engine's order); "hinge" (max(H, 1), 4):
     each border half-edge's edge vertices, its face and its twin's face (-1: none)."""
-    from ..physics.surface_update import uv_edge_inverses
+    from ..physics.surface_update import update_indices, uv_edge_inverses
 
     faces = np.asarray(atlas.faces, np.int64)
-    F, V = len(faces), len(atlas.vertices)
+    F = len(faces)
     fixed = np.zeros((F, 8), np.float32)
     fixed.view(np.int32)[:, 0:3] = faces
     fixed[:, 4:8] = uv_edge_inverses(atlas).astype(np.float32).reshape(F, 4)
-    vert = faces.reshape(-1)
-    order = np.argsort(vert, kind="stable")
-    counts = np.bincount(vert, minlength=V)
-    csr = np.concatenate([np.r_[0, np.cumsum(counts)], order]).astype(np.int32)
-    f, c = np.asarray(atlas.he_face, np.int64), np.asarray(atlas.he_corner, np.int64)
-    H = len(f)
+    ix = update_indices(atlas)
+    csr = np.concatenate([ix["vstart"], ix["vcorner"]]).astype(np.int32)
+    H = len(ix["he_face"])
     hinge = np.zeros((max(H, 1), 4), np.int32)
     if H:
-        twin = np.asarray(atlas.he_twin, np.int64)
-        hinge[:H, 0], hinge[:H, 1] = faces[f, c], faces[f, (c + 1) % 3]
-        hinge[:H, 2] = f
-        hinge[:H, 3] = np.where(twin >= 0, f[np.maximum(twin, 0)], -1)
+        hinge[:H, 0], hinge[:H, 1], hinge[:H, 2] = ix["he_a"], ix["he_b"], ix["he_face"]
+        hinge[:H, 3] = np.where(ix["has_twin"], ix["he_twin_face"], -1)
     return {"fixed": fixed, "csr": csr.view(np.float32).reshape(-1, 1), "hinge": hinge}
 
 
