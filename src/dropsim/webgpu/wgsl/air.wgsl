@@ -38,6 +38,8 @@ struct P {
 @group(0) @binding(5) var<storage, read_write> hits: array<f32>;
 @group(0) @binding(6) var<storage, read> motion: array<f32>;
 
+//! include lib_motion.wgsl
+
 const AIR: i32 = 2;
 const EDGE: f32 = 1.0e-6;
 const DRAG_RAINDROP: i32 = 0;
@@ -224,10 +226,7 @@ fn surface_velocity(root: i32, tri0: i32, fo: i32, q: vec3<f32>, reach: f32) -> 
             let d2 = dot(d, d);
             if (d2 <= best) {
                 best = d2;
-                let c = 24 * (fo + bitcast<i32>(tris[t + 3]));
-                vel = w.x * vec3<f32>(motion[c], motion[c + 1], motion[c + 2]) +
-                      w.y * vec3<f32>(motion[c + 8], motion[c + 9], motion[c + 10]) +
-                      w.z * vec3<f32>(motion[c + 16], motion[c + 17], motion[c + 18]);
+                vel = corner_motion(fo + bitcast<i32>(tris[t + 3]), w, 0u);
             }
         }
     }
@@ -299,12 +298,9 @@ fn main(@builtin(global_invocation_id) g: vec3<u32>) {
         let xh = x + hseg * best;
         var vh = v + (a0 + (a1 - a0) * (0.5 * best)) * (best * dt);
         if (bodies[r + 21u] > 0.0) {
-            let c = 24 * (bitcast<i32>(bodies[r + 18u]) + hit.face);
             let w = vec3<f32>(hit.u, hit.v, 1.0 - hit.u - hit.v);
-            let vs = w.x * vec3<f32>(motion[c], motion[c + 1], motion[c + 2]) +
-                     w.y * vec3<f32>(motion[c + 8], motion[c + 9], motion[c + 10]) +
-                     w.z * vec3<f32>(motion[c + 16], motion[c + 17], motion[c + 18]);
-            vh = vh - to_world(u32(hb), vs);
+            vh = vh - to_world(u32(hb), corner_motion(bitcast<i32>(bodies[r + 18u]) + hit.face,
+                                                      w, 0u));
         }
         drops[s] = xh.x; drops[s + 1u] = xh.y; drops[s + 2u] = xh.z;
         drops[s + 4u] = vh.x; drops[s + 5u] = vh.y; drops[s + 6u] = vh.z;

@@ -69,6 +69,7 @@ const PI: f32 = 3.141592653589793;
 
 // ---------------------------------------------------------------- bodies
 //! include lib_bodies.wgsl
+//! include lib_motion.wgsl
 
 
 // ---------------------------------------------------------------- the laws
@@ -127,12 +128,7 @@ fn air_drag(x: vec3<f32>, v: vec3<f32>, a: f32, b: i32, n: vec3<f32>, vs: vec3<f
 // face f (zero on a rigid body)
 fn surface_motion(f: i32, l: vec3<f32>, o: u32) -> vec3<f32> {
     if (bf(face_body(f), 37) == 0.0) { return vec3<f32>(0.0); }
-    var r = vec3<f32>(0.0);
-    for (var k = 0u; k < 3u; k++) {
-        let c = 8u * (3u * u32(f) + k) + o;
-        r = r + l[k] * vec3<f32>(motion[c], motion[c + 1u], motion[c + 2u]);
-    }
-    return r;
+    return corner_motion(f, l, o);
 }
 
 // ---------------------------------------------------------------- slots

@@ -38,6 +38,7 @@ const PI: f32 = 3.141592653589793;
 //! include lib_surface.wgsl
 
 //! include lib_bodies.wgsl
+//! include lib_motion.wgsl
 fn wv3(w: u32, o: u32) -> vec3<f32> {
     let k = 32u * w + o;
     return vec3<f32>(wipers[k], wipers[k + 1u], wipers[k + 2u]);
@@ -117,12 +118,7 @@ fn push(i: u32, x: vec3<f32>, b: i32, w: u32) -> bool {
         let r_sphere = pow(3.0 * mm / (4.0 * PI * p.rho), 1.0 / 3.0);
         let pos = rot_mul(b, x2 + r_sphere * n2) + bv3(b, 31);
         var own = vec3<f32>(0.0);
-        if (bf(b, 37) != 0.0) {
-            for (var c = 0u; c < 3u; c++) {
-                let m = 8u * (3u * u32(wk.f) + c);
-                own = own + l2[c] * vec3<f32>(motion[m], motion[m + 1u], motion[m + 2u]);
-            }
-        }
+        if (bf(b, 37) != 0.0) { own = corner_motion(wk.f, l2, 0u); }
         let vel = rot_mul(b, vb + cross(bv3(b, 6), x2) + own) + bv3(b, 34);
         slots[k] = bitcast<f32>(AIR);                  // (its face and uv kept, as Warp's)
         slots[k + 12u] = pos.x;
