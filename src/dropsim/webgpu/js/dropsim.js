@@ -1487,9 +1487,9 @@ export class Simulation {
       throw new DropsimError(`${part.name}: the body file has no deforming tables; write it ` +
         "again with `dropsim export-web` (this dropsim writes them)");
     }
+    if (!part._deformGpu) part._deformGpu = this._deformSetup(part);
     const d = { fn, part, V: info.vertices, N: part.body.mesh.position.length / 3 };
     this._deformPoints(d, this.time);          // (checked now: a bad fn throws here)
-    if (!part._deformGpu) part._deformGpu = this._deformSetup(part);
     // its reach over its motion (the kill plane below it), sampled as the Python engine
     // samples a function's: 32 times over 10 s, each through the body's frame then
     let lo = Infinity, hi = -Infinity;
@@ -1517,8 +1517,7 @@ export class Simulation {
         `in the order of body.mesh.position), not ${x && typeof x.length === "number" ?
           `${x.length} numbers` : short(x)}`);
     }
-    const g = d.part._deformGpu || this._deformSetup(d.part);
-    d.part._deformGpu = g;
+    const g = d.part._deformGpu;
     const out = new Float64Array(3 * d.V);
     for (let v = 0; v < d.V; v++) {
       const k = 3 * g.first[v];
@@ -1557,7 +1556,10 @@ export class Simulation {
       scratch: this._storage(16 * F), S: this._storage(36 * F), Sc: this._storage(108 * F),
       uF: uni(F), uC: uni(3 * F), uH: uni(Math.max(H, 1)), H,
       fixedInts: new Int32Array(t.deform_fixed.buffer, t.deform_fixed.byteOffset, t.deform_fixed.length),
-      nodes: new Float32Array(8 * part.nodeRows), tris: new Float32Array(12 * part.triRows) };
+      // (the body's tree as the file has it: its children, counts and triangles' faces stay,
+      // _refit writes the rest)
+      nodes: this._tables.bvh_nodes.slice(8 * part.nodeOffset, 8 * (part.nodeOffset + part.nodeRows)),
+      tris: this._tables.bvh_tris.slice(12 * part.triOffset, 12 * (part.triOffset + part.triRows)) };
   }
 
   /** Record body ``part``'s update for the step from now over ``dt`` (its surface at the
@@ -1599,14 +1601,12 @@ export class Simulation {
    * Float64Array) and its boxes refit bottom up (a node's children come after it), each
    * widened by a float32 ulp as flat_bvh widens them; written to the GPU. */
   _refit(part, X) {
-    const g = part._deformGpu, t = this._tables, fx = g.fixedInts;
+    const g = part._deformGpu, fx = g.fixedInts;
     const nodes = g.nodes, tris = g.tris;
-    nodes.set(t.bvh_nodes.subarray(8 * part.nodeOffset, 8 * (part.nodeOffset + part.nodeRows)));
-    const ni = new Int32Array(nodes.buffer), ti = new Int32Array(t.bvh_tris.buffer);
+    const ni = new Int32Array(nodes.buffer), ti = new Int32Array(tris.buffer);
     const T = part.triRows, lo = new Float64Array(3 * T), hi = new Float64Array(3 * T);
     for (let k = 0; k < T; k++) {
-      const f = ti[12 * (part.triOffset + k) + 3];
-      tris[12 * k + 3] = t.bvh_tris[12 * (part.triOffset + k) + 3];
+      const f = ti[12 * k + 3];
       for (let j = 0; j < 3; j++) { lo[3 * k + j] = Infinity; hi[3 * k + j] = -Infinity; }
       for (let c = 0; c < 3; c++) {
         const v = fx[8 * f + c];
