@@ -1103,6 +1103,17 @@ class _Client(InThread):
         super().__init__(ClientServer(spec, resolution=64, **kw))
 
 
+def _open_client(page, c, width, height):
+    """(context, page) of `view --client`'s page of ``c`` (a _Client) in a new browser context
+    of that viewport, once it is ready and has drawn a few frames."""
+    ctx = page.context.browser.new_context(viewport={"width": width, "height": height})
+    pg = ctx.new_page()
+    pg.goto(c.url, timeout=120000)
+    pg.wait_for_function("() => window.dropsimClient && window.dropsimClient.ready && "
+                         "window.dropsimClient.frames > 3", timeout=90000)
+    return ctx, pg
+
+
 def _get(url):
     import urllib.error
     import urllib.request
@@ -1157,11 +1168,7 @@ def test_view_client_simulates_rain_in_the_page_and_says_so(page, site):
     spec = builtin_scene("bunny")[0]
     c = _Client(spec)
     try:
-        ctx = page.context.browser.new_context(viewport={"width": 900, "height": 600})
-        pg = ctx.new_page()
-        pg.goto(c.url, timeout=120000)
-        pg.wait_for_function("() => window.dropsimClient && window.dropsimClient.ready && "
-                             "window.dropsimClient.frames > 3", timeout=90000)
+        ctx, pg = _open_client(page, c, 900, 600)
         assert "simulated in this page" in pg.text_content("#mode")
         pg.wait_for_function("() => window.dropsimClient.drops > 30", timeout=90000)
         st = pg.evaluate("() => ({steps: dropsimClient.steps, t: dropsimClient.sim.time, "
@@ -1224,11 +1231,7 @@ def test_view_client_simulates_every_body_of_the_scene(page, site):
         assert [b["look"] for b in scene["bodies"]] == ["opaque", "opaque"]
         assert not any("first body" in n for n in c.server.notes), c.server.notes
         assert _get(c.url + "body/1.web.glb")[0] == 200 and _get(c.url + "body/2.web.glb")[0] == 404
-        ctx = page.context.browser.new_context(viewport={"width": 600, "height": 400})
-        pg = ctx.new_page()
-        pg.goto(c.url, timeout=120000)
-        pg.wait_for_function("() => window.dropsimClient && window.dropsimClient.ready && "
-                             "window.dropsimClient.frames > 3", timeout=90000)
+        ctx, pg = _open_client(page, c, 600, 400)
         pg.click("#pause")
         r = pg.evaluate("""async () => {
             const s = dropsimClient.sim;
@@ -1292,11 +1295,7 @@ def test_view_client_deforms_a_body_from_a_mesh_sequence(page, site, tmp_path):
         # (the atlas's order: the file's vertices welded by position, np.unique's order)
         _, first = np.unique(np.asarray(seq.rest), axis=0, return_index=True)
         np.testing.assert_allclose(pts[12], seq.points(times[12])[first], atol=1e-6)
-        ctx = page.context.browser.new_context(viewport={"width": 500, "height": 400})
-        pg = ctx.new_page()
-        pg.goto(c.url, timeout=120000)
-        pg.wait_for_function("() => window.dropsimClient && window.dropsimClient.ready && "
-                             "window.dropsimClient.frames > 3", timeout=90000)
+        ctx, pg = _open_client(page, c, 500, 400)
         pg.click("#pause")
         r = pg.evaluate("""async () => {
             const s = dropsimClient.sim;
@@ -1355,11 +1354,7 @@ def test_view_client_gives_the_page_the_scene_s_heat_and_flow_textures(page, sit
         tmp_path)
     c = _Client(spec)
     try:
-        ctx = page.context.browser.new_context(viewport={"width": 600, "height": 400})
-        pg = ctx.new_page()
-        pg.goto(c.url, timeout=120000)
-        pg.wait_for_function("() => window.dropsimClient && window.dropsimClient.ready && "
-                             "window.dropsimClient.frames > 3", timeout=90000)
+        ctx, pg = _open_client(page, c, 600, 400)
         st = pg.evaluate("""async () => {
             const s = dropsimClient.sim;
             s.addDroplets([{uv: [0.3, 0.5], mass: 1e-5}]);
