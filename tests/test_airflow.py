@@ -372,12 +372,13 @@ def test_view_client_sends_the_flow_texture_and_the_heat_to_the_page(tmp_path):
                                                      **extra}]}, tmp_path)
 
     opts, notes = client_scene(scene(flow="flow.npy", heat="heat.png", heat_rate=1e-5))
-    np.testing.assert_array_equal(np.array(opts["flow"], np.float32), _quadrant_flow())
-    assert opts["heat"]["rate"] == 1e-5 and np.array(opts["heat"]["rows"]).shape == (16, 16)
+    glass = opts["bodies"][0]                   # (each body's textures in its own entry)
+    np.testing.assert_array_equal(np.array(glass["flow"], np.float32), _quadrant_flow())
+    assert glass["heat"]["rate"] == 1e-5 and np.array(glass["heat"]["rows"]).shape == (16, 16)
     assert not any("flow" in n or "heat" in n for n in notes), notes
     opts, notes = client_scene(scene(flow="big.npy"))
-    f = np.array(opts["flow"])
+    f = np.array(opts["bodies"][0]["flow"])
     assert f.shape == (100, 100, 3) and f[0, 0, 0] == 1.0 and f[0, -1, 0] == 0.0
     assert any("one texel in 3 each way (300 -> 100 a side)" in n for n in notes), notes
     opts, notes = client_scene(scene())
-    assert "flow" not in opts and "heat" not in opts
+    assert "flow" not in opts["bodies"][0] and "heat" not in opts["bodies"][0]

@@ -55,7 +55,7 @@ def _vector(v):
 def client_scene(spec) -> tuple[dict, list[str]]:
     """(the page's options for ``createSimulation``, notes on what was left out) of a scene:
     the first body's placement, motion and material at the top (a simulation of one), each
-    body's in ``bodies`` (with its heat image and flow texture), emitters and wipers with
+    body's in ``bodies`` (with its heat image and flow texture, there only), emitters and wipers with
     their body's index."""
     from ..io.scenefile import flow_texture, heat_image
 
@@ -122,9 +122,7 @@ def client_scene(spec) -> tuple[dict, list[str]]:
             "dt": min(1.0 / 60.0, 1.0 / spec.fps), "maxStepsPerFrame": 4,
             "capacity": int(min(spec.capacity, 1 << 20)), "seed": int(spec.seed),
             "water": _table(spec.water), "surface": surface, "environment": env, "rain": rain,
-            "sources": sources, **first, "bodies": bodies, "fps": spec.fps, "wipers": wipers,
-            # (the first body's textures at the top too, as a simulation of one takes them)
-            **{key: bodies[0][key] for key in ("heat", "flow") if key in bodies[0]}}
+            "sources": sources, **first, "bodies": bodies, "fps": spec.fps, "wipers": wipers}
     return opts, notes
 
 
