@@ -13,8 +13,9 @@ A deforming body's motion (a mesh sequence, a glTF clip) goes to the page sample
 vertices at most 60 times a second over its duration, ``/deform/K.bin`` (float32, frame by
 frame, the atlas's vertex order), which the page interpolates and hands to
 ``setDeformation``; what the page's engine does not have is left out of its scene, and
-:func:`client_scene` says what was left out. The page draws with three.js's WebGPURenderer on the simulation's device: the body in the maps'
-textures (dropsim-web/three), the droplets placed on the GPU, the wipers' blades.
+:func:`client_scene` says what was left out. The page draws with three.js's WebGPURenderer on
+the simulation's device: each body in its maps' textures (dropsim-web/three), the droplets
+placed on the GPU, the wipers' blades.
 """
 
 from __future__ import annotations
@@ -55,8 +56,8 @@ def _vector(v):
 def client_scene(spec) -> tuple[dict, list[str]]:
     """(the page's options for ``createSimulation``, notes on what was left out) of a scene:
     the first body's placement, motion and material at the top (a simulation of one), each
-    body's in ``bodies`` (with its heat image and flow texture, there only), emitters and wipers with
-    their body's index."""
+    body's in ``bodies`` (with its heat image and flow texture, there only), emitters and
+    wipers with their body's index."""
     from ..io.scenefile import flow_texture, heat_image
 
     notes = []
